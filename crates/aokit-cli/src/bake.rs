@@ -1,0 +1,149 @@
+//! `aokit bake`: per-vertex AO into PLY or glTF.
+
+use crate::common::{self, AoOptions};
+use aokit::method::{Params, Receivers};
+use aokit::mesh::io::{write_gltf, write_ply};
+use aokit::registry;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+#[derive(clap::Args, Debug)]
+pub struct BakeArgs {
+    /// Input mesh (.obj, .ply, .gltf, .glb).
+    pub input: PathBuf,
+    /// Output: .ply (float visibility + grey vertex colours) or .glb/.gltf (COLOR_0, linear).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Method to run (see `aokit methods`).
+    #[arg(long, default_value = "reference")]
+    pub method: String,
+    /// Extra method parameters, `name=value,...`.
+    #[arg(long, default_value = "")]
+    pub params: String,
+    /// Print one JSON line with the figures on stdout.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub ao: AoOptions,
+}
+
+/// The output writers by extension, checked before any work is done.
+#[derive(Clone, Copy)]
+enum OutputKind {
+    Ply,
+    Gltf,
+}
+
+fn output_kind(path: &Path) -> anyhow::Result<OutputKind> {
+    match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
+        Some("ply") => Ok(OutputKind::Ply),
+        Some("glb") | Some("gltf") => Ok(OutputKind::Gltf),
+        _ => anyhow::bail!("{}: unknown output extension (expected .ply, .glb or .gltf)", path.display()),
+    }
+}
+
+pub fn run(a: BakeArgs) -> anyhow::Result<()> {
+    a.ao.setup_threads()?;
+    let kind = output_kind(&a.output)?;
+    let params = a.ao.params_for(&a.method, &Params::parse_list(&a.params)?)?;
+    let mut method = registry::create(&a.method, &params)?;
+    let (scene, load_s) = common::load(&a.input, a.ao.quiet)?;
+    let summary = bake_scene(&scene, method.as_mut(), &a.output, kind, a.ao.quiet)?;
+    if a.json {
+        let mut j = summary.to_json();
+        j["input"] = a.input.display().to_string().into();
+        j["load_seconds"] = load_s.into();
+        println!("{j}");
+    }
+    if !a.ao.quiet {
+        eprintln!(
+            "{}: {} vertices ({} unused, given visibility 1), {} triangles; {} rays in {:.3} s ({}); mean visibility {:.4}; wrote {}",
+            a.input.display(),
+            summary.vertices,
+            summary.unused,
+            summary.triangles,
+            summary.rays,
+            summary.seconds,
+            common::mrays(summary.rays as f64 / summary.seconds.max(1e-9)),
+            summary.mean_visibility,
+            a.output.display()
+        );
+    }
+    Ok(())
+}
+
+pub struct BakeSummary {
+    pub vertices: usize,
+    pub unused: usize,
+    pub triangles: usize,
+    pub rays: u64,
+    pub prepare_seconds: f64,
+    pub seconds: f64,
+    pub mean_visibility: f64,
+    pub method: String,
+    pub params: std::collections::BTreeMap<String, String>,
+}
+
+impl BakeSummary {
+    pub fn to_json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "method": self.method,
+            "params": self.params,
+            "vertices": self.vertices,
+            "unused_vertices": self.unused,
+            "triangles": self.triangles,
+            "rays": self.rays,
+            "prepare_seconds": self.prepare_seconds,
+            "seconds": self.seconds,
+            "rays_per_s": self.rays as f64 / self.seconds.max(1e-9),
+            "mean_visibility": self.mean_visibility,
+        })
+    }
+}
+
+/// Runs `method` on the scene's vertices: the summary, the values and the world-space mesh.
+pub fn compute(
+    scene: &aokit::scene::Scene,
+    method: &mut dyn aokit::method::AoMethod,
+    quiet: bool,
+) -> anyhow::Result<(BakeSummary, Vec<f32>, aokit::mesh::Mesh)> {
+    let t = Instant::now();
+    method.prepare(scene)?;
+    let prepare_seconds = t.elapsed().as_secs_f64();
+    let mesh = scene.world_mesh();
+    let pb = common::progress_bar(mesh.vertex_count() as u64, "baking", quiet);
+    let t = Instant::now();
+    let out = method.evaluate(&Receivers::Vertices, &|n| pb.inc(n))?;
+    let seconds = t.elapsed().as_secs_f64();
+    pb.finish_and_clear();
+    let used = mesh.used_vertices();
+    let n_used = used.iter().filter(|&&u| u).count();
+    let mean = out.visibility.iter().zip(&used).filter(|(_, &u)| u).map(|(&v, _)| v as f64).sum::<f64>() / n_used.max(1) as f64;
+    let summary = BakeSummary {
+        vertices: mesh.vertex_count(),
+        unused: mesh.vertex_count() - n_used,
+        triangles: mesh.triangles.len(),
+        rays: out.rays,
+        prepare_seconds,
+        seconds,
+        mean_visibility: mean,
+        method: method.info().name.to_string(),
+        params: method.params(),
+    };
+    Ok((summary, out.visibility, mesh))
+}
+
+fn bake_scene(
+    scene: &aokit::scene::Scene,
+    method: &mut dyn aokit::method::AoMethod,
+    output: &Path,
+    kind: OutputKind,
+    quiet: bool,
+) -> anyhow::Result<BakeSummary> {
+    let (summary, values, mesh) = compute(scene, method, quiet)?;
+    match kind {
+        OutputKind::Ply => write_ply(output, &mesh, &values)?,
+        OutputKind::Gltf => write_gltf(output, &mesh, &values)?,
+    }
+    Ok(summary)
+}

@@ -1,0 +1,74 @@
+//! `aokit demo`: the embedded default scene — the Stanford bunny (shipped in `assets/`, see
+//! `assets/ATTRIBUTION.md`) standing on a ground plane — baked per vertex and rendered.
+
+use crate::common::{self, AoOptions};
+use aokit::method::Params;
+use aokit::mesh::io::{load_bytes, Format};
+use aokit::mesh::shapes::plane_grid;
+use aokit::scene::{Instance, Scene};
+use glam::{Affine3A, Vec3};
+use std::path::PathBuf;
+use std::time::Instant;
+
+const BUNNY_OBJ: &[u8] = include_bytes!("../../../assets/stanford-bunny.obj");
+
+#[derive(clap::Args, Debug)]
+pub struct DemoArgs {
+    /// Output folder (created if missing).
+    #[arg(short, long, default_value = "aokit-demo")]
+    pub output: PathBuf,
+    /// Rays per pixel of the rendered image.
+    #[arg(long, default_value_t = 64)]
+    pub pixel_samples: u32,
+    #[command(flatten)]
+    pub ao: AoOptions,
+}
+
+/// The bunny with a ground plane under its lowest point, 3× its footprint, finely divided so
+/// that per-vertex output shows the contact shadow.
+pub fn demo_scene() -> anyhow::Result<Scene> {
+    let mut scene = load_bytes(BUNNY_OBJ, Format::Obj, None)?;
+    scene.instances[0].name = "stanford-bunny".into();
+    let (lo, hi) = scene.world_mesh().bounds();
+    let centre = Vec3::new((lo.x + hi.x) * 0.5, lo.y, (lo.z + hi.z) * 0.5);
+    let half = (hi.x - lo.x).max(hi.z - lo.z) * 1.5;
+    scene.instances.push(Instance { name: "ground".into(), mesh: plane_grid(centre, half, 96), transform: Affine3A::IDENTITY });
+    Ok(scene)
+}
+
+pub fn run(a: DemoArgs) -> anyhow::Result<()> {
+    a.ao.setup_threads()?;
+    let start = Instant::now();
+    std::fs::create_dir_all(&a.output).map_err(|e| anyhow::anyhow!("{}: {e}", a.output.display()))?;
+    let scene = demo_scene()?;
+    let ply = a.output.join("demo.ply");
+    let glb = a.output.join("demo.glb");
+    let png = a.output.join("demo.png");
+    let mut method = aokit::registry::create("reference", &a.ao.params_for("reference", &Params::new())?)?;
+    let (s, values, mesh) = crate::bake::compute(&scene, method.as_mut(), a.ao.quiet)?;
+    aokit::mesh::io::write_ply(&ply, &mesh, &values)?;
+    aokit::mesh::io::write_gltf(&glb, &mesh, &values)?;
+    let (w, h) = (800, 600);
+    let (lo, hi) = scene.instances[0].mesh.bounds();
+    let camera = aokit::raster::Camera::framing(lo, hi, w as f32 / h as f32, 40.0);
+    let mut pixel = a.ao.clone();
+    pixel.samples = a.pixel_samples;
+    let (_, secs) = crate::render::render_scene(&scene, &camera, w, h, &pixel.params_for("reference", &Params::new())?, &png, a.ao.quiet)?;
+    println!(
+        "aokit demo: Stanford bunny on a ground plane, {} vertices, {} triangles\n  per-vertex AO ({} rays/vertex, {:.2} s, {}): {}\n  same as glTF (COLOR_0): {}\n  rendered {}x{} at {} rays/pixel ({:.2} s): {}\n  total {:.1} s",
+        s.vertices,
+        s.triangles,
+        a.ao.samples,
+        s.seconds,
+        common::mrays(s.rays as f64 / s.seconds.max(1e-9)),
+        ply.display(),
+        glb.display(),
+        w,
+        h,
+        a.pixel_samples,
+        secs,
+        png.display(),
+        start.elapsed().as_secs_f64()
+    );
+    Ok(())
+}

@@ -1,0 +1,67 @@
+//! The `aokit` command: bake, render and compare ambient occlusion.
+//!
+//! Errors print one line naming the file and the problem and exit with code 2.
+
+mod bake;
+mod bench;
+mod common;
+mod compare;
+mod demo;
+mod render;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "aokit", version, about = "Ambient occlusion for triangle meshes (visibility: 1 = open, 0 = blocked)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Compute per-vertex AO and write it into a PLY or glTF file.
+    Bake(bake::BakeArgs),
+    /// Render per-pixel AO of a camera view to a greyscale PNG.
+    Render(render::RenderArgs),
+    /// Bake and render the embedded default scene (a scanned bunny on a ground plane).
+    Demo(demo::DemoArgs),
+    /// Compare methods with a high-sample reference on the same vertices.
+    Compare(compare::CompareArgs),
+    /// List the registered methods and their parameters.
+    Methods,
+    /// Benchmarks for ray queries (see BENCHMARKS.md).
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
+}
+
+fn run() -> anyhow::Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Bake(a) => bake::run(a),
+        Command::Render(a) => render::run(a),
+        Command::Demo(a) => demo::run(a),
+        Command::Compare(a) => compare::run(a),
+        Command::Methods => {
+            for m in aokit::registry::methods() {
+                println!("{} — {}\n  {}", m.name, m.title, m.paper);
+                for p in m.params {
+                    println!("  {}={}  {}", p.name, p.default, p.help);
+                }
+            }
+            Ok(())
+        }
+        Command::Bench(c) => bench::run(c),
+    }
+}
+
+fn main() -> ExitCode {
+    match run() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("aokit: error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}

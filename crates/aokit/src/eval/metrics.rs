@@ -1,0 +1,53 @@
+//! Error metrics between a method's values and the reference's on the same receivers.
+
+/// Errors of `values` against `reference` (both visibility), over the receivers in `mask`.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ErrorStats {
+    /// Root mean square error; 0 is perfect.
+    pub rmse: f64,
+    /// Mean absolute error; 0 is perfect.
+    pub mae: f64,
+    /// Largest absolute error; 0 is perfect, 1 is the worst possible.
+    pub max_abs: f64,
+    /// Mean signed error (value − reference): positive means too bright (too open).
+    pub bias: f64,
+    /// Receivers compared.
+    pub count: usize,
+}
+
+/// Compares `values` with `reference` where `mask` is true (all receivers when `None`).
+pub fn error_stats(values: &[f32], reference: &[f32], mask: Option<&[bool]>) -> ErrorStats {
+    assert_eq!(values.len(), reference.len(), "value and reference counts differ");
+    let (mut se, mut ae, mut max, mut bias, mut n) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0usize);
+    for i in 0..values.len() {
+        if mask.is_some_and(|m| !m[i]) {
+            continue;
+        }
+        let d = values[i] as f64 - reference[i] as f64;
+        se += d * d;
+        ae += d.abs();
+        max = max.max(d.abs());
+        bias += d;
+        n += 1;
+    }
+    if n == 0 {
+        return ErrorStats::default();
+    }
+    let nf = n as f64;
+    ErrorStats { rmse: (se / nf).sqrt(), mae: ae / nf, max_abs: max, bias: bias / nf, count: n }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn metrics_of_a_known_difference() {
+        let s = error_stats(&[1.0, 0.5, 0.0, 0.2], &[0.5, 0.5, 0.5, 0.9], Some(&[true, true, true, false]));
+        assert_eq!(s.count, 3);
+        assert!((s.rmse - (0.5f64 / 3.0).sqrt()).abs() < 1e-12);
+        assert!((s.mae - 1.0 / 3.0).abs() < 1e-12);
+        assert_eq!(s.max_abs, 0.5);
+        assert!(s.bias.abs() < 1e-12);
+    }
+}

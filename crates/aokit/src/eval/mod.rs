@@ -1,0 +1,4 @@
+//! Evaluation: error metrics and method-against-reference comparisons.
+
+pub mod compare;
+pub mod metrics;

@@ -1,0 +1,35 @@
+//! aokit: ambient occlusion for triangle meshes.
+//!
+//! Every technique of Knecht's survey ("State of the Art Report on Ambient Occlusion", 2007),
+//! each checked against a Monte Carlo ray-traced reference of the survey's eq. 1.
+//!
+//! Convention: aokit reports **visibility** `V = 1 − ao`, where `ao` is eq. 1 (the
+//! cosine-weighted occluded fraction of the hemisphere): 1 = fully open, 0 = fully blocked.
+//!
+//! ```
+//! use aokit::{method::{Params, Receivers, no_progress}, mesh::Mesh, registry, scene::Scene};
+//! use glam::Vec3;
+//!
+//! // A unit square floor with a point above it: nothing blocks the sky.
+//! let positions = vec![Vec3::new(-1.0, 0.0, -1.0), Vec3::new(1.0, 0.0, -1.0),
+//!                      Vec3::new(1.0, 0.0, 1.0), Vec3::new(-1.0, 0.0, 1.0)];
+//! let (mesh, stats) = Mesh::from_parts(positions, vec![[0, 2, 1], [0, 3, 2]], None, None).unwrap();
+//! let scene = Scene::from_mesh(mesh, stats);
+//! let mut method = registry::create("reference", &Params::new().with("samples", 64)).unwrap();
+//! method.prepare(&scene).unwrap();
+//! let out = method.evaluate(&Receivers::Vertices, &no_progress).unwrap();
+//! assert!(out.visibility.iter().all(|&v| v == 1.0));
+//! ```
+
+pub mod error;
+pub mod eval;
+pub mod method;
+pub mod methods;
+pub mod mesh;
+pub mod raster;
+pub mod raytrace;
+pub mod registry;
+pub mod sampling;
+pub mod scene;
+
+pub use error::{Error, ErrorKind, Result};

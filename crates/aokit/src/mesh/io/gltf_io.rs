@@ -1,0 +1,220 @@
+//! glTF 2.0 reader (`.gltf` with external or embedded buffers, and `.glb`, through the `gltf`
+//! crate) and writer.
+//!
+//! Reading: the default scene (else the first, else every root node) is walked with node
+//! transforms composed; each triangle primitive becomes one [`Instance`] in walk order, so
+//! per-vertex results are the primitives' vertices concatenated in that order. Strips and fans
+//! are converted to triangles; points and lines are skipped and counted.
+//!
+//! Writing: one mesh in world space (the scene's transforms applied) with `POSITION`, `NORMAL`,
+//! `COLOR_0` (visibility as linear grey, which viewers multiply into the base colour) and
+//! `_VISIBILITY` (the exact value, an application-specific attribute as glTF allows).
+
+use crate::error::{Error, Result};
+use crate::mesh::{Mesh, MeshStats};
+use crate::scene::{Instance, Scene};
+use glam::{Affine3A, Mat4, Vec2, Vec3};
+use gltf::mesh::Mode;
+use std::path::Path;
+
+/// Deeper node hierarchies than this are taken as a cycle in a malformed file.
+const MAX_NODE_DEPTH: usize = 256;
+
+pub(super) fn read_gltf(bytes: &[u8], base: Option<&Path>) -> Result<Scene> {
+    let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| Error::format(format!("malformed glTF: {e}")))?;
+    let buffers = gltf::import_buffers(&gltf.document, base, gltf.blob.clone())
+        .map_err(|e| Error::format(format!("glTF buffers: {e}")))?;
+    let doc = &gltf.document;
+    let roots: Vec<gltf::Node> = match doc.default_scene().or_else(|| doc.scenes().next()) {
+        Some(scene) => scene.nodes().collect(),
+        None => {
+            let mut is_child = vec![false; doc.nodes().len()];
+            for n in doc.nodes() {
+                for c in n.children() {
+                    is_child[c.index()] = true;
+                }
+            }
+            doc.nodes().filter(|n| !is_child[n.index()]).collect()
+        }
+    };
+    let mut out = Scene::default();
+    out.stats.normals_from_file = true;
+    let mut skipped_primitives = 0;
+    let mut stack: Vec<(gltf::Node, Mat4, usize)> =
+        roots.into_iter().rev().map(|n| (n, Mat4::IDENTITY, 0)).collect();
+    while let Some((node, parent, depth)) = stack.pop() {
+        if depth > MAX_NODE_DEPTH {
+            return Err(Error::format("node hierarchy is too deep (a cycle?)"));
+        }
+        let world = parent * Mat4::from_cols_array_2d(&node.transform().matrix());
+        if !world.is_finite() {
+            return Err(Error::format(format!("node {} has a non-finite transform", node.index())));
+        }
+        if let Some(mesh) = node.mesh() {
+            for prim in mesh.primitives() {
+                let name = format!(
+                    "{}/{}",
+                    node.name().or(mesh.name()).map(str::to_string).unwrap_or_else(|| format!("node{}", node.index())),
+                    prim.index()
+                );
+                let Some((m, s)) = read_primitive(&prim, &buffers)
+                    .map_err(|e| Error::format(format!("mesh {} primitive {}: {}", mesh.index(), prim.index(), e.message)))?
+                else {
+                    skipped_primitives += 1;
+                    continue;
+                };
+                out.stats.merge(&s);
+                out.instances.push(Instance { name, mesh: m, transform: Affine3A::from_mat4(world) });
+            }
+        }
+        for child in node.children().collect::<Vec<_>>().into_iter().rev() {
+            stack.push((child, world, depth + 1));
+        }
+    }
+    if out.instances.is_empty() {
+        return Err(Error::format(if skipped_primitives > 0 {
+            "no triangle primitives (only points or lines)"
+        } else {
+            "no meshes in the scene"
+        }));
+    }
+    Ok(out)
+}
+
+fn read_primitive(prim: &gltf::Primitive, buffers: &[gltf::buffer::Data]) -> Result<Option<(Mesh, MeshStats)>> {
+    let mode = prim.mode();
+    if !matches!(mode, Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan) {
+        return Ok(None);
+    }
+    let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
+    let positions: Vec<Vec3> = reader
+        .read_positions()
+        .ok_or_else(|| Error::format("no POSITION attribute"))?
+        .map(Vec3::from)
+        .collect();
+    let normals: Option<Vec<Vec3>> = reader.read_normals().map(|it| it.map(Vec3::from).collect());
+    let uvs: Option<Vec<Vec2>> = reader.read_tex_coords(0).map(|it| it.into_f32().map(Vec2::from).collect());
+    let indices: Vec<u32> = match reader.read_indices() {
+        Some(it) => it.into_u32().collect(),
+        None => (0..positions.len() as u32).collect(),
+    };
+    let triangles: Vec<[u32; 3]> = match mode {
+        Mode::Triangles => {
+            if indices.len() % 3 != 0 {
+                return Err(Error::format(format!("{} indices is not a multiple of 3", indices.len())));
+            }
+            indices.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
+        }
+        Mode::TriangleStrip => (2..indices.len())
+            .map(|i| if i % 2 == 0 { [indices[i - 2], indices[i - 1], indices[i]] } else { [indices[i - 1], indices[i - 2], indices[i]] })
+            .collect(),
+        _ => (2..indices.len()).map(|i| [indices[0], indices[i - 1], indices[i]]).collect(),
+    };
+    Mesh::from_parts(positions, triangles, normals, uvs).map(Some)
+}
+
+/// Writes `mesh` with per-vertex visibility as a `.glb` (binary) or `.gltf` (JSON with the buffer
+/// embedded as a data URI), chosen by the extension of `path`.
+pub fn write_gltf(path: &Path, mesh: &Mesh, visibility: &[f32]) -> Result<()> {
+    super::check_values(visibility, mesh.vertex_count())?;
+    let binary = path.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("glb"));
+    let n = mesh.vertex_count();
+    let mut bin: Vec<u8> = Vec::with_capacity(n * 40 + mesh.triangles.len() * 12);
+    let push_vec3 = |bin: &mut Vec<u8>, v: Vec3| {
+        for c in v.to_array() {
+            bin.extend_from_slice(&c.to_le_bytes());
+        }
+    };
+    let pos_off = bin.len();
+    for &p in &mesh.positions {
+        push_vec3(&mut bin, p);
+    }
+    let nrm_off = bin.len();
+    for &v in &mesh.normals {
+        // Unused vertices carry a zero normal; glTF requires unit normals.
+        push_vec3(&mut bin, if v == Vec3::ZERO { Vec3::Y } else { v });
+    }
+    let col_off = bin.len();
+    for &v in visibility {
+        push_vec3(&mut bin, Vec3::splat(v.clamp(0.0, 1.0)));
+    }
+    let vis_off = bin.len();
+    for &v in visibility {
+        bin.extend_from_slice(&v.to_le_bytes());
+    }
+    let idx_off = bin.len();
+    for t in &mesh.triangles {
+        for &i in t {
+            bin.extend_from_slice(&i.to_le_bytes());
+        }
+    }
+    let total = bin.len();
+    let (lo, hi) = mesh.bounds();
+    let views = [
+        (pos_off, nrm_off - pos_off, Some(34962)),
+        (nrm_off, col_off - nrm_off, Some(34962)),
+        (col_off, vis_off - col_off, Some(34962)),
+        (vis_off, idx_off - vis_off, Some(34962)),
+        (idx_off, total - idx_off, Some(34963)),
+    ];
+    let buffer_views: Vec<serde_json::Value> = views
+        .iter()
+        .map(|&(off, len, target)| {
+            let mut v = serde_json::json!({"buffer": 0, "byteOffset": off, "byteLength": len});
+            if let Some(t) = target {
+                v["target"] = t.into();
+            }
+            v
+        })
+        .collect();
+    let buffer = if binary {
+        serde_json::json!({"byteLength": total})
+    } else {
+        use base64::Engine;
+        serde_json::json!({
+            "byteLength": total,
+            "uri": format!("data:application/octet-stream;base64,{}", base64::engine::general_purpose::STANDARD.encode(&bin)),
+        })
+    };
+    let json = serde_json::json!({
+        "asset": {"version": "2.0", "generator": format!("aokit {}", env!("CARGO_PKG_VERSION"))},
+        "scene": 0,
+        "scenes": [{"nodes": [0]}],
+        "nodes": [{"mesh": 0, "name": "aokit"}],
+        "meshes": [{"primitives": [{
+            "attributes": {"POSITION": 0, "NORMAL": 1, "COLOR_0": 2, "_VISIBILITY": 3},
+            "indices": 4,
+            "mode": 4
+        }]}],
+        "accessors": [
+            {"bufferView": 0, "componentType": 5126, "count": n, "type": "VEC3",
+             "min": lo.to_array(), "max": hi.to_array()},
+            {"bufferView": 1, "componentType": 5126, "count": n, "type": "VEC3"},
+            {"bufferView": 2, "componentType": 5126, "count": n, "type": "VEC3"},
+            {"bufferView": 3, "componentType": 5126, "count": n, "type": "SCALAR"},
+            {"bufferView": 4, "componentType": 5125, "count": mesh.triangles.len() * 3, "type": "SCALAR"}
+        ],
+        "bufferViews": buffer_views,
+        "buffers": [buffer],
+    });
+    let text = serde_json::to_vec(&json).expect("JSON of plain values serializes");
+    super::write_atomic(path, |w| {
+        if !binary {
+            return w.write_all(&text);
+        }
+        let json_len = text.len().div_ceil(4) * 4;
+        let bin_len = bin.len().div_ceil(4) * 4;
+        let total_len = 12 + 8 + json_len + 8 + bin_len;
+        w.write_all(b"glTF")?;
+        w.write_all(&2u32.to_le_bytes())?;
+        w.write_all(&(total_len as u32).to_le_bytes())?;
+        w.write_all(&(json_len as u32).to_le_bytes())?;
+        w.write_all(b"JSON")?;
+        w.write_all(&text)?;
+        w.write_all(&vec![b' '; json_len - text.len()])?;
+        w.write_all(&(bin_len as u32).to_le_bytes())?;
+        w.write_all(b"BIN\0")?;
+        w.write_all(&bin)?;
+        w.write_all(&vec![0u8; bin_len - bin.len()])
+    })
+}

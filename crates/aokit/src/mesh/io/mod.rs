@@ -1,0 +1,112 @@
+//! Reading meshes and scenes (OBJ, PLY, glTF) and writing results (PLY, glTF, PNG).
+//!
+//! Every reader checks what a file can get wrong (see [`Mesh::from_parts`]) and reports it as one
+//! line naming the file. Every writer goes through [`write_atomic`], so a failed write leaves no
+//! partial file behind.
+
+mod gltf_io;
+mod obj;
+mod ply;
+mod png;
+
+pub use gltf_io::write_gltf;
+pub use ply::write_ply;
+pub use png::{write_png_gray16, write_png_gray8};
+
+use crate::error::{Error, ErrorKind, Result};
+use crate::mesh::Mesh;
+use crate::scene::Scene;
+use std::io::Write;
+use std::path::Path;
+
+/// The formats aokit reads, by file extension.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    Obj,
+    Ply,
+    Gltf,
+    Glb,
+}
+
+impl Format {
+    pub fn from_path(path: &Path) -> Result<Format> {
+        let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+        match ext.as_str() {
+            "obj" => Ok(Format::Obj),
+            "ply" => Ok(Format::Ply),
+            "gltf" => Ok(Format::Gltf),
+            "glb" => Ok(Format::Glb),
+            _ => Err(Error::new(
+                ErrorKind::UnsupportedFormat,
+                format!(
+                    "unknown extension '{}' (expected .obj, .ply, .gltf or .glb)",
+                    if ext.is_empty() { "<none>" } else { &ext }
+                ),
+            )
+            .with_path(path)),
+        }
+    }
+}
+
+/// Loads a mesh file into a scene.
+pub fn load(path: &Path) -> Result<Scene> {
+    let format = Format::from_path(path)?;
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, &e))?;
+    load_bytes(&bytes, format, path.parent())
+        .map_err(|e| e.with_path(path))
+}
+
+/// Parses a mesh from memory. `base` resolves a glTF file's external buffers.
+pub fn load_bytes(bytes: &[u8], format: Format, base: Option<&Path>) -> Result<Scene> {
+    // The readers validate their input, but third-party parsers can still panic on inputs nobody
+    // anticipated; a malformed file must give an error, never a crash.
+    let result = std::panic::catch_unwind(|| match format {
+        Format::Obj => obj::read_obj(bytes).map(|(m, s)| Scene::from_mesh(m, s)),
+        Format::Ply => ply::read_ply(bytes).map(|(m, s)| Scene::from_mesh(m, s)),
+        Format::Gltf | Format::Glb => gltf_io::read_gltf(bytes, base),
+    });
+    match result {
+        Ok(r) => r,
+        Err(_) => Err(Error::format("malformed file (the parser gave up)")),
+    }
+}
+
+/// Loads a single mesh: a scene's instances flattened into world space.
+pub fn load_mesh(path: &Path) -> Result<(Mesh, crate::mesh::MeshStats)> {
+    let scene = load(path)?;
+    Ok((scene.world_mesh(), scene.stats))
+}
+
+/// Writes a file through a temporary sibling and a rename, so that readers never see a partial
+/// file and a failure leaves nothing behind.
+pub fn write_atomic(path: &Path, write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>) -> Result<()> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => std::path::PathBuf::from("."),
+    };
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("output");
+    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
+    let result = (|| {
+        let file = std::fs::File::create(&tmp)?;
+        let mut w = std::io::BufWriter::new(file);
+        write(&mut w)?;
+        w.flush()?;
+        w.into_inner().map_err(|e| e.into_error())?.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    result.map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        Error::io(path, &e)
+    })
+}
+
+/// Checks values before they go into a file: never write NaN.
+pub(crate) fn check_values(values: &[f32], expected: usize) -> Result<()> {
+    if values.len() != expected {
+        return Err(Error::parameter(format!("{} values for {expected} vertices", values.len())));
+    }
+    if values.iter().any(|v| !v.is_finite()) {
+        return Err(Error::parameter("refusing to write non-finite values"));
+    }
+    Ok(())
+}

@@ -1,0 +1,139 @@
+//! PLY reader (ascii and binary, through `ply-rs-bw`) and writer.
+//!
+//! Output: `binary_little_endian` with `float x y z`, `float nx ny nz`, `float visibility`
+//! (1 = open) and grey `uchar red green blue` (visibility in sRGB-free linear 0–255, which is what
+//! MeshLab and Blender display as vertex colour), then `list uchar int vertex_indices`.
+
+use crate::error::{Error, Result};
+use crate::mesh::{Mesh, MeshStats};
+use glam::{Vec2, Vec3};
+use ply_rs_bw::parser::Parser;
+use ply_rs_bw::ply::{
+    Addable, DefaultElement, ElementDef, Encoding, Ply, Property, PropertyDef, PropertyType, ScalarType,
+};
+
+pub(super) fn read_ply(bytes: &[u8]) -> Result<(Mesh, MeshStats)> {
+    let mut src = bytes;
+    let ply = Parser::<DefaultElement>::new()
+        .read_ply(&mut src)
+        .map_err(|e| Error::format(format!("malformed PLY: {e}")))?;
+    let vertices = ply
+        .payload
+        .get("vertex")
+        .ok_or_else(|| Error::format("no 'vertex' element"))?;
+    let get = |el: &DefaultElement, key: &str, i: usize| -> Result<f32> {
+        el.get(key)
+            .and_then(|p| p.to_f32_lossy())
+            .ok_or_else(|| Error::format(format!("vertex {i} has no scalar property '{key}'")))
+    };
+    let mut positions = Vec::with_capacity(vertices.len());
+    for (i, v) in vertices.iter().enumerate() {
+        positions.push(Vec3::new(get(v, "x", i)?, get(v, "y", i)?, get(v, "z", i)?));
+    }
+    let has = |key: &str| vertices.first().is_some_and(|v| v.contains_key(key));
+    let normals = if has("nx") && has("ny") && has("nz") {
+        let mut n = Vec::with_capacity(vertices.len());
+        for (i, v) in vertices.iter().enumerate() {
+            n.push(Vec3::new(get(v, "nx", i)?, get(v, "ny", i)?, get(v, "nz", i)?));
+        }
+        Some(n)
+    } else {
+        None
+    };
+    let uv_keys = [("s", "t"), ("u", "v"), ("texture_u", "texture_v")];
+    let uvs = match uv_keys.iter().find(|(u, v)| has(u) && has(v)) {
+        Some((u, v)) => {
+            let mut out = Vec::with_capacity(vertices.len());
+            for (i, el) in vertices.iter().enumerate() {
+                out.push(Vec2::new(get(el, u, i)?, get(el, v, i)?));
+            }
+            Some(out)
+        }
+        None => None,
+    };
+
+    let faces = ply.payload.get("face").map(Vec::as_slice).unwrap_or(&[]);
+    let mut stats = MeshStats::default();
+    let mut triangles = Vec::with_capacity(faces.len());
+    for (f, face) in faces.iter().enumerate() {
+        let list = face
+            .get("vertex_indices")
+            .or_else(|| face.get("vertex_index"))
+            .ok_or_else(|| Error::format(format!("face {f} has no 'vertex_indices' list")))?;
+        let idx = list
+            .to_u32_list()
+            .ok_or_else(|| Error::format(format!("face {f} has a negative or non-integer index")))?;
+        if idx.len() < 3 {
+            return Err(Error::format(format!("face {f} has {} corners, needs at least 3", idx.len())));
+        }
+        if idx.len() > 3 {
+            stats.polygons_triangulated += 1;
+        }
+        for k in 1..idx.len() - 1 {
+            triangles.push([idx[0], idx[k], idx[k + 1]]);
+        }
+    }
+    let (mesh, mut s) = Mesh::from_parts(positions, triangles, normals, uvs)?;
+    s.polygons_triangulated = stats.polygons_triangulated;
+    Ok((mesh, s))
+}
+
+fn scalar(name: &str, t: ScalarType) -> PropertyDef {
+    PropertyDef::new(name.to_string(), PropertyType::Scalar(t))
+}
+
+/// Writes `mesh` with one visibility value per vertex (see the module header for the layout).
+pub fn write_ply(path: &std::path::Path, mesh: &Mesh, visibility: &[f32]) -> Result<()> {
+    super::check_values(visibility, mesh.vertex_count())?;
+    let mut ply = Ply::<DefaultElement>::new();
+    ply.header.encoding = Encoding::BinaryLittleEndian;
+    ply.header.comments.push(format!("aokit {} ambient occlusion: visibility 1 = open", env!("CARGO_PKG_VERSION")));
+    let mut vdef = ElementDef::new("vertex".to_string());
+    for k in ["x", "y", "z", "nx", "ny", "nz", "visibility"] {
+        vdef.properties.add(scalar(k, ScalarType::Float));
+    }
+    for k in ["red", "green", "blue"] {
+        vdef.properties.add(scalar(k, ScalarType::UChar));
+    }
+    ply.header.elements.add(vdef);
+    let mut fdef = ElementDef::new("face".to_string());
+    fdef.properties.add(PropertyDef::new(
+        "vertex_indices".to_string(),
+        PropertyType::List(ScalarType::UChar, ScalarType::Int),
+    ));
+    ply.header.elements.add(fdef);
+
+    let verts: Vec<DefaultElement> = (0..mesh.vertex_count())
+        .map(|i| {
+            let (p, n, v) = (mesh.positions[i], mesh.normals[i], visibility[i]);
+            let mut el = DefaultElement::new();
+            for (k, x) in [("x", p.x), ("y", p.y), ("z", p.z), ("nx", n.x), ("ny", n.y), ("nz", n.z), ("visibility", v)] {
+                el.insert(k.to_string(), Property::Float(x));
+            }
+            let grey = unit_to_u8(v);
+            for k in ["red", "green", "blue"] {
+                el.insert(k.to_string(), Property::UChar(grey));
+            }
+            el
+        })
+        .collect();
+    let faces: Vec<DefaultElement> = mesh
+        .triangles
+        .iter()
+        .map(|t| {
+            let mut el = DefaultElement::new();
+            el.insert("vertex_indices".to_string(), Property::ListInt(t.iter().map(|&i| i as i32).collect()));
+            el
+        })
+        .collect();
+    ply.payload.insert("vertex".to_string(), verts);
+    ply.payload.insert("face".to_string(), faces);
+    super::write_atomic(path, |w| {
+        ply_rs_bw::writer::Writer::<DefaultElement>::new().write_ply(&mut &mut *w, &mut ply).map(|_| ())
+    })
+}
+
+/// Maps [0, 1] to 0–255 with rounding.
+pub(crate) fn unit_to_u8(v: f32) -> u8 {
+    (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8
+}

@@ -1,0 +1,158 @@
+//! What every AO method implements, so the registry, the CLI and the evaluator treat all alike.
+//!
+//! Data flows one way: a [`Scene`] → [`AoMethod::prepare`] (BVH, fields, trees, trained models)
+//! → [`AoMethod::evaluate`] on [`Receivers`] → an [`AoOutput`] of visibilities (1 = open).
+
+use crate::error::{Error, Result};
+use crate::raster::Camera;
+use crate::scene::Scene;
+use glam::Vec3;
+use std::collections::BTreeMap;
+
+/// The kinds of receivers a method can produce values for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ReceiverKind {
+    /// Every vertex of the prepared scene, one value per input position, in input order.
+    Vertices,
+    /// Arbitrary points with unit normals.
+    Points,
+    /// Pixels of a camera view: the first surface hit, then AO there.
+    Pixels,
+}
+
+/// Where values are wanted.
+#[derive(Debug, Clone, Copy)]
+pub enum Receivers<'a> {
+    Vertices,
+    Points { positions: &'a [Vec3], normals: &'a [Vec3] },
+    Pixels { camera: &'a Camera, width: u32, height: u32 },
+}
+
+impl Receivers<'_> {
+    pub fn kind(&self) -> ReceiverKind {
+        match self {
+            Receivers::Vertices => ReceiverKind::Vertices,
+            Receivers::Points { .. } => ReceiverKind::Points,
+            Receivers::Pixels { .. } => ReceiverKind::Pixels,
+        }
+    }
+}
+
+/// A method's description, for listings, reports and validation.
+#[derive(Debug, Clone)]
+pub struct MethodInfo {
+    /// Registry name, e.g. `reference`.
+    pub name: &'static str,
+    pub title: &'static str,
+    /// The paper (authors, title, year) and the report's section.
+    pub paper: &'static str,
+    pub receivers: &'static [ReceiverKind],
+    pub params: &'static [ParamSpec],
+}
+
+/// One parameter a method accepts.
+#[derive(Debug, Clone, Copy)]
+pub struct ParamSpec {
+    pub name: &'static str,
+    pub default: &'static str,
+    pub help: &'static str,
+}
+
+/// What a method produced for a set of receivers.
+#[derive(Debug, Clone, Default)]
+pub struct AoOutput {
+    /// Visibility per receiver: 1 = fully open, 0 = fully blocked. Never NaN.
+    pub visibility: Vec<f32>,
+    /// Standard error of each value, for Monte Carlo methods.
+    pub std_error: Option<Vec<f32>>,
+    /// Average unoccluded direction per receiver (unit, or zero where undefined).
+    pub bent_normals: Option<Vec<Vec3>>,
+    /// For pixels: whether the pixel's primary ray hit the scene.
+    pub covered: Option<Vec<bool>>,
+    /// Rays traced (primary rays included), for throughput figures.
+    pub rays: u64,
+}
+
+/// Reports progress in receivers done; called from worker threads.
+pub type Progress<'a> = &'a (dyn Fn(u64) + Sync);
+
+/// A progress sink that ignores everything.
+pub fn no_progress(_: u64) {}
+
+/// The interface every AO technique implements.
+pub trait AoMethod: Send + Sync {
+    fn info(&self) -> &MethodInfo;
+    /// The effective parameters, defaults filled in (for reports).
+    fn params(&self) -> BTreeMap<String, String>;
+    /// Precomputes whatever the method needs for `scene`.
+    fn prepare(&mut self, scene: &Scene) -> Result<()>;
+    /// Bytes of precomputed data held after [`AoMethod::prepare`].
+    fn memory_bytes(&self) -> usize;
+    /// Computes visibility at `receivers`.
+    fn evaluate(&self, receivers: &Receivers, progress: Progress) -> Result<AoOutput>;
+}
+
+/// Named parameter values as given by a user (`name=value`), checked against [`ParamSpec`]s.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Params(pub BTreeMap<String, String>);
+
+impl Params {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    pub fn with(mut self, name: &str, value: impl ToString) -> Self {
+        self.0.insert(name.to_string(), value.to_string());
+        self
+    }
+
+    /// Parses `a=1,b=2` (as on the command line).
+    pub fn parse_list(s: &str) -> Result<Params> {
+        let mut p = Params::new();
+        for item in s.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+            let (k, v) = item
+                .split_once('=')
+                .ok_or_else(|| Error::parameter(format!("'{item}' is not name=value")))?;
+            p.0.insert(k.trim().to_string(), v.trim().to_string());
+        }
+        Ok(p)
+    }
+
+    /// Rejects names that `specs` does not declare.
+    pub fn check_names(&self, method: &str, specs: &[ParamSpec]) -> Result<()> {
+        for k in self.0.keys() {
+            if !specs.iter().any(|s| s.name == k) {
+                let known: Vec<_> = specs.iter().map(|s| s.name).collect();
+                return Err(Error::parameter(format!(
+                    "unknown parameter '{k}' for method '{method}' (known: {})",
+                    known.join(", ")
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    fn raw<'a>(&'a self, name: &str, specs: &'a [ParamSpec]) -> &'a str {
+        self.0.get(name).map(String::as_str).unwrap_or_else(|| {
+            specs.iter().find(|s| s.name == name).map(|s| s.default).expect("parameter is declared")
+        })
+    }
+
+    pub fn get_u64(&self, name: &str, specs: &[ParamSpec]) -> Result<u64> {
+        let s = self.raw(name, specs);
+        s.parse()
+            .map_err(|_| Error::parameter(format!("parameter '{name}': '{s}' is not a non-negative integer")))
+    }
+
+    /// A float; `inf` (or `unbounded`) is accepted where a distance may be unbounded.
+    pub fn get_f32(&self, name: &str, specs: &[ParamSpec]) -> Result<f32> {
+        let s = self.raw(name, specs);
+        let v: f32 = if s.eq_ignore_ascii_case("unbounded") { f32::INFINITY } else {
+            s.parse().map_err(|_| Error::parameter(format!("parameter '{name}': '{s}' is not a number")))?
+        };
+        if v.is_nan() {
+            return Err(Error::parameter(format!("parameter '{name}' is NaN")));
+        }
+        Ok(v)
+    }
+}

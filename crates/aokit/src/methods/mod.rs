@@ -1,0 +1,3 @@
+//! The AO techniques, one per file. No method imports another.
+
+pub mod reference;

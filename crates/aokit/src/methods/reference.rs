@@ -1,0 +1,264 @@
+//! The reference: Monte Carlo ray tracing of the report's eq. 1.
+//!
+//! This work is based on:
+//! - Knecht, "State of the Art Report on Ambient Occlusion", 2007, §1.2, eq. 1:
+//!   `A(p, n) = 1/π ∫_Ω V(p, ω) max(n·ω, 0) dω`; aokit reports visibility `1 − A`;
+//! - M. Pharr, W. Jakob & G. Humphreys, "Physically Based Rendering", 4th ed., `AOIntegrator`
+//!   (cosine sampling, a maximum distance, normalized so fully visible is one).
+//!
+//! Estimator: `N` directions drawn with density `cos θ / π` (Malley's method on stratified
+//! points, [`crate::sampling::stratified_2d`]), so visibility is the fraction of rays that leave
+//! without a hit closer than `max_distance`. Its standard error is reported with the i.i.d.
+//! formula `sqrt(v̂(1 − v̂)/(N − 1))`; stratification only lowers the true error, so the figure
+//! is conservative. The bent normal is the mean unoccluded direction.
+//!
+//! Receivers: vertices (with the mesh's normals; vertices that no face uses get 1), points with
+//! normals, and pixels (the first hit of the pixel-centre ray, with the interpolated normal
+//! turned to face the camera; background pixels get 1 and `covered = false`).
+//!
+//! Deviations: none from eq. 1. Rays below the geometric surface (possible where an
+//! interpolated normal differs from the face normal) hit that surface and count as blocked,
+//! as they would in a renderer.
+
+use crate::error::{Error, Result};
+use crate::method::{AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Progress, ReceiverKind, Receivers};
+use crate::mesh::Mesh;
+use crate::raytrace::Bvh;
+use crate::sampling::{cosine_hemisphere, orthonormal_basis, stratified_2d, Rng};
+use crate::scene::Scene;
+use glam::Vec3;
+use rayon::prelude::*;
+use std::collections::BTreeMap;
+
+pub const DEFAULT_SAMPLES: u32 = 256;
+
+const PARAMS: &[ParamSpec] = &[
+    ParamSpec { name: "samples", default: "256", help: "rays per receiver (cosine-weighted, stratified)" },
+    ParamSpec { name: "max_distance", default: "inf", help: "occluders farther than this are ignored (scene units; inf = eq. 1)" },
+    ParamSpec { name: "seed", default: "0", help: "random seed; results depend only on it and the receiver index" },
+];
+
+pub static INFO: MethodInfo = MethodInfo {
+    name: "reference",
+    title: "Monte Carlo ray-traced reference (eq. 1)",
+    paper: "Knecht 2007, §1.2 eq. 1; Pharr, Jakob & Humphreys, PBR 4th ed. (AOIntegrator)",
+    receivers: &[ReceiverKind::Vertices, ReceiverKind::Points, ReceiverKind::Pixels],
+    params: PARAMS,
+};
+
+/// Settings of the reference estimator.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReferenceSettings {
+    /// Rays per receiver. Defaults to 256.
+    pub samples: u32,
+    /// Maximum occluder distance in scene units; `f32::INFINITY` (the default) is exactly eq. 1.
+    pub max_distance: f32,
+    /// Seed of the per-receiver random streams. Defaults to 0.
+    pub seed: u64,
+}
+
+impl Default for ReferenceSettings {
+    fn default() -> Self {
+        ReferenceSettings { samples: DEFAULT_SAMPLES, max_distance: f32::INFINITY, seed: 0 }
+    }
+}
+
+/// One receiver's estimate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Estimate {
+    pub visibility: f32,
+    pub std_error: f32,
+    pub bent_normal: Vec3,
+}
+
+/// The reference method: a BVH over the scene and the estimator above.
+pub struct ReferenceAo {
+    pub settings: ReferenceSettings,
+    bvh: Option<Bvh>,
+    mesh: Option<Mesh>,
+}
+
+impl ReferenceAo {
+    pub fn new(settings: ReferenceSettings) -> Result<Self> {
+        if settings.samples == 0 {
+            return Err(Error::parameter("samples must be at least 1"));
+        }
+        if !(settings.max_distance > 0.0) {
+            return Err(Error::parameter(format!("max_distance must be positive, got {}", settings.max_distance)));
+        }
+        Ok(ReferenceAo { settings, bvh: None, mesh: None })
+    }
+
+    pub fn from_params(p: &Params) -> Result<Self> {
+        let samples = p.get_u64("samples", PARAMS)?;
+        let samples = u32::try_from(samples).map_err(|_| Error::parameter("samples is too large"))?;
+        Self::new(ReferenceSettings {
+            samples,
+            max_distance: p.get_f32("max_distance", PARAMS)?,
+            seed: p.get_u64("seed", PARAMS)?,
+        })
+    }
+
+    /// The BVH built by [`AoMethod::prepare`].
+    pub fn bvh(&self) -> Option<&Bvh> {
+        self.bvh.as_ref()
+    }
+
+    /// Estimates visibility at `p` with unit normal `n`; `stream` selects the random stream.
+    /// `scratch` holds the sample points between calls (no allocation per receiver).
+    pub fn estimate(&self, p: Vec3, n: Vec3, stream: u64, scratch: &mut Vec<[f32; 2]>) -> Estimate {
+        let bvh = self.bvh.as_ref().expect("prepare() was called");
+        estimate(bvh, &self.settings, bvh.offset_origin(p, n), n, stream, scratch)
+    }
+
+    fn ready(&self) -> Result<(&Bvh, &Mesh)> {
+        match (&self.bvh, &self.mesh) {
+            (Some(b), Some(m)) => Ok((b, m)),
+            _ => Err(Error::parameter("reference: evaluate() before prepare()")),
+        }
+    }
+}
+
+/// The estimator proper, for a ray origin already offset from the surface.
+fn estimate(bvh: &Bvh, s: &ReferenceSettings, origin: Vec3, n: Vec3, stream: u64, scratch: &mut Vec<[f32; 2]>) -> Estimate {
+    let mut rng = Rng::new(s.seed, stream);
+    stratified_2d(&mut rng, s.samples as usize, scratch);
+    let (t, b) = orthonormal_basis(n);
+    let mut open = 0u32;
+    let mut bent = Vec3::ZERO;
+    for &u in scratch.iter() {
+        let l = cosine_hemisphere(u);
+        let d = t * l.x + b * l.y + n * l.z;
+        if !bvh.occluded(origin, d, 0.0, s.max_distance) {
+            open += 1;
+            bent += d;
+        }
+    }
+    let count = s.samples as f32;
+    let v = open as f32 / count;
+    let std_error = if s.samples > 1 { (v * (1.0 - v) / (count - 1.0)).sqrt() } else { 0.5 };
+    Estimate { visibility: v, std_error, bent_normal: bent.normalize_or_zero() }
+}
+
+/// Chunk of receivers handed to one task: large enough to amortize scheduling, small enough
+/// to balance two cores on meshes whose cost varies across the surface.
+const CHUNK: usize = 64;
+
+impl AoMethod for ReferenceAo {
+    fn info(&self) -> &MethodInfo {
+        &INFO
+    }
+
+    fn params(&self) -> BTreeMap<String, String> {
+        let s = &self.settings;
+        BTreeMap::from([
+            ("samples".into(), s.samples.to_string()),
+            ("max_distance".into(), if s.max_distance.is_finite() { s.max_distance.to_string() } else { "inf".into() }),
+            ("seed".into(), s.seed.to_string()),
+        ])
+    }
+
+    fn prepare(&mut self, scene: &Scene) -> Result<()> {
+        let mesh = scene.world_mesh();
+        self.bvh = Some(Bvh::new(&mesh.positions, &mesh.triangles));
+        self.mesh = Some(mesh);
+        Ok(())
+    }
+
+    fn memory_bytes(&self) -> usize {
+        self.bvh.as_ref().map_or(0, Bvh::memory_bytes)
+    }
+
+    fn evaluate(&self, receivers: &Receivers, progress: Progress) -> Result<AoOutput> {
+        let (bvh, mesh) = self.ready()?;
+        let s = &self.settings;
+        match *receivers {
+            Receivers::Vertices => Ok(self.at_points(&mesh.positions, &mesh.normals, progress)),
+            Receivers::Points { positions, normals } => {
+                if positions.len() != normals.len() {
+                    return Err(Error::parameter("points and normals differ in count"));
+                }
+                if positions.iter().chain(normals).any(|v| !v.is_finite()) {
+                    return Err(Error::parameter("receiver points and normals must be finite"));
+                }
+                let unit: Vec<Vec3> = normals.iter().map(|n| n.normalize_or_zero()).collect();
+                Ok(self.at_points(positions, &unit, progress))
+            }
+            Receivers::Pixels { camera, width, height } => {
+                camera.validate().map_err(Error::parameter)?;
+                let count = width as usize * height as usize;
+                let results: Vec<(Estimate, bool)> = (0..count)
+                    .into_par_iter()
+                    .with_min_len(CHUNK)
+                    .map_init(Vec::new, |scratch, i| {
+                        let (x, y) = ((i % width as usize) as u32, (i / width as usize) as u32);
+                        let (o, d) = camera.ray(x, y, width, height);
+                        let r = match bvh.closest_hit(o, d, 0.0, f32::INFINITY) {
+                            None => (Estimate { visibility: 1.0, std_error: 0.0, bent_normal: Vec3::ZERO }, false),
+                            Some(hit) => {
+                                let [a, b, c] = mesh.triangles[hit.triangle as usize];
+                                let (pa, pb, pc) = (mesh.positions[a as usize], mesh.positions[b as usize], mesh.positions[c as usize]);
+                                let w = 1.0 - hit.u - hit.v;
+                                let p = pa * w + pb * hit.u + pc * hit.v;
+                                let mut ng = (pb - pa).cross(pc - pa).normalize();
+                                if ng.dot(d) > 0.0 {
+                                    ng = -ng;
+                                }
+                                let ns = mesh.normals[a as usize] * w + mesh.normals[b as usize] * hit.u + mesh.normals[c as usize] * hit.v;
+                                let mut ns = ns.try_normalize().unwrap_or(ng);
+                                if ns.dot(ng) < 0.0 {
+                                    ns = -ns;
+                                }
+                                (estimate(bvh, s, bvh.offset_origin(p, ng), ns, i as u64, scratch), true)
+                            }
+                        };
+                        if i % CHUNK == CHUNK - 1 {
+                            progress(CHUNK as u64);
+                        }
+                        r
+                    })
+                    .collect();
+                let covered_n = results.iter().filter(|r| r.1).count() as u64;
+                Ok(AoOutput {
+                    visibility: results.iter().map(|r| r.0.visibility).collect(),
+                    std_error: Some(results.iter().map(|r| r.0.std_error).collect()),
+                    bent_normals: Some(results.iter().map(|r| r.0.bent_normal).collect()),
+                    covered: Some(results.iter().map(|r| r.1).collect()),
+                    rays: count as u64 + covered_n * s.samples as u64,
+                })
+            }
+        }
+    }
+}
+
+impl ReferenceAo {
+    fn at_points(&self, positions: &[Vec3], normals: &[Vec3], progress: Progress) -> AoOutput {
+        let bvh = self.bvh.as_ref().expect("checked by ready()");
+        let s = &self.settings;
+        let results: Vec<Estimate> = (0..positions.len())
+            .into_par_iter()
+            .with_min_len(CHUNK)
+            .map_init(Vec::new, |scratch, i| {
+                let n = normals[i];
+                let r = if n == Vec3::ZERO {
+                    // No face uses this vertex (or the caller gave no direction): nothing to occlude.
+                    Estimate { visibility: 1.0, std_error: 0.0, bent_normal: Vec3::ZERO }
+                } else {
+                    estimate(bvh, s, bvh.offset_origin(positions[i], n), n, i as u64, scratch)
+                };
+                if i % CHUNK == CHUNK - 1 {
+                    progress(CHUNK as u64);
+                }
+                r
+            })
+            .collect();
+        let traced = normals.iter().filter(|n| **n != Vec3::ZERO).count() as u64;
+        AoOutput {
+            visibility: results.iter().map(|r| r.visibility).collect(),
+            std_error: Some(results.iter().map(|r| r.std_error).collect()),
+            bent_normals: Some(results.iter().map(|r| r.bent_normal).collect()),
+            covered: None,
+            rays: traced * s.samples as u64,
+        }
+    }
+}

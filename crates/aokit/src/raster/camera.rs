@@ -1,0 +1,60 @@
+//! A pinhole perspective camera.
+
+use glam::Vec3;
+
+/// A perspective camera looking from `eye` at `target`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Camera {
+    pub eye: Vec3,
+    pub target: Vec3,
+    pub up: Vec3,
+    /// Vertical field of view in degrees.
+    pub fov_y_deg: f32,
+}
+
+/// Direction a framed view looks from, towards the scene centre: front-right and above, so
+/// that a model standing on a ground plane shows its contact shadows.
+const FRAMING_DIRECTION: Vec3 = Vec3::new(0.55, 0.45, 1.0);
+
+impl Camera {
+    /// Frames the box `[lo, hi]` (y up) so its bounding sphere fits the narrower field of view.
+    pub fn framing(lo: Vec3, hi: Vec3, aspect: f32, fov_y_deg: f32) -> Camera {
+        let centre = (lo + hi) * 0.5;
+        let radius = ((hi - lo).length() * 0.5).max(f32::MIN_POSITIVE);
+        let half_y = (fov_y_deg.to_radians() * 0.5).tan();
+        let half = half_y.min(half_y * aspect).atan();
+        let distance = radius / half.sin() * 1.02;
+        Camera { eye: centre + FRAMING_DIRECTION.normalize() * distance, target: centre, up: Vec3::Y, fov_y_deg }
+    }
+
+    /// Checks the camera can form an image: finite, eye ≠ target, up not along the view.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.eye.is_finite() && self.target.is_finite() && self.up.is_finite()) {
+            return Err("camera vectors must be finite".into());
+        }
+        let f = self.target - self.eye;
+        if f.length_squared() == 0.0 {
+            return Err("camera eye and target coincide".into());
+        }
+        if f.normalize().cross(self.up.normalize_or_zero()).length_squared() < 1e-12 {
+            return Err("camera up is parallel to the view direction".into());
+        }
+        if !(self.fov_y_deg > 0.0 && self.fov_y_deg < 180.0) {
+            return Err(format!("field of view {} is not in (0, 180) degrees", self.fov_y_deg));
+        }
+        Ok(())
+    }
+
+    /// The primary ray through the centre of pixel `(x, y)` of a `width × height` image
+    /// (row 0 at the top): `(origin, unit direction)`.
+    pub fn ray(&self, x: u32, y: u32, width: u32, height: u32) -> (Vec3, Vec3) {
+        let forward = (self.target - self.eye).normalize();
+        let right = forward.cross(self.up).normalize();
+        let up = right.cross(forward);
+        let half_y = (self.fov_y_deg.to_radians() * 0.5).tan();
+        let half_x = half_y * width as f32 / height as f32;
+        let sx = (2.0 * (x as f32 + 0.5) / width as f32 - 1.0) * half_x;
+        let sy = (1.0 - 2.0 * (y as f32 + 0.5) / height as f32) * half_y;
+        (self.eye, (forward + right * sx + up * sy).normalize())
+    }
+}

@@ -1,0 +1,379 @@
+//! Ray queries against a triangle soup: a BVH built by `obvhs` (PLOC with parallel reinsertion,
+//! collapsed to an 8-wide CWBVH), traversed by aokit's own kernel.
+//!
+//! This work is based on:
+//! - D. Meister & J. Bittner, "Parallel Locally-Ordered Clustering for Bounding Volume Hierarchy
+//!   Construction", IEEE TVCG 2018 (the builder, in `obvhs`);
+//! - H. Ylitie, T. Karras & S. Laine, "Efficient Incoherent Ray Traversal on GPUs Through
+//!   Compressed Wide BVHs", HPG 2017 (the 8-wide tree, in `obvhs`);
+//! - T. Möller & B. Trumbore, "Fast, Minimum Storage Ray/Triangle Intersection", JGT 1997;
+//! - M. Pharr, W. Jakob & G. Humphreys, "Physically Based Rendering", 4th ed., §6.8 (robust
+//!   ray origins and conservative box tests).
+//!
+//! Why not `obvhs`'s traversal: it clamps every box entry to a fixed `t ≥ 1e-4`, so hits closer
+//! than that are lost (on the bunny, 115 of 2.3 M AO rays, up to 0.69 error on a vertex), and
+//! the constant does not scale with the mesh. Here the tree's 8-wide nodes are decoded once into
+//! exact `f32` child boxes (tighter than the 8-bit quantized ones), and the kernel honours each
+//! ray's own `t_min`. Ray origins are offset by a bound on the floating-point error of the
+//! position ([`Bvh::offset_origin`]), not by an epsilon tuned per mesh.
+
+use glam::Vec3;
+use obvhs::cwbvh::builder::build_cwbvh_from_tris;
+use obvhs::triangle::Triangle;
+use obvhs::BvhBuildParams;
+use std::time::Duration;
+
+/// Marks a child slot as a leaf: bits 0..28 first triangle, bits 28..31 count.
+const LEAF_BIT: u32 = 1 << 31;
+const EMPTY: u32 = u32::MAX;
+const STACK: usize = 256;
+
+/// One 8-wide node with exact child boxes in structure-of-arrays form, so that one loop over
+/// eight lanes compiles to vector code.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(64))]
+struct Node {
+    lo: [[f32; 8]; 3],
+    hi: [[f32; 8]; 3],
+    child: [u32; 8],
+}
+
+/// A triangle prepared for Möller–Trumbore: a corner and two edges.
+#[derive(Clone, Copy, Debug)]
+#[repr(C)]
+struct Tri {
+    v0: Vec3,
+    e1: Vec3,
+    e2: Vec3,
+}
+
+/// The nearest intersection along a ray.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hit {
+    pub t: f32,
+    /// Index into the triangle list the BVH was built from.
+    pub triangle: u32,
+    /// Barycentric coordinates of the hit: `p = (1-u-v)·a + u·b + v·c`.
+    pub u: f32,
+    pub v: f32,
+}
+
+/// A bounding volume hierarchy over triangles, for closest-hit and any-hit queries.
+#[derive(Clone, Debug)]
+pub struct Bvh {
+    nodes: Vec<Node>,
+    tris: Vec<Tri>,
+    /// Original triangle index of each entry of `tris`.
+    tri_ids: Vec<u32>,
+    lo: Vec3,
+    hi: Vec3,
+    /// Floor of the origin offset: the error of intersection tests scales with the coordinates
+    /// of the triangles involved, so a point near the coordinate origin still needs a margin
+    /// proportional to the scene's magnitude.
+    offset_floor: f32,
+    pub build_time: Duration,
+}
+
+#[inline(always)]
+fn safe_inv(x: f32) -> f32 {
+    // Keep products finite: 0·inf would give NaN in the slab test.
+    if x.abs() < 1e-30 {
+        1e30f32.copysign(x)
+    } else {
+        1.0 / x
+    }
+}
+
+/// Relative slack on box exits that covers the rounding of the slab test (pbrt-v4 §6.8.2).
+const BOX_EXIT_SLACK: f32 = 1.0 + 4.0 * f32::EPSILON;
+
+impl Bvh {
+    /// Builds a BVH over `triangles` (given by corner positions).
+    pub fn new(positions: &[Vec3], triangles: &[[u32; 3]]) -> Bvh {
+        let start = std::time::Instant::now();
+        let soup: Vec<Triangle> = triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|i| positions[i as usize].into());
+                Triangle { v0: a, v1: b, v2: c }
+            })
+            .collect();
+        let (lo, hi) = crate::mesh::bounds_of(positions);
+        let magnitude = if positions.is_empty() { 0.0 } else { lo.abs().max(hi.abs()).max_element() };
+        let mut bvh = Bvh {
+            nodes: Vec::new(),
+            tris: Vec::new(),
+            tri_ids: Vec::new(),
+            lo,
+            hi,
+            offset_floor: magnitude * (1.0 / 1024.0),
+            build_time: Duration::ZERO,
+        };
+        if soup.is_empty() {
+            return bvh;
+        }
+        let mut core = Duration::ZERO;
+        let cw = build_cwbvh_from_tris(&soup, BvhBuildParams::medium_build(), &mut core);
+        bvh.tri_ids = cw.primitive_indices.clone();
+        bvh.tris = cw
+            .primitive_indices
+            .iter()
+            .map(|&i| {
+                let t = &soup[i as usize];
+                Tri { v0: t.v0.into(), e1: (t.v1 - t.v0).into(), e2: (t.v2 - t.v0).into() }
+            })
+            .collect();
+        bvh.nodes = vec![
+            Node { lo: [[f32::INFINITY; 8]; 3], hi: [[f32::NEG_INFINITY; 8]; 3], child: [EMPTY; 8] };
+            cw.nodes.len()
+        ];
+        bvh.decode(&cw, &soup, 0);
+        bvh.build_time = start.elapsed();
+        bvh
+    }
+
+    /// Fills node `i` from the CWBVH and returns its exact bounds.
+    fn decode(&mut self, cw: &obvhs::cwbvh::CwBvh, soup: &[Triangle], i: usize) -> (Vec3, Vec3) {
+        let src = cw.nodes[i];
+        let (mut node_lo, mut node_hi) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
+        for c in 0..8 {
+            if src.is_child_empty(c) {
+                continue;
+            }
+            let (lo, hi, child) = if src.is_leaf(c) {
+                let (first, count) = src.child_primitives(c);
+                let (mut lo, mut hi) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
+                for k in first..first + count {
+                    let t = &soup[cw.primitive_indices[k as usize] as usize];
+                    for v in [t.v0, t.v1, t.v2] {
+                        lo = lo.min(v.into());
+                        hi = hi.max(v.into());
+                    }
+                }
+                debug_assert!(count >= 1 && count < 8 && first < (1 << 28));
+                (lo, hi, LEAF_BIT | (count << 28) | first)
+            } else {
+                let j = src.child_node_index(c) as usize;
+                let (lo, hi) = self.decode(cw, soup, j);
+                (lo, hi, j as u32)
+            };
+            let node = &mut self.nodes[i];
+            for a in 0..3 {
+                node.lo[a][c] = lo[a];
+                node.hi[a][c] = hi[a];
+            }
+            node.child[c] = child;
+            node_lo = node_lo.min(lo);
+            node_hi = node_hi.max(hi);
+        }
+        (node_lo, node_hi)
+    }
+
+    pub fn triangle_count(&self) -> usize {
+        self.tris.len()
+    }
+
+    /// Bounds of the positions the BVH was built from.
+    pub fn bounds(&self) -> (Vec3, Vec3) {
+        (self.lo, self.hi)
+    }
+
+    /// Bytes held by the tree and its triangles.
+    pub fn memory_bytes(&self) -> usize {
+        self.nodes.len() * std::mem::size_of::<Node>()
+            + self.tris.len() * (std::mem::size_of::<Tri>() + 4)
+    }
+
+    /// A ray origin for leaving the surface at `p` with unit normal `n` (either side): `p` moved
+    /// along `n` by a bound on the rounding error of positions and intersection tests at that
+    /// magnitude (2⁻¹⁸ relative, about 32 ulp), never by a fixed distance.
+    #[inline]
+    pub fn offset_origin(&self, p: Vec3, n: Vec3) -> Vec3 {
+        p + n * self.offset_distance(p)
+    }
+
+    /// The distance [`Bvh::offset_origin`] moves a point.
+    #[inline]
+    pub fn offset_distance(&self, p: Vec3) -> f32 {
+        (p.abs().max_element().max(self.offset_floor)) * (1.0 / 262_144.0)
+    }
+
+    /// True if any triangle is hit at `t_min < t < t_max` along `origin + t·dir`.
+    #[inline]
+    pub fn occluded(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2, checked just above.
+                return unsafe { self.occluded_avx2(origin, dir, t_min, t_max) };
+            }
+        }
+        self.traverse::<true>(origin, dir, t_min, t_max).is_some()
+    }
+
+    /// The nearest hit at `t_min < t < t_max`, if any.
+    #[inline]
+    pub fn closest_hit(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> Option<Hit> {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2, checked just above.
+                return unsafe { self.closest_avx2(origin, dir, t_min, t_max) };
+            }
+        }
+        self.traverse::<false>(origin, dir, t_min, t_max)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn occluded_avx2(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> bool {
+        self.traverse::<true>(origin, dir, t_min, t_max).is_some()
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn closest_avx2(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> Option<Hit> {
+        self.traverse::<false>(origin, dir, t_min, t_max)
+    }
+
+    /// The traversal kernel. `ANY`: stop at the first hit (the triangle id is then arbitrary).
+    #[inline(always)]
+    fn traverse<const ANY: bool>(&self, o: Vec3, d: Vec3, t_min: f32, t_max: f32) -> Option<Hit> {
+        if self.nodes.is_empty() || !(t_max > t_min) {
+            return None;
+        }
+        let inv = [safe_inv(d.x), safe_inv(d.y), safe_inv(d.z)];
+        let oi = [-o.x * inv[0], -o.y * inv[1], -o.z * inv[2]];
+        // Near and far planes per axis chosen by the direction's sign, once per ray.
+        let near_is_lo = [d.x >= 0.0, d.y >= 0.0, d.z >= 0.0];
+        let mut best = Hit { t: t_max, triangle: u32::MAX, u: 0.0, v: 0.0 };
+        let mut stack = [0u32; STACK];
+        let mut sp = 1usize;
+        stack[0] = 0;
+        while sp > 0 {
+            sp -= 1;
+            let node = &self.nodes[stack[sp] as usize];
+            let mut tnear = [0f32; 8];
+            let mut hit = [false; 8];
+            let mut t0 = [t_min; 8];
+            let mut t1 = [best.t; 8];
+            for a in 0..3 {
+                let (np, fp) = if near_is_lo[a] { (&node.lo[a], &node.hi[a]) } else { (&node.hi[a], &node.lo[a]) };
+                for c in 0..8 {
+                    t0[c] = t0[c].max(np[c] * inv[a] + oi[a]);
+                    t1[c] = t1[c].min((fp[c] * inv[a] + oi[a]) * BOX_EXIT_SLACK);
+                }
+            }
+            for c in 0..8 {
+                hit[c] = t0[c] <= t1[c];
+                tnear[c] = t0[c];
+            }
+            let mut mask = 0u32;
+            for (c, &h) in hit.iter().enumerate() {
+                mask |= (h as u32) << c;
+            }
+            // Visit leaves now; push inner children farthest first so the nearest is popped next.
+            let mut inner = [(0f32, 0u32); 8];
+            let mut n_inner = 0;
+            while mask != 0 {
+                let c = mask.trailing_zeros() as usize;
+                mask &= mask - 1;
+                let child = node.child[c];
+                if child & LEAF_BIT != 0 {
+                    let first = (child & 0x0fff_ffff) as usize;
+                    let count = ((child >> 28) & 7) as usize;
+                    for k in first..first + count {
+                        if let Some((t, u, v)) = intersect(&self.tris[k], o, d, t_min, best.t) {
+                            best = Hit { t, triangle: self.tri_ids[k], u, v };
+                            if ANY {
+                                return Some(best);
+                            }
+                        }
+                    }
+                } else {
+                    let mut j = n_inner;
+                    while j > 0 && inner[j - 1].0 < tnear[c] {
+                        inner[j] = inner[j - 1];
+                        j -= 1;
+                    }
+                    inner[j] = (tnear[c], child);
+                    n_inner += 1;
+                }
+            }
+            for &(tn, child) in &inner[..n_inner] {
+                if tn <= best.t && sp < STACK {
+                    stack[sp] = child;
+                    sp += 1;
+                }
+            }
+        }
+        (best.triangle != u32::MAX).then_some(best)
+    }
+
+    /// Checks the tree's invariants: every triangle in exactly one leaf, every child box inside
+    /// its parent's, every triangle inside its leaf box. Panics with a description otherwise.
+    pub fn validate(&self) {
+        if self.tris.is_empty() {
+            assert!(self.nodes.is_empty());
+            return;
+        }
+        let mut seen = vec![0u32; self.tris.len()];
+        let mut visited_nodes = 0;
+        self.validate_node(0, Vec3::NEG_INFINITY, Vec3::INFINITY, &mut seen, &mut visited_nodes, 0);
+        assert_eq!(visited_nodes, self.nodes.len(), "unreachable nodes");
+        assert!(seen.iter().all(|&s| s == 1), "a triangle is in no leaf or in several");
+        let mut ids = self.tri_ids.clone();
+        ids.sort_unstable();
+        assert!(ids.iter().enumerate().all(|(i, &id)| i as u32 == id), "triangle ids are not a permutation");
+    }
+
+    fn validate_node(&self, i: usize, plo: Vec3, phi: Vec3, seen: &mut [u32], visited: &mut usize, depth: usize) {
+        assert!(depth < STACK / 7, "tree deeper than the traversal stack allows");
+        *visited += 1;
+        let node = &self.nodes[i];
+        for c in 0..8 {
+            let child = node.child[c];
+            if child == EMPTY {
+                continue;
+            }
+            let lo = Vec3::new(node.lo[0][c], node.lo[1][c], node.lo[2][c]);
+            let hi = Vec3::new(node.hi[0][c], node.hi[1][c], node.hi[2][c]);
+            assert!(lo.cmple(hi).all(), "inverted box in node {i}");
+            assert!(lo.cmpge(plo).all() && hi.cmple(phi).all(), "child box outside its parent in node {i}");
+            if child & LEAF_BIT != 0 {
+                let first = (child & 0x0fff_ffff) as usize;
+                let count = ((child >> 28) & 7) as usize;
+                assert!(count >= 1);
+                for k in first..first + count {
+                    seen[k] += 1;
+                    let t = &self.tris[k];
+                    for v in [t.v0, t.v0 + t.e1, t.v0 + t.e2] {
+                        // v0 + e1 can round by one ulp; allow for it.
+                        let slack = v.abs() * (2.0 * f32::EPSILON);
+                        assert!(v.cmpge(lo - slack).all() && v.cmple(hi + slack).all(), "triangle outside its leaf box");
+                    }
+                }
+            } else {
+                self.validate_node(child as usize, lo, hi, seen, visited, depth + 1);
+            }
+        }
+    }
+}
+
+/// Möller–Trumbore with edge-inclusive barycentric tests; `(t, u, v)` for `t_min < t < t_max`.
+#[inline(always)]
+fn intersect(tri: &Tri, o: Vec3, d: Vec3, t_min: f32, t_max: f32) -> Option<(f32, f32, f32)> {
+    let p = d.cross(tri.e2);
+    let det = tri.e1.dot(p);
+    if det == 0.0 {
+        return None;
+    }
+    let inv_det = 1.0 / det;
+    let s = o - tri.v0;
+    let u = s.dot(p) * inv_det;
+    let q = s.cross(tri.e1);
+    let v = d.dot(q) * inv_det;
+    let t = tri.e2.dot(q) * inv_det;
+    let inside = u >= 0.0 && v >= 0.0 && u + v <= 1.0;
+    (inside && t > t_min && t < t_max).then_some((t, u, v))
+}

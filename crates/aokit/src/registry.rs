@@ -1,0 +1,46 @@
+//! Name → method: the one place that knows every method.
+
+use crate::error::{Error, Result};
+use crate::method::{AoMethod, MethodInfo, Params};
+use crate::methods;
+
+struct Entry {
+    info: fn() -> &'static MethodInfo,
+    create: fn(&Params) -> Result<Box<dyn AoMethod>>,
+}
+
+const ENTRIES: &[Entry] = &[Entry {
+    info: || &methods::reference::INFO,
+    create: |p| Ok(Box::new(methods::reference::ReferenceAo::from_params(p)?)),
+}];
+
+/// Every registered method's description, in registry order.
+pub fn methods() -> Vec<&'static MethodInfo> {
+    ENTRIES.iter().map(|e| (e.info)()).collect()
+}
+
+/// Builds method `name` with `params`, rejecting unknown names and parameters.
+pub fn create(name: &str, params: &Params) -> Result<Box<dyn AoMethod>> {
+    let entry = ENTRIES.iter().find(|e| (e.info)().name == name).ok_or_else(|| {
+        let known: Vec<_> = methods().iter().map(|m| m.name).collect();
+        Error::parameter(format!("unknown method '{name}' (known: {})", known.join(", ")))
+    })?;
+    let info = (entry.info)();
+    params.check_names(info.name, info.params)?;
+    (entry.create)(params)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unknown_names_and_parameters_are_rejected() {
+        assert!(create("nope", &Params::new()).unwrap_err().message.contains("unknown method 'nope'"));
+        let e = create("reference", &Params::new().with("sampels", 4)).err().unwrap();
+        assert!(e.message.contains("unknown parameter 'sampels'"), "{}", e.message);
+        let e = create("reference", &Params::new().with("samples", "many")).err().unwrap();
+        assert!(e.message.contains("not a non-negative integer"), "{}", e.message);
+        assert!(create("reference", &Params::new().with("samples", 16)).is_ok());
+    }
+}

@@ -1,0 +1,68 @@
+//! A scene: meshes placed by rigid (affine) transforms.
+//!
+//! OBJ and PLY files give one instance with the identity transform. A glTF file gives one
+//! instance per mesh primitive reached from the default scene's nodes, with the node's world
+//! transform. Per-vertex results for a scene are the instances' vertices concatenated in order.
+
+use crate::mesh::{Mesh, MeshStats};
+use glam::{Affine3A, Mat3, Vec3};
+
+/// One mesh placed in the scene.
+#[derive(Debug, Clone)]
+pub struct Instance {
+    pub name: String,
+    pub mesh: Mesh,
+    pub transform: Affine3A,
+}
+
+/// Meshes with their transforms, plus what loading them found.
+#[derive(Debug, Clone, Default)]
+pub struct Scene {
+    pub instances: Vec<Instance>,
+    pub stats: MeshStats,
+}
+
+impl Scene {
+    /// A scene holding one mesh at the origin.
+    pub fn from_mesh(mesh: Mesh, stats: MeshStats) -> Self {
+        Scene {
+            instances: vec![Instance { name: "mesh".into(), mesh, transform: Affine3A::IDENTITY }],
+            stats,
+        }
+    }
+
+    pub fn vertex_count(&self) -> usize {
+        self.instances.iter().map(|i| i.mesh.vertex_count()).sum()
+    }
+
+    pub fn triangle_count(&self) -> usize {
+        self.instances.iter().map(|i| i.mesh.triangles.len()).sum()
+    }
+
+    /// All instances transformed to world space and concatenated into one mesh.
+    /// Normals use the inverse transpose, so non-uniform scales keep them perpendicular.
+    pub fn world_mesh(&self) -> Mesh {
+        let mut out = Mesh::default();
+        for inst in &self.instances {
+            if inst.transform == Affine3A::IDENTITY {
+                out.append(&inst.mesh);
+                continue;
+            }
+            let normal_matrix = Mat3::from(inst.transform.matrix3).inverse().transpose();
+            // A mirroring transform flips the winding; normals stay correct through the matrix.
+            let m = Mesh {
+                positions: inst.mesh.positions.iter().map(|&p| inst.transform.transform_point3(p)).collect(),
+                normals: inst
+                    .mesh
+                    .normals
+                    .iter()
+                    .map(|&n| if n == Vec3::ZERO { n } else { (normal_matrix * n).normalize_or_zero() })
+                    .collect(),
+                triangles: inst.mesh.triangles.clone(),
+                uvs: inst.mesh.uvs.clone(),
+            };
+            out.append(&m);
+        }
+        out
+    }
+}
