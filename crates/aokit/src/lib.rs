@@ -21,6 +21,7 @@
 //! assert!(out.visibility.iter().all(|&v| v == 1.0));
 //! ```
 
+pub mod cap;
 pub mod error;
 pub mod eval;
 pub mod method;

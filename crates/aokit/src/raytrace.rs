@@ -245,7 +245,7 @@ impl Bvh {
         let inv = [safe_inv(d.x), safe_inv(d.y), safe_inv(d.z)];
         let oi = [-o.x * inv[0], -o.y * inv[1], -o.z * inv[2]];
         // Near and far planes per axis chosen by the direction's sign, once per ray.
-        let near_is_lo = [d.x >= 0.0, d.y >= 0.0, d.z >= 0.0];
+        let near_is_lo = [inv[0] >= 0.0, inv[1] >= 0.0, inv[2] >= 0.0];
         let mut best = Hit { t: t_max, triangle: u32::MAX, u: 0.0, v: 0.0 };
         let mut stack = [0u32; STACK];
         let mut sp = 1usize;
@@ -349,7 +349,7 @@ impl Bvh {
                     let t = &self.tris[k];
                     for v in [t.v0, t.v0 + t.e1, t.v0 + t.e2] {
                         // v0 + e1 can round by one ulp; allow for it.
-                        let slack = v.abs() * (2.0 * f32::EPSILON);
+                        let slack = (t.v0.abs().max(v.abs()) + t.e1.abs().max(t.e2.abs())) * (2.0 * f32::EPSILON);
                         assert!(v.cmpge(lo - slack).all() && v.cmple(hi + slack).all(), "triangle outside its leaf box");
                     }
                 }

@@ -36,7 +36,7 @@ mod tests {
 
     #[test]
     fn unknown_names_and_parameters_are_rejected() {
-        assert!(create("nope", &Params::new()).unwrap_err().message.contains("unknown method 'nope'"));
+        assert!(create("nope", &Params::new()).err().unwrap().message.contains("unknown method 'nope'"));
         let e = create("reference", &Params::new().with("sampels", 4)).err().unwrap();
         assert!(e.message.contains("unknown parameter 'sampels'"), "{}", e.message);
         let e = create("reference", &Params::new().with("samples", "many")).err().unwrap();

@@ -1,0 +1,67 @@
+//! Spherical caps: the exact cosine-weighted occlusion of a cap, which AO fields, proximity
+//! grids and image-space AO all need, and the closed forms the tests check the reference with.
+//!
+//! This work is based on: S. Lagarde & C. de Rousiers, "Moving Frostbite to Physically Based
+//! Rendering", SIGGRAPH 2014 course, §4.7.2.4 (illuminance of a sphere or disc light), as
+//! restated in the report's ERRATA: with `s2 = sin²α` and β the angle of the cap's axis from
+//! the normal, `F = π·s2·max(cos β, 0)` when `cos²β > s2` (cap wholly on one side of the
+//! horizon), else with `x = sqrt(1/s2 − 1)`, `y = −x·cos β/sin β`, `s = sin β·sqrt(1 − y²)`:
+//! `F = (cos β·acos y − x·s)·s2 + atan(s/x)`; occlusion `A = max(F, 0)/π`.
+
+/// Cosine-weighted occlusion (eq. 1's `ao`, in [0, 1]) of a spherical cap of half-angle α,
+/// whose axis makes angle β with the normal. `sin2_alpha` = sin²α, `cos_beta` = cos β.
+pub fn cap_occlusion(cos_beta: f64, sin2_alpha: f64) -> f64 {
+    let s2 = sin2_alpha.clamp(0.0, 1.0);
+    let c = cos_beta.clamp(-1.0, 1.0);
+    if s2 == 0.0 {
+        return 0.0;
+    }
+    if s2 >= 1.0 {
+        // The cap is the whole hemisphere on the normal's side or beyond it.
+        return 1.0;
+    }
+    let f = if c * c > s2 {
+        std::f64::consts::PI * s2 * c.max(0.0)
+    } else {
+        let sin_b = (1.0 - c * c).sqrt();
+        let x = (1.0 / s2 - 1.0).sqrt();
+        let y = (-x * c / sin_b).clamp(-1.0, 1.0);
+        let s = sin_b * (1.0 - y * y).sqrt();
+        (c * y.acos() - x * s) * s2 + (s / x).atan()
+    };
+    (f.max(0.0) / std::f64::consts::PI).min(1.0)
+}
+
+/// Occlusion of a sphere of radius `r` whose centre is at distance `d > r` in a direction
+/// making cosine `cos_beta` with the normal.
+pub fn sphere_occlusion(r: f64, d: f64, cos_beta: f64) -> f64 {
+    cap_occlusion(cos_beta, (r * r) / (d * d))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The Monte-Carlo-checked values of the ERRATA: (α°, β°) → A.
+    #[test]
+    fn matches_the_checked_values() {
+        for (a, b, want) in [(30.0, 0.0, 0.2500), (30.0, 60.0, 0.1250), (30.0, 90.0, 0.0288), (60.0, 45.0, 0.5395), (20.0, 100.0, 0.0017), (45.0, 120.0, 0.0074)] {
+            let (a, b): (f64, f64) = (f64::to_radians(a), f64::to_radians(b));
+            let got = cap_occlusion(b.cos(), a.sin().powi(2));
+            assert!((got - want).abs() < 6e-5, "α={a} β={b}: {got} vs {want}");
+        }
+    }
+
+    /// Above the horizon the formula reduces to sin²α·cos β, the sphere-over-plane closed form.
+    #[test]
+    fn reduces_to_the_unclipped_form_and_is_continuous() {
+        let got = sphere_occlusion(1.0, 4.0, 0.75);
+        assert!((got - (1.0 / 16.0) * 0.75).abs() < 1e-12);
+        let s2 = 0.3f64;
+        let edge = s2.sqrt();
+        let below = cap_occlusion(edge - 1e-9, s2);
+        let above = cap_occlusion(edge + 1e-9, s2);
+        assert!((below - above).abs() < 1e-6, "{below} {above}");
+        assert_eq!(cap_occlusion(-0.99, 0.01), 0.0);
+    }
+}
