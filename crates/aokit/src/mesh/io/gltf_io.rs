@@ -7,8 +7,9 @@
 //! are converted to triangles; points and lines are skipped and counted.
 //!
 //! Writing: one mesh in world space (the scene's transforms applied) with `POSITION`, `NORMAL`,
-//! `COLOR_0` (visibility as linear grey, which viewers multiply into the base colour) and
-//! `_VISIBILITY` (the exact value, an application-specific attribute as glTF allows).
+//! `COLOR_0` (visibility as linear grey floats, exact, which viewers multiply into the base
+//! colour). No application-specific `_VISIBILITY` attribute: the `gltf` crate, a common reader,
+//! rejects such semantics, and `COLOR_0` already holds the exact float.
 
 use crate::error::{Error, Result};
 use crate::mesh::{Mesh, MeshStats};
@@ -119,7 +120,7 @@ pub fn write_gltf(path: &Path, mesh: &Mesh, visibility: &[f32]) -> Result<()> {
     super::check_values(visibility, mesh.vertex_count())?;
     let binary = path.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("glb"));
     let n = mesh.vertex_count();
-    let mut bin: Vec<u8> = Vec::with_capacity(n * 40 + mesh.triangles.len() * 12);
+    let mut bin: Vec<u8> = Vec::with_capacity(n * 36 + mesh.triangles.len() * 12);
     let push_vec3 = |bin: &mut Vec<u8>, v: Vec3| {
         for c in v.to_array() {
             bin.extend_from_slice(&c.to_le_bytes());
@@ -138,10 +139,6 @@ pub fn write_gltf(path: &Path, mesh: &Mesh, visibility: &[f32]) -> Result<()> {
     for &v in visibility {
         push_vec3(&mut bin, Vec3::splat(v.clamp(0.0, 1.0)));
     }
-    let vis_off = bin.len();
-    for &v in visibility {
-        bin.extend_from_slice(&v.to_le_bytes());
-    }
     let idx_off = bin.len();
     for t in &mesh.triangles {
         for &i in t {
@@ -153,8 +150,7 @@ pub fn write_gltf(path: &Path, mesh: &Mesh, visibility: &[f32]) -> Result<()> {
     let views = [
         (pos_off, nrm_off - pos_off, Some(34962)),
         (nrm_off, col_off - nrm_off, Some(34962)),
-        (col_off, vis_off - col_off, Some(34962)),
-        (vis_off, idx_off - vis_off, Some(34962)),
+        (col_off, idx_off - col_off, Some(34962)),
         (idx_off, total - idx_off, Some(34963)),
     ];
     let buffer_views: Vec<serde_json::Value> = views
@@ -182,8 +178,8 @@ pub fn write_gltf(path: &Path, mesh: &Mesh, visibility: &[f32]) -> Result<()> {
         "scenes": [{"nodes": [0]}],
         "nodes": [{"mesh": 0, "name": "aokit"}],
         "meshes": [{"primitives": [{
-            "attributes": {"POSITION": 0, "NORMAL": 1, "COLOR_0": 2, "_VISIBILITY": 3},
-            "indices": 4,
+            "attributes": {"POSITION": 0, "NORMAL": 1, "COLOR_0": 2},
+            "indices": 3,
             "mode": 4
         }]}],
         "accessors": [
@@ -191,8 +187,7 @@ pub fn write_gltf(path: &Path, mesh: &Mesh, visibility: &[f32]) -> Result<()> {
              "min": lo.to_array(), "max": hi.to_array()},
             {"bufferView": 1, "componentType": 5126, "count": n, "type": "VEC3"},
             {"bufferView": 2, "componentType": 5126, "count": n, "type": "VEC3"},
-            {"bufferView": 3, "componentType": 5126, "count": n, "type": "SCALAR"},
-            {"bufferView": 4, "componentType": 5125, "count": mesh.triangles.len() * 3, "type": "SCALAR"}
+            {"bufferView": 3, "componentType": 5125, "count": mesh.triangles.len() * 3, "type": "SCALAR"}
         ],
         "bufferViews": buffer_views,
         "buffers": [buffer],

@@ -1,0 +1,141 @@
+//! The `aokit` command end to end: every subcommand, the JSON contracts, and bad input.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn aokit(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_aokit")).args(args).output().expect("aokit runs")
+}
+
+fn bunny() -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/stanford-bunny.obj").display().to_string()
+}
+
+fn p(dir: &tempfile::TempDir, name: &str) -> PathBuf {
+    dir.path().join(name)
+}
+
+/// A tiny OBJ: a unit box standing on a ground quad, for fast end-to-end runs.
+fn small_scene(dir: &tempfile::TempDir) -> String {
+    let path = p(dir, "small.obj");
+    let mut s = String::from("v -3 0 -3\nv 3 0 -3\nv 3 0 3\nv -3 0 3\nf 1 3 2\nf 1 4 3\n");
+    for k in 0..8 {
+        s += &format!("v {} {} {}\n", if k & 1 != 0 { 0.5 } else { -0.5 }, if k & 2 != 0 { 1.0 } else { 0.0 }, if k & 4 != 0 { 0.5 } else { -0.5 });
+    }
+    for q in [[0, 4, 6, 2], [1, 3, 7, 5], [0, 1, 5, 4], [2, 6, 7, 3], [4, 5, 7, 6]] {
+        let q = q.map(|i| i + 5);
+        s += &format!("f {} {} {}\nf {} {} {}\n", q[0], q[1], q[2], q[0], q[2], q[3]);
+    }
+    std::fs::write(&path, s).unwrap();
+    path.display().to_string()
+}
+
+#[test]
+fn bake_writes_ply_and_reports_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = p(&dir, "bunny.ply");
+    let r = aokit(&["bake", &bunny(), "-o", out.to_str().unwrap(), "--samples", "32", "--json", "--quiet"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let j: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+    assert_eq!(j["vertices"], 35947);
+    assert_eq!(j["unused_vertices"], 1113);
+    assert_eq!(j["rays"], (35947 - 1113) * 32);
+    let mean = j["mean_visibility"].as_f64().unwrap();
+    assert!(mean > 0.8 && mean < 0.95, "bunny mean visibility {mean}");
+    assert!(j["seconds"].as_f64().unwrap() > 0.0 && j["rays_per_s"].as_f64().unwrap() > 0.0);
+    assert!(r.stderr.is_empty(), "--quiet prints nothing on stderr");
+    let back = std::fs::read(&out).unwrap();
+    assert!(back.starts_with(b"ply\nformat binary_little_endian 1.0\n"));
+}
+
+#[test]
+fn bake_to_glb_render_and_compare_a_small_scene() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = small_scene(&dir);
+    let glb = p(&dir, "s.glb");
+    let r = aokit(&["bake", &input, "-o", glb.to_str().unwrap(), "--samples", "64", "--max-distance", "2", "--seed", "3", "--threads", "1"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(std::fs::read(&glb).unwrap().starts_with(b"glTF"));
+    let stderr = String::from_utf8_lossy(&r.stderr);
+    assert!(stderr.contains("12 vertices (0 unused") && stderr.contains("wrote"), "{stderr}");
+
+    let png = p(&dir, "s.png");
+    let r = aokit(&["render", &input, "-o", png.to_str().unwrap(), "--width", "40", "--height", "30", "--samples", "16", "--quiet"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let bytes = std::fs::read(&png).unwrap();
+    assert!(bytes.starts_with(b"\x89PNG"));
+    // IHDR: width 40, height 30, 16-bit greyscale.
+    assert_eq!(&bytes[16..26], &[0, 0, 0, 40, 0, 0, 0, 30, 16, 0]);
+
+    let json = p(&dir, "c.json");
+    let r = aokit(&["compare", &input, "--reference-samples", "1024", "--json", json.to_str().unwrap(), "--quiet"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let table = String::from_utf8_lossy(&r.stdout);
+    assert!(table.contains("| method | parameters | precompute s | evaluate s | memory bytes | RMSE | MAE | max abs error | bias |"), "{table}");
+    let j: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(j["receivers"], 12, "4 ground and 8 box vertices, all used");
+    assert_eq!(j["reference"]["samples"], 1024);
+    let rows = j["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 3);
+    let rmse: Vec<f64> = rows.iter().map(|r| r["rmse"].as_f64().unwrap()).collect();
+    // More samples, less error: 16 → 256 spp should cut the RMSE by well over half.
+    assert!(rmse[2] < rmse[0] * 0.5, "{rmse:?}");
+    for key in ["method", "preset", "params", "precompute_s", "evaluate_s", "memory_bytes", "rmse", "mae", "max_abs", "bias"] {
+        assert!(rows[0].get(key).is_some(), "row field {key}");
+    }
+}
+
+#[test]
+fn demo_writes_ply_glb_and_png() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = p(&dir, "demo");
+    let r = aokit(&["demo", "-o", out.to_str().unwrap(), "--samples", "32", "--pixel-samples", "4", "--quiet"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    for f in ["demo.ply", "demo.glb", "demo.png"] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    let text = String::from_utf8_lossy(&r.stdout);
+    assert!(text.contains("demo.png") && text.contains("Stanford bunny"), "{text}");
+}
+
+#[test]
+fn bad_input_exits_2_with_one_line_and_no_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, bytes: &[u8]| {
+        let path = p(&dir, name);
+        std::fs::write(&path, bytes).unwrap();
+        path.display().to_string()
+    };
+    let inputs = [
+        (p(&dir, "missing.obj").display().to_string(), "no such file"),
+        (write("mesh.stl", b"solid x"), "unknown extension"),
+        (write("bad.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 x\nf 1 2 3\n"), "line 3"),
+        (write("range.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n"), "vertex 9"),
+        (write("nan.obj", b"v 0 0 0\nv 1 nan 0\nv 0 1 0\nf 1 2 3\n"), "non-finite"),
+        (write("nofaces.obj", b"v 0 0 0\n"), "no faces"),
+        (write("trunc.ply", b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nend_header\n\0\0"), "PLY"),
+        (write("bad.glb", b"glTF\x02\0\0\0"), "glTF"),
+    ];
+    for (input, needle) in &inputs {
+        let out = p(&dir, "out.ply");
+        let r = aokit(&["bake", input, "-o", out.to_str().unwrap(), "--quiet"]);
+        assert_eq!(r.status.code(), Some(2), "{input}");
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(err.trim_end().lines().count(), 1, "{input}: {err}");
+        assert!(err.contains(input.as_str()) && err.contains(needle), "{input}: {err}");
+        assert!(!out.exists(), "{input}: output left behind");
+    }
+    // A bad output extension and a bad parameter fail before any work.
+    let r = aokit(&["bake", &bunny(), "-o", p(&dir, "out.txt").to_str().unwrap()]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("out.txt: unknown output extension"));
+    let r = aokit(&["bake", &bunny(), "-o", p(&dir, "o.ply").to_str().unwrap(), "--params", "bogus=1"]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("unknown parameter 'bogus'"));
+    let r = aokit(&["bake", &bunny(), "-o", p(&dir, "o.ply").to_str().unwrap(), "--method", "magic"]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("unknown method 'magic'"));
+    // Nothing but the inputs remains in the folder.
+    let names: Vec<String> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    assert!(names.iter().all(|n| !n.starts_with("out") && !n.starts_with("o.") && !n.contains(".tmp")), "{names:?}");
+}

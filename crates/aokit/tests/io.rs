@@ -1,0 +1,154 @@
+//! Mesh I/O: each format read, written and read back; glTF node transforms; bad input.
+
+use aokit::mesh::io::{load, write_gltf, write_ply, Format, load_bytes};
+use aokit::mesh::shapes::uv_sphere;
+use aokit::ErrorKind;
+use glam::Vec3;
+use std::path::Path;
+
+fn bunny_path() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/stanford-bunny.obj")
+}
+
+#[test]
+fn bunny_obj_keeps_every_input_position_in_order() {
+    let scene = load(&bunny_path()).unwrap();
+    let m = scene.world_mesh();
+    assert_eq!(m.vertex_count(), 35947);
+    assert_eq!(m.triangles.len(), 69451);
+    assert_eq!(scene.stats.unused_vertices, 1113);
+    // The first `v` line of the file.
+    assert_eq!(m.positions[0], Vec3::new(-0.037830, 0.127940, 0.004475));
+}
+
+#[test]
+fn ply_round_trip_keeps_positions_faces_and_values() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = load(&bunny_path()).unwrap().world_mesh();
+    let values: Vec<f32> = (0..m.vertex_count()).map(|i| (i % 101) as f32 / 100.0).collect();
+    let path = dir.path().join("b.ply");
+    write_ply(&path, &m, &values).unwrap();
+    let back = load(&path).unwrap().world_mesh();
+    assert_eq!(back.positions, m.positions);
+    assert_eq!(back.triangles, m.triangles);
+    // The visibility property and the grey colours, read with the PLY crate directly.
+    let mut f = std::fs::File::open(&path).unwrap();
+    let ply = ply_rs_bw::parser::Parser::<ply_rs_bw::ply::DefaultElement>::new().read_ply(&mut f).unwrap();
+    let verts = &ply.payload["vertex"];
+    for i in [0usize, 17, 35946] {
+        assert_eq!(verts[i]["visibility"].to_f32_lossy().unwrap(), values[i]);
+        let grey = verts[i]["red"].to_u8_color_lossy().unwrap();
+        assert_eq!(grey, (values[i] * 255.0 + 0.5) as u8);
+    }
+}
+
+#[test]
+fn ascii_ply_with_quads_and_normals() {
+    let src = b"ply\nformat ascii 1.0\nelement vertex 5\nproperty float x\nproperty float y\nproperty float z\nproperty float nx\nproperty float ny\nproperty float nz\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0 0 0 2\n1 0 0 0 0 1\n1 1 0 0 0 1\n0 1 0 0 0 1\n5 5 5 0 1 0\n4 0 1 2 3\n";
+    let scene = load_bytes(src, Format::Ply, None).unwrap();
+    let m = scene.world_mesh();
+    assert_eq!(m.triangles, vec![[0, 1, 2], [0, 2, 3]]);
+    assert_eq!(scene.stats.polygons_triangulated, 1);
+    assert_eq!(scene.stats.unused_vertices, 1);
+    assert_eq!(m.normals[0], Vec3::Z);
+    assert!(scene.stats.normals_from_file);
+}
+
+#[test]
+fn gltf_and_glb_round_trip_with_colours() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = uv_sphere(Vec3::new(1.0, 2.0, 3.0), 0.5, 8, 16);
+    let values: Vec<f32> = (0..m.vertex_count()).map(|i| (i % 7) as f32 / 6.0).collect();
+    for name in ["s.glb", "s.gltf"] {
+        let path = dir.path().join(name);
+        write_gltf(&path, &m, &values).unwrap();
+        let back = load(&path).unwrap().world_mesh();
+        assert_eq!(back.positions, m.positions, "{name}");
+        assert_eq!(back.triangles, m.triangles, "{name}");
+        // A second reader: the gltf crate's own importer, reading COLOR_0.
+        let (doc, buffers, _) = gltf::import(&path).unwrap();
+        let prim = doc.meshes().next().unwrap().primitives().next().unwrap();
+        let reader = prim.reader(|b| Some(&buffers[b.index()].0[..]));
+        let colours: Vec<[f32; 3]> = reader.read_colors(0).unwrap().into_rgb_f32().collect();
+        assert_eq!(colours.len(), values.len());
+        assert!(colours.iter().zip(&values).all(|(c, &v)| c[0] == v && c[1] == v && c[2] == v));
+    }
+}
+
+/// A glTF scene with two nodes sharing one mesh: one translated, one a child scaled ×2 under
+/// a rotated parent. Positions come out transformed, one instance per node, in walk order.
+#[test]
+fn gltf_node_transforms_are_applied() {
+    use base64::Engine;
+    let positions: [f32; 9] = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+    let mut bin: Vec<u8> = positions.iter().flat_map(|v| v.to_le_bytes()).collect();
+    bin.extend([0u16, 1, 2].iter().flat_map(|v| v.to_le_bytes()));
+    bin.extend([0u8, 0]);
+    let json = serde_json::json!({
+        "asset": {"version": "2.0"},
+        "scene": 0,
+        "scenes": [{"nodes": [0, 1]}],
+        "nodes": [
+            {"mesh": 0, "translation": [10.0, 0.0, 0.0]},
+            {"rotation": [0.0, 0.0, 0.7071067811865476, 0.7071067811865476], "children": [2]},
+            {"mesh": 0, "scale": [2.0, 2.0, 2.0]}
+        ],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]}],
+        "accessors": [
+            {"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3", "min": [0.0, 0.0, 0.0], "max": [1.0, 1.0, 0.0]},
+            {"bufferView": 1, "componentType": 5123, "count": 3, "type": "SCALAR"}
+        ],
+        "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 36}, {"buffer": 0, "byteOffset": 36, "byteLength": 6}],
+        "buffers": [{"byteLength": bin.len(), "uri": format!("data:application/octet-stream;base64,{}", base64::engine::general_purpose::STANDARD.encode(&bin))}]
+    });
+    let scene = load_bytes(json.to_string().as_bytes(), Format::Gltf, None).unwrap();
+    assert_eq!(scene.instances.len(), 2);
+    let m = scene.world_mesh();
+    assert_eq!(m.vertex_count(), 6);
+    assert!((m.positions[1] - Vec3::new(11.0, 0.0, 0.0)).length() < 1e-6);
+    // Rotated 90° about z, scaled 2: (1,0,0) → (0,2,0).
+    assert!((m.positions[4] - Vec3::new(0.0, 2.0, 0.0)).length() < 1e-5, "{}", m.positions[4]);
+    assert!((m.normals[3] - Vec3::Z).length() < 1e-5);
+}
+
+#[test]
+fn bad_input_gives_one_line_errors_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases: &[(&str, &[u8], &str)] = &[
+        ("bad.obj", b"v 0 0 0\nv 1 zero 0\n", "line 2"),
+        ("range.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n", "vertex 4"),
+        ("nan.obj", b"v 0 0 nan\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "non-finite"),
+        ("inf.obj", b"v 0 0 inf\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "non-finite"),
+        ("nofaces.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\n", "no faces"),
+        ("degenerate.obj", b"v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n", "degenerate"),
+        ("empty.obj", b"", "no vertices"),
+        ("trunc.ply", b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n\0\0\0\0\0\0", "PLY"),
+        ("range.ply", b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 3\n", "vertex 3"),
+        ("garbage.glb", b"glTF\x02\0\0\0\xff\xff", "glTF"),
+        ("garbage.gltf", b"{\"asset\": 5}", "glTF"),
+        ("mesh.xyz", b"1 2 3", "unknown extension"),
+    ];
+    for (name, bytes, needle) in cases {
+        let path = dir.path().join(name);
+        std::fs::write(&path, bytes).unwrap();
+        let e = load(&path).unwrap_err();
+        let text = e.to_string();
+        assert!(text.starts_with(&path.display().to_string()), "{name}: {text}");
+        assert!(text.contains(needle), "{name}: {text}");
+        assert!(!text.contains('\n'), "{name}: {text}");
+    }
+    let e = load(&dir.path().join("missing.obj")).unwrap_err();
+    assert_eq!(e.kind, ErrorKind::Io);
+    assert!(e.to_string().ends_with("missing.obj: no such file"), "{e}");
+}
+
+#[test]
+fn failed_writes_leave_nothing_behind() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = uv_sphere(Vec3::ZERO, 1.0, 4, 8);
+    let nan = vec![f32::NAN; m.vertex_count()];
+    assert!(write_ply(&dir.path().join("x.ply"), &m, &nan).is_err());
+    assert!(write_gltf(&dir.path().join("x.glb"), &m, &nan).is_err());
+    assert!(write_ply(&dir.path().join("no/such/dir/x.ply"), &m, &vec![1.0; m.vertex_count()]).is_err());
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+}
