@@ -33,8 +33,8 @@ const STACK: usize = 256;
 #[derive(Clone, Copy, Debug)]
 #[repr(C, align(64))]
 struct Node {
-    lo: [[f32; 8]; 3],
-    hi: [[f32; 8]; 3],
+    /// Rows 0..3: child box minima in x, y, z; rows 3..6: maxima.
+    planes: [[f32; 8]; 6],
     child: [u32; 8],
 }
 
@@ -124,7 +124,10 @@ impl Bvh {
             })
             .collect();
         bvh.nodes = vec![
-            Node { lo: [[f32::INFINITY; 8]; 3], hi: [[f32::NEG_INFINITY; 8]; 3], child: [EMPTY; 8] };
+            Node {
+                planes: [[f32::INFINITY; 8], [f32::INFINITY; 8], [f32::INFINITY; 8], [f32::NEG_INFINITY; 8], [f32::NEG_INFINITY; 8], [f32::NEG_INFINITY; 8]],
+                child: [EMPTY; 8]
+            };
             cw.nodes.len()
         ];
         bvh.decode(&cw, &soup, 0);
@@ -159,8 +162,8 @@ impl Bvh {
             };
             let node = &mut self.nodes[i];
             for a in 0..3 {
-                node.lo[a][c] = lo[a];
-                node.hi[a][c] = hi[a];
+                node.planes[a][c] = lo[a];
+                node.planes[a + 3][c] = hi[a];
             }
             node.child[c] = child;
             node_lo = node_lo.min(lo);
@@ -208,7 +211,7 @@ impl Bvh {
                 return unsafe { self.occluded_avx2(origin, dir, t_min, t_max) };
             }
         }
-        self.traverse::<true>(origin, dir, t_min, t_max).is_some()
+        self.traverse::<true, false>(origin, dir, t_min, t_max).is_some()
     }
 
     /// The nearest hit at `t_min < t < t_max`, if any.
@@ -221,58 +224,51 @@ impl Bvh {
                 return unsafe { self.closest_avx2(origin, dir, t_min, t_max) };
             }
         }
-        self.traverse::<false>(origin, dir, t_min, t_max)
+        self.traverse::<false, false>(origin, dir, t_min, t_max)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     unsafe fn occluded_avx2(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> bool {
-        self.traverse::<true>(origin, dir, t_min, t_max).is_some()
+        self.traverse::<true, true>(origin, dir, t_min, t_max).is_some()
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     unsafe fn closest_avx2(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> Option<Hit> {
-        self.traverse::<false>(origin, dir, t_min, t_max)
+        self.traverse::<false, true>(origin, dir, t_min, t_max)
     }
 
     /// The traversal kernel. `ANY`: stop at the first hit (the triangle id is then arbitrary).
+    /// `AVX`: test the eight child boxes with AVX2 intrinsics (only called where the CPU has them).
     #[inline(always)]
-    fn traverse<const ANY: bool>(&self, o: Vec3, d: Vec3, t_min: f32, t_max: f32) -> Option<Hit> {
+    fn traverse<const ANY: bool, const AVX: bool>(&self, o: Vec3, d: Vec3, t_min: f32, t_max: f32) -> Option<Hit> {
         if self.nodes.is_empty() || !(t_max > t_min) {
             return None;
         }
-        let inv = [safe_inv(d.x), safe_inv(d.y), safe_inv(d.z)];
-        let oi = [-o.x * inv[0], -o.y * inv[1], -o.z * inv[2]];
-        // Near and far planes per axis chosen by the direction's sign, once per ray.
-        let near_is_lo = [inv[0] >= 0.0, inv[1] >= 0.0, inv[2] >= 0.0];
+        let ray = SlabRay::new(o, d);
         let mut best = Hit { t: t_max, triangle: u32::MAX, u: 0.0, v: 0.0 };
-        let mut stack = [0u32; STACK];
+        // Uninitialized on purpose: zeroing 1 KB per ray showed up at 4% of the profile.
+        let mut stack = [std::mem::MaybeUninit::<u32>::uninit(); STACK];
         let mut sp = 1usize;
-        stack[0] = 0;
+        stack[0].write(0);
         while sp > 0 {
             sp -= 1;
-            let node = &self.nodes[stack[sp] as usize];
+            // SAFETY: entries below `sp` were written before being counted.
+            let node = &self.nodes[unsafe { stack[sp].assume_init() } as usize];
             let mut tnear = [0f32; 8];
-            let mut hit = [false; 8];
-            let mut t0 = [t_min; 8];
-            let mut t1 = [best.t; 8];
-            for a in 0..3 {
-                let (np, fp) = if near_is_lo[a] { (&node.lo[a], &node.hi[a]) } else { (&node.hi[a], &node.lo[a]) };
-                for c in 0..8 {
-                    t0[c] = t0[c].max(np[c] * inv[a] + oi[a]);
-                    t1[c] = t1[c].min((fp[c] * inv[a] + oi[a]) * BOX_EXIT_SLACK);
+            let mut mask = if AVX {
+                #[cfg(target_arch = "x86_64")]
+                {
+                    // SAFETY: AVX is only true in the AVX2 entry points.
+                    unsafe { node_hits_avx2(node, &ray, t_min, best.t, &mut tnear) }
                 }
-            }
-            for c in 0..8 {
-                hit[c] = t0[c] <= t1[c];
-                tnear[c] = t0[c];
-            }
-            let mut mask = 0u32;
-            for (c, &h) in hit.iter().enumerate() {
-                mask |= (h as u32) << c;
-            }
-            // Visit leaves now; push inner children farthest first so the nearest is popped next.
+                #[cfg(not(target_arch = "x86_64"))]
+                unreachable!()
+            } else {
+                node_hits(node, &ray, t_min, best.t, &mut tnear)
+            };
+            // Visit leaves now; push inner children (nearest popped first for closest hits).
             let mut inner = [(0f32, 0u32); 8];
             let mut n_inner = 0;
             while mask != 0 {
@@ -290,6 +286,11 @@ impl Bvh {
                             }
                         }
                     }
+                } else if ANY {
+                    if sp < STACK {
+                        stack[sp].write(child);
+                        sp += 1;
+                    }
                 } else {
                     let mut j = n_inner;
                     while j > 0 && inner[j - 1].0 < tnear[c] {
@@ -302,7 +303,7 @@ impl Bvh {
             }
             for &(tn, child) in &inner[..n_inner] {
                 if tn <= best.t && sp < STACK {
-                    stack[sp] = child;
+                    stack[sp].write(child);
                     sp += 1;
                 }
             }
@@ -336,8 +337,8 @@ impl Bvh {
             if child == EMPTY {
                 continue;
             }
-            let lo = Vec3::new(node.lo[0][c], node.lo[1][c], node.lo[2][c]);
-            let hi = Vec3::new(node.hi[0][c], node.hi[1][c], node.hi[2][c]);
+            let lo = Vec3::new(node.planes[0][c], node.planes[1][c], node.planes[2][c]);
+            let hi = Vec3::new(node.planes[3][c], node.planes[4][c], node.planes[5][c]);
             assert!(lo.cmple(hi).all(), "inverted box in node {i}");
             assert!(lo.cmpge(plo).all() && hi.cmple(phi).all(), "child box outside its parent in node {i}");
             if child & LEAF_BIT != 0 {
@@ -358,6 +359,67 @@ impl Bvh {
             }
         }
     }
+}
+
+/// A ray prepared for slab tests: reciprocal direction, `−origin/direction`, and per axis the
+/// plane row (of [`Node::planes`]) met first.
+struct SlabRay {
+    inv: [f32; 3],
+    oi: [f32; 3],
+    near: [usize; 3],
+    far: [usize; 3],
+}
+
+impl SlabRay {
+    #[inline(always)]
+    fn new(o: Vec3, d: Vec3) -> SlabRay {
+        let inv = [safe_inv(d.x), safe_inv(d.y), safe_inv(d.z)];
+        let oi = [-o.x * inv[0], -o.y * inv[1], -o.z * inv[2]];
+        // The sign of the reciprocal, not of the direction: -0.0 has a negative reciprocal.
+        let near = [0, 1, 2].map(|a| if inv[a] >= 0.0 { a } else { a + 3 });
+        let far = near.map(|n| if n < 3 { n + 3 } else { n - 3 });
+        SlabRay { inv, oi, near, far }
+    }
+}
+
+/// Which of the node's eight children the ray enters within `[t_min, t_max]`, as a bit mask,
+/// with each child's entry distance in `tnear`.
+#[inline(always)]
+fn node_hits(node: &Node, r: &SlabRay, t_min: f32, t_max: f32, tnear: &mut [f32; 8]) -> u32 {
+    let mut t0 = [t_min; 8];
+    let mut t1 = [t_max; 8];
+    for a in 0..3 {
+        let (np, fp) = (&node.planes[r.near[a]], &node.planes[r.far[a]]);
+        for c in 0..8 {
+            t0[c] = t0[c].max(np[c] * r.inv[a] + r.oi[a]);
+            t1[c] = t1[c].min((fp[c] * r.inv[a] + r.oi[a]) * BOX_EXIT_SLACK);
+        }
+    }
+    let mut mask = 0u32;
+    for c in 0..8 {
+        mask |= ((t0[c] <= t1[c]) as u32) << c;
+    }
+    *tnear = t0;
+    mask
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn node_hits_avx2(node: &Node, r: &SlabRay, t_min: f32, t_max: f32, tnear: &mut [f32; 8]) -> u32 {
+    use std::arch::x86_64::*;
+    let mut t0 = _mm256_set1_ps(t_min);
+    let mut t1 = _mm256_set1_ps(t_max);
+    for a in 0..3 {
+        let ia = _mm256_set1_ps(r.inv[a]);
+        let oa = _mm256_set1_ps(r.oi[a]);
+        let np = _mm256_load_ps(node.planes[r.near[a]].as_ptr());
+        let fp = _mm256_load_ps(node.planes[r.far[a]].as_ptr());
+        t0 = _mm256_max_ps(t0, _mm256_fmadd_ps(np, ia, oa));
+        t1 = _mm256_min_ps(t1, _mm256_mul_ps(_mm256_fmadd_ps(fp, ia, oa), _mm256_set1_ps(BOX_EXIT_SLACK)));
+    }
+    _mm256_storeu_ps(tnear.as_mut_ptr(), t0);
+    _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(t0, t1)) as u32
 }
 
 /// Möller–Trumbore with edge-inclusive barycentric tests; `(t, u, v)` for `t_min < t < t_max`.
