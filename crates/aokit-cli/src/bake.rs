@@ -1,8 +1,8 @@
 //! `aokit bake`: per-vertex AO into PLY or glTF.
 
 use crate::common::{self, AoOptions};
-use aokit::method::{Params, Receivers};
 use aokit::mesh::io::{write_gltf, write_ply};
+use aokit::method::{Params, Receivers};
 use aokit::registry;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -35,17 +35,26 @@ enum OutputKind {
 }
 
 fn output_kind(path: &Path) -> anyhow::Result<OutputKind> {
-    match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
+    match path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+        .as_deref()
+    {
         Some("ply") => Ok(OutputKind::Ply),
         Some("glb") | Some("gltf") => Ok(OutputKind::Gltf),
-        _ => anyhow::bail!("{}: unknown output extension (expected .ply, .glb or .gltf)", path.display()),
+        _ => anyhow::bail!(
+            "{}: unknown output extension (expected .ply, .glb or .gltf)",
+            path.display()
+        ),
     }
 }
 
 pub fn run(a: BakeArgs) -> anyhow::Result<()> {
     a.ao.setup_threads()?;
     let kind = output_kind(&a.output)?;
-    let params = a.ao.params_for(&a.method, &Params::parse_list(&a.params)?)?;
+    let params =
+        a.ao.params_for(&a.method, &Params::parse_list(&a.params)?)?;
     let mut method = registry::create(&a.method, &params)?;
     let (scene, load_s) = common::load(&a.input, a.ao.quiet)?;
     let summary = bake_scene(&scene, method.as_mut(), &a.output, kind, a.ao.quiet)?;
@@ -118,7 +127,14 @@ pub fn compute(
     pb.finish_and_clear();
     let used = mesh.used_vertices();
     let n_used = used.iter().filter(|&&u| u).count();
-    let mean = out.visibility.iter().zip(&used).filter(|(_, &u)| u).map(|(&v, _)| v as f64).sum::<f64>() / n_used.max(1) as f64;
+    let mean = out
+        .visibility
+        .iter()
+        .zip(&used)
+        .filter(|(_, &u)| u)
+        .map(|(&v, _)| v as f64)
+        .sum::<f64>()
+        / n_used.max(1) as f64;
     let summary = BakeSummary {
         vertices: mesh.vertex_count(),
         unused: mesh.vertex_count() - n_used,

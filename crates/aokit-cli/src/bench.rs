@@ -41,7 +41,13 @@ pub enum BenchCommand {
 
 pub fn run(c: BenchCommand) -> anyhow::Result<()> {
     match c {
-        BenchCommand::Rays { input, output, per_vertex, tmax_fraction, seed } => {
+        BenchCommand::Rays {
+            input,
+            output,
+            per_vertex,
+            tmax_fraction,
+            seed,
+        } => {
             let (scene, _) = common::load(&input, true)?;
             let mesh = scene.world_mesh();
             let bvh = Bvh::new(&mesh.positions, &mesh.triangles);
@@ -71,22 +77,41 @@ pub fn run(c: BenchCommand) -> anyhow::Result<()> {
                 }
                 Ok(())
             })?;
-            println!("{}", serde_json::json!({"rays": count, "output": output.display().to_string(), "t_max": if tmax.is_finite() { serde_json::json!(tmax) } else { serde_json::json!("inf") }}));
+            println!(
+                "{}",
+                serde_json::json!({"rays": count, "output": output.display().to_string(), "t_max": if tmax.is_finite() { serde_json::json!(tmax) } else { serde_json::json!("inf") }})
+            );
             Ok(())
         }
-        BenchCommand::Trace { input, rays, repeat, threads } => {
+        BenchCommand::Trace {
+            input,
+            rays,
+            repeat,
+            threads,
+        } => {
             common::setup_threads(threads)?;
             let (scene, _) = common::load(&input, true)?;
             let mesh = scene.world_mesh();
-            let bytes = std::fs::read(&rays).map_err(|e| anyhow::anyhow!("{}: {e}", rays.display()))?;
+            let bytes =
+                std::fs::read(&rays).map_err(|e| anyhow::anyhow!("{}: {e}", rays.display()))?;
             if bytes.len() < 16 || &bytes[..8] != MAGIC {
-                anyhow::bail!("{}: not an aokit ray file (expected AORAYS01)", rays.display());
+                anyhow::bail!(
+                    "{}: not an aokit ray file (expected AORAYS01)",
+                    rays.display()
+                );
             }
             let count = u64::from_le_bytes(bytes[8..16].try_into().unwrap()) as usize;
             if bytes.len() != 16 + count * 32 {
-                anyhow::bail!("{}: truncated ray file ({} rays announced)", rays.display(), count);
+                anyhow::bail!(
+                    "{}: truncated ray file ({} rays announced)",
+                    rays.display(),
+                    count
+                );
             }
-            let data: Vec<f32> = bytes[16..].chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect();
+            let data: Vec<f32> = bytes[16..]
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+                .collect();
             let mut builds = Vec::new();
             let mut bvh = None;
             for _ in 0..5 {
@@ -106,7 +131,12 @@ pub fn run(c: BenchCommand) -> anyhow::Result<()> {
                         chunk
                             .chunks_exact(8)
                             .filter(|r| {
-                                bvh.occluded(Vec3::new(r[0], r[1], r[2]), Vec3::new(r[3], r[4], r[5]), r[6], r[7])
+                                bvh.occluded(
+                                    Vec3::new(r[0], r[1], r[2]),
+                                    Vec3::new(r[3], r[4], r[5]),
+                                    r[6],
+                                    r[7],
+                                )
                             })
                             .count()
                     })

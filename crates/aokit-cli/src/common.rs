@@ -42,14 +42,22 @@ impl AoOptions {
         let info = aokit::registry::methods()
             .into_iter()
             .find(|m| m.name == method)
-            .ok_or_else(|| aokit::registry::create(method, &Params::new()).err().unwrap())?;
+            .ok_or_else(|| {
+                aokit::registry::create(method, &Params::new())
+                    .err()
+                    .unwrap()
+            })?;
         let declares = |n: &str| info.params.iter().any(|p| p.name == n);
         let mut p = Params::new();
         if declares("samples") {
             p = p.with("samples", self.samples);
         }
         if declares("max_distance") {
-            p = p.with("max_distance", self.max_distance.map_or("inf".to_string(), |d| d.to_string()));
+            p = p.with(
+                "max_distance",
+                self.max_distance
+                    .map_or("inf".to_string(), |d| d.to_string()),
+            );
         }
         if declares("seed") {
             p = p.with("seed", self.seed);
@@ -70,7 +78,9 @@ pub fn setup_threads(threads: Option<usize>) -> anyhow::Result<()> {
         if t == 0 {
             anyhow::bail!("--threads must be at least 1");
         }
-        rayon::ThreadPoolBuilder::new().num_threads(t).build_global()?;
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(t)
+            .build_global()?;
     }
     Ok(())
 }
@@ -108,7 +118,11 @@ pub fn load(path: &Path, quiet: bool) -> anyhow::Result<(Scene, f64)> {
 pub fn parse_vec3(s: &str) -> Result<glam::Vec3, String> {
     let v: Vec<f32> = s
         .split(',')
-        .map(|c| c.trim().parse::<f32>().map_err(|_| format!("'{s}' is not x,y,z")))
+        .map(|c| {
+            c.trim()
+                .parse::<f32>()
+                .map_err(|_| format!("'{s}' is not x,y,z"))
+        })
         .collect::<Result<_, _>>()?;
     match v.as_slice() {
         [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok(glam::Vec3::new(*x, *y, *z)),

@@ -35,7 +35,9 @@ fn parse_rows(s: &str, max_distance: f32, seed: u64) -> anyhow::Result<Vec<RowSp
     let mut rows = Vec::new();
     for item in s.split(',').map(str::trim).filter(|s| !s.is_empty()) {
         let (name, rest) = item.split_once(':').unwrap_or((item, ""));
-        let info = aokit::registry::methods().into_iter().find(|m| m.name == name);
+        let info = aokit::registry::methods()
+            .into_iter()
+            .find(|m| m.name == name);
         let mut params = Params::new();
         if let Some(info) = info {
             if info.params.iter().any(|p| p.name == "max_distance") {
@@ -48,7 +50,15 @@ fn parse_rows(s: &str, max_distance: f32, seed: u64) -> anyhow::Result<Vec<RowSp
         for (k, v) in Params::parse_list(&rest.replace(';', ","))?.0 {
             params.0.insert(k, v);
         }
-        rows.push(RowSpec { method: name.to_string(), preset: if rest.is_empty() { "default".into() } else { rest.to_string() }, params });
+        rows.push(RowSpec {
+            method: name.to_string(),
+            preset: if rest.is_empty() {
+                "default".into()
+            } else {
+                rest.to_string()
+            },
+            params,
+        });
     }
     if rows.is_empty() {
         anyhow::bail!("--methods lists no method");
@@ -59,7 +69,7 @@ fn parse_rows(s: &str, max_distance: f32, seed: u64) -> anyhow::Result<Vec<RowSp
 pub fn run(a: CompareArgs) -> anyhow::Result<()> {
     common::setup_threads(a.threads)?;
     if let Some(d) = a.max_distance {
-        if !(d > 0.0) {
+        if d.is_nan() || d <= 0.0 {
             anyhow::bail!("--max-distance must be positive");
         }
     }
@@ -76,8 +86,20 @@ pub fn run(a: CompareArgs) -> anyhow::Result<()> {
         aokit::registry::create(&r.method, &r.params)?;
     }
     let (scene, _) = common::load(&a.input, a.quiet)?;
-    let pb = common::progress_bar(scene.vertex_count() as u64 * (rows.len() as u64 + 1), "comparing", a.quiet);
-    let report = compare_vertices(&scene, &a.input.display().to_string(), &rows, a.reference_samples, max_distance, a.seed, &|n| pb.inc(n))?;
+    let pb = common::progress_bar(
+        scene.vertex_count() as u64 * (rows.len() as u64 + 1),
+        "comparing",
+        a.quiet,
+    );
+    let report = compare_vertices(
+        &scene,
+        &a.input.display().to_string(),
+        &rows,
+        a.reference_samples,
+        max_distance,
+        a.seed,
+        &|n| pb.inc(n),
+    )?;
     pb.finish_and_clear();
     print!("{}", report.to_markdown());
     if let Some(path) = &a.json {

@@ -2,9 +2,9 @@
 //! `assets/ATTRIBUTION.md`) standing on a ground plane — baked per vertex and rendered.
 
 use crate::common::{self, AoOptions};
-use aokit::method::Params;
 use aokit::mesh::io::{load_bytes, Format};
 use aokit::mesh::shapes::plane_grid;
+use aokit::method::Params;
 use aokit::scene::{Instance, Scene};
 use glam::{Affine3A, Vec3};
 use std::path::PathBuf;
@@ -32,19 +32,25 @@ pub fn demo_scene() -> anyhow::Result<Scene> {
     let (lo, hi) = scene.world_mesh().bounds();
     let centre = Vec3::new((lo.x + hi.x) * 0.5, lo.y, (lo.z + hi.z) * 0.5);
     let half = (hi.x - lo.x).max(hi.z - lo.z) * 1.5;
-    scene.instances.push(Instance { name: "ground".into(), mesh: plane_grid(centre, half, 96), transform: Affine3A::IDENTITY });
+    scene.instances.push(Instance {
+        name: "ground".into(),
+        mesh: plane_grid(centre, half, 96),
+        transform: Affine3A::IDENTITY,
+    });
     Ok(scene)
 }
 
 pub fn run(a: DemoArgs) -> anyhow::Result<()> {
     a.ao.setup_threads()?;
     let start = Instant::now();
-    std::fs::create_dir_all(&a.output).map_err(|e| anyhow::anyhow!("{}: {e}", a.output.display()))?;
+    std::fs::create_dir_all(&a.output)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", a.output.display()))?;
     let scene = demo_scene()?;
     let ply = a.output.join("demo.ply");
     let glb = a.output.join("demo.glb");
     let png = a.output.join("demo.png");
-    let mut method = aokit::registry::create("reference", &a.ao.params_for("reference", &Params::new())?)?;
+    let mut method =
+        aokit::registry::create("reference", &a.ao.params_for("reference", &Params::new())?)?;
     let (s, values, mesh) = crate::bake::compute(&scene, method.as_mut(), a.ao.quiet)?;
     aokit::mesh::io::write_ply(&ply, &mesh, &values)?;
     aokit::mesh::io::write_gltf(&glb, &mesh, &values)?;
@@ -53,7 +59,15 @@ pub fn run(a: DemoArgs) -> anyhow::Result<()> {
     let camera = aokit::raster::Camera::framing(lo, hi, w as f32 / h as f32, 40.0);
     let mut pixel = a.ao.clone();
     pixel.samples = a.pixel_samples;
-    let (_, secs) = crate::render::render_scene(&scene, &camera, w, h, &pixel.params_for("reference", &Params::new())?, &png, a.ao.quiet)?;
+    let (_, secs) = crate::render::render_scene(
+        &scene,
+        &camera,
+        w,
+        h,
+        &pixel.params_for("reference", &Params::new())?,
+        &png,
+        a.ao.quiet,
+    )?;
     println!(
         "aokit demo: Stanford bunny on a ground plane, {} vertices, {} triangles\n  per-vertex AO ({} rays/vertex, {:.2} s, {}): {}\n  same as glTF (COLOR_0): {}\n  rendered {}x{} at {} rays/pixel ({:.2} s): {}\n  total {:.1} s",
         s.vertices,

@@ -13,7 +13,11 @@ use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "aokit", version, about = "Ambient occlusion for triangle meshes (visibility: 1 = open, 0 = blocked)")]
+#[command(
+    name = "aokit",
+    version,
+    about = "Ambient occlusion for triangle meshes (visibility: 1 = open, 0 = blocked)"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

@@ -46,7 +46,11 @@ impl ViewArgs {
         let cam = Camera {
             eye: self.eye.unwrap_or(framed.eye),
             target: self.target.unwrap_or(framed.target),
-            up: if self.eye.is_some() || self.target.is_some() { self.up } else { framed.up },
+            up: if self.eye.is_some() || self.target.is_some() {
+                self.up
+            } else {
+                framed.up
+            },
             fov_y_deg: self.fov,
         };
         cam.validate().map_err(|e| anyhow::anyhow!("camera: {e}"))?;
@@ -61,7 +65,9 @@ pub fn run(a: RenderArgs) -> anyhow::Result<()> {
     let params = a.ao.params_for("reference", &Params::new())?;
     let (scene, _) = common::load(&a.input, a.ao.quiet)?;
     let camera = a.view.camera(&scene, a.width, a.height)?;
-    let (rays, secs) = render_scene(&scene, &camera, a.width, a.height, &params, &a.output, a.ao.quiet)?;
+    let (rays, secs) = render_scene(
+        &scene, &camera, a.width, a.height, &params, &a.output, a.ao.quiet,
+    )?;
     if !a.ao.quiet {
         eprintln!(
             "{}: {}x{} pixels, {} rays in {:.2} s ({}); wrote {}",
@@ -80,7 +86,10 @@ pub fn run(a: RenderArgs) -> anyhow::Result<()> {
 pub fn check_png(path: &Path) -> anyhow::Result<()> {
     match path.extension().and_then(|e| e.to_str()) {
         Some(e) if e.eq_ignore_ascii_case("png") => Ok(()),
-        _ => anyhow::bail!("{}: unknown output extension (expected .png)", path.display()),
+        _ => anyhow::bail!(
+            "{}: unknown output extension (expected .png)",
+            path.display()
+        ),
     }
 }
 
@@ -105,7 +114,14 @@ pub fn render_scene(
     method.prepare(scene)?;
     let pb = common::progress_bar(width as u64 * height as u64, "rendering", quiet);
     let t = Instant::now();
-    let out = method.evaluate(&Receivers::Pixels { camera, width, height }, &|n| pb.inc(n))?;
+    let out = method.evaluate(
+        &Receivers::Pixels {
+            camera,
+            width,
+            height,
+        },
+        &|n| pb.inc(n),
+    )?;
     let secs = t.elapsed().as_secs_f64();
     pb.finish_and_clear();
     aokit::mesh::io::write_png_gray16(output, width, height, &out.visibility)?;

@@ -4,11 +4,17 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn aokit(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_aokit")).args(args).output().expect("aokit runs")
+    Command::new(env!("CARGO_BIN_EXE_aokit"))
+        .args(args)
+        .output()
+        .expect("aokit runs")
 }
 
 fn bunny() -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/stanford-bunny.obj").display().to_string()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../assets/stanford-bunny.obj")
+        .display()
+        .to_string()
 }
 
 fn p(dir: &tempfile::TempDir, name: &str) -> PathBuf {
@@ -20,11 +26,25 @@ fn small_scene(dir: &tempfile::TempDir) -> String {
     let path = p(dir, "small.obj");
     let mut s = String::from("v -3 0 -3\nv 3 0 -3\nv 3 0 3\nv -3 0 3\nf 1 3 2\nf 1 4 3\n");
     for k in 0..8 {
-        s += &format!("v {} {} {}\n", if k & 1 != 0 { 0.5 } else { -0.5 }, if k & 2 != 0 { 1.0 } else { 0.0 }, if k & 4 != 0 { 0.5 } else { -0.5 });
+        s += &format!(
+            "v {} {} {}\n",
+            if k & 1 != 0 { 0.5 } else { -0.5 },
+            if k & 2 != 0 { 1.0 } else { 0.0 },
+            if k & 4 != 0 { 0.5 } else { -0.5 }
+        );
     }
-    for q in [[0, 4, 6, 2], [1, 3, 7, 5], [0, 1, 5, 4], [2, 6, 7, 3], [4, 5, 7, 6]] {
+    for q in [
+        [0, 4, 6, 2],
+        [1, 3, 7, 5],
+        [0, 1, 5, 4],
+        [2, 6, 7, 3],
+        [4, 5, 7, 6],
+    ] {
         let q = q.map(|i| i + 5);
-        s += &format!("f {} {} {}\nf {} {} {}\n", q[0], q[1], q[2], q[0], q[2], q[3]);
+        s += &format!(
+            "f {} {} {}\nf {} {} {}\n",
+            q[0], q[1], q[2], q[0], q[2], q[3]
+        );
     }
     std::fs::write(&path, s).unwrap();
     path.display().to_string()
@@ -34,7 +54,16 @@ fn small_scene(dir: &tempfile::TempDir) -> String {
 fn bake_writes_ply_and_reports_json() {
     let dir = tempfile::tempdir().unwrap();
     let out = p(&dir, "bunny.ply");
-    let r = aokit(&["bake", &bunny(), "-o", out.to_str().unwrap(), "--samples", "32", "--json", "--quiet"]);
+    let r = aokit(&[
+        "bake",
+        &bunny(),
+        "-o",
+        out.to_str().unwrap(),
+        "--samples",
+        "32",
+        "--json",
+        "--quiet",
+    ]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let j: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
     assert_eq!(j["vertices"], 35947);
@@ -53,14 +82,42 @@ fn bake_to_glb_render_and_compare_a_small_scene() {
     let dir = tempfile::tempdir().unwrap();
     let input = small_scene(&dir);
     let glb = p(&dir, "s.glb");
-    let r = aokit(&["bake", &input, "-o", glb.to_str().unwrap(), "--samples", "64", "--max-distance", "2", "--seed", "3", "--threads", "1"]);
+    let r = aokit(&[
+        "bake",
+        &input,
+        "-o",
+        glb.to_str().unwrap(),
+        "--samples",
+        "64",
+        "--max-distance",
+        "2",
+        "--seed",
+        "3",
+        "--threads",
+        "1",
+    ]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     assert!(std::fs::read(&glb).unwrap().starts_with(b"glTF"));
     let stderr = String::from_utf8_lossy(&r.stderr);
-    assert!(stderr.contains("12 vertices (0 unused") && stderr.contains("wrote"), "{stderr}");
+    assert!(
+        stderr.contains("12 vertices (0 unused") && stderr.contains("wrote"),
+        "{stderr}"
+    );
 
     let png = p(&dir, "s.png");
-    let r = aokit(&["render", &input, "-o", png.to_str().unwrap(), "--width", "40", "--height", "30", "--samples", "16", "--quiet"]);
+    let r = aokit(&[
+        "render",
+        &input,
+        "-o",
+        png.to_str().unwrap(),
+        "--width",
+        "40",
+        "--height",
+        "30",
+        "--samples",
+        "16",
+        "--quiet",
+    ]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let bytes = std::fs::read(&png).unwrap();
     assert!(bytes.starts_with(b"\x89PNG"));
@@ -68,11 +125,20 @@ fn bake_to_glb_render_and_compare_a_small_scene() {
     assert_eq!(&bytes[16..26], &[0, 0, 0, 40, 0, 0, 0, 30, 16, 0]);
 
     let json = p(&dir, "c.json");
-    let r = aokit(&["compare", &input, "--reference-samples", "1024", "--json", json.to_str().unwrap(), "--quiet"]);
+    let r = aokit(&[
+        "compare",
+        &input,
+        "--reference-samples",
+        "1024",
+        "--json",
+        json.to_str().unwrap(),
+        "--quiet",
+    ]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let table = String::from_utf8_lossy(&r.stdout);
     assert!(table.contains("| method | parameters | precompute s | evaluate s | memory bytes | RMSE | MAE | max abs error | bias |"), "{table}");
-    let j: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     assert_eq!(j["receivers"], 12, "4 ground and 8 box vertices, all used");
     assert_eq!(j["reference"]["samples"], 1024);
     let rows = j["rows"].as_array().unwrap();
@@ -80,7 +146,18 @@ fn bake_to_glb_render_and_compare_a_small_scene() {
     let rmse: Vec<f64> = rows.iter().map(|r| r["rmse"].as_f64().unwrap()).collect();
     // More samples, less error: 16 → 256 spp should cut the RMSE by well over half.
     assert!(rmse[2] < rmse[0] * 0.5, "{rmse:?}");
-    for key in ["method", "preset", "params", "precompute_s", "evaluate_s", "memory_bytes", "rmse", "mae", "max_abs", "bias"] {
+    for key in [
+        "method",
+        "preset",
+        "params",
+        "precompute_s",
+        "evaluate_s",
+        "memory_bytes",
+        "rmse",
+        "mae",
+        "max_abs",
+        "bias",
+    ] {
         assert!(rows[0].get(key).is_some(), "row field {key}");
     }
 }
@@ -89,13 +166,25 @@ fn bake_to_glb_render_and_compare_a_small_scene() {
 fn demo_writes_ply_glb_and_png() {
     let dir = tempfile::tempdir().unwrap();
     let out = p(&dir, "demo");
-    let r = aokit(&["demo", "-o", out.to_str().unwrap(), "--samples", "32", "--pixel-samples", "4", "--quiet"]);
+    let r = aokit(&[
+        "demo",
+        "-o",
+        out.to_str().unwrap(),
+        "--samples",
+        "32",
+        "--pixel-samples",
+        "4",
+        "--quiet",
+    ]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     for f in ["demo.ply", "demo.glb", "demo.png"] {
         assert!(out.join(f).exists(), "{f} missing");
     }
     let text = String::from_utf8_lossy(&r.stdout);
-    assert!(text.contains("demo.png") && text.contains("Stanford bunny"), "{text}");
+    assert!(
+        text.contains("demo.png") && text.contains("Stanford bunny"),
+        "{text}"
+    );
 }
 
 #[test]
@@ -122,20 +211,45 @@ fn bad_input_exits_2_with_one_line_and_no_output() {
         assert_eq!(r.status.code(), Some(2), "{input}");
         let err = String::from_utf8_lossy(&r.stderr);
         assert_eq!(err.trim_end().lines().count(), 1, "{input}: {err}");
-        assert!(err.contains(input.as_str()) && err.contains(needle), "{input}: {err}");
+        assert!(
+            err.contains(input.as_str()) && err.contains(needle),
+            "{input}: {err}"
+        );
         assert!(!out.exists(), "{input}: output left behind");
     }
     // A bad output extension and a bad parameter fail before any work.
     let r = aokit(&["bake", &bunny(), "-o", p(&dir, "out.txt").to_str().unwrap()]);
     assert_eq!(r.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&r.stderr).contains("out.txt: unknown output extension"));
-    let r = aokit(&["bake", &bunny(), "-o", p(&dir, "o.ply").to_str().unwrap(), "--params", "bogus=1"]);
+    let r = aokit(&[
+        "bake",
+        &bunny(),
+        "-o",
+        p(&dir, "o.ply").to_str().unwrap(),
+        "--params",
+        "bogus=1",
+    ]);
     assert_eq!(r.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&r.stderr).contains("unknown parameter 'bogus'"));
-    let r = aokit(&["bake", &bunny(), "-o", p(&dir, "o.ply").to_str().unwrap(), "--method", "magic"]);
+    let r = aokit(&[
+        "bake",
+        &bunny(),
+        "-o",
+        p(&dir, "o.ply").to_str().unwrap(),
+        "--method",
+        "magic",
+    ]);
     assert_eq!(r.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&r.stderr).contains("unknown method 'magic'"));
     // Nothing but the inputs remains in the folder.
-    let names: Vec<String> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
-    assert!(names.iter().all(|n| !n.starts_with("out") && !n.starts_with("o.") && !n.contains(".tmp")), "{names:?}");
+    let names: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(
+        names
+            .iter()
+            .all(|n| !n.starts_with("out") && !n.starts_with("o.") && !n.contains(".tmp")),
+        "{names:?}"
+    );
 }

@@ -45,7 +45,14 @@ mod tests {
     /// The Monte-Carlo-checked values of the ERRATA: (α°, β°) → A.
     #[test]
     fn matches_the_checked_values() {
-        for (a, b, want) in [(30.0, 0.0, 0.2500), (30.0, 60.0, 0.1250), (30.0, 90.0, 0.0288), (60.0, 45.0, 0.5395), (20.0, 100.0, 0.0017), (45.0, 120.0, 0.0074)] {
+        for (a, b, want) in [
+            (30.0, 0.0, 0.2500),
+            (30.0, 60.0, 0.1250),
+            (30.0, 90.0, 0.0288),
+            (60.0, 45.0, 0.5395),
+            (20.0, 100.0, 0.0017),
+            (45.0, 120.0, 0.0074),
+        ] {
             let (a, b): (f64, f64) = (f64::to_radians(a), f64::to_radians(b));
             let got = cap_occlusion(b.cos(), a.sin().powi(2));
             assert!((got - want).abs() < 6e-5, "α={a} β={b}: {got} vs {want}");

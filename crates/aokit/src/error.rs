@@ -26,7 +26,11 @@ pub struct Error {
 
 impl Error {
     pub fn new(kind: ErrorKind, message: impl Into<String>) -> Self {
-        Self { kind, path: None, message: one_line(message.into()) }
+        Self {
+            kind,
+            path: None,
+            message: one_line(message.into()),
+        }
     }
 
     pub fn format(message: impl Into<String>) -> Self {

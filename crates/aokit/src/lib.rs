@@ -24,9 +24,9 @@
 pub mod cap;
 pub mod error;
 pub mod eval;
+pub mod mesh;
 pub mod method;
 pub mod methods;
-pub mod mesh;
 pub mod raster;
 pub mod raytrace;
 pub mod registry;

@@ -24,8 +24,15 @@ pub enum ReceiverKind {
 #[derive(Debug, Clone, Copy)]
 pub enum Receivers<'a> {
     Vertices,
-    Points { positions: &'a [Vec3], normals: &'a [Vec3] },
-    Pixels { camera: &'a Camera, width: u32, height: u32 },
+    Points {
+        positions: &'a [Vec3],
+        normals: &'a [Vec3],
+    },
+    Pixels {
+        camera: &'a Camera,
+        width: u32,
+        height: u32,
+    },
 }
 
 impl Receivers<'_> {
@@ -134,21 +141,32 @@ impl Params {
 
     fn raw<'a>(&'a self, name: &str, specs: &'a [ParamSpec]) -> &'a str {
         self.0.get(name).map(String::as_str).unwrap_or_else(|| {
-            specs.iter().find(|s| s.name == name).map(|s| s.default).expect("parameter is declared")
+            specs
+                .iter()
+                .find(|s| s.name == name)
+                .map(|s| s.default)
+                .expect("parameter is declared")
         })
     }
 
     pub fn get_u64(&self, name: &str, specs: &[ParamSpec]) -> Result<u64> {
         let s = self.raw(name, specs);
-        s.parse()
-            .map_err(|_| Error::parameter(format!("parameter '{name}': '{s}' is not a non-negative integer")))
+        s.parse().map_err(|_| {
+            Error::parameter(format!(
+                "parameter '{name}': '{s}' is not a non-negative integer"
+            ))
+        })
     }
 
     /// A float; `inf` (or `unbounded`) is accepted where a distance may be unbounded.
     pub fn get_f32(&self, name: &str, specs: &[ParamSpec]) -> Result<f32> {
         let s = self.raw(name, specs);
-        let v: f32 = if s.eq_ignore_ascii_case("unbounded") { f32::INFINITY } else {
-            s.parse().map_err(|_| Error::parameter(format!("parameter '{name}': '{s}' is not a number")))?
+        let v: f32 = if s.eq_ignore_ascii_case("unbounded") {
+            f32::INFINITY
+        } else {
+            s.parse().map_err(|_| {
+                Error::parameter(format!("parameter '{name}': '{s}' is not a number"))
+            })?
         };
         if v.is_nan() {
             return Err(Error::parameter(format!("parameter '{name}' is NaN")));

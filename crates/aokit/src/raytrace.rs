@@ -95,11 +95,19 @@ impl Bvh {
             .iter()
             .map(|t| {
                 let [a, b, c] = t.map(|i| positions[i as usize].into());
-                Triangle { v0: a, v1: b, v2: c }
+                Triangle {
+                    v0: a,
+                    v1: b,
+                    v2: c,
+                }
             })
             .collect();
         let (lo, hi) = crate::mesh::bounds_of(positions);
-        let magnitude = if positions.is_empty() { 0.0 } else { lo.abs().max(hi.abs()).max_element() };
+        let magnitude = if positions.is_empty() {
+            0.0
+        } else {
+            lo.abs().max(hi.abs()).max_element()
+        };
         let mut bvh = Bvh {
             nodes: Vec::new(),
             tris: Vec::new(),
@@ -120,12 +128,23 @@ impl Bvh {
             .iter()
             .map(|&i| {
                 let t = &soup[i as usize];
-                Tri { v0: t.v0.into(), e1: (t.v1 - t.v0).into(), e2: (t.v2 - t.v0).into() }
+                Tri {
+                    v0: t.v0.into(),
+                    e1: (t.v1 - t.v0).into(),
+                    e2: (t.v2 - t.v0).into(),
+                }
             })
             .collect();
         bvh.nodes = vec![
             Node {
-                planes: [[f32::INFINITY; 8], [f32::INFINITY; 8], [f32::INFINITY; 8], [f32::NEG_INFINITY; 8], [f32::NEG_INFINITY; 8], [f32::NEG_INFINITY; 8]],
+                planes: [
+                    [f32::INFINITY; 8],
+                    [f32::INFINITY; 8],
+                    [f32::INFINITY; 8],
+                    [f32::NEG_INFINITY; 8],
+                    [f32::NEG_INFINITY; 8],
+                    [f32::NEG_INFINITY; 8]
+                ],
                 child: [EMPTY; 8]
             };
             cw.nodes.len()
@@ -153,7 +172,7 @@ impl Bvh {
                         hi = hi.max(v.into());
                     }
                 }
-                debug_assert!(count >= 1 && count < 8 && first < (1 << 28));
+                debug_assert!((1..8).contains(&count) && first < (1 << 28));
                 (lo, hi, LEAF_BIT | (count << 28) | first)
             } else {
                 let j = src.child_node_index(c) as usize;
@@ -211,7 +230,8 @@ impl Bvh {
                 return unsafe { self.occluded_avx2(origin, dir, t_min, t_max) };
             }
         }
-        self.traverse::<true, false>(origin, dir, t_min, t_max).is_some()
+        self.traverse::<true, false>(origin, dir, t_min, t_max)
+            .is_some()
     }
 
     /// The nearest hit at `t_min < t < t_max`, if any.
@@ -230,7 +250,8 @@ impl Bvh {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     unsafe fn occluded_avx2(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> bool {
-        self.traverse::<true, true>(origin, dir, t_min, t_max).is_some()
+        self.traverse::<true, true>(origin, dir, t_min, t_max)
+            .is_some()
     }
 
     #[cfg(target_arch = "x86_64")]
@@ -242,12 +263,23 @@ impl Bvh {
     /// The traversal kernel. `ANY`: stop at the first hit (the triangle id is then arbitrary).
     /// `AVX`: test the eight child boxes with AVX2 intrinsics (only called where the CPU has them).
     #[inline(always)]
-    fn traverse<const ANY: bool, const AVX: bool>(&self, o: Vec3, d: Vec3, t_min: f32, t_max: f32) -> Option<Hit> {
-        if self.nodes.is_empty() || !(t_max > t_min) {
+    fn traverse<const ANY: bool, const AVX: bool>(
+        &self,
+        o: Vec3,
+        d: Vec3,
+        t_min: f32,
+        t_max: f32,
+    ) -> Option<Hit> {
+        if self.nodes.is_empty() || t_max.is_nan() || t_min.is_nan() || t_max <= t_min {
             return None;
         }
         let ray = SlabRay::new(o, d);
-        let mut best = Hit { t: t_max, triangle: u32::MAX, u: 0.0, v: 0.0 };
+        let mut best = Hit {
+            t: t_max,
+            triangle: u32::MAX,
+            u: 0.0,
+            v: 0.0,
+        };
         // Uninitialized on purpose: zeroing 1 KB per ray showed up at 4% of the profile.
         let mut stack = [std::mem::MaybeUninit::<u32>::uninit(); STACK];
         let mut sp = 1usize;
@@ -280,7 +312,12 @@ impl Bvh {
                     let count = ((child >> 28) & 7) as usize;
                     for k in first..first + count {
                         if let Some((t, u, v)) = intersect(&self.tris[k], o, d, t_min, best.t) {
-                            best = Hit { t, triangle: self.tri_ids[k], u, v };
+                            best = Hit {
+                                t,
+                                triangle: self.tri_ids[k],
+                                u,
+                                v,
+                            };
                             if ANY {
                                 return Some(best);
                             }
@@ -320,16 +357,40 @@ impl Bvh {
         }
         let mut seen = vec![0u32; self.tris.len()];
         let mut visited_nodes = 0;
-        self.validate_node(0, Vec3::NEG_INFINITY, Vec3::INFINITY, &mut seen, &mut visited_nodes, 0);
+        self.validate_node(
+            0,
+            Vec3::NEG_INFINITY,
+            Vec3::INFINITY,
+            &mut seen,
+            &mut visited_nodes,
+            0,
+        );
         assert_eq!(visited_nodes, self.nodes.len(), "unreachable nodes");
-        assert!(seen.iter().all(|&s| s == 1), "a triangle is in no leaf or in several");
+        assert!(
+            seen.iter().all(|&s| s == 1),
+            "a triangle is in no leaf or in several"
+        );
         let mut ids = self.tri_ids.clone();
         ids.sort_unstable();
-        assert!(ids.iter().enumerate().all(|(i, &id)| i as u32 == id), "triangle ids are not a permutation");
+        assert!(
+            ids.iter().enumerate().all(|(i, &id)| i as u32 == id),
+            "triangle ids are not a permutation"
+        );
     }
 
-    fn validate_node(&self, i: usize, plo: Vec3, phi: Vec3, seen: &mut [u32], visited: &mut usize, depth: usize) {
-        assert!(depth < STACK / 7, "tree deeper than the traversal stack allows");
+    fn validate_node(
+        &self,
+        i: usize,
+        plo: Vec3,
+        phi: Vec3,
+        seen: &mut [u32],
+        visited: &mut usize,
+        depth: usize,
+    ) {
+        assert!(
+            depth < STACK / 7,
+            "tree deeper than the traversal stack allows"
+        );
         *visited += 1;
         let node = &self.nodes[i];
         for c in 0..8 {
@@ -340,18 +401,27 @@ impl Bvh {
             let lo = Vec3::new(node.planes[0][c], node.planes[1][c], node.planes[2][c]);
             let hi = Vec3::new(node.planes[3][c], node.planes[4][c], node.planes[5][c]);
             assert!(lo.cmple(hi).all(), "inverted box in node {i}");
-            assert!(lo.cmpge(plo).all() && hi.cmple(phi).all(), "child box outside its parent in node {i}");
+            assert!(
+                lo.cmpge(plo).all() && hi.cmple(phi).all(),
+                "child box outside its parent in node {i}"
+            );
             if child & LEAF_BIT != 0 {
                 let first = (child & 0x0fff_ffff) as usize;
                 let count = ((child >> 28) & 7) as usize;
                 assert!(count >= 1);
-                for k in first..first + count {
-                    seen[k] += 1;
-                    let t = &self.tris[k];
+                for (s, t) in seen[first..first + count]
+                    .iter_mut()
+                    .zip(&self.tris[first..first + count])
+                {
+                    *s += 1;
                     for v in [t.v0, t.v0 + t.e1, t.v0 + t.e2] {
                         // v0 + e1 can round by one ulp; allow for it.
-                        let slack = (t.v0.abs().max(v.abs()) + t.e1.abs().max(t.e2.abs())) * (2.0 * f32::EPSILON);
-                        assert!(v.cmpge(lo - slack).all() && v.cmple(hi + slack).all(), "triangle outside its leaf box");
+                        let slack = (t.v0.abs().max(v.abs()) + t.e1.abs().max(t.e2.abs()))
+                            * (2.0 * f32::EPSILON);
+                        assert!(
+                            v.cmpge(lo - slack).all() && v.cmple(hi + slack).all(),
+                            "triangle outside its leaf box"
+                        );
                     }
                 }
             } else {
@@ -406,7 +476,13 @@ fn node_hits(node: &Node, r: &SlabRay, t_min: f32, t_max: f32, tnear: &mut [f32;
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 #[inline]
-unsafe fn node_hits_avx2(node: &Node, r: &SlabRay, t_min: f32, t_max: f32, tnear: &mut [f32; 8]) -> u32 {
+unsafe fn node_hits_avx2(
+    node: &Node,
+    r: &SlabRay,
+    t_min: f32,
+    t_max: f32,
+    tnear: &mut [f32; 8],
+) -> u32 {
     use std::arch::x86_64::*;
     let mut t0 = _mm256_set1_ps(t_min);
     let mut t1 = _mm256_set1_ps(t_max);
@@ -416,7 +492,10 @@ unsafe fn node_hits_avx2(node: &Node, r: &SlabRay, t_min: f32, t_max: f32, tnear
         let np = _mm256_load_ps(node.planes[r.near[a]].as_ptr());
         let fp = _mm256_load_ps(node.planes[r.far[a]].as_ptr());
         t0 = _mm256_max_ps(t0, _mm256_fmadd_ps(np, ia, oa));
-        t1 = _mm256_min_ps(t1, _mm256_mul_ps(_mm256_fmadd_ps(fp, ia, oa), _mm256_set1_ps(BOX_EXIT_SLACK)));
+        t1 = _mm256_min_ps(
+            t1,
+            _mm256_mul_ps(_mm256_fmadd_ps(fp, ia, oa), _mm256_set1_ps(BOX_EXIT_SLACK)),
+        );
     }
     _mm256_storeu_ps(tnear.as_mut_ptr(), t0);
     _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(t0, t1)) as u32

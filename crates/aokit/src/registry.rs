@@ -21,10 +21,16 @@ pub fn methods() -> Vec<&'static MethodInfo> {
 
 /// Builds method `name` with `params`, rejecting unknown names and parameters.
 pub fn create(name: &str, params: &Params) -> Result<Box<dyn AoMethod>> {
-    let entry = ENTRIES.iter().find(|e| (e.info)().name == name).ok_or_else(|| {
-        let known: Vec<_> = methods().iter().map(|m| m.name).collect();
-        Error::parameter(format!("unknown method '{name}' (known: {})", known.join(", ")))
-    })?;
+    let entry = ENTRIES
+        .iter()
+        .find(|e| (e.info)().name == name)
+        .ok_or_else(|| {
+            let known: Vec<_> = methods().iter().map(|m| m.name).collect();
+            Error::parameter(format!(
+                "unknown method '{name}' (known: {})",
+                known.join(", ")
+            ))
+        })?;
     let info = (entry.info)();
     params.check_names(info.name, info.params)?;
     (entry.create)(params)
@@ -36,11 +42,27 @@ mod tests {
 
     #[test]
     fn unknown_names_and_parameters_are_rejected() {
-        assert!(create("nope", &Params::new()).err().unwrap().message.contains("unknown method 'nope'"));
-        let e = create("reference", &Params::new().with("sampels", 4)).err().unwrap();
-        assert!(e.message.contains("unknown parameter 'sampels'"), "{}", e.message);
-        let e = create("reference", &Params::new().with("samples", "many")).err().unwrap();
-        assert!(e.message.contains("not a non-negative integer"), "{}", e.message);
+        assert!(create("nope", &Params::new())
+            .err()
+            .unwrap()
+            .message
+            .contains("unknown method 'nope'"));
+        let e = create("reference", &Params::new().with("sampels", 4))
+            .err()
+            .unwrap();
+        assert!(
+            e.message.contains("unknown parameter 'sampels'"),
+            "{}",
+            e.message
+        );
+        let e = create("reference", &Params::new().with("samples", "many"))
+            .err()
+            .unwrap();
+        assert!(
+            e.message.contains("not a non-negative integer"),
+            "{}",
+            e.message
+        );
         assert!(create("reference", &Params::new().with("samples", 16)).is_ok());
     }
 }

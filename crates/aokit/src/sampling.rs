@@ -21,7 +21,9 @@ pub struct Rng {
 
 impl Rng {
     pub fn new(seed: u64, stream: u64) -> Self {
-        Rng { state: mix64(seed ^ mix64(stream.wrapping_add(0x9e37_79b9_7f4a_7c15))) }
+        Rng {
+            state: mix64(seed ^ mix64(stream.wrapping_add(0x9e37_79b9_7f4a_7c15))),
+        }
     }
 
     #[inline]
@@ -83,7 +85,10 @@ pub fn concentric_disk(u: [f32; 2]) -> [f32; 2] {
     let (r, phi) = if a.abs() > b.abs() {
         (a, std::f32::consts::FRAC_PI_4 * (b / a))
     } else {
-        (b, std::f32::consts::FRAC_PI_2 - std::f32::consts::FRAC_PI_4 * (a / b))
+        (
+            b,
+            std::f32::consts::FRAC_PI_2 - std::f32::consts::FRAC_PI_4 * (a / b),
+        )
     };
     [r * phi.cos(), r * phi.sin()]
 }
@@ -173,14 +178,25 @@ mod tests {
         }
         stratified_2d(&mut rng, 100 - 1, &mut pts);
         assert_eq!(pts.len(), 99);
-        assert!(pts.iter().all(|p| (0.0..1.0).contains(&p[0]) && (0.0..1.0).contains(&p[1])));
+        assert!(pts
+            .iter()
+            .all(|p| (0.0..1.0).contains(&p[0]) && (0.0..1.0).contains(&p[1])));
     }
 
     #[test]
     fn rng_streams_differ_and_repeat() {
-        let a: Vec<u64> = (0..4).map(|_| 0).scan(Rng::new(5, 1), |r, _: u64| Some(r.next_u64())).collect();
-        let b: Vec<u64> = (0..4).map(|_| 0).scan(Rng::new(5, 1), |r, _: u64| Some(r.next_u64())).collect();
-        let c: Vec<u64> = (0..4).map(|_| 0).scan(Rng::new(5, 2), |r, _: u64| Some(r.next_u64())).collect();
+        let a: Vec<u64> = (0..4)
+            .map(|_| 0)
+            .scan(Rng::new(5, 1), |r, _: u64| Some(r.next_u64()))
+            .collect();
+        let b: Vec<u64> = (0..4)
+            .map(|_| 0)
+            .scan(Rng::new(5, 1), |r, _: u64| Some(r.next_u64()))
+            .collect();
+        let c: Vec<u64> = (0..4)
+            .map(|_| 0)
+            .scan(Rng::new(5, 2), |r, _: u64| Some(r.next_u64()))
+            .collect();
         assert_eq!(a, b);
         assert_ne!(a, c);
     }

@@ -26,7 +26,11 @@ impl Scene {
     /// A scene holding one mesh at the origin.
     pub fn from_mesh(mesh: Mesh, stats: MeshStats) -> Self {
         Scene {
-            instances: vec![Instance { name: "mesh".into(), mesh, transform: Affine3A::IDENTITY }],
+            instances: vec![Instance {
+                name: "mesh".into(),
+                mesh,
+                transform: Affine3A::IDENTITY,
+            }],
             stats,
         }
     }
@@ -51,12 +55,23 @@ impl Scene {
             let normal_matrix = Mat3::from(inst.transform.matrix3).inverse().transpose();
             // A mirroring transform flips the winding; normals stay correct through the matrix.
             let m = Mesh {
-                positions: inst.mesh.positions.iter().map(|&p| inst.transform.transform_point3(p)).collect(),
+                positions: inst
+                    .mesh
+                    .positions
+                    .iter()
+                    .map(|&p| inst.transform.transform_point3(p))
+                    .collect(),
                 normals: inst
                     .mesh
                     .normals
                     .iter()
-                    .map(|&n| if n == Vec3::ZERO { n } else { (normal_matrix * n).normalize_or_zero() })
+                    .map(|&n| {
+                        if n == Vec3::ZERO {
+                            n
+                        } else {
+                            (normal_matrix * n).normalize_or_zero()
+                        }
+                    })
                     .collect(),
                 triangles: inst.mesh.triangles.clone(),
                 uvs: inst.mesh.uvs.clone(),

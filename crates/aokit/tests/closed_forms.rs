@@ -2,9 +2,9 @@
 //! of its own standard errors of the exact value.
 
 use aokit::cap::{cap_occlusion, sphere_occlusion};
-use aokit::method::{no_progress, Params, Receivers};
 use aokit::mesh::shapes::{box_mesh, plane_grid, uv_sphere, well};
 use aokit::mesh::Mesh;
+use aokit::method::{no_progress, Params, Receivers};
 use aokit::registry;
 use aokit::scene::{Instance, Scene};
 use glam::{Affine3A, Vec3};
@@ -14,28 +14,58 @@ fn scene_of(meshes: Vec<Mesh>) -> Scene {
         instances: meshes
             .into_iter()
             .enumerate()
-            .map(|(i, mesh)| Instance { name: format!("m{i}"), mesh, transform: Affine3A::IDENTITY })
+            .map(|(i, mesh)| Instance {
+                name: format!("m{i}"),
+                mesh,
+                transform: Affine3A::IDENTITY,
+            })
             .collect(),
         stats: Default::default(),
     }
 }
 
 /// Reference visibility and standard error at points.
-fn reference_at(scene: &Scene, points: &[(Vec3, Vec3)], samples: u32, max_distance: f32) -> Vec<(f64, f64)> {
-    let params = Params::new().with("samples", samples).with("max_distance", max_distance).with("seed", 11);
+fn reference_at(
+    scene: &Scene,
+    points: &[(Vec3, Vec3)],
+    samples: u32,
+    max_distance: f32,
+) -> Vec<(f64, f64)> {
+    let params = Params::new()
+        .with("samples", samples)
+        .with("max_distance", max_distance)
+        .with("seed", 11);
     let mut m = registry::create("reference", &params).unwrap();
     m.prepare(scene).unwrap();
     let positions: Vec<Vec3> = points.iter().map(|p| p.0).collect();
     let normals: Vec<Vec3> = points.iter().map(|p| p.1).collect();
-    let out = m.evaluate(&Receivers::Points { positions: &positions, normals: &normals }, &no_progress).unwrap();
+    let out = m
+        .evaluate(
+            &Receivers::Points {
+                positions: &positions,
+                normals: &normals,
+            },
+            &no_progress,
+        )
+        .unwrap();
     let se = out.std_error.unwrap();
-    out.visibility.iter().zip(se).map(|(&v, s)| (v as f64, s as f64)).collect()
+    out.visibility
+        .iter()
+        .zip(se)
+        .map(|(&v, s)| (v as f64, s as f64))
+        .collect()
 }
 
 fn assert_within_4se(got: (f64, f64), want: f64, what: &str) {
     let (v, se) = got;
-    assert!(se > 0.0 || v == want, "{what}: zero standard error but {v} != {want}");
-    assert!((v - want).abs() <= 4.0 * se, "{what}: estimate {v:.5} ± {se:.5}, exact {want:.5}");
+    assert!(
+        se > 0.0 || v == want,
+        "{what}: zero standard error but {v} != {want}"
+    );
+    assert!(
+        (v - want).abs() <= 4.0 * se,
+        "{what}: estimate {v:.5} ± {se:.5}, exact {want:.5}"
+    );
 }
 
 const SAMPLES: u32 = 256 * 256;
@@ -43,8 +73,15 @@ const SAMPLES: u32 = 256 * 256;
 /// A point on a large plane under a sphere wholly above its horizon: V = 1 − (r²/d²)(h/d).
 #[test]
 fn sphere_above_a_plane() {
-    for (r, centre) in [(1.0f32, Vec3::new(0.0, 3.0, 0.0)), (0.5, Vec3::new(1.0, 2.0, 0.5)), (2.0, Vec3::new(-3.0, 2.5, 4.0))] {
-        let scene = scene_of(vec![plane_grid(Vec3::ZERO, 50.0, 8), uv_sphere(centre, r, 192, 384)]);
+    for (r, centre) in [
+        (1.0f32, Vec3::new(0.0, 3.0, 0.0)),
+        (0.5, Vec3::new(1.0, 2.0, 0.5)),
+        (2.0, Vec3::new(-3.0, 2.5, 4.0)),
+    ] {
+        let scene = scene_of(vec![
+            plane_grid(Vec3::ZERO, 50.0, 8),
+            uv_sphere(centre, r, 192, 384),
+        ]);
         let (d, h) = (centre.length() as f64, centre.y as f64);
         let want = 1.0 - (r as f64 / d).powi(2) * (h / d);
         let got = reference_at(&scene, &[(Vec3::ZERO, Vec3::Y)], SAMPLES, f32::INFINITY)[0];
@@ -55,7 +92,13 @@ fn sphere_above_a_plane() {
 /// Caps across the horizon, against the exact (clipped) closed form.
 #[test]
 fn sphere_caps_in_general_position() {
-    for (alpha, beta) in [(30.0f64, 60.0f64), (30.0, 90.0), (60.0, 45.0), (20.0, 100.0), (45.0, 120.0)] {
+    for (alpha, beta) in [
+        (30.0f64, 60.0f64),
+        (30.0, 90.0),
+        (60.0, 45.0),
+        (20.0, 100.0),
+        (45.0, 120.0),
+    ] {
         let (a, b) = (alpha.to_radians(), beta.to_radians());
         let d = 2.0;
         let r = d * a.sin();
@@ -72,7 +115,11 @@ fn sphere_caps_in_general_position() {
 /// that the ray-origin offset and near hits scale with the mesh.
 #[test]
 fn cylindrical_well_at_any_scale() {
-    for (scale, offset) in [(1.0f32, Vec3::ZERO), (1e-5, Vec3::ZERO), (1e4, Vec3::new(3e5, -2e5, 1e5))] {
+    for (scale, offset) in [
+        (1.0f32, Vec3::ZERO),
+        (1e-5, Vec3::ZERO),
+        (1e4, Vec3::new(3e5, -2e5, 1e5)),
+    ] {
         for (radius, depth) in [(1.0f32, 1.0f32), (0.5, 2.0)] {
             let mut m = well(radius, depth, 768);
             for p in &mut m.positions {
@@ -81,7 +128,11 @@ fn cylindrical_well_at_any_scale() {
             let scene = scene_of(vec![m]);
             let want = (radius * radius) as f64 / (radius * radius + depth * depth) as f64;
             let got = reference_at(&scene, &[(offset, Vec3::Y)], SAMPLES, f32::INFINITY)[0];
-            assert_within_4se(got, want, &format!("well R={radius} h={depth} scale={scale}"));
+            assert_within_4se(
+                got,
+                want,
+                &format!("well R={radius} h={depth} scale={scale}"),
+            );
         }
     }
 }
@@ -93,7 +144,12 @@ fn wall_of_finite_height() {
     for (d, h) in [(1.0f32, 1.0f32), (0.5, 2.0), (2.0, 0.5)] {
         let w = 1.0e4f32;
         let wall = Mesh::from_parts(
-            vec![Vec3::new(d, 0.0, -w), Vec3::new(d, 0.0, w), Vec3::new(d, h, w), Vec3::new(d, h, -w)],
+            vec![
+                Vec3::new(d, 0.0, -w),
+                Vec3::new(d, 0.0, w),
+                Vec3::new(d, h, w),
+                Vec3::new(d, h, -w),
+            ],
             vec![[0, 1, 2], [0, 2, 3]],
             None,
             None,
@@ -103,7 +159,12 @@ fn wall_of_finite_height() {
         let scene = scene_of(vec![plane_grid(Vec3::ZERO, 20.0, 4), wall]);
         let (d, h) = (d as f64, h as f64);
         let want = (1.0 + d / (d * d + h * h).sqrt()) / 2.0;
-        let got = reference_at(&scene, &[(Vec3::new(0.0, 0.0, 0.3), Vec3::Y)], SAMPLES, f32::INFINITY)[0];
+        let got = reference_at(
+            &scene,
+            &[(Vec3::new(0.0, 0.0, 0.3), Vec3::Y)],
+            SAMPLES,
+            f32::INFINITY,
+        )[0];
         assert_within_4se(got, want, &format!("wall d={d} H={h}"));
     }
 }
@@ -112,12 +173,23 @@ fn wall_of_finite_height() {
 #[test]
 fn closed_box_and_open_plane() {
     let scene = scene_of(vec![box_mesh(Vec3::splat(-1.0), Vec3::splat(1.0), true)]);
-    let inside = [(Vec3::ZERO, Vec3::Y), (Vec3::new(0.9, -0.9, 0.5), Vec3::new(-1.0, 2.0, 0.3).normalize()), (Vec3::new(0.0, -1.0, 0.0), Vec3::Y)];
+    let inside = [
+        (Vec3::ZERO, Vec3::Y),
+        (
+            Vec3::new(0.9, -0.9, 0.5),
+            Vec3::new(-1.0, 2.0, 0.3).normalize(),
+        ),
+        (Vec3::new(0.0, -1.0, 0.0), Vec3::Y),
+    ];
     for (v, se) in reference_at(&scene, &inside, 4096, f32::INFINITY) {
         assert_eq!((v, se), (0.0, 0.0));
     }
     let scene = scene_of(vec![plane_grid(Vec3::ZERO, 1.0, 3)]);
-    let on = [(Vec3::ZERO, Vec3::Y), (Vec3::new(1.0, 0.0, 1.0), Vec3::Y), (Vec3::new(0.2, 0.0, -0.7), Vec3::Y)];
+    let on = [
+        (Vec3::ZERO, Vec3::Y),
+        (Vec3::new(1.0, 0.0, 1.0), Vec3::Y),
+        (Vec3::new(0.2, 0.0, -0.7), Vec3::Y),
+    ];
     for (v, se) in reference_at(&scene, &on, 4096, f32::INFINITY) {
         assert_eq!((v, se), (1.0, 0.0));
     }
@@ -132,12 +204,20 @@ fn max_distance_cuts_occluders_off() {
     let nearest = c.length() - r; // 2.0
     let p = [(Vec3::ZERO, Vec3::Y)];
     let beyond = reference_at(&scene, &p, 16384, nearest * 0.999)[0];
-    assert_eq!(beyond, (1.0, 0.0), "an occluder beyond max_distance must not count");
+    assert_eq!(
+        beyond,
+        (1.0, 0.0),
+        "an occluder beyond max_distance must not count"
+    );
     let inside = reference_at(&scene, &p, 16384, nearest * 1.05)[0];
     assert!(inside.0 < 1.0, "an occluder within max_distance must count");
     // Beyond the sphere's far side the whole sphere counts again.
     let whole = reference_at(&scene, &p, SAMPLES, 10.0)[0];
-    assert_within_4se(whole, 1.0 - sphere_occlusion(1.0, 3.0, 1.0), "sphere with max_distance past it");
+    assert_within_4se(
+        whole,
+        1.0 - sphere_occlusion(1.0, 3.0, 1.0),
+        "sphere with max_distance past it",
+    );
     // Between: rays that reach the sphere's near surface within range. For a ray at angle θ
     // from the axis, the near hit is at t(θ) = d·cos θ − sqrt(r² − d² sin² θ); with range R
     // the blocked set is cos θ ≥ (d² + R² − r²)/(2dR), a cap, cosine-weighted: 1 − cos²θ₀.

@@ -1,6 +1,6 @@
 //! Mesh I/O: each format read, written and read back; glTF node transforms; bad input.
 
-use aokit::mesh::io::{load, write_gltf, write_ply, Format, load_bytes};
+use aokit::mesh::io::{load, load_bytes, write_gltf, write_ply, Format};
 use aokit::mesh::shapes::uv_sphere;
 use aokit::ErrorKind;
 use glam::Vec3;
@@ -25,7 +25,9 @@ fn bunny_obj_keeps_every_input_position_in_order() {
 fn ply_round_trip_keeps_positions_faces_and_values() {
     let dir = tempfile::tempdir().unwrap();
     let m = load(&bunny_path()).unwrap().world_mesh();
-    let values: Vec<f32> = (0..m.vertex_count()).map(|i| (i % 101) as f32 / 100.0).collect();
+    let values: Vec<f32> = (0..m.vertex_count())
+        .map(|i| (i % 101) as f32 / 100.0)
+        .collect();
     let path = dir.path().join("b.ply");
     write_ply(&path, &m, &values).unwrap();
     let back = load(&path).unwrap().world_mesh();
@@ -33,7 +35,9 @@ fn ply_round_trip_keeps_positions_faces_and_values() {
     assert_eq!(back.triangles, m.triangles);
     // The visibility property and the grey colours, read with the PLY crate directly.
     let mut f = std::fs::File::open(&path).unwrap();
-    let ply = ply_rs_bw::parser::Parser::<ply_rs_bw::ply::DefaultElement>::new().read_ply(&mut f).unwrap();
+    let ply = ply_rs_bw::parser::Parser::<ply_rs_bw::ply::DefaultElement>::new()
+        .read_ply(&mut f)
+        .unwrap();
     let verts = &ply.payload["vertex"];
     for i in [0usize, 17, 35946] {
         assert_eq!(verts[i]["visibility"].to_f32_lossy().unwrap(), values[i]);
@@ -58,7 +62,9 @@ fn ascii_ply_with_quads_and_normals() {
 fn gltf_and_glb_round_trip_with_colours() {
     let dir = tempfile::tempdir().unwrap();
     let m = uv_sphere(Vec3::new(1.0, 2.0, 3.0), 0.5, 8, 16);
-    let values: Vec<f32> = (0..m.vertex_count()).map(|i| (i % 7) as f32 / 6.0).collect();
+    let values: Vec<f32> = (0..m.vertex_count())
+        .map(|i| (i % 7) as f32 / 6.0)
+        .collect();
     for name in ["s.glb", "s.gltf"] {
         let path = dir.path().join(name);
         write_gltf(&path, &m, &values).unwrap();
@@ -71,7 +77,10 @@ fn gltf_and_glb_round_trip_with_colours() {
         let reader = prim.reader(|b| Some(&buffers[b.index()].0[..]));
         let colours: Vec<[f32; 3]> = reader.read_colors(0).unwrap().into_rgb_f32().collect();
         assert_eq!(colours.len(), values.len());
-        assert!(colours.iter().zip(&values).all(|(c, &v)| c[0] == v && c[1] == v && c[2] == v));
+        assert!(colours
+            .iter()
+            .zip(&values)
+            .all(|(c, &v)| c[0] == v && c[1] == v && c[2] == v));
     }
 }
 
@@ -90,7 +99,7 @@ fn gltf_node_transforms_are_applied() {
         "scenes": [{"nodes": [0, 1]}],
         "nodes": [
             {"mesh": 0, "translation": [10.0, 0.0, 0.0]},
-            {"rotation": [0.0, 0.0, 0.7071067811865476, 0.7071067811865476], "children": [2]},
+            {"rotation": [0.0, 0.0, std::f64::consts::FRAC_1_SQRT_2, std::f64::consts::FRAC_1_SQRT_2], "children": [2]},
             {"mesh": 0, "scale": [2.0, 2.0, 2.0]}
         ],
         "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]}],
@@ -107,7 +116,11 @@ fn gltf_node_transforms_are_applied() {
     assert_eq!(m.vertex_count(), 6);
     assert!((m.positions[1] - Vec3::new(11.0, 0.0, 0.0)).length() < 1e-6);
     // Rotated 90° about z, scaled 2: (1,0,0) → (0,2,0).
-    assert!((m.positions[4] - Vec3::new(0.0, 2.0, 0.0)).length() < 1e-5, "{}", m.positions[4]);
+    assert!(
+        (m.positions[4] - Vec3::new(0.0, 2.0, 0.0)).length() < 1e-5,
+        "{}",
+        m.positions[4]
+    );
     assert!((m.normals[3] - Vec3::Z).length() < 1e-5);
 }
 
@@ -133,7 +146,10 @@ fn bad_input_gives_one_line_errors_naming_the_file() {
         std::fs::write(&path, bytes).unwrap();
         let e = load(&path).unwrap_err();
         let text = e.to_string();
-        assert!(text.starts_with(&path.display().to_string()), "{name}: {text}");
+        assert!(
+            text.starts_with(&path.display().to_string()),
+            "{name}: {text}"
+        );
         assert!(text.contains(needle), "{name}: {text}");
         assert!(!text.contains('\n'), "{name}: {text}");
     }
@@ -149,6 +165,11 @@ fn failed_writes_leave_nothing_behind() {
     let nan = vec![f32::NAN; m.vertex_count()];
     assert!(write_ply(&dir.path().join("x.ply"), &m, &nan).is_err());
     assert!(write_gltf(&dir.path().join("x.glb"), &m, &nan).is_err());
-    assert!(write_ply(&dir.path().join("no/such/dir/x.ply"), &m, &vec![1.0; m.vertex_count()]).is_err());
+    assert!(write_ply(
+        &dir.path().join("no/such/dir/x.ply"),
+        &m,
+        &vec![1.0; m.vertex_count()]
+    )
+    .is_err());
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
 }

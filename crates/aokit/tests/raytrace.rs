@@ -1,7 +1,7 @@
 //! BVH queries: validation, agreement with brute force, near hits at any scale, determinism.
 
-use aokit::method::{no_progress, Params, Receivers};
 use aokit::mesh::io::load;
+use aokit::method::{no_progress, Params, Receivers};
 use aokit::raytrace::Bvh;
 use aokit::registry;
 use aokit::sampling::{uniform_sphere, Rng};
@@ -9,7 +9,9 @@ use glam::Vec3;
 use std::path::Path;
 
 fn bunny() -> aokit::mesh::Mesh {
-    load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/stanford-bunny.obj")).unwrap().world_mesh()
+    load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/stanford-bunny.obj"))
+        .unwrap()
+        .world_mesh()
 }
 
 fn brute_force(positions: &[Vec3], tris: &[[u32; 3]], o: Vec3, d: Vec3) -> Option<(f32, u32)> {
@@ -28,7 +30,12 @@ fn brute_force(positions: &[Vec3], tris: &[[u32; 3]], o: Vec3, d: Vec3) -> Optio
         let q = s.cross(e1);
         let v = d.dot(q) / det;
         let tt = e2.dot(q) / det;
-        if u >= 0.0 && v >= 0.0 && u + v <= 1.0 && tt > 0.0 && best.is_none_or(|b| (tt as f32) < b.0) {
+        if u >= 0.0
+            && v >= 0.0
+            && u + v <= 1.0
+            && tt > 0.0
+            && best.is_none_or(|b| (tt as f32) < b.0)
+        {
             best = Some((tt as f32, i as u32));
         }
     }
@@ -51,7 +58,11 @@ fn bvh_of_the_bunny_is_valid_and_agrees_with_brute_force() {
         let d = (target - o).normalize();
         let want = brute_force(&m.positions, &m.triangles, o, d);
         let got = bvh.closest_hit(o, d, 0.0, f32::INFINITY);
-        assert_eq!(want.is_some(), got.is_some(), "hit/miss disagree for ray {o} {d}");
+        assert_eq!(
+            want.is_some(),
+            got.is_some(),
+            "hit/miss disagree for ray {o} {d}"
+        );
         assert_eq!(want.is_some(), bvh.occluded(o, d, 0.0, f32::INFINITY));
         if let (Some(w), Some(g)) = (want, got) {
             hits += 1;
@@ -62,11 +73,17 @@ fn bvh_of_the_bunny_is_valid_and_agrees_with_brute_force() {
             // t_max just short of the hit: no occlusion; just past it: occluded.
             assert!(!bvh.occluded(o, d, 0.0, w.0 * 0.999));
             assert!(bvh.occluded(o, d, 0.0, w.0 * 1.001));
-            assert!(!bvh.occluded(o, d, w.0 * 1.001, w.0 * 1.002) || brute_force_between(&m, o, d, w.0 * 1.001, w.0 * 1.002));
+            assert!(
+                !bvh.occluded(o, d, w.0 * 1.001, w.0 * 1.002)
+                    || brute_force_between(&m, o, d, w.0 * 1.001, w.0 * 1.002)
+            );
         }
     }
     assert!(hits > 200, "too few hits ({hits}) to mean anything");
-    assert!(mismatches <= 2, "{mismatches} rays reported a different triangle");
+    assert!(
+        mismatches <= 2,
+        "{mismatches} rays reported a different triangle"
+    );
 }
 
 fn brute_force_between(m: &aokit::mesh::Mesh, o: Vec3, d: Vec3, t0: f32, t1: f32) -> bool {
@@ -82,11 +99,15 @@ fn bvh_validates_with_nothing_one_and_many_triangles() {
     let p = [Vec3::ZERO, Vec3::X, Vec3::Y];
     let one = Bvh::new(&p, &[[0, 1, 2]]);
     one.validate();
-    let hit = one.closest_hit(Vec3::new(0.25, 0.25, 1.0), -Vec3::Z, 0.0, f32::INFINITY).unwrap();
+    let hit = one
+        .closest_hit(Vec3::new(0.25, 0.25, 1.0), -Vec3::Z, 0.0, f32::INFINITY)
+        .unwrap();
     assert!((hit.t - 1.0).abs() < 1e-6 && hit.triangle == 0);
     // Many triangles at one point and many coplanar ones.
     let mut rng = Rng::new(4, 4);
-    let positions: Vec<Vec3> = (0..3000).map(|_| Vec3::new(rng.next_f32(), rng.next_f32(), 0.0)).collect();
+    let positions: Vec<Vec3> = (0..3000)
+        .map(|_| Vec3::new(rng.next_f32(), rng.next_f32(), 0.0))
+        .collect();
     let tris: Vec<[u32; 3]> = (0..1000).map(|i| [3 * i, 3 * i + 1, 3 * i + 2]).collect();
     Bvh::new(&positions, &tris).validate();
 }
@@ -95,25 +116,55 @@ fn bvh_validates_with_nothing_one_and_many_triangles() {
 /// on a huge one far from the origin.
 #[test]
 fn near_hits_on_tiny_and_huge_meshes() {
-    for (scale, offset) in [(1e-6f32, Vec3::ZERO), (1.0, Vec3::ZERO), (1e5, Vec3::new(1e6, 2e6, -1e6))] {
+    for (scale, offset) in [
+        (1e-6f32, Vec3::ZERO),
+        (1.0, Vec3::ZERO),
+        (1e5, Vec3::new(1e6, 2e6, -1e6)),
+    ] {
         // Two parallel unit squares (scaled) a hundredth of their size apart.
-        let sq = |z: f32| [Vec3::new(0.0, 0.0, z), Vec3::new(1.0, 0.0, z), Vec3::new(1.0, 1.0, z), Vec3::new(0.0, 1.0, z)];
-        let positions: Vec<Vec3> = sq(0.0).into_iter().chain(sq(0.01)).map(|p| p * scale + offset).collect();
+        let sq = |z: f32| {
+            [
+                Vec3::new(0.0, 0.0, z),
+                Vec3::new(1.0, 0.0, z),
+                Vec3::new(1.0, 1.0, z),
+                Vec3::new(0.0, 1.0, z),
+            ]
+        };
+        let positions: Vec<Vec3> = sq(0.0)
+            .into_iter()
+            .chain(sq(0.01))
+            .map(|p| p * scale + offset)
+            .collect();
         let tris = vec![[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7]];
         let bvh = Bvh::new(&positions, &tris);
         bvh.validate();
         let p = Vec3::new(0.5, 0.5, 0.0) * scale + offset;
         let o = bvh.offset_origin(p, Vec3::Z);
-        assert!(o != p, "the origin must move off the surface (scale {scale})");
-        let hit = bvh.closest_hit(o, Vec3::Z, 0.0, f32::INFINITY).expect("the upper square is hit");
-        assert!(hit.triangle >= 2, "the ray hit its own surface at scale {scale}");
+        assert!(
+            o != p,
+            "the origin must move off the surface (scale {scale})"
+        );
+        let hit = bvh
+            .closest_hit(o, Vec3::Z, 0.0, f32::INFINITY)
+            .expect("the upper square is hit");
+        assert!(
+            hit.triangle >= 2,
+            "the ray hit its own surface at scale {scale}"
+        );
         let want = 0.01 * scale - bvh.offset_distance(p);
-        assert!((hit.t - want).abs() < 1e-3 * want, "t = {} (want {want}) at scale {scale}", hit.t);
+        assert!(
+            (hit.t - want).abs() < 1e-3 * want,
+            "t = {} (want {want}) at scale {scale}",
+            hit.t
+        );
         assert!(bvh.occluded(o, Vec3::Z, 0.0, 0.02 * scale));
         assert!(!bvh.occluded(o, Vec3::Z, 0.0, 0.009 * scale));
         // Leaving along the surface's normal from below does not hit the surface itself.
         let below = bvh.offset_origin(p, -Vec3::Z);
-        assert!(!bvh.occluded(below, -Vec3::Z, 0.0, f32::INFINITY), "self-hit at scale {scale}");
+        assert!(
+            !bvh.occluded(below, -Vec3::Z, 0.0, f32::INFINITY),
+            "self-hit at scale {scale}"
+        );
     }
 }
 
@@ -138,10 +189,18 @@ fn short_rays_from_bunny_vertices_agree_with_brute_force() {
             }
             let want = brute_force(&m.positions, &m.triangles, o, d);
             let got = bvh.closest_hit(o, d, 0.0, f32::INFINITY).map(|h| h.t);
-            assert_eq!(want.map(|w| w.0).is_some(), got.is_some(), "vertex {i} direction {d}");
+            assert_eq!(
+                want.map(|w| w.0).is_some(),
+                got.is_some(),
+                "vertex {i} direction {d}"
+            );
             if let (Some(w), Some(g)) = (want, got) {
                 // f32 coordinates near 0.1 carry about 1e-8 of rounding: allow a few ulps.
-                assert!((w.0 - g).abs() <= 1e-4 * w.0 + 1e-7, "vertex {i}: t {} vs {g}", w.0);
+                assert!(
+                    (w.0 - g).abs() <= 1e-4 * w.0 + 1e-7,
+                    "vertex {i}: t {} vs {g}",
+                    w.0
+                );
                 if w.0 < 1e-4 {
                     near += 1;
                 }
@@ -153,20 +212,48 @@ fn short_rays_from_bunny_vertices_agree_with_brute_force() {
 
 #[test]
 fn results_are_bit_identical_for_one_and_two_threads() {
-    let scene = load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/stanford-bunny.obj")).unwrap();
+    let scene =
+        load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/stanford-bunny.obj"))
+            .unwrap();
     let run = |threads: usize| {
-        rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| {
-            let mut m = registry::create("reference", &Params::new().with("samples", 16).with("seed", 5)).unwrap();
-            m.prepare(&scene).unwrap();
-            m.evaluate(&Receivers::Vertices, &no_progress).unwrap()
-        })
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| {
+                let mut m = registry::create(
+                    "reference",
+                    &Params::new().with("samples", 16).with("seed", 5),
+                )
+                .unwrap();
+                m.prepare(&scene).unwrap();
+                m.evaluate(&Receivers::Vertices, &no_progress).unwrap()
+            })
     };
     let (a, b) = (run(1), run(2));
     assert_eq!(a.visibility.len(), 35947);
-    assert!(a.visibility.iter().zip(&b.visibility).all(|(x, y)| x.to_bits() == y.to_bits()));
-    assert!(a.bent_normals.unwrap().iter().zip(b.bent_normals.unwrap().iter()).all(|(x, y)| x.to_array().map(f32::to_bits) == y.to_array().map(f32::to_bits)));
-    let unused = a.visibility.iter().zip(scene.world_mesh().used_vertices()).filter(|(_, u)| !u).map(|(v, _)| *v).collect::<Vec<_>>();
+    assert!(a
+        .visibility
+        .iter()
+        .zip(&b.visibility)
+        .all(|(x, y)| x.to_bits() == y.to_bits()));
+    assert!(a
+        .bent_normals
+        .unwrap()
+        .iter()
+        .zip(b.bent_normals.unwrap().iter())
+        .all(|(x, y)| x.to_array().map(f32::to_bits) == y.to_array().map(f32::to_bits)));
+    let unused = a
+        .visibility
+        .iter()
+        .zip(scene.world_mesh().used_vertices())
+        .filter(|(_, u)| !u)
+        .map(|(v, _)| *v)
+        .collect::<Vec<_>>();
     assert_eq!(unused.len(), 1113);
     assert!(unused.iter().all(|&v| v == 1.0));
-    assert!(a.visibility.iter().all(|v| v.is_finite() && (0.0..=1.0).contains(v)));
+    assert!(a
+        .visibility
+        .iter()
+        .all(|v| v.is_finite() && (0.0..=1.0).contains(v)));
 }

@@ -52,7 +52,10 @@ pub fn default_rows(max_distance: f32, seed: u64) -> Vec<RowSpec> {
         .map(|&n| RowSpec {
             method: "reference".into(),
             preset: format!("{n} spp"),
-            params: Params::new().with("samples", n).with("max_distance", max_distance).with("seed", seed),
+            params: Params::new()
+                .with("samples", n)
+                .with("max_distance", max_distance)
+                .with("seed", seed),
         })
         .collect()
 }
@@ -78,8 +81,17 @@ pub fn compare_vertices(
     let reference_seconds = t0.elapsed().as_secs_f64();
     let mask = scene.world_mesh().used_vertices();
     let used = mask.iter().filter(|&&u| u).count();
-    let se = truth.std_error.as_ref().expect("the reference reports its standard error");
-    let mean_se = se.iter().zip(&mask).filter(|(_, &m)| m).map(|(&s, _)| s as f64).sum::<f64>() / used.max(1) as f64;
+    let se = truth
+        .std_error
+        .as_ref()
+        .expect("the reference reports its standard error");
+    let mean_se = se
+        .iter()
+        .zip(&mask)
+        .filter(|(_, &m)| m)
+        .map(|(&s, _)| s as f64)
+        .sum::<f64>()
+        / used.max(1) as f64;
 
     let mut out = Vec::new();
     for row in rows {

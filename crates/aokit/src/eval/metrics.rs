@@ -17,7 +17,11 @@ pub struct ErrorStats {
 
 /// Compares `values` with `reference` where `mask` is true (all receivers when `None`).
 pub fn error_stats(values: &[f32], reference: &[f32], mask: Option<&[bool]>) -> ErrorStats {
-    assert_eq!(values.len(), reference.len(), "value and reference counts differ");
+    assert_eq!(
+        values.len(),
+        reference.len(),
+        "value and reference counts differ"
+    );
     let (mut se, mut ae, mut max, mut bias, mut n) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0usize);
     for i in 0..values.len() {
         if mask.is_some_and(|m| !m[i]) {
@@ -34,7 +38,13 @@ pub fn error_stats(values: &[f32], reference: &[f32], mask: Option<&[bool]>) -> 
         return ErrorStats::default();
     }
     let nf = n as f64;
-    ErrorStats { rmse: (se / nf).sqrt(), mae: ae / nf, max_abs: max, bias: bias / nf, count: n }
+    ErrorStats {
+        rmse: (se / nf).sqrt(),
+        mae: ae / nf,
+        max_abs: max,
+        bias: bias / nf,
+        count: n,
+    }
 }
 
 #[cfg(test)]
@@ -43,7 +53,11 @@ mod tests {
 
     #[test]
     fn metrics_of_a_known_difference() {
-        let s = error_stats(&[1.0, 0.5, 0.0, 0.2], &[0.5, 0.5, 0.5, 0.9], Some(&[true, true, true, false]));
+        let s = error_stats(
+            &[1.0, 0.5, 0.0, 0.2],
+            &[0.5, 0.5, 0.5, 0.9],
+            Some(&[true, true, true, false]),
+        );
         assert_eq!(s.count, 3);
         assert!((s.rmse - (0.5f64 / 3.0).sqrt()).abs() < 1e-12);
         assert!((s.mae - 1.0 / 3.0).abs() < 1e-12);

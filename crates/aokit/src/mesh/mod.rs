@@ -67,8 +67,10 @@ impl Mesh {
             )));
         }
         let n = positions.len();
-        if let Some((t, tri)) =
-            triangles.iter().enumerate().find(|(_, t)| t.iter().any(|&i| i as usize >= n))
+        if let Some((t, tri)) = triangles
+            .iter()
+            .enumerate()
+            .find(|(_, t)| t.iter().any(|&i| i as usize >= n))
         {
             return Err(Error::format(format!(
                 "face {t} references vertex {} but there are only {n} vertices",
@@ -91,7 +93,9 @@ impl Mesh {
                 return Err(Error::format(format!("{} UVs for {n} vertices", uv.len())));
             }
             if let Some(i) = uv.iter().position(|v| !v.is_finite()) {
-                return Err(Error::format(format!("texture coordinate {i} is not finite")));
+                return Err(Error::format(format!(
+                    "texture coordinate {i} is not finite"
+                )));
             }
         }
         if triangles.is_empty() {
@@ -137,7 +141,15 @@ impl Mesh {
             .zip(&used)
             .map(|(nrm, &u)| if u { nrm } else { Vec3::ZERO })
             .collect();
-        Ok((Mesh { positions, normals, triangles: kept, uvs }, stats))
+        Ok((
+            Mesh {
+                positions,
+                normals,
+                triangles: kept,
+                uvs,
+            },
+            stats,
+        ))
     }
 
     pub fn vertex_count(&self) -> usize {
@@ -182,13 +194,18 @@ impl Mesh {
         };
         self.positions.extend_from_slice(&other.positions);
         self.normals.extend_from_slice(&other.normals);
-        self.triangles.extend(other.triangles.iter().map(|t| t.map(|i| i + base)));
+        self.triangles
+            .extend(other.triangles.iter().map(|t| t.map(|i| i + base)));
     }
 }
 
 /// Bounds of a point set; `(+inf, -inf)` when it is empty.
 pub fn bounds_of(points: &[Vec3]) -> (Vec3, Vec3) {
-    points.iter().fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), &p| (lo.min(p), hi.max(p)))
+    points
+        .iter()
+        .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), &p| {
+            (lo.min(p), hi.max(p))
+        })
 }
 
 fn is_degenerate(positions: &[Vec3], t: &[u32; 3]) -> bool {
@@ -198,7 +215,9 @@ fn is_degenerate(positions: &[Vec3], t: &[u32; 3]) -> bool {
     let [a, b, c] = t.map(|i| positions[i as usize]);
     let cross = (b - a).cross(c - a);
     // Not `== 0`: a cross product that underflows or has no direction gives no plane to hit.
-    !(cross.length_squared() > 0.0) || cross.normalize_or_zero() == Vec3::ZERO
+    cross.length_squared().is_nan()
+        || cross.length_squared() <= 0.0
+        || cross.normalize_or_zero() == Vec3::ZERO
 }
 
 /// Vertex normals weighted by the corner angle of each adjacent face (Thürmer & Wüthrich 1998),
@@ -221,7 +240,10 @@ pub fn angle_weighted_normals(positions: &[Vec3], triangles: &[[u32; 3]]) -> Vec
             }
         }
     }
-    sum.into_iter().zip(first).map(|(s, f)| s.try_normalize().unwrap_or(f)).collect()
+    sum.into_iter()
+        .zip(first)
+        .map(|(s, f)| s.try_normalize().unwrap_or(f))
+        .collect()
 }
 
 #[cfg(test)]
@@ -268,8 +290,14 @@ mod tests {
             .unwrap_err()
             .message
             .contains("vertex 9"));
-        assert!(Mesh::from_parts(p.clone(), vec![], None, None).unwrap_err().message.contains("no faces"));
+        assert!(Mesh::from_parts(p.clone(), vec![], None, None)
+            .unwrap_err()
+            .message
+            .contains("no faces"));
         p[2].y = f32::NAN;
-        assert!(Mesh::from_parts(p, t, None, None).unwrap_err().message.contains("vertex 2"));
+        assert!(Mesh::from_parts(p, t, None, None)
+            .unwrap_err()
+            .message
+            .contains("vertex 2"));
     }
 }

@@ -35,7 +35,11 @@ pub fn uv_sphere(centre: Vec3, radius: f32, stacks: u32, slices: u32) -> Mesh {
         let theta = std::f32::consts::PI * j as f32 / stacks as f32;
         for i in 0..slices {
             let phi = 2.0 * std::f32::consts::PI * i as f32 / slices as f32;
-            let d = Vec3::new(theta.sin() * phi.cos(), theta.cos(), theta.sin() * phi.sin());
+            let d = Vec3::new(
+                theta.sin() * phi.cos(),
+                theta.cos(),
+                theta.sin() * phi.sin(),
+            );
             positions.push(centre + d * radius);
         }
     }
@@ -59,10 +63,25 @@ pub fn uv_sphere(centre: Vec3, radius: f32, stacks: u32, slices: u32) -> Mesh {
 
 /// The six faces of the box `[lo, hi]`; `inward` turns the normals to the inside.
 pub fn box_mesh(lo: Vec3, hi: Vec3, inward: bool) -> Mesh {
-    let c = |x: bool, y: bool, z: bool| Vec3::new(if x { hi.x } else { lo.x }, if y { hi.y } else { lo.y }, if z { hi.z } else { lo.z });
-    let positions: Vec<Vec3> = (0..8).map(|k| c(k & 1 != 0, k & 2 != 0, k & 4 != 0)).collect();
+    let c = |x: bool, y: bool, z: bool| {
+        Vec3::new(
+            if x { hi.x } else { lo.x },
+            if y { hi.y } else { lo.y },
+            if z { hi.z } else { lo.z },
+        )
+    };
+    let positions: Vec<Vec3> = (0..8)
+        .map(|k| c(k & 1 != 0, k & 2 != 0, k & 4 != 0))
+        .collect();
     // Each face as a quad wound counter-clockwise seen from outside.
-    let quads = [[0, 4, 6, 2], [1, 3, 7, 5], [0, 1, 5, 4], [2, 6, 7, 3], [0, 2, 3, 1], [4, 5, 7, 6]];
+    let quads = [
+        [0, 4, 6, 2],
+        [1, 3, 7, 5],
+        [0, 1, 5, 4],
+        [2, 6, 7, 3],
+        [0, 2, 3, 1],
+        [4, 5, 7, 6],
+    ];
     let mut triangles = Vec::new();
     for q in quads {
         let (t1, t2) = ([q[0], q[1], q[2]], [q[0], q[2], q[3]]);
@@ -99,7 +118,9 @@ pub fn well(r: f32, depth: f32, segments: u32) -> Mesh {
 }
 
 fn finish(positions: Vec<Vec3>, triangles: Vec<[u32; 3]>) -> Mesh {
-    Mesh::from_parts(positions, triangles, None, None).expect("procedural meshes are valid").0
+    Mesh::from_parts(positions, triangles, None, None)
+        .expect("procedural meshes are valid")
+        .0
 }
 
 #[cfg(test)]
@@ -117,13 +138,22 @@ mod tests {
         let area: f32 = (0..s.triangles.len()).map(|t| s.triangle_area(t)).sum();
         assert!((area - 4.0 * std::f32::consts::PI).abs() < 0.01, "{area}");
         let used = s.used_vertices();
-        assert!(s.positions.iter().zip(&s.normals).zip(&used).filter(|(_, &u)| u).all(|((p, n), _)| n.dot(*p) > 0.99));
+        assert!(s
+            .positions
+            .iter()
+            .zip(&s.normals)
+            .zip(&used)
+            .filter(|(_, &u)| u)
+            .all(|((p, n), _)| n.dot(*p) > 0.99));
 
         let b = box_mesh(Vec3::ZERO, Vec3::ONE, false);
         for t in &b.triangles {
             let [p0, p1, p2] = t.map(|i| b.positions[i as usize]);
             let n = (p1 - p0).cross(p2 - p0);
-            assert!(n.dot((p0 + p1 + p2) / 3.0 - Vec3::splat(0.5)) > 0.0, "box face points inwards");
+            assert!(
+                n.dot((p0 + p1 + p2) / 3.0 - Vec3::splat(0.5)) > 0.0,
+                "box face points inwards"
+            );
         }
         let w = well(1.0, 2.0, 16);
         assert!((w.normals[0].y - 1.0).abs() < 1e-6);

@@ -21,8 +21,10 @@
 //! as they would in a renderer.
 
 use crate::error::{Error, Result};
-use crate::method::{AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Progress, ReceiverKind, Receivers};
 use crate::mesh::Mesh;
+use crate::method::{
+    AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Progress, ReceiverKind, Receivers,
+};
 use crate::raytrace::Bvh;
 use crate::sampling::{cosine_hemisphere, orthonormal_basis, stratified_2d, Rng};
 use crate::scene::Scene;
@@ -33,16 +35,32 @@ use std::collections::BTreeMap;
 pub const DEFAULT_SAMPLES: u32 = 256;
 
 const PARAMS: &[ParamSpec] = &[
-    ParamSpec { name: "samples", default: "256", help: "rays per receiver (cosine-weighted, stratified)" },
-    ParamSpec { name: "max_distance", default: "inf", help: "occluders farther than this are ignored (scene units; inf = eq. 1)" },
-    ParamSpec { name: "seed", default: "0", help: "random seed; results depend only on it and the receiver index" },
+    ParamSpec {
+        name: "samples",
+        default: "256",
+        help: "rays per receiver (cosine-weighted, stratified)",
+    },
+    ParamSpec {
+        name: "max_distance",
+        default: "inf",
+        help: "occluders farther than this are ignored (scene units; inf = eq. 1)",
+    },
+    ParamSpec {
+        name: "seed",
+        default: "0",
+        help: "random seed; results depend only on it and the receiver index",
+    },
 ];
 
 pub static INFO: MethodInfo = MethodInfo {
     name: "reference",
     title: "Monte Carlo ray-traced reference (eq. 1)",
     paper: "Knecht 2007, §1.2 eq. 1; Pharr, Jakob & Humphreys, PBR 4th ed. (AOIntegrator)",
-    receivers: &[ReceiverKind::Vertices, ReceiverKind::Points, ReceiverKind::Pixels],
+    receivers: &[
+        ReceiverKind::Vertices,
+        ReceiverKind::Points,
+        ReceiverKind::Pixels,
+    ],
     params: PARAMS,
 };
 
@@ -59,7 +77,11 @@ pub struct ReferenceSettings {
 
 impl Default for ReferenceSettings {
     fn default() -> Self {
-        ReferenceSettings { samples: DEFAULT_SAMPLES, max_distance: f32::INFINITY, seed: 0 }
+        ReferenceSettings {
+            samples: DEFAULT_SAMPLES,
+            max_distance: f32::INFINITY,
+            seed: 0,
+        }
     }
 }
 
@@ -83,15 +105,23 @@ impl ReferenceAo {
         if settings.samples == 0 {
             return Err(Error::parameter("samples must be at least 1"));
         }
-        if !(settings.max_distance > 0.0) {
-            return Err(Error::parameter(format!("max_distance must be positive, got {}", settings.max_distance)));
+        if settings.max_distance.is_nan() || settings.max_distance <= 0.0 {
+            return Err(Error::parameter(format!(
+                "max_distance must be positive, got {}",
+                settings.max_distance
+            )));
         }
-        Ok(ReferenceAo { settings, bvh: None, mesh: None })
+        Ok(ReferenceAo {
+            settings,
+            bvh: None,
+            mesh: None,
+        })
     }
 
     pub fn from_params(p: &Params) -> Result<Self> {
         let samples = p.get_u64("samples", PARAMS)?;
-        let samples = u32::try_from(samples).map_err(|_| Error::parameter("samples is too large"))?;
+        let samples =
+            u32::try_from(samples).map_err(|_| Error::parameter("samples is too large"))?;
         Self::new(ReferenceSettings {
             samples,
             max_distance: p.get_f32("max_distance", PARAMS)?,
@@ -108,7 +138,14 @@ impl ReferenceAo {
     /// `scratch` holds the sample points between calls (no allocation per receiver).
     pub fn estimate(&self, p: Vec3, n: Vec3, stream: u64, scratch: &mut Vec<[f32; 2]>) -> Estimate {
         let bvh = self.bvh.as_ref().expect("prepare() was called");
-        estimate(bvh, &self.settings, bvh.offset_origin(p, n), n, stream, scratch)
+        estimate(
+            bvh,
+            &self.settings,
+            bvh.offset_origin(p, n),
+            n,
+            stream,
+            scratch,
+        )
     }
 
     fn ready(&self) -> Result<(&Bvh, &Mesh)> {
@@ -120,7 +157,14 @@ impl ReferenceAo {
 }
 
 /// The estimator proper, for a ray origin already offset from the surface.
-fn estimate(bvh: &Bvh, s: &ReferenceSettings, origin: Vec3, n: Vec3, stream: u64, scratch: &mut Vec<[f32; 2]>) -> Estimate {
+fn estimate(
+    bvh: &Bvh,
+    s: &ReferenceSettings,
+    origin: Vec3,
+    n: Vec3,
+    stream: u64,
+    scratch: &mut Vec<[f32; 2]>,
+) -> Estimate {
     let mut rng = Rng::new(s.seed, stream);
     stratified_2d(&mut rng, s.samples as usize, scratch);
     let (t, b) = orthonormal_basis(n);
@@ -136,8 +180,16 @@ fn estimate(bvh: &Bvh, s: &ReferenceSettings, origin: Vec3, n: Vec3, stream: u64
     }
     let count = s.samples as f32;
     let v = open as f32 / count;
-    let std_error = if s.samples > 1 { (v * (1.0 - v) / (count - 1.0)).sqrt() } else { 0.5 };
-    Estimate { visibility: v, std_error, bent_normal: bent.normalize_or_zero() }
+    let std_error = if s.samples > 1 {
+        (v * (1.0 - v) / (count - 1.0)).sqrt()
+    } else {
+        0.5
+    };
+    Estimate {
+        visibility: v,
+        std_error,
+        bent_normal: bent.normalize_or_zero(),
+    }
 }
 
 /// Chunk of receivers handed to one task: large enough to amortize scheduling, small enough
@@ -153,7 +205,14 @@ impl AoMethod for ReferenceAo {
         let s = &self.settings;
         BTreeMap::from([
             ("samples".into(), s.samples.to_string()),
-            ("max_distance".into(), if s.max_distance.is_finite() { s.max_distance.to_string() } else { "inf".into() }),
+            (
+                "max_distance".into(),
+                if s.max_distance.is_finite() {
+                    s.max_distance.to_string()
+                } else {
+                    "inf".into()
+                },
+            ),
             ("seed".into(), s.seed.to_string()),
         ])
     }
@@ -179,12 +238,18 @@ impl AoMethod for ReferenceAo {
                     return Err(Error::parameter("points and normals differ in count"));
                 }
                 if positions.iter().chain(normals).any(|v| !v.is_finite()) {
-                    return Err(Error::parameter("receiver points and normals must be finite"));
+                    return Err(Error::parameter(
+                        "receiver points and normals must be finite",
+                    ));
                 }
                 let unit: Vec<Vec3> = normals.iter().map(|n| n.normalize_or_zero()).collect();
                 Ok(self.at_points(positions, &unit, progress))
             }
-            Receivers::Pixels { camera, width, height } => {
+            Receivers::Pixels {
+                camera,
+                width,
+                height,
+            } => {
                 camera.validate().map_err(Error::parameter)?;
                 let count = width as usize * height as usize;
                 let results: Vec<(Estimate, bool)> = (0..count)
@@ -194,22 +259,45 @@ impl AoMethod for ReferenceAo {
                         let (x, y) = ((i % width as usize) as u32, (i / width as usize) as u32);
                         let (o, d) = camera.ray(x, y, width, height);
                         let r = match bvh.closest_hit(o, d, 0.0, f32::INFINITY) {
-                            None => (Estimate { visibility: 1.0, std_error: 0.0, bent_normal: Vec3::ZERO }, false),
+                            None => (
+                                Estimate {
+                                    visibility: 1.0,
+                                    std_error: 0.0,
+                                    bent_normal: Vec3::ZERO,
+                                },
+                                false,
+                            ),
                             Some(hit) => {
                                 let [a, b, c] = mesh.triangles[hit.triangle as usize];
-                                let (pa, pb, pc) = (mesh.positions[a as usize], mesh.positions[b as usize], mesh.positions[c as usize]);
+                                let (pa, pb, pc) = (
+                                    mesh.positions[a as usize],
+                                    mesh.positions[b as usize],
+                                    mesh.positions[c as usize],
+                                );
                                 let w = 1.0 - hit.u - hit.v;
                                 let p = pa * w + pb * hit.u + pc * hit.v;
                                 let mut ng = (pb - pa).cross(pc - pa).normalize();
                                 if ng.dot(d) > 0.0 {
                                     ng = -ng;
                                 }
-                                let ns = mesh.normals[a as usize] * w + mesh.normals[b as usize] * hit.u + mesh.normals[c as usize] * hit.v;
+                                let ns = mesh.normals[a as usize] * w
+                                    + mesh.normals[b as usize] * hit.u
+                                    + mesh.normals[c as usize] * hit.v;
                                 let mut ns = ns.try_normalize().unwrap_or(ng);
                                 if ns.dot(ng) < 0.0 {
                                     ns = -ns;
                                 }
-                                (estimate(bvh, s, bvh.offset_origin(p, ng), ns, i as u64, scratch), true)
+                                (
+                                    estimate(
+                                        bvh,
+                                        s,
+                                        bvh.offset_origin(p, ng),
+                                        ns,
+                                        i as u64,
+                                        scratch,
+                                    ),
+                                    true,
+                                )
                             }
                         };
                         if i % CHUNK == CHUNK - 1 {
@@ -242,9 +330,20 @@ impl ReferenceAo {
                 let n = normals[i];
                 let r = if n == Vec3::ZERO {
                     // No face uses this vertex (or the caller gave no direction): nothing to occlude.
-                    Estimate { visibility: 1.0, std_error: 0.0, bent_normal: Vec3::ZERO }
+                    Estimate {
+                        visibility: 1.0,
+                        std_error: 0.0,
+                        bent_normal: Vec3::ZERO,
+                    }
                 } else {
-                    estimate(bvh, s, bvh.offset_origin(positions[i], n), n, i as u64, scratch)
+                    estimate(
+                        bvh,
+                        s,
+                        bvh.offset_origin(positions[i], n),
+                        n,
+                        i as u64,
+                        scratch,
+                    )
                 };
                 if i % CHUNK == CHUNK - 1 {
                     progress(CHUNK as u64);

@@ -24,7 +24,12 @@ impl Camera {
         let half_y = (fov_y_deg.to_radians() * 0.5).tan();
         let half = half_y.min(half_y * aspect).atan();
         let distance = radius / half.sin() * 1.02;
-        Camera { eye: centre + FRAMING_DIRECTION.normalize() * distance, target: centre, up: Vec3::Y, fov_y_deg }
+        Camera {
+            eye: centre + FRAMING_DIRECTION.normalize() * distance,
+            target: centre,
+            up: Vec3::Y,
+            fov_y_deg,
+        }
     }
 
     /// Checks the camera can form an image: finite, eye ≠ target, up not along the view.
@@ -36,11 +41,18 @@ impl Camera {
         if f.length_squared() == 0.0 {
             return Err("camera eye and target coincide".into());
         }
-        if f.normalize().cross(self.up.normalize_or_zero()).length_squared() < 1e-12 {
+        if f.normalize()
+            .cross(self.up.normalize_or_zero())
+            .length_squared()
+            < 1e-12
+        {
             return Err("camera up is parallel to the view direction".into());
         }
         if !(self.fov_y_deg > 0.0 && self.fov_y_deg < 180.0) {
-            return Err(format!("field of view {} is not in (0, 180) degrees", self.fov_y_deg));
+            return Err(format!(
+                "field of view {} is not in (0, 180) degrees",
+                self.fov_y_deg
+            ));
         }
         Ok(())
     }

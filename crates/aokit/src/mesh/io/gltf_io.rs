@@ -22,7 +22,8 @@ use std::path::Path;
 const MAX_NODE_DEPTH: usize = 256;
 
 pub(super) fn read_gltf(bytes: &[u8], base: Option<&Path>) -> Result<Scene> {
-    let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| Error::format(format!("malformed glTF: {e}")))?;
+    let gltf =
+        gltf::Gltf::from_slice(bytes).map_err(|e| Error::format(format!("malformed glTF: {e}")))?;
     let buffers = gltf::import_buffers(&gltf.document, base, gltf.blob.clone())
         .map_err(|e| Error::format(format!("glTF buffers: {e}")))?;
     let doc = &gltf.document;
@@ -41,31 +42,50 @@ pub(super) fn read_gltf(bytes: &[u8], base: Option<&Path>) -> Result<Scene> {
     let mut out = Scene::default();
     out.stats.normals_from_file = true;
     let mut skipped_primitives = 0;
-    let mut stack: Vec<(gltf::Node, Mat4, usize)> =
-        roots.into_iter().rev().map(|n| (n, Mat4::IDENTITY, 0)).collect();
+    let mut stack: Vec<(gltf::Node, Mat4, usize)> = roots
+        .into_iter()
+        .rev()
+        .map(|n| (n, Mat4::IDENTITY, 0))
+        .collect();
     while let Some((node, parent, depth)) = stack.pop() {
         if depth > MAX_NODE_DEPTH {
             return Err(Error::format("node hierarchy is too deep (a cycle?)"));
         }
         let world = parent * Mat4::from_cols_array_2d(&node.transform().matrix());
         if !world.is_finite() {
-            return Err(Error::format(format!("node {} has a non-finite transform", node.index())));
+            return Err(Error::format(format!(
+                "node {} has a non-finite transform",
+                node.index()
+            )));
         }
         if let Some(mesh) = node.mesh() {
             for prim in mesh.primitives() {
                 let name = format!(
                     "{}/{}",
-                    node.name().or(mesh.name()).map(str::to_string).unwrap_or_else(|| format!("node{}", node.index())),
+                    node.name()
+                        .or(mesh.name())
+                        .map(str::to_string)
+                        .unwrap_or_else(|| format!("node{}", node.index())),
                     prim.index()
                 );
-                let Some((m, s)) = read_primitive(&prim, &buffers)
-                    .map_err(|e| Error::format(format!("mesh {} primitive {}: {}", mesh.index(), prim.index(), e.message)))?
+                let Some((m, s)) = read_primitive(&prim, &buffers).map_err(|e| {
+                    Error::format(format!(
+                        "mesh {} primitive {}: {}",
+                        mesh.index(),
+                        prim.index(),
+                        e.message
+                    ))
+                })?
                 else {
                     skipped_primitives += 1;
                     continue;
                 };
                 out.stats.merge(&s);
-                out.instances.push(Instance { name, mesh: m, transform: Affine3A::from_mat4(world) });
+                out.instances.push(Instance {
+                    name,
+                    mesh: m,
+                    transform: Affine3A::from_mat4(world),
+                });
             }
         }
         for child in node.children().collect::<Vec<_>>().into_iter().rev() {
@@ -82,9 +102,15 @@ pub(super) fn read_gltf(bytes: &[u8], base: Option<&Path>) -> Result<Scene> {
     Ok(out)
 }
 
-fn read_primitive(prim: &gltf::Primitive, buffers: &[gltf::buffer::Data]) -> Result<Option<(Mesh, MeshStats)>> {
+fn read_primitive(
+    prim: &gltf::Primitive,
+    buffers: &[gltf::buffer::Data],
+) -> Result<Option<(Mesh, MeshStats)>> {
     let mode = prim.mode();
-    if !matches!(mode, Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan) {
+    if !matches!(
+        mode,
+        Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan
+    ) {
         return Ok(None);
     }
     let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
@@ -94,22 +120,38 @@ fn read_primitive(prim: &gltf::Primitive, buffers: &[gltf::buffer::Data]) -> Res
         .map(Vec3::from)
         .collect();
     let normals: Option<Vec<Vec3>> = reader.read_normals().map(|it| it.map(Vec3::from).collect());
-    let uvs: Option<Vec<Vec2>> = reader.read_tex_coords(0).map(|it| it.into_f32().map(Vec2::from).collect());
+    let uvs: Option<Vec<Vec2>> = reader
+        .read_tex_coords(0)
+        .map(|it| it.into_f32().map(Vec2::from).collect());
     let indices: Vec<u32> = match reader.read_indices() {
         Some(it) => it.into_u32().collect(),
         None => (0..positions.len() as u32).collect(),
     };
     let triangles: Vec<[u32; 3]> = match mode {
         Mode::Triangles => {
-            if indices.len() % 3 != 0 {
-                return Err(Error::format(format!("{} indices is not a multiple of 3", indices.len())));
+            if !indices.len().is_multiple_of(3) {
+                return Err(Error::format(format!(
+                    "{} indices is not a multiple of 3",
+                    indices.len()
+                )));
             }
-            indices.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
+            indices
+                .chunks_exact(3)
+                .map(|c| [c[0], c[1], c[2]])
+                .collect()
         }
         Mode::TriangleStrip => (2..indices.len())
-            .map(|i| if i % 2 == 0 { [indices[i - 2], indices[i - 1], indices[i]] } else { [indices[i - 1], indices[i - 2], indices[i]] })
+            .map(|i| {
+                if i % 2 == 0 {
+                    [indices[i - 2], indices[i - 1], indices[i]]
+                } else {
+                    [indices[i - 1], indices[i - 2], indices[i]]
+                }
+            })
             .collect(),
-        _ => (2..indices.len()).map(|i| [indices[0], indices[i - 1], indices[i]]).collect(),
+        _ => (2..indices.len())
+            .map(|i| [indices[0], indices[i - 1], indices[i]])
+            .collect(),
     };
     Mesh::from_parts(positions, triangles, normals, uvs).map(Some)
 }
@@ -118,7 +160,10 @@ fn read_primitive(prim: &gltf::Primitive, buffers: &[gltf::buffer::Data]) -> Res
 /// embedded as a data URI), chosen by the extension of `path`.
 pub fn write_gltf(path: &Path, mesh: &Mesh, visibility: &[f32]) -> Result<()> {
     super::check_values(visibility, mesh.vertex_count())?;
-    let binary = path.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("glb"));
+    let binary = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("glb"));
     let n = mesh.vertex_count();
     let mut bin: Vec<u8> = Vec::with_capacity(n * 36 + mesh.triangles.len() * 12);
     let push_vec3 = |bin: &mut Vec<u8>, v: Vec3| {

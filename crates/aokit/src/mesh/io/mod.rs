@@ -30,7 +30,11 @@ pub enum Format {
 
 impl Format {
     pub fn from_path(path: &Path) -> Result<Format> {
-        let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+        let ext = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .unwrap_or("")
+            .to_ascii_lowercase();
         match ext.as_str() {
             "obj" => Ok(Format::Obj),
             "ply" => Ok(Format::Ply),
@@ -52,8 +56,7 @@ impl Format {
 pub fn load(path: &Path) -> Result<Scene> {
     let format = Format::from_path(path)?;
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, &e))?;
-    load_bytes(&bytes, format, path.parent())
-        .map_err(|e| e.with_path(path))
+    load_bytes(&bytes, format, path.parent()).map_err(|e| e.with_path(path))
 }
 
 /// Parses a mesh from memory. `base` resolves a glTF file's external buffers.
@@ -79,12 +82,18 @@ pub fn load_mesh(path: &Path) -> Result<(Mesh, crate::mesh::MeshStats)> {
 
 /// Writes a file through a temporary sibling and a rename, so that readers never see a partial
 /// file and a failure leaves nothing behind.
-pub fn write_atomic(path: &Path, write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>) -> Result<()> {
+pub fn write_atomic(
+    path: &Path,
+    write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
+) -> Result<()> {
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => std::path::PathBuf::from("."),
     };
-    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("output");
+    let name = path
+        .file_name()
+        .and_then(|n| n.to_str())
+        .unwrap_or("output");
     let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
     let result = (|| {
         let file = std::fs::File::create(&tmp)?;
@@ -103,7 +112,10 @@ pub fn write_atomic(path: &Path, write: impl FnOnce(&mut dyn Write) -> std::io::
 /// Checks values before they go into a file: never write NaN.
 pub(crate) fn check_values(values: &[f32], expected: usize) -> Result<()> {
     if values.len() != expected {
-        return Err(Error::parameter(format!("{} values for {expected} vertices", values.len())));
+        return Err(Error::parameter(format!(
+            "{} values for {expected} vertices",
+            values.len()
+        )));
     }
     if values.iter().any(|v| !v.is_finite()) {
         return Err(Error::parameter("refusing to write non-finite values"));

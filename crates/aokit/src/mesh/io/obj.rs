@@ -12,7 +12,11 @@ use glam::{Vec2, Vec3};
 
 pub(super) fn read_obj(bytes: &[u8]) -> Result<(Mesh, MeshStats)> {
     let text = std::str::from_utf8(bytes).map_err(|e| {
-        let line = bytes[..e.valid_up_to()].iter().filter(|&&b| b == b'\n').count() + 1;
+        let line = bytes[..e.valid_up_to()]
+            .iter()
+            .filter(|&&b| b == b'\n')
+            .count()
+            + 1;
         Error::format(format!("line {line}: not UTF-8 text"))
     })?;
     let mut positions = Vec::new();
@@ -73,14 +77,20 @@ pub(super) fn read_obj(bytes: &[u8]) -> Result<(Mesh, MeshStats)> {
             positions.len()
         )));
     }
-    if let Some(&(_, t, _)) = corners.iter().find(|c| c.1.is_some_and(|t| t >= uvs_in.len())) {
+    if let Some(&(_, t, _)) = corners
+        .iter()
+        .find(|c| c.1.is_some_and(|t| t >= uvs_in.len()))
+    {
         return Err(Error::format(format!(
             "a face references texture coordinate {} but the file defines {}",
             t.unwrap() + 1,
             uvs_in.len()
         )));
     }
-    if let Some(&(_, _, n)) = corners.iter().find(|c| c.2.is_some_and(|n| n >= normals_in.len())) {
+    if let Some(&(_, _, n)) = corners
+        .iter()
+        .find(|c| c.2.is_some_and(|n| n >= normals_in.len()))
+    {
         return Err(Error::format(format!(
             "a face references normal {} but the file defines {}",
             n.unwrap() + 1,
@@ -123,11 +133,16 @@ pub(super) fn read_obj(bytes: &[u8]) -> Result<(Mesh, MeshStats)> {
 
 fn parse_f32(s: Option<&str>) -> std::result::Result<f32, String> {
     let s = s.ok_or_else(|| "missing coordinate (file truncated?)".to_string())?;
-    s.parse::<f32>().map_err(|_| format!("'{s}' is not a number"))
+    s.parse::<f32>()
+        .map_err(|_| format!("'{s}' is not a number"))
 }
 
 fn parse_vec3<'a>(it: &mut impl Iterator<Item = &'a str>) -> std::result::Result<Vec3, String> {
-    Ok(Vec3::new(parse_f32(it.next())?, parse_f32(it.next())?, parse_f32(it.next())?))
+    Ok(Vec3::new(
+        parse_f32(it.next())?,
+        parse_f32(it.next())?,
+        parse_f32(it.next())?,
+    ))
 }
 
 /// Resolves one `v`, `v/t`, `v//n` or `v/t/n` corner; negative indices count back from the
@@ -140,7 +155,9 @@ fn parse_corner(
 ) -> std::result::Result<(usize, Option<usize>, Option<usize>), String> {
     let mut parts = tok.split('/');
     let resolve = |s: &str, count: usize, what: &str| -> std::result::Result<usize, String> {
-        let i: i64 = s.parse().map_err(|_| format!("'{tok}' is not a face corner"))?;
+        let i: i64 = s
+            .parse()
+            .map_err(|_| format!("'{tok}' is not a face corner"))?;
         if i > 0 {
             Ok(i as usize - 1)
         } else if i < 0 && (-i) as usize <= count {
@@ -193,7 +210,11 @@ mod tests {
         let e = read_obj(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 7\n").unwrap_err();
         assert!(e.message.contains("vertex 7"), "{}", e.message);
         let e = read_obj(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2\n").unwrap_err();
-        assert!(e.message.starts_with("line 4: face has 2 corners"), "{}", e.message);
+        assert!(
+            e.message.starts_with("line 4: face has 2 corners"),
+            "{}",
+            e.message
+        );
         let e = read_obj(b"v 0 0 nan\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap_err();
         assert!(e.message.contains("non-finite"), "{}", e.message);
     }

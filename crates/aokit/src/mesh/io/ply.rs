@@ -9,7 +9,8 @@ use crate::mesh::{Mesh, MeshStats};
 use glam::{Vec2, Vec3};
 use ply_rs_bw::parser::Parser;
 use ply_rs_bw::ply::{
-    Addable, DefaultElement, ElementDef, Encoding, Ply, Property, PropertyDef, PropertyType, ScalarType,
+    Addable, DefaultElement, ElementDef, Encoding, Ply, Property, PropertyDef, PropertyType,
+    ScalarType,
 };
 
 pub(super) fn read_ply(bytes: &[u8]) -> Result<(Mesh, MeshStats)> {
@@ -34,7 +35,11 @@ pub(super) fn read_ply(bytes: &[u8]) -> Result<(Mesh, MeshStats)> {
     let normals = if has("nx") && has("ny") && has("nz") {
         let mut n = Vec::with_capacity(vertices.len());
         for (i, v) in vertices.iter().enumerate() {
-            n.push(Vec3::new(get(v, "nx", i)?, get(v, "ny", i)?, get(v, "nz", i)?));
+            n.push(Vec3::new(
+                get(v, "nx", i)?,
+                get(v, "ny", i)?,
+                get(v, "nz", i)?,
+            ));
         }
         Some(n)
     } else {
@@ -60,11 +65,14 @@ pub(super) fn read_ply(bytes: &[u8]) -> Result<(Mesh, MeshStats)> {
             .get("vertex_indices")
             .or_else(|| face.get("vertex_index"))
             .ok_or_else(|| Error::format(format!("face {f} has no 'vertex_indices' list")))?;
-        let idx = list
-            .to_u32_list()
-            .ok_or_else(|| Error::format(format!("face {f} has a negative or non-integer index")))?;
+        let idx = list.to_u32_list().ok_or_else(|| {
+            Error::format(format!("face {f} has a negative or non-integer index"))
+        })?;
         if idx.len() < 3 {
-            return Err(Error::format(format!("face {f} has {} corners, needs at least 3", idx.len())));
+            return Err(Error::format(format!(
+                "face {f} has {} corners, needs at least 3",
+                idx.len()
+            )));
         }
         if idx.len() > 3 {
             stats.polygons_triangulated += 1;
@@ -87,7 +95,10 @@ pub fn write_ply(path: &std::path::Path, mesh: &Mesh, visibility: &[f32]) -> Res
     super::check_values(visibility, mesh.vertex_count())?;
     let mut ply = Ply::<DefaultElement>::new();
     ply.header.encoding = Encoding::BinaryLittleEndian;
-    ply.header.comments.push(format!("aokit {} ambient occlusion: visibility 1 = open", env!("CARGO_PKG_VERSION")));
+    ply.header.comments.push(format!(
+        "aokit {} ambient occlusion: visibility 1 = open",
+        env!("CARGO_PKG_VERSION")
+    ));
     let mut vdef = ElementDef::new("vertex".to_string());
     for k in ["x", "y", "z", "nx", "ny", "nz", "visibility"] {
         vdef.properties.add(scalar(k, ScalarType::Float));
@@ -107,7 +118,15 @@ pub fn write_ply(path: &std::path::Path, mesh: &Mesh, visibility: &[f32]) -> Res
         .map(|i| {
             let (p, n, v) = (mesh.positions[i], mesh.normals[i], visibility[i]);
             let mut el = DefaultElement::new();
-            for (k, x) in [("x", p.x), ("y", p.y), ("z", p.z), ("nx", n.x), ("ny", n.y), ("nz", n.z), ("visibility", v)] {
+            for (k, x) in [
+                ("x", p.x),
+                ("y", p.y),
+                ("z", p.z),
+                ("nx", n.x),
+                ("ny", n.y),
+                ("nz", n.z),
+                ("visibility", v),
+            ] {
                 el.insert(k.to_string(), Property::Float(x));
             }
             let grey = unit_to_u8(v);
@@ -122,14 +141,19 @@ pub fn write_ply(path: &std::path::Path, mesh: &Mesh, visibility: &[f32]) -> Res
         .iter()
         .map(|t| {
             let mut el = DefaultElement::new();
-            el.insert("vertex_indices".to_string(), Property::ListInt(t.iter().map(|&i| i as i32).collect()));
+            el.insert(
+                "vertex_indices".to_string(),
+                Property::ListInt(t.iter().map(|&i| i as i32).collect()),
+            );
             el
         })
         .collect();
     ply.payload.insert("vertex".to_string(), verts);
     ply.payload.insert("face".to_string(), faces);
     super::write_atomic(path, |w| {
-        ply_rs_bw::writer::Writer::<DefaultElement>::new().write_ply(&mut &mut *w, &mut ply).map(|_| ())
+        ply_rs_bw::writer::Writer::<DefaultElement>::new()
+            .write_ply(&mut &mut *w, &mut ply)
+            .map(|_| ())
     })
 }
 
