@@ -502,19 +502,27 @@ unsafe fn node_hits_avx2(
 }
 
 /// Möller–Trumbore with edge-inclusive barycentric tests; `(t, u, v)` for `t_min < t < t_max`.
+/// The barycentric tests run on unnormalized values, so the division is paid only by candidates
+/// (most leaf triangles a ray reaches are misses).
 #[inline(always)]
 fn intersect(tri: &Tri, o: Vec3, d: Vec3, t_min: f32, t_max: f32) -> Option<(f32, f32, f32)> {
     let p = d.cross(tri.e2);
     let det = tri.e1.dot(p);
-    if det == 0.0 {
+    let s = o - tri.v0;
+    let u = s.dot(p);
+    let q = s.cross(tri.e1);
+    let v = d.dot(q);
+    let inside = if det > 0.0 {
+        u >= 0.0 && v >= 0.0 && u + v <= det
+    } else if det < 0.0 {
+        u <= 0.0 && v <= 0.0 && u + v >= det
+    } else {
+        false
+    };
+    if !inside {
         return None;
     }
     let inv_det = 1.0 / det;
-    let s = o - tri.v0;
-    let u = s.dot(p) * inv_det;
-    let q = s.cross(tri.e1);
-    let v = d.dot(q) * inv_det;
     let t = tri.e2.dot(q) * inv_det;
-    let inside = u >= 0.0 && v >= 0.0 && u + v <= 1.0;
-    (inside && t > t_min && t < t_max).then_some((t, u, v))
+    (t > t_min && t < t_max).then_some((t, u * inv_det, v * inv_det))
 }
