@@ -1,4 +1,4 @@
-//! PLY reader (ascii and binary, through `ply-rs-bw`) and writer.
+//! PLY reader (ascii and binary, through `ply-rs-bw`) and writer (binary, direct).
 //!
 //! Output: `binary_little_endian` with `float x y z`, `float nx ny nz`, `float visibility`
 //! (1 = open) and grey `uchar red green blue` (visibility in sRGB-free linear 0–255, which is what
@@ -8,10 +8,7 @@ use crate::error::{Error, Result};
 use crate::mesh::{Mesh, MeshStats};
 use glam::{Vec2, Vec3};
 use ply_rs_bw::parser::Parser;
-use ply_rs_bw::ply::{
-    Addable, DefaultElement, ElementDef, Encoding, Ply, Property, PropertyDef, PropertyType,
-    ScalarType,
-};
+use ply_rs_bw::ply::DefaultElement;
 
 pub(super) fn read_ply(bytes: &[u8]) -> Result<(Mesh, MeshStats)> {
     let mut src = bytes;
@@ -86,74 +83,40 @@ pub(super) fn read_ply(bytes: &[u8]) -> Result<(Mesh, MeshStats)> {
     Ok((mesh, s))
 }
 
-fn scalar(name: &str, t: ScalarType) -> PropertyDef {
-    PropertyDef::new(name.to_string(), PropertyType::Scalar(t))
-}
-
 /// Writes `mesh` with one visibility value per vertex (see the module header for the layout).
+///
+/// Written directly rather than through `ply-rs-bw`'s writer: its payload is one `IndexMap` of
+/// boxed properties per element, which made writing the bunny cost about 0.1 s of allocation;
+/// the fixed binary layout here is a few lines and is read back by the crate's parser in tests.
 pub fn write_ply(path: &std::path::Path, mesh: &Mesh, visibility: &[f32]) -> Result<()> {
     super::check_values(visibility, mesh.vertex_count())?;
-    let mut ply = Ply::<DefaultElement>::new();
-    ply.header.encoding = Encoding::BinaryLittleEndian;
-    ply.header.comments.push(format!(
-        "aokit {} ambient occlusion: visibility 1 = open",
-        env!("CARGO_PKG_VERSION")
-    ));
-    let mut vdef = ElementDef::new("vertex".to_string());
-    for k in ["x", "y", "z", "nx", "ny", "nz", "visibility"] {
-        vdef.properties.add(scalar(k, ScalarType::Float));
+    let header = format!(
+        "ply\nformat binary_little_endian 1.0\ncomment aokit {} ambient occlusion: visibility 1 = open\n\
+         element vertex {}\nproperty float x\nproperty float y\nproperty float z\n\
+         property float nx\nproperty float ny\nproperty float nz\nproperty float visibility\n\
+         property uchar red\nproperty uchar green\nproperty uchar blue\n\
+         element face {}\nproperty list uchar int vertex_indices\nend_header\n",
+        env!("CARGO_PKG_VERSION"),
+        mesh.vertex_count(),
+        mesh.triangles.len()
+    );
+    let mut body = Vec::with_capacity(mesh.vertex_count() * 31 + mesh.triangles.len() * 13);
+    for i in 0..mesh.vertex_count() {
+        let (p, n, v) = (mesh.positions[i], mesh.normals[i], visibility[i]);
+        for x in [p.x, p.y, p.z, n.x, n.y, n.z, v] {
+            body.extend_from_slice(&x.to_le_bytes());
+        }
+        body.extend_from_slice(&[unit_to_u8(v); 3]);
     }
-    for k in ["red", "green", "blue"] {
-        vdef.properties.add(scalar(k, ScalarType::UChar));
+    for t in &mesh.triangles {
+        body.push(3);
+        for &i in t {
+            body.extend_from_slice(&(i as i32).to_le_bytes());
+        }
     }
-    ply.header.elements.add(vdef);
-    let mut fdef = ElementDef::new("face".to_string());
-    fdef.properties.add(PropertyDef::new(
-        "vertex_indices".to_string(),
-        PropertyType::List(ScalarType::UChar, ScalarType::Int),
-    ));
-    ply.header.elements.add(fdef);
-
-    let verts: Vec<DefaultElement> = (0..mesh.vertex_count())
-        .map(|i| {
-            let (p, n, v) = (mesh.positions[i], mesh.normals[i], visibility[i]);
-            let mut el = DefaultElement::new();
-            for (k, x) in [
-                ("x", p.x),
-                ("y", p.y),
-                ("z", p.z),
-                ("nx", n.x),
-                ("ny", n.y),
-                ("nz", n.z),
-                ("visibility", v),
-            ] {
-                el.insert(k.to_string(), Property::Float(x));
-            }
-            let grey = unit_to_u8(v);
-            for k in ["red", "green", "blue"] {
-                el.insert(k.to_string(), Property::UChar(grey));
-            }
-            el
-        })
-        .collect();
-    let faces: Vec<DefaultElement> = mesh
-        .triangles
-        .iter()
-        .map(|t| {
-            let mut el = DefaultElement::new();
-            el.insert(
-                "vertex_indices".to_string(),
-                Property::ListInt(t.iter().map(|&i| i as i32).collect()),
-            );
-            el
-        })
-        .collect();
-    ply.payload.insert("vertex".to_string(), verts);
-    ply.payload.insert("face".to_string(), faces);
     super::write_atomic(path, |w| {
-        ply_rs_bw::writer::Writer::<DefaultElement>::new()
-            .write_ply(&mut &mut *w, &mut ply)
-            .map(|_| ())
+        w.write_all(header.as_bytes())?;
+        w.write_all(&body)
     })
 }
 
