@@ -101,8 +101,7 @@ pub fn write_ply(path: &std::path::Path, mesh: &Mesh, visibility: &[f32]) -> Res
         mesh.triangles.len()
     );
     let mut body = Vec::with_capacity(mesh.vertex_count() * 31 + mesh.triangles.len() * 13);
-    for i in 0..mesh.vertex_count() {
-        let (p, n, v) = (mesh.positions[i], mesh.normals[i], visibility[i]);
+    for ((&p, &n), &v) in mesh.positions.iter().zip(&mesh.normals).zip(visibility) {
         for x in [p.x, p.y, p.z, n.x, n.y, n.z, v] {
             body.extend_from_slice(&x.to_le_bytes());
         }
