@@ -36,6 +36,10 @@ pub enum BenchCommand {
         repeat: u32,
         #[arg(long)]
         threads: Option<usize>,
+        /// Trace each run of consecutive rays with one origin as a bundle (packets of eight),
+        /// as the reference does, instead of one ray at a time.
+        #[arg(long)]
+        bundle: bool,
     },
 }
 
@@ -88,6 +92,7 @@ pub fn run(c: BenchCommand) -> anyhow::Result<()> {
             rays,
             repeat,
             threads,
+            bundle,
         } => {
             common::setup_threads(threads)?;
             let (scene, _) = common::load(&input, true)?;
@@ -121,26 +126,45 @@ pub fn run(c: BenchCommand) -> anyhow::Result<()> {
             }
             let bvh = bvh.unwrap();
             builds.sort_by(f64::total_cmp);
+            // Bundles: runs of consecutive rays with the same origin and range.
+            let mut bundles: Vec<(usize, usize)> = Vec::new();
+            let mut start = 0;
+            for k in 1..=count {
+                let same = k < count
+                    && data[8 * k..8 * k + 3] == data[8 * start..8 * start + 3]
+                    && data[8 * k + 6..8 * k + 8] == data[8 * start + 6..8 * start + 8];
+                if !same {
+                    bundles.push((start, k));
+                    start = k;
+                }
+            }
+            let dirs: Vec<Vec3> = data.chunks_exact(8).map(|r| Vec3::new(r[3], r[4], r[5])).collect();
             let mut times = Vec::new();
             let mut hits = 0usize;
             for _ in 0..repeat.max(1) {
                 let t = Instant::now();
-                hits = data
-                    .par_chunks(8 * 4096)
-                    .map(|chunk| {
-                        chunk
-                            .chunks_exact(8)
-                            .filter(|r| {
-                                bvh.occluded(
-                                    Vec3::new(r[0], r[1], r[2]),
-                                    Vec3::new(r[3], r[4], r[5]),
-                                    r[6],
-                                    r[7],
-                                )
-                            })
-                            .count()
-                    })
-                    .sum();
+                hits = if bundle {
+                    bundles
+                        .par_iter()
+                        .with_min_len(64)
+                        .map_init(Vec::new, |flags: &mut Vec<bool>, &(a, b)| {
+                            let r = &data[8 * a..8 * a + 8];
+                            flags.clear();
+                            flags.resize(b - a, false);
+                            bvh.occluded_bundle(Vec3::new(r[0], r[1], r[2]), &dirs[a..b], r[6], r[7], flags);
+                            flags.iter().filter(|&&f| f).count()
+                        })
+                        .sum()
+                } else {
+                    data.par_chunks(8 * 4096)
+                        .map(|chunk| {
+                            chunk
+                                .chunks_exact(8)
+                                .filter(|r| bvh.occluded(Vec3::new(r[0], r[1], r[2]), Vec3::new(r[3], r[4], r[5]), r[6], r[7]))
+                                .count()
+                        })
+                        .sum()
+                };
                 times.push(t.elapsed().as_secs_f64());
             }
             times.sort_by(f64::total_cmp);
@@ -148,6 +172,7 @@ pub fn run(c: BenchCommand) -> anyhow::Result<()> {
                 "{}",
                 serde_json::json!({
                     "rays": count,
+                    "bundles": if bundle { bundles.len() } else { 0 },
                     "occluded": hits,
                     "threads": rayon::current_num_threads(),
                     "build_seconds_median": builds[builds.len() / 2],

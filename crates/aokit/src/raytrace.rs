@@ -234,6 +234,152 @@ impl Bvh {
             .is_some()
     }
 
+    /// Any-hit queries for rays that share one origin (an AO receiver's bundle): `occluded[k]`
+    /// is set to whether ray `origin + t·dirs[k]` hits a triangle at `t_min < t < t_max`.
+    ///
+    /// On AVX2 machines the rays are traced eight at a time as a packet: each node is fetched
+    /// once for the eight, the box offsets `plane − origin` are shared, and so are the origin
+    /// terms of the triangle test. The triangle arithmetic is the single-ray test's, operation
+    /// for operation, so the answers are those of [`Bvh::occluded`].
+    pub fn occluded_bundle(&self, origin: Vec3, dirs: &[Vec3], t_min: f32, t_max: f32, occluded: &mut [bool]) {
+        assert_eq!(dirs.len(), occluded.len(), "one answer per ray");
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                for (d, out) in dirs.chunks(8).zip(occluded.chunks_mut(8)) {
+                    // SAFETY: the CPU supports AVX2, checked just above.
+                    let mask = unsafe { self.occluded_packet_avx2(origin, d, t_min, t_max) };
+                    for (k, o) in out.iter_mut().enumerate() {
+                        *o = mask & (1 << k) != 0;
+                    }
+                }
+                return;
+            }
+        }
+        for (d, out) in dirs.iter().zip(occluded.iter_mut()) {
+            *out = self.traverse::<true, false>(origin, *d, t_min, t_max).is_some();
+        }
+    }
+
+    /// Up to eight rays from one origin through the tree together; returns the occluded lanes.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn occluded_packet_avx2(&self, o: Vec3, dirs: &[Vec3], t_min: f32, t_max: f32) -> u32 {
+        use std::arch::x86_64::*;
+        let n = dirs.len().min(8);
+        if self.nodes.is_empty() || n == 0 || t_max.is_nan() || t_min.is_nan() || t_max <= t_min {
+            return 0;
+        }
+        let mut lane = [[0f32; 8]; 6]; // dx, dy, dz, 1/dx, 1/dy, 1/dz
+        for k in 0..8 {
+            let d = dirs[k.min(n - 1)]; // padding lanes repeat a real ray and stay inactive
+            lane[0][k] = d.x;
+            lane[1][k] = d.y;
+            lane[2][k] = d.z;
+            lane[3][k] = safe_inv(d.x);
+            lane[4][k] = safe_inv(d.y);
+            lane[5][k] = safe_inv(d.z);
+        }
+        let (dx, dy, dz) = (_mm256_loadu_ps(lane[0].as_ptr()), _mm256_loadu_ps(lane[1].as_ptr()), _mm256_loadu_ps(lane[2].as_ptr()));
+        let (ix, iy, iz) = (_mm256_loadu_ps(lane[3].as_ptr()), _mm256_loadu_ps(lane[4].as_ptr()), _mm256_loadu_ps(lane[5].as_ptr()));
+        let t_min_v = _mm256_set1_ps(t_min);
+        let t_max_v = _mm256_set1_ps(t_max);
+        let slack = _mm256_set1_ps(BOX_EXIT_SLACK);
+        let zero = _mm256_setzero_ps();
+        let valid: u32 = (1u32 << n) - 1;
+        let mut active = valid;
+        let mut stack = [std::mem::MaybeUninit::<(u32, u32)>::uninit(); STACK];
+        stack[0].write((0, active));
+        let mut sp = 1usize;
+        while sp > 0 {
+            sp -= 1;
+            // SAFETY: entries below `sp` were written before being counted.
+            let (node_index, mask) = unsafe { stack[sp].assume_init() };
+            let mask = mask & active;
+            if mask == 0 {
+                continue;
+            }
+            let node = &self.nodes[node_index as usize];
+            for c in 0..8 {
+                let child = node.child[c];
+                if child == EMPTY {
+                    continue;
+                }
+                let p = &node.planes;
+                let (lx, ly, lz) = (_mm256_set1_ps(p[0][c] - o.x), _mm256_set1_ps(p[1][c] - o.y), _mm256_set1_ps(p[2][c] - o.z));
+                let (hx, hy, hz) = (_mm256_set1_ps(p[3][c] - o.x), _mm256_set1_ps(p[4][c] - o.y), _mm256_set1_ps(p[5][c] - o.z));
+                let (ax, bx) = (_mm256_mul_ps(lx, ix), _mm256_mul_ps(hx, ix));
+                let (ay, by) = (_mm256_mul_ps(ly, iy), _mm256_mul_ps(hy, iy));
+                let (az, bz) = (_mm256_mul_ps(lz, iz), _mm256_mul_ps(hz, iz));
+                let near = _mm256_max_ps(
+                    _mm256_max_ps(_mm256_min_ps(ax, bx), _mm256_min_ps(ay, by)),
+                    _mm256_max_ps(_mm256_min_ps(az, bz), t_min_v),
+                );
+                let far = _mm256_min_ps(
+                    _mm256_mul_ps(_mm256_min_ps(_mm256_max_ps(ax, bx), _mm256_min_ps(_mm256_max_ps(ay, by), _mm256_max_ps(az, bz))), slack),
+                    t_max_v,
+                );
+                let hit = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(near, far)) as u32 & mask;
+                if hit == 0 {
+                    continue;
+                }
+                if child & LEAF_BIT == 0 {
+                    if sp < STACK {
+                        stack[sp].write((child, hit));
+                        sp += 1;
+                    }
+                    continue;
+                }
+                let first = (child & 0x0fff_ffff) as usize;
+                let count = ((child >> 28) & 7) as usize;
+                for tri in &self.tris[first..first + count] {
+                    // The single-ray test of `intersect`, with the origin terms shared.
+                    let s = o - tri.v0;
+                    let q = s.cross(tri.e1);
+                    let tq = _mm256_set1_ps(tri.e2.dot(q));
+                    let (e1, e2) = (tri.e1, tri.e2);
+                    let px = _mm256_sub_ps(_mm256_mul_ps(dy, _mm256_set1_ps(e2.z)), _mm256_mul_ps(_mm256_set1_ps(e2.y), dz));
+                    let py = _mm256_sub_ps(_mm256_mul_ps(dz, _mm256_set1_ps(e2.x)), _mm256_mul_ps(_mm256_set1_ps(e2.z), dx));
+                    let pz = _mm256_sub_ps(_mm256_mul_ps(dx, _mm256_set1_ps(e2.y)), _mm256_mul_ps(_mm256_set1_ps(e2.x), dy));
+                    let dot = |ax: __m256, ay: __m256, az: __m256, bx: f32, by: f32, bz: f32| {
+                        _mm256_add_ps(
+                            _mm256_add_ps(_mm256_mul_ps(_mm256_set1_ps(bx), ax), _mm256_mul_ps(_mm256_set1_ps(by), ay)),
+                            _mm256_mul_ps(_mm256_set1_ps(bz), az),
+                        )
+                    };
+                    let det = dot(px, py, pz, e1.x, e1.y, e1.z);
+                    let u = dot(px, py, pz, s.x, s.y, s.z);
+                    let v = dot(dx, dy, dz, q.x, q.y, q.z);
+                    let uv = _mm256_add_ps(u, v);
+                    let pos = _mm256_and_ps(
+                        _mm256_cmp_ps::<_CMP_GT_OQ>(det, zero),
+                        _mm256_and_ps(
+                            _mm256_and_ps(_mm256_cmp_ps::<_CMP_GE_OQ>(u, zero), _mm256_cmp_ps::<_CMP_GE_OQ>(v, zero)),
+                            _mm256_cmp_ps::<_CMP_LE_OQ>(uv, det),
+                        ),
+                    );
+                    let neg = _mm256_and_ps(
+                        _mm256_cmp_ps::<_CMP_LT_OQ>(det, zero),
+                        _mm256_and_ps(
+                            _mm256_and_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(u, zero), _mm256_cmp_ps::<_CMP_LE_OQ>(v, zero)),
+                            _mm256_cmp_ps::<_CMP_GE_OQ>(uv, det),
+                        ),
+                    );
+                    let t = _mm256_mul_ps(tq, _mm256_div_ps(_mm256_set1_ps(1.0), det));
+                    let in_range = _mm256_and_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(t, t_min_v), _mm256_cmp_ps::<_CMP_LT_OQ>(t, t_max_v));
+                    let lanes = _mm256_movemask_ps(_mm256_and_ps(_mm256_or_ps(pos, neg), in_range)) as u32 & hit;
+                    if lanes != 0 {
+                        active &= !lanes;
+                        if active == 0 {
+                            return valid;
+                        }
+                    }
+                }
+            }
+        }
+        valid & !active
+    }
+
     /// The nearest hit at `t_min < t < t_max`, if any.
     #[inline]
     pub fn closest_hit(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> Option<Hit> {

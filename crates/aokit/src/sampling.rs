@@ -47,19 +47,27 @@ pub fn radical_inverse_2(i: u32) -> f32 {
 
 /// `n` stratified points in the unit square for one receiver, written into `out`.
 ///
-/// For square `n` (16, 64, 256, 4096, …) a jittered `m×m` grid in row-major order, so that
-/// consecutive samples are neighbours (coherent rays); otherwise a Hammersley set with a random
+/// For square `n` (16, 64, 256, 4096, …) a jittered `m×m` grid, ordered so that consecutive
+/// samples are neighbours (coherent rays); otherwise a Hammersley set with a random
 /// toroidal shift (Cranley–Patterson rotation). Both are unbiased for any fixed integrand.
 pub fn stratified_2d(rng: &mut Rng, n: usize, out: &mut Vec<[f32; 2]>) {
     out.clear();
     let m = (n as f64).sqrt().round() as usize;
     if m * m == n {
+        // Strata in 4×2 tiles (row-major inside a tile) where the grid allows, so that each run
+        // of eight samples covers a compact patch of the hemisphere: ray packets of eight stay
+        // coherent. Otherwise plain row-major.
+        let (tw, th) = if m % 4 == 0 && m % 2 == 0 { (4, 2) } else { (m, 1) };
         let inv = 1.0 / m as f32;
-        for j in 0..m {
-            for i in 0..m {
-                let x = (i as f32 + rng.next_f32()) * inv;
-                let y = (j as f32 + rng.next_f32()) * inv;
-                out.push([x.min(ONE_MINUS_EPS), y.min(ONE_MINUS_EPS)]);
+        for tj in (0..m).step_by(th) {
+            for ti in (0..m).step_by(tw) {
+                for j in tj..tj + th {
+                    for i in ti..ti + tw {
+                        let x = (i as f32 + rng.next_f32()) * inv;
+                        let y = (j as f32 + rng.next_f32()) * inv;
+                        out.push([x.min(ONE_MINUS_EPS), y.min(ONE_MINUS_EPS)]);
+                    }
+                }
             }
         }
     } else {

@@ -136,7 +136,7 @@ impl ReferenceAo {
 
     /// Estimates visibility at `p` with unit normal `n`; `stream` selects the random stream.
     /// `scratch` holds the sample points between calls (no allocation per receiver).
-    pub fn estimate(&self, p: Vec3, n: Vec3, stream: u64, scratch: &mut Vec<[f32; 2]>) -> Estimate {
+    pub fn estimate(&self, p: Vec3, n: Vec3, stream: u64, scratch: &mut Scratch) -> Estimate {
         let bvh = self.bvh.as_ref().expect("prepare() was called");
         estimate(
             bvh,
@@ -156,40 +156,40 @@ impl ReferenceAo {
     }
 }
 
-/// The estimator proper, for a ray origin already offset from the surface.
-fn estimate(
-    bvh: &Bvh,
-    s: &ReferenceSettings,
-    origin: Vec3,
-    n: Vec3,
-    stream: u64,
-    scratch: &mut Vec<[f32; 2]>,
-) -> Estimate {
+/// Per-thread buffers of the estimator, reused from receiver to receiver.
+#[derive(Default)]
+pub struct Scratch {
+    points: Vec<[f32; 2]>,
+    dirs: Vec<Vec3>,
+    occluded: Vec<bool>,
+}
+
+/// The estimator proper, for a ray origin already offset from the surface. The receiver's rays
+/// share their origin, so they go to the BVH as one bundle.
+fn estimate(bvh: &Bvh, s: &ReferenceSettings, origin: Vec3, n: Vec3, stream: u64, scratch: &mut Scratch) -> Estimate {
     let mut rng = Rng::new(s.seed, stream);
-    stratified_2d(&mut rng, s.samples as usize, scratch);
+    stratified_2d(&mut rng, s.samples as usize, &mut scratch.points);
     let (t, b) = orthonormal_basis(n);
+    scratch.dirs.clear();
+    scratch.dirs.extend(scratch.points.iter().map(|&u| {
+        let l = cosine_hemisphere(u);
+        t * l.x + b * l.y + n * l.z
+    }));
+    scratch.occluded.clear();
+    scratch.occluded.resize(scratch.dirs.len(), false);
+    bvh.occluded_bundle(origin, &scratch.dirs, 0.0, s.max_distance, &mut scratch.occluded);
     let mut open = 0u32;
     let mut bent = Vec3::ZERO;
-    for &u in scratch.iter() {
-        let l = cosine_hemisphere(u);
-        let d = t * l.x + b * l.y + n * l.z;
-        if !bvh.occluded(origin, d, 0.0, s.max_distance) {
+    for (&d, &blocked) in scratch.dirs.iter().zip(&scratch.occluded) {
+        if !blocked {
             open += 1;
             bent += d;
         }
     }
     let count = s.samples as f32;
     let v = open as f32 / count;
-    let std_error = if s.samples > 1 {
-        (v * (1.0 - v) / (count - 1.0)).sqrt()
-    } else {
-        0.5
-    };
-    Estimate {
-        visibility: v,
-        std_error,
-        bent_normal: bent.normalize_or_zero(),
-    }
+    let std_error = if s.samples > 1 { (v * (1.0 - v) / (count - 1.0)).sqrt() } else { 0.5 };
+    Estimate { visibility: v, std_error, bent_normal: bent.normalize_or_zero() }
 }
 
 /// Chunk of receivers handed to one task: large enough to amortize scheduling, small enough
@@ -255,7 +255,7 @@ impl AoMethod for ReferenceAo {
                 let results: Vec<(Estimate, bool)> = (0..count)
                     .into_par_iter()
                     .with_min_len(CHUNK)
-                    .map_init(Vec::new, |scratch, i| {
+                    .map_init(Scratch::default, |scratch, i| {
                         let (x, y) = ((i % width as usize) as u32, (i / width as usize) as u32);
                         let (o, d) = camera.ray(x, y, width, height);
                         let r = match bvh.closest_hit(o, d, 0.0, f32::INFINITY) {
@@ -326,7 +326,7 @@ impl ReferenceAo {
         let results: Vec<Estimate> = (0..positions.len())
             .into_par_iter()
             .with_min_len(CHUNK)
-            .map_init(Vec::new, |scratch, i| {
+            .map_init(Scratch::default, |scratch, i| {
                 let n = normals[i];
                 let r = if n == Vec3::ZERO {
                     // No face uses this vertex (or the caller gave no direction): nothing to occlude.
