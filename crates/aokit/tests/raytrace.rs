@@ -257,3 +257,37 @@ fn results_are_bit_identical_for_one_and_two_threads() {
         .iter()
         .all(|v| v.is_finite() && (0.0..=1.0).contains(v)));
 }
+
+/// Bundles (packets of eight rays sharing an origin) answer exactly as single rays do, for
+/// bundle sizes that fill, and do not fill, the last packet; unbounded and bounded.
+#[test]
+fn bundles_answer_as_single_rays() {
+    let m = bunny();
+    let bvh = Bvh::new(&m.positions, &m.triangles);
+    let (lo, hi) = m.bounds();
+    let mut rng = Rng::new(2, 2);
+    let (mut total, mut blocked) = (0, 0);
+    for (i, size) in (0..m.positions.len()).step_by(37).zip([64usize, 13, 8, 1, 30].into_iter().cycle()) {
+        let n = m.normals[i];
+        if n == Vec3::ZERO {
+            continue;
+        }
+        let o = bvh.offset_origin(m.positions[i], n);
+        let dirs: Vec<Vec3> = (0..size)
+            .map(|_| {
+                let d = uniform_sphere([rng.next_f32(), rng.next_f32()]);
+                if d.dot(n) < 0.0 { -d } else { d }
+            })
+            .collect();
+        for t_max in [f32::INFINITY, 0.05 * (hi - lo).length()] {
+            let mut got = vec![false; size];
+            bvh.occluded_bundle(o, &dirs, 0.0, t_max, &mut got);
+            for (d, g) in dirs.iter().zip(&got) {
+                assert_eq!(*g, bvh.occluded(o, *d, 0.0, t_max), "vertex {i} direction {d} t_max {t_max}");
+                total += 1;
+                blocked += *g as usize;
+            }
+        }
+    }
+    assert!(blocked > total / 20 && blocked < total, "{blocked} of {total} blocked: the sample should mix hits and misses");
+}
