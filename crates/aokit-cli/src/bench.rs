@@ -138,7 +138,10 @@ pub fn run(c: BenchCommand) -> anyhow::Result<()> {
                     start = k;
                 }
             }
-            let dirs: Vec<Vec3> = data.chunks_exact(8).map(|r| Vec3::new(r[3], r[4], r[5])).collect();
+            let dirs: Vec<Vec3> = data
+                .chunks_exact(8)
+                .map(|r| Vec3::new(r[3], r[4], r[5]))
+                .collect();
             let mut times = Vec::new();
             let mut hits = 0usize;
             for _ in 0..repeat.max(1) {
@@ -151,7 +154,13 @@ pub fn run(c: BenchCommand) -> anyhow::Result<()> {
                             let r = &data[8 * a..8 * a + 8];
                             flags.clear();
                             flags.resize(b - a, false);
-                            bvh.occluded_bundle(Vec3::new(r[0], r[1], r[2]), &dirs[a..b], r[6], r[7], flags);
+                            bvh.occluded_bundle(
+                                Vec3::new(r[0], r[1], r[2]),
+                                &dirs[a..b],
+                                r[6],
+                                r[7],
+                                flags,
+                            );
                             flags.iter().filter(|&&f| f).count()
                         })
                         .sum()
@@ -160,7 +169,14 @@ pub fn run(c: BenchCommand) -> anyhow::Result<()> {
                         .map(|chunk| {
                             chunk
                                 .chunks_exact(8)
-                                .filter(|r| bvh.occluded(Vec3::new(r[0], r[1], r[2]), Vec3::new(r[3], r[4], r[5]), r[6], r[7]))
+                                .filter(|r| {
+                                    bvh.occluded(
+                                        Vec3::new(r[0], r[1], r[2]),
+                                        Vec3::new(r[3], r[4], r[5]),
+                                        r[6],
+                                        r[7],
+                                    )
+                                })
                                 .count()
                         })
                         .sum()

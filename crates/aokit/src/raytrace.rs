@@ -241,7 +241,14 @@ impl Bvh {
     /// once for the eight, the box offsets `plane − origin` are shared, and so are the origin
     /// terms of the triangle test. The triangle arithmetic is the single-ray test's, operation
     /// for operation, so the answers are those of [`Bvh::occluded`].
-    pub fn occluded_bundle(&self, origin: Vec3, dirs: &[Vec3], t_min: f32, t_max: f32, occluded: &mut [bool]) {
+    pub fn occluded_bundle(
+        &self,
+        origin: Vec3,
+        dirs: &[Vec3],
+        t_min: f32,
+        t_max: f32,
+        occluded: &mut [bool],
+    ) {
         assert_eq!(dirs.len(), occluded.len(), "one answer per ray");
         #[cfg(target_arch = "x86_64")]
         {
@@ -257,7 +264,9 @@ impl Bvh {
             }
         }
         for (d, out) in dirs.iter().zip(occluded.iter_mut()) {
-            *out = self.traverse::<true, false>(origin, *d, t_min, t_max).is_some();
+            *out = self
+                .traverse::<true, false>(origin, *d, t_min, t_max)
+                .is_some();
         }
     }
 
@@ -280,8 +289,16 @@ impl Bvh {
             lane[4][k] = safe_inv(d.y);
             lane[5][k] = safe_inv(d.z);
         }
-        let (dx, dy, dz) = (_mm256_loadu_ps(lane[0].as_ptr()), _mm256_loadu_ps(lane[1].as_ptr()), _mm256_loadu_ps(lane[2].as_ptr()));
-        let (ix, iy, iz) = (_mm256_loadu_ps(lane[3].as_ptr()), _mm256_loadu_ps(lane[4].as_ptr()), _mm256_loadu_ps(lane[5].as_ptr()));
+        let (dx, dy, dz) = (
+            _mm256_loadu_ps(lane[0].as_ptr()),
+            _mm256_loadu_ps(lane[1].as_ptr()),
+            _mm256_loadu_ps(lane[2].as_ptr()),
+        );
+        let (ix, iy, iz) = (
+            _mm256_loadu_ps(lane[3].as_ptr()),
+            _mm256_loadu_ps(lane[4].as_ptr()),
+            _mm256_loadu_ps(lane[5].as_ptr()),
+        );
         let t_min_v = _mm256_set1_ps(t_min);
         let t_max_v = _mm256_set1_ps(t_max);
         let slack = _mm256_set1_ps(BOX_EXIT_SLACK);
@@ -300,14 +317,21 @@ impl Bvh {
                 continue;
             }
             let node = &self.nodes[node_index as usize];
-            for c in 0..8 {
-                let child = node.child[c];
-                if child == EMPTY {
-                    continue;
-                }
-                let p = &node.planes;
-                let (lx, ly, lz) = (_mm256_set1_ps(p[0][c] - o.x), _mm256_set1_ps(p[1][c] - o.y), _mm256_set1_ps(p[2][c] - o.z));
-                let (hx, hy, hz) = (_mm256_set1_ps(p[3][c] - o.x), _mm256_set1_ps(p[4][c] - o.y), _mm256_set1_ps(p[5][c] - o.z));
+            // All eight box tests first: they are independent, so they overlap in the pipeline
+            // instead of each waiting on the previous child's branch.
+            let mut hits = [0u32; 8];
+            let p = &node.planes;
+            for (c, h) in hits.iter_mut().enumerate() {
+                let (lx, ly, lz) = (
+                    _mm256_set1_ps(p[0][c] - o.x),
+                    _mm256_set1_ps(p[1][c] - o.y),
+                    _mm256_set1_ps(p[2][c] - o.z),
+                );
+                let (hx, hy, hz) = (
+                    _mm256_set1_ps(p[3][c] - o.x),
+                    _mm256_set1_ps(p[4][c] - o.y),
+                    _mm256_set1_ps(p[5][c] - o.z),
+                );
                 let (ax, bx) = (_mm256_mul_ps(lx, ix), _mm256_mul_ps(hx, ix));
                 let (ay, by) = (_mm256_mul_ps(ly, iy), _mm256_mul_ps(hy, iy));
                 let (az, bz) = (_mm256_mul_ps(lz, iz), _mm256_mul_ps(hz, iz));
@@ -316,11 +340,23 @@ impl Bvh {
                     _mm256_max_ps(_mm256_min_ps(az, bz), t_min_v),
                 );
                 let far = _mm256_min_ps(
-                    _mm256_mul_ps(_mm256_min_ps(_mm256_max_ps(ax, bx), _mm256_min_ps(_mm256_max_ps(ay, by), _mm256_max_ps(az, bz))), slack),
+                    _mm256_mul_ps(
+                        _mm256_min_ps(
+                            _mm256_max_ps(ax, bx),
+                            _mm256_min_ps(_mm256_max_ps(ay, by), _mm256_max_ps(az, bz)),
+                        ),
+                        slack,
+                    ),
                     t_max_v,
                 );
-                let hit = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(near, far)) as u32 & mask;
-                if hit == 0 {
+                *h = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(near, far)) as u32;
+            }
+            for c in 0..8 {
+                let child = node.child[c];
+                // Empty slots have inverted boxes, which the per-lane min/max above would
+                // still report as entered: skip them by their marker.
+                let hit = hits[c] & mask;
+                if child == EMPTY || hit == 0 {
                     continue;
                 }
                 if child & LEAF_BIT == 0 {
@@ -338,12 +374,24 @@ impl Bvh {
                     let q = s.cross(tri.e1);
                     let tq = _mm256_set1_ps(tri.e2.dot(q));
                     let (e1, e2) = (tri.e1, tri.e2);
-                    let px = _mm256_sub_ps(_mm256_mul_ps(dy, _mm256_set1_ps(e2.z)), _mm256_mul_ps(_mm256_set1_ps(e2.y), dz));
-                    let py = _mm256_sub_ps(_mm256_mul_ps(dz, _mm256_set1_ps(e2.x)), _mm256_mul_ps(_mm256_set1_ps(e2.z), dx));
-                    let pz = _mm256_sub_ps(_mm256_mul_ps(dx, _mm256_set1_ps(e2.y)), _mm256_mul_ps(_mm256_set1_ps(e2.x), dy));
+                    let px = _mm256_sub_ps(
+                        _mm256_mul_ps(dy, _mm256_set1_ps(e2.z)),
+                        _mm256_mul_ps(_mm256_set1_ps(e2.y), dz),
+                    );
+                    let py = _mm256_sub_ps(
+                        _mm256_mul_ps(dz, _mm256_set1_ps(e2.x)),
+                        _mm256_mul_ps(_mm256_set1_ps(e2.z), dx),
+                    );
+                    let pz = _mm256_sub_ps(
+                        _mm256_mul_ps(dx, _mm256_set1_ps(e2.y)),
+                        _mm256_mul_ps(_mm256_set1_ps(e2.x), dy),
+                    );
                     let dot = |ax: __m256, ay: __m256, az: __m256, bx: f32, by: f32, bz: f32| {
                         _mm256_add_ps(
-                            _mm256_add_ps(_mm256_mul_ps(_mm256_set1_ps(bx), ax), _mm256_mul_ps(_mm256_set1_ps(by), ay)),
+                            _mm256_add_ps(
+                                _mm256_mul_ps(_mm256_set1_ps(bx), ax),
+                                _mm256_mul_ps(_mm256_set1_ps(by), ay),
+                            ),
                             _mm256_mul_ps(_mm256_set1_ps(bz), az),
                         )
                     };
@@ -354,20 +402,31 @@ impl Bvh {
                     let pos = _mm256_and_ps(
                         _mm256_cmp_ps::<_CMP_GT_OQ>(det, zero),
                         _mm256_and_ps(
-                            _mm256_and_ps(_mm256_cmp_ps::<_CMP_GE_OQ>(u, zero), _mm256_cmp_ps::<_CMP_GE_OQ>(v, zero)),
+                            _mm256_and_ps(
+                                _mm256_cmp_ps::<_CMP_GE_OQ>(u, zero),
+                                _mm256_cmp_ps::<_CMP_GE_OQ>(v, zero),
+                            ),
                             _mm256_cmp_ps::<_CMP_LE_OQ>(uv, det),
                         ),
                     );
                     let neg = _mm256_and_ps(
                         _mm256_cmp_ps::<_CMP_LT_OQ>(det, zero),
                         _mm256_and_ps(
-                            _mm256_and_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(u, zero), _mm256_cmp_ps::<_CMP_LE_OQ>(v, zero)),
+                            _mm256_and_ps(
+                                _mm256_cmp_ps::<_CMP_LE_OQ>(u, zero),
+                                _mm256_cmp_ps::<_CMP_LE_OQ>(v, zero),
+                            ),
                             _mm256_cmp_ps::<_CMP_GE_OQ>(uv, det),
                         ),
                     );
                     let t = _mm256_mul_ps(tq, _mm256_div_ps(_mm256_set1_ps(1.0), det));
-                    let in_range = _mm256_and_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(t, t_min_v), _mm256_cmp_ps::<_CMP_LT_OQ>(t, t_max_v));
-                    let lanes = _mm256_movemask_ps(_mm256_and_ps(_mm256_or_ps(pos, neg), in_range)) as u32 & hit;
+                    let in_range = _mm256_and_ps(
+                        _mm256_cmp_ps::<_CMP_GT_OQ>(t, t_min_v),
+                        _mm256_cmp_ps::<_CMP_LT_OQ>(t, t_max_v),
+                    );
+                    let lanes = _mm256_movemask_ps(_mm256_and_ps(_mm256_or_ps(pos, neg), in_range))
+                        as u32
+                        & hit;
                     if lanes != 0 {
                         active &= !lanes;
                         if active == 0 {

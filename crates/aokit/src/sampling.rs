@@ -57,7 +57,11 @@ pub fn stratified_2d(rng: &mut Rng, n: usize, out: &mut Vec<[f32; 2]>) {
         // Strata in 4×2 tiles (row-major inside a tile) where the grid allows, so that each run
         // of eight samples covers a compact patch of the hemisphere: ray packets of eight stay
         // coherent. Otherwise plain row-major.
-        let (tw, th) = if m % 4 == 0 && m % 2 == 0 { (4, 2) } else { (m, 1) };
+        let (tw, th) = if m % 4 == 0 && m % 2 == 0 {
+            (4, 2)
+        } else {
+            (m, 1)
+        };
         let inv = 1.0 / m as f32;
         for tj in (0..m).step_by(th) {
             for ti in (0..m).step_by(tw) {

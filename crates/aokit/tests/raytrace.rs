@@ -267,7 +267,10 @@ fn bundles_answer_as_single_rays() {
     let (lo, hi) = m.bounds();
     let mut rng = Rng::new(2, 2);
     let (mut total, mut blocked) = (0, 0);
-    for (i, size) in (0..m.positions.len()).step_by(37).zip([64usize, 13, 8, 1, 30].into_iter().cycle()) {
+    for (i, size) in (0..m.positions.len())
+        .step_by(37)
+        .zip([64usize, 13, 8, 1, 30].into_iter().cycle())
+    {
         let n = m.normals[i];
         if n == Vec3::ZERO {
             continue;
@@ -276,18 +279,29 @@ fn bundles_answer_as_single_rays() {
         let dirs: Vec<Vec3> = (0..size)
             .map(|_| {
                 let d = uniform_sphere([rng.next_f32(), rng.next_f32()]);
-                if d.dot(n) < 0.0 { -d } else { d }
+                if d.dot(n) < 0.0 {
+                    -d
+                } else {
+                    d
+                }
             })
             .collect();
         for t_max in [f32::INFINITY, 0.05 * (hi - lo).length()] {
             let mut got = vec![false; size];
             bvh.occluded_bundle(o, &dirs, 0.0, t_max, &mut got);
             for (d, g) in dirs.iter().zip(&got) {
-                assert_eq!(*g, bvh.occluded(o, *d, 0.0, t_max), "vertex {i} direction {d} t_max {t_max}");
+                assert_eq!(
+                    *g,
+                    bvh.occluded(o, *d, 0.0, t_max),
+                    "vertex {i} direction {d} t_max {t_max}"
+                );
                 total += 1;
                 blocked += *g as usize;
             }
         }
     }
-    assert!(blocked > total / 20 && blocked < total, "{blocked} of {total} blocked: the sample should mix hits and misses");
+    assert!(
+        blocked > total / 20 && blocked < total,
+        "{blocked} of {total} blocked: the sample should mix hits and misses"
+    );
 }

@@ -166,7 +166,14 @@ pub struct Scratch {
 
 /// The estimator proper, for a ray origin already offset from the surface. The receiver's rays
 /// share their origin, so they go to the BVH as one bundle.
-fn estimate(bvh: &Bvh, s: &ReferenceSettings, origin: Vec3, n: Vec3, stream: u64, scratch: &mut Scratch) -> Estimate {
+fn estimate(
+    bvh: &Bvh,
+    s: &ReferenceSettings,
+    origin: Vec3,
+    n: Vec3,
+    stream: u64,
+    scratch: &mut Scratch,
+) -> Estimate {
     let mut rng = Rng::new(s.seed, stream);
     stratified_2d(&mut rng, s.samples as usize, &mut scratch.points);
     let (t, b) = orthonormal_basis(n);
@@ -177,7 +184,13 @@ fn estimate(bvh: &Bvh, s: &ReferenceSettings, origin: Vec3, n: Vec3, stream: u64
     }));
     scratch.occluded.clear();
     scratch.occluded.resize(scratch.dirs.len(), false);
-    bvh.occluded_bundle(origin, &scratch.dirs, 0.0, s.max_distance, &mut scratch.occluded);
+    bvh.occluded_bundle(
+        origin,
+        &scratch.dirs,
+        0.0,
+        s.max_distance,
+        &mut scratch.occluded,
+    );
     let mut open = 0u32;
     let mut bent = Vec3::ZERO;
     for (&d, &blocked) in scratch.dirs.iter().zip(&scratch.occluded) {
@@ -188,8 +201,16 @@ fn estimate(bvh: &Bvh, s: &ReferenceSettings, origin: Vec3, n: Vec3, stream: u64
     }
     let count = s.samples as f32;
     let v = open as f32 / count;
-    let std_error = if s.samples > 1 { (v * (1.0 - v) / (count - 1.0)).sqrt() } else { 0.5 };
-    Estimate { visibility: v, std_error, bent_normal: bent.normalize_or_zero() }
+    let std_error = if s.samples > 1 {
+        (v * (1.0 - v) / (count - 1.0)).sqrt()
+    } else {
+        0.5
+    };
+    Estimate {
+        visibility: v,
+        std_error,
+        bent_normal: bent.normalize_or_zero(),
+    }
 }
 
 /// Chunk of receivers handed to one task: large enough to amortize scheduling, small enough
