@@ -351,11 +351,10 @@ impl Bvh {
                 );
                 *h = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(near, far)) as u32;
             }
-            for c in 0..8 {
-                let child = node.child[c];
+            for (&child, &lanes) in node.child.iter().zip(&hits) {
                 // Empty slots have inverted boxes, which the per-lane min/max above would
                 // still report as entered: skip them by their marker.
-                let hit = hits[c] & mask;
+                let hit = lanes & mask;
                 if child == EMPTY || hit == 0 {
                     continue;
                 }
