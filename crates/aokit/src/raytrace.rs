@@ -121,7 +121,10 @@ impl Bvh {
             return bvh;
         }
         let mut core = Duration::ZERO;
-        let cw = build_cwbvh_from_tris(&soup, BvhBuildParams::medium_build(), &mut core);
+        // `fast_build`: on the bunny's AO rays it traces as fast as `medium_build` (10.17 vs
+        // 10.13 M rays/s per core, bundles) and as `slow_build` (10.0), and builds in 25 ms
+        // instead of 30 ms (73 ms): for AO the build is a visible part of a bake.
+        let cw = build_cwbvh_from_tris(&soup, BvhBuildParams::fast_build(), &mut core);
         bvh.tri_ids = cw.primitive_indices.clone();
         bvh.tris = cw
             .primitive_indices
