@@ -99,6 +99,14 @@ pub fn run(c: BenchCommand) -> anyhow::Result<()> {
             let mesh = scene.world_mesh();
             let bytes =
                 std::fs::read(&rays).map_err(|e| anyhow::anyhow!("{}: {e}", rays.display()))?;
+            if bytes.len() >= 8 && bytes.starts_with(b"AORAYS") && &bytes[..8] != MAGIC {
+                anyhow::bail!(
+                    "{}: ray file version {} (this aokit reads {})",
+                    rays.display(),
+                    String::from_utf8_lossy(&bytes[6..8]),
+                    String::from_utf8_lossy(&MAGIC[6..8])
+                );
+            }
             if bytes.len() < 16 || &bytes[..8] != MAGIC {
                 anyhow::bail!(
                     "{}: not an aokit ray file (expected AORAYS01)",

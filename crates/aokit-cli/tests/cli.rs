@@ -253,3 +253,53 @@ fn bad_input_exits_2_with_one_line_and_no_output() {
         "{names:?}"
     );
 }
+
+#[test]
+fn degenerate_triangles_are_skipped_with_one_warning() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = p(&dir, "degenerate.obj");
+    std::fs::write(
+        &path,
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 2 0 0\nf 1 2 3\nf 1 2 4\nf 1 1 3\n",
+    )
+    .unwrap();
+    let out = p(&dir, "d.ply");
+    let r = aokit(&[
+        "bake",
+        path.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--samples",
+        "16",
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let err = String::from_utf8_lossy(&r.stderr);
+    let warnings: Vec<&str> = err.lines().filter(|l| l.contains("warning")).collect();
+    assert_eq!(warnings.len(), 1, "{err}");
+    assert!(
+        warnings[0].contains("skipped 2 degenerate triangle"),
+        "{err}"
+    );
+    assert!(err.contains("4 vertices (1 unused"), "{err}");
+}
+
+#[test]
+fn ray_files_of_another_version_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let rays = p(&dir, "r.bin");
+    std::fs::write(&rays, b"AORAYS02\0\0\0\0\0\0\0\0").unwrap();
+    let r = aokit(&[
+        "bench",
+        "trace",
+        &bunny(),
+        rays.to_str().unwrap(),
+        "--repeat",
+        "1",
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        err.contains("r.bin: ray file version 02 (this aokit reads 01)"),
+        "{err}"
+    );
+}
