@@ -26,6 +26,9 @@ use std::time::Duration;
 /// Marks a child slot as a leaf: bits 0..28 first triangle, bits 28..31 count.
 const LEAF_BIT: u32 = 1 << 31;
 const EMPTY: u32 = u32::MAX;
+/// Traversal stack entries. A node pushes at most 7 children above the one it visits next, and
+/// obvhs builds CWBVHs less than 32 levels deep (its own traversal stack), so 7·32 < 256 entries
+/// never overflow; `validate` checks the depth.
 const STACK: usize = 256;
 
 /// One 8-wide node with exact child boxes in structure-of-arrays form, so that one loop over

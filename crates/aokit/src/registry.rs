@@ -63,6 +63,30 @@ mod tests {
             "{}",
             e.message
         );
+        let e = create("reference", &Params::new().with("samples", 0))
+            .err()
+            .unwrap();
+        assert!(
+            e.message.contains("samples must be in 1..="),
+            "{}",
+            e.message
+        );
+        let e = create("reference", &Params::new().with("samples", 1u64 << 30))
+            .err()
+            .unwrap();
+        assert!(
+            e.message.contains("samples must be in 1..="),
+            "{}",
+            e.message
+        );
+        let e = create("reference", &Params::new().with("max_distance", -1))
+            .err()
+            .unwrap();
+        assert!(
+            e.message.contains("max_distance must be positive"),
+            "{}",
+            e.message
+        );
         assert!(create("reference", &Params::new().with("samples", 16)).is_ok());
     }
 }

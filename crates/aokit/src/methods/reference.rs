@@ -33,6 +33,8 @@ use rayon::prelude::*;
 use std::collections::BTreeMap;
 
 pub const DEFAULT_SAMPLES: u32 = 256;
+/// Rays per receiver at most: each thread holds one receiver's directions (12 bytes a ray).
+pub const MAX_SAMPLES: u32 = 1 << 24;
 
 const PARAMS: &[ParamSpec] = &[
     ParamSpec {
@@ -102,8 +104,11 @@ pub struct ReferenceAo {
 
 impl ReferenceAo {
     pub fn new(settings: ReferenceSettings) -> Result<Self> {
-        if settings.samples == 0 {
-            return Err(Error::parameter("samples must be at least 1"));
+        if settings.samples == 0 || settings.samples > MAX_SAMPLES {
+            return Err(Error::parameter(format!(
+                "samples must be in 1..={MAX_SAMPLES}, got {}",
+                settings.samples
+            )));
         }
         if settings.max_distance.is_nan() || settings.max_distance <= 0.0 {
             return Err(Error::parameter(format!(
