@@ -1,7 +1,7 @@
 //! `aokit bake`: per-vertex AO into PLY or glTF.
 
 use crate::common::{self, AoOptions};
-use aokit::mesh::io::{write_gltf, write_ply};
+use aokit::mesh::io::{write_gltf, write_ply_as, Quantity};
 use aokit::method::{Params, Receivers};
 use aokit::registry;
 use std::path::{Path, PathBuf};
@@ -57,7 +57,14 @@ pub fn run(a: BakeArgs) -> anyhow::Result<()> {
         a.ao.params_for(&a.method, &Params::parse_list(&a.params)?)?;
     let mut method = registry::create(&a.method, &params)?;
     let (scene, load_s) = common::load(&a.input, a.ao.quiet)?;
-    let summary = bake_scene(&scene, method.as_mut(), &a.output, kind, a.ao.quiet)?;
+    let summary = bake_scene(
+        &scene,
+        method.as_mut(),
+        &a.output,
+        kind,
+        a.ao.quantity(),
+        a.ao.quiet,
+    )?;
     if a.json {
         let mut j = summary.to_json();
         j["input"] = a.input.display().to_string().into();
@@ -110,6 +117,22 @@ impl BakeSummary {
     }
 }
 
+/// Writes per-vertex visibility to `output` (by extension) as the options ask.
+pub fn write_output(
+    output: &Path,
+    mesh: &aokit::mesh::Mesh,
+    visibility: &[f32],
+    ao: &AoOptions,
+) -> anyhow::Result<()> {
+    write_values(
+        output,
+        output_kind(output)?,
+        mesh,
+        visibility,
+        ao.quantity(),
+    )
+}
+
 /// Runs `method` on the scene's vertices: the summary, the values and the world-space mesh.
 pub fn compute(
     scene: &aokit::scene::Scene,
@@ -154,12 +177,29 @@ fn bake_scene(
     method: &mut dyn aokit::method::AoMethod,
     output: &Path,
     kind: OutputKind,
+    quantity: Quantity,
     quiet: bool,
 ) -> anyhow::Result<BakeSummary> {
     let (summary, values, mesh) = compute(scene, method, quiet)?;
-    match kind {
-        OutputKind::Ply => write_ply(output, &mesh, &values)?,
-        OutputKind::Gltf => write_gltf(output, &mesh, &values)?,
-    }
+    write_values(output, kind, &mesh, &values, quantity)?;
     Ok(summary)
+}
+
+/// Writes per-vertex visibility as `quantity` (glTF `COLOR_0` then holds occlusion).
+fn write_values(
+    output: &Path,
+    kind: OutputKind,
+    mesh: &aokit::mesh::Mesh,
+    visibility: &[f32],
+    quantity: Quantity,
+) -> anyhow::Result<()> {
+    let values: Vec<f32> = visibility
+        .iter()
+        .map(|&v| quantity.from_visibility(v))
+        .collect();
+    match kind {
+        OutputKind::Ply => write_ply_as(output, mesh, &values, quantity)?,
+        OutputKind::Gltf => write_gltf(output, mesh, &values)?,
+    }
+    Ok(())
 }

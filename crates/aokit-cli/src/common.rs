@@ -25,6 +25,9 @@ pub struct AoOptions {
     /// No progress bar or summary on stderr.
     #[arg(long, short)]
     pub quiet: bool,
+    /// Write occlusion (eq. 1 itself, 1 = blocked) instead of visibility (1 = open).
+    #[arg(long)]
+    pub invert: bool,
 }
 
 fn parse_distance(s: &str) -> Result<f32, String> {
@@ -66,6 +69,15 @@ impl AoOptions {
             p.0.insert(k.clone(), v.clone());
         }
         Ok(p)
+    }
+
+    /// What the output files hold.
+    pub fn quantity(&self) -> aokit::mesh::io::Quantity {
+        if self.invert {
+            aokit::mesh::io::Quantity::Occlusion
+        } else {
+            aokit::mesh::io::Quantity::Visibility
+        }
     }
 
     pub fn setup_threads(&self) -> anyhow::Result<()> {

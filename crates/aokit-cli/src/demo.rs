@@ -52,8 +52,8 @@ pub fn run(a: DemoArgs) -> anyhow::Result<()> {
     let mut method =
         aokit::registry::create("reference", &a.ao.params_for("reference", &Params::new())?)?;
     let (s, values, mesh) = crate::bake::compute(&scene, method.as_mut(), a.ao.quiet)?;
-    aokit::mesh::io::write_ply(&ply, &mesh, &values)?;
-    aokit::mesh::io::write_gltf(&glb, &mesh, &values)?;
+    crate::bake::write_output(&ply, &mesh, &values, &a.ao)?;
+    crate::bake::write_output(&glb, &mesh, &values, &a.ao)?;
     let (w, h) = (800, 600);
     let (lo, hi) = scene.instances[0].mesh.bounds();
     let camera = aokit::raster::Camera::framing(lo, hi, w as f32 / h as f32, 40.0);
@@ -66,7 +66,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<()> {
         h,
         &pixel.params_for("reference", &Params::new())?,
         &png,
-        a.ao.quiet,
+        &a.ao,
     )?;
     println!(
         "aokit demo: Stanford bunny on a ground plane, {} vertices, {} triangles\n  per-vertex AO ({} rays/vertex, {:.2} s, {}): {}\n  same as glTF (COLOR_0): {}\n  rendered {}x{} at {} rays/pixel ({:.2} s): {}\n  total {:.1} s",

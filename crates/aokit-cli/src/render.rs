@@ -66,7 +66,7 @@ pub fn run(a: RenderArgs) -> anyhow::Result<()> {
     let (scene, _) = common::load(&a.input, a.ao.quiet)?;
     let camera = a.view.camera(&scene, a.width, a.height)?;
     let (rays, secs) = render_scene(
-        &scene, &camera, a.width, a.height, &params, &a.output, a.ao.quiet,
+        &scene, &camera, a.width, a.height, &params, &a.output, &a.ao,
     )?;
     if !a.ao.quiet {
         eprintln!(
@@ -108,8 +108,9 @@ pub fn render_scene(
     height: u32,
     params: &Params,
     output: &Path,
-    quiet: bool,
+    ao: &AoOptions,
 ) -> anyhow::Result<(u64, f64)> {
+    let quiet = ao.quiet;
     let mut method = registry::create("reference", params)?;
     method.prepare(scene)?;
     let pb = common::progress_bar(width as u64 * height as u64, "rendering", quiet);
@@ -124,6 +125,12 @@ pub fn render_scene(
     )?;
     let secs = t.elapsed().as_secs_f64();
     pb.finish_and_clear();
-    aokit::mesh::io::write_png_gray16(output, width, height, &out.visibility)?;
+    let q = ao.quantity();
+    let values: Vec<f32> = out
+        .visibility
+        .iter()
+        .map(|&v| q.from_visibility(v))
+        .collect();
+    aokit::mesh::io::write_png_gray16(output, width, height, &values)?;
     Ok((out.rays, secs))
 }

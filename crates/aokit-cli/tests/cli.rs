@@ -303,3 +303,54 @@ fn ray_files_of_another_version_are_refused() {
         "{err}"
     );
 }
+
+/// `--invert` writes eq. 1's occlusion: the complement of the visibility, under its own name.
+#[test]
+fn invert_writes_occlusion() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = small_scene(&dir);
+    let (vis, occ) = (p(&dir, "v.ply"), p(&dir, "o.ply"));
+    for (out, extra) in [(&vis, None), (&occ, Some("--invert"))] {
+        let mut args = vec![
+            "bake",
+            &input,
+            "-o",
+            out.to_str().unwrap(),
+            "--samples",
+            "64",
+            "--quiet",
+        ];
+        args.extend(extra);
+        assert!(aokit(&args).status.success());
+    }
+    let read = |path: &Path, name: &str| -> Vec<f32> {
+        let bytes = std::fs::read(path).unwrap();
+        let end = bytes
+            .windows(11)
+            .position(|w| w == b"end_header\n")
+            .unwrap()
+            + 11;
+        let header = String::from_utf8_lossy(&bytes[..end]).to_string();
+        assert!(
+            header.contains(&format!("property float {name}\n")),
+            "{header}"
+        );
+        (0..12)
+            .map(|i| {
+                f32::from_le_bytes(
+                    bytes[end + 31 * i + 24..end + 31 * i + 28]
+                        .try_into()
+                        .unwrap(),
+                )
+            })
+            .collect()
+    };
+    let (v, o) = (read(&vis, "visibility"), read(&occ, "occlusion"));
+    assert!(
+        v.iter().any(|&x| x < 0.99),
+        "the box should occlude something"
+    );
+    for (a, b) in v.iter().zip(&o) {
+        assert_eq!(*b, 1.0 - *a);
+    }
+}

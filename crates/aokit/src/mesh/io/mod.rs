@@ -10,7 +10,7 @@ mod ply;
 mod png;
 
 pub use gltf_io::write_gltf;
-pub use ply::write_ply;
+pub use ply::{write_ply, write_ply_as};
 pub use png::{write_png_gray16, write_png_gray8};
 
 use crate::error::{Error, ErrorKind, Result};
@@ -18,6 +18,40 @@ use crate::mesh::Mesh;
 use crate::scene::Scene;
 use std::io::Write;
 use std::path::Path;
+
+/// What a file's per-vertex or per-pixel values mean.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Quantity {
+    /// `1 − ao`: 1 = fully open (aokit's convention, glTF's `occlusionTexture`).
+    Visibility,
+    /// Eq. 1's `ao` itself: 1 = fully blocked (libigl's convention; `--invert`).
+    Occlusion,
+}
+
+impl Quantity {
+    /// The PLY property name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Quantity::Visibility => "visibility",
+            Quantity::Occlusion => "occlusion",
+        }
+    }
+
+    pub fn meaning(self) -> &'static str {
+        match self {
+            Quantity::Visibility => "visibility 1 = open",
+            Quantity::Occlusion => "occlusion 1 = blocked",
+        }
+    }
+
+    /// Converts visibility into this quantity.
+    pub fn from_visibility(self, v: f32) -> f32 {
+        match self {
+            Quantity::Visibility => v,
+            Quantity::Occlusion => 1.0 - v,
+        }
+    }
+}
 
 /// The formats aokit reads, by file extension.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -4,6 +4,7 @@
 //! (1 = open) and grey `uchar red green blue` (visibility in sRGB-free linear 0–255, which is what
 //! MeshLab and Blender display as vertex colour), then `list uchar int vertex_indices`.
 
+use super::Quantity;
 use crate::error::{Error, Result};
 use crate::mesh::{Mesh, MeshStats};
 use glam::{Vec2, Vec3};
@@ -89,19 +90,31 @@ pub(super) fn read_ply(bytes: &[u8]) -> Result<(Mesh, MeshStats)> {
 /// boxed properties per element, which made writing the bunny cost about 0.1 s of allocation;
 /// the fixed binary layout here is a few lines and is read back by the crate's parser in tests.
 pub fn write_ply(path: &std::path::Path, mesh: &Mesh, visibility: &[f32]) -> Result<()> {
-    super::check_values(visibility, mesh.vertex_count())?;
+    write_ply_as(path, mesh, visibility, Quantity::Visibility)
+}
+
+/// Like [`write_ply`], for values of either [`Quantity`]; the property is named after it.
+pub fn write_ply_as(
+    path: &std::path::Path,
+    mesh: &Mesh,
+    values: &[f32],
+    quantity: Quantity,
+) -> Result<()> {
+    super::check_values(values, mesh.vertex_count())?;
     let header = format!(
-        "ply\nformat binary_little_endian 1.0\ncomment aokit {} ambient occlusion: visibility 1 = open\n\
+        "ply\nformat binary_little_endian 1.0\ncomment aokit {} ambient occlusion: {}\n\
          element vertex {}\nproperty float x\nproperty float y\nproperty float z\n\
-         property float nx\nproperty float ny\nproperty float nz\nproperty float visibility\n\
+         property float nx\nproperty float ny\nproperty float nz\nproperty float {}\n\
          property uchar red\nproperty uchar green\nproperty uchar blue\n\
          element face {}\nproperty list uchar int vertex_indices\nend_header\n",
         env!("CARGO_PKG_VERSION"),
+        quantity.meaning(),
         mesh.vertex_count(),
+        quantity.name(),
         mesh.triangles.len()
     );
     let mut body = Vec::with_capacity(mesh.vertex_count() * 31 + mesh.triangles.len() * 13);
-    for ((&p, &n), &v) in mesh.positions.iter().zip(&mesh.normals).zip(visibility) {
+    for ((&p, &n), &v) in mesh.positions.iter().zip(&mesh.normals).zip(values) {
         for x in [p.x, p.y, p.z, n.x, n.y, n.z, v] {
             body.extend_from_slice(&x.to_le_bytes());
         }
