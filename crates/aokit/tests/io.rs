@@ -173,3 +173,32 @@ fn failed_writes_leave_nothing_behind() {
     .is_err());
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
 }
+
+/// A `.gltf` whose buffer lives in a separate `.bin` beside it; and a missing `.bin` is an error
+/// naming the `.gltf`.
+#[test]
+fn gltf_with_an_external_bin() {
+    use base64::Engine;
+    let dir = tempfile::tempdir().unwrap();
+    let m = uv_sphere(Vec3::ZERO, 1.0, 6, 12);
+    let embedded = dir.path().join("e.gltf");
+    write_gltf(&embedded, &m, &vec![0.5; m.vertex_count()]).unwrap();
+    let mut json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&embedded).unwrap()).unwrap();
+    let uri = json["buffers"][0]["uri"].as_str().unwrap().to_string();
+    let bin = base64::engine::general_purpose::STANDARD
+        .decode(uri.split(',').nth(1).unwrap())
+        .unwrap();
+    std::fs::write(dir.path().join("x.bin"), &bin).unwrap();
+    json["buffers"][0]["uri"] = "x.bin".into();
+    let external = dir.path().join("x.gltf");
+    std::fs::write(&external, serde_json::to_vec(&json).unwrap()).unwrap();
+    let back = load(&external).unwrap().world_mesh();
+    assert_eq!(back.positions, m.positions);
+    std::fs::remove_file(dir.path().join("x.bin")).unwrap();
+    let e = load(&external).unwrap_err().to_string();
+    assert!(
+        e.starts_with(&external.display().to_string()) && e.contains("buffer"),
+        "{e}"
+    );
+}
