@@ -74,7 +74,7 @@ impl Scene {
                     })
                     .collect(),
                 triangles: inst.mesh.triangles.clone(),
-                uvs: inst.mesh.uvs.clone(),
+                corner_uvs: inst.mesh.corner_uvs.clone(),
             };
             out.append(&m);
         }

@@ -17,8 +17,10 @@ pub struct Mesh {
     /// One unit normal per position; zero for vertices that no face uses.
     pub normals: Vec<Vec3>,
     pub triangles: Vec<[u32; 3]>,
-    /// Texture coordinates, one per position, when the input has them.
-    pub uvs: Option<Vec<Vec2>>,
+    /// Texture coordinates at each triangle's three corners, when the input has them (corners,
+    /// not positions: a position on a UV seam has several). glTF's convention: (0, 0) is the
+    /// top-left corner of the image; OBJ and PLY coordinates are flipped in v on reading.
+    pub corner_uvs: Option<Vec<[Vec2; 3]>>,
 }
 
 /// What was found while building a mesh from raw input.
@@ -57,6 +59,36 @@ impl Mesh {
         normals: Option<Vec<Vec3>>,
         uvs: Option<Vec<Vec2>>,
     ) -> Result<(Mesh, MeshStats)> {
+        let corner_uvs = match uvs {
+            None => None,
+            Some(uv) => {
+                if uv.len() != positions.len() {
+                    return Err(Error::format(format!(
+                        "{} UVs for {} vertices",
+                        uv.len(),
+                        positions.len()
+                    )));
+                }
+                if let Some(i) = uv.iter().position(|v| !v.is_finite()) {
+                    return Err(Error::format(format!(
+                        "texture coordinate {i} is not finite"
+                    )));
+                }
+                // Out-of-range indices are reported below; map them to a dummy UV until then.
+                let at = |i: u32| uv.get(i as usize).copied().unwrap_or(Vec2::ZERO);
+                Some(triangles.iter().map(|t| t.map(at)).collect())
+            }
+        };
+        Self::from_parts_with_corner_uvs(positions, triangles, normals, corner_uvs)
+    }
+
+    /// [`Mesh::from_parts`] with texture coordinates given per triangle corner.
+    pub fn from_parts_with_corner_uvs(
+        positions: Vec<Vec3>,
+        triangles: Vec<[u32; 3]>,
+        normals: Option<Vec<Vec3>>,
+        corner_uvs: Option<Vec<[Vec2; 3]>>,
+    ) -> Result<(Mesh, MeshStats)> {
         if positions.is_empty() {
             return Err(Error::format("no vertices"));
         }
@@ -88,13 +120,17 @@ impl Mesh {
                 return Err(Error::format(format!("normal {i} is not finite")));
             }
         }
-        if let Some(uv) = &uvs {
-            if uv.len() != n {
-                return Err(Error::format(format!("{} UVs for {n} vertices", uv.len())));
-            }
-            if let Some(i) = uv.iter().position(|v| !v.is_finite()) {
+        if let Some(uv) = &corner_uvs {
+            if uv.len() != triangles.len() {
                 return Err(Error::format(format!(
-                    "texture coordinate {i} is not finite"
+                    "{} UV triples for {} faces",
+                    uv.len(),
+                    triangles.len()
+                )));
+            }
+            if let Some(i) = uv.iter().position(|c| c.iter().any(|v| !v.is_finite())) {
+                return Err(Error::format(format!(
+                    "face {i} has a non-finite texture coordinate"
                 )));
             }
         }
@@ -103,16 +139,24 @@ impl Mesh {
         }
 
         let mut stats = MeshStats::default();
-        let kept: Vec<[u32; 3]> = triangles
-            .into_iter()
-            .filter(|t| {
-                let ok = !is_degenerate(&positions, t);
-                if !ok {
-                    stats.degenerate_triangles += 1;
-                }
-                ok
-            })
+        let keep: Vec<bool> = triangles
+            .iter()
+            .map(|t| !is_degenerate(&positions, t))
             .collect();
+        stats.degenerate_triangles = keep.iter().filter(|&&k| !k).count();
+        let kept: Vec<[u32; 3]> = triangles
+            .iter()
+            .zip(&keep)
+            .filter(|(_, &k)| k)
+            .map(|(t, _)| *t)
+            .collect();
+        let corner_uvs = corner_uvs.map(|uv| {
+            uv.into_iter()
+                .zip(&keep)
+                .filter(|(_, &k)| k)
+                .map(|(c, _)| c)
+                .collect()
+        });
         if kept.is_empty() {
             return Err(Error::format("every face is degenerate (zero area)"));
         }
@@ -146,7 +190,7 @@ impl Mesh {
                 positions,
                 normals,
                 triangles: kept,
-                uvs,
+                corner_uvs,
             },
             stats,
         ))
@@ -181,10 +225,10 @@ impl Mesh {
     /// Appends `other` (vertex indices shifted); UVs survive only if both meshes have them.
     pub fn append(&mut self, other: &Mesh) {
         let base = self.positions.len() as u32;
-        self.uvs = if self.positions.is_empty() {
-            other.uvs.clone()
+        self.corner_uvs = if self.triangles.is_empty() {
+            other.corner_uvs.clone()
         } else {
-            match (self.uvs.take(), &other.uvs) {
+            match (self.corner_uvs.take(), &other.corner_uvs) {
                 (Some(mut a), Some(b)) => {
                     a.extend_from_slice(b);
                     Some(a)

@@ -21,7 +21,7 @@ use std::path::Path;
 /// Deeper node hierarchies than this are taken as a cycle in a malformed file.
 const MAX_NODE_DEPTH: usize = 256;
 
-pub(super) fn read_gltf(bytes: &[u8], base: Option<&Path>) -> Result<Scene> {
+pub(super) fn read_gltf(bytes: &[u8], base: Option<&Path>, uv_set: usize) -> Result<Scene> {
     let gltf =
         gltf::Gltf::from_slice(bytes).map_err(|e| Error::format(format!("malformed glTF: {e}")))?;
     let buffers = gltf::import_buffers(&gltf.document, base, gltf.blob.clone())
@@ -68,7 +68,7 @@ pub(super) fn read_gltf(bytes: &[u8], base: Option<&Path>) -> Result<Scene> {
                         .unwrap_or_else(|| format!("node{}", node.index())),
                     prim.index()
                 );
-                let Some((m, s)) = read_primitive(&prim, &buffers).map_err(|e| {
+                let Some((m, s)) = read_primitive(&prim, &buffers, uv_set).map_err(|e| {
                     Error::format(format!(
                         "mesh {} primitive {}: {}",
                         mesh.index(),
@@ -105,6 +105,7 @@ pub(super) fn read_gltf(bytes: &[u8], base: Option<&Path>) -> Result<Scene> {
 fn read_primitive(
     prim: &gltf::Primitive,
     buffers: &[gltf::buffer::Data],
+    uv_set: usize,
 ) -> Result<Option<(Mesh, MeshStats)>> {
     let mode = prim.mode();
     if !matches!(
@@ -121,7 +122,7 @@ fn read_primitive(
         .collect();
     let normals: Option<Vec<Vec3>> = reader.read_normals().map(|it| it.map(Vec3::from).collect());
     let uvs: Option<Vec<Vec2>> = reader
-        .read_tex_coords(0)
+        .read_tex_coords(uv_set as u32)
         .map(|it| it.into_f32().map(Vec2::from).collect());
     let indices: Vec<u32> = match reader.read_indices() {
         Some(it) => it.into_u32().collect(),

@@ -86,21 +86,49 @@ impl Format {
     }
 }
 
+/// Options of [`load_with`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LoadOptions {
+    /// Which texture-coordinate set to read (glTF `TEXCOORD_n`; OBJ and PLY have only set 0).
+    pub uv_set: usize,
+}
+
 /// Loads a mesh file into a scene.
 pub fn load(path: &Path) -> Result<Scene> {
+    load_with(path, &LoadOptions::default())
+}
+
+/// Loads a mesh file into a scene, with options.
+pub fn load_with(path: &Path, options: &LoadOptions) -> Result<Scene> {
     let format = Format::from_path(path)?;
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, &e))?;
-    load_bytes(&bytes, format, path.parent()).map_err(|e| e.with_path(path))
+    load_bytes_with(&bytes, format, path.parent(), options).map_err(|e| e.with_path(path))
 }
 
 /// Parses a mesh from memory. `base` resolves a glTF file's external buffers.
 pub fn load_bytes(bytes: &[u8], format: Format, base: Option<&Path>) -> Result<Scene> {
+    load_bytes_with(bytes, format, base, &LoadOptions::default())
+}
+
+/// [`load_bytes`] with options.
+pub fn load_bytes_with(
+    bytes: &[u8],
+    format: Format,
+    base: Option<&Path>,
+    options: &LoadOptions,
+) -> Result<Scene> {
+    if options.uv_set > 0 && matches!(format, Format::Obj | Format::Ply) {
+        return Err(Error::format(format!(
+            "OBJ and PLY files have one UV set; set {} was asked for",
+            options.uv_set
+        )));
+    }
     // The readers validate their input, but third-party parsers can still panic on inputs nobody
     // anticipated; a malformed file must give an error, never a crash.
     let result = std::panic::catch_unwind(|| match format {
         Format::Obj => obj::read_obj(bytes).map(|(m, s)| Scene::from_mesh(m, s)),
         Format::Ply => ply::read_ply(bytes).map(|(m, s)| Scene::from_mesh(m, s)),
-        Format::Gltf | Format::Glb => gltf_io::read_gltf(bytes, base),
+        Format::Gltf | Format::Glb => gltf_io::read_gltf(bytes, base, options.uv_set),
     });
     match result {
         Ok(r) => r,

@@ -111,22 +111,24 @@ pub(super) fn read_obj(bytes: &[u8]) -> Result<(Mesh, MeshStats)> {
     } else {
         None
     };
-    // One UV per position: the first corner's. Positions on a UV seam carry several; texture
-    // baking works on corners, not on this per-position summary.
-    let uvs = if !corners.is_empty() && corners.iter().all(|c| c.1.is_some()) {
-        let mut out = vec![Vec2::ZERO; n];
-        let mut set = vec![false; n];
-        for &(p, t, _) in &corners {
-            if !set[p] {
-                out[p] = uvs_in[t.unwrap()];
-                set[p] = true;
-            }
-        }
-        Some(out)
+    // UVs per triangle corner (a position on a seam has several), flipped in v from OBJ's
+    // bottom-left origin to glTF's top-left one.
+    let corner_uvs = if !corners.is_empty() && corners.iter().all(|c| c.1.is_some()) {
+        let uv = |c: &(usize, Option<usize>, Option<usize>)| {
+            let t = uvs_in[c.1.unwrap()];
+            Vec2::new(t.x, 1.0 - t.y)
+        };
+        Some(
+            corners
+                .chunks_exact(3)
+                .map(|c| [uv(&c[0]), uv(&c[1]), uv(&c[2])])
+                .collect(),
+        )
     } else {
         None
     };
-    let (mesh, mut mesh_stats) = Mesh::from_parts(positions, faces, normals, uvs)?;
+    let (mesh, mut mesh_stats) =
+        Mesh::from_parts_with_corner_uvs(positions, faces, normals, corner_uvs)?;
     mesh_stats.polygons_triangulated = stats.polygons_triangulated;
     Ok((mesh, mesh_stats))
 }

@@ -48,7 +48,8 @@ pub(super) fn read_ply(bytes: &[u8]) -> Result<(Mesh, MeshStats)> {
         Some((u, v)) => {
             let mut out = Vec::with_capacity(vertices.len());
             for (i, el) in vertices.iter().enumerate() {
-                out.push(Vec2::new(get(el, u, i)?, get(el, v, i)?));
+                // Flipped in v: PLY tools use OpenGL's bottom-left origin, aokit glTF's.
+                out.push(Vec2::new(get(el, u, i)?, 1.0 - get(el, v, i)?));
             }
             Some(out)
         }
