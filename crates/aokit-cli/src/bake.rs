@@ -24,6 +24,8 @@ pub struct BakeArgs {
     #[arg(long)]
     pub json: bool,
     #[command(flatten)]
+    pub texture: crate::texture::TextureArgs,
+    #[command(flatten)]
     pub ao: AoOptions,
 }
 
@@ -51,6 +53,10 @@ fn output_kind(path: &Path) -> anyhow::Result<OutputKind> {
 }
 
 pub fn run(a: BakeArgs) -> anyhow::Result<()> {
+    if a.texture.texture.is_some() {
+        return crate::texture::run(&a);
+    }
+    a.texture.reject_without_texture()?;
     a.ao.setup_threads()?;
     let kind = output_kind(&a.output)?;
     let params =

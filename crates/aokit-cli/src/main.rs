@@ -8,6 +8,7 @@ mod common;
 mod compare;
 mod demo;
 mod render;
+mod texture;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -25,7 +26,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Compute per-vertex AO and write it into a PLY or glTF file.
+    /// Compute per-vertex AO into a PLY or glTF file, or (with --texture) an AO texture into a
+    /// PNG or a GLB's occlusionTexture.
     Bake(bake::BakeArgs),
     /// Render per-pixel AO of a camera view to a greyscale PNG.
     Render(render::RenderArgs),

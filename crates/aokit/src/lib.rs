@@ -32,5 +32,6 @@ pub mod raytrace;
 pub mod registry;
 pub mod sampling;
 pub mod scene;
+pub mod texture;
 
 pub use error::{Error, ErrorKind, Result};

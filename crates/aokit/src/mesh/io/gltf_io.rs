@@ -259,3 +259,277 @@ pub fn write_gltf(path: &Path, mesh: &Mesh, visibility: &[f32]) -> Result<()> {
         w.write_all(&vec![0u8; bin_len - bin.len()])
     })
 }
+
+/// The GLB container: a JSON chunk and one binary chunk, each padded to 4 bytes.
+fn write_glb(
+    w: &mut dyn std::io::Write,
+    json: &serde_json::Value,
+    bin: &[u8],
+) -> std::io::Result<()> {
+    let text = serde_json::to_vec(json).expect("JSON of plain values serializes");
+    let json_len = text.len().div_ceil(4) * 4;
+    let bin_len = bin.len().div_ceil(4) * 4;
+    let total_len = 12 + 8 + json_len + if bin.is_empty() { 0 } else { 8 + bin_len };
+    w.write_all(b"glTF")?;
+    w.write_all(&2u32.to_le_bytes())?;
+    w.write_all(&(total_len as u32).to_le_bytes())?;
+    w.write_all(&(json_len as u32).to_le_bytes())?;
+    w.write_all(b"JSON")?;
+    w.write_all(&text)?;
+    w.write_all(&vec![b' '; json_len - text.len()])?;
+    if !bin.is_empty() {
+        w.write_all(&(bin_len as u32).to_le_bytes())?;
+        w.write_all(b"BIN\0")?;
+        w.write_all(bin)?;
+        w.write_all(&vec![0u8; bin_len - bin.len()])?;
+    }
+    Ok(())
+}
+
+/// Appends `bytes` to `bin` at a 4-byte boundary and returns `(offset, length)`.
+fn push_aligned(bin: &mut Vec<u8>, bytes: &[u8]) -> (usize, usize) {
+    while bin.len() % 4 != 0 {
+        bin.push(0);
+    }
+    let off = bin.len();
+    bin.extend_from_slice(bytes);
+    (off, bytes.len())
+}
+
+/// Writes `mesh` (with corner UVs) as a new GLB whose material's `occlusionTexture` is the PNG
+/// `occlusion_png` (R channel, 1 = unoccluded). Vertices are split where a position carries
+/// several UVs (glTF attributes are per vertex).
+pub fn write_textured_glb(path: &Path, mesh: &Mesh, occlusion_png: &[u8]) -> Result<()> {
+    let uvs = mesh
+        .corner_uvs
+        .as_ref()
+        .ok_or_else(|| Error::parameter("a textured GLB needs texture coordinates"))?;
+    let mut index_of: std::collections::HashMap<(u32, [u32; 2]), u32> =
+        std::collections::HashMap::new();
+    let (mut pos, mut nrm, mut tex, mut indices) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for (t, corner) in mesh.triangles.iter().zip(uvs) {
+        for k in 0..3 {
+            let key = (t[k], corner[k].to_array().map(f32::to_bits));
+            let next = pos.len() as u32;
+            let i = *index_of.entry(key).or_insert_with(|| {
+                pos.push(mesh.positions[t[k] as usize]);
+                let n = mesh.normals[t[k] as usize];
+                nrm.push(if n == Vec3::ZERO { Vec3::Y } else { n });
+                tex.push(corner[k]);
+                next
+            });
+            indices.push(i);
+        }
+    }
+    let mut bin = Vec::new();
+    let f32s = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+    let views = [
+        push_aligned(
+            &mut bin,
+            &f32s(&pos.iter().flat_map(|p| p.to_array()).collect::<Vec<_>>()),
+        ),
+        push_aligned(
+            &mut bin,
+            &f32s(&nrm.iter().flat_map(|p| p.to_array()).collect::<Vec<_>>()),
+        ),
+        push_aligned(
+            &mut bin,
+            &f32s(&tex.iter().flat_map(|p| p.to_array()).collect::<Vec<_>>()),
+        ),
+        push_aligned(
+            &mut bin,
+            &indices
+                .iter()
+                .flat_map(|i| i.to_le_bytes())
+                .collect::<Vec<_>>(),
+        ),
+        push_aligned(&mut bin, occlusion_png),
+    ];
+    let targets = [Some(34962), Some(34962), Some(34962), Some(34963), None];
+    let buffer_views: Vec<serde_json::Value> = views
+        .iter()
+        .zip(targets)
+        .map(|(&(off, len), target)| {
+            let mut v = serde_json::json!({"buffer": 0, "byteOffset": off, "byteLength": len});
+            if let Some(t) = target {
+                v["target"] = t.into();
+            }
+            v
+        })
+        .collect();
+    let (lo, hi) = crate::mesh::bounds_of(&pos);
+    let json = serde_json::json!({
+        "asset": {"version": "2.0", "generator": format!("aokit {}", env!("CARGO_PKG_VERSION"))},
+        "scene": 0,
+        "scenes": [{"nodes": [0]}],
+        "nodes": [{"mesh": 0, "name": "aokit"}],
+        "meshes": [{"primitives": [{
+            "attributes": {"POSITION": 0, "NORMAL": 1, "TEXCOORD_0": 2},
+            "indices": 3,
+            "material": 0,
+            "mode": 4
+        }]}],
+        "materials": [{
+            "name": "aokit ambient occlusion",
+            "pbrMetallicRoughness": {"baseColorFactor": [1.0, 1.0, 1.0, 1.0], "metallicFactor": 0.0, "roughnessFactor": 1.0},
+            "occlusionTexture": {"index": 0, "texCoord": 0}
+        }],
+        "textures": [{"sampler": 0, "source": 0}],
+        "samplers": [{"magFilter": 9729, "minFilter": 9987, "wrapS": 33071, "wrapT": 33071}],
+        "images": [{"bufferView": 4, "mimeType": "image/png", "name": "occlusion"}],
+        "accessors": [
+            {"bufferView": 0, "componentType": 5126, "count": pos.len(), "type": "VEC3", "min": lo.to_array(), "max": hi.to_array()},
+            {"bufferView": 1, "componentType": 5126, "count": pos.len(), "type": "VEC3"},
+            {"bufferView": 2, "componentType": 5126, "count": pos.len(), "type": "VEC2"},
+            {"bufferView": 3, "componentType": 5125, "count": indices.len(), "type": "SCALAR"}
+        ],
+        "bufferViews": buffer_views,
+        "buffers": [{"byteLength": bin.len()}],
+    });
+    super::write_atomic(path, |w| write_glb(w, &json, &bin))
+}
+
+/// Rewrites the glTF asset `input` as a GLB at `output` with `occlusion_png` as every used
+/// material's `occlusionTexture` (reading UV set `uv_set`), keeping everything else: nodes,
+/// meshes, materials, textures and images (external and data-URI images are embedded, all
+/// buffers merged into the one GLB buffer). Primitives without a material get a default one.
+/// Returns how many existing occlusion textures were replaced.
+pub fn add_occlusion_texture(
+    input: &Path,
+    output: &Path,
+    occlusion_png: &[u8],
+    uv_set: usize,
+) -> Result<usize> {
+    let bytes = std::fs::read(input).map_err(|e| Error::io(input, &e))?;
+    let gltf = gltf::Gltf::from_slice(&bytes)
+        .map_err(|e| Error::format(format!("malformed glTF: {e}")).with_path(input))?;
+    let base = input.parent();
+    let buffers = gltf::import_buffers(&gltf.document, base, gltf.blob.clone())
+        .map_err(|e| Error::format(format!("glTF buffers: {e}")).with_path(input))?;
+    let mut root =
+        serde_json::to_value(gltf.document.clone().into_json()).expect("glTF JSON serializes");
+    let mut bin: Vec<u8> = Vec::new();
+    let mut buffer_offset = Vec::new();
+    for b in &buffers {
+        // 16-byte boundaries keep every accessor's component alignment.
+        while bin.len() % 16 != 0 {
+            bin.push(0);
+        }
+        buffer_offset.push(bin.len());
+        bin.extend_from_slice(&b.0);
+    }
+    let views = root["bufferViews"]
+        .as_array_mut()
+        .map(std::mem::take)
+        .unwrap_or_default();
+    let mut views: Vec<serde_json::Value> = views
+        .into_iter()
+        .map(|mut v| {
+            let b = v["buffer"].as_u64().unwrap_or(0) as usize;
+            let off = v["byteOffset"].as_u64().unwrap_or(0) as usize
+                + buffer_offset.get(b).copied().unwrap_or(0);
+            v["buffer"] = 0.into();
+            v["byteOffset"] = off.into();
+            v
+        })
+        .collect();
+    // Images stored by URI (files beside the input, or data URIs) move into the buffer.
+    if let Some(images) = root["images"].as_array_mut() {
+        for img in images.iter_mut() {
+            let Some(uri) = img.get("uri").and_then(|u| u.as_str()).map(str::to_string) else {
+                continue;
+            };
+            let (data, mime) = if let Some(rest) = uri.strip_prefix("data:") {
+                let (meta, payload) = rest
+                    .split_once(',')
+                    .ok_or_else(|| Error::format("malformed data URI").with_path(input))?;
+                use base64::Engine;
+                let data = base64::engine::general_purpose::STANDARD
+                    .decode(payload)
+                    .map_err(|_| Error::format("image data URI is not base64").with_path(input))?;
+                (
+                    data,
+                    meta.split(';').next().unwrap_or("image/png").to_string(),
+                )
+            } else {
+                // glTF URIs are percent-encoded (spaces and the like).
+                let decoded = urlencoding::decode(&uri)
+                    .map(|c| c.into_owned())
+                    .unwrap_or_else(|_| uri.clone());
+                let file = base.unwrap_or(Path::new(".")).join(&decoded);
+                let data = std::fs::read(&file).map_err(|e| Error::io(&file, &e))?;
+                let mime = if decoded.to_ascii_lowercase().ends_with(".jpg")
+                    || decoded.to_ascii_lowercase().ends_with(".jpeg")
+                {
+                    "image/jpeg"
+                } else {
+                    "image/png"
+                };
+                (data, mime.to_string())
+            };
+            let (off, len) = push_aligned(&mut bin, &data);
+            views.push(serde_json::json!({"buffer": 0, "byteOffset": off, "byteLength": len}));
+            let obj = img.as_object_mut().expect("an image is an object");
+            obj.remove("uri");
+            obj.insert("bufferView".into(), (views.len() - 1).into());
+            obj.insert("mimeType".into(), mime.into());
+        }
+    }
+    let (off, len) = push_aligned(&mut bin, occlusion_png);
+    views.push(serde_json::json!({"buffer": 0, "byteOffset": off, "byteLength": len}));
+    let view = views.len() - 1;
+    root["bufferViews"] = views.into();
+    let push = |root: &mut serde_json::Value, key: &str, item: serde_json::Value| -> usize {
+        if !root[key].is_array() {
+            root[key] = serde_json::json!([]);
+        }
+        let arr = root[key].as_array_mut().unwrap();
+        arr.push(item);
+        arr.len() - 1
+    };
+    let image = push(
+        &mut root,
+        "images",
+        serde_json::json!({"bufferView": view, "mimeType": "image/png", "name": "aokit occlusion"}),
+    );
+    let sampler = push(
+        &mut root,
+        "samplers",
+        serde_json::json!({"magFilter": 9729, "minFilter": 9987}),
+    );
+    let texture = push(
+        &mut root,
+        "textures",
+        serde_json::json!({"sampler": sampler, "source": image}),
+    );
+    // Every material a primitive uses gets the texture; primitives without one get a default.
+    let mut used = std::collections::BTreeSet::new();
+    let mut default_material = None;
+    let mesh_count = root["meshes"].as_array().map_or(0, Vec::len);
+    for m in 0..mesh_count {
+        let prim_count = root["meshes"][m]["primitives"]
+            .as_array()
+            .map_or(0, Vec::len);
+        for p in 0..prim_count {
+            let mat = match root["meshes"][m]["primitives"][p]["material"].as_u64() {
+                Some(i) => i as usize,
+                None => *default_material.get_or_insert_with(|| {
+                    push(&mut root, "materials", serde_json::json!({"name": "aokit default", "pbrMetallicRoughness": {"metallicFactor": 0.0}}))
+                }),
+            };
+            root["meshes"][m]["primitives"][p]["material"] = mat.into();
+            used.insert(mat);
+        }
+    }
+    let mut replaced = 0;
+    for &m in &used {
+        if root["materials"][m].get("occlusionTexture").is_some() {
+            replaced += 1;
+        }
+        root["materials"][m]["occlusionTexture"] =
+            serde_json::json!({"index": texture, "texCoord": uv_set});
+    }
+    root["buffers"] = serde_json::json!([{"byteLength": bin.len()}]);
+    super::write_atomic(output, |w| write_glb(w, &root, &bin))?;
+    Ok(replaced)
+}

@@ -9,9 +9,11 @@ mod obj;
 mod ply;
 mod png;
 
-pub use gltf_io::write_gltf;
+pub use gltf_io::{add_occlusion_texture, write_gltf, write_textured_glb};
 pub use ply::{write_ply, write_ply_as};
-pub use png::{write_png_gray16, write_png_gray8};
+pub use png::{
+    encode_png_gray8, encode_png_rgb8, write_png_gray16, write_png_gray8, write_png_rgb8,
+};
 
 use crate::error::{Error, ErrorKind, Result};
 use crate::mesh::Mesh;

@@ -46,3 +46,36 @@ pub fn write_png_gray8(path: &Path, width: u32, height: u32, values: &[f32]) -> 
             .map_err(std::io::Error::other)
     })
 }
+
+/// Encodes values in [0, 1] (clamped) as an 8-bit greyscale PNG in memory (for embedding).
+pub fn encode_png_gray8(width: u32, height: u32, values: &[f32]) -> Result<Vec<u8>> {
+    check(width, height, values)?;
+    let data: Vec<u8> = values.iter().map(|&v| super::ply::unit_to_u8(v)).collect();
+    let img =
+        ImageBuffer::<Luma<u8>, _>::from_raw(width, height, data).expect("size checked above");
+    let mut out = Vec::new();
+    img.write_with_encoder(PngEncoder::new(&mut out))
+        .map_err(|e| Error::format(e.to_string()))?;
+    Ok(out)
+}
+
+/// Encodes RGB triples in [0, 1] (clamped) as an 8-bit RGB PNG in memory.
+pub fn encode_png_rgb8(width: u32, height: u32, rgb: &[[f32; 3]]) -> Result<Vec<u8>> {
+    let flat: Vec<f32> = rgb.iter().flatten().copied().collect();
+    if rgb.len() != width as usize * height as usize || flat.iter().any(|v| !v.is_finite()) {
+        return Err(Error::parameter("RGB image size or values are invalid"));
+    }
+    let data: Vec<u8> = flat.iter().map(|&v| super::ply::unit_to_u8(v)).collect();
+    let img = ImageBuffer::<image::Rgb<u8>, _>::from_raw(width, height, data)
+        .expect("size checked above");
+    let mut out = Vec::new();
+    img.write_with_encoder(PngEncoder::new(&mut out))
+        .map_err(|e| Error::format(e.to_string()))?;
+    Ok(out)
+}
+
+/// Writes RGB triples in [0, 1] as an 8-bit RGB PNG (bent-normal maps).
+pub fn write_png_rgb8(path: &Path, width: u32, height: u32, rgb: &[[f32; 3]]) -> Result<()> {
+    let bytes = encode_png_rgb8(width, height, rgb)?;
+    super::write_atomic(path, |w| w.write_all(&bytes))
+}

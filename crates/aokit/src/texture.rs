@@ -1,0 +1,470 @@
+//! Texture-space receivers: the texels of a mesh's UV layout, and what baking them needs —
+//! conservative rasterization into UV space, dilation across seams, an edge-aware denoise.
+//!
+//! Conventions: a `size × size` texture, texel `(x, y)` covers `[x, x+1] × [y, y+1]` in pixel
+//! units of `uv · size`, row 0 at the top (glTF's UV origin). A texel is *covered* when any
+//! triangle overlaps its square (not only its centre), so thin triangles still get texels. Each
+//! covered texel carries `s × s` sample points (supersampling); each point belongs to the triangle
+//! closest to it in UV space (distance 0 when inside, first triangle wins ties) and lies at the
+//! closest point of that triangle, so points outside a triangle's interior stay on its surface.
+//! Texel centres map back to the surface point whose UV is the centre (tested round trip).
+
+use crate::error::{Error, Result};
+use crate::mesh::Mesh;
+use glam::{Vec2, Vec3};
+
+/// One sample point of a covered texel.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TexelSample {
+    /// Texel index, `y · size + x`.
+    pub texel: u32,
+    pub triangle: u32,
+    /// Barycentric coordinates of the point on `triangle`.
+    pub bary: [f32; 3],
+}
+
+/// The sample points of a UV layout, with their surface positions and normals.
+#[derive(Debug, Clone)]
+pub struct TexelLayout {
+    pub size: u32,
+    pub supersample: u32,
+    pub samples: Vec<TexelSample>,
+    pub positions: Vec<Vec3>,
+    pub normals: Vec<Vec3>,
+    /// Triangles skipped because their UV triangle has no area.
+    pub degenerate_uv_triangles: usize,
+}
+
+/// Largest texture side accepted (a 16384² float texture is 1 GiB).
+pub const MAX_SIZE: u32 = 16384;
+
+impl TexelLayout {
+    /// Rasterizes `mesh`'s corner UVs into a `size × size` texture with `supersample²` points
+    /// per texel. Errors if the mesh has no UVs.
+    pub fn new(mesh: &Mesh, size: u32, supersample: u32) -> Result<TexelLayout> {
+        let uvs = mesh.corner_uvs.as_ref().ok_or_else(|| {
+            Error::format("has no texture coordinates: bake per vertex instead (omit --texture)")
+        })?;
+        if size == 0 || size > MAX_SIZE {
+            return Err(Error::parameter(format!(
+                "texture size {size} is not in 1..={MAX_SIZE}"
+            )));
+        }
+        if supersample == 0 || supersample > 8 {
+            return Err(Error::parameter(format!(
+                "supersample {supersample} is not in 1..=8"
+            )));
+        }
+        let s = supersample as usize;
+        let n = size as usize;
+        let points = n * n * s * s;
+        let mut best = vec![f32::INFINITY; points];
+        let mut owner = vec![(u32::MAX, [0f32; 3]); points];
+        let mut degenerate = 0;
+        let scale = size as f32;
+        for (t, corner) in uvs.iter().enumerate() {
+            let p = corner.map(|uv| uv * scale);
+            if (p[1] - p[0]).perp_dot(p[2] - p[0]).abs() < 1e-12 {
+                degenerate += 1;
+                continue;
+            }
+            let lo = p[0].min(p[1]).min(p[2]);
+            let hi = p[0].max(p[1]).max(p[2]);
+            let (x0, y0) = (
+                lo.x.floor().max(0.0) as usize,
+                lo.y.floor().max(0.0) as usize,
+            );
+            let (x1, y1) = ((hi.x.ceil() as usize).min(n), (hi.y.ceil() as usize).min(n));
+            if lo.x >= scale || lo.y >= scale || hi.x < 0.0 || hi.y < 0.0 {
+                continue;
+            }
+            for y in y0..y1 {
+                for x in x0..x1 {
+                    if !square_overlaps_triangle(x as f32, y as f32, &p) {
+                        continue;
+                    }
+                    for j in 0..s {
+                        for i in 0..s {
+                            let q = Vec2::new(
+                                x as f32 + (i as f32 + 0.5) / s as f32,
+                                y as f32 + (j as f32 + 0.5) / s as f32,
+                            );
+                            let (dist, bary) = closest_point(&p, q);
+                            let k = ((y * n + x) * s + j) * s + i;
+                            if dist < best[k] {
+                                best[k] = dist;
+                                owner[k] = (t as u32, bary);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        let mut samples = Vec::new();
+        for (k, &(tri, bary)) in owner.iter().enumerate() {
+            if tri != u32::MAX {
+                samples.push(TexelSample {
+                    texel: (k / (s * s)) as u32,
+                    triangle: tri,
+                    bary,
+                });
+            }
+        }
+        let (positions, normals) = samples
+            .iter()
+            .map(|smp| {
+                let [a, b, c] = mesh.triangles[smp.triangle as usize].map(|i| i as usize);
+                let [wa, wb, wc] = smp.bary;
+                let pos = mesh.positions[a] * wa + mesh.positions[b] * wb + mesh.positions[c] * wc;
+                let face = (mesh.positions[b] - mesh.positions[a])
+                    .cross(mesh.positions[c] - mesh.positions[a])
+                    .normalize_or_zero();
+                let nrm = (mesh.normals[a] * wa + mesh.normals[b] * wb + mesh.normals[c] * wc)
+                    .try_normalize()
+                    .unwrap_or(face);
+                (pos, nrm)
+            })
+            .unzip();
+        Ok(TexelLayout {
+            size,
+            supersample,
+            samples,
+            positions,
+            normals,
+            degenerate_uv_triangles: degenerate,
+        })
+    }
+
+    /// Averages per-sample values into per-texel ones: `(values, covered)`, both `size²` long.
+    pub fn resolve<T>(&self, per_sample: &[T]) -> (Vec<T>, Vec<bool>)
+    where
+        T: Copy + Default + std::ops::Add<Output = T> + std::ops::Mul<f32, Output = T>,
+    {
+        let n = (self.size as usize).pow(2);
+        let mut sum = vec![T::default(); n];
+        let mut count = vec![0u32; n];
+        for (smp, &v) in self.samples.iter().zip(per_sample) {
+            sum[smp.texel as usize] = sum[smp.texel as usize] + v;
+            count[smp.texel as usize] += 1;
+        }
+        let covered: Vec<bool> = count.iter().map(|&c| c > 0).collect();
+        let values = sum
+            .into_iter()
+            .zip(&count)
+            .map(|(s, &c)| if c > 0 { s * (1.0 / c as f32) } else { s })
+            .collect();
+        (values, covered)
+    }
+
+    /// Number of covered texels.
+    pub fn covered_texels(&self) -> usize {
+        let mut last = u32::MAX;
+        let mut count = 0;
+        for s in &self.samples {
+            if s.texel != last {
+                count += 1;
+                last = s.texel;
+            }
+        }
+        count
+    }
+}
+
+/// Conservative test: does the texel square `[x, x+1] × [y, y+1]` overlap the triangle?
+/// Separating axes: the triangle's bounding box (checked by the caller's loop bounds, again
+/// here) and each edge's normal.
+fn square_overlaps_triangle(x: f32, y: f32, p: &[Vec2; 3]) -> bool {
+    let lo = p[0].min(p[1]).min(p[2]);
+    let hi = p[0].max(p[1]).max(p[2]);
+    if hi.x < x || lo.x > x + 1.0 || hi.y < y || lo.y > y + 1.0 {
+        return false;
+    }
+    let orientation = (p[1] - p[0]).perp_dot(p[2] - p[0]).signum();
+    let corners = [
+        Vec2::new(x, y),
+        Vec2::new(x + 1.0, y),
+        Vec2::new(x, y + 1.0),
+        Vec2::new(x + 1.0, y + 1.0),
+    ];
+    for k in 0..3 {
+        let (a, b) = (p[k], p[(k + 1) % 3]);
+        let e = b - a;
+        // Inside is where orientation · perp_dot(e, q − a) ≥ 0; the square is outside this
+        // edge only if all four corners are.
+        if corners
+            .iter()
+            .all(|&c| orientation * e.perp_dot(c - a) < 0.0)
+        {
+            return false;
+        }
+    }
+    true
+}
+
+/// Distance from `q` to the triangle `p` and the barycentrics of the closest point.
+fn closest_point(p: &[Vec2; 3], q: Vec2) -> (f32, [f32; 3]) {
+    let bary = barycentric(p, q);
+    if bary.iter().all(|&w| w >= 0.0) {
+        return (0.0, bary);
+    }
+    let mut best = (f32::INFINITY, [0.0; 3]);
+    for k in 0..3 {
+        let (a, b) = (p[k], p[(k + 1) % 3]);
+        let e = b - a;
+        let t = ((q - a).dot(e) / e.length_squared().max(f32::MIN_POSITIVE)).clamp(0.0, 1.0);
+        let c = a + e * t;
+        let d = c.distance(q);
+        if d < best.0 {
+            let mut w = [0.0; 3];
+            w[k] = 1.0 - t;
+            w[(k + 1) % 3] = t;
+            best = (d, w);
+        }
+    }
+    best
+}
+
+fn barycentric(p: &[Vec2; 3], q: Vec2) -> [f32; 3] {
+    let area = (p[1] - p[0]).perp_dot(p[2] - p[0]);
+    let w1 = (q - p[0]).perp_dot(p[2] - p[0]) / area;
+    let w2 = (p[1] - p[0]).perp_dot(q - p[0]) / area;
+    [1.0 - w1 - w2, w1, w2]
+}
+
+/// Grows covered regions into empty texels by `margin` rings (Blender's "extend" margin): each
+/// ring gives every empty texel next to a filled one the mean of its filled 8-neighbours.
+/// `filled` is updated; texels farther than `margin` from any covered texel stay empty.
+pub fn dilate<T>(values: &mut [T], filled: &mut [bool], size: u32, margin: u32)
+where
+    T: Copy + Default + std::ops::Add<Output = T> + std::ops::Mul<f32, Output = T>,
+{
+    let n = size as usize;
+    let mut frontier: Vec<usize> = Vec::new();
+    for _ in 0..margin {
+        frontier.clear();
+        for y in 0..n {
+            for x in 0..n {
+                if !filled[y * n + x] && neighbours(x, y, n).any(|k| filled[k]) {
+                    frontier.push(y * n + x);
+                }
+            }
+        }
+        if frontier.is_empty() {
+            break;
+        }
+        let grown: Vec<T> = frontier
+            .iter()
+            .map(|&k| {
+                let (x, y) = (k % n, k / n);
+                let (mut sum, mut c) = (T::default(), 0u32);
+                for j in neighbours(x, y, n).filter(|&j| filled[j]) {
+                    sum = sum + values[j];
+                    c += 1;
+                }
+                sum * (1.0 / c as f32)
+            })
+            .collect();
+        for (&k, v) in frontier.iter().zip(grown) {
+            values[k] = v;
+            filled[k] = true;
+        }
+    }
+}
+
+fn neighbours(x: usize, y: usize, n: usize) -> impl Iterator<Item = usize> {
+    (-1i64..=1)
+        .flat_map(move |dy| (-1i64..=1).map(move |dx| (dx, dy)))
+        .filter(|&(dx, dy)| dx != 0 || dy != 0)
+        .filter_map(move |(dx, dy)| {
+            let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+            (nx >= 0 && ny >= 0 && (nx as usize) < n && (ny as usize) < n)
+                .then(|| ny as usize * n + nx as usize)
+        })
+}
+
+/// Edge-aware denoise of covered texels: a joint bilateral filter over a `(2r+1)²` window whose
+/// weights fall off with the distance between the texels' surface points (σ = twice the median
+/// distance between neighbouring texel points) and with normal difference (`max(0, n·n')⁸`),
+/// so values do not bleed across creases, seams or between separate parts that are neighbours
+/// only in UV space.
+pub fn denoise(
+    values: &[f32],
+    covered: &[bool],
+    positions: &[Vec3],
+    normals: &[Vec3],
+    size: u32,
+    radius: u32,
+) -> Vec<f32> {
+    let n = size as usize;
+    let r = radius as i64;
+    let mut gaps: Vec<f32> = Vec::new();
+    for y in 0..n {
+        for x in 0..n.saturating_sub(1) {
+            let (a, b) = (y * n + x, y * n + x + 1);
+            if covered[a] && covered[b] {
+                gaps.push(positions[a].distance(positions[b]));
+            }
+        }
+    }
+    if gaps.is_empty() {
+        return values.to_vec();
+    }
+    let mid = gaps.len() / 2;
+    let sigma = 2.0 * *gaps.select_nth_unstable_by(mid, f32::total_cmp).1;
+    let inv_2s2 = 1.0 / (2.0 * sigma * sigma).max(f32::MIN_POSITIVE);
+    let mut out = values.to_vec();
+    for y in 0..n {
+        for x in 0..n {
+            let k = y * n + x;
+            if !covered[k] {
+                continue;
+            }
+            let (mut sum, mut wsum) = (0.0f32, 0.0f32);
+            for dy in -r..=r {
+                for dx in -r..=r {
+                    let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+                    if nx < 0 || ny < 0 || nx >= n as i64 || ny >= n as i64 {
+                        continue;
+                    }
+                    let j = ny as usize * n + nx as usize;
+                    if !covered[j] {
+                        continue;
+                    }
+                    let w = (-(positions[k].distance_squared(positions[j])) * inv_2s2).exp()
+                        * normals[k].dot(normals[j]).max(0.0).powi(8);
+                    sum += w * values[j];
+                    wsum += w;
+                }
+            }
+            if wsum > 0.0 {
+                out[k] = sum / wsum;
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn quad(uv_scale: f32) -> Mesh {
+        let p = vec![Vec3::ZERO, Vec3::X, Vec3::new(1.0, 0.0, 1.0), Vec3::Z];
+        let uv = vec![
+            Vec2::ZERO,
+            Vec2::new(uv_scale, 0.0),
+            Vec2::new(uv_scale, uv_scale),
+            Vec2::new(0.0, uv_scale),
+        ];
+        Mesh::from_parts(p, vec![[0, 2, 1], [0, 3, 2]], None, Some(uv))
+            .unwrap()
+            .0
+    }
+
+    #[test]
+    fn a_full_square_covers_every_texel_once() {
+        let m = quad(1.0);
+        let layout = TexelLayout::new(&m, 16, 1).unwrap();
+        assert_eq!(layout.covered_texels(), 256);
+        assert_eq!(layout.samples.len(), 256);
+        // Round trip: each texel centre's surface point has that centre as its UV.
+        for (smp, pos) in layout.samples.iter().zip(&layout.positions) {
+            let (x, y) = (smp.texel % 16, smp.texel / 16);
+            let uv = Vec2::new((x as f32 + 0.5) / 16.0, (y as f32 + 0.5) / 16.0);
+            // The quad maps uv (u, v) to position (u, 0, v).
+            assert!(
+                (Vec2::new(pos.x, pos.z) - uv).length() < 1e-6,
+                "texel {x},{y}: {pos}"
+            );
+        }
+    }
+
+    #[test]
+    fn thin_triangles_still_get_texels() {
+        // A sliver 0.01 texel wide, far from every texel centre.
+        let p = vec![Vec3::ZERO, Vec3::X, Vec3::Y];
+        let uv = vec![
+            Vec2::new(0.1, 0.1),
+            Vec2::new(0.9, 0.1),
+            Vec2::new(0.9, 0.1 + 0.01 / 8.0),
+        ];
+        let m = Mesh::from_parts(p, vec![[0, 1, 2]], None, Some(uv))
+            .unwrap()
+            .0;
+        let layout = TexelLayout::new(&m, 8, 1).unwrap();
+        assert!(layout.covered_texels() >= 6, "{}", layout.covered_texels());
+        assert!(layout
+            .positions
+            .iter()
+            .all(|p| p.z.abs() < 1e-6 && p.x >= -1e-6 && p.y >= -1e-6 && p.x + p.y <= 1.0 + 1e-5));
+    }
+
+    #[test]
+    fn supersampling_averages_inside_texels() {
+        let m = quad(0.5);
+        let layout = TexelLayout::new(&m, 4, 3).unwrap();
+        assert_eq!(layout.covered_texels(), 4);
+        assert_eq!(layout.samples.len(), 4 * 9);
+        let x: Vec<f32> = layout.positions.iter().map(|p| p.x).collect();
+        let (values, covered) = layout.resolve(&x);
+        assert_eq!(covered.iter().filter(|&&c| c).count(), 4);
+        // Texel (0,0) spans u in [0, 0.25]: mean x = 0.125 (positions = uv·2).
+        assert!((values[0] - 0.25).abs() < 1e-6, "{}", values[0]);
+    }
+
+    #[test]
+    fn dilation_fills_the_margin_and_no_further() {
+        let n = 16u32;
+        let mut values = vec![0.0f32; 256];
+        let mut filled = vec![false; 256];
+        values[8 * 16 + 8] = 0.5;
+        filled[8 * 16 + 8] = true;
+        dilate(&mut values, &mut filled, n, 3);
+        for y in 0..16i32 {
+            for x in 0..16i32 {
+                let ring = (x - 8).abs().max((y - 8).abs());
+                assert_eq!(filled[(y * 16 + x) as usize], ring <= 3, "{x},{y}");
+                if ring <= 3 {
+                    assert_eq!(values[(y * 16 + x) as usize], 0.5);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn no_uvs_is_an_error_that_suggests_vertices() {
+        let m = Mesh::from_parts(
+            vec![Vec3::ZERO, Vec3::X, Vec3::Y],
+            vec![[0, 1, 2]],
+            None,
+            None,
+        )
+        .unwrap()
+        .0;
+        let e = TexelLayout::new(&m, 8, 1).unwrap_err();
+        assert!(e.message.contains("no texture coordinates") && e.message.contains("per vertex"));
+    }
+
+    #[test]
+    fn denoise_keeps_constants_and_smooths_noise() {
+        let m = quad(1.0);
+        let layout = TexelLayout::new(&m, 32, 1).unwrap();
+        let (pos, covered) = layout.resolve(&layout.positions);
+        let (nrm, _) = layout.resolve(&layout.normals);
+        let flat = vec![0.7f32; 1024];
+        assert!(denoise(&flat, &covered, &pos, &nrm, 32, 2)
+            .iter()
+            .all(|&v| (v - 0.7).abs() < 1e-6));
+        let noisy: Vec<f32> = (0..1024)
+            .map(|k| if k % 2 == 0 { 0.6 } else { 0.8 })
+            .collect();
+        let out = denoise(&noisy, &covered, &pos, &nrm, 32, 2);
+        let spread = |v: &[f32]| v.iter().map(|x| (x - 0.7).abs()).sum::<f32>() / v.len() as f32;
+        assert!(
+            spread(&out) < 0.5 * spread(&noisy),
+            "{} vs {}",
+            spread(&out),
+            spread(&noisy)
+        );
+    }
+}
