@@ -33,12 +33,13 @@ fn small_scene(dir: &tempfile::TempDir) -> String {
             if k & 4 != 0 { 0.5 } else { -0.5 }
         );
     }
+    // Vertex k has x from bit 1, y from bit 2, z from bit 4: the four walls and the top.
     for q in [
         [0, 4, 6, 2],
         [1, 3, 7, 5],
-        [0, 1, 5, 4],
-        [2, 6, 7, 3],
+        [0, 2, 3, 1],
         [4, 5, 7, 6],
+        [2, 6, 7, 3],
     ] {
         let q = q.map(|i| i + 5);
         s += &format!(

@@ -288,7 +288,7 @@ fn write_glb(
 
 /// Appends `bytes` to `bin` at a 4-byte boundary and returns `(offset, length)`.
 fn push_aligned(bin: &mut Vec<u8>, bytes: &[u8]) -> (usize, usize) {
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     let off = bin.len();
@@ -412,7 +412,7 @@ pub fn add_occlusion_texture(
     let mut buffer_offset = Vec::new();
     for b in &buffers {
         // 16-byte boundaries keep every accessor's component alignment.
-        while bin.len() % 16 != 0 {
+        while !bin.len().is_multiple_of(16) {
             bin.push(0);
         }
         buffer_offset.push(bin.len());

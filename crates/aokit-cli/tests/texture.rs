@@ -1,0 +1,297 @@
+//! `aokit bake --texture`: texels near a contact darker, far ones open; seam dilation; the
+//! round trip from texels to surface points; the GLB read back by a second reader; glTF inputs
+//! keep their materials.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn aokit(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_aokit"))
+        .args(args)
+        .output()
+        .expect("aokit runs")
+}
+
+fn asset(name: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../assets")
+        .join(name)
+        .display()
+        .to_string()
+}
+
+/// A 4 × 4 plane (UVs: x, z → u ∈ [0, 0.75], v ∈ [0, 0.75]) with a unit box on it whose faces
+/// all map to the island [0.85, 0.95]² of the texture.
+fn plane_and_box(dir: &Path) -> PathBuf {
+    let mut s = String::new();
+    for (x, z) in [(-2.0, -2.0), (2.0, -2.0), (2.0, 2.0), (-2.0, 2.0)] {
+        s += &format!("v {x} 0 {z}\n");
+    }
+    // OBJ's v is flipped on reading: vt v = 1 − (glTF v).
+    for (u, v) in [(0.0, 0.0), (0.75, 0.0), (0.75, 0.75), (0.0, 0.75)] {
+        s += &format!("vt {u} {}\n", 1.0 - v);
+    }
+    s += "f 1/1 3/3 2/2\nf 1/1 4/4 3/3\n";
+    for k in 0..8 {
+        let c = |bit: i32, lo: f32, hi: f32| if k & bit != 0 { hi } else { lo };
+        s += &format!(
+            "v {} {} {}\n",
+            c(1, -0.5, 0.5),
+            c(2, 0.0, 1.0),
+            c(4, -0.5, 0.5)
+        );
+    }
+    for (u, v) in [(0.85, 0.85), (0.95, 0.85), (0.95, 0.95), (0.85, 0.95)] {
+        s += &format!("vt {u} {}\n", 1.0 - v);
+    }
+    // Vertex k has x from bit 1, y from bit 2, z from bit 4: the four walls and the top.
+    for q in [
+        [0, 4, 6, 2],
+        [1, 3, 7, 5],
+        [0, 2, 3, 1],
+        [4, 5, 7, 6],
+        [2, 6, 7, 3],
+    ] {
+        let q = q.map(|i| i + 5);
+        s += &format!(
+            "f {}/5 {}/6 {}/7\nf {}/5 {}/7 {}/8\n",
+            q[0], q[1], q[2], q[0], q[2], q[3]
+        );
+    }
+    let path = dir.join("plane_box.obj");
+    std::fs::write(&path, s).unwrap();
+    path
+}
+
+fn read_png16(path: &Path) -> (u32, Vec<f32>) {
+    let img = image::open(path).unwrap().into_luma16();
+    (
+        img.width(),
+        img.pixels().map(|p| p.0[0] as f32 / 65535.0).collect(),
+    )
+}
+
+#[test]
+fn contact_is_darker_far_texels_open_and_the_margin_is_filled() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = plane_and_box(dir.path());
+    let run = |margin: &str, out: &Path| {
+        let r = aokit(&[
+            "bake",
+            input.to_str().unwrap(),
+            "--texture",
+            "128",
+            "--samples",
+            "256",
+            "--max-distance",
+            "0.6",
+            "--margin",
+            margin,
+            "-o",
+            out.to_str().unwrap(),
+            "--quiet",
+        ]);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        read_png16(out)
+    };
+    let (size, v) = run("4", &dir.path().join("m4.png"));
+    assert_eq!(size, 128);
+    let at = |u: f32, w: f32| v[((w * 128.0) as usize) * 128 + (u * 128.0) as usize];
+    // Plane texel (u, v) ↔ point (4u/0.75 − 2, 0, 4v/0.75 − 2). Just outside the box's side at
+    // x = 0.55: u = (0.55 + 2)·0.75/4.
+    let near = at((0.55 + 2.0) * 0.75 / 4.0, 2.0 * 0.75 / 4.0);
+    assert!(near < 0.75, "contact texel {near}");
+    // Farther than max_distance from the box: exactly open.
+    let far = at(0.05, 0.05);
+    assert_eq!(far, 1.0);
+    // The box island's dilated ring: 2 texels outside [0.85, 0.95]² it holds the island's values
+    // with margin 4, and the background (1) without a margin.
+    let ring = |v: &[f32]| v[(0.90 * 128.0) as usize * 128 + (0.95 * 128.0) as usize + 2];
+    assert!(ring(&v) < 0.99, "margin texel {}", ring(&v));
+    let (_, v0) = run("0", &dir.path().join("m0.png"));
+    assert_eq!(ring(&v0), 1.0);
+}
+
+#[test]
+fn glb_from_obj_is_read_back_with_its_occlusion_texture() {
+    let dir = tempfile::tempdir().unwrap();
+    let glb = dir.path().join("spot.glb");
+    let png = dir.path().join("spot.png");
+    let r = aokit(&[
+        "bake",
+        &asset("spot.obj"),
+        "--texture",
+        "64",
+        "--samples",
+        "16",
+        "-o",
+        glb.to_str().unwrap(),
+        "--png",
+        png.to_str().unwrap(),
+        "--json",
+        "--quiet",
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let j: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+    assert!(j["covered_texels"].as_u64().unwrap() > 1000);
+    // A second reader: the gltf crate's importer, images decoded.
+    let (doc, buffers, images) = gltf::import(&glb).unwrap();
+    let mat = doc.materials().next().unwrap();
+    let occ = mat.occlusion_texture().expect("occlusionTexture is set");
+    assert_eq!(occ.tex_coord(), 0);
+    let img = &images[occ.texture().source().index()];
+    assert_eq!((img.width, img.height), (64, 64));
+    // Its grey levels are the 16-bit PNG's, to 8 bits.
+    let (_, v16) = read_png16(&png);
+    let grey: Vec<u8> = match img.format {
+        gltf::image::Format::R8 => img.pixels.clone(),
+        f => panic!("unexpected image format {f:?}"),
+    };
+    assert!(grey
+        .iter()
+        .zip(&v16)
+        .all(|(&g, &v)| (g as f32 - v * 255.0).abs() <= 1.0));
+    // The mesh came through with UVs and as many triangles as spot has.
+    let prim = doc.meshes().next().unwrap().primitives().next().unwrap();
+    let reader = prim.reader(|b| Some(&buffers[b.index()].0[..]));
+    assert_eq!(reader.read_indices().unwrap().into_u32().count(), 5856 * 3);
+    assert!(reader.read_tex_coords(0).is_some());
+}
+
+#[test]
+fn gltf_input_keeps_its_materials_and_textures() {
+    let dir = tempfile::tempdir().unwrap();
+    // A textured glTF of our own making: spot baked once, then given a base-colour texture.
+    let first = dir.path().join("first.glb");
+    assert!(aokit(&[
+        "bake",
+        &asset("spot.obj"),
+        "--texture",
+        "32",
+        "--samples",
+        "4",
+        "-o",
+        first.to_str().unwrap(),
+        "--quiet"
+    ])
+    .status
+    .success());
+    let (doc, buffers, _) = gltf::import(&first).unwrap();
+    let mut json = serde_json::to_value(doc.into_json()).unwrap();
+    json["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"] =
+        serde_json::json!({"index": 0});
+    json["materials"][0]["pbrMetallicRoughness"]["baseColorFactor"] =
+        serde_json::json!([0.5, 0.25, 1.0, 1.0]);
+    json["materials"][0]
+        .as_object_mut()
+        .unwrap()
+        .remove("occlusionTexture");
+    use base64::Engine;
+    json["buffers"][0]["uri"] = format!(
+        "data:application/octet-stream;base64,{}",
+        base64::engine::general_purpose::STANDARD.encode(&buffers[0].0)
+    )
+    .into();
+    let gltf_path = dir.path().join("in.gltf");
+    std::fs::write(&gltf_path, serde_json::to_vec(&json).unwrap()).unwrap();
+
+    let out = dir.path().join("out.glb");
+    let r = aokit(&[
+        "bake",
+        gltf_path.to_str().unwrap(),
+        "--texture",
+        "32",
+        "--samples",
+        "16",
+        "-o",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let (doc, _, images) = gltf::import(&out).unwrap();
+    let mat = doc.materials().next().unwrap();
+    assert_eq!(
+        mat.pbr_metallic_roughness().base_color_factor(),
+        [0.5, 0.25, 1.0, 1.0]
+    );
+    let base = mat
+        .pbr_metallic_roughness()
+        .base_color_texture()
+        .expect("base colour texture kept");
+    let occ = mat.occlusion_texture().expect("occlusionTexture added");
+    assert_ne!(
+        base.texture().source().index(),
+        occ.texture().source().index()
+    );
+    assert_eq!(images.len(), 2);
+    assert!(images.iter().all(|i| i.width == 32 && i.height == 32));
+}
+
+#[test]
+fn inputs_without_uvs_are_refused_with_a_hint() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("b.png");
+    let r = aokit(&[
+        "bake",
+        &asset("stanford-bunny.obj"),
+        "--texture",
+        "64",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        err.contains("stanford-bunny.obj: has no texture coordinates")
+            && err.contains("per vertex"),
+        "{err}"
+    );
+    assert!(!out.exists());
+    // Texture options without --texture, and a per-vertex format for a texture.
+    let r = aokit(&[
+        "bake",
+        &asset("spot.obj"),
+        "-o",
+        dir.path().join("s.ply").to_str().unwrap(),
+        "--png",
+        "x.png",
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+    let r = aokit(&[
+        "bake",
+        &asset("spot.obj"),
+        "--texture",
+        "64",
+        "-o",
+        dir.path().join("s.ply").to_str().unwrap(),
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("a texture bake writes .png or .glb"));
+}
+
+#[test]
+fn bent_normals_point_away_from_the_floor_near_a_wall() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = plane_and_box(dir.path());
+    let bent = dir.path().join("bent.png");
+    let r = aokit(&[
+        "bake",
+        input.to_str().unwrap(),
+        "--texture",
+        "64",
+        "--samples",
+        "256",
+        "-o",
+        dir.path().join("ao.png").to_str().unwrap(),
+        "--bent-normals",
+        bent.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let img = image::open(&bent).unwrap().into_rgb8();
+    // The plane texel just outside the box's +x side: the bent normal leans to +x, up (+y).
+    let (u, v) = ((0.6 + 2.0) * 0.75 / 4.0, 2.0 * 0.75 / 4.0);
+    let p = img.get_pixel((u * 64.0) as u32, (v * 64.0) as u32).0;
+    let d = p.map(|c| c as f32 / 255.0 * 2.0 - 1.0);
+    assert!(d[0] > 0.15 && d[1] > 0.6, "bent normal {d:?}");
+}
