@@ -44,6 +44,10 @@ pub struct TextureArgs {
     /// Space of the bent normals: object or tangent.
     #[arg(long, default_value = "object")]
     pub bent_normal_space: String,
+    /// glTF input: write the AO into the R channel of each material's ORM
+    /// (metallicRoughness) texture and use that one image for both slots.
+    #[arg(long)]
+    pub orm: bool,
 }
 
 impl TextureArgs {
@@ -99,6 +103,15 @@ pub fn run(a: &BakeArgs) -> anyhow::Result<()> {
     };
     if a.ao.invert && out_kind == Out::Glb {
         anyhow::bail!("glTF's occlusionTexture holds visibility (1 = open): --invert applies to PNG output only");
+    }
+    if t.orm
+        && (out_kind != Out::Glb
+            || matches!(
+                io::Format::from_path(&a.input)?,
+                io::Format::Obj | io::Format::Ply
+            ))
+    {
+        anyhow::bail!("--orm packs AO into a glTF input's ORM texture: it needs a .gltf/.glb input and -o OUT.glb");
     }
     if a.method != "reference" {
         anyhow::bail!(
@@ -181,18 +194,20 @@ pub fn run(a: &BakeArgs) -> anyhow::Result<()> {
     if let Some(path) = &t.png {
         io::write_png_gray16(path, size, size, &written)?;
     }
-    let mut replaced = 0;
+    let mut materials = io::OcclusionSummary::default();
     match out_kind {
         Out::Png => io::write_png_gray16(&a.output, size, size, &written)?,
-        Out::Glb => {
-            let png = io::encode_png_gray8(size, size, &values)?;
-            match input_format {
-                io::Format::Gltf | io::Format::Glb => {
-                    replaced = io::add_occlusion_texture(&a.input, &a.output, &png, t.uv_set)?
-                }
-                _ => io::write_textured_glb(&a.output, &mesh, &png)?,
+        Out::Glb => match input_format {
+            io::Format::Gltf | io::Format::Glb => {
+                materials =
+                    io::add_occlusion_texture(&a.input, &a.output, &values, size, t.uv_set, t.orm)?
             }
-        }
+            _ => io::write_textured_glb(
+                &a.output,
+                &mesh,
+                &io::encode_png_gray8(size, size, &values)?,
+            )?,
+        },
     }
     let texel_mean = values
         .iter()
@@ -222,10 +237,20 @@ pub fn run(a: &BakeArgs) -> anyhow::Result<()> {
         );
     }
     if !a.ao.quiet {
-        if replaced > 0 {
+        if materials.replaced > 0 {
             eprintln!(
-                "aokit: warning: {}: replaced {replaced} existing occlusion texture(s)",
-                a.input.display()
+                "aokit: warning: {}: replaced {} existing occlusion texture(s)",
+                a.input.display(),
+                materials.replaced
+            );
+        }
+        if t.orm && materials.packed_orm < materials.materials {
+            eprintln!(
+                "aokit: warning: {}: {} of {} material(s) have no ORM texture on UV set {}; they get a separate occlusion texture",
+                a.input.display(),
+                materials.materials - materials.packed_orm,
+                materials.materials,
+                t.uv_set
             );
         }
         eprintln!(

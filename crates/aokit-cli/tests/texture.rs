@@ -295,3 +295,103 @@ fn bent_normals_point_away_from_the_floor_near_a_wall() {
     let d = p.map(|c| c as f32 / 255.0 * 2.0 - 1.0);
     assert!(d[0] > 0.15 && d[1] > 0.6, "bent normal {d:?}");
 }
+
+/// `--orm` writes the AO into the R channel of the material's metallic-roughness image (G and B
+/// kept), and points both slots at it.
+#[test]
+fn orm_packing_keeps_roughness_and_metalness() {
+    let dir = tempfile::tempdir().unwrap();
+    let first = dir.path().join("first.glb");
+    assert!(aokit(&[
+        "bake",
+        &asset("spot.obj"),
+        "--texture",
+        "16",
+        "--samples",
+        "4",
+        "-o",
+        first.to_str().unwrap(),
+        "--quiet"
+    ])
+    .status
+    .success());
+    let (doc, buffers, _) = gltf::import(&first).unwrap();
+    let mut json = serde_json::to_value(doc.into_json()).unwrap();
+    // An ORM image of 48 × 48: R = 255 (no AO yet), G = roughness 128, B = metalness 64.
+    let orm = image::RgbImage::from_pixel(48, 48, image::Rgb([255, 128, 64]));
+    let mut png = Vec::new();
+    orm.write_with_encoder(image::codecs::png::PngEncoder::new(&mut png))
+        .unwrap();
+    use base64::Engine;
+    let b64 = |b: &[u8]| base64::engine::general_purpose::STANDARD.encode(b);
+    json["images"]
+        .as_array_mut()
+        .unwrap()
+        .push(serde_json::json!({"uri": format!("data:image/png;base64,{}", b64(&png))}));
+    json["textures"]
+        .as_array_mut()
+        .unwrap()
+        .push(serde_json::json!({"source": 1}));
+    json["materials"][0]["pbrMetallicRoughness"]["metallicRoughnessTexture"] =
+        serde_json::json!({"index": 1});
+    json["buffers"][0]["uri"] = format!(
+        "data:application/octet-stream;base64,{}",
+        b64(&buffers[0].0)
+    )
+    .into();
+    let input = dir.path().join("orm.gltf");
+    std::fs::write(&input, serde_json::to_vec(&json).unwrap()).unwrap();
+
+    let out = dir.path().join("packed.glb");
+    let r = aokit(&[
+        "bake",
+        input.to_str().unwrap(),
+        "--texture",
+        "32",
+        "--samples",
+        "32",
+        "--orm",
+        "-o",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let (doc, _, images) = gltf::import(&out).unwrap();
+    let mat = doc.materials().next().unwrap();
+    let mr = mat
+        .pbr_metallic_roughness()
+        .metallic_roughness_texture()
+        .unwrap();
+    let occ = mat.occlusion_texture().unwrap();
+    assert_eq!(
+        mr.texture().index(),
+        occ.texture().index(),
+        "one ORM texture for both slots"
+    );
+    let img = &images[occ.texture().source().index()];
+    assert_eq!(
+        (img.width, img.height, img.format),
+        (48, 48, gltf::image::Format::R8G8B8)
+    );
+    let px: Vec<&[u8]> = img.pixels.chunks_exact(3).collect();
+    assert!(
+        px.iter().all(|p| p[1] == 128 && p[2] == 64),
+        "G and B are kept"
+    );
+    let reds: std::collections::BTreeSet<u8> = px.iter().map(|p| p[0]).collect();
+    assert!(
+        reds.len() > 4 && reds.iter().any(|&r| r < 200),
+        "R holds the AO: {reds:?}"
+    );
+    // --orm needs a glTF input.
+    let r = aokit(&[
+        "bake",
+        &asset("spot.obj"),
+        "--texture",
+        "16",
+        "--orm",
+        "-o",
+        dir.path().join("x.glb").to_str().unwrap(),
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+}

@@ -389,17 +389,33 @@ pub fn write_textured_glb(path: &Path, mesh: &Mesh, occlusion_png: &[u8]) -> Res
     super::write_atomic(path, |w| write_glb(w, &json, &bin))
 }
 
-/// Rewrites the glTF asset `input` as a GLB at `output` with `occlusion_png` as every used
-/// material's `occlusionTexture` (reading UV set `uv_set`), keeping everything else: nodes,
-/// meshes, materials, textures and images (external and data-URI images are embedded, all
-/// buffers merged into the one GLB buffer). Primitives without a material get a default one.
-/// Returns how many existing occlusion textures were replaced.
+/// What [`add_occlusion_texture`] did to the materials.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct OcclusionSummary {
+    /// Materials that got the texture.
+    pub materials: usize,
+    /// Of those, how many had an occlusion texture before (replaced).
+    pub replaced: usize,
+    /// Of those, how many had the AO written into the R channel of their ORM texture.
+    pub packed_orm: usize,
+}
+
+/// Rewrites the glTF asset `input` as a GLB at `output` with the AO bake (`size × size`
+/// visibility values, row 0 at the top) as every used material's `occlusionTexture` (reading UV
+/// set `uv_set`), keeping everything else: nodes, meshes, materials, textures and images
+/// (external and data-URI images are embedded, all buffers merged into the one GLB buffer).
+/// Primitives without a material get a default one. With `pack_orm`, a material whose
+/// `metallicRoughnessTexture` reads the same UV set gets the AO in that image's R channel
+/// (resampled bilinearly to its resolution, G and B kept) as one ORM texture for both slots.
 pub fn add_occlusion_texture(
     input: &Path,
     output: &Path,
-    occlusion_png: &[u8],
+    ao: &[f32],
+    size: u32,
     uv_set: usize,
-) -> Result<usize> {
+    pack_orm: bool,
+) -> Result<OcclusionSummary> {
+    let occlusion_png = super::encode_png_gray8(size, size, ao)?;
     let bytes = std::fs::read(input).map_err(|e| Error::io(input, &e))?;
     let gltf = gltf::Gltf::from_slice(&bytes)
         .map_err(|e| Error::format(format!("malformed glTF: {e}")).with_path(input))?;
@@ -475,10 +491,9 @@ pub fn add_occlusion_texture(
             obj.insert("mimeType".into(), mime.into());
         }
     }
-    let (off, len) = push_aligned(&mut bin, occlusion_png);
+    let (off, len) = push_aligned(&mut bin, &occlusion_png);
     views.push(serde_json::json!({"buffer": 0, "byteOffset": off, "byteLength": len}));
     let view = views.len() - 1;
-    root["bufferViews"] = views.into();
     let push = |root: &mut serde_json::Value, key: &str, item: serde_json::Value| -> usize {
         if !root[key].is_array() {
             root[key] = serde_json::json!([]);
@@ -521,15 +536,103 @@ pub fn add_occlusion_texture(
             used.insert(mat);
         }
     }
-    let mut replaced = 0;
+    let mut summary = OcclusionSummary {
+        materials: used.len(),
+        ..Default::default()
+    };
+    // ORM textures already rebuilt with AO, by original texture index.
+    let mut packed: std::collections::HashMap<u64, usize> = std::collections::HashMap::new();
     for &m in &used {
         if root["materials"][m].get("occlusionTexture").is_some() {
-            replaced += 1;
+            summary.replaced += 1;
         }
+        let mr = root["materials"][m]["pbrMetallicRoughness"]["metallicRoughnessTexture"].clone();
+        let orm_texture = match (pack_orm, mr["index"].as_u64()) {
+            (true, Some(t)) if mr["texCoord"].as_u64().unwrap_or(0) as usize == uv_set => {
+                let new = match packed.get(&t) {
+                    Some(&n) => n,
+                    None => {
+                        let n =
+                            pack_ao_into_orm(&mut root, &mut bin, &mut views, t as usize, ao, size)
+                                .map_err(|e| e.with_path(input))?;
+                        packed.insert(t, n);
+                        n
+                    }
+                };
+                summary.packed_orm += 1;
+                root["materials"][m]["pbrMetallicRoughness"]["metallicRoughnessTexture"]["index"] =
+                    new.into();
+                Some(new)
+            }
+            _ => None,
+        };
         root["materials"][m]["occlusionTexture"] =
-            serde_json::json!({"index": texture, "texCoord": uv_set});
+            serde_json::json!({"index": orm_texture.unwrap_or(texture), "texCoord": uv_set});
     }
+    root["bufferViews"] = views.into();
     root["buffers"] = serde_json::json!([{"byteLength": bin.len()}]);
     super::write_atomic(output, |w| write_glb(w, &root, &bin))?;
-    Ok(replaced)
+    Ok(summary)
+}
+
+/// Decodes texture `t`'s image (embedded by now), writes the AO into its R channel and adds the
+/// result as a new image and texture (same sampler); returns the new texture's index.
+fn pack_ao_into_orm(
+    root: &mut serde_json::Value,
+    bin: &mut Vec<u8>,
+    views: &mut Vec<serde_json::Value>,
+    t: usize,
+    ao: &[f32],
+    size: u32,
+) -> Result<usize> {
+    let source = root["textures"][t]["source"]
+        .as_u64()
+        .ok_or_else(|| Error::format(format!("texture {t} has no image")))?
+        as usize;
+    let view = root["images"][source]["bufferView"]
+        .as_u64()
+        .ok_or_else(|| Error::format(format!("image {source} has no data")))?
+        as usize;
+    let off = views[view]["byteOffset"].as_u64().unwrap_or(0) as usize;
+    let len = views[view]["byteLength"].as_u64().unwrap_or(0) as usize;
+    let bytes = bin
+        .get(off..off + len)
+        .ok_or_else(|| Error::format(format!("image {source} lies outside its buffer")))?;
+    let mut img = image::load_from_memory(bytes)
+        .map_err(|e| Error::format(format!("ORM image {source}: {e}")))?
+        .to_rgb8();
+    let (w, h) = img.dimensions();
+    for (x, y, px) in img.enumerate_pixels_mut() {
+        let u = (x as f32 + 0.5) / w as f32;
+        let v = (y as f32 + 0.5) / h as f32;
+        px.0[0] = super::ply::unit_to_u8(bilinear(ao, size, u, v));
+    }
+    let mut png = Vec::new();
+    img.write_with_encoder(image::codecs::png::PngEncoder::new(&mut png))
+        .map_err(|e| Error::format(e.to_string()))?;
+    let (off, len) = push_aligned(bin, &png);
+    views.push(serde_json::json!({"buffer": 0, "byteOffset": off, "byteLength": len}));
+    let images = root["images"].as_array_mut().expect("images exist");
+    images.push(serde_json::json!({"bufferView": views.len() - 1, "mimeType": "image/png", "name": "aokit ORM"}));
+    let new_image = images.len() - 1;
+    let mut tex = serde_json::json!({"source": new_image});
+    if let Some(s) = root["textures"][t].get("sampler") {
+        tex["sampler"] = s.clone();
+    }
+    let textures = root["textures"].as_array_mut().expect("textures exist");
+    textures.push(tex);
+    Ok(textures.len() - 1)
+}
+
+/// Bilinear look-up of a `size × size` texel grid at `(u, v)`, clamped at the border.
+fn bilinear(values: &[f32], size: u32, u: f32, v: f32) -> f32 {
+    let n = size as usize;
+    let x = (u * size as f32 - 0.5).clamp(0.0, (n - 1) as f32);
+    let y = (v * size as f32 - 0.5).clamp(0.0, (n - 1) as f32);
+    let (x0, y0) = (x.floor() as usize, y.floor() as usize);
+    let (x1, y1) = ((x0 + 1).min(n - 1), (y0 + 1).min(n - 1));
+    let (fx, fy) = (x - x0 as f32, y - y0 as f32);
+    let at = |x: usize, y: usize| values[y * n + x];
+    (at(x0, y0) * (1.0 - fx) + at(x1, y0) * fx) * (1.0 - fy)
+        + (at(x0, y1) * (1.0 - fx) + at(x1, y1) * fx) * fy
 }
