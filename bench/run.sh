@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Runs every benchmark of BENCHMARKS.md and writes the raw outputs to a folder.
-#   bash bench/run.sh OUT_DIR [MESH]        (needs: pip install embreex numpy)
+#   bash bench/run.sh OUT_DIR [MESH]        (needs: pip install embreex numpy; bpy optional)
 set -euo pipefail
 out=${1:?usage: bench/run.sh OUT_DIR [MESH]}
 mesh=${2:-assets/stanford-bunny.obj}
@@ -29,6 +29,14 @@ done
 for i in 1 2 3 4 5 6 7; do
   /usr/bin/time -f "wall %e" $A bake "$mesh" -o "$tmp/b.ply" --json --quiet >> "$out/bake.txt" 2>&1
 done
+# Texture bake of spot (UV-mapped), 1024² at 64 rays per texel, and Blender's for scale.
+: > "$out/texture.txt"
+for i in 1 2 3; do
+  /usr/bin/time -f "wall %e" $A bake assets/spot.obj --texture 1024 --samples 64 -o "$tmp/spot.glb" --json --quiet >> "$out/texture.txt" 2>&1
+done
+if python3 -c "import bpy" 2>/dev/null; then
+  python3 bench/blender_bake.py assets/spot.obj 1024 64 "$tmp/blender.png" 2 2>/dev/null | tail -n 1 > "$out/blender_texture.json"
+fi
 $A bake "$mesh" -o "$tmp/b4096.ply" --samples 4096 --json --quiet > "$out/bake4096.json"
 python3 bench/embree_peer.py agree "$tmp/b4096.ply" 4096 "$mesh" 4096 > "$out/agree.json"
 echo "wrote $out"
