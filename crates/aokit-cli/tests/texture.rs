@@ -395,3 +395,48 @@ fn orm_packing_keeps_roughness_and_metalness() {
     ]);
     assert_eq!(r.status.code(), Some(2));
 }
+
+/// `--denoise` brings a 16-ray bake closer to a 1024-ray one.
+#[test]
+fn denoise_lowers_the_error_of_a_noisy_bake() {
+    let dir = tempfile::tempdir().unwrap();
+    let spot = asset("spot.obj");
+    let bake = |samples: &str, denoise: bool, name: &str| {
+        let out = dir.path().join(name);
+        let mut args = vec![
+            "bake",
+            &spot,
+            "--texture",
+            "128",
+            "--samples",
+            samples,
+            "--margin",
+            "0",
+            "-o",
+            out.to_str().unwrap(),
+            "--quiet",
+        ];
+        if denoise {
+            args.push("--denoise");
+        }
+        let r = aokit(&args);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        read_png16(&out).1
+    };
+    let truth = bake("1024", false, "truth.png");
+    let noisy = bake("16", false, "noisy.png");
+    let clean = bake("16", true, "clean.png");
+    let rmse = |v: &[f32]| {
+        (v.iter()
+            .zip(&truth)
+            .map(|(a, b)| (a - b).powi(2))
+            .sum::<f32>()
+            / v.len() as f32)
+            .sqrt()
+    };
+    let (before, after) = (rmse(&noisy), rmse(&clean));
+    assert!(
+        after < 0.7 * before,
+        "denoise: RMSE {before:.4} → {after:.4}"
+    );
+}
