@@ -9,10 +9,16 @@ struct Entry {
     create: fn(&Params) -> Result<Box<dyn AoMethod>>,
 }
 
-const ENTRIES: &[Entry] = &[Entry {
-    info: || &methods::reference::INFO,
-    create: |p| Ok(Box::new(methods::reference::ReferenceAo::from_params(p)?)),
-}];
+const ENTRIES: &[Entry] = &[
+    Entry {
+        info: || &methods::reference::INFO,
+        create: |p| Ok(Box::new(methods::reference::ReferenceAo::from_params(p)?)),
+    },
+    Entry {
+        info: || &methods::discs::INFO,
+        create: |p| Ok(Box::new(methods::discs::DiscAo::from_params(p)?)),
+    },
+];
 
 /// Every registered method's description, in registry order.
 pub fn methods() -> Vec<&'static MethodInfo> {

@@ -1,3 +1,4 @@
 //! The AO techniques, one per file. No method imports another.
 
+pub mod discs;
 pub mod reference;

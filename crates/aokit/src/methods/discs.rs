@@ -1,0 +1,595 @@
+//! Surface elements: dynamic ambient occlusion from oriented discs, with a disc hierarchy.
+//!
+//! This work is based on:
+//! - M. Bunnell, "Dynamic Ambient Occlusion and Indirect Lighting", GPU Gems 2, ch. 14, 2005
+//!   (the report's §3.1);
+//! - J. Hoberock & Y. Jia, "High-Quality Ambient Occlusion", GPU Gems 3, ch. 12, 2007 (the
+//!   front-face form factor).
+//!
+//! Elements (§3.1.1): one disc per vertex at the vertex position, with the area-weighted normal of
+//! its faces and a third of their area. Shadow of emitter E on receiver R, the book's listing form
+//! (ERRATA: the printed eq. 10 is a typo), with `v = (p_E − p_R)/r`:
+//! `(1 − 1/sqrt(1 + (A_E/π)/r²)) · sat(n_E·v) · sat(4·n_R·v)` — the disc's solid angle over 2π,
+//! cast from the emitter's back face, which assumes closed meshes. The `frontface` form uses the
+//! GPU Gems 3 form factor `A·cosθ_E·cosθ_R/(π r² + A)` with `cosθ_E = sat(−n_E·v)` instead.
+//!
+//! Passes (§3.1.3): `A⁽⁰⁾ = 1`, `A_R⁽ᵏ⁾ = sat(1 − Σ_E shadow(E→R)·A_E⁽ᵏ⁻¹⁾)`, the emitter's previous
+//! accessibility. Odd passes over-darken, even ones over-brighten. Schemes (`combine`): `last` (the
+//! final pass), `average` (mean of the last two passes, as public ports do with passes 1 and 2),
+//! and `damped` (each pass moves halfway to the next iterate, `A⁽ᵏ⁾ = ½A⁽ᵏ⁻¹⁾ + ½·sat(1 − S·A⁽ᵏ⁻¹⁾)`,
+//! which converges to the fixed point of the iteration instead of oscillating around it).
+//! Bent normal: `normalize(n_R − Σ shadow·A_E·v)`.
+//!
+//! Hierarchy (§3.1.2): a binary tree by median splits of the element positions, leaves of up to
+//! four elements; a parent is a disc with the summed area, the area-weighted normal and centroid,
+//! and the area-weighted mean accessibility of its elements. A receiver uses a parent as one
+//! emitter when `r² ≥ threshold · A/π` (default 4, the "within 4 areas" rule of public ports) and
+//! the parent does not contain the receiver; otherwise it descends. `brute=true` evaluates every
+//! pair (O(n²), kept for tests). Moving vertices: [`DiscSolver::update`] recomputes the elements
+//! and refits the tree bottom-up, with no allocation and no rebuild.
+//!
+//! Deviations: elements of vertices that no face uses have zero area (they neither cast nor
+//! receive; their value is 1). `max_distance` drops emitters whose disc lies wholly beyond it.
+
+use crate::error::{Error, Result};
+use crate::method::{
+    AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Progress, ReceiverKind, Receivers,
+};
+use crate::scene::Scene;
+use glam::Vec3;
+use rayon::prelude::*;
+use std::collections::BTreeMap;
+use std::f32::consts::PI;
+
+const PARAMS: &[ParamSpec] = &[
+    ParamSpec {
+        name: "passes",
+        default: "2",
+        help: "shadow passes (1..=16)",
+    },
+    ParamSpec {
+        name: "combine",
+        default: "average",
+        help: "last | average (of the last two passes) | damped",
+    },
+    ParamSpec {
+        name: "form",
+        default: "bunnell",
+        help: "bunnell (back-face solid angle, closed meshes) | frontface (GPU Gems 3 form factor)",
+    },
+    ParamSpec {
+        name: "threshold",
+        default: "4",
+        help: "use a parent disc when r² ≥ threshold·A/π; larger is slower and more exact",
+    },
+    ParamSpec {
+        name: "brute",
+        default: "false",
+        help: "true: every element against every element, O(n²)",
+    },
+    ParamSpec {
+        name: "max_distance",
+        default: "inf",
+        help: "emitters wholly farther than this are ignored",
+    },
+];
+
+pub static INFO: MethodInfo = MethodInfo {
+    name: "discs",
+    title: "Surface elements with a disc hierarchy (Bunnell)",
+    paper: "Bunnell 2005, GPU Gems 2 ch. 14 (report §3.1); Hoberock & Jia 2007, GPU Gems 3 ch. 12",
+    receivers: &[ReceiverKind::Vertices],
+    params: PARAMS,
+};
+
+/// How the per-element shadow is computed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ShadowForm {
+    /// Bunnell's listing: solid angle of the emitter disc, cast from its back face.
+    Bunnell,
+    /// Hoberock & Jia's disc form factor, cast from the emitter's front face.
+    FrontFace,
+}
+
+/// How the passes combine into the result.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Combine {
+    Last,
+    Average,
+    Damped,
+}
+
+/// Settings of the disc method.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DiscSettings {
+    /// Defaults to 2.
+    pub passes: u32,
+    /// Defaults to [`Combine::Average`] (of passes 1 and 2 with the default pass count).
+    pub combine: Combine,
+    /// Defaults to [`ShadowForm::Bunnell`].
+    pub form: ShadowForm,
+    /// Defaults to 4.
+    pub threshold: f32,
+    /// Defaults to false.
+    pub brute: bool,
+    /// Defaults to unbounded.
+    pub max_distance: f32,
+}
+
+impl Default for DiscSettings {
+    fn default() -> Self {
+        DiscSettings {
+            passes: 2,
+            combine: Combine::Average,
+            form: ShadowForm::Bunnell,
+            threshold: 4.0,
+            brute: false,
+            max_distance: f32::INFINITY,
+        }
+    }
+}
+
+const LEAF_SIZE: usize = 4;
+const NONE: u32 = u32::MAX;
+
+#[derive(Debug, Clone, Copy, Default)]
+struct TreeNode {
+    /// Range of `order` this node covers.
+    first: u32,
+    count: u32,
+    /// Children (`NONE` for a leaf); children follow their parent in `nodes`.
+    left: u32,
+    right: u32,
+    pos: Vec3,
+    nrm: Vec3,
+    area: f32,
+    /// Radius of a sphere around `pos` holding every element position of the node.
+    radius: f32,
+    access: f32,
+}
+
+/// The elements, the hierarchy and the pass buffers of one mesh; reusable frame after frame.
+#[derive(Debug, Clone)]
+pub struct DiscSolver {
+    pub settings: DiscSettings,
+    triangles: Vec<[u32; 3]>,
+    pos: Vec<Vec3>,
+    nrm: Vec<Vec3>,
+    area: Vec<f32>,
+    /// Element indices in leaf order, and each element's place in it.
+    order: Vec<u32>,
+    rank: Vec<u32>,
+    nodes: Vec<TreeNode>,
+    /// Accessibility of the previous and current pass, and the combined result.
+    prev: Vec<f32>,
+    next: Vec<f32>,
+    older: Vec<f32>,
+    bent: Vec<Vec3>,
+}
+
+/// The listing-form or front-face shadow of an emitter disc (`pe`, `ne`, area `ae`) on a receiver
+/// at `pr` with normal `nr`. Returns the shadow and the unit direction to the emitter.
+#[inline]
+pub fn shadow(form: ShadowForm, pr: Vec3, nr: Vec3, pe: Vec3, ne: Vec3, ae: f32) -> (f32, Vec3) {
+    let d = pe - pr;
+    let r2 = d.length_squared();
+    if !(r2 > 0.0) || !(ae > 0.0) {
+        return (0.0, Vec3::ZERO);
+    }
+    let v = d / r2.sqrt();
+    let s = match form {
+        ShadowForm::Bunnell => {
+            let solid = 1.0 - 1.0 / (1.0 + ae / PI / r2).sqrt();
+            solid * ne.dot(v).clamp(0.0, 1.0) * (4.0 * nr.dot(v)).clamp(0.0, 1.0)
+        }
+        ShadowForm::FrontFace => {
+            ae * (-ne.dot(v)).clamp(0.0, 1.0) * nr.dot(v).clamp(0.0, 1.0) / (PI * r2 + ae)
+        }
+    };
+    (s, v)
+}
+
+impl DiscSolver {
+    /// Elements and hierarchy for a mesh (positions, triangles); `vertex_count` elements.
+    pub fn new(positions: &[Vec3], triangles: &[[u32; 3]], settings: DiscSettings) -> DiscSolver {
+        let n = positions.len();
+        let mut s = DiscSolver {
+            settings,
+            triangles: triangles.to_vec(),
+            pos: vec![Vec3::ZERO; n],
+            nrm: vec![Vec3::ZERO; n],
+            area: vec![0.0; n],
+            order: Vec::new(),
+            rank: vec![NONE; n],
+            nodes: Vec::new(),
+            prev: vec![1.0; n],
+            next: vec![1.0; n],
+            older: vec![1.0; n],
+            bent: vec![Vec3::ZERO; n],
+        };
+        s.compute_elements(positions);
+        let mut order: Vec<u32> = (0..n as u32)
+            .filter(|&i| s.area[i as usize] > 0.0)
+            .collect();
+        if !order.is_empty() {
+            let len = order.len();
+            s.build(&mut order, 0, len);
+        }
+        for (k, &e) in order.iter().enumerate() {
+            s.rank[e as usize] = k as u32;
+        }
+        s.order = order;
+        s.refit();
+        s
+    }
+
+    /// New vertex positions (same topology): elements recomputed, the tree refitted.
+    pub fn update(&mut self, positions: &[Vec3]) {
+        assert_eq!(positions.len(), self.pos.len(), "one position per element");
+        self.compute_elements(positions);
+        self.refit();
+    }
+
+    fn compute_elements(&mut self, positions: &[Vec3]) {
+        self.pos.copy_from_slice(positions);
+        self.nrm.iter_mut().for_each(|n| *n = Vec3::ZERO);
+        self.area.iter_mut().for_each(|a| *a = 0.0);
+        for t in &self.triangles {
+            let [a, b, c] = t.map(|i| positions[i as usize]);
+            let cross = (b - a).cross(c - a);
+            let third = cross.length() / 6.0;
+            if !third.is_finite() {
+                continue;
+            }
+            for &i in t {
+                // Area-weighted normal: the cross product's length is twice the area.
+                self.nrm[i as usize] += cross;
+                self.area[i as usize] += third;
+            }
+        }
+        for (n, a) in self.nrm.iter_mut().zip(self.area.iter_mut()) {
+            match n.try_normalize() {
+                Some(u) => *n = u,
+                None => {
+                    *n = Vec3::ZERO;
+                    *a = 0.0; // a fold with no net direction casts and receives nothing
+                }
+            }
+        }
+    }
+
+    /// Median split of `order[first..first + len]` on the longest axis; returns the node index.
+    fn build(&mut self, order: &mut [u32], first: usize, len: usize) -> u32 {
+        let index = self.nodes.len() as u32;
+        self.nodes.push(TreeNode {
+            first: first as u32,
+            count: len as u32,
+            left: NONE,
+            right: NONE,
+            ..Default::default()
+        });
+        if len <= LEAF_SIZE {
+            return index;
+        }
+        let slice = &mut order[first..first + len];
+        let (lo, hi) = slice
+            .iter()
+            .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), &e| {
+                let p = self.pos[e as usize];
+                (lo.min(p), hi.max(p))
+            });
+        let axis = (hi - lo).max_position();
+        let mid = len / 2;
+        let pos = &self.pos;
+        slice.select_nth_unstable_by(mid, |&a, &b| {
+            pos[a as usize][axis].total_cmp(&pos[b as usize][axis])
+        });
+        let left = self.build(order, first, mid);
+        let right = self.build(order, first + mid, len - mid);
+        self.nodes[index as usize].left = left;
+        self.nodes[index as usize].right = right;
+        index
+    }
+
+    /// Recomputes every node's disc (area, centroid, normal, radius) from the elements.
+    fn refit(&mut self) {
+        for i in (0..self.nodes.len()).rev() {
+            let node = self.nodes[i];
+            let (mut area, mut centroid, mut normal) = (0.0f32, Vec3::ZERO, Vec3::ZERO);
+            for &e in &self.order[node.first as usize..(node.first + node.count) as usize] {
+                let (a, e) = (self.area[e as usize], e as usize);
+                area += a;
+                centroid += self.pos[e] * a;
+                normal += self.nrm[e] * a;
+            }
+            let centroid = if area > 0.0 {
+                centroid / area
+            } else {
+                Vec3::ZERO
+            };
+            let radius = self.order[node.first as usize..(node.first + node.count) as usize]
+                .iter()
+                .map(|&e| self.pos[e as usize].distance(centroid))
+                .fold(0.0f32, f32::max);
+            let n = &mut self.nodes[i];
+            n.area = area;
+            n.pos = centroid;
+            n.nrm = normal.normalize_or_zero();
+            n.radius = radius;
+        }
+    }
+
+    /// Each node's area-weighted mean of `access` over its elements.
+    fn aggregate_access(&mut self) {
+        for i in (0..self.nodes.len()).rev() {
+            let node = self.nodes[i];
+            let acc = if node.left == NONE {
+                let (mut s, mut a) = (0.0f32, 0.0f32);
+                for &e in &self.order[node.first as usize..(node.first + node.count) as usize] {
+                    s += self.area[e as usize] * self.prev[e as usize];
+                    a += self.area[e as usize];
+                }
+                if a > 0.0 {
+                    s / a
+                } else {
+                    1.0
+                }
+            } else {
+                let (l, r) = (
+                    self.nodes[node.left as usize],
+                    self.nodes[node.right as usize],
+                );
+                let a = l.area + r.area;
+                if a > 0.0 {
+                    (l.area * l.access + r.area * r.access) / a
+                } else {
+                    1.0
+                }
+            };
+            self.nodes[i].access = acc;
+        }
+    }
+
+    /// Shadow sum and bent-normal sum at element `r`, with emitters weighted by `self.prev`.
+    fn gather(&self, r: usize) -> (f32, Vec3) {
+        let s = &self.settings;
+        let (pr, nr) = (self.pos[r], self.nrm[r]);
+        let rank = self.rank[r];
+        let (mut sum, mut dir) = (0.0f32, Vec3::ZERO);
+        let mut emit = |pe: Vec3, ne: Vec3, ae: f32, access: f32| {
+            let (sh, v) = shadow(s.form, pr, nr, pe, ne, ae);
+            sum += sh * access;
+            dir += v * (sh * access);
+        };
+        if s.brute {
+            for (e, &ae) in self.area.iter().enumerate() {
+                if e != r && ae > 0.0 && self.pos[e].distance(pr) <= s.max_distance {
+                    emit(self.pos[e], self.nrm[e], ae, self.prev[e]);
+                }
+            }
+            return (sum, dir);
+        }
+        let mut stack = [0u32; 64];
+        let mut sp = 1;
+        while sp > 0 {
+            sp -= 1;
+            let node = &self.nodes[stack[sp] as usize];
+            let d2 = node.pos.distance_squared(pr);
+            if d2.sqrt() - node.radius > s.max_distance {
+                continue;
+            }
+            let contains = rank >= node.first && rank < node.first + node.count;
+            if !contains && node.left != NONE && d2 >= s.threshold * node.area / PI {
+                emit(node.pos, node.nrm, node.area, node.access);
+            } else if node.left == NONE {
+                for &e in &self.order[node.first as usize..(node.first + node.count) as usize] {
+                    let e = e as usize;
+                    if e != r && self.pos[e].distance(pr) <= s.max_distance {
+                        emit(self.pos[e], self.nrm[e], self.area[e], self.prev[e]);
+                    }
+                }
+            } else if sp + 2 <= stack.len() {
+                stack[sp] = node.left;
+                stack[sp + 1] = node.right;
+                sp += 2;
+            }
+        }
+        (sum, dir)
+    }
+
+    /// Runs the passes and the combination; the result is in [`DiscSolver::visibility`].
+    pub fn solve(&mut self) {
+        let passes = self.settings.passes.max(1);
+        self.prev.iter_mut().for_each(|a| *a = 1.0);
+        self.older.iter_mut().for_each(|a| *a = 1.0);
+        for _ in 0..passes {
+            self.aggregate_access();
+            let mut next = std::mem::take(&mut self.next);
+            let mut bent = std::mem::take(&mut self.bent);
+            let this = &*self;
+            next.par_iter_mut()
+                .zip(bent.par_iter_mut())
+                .enumerate()
+                .with_min_len(256)
+                .for_each(|(r, (out, b))| {
+                    if this.area[r] > 0.0 {
+                        let (sum, dir) = this.gather(r);
+                        let step = (1.0 - sum).clamp(0.0, 1.0);
+                        *out = match this.settings.combine {
+                            Combine::Damped => 0.5 * this.prev[r] + 0.5 * step,
+                            _ => step,
+                        };
+                        *b = (this.nrm[r] - dir).normalize_or_zero();
+                    } else {
+                        *out = 1.0;
+                        *b = Vec3::ZERO;
+                    }
+                });
+            self.next = next;
+            self.bent = bent;
+            std::mem::swap(&mut self.older, &mut self.prev);
+            std::mem::swap(&mut self.prev, &mut self.next);
+            // Now: prev = this pass, older = the pass before.
+        }
+        if self.settings.combine == Combine::Average && passes >= 2 {
+            for (p, o) in self.prev.iter_mut().zip(&self.older) {
+                *p = 0.5 * (*p + *o);
+            }
+        }
+    }
+
+    /// Visibility per vertex after [`DiscSolver::solve`] (1 where no element).
+    pub fn visibility(&self) -> &[f32] {
+        &self.prev
+    }
+
+    pub fn bent_normals(&self) -> &[Vec3] {
+        &self.bent
+    }
+
+    pub fn memory_bytes(&self) -> usize {
+        self.pos.len() * (12 * 3 + 4 * 6)
+            + self.nodes.len() * std::mem::size_of::<TreeNode>()
+            + self.triangles.len() * 12
+    }
+
+    pub fn element_area(&self, i: usize) -> f32 {
+        self.area[i]
+    }
+}
+
+/// The disc method behind the registry.
+pub struct DiscAo {
+    pub settings: DiscSettings,
+    solver: Option<DiscSolver>,
+}
+
+impl DiscAo {
+    pub fn new(settings: DiscSettings) -> Result<Self> {
+        if settings.passes == 0 || settings.passes > 16 {
+            return Err(Error::parameter(format!(
+                "passes must be in 1..=16, got {}",
+                settings.passes
+            )));
+        }
+        if settings.threshold.is_nan() || settings.threshold < 0.0 {
+            return Err(Error::parameter("threshold must be non-negative"));
+        }
+        if settings.max_distance.is_nan() || settings.max_distance <= 0.0 {
+            return Err(Error::parameter("max_distance must be positive"));
+        }
+        Ok(DiscAo {
+            settings,
+            solver: None,
+        })
+    }
+
+    pub fn from_params(p: &Params) -> Result<Self> {
+        let combine = match p.0.get("combine").map(String::as_str).unwrap_or("average") {
+            "last" => Combine::Last,
+            "average" => Combine::Average,
+            "damped" => Combine::Damped,
+            other => {
+                return Err(Error::parameter(format!(
+                    "combine '{other}' is not last, average or damped"
+                )))
+            }
+        };
+        let form = match p.0.get("form").map(String::as_str).unwrap_or("bunnell") {
+            "bunnell" => ShadowForm::Bunnell,
+            "frontface" => ShadowForm::FrontFace,
+            other => {
+                return Err(Error::parameter(format!(
+                    "form '{other}' is not bunnell or frontface"
+                )))
+            }
+        };
+        let brute = match p.0.get("brute").map(String::as_str).unwrap_or("false") {
+            "true" => true,
+            "false" => false,
+            other => {
+                return Err(Error::parameter(format!(
+                    "brute '{other}' is not true or false"
+                )))
+            }
+        };
+        let passes = u32::try_from(p.get_u64("passes", PARAMS)?)
+            .map_err(|_| Error::parameter("passes is too large"))?;
+        Self::new(DiscSettings {
+            passes,
+            combine,
+            form,
+            threshold: p.get_f32("threshold", PARAMS)?,
+            brute,
+            max_distance: p.get_f32("max_distance", PARAMS)?,
+        })
+    }
+}
+
+impl AoMethod for DiscAo {
+    fn info(&self) -> &MethodInfo {
+        &INFO
+    }
+
+    fn params(&self) -> BTreeMap<String, String> {
+        let s = &self.settings;
+        BTreeMap::from([
+            ("passes".into(), s.passes.to_string()),
+            ("combine".into(), format!("{:?}", s.combine).to_lowercase()),
+            (
+                "form".into(),
+                if s.form == ShadowForm::Bunnell {
+                    "bunnell"
+                } else {
+                    "frontface"
+                }
+                .into(),
+            ),
+            ("threshold".into(), s.threshold.to_string()),
+            ("brute".into(), s.brute.to_string()),
+            (
+                "max_distance".into(),
+                if s.max_distance.is_finite() {
+                    s.max_distance.to_string()
+                } else {
+                    "inf".into()
+                },
+            ),
+        ])
+    }
+
+    fn prepare(&mut self, scene: &Scene) -> Result<()> {
+        let mesh = scene.world_mesh();
+        self.solver = Some(DiscSolver::new(
+            &mesh.positions,
+            &mesh.triangles,
+            self.settings,
+        ));
+        Ok(())
+    }
+
+    fn memory_bytes(&self) -> usize {
+        self.solver.as_ref().map_or(0, DiscSolver::memory_bytes)
+    }
+
+    fn evaluate(&self, receivers: &Receivers, progress: Progress) -> Result<AoOutput> {
+        if !matches!(receivers, Receivers::Vertices) {
+            return Err(Error::parameter(
+                "discs: only vertex receivers (elements are the vertices)",
+            ));
+        }
+        let mut solver = self
+            .solver
+            .clone()
+            .ok_or_else(|| Error::parameter("discs: evaluate() before prepare()"))?;
+        solver.solve();
+        progress(solver.pos.len() as u64);
+        Ok(AoOutput {
+            visibility: solver.visibility().to_vec(),
+            std_error: None,
+            bent_normals: Some(solver.bent_normals().to_vec()),
+            covered: None,
+            rays: 0,
+        })
+    }
+}
