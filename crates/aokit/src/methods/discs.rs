@@ -23,10 +23,22 @@
 //! Hierarchy (§3.1.2): a binary tree by median splits of the element positions, leaves of up to
 //! four elements; a parent is a disc with the summed area, the area-weighted normal and centroid,
 //! and the area-weighted mean accessibility of its elements. A receiver uses a parent as one
-//! emitter when `r² ≥ threshold · A/π` (default 4, the "within 4 areas" rule of public ports) and
-//! the parent does not contain the receiver; otherwise it descends. `brute=true` evaluates every
+//! emitter when `r² ≥ threshold · max(A/π, ρ²)` (ρ: the radius of a sphere about the centroid
+//! holding the parent's elements) and the parent does not contain the receiver; otherwise it
+//! descends. Public ports use `r² ≥ 4·A/π`; the ρ term keeps the test honest for curved or
+//! stretched clusters — after a deformation, refitted (not rebuilt) clusters stretch, and on a
+//! strongly twisted mesh it halves the error against a rebuilt tree (0.045 → 0.028 RMSE).
+//! Default threshold 2 (bunny, two passes: RMSE 0.041 against the reference); 1 is the fast
+//! preset (0.052), larger values approach brute force. `brute=true` evaluates every
 //! pair (O(n²), kept for tests). Moving vertices: [`DiscSolver::update`] recomputes the elements
 //! and refits the tree bottom-up, with no allocation and no rebuild.
+//!
+//! Measured choices (RMSE against the reference at 2048 rays, `aokit compare`, BENCHMARKS.md):
+//! the listing (back-face) form beats the front-face form on every shipped mesh, the open
+//! teapot included (bunny 0.041 vs 0.073, teapot 0.092 vs 0.228 at two passes), so it is the
+//! default; two passes, keeping the second (`last`), beat one pass, the average of passes 1 and
+//! 2, three passes and eight damped passes on five of six meshes (bunny: 0.041 against 0.055,
+//! 0.047, 0.043, 0.043; the teapot prefers one pass, 0.085 against 0.092).
 //!
 //! Deviations: elements of vertices that no face uses have zero area (they neither cast nor
 //! receive; their value is 1). `max_distance` drops emitters whose disc lies wholly beyond it.
@@ -104,11 +116,11 @@ pub enum Combine {
 pub struct DiscSettings {
     /// Defaults to 2.
     pub passes: u32,
-    /// Defaults to [`Combine::Average`] (of passes 1 and 2 with the default pass count).
+    /// Defaults to [`Combine::Last`]: measured best with two passes (see the module header).
     pub combine: Combine,
     /// Defaults to [`ShadowForm::Bunnell`].
     pub form: ShadowForm,
-    /// Defaults to 4.
+    /// Defaults to 2.
     pub threshold: f32,
     /// Defaults to false.
     pub brute: bool,
@@ -149,22 +161,33 @@ struct TreeNode {
 }
 
 /// The elements, the hierarchy and the pass buffers of one mesh; reusable frame after frame.
+///
+/// Elements are stored in the tree's leaf order (element `k` is vertex `order[k]`), so a leaf's
+/// elements are contiguous and receivers are processed in an order that keeps the tree warm in
+/// cache. Only vertices with area (used by a face) are elements.
 #[derive(Debug, Clone)]
 pub struct DiscSolver {
     pub settings: DiscSettings,
     triangles: Vec<[u32; 3]>,
+    vertex_count: usize,
     pos: Vec<Vec3>,
     nrm: Vec<Vec3>,
     area: Vec<f32>,
-    /// Element indices in leaf order, and each element's place in it.
+    /// Vertex of each element, and each vertex's element (`NONE` if it has none).
     order: Vec<u32>,
     rank: Vec<u32>,
     nodes: Vec<TreeNode>,
-    /// Accessibility of the previous and current pass, and the combined result.
+    /// Per-vertex accumulators for recomputing elements.
+    acc_nrm: Vec<Vec3>,
+    acc_area: Vec<f32>,
+    /// Accessibility per element: this pass, the pass before, and the one before that.
     prev: Vec<f32>,
     next: Vec<f32>,
     older: Vec<f32>,
     bent: Vec<Vec3>,
+    /// Per-vertex results.
+    out_visibility: Vec<f32>,
+    out_bent: Vec<Vec3>,
 }
 
 /// The listing-form or front-face shadow of an emitter disc (`pe`, `ne`, area `ae`) on a receiver
@@ -173,7 +196,7 @@ pub struct DiscSolver {
 pub fn shadow(form: ShadowForm, pr: Vec3, nr: Vec3, pe: Vec3, ne: Vec3, ae: f32) -> (f32, Vec3) {
     let d = pe - pr;
     let r2 = d.length_squared();
-    if !(r2 > 0.0) || !(ae > 0.0) {
+    if r2.is_nan() || r2 <= 0.0 || ae.is_nan() || ae <= 0.0 {
         return (0.0, Vec3::ZERO);
     }
     let v = d / r2.sqrt();
@@ -190,64 +213,85 @@ pub fn shadow(form: ShadowForm, pr: Vec3, nr: Vec3, pe: Vec3, ne: Vec3, ae: f32)
 }
 
 impl DiscSolver {
-    /// Elements and hierarchy for a mesh (positions, triangles); `vertex_count` elements.
+    /// Elements and hierarchy for a mesh (positions, triangles).
     pub fn new(positions: &[Vec3], triangles: &[[u32; 3]], settings: DiscSettings) -> DiscSolver {
         let n = positions.len();
         let mut s = DiscSolver {
             settings,
             triangles: triangles.to_vec(),
-            pos: vec![Vec3::ZERO; n],
-            nrm: vec![Vec3::ZERO; n],
-            area: vec![0.0; n],
+            vertex_count: n,
+            pos: Vec::new(),
+            nrm: Vec::new(),
+            area: Vec::new(),
             order: Vec::new(),
             rank: vec![NONE; n],
             nodes: Vec::new(),
-            prev: vec![1.0; n],
-            next: vec![1.0; n],
-            older: vec![1.0; n],
-            bent: vec![Vec3::ZERO; n],
+            acc_nrm: vec![Vec3::ZERO; n],
+            acc_area: vec![0.0; n],
+            prev: Vec::new(),
+            next: Vec::new(),
+            older: Vec::new(),
+            bent: Vec::new(),
+            out_visibility: vec![1.0; n],
+            out_bent: vec![Vec3::ZERO; n],
         };
-        s.compute_elements(positions);
+        s.accumulate(positions);
         let mut order: Vec<u32> = (0..n as u32)
-            .filter(|&i| s.area[i as usize] > 0.0)
+            .filter(|&i| s.acc_area[i as usize] > 0.0)
             .collect();
         if !order.is_empty() {
             let len = order.len();
-            s.build(&mut order, 0, len);
+            s.build(positions, &mut order, 0, len);
         }
-        for (k, &e) in order.iter().enumerate() {
-            s.rank[e as usize] = k as u32;
+        for (k, &v) in order.iter().enumerate() {
+            s.rank[v as usize] = k as u32;
         }
+        let m = order.len();
         s.order = order;
+        s.pos = vec![Vec3::ZERO; m];
+        s.nrm = vec![Vec3::ZERO; m];
+        s.area = vec![0.0; m];
+        s.prev = vec![1.0; m];
+        s.next = vec![1.0; m];
+        s.older = vec![1.0; m];
+        s.bent = vec![Vec3::ZERO; m];
+        s.gather_elements(positions);
         s.refit();
         s
     }
 
-    /// New vertex positions (same topology): elements recomputed, the tree refitted.
+    /// New vertex positions (same topology): elements recomputed, the tree refitted; nothing
+    /// is allocated. The tree's membership is fixed at build time: a vertex that had no area
+    /// then stays without an element.
     pub fn update(&mut self, positions: &[Vec3]) {
-        assert_eq!(positions.len(), self.pos.len(), "one position per element");
-        self.compute_elements(positions);
+        assert_eq!(
+            positions.len(),
+            self.vertex_count,
+            "one position per vertex"
+        );
+        self.accumulate(positions);
+        self.gather_elements(positions);
         self.refit();
     }
 
-    fn compute_elements(&mut self, positions: &[Vec3]) {
-        self.pos.copy_from_slice(positions);
-        self.nrm.iter_mut().for_each(|n| *n = Vec3::ZERO);
-        self.area.iter_mut().for_each(|a| *a = 0.0);
+    /// Per-vertex area-weighted normals and areas (a third of each face) from the faces.
+    fn accumulate(&mut self, positions: &[Vec3]) {
+        self.acc_nrm.iter_mut().for_each(|n| *n = Vec3::ZERO);
+        self.acc_area.iter_mut().for_each(|a| *a = 0.0);
         for t in &self.triangles {
             let [a, b, c] = t.map(|i| positions[i as usize]);
             let cross = (b - a).cross(c - a);
             let third = cross.length() / 6.0;
-            if !third.is_finite() {
+            if !third.is_finite() || !cross.is_finite() {
                 continue;
             }
             for &i in t {
-                // Area-weighted normal: the cross product's length is twice the area.
-                self.nrm[i as usize] += cross;
-                self.area[i as usize] += third;
+                // The cross product's length is twice the face area: an area-weighted normal.
+                self.acc_nrm[i as usize] += cross;
+                self.acc_area[i as usize] += third;
             }
         }
-        for (n, a) in self.nrm.iter_mut().zip(self.area.iter_mut()) {
+        for (n, a) in self.acc_nrm.iter_mut().zip(self.acc_area.iter_mut()) {
             match n.try_normalize() {
                 Some(u) => *n = u,
                 None => {
@@ -258,8 +302,17 @@ impl DiscSolver {
         }
     }
 
+    fn gather_elements(&mut self, positions: &[Vec3]) {
+        for (k, &v) in self.order.iter().enumerate() {
+            let v = v as usize;
+            self.pos[k] = positions[v];
+            self.nrm[k] = self.acc_nrm[v];
+            self.area[k] = self.acc_area[v];
+        }
+    }
+
     /// Median split of `order[first..first + len]` on the longest axis; returns the node index.
-    fn build(&mut self, order: &mut [u32], first: usize, len: usize) -> u32 {
+    fn build(&mut self, positions: &[Vec3], order: &mut [u32], first: usize, len: usize) -> u32 {
         let index = self.nodes.len() as u32;
         self.nodes.push(TreeNode {
             first: first as u32,
@@ -275,17 +328,16 @@ impl DiscSolver {
         let (lo, hi) = slice
             .iter()
             .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), &e| {
-                let p = self.pos[e as usize];
+                let p = positions[e as usize];
                 (lo.min(p), hi.max(p))
             });
         let axis = (hi - lo).max_position();
         let mid = len / 2;
-        let pos = &self.pos;
         slice.select_nth_unstable_by(mid, |&a, &b| {
-            pos[a as usize][axis].total_cmp(&pos[b as usize][axis])
+            positions[a as usize][axis].total_cmp(&positions[b as usize][axis])
         });
-        let left = self.build(order, first, mid);
-        let right = self.build(order, first + mid, len - mid);
+        let left = self.build(positions, order, first, mid);
+        let right = self.build(positions, order, first + mid, len - mid);
         self.nodes[index as usize].left = left;
         self.nodes[index as usize].right = right;
         index
@@ -295,9 +347,10 @@ impl DiscSolver {
     fn refit(&mut self) {
         for i in (0..self.nodes.len()).rev() {
             let node = self.nodes[i];
+            let range = node.first as usize..(node.first + node.count) as usize;
             let (mut area, mut centroid, mut normal) = (0.0f32, Vec3::ZERO, Vec3::ZERO);
-            for &e in &self.order[node.first as usize..(node.first + node.count) as usize] {
-                let (a, e) = (self.area[e as usize], e as usize);
+            for e in range.clone() {
+                let a = self.area[e];
                 area += a;
                 centroid += self.pos[e] * a;
                 normal += self.nrm[e] * a;
@@ -307,9 +360,9 @@ impl DiscSolver {
             } else {
                 Vec3::ZERO
             };
-            let radius = self.order[node.first as usize..(node.first + node.count) as usize]
+            let radius = self.pos[range]
                 .iter()
-                .map(|&e| self.pos[e as usize].distance(centroid))
+                .map(|p| p.distance(centroid))
                 .fold(0.0f32, f32::max);
             let n = &mut self.nodes[i];
             n.area = area;
@@ -319,15 +372,15 @@ impl DiscSolver {
         }
     }
 
-    /// Each node's area-weighted mean of `access` over its elements.
+    /// Each node's area-weighted mean of the previous pass's accessibility.
     fn aggregate_access(&mut self) {
         for i in (0..self.nodes.len()).rev() {
             let node = self.nodes[i];
             let acc = if node.left == NONE {
                 let (mut s, mut a) = (0.0f32, 0.0f32);
-                for &e in &self.order[node.first as usize..(node.first + node.count) as usize] {
-                    s += self.area[e as usize] * self.prev[e as usize];
-                    a += self.area[e as usize];
+                for e in node.first as usize..(node.first + node.count) as usize {
+                    s += self.area[e] * self.prev[e];
+                    a += self.area[e];
                 }
                 if a > 0.0 {
                     s / a
@@ -354,7 +407,7 @@ impl DiscSolver {
     fn gather(&self, r: usize) -> (f32, Vec3) {
         let s = &self.settings;
         let (pr, nr) = (self.pos[r], self.nrm[r]);
-        let rank = self.rank[r];
+        let bounded = s.max_distance.is_finite();
         let (mut sum, mut dir) = (0.0f32, Vec3::ZERO);
         let mut emit = |pe: Vec3, ne: Vec3, ae: f32, access: f32| {
             let (sh, v) = shadow(s.form, pr, nr, pe, ne, ae);
@@ -362,29 +415,32 @@ impl DiscSolver {
             dir += v * (sh * access);
         };
         if s.brute {
-            for (e, &ae) in self.area.iter().enumerate() {
-                if e != r && ae > 0.0 && self.pos[e].distance(pr) <= s.max_distance {
-                    emit(self.pos[e], self.nrm[e], ae, self.prev[e]);
+            for e in 0..self.pos.len() {
+                if e != r && (!bounded || self.pos[e].distance(pr) <= s.max_distance) {
+                    emit(self.pos[e], self.nrm[e], self.area[e], self.prev[e]);
                 }
             }
             return (sum, dir);
         }
+        let rank = r as u32;
         let mut stack = [0u32; 64];
         let mut sp = 1;
         while sp > 0 {
             sp -= 1;
             let node = &self.nodes[stack[sp] as usize];
             let d2 = node.pos.distance_squared(pr);
-            if d2.sqrt() - node.radius > s.max_distance {
+            if bounded && d2.sqrt() - node.radius > s.max_distance {
                 continue;
             }
             let contains = rank >= node.first && rank < node.first + node.count;
-            if !contains && node.left != NONE && d2 >= s.threshold * node.area / PI {
+            if !contains
+                && node.left != NONE
+                && d2 >= s.threshold * (node.area / PI).max(node.radius * node.radius)
+            {
                 emit(node.pos, node.nrm, node.area, node.access);
             } else if node.left == NONE {
-                for &e in &self.order[node.first as usize..(node.first + node.count) as usize] {
-                    let e = e as usize;
-                    if e != r && self.pos[e].distance(pr) <= s.max_distance {
+                for e in node.first as usize..(node.first + node.count) as usize {
+                    if e != r && (!bounded || self.pos[e].distance(pr) <= s.max_distance) {
                         emit(self.pos[e], self.nrm[e], self.area[e], self.prev[e]);
                     }
                 }
@@ -397,7 +453,8 @@ impl DiscSolver {
         (sum, dir)
     }
 
-    /// Runs the passes and the combination; the result is in [`DiscSolver::visibility`].
+    /// Runs the passes and the combination; results in [`DiscSolver::visibility`] and
+    /// [`DiscSolver::bent_normals`]. Allocates nothing.
     pub fn solve(&mut self) {
         let passes = self.settings.passes.max(1);
         self.prev.iter_mut().for_each(|a| *a = 1.0);
@@ -412,49 +469,59 @@ impl DiscSolver {
                 .enumerate()
                 .with_min_len(256)
                 .for_each(|(r, (out, b))| {
-                    if this.area[r] > 0.0 {
-                        let (sum, dir) = this.gather(r);
-                        let step = (1.0 - sum).clamp(0.0, 1.0);
-                        *out = match this.settings.combine {
-                            Combine::Damped => 0.5 * this.prev[r] + 0.5 * step,
-                            _ => step,
-                        };
-                        *b = (this.nrm[r] - dir).normalize_or_zero();
-                    } else {
-                        *out = 1.0;
-                        *b = Vec3::ZERO;
-                    }
+                    let (sum, dir) = this.gather(r);
+                    let step = (1.0 - sum).clamp(0.0, 1.0);
+                    *out = match this.settings.combine {
+                        Combine::Damped => 0.5 * this.prev[r] + 0.5 * step,
+                        _ => step,
+                    };
+                    *b = (this.nrm[r] - dir).normalize_or_zero();
                 });
             self.next = next;
             self.bent = bent;
+            // Rotate: older ← prev ← next (this pass); next is free for the following pass.
             std::mem::swap(&mut self.older, &mut self.prev);
             std::mem::swap(&mut self.prev, &mut self.next);
-            // Now: prev = this pass, older = the pass before.
         }
-        if self.settings.combine == Combine::Average && passes >= 2 {
-            for (p, o) in self.prev.iter_mut().zip(&self.older) {
-                *p = 0.5 * (*p + *o);
-            }
+        let average = self.settings.combine == Combine::Average && passes >= 2;
+        for (k, &v) in self.order.iter().enumerate() {
+            let a = if average {
+                0.5 * (self.prev[k] + self.older[k])
+            } else {
+                self.prev[k]
+            };
+            self.out_visibility[v as usize] = a;
+            self.out_bent[v as usize] = self.bent[k];
         }
     }
 
-    /// Visibility per vertex after [`DiscSolver::solve`] (1 where no element).
+    /// Visibility per vertex after [`DiscSolver::solve`] (1 where a vertex has no element).
     pub fn visibility(&self) -> &[f32] {
-        &self.prev
+        &self.out_visibility
     }
 
+    /// Bent normal per vertex after [`DiscSolver::solve`] (zero where a vertex has no element).
     pub fn bent_normals(&self) -> &[Vec3] {
-        &self.bent
+        &self.out_bent
     }
 
     pub fn memory_bytes(&self) -> usize {
-        self.pos.len() * (12 * 3 + 4 * 6)
+        self.pos.len() * (12 * 3 + 4 * 5)
+            + self.vertex_count * (12 * 2 + 4 * 3)
             + self.nodes.len() * std::mem::size_of::<TreeNode>()
             + self.triangles.len() * 12
     }
 
-    pub fn element_area(&self, i: usize) -> f32 {
-        self.area[i]
+    /// Area of vertex `v`'s element (0 if it has none).
+    pub fn element_area(&self, v: usize) -> f32 {
+        match self.rank[v] {
+            NONE => 0.0,
+            k => self.area[k as usize],
+        }
+    }
+
+    pub fn vertex_count(&self) -> usize {
+        self.vertex_count
     }
 }
 
@@ -485,7 +552,7 @@ impl DiscAo {
     }
 
     pub fn from_params(p: &Params) -> Result<Self> {
-        let combine = match p.0.get("combine").map(String::as_str).unwrap_or("average") {
+        let combine = match p.0.get("combine").map(String::as_str).unwrap_or("last") {
             "last" => Combine::Last,
             "average" => Combine::Average,
             "damped" => Combine::Damped,
@@ -583,7 +650,7 @@ impl AoMethod for DiscAo {
             .clone()
             .ok_or_else(|| Error::parameter("discs: evaluate() before prepare()"))?;
         solver.solve();
-        progress(solver.pos.len() as u64);
+        progress(solver.vertex_count() as u64);
         Ok(AoOutput {
             visibility: solver.visibility().to_vec(),
             std_error: None,
