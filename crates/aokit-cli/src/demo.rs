@@ -64,6 +64,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<()> {
         &camera,
         w,
         h,
+        "reference",
         &pixel.params_for("reference", &Params::new())?,
         &png,
         &a.ao,

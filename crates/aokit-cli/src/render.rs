@@ -1,7 +1,7 @@
 //! `aokit render`: per-pixel reference AO of a camera view, as a 16-bit greyscale PNG.
 
 use crate::common::{self, AoOptions};
-use aokit::method::{Params, Receivers};
+use aokit::method::{AoOutput, Params, ReceiverKind, Receivers};
 use aokit::raster::Camera;
 use aokit::registry;
 use aokit::scene::Scene;
@@ -19,6 +19,12 @@ pub struct RenderArgs {
     pub width: u32,
     #[arg(long, default_value_t = 480)]
     pub height: u32,
+    /// Method to run (see `aokit methods`); per-vertex methods are interpolated across faces.
+    #[arg(long, default_value = "reference")]
+    pub method: String,
+    /// Extra method parameters, `name=value,...`.
+    #[arg(long, default_value = "")]
+    pub params: String,
     #[command(flatten)]
     pub view: ViewArgs,
     #[command(flatten)]
@@ -62,11 +68,13 @@ pub fn run(a: RenderArgs) -> anyhow::Result<()> {
     a.ao.setup_threads()?;
     check_png(&a.output)?;
     check_size(a.width, a.height)?;
-    let params = a.ao.params_for("reference", &Params::new())?;
+    let params =
+        a.ao.params_for(&a.method, &Params::parse_list(&a.params)?)?;
+    registry::create(&a.method, &params)?;
     let (scene, _) = common::load(&a.input, a.ao.quiet)?;
     let camera = a.view.camera(&scene, a.width, a.height)?;
     let (rays, secs) = render_scene(
-        &scene, &camera, a.width, a.height, &params, &a.output, &a.ao,
+        &scene, &camera, a.width, a.height, &a.method, &params, &a.output, &a.ao,
     )?;
     if !a.ao.quiet {
         eprintln!(
@@ -101,28 +109,41 @@ fn check_size(w: u32, h: u32) -> anyhow::Result<()> {
 }
 
 /// Renders and writes the PNG; returns (rays, seconds of ray work).
+/// Renders the view with `method`: per pixel where the method has pixel receivers, else its
+/// per-vertex values interpolated at each pixel's first hit (background 1). Writes the PNG;
+/// returns (rays, seconds of the method's work).
+#[allow(clippy::too_many_arguments)]
 pub fn render_scene(
     scene: &Scene,
     camera: &Camera,
     width: u32,
     height: u32,
+    method_name: &str,
     params: &Params,
     output: &Path,
     ao: &AoOptions,
 ) -> anyhow::Result<(u64, f64)> {
     let quiet = ao.quiet;
-    let mut method = registry::create("reference", params)?;
+    let mut method = registry::create(method_name, params)?;
     method.prepare(scene)?;
+    let kinds = method.info().receivers;
     let pb = common::progress_bar(width as u64 * height as u64, "rendering", quiet);
     let t = Instant::now();
-    let out = method.evaluate(
-        &Receivers::Pixels {
-            camera,
-            width,
-            height,
-        },
-        &|n| pb.inc(n),
-    )?;
+    let out = if kinds.contains(&ReceiverKind::Pixels) {
+        method.evaluate(
+            &Receivers::Pixels {
+                camera,
+                width,
+                height,
+            },
+            &|n| pb.inc(n),
+        )?
+    } else if kinds.contains(&ReceiverKind::Vertices) {
+        let per_vertex = method.evaluate(&Receivers::Vertices, &aokit::method::no_progress)?;
+        interpolate_vertices(scene, camera, width, height, &per_vertex.visibility)
+    } else {
+        anyhow::bail!("method {method_name} has neither pixel nor vertex receivers");
+    };
     let secs = t.elapsed().as_secs_f64();
     pb.finish_and_clear();
     let q = ao.quantity();
@@ -133,4 +154,44 @@ pub fn render_scene(
         .collect();
     aokit::mesh::io::write_png_gray16(output, width, height, &values)?;
     Ok((out.rays, secs))
+}
+
+/// Per-vertex values seen through the camera: the pixel-centre ray's first hit, values
+/// interpolated with its barycentric coordinates.
+fn interpolate_vertices(
+    scene: &Scene,
+    camera: &Camera,
+    width: u32,
+    height: u32,
+    values: &[f32],
+) -> AoOutput {
+    use rayon::prelude::*;
+    let mesh = scene.world_mesh();
+    let bvh = aokit::raytrace::Bvh::new(&mesh.positions, &mesh.triangles);
+    let count = width as usize * height as usize;
+    let (visibility, covered): (Vec<f32>, Vec<bool>) = (0..count)
+        .into_par_iter()
+        .map(|i| {
+            let (o, d) = camera.ray(
+                (i % width as usize) as u32,
+                (i / width as usize) as u32,
+                width,
+                height,
+            );
+            match bvh.closest_hit(o, d, 0.0, f32::INFINITY) {
+                Some(h) => {
+                    let [a, b, c] = mesh.triangles[h.triangle as usize].map(|k| values[k as usize]);
+                    ((1.0 - h.u - h.v) * a + h.u * b + h.v * c, true)
+                }
+                None => (1.0, false),
+            }
+        })
+        .unzip();
+    AoOutput {
+        visibility,
+        std_error: None,
+        bent_normals: None,
+        covered: Some(covered),
+        rays: count as u64,
+    }
 }

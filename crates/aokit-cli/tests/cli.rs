@@ -137,13 +137,17 @@ fn bake_to_glb_render_and_compare_a_small_scene() {
     ]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let table = String::from_utf8_lossy(&r.stdout);
-    assert!(table.contains("| method | parameters | precompute s | evaluate s | memory bytes | RMSE | MAE | max abs error | bias |"), "{table}");
+    assert!(table.contains("| method | preset | parameters | precompute s | evaluate s | memory bytes | RMSE | MAE | max abs error | bias |"), "{table}");
     let j: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     assert_eq!(j["receivers"], 12, "4 ground and 8 box vertices, all used");
     assert_eq!(j["reference"]["samples"], 1024);
     let rows = j["rows"].as_array().unwrap();
-    assert_eq!(rows.len(), 3);
+    // The reference at 16, 64, 256 samples, then the disc method's three presets.
+    assert_eq!(rows.len(), 6);
+    assert!(rows[3..]
+        .iter()
+        .all(|r| r["method"] == "discs" && r["rmse"].as_f64().unwrap() < 0.2));
     let rmse: Vec<f64> = rows.iter().map(|r| r["rmse"].as_f64().unwrap()).collect();
     // More samples, less error: 16 → 256 spp should cut the RMSE by well over half.
     assert!(rmse[2] < rmse[0] * 0.5, "{rmse:?}");

@@ -44,10 +44,10 @@ pub struct CompareReport {
     pub rows: Vec<CompareRow>,
 }
 
-/// The rows `compare` runs by default: the reference at 16, 64 and 256 samples. Each later
-/// method adds its default preset here.
+/// The rows `compare` runs by default: the reference at 16, 64 and 256 samples, then each
+/// method's presets. Each later method adds its presets here.
 pub fn default_rows(max_distance: f32, seed: u64) -> Vec<RowSpec> {
-    [16u32, 64, 256]
+    let mut rows: Vec<RowSpec> = [16u32, 64, 256]
         .iter()
         .map(|&n| RowSpec {
             method: "reference".into(),
@@ -57,7 +57,21 @@ pub fn default_rows(max_distance: f32, seed: u64) -> Vec<RowSpec> {
                 .with("max_distance", max_distance)
                 .with("seed", seed),
         })
-        .collect()
+        .collect();
+    // Surface elements: one pass; the default (two passes, threshold 1, real time); accurate
+    // (threshold 4).
+    for (preset, params) in [
+        ("1 pass", Params::new().with("passes", 1)),
+        ("default", Params::new()),
+        ("accurate", Params::new().with("threshold", 4)),
+    ] {
+        rows.push(RowSpec {
+            method: "discs".into(),
+            preset: preset.into(),
+            params: params.with("max_distance", max_distance),
+        });
+    }
+    rows
 }
 
 /// Compares each row with a reference of `reference_samples` on the scene's vertices.
@@ -154,13 +168,14 @@ impl CompareReport {
             "Compared on {} receivers of {} against the reference at {} samples (mean standard error {:.5}).\n\n",
             self.receivers, self.input, self.reference_samples, self.reference_mean_std_error
         );
-        s.push_str("| method | parameters | precompute s | evaluate s | memory bytes | RMSE | MAE | max abs error | bias |\n");
-        s.push_str("|---|---|---:|---:|---:|---:|---:|---:|---:|\n");
+        s.push_str("| method | preset | parameters | precompute s | evaluate s | memory bytes | RMSE | MAE | max abs error | bias |\n");
+        s.push_str("|---|---|---|---:|---:|---:|---:|---:|---:|---:|\n");
         for r in &self.rows {
             let params: Vec<String> = r.params.iter().map(|(k, v)| format!("{k}={v}")).collect();
             s.push_str(&format!(
-                "| {} | {} | {:.3} | {:.3} | {} | {:.5} | {:.5} | {:.4} | {:+.5} |\n",
+                "| {} | {} | {} | {:.3} | {:.3} | {} | {:.5} | {:.5} | {:.4} | {:+.5} |\n",
                 r.method,
+                r.preset,
                 params.join(" "),
                 r.precompute_s,
                 r.evaluate_s,

@@ -28,8 +28,9 @@
 //! descends. Public ports use `r² ≥ 4·A/π`; the ρ term keeps the test honest for curved or
 //! stretched clusters — after a deformation, refitted (not rebuilt) clusters stretch, and on a
 //! strongly twisted mesh it halves the error against a rebuilt tree (0.045 → 0.028 RMSE).
-//! Default threshold 2 (bunny, two passes: RMSE 0.041 against the reference); 1 is the fast
-//! preset (0.052), larger values approach brute force. `brute=true` evaluates every
+//! Default threshold 1, the real-time setting the method exists for (bunny: 24 ms per frame for
+//! two passes on 2 cores, RMSE 0.052 against the reference); 2 gives 0.041 at about twice the
+//! time, and larger values approach brute force. `brute=true` evaluates every
 //! pair (O(n²), kept for tests). Moving vertices: [`DiscSolver::update`] recomputes the elements
 //! and refits the tree bottom-up, with no allocation and no rebuild.
 //!
@@ -120,7 +121,7 @@ pub struct DiscSettings {
     pub combine: Combine,
     /// Defaults to [`ShadowForm::Bunnell`].
     pub form: ShadowForm,
-    /// Defaults to 2.
+    /// Defaults to 1.
     pub threshold: f32,
     /// Defaults to false.
     pub brute: bool,
