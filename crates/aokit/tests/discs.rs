@@ -271,3 +271,126 @@ fn updates_follow_moving_vertices() {
         "the twist should change the AO of many vertices ({changed})"
     );
 }
+
+/// A quad grid `origin + s·u + t·v` (s, t in [0, 1]) whose faces point along `u × v`.
+fn grid_face(origin: Vec3, u: Vec3, v: Vec3, n: u32) -> aokit::mesh::Mesh {
+    let mut p = Vec::new();
+    for j in 0..=n {
+        for i in 0..=n {
+            p.push(origin + u * (i as f32 / n as f32) + v * (j as f32 / n as f32));
+        }
+    }
+    let idx = |i: u32, j: u32| j * (n + 1) + i;
+    let mut t = Vec::new();
+    for j in 0..n {
+        for i in 0..n {
+            t.push([idx(i, j), idx(i + 1, j), idx(i + 1, j + 1)]);
+            t.push([idx(i, j), idx(i + 1, j + 1), idx(i, j + 1)]);
+        }
+    }
+    aokit::mesh::Mesh::from_parts(p, t, None, None).unwrap().0
+}
+
+/// Inside a closed sphere every point sees the whole sphere (the form factors sum to 1), so
+/// with uniform radiance 1 and albedo ρ each bounce adds ρ^k: 1 + ρ, then 1 + ρ + ρ².
+#[test]
+fn indirect_light_inside_a_sphere_has_the_closed_form() {
+    let mut m = uv_sphere(Vec3::ZERO, 1.0, 32, 64);
+    for t in &mut m.triangles {
+        t.swap(1, 2);
+    }
+    let solver = DiscSolver::new(&m.positions, &m.triangles, DiscSettings::default());
+    let n = m.vertex_count();
+    let used = m.used_vertices();
+    let rho = 0.5f32;
+    for (bounces, want) in [(1u32, 1.0 + rho), (2, 1.0 + rho + rho * rho)] {
+        let out = solver.indirect(&vec![Vec3::splat(rho); n], &vec![Vec3::ONE; n], bounces);
+        let vals: Vec<f32> = out
+            .iter()
+            .zip(&used)
+            .filter(|(_, &u)| u)
+            .map(|(l, _)| l.x)
+            .collect();
+        let mean = vals.iter().sum::<f32>() / vals.len() as f32;
+        eprintln!("sphere, {bounces} bounce(s): mean {mean:.4}, closed form {want:.4}");
+        assert!(
+            (mean - want).abs() < 0.05 * want,
+            "{bounces} bounce(s): mean {mean}, closed form {want}"
+        );
+        assert!(
+            vals.iter().all(|&v| (v - want).abs() < 0.15 * want),
+            "{bounces} bounce(s): spread too wide"
+        );
+    }
+}
+
+/// One bounce in a closed box room lit only on its ceiling, against a Monte Carlo estimate
+/// with aokit's ray queries: at floor vertices, ρ · E[L₀ at the first hit] over cosine rays.
+#[test]
+fn one_bounce_agrees_with_monte_carlo_in_a_room() {
+    use aokit::raytrace::Bvh;
+    use aokit::sampling::{cosine_hemisphere, orthonormal_basis, stratified_2d, Rng};
+    let (x, y, z) = (Vec3::X * 2.0, Vec3::Y * 1.5, Vec3::Z * 2.0);
+    // Faces point inwards: floor up, ceiling down, walls towards the centre.
+    let faces = [
+        grid_face(Vec3::ZERO, z, x, 12), // floor (+y)
+        grid_face(y, x, z, 12),          // ceiling (−y)
+        grid_face(Vec3::ZERO, x, y, 12), // z = 0 wall (+z)
+        grid_face(z, y, x, 12),          // z = 2 wall (−z)
+        grid_face(Vec3::ZERO, y, z, 12), // x = 0 wall (+x)
+        grid_face(x, z, y, 12),          // x = 2 wall (−x)
+    ];
+    let mut mesh = aokit::mesh::Mesh::default();
+    let mut face_of_vertex = Vec::new();
+    let mut face_of_triangle = Vec::new();
+    for (f, m) in faces.iter().enumerate() {
+        mesh.append(m);
+        face_of_vertex.extend(std::iter::repeat(f).take(m.vertex_count()));
+        face_of_triangle.extend(std::iter::repeat(f).take(m.triangles.len()));
+    }
+    let n = mesh.vertex_count();
+    let rho = 0.8f32;
+    let direct: Vec<Vec3> = face_of_vertex
+        .iter()
+        .map(|&f| if f == 1 { Vec3::ONE } else { Vec3::ZERO })
+        .collect();
+    let solver = DiscSolver::new(&mesh.positions, &mesh.triangles, DiscSettings::default());
+    let discs = solver.indirect(&vec![Vec3::splat(rho); n], &direct, 1);
+
+    let bvh = Bvh::new(&mesh.positions, &mesh.triangles);
+    let mut pts = Vec::new();
+    let (mut se, mut count, mut mean) = (0.0f32, 0, 0.0f32);
+    for v in (0..n).filter(|&v| face_of_vertex[v] == 0) {
+        let p = mesh.positions[v];
+        // Interior floor vertices: the disc elements at the room's edges are half-discs.
+        if p.x < 0.3 || p.x > 1.7 || p.z < 0.3 || p.z > 1.7 {
+            continue;
+        }
+        let nrm = Vec3::Y;
+        let o = bvh.offset_origin(p, nrm);
+        stratified_2d(&mut Rng::new(1, v as u64), 4096, &mut pts);
+        let (t, b) = orthonormal_basis(nrm);
+        let lit = pts
+            .iter()
+            .filter(|&&u| {
+                let l = cosine_hemisphere(u);
+                let d = t * l.x + b * l.y + nrm * l.z;
+                bvh.closest_hit(o, d, 0.0, f32::INFINITY)
+                    .is_some_and(|h| face_of_triangle[h.triangle as usize] == 1)
+            })
+            .count();
+        let mc = rho * lit as f32 / pts.len() as f32;
+        let got = discs[v].x - direct[v].x;
+        se += (got - mc).powi(2);
+        mean += mc;
+        count += 1;
+    }
+    let rmse = (se / count as f32).sqrt();
+    let mean = mean / count as f32;
+    eprintln!("room, one bounce at {count} floor vertices: RMSE {rmse:.4} against Monte Carlo, mean {mean:.4}");
+    assert!(count > 50);
+    assert!(
+        rmse < 0.1 * mean,
+        "one bounce on the floor: RMSE {rmse} against Monte Carlo (mean {mean})"
+    );
+}

@@ -143,6 +143,13 @@ impl Default for DiscSettings {
 }
 
 const LEAF_SIZE: usize = 4;
+
+/// Where an emitter seen by [`DiscSolver::visit`] comes from.
+#[derive(Clone, Copy)]
+enum Source {
+    Element(usize),
+    Node(usize),
+}
 const NONE: u32 = u32::MAX;
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -404,31 +411,29 @@ impl DiscSolver {
         }
     }
 
-    /// Shadow sum and bent-normal sum at element `r`, with emitters weighted by `self.prev`.
-    fn gather(&self, r: usize) -> (f32, Vec3) {
+    /// Calls `emit(position, normal, area, source)` for every emitter that element `r` sees at
+    /// the hierarchy's level of detail: single elements (`Source::Element`) or parents used as
+    /// one disc (`Source::Node`). The receiver itself is skipped.
+    #[inline]
+    fn visit(&self, r: usize, mut emit: impl FnMut(Vec3, Vec3, f32, Source)) {
         let s = &self.settings;
-        let (pr, nr) = (self.pos[r], self.nrm[r]);
+        let pr = self.pos[r];
         let bounded = s.max_distance.is_finite();
-        let (mut sum, mut dir) = (0.0f32, Vec3::ZERO);
-        let mut emit = |pe: Vec3, ne: Vec3, ae: f32, access: f32| {
-            let (sh, v) = shadow(s.form, pr, nr, pe, ne, ae);
-            sum += sh * access;
-            dir += v * (sh * access);
-        };
         if s.brute {
             for e in 0..self.pos.len() {
                 if e != r && (!bounded || self.pos[e].distance(pr) <= s.max_distance) {
-                    emit(self.pos[e], self.nrm[e], self.area[e], self.prev[e]);
+                    emit(self.pos[e], self.nrm[e], self.area[e], Source::Element(e));
                 }
             }
-            return (sum, dir);
+            return;
         }
         let rank = r as u32;
         let mut stack = [0u32; 64];
         let mut sp = 1;
         while sp > 0 {
             sp -= 1;
-            let node = &self.nodes[stack[sp] as usize];
+            let index = stack[sp] as usize;
+            let node = &self.nodes[index];
             let d2 = node.pos.distance_squared(pr);
             if bounded && d2.sqrt() - node.radius > s.max_distance {
                 continue;
@@ -438,11 +443,11 @@ impl DiscSolver {
                 && node.left != NONE
                 && d2 >= s.threshold * (node.area / PI).max(node.radius * node.radius)
             {
-                emit(node.pos, node.nrm, node.area, node.access);
+                emit(node.pos, node.nrm, node.area, Source::Node(index));
             } else if node.left == NONE {
                 for e in node.first as usize..(node.first + node.count) as usize {
                     if e != r && (!bounded || self.pos[e].distance(pr) <= s.max_distance) {
-                        emit(self.pos[e], self.nrm[e], self.area[e], self.prev[e]);
+                        emit(self.pos[e], self.nrm[e], self.area[e], Source::Element(e));
                     }
                 }
             } else if sp + 2 <= stack.len() {
@@ -451,7 +456,95 @@ impl DiscSolver {
                 sp += 2;
             }
         }
+    }
+
+    /// Shadow sum and bent-normal sum at element `r`, with emitters weighted by `self.prev`.
+    fn gather(&self, r: usize) -> (f32, Vec3) {
+        let (pr, nr, form) = (self.pos[r], self.nrm[r], self.settings.form);
+        let (mut sum, mut dir) = (0.0f32, Vec3::ZERO);
+        self.visit(r, |pe, ne, ae, source| {
+            let access = match source {
+                Source::Element(e) => self.prev[e],
+                Source::Node(i) => self.nodes[i].access,
+            };
+            let (sh, v) = shadow(form, pr, nr, pe, ne, ae);
+            sum += sh * access;
+            dir += v * (sh * access);
+        });
         (sum, dir)
+    }
+
+    /// Diffuse interreflection between the elements (§3.1.4): from outgoing radiance `direct`
+    /// (per vertex, RGB) and `albedo` (per vertex, RGB), `bounces` transfers
+    /// `L⁽ᵏ⁺¹⁾_R = ρ_R · Σ_E F(R→E) · L⁽ᵏ⁾_E`, where `F` is the point-to-disc form factor
+    /// `A·cosθ_E·cosθ_R/(πr² + A)` over the front faces that see each other, and parents carry
+    /// the area-weighted mean radiance of their elements. Returns per vertex
+    /// `L⁽⁰⁾ + … + L⁽ᵇᵒᵘⁿᶜᵉˢ⁾` (vertices without an element keep `direct`). Like Bunnell's, the
+    /// transfer ignores occlusion between emitter and receiver.
+    pub fn indirect(&self, albedo: &[Vec3], direct: &[Vec3], bounces: u32) -> Vec<Vec3> {
+        assert_eq!(albedo.len(), self.vertex_count, "one albedo per vertex");
+        assert_eq!(direct.len(), self.vertex_count, "one radiance per vertex");
+        let m = self.order.len();
+        let rho: Vec<Vec3> = self.order.iter().map(|&v| albedo[v as usize]).collect();
+        let mut level: Vec<Vec3> = self.order.iter().map(|&v| direct[v as usize]).collect();
+        let mut total = level.clone();
+        let mut node_light = vec![Vec3::ZERO; self.nodes.len()];
+        for _ in 0..bounces {
+            for i in (0..self.nodes.len()).rev() {
+                let node = self.nodes[i];
+                node_light[i] = if node.left == NONE {
+                    let (mut s, mut a) = (Vec3::ZERO, 0.0f32);
+                    for e in node.first as usize..(node.first + node.count) as usize {
+                        s += level[e] * self.area[e];
+                        a += self.area[e];
+                    }
+                    if a > 0.0 {
+                        s / a
+                    } else {
+                        Vec3::ZERO
+                    }
+                } else {
+                    let (l, r) = (
+                        &self.nodes[node.left as usize],
+                        &self.nodes[node.right as usize],
+                    );
+                    let a = l.area + r.area;
+                    if a > 0.0 {
+                        (node_light[node.left as usize] * l.area
+                            + node_light[node.right as usize] * r.area)
+                            / a
+                    } else {
+                        Vec3::ZERO
+                    }
+                };
+            }
+            let next: Vec<Vec3> = (0..m)
+                .into_par_iter()
+                .with_min_len(256)
+                .map(|r| {
+                    let (pr, nr) = (self.pos[r], self.nrm[r]);
+                    let mut gathered = Vec3::ZERO;
+                    self.visit(r, |pe, ne, ae, source| {
+                        let (f, _) = shadow(ShadowForm::FrontFace, pr, nr, pe, ne, ae);
+                        let light = match source {
+                            Source::Element(e) => level[e],
+                            Source::Node(i) => node_light[i],
+                        };
+                        gathered += light * f;
+                    });
+                    rho[r] * gathered
+                })
+                .collect();
+            for (t, n) in total.iter_mut().zip(&next) {
+                *t += *n;
+            }
+            level = next;
+        }
+        let mut out = direct.to_vec();
+        for (k, &v) in self.order.iter().enumerate() {
+            out[v as usize] = total[k];
+        }
+        out
     }
 
     /// Runs the passes and the combination; results in [`DiscSolver::visibility`] and
