@@ -345,8 +345,8 @@ fn one_bounce_agrees_with_monte_carlo_in_a_room() {
     let mut face_of_triangle = Vec::new();
     for (f, m) in faces.iter().enumerate() {
         mesh.append(m);
-        face_of_vertex.extend(std::iter::repeat(f).take(m.vertex_count()));
-        face_of_triangle.extend(std::iter::repeat(f).take(m.triangles.len()));
+        face_of_vertex.extend(std::iter::repeat_n(f, m.vertex_count()));
+        face_of_triangle.extend(std::iter::repeat_n(f, m.triangles.len()));
     }
     let n = mesh.vertex_count();
     let rho = 0.8f32;

@@ -493,10 +493,11 @@ impl DiscSolver {
             for i in (0..self.nodes.len()).rev() {
                 let node = self.nodes[i];
                 node_light[i] = if node.left == NONE {
+                    let range = node.first as usize..(node.first + node.count) as usize;
                     let (mut s, mut a) = (Vec3::ZERO, 0.0f32);
-                    for e in node.first as usize..(node.first + node.count) as usize {
-                        s += level[e] * self.area[e];
-                        a += self.area[e];
+                    for (l, &ar) in level[range.clone()].iter().zip(&self.area[range]) {
+                        s += *l * ar;
+                        a += ar;
                     }
                     if a > 0.0 {
                         s / a
