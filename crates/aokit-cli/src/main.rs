@@ -7,6 +7,7 @@ mod bench;
 mod common;
 mod compare;
 mod demo;
+mod indirect;
 mod render;
 mod texture;
 
@@ -35,6 +36,8 @@ enum Command {
     Demo(demo::DemoArgs),
     /// Compare methods with a high-sample reference on the same vertices.
     Compare(compare::CompareArgs),
+    /// Per-vertex radiance with bounces of indirect light from the disc hierarchy (Bunnell).
+    Indirect(indirect::IndirectArgs),
     /// List the registered methods and their parameters.
     Methods,
     /// Benchmarks for ray queries (see BENCHMARKS.md).
@@ -49,6 +52,7 @@ fn run() -> anyhow::Result<()> {
         Command::Render(a) => render::run(a),
         Command::Demo(a) => demo::run(a),
         Command::Compare(a) => compare::run(a),
+        Command::Indirect(a) => indirect::run(a),
         Command::Methods => {
             for m in aokit::registry::methods() {
                 println!("{} — {}\n  {}", m.name, m.title, m.paper);

@@ -359,3 +359,42 @@ fn invert_writes_occlusion() {
         assert_eq!(*b, 1.0 - *a);
     }
 }
+
+/// `aokit indirect`: bounces only add light, and zero bounces is the direct light alone.
+#[test]
+fn indirect_light_adds_bounced_radiance() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = small_scene(&dir);
+    let run = |bounces: &str| -> serde_json::Value {
+        let out = p(&dir, &format!("i{bounces}.ply"));
+        let r = aokit(&[
+            "indirect",
+            &input,
+            "-o",
+            out.to_str().unwrap(),
+            "--bounces",
+            bounces,
+            "--json",
+            "--quiet",
+        ]);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        assert!(out.exists());
+        serde_json::from_slice(&r.stdout).unwrap()
+    };
+    let (zero, two) = (run("0"), run("2"));
+    assert_eq!(zero["mean_total_r"], zero["mean_direct_r"]);
+    let (d, t) = (
+        two["mean_direct_r"].as_f64().unwrap(),
+        two["mean_total_r"].as_f64().unwrap(),
+    );
+    assert!(t > d * 1.02, "two bounces should add light: {d} → {t}");
+    let r = aokit(&[
+        "indirect",
+        &input,
+        "-o",
+        p(&dir, "x.ply").to_str().unwrap(),
+        "--albedo",
+        "2,0,0",
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+}

@@ -10,7 +10,7 @@ mod ply;
 mod png;
 
 pub use gltf_io::{add_occlusion_texture, write_gltf, write_textured_glb, OcclusionSummary};
-pub use ply::{write_ply, write_ply_as};
+pub use ply::{write_ply, write_ply_as, write_ply_rgb};
 pub use png::{
     encode_png_gray8, encode_png_rgb8, write_png_gray16, write_png_gray8, write_png_rgb8,
 };

@@ -137,3 +137,40 @@ pub fn write_ply_as(
 pub(crate) fn unit_to_u8(v: f32) -> u8 {
     (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8
 }
+
+/// Writes `mesh` with one linear RGB value per vertex: `float r g b` (unclamped) and
+/// `uchar red green blue` (clamped to [0, 1], linear).
+pub fn write_ply_rgb(path: &std::path::Path, mesh: &Mesh, rgb: &[Vec3]) -> Result<()> {
+    if rgb.len() != mesh.vertex_count() || rgb.iter().any(|c| !c.is_finite()) {
+        return Err(Error::parameter(
+            "one finite RGB value per vertex is needed",
+        ));
+    }
+    let header = format!(
+        "ply\nformat binary_little_endian 1.0\ncomment aokit {} per-vertex radiance, linear RGB\n\
+         element vertex {}\nproperty float x\nproperty float y\nproperty float z\n\
+         property float nx\nproperty float ny\nproperty float nz\nproperty float r\nproperty float g\nproperty float b\n\
+         property uchar red\nproperty uchar green\nproperty uchar blue\n\
+         element face {}\nproperty list uchar int vertex_indices\nend_header\n",
+        env!("CARGO_PKG_VERSION"),
+        mesh.vertex_count(),
+        mesh.triangles.len()
+    );
+    let mut body = Vec::with_capacity(mesh.vertex_count() * 39 + mesh.triangles.len() * 13);
+    for ((&p, &n), &c) in mesh.positions.iter().zip(&mesh.normals).zip(rgb) {
+        for x in [p.x, p.y, p.z, n.x, n.y, n.z, c.x, c.y, c.z] {
+            body.extend_from_slice(&x.to_le_bytes());
+        }
+        body.extend_from_slice(&[unit_to_u8(c.x), unit_to_u8(c.y), unit_to_u8(c.z)]);
+    }
+    for t in &mesh.triangles {
+        body.push(3);
+        for &i in t {
+            body.extend_from_slice(&(i as i32).to_le_bytes());
+        }
+    }
+    super::write_atomic(path, |w| {
+        w.write_all(header.as_bytes())?;
+        w.write_all(&body)
+    })
+}
