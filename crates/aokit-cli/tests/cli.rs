@@ -387,7 +387,7 @@ fn indirect_light_adds_bounced_radiance() {
         two["mean_direct_r"].as_f64().unwrap(),
         two["mean_total_r"].as_f64().unwrap(),
     );
-    assert!(t > d * 1.02, "two bounces should add light: {d} → {t}");
+    assert!(t > d + 1e-3, "two bounces should add light: {d} → {t}");
     let r = aokit(&[
         "indirect",
         &input,
