@@ -21,7 +21,7 @@ pub enum BenchCommand {
         input: PathBuf,
         #[arg(long, default_value_t = 30)]
         frames: u32,
-        #[arg(long, default_value_t = 1.0)]
+        #[arg(long, default_value_t = 4.0)]
         threshold: f32,
         #[arg(long, default_value_t = 2)]
         passes: u32,

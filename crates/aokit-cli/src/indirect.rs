@@ -25,7 +25,7 @@ pub struct IndirectArgs {
     #[arg(long, default_value_t = 2)]
     pub bounces: u32,
     /// The disc hierarchy's opening threshold (see `aokit methods`).
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 4.0)]
     pub threshold: f32,
     #[arg(long)]
     pub json: bool,

@@ -58,12 +58,11 @@ pub fn default_rows(max_distance: f32, seed: u64) -> Vec<RowSpec> {
                 .with("seed", seed),
         })
         .collect();
-    // Surface elements: one pass; the default (two passes, threshold 1, real time); accurate
-    // (threshold 4).
+    // Surface elements: one pass; the default (two passes, threshold 4); real time (threshold 1).
     for (preset, params) in [
         ("1 pass", Params::new().with("passes", 1)),
         ("default", Params::new()),
-        ("accurate", Params::new().with("threshold", 4)),
+        ("realtime", Params::new().with("threshold", 1)),
     ] {
         rows.push(RowSpec {
             method: "discs".into(),

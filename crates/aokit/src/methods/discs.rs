@@ -28,18 +28,17 @@
 //! descends. Public ports use `r² ≥ 4·A/π`; the ρ term keeps the test honest for curved or
 //! stretched clusters — after a deformation, refitted (not rebuilt) clusters stretch, and on a
 //! strongly twisted mesh it halves the error against a rebuilt tree (0.045 → 0.028 RMSE).
-//! Default threshold 1, the real-time setting the method exists for (bunny: 24 ms per frame for
-//! two passes on 2 cores, RMSE 0.052 against the reference); 2 gives 0.041 at about twice the
-//! time, and larger values approach brute force. `brute=true` evaluates every
-//! pair (O(n²), kept for tests). Moving vertices: [`DiscSolver::update`] recomputes the elements
-//! and refits the tree bottom-up, with no allocation and no rebuild.
+//! Default threshold 4, the "within 4 areas" rule (bunny, two passes: RMSE 0.036 against the
+//! reference, 76 ms per frame on 2 cores); the `realtime` preset, threshold 1, takes 23 ms per
+//! frame at RMSE 0.052; larger values approach brute force.
 //!
-//! Measured choices (RMSE against the reference at 2048 rays, `aokit compare`, BENCHMARKS.md):
-//! the listing (back-face) form beats the front-face form on every shipped mesh, the open
-//! teapot included (bunny 0.041 vs 0.073, teapot 0.092 vs 0.228 at two passes), so it is the
-//! default; two passes, keeping the second (`last`), beat one pass, the average of passes 1 and
-//! 2, three passes and eight damped passes on five of six meshes (bunny: 0.041 against 0.055,
-//! 0.047, 0.043, 0.043; the teapot prefers one pass, 0.085 against 0.092).
+//! Measured choices (RMSE against the reference at 2048 rays, `bench/discs.sh`, BENCHMARKS.md):
+//! at two passes the listing (back-face) form beats the front-face form on all six meshes, the
+//! open teapot included (bunny 0.036 vs 0.060, teapot 0.087 vs 0.219), so it is the default
+//! (homer is the one mesh where the front-face form's single pass does better, 0.056 vs 0.059).
+//! Two passes keeping the second (`last`) is best or within 0.0005 of best on five of six meshes
+//! (bunny: 0.036 against 0.049 for one pass, 0.042 for the average of passes 1 and 2, 0.037 for
+//! three passes and for eight damped passes); the teapot prefers one pass (0.075 against 0.087).
 //!
 //! Deviations: elements of vertices that no face uses have zero area (they neither cast nor
 //! receive; their value is 1). `max_distance` drops emitters whose disc lies wholly beyond it.
@@ -62,7 +61,7 @@ const PARAMS: &[ParamSpec] = &[
     },
     ParamSpec {
         name: "combine",
-        default: "average",
+        default: "last",
         help: "last | average (of the last two passes) | damped",
     },
     ParamSpec {
@@ -73,7 +72,7 @@ const PARAMS: &[ParamSpec] = &[
     ParamSpec {
         name: "threshold",
         default: "4",
-        help: "use a parent disc when r² ≥ threshold·A/π; larger is slower and more exact",
+        help: "use a parent disc when r² ≥ threshold·max(A/π, radius²); larger is slower and more exact",
     },
     ParamSpec {
         name: "brute",
@@ -121,7 +120,7 @@ pub struct DiscSettings {
     pub combine: Combine,
     /// Defaults to [`ShadowForm::Bunnell`].
     pub form: ShadowForm,
-    /// Defaults to 1.
+    /// Defaults to 4.
     pub threshold: f32,
     /// Defaults to false.
     pub brute: bool,
@@ -133,7 +132,7 @@ impl Default for DiscSettings {
     fn default() -> Self {
         DiscSettings {
             passes: 2,
-            combine: Combine::Average,
+            combine: Combine::Last,
             form: ShadowForm::Bunnell,
             threshold: 4.0,
             brute: false,
