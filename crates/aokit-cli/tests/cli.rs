@@ -398,3 +398,54 @@ fn indirect_light_adds_bounced_radiance() {
     ]);
     assert_eq!(r.status.code(), Some(2));
 }
+
+/// The disc method through the CLI: bake writes its per-vertex values, render interpolates them.
+#[test]
+fn discs_bake_and_render() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = p(&dir, "d.ply");
+    let r = aokit(&[
+        "bake",
+        &bunny(),
+        "-o",
+        out.to_str().unwrap(),
+        "--method",
+        "discs",
+        "--params",
+        "threshold=1",
+        "--json",
+        "--quiet",
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let j: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+    assert_eq!(j["method"], "discs");
+    assert_eq!(j["params"]["threshold"], "1");
+    let mean = j["mean_visibility"].as_f64().unwrap();
+    assert!((0.8..0.97).contains(&mean), "discs mean visibility {mean}");
+    let png = p(&dir, "d.png");
+    let r = aokit(&[
+        "render",
+        &bunny(),
+        "-o",
+        png.to_str().unwrap(),
+        "--method",
+        "discs",
+        "--width",
+        "64",
+        "--height",
+        "48",
+        "--quiet",
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
+    // A method that has no pixel or vertex receivers does not exist yet; an unknown one fails.
+    let r = aokit(&[
+        "render",
+        &bunny(),
+        "-o",
+        png.to_str().unwrap(),
+        "--method",
+        "nope",
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+}
