@@ -18,6 +18,14 @@ const ENTRIES: &[Entry] = &[
         info: || &methods::discs::INFO,
         create: |p| Ok(Box::new(methods::discs::DiscAo::from_params(p)?)),
     },
+    Entry {
+        info: || &methods::lightsphere::INFO,
+        create: |p| {
+            Ok(Box::new(methods::lightsphere::LightSphereAo::from_params(
+                p,
+            )?))
+        },
+    },
 ];
 
 /// Every registered method's description, in registry order.

@@ -272,25 +272,6 @@ fn updates_follow_moving_vertices() {
     );
 }
 
-/// A quad grid `origin + s·u + t·v` (s, t in [0, 1]) whose faces point along `u × v`.
-fn grid_face(origin: Vec3, u: Vec3, v: Vec3, n: u32) -> aokit::mesh::Mesh {
-    let mut p = Vec::new();
-    for j in 0..=n {
-        for i in 0..=n {
-            p.push(origin + u * (i as f32 / n as f32) + v * (j as f32 / n as f32));
-        }
-    }
-    let idx = |i: u32, j: u32| j * (n + 1) + i;
-    let mut t = Vec::new();
-    for j in 0..n {
-        for i in 0..n {
-            t.push([idx(i, j), idx(i + 1, j), idx(i + 1, j + 1)]);
-            t.push([idx(i, j), idx(i + 1, j + 1), idx(i, j + 1)]);
-        }
-    }
-    aokit::mesh::Mesh::from_parts(p, t, None, None).unwrap().0
-}
-
 /// Inside a closed sphere every point sees the whole sphere (the form factors sum to 1), so
 /// with uniform radiance 1 and albedo ρ each bounce adds ρ^k: 1 + ρ, then 1 + ρ + ρ².
 #[test]
@@ -330,16 +311,8 @@ fn indirect_light_inside_a_sphere_has_the_closed_form() {
 fn one_bounce_agrees_with_monte_carlo_in_a_room() {
     use aokit::raytrace::Bvh;
     use aokit::sampling::{cosine_hemisphere, orthonormal_basis, stratified_2d, Rng};
-    let (x, y, z) = (Vec3::X * 2.0, Vec3::Y * 1.5, Vec3::Z * 2.0);
     // Faces point inwards: floor up, ceiling down, walls towards the centre.
-    let faces = [
-        grid_face(Vec3::ZERO, z, x, 12), // floor (+y)
-        grid_face(y, x, z, 12),          // ceiling (−y)
-        grid_face(Vec3::ZERO, x, y, 12), // z = 0 wall (+z)
-        grid_face(z, y, x, 12),          // z = 2 wall (−z)
-        grid_face(Vec3::ZERO, y, z, 12), // x = 0 wall (+x)
-        grid_face(x, z, y, 12),          // x = 2 wall (−x)
-    ];
+    let faces = aokit::mesh::shapes::room(Vec3::new(2.0, 1.5, 2.0), 12);
     let mut mesh = aokit::mesh::Mesh::default();
     let mut face_of_vertex = Vec::new();
     let mut face_of_triangle = Vec::new();

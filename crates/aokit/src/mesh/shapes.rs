@@ -27,6 +27,40 @@ pub fn plane_grid(centre: Vec3, half: f32, n: u32) -> Mesh {
     finish(positions, triangles)
 }
 
+/// A quad grid `origin + s·u + t·v` (s, t in [0, 1]) of `n × n` quads whose faces point along
+/// `u × v`; six of them make a closed room.
+pub fn quad_grid(origin: Vec3, u: Vec3, v: Vec3, n: u32) -> Mesh {
+    let n = n.max(1);
+    let mut positions = Vec::new();
+    for j in 0..=n {
+        for i in 0..=n {
+            positions.push(origin + u * (i as f32 / n as f32) + v * (j as f32 / n as f32));
+        }
+    }
+    let idx = |i: u32, j: u32| j * (n + 1) + i;
+    let mut triangles = Vec::new();
+    for j in 0..n {
+        for i in 0..n {
+            triangles.push([idx(i, j), idx(i + 1, j), idx(i + 1, j + 1)]);
+            triangles.push([idx(i, j), idx(i + 1, j + 1), idx(i, j + 1)]);
+        }
+    }
+    finish(positions, triangles)
+}
+
+/// The six inward-facing walls of the room `[0, size]` (floor at y = 0 first), `n × n` quads each.
+pub fn room(size: Vec3, n: u32) -> Vec<Mesh> {
+    let (x, y, z) = (Vec3::X * size.x, Vec3::Y * size.y, Vec3::Z * size.z);
+    vec![
+        quad_grid(Vec3::ZERO, z, x, n), // floor, facing +y
+        quad_grid(y, x, z, n),          // ceiling, facing −y
+        quad_grid(Vec3::ZERO, x, y, n), // z = 0 wall, facing +z
+        quad_grid(z, y, x, n),          // far z wall, facing −z
+        quad_grid(Vec3::ZERO, y, z, n), // x = 0 wall, facing +x
+        quad_grid(x, z, y, n),          // far x wall, facing −x
+    ]
+}
+
 /// A UV sphere with `stacks × slices` quads, normals outwards.
 pub fn uv_sphere(centre: Vec3, radius: f32, stacks: u32, slices: u32) -> Mesh {
     let (stacks, slices) = (stacks.max(2), slices.max(3));

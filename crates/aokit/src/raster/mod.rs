@@ -1,5 +1,7 @@
 //! Cameras (and, for the image-space methods, rasterization).
 
 mod camera;
+pub mod depth;
 
 pub use camera::Camera;
+pub use depth::DepthMap;
