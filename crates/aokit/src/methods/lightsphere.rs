@@ -189,9 +189,10 @@ impl AoMethod for LightSphereAo {
             .map(|(ds, ws)| {
                 let mut sum = vec![0f32; n];
                 let mut map = DepthMap::new(self.resolution, ds[0], centre, radius);
+                let mut projected = Vec::with_capacity(n);
                 for (&l, &w) in ds.iter().zip(ws) {
                     map.reset(l, centre, radius);
-                    map.rasterize(&mesh.positions, &mesh.triangles);
+                    map.rasterize(&mesh.positions, &mesh.triangles, &mut projected);
                     for ((s, &p), &nrm) in sum.iter_mut().zip(&mesh.positions).zip(&mesh.normals) {
                         let c = nrm.dot(l);
                         if c <= 0.0 {

@@ -57,11 +57,19 @@ impl DepthMap {
     }
 
     /// Rasterizes triangles (texel centres inside the triangle, edges inclusive), keeping the
-    /// greatest height per texel.
-    pub fn rasterize(&mut self, positions: &[Vec3], triangles: &[[u32; 3]]) {
+    /// greatest height per texel. `scratch` holds the projected vertices between calls.
+    pub fn rasterize(
+        &mut self,
+        positions: &[Vec3],
+        triangles: &[[u32; 3]],
+        scratch: &mut Vec<(Vec2, f32)>,
+    ) {
+        // Project each vertex once: a vertex is shared by about six triangles.
+        scratch.clear();
+        scratch.extend(positions.iter().map(|&p| self.project(p)));
         let n = self.resolution as i64;
         for t in triangles {
-            let [(a, za), (b, zb), (c, zc)] = t.map(|i| self.project(positions[i as usize]));
+            let [(a, za), (b, zb), (c, zc)] = t.map(|i| scratch[i as usize]);
             let area = (b - a).perp_dot(c - a);
             if area.abs() < 1e-20 {
                 continue; // seen edge-on: covers no texel centre
@@ -122,7 +130,7 @@ mod tests {
             Vec3::new(-1.0, 0.5, 1.0),
         ];
         let mut map = DepthMap::new(64, Vec3::Y, Vec3::ZERO, 2.0);
-        map.rasterize(&p, &[[0, 2, 1], [0, 3, 2]]);
+        map.rasterize(&p, &[[0, 2, 1], [0, 3, 2]], &mut Vec::new());
         let filled = map.depth.iter().filter(|d| d.is_finite()).count();
         // The square spans half the map's side: a quarter of its texels, 32² = 1024.
         assert_eq!(filled, 1024);
