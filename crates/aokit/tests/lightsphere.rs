@@ -31,7 +31,7 @@ fn run(scene: &Scene, method: &str, params: &str) -> Vec<f32> {
 }
 
 #[test]
-fn open_plane_is_open_and_a_closed_box_is_dark() {
+fn open_plane_is_open_and_a_closed_room_is_dark() {
     let plane = scene_of(vec![plane_grid(Vec3::ZERO, 1.0, 8)]);
     let v = run(&plane, "lightsphere", "");
     assert!(
