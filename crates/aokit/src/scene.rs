@@ -35,6 +35,22 @@ impl Scene {
         }
     }
 
+    /// A scene of several meshes, each at the origin, named `mesh0`, `mesh1`, ….
+    pub fn from_meshes(meshes: Vec<Mesh>) -> Self {
+        Scene {
+            instances: meshes
+                .into_iter()
+                .enumerate()
+                .map(|(i, mesh)| Instance {
+                    name: format!("mesh{i}"),
+                    mesh,
+                    transform: Affine3A::IDENTITY,
+                })
+                .collect(),
+            stats: MeshStats::default(),
+        }
+    }
+
     pub fn vertex_count(&self) -> usize {
         self.instances.iter().map(|i| i.mesh.vertex_count()).sum()
     }

@@ -6,23 +6,8 @@ use aokit::mesh::shapes::{box_mesh, plane_grid, uv_sphere, well};
 use aokit::mesh::Mesh;
 use aokit::method::{no_progress, Params, Receivers};
 use aokit::registry;
-use aokit::scene::{Instance, Scene};
-use glam::{Affine3A, Vec3};
-
-fn scene_of(meshes: Vec<Mesh>) -> Scene {
-    Scene {
-        instances: meshes
-            .into_iter()
-            .enumerate()
-            .map(|(i, mesh)| Instance {
-                name: format!("m{i}"),
-                mesh,
-                transform: Affine3A::IDENTITY,
-            })
-            .collect(),
-        stats: Default::default(),
-    }
-}
+use aokit::scene::Scene;
+use glam::Vec3;
 
 /// Reference visibility and standard error at points.
 fn reference_at(
@@ -78,7 +63,7 @@ fn sphere_above_a_plane() {
         (0.5, Vec3::new(1.0, 2.0, 0.5)),
         (2.0, Vec3::new(-3.0, 2.5, 4.0)),
     ] {
-        let scene = scene_of(vec![
+        let scene = Scene::from_meshes(vec![
             plane_grid(Vec3::ZERO, 50.0, 8),
             uv_sphere(centre, r, 192, 384),
         ]);
@@ -103,7 +88,7 @@ fn sphere_caps_in_general_position() {
         let d = 2.0;
         let r = d * a.sin();
         let centre = Vec3::new((d * b.sin()) as f32, (d * b.cos()) as f32, 0.0);
-        let scene = scene_of(vec![uv_sphere(centre, r as f32, 192, 384)]);
+        let scene = Scene::from_meshes(vec![uv_sphere(centre, r as f32, 192, 384)]);
         let want = 1.0 - cap_occlusion(b.cos(), a.sin().powi(2));
         let got = reference_at(&scene, &[(Vec3::ZERO, Vec3::Y)], SAMPLES, f32::INFINITY)[0];
         assert_within_4se(got, want, &format!("cap α={alpha} β={beta}"));
@@ -125,7 +110,7 @@ fn cylindrical_well_at_any_scale() {
             for p in &mut m.positions {
                 *p = *p * scale + offset;
             }
-            let scene = scene_of(vec![m]);
+            let scene = Scene::from_meshes(vec![m]);
             let want = (radius * radius) as f64 / (radius * radius + depth * depth) as f64;
             let got = reference_at(&scene, &[(offset, Vec3::Y)], SAMPLES, f32::INFINITY)[0];
             assert_within_4se(
@@ -156,7 +141,7 @@ fn wall_of_finite_height() {
         )
         .unwrap()
         .0;
-        let scene = scene_of(vec![plane_grid(Vec3::ZERO, 20.0, 4), wall]);
+        let scene = Scene::from_meshes(vec![plane_grid(Vec3::ZERO, 20.0, 4), wall]);
         let (d, h) = (d as f64, h as f64);
         let want = (1.0 + d / (d * d + h * h).sqrt()) / 2.0;
         let got = reference_at(
@@ -172,7 +157,7 @@ fn wall_of_finite_height() {
 /// Inside a closed box nothing is visible; on an open plane everything is.
 #[test]
 fn closed_box_and_open_plane() {
-    let scene = scene_of(vec![box_mesh(Vec3::splat(-1.0), Vec3::splat(1.0), true)]);
+    let scene = Scene::from_meshes(vec![box_mesh(Vec3::splat(-1.0), Vec3::splat(1.0), true)]);
     let inside = [
         (Vec3::ZERO, Vec3::Y),
         (
@@ -184,7 +169,7 @@ fn closed_box_and_open_plane() {
     for (v, se) in reference_at(&scene, &inside, 4096, f32::INFINITY) {
         assert_eq!((v, se), (0.0, 0.0));
     }
-    let scene = scene_of(vec![plane_grid(Vec3::ZERO, 1.0, 3)]);
+    let scene = Scene::from_meshes(vec![plane_grid(Vec3::ZERO, 1.0, 3)]);
     let on = [
         (Vec3::ZERO, Vec3::Y),
         (Vec3::new(1.0, 0.0, 1.0), Vec3::Y),
@@ -200,7 +185,7 @@ fn closed_box_and_open_plane() {
 #[test]
 fn max_distance_cuts_occluders_off() {
     let (r, c) = (1.0f32, Vec3::new(0.0, 3.0, 0.0));
-    let scene = scene_of(vec![uv_sphere(c, r, 192, 384)]);
+    let scene = Scene::from_meshes(vec![uv_sphere(c, r, 192, 384)]);
     let nearest = c.length() - r; // 2.0
     let p = [(Vec3::ZERO, Vec3::Y)];
     let beyond = reference_at(&scene, &p, 16384, nearest * 0.999)[0];

@@ -4,23 +4,8 @@
 use aokit::mesh::shapes::{plane_grid, uv_sphere};
 use aokit::method::{no_progress, Params, Receivers};
 use aokit::registry;
-use aokit::scene::{Instance, Scene};
-use glam::{Affine3A, Vec3};
-
-fn scene_of(meshes: Vec<aokit::mesh::Mesh>) -> Scene {
-    Scene {
-        instances: meshes
-            .into_iter()
-            .enumerate()
-            .map(|(i, mesh)| Instance {
-                name: format!("m{i}"),
-                mesh,
-                transform: Affine3A::IDENTITY,
-            })
-            .collect(),
-        stats: Default::default(),
-    }
-}
+use aokit::scene::Scene;
+use glam::Vec3;
 
 fn run(scene: &Scene, method: &str, params: &str) -> Vec<f32> {
     let mut m = registry::create(method, &Params::parse_list(params).unwrap()).unwrap();
@@ -32,7 +17,7 @@ fn run(scene: &Scene, method: &str, params: &str) -> Vec<f32> {
 
 #[test]
 fn open_plane_is_open_and_a_closed_room_is_dark() {
-    let plane = scene_of(vec![plane_grid(Vec3::ZERO, 1.0, 8)]);
+    let plane = Scene::from_meshes(vec![plane_grid(Vec3::ZERO, 1.0, 8)]);
     let v = run(&plane, "lightsphere", "");
     assert!(
         v.iter().all(|&x| x > 0.98),
@@ -43,7 +28,7 @@ fn open_plane_is_open_and_a_closed_room_is_dark() {
     // room's corner lies on its silhouette for many directions, where a depth map has no
     // surface to test against.)
     let walls = aokit::mesh::shapes::room(Vec3::new(2.0, 1.0, 2.0), 10);
-    let inside = scene_of(walls);
+    let inside = Scene::from_meshes(walls);
     let v = run(&inside, "lightsphere", "");
     let floor = &v[..11 * 11];
     let interior: Vec<f32> = (1..10)
@@ -60,7 +45,7 @@ fn open_plane_is_open_and_a_closed_room_is_dark() {
 #[test]
 fn sphere_over_a_plane_matches_the_closed_form() {
     let (r, h) = (0.5f32, 1.5f32);
-    let scene = scene_of(vec![
+    let scene = Scene::from_meshes(vec![
         plane_grid(Vec3::ZERO, 6.0, 24),
         uv_sphere(Vec3::new(0.0, h, 0.0), r, 48, 96),
     ]);

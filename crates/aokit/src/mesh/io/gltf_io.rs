@@ -157,6 +157,39 @@ fn read_primitive(
     Mesh::from_parts(positions, triangles, normals, uvs).map(Some)
 }
 
+/// glTF buffer-view targets.
+const ARRAY_BUFFER: u32 = 34962;
+const ELEMENT_ARRAY_BUFFER: u32 = 34963;
+
+fn f32_bytes(values: impl IntoIterator<Item = f32>) -> Vec<u8> {
+    values.into_iter().flat_map(f32::to_le_bytes).collect()
+}
+
+fn u32_bytes(values: impl IntoIterator<Item = u32>) -> Vec<u8> {
+    values.into_iter().flat_map(u32::to_le_bytes).collect()
+}
+
+/// The `bufferViews` of one buffer: `((offset, length), target)` each.
+fn buffer_views_json(views: &[((usize, usize), Option<u32>)]) -> Vec<serde_json::Value> {
+    views
+        .iter()
+        .map(|&((off, len), target)| {
+            let mut v = serde_json::json!({"buffer": 0, "byteOffset": off, "byteLength": len});
+            if let Some(t) = target {
+                v["target"] = t.into();
+            }
+            v
+        })
+        .collect()
+}
+
+/// A unit normal for every vertex: unused vertices carry a zero one, which glTF forbids.
+fn unit_normals(mesh: &Mesh) -> impl Iterator<Item = f32> + '_ {
+    mesh.normals
+        .iter()
+        .flat_map(|&n| if n == Vec3::ZERO { Vec3::Y } else { n }.to_array())
+}
+
 /// Writes `mesh` with per-vertex visibility as a `.glb` (binary) or `.gltf` (JSON with the buffer
 /// embedded as a data URI), chosen by the extension of `path`.
 pub fn write_gltf(path: &Path, mesh: &Mesh, visibility: &[f32]) -> Result<()> {
@@ -167,48 +200,36 @@ pub fn write_gltf(path: &Path, mesh: &Mesh, visibility: &[f32]) -> Result<()> {
         .is_some_and(|e| e.eq_ignore_ascii_case("glb"));
     let n = mesh.vertex_count();
     let mut bin: Vec<u8> = Vec::with_capacity(n * 36 + mesh.triangles.len() * 12);
-    let push_vec3 = |bin: &mut Vec<u8>, v: Vec3| {
-        for c in v.to_array() {
-            bin.extend_from_slice(&c.to_le_bytes());
-        }
-    };
-    let pos_off = bin.len();
-    for &p in &mesh.positions {
-        push_vec3(&mut bin, p);
-    }
-    let nrm_off = bin.len();
-    for &v in &mesh.normals {
-        // Unused vertices carry a zero normal; glTF requires unit normals.
-        push_vec3(&mut bin, if v == Vec3::ZERO { Vec3::Y } else { v });
-    }
-    let col_off = bin.len();
-    for &v in visibility {
-        push_vec3(&mut bin, Vec3::splat(v.clamp(0.0, 1.0)));
-    }
-    let idx_off = bin.len();
-    for t in &mesh.triangles {
-        for &i in t {
-            bin.extend_from_slice(&i.to_le_bytes());
-        }
-    }
+    let views = [
+        (
+            push_aligned(
+                &mut bin,
+                &f32_bytes(mesh.positions.iter().flat_map(|p| p.to_array())),
+            ),
+            Some(ARRAY_BUFFER),
+        ),
+        (
+            push_aligned(&mut bin, &f32_bytes(unit_normals(mesh))),
+            Some(ARRAY_BUFFER),
+        ),
+        (
+            push_aligned(
+                &mut bin,
+                &f32_bytes(visibility.iter().flat_map(|&v| [v.clamp(0.0, 1.0); 3])),
+            ),
+            Some(ARRAY_BUFFER),
+        ),
+        (
+            push_aligned(
+                &mut bin,
+                &u32_bytes(mesh.triangles.iter().flatten().copied()),
+            ),
+            Some(ELEMENT_ARRAY_BUFFER),
+        ),
+    ];
     let total = bin.len();
     let (lo, hi) = mesh.bounds();
-    let views = [
-        (pos_off, nrm_off - pos_off, Some(34962)),
-        (nrm_off, col_off - nrm_off, Some(34962)),
-        (col_off, idx_off - col_off, Some(34962)),
-        (idx_off, total - idx_off, Some(34963)),
-    ];
-    let buffer_views: Vec<serde_json::Value> = views
-        .iter()
-        .map(|&(off, len, target)| {
-            let mut v = serde_json::json!({"buffer": 0, "byteOffset": off, "byteLength": len});
-            if let Some(t) = target {
-                v["target"] = t.into();
-            }
-            v
-        })
-        .collect();
+    let buffer_views = buffer_views_json(&views);
     let buffer = if binary {
         serde_json::json!({"byteLength": total})
     } else {
@@ -238,25 +259,12 @@ pub fn write_gltf(path: &Path, mesh: &Mesh, visibility: &[f32]) -> Result<()> {
         "bufferViews": buffer_views,
         "buffers": [buffer],
     });
-    let text = serde_json::to_vec(&json).expect("JSON of plain values serializes");
     super::write_atomic(path, |w| {
-        if !binary {
-            return w.write_all(&text);
+        if binary {
+            write_glb(w, &json, &bin)
+        } else {
+            w.write_all(&serde_json::to_vec(&json).expect("JSON of plain values serializes"))
         }
-        let json_len = text.len().div_ceil(4) * 4;
-        let bin_len = bin.len().div_ceil(4) * 4;
-        let total_len = 12 + 8 + json_len + 8 + bin_len;
-        w.write_all(b"glTF")?;
-        w.write_all(&2u32.to_le_bytes())?;
-        w.write_all(&(total_len as u32).to_le_bytes())?;
-        w.write_all(&(json_len as u32).to_le_bytes())?;
-        w.write_all(b"JSON")?;
-        w.write_all(&text)?;
-        w.write_all(&vec![b' '; json_len - text.len()])?;
-        w.write_all(&(bin_len as u32).to_le_bytes())?;
-        w.write_all(b"BIN\0")?;
-        w.write_all(&bin)?;
-        w.write_all(&vec![0u8; bin_len - bin.len()])
     })
 }
 
@@ -322,41 +330,26 @@ pub fn write_textured_glb(path: &Path, mesh: &Mesh, occlusion_png: &[u8]) -> Res
         }
     }
     let mut bin = Vec::new();
-    let f32s = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
     let views = [
-        push_aligned(
-            &mut bin,
-            &f32s(&pos.iter().flat_map(|p| p.to_array()).collect::<Vec<_>>()),
+        (
+            push_aligned(&mut bin, &f32_bytes(pos.iter().flat_map(|p| p.to_array()))),
+            Some(ARRAY_BUFFER),
         ),
-        push_aligned(
-            &mut bin,
-            &f32s(&nrm.iter().flat_map(|p| p.to_array()).collect::<Vec<_>>()),
+        (
+            push_aligned(&mut bin, &f32_bytes(nrm.iter().flat_map(|p| p.to_array()))),
+            Some(ARRAY_BUFFER),
         ),
-        push_aligned(
-            &mut bin,
-            &f32s(&tex.iter().flat_map(|p| p.to_array()).collect::<Vec<_>>()),
+        (
+            push_aligned(&mut bin, &f32_bytes(tex.iter().flat_map(|p| p.to_array()))),
+            Some(ARRAY_BUFFER),
         ),
-        push_aligned(
-            &mut bin,
-            &indices
-                .iter()
-                .flat_map(|i| i.to_le_bytes())
-                .collect::<Vec<_>>(),
+        (
+            push_aligned(&mut bin, &u32_bytes(indices.iter().copied())),
+            Some(ELEMENT_ARRAY_BUFFER),
         ),
-        push_aligned(&mut bin, occlusion_png),
+        (push_aligned(&mut bin, occlusion_png), None),
     ];
-    let targets = [Some(34962), Some(34962), Some(34962), Some(34963), None];
-    let buffer_views: Vec<serde_json::Value> = views
-        .iter()
-        .zip(targets)
-        .map(|(&(off, len), target)| {
-            let mut v = serde_json::json!({"buffer": 0, "byteOffset": off, "byteLength": len});
-            if let Some(t) = target {
-                v["target"] = t.into();
-            }
-            v
-        })
-        .collect();
+    let buffer_views = buffer_views_json(&views);
     let (lo, hi) = crate::mesh::bounds_of(&pos);
     let json = serde_json::json!({
         "asset": {"version": "2.0", "generator": format!("aokit {}", env!("CARGO_PKG_VERSION"))},
