@@ -426,14 +426,7 @@ fn denoise_lowers_the_error_of_a_noisy_bake() {
     let truth = bake("1024", false, "truth.png");
     let noisy = bake("16", false, "noisy.png");
     let clean = bake("16", true, "clean.png");
-    let rmse = |v: &[f32]| {
-        (v.iter()
-            .zip(&truth)
-            .map(|(a, b)| (a - b).powi(2))
-            .sum::<f32>()
-            / v.len() as f32)
-            .sqrt()
-    };
+    let rmse = |v: &[f32]| aokit::eval::metrics::error_stats(v, &truth, None).rmse;
     let (before, after) = (rmse(&noisy), rmse(&clean));
     assert!(
         after < 0.7 * before,

@@ -1,6 +1,7 @@
 //! Surface elements (Bunnell): the shadow term's closed form, passes, the hierarchy against
 //! brute force, inside a closed sphere, degenerate input, and moving vertices.
 
+use aokit::eval::metrics::error_stats;
 use aokit::mesh::io::load;
 use aokit::mesh::shapes::uv_sphere;
 use aokit::method::{no_progress, Params, Receivers};
@@ -172,14 +173,7 @@ fn pass_two_corrects_double_shadowing() {
 fn hierarchy_agrees_with_brute_force() {
     let scene = asset("spot.obj");
     let brute = run(&scene, "brute=true,passes=2,combine=last");
-    let rmse = |v: &[f32]| {
-        (v.iter()
-            .zip(&brute)
-            .map(|(a, b)| (a - b).powi(2))
-            .sum::<f32>()
-            / v.len() as f32)
-            .sqrt()
-    };
+    let rmse = |v: &[f32]| error_stats(v, &brute, None).rmse;
     let e2 = rmse(&run(&scene, "threshold=2,passes=2,combine=last"));
     let e16 = rmse(&run(&scene, "threshold=16,passes=2,combine=last"));
     let e1 = rmse(&run(&scene, "threshold=1,passes=2,combine=last"));
@@ -250,14 +244,7 @@ fn updates_follow_moving_vertices() {
     solver.solve();
     let mut fresh = DiscSolver::new(&twisted, &mesh.triangles, settings);
     fresh.solve();
-    let rmse = (solver
-        .visibility()
-        .iter()
-        .zip(fresh.visibility())
-        .map(|(a, b)| (a - b).powi(2))
-        .sum::<f32>()
-        / rest.len() as f32)
-        .sqrt();
+    let rmse = error_stats(solver.visibility(), fresh.visibility(), None).rmse;
     // A twist of up to ~2 radians stretches the rest-pose clusters: stated tolerance 0.04
     // (measured 0.028).
     assert!(rmse < 0.04, "refitted vs rebuilt: RMSE {rmse}");

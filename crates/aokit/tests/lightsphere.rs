@@ -1,6 +1,7 @@
 //! The light sphere (Sattler et al.): open and enclosed vertices, a sphere over a plane against
 //! its closed form, agreement with the reference on a real mesh, determinism across threads.
 
+use aokit::eval::metrics::error_stats;
 use aokit::mesh::shapes::{plane_grid, uv_sphere};
 use aokit::method::{no_progress, Params, Receivers};
 use aokit::registry;
@@ -75,22 +76,10 @@ fn agrees_with_the_reference_on_spot_and_is_deterministic() {
         "results depend on the thread count"
     );
     let reference = run(&scene, "reference", "samples=1024,seed=3");
-    let rmse = (a
-        .iter()
-        .zip(&reference)
-        .map(|(x, y)| (x - y).powi(2))
-        .sum::<f32>()
-        / a.len() as f32)
-        .sqrt();
+    let rmse = error_stats(&a, &reference, None).rmse;
     assert!(rmse < 0.02, "RMSE {rmse} against the reference");
     let coarse = run(&scene, "lightsphere", "level=1");
-    let rmse1 = (coarse
-        .iter()
-        .zip(&reference)
-        .map(|(x, y)| (x - y).powi(2))
-        .sum::<f32>()
-        / a.len() as f32)
-        .sqrt();
+    let rmse1 = error_stats(&coarse, &reference, None).rmse;
     assert!(
         rmse1 > rmse,
         "18 directions should be worse than 258: {rmse1} vs {rmse}"
