@@ -193,5 +193,7 @@ fn interpolate_vertices(
         bent_normals: None,
         covered: Some(covered),
         rays: count as u64,
+        sh_transfer: None,
+        radiance: None,
     }
 }

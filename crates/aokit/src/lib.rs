@@ -22,6 +22,7 @@
 //! ```
 
 pub mod cap;
+pub mod environment;
 pub mod error;
 pub mod eval;
 pub mod mesh;
@@ -32,6 +33,7 @@ pub mod raytrace;
 pub mod registry;
 pub mod sampling;
 pub mod scene;
+pub mod sh;
 pub mod texture;
 
 pub use error::{Error, ErrorKind, Result};

@@ -78,6 +78,12 @@ pub struct AoOutput {
     pub covered: Option<Vec<bool>>,
     /// Rays traced (primary rays included), for throughput figures.
     pub rays: u64,
+    /// Per receiver, the transfer vector of eq. 12 in SH bands 0–2 (see [`crate::sh`]), for
+    /// methods that compute it when asked.
+    pub sh_transfer: Option<Vec<crate::sh::Sh9>>,
+    /// Per receiver, linear RGB radiance of a white Lambertian surface lit by the environment
+    /// map the method was given (`environment=FILE`).
+    pub radiance: Option<Vec<Vec3>>,
 }
 
 /// Reports progress in receivers done; called from worker threads.
@@ -146,6 +152,26 @@ impl Params {
                 .find(|s| s.name == name)
                 .map(|s| s.default)
                 .expect("parameter is declared")
+        })
+    }
+
+    pub fn get_str<'a>(&'a self, name: &str, specs: &'a [ParamSpec]) -> &'a str {
+        self.raw(name, specs)
+    }
+
+    /// One of `choices`, rejecting anything else with the list in the message.
+    pub fn get_choice<'a>(
+        &self,
+        name: &str,
+        specs: &[ParamSpec],
+        choices: &[&'a str],
+    ) -> Result<&'a str> {
+        let s = self.raw(name, specs);
+        choices.iter().copied().find(|c| *c == s).ok_or_else(|| {
+            Error::parameter(format!(
+                "parameter '{name}': '{s}' is not one of {}",
+                choices.join(", ")
+            ))
         })
     }
 

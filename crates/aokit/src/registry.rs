@@ -19,6 +19,10 @@ const ENTRIES: &[Entry] = &[
         create: |p| Ok(Box::new(methods::discs::DiscAo::from_params(p)?)),
     },
     Entry {
+        info: || &methods::hemiraster::INFO,
+        create: |p| Ok(Box::new(methods::hemiraster::HemiRasterAo::from_params(p)?)),
+    },
+    Entry {
         info: || &methods::lightsphere::INFO,
         create: |p| {
             Ok(Box::new(methods::lightsphere::LightSphereAo::from_params(

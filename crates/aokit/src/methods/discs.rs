@@ -751,6 +751,8 @@ impl AoMethod for DiscAo {
             bent_normals: Some(solver.bent_normals().to_vec()),
             covered: None,
             rays: 0,
+            sh_transfer: None,
+            radiance: None,
         })
     }
 }

@@ -229,6 +229,8 @@ impl AoMethod for LightSphereAo {
             bent_normals: None,
             covered: None,
             rays: 0,
+            sh_transfer: None,
+            radiance: None,
         })
     }
 }

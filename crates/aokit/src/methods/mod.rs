@@ -1,5 +1,6 @@
 //! The AO techniques, one per file. No method imports another.
 
 pub mod discs;
+pub mod hemiraster;
 pub mod lightsphere;
 pub mod reference;

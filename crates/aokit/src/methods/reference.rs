@@ -339,6 +339,8 @@ impl AoMethod for ReferenceAo {
                     bent_normals: Some(results.iter().map(|r| r.0.bent_normal).collect()),
                     covered: Some(results.iter().map(|r| r.1).collect()),
                     rays: count as u64 + covered_n * s.samples as u64,
+                    sh_transfer: None,
+                    radiance: None,
                 })
             }
         }
@@ -384,6 +386,8 @@ impl ReferenceAo {
             bent_normals: Some(results.iter().map(|r| r.bent_normal).collect()),
             covered: None,
             rays: traced * s.samples as u64,
+            sh_transfer: None,
+            radiance: None,
         }
     }
 }

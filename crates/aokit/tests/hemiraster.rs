@@ -1,0 +1,289 @@
+//! Hemispherical rasterization (Kautz et al.): single triangles against Lambert's closed form
+//! (above and across the tangent plane), convergence with the mask size, open and enclosed
+//! vertices, a sphere over a plane, the SH transfer vector on cases with known answers,
+//! environment lighting, agreement with the reference on a real mesh, thread independence.
+
+use aokit::eval::metrics::error_stats;
+use aokit::mesh::shapes::{plane_grid, uv_sphere};
+use aokit::mesh::Mesh;
+use aokit::method::{no_progress, AoOutput, Params, Receivers};
+use aokit::registry;
+use aokit::scene::Scene;
+use aokit::sh;
+use glam::Vec3;
+
+fn run(scene: &Scene, method: &str, params: &str) -> AoOutput {
+    let mut m = registry::create(method, &Params::parse_list(params).unwrap()).unwrap();
+    m.prepare(scene).unwrap();
+    m.evaluate(&Receivers::Vertices, &no_progress).unwrap()
+}
+
+fn at_point(scene: &Scene, params: &str, p: Vec3, n: Vec3) -> AoOutput {
+    let mut m = registry::create("hemiraster", &Params::parse_list(params).unwrap()).unwrap();
+    m.prepare(scene).unwrap();
+    m.evaluate(
+        &Receivers::Points {
+            positions: &[p],
+            normals: &[n],
+        },
+        &no_progress,
+    )
+    .unwrap()
+}
+
+fn triangle_scene(t: [Vec3; 3]) -> Scene {
+    let (mesh, stats) = Mesh::from_parts(t.to_vec(), vec![[0, 1, 2]], None, None).unwrap();
+    Scene::from_mesh(mesh, stats)
+}
+
+/// Cosine-weighted occlusion of a polygon seen from the origin with normal +z: Lambert's
+/// formula `1/(2π) Σ θ_i (γ_i · z)` over the polygon clipped at z = 0 (the clip is done here,
+/// in the closed form — the method does not clip).
+fn lambert_occlusion(poly: &[Vec3]) -> f32 {
+    let mut clipped = Vec::new();
+    for i in 0..poly.len() {
+        let (a, b) = (poly[i], poly[(i + 1) % poly.len()]);
+        if a.z >= 0.0 {
+            clipped.push(a);
+        }
+        if (a.z >= 0.0) != (b.z >= 0.0) {
+            let t = a.z / (a.z - b.z);
+            clipped.push(a + (b - a) * t);
+        }
+    }
+    let mut sum = 0.0f64;
+    for i in 0..clipped.len() {
+        let (a, b) = (
+            clipped[i].as_dvec3().normalize(),
+            clipped[(i + 1) % clipped.len()].as_dvec3().normalize(),
+        );
+        let theta = a.dot(b).clamp(-1.0, 1.0).acos();
+        let g = a.cross(b);
+        if g.length() > 0.0 {
+            sum += theta * g.normalize().z;
+        }
+    }
+    (sum.abs() / (2.0 * std::f64::consts::PI)) as f32
+}
+
+#[test]
+fn single_triangles_match_lamberts_formula_and_converge_with_the_mask() {
+    let triangles = [
+        [
+            Vec3::new(-1.0, -1.0, 1.0),
+            Vec3::new(1.5, -0.5, 1.2),
+            Vec3::new(0.2, 1.5, 0.8),
+        ],
+        // Across the tangent plane: the method must cover only the part above it.
+        [
+            Vec3::new(-3.0, 0.3, -1.0),
+            Vec3::new(3.0, 0.5, -0.5),
+            Vec3::new(0.0, 1.0, 2.0),
+        ],
+        // Large, close, and off to the side.
+        [
+            Vec3::new(0.5, -5.0, 0.2),
+            Vec3::new(0.6, 5.0, 0.3),
+            Vec3::new(6.0, 0.0, 4.0),
+        ],
+        // Small and far: a few pixels.
+        [
+            Vec3::new(2.0, 2.0, 3.0),
+            Vec3::new(2.4, 2.0, 3.1),
+            Vec3::new(2.1, 2.5, 3.0),
+        ],
+    ];
+    let mut mean_error = Vec::new();
+    for mask in [16, 32, 64] {
+        let mut sum = 0.0;
+        for t in triangles {
+            let want = lambert_occlusion(&t);
+            let got = 1.0
+                - at_point(
+                    &triangle_scene(t),
+                    &format!("mask={mask}"),
+                    Vec3::ZERO,
+                    Vec3::Z,
+                )
+                .visibility[0];
+            let tolerance = 2.0 / mask as f32; // about a ring of pixels along the outline
+            assert!(
+                (got - want).abs() < tolerance,
+                "mask {mask}: occlusion {got} vs Lambert {want} for {t:?}"
+            );
+            sum += (got - want).abs();
+        }
+        mean_error.push(sum / triangles.len() as f32);
+    }
+    assert!(
+        mean_error[2] < mean_error[0],
+        "error must fall with the mask size: {mean_error:?}"
+    );
+    assert!(mean_error[2] < 0.01, "{mean_error:?}");
+}
+
+#[test]
+fn open_plane_is_open_and_a_closed_room_is_dark() {
+    let plane = Scene::from_meshes(vec![plane_grid(Vec3::ZERO, 1.0, 8)]);
+    assert!(run(&plane, "hemiraster", "")
+        .visibility
+        .iter()
+        .all(|&x| x == 1.0));
+    // Every interior floor vertex of a closed room: shared edges leave no cracks. (Vertices on
+    // the walls' lines are not enclosed: the walls' planes pass through them.)
+    let inside = Scene::from_meshes(aokit::mesh::shapes::room(Vec3::new(2.0, 1.0, 2.0), 10));
+    for params in ["near_radius=inf", "", "near_radius=0.02"] {
+        let v = run(&inside, "hemiraster", params).visibility;
+        let worst = (1..10)
+            .flat_map(|j| (1..10).map(move |i| j * 11 + i))
+            .map(|k| v[k])
+            .fold(0.0, f32::max);
+        assert!(
+            worst < 0.01,
+            "{params}: a floor vertex sees {worst} of the sky"
+        );
+    }
+}
+
+/// The centre of a plane under a sphere of radius r at height h: V = 1 − r²/h², with the full
+/// mesh everywhere and with the far field (the sphere then lies in the simplified part).
+#[test]
+fn sphere_over_a_plane_matches_the_closed_form() {
+    let (r, h) = (0.5f32, 1.5f32);
+    let scene = Scene::from_meshes(vec![
+        plane_grid(Vec3::ZERO, 6.0, 24),
+        uv_sphere(Vec3::new(0.0, h, 0.0), r, 48, 96),
+    ]);
+    let want = 1.0 - (r * r) / (h * h);
+    for (params, tolerance) in [
+        ("mask=64,near_radius=inf", 0.005),
+        ("near_radius=inf", 0.01),
+        ("", 0.02),
+    ] {
+        let got = run(&scene, "hemiraster", params).visibility[12 * 25 + 12];
+        assert!(
+            (got - want).abs() < tolerance,
+            "{params}: {got} vs closed form {want}"
+        );
+    }
+}
+
+/// The transfer vector of eq. 12 against closed forms: an open receiver has the clamped
+/// cosine's coefficients; behind a wall blocking the half-space x < 0, T₀ halves and the band-1
+/// x coefficient is `y₁·(2/3)/π` (∫ of z·x over the quarter sphere x, z > 0 is 2/3).
+#[test]
+fn sh_transfer_has_the_known_answers() {
+    let floor = triangle_scene([
+        Vec3::new(-1.0, -1.0, -1.0),
+        Vec3::new(1.0, -1.0, -1.0),
+        Vec3::new(0.0, 1.0, -1.0),
+    ]);
+    for mode in ["full", "grey"] {
+        let out = at_point(&floor, &format!("sh={mode}"), Vec3::ZERO, Vec3::Z);
+        let t = out.sh_transfer.unwrap()[0];
+        let want = sh::unoccluded_transfer(Vec3::Z);
+        for k in 0..sh::COEFFICIENTS {
+            assert!(
+                (t[k] - want[k]).abs() < 0.005,
+                "{mode}: T{k} {} vs {}",
+                t[k],
+                want[k]
+            );
+        }
+    }
+    let big = 100.0;
+    let (wall, stats) = Mesh::from_parts(
+        vec![
+            Vec3::new(-1e-3, -big, -1.0),
+            Vec3::new(-1e-3, big, -1.0),
+            Vec3::new(-1e-3, big, big),
+            Vec3::new(-1e-3, -big, big),
+        ],
+        vec![[0, 1, 2], [0, 2, 3]],
+        None,
+        None,
+    )
+    .unwrap();
+    let wall = Scene::from_mesh(wall, stats);
+    let out = at_point(&wall, "sh=full", Vec3::ZERO, Vec3::Z);
+    assert!(
+        (out.visibility[0] - 0.5).abs() < 0.005,
+        "{}",
+        out.visibility[0]
+    );
+    let t = out.sh_transfer.unwrap()[0];
+    let c0 = 0.282_094_8f32;
+    let c1 = 0.488_602_5f32;
+    assert!((t[0] - 0.5 * c0).abs() < 0.002, "T0 {}", t[0]);
+    let want_x = c1 * (2.0 / 3.0) / std::f32::consts::PI;
+    assert!((t[3] - want_x).abs() < 0.003, "T3 {} vs {want_x}", t[3]);
+    // The bent normal leans away from the wall: (2/3)/(π/2)... its x is positive, y zero.
+    let bent = out.bent_normals.unwrap()[0];
+    assert!(bent.x > 0.3 && bent.y.abs() < 0.01, "{bent}");
+}
+
+/// Lit by a white sky over a black ground (an equirectangular PNG): an open upward floor
+/// gives radiance 1; under a sphere the radiance drops by the occluded part.
+#[test]
+fn environment_lighting_through_sh() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("sky.png");
+    let (w, h) = (64u32, 32u32);
+    let img = image::RgbImage::from_fn(w, h, |_, y| {
+        if y < h / 2 {
+            image::Rgb([255, 255, 255])
+        } else {
+            image::Rgb([0, 0, 0])
+        }
+    });
+    img.save(&path).unwrap();
+    let plane = Scene::from_meshes(vec![plane_grid(Vec3::ZERO, 1.0, 4)]);
+    let params = format!("environment={}", path.display());
+    let out = run(&plane, "hemiraster", &params);
+    let radiance = out.radiance.unwrap();
+    assert!(
+        radiance
+            .iter()
+            .all(|c| (c.x - 1.0).abs() < 0.02 && (c.x - c.z).abs() < 1e-5),
+        "{:?}",
+        radiance[0]
+    );
+    // A missing map is a one-line error naming the file.
+    let e = registry::create(
+        "hemiraster",
+        &Params::new().with("environment", "/nonexistent/sky.hdr"),
+    )
+    .err()
+    .unwrap();
+    assert!(e.to_string().contains("/nonexistent/sky.hdr"), "{e}");
+}
+
+#[test]
+fn agrees_with_the_reference_on_spot_and_is_deterministic() {
+    let scene = aokit::mesh::io::load(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/spot.obj"),
+    )
+    .unwrap();
+    let hr = |threads: usize, params: &'static str| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| run(&scene, "hemiraster", params).visibility)
+    };
+    let (a, b) = (hr(1, ""), hr(2, ""));
+    assert!(
+        a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()),
+        "results depend on the thread count"
+    );
+    let reference = run(&scene, "reference", "samples=1024,seed=3").visibility;
+    let rmse = error_stats(&a, &reference, None).rmse;
+    assert!(rmse < 0.02, "RMSE {rmse} against the reference");
+    let full = error_stats(&hr(2, "near_radius=inf"), &reference, None).rmse;
+    assert!(full < 0.02, "full mesh: RMSE {full}");
+    let coarse = error_stats(&hr(2, "mask=16"), &reference, None).rmse;
+    assert!(
+        coarse > rmse,
+        "16² masks should be worse than 32²: {coarse} vs {rmse}"
+    );
+}
