@@ -16,11 +16,23 @@
 //! `bias · texel · (1 + tan θ)` of the map's nearest surface (θ the angle between `n_i` and
 //! `l_j`; the tangent is capped at 10): a constant texel-sized offset plus a slope-scaled one.
 //!
+//! Environment lighting (§3.3.3, 4): with `environment=FILE` (an equirectangular PNG, JPEG or
+//! HDR, +Y up) each direction carries `I_j`, the map averaged over the cap of solid angle `w_j`
+//! around `l_j` — the map blurred to the footprint of one direction — and the vertex radiance of
+//! a white Lambertian surface is `1/π · Σ_j w_j · V_ij · max(0, n_i·l_j) · I_j` (ERRATA eq. 13).
+//!
+//! Progressive refinement (§3.3.3, 3): subdivision level L's directions begin with level L−1's
+//! (subdivision appends midpoints), so [`Progressive`] keeps each rendered direction's vertex
+//! visibility bits and, when asked for a finer level on a resting mesh, renders only the new
+//! directions; [`Progressive::moved`] discards them when the mesh moves. Its result at a level
+//! is bit-identical to a direct evaluation at that level (tested).
+//!
 //! Deviations: occlusion queries of 2004 are replaced by depth maps (as MeshLab does); the
 //! `max_distance` of eq. 1 cannot be honoured by a depth map, which keeps only the surface
 //! nearest the light, so the method is unbounded (it declares no `max_distance`). Vertices that
 //! no face uses get 1.
 
+use crate::environment::Environment;
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::method::{
@@ -31,6 +43,7 @@ use crate::scene::Scene;
 use glam::Vec3;
 use rayon::prelude::*;
 use std::collections::BTreeMap;
+use std::path::PathBuf;
 
 const PARAMS: &[ParamSpec] = &[
     ParamSpec {
@@ -47,6 +60,11 @@ const PARAMS: &[ParamSpec] = &[
         name: "bias",
         default: "1.5",
         help: "depth bias in texels (plus the slope-scaled part)",
+    },
+    ParamSpec {
+        name: "environment",
+        default: "",
+        help: "equirectangular map (PNG, JPEG or HDR) to light the vertices with, blurred per direction",
     },
 ];
 
@@ -111,6 +129,8 @@ pub struct LightSphereAo {
     pub level: u32,
     pub resolution: u32,
     pub bias: f32,
+    pub environment: Option<PathBuf>,
+    map: Option<Environment>,
     mesh: Option<Mesh>,
 }
 
@@ -134,10 +154,20 @@ impl LightSphereAo {
                 "bias must be a finite non-negative number",
             ));
         }
+        let env = p.get_str("environment", PARAMS);
+        let (environment, map) = if env.is_empty() {
+            (None, None)
+        } else {
+            let path = PathBuf::from(env);
+            let map = Environment::load(&path)?;
+            (Some(path), Some(map))
+        };
         Ok(LightSphereAo {
             level: level as u32,
             resolution: resolution as u32,
             bias,
+            environment,
+            map,
             mesh: None,
         })
     }
@@ -157,6 +187,13 @@ impl AoMethod for LightSphereAo {
             ("level".into(), self.level.to_string()),
             ("resolution".into(), self.resolution.to_string()),
             ("bias".into(), self.bias.to_string()),
+            (
+                "environment".into(),
+                self.environment
+                    .as_ref()
+                    .map(|p| p.display().to_string())
+                    .unwrap_or_default(),
+            ),
         ])
     }
 
@@ -179,59 +216,230 @@ impl AoMethod for LightSphereAo {
             .as_ref()
             .ok_or_else(|| Error::parameter("lightsphere: evaluate() before prepare()"))?;
         let (dirs, weights) = octahedron_directions(self.level);
-        let (lo, hi) = mesh.bounds();
-        let centre = (lo + hi) * 0.5;
-        let radius = (hi - lo).length() * 0.5 * 1.01;
-        let n = mesh.vertex_count();
-        let chunks: Vec<Vec<f32>> = dirs
+        let radiances = self
+            .map
+            .as_ref()
+            .map(|m| direction_radiances(m, &dirs, &weights));
+        let renderer = Renderer::new(mesh, self.resolution, self.bias);
+        let sums: Vec<ChunkSum> = dirs
             .par_chunks(DIRECTIONS_PER_TASK)
-            .zip(weights.par_chunks(DIRECTIONS_PER_TASK))
-            .map(|(ds, ws)| {
-                let mut sum = vec![0f32; n];
-                let mut map = DepthMap::new(self.resolution, ds[0], centre, radius);
-                let mut projected = Vec::with_capacity(n);
-                for (&l, &w) in ds.iter().zip(ws) {
-                    map.reset(l, centre, radius);
-                    map.rasterize(&mesh.positions, &mesh.triangles, &mut projected);
-                    for ((s, &p), &nrm) in sum.iter_mut().zip(&mesh.positions).zip(&mesh.normals) {
-                        let c = nrm.dot(l);
-                        if c <= 0.0 {
-                            continue;
-                        }
-                        let tan = ((1.0 - c * c).max(0.0).sqrt() / c).min(10.0);
-                        let slack = self.bias * map.texel * (1.0 + tan);
-                        if p.dot(l) + slack >= map.nearest_height(p) {
-                            *s += w * c;
-                        }
-                    }
-                }
+            .enumerate()
+            .map(|(c, ds)| {
+                let bits = renderer.render(ds);
                 progress(0);
-                sum
+                let range = c * DIRECTIONS_PER_TASK..c * DIRECTIONS_PER_TASK + ds.len();
+                chunk_sum(
+                    mesh,
+                    ds,
+                    &weights[range.clone()],
+                    &bits,
+                    radiances.as_ref().map(|r| &r[range]),
+                )
             })
             .collect();
-        let mut visibility = vec![0f32; n];
-        for c in &chunks {
-            for (v, s) in visibility.iter_mut().zip(c) {
+        progress(mesh.vertex_count() as u64);
+        Ok(finish(mesh, &sums))
+    }
+}
+
+/// The radiance each direction carries: the map averaged over its solid angle.
+fn direction_radiances(map: &Environment, dirs: &[Vec3], weights: &[f32]) -> Vec<Vec3> {
+    dirs.par_iter()
+        .zip(weights)
+        .map(|(&l, &w)| map.cap_average(l, w))
+        .collect()
+}
+
+/// Renders depth maps and tests vertices against them.
+struct Renderer<'a> {
+    mesh: &'a Mesh,
+    resolution: u32,
+    bias: f32,
+    centre: Vec3,
+    radius: f32,
+}
+
+/// One bit per vertex: set where the vertex faces the direction and passes its depth test.
+type VertexBits = Vec<u64>;
+
+impl<'a> Renderer<'a> {
+    fn new(mesh: &'a Mesh, resolution: u32, bias: f32) -> Self {
+        let (lo, hi) = mesh.bounds();
+        Renderer {
+            mesh,
+            resolution,
+            bias,
+            centre: (lo + hi) * 0.5,
+            radius: (hi - lo).length() * 0.5 * 1.01,
+        }
+    }
+
+    /// The visibility bits of each direction in `dirs`, rendered with one depth map.
+    fn render(&self, dirs: &[Vec3]) -> Vec<VertexBits> {
+        let mesh = self.mesh;
+        let n = mesh.vertex_count();
+        let mut map = DepthMap::new(self.resolution, dirs[0], self.centre, self.radius);
+        let mut projected = Vec::with_capacity(n);
+        dirs.iter()
+            .map(|&l| {
+                map.reset(l, self.centre, self.radius);
+                map.rasterize(&mesh.positions, &mesh.triangles, &mut projected);
+                let mut bits = vec![0u64; n.div_ceil(64)];
+                for (i, (&p, &nrm)) in mesh.positions.iter().zip(&mesh.normals).enumerate() {
+                    let c = nrm.dot(l);
+                    if c <= 0.0 {
+                        continue;
+                    }
+                    let tan = ((1.0 - c * c).max(0.0).sqrt() / c).min(10.0);
+                    let slack = self.bias * map.texel * (1.0 + tan);
+                    if p.dot(l) + slack >= map.nearest_height(p) {
+                        bits[i / 64] |= 1 << (i % 64);
+                    }
+                }
+                bits
+            })
+            .collect()
+    }
+}
+
+/// Per vertex, `Σ_j w_j V_ij max(0, n_i·l_j)` over one chunk of directions, and the same
+/// weighted by the directions' radiances when there is an environment.
+struct ChunkSum {
+    visibility: Vec<f32>,
+    radiance: Option<Vec<Vec3>>,
+}
+
+fn chunk_sum(
+    mesh: &Mesh,
+    dirs: &[Vec3],
+    weights: &[f32],
+    bits: &[VertexBits],
+    radiances: Option<&[Vec3]>,
+) -> ChunkSum {
+    let n = mesh.vertex_count();
+    let mut visibility = vec![0f32; n];
+    let mut radiance = radiances.map(|_| vec![Vec3::ZERO; n]);
+    for (j, ((&l, &w), b)) in dirs.iter().zip(weights).zip(bits).enumerate() {
+        for (word_index, &word) in b.iter().enumerate() {
+            let mut word = word;
+            while word != 0 {
+                let i = word_index * 64 + word.trailing_zeros() as usize;
+                word &= word - 1;
+                let c = w * mesh.normals[i].dot(l);
+                visibility[i] += c;
+                if let (Some(r), Some(e)) = (radiance.as_mut(), radiances) {
+                    r[i] += e[j] * c;
+                }
+            }
+        }
+    }
+    ChunkSum {
+        visibility,
+        radiance,
+    }
+}
+
+/// Adds the chunks in order (so the result does not depend on how they were scheduled) and
+/// normalizes by π.
+fn finish(mesh: &Mesh, sums: &[ChunkSum]) -> AoOutput {
+    let n = mesh.vertex_count();
+    let mut visibility = vec![0f32; n];
+    let mut radiance = sums
+        .first()
+        .and_then(|s| s.radiance.as_ref())
+        .map(|_| vec![Vec3::ZERO; n]);
+    for c in sums {
+        for (v, s) in visibility.iter_mut().zip(&c.visibility) {
+            *v += *s;
+        }
+        if let (Some(r), Some(cr)) = (radiance.as_mut(), c.radiance.as_ref()) {
+            for (v, s) in r.iter_mut().zip(cr) {
                 *v += *s;
             }
         }
-        for (v, nrm) in visibility.iter_mut().zip(&mesh.normals) {
-            *v = if *nrm == Vec3::ZERO {
-                1.0
+    }
+    let open = |nrm: Vec3| nrm == Vec3::ZERO;
+    for (v, &nrm) in visibility.iter_mut().zip(&mesh.normals) {
+        *v = if open(nrm) {
+            1.0
+        } else {
+            (*v / std::f32::consts::PI).clamp(0.0, 1.0)
+        };
+    }
+    if let Some(r) = radiance.as_mut() {
+        for (v, &nrm) in r.iter_mut().zip(&mesh.normals) {
+            *v = if open(nrm) {
+                Vec3::ZERO
             } else {
-                (*v / std::f32::consts::PI).clamp(0.0, 1.0)
+                (*v / std::f32::consts::PI).max(Vec3::ZERO)
             };
         }
-        progress(n as u64);
-        Ok(AoOutput {
-            visibility,
-            std_error: None,
-            bent_normals: None,
-            covered: None,
-            rays: 0,
-            sh_transfer: None,
-            radiance: None,
-        })
+    }
+    AoOutput {
+        visibility,
+        std_error: None,
+        bent_normals: None,
+        covered: None,
+        rays: 0,
+        sh_transfer: None,
+        radiance,
+    }
+}
+
+/// Progressive refinement of the light sphere on one mesh (§3.3.3, 3): coarse while the mesh
+/// moves, finer when it rests, rendering each direction once per pose.
+pub struct Progressive {
+    pub resolution: u32,
+    pub bias: f32,
+    /// Visibility bits of the directions rendered since the mesh last moved, in direction order.
+    bits: Vec<VertexBits>,
+    /// Depth maps rendered in all, for cost accounting.
+    pub rendered: usize,
+}
+
+impl Progressive {
+    pub fn new(resolution: u32, bias: f32) -> Self {
+        Progressive {
+            resolution,
+            bias,
+            bits: Vec::new(),
+            rendered: 0,
+        }
+    }
+
+    /// The mesh moved or deformed: what was rendered no longer holds.
+    pub fn moved(&mut self) {
+        self.bits.clear();
+    }
+
+    /// Directions rendered for the current pose.
+    pub fn directions_done(&self) -> usize {
+        self.bits.len()
+    }
+
+    /// Visibility (and nothing else) at subdivision `level` for `mesh`, rendering only the
+    /// directions of that level not rendered since the last [`Progressive::moved`].
+    pub fn evaluate(&mut self, mesh: &Mesh, level: u32) -> Vec<f32> {
+        let (dirs, weights) = octahedron_directions(level);
+        if self.bits.len() < dirs.len() {
+            let renderer = Renderer::new(mesh, self.resolution, self.bias);
+            // Each depth map is cleared per direction, so bits do not depend on grouping.
+            let fresh: Vec<Vec<VertexBits>> = dirs[self.bits.len()..]
+                .par_chunks(DIRECTIONS_PER_TASK)
+                .map(|ds| renderer.render(ds))
+                .collect();
+            self.rendered += dirs.len() - self.bits.len();
+            self.bits.extend(fresh.into_iter().flatten());
+        }
+        let sums: Vec<ChunkSum> = dirs
+            .par_chunks(DIRECTIONS_PER_TASK)
+            .enumerate()
+            .map(|(c, ds)| {
+                let range = c * DIRECTIONS_PER_TASK..c * DIRECTIONS_PER_TASK + ds.len();
+                chunk_sum(mesh, ds, &weights[range.clone()], &self.bits[range], None)
+            })
+            .collect();
+        finish(mesh, &sums).visibility
     }
 }
 
@@ -250,6 +458,13 @@ mod tests {
                 "level {level}: Σw = {total}"
             );
             assert!(d.iter().all(|v| (v.length() - 1.0).abs() < 1e-5));
+        }
+        // Subdivision appends: each level's directions begin with the previous level's, which
+        // is what lets progressive refinement reuse them.
+        for level in 1..5 {
+            let (coarse, _) = octahedron_directions(level - 1);
+            let (fine, _) = octahedron_directions(level);
+            assert_eq!(&fine[..coarse.len()], &coarse[..]);
         }
         // The weighted cosine lobe integrates to π, which makes an open vertex exactly 1.
         let (d, w) = octahedron_directions(4);
