@@ -139,12 +139,12 @@ pub fn write_output(
     )
 }
 
-/// Runs `method` on the scene's vertices: the summary, the values and the world-space mesh.
+/// Runs `method` on the scene's vertices: the summary, its output and the world-space mesh.
 pub fn compute(
     scene: &aokit::scene::Scene,
     method: &mut dyn aokit::method::AoMethod,
     quiet: bool,
-) -> anyhow::Result<(BakeSummary, Vec<f32>, aokit::mesh::Mesh)> {
+) -> anyhow::Result<(BakeSummary, aokit::method::AoOutput, aokit::mesh::Mesh)> {
     let t = Instant::now();
     method.prepare(scene)?;
     let prepare_seconds = t.elapsed().as_secs_f64();
@@ -175,7 +175,7 @@ pub fn compute(
         method: method.info().name.to_string(),
         params: method.params(),
     };
-    Ok((summary, out.visibility, mesh))
+    Ok((summary, out, mesh))
 }
 
 fn bake_scene(
@@ -186,8 +186,14 @@ fn bake_scene(
     quantity: Quantity,
     quiet: bool,
 ) -> anyhow::Result<BakeSummary> {
-    let (summary, values, mesh) = compute(scene, method, quiet)?;
-    write_values(output, kind, &mesh, &values, quantity)?;
+    let (summary, out, mesh) = compute(scene, method, quiet)?;
+    match &out.radiance {
+        Some(rgb) => match kind {
+            OutputKind::Ply => aokit::mesh::io::write_ply_rgb(output, &mesh, rgb)?,
+            OutputKind::Gltf => aokit::mesh::io::write_gltf_rgb(output, &mesh, rgb)?,
+        },
+        None => write_values(output, kind, &mesh, &out.visibility, quantity)?,
+    }
     Ok(summary)
 }
 

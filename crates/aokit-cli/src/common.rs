@@ -28,6 +28,14 @@ pub struct AoOptions {
     /// Write occlusion (eq. 1 itself, 1 = blocked) instead of visibility (1 = open).
     #[arg(long)]
     pub invert: bool,
+    /// A named parameter set of the method (see `aokit methods`); `--params` override it.
+    #[arg(long)]
+    pub preset: Option<String>,
+    /// Light the vertices with this equirectangular map (PNG, JPEG or HDR; +Y up) and write
+    /// the radiance of a white Lambertian surface as vertex colours (methods with an
+    /// `environment` parameter: lightsphere, hemiraster).
+    #[arg(long)]
+    pub environment: Option<std::path::PathBuf>,
 }
 
 fn parse_distance(s: &str) -> Result<f32, String> {
@@ -64,6 +72,15 @@ impl AoOptions {
         }
         if declares("seed") {
             p = p.with("seed", self.seed);
+        }
+        if let Some(name) = &self.preset {
+            p.0.extend(info.preset(name)?.0);
+        }
+        if let Some(env) = &self.environment {
+            if !declares("environment") {
+                anyhow::bail!("--environment: method '{method}' does not light with an environment (lightsphere and hemiraster do)");
+            }
+            p = p.with("environment", env.display());
         }
         for (k, v) in &extra.0 {
             p.0.insert(k.clone(), v.clone());

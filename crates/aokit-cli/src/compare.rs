@@ -1,7 +1,7 @@
 //! `aokit compare`: methods against a high-sample reference on the same vertices.
 
 use crate::common;
-use aokit::eval::compare::{compare_vertices, default_rows, RowSpec};
+use aokit::eval::compare::{compare_vertices, default_rows, row, RowSpec};
 use aokit::method::Params;
 use std::path::PathBuf;
 
@@ -9,8 +9,8 @@ use std::path::PathBuf;
 pub struct CompareArgs {
     /// Input mesh (.obj, .ply, .gltf, .glb).
     pub input: PathBuf,
-    /// Rows to run: `method[:name=value;name=value]`, comma-separated. Default: the reference
-    /// at 16, 64 and 256 samples.
+    /// Rows to run: `method[@preset][:name=value;name=value]`, comma-separated (presets: `aokit
+    /// methods`). Default: every method's comparison presets.
     #[arg(long)]
     pub methods: Option<String>,
     /// Samples of the reference the rows are judged against.
@@ -30,35 +30,17 @@ pub struct CompareArgs {
     pub quiet: bool,
 }
 
-/// Parses `reference:samples=16;seed=3,reference` into rows.
+/// Parses `reference:samples=16;seed=3,lightsphere@258x512,hemiraster` into rows.
 fn parse_rows(s: &str, max_distance: f32, seed: u64) -> anyhow::Result<Vec<RowSpec>> {
     let mut rows = Vec::new();
     for item in s.split(',').map(str::trim).filter(|s| !s.is_empty()) {
-        let (name, rest) = item.split_once(':').unwrap_or((item, ""));
-        let info = aokit::registry::methods()
-            .into_iter()
-            .find(|m| m.name == name);
-        let mut params = Params::new();
-        if let Some(info) = info {
-            if info.params.iter().any(|p| p.name == "max_distance") {
-                params = params.with("max_distance", max_distance);
-            }
-            if info.params.iter().any(|p| p.name == "seed") {
-                params = params.with("seed", seed);
-            }
-        }
-        for (k, v) in Params::parse_list(&rest.replace(';', ","))?.0 {
-            params.0.insert(k, v);
-        }
-        rows.push(RowSpec {
-            method: name.to_string(),
-            preset: if rest.is_empty() {
-                "default".into()
-            } else {
-                rest.to_string()
-            },
-            params,
-        });
+        let (head, rest) = item.split_once(':').unwrap_or((item, ""));
+        let (name, preset) = match head.split_once('@') {
+            Some((n, p)) => (n, Some(p)),
+            None => (head, None),
+        };
+        let extra = Params::parse_list(&rest.replace(';', ","))?;
+        rows.push(row(name, preset, &extra, max_distance, seed)?);
     }
     if rows.is_empty() {
         anyhow::bail!("--methods lists no method");

@@ -51,7 +51,8 @@ pub fn run(a: DemoArgs) -> anyhow::Result<()> {
     let png = a.output.join("demo.png");
     let mut method =
         aokit::registry::create("reference", &a.ao.params_for("reference", &Params::new())?)?;
-    let (s, values, mesh) = crate::bake::compute(&scene, method.as_mut(), a.ao.quiet)?;
+    let (s, out, mesh) = crate::bake::compute(&scene, method.as_mut(), a.ao.quiet)?;
+    let values = out.visibility;
     crate::bake::write_output(&ply, &mesh, &values, &a.ao)?;
     crate::bake::write_output(&glb, &mesh, &values, &a.ao)?;
     let (w, h) = (800, 600);

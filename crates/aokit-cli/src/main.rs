@@ -59,6 +59,18 @@ fn run() -> anyhow::Result<()> {
                 for p in m.params {
                     println!("  {}={}  {}", p.name, p.default, p.help);
                 }
+                let presets: Vec<String> = m
+                    .presets
+                    .iter()
+                    .map(|p| {
+                        let star = if p.compare { "*" } else { "" };
+                        format!("{}{star} ({})", p.name, p.params)
+                    })
+                    .collect();
+                println!(
+                    "  presets (* = compared by default): {}",
+                    presets.join(", ")
+                );
             }
             Ok(())
         }

@@ -68,6 +68,9 @@ pub fn run(a: RenderArgs) -> anyhow::Result<()> {
     a.ao.setup_threads()?;
     check_png(&a.output)?;
     check_size(a.width, a.height)?;
+    if a.ao.environment.is_some() {
+        anyhow::bail!("--environment writes vertex colours with `aokit bake`; render draws AO");
+    }
     let params =
         a.ao.params_for(&a.method, &Params::parse_list(&a.params)?)?;
     registry::create(&a.method, &params)?;

@@ -113,11 +113,18 @@ pub fn run(a: &BakeArgs) -> anyhow::Result<()> {
     {
         anyhow::bail!("--orm packs AO into a glTF input's ORM texture: it needs a .gltf/.glb input and -o OUT.glb");
     }
-    if a.method != "reference" {
+    let info = aokit::registry::info(&a.method)?;
+    if !info
+        .receivers
+        .contains(&aokit::method::ReceiverKind::Points)
+    {
         anyhow::bail!(
-            "texture baking uses the reference; --method {} has no texel receivers",
+            "texture baking needs a method that takes point receivers; --method {} does not (reference and hemiraster do)",
             a.method
         );
+    }
+    if a.ao.environment.is_some() {
+        anyhow::bail!("--environment writes vertex colours; it does not apply to --texture");
     }
     let input_format = io::Format::from_path(&a.input)?;
     let start = Instant::now();
@@ -126,12 +133,12 @@ pub fn run(a: &BakeArgs) -> anyhow::Result<()> {
     let mesh = scene.world_mesh();
     let layout = TexelLayout::new(&mesh, size, t.supersample).map_err(|e| e.with_path(&a.input))?;
 
-    // The rays of a texel are shared among its sample points.
+    // The reference's rays of a texel are shared among its sample points.
     let per_point = a.ao.samples.div_ceil(t.supersample * t.supersample).max(1);
     let mut ao = a.ao.clone();
     ao.samples = per_point;
-    let params = ao.params_for("reference", &Params::parse_list(&a.params)?)?;
-    let mut method = aokit::registry::create("reference", &params)?;
+    let params = ao.params_for(&a.method, &Params::parse_list(&a.params)?)?;
+    let mut method = aokit::registry::create(&a.method, &params)?;
     let t0 = Instant::now();
     method.prepare(&scene)?;
     let prepare_s = t0.elapsed().as_secs_f64();

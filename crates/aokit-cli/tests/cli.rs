@@ -143,11 +143,30 @@ fn bake_to_glb_render_and_compare_a_small_scene() {
     assert_eq!(j["receivers"], 12, "4 ground and 8 box vertices, all used");
     assert_eq!(j["reference"]["samples"], 1024);
     let rows = j["rows"].as_array().unwrap();
-    // The reference at 16, 64, 256 samples, then the disc method's three presets.
-    assert_eq!(rows.len(), 6);
-    assert!(rows[3..]
-        .iter()
-        .all(|r| r["method"] == "discs" && r["rmse"].as_f64().unwrap() < 0.2));
+    // Every method's comparison presets: the reference at 16, 64, 256 samples, then three
+    // each for discs, hemiraster and the light sphere.
+    let methods: Vec<&str> = rows.iter().map(|r| r["method"].as_str().unwrap()).collect();
+    assert_eq!(
+        methods,
+        [
+            "reference",
+            "reference",
+            "reference",
+            "discs",
+            "discs",
+            "discs",
+            "hemiraster",
+            "hemiraster",
+            "hemiraster",
+            "lightsphere",
+            "lightsphere",
+            "lightsphere"
+        ]
+    );
+    assert!(
+        rows[3..].iter().all(|r| r["rmse"].as_f64().unwrap() < 0.2),
+        "{rows:?}"
+    );
     let rmse: Vec<f64> = rows.iter().map(|r| r["rmse"].as_f64().unwrap()).collect();
     // More samples, less error: 16 → 256 spp should cut the RMSE by well over half.
     assert!(rmse[2] < rmse[0] * 0.5, "{rmse:?}");
@@ -446,6 +465,123 @@ fn discs_bake_and_render() {
         png.to_str().unwrap(),
         "--method",
         "nope",
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+}
+
+/// Presets, environment lighting into vertex colours, `method@preset` rows in compare, and
+/// texture baking with a non-reference method that takes point receivers.
+#[test]
+fn presets_environment_and_hemiraster_textures() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = small_scene(&dir);
+    let out = p(&dir, "h.ply");
+    let r = aokit(&[
+        "bake",
+        &scene,
+        "--method",
+        "hemiraster",
+        "--preset",
+        "m16",
+        "--json",
+        "--quiet",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let j: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+    assert_eq!(j["params"]["mask"], "16");
+    let r = aokit(&[
+        "bake",
+        &scene,
+        "--method",
+        "hemiraster",
+        "--preset",
+        "m17",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("unknown preset 'm17'"));
+
+    // A white sky: vertex colours are the lit radiance, grey, at most 1.
+    let sky = p(&dir, "sky.png");
+    image::RgbImage::from_fn(32, 16, |_, y| {
+        image::Rgb(if y < 8 { [255; 3] } else { [0; 3] })
+    })
+    .save(&sky)
+    .unwrap();
+    for method in ["lightsphere", "hemiraster"] {
+        let lit = p(&dir, &format!("{method}.ply"));
+        let r = aokit(&[
+            "bake",
+            &scene,
+            "--method",
+            method,
+            "--environment",
+            sky.to_str().unwrap(),
+            "-q",
+            "-o",
+            lit.to_str().unwrap(),
+        ]);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        let text = std::fs::read(&lit).unwrap();
+        let header = String::from_utf8_lossy(&text[..400]);
+        assert!(header.contains("per-vertex radiance"), "{header}");
+    }
+    let r = aokit(&[
+        "bake",
+        &scene,
+        "--environment",
+        sky.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("does not light with an environment"));
+
+    let r = aokit(&[
+        "compare",
+        &scene,
+        "--reference-samples",
+        "64",
+        "--quiet",
+        "--methods",
+        "lightsphere@18x256,hemiraster@m16:plane_table=33",
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let table = String::from_utf8_lossy(&r.stdout);
+    assert!(table.contains("| lightsphere | 18x256 |"), "{table}");
+    assert!(
+        table.contains("| hemiraster | m16 plane_table=33 |"),
+        "{table}"
+    );
+
+    let png = p(&dir, "spot.png");
+    let spot = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/spot.obj");
+    let r = aokit(&[
+        "bake",
+        spot.to_str().unwrap(),
+        "--method",
+        "hemiraster",
+        "--texture",
+        "64",
+        "-q",
+        "-o",
+        png.to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let img = image::open(&png).unwrap();
+    assert_eq!((img.width(), img.height()), (64, 64));
+    let r = aokit(&[
+        "bake",
+        spot.to_str().unwrap(),
+        "--method",
+        "lightsphere",
+        "--texture",
+        "64",
+        "-o",
+        png.to_str().unwrap(),
     ]);
     assert_eq!(r.status.code(), Some(2));
 }

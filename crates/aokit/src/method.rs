@@ -55,6 +55,37 @@ pub struct MethodInfo {
     pub paper: &'static str,
     pub receivers: &'static [ReceiverKind],
     pub params: &'static [ParamSpec],
+    /// Named parameter sets (`--preset NAME`); those marked `compare` are `aokit compare`'s
+    /// default rows.
+    pub presets: &'static [Preset],
+}
+
+/// A named set of parameter values, `name=value,...`.
+#[derive(Debug, Clone, Copy)]
+pub struct Preset {
+    pub name: &'static str,
+    pub params: &'static str,
+    /// Whether `aokit compare` runs it by default.
+    pub compare: bool,
+}
+
+impl MethodInfo {
+    /// The preset `name`, or an error listing the known ones.
+    pub fn preset(&self, name: &str) -> Result<Params> {
+        let p = self
+            .presets
+            .iter()
+            .find(|p| p.name == name)
+            .ok_or_else(|| {
+                let known: Vec<_> = self.presets.iter().map(|p| p.name).collect();
+                Error::parameter(format!(
+                    "unknown preset '{name}' for method '{}' (known: {})",
+                    self.name,
+                    known.join(", ")
+                ))
+            })?;
+        Params::parse_list(p.params)
+    }
 }
 
 /// One parameter a method accepts.

@@ -37,19 +37,27 @@ pub fn methods() -> Vec<&'static MethodInfo> {
     ENTRIES.iter().map(|e| (e.info)()).collect()
 }
 
-/// Builds method `name` with `params`, rejecting unknown names and parameters.
-pub fn create(name: &str, params: &Params) -> Result<Box<dyn AoMethod>> {
-    let entry = ENTRIES
-        .iter()
-        .find(|e| (e.info)().name == name)
+/// The description of method `name`, or an error listing the known ones.
+pub fn info(name: &str) -> Result<&'static MethodInfo> {
+    methods()
+        .into_iter()
+        .find(|m| m.name == name)
         .ok_or_else(|| {
             let known: Vec<_> = methods().iter().map(|m| m.name).collect();
             Error::parameter(format!(
                 "unknown method '{name}' (known: {})",
                 known.join(", ")
             ))
-        })?;
-    let info = (entry.info)();
+        })
+}
+
+/// Builds method `name` with `params`, rejecting unknown names and parameters.
+pub fn create(name: &str, params: &Params) -> Result<Box<dyn AoMethod>> {
+    let info = info(name)?;
+    let entry = ENTRIES
+        .iter()
+        .find(|e| (e.info)().name == name)
+        .expect("info() found it");
     params.check_names(info.name, info.params)?;
     (entry.create)(params)
 }
@@ -57,6 +65,24 @@ pub fn create(name: &str, params: &Params) -> Result<Box<dyn AoMethod>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_preset_builds() {
+        for info in methods() {
+            assert!(!info.presets.is_empty(), "{} has no presets", info.name);
+            for p in info.presets {
+                let params = info.preset(p.name).unwrap();
+                assert!(
+                    create(info.name, &params).is_ok(),
+                    "{} {}",
+                    info.name,
+                    p.name
+                );
+            }
+        }
+        let e = methods()[0].preset("nope").err().unwrap();
+        assert!(e.message.contains("unknown preset 'nope'"), "{}", e.message);
+    }
 
     #[test]
     fn unknown_names_and_parameters_are_rejected() {

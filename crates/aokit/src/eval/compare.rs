@@ -44,33 +44,59 @@ pub struct CompareReport {
     pub rows: Vec<CompareRow>,
 }
 
-/// The rows `compare` runs by default: the reference at 16, 64 and 256 samples, then each
-/// method's presets. Each later method adds its presets here.
-pub fn default_rows(max_distance: f32, seed: u64) -> Vec<RowSpec> {
-    let mut rows: Vec<RowSpec> = [16u32, 64, 256]
-        .iter()
-        .map(|&n| RowSpec {
-            method: "reference".into(),
-            preset: format!("{n} spp"),
-            params: Params::new()
-                .with("samples", n)
-                .with("max_distance", max_distance)
-                .with("seed", seed),
-        })
-        .collect();
-    // Surface elements: one pass; the default (two passes, threshold 4); real time (threshold 1).
-    for (preset, params) in [
-        ("1 pass", Params::new().with("passes", 1)),
-        ("default", Params::new()),
-        ("realtime", Params::new().with("threshold", 1)),
-    ] {
-        rows.push(RowSpec {
-            method: "discs".into(),
-            preset: preset.into(),
-            params: params.with("max_distance", max_distance),
-        });
+/// A row for `method`: its preset's parameters (if any), then `extra`, with `max_distance`
+/// and `seed` given to methods that declare them.
+pub fn row(
+    method: &str,
+    preset: Option<&str>,
+    extra: &Params,
+    max_distance: f32,
+    seed: u64,
+) -> Result<RowSpec> {
+    let info = registry::info(method)?;
+    let declares = |n: &str| info.params.iter().any(|p| p.name == n);
+    let mut params = Params::new();
+    if declares("max_distance") {
+        params = params.with("max_distance", max_distance);
     }
-    rows
+    if declares("seed") {
+        params = params.with("seed", seed);
+    }
+    if let Some(name) = preset {
+        params.0.extend(info.preset(name)?.0);
+    }
+    params.0.extend(extra.0.clone());
+    let label = match (preset, extra.0.is_empty()) {
+        (Some(p), true) => p.to_string(),
+        (None, true) => "default".to_string(),
+        (p, false) => {
+            let kv: Vec<String> = extra.0.iter().map(|(k, v)| format!("{k}={v}")).collect();
+            format!(
+                "{}{}",
+                p.map_or(String::new(), |p| format!("{p} ")),
+                kv.join(";")
+            )
+        }
+    };
+    Ok(RowSpec {
+        method: method.to_string(),
+        preset: label,
+        params,
+    })
+}
+
+/// The rows `compare` runs by default: every registered method's presets marked `compare`
+/// (the reference at 16, 64 and 256 samples first), so each new method brings its own.
+pub fn default_rows(max_distance: f32, seed: u64) -> Vec<RowSpec> {
+    registry::methods()
+        .iter()
+        .flat_map(|info| {
+            info.presets.iter().filter(|p| p.compare).map(|p| {
+                row(info.name, Some(p.name), &Params::new(), max_distance, seed)
+                    .expect("registered presets are valid")
+            })
+        })
+        .collect()
 }
 
 /// Compares each row with a reference of `reference_samples` on the scene's vertices.

@@ -45,7 +45,7 @@
 
 use crate::error::{Error, Result};
 use crate::method::{
-    AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Progress, ReceiverKind, Receivers,
+    AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
 };
 use crate::scene::Scene;
 use glam::Vec3;
@@ -92,6 +92,23 @@ pub static INFO: MethodInfo = MethodInfo {
     paper: "Bunnell 2005, GPU Gems 2 ch. 14 (report §3.1); Hoberock & Jia 2007, GPU Gems 3 ch. 12",
     receivers: &[ReceiverKind::Vertices],
     params: PARAMS,
+    presets: &[
+        Preset {
+            name: "1pass",
+            params: "passes=1",
+            compare: true,
+        },
+        Preset {
+            name: "default",
+            params: "",
+            compare: true,
+        },
+        Preset {
+            name: "realtime",
+            params: "threshold=1",
+            compare: true,
+        },
+    ],
 };
 
 /// How the per-element shadow is computed.

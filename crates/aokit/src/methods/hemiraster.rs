@@ -51,7 +51,7 @@ use crate::environment::Environment;
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::method::{
-    AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Progress, ReceiverKind, Receivers,
+    AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
 };
 use crate::scene::Scene;
 use crate::sh::{self, Sh9};
@@ -104,6 +104,38 @@ pub static INFO: MethodInfo = MethodInfo {
     paper: "Kautz, Lehtinen & Aila 2004, EGSR (report §3.2)",
     receivers: &[ReceiverKind::Vertices, ReceiverKind::Points],
     params: PARAMS,
+    presets: &[
+        Preset {
+            name: "m16",
+            params: "mask=16",
+            compare: true,
+        },
+        Preset {
+            name: "m32",
+            params: "mask=32",
+            compare: true,
+        },
+        Preset {
+            name: "m64",
+            params: "mask=64",
+            compare: true,
+        },
+        Preset {
+            name: "m16-full",
+            params: "mask=16,near_radius=inf",
+            compare: false,
+        },
+        Preset {
+            name: "m32-full",
+            params: "mask=32,near_radius=inf",
+            compare: false,
+        },
+        Preset {
+            name: "m64-full",
+            params: "mask=64,near_radius=inf",
+            compare: false,
+        },
+    ],
 };
 
 /// Triangles spanning at most this many mask pixels are rasterized exactly, per pixel.

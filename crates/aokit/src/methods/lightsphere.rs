@@ -36,7 +36,7 @@ use crate::environment::Environment;
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::method::{
-    AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Progress, ReceiverKind, Receivers,
+    AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
 };
 use crate::raster::DepthMap;
 use crate::scene::Scene;
@@ -74,6 +74,68 @@ pub static INFO: MethodInfo = MethodInfo {
     paper: "Sattler, Sarlette, Zachmann & Klein 2004, VMV (report §3.3)",
     receivers: &[ReceiverKind::Vertices],
     params: PARAMS,
+    presets: &[
+        Preset {
+            name: "18x256",
+            params: "level=1,resolution=256",
+            compare: false,
+        },
+        Preset {
+            name: "18x512",
+            params: "level=1,resolution=512",
+            compare: false,
+        },
+        Preset {
+            name: "18x1024",
+            params: "level=1,resolution=1024",
+            compare: false,
+        },
+        Preset {
+            name: "66x256",
+            params: "level=2,resolution=256",
+            compare: true,
+        },
+        Preset {
+            name: "66x512",
+            params: "level=2,resolution=512",
+            compare: false,
+        },
+        Preset {
+            name: "66x1024",
+            params: "level=2,resolution=1024",
+            compare: false,
+        },
+        Preset {
+            name: "258x256",
+            params: "level=3,resolution=256",
+            compare: false,
+        },
+        Preset {
+            name: "258x512",
+            params: "level=3,resolution=512",
+            compare: true,
+        },
+        Preset {
+            name: "258x1024",
+            params: "level=3,resolution=1024",
+            compare: false,
+        },
+        Preset {
+            name: "1026x256",
+            params: "level=4,resolution=256",
+            compare: false,
+        },
+        Preset {
+            name: "1026x512",
+            params: "level=4,resolution=512",
+            compare: false,
+        },
+        Preset {
+            name: "1026x1024",
+            params: "level=4,resolution=1024",
+            compare: true,
+        },
+    ],
 };
 
 /// Directions of an octahedron subdivided `level` times, with their solid angles (sum 4π).

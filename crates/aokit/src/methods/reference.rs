@@ -23,7 +23,7 @@
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::method::{
-    AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Progress, ReceiverKind, Receivers,
+    AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
 };
 use crate::raytrace::Bvh;
 use crate::sampling::{cosine_hemisphere, orthonormal_basis, stratified_2d, Rng};
@@ -64,6 +64,28 @@ pub static INFO: MethodInfo = MethodInfo {
         ReceiverKind::Pixels,
     ],
     params: PARAMS,
+    presets: &[
+        Preset {
+            name: "preview",
+            params: "samples=16",
+            compare: true,
+        },
+        Preset {
+            name: "draft",
+            params: "samples=64",
+            compare: true,
+        },
+        Preset {
+            name: "default",
+            params: "samples=256",
+            compare: true,
+        },
+        Preset {
+            name: "final",
+            params: "samples=1024",
+            compare: false,
+        },
+    ],
 };
 
 /// Settings of the reference estimator.

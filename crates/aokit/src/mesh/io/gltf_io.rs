@@ -194,6 +194,18 @@ fn unit_normals(mesh: &Mesh) -> impl Iterator<Item = f32> + '_ {
 /// embedded as a data URI), chosen by the extension of `path`.
 pub fn write_gltf(path: &Path, mesh: &Mesh, visibility: &[f32]) -> Result<()> {
     super::check_values(visibility, mesh.vertex_count())?;
+    let grey: Vec<Vec3> = visibility.iter().map(|&v| Vec3::splat(v)).collect();
+    write_gltf_rgb(path, mesh, &grey)
+}
+
+/// Writes `mesh` with one linear RGB colour per vertex in `COLOR_0` (clamped to [0, 1], as
+/// glTF's float colours are), `.glb` or `.gltf` by the extension of `path`.
+pub fn write_gltf_rgb(path: &Path, mesh: &Mesh, rgb: &[Vec3]) -> Result<()> {
+    if rgb.len() != mesh.vertex_count() || rgb.iter().any(|c| !c.is_finite()) {
+        return Err(Error::parameter(
+            "one finite RGB value per vertex is needed",
+        ));
+    }
     let binary = path
         .extension()
         .and_then(|e| e.to_str())
@@ -215,7 +227,10 @@ pub fn write_gltf(path: &Path, mesh: &Mesh, visibility: &[f32]) -> Result<()> {
         (
             push_aligned(
                 &mut bin,
-                &f32_bytes(visibility.iter().flat_map(|&v| [v.clamp(0.0, 1.0); 3])),
+                &f32_bytes(
+                    rgb.iter()
+                        .flat_map(|c| c.clamp(Vec3::ZERO, Vec3::ONE).to_array()),
+                ),
             ),
             Some(ARRAY_BUFFER),
         ),

@@ -9,7 +9,9 @@ mod obj;
 mod ply;
 mod png;
 
-pub use gltf_io::{add_occlusion_texture, write_gltf, write_textured_glb, OcclusionSummary};
+pub use gltf_io::{
+    add_occlusion_texture, write_gltf, write_gltf_rgb, write_textured_glb, OcclusionSummary,
+};
 pub use ply::{write_ply, write_ply_as, write_ply_rgb};
 pub use png::{
     encode_png_gray8, encode_png_rgb8, write_png_gray16, write_png_gray8, write_png_rgb8,
