@@ -1,8 +1,11 @@
 //! `aokit compare`: methods against a high-sample reference on the same vertices.
 
 use crate::common;
-use aokit::eval::compare::{compare_vertices, default_rows, row, RowSpec};
+use aokit::eval::compare::{compare_pixels, compare_vertices, default_rows, row, RowSpec};
+use aokit::eval::images::{write_grey, write_heat_map};
 use aokit::method::Params;
+use aokit::method::ReceiverKind;
+use aokit::raster::gbuffer::screen_radius_default;
 use std::path::PathBuf;
 
 #[derive(clap::Args, Debug)]
@@ -24,6 +27,21 @@ pub struct CompareArgs {
     /// Also write the table as JSON to this file.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Compare per pixel of a camera view instead of per vertex (image-space methods; default
+    /// rows: every pixel method's presets). Without --max-distance, a tenth of the scene's
+    /// diagonal, for the reference and every row.
+    #[arg(long)]
+    pub view: bool,
+    #[command(flatten)]
+    pub camera: crate::render::ViewArgs,
+    #[arg(long, default_value_t = 320)]
+    pub width: u32,
+    #[arg(long, default_value_t = 240)]
+    pub height: u32,
+    /// With --view: write the reference and each row as PNG, and each row's error heat map
+    /// (|error| from 0, black, to 0.25, pale yellow; colour bar below), into this folder.
+    #[arg(long)]
+    pub images: Option<PathBuf>,
     #[arg(long)]
     pub threads: Option<usize>,
     #[arg(long, short)]
@@ -48,6 +66,96 @@ fn parse_rows(s: &str, max_distance: f32, seed: u64) -> anyhow::Result<Vec<RowSp
     Ok(rows)
 }
 
+fn rows_for(
+    a: &CompareArgs,
+    kind: ReceiverKind,
+    max_distance: f32,
+) -> anyhow::Result<Vec<RowSpec>> {
+    Ok(match &a.methods {
+        Some(s) => parse_rows(s, max_distance, a.seed)?,
+        None => default_rows(kind, max_distance, a.seed),
+    })
+}
+
+/// `compare --view`: per pixel, with images and heat maps.
+fn run_view(
+    a: &CompareArgs,
+    scene: &aokit::scene::Scene,
+    rows: &[RowSpec],
+    max_distance: f32,
+) -> anyhow::Result<()> {
+    let camera = a.camera.camera(scene, a.width, a.height)?;
+    let pixels = a.width as u64 * a.height as u64;
+    let pb = common::progress_bar(pixels * (rows.len() as u64 + 1), "comparing", a.quiet);
+    let (report, images) = compare_pixels(
+        scene,
+        &a.input.display().to_string(),
+        rows,
+        &camera,
+        a.width,
+        a.height,
+        a.reference_samples,
+        max_distance,
+        a.seed,
+        &|n| pb.inc(n),
+    )?;
+    pb.finish_and_clear();
+    println!(
+        "View {}×{} from {} towards {}, max distance {max_distance}; receivers are the pixels that see the scene.",
+        a.width, a.height, camera.eye, camera.target
+    );
+    print!("{}", report.to_markdown());
+    if let Some(dir) = &a.images {
+        std::fs::create_dir_all(dir).map_err(|e| aokit::Error::io(dir, &e))?;
+        let (w, h) = (images.width, images.height);
+        write_grey(&dir.join("reference.png"), w, h, &images.reference)?;
+        for (row, values) in report.rows.iter().zip(&images.rows) {
+            let name = file_stem(&format!("{}-{}", row.method, row.preset));
+            write_grey(&dir.join(format!("{name}.png")), w, h, values)?;
+            write_heat_map(
+                &dir.join(format!("{name}.error.png")),
+                w,
+                h,
+                values,
+                &images.reference,
+                &images.covered,
+                HEAT_RANGE,
+            )?;
+        }
+        if !a.quiet {
+            eprintln!("wrote images to {}", dir.display());
+        }
+    }
+    if let Some(path) = &a.json {
+        let mut j = report.to_json();
+        j["view"] = serde_json::json!({
+            "width": a.width, "height": a.height, "max_distance": max_distance,
+            "eye": camera.eye.to_array(), "target": camera.target.to_array(),
+            "up": camera.up.to_array(), "fov_y_deg": camera.fov_y_deg,
+        });
+        let text = serde_json::to_string_pretty(&j)?;
+        aokit::mesh::io::write_atomic(path, |w| w.write_all(text.as_bytes()))?;
+    }
+    Ok(())
+}
+
+/// Heat maps saturate at this absolute error.
+const HEAT_RANGE: f32 = 0.25;
+
+/// A file name from a row label: letters, digits, `-`, `_` and `.` kept, the rest `_`.
+fn file_stem(label: &str) -> String {
+    label
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || "-_.".contains(c) {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
 pub fn run(a: CompareArgs) -> anyhow::Result<()> {
     common::setup_threads(a.threads)?;
     if let Some(d) = a.max_distance {
@@ -58,16 +166,35 @@ pub fn run(a: CompareArgs) -> anyhow::Result<()> {
     if a.reference_samples == 0 {
         anyhow::bail!("--reference-samples must be at least 1");
     }
-    let max_distance = a.max_distance.unwrap_or(f32::INFINITY);
-    let rows = match &a.methods {
-        Some(s) => parse_rows(s, max_distance, a.seed)?,
-        None => default_rows(max_distance, a.seed),
-    };
-    // Fail on unknown methods or parameters before the expensive reference runs.
-    for r in &rows {
-        aokit::registry::create(&r.method, &r.params)?;
+    if a.images.is_some() && !a.view {
+        anyhow::bail!("--images needs --view");
     }
+    if a.view {
+        crate::render::check_size(a.width, a.height)?;
+    }
+    let kind = if a.view {
+        ReceiverKind::Pixels
+    } else {
+        ReceiverKind::Vertices
+    };
+    // Fail on unknown methods or parameters before loading and the expensive reference.
+    let check = |rows: &[RowSpec]| -> anyhow::Result<()> {
+        for r in rows {
+            aokit::registry::create(&r.method, &r.params)?;
+        }
+        Ok(())
+    };
+    check(&rows_for(&a, kind, f32::INFINITY)?)?;
     let (scene, _) = common::load(&a.input, a.quiet)?;
+    let max_distance = match (a.max_distance, a.view) {
+        (Some(d), _) => d,
+        (None, true) => screen_radius_default(f32::INFINITY, &scene.world_mesh()),
+        (None, false) => f32::INFINITY,
+    };
+    let rows = rows_for(&a, kind, max_distance)?;
+    if a.view {
+        return run_view(&a, &scene, &rows, max_distance);
+    }
     let pb = common::progress_bar(
         scene.vertex_count() as u64 * (rows.len() as u64 + 1),
         "comparing",

@@ -104,7 +104,7 @@ pub fn check_png(path: &Path) -> anyhow::Result<()> {
     }
 }
 
-fn check_size(w: u32, h: u32) -> anyhow::Result<()> {
+pub fn check_size(w: u32, h: u32) -> anyhow::Result<()> {
     if w == 0 || h == 0 || w > 16384 || h > 16384 {
         anyhow::bail!("image size {w}x{h} is not within 1..=16384 per side");
     }

@@ -19,6 +19,10 @@ const ENTRIES: &[Entry] = &[
         create: |p| Ok(Box::new(methods::discs::DiscAo::from_params(p)?)),
     },
     Entry {
+        info: || &methods::gtao::INFO,
+        create: |p| Ok(Box::new(methods::gtao::GtaoAo::from_params(p)?)),
+    },
+    Entry {
         info: || &methods::hemiraster::INFO,
         create: |p| Ok(Box::new(methods::hemiraster::HemiRasterAo::from_params(p)?)),
     },
@@ -29,6 +33,10 @@ const ENTRIES: &[Entry] = &[
                 p,
             )?))
         },
+    },
+    Entry {
+        info: || &methods::screen::INFO,
+        create: |p| Ok(Box::new(methods::screen::ScreenAo::from_params(p)?)),
     },
 ];
 

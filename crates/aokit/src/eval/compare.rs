@@ -6,7 +6,8 @@
 
 use crate::error::Result;
 use crate::eval::metrics::{error_stats, ErrorStats};
-use crate::method::{Params, Progress, Receivers};
+use crate::method::{Params, Progress, ReceiverKind, Receivers};
+use crate::raster::Camera;
 use crate::registry;
 use crate::scene::Scene;
 use serde_json::json;
@@ -85,11 +86,13 @@ pub fn row(
     })
 }
 
-/// The rows `compare` runs by default: every registered method's presets marked `compare`
-/// (the reference at 16, 64 and 256 samples first), so each new method brings its own.
-pub fn default_rows(max_distance: f32, seed: u64) -> Vec<RowSpec> {
+/// The rows `compare` runs by default on receivers of `kind`: the presets marked `compare` of
+/// every registered method that takes such receivers (the reference at 16, 64 and 256 samples
+/// first), so each new method brings its own.
+pub fn default_rows(kind: ReceiverKind, max_distance: f32, seed: u64) -> Vec<RowSpec> {
     registry::methods()
         .iter()
+        .filter(|info| info.receivers.contains(&kind))
         .flat_map(|info| {
             info.presets.iter().filter(|p| p.compare).map(|p| {
                 row(info.name, Some(p.name), &Params::new(), max_distance, seed)
@@ -97,6 +100,18 @@ pub fn default_rows(max_distance: f32, seed: u64) -> Vec<RowSpec> {
             })
         })
         .collect()
+}
+
+/// Per-pixel results of a view comparison, for images and heat maps.
+#[derive(Debug, Clone)]
+pub struct PixelResults {
+    pub width: u32,
+    pub height: u32,
+    /// Pixels that see the scene in the reference and in every row.
+    pub covered: Vec<bool>,
+    pub reference: Vec<f32>,
+    /// One image per row, in row order.
+    pub rows: Vec<Vec<f32>>,
 }
 
 /// Compares each row with a reference of `reference_samples` on the scene's vertices.
@@ -109,6 +124,81 @@ pub fn compare_vertices(
     seed: u64,
     progress: Progress,
 ) -> Result<CompareReport> {
+    let mask = scene.world_mesh().used_vertices();
+    let (report, _) = compare_on(
+        scene,
+        input,
+        rows,
+        &Receivers::Vertices,
+        Some(mask),
+        reference_samples,
+        max_distance,
+        seed,
+        progress,
+    )?;
+    Ok(report)
+}
+
+/// Compares each row with a reference of `reference_samples` on the pixels of a camera view,
+/// judged where the reference and every row see the scene.
+#[allow(clippy::too_many_arguments)]
+pub fn compare_pixels(
+    scene: &Scene,
+    input: &str,
+    rows: &[RowSpec],
+    camera: &Camera,
+    width: u32,
+    height: u32,
+    reference_samples: u32,
+    max_distance: f32,
+    seed: u64,
+    progress: Progress,
+) -> Result<(CompareReport, PixelResults)> {
+    let receivers = Receivers::Pixels {
+        camera,
+        width,
+        height,
+    };
+    compare_on(
+        scene,
+        input,
+        rows,
+        &receivers,
+        None,
+        reference_samples,
+        max_distance,
+        seed,
+        progress,
+    )
+    .map(|(report, images)| (report, images.expect("pixel comparisons keep their images")))
+}
+
+#[allow(clippy::too_many_arguments)]
+fn compare_on(
+    scene: &Scene,
+    input: &str,
+    rows: &[RowSpec],
+    receivers: &Receivers,
+    mask: Option<Vec<bool>>,
+    reference_samples: u32,
+    max_distance: f32,
+    seed: u64,
+    progress: Progress,
+) -> Result<(CompareReport, Option<PixelResults>)> {
+    for r in rows {
+        let info = registry::info(&r.method)?;
+        if !info.receivers.contains(&receivers.kind()) {
+            return Err(crate::Error::parameter(format!(
+                "method '{}' does not take {} receivers",
+                r.method,
+                match receivers.kind() {
+                    ReceiverKind::Vertices => "vertex (use a view for image-space methods)",
+                    ReceiverKind::Points => "point",
+                    ReceiverKind::Pixels => "pixel",
+                }
+            )));
+        }
+    }
     let ref_params = Params::new()
         .with("samples", reference_samples)
         .with("max_distance", max_distance)
@@ -116,9 +206,48 @@ pub fn compare_vertices(
     let t0 = Instant::now();
     let mut reference = registry::create("reference", &ref_params)?;
     reference.prepare(scene)?;
-    let truth = reference.evaluate(&Receivers::Vertices, progress)?;
+    let truth = reference.evaluate(receivers, progress)?;
     let reference_seconds = t0.elapsed().as_secs_f64();
-    let mask = scene.world_mesh().used_vertices();
+
+    let mut outputs = Vec::new();
+    let mut out = Vec::new();
+    for row in rows {
+        let mut m = registry::create(&row.method, &row.params)?;
+        let t = Instant::now();
+        m.prepare(scene)?;
+        let precompute_s = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let values = m.evaluate(receivers, progress)?;
+        let evaluate_s = t.elapsed().as_secs_f64();
+        out.push(CompareRow {
+            method: row.method.clone(),
+            preset: row.preset.clone(),
+            params: m.params(),
+            precompute_s,
+            evaluate_s,
+            memory_bytes: m.memory_bytes(),
+            errors: ErrorStats::default(),
+        });
+        outputs.push(values);
+    }
+    // Pixels count where the reference and every row see the scene.
+    let mask = mask.unwrap_or_else(|| {
+        let mut m = truth
+            .covered
+            .clone()
+            .unwrap_or_else(|| vec![true; truth.visibility.len()]);
+        for o in &outputs {
+            if let Some(c) = &o.covered {
+                for (a, &b) in m.iter_mut().zip(c) {
+                    *a &= b;
+                }
+            }
+        }
+        m
+    });
+    for (row, values) in out.iter_mut().zip(&outputs) {
+        row.errors = error_stats(&values.visibility, &truth.visibility, Some(&mask));
+    }
     let used = mask.iter().filter(|&&u| u).count();
     let se = truth
         .std_error
@@ -131,34 +260,27 @@ pub fn compare_vertices(
         .map(|(&s, _)| s as f64)
         .sum::<f64>()
         / used.max(1) as f64;
-
-    let mut out = Vec::new();
-    for row in rows {
-        let mut m = registry::create(&row.method, &row.params)?;
-        let t = Instant::now();
-        m.prepare(scene)?;
-        let precompute_s = t.elapsed().as_secs_f64();
-        let t = Instant::now();
-        let values = m.evaluate(&Receivers::Vertices, progress)?;
-        let evaluate_s = t.elapsed().as_secs_f64();
-        out.push(CompareRow {
-            method: row.method.clone(),
-            preset: row.preset.clone(),
-            params: m.params(),
-            precompute_s,
-            evaluate_s,
-            memory_bytes: m.memory_bytes(),
-            errors: error_stats(&values.visibility, &truth.visibility, Some(&mask)),
-        });
-    }
-    Ok(CompareReport {
-        input: input.to_string(),
-        receivers: used,
-        reference_samples,
-        reference_mean_std_error: mean_se,
-        reference_seconds,
-        rows: out,
-    })
+    let images = match *receivers {
+        Receivers::Pixels { width, height, .. } => Some(PixelResults {
+            width,
+            height,
+            covered: mask,
+            reference: truth.visibility,
+            rows: outputs.into_iter().map(|o| o.visibility).collect(),
+        }),
+        _ => None,
+    };
+    Ok((
+        CompareReport {
+            input: input.to_string(),
+            receivers: used,
+            reference_samples,
+            reference_mean_std_error: mean_se,
+            reference_seconds,
+            rows: out,
+        },
+        images,
+    ))
 }
 
 impl CompareReport {

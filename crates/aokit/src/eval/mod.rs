@@ -1,4 +1,5 @@
 //! Evaluation: error metrics and method-against-reference comparisons.
 
 pub mod compare;
+pub mod images;
 pub mod metrics;

@@ -316,25 +316,13 @@ impl AoMethod for ReferenceAo {
                                 false,
                             ),
                             Some(hit) => {
-                                let [a, b, c] = mesh.triangles[hit.triangle as usize];
-                                let (pa, pb, pc) = (
-                                    mesh.positions[a as usize],
-                                    mesh.positions[b as usize],
-                                    mesh.positions[c as usize],
+                                let (p, ng, ns) = crate::raster::gbuffer::surface_point(
+                                    mesh,
+                                    mesh.triangles[hit.triangle as usize],
+                                    hit.u,
+                                    hit.v,
+                                    d,
                                 );
-                                let w = 1.0 - hit.u - hit.v;
-                                let p = pa * w + pb * hit.u + pc * hit.v;
-                                let mut ng = (pb - pa).cross(pc - pa).normalize();
-                                if ng.dot(d) > 0.0 {
-                                    ng = -ng;
-                                }
-                                let ns = mesh.normals[a as usize] * w
-                                    + mesh.normals[b as usize] * hit.u
-                                    + mesh.normals[c as usize] * hit.v;
-                                let mut ns = ns.try_normalize().unwrap_or(ng);
-                                if ns.dot(ng) < 0.0 {
-                                    ns = -ns;
-                                }
                                 (
                                     estimate(
                                         bvh,

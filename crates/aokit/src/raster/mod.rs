@@ -2,6 +2,8 @@
 
 mod camera;
 pub mod depth;
+pub mod gbuffer;
 
 pub use camera::Camera;
 pub use depth::DepthMap;
+pub use gbuffer::GBuffer;

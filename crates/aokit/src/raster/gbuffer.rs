@@ -1,0 +1,465 @@
+//! The G-buffer (the report's ND-buffer): per pixel of a camera view the surface it sees — world
+//! and view-space position, shading and geometric normal, view depth — from a software
+//! rasterizer, for the image-space methods.
+//!
+//! Rasterization decides only *which* triangle a pixel sees: triangles are clipped at a near
+//! plane, projected, and their pixel centres depth-tested (interpolating 1/z, ties to the lower
+//! triangle index, so the result does not depend on the order work is done in). Attributes are
+//! then resolved exactly at the pixel-centre ray ([`Camera::ray`]), with the same rules as the
+//! reference's primary rays: the geometric normal faces the camera and the interpolated shading
+//! normal is flipped to agree with it. Rows are rasterized in bands, one task per band.
+//!
+//! View space: x right, y up, z forward (the depth), origin at the eye.
+
+use crate::mesh::Mesh;
+use crate::raster::Camera;
+use glam::{Vec2, Vec3};
+use rayon::prelude::*;
+
+/// Triangle id of a pixel that sees nothing.
+pub const NO_TRIANGLE: u32 = u32::MAX;
+
+/// Rows per rasterization task.
+const BAND: u32 = 16;
+
+/// One camera view's surfaces.
+#[derive(Debug, Clone)]
+pub struct GBuffer {
+    pub width: u32,
+    pub height: u32,
+    pub camera: Camera,
+    /// Row-major, row 0 at the top; [`NO_TRIANGLE`] where the pixel sees nothing.
+    pub triangle: Vec<u32>,
+    pub position: Vec<Vec3>,
+    /// Shading normal (unit, facing the camera side of the surface).
+    pub normal: Vec<Vec3>,
+    pub geometric_normal: Vec<Vec3>,
+    pub view_position: Vec<Vec3>,
+    pub view_normal: Vec<Vec3>,
+}
+
+/// The camera's frame and image-plane scale.
+#[derive(Debug, Clone, Copy)]
+pub struct View {
+    pub eye: Vec3,
+    pub right: Vec3,
+    pub up: Vec3,
+    pub forward: Vec3,
+    /// `tan(fov/2)·aspect` and `tan(fov/2)`: the image plane's half extents at depth 1.
+    pub half: Vec2,
+    pub width: u32,
+    pub height: u32,
+}
+
+impl View {
+    pub fn new(camera: &Camera, width: u32, height: u32) -> View {
+        let forward = (camera.target - camera.eye).normalize();
+        let right = forward.cross(camera.up).normalize();
+        let up = right.cross(forward);
+        let half_y = (camera.fov_y_deg.to_radians() * 0.5).tan();
+        View {
+            eye: camera.eye,
+            right,
+            up,
+            forward,
+            half: Vec2::new(half_y * width as f32 / height as f32, half_y),
+            width,
+            height,
+        }
+    }
+
+    /// World → view space.
+    #[inline]
+    pub fn to_view(&self, p: Vec3) -> Vec3 {
+        let d = p - self.eye;
+        Vec3::new(d.dot(self.right), d.dot(self.up), d.dot(self.forward))
+    }
+
+    /// A world direction in view space.
+    #[inline]
+    pub fn dir_to_view(&self, d: Vec3) -> Vec3 {
+        Vec3::new(d.dot(self.right), d.dot(self.up), d.dot(self.forward))
+    }
+
+    /// View space → continuous pixel coordinates (pixel `(x, y)` has its centre at
+    /// `(x + ½, y + ½)`); only meaningful for `v.z > 0`.
+    #[inline]
+    pub fn to_pixel(&self, v: Vec3) -> Vec2 {
+        let ndc = Vec2::new(v.x, v.y) / (v.z * self.half);
+        Vec2::new(
+            (ndc.x + 1.0) * 0.5 * self.width as f32,
+            (1.0 - ndc.y) * 0.5 * self.height as f32,
+        )
+    }
+
+    /// The world size of one pixel at view depth `z`.
+    #[inline]
+    pub fn pixel_size(&self, z: f32) -> f32 {
+        2.0 * self.half.y * z / self.height as f32
+    }
+}
+
+/// A triangle clipped and projected: pixel coordinates, 1/z per corner, and its index.
+#[derive(Clone, Copy)]
+struct ScreenTriangle {
+    p: [Vec2; 3],
+    inv_z: [f32; 3],
+    id: u32,
+}
+
+impl GBuffer {
+    /// Rasterizes `mesh` seen by `camera` into a `width × height` G-buffer.
+    pub fn render(mesh: &Mesh, camera: &Camera, width: u32, height: u32) -> GBuffer {
+        let view = View::new(camera, width, height);
+        let vpos: Vec<Vec3> = mesh.positions.iter().map(|&p| view.to_view(p)).collect();
+        let (lo, hi) = mesh.bounds();
+        let scale = (hi - lo)
+            .length()
+            .max((camera.target - camera.eye).length());
+        let near = 1e-5 * scale.max(f32::MIN_POSITIVE);
+        let mut screen = Vec::with_capacity(mesh.triangles.len());
+        for (id, t) in mesh.triangles.iter().enumerate() {
+            clip_and_project(
+                &view,
+                t.map(|i| vpos[i as usize]),
+                near,
+                id as u32,
+                &mut screen,
+            );
+        }
+        let bands = height.div_ceil(BAND) as usize;
+        let mut bins: Vec<Vec<u32>> = vec![Vec::new(); bands];
+        for (k, s) in screen.iter().enumerate() {
+            let y0 = s.p.iter().map(|p| p.y).fold(f32::INFINITY, f32::min);
+            let y1 = s.p.iter().map(|p| p.y).fold(f32::NEG_INFINITY, f32::max);
+            if y1 < 0.0 || y0 > height as f32 {
+                continue;
+            }
+            let b0 = ((y0.max(0.0) as u32) / BAND) as usize;
+            let b1 = (((y1.min(height as f32 - 1.0)).max(0.0) as u32) / BAND) as usize;
+            for bin in &mut bins[b0..=b1.min(bands - 1)] {
+                bin.push(k as u32);
+            }
+        }
+        let ids: Vec<u32> = bins
+            .par_iter()
+            .enumerate()
+            .flat_map_iter(|(b, bin)| {
+                let row0 = b as u32 * BAND;
+                let rows = BAND.min(height - row0);
+                let mut depth = vec![f32::NEG_INFINITY; (rows * width) as usize];
+                let mut id = vec![NO_TRIANGLE; (rows * width) as usize];
+                for &k in bin {
+                    raster_band(&screen[k as usize], row0, rows, width, &mut depth, &mut id);
+                }
+                id
+            })
+            .collect();
+        resolve(mesh, camera, &view, ids)
+    }
+
+    pub fn len(&self) -> usize {
+        self.triangle.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.triangle.is_empty()
+    }
+
+    /// Whether pixel `i` sees a surface.
+    #[inline]
+    pub fn covered(&self, i: usize) -> bool {
+        self.triangle[i] != NO_TRIANGLE
+    }
+
+    pub fn view(&self) -> View {
+        View::new(&self.camera, self.width, self.height)
+    }
+}
+
+/// Clips a view-space triangle at `z = near` and appends its projected pieces.
+fn clip_and_project(view: &View, v: [Vec3; 3], near: f32, id: u32, out: &mut Vec<ScreenTriangle>) {
+    let inside = v.map(|p| p.z >= near);
+    if !inside.iter().any(|&i| i) {
+        return;
+    }
+    let mut poly: Vec<Vec3> = Vec::with_capacity(4);
+    if inside.iter().all(|&i| i) {
+        poly.extend(v);
+    } else {
+        for k in 0..3 {
+            let (a, b) = (v[k], v[(k + 1) % 3]);
+            if inside[k] {
+                poly.push(a);
+            }
+            if inside[k] != inside[(k + 1) % 3] {
+                let t = (near - a.z) / (b.z - a.z);
+                poly.push(a + (b - a) * t);
+            }
+        }
+    }
+    let projected: Vec<(Vec2, f32)> = poly
+        .iter()
+        .map(|&p| (view.to_pixel(p), 1.0 / p.z))
+        .collect();
+    for k in 1..projected.len() - 1 {
+        let tri = [projected[0], projected[k], projected[k + 1]];
+        out.push(ScreenTriangle {
+            p: tri.map(|t| t.0),
+            inv_z: tri.map(|t| t.1),
+            id,
+        });
+    }
+}
+
+/// Depth-tests one triangle's pixel centres within rows `row0 .. row0 + rows`.
+fn raster_band(
+    s: &ScreenTriangle,
+    row0: u32,
+    rows: u32,
+    width: u32,
+    depth: &mut [f32],
+    id: &mut [u32],
+) {
+    let [a, b, c] = s.p;
+    let area = (b - a).perp_dot(c - a);
+    if area.abs() < 1e-12 || !area.is_finite() {
+        return;
+    }
+    let lo = a.min(b).min(c);
+    let hi = a.max(b).max(c);
+    let x0 = ((lo.x - 0.5).ceil().max(0.0)) as u32;
+    let x1 = ((hi.x - 0.5).floor().min(width as f32 - 1.0)) as i64;
+    let y0 = ((lo.y - 0.5).ceil().max(row0 as f32)) as u32;
+    let y1 = ((hi.y - 0.5).floor().min((row0 + rows) as f32 - 1.0)) as i64;
+    if x1 < x0 as i64 || y1 < y0 as i64 {
+        return;
+    }
+    let inv = 1.0 / area;
+    for y in y0..=y1 as u32 {
+        for x in x0..=x1 as u32 {
+            let q = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
+            let w1 = (q - a).perp_dot(c - a) * inv;
+            let w2 = (b - a).perp_dot(q - a) * inv;
+            let w0 = 1.0 - w1 - w2;
+            if w0 < 0.0 || w1 < 0.0 || w2 < 0.0 {
+                continue;
+            }
+            let z = w0 * s.inv_z[0] + w1 * s.inv_z[1] + w2 * s.inv_z[2];
+            let k = ((y - row0) * width + x) as usize;
+            if z > depth[k] || (z == depth[k] && s.id < id[k]) {
+                depth[k] = z;
+                id[k] = s.id;
+            }
+        }
+    }
+}
+
+/// Exact attributes at each pixel-centre ray on the triangle the rasterizer chose.
+fn resolve(mesh: &Mesh, camera: &Camera, view: &View, ids: Vec<u32>) -> GBuffer {
+    let (width, height) = (view.width, view.height);
+    let attrs: Vec<(Vec3, Vec3, Vec3)> = ids
+        .par_iter()
+        .enumerate()
+        .map(|(i, &t)| {
+            if t == NO_TRIANGLE {
+                return (Vec3::ZERO, Vec3::ZERO, Vec3::ZERO);
+            }
+            let (x, y) = ((i as u32) % width, (i as u32) / width);
+            let (o, d) = camera.ray(x, y, width, height);
+            let tri = mesh.triangles[t as usize];
+            let [pa, pb, pc] = tri.map(|k| mesh.positions[k as usize]);
+            // The ray's barycentrics on the triangle's plane (Möller–Trumbore, unbounded: the
+            // rasterizer already decided the pixel belongs to this triangle).
+            let (e1, e2) = (pb - pa, pc - pa);
+            let pv = d.cross(e2);
+            let det = e1.dot(pv);
+            let (u, v) = if det.abs() > 0.0 {
+                let tv = o - pa;
+                let qv = tv.cross(e1);
+                (tv.dot(pv) / det, d.dot(qv) / det)
+            } else {
+                (1.0 / 3.0, 1.0 / 3.0)
+            };
+            let (u, v) = (u.clamp(0.0, 1.0), v.clamp(0.0, 1.0 - u.clamp(0.0, 1.0)));
+            surface_point(mesh, tri, u, v, d)
+        })
+        .collect();
+    let position: Vec<Vec3> = attrs.iter().map(|a| a.0).collect();
+    let geometric_normal: Vec<Vec3> = attrs.iter().map(|a| a.1).collect();
+    let normal: Vec<Vec3> = attrs.iter().map(|a| a.2).collect();
+    let view_position = position
+        .iter()
+        .zip(&ids)
+        .map(|(&p, &t)| {
+            if t == NO_TRIANGLE {
+                Vec3::ZERO
+            } else {
+                view.to_view(p)
+            }
+        })
+        .collect();
+    let view_normal = normal.iter().map(|&n| view.dir_to_view(n)).collect();
+    GBuffer {
+        width,
+        height,
+        camera: *camera,
+        triangle: ids,
+        position,
+        normal,
+        geometric_normal,
+        view_position,
+        view_normal,
+    }
+}
+
+/// The search radius of a screen-space method: `max_distance`, or where that is unbounded a
+/// tenth of the bounding-box diagonal (a screen-space search needs a radius).
+pub fn screen_radius_default(max_distance: f32, mesh: &Mesh) -> f32 {
+    if max_distance.is_finite() {
+        max_distance
+    } else {
+        let (lo, hi) = mesh.bounds();
+        ((hi - lo).length() * 0.1).max(f32::MIN_POSITIVE)
+    }
+}
+
+/// `passes` of an edge-aware 5×5 filter over per-pixel `values`: neighbours count with a
+/// spatial Gaussian (σ = 1.5 pixels) times a plane weight (their distance from the pixel's
+/// tangent plane, in units of two pixel footprints) times a normal weight `(n·n')⁸`, so the filter
+/// smooths along surfaces and stops at creases and depth edges. Uncovered pixels keep their value
+/// and contribute nothing.
+pub fn edge_aware_denoise(g: &GBuffer, values: &[f32], passes: u32) -> Vec<f32> {
+    let view = g.view();
+    let (w, h) = (g.width as i64, g.height as i64);
+    let spatial: Vec<f32> = (-2..=2)
+        .flat_map(|dy: i64| {
+            (-2..=2).map(move |dx: i64| (-((dx * dx + dy * dy) as f32) / 4.5).exp())
+        })
+        .collect();
+    let mut cur = values.to_vec();
+    for _ in 0..passes {
+        cur = (0..g.len())
+            .into_par_iter()
+            .with_min_len(1024)
+            .map(|i| {
+                if !g.covered(i) {
+                    return cur[i];
+                }
+                let (x, y) = (i as i64 % w, i as i64 / w);
+                let (p, n) = (g.view_position[i], g.view_normal[i]);
+                let scale = 1.0 / (2.0 * view.pixel_size(p.z));
+                let (mut sum, mut weight) = (0.0, 0.0);
+                for dy in -2..=2i64 {
+                    for dx in -2..=2i64 {
+                        let (qx, qy) = (x + dx, y + dy);
+                        if qx < 0 || qy < 0 || qx >= w || qy >= h {
+                            continue;
+                        }
+                        let j = (qy * w + qx) as usize;
+                        if !g.covered(j) {
+                            continue;
+                        }
+                        let plane = (g.view_position[j] - p).dot(n).abs() * scale;
+                        let nn = n.dot(g.view_normal[j]).max(0.0).powi(8);
+                        let wt =
+                            spatial[((dy + 2) * 5 + dx + 2) as usize] * (-plane * plane).exp() * nn;
+                        sum += cur[j] * wt;
+                        weight += wt;
+                    }
+                }
+                if weight > 0.0 {
+                    sum / weight
+                } else {
+                    cur[i]
+                }
+            })
+            .collect();
+    }
+    cur
+}
+
+/// The point at barycentrics (`u`, `v`) of triangle `tri` seen along `dir`: its position, its
+/// geometric normal facing against `dir`, and the interpolated shading normal flipped to the
+/// geometric normal's side — the rule the reference's primary rays follow too.
+pub fn surface_point(mesh: &Mesh, tri: [u32; 3], u: f32, v: f32, dir: Vec3) -> (Vec3, Vec3, Vec3) {
+    let [a, b, c] = tri.map(|k| k as usize);
+    let (pa, pb, pc) = (mesh.positions[a], mesh.positions[b], mesh.positions[c]);
+    let w = 1.0 - u - v;
+    let p = pa * w + pb * u + pc * v;
+    let mut ng = (pb - pa).cross(pc - pa).normalize_or_zero();
+    if ng.dot(dir) > 0.0 {
+        ng = -ng;
+    }
+    let ns = mesh.normals[a] * w + mesh.normals[b] * u + mesh.normals[c] * v;
+    let mut ns = ns.try_normalize().unwrap_or(ng);
+    if ns.dot(ng) < 0.0 {
+        ns = -ns;
+    }
+    (p, ng, ns)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::shapes::{plane_grid, uv_sphere};
+    use crate::raytrace::Bvh;
+
+    /// The rasterizer sees what pixel-centre rays hit, on a sphere over a plane (curved
+    /// silhouettes, an occluded region behind the sphere, a plane cut by the near plane).
+    #[test]
+    fn coverage_and_attributes_match_ray_casting() {
+        let mut mesh = plane_grid(Vec3::ZERO, 4.0, 8);
+        mesh.append(&uv_sphere(Vec3::new(0.0, 0.6, 0.0), 0.5, 24, 48));
+        let camera = Camera {
+            eye: Vec3::new(0.3, 1.0, 2.5),
+            target: Vec3::new(0.0, 0.3, 0.0),
+            up: Vec3::Y,
+            fov_y_deg: 60.0,
+        };
+        let (w, h) = (96, 64);
+        let g = GBuffer::render(&mesh, &camera, w, h);
+        let bvh = Bvh::new(&mesh.positions, &mesh.triangles);
+        let mut differ = 0;
+        for i in 0..(w * h) as usize {
+            let (o, d) = camera.ray(i as u32 % w, i as u32 / w, w, h);
+            let hit = bvh.closest_hit(o, d, 0.0, f32::INFINITY);
+            match hit {
+                None => differ += g.covered(i) as usize,
+                Some(hit) => {
+                    if !g.covered(i) {
+                        differ += 1;
+                    } else if g.triangle[i] != hit.triangle {
+                        // Pixels on a shared edge may go either way; the point must agree.
+                        let p = o + d * hit.t;
+                        if p.distance(g.position[i]) > 1e-3 {
+                            differ += 1;
+                        }
+                    } else {
+                        assert!((o + d * hit.t).distance(g.position[i]) < 1e-4);
+                        assert!(
+                            (g.view_position[i].z - hit.t * d.dot(g.view().forward)).abs() < 1e-3
+                        );
+                    }
+                }
+            }
+        }
+        assert!(differ <= 3, "{differ} pixels differ from ray casting");
+        // Thread count does not matter.
+        let one = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap()
+            .install(|| GBuffer::render(&mesh, &camera, w, h));
+        assert_eq!(one.triangle, g.triangle);
+        // Projection round trip.
+        let v = g.view();
+        for i in [1000usize, 3000, 5000] {
+            if g.covered(i) {
+                let px = v.to_pixel(g.view_position[i]);
+                let want = Vec2::new((i as u32 % w) as f32 + 0.5, (i as u32 / w) as f32 + 0.5);
+                assert!(px.distance(want) < 1e-2, "{px} vs {want}");
+            }
+        }
+    }
+}
