@@ -38,6 +38,27 @@ pub enum BenchCommand {
         #[arg(long)]
         threads: Option<usize>,
     },
+    /// Per-frame time of image-space methods on a view: the G-buffer alone, then each row
+    /// (G-buffer included, as a renderer pays it each frame); prints JSON lines.
+    Screen {
+        input: PathBuf,
+        /// Rows `method@preset[:name=value;...]`, comma-separated.
+        #[arg(
+            long,
+            default_value = "gtao@low,gtao@medium,gtao@high,screen@hf16,screen@hf32,screen"
+        )]
+        methods: String,
+        #[arg(long, default_value_t = 1280)]
+        width: u32,
+        #[arg(long, default_value_t = 720)]
+        height: u32,
+        #[arg(long, default_value_t = 7)]
+        repeat: u32,
+        #[command(flatten)]
+        camera: crate::render::ViewArgs,
+        #[arg(long)]
+        threads: Option<usize>,
+    },
     /// Write the AO rays of a mesh: `per-vertex` cosine rays from every used vertex.
     Rays {
         input: PathBuf,
@@ -68,6 +89,69 @@ pub enum BenchCommand {
 
 pub fn run(c: BenchCommand) -> anyhow::Result<()> {
     match c {
+        BenchCommand::Screen {
+            input,
+            methods,
+            width,
+            height,
+            repeat,
+            camera,
+            threads,
+        } => {
+            common::setup_threads(threads)?;
+            crate::render::check_size(width, height)?;
+            let (scene, _) = common::load(&input, true)?;
+            let cam = camera.camera(&scene, width, height)?;
+            let mesh = scene.world_mesh();
+            let times = |f: &mut dyn FnMut()| -> Vec<f64> {
+                (0..repeat.max(1))
+                    .map(|_| {
+                        let t = Instant::now();
+                        f();
+                        t.elapsed().as_secs_f64() * 1e3
+                    })
+                    .collect()
+            };
+            let g = times(&mut || {
+                std::hint::black_box(aokit::raster::GBuffer::render(&mesh, &cam, width, height));
+            });
+            println!(
+                "{}",
+                serde_json::json!({"row": "gbuffer", "width": width, "height": height,
+                    "triangles": mesh.triangles.len(), "ms": g, "threads": rayon::current_num_threads()})
+            );
+            let radius = aokit::raster::gbuffer::screen_radius_default(f32::INFINITY, &mesh);
+            for item in methods.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+                let (head, rest) = item.split_once(':').unwrap_or((item, ""));
+                let (name, preset) = match head.split_once('@') {
+                    Some((n, p)) => (n, Some(p)),
+                    None => (head, None),
+                };
+                let extra = aokit::method::Params::parse_list(&rest.replace(';', ","))?;
+                let row = aokit::eval::compare::row(name, preset, &extra, radius, 0)?;
+                let mut m = aokit::registry::create(&row.method, &row.params)?;
+                m.prepare(&scene)?;
+                let receivers = aokit::method::Receivers::Pixels {
+                    camera: &cam,
+                    width,
+                    height,
+                };
+                let mut err = None;
+                let ms = times(&mut || {
+                    if let Err(e) = m.evaluate(&receivers, &aokit::method::no_progress) {
+                        err = Some(e);
+                    }
+                });
+                if let Some(e) = err {
+                    return Err(e.into());
+                }
+                println!(
+                    "{}",
+                    serde_json::json!({"row": item, "params": m.params(), "ms": ms})
+                );
+            }
+            Ok(())
+        }
         BenchCommand::Discs {
             input,
             frames,

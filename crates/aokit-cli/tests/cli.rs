@@ -585,3 +585,83 @@ fn presets_environment_and_hemiraster_textures() {
     ]);
     assert_eq!(r.status.code(), Some(2));
 }
+
+/// `compare --view`: per-pixel rows of the image-space methods against the reference, with the
+/// reference, row images and heat maps written; `render --method gtao` draws the AO image.
+#[test]
+fn compare_view_writes_images_and_heat_maps() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = small_scene(&dir);
+    let images = p(&dir, "img");
+    let json = p(&dir, "view.json");
+    let r = aokit(&[
+        "compare",
+        &scene,
+        "--view",
+        "--width",
+        "64",
+        "--height",
+        "48",
+        "--reference-samples",
+        "256",
+        "--methods",
+        "gtao@medium,screen@hf16,screen",
+        "--images",
+        images.to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let table = String::from_utf8_lossy(&r.stdout);
+    assert!(table.contains("| gtao | medium |"), "{table}");
+    for name in [
+        "reference.png",
+        "gtao-medium.png",
+        "gtao-medium.error.png",
+        "screen-hf16.error.png",
+        "screen-default.png",
+    ] {
+        let img = image::open(images.join(name)).unwrap();
+        assert_eq!(img.width(), 64, "{name}");
+    }
+    // Heat maps carry their colour bar below the image.
+    assert_eq!(
+        image::open(images.join("gtao-medium.error.png"))
+            .unwrap()
+            .height(),
+        48 + 12
+    );
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(j["view"]["width"], 64);
+    let rows = j["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 3);
+    assert!(
+        rows.iter().all(|r| r["rmse"].as_f64().unwrap() < 0.25),
+        "{rows:?}"
+    );
+    assert!(j["receivers"].as_u64().unwrap() > 300, "{}", j["receivers"]);
+    // A vertex method in a view comparison is refused with a one-line error.
+    let r = aokit(&["compare", &scene, "--view", "--methods", "discs"]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("does not take pixel receivers"));
+    // And an image-space method in a vertex comparison.
+    let r = aokit(&["compare", &scene, "--methods", "gtao"]);
+    assert_eq!(r.status.code(), Some(2));
+    let png = p(&dir, "gtao.png");
+    let r = aokit(&[
+        "render",
+        &scene,
+        "--method",
+        "gtao",
+        "--width",
+        "40",
+        "--height",
+        "30",
+        "-q",
+        "-o",
+        png.to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+}

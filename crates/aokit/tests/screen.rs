@@ -169,8 +169,8 @@ fn ground_around_a_resting_sphere() {
     assert!(worst_of[2] < worst_of[1], "two parts {worst_of:?}");
 }
 
-#[test]
-fn pixels_do_not_depend_on_the_thread_count() {
+/// A sphere resting on a small plane, and a camera looking at both.
+fn small_sphere_view() -> (Scene, Camera) {
     let scene = Scene::from_meshes(vec![
         plane_grid(Vec3::ZERO, 2.0, 8),
         uv_sphere(Vec3::new(0.0, 0.4, 0.0), 0.4, 16, 32),
@@ -181,6 +181,12 @@ fn pixels_do_not_depend_on_the_thread_count() {
         up: Vec3::Y,
         fov_y_deg: 50.0,
     };
+    (scene, camera)
+}
+
+#[test]
+fn pixels_do_not_depend_on_the_thread_count() {
+    let (scene, camera) = small_sphere_view();
     for method in SCREEN_METHODS {
         let run = |t: usize| {
             rayon::ThreadPoolBuilder::new()
@@ -193,6 +199,44 @@ fn pixels_do_not_depend_on_the_thread_count() {
         assert!(
             a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()),
             "{method}"
+        );
+    }
+}
+
+/// Gathering every pixel within r_far and sampling it (near block exact, log-radius samples
+/// beyond) estimate the same high-frequency sum, for both ways of combining pixel spheres.
+#[test]
+fn sampled_and_exhaustive_gathers_agree() {
+    let (scene, camera) = small_sphere_view();
+    for combine in ["sum", "multiply"] {
+        let run = |samples: u32| {
+            let params = format!(
+                "max_distance=0.5,spheres=0,denoise=0,hf_combine={combine},samples={samples}"
+            );
+            pixels(&scene, "screen", &params, &camera, 80, 60)
+        };
+        let (all, sampled) = (run(0), run(2048));
+        let covered = all.covered.as_ref().unwrap();
+        let (mut diff, mut n, mut occluded) = (0.0, 0, 0);
+        for ((a, b), _) in all
+            .visibility
+            .iter()
+            .zip(&sampled.visibility)
+            .zip(covered)
+            .filter(|(_, &c)| c)
+        {
+            diff += (a - b).abs();
+            n += 1;
+            occluded += (*a < 0.9) as usize;
+        }
+        assert!(
+            occluded > 50,
+            "{combine}: the sphere must occlude the ground"
+        );
+        assert!(
+            diff / (n as f32) < 0.01,
+            "{combine}: mean difference {}",
+            diff / n as f32
         );
     }
 }

@@ -299,7 +299,7 @@ impl ScreenAo {
                     }
                 }
             }
-            return sum;
+            return self.finish(sum);
         }
         // The nearest pixels, whose spheres loom largest, are all gathered; beyond them the
         // samples are stratified in log-radius (density ∝ 1/ρ, as occlusion falls with

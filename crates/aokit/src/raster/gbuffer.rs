@@ -92,6 +92,18 @@ impl View {
         )
     }
 
+    /// The primary ray through the centre of pixel `(x, y)`: [`Camera::ray`] without
+    /// recomputing the frame per pixel.
+    #[inline]
+    pub fn ray(&self, x: u32, y: u32) -> (Vec3, Vec3) {
+        let sx = (2.0 * (x as f32 + 0.5) / self.width as f32 - 1.0) * self.half.x;
+        let sy = (1.0 - 2.0 * (y as f32 + 0.5) / self.height as f32) * self.half.y;
+        (
+            self.eye,
+            (self.forward + self.right * sx + self.up * sy).normalize(),
+        )
+    }
+
     /// The world size of one pixel at view depth `z`.
     #[inline]
     pub fn pixel_size(&self, z: f32) -> f32 {
@@ -111,22 +123,29 @@ impl GBuffer {
     /// Rasterizes `mesh` seen by `camera` into a `width × height` G-buffer.
     pub fn render(mesh: &Mesh, camera: &Camera, width: u32, height: u32) -> GBuffer {
         let view = View::new(camera, width, height);
-        let vpos: Vec<Vec3> = mesh.positions.iter().map(|&p| view.to_view(p)).collect();
+        let vpos: Vec<Vec3> = mesh
+            .positions
+            .par_iter()
+            .map(|&p| view.to_view(p))
+            .collect();
         let (lo, hi) = mesh.bounds();
         let scale = (hi - lo)
             .length()
             .max((camera.target - camera.eye).length());
         let near = 1e-5 * scale.max(f32::MIN_POSITIVE);
-        let mut screen = Vec::with_capacity(mesh.triangles.len());
-        for (id, t) in mesh.triangles.iter().enumerate() {
-            clip_and_project(
-                &view,
-                t.map(|i| vpos[i as usize]),
-                near,
-                id as u32,
-                &mut screen,
-            );
-        }
+        let screen: Vec<ScreenTriangle> = mesh
+            .triangles
+            .par_chunks(4096)
+            .enumerate()
+            .flat_map_iter(|(c, ts)| {
+                let mut out = Vec::with_capacity(ts.len());
+                for (k, t) in ts.iter().enumerate() {
+                    let id = (c * 4096 + k) as u32;
+                    clip_and_project(&view, t.map(|i| vpos[i as usize]), near, id, &mut out);
+                }
+                out
+            })
+            .collect();
         let bands = height.div_ceil(BAND) as usize;
         let mut bins: Vec<Vec<u32>> = vec![Vec::new(); bands];
         for (k, s) in screen.iter().enumerate() {
@@ -266,7 +285,7 @@ fn resolve(mesh: &Mesh, camera: &Camera, view: &View, ids: Vec<u32>) -> GBuffer 
                 return (Vec3::ZERO, Vec3::ZERO, Vec3::ZERO);
             }
             let (x, y) = ((i as u32) % width, (i as u32) / width);
-            let (o, d) = camera.ray(x, y, width, height);
+            let (o, d) = view.ray(x, y);
             let tri = mesh.triangles[t as usize];
             let [pa, pb, pc] = tri.map(|k| mesh.positions[k as usize]);
             // The ray's barycentrics on the triangle's plane (Möller–Trumbore, unbounded: the

@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# Image-space methods on the demo scene (the bunny on its ground plane, `aokit demo`): per-frame
+# times at 1280×720, then per-pixel errors against the reference at 1024 rays on the same view
+# at 640×360, with the images and heat maps.
+#   bash bench/screen.sh OUT_DIR
+set -euo pipefail
+out=${1:?usage: bench/screen.sh OUT_DIR}
+mkdir -p "$out"
+cargo build --release -q
+A=target/release/aokit
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+$A demo -o "$tmp/demo" --quiet
+scene="$tmp/demo/demo.glb"
+{
+  date -u +%Y-%m-%dT%H:%MZ
+  grep -m1 "model name" /proc/cpuinfo
+  echo "cores: $(nproc)"
+  $A --version
+} > "$out/machine.txt"
+$A bench screen "$scene" --width 1280 --height 720 --repeat 7 \
+  --methods "gtao@low,gtao@medium,gtao@high,screen@hf16,screen@hf32,screen" > "$out/times_1280x720.jsonl"
+$A compare "$scene" --view --width 640 --height 360 --reference-samples 1024 --quiet \
+  --methods "gtao@low,gtao@medium,gtao@high,gtao@ultra,gtao@medium:normalize=0,gtao@medium:falloff=0.615,gtao@medium-raw,screen@hf16,screen@hf32,screen,screen@clamp,screen@sum,screen@eq14,screen@all-pixels,screen:spheres=64,screen:spheres=1024" \
+  --images "$out/images" --json "$out/errors_640x360.json" > "$out/errors_640x360.md"
+echo "wrote $out"
