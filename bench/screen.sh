@@ -18,8 +18,8 @@ scene="$tmp/demo/demo.glb"
   echo "cores: $(nproc)"
   $A --version
 } > "$out/machine.txt"
-$A bench screen "$scene" --width 1280 --height 720 --repeat 7 \
-  --methods "gtao@low,gtao@medium,gtao@high,screen@hf16,screen@hf32,screen" > "$out/times_1280x720.jsonl"
+$A bench screen "$scene" --width 1280 --height 720 --repeat 11 \
+  --methods "gtao@low,gtao@medium,gtao@high,screen@hf16,screen@hf32,screen,screen:samples=1;spheres=0,screen:samples=1" > "$out/times_1280x720.jsonl"
 $A compare "$scene" --view --width 640 --height 360 --reference-samples 1024 --quiet \
   --methods "gtao@low,gtao@medium,gtao@high,gtao@ultra,gtao@medium:normalize=0,gtao@medium:falloff=0.615,gtao@medium-raw,screen@hf16,screen@hf32,screen,screen@clamp,screen@sum,screen@eq14,screen@all-pixels,screen:spheres=64,screen:spheres=1024" \
   --images "$out/images" --json "$out/errors_640x360.json" > "$out/errors_640x360.md"

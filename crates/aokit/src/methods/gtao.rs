@@ -235,7 +235,7 @@ impl GtaoAo {
                 1.0
             };
             let cos_n = (projected.dot(v) / len).clamp(-1.0, 1.0);
-            let ang_n = sign * cos_n.acos();
+            let ang_n = sign * fast_acos(cos_n);
             let low = [(ang_n + FRAC_PI_2).cos(), (ang_n - FRAC_PI_2).cos()];
             let mut horizon = low;
             for side in 0..2 {
@@ -273,8 +273,8 @@ impl GtaoAo {
                     }
                 }
             }
-            let h1 = ang_n + (horizon[0].clamp(-1.0, 1.0).acos() - ang_n).min(FRAC_PI_2);
-            let h0 = ang_n + (-horizon[1].clamp(-1.0, 1.0).acos() - ang_n).max(-FRAC_PI_2);
+            let h1 = ang_n + (fast_acos(horizon[0]) - ang_n).min(FRAC_PI_2);
+            let h0 = ang_n + (-fast_acos(horizon[1]) - ang_n).max(-FRAC_PI_2);
             let sin_n = ang_n.sin();
             let arc = |hh: f32| 0.25 * (cos_n + 2.0 * hh * sin_n - (2.0 * hh - ang_n).cos());
             let local = len * (arc(h0) + arc(h1));
@@ -299,6 +299,20 @@ impl GtaoAo {
             vis = vis.max(((vis * a + b) * vis + c) * vis).min(1.0);
         }
         (vis, bent.normalize_or_zero())
+    }
+}
+
+/// `acos` to within 7·10⁻⁵ rad (Abramowitz & Stegun 4.4.45, a cubic in |x| times √(1 − |x|)),
+/// several times faster than the library's; GTAO calls it three times per slice.
+#[inline]
+fn fast_acos(x: f32) -> f32 {
+    let a = x.abs().min(1.0);
+    let r =
+        (((-0.018_729_3 * a + 0.074_261_0) * a - 0.212_114_4) * a + 1.570_728_8) * (1.0 - a).sqrt();
+    if x >= 0.0 {
+        r
+    } else {
+        PI - r
     }
 }
 
@@ -401,6 +415,18 @@ impl GtaoAo {
             rays: 0,
             sh_transfer: None,
             radiance: None,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn fast_acos_is_within_its_bound() {
+        for k in 0..=2000 {
+            let x = k as f32 / 1000.0 - 1.0;
+            let err = (super::fast_acos(x) - x.acos()).abs();
+            assert!(err < 1e-4, "acos({x}): error {err}");
         }
     }
 }

@@ -304,11 +304,12 @@ fn resolve(mesh: &Mesh, camera: &Camera, view: &View, ids: Vec<u32>) -> GBuffer 
             surface_point(mesh, tri, u, v, d)
         })
         .collect();
-    let position: Vec<Vec3> = attrs.iter().map(|a| a.0).collect();
-    let geometric_normal: Vec<Vec3> = attrs.iter().map(|a| a.1).collect();
-    let normal: Vec<Vec3> = attrs.iter().map(|a| a.2).collect();
+    // Each array in its own parallel pass: serial splitting cost more than the intersections.
+    let position: Vec<Vec3> = attrs.par_iter().map(|a| a.0).collect();
+    let geometric_normal: Vec<Vec3> = attrs.par_iter().map(|a| a.1).collect();
+    let normal: Vec<Vec3> = attrs.par_iter().map(|a| a.2).collect();
     let view_position = position
-        .iter()
+        .par_iter()
         .zip(&ids)
         .map(|(&p, &t)| {
             if t == NO_TRIANGLE {
@@ -318,7 +319,7 @@ fn resolve(mesh: &Mesh, camera: &Camera, view: &View, ids: Vec<u32>) -> GBuffer 
             }
         })
         .collect();
-    let view_normal = normal.iter().map(|&n| view.dir_to_view(n)).collect();
+    let view_normal = normal.par_iter().map(|&n| view.dir_to_view(n)).collect();
     GBuffer {
         width,
         height,
@@ -344,8 +345,10 @@ pub fn screen_radius_default(max_distance: f32, mesh: &Mesh) -> f32 {
 }
 
 /// `passes` of an edge-aware 5×5 filter over per-pixel `values`: neighbours count with a
-/// spatial Gaussian (σ = 1.5 pixels) times a plane weight (their distance from the pixel's
-/// tangent plane, in units of two pixel footprints) times a normal weight `(n·n')⁸`, so the filter
+/// spatial Gaussian (σ = 1.5 pixels) times a plane weight `1/(1 + t² + t⁴)` (t: their distance
+/// from the pixel's tangent plane, in units of two pixel footprints; a rational stand-in for a
+/// Gaussian, whose `exp` per tap cost more than the rest of the filter) times a normal weight
+/// `(n·n')⁸`, so the filter
 /// smooths along surfaces and stops at creases and depth edges. Uncovered pixels keep their value
 /// and contribute nothing.
 pub fn edge_aware_denoise(g: &GBuffer, values: &[f32], passes: u32) -> Vec<f32> {
@@ -381,8 +384,8 @@ pub fn edge_aware_denoise(g: &GBuffer, values: &[f32], passes: u32) -> Vec<f32> 
                         }
                         let plane = (g.view_position[j] - p).dot(n).abs() * scale;
                         let nn = n.dot(g.view_normal[j]).max(0.0).powi(8);
-                        let wt =
-                            spatial[((dy + 2) * 5 + dx + 2) as usize] * (-plane * plane).exp() * nn;
+                        let wt = spatial[((dy + 2) * 5 + dx + 2) as usize] * nn
+                            / (1.0 + plane * plane * (1.0 + plane * plane));
                         sum += cur[j] * wt;
                         weight += wt;
                     }
