@@ -231,13 +231,19 @@ impl ScreenAo {
     /// Occlusion of a sphere (`to` its centre from the receiver, radius `r`) at normal `n`.
     #[inline]
     fn sphere_occlusion(&self, to: Vec3, r: f32, n: Vec3) -> f32 {
+        let height = n.dot(to);
+        // Wholly below the horizon (as every neighbour on a flat surface is): nothing to add,
+        // decided before any square root.
+        if height <= -r || (self.eq14 && height <= 0.0) {
+            return 0.0;
+        }
         let d2 = to.length_squared();
         let r2 = r * r;
         if d2 <= r2 {
             return 0.0; // the receiver is inside: no meaningful cap
         }
         let d = d2.sqrt();
-        let cos_b = n.dot(to) / d;
+        let cos_b = height / d;
         let s2 = r2 / d2;
         if self.eq14 {
             let solid = 2.0 * PI * (1.0 - (1.0 - s2).sqrt());
@@ -286,7 +292,10 @@ impl ScreenAo {
             // The sphere sits tangent behind its pixel's surface (see the header).
             let to = g.view_position[j] - g.view_normal[j] * spheres[j] - p;
             if to.length_squared() < r2 {
-                sum += self.term(self.sphere_occlusion(to, spheres[j], n));
+                let a = self.sphere_occlusion(to, spheres[j], n);
+                if a > 0.0 {
+                    sum += self.term(a);
+                }
             }
         };
         if self.samples == 0 {
@@ -334,7 +343,10 @@ impl ScreenAo {
             }
             let to = g.view_position[j] - g.view_normal[j] * spheres[j] - p;
             if to.length_squared() < r2 {
-                far += self.term(self.sphere_occlusion(to, spheres[j], n)) * rho * rho;
+                let a = self.sphere_occlusion(to, spheres[j], n);
+                if a > 0.0 {
+                    far += self.term(a) * rho * rho;
+                }
             }
         }
         self.finish(sum + far * 2.0 * PI * log_span / self.samples as f32)
