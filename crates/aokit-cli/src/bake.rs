@@ -62,7 +62,7 @@ pub fn run(a: BakeArgs) -> anyhow::Result<()> {
     let params =
         a.ao.params_for(&a.method, &Params::parse_list(&a.params)?)?;
     let mut method = registry::create(&a.method, &params)?;
-    let (scene, load_s) = common::load(&a.input, a.ao.quiet)?;
+    let (scene, load_s) = common::load_at(&a.input, a.ao.quiet, a.ao.time)?;
     let summary = bake_scene(
         &scene,
         method.as_mut(),

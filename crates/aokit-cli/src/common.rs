@@ -28,6 +28,9 @@ pub struct AoOptions {
     /// Write occlusion (eq. 1 itself, 1 = blocked) instead of visibility (1 = open).
     #[arg(long)]
     pub invert: bool,
+    /// For a scene file (.json): the time, in seconds, at which to pose its objects.
+    #[arg(long, default_value_t = 0.0)]
+    pub time: f32,
     /// A named parameter set of the method (see `aokit methods`); `--params` override it.
     #[arg(long)]
     pub preset: Option<String>,
@@ -129,10 +132,20 @@ pub fn progress_bar(len: u64, label: &str, quiet: bool) -> ProgressBar {
     pb
 }
 
-/// Loads a scene, timing it, and warns once about what was dropped.
+/// Loads a scene (a scene file posed at time 0), timing it, and warns once about what was
+/// dropped.
 pub fn load(path: &Path, quiet: bool) -> anyhow::Result<(Scene, f64)> {
+    load_at(path, quiet, 0.0)
+}
+
+/// [`load`], posing a scene file's objects at `time` seconds.
+pub fn load_at(path: &Path, quiet: bool, time: f32) -> anyhow::Result<(Scene, f64)> {
+    if !time.is_finite() {
+        anyhow::bail!("--time must be a finite number of seconds");
+    }
     let t = Instant::now();
-    let scene = aokit::mesh::io::load(path)?;
+    let options = aokit::mesh::io::LoadOptions { uv_set: 0, time };
+    let scene = aokit::mesh::io::load_with(path, &options)?;
     if !quiet && scene.stats.degenerate_triangles > 0 {
         eprintln!(
             "aokit: warning: {}: skipped {} degenerate triangle(s)",

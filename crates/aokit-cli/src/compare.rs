@@ -24,6 +24,9 @@ pub struct CompareArgs {
     pub max_distance: Option<f32>,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// For a scene file (.json): the time, in seconds, at which to pose its objects.
+    #[arg(long, default_value_t = 0.0)]
+    pub time: f32,
     /// Also write the table as JSON to this file.
     #[arg(long)]
     pub json: Option<PathBuf>,
@@ -185,7 +188,7 @@ pub fn run(a: CompareArgs) -> anyhow::Result<()> {
         Ok(())
     };
     check(&rows_for(&a, kind, f32::INFINITY)?)?;
-    let (scene, _) = common::load(&a.input, a.quiet)?;
+    let (scene, _) = common::load_at(&a.input, a.quiet, a.time)?;
     let max_distance = match (a.max_distance, a.view) {
         (Some(d), _) => d,
         (None, true) => screen_radius_default(f32::INFINITY, &scene.world_mesh()),

@@ -128,7 +128,13 @@ pub fn run(a: &BakeArgs) -> anyhow::Result<()> {
     }
     let input_format = io::Format::from_path(&a.input)?;
     let start = Instant::now();
-    let scene = io::load_with(&a.input, &LoadOptions { uv_set: t.uv_set })?;
+    let scene = io::load_with(
+        &a.input,
+        &LoadOptions {
+            uv_set: t.uv_set,
+            time: a.ao.time,
+        },
+    )?;
     let load_s = start.elapsed().as_secs_f64();
     let mesh = scene.world_mesh();
     let layout = TexelLayout::new(&mesh, size, t.supersample).map_err(|e| e.with_path(&a.input))?;

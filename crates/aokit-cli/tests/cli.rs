@@ -665,3 +665,48 @@ fn compare_view_writes_images_and_heat_maps() {
     ]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
 }
+
+/// The shipped scene file: objects posed at a chosen time (the spot cow moves in beside the
+/// bunny and the crate slides up to it by t = 2 s, darkening the bunny); a wrong version is a
+/// one-line error.
+#[test]
+fn scene_files_pose_objects_at_a_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/scenes/contact.json");
+    let mean_bunny = |t: &str| {
+        let out = p(&dir, &format!("s{t}.ply"));
+        let r = aokit(&[
+            "bake",
+            scene.to_str().unwrap(),
+            "--time",
+            t,
+            "--method",
+            "lightsphere",
+            "--preset",
+            "66x256",
+            "--json",
+            "-q",
+            "-o",
+            out.to_str().unwrap(),
+        ]);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        let j: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+        // The ground, the bunny, the cow, the crate and the ball, all in one output.
+        assert!(j["vertices"].as_u64().unwrap() > 35947 + 2930 + 289);
+        j["mean_visibility"].as_f64().unwrap()
+    };
+    let (apart, close) = (mean_bunny("0"), mean_bunny("2"));
+    assert!(
+        close < apart - 0.005,
+        "moving objects together must darken: {apart} → {close}"
+    );
+    let bad = p(&dir, "v2.json");
+    std::fs::write(&bad, r#"{"aokit_scene": 2, "objects": [{"shape": "box"}]}"#).unwrap();
+    let out = p(&dir, "bad.ply");
+    let r = aokit(&["bake", bad.to_str().unwrap(), "-o", out.to_str().unwrap()]);
+    assert_eq!(r.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&r.stderr);
+    assert!(e.contains("v2.json") && e.contains("version 2"), "{e}");
+    assert_eq!(e.lines().count(), 1);
+    assert!(!out.exists());
+}

@@ -8,6 +8,7 @@ mod gltf_io;
 mod obj;
 mod ply;
 mod png;
+pub mod scene_file;
 
 pub use gltf_io::{
     add_occlusion_texture, write_gltf, write_gltf_rgb, write_textured_glb, OcclusionSummary,
@@ -64,6 +65,8 @@ pub enum Format {
     Ply,
     Gltf,
     Glb,
+    /// An aokit scene file (`.json`, see [`scene_file`]).
+    Scene,
 }
 
 impl Format {
@@ -78,10 +81,11 @@ impl Format {
             "ply" => Ok(Format::Ply),
             "gltf" => Ok(Format::Gltf),
             "glb" => Ok(Format::Glb),
+            "json" => Ok(Format::Scene),
             _ => Err(Error::new(
                 ErrorKind::UnsupportedFormat,
                 format!(
-                    "unknown extension '{}' (expected .obj, .ply, .gltf or .glb)",
+                    "unknown extension '{}' (expected .obj, .ply, .gltf, .glb or a .json scene)",
                     if ext.is_empty() { "<none>" } else { &ext }
                 ),
             )
@@ -91,10 +95,12 @@ impl Format {
 }
 
 /// Options of [`load_with`].
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct LoadOptions {
     /// Which texture-coordinate set to read (glTF `TEXCOORD_n`; OBJ and PLY have only set 0).
     pub uv_set: usize,
+    /// For scene files, the time (seconds) at which to pose the objects.
+    pub time: f32,
 }
 
 /// Loads a mesh file into a scene.
@@ -105,6 +111,12 @@ pub fn load(path: &Path) -> Result<Scene> {
 /// Loads a mesh file into a scene, with options.
 pub fn load_with(path: &Path, options: &LoadOptions) -> Result<Scene> {
     let format = Format::from_path(path)?;
+    if format == Format::Scene {
+        if options.uv_set > 0 {
+            return Err(Error::format("scene files carry no UV sets").with_path(path));
+        }
+        return Ok(scene_file::load_scene_file(path)?.at(options.time));
+    }
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, &e))?;
     load_bytes_with(&bytes, format, path.parent(), options).map_err(|e| e.with_path(path))
 }
@@ -130,6 +142,10 @@ pub fn load_bytes_with(
     // The readers validate their input, but third-party parsers can still panic on inputs nobody
     // anticipated; a malformed file must give an error, never a crash.
     let result = std::panic::catch_unwind(|| match format {
+        Format::Scene => std::str::from_utf8(bytes)
+            .map_err(|_| Error::format("scene file is not UTF-8 text"))
+            .and_then(|t| scene_file::parse(t, base.unwrap_or(Path::new("."))))
+            .map(|s| s.at(options.time)),
         Format::Obj => obj::read_obj(bytes).map(|(m, s)| Scene::from_mesh(m, s)),
         Format::Ply => ply::read_ply(bytes).map(|(m, s)| Scene::from_mesh(m, s)),
         Format::Gltf | Format::Glb => gltf_io::read_gltf(bytes, base, options.uv_set),

@@ -1,0 +1,423 @@
+//! aokit scene files: several meshes with rigid transforms that change over time, written by
+//! hand as JSON (`.json`).
+//!
+//! ```json
+//! {
+//!   "aokit_scene": 1,
+//!   "duration": 4.0,
+//!   "objects": [
+//!     { "name": "ground", "shape": "plane", "size": 3.0 },
+//!     { "name": "bunny", "mesh": "../stanford-bunny.obj", "scale": 6.0,
+//!       "translation": [0.0, -0.2, 0.0] },
+//!     { "name": "crate", "shape": "box", "size": [0.4, 0.4, 0.4],
+//!       "keys": [ { "time": 0.0, "translation": [1.0, 0.2, 0.0] },
+//!                 { "time": 2.0, "translation": [0.45, 0.2, 0.0], "rotation_deg": [0, 30, 0] },
+//!                 { "time": 4.0, "translation": [1.0, 0.2, 0.0] } ] }
+//!   ]
+//! }
+//! ```
+//!
+//! Each object is a mesh file (`mesh`, OBJ/PLY/glTF, relative to the scene file) or a built-in
+//! shape (`shape`: `plane` of side `size` in the y = 0 plane, facing +y; `box` of extents `size`
+//! standing on y = 0; `sphere` of `radius`). Its transform: `scale` (a number or `[x, y, z]`),
+//! then `rotation` (a unit quaternion `[x, y, z, w]`, as glTF) or `rotation_deg` (Euler angles
+//! in degrees, applied X then Y then Z), then `translation`. `keys` animate it: each key has a
+//! `time` (seconds, increasing) and any of the transform fields, the rest taken from the
+//! object's own; between keys translation and scale interpolate linearly and rotation
+//! spherically; before the first key and after the last the transform holds. `duration` (default
+//! the last key's time) is the animation's length.
+
+use crate::error::{Error, Result};
+use crate::mesh::{shapes, Mesh, MeshStats};
+use crate::scene::{Instance, Scene};
+use glam::{Affine3A, EulerRot, Quat, Vec3};
+use serde_json::Value;
+use std::path::Path;
+
+/// The version this aokit reads and writes.
+pub const VERSION: u64 = 1;
+
+/// A rigid transform: scale, then rotation, then translation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pose {
+    pub translation: Vec3,
+    pub rotation: Quat,
+    pub scale: Vec3,
+}
+
+impl Pose {
+    pub fn affine(&self) -> Affine3A {
+        Affine3A::from_scale_rotation_translation(self.scale, self.rotation, self.translation)
+    }
+
+    fn lerp(&self, other: &Pose, t: f32) -> Pose {
+        Pose {
+            translation: self.translation.lerp(other.translation, t),
+            rotation: self.rotation.slerp(other.rotation, t),
+            scale: self.scale.lerp(other.scale, t),
+        }
+    }
+}
+
+/// One object of a scene file.
+#[derive(Debug, Clone)]
+pub struct SceneObject {
+    pub name: String,
+    pub mesh: Mesh,
+    pub pose: Pose,
+    /// Keyframes `(time, pose)`, times strictly increasing.
+    pub keys: Vec<(f32, Pose)>,
+}
+
+impl SceneObject {
+    /// The pose at time `t`.
+    pub fn pose_at(&self, t: f32) -> Pose {
+        match self.keys.as_slice() {
+            [] => self.pose,
+            [(_, only)] => *only,
+            keys => {
+                if t <= keys[0].0 {
+                    return keys[0].1;
+                }
+                for w in keys.windows(2) {
+                    let ((t0, p0), (t1, p1)) = (w[0], w[1]);
+                    if t <= t1 {
+                        return p0.lerp(&p1, (t - t0) / (t1 - t0));
+                    }
+                }
+                keys[keys.len() - 1].1
+            }
+        }
+    }
+}
+
+/// A loaded scene file.
+#[derive(Debug, Clone)]
+pub struct SceneFile {
+    pub objects: Vec<SceneObject>,
+    pub duration: f32,
+    pub stats: MeshStats,
+}
+
+impl SceneFile {
+    /// The scene at time `t` (seconds).
+    pub fn at(&self, t: f32) -> Scene {
+        Scene {
+            instances: self
+                .objects
+                .iter()
+                .map(|o| Instance {
+                    name: o.name.clone(),
+                    mesh: o.mesh.clone(),
+                    transform: o.pose_at(t).affine(),
+                })
+                .collect(),
+            stats: self.stats.clone(),
+        }
+    }
+
+    /// `frames` times evenly spread over the animation, both ends included (one frame: 0).
+    pub fn frame_times(&self, frames: u32) -> Vec<f32> {
+        match frames {
+            0 => Vec::new(),
+            1 => vec![0.0],
+            n => (0..n)
+                .map(|i| self.duration * i as f32 / (n - 1) as f32)
+                .collect(),
+        }
+    }
+}
+
+fn err(what: impl Into<String>) -> Error {
+    Error::format(what.into())
+}
+
+fn number(v: &Value, what: &str) -> Result<f32> {
+    let x = v
+        .as_f64()
+        .ok_or_else(|| err(format!("{what}: expected a number, got {v}")))? as f32;
+    if !x.is_finite() {
+        return Err(err(format!("{what}: not a finite number")));
+    }
+    Ok(x)
+}
+
+fn vec3(v: &Value, what: &str) -> Result<Vec3> {
+    match v.as_array().map(|a| a.as_slice()) {
+        Some([x, y, z]) => Ok(Vec3::new(
+            number(x, what)?,
+            number(y, what)?,
+            number(z, what)?,
+        )),
+        _ => Err(err(format!("{what}: expected [x, y, z]"))),
+    }
+}
+
+/// The transform fields of `v`, defaulting to `base`.
+fn pose(v: &Value, base: Pose, what: &str) -> Result<Pose> {
+    let mut p = base;
+    if let Some(t) = v.get("translation") {
+        p.translation = vec3(t, &format!("{what}: translation"))?;
+    }
+    match (v.get("rotation"), v.get("rotation_deg")) {
+        (Some(_), Some(_)) => {
+            return Err(err(format!(
+                "{what}: give rotation or rotation_deg, not both"
+            )))
+        }
+        (Some(q), None) => {
+            let a = q
+                .as_array()
+                .filter(|a| a.len() == 4)
+                .ok_or_else(|| err(format!("{what}: rotation must be [x, y, z, w]")))?;
+            let c: Vec<f32> = a
+                .iter()
+                .map(|x| number(x, &format!("{what}: rotation")))
+                .collect::<Result<_>>()?;
+            let q = Quat::from_xyzw(c[0], c[1], c[2], c[3]);
+            if (q.length() - 1.0).abs() > 1e-3 {
+                return Err(err(format!(
+                    "{what}: rotation is not a unit quaternion (length {})",
+                    q.length()
+                )));
+            }
+            p.rotation = q.normalize();
+        }
+        (None, Some(e)) => {
+            let d = vec3(e, &format!("{what}: rotation_deg"))?;
+            // Extrinsic X, then Y, then Z: R = Rz · Ry · Rx.
+            p.rotation = Quat::from_euler(
+                EulerRot::ZYX,
+                d.z.to_radians(),
+                d.y.to_radians(),
+                d.x.to_radians(),
+            );
+        }
+        (None, None) => {}
+    }
+    if let Some(s) = v.get("scale") {
+        p.scale = match s.as_f64() {
+            Some(_) => Vec3::splat(number(s, &format!("{what}: scale"))?),
+            None => vec3(s, &format!("{what}: scale"))?,
+        };
+        if p.scale.min_element() <= 0.0 {
+            return Err(err(format!("{what}: scale must be positive")));
+        }
+    }
+    Ok(p)
+}
+
+fn shape(o: &Value, kind: &str, what: &str) -> Result<Mesh> {
+    Ok(match kind {
+        "plane" => {
+            let size = o
+                .get("size")
+                .map_or(Ok(2.0), |s| number(s, &format!("{what}: size")))?;
+            if size <= 0.0 {
+                return Err(err(format!("{what}: size must be positive")));
+            }
+            shapes::plane_grid(Vec3::ZERO, size * 0.5, 16)
+        }
+        "box" => {
+            let size = match o.get("size") {
+                None => Vec3::ONE,
+                Some(s) if s.is_number() => Vec3::splat(number(s, &format!("{what}: size"))?),
+                Some(s) => vec3(s, &format!("{what}: size"))?,
+            };
+            if size.min_element() <= 0.0 {
+                return Err(err(format!("{what}: size must be positive")));
+            }
+            let half = Vec3::new(size.x * 0.5, 0.0, size.z * 0.5);
+            shapes::box_mesh(-half, half + Vec3::new(0.0, size.y, 0.0), false)
+        }
+        "sphere" => {
+            let r = o
+                .get("radius")
+                .map_or(Ok(0.5), |s| number(s, &format!("{what}: radius")))?;
+            if r <= 0.0 {
+                return Err(err(format!("{what}: radius must be positive")));
+            }
+            shapes::uv_sphere(Vec3::ZERO, r, 24, 48)
+        }
+        other => {
+            return Err(err(format!(
+                "{what}: unknown shape '{other}' (plane, box, sphere)"
+            )))
+        }
+    })
+}
+
+/// Parses a scene file's text; mesh paths resolve against `base`.
+pub fn parse(text: &str, base: &Path) -> Result<SceneFile> {
+    let v: Value = serde_json::from_str(text).map_err(|e| err(format!("not valid JSON: {e}")))?;
+    let version = v
+        .get("aokit_scene")
+        .and_then(Value::as_u64)
+        .ok_or_else(|| err("not an aokit scene (no \"aokit_scene\": 1)"))?;
+    if version != VERSION {
+        return Err(err(format!(
+            "aokit scene version {version}; this aokit reads version {VERSION}"
+        )));
+    }
+    let list = v
+        .get("objects")
+        .and_then(Value::as_array)
+        .filter(|a| !a.is_empty())
+        .ok_or_else(|| err("\"objects\" must be a non-empty list"))?;
+    let identity = Pose {
+        translation: Vec3::ZERO,
+        rotation: Quat::IDENTITY,
+        scale: Vec3::ONE,
+    };
+    let mut objects = Vec::with_capacity(list.len());
+    let mut stats = MeshStats::default();
+    let mut last_key = 0.0f32;
+    for (k, o) in list.iter().enumerate() {
+        let name = o
+            .get("name")
+            .and_then(Value::as_str)
+            .map_or_else(|| format!("object{k}"), str::to_string);
+        let what = format!("object '{name}'");
+        let mesh = match (
+            o.get("mesh").and_then(Value::as_str),
+            o.get("shape").and_then(Value::as_str),
+        ) {
+            (Some(file), None) => {
+                let path = base.join(file);
+                if matches!(
+                    path.extension().and_then(|e| e.to_str()),
+                    Some(e) if e.eq_ignore_ascii_case("json")
+                ) {
+                    return Err(err(format!("{what}: a scene cannot contain a scene")));
+                }
+                let scene = super::load(&path)?;
+                stats.merge(&scene.stats);
+                scene.world_mesh()
+            }
+            (None, Some(kind)) => shape(o, kind, &what)?,
+            _ => {
+                return Err(err(format!(
+                    "{what}: give exactly one of \"mesh\" (a file) or \"shape\""
+                )))
+            }
+        };
+        let pose0 = pose(o, identity, &what)?;
+        let mut keys = Vec::new();
+        if let Some(list) = o.get("keys") {
+            let list = list
+                .as_array()
+                .ok_or_else(|| err(format!("{what}: keys must be a list")))?;
+            for key in list {
+                let t = number(
+                    key.get("time")
+                        .ok_or_else(|| err(format!("{what}: every key needs a time")))?,
+                    &format!("{what}: time"),
+                )?;
+                if let Some(&(prev, _)) = keys.last() {
+                    if t <= prev {
+                        return Err(err(format!("{what}: key times must increase")));
+                    }
+                }
+                keys.push((t, pose(key, pose0, &format!("{what} at t={t}"))?));
+                last_key = last_key.max(t);
+            }
+        }
+        objects.push(SceneObject {
+            name,
+            mesh,
+            pose: pose0,
+            keys,
+        });
+    }
+    let duration = match v.get("duration") {
+        Some(d) => number(d, "duration")?,
+        None => last_key,
+    };
+    if duration < 0.0 {
+        return Err(err("duration must not be negative"));
+    }
+    Ok(SceneFile {
+        objects,
+        duration,
+        stats,
+    })
+}
+
+/// Loads a scene file.
+pub fn load_scene_file(path: &Path) -> Result<SceneFile> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, &e))?;
+    parse(&text, path.parent().unwrap_or(Path::new("."))).map_err(|e| e.with_path(path))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SCENE: &str = r#"{
+        "aokit_scene": 1,
+        "objects": [
+            { "name": "ground", "shape": "plane", "size": 4 },
+            { "name": "crate", "shape": "box", "size": [0.4, 0.4, 0.4],
+              "keys": [ { "time": 0, "translation": [1, 0, 0] },
+                        { "time": 2, "translation": [0, 0, 0], "rotation_deg": [0, 90, 0] } ] }
+        ]
+    }"#;
+
+    #[test]
+    fn keys_interpolate_and_hold() {
+        let s = parse(SCENE, Path::new(".")).unwrap();
+        assert_eq!(s.duration, 2.0);
+        let crate_ = &s.objects[1];
+        assert_eq!(crate_.pose_at(-1.0).translation, Vec3::X);
+        assert!((crate_.pose_at(1.0).translation - Vec3::new(0.5, 0.0, 0.0)).length() < 1e-6);
+        let half = crate_.pose_at(1.0).rotation;
+        let want = Quat::from_rotation_y(45f32.to_radians());
+        assert!(half.angle_between(want) < 1e-4);
+        assert_eq!(crate_.pose_at(5.0).translation, Vec3::ZERO);
+        // The scene at t = 2: the box turned 90° about y, centred at the origin, on the ground.
+        let mesh = s.at(2.0).world_mesh();
+        let (lo, hi) = mesh.bounds();
+        assert!((hi.y - 0.4).abs() < 1e-5 && lo.y.abs() < 1e-5);
+        assert_eq!(s.frame_times(3), vec![0.0, 1.0, 2.0]);
+    }
+
+    #[test]
+    fn bad_scenes_are_rejected_with_a_reason() {
+        let base = Path::new(".");
+        for (text, want) in [
+            ("{", "not valid JSON"),
+            (r#"{"objects": []}"#, "not an aokit scene"),
+            (r#"{"aokit_scene": 2, "objects": []}"#, "version 2"),
+            (r#"{"aokit_scene": 1, "objects": []}"#, "non-empty"),
+            (
+                r#"{"aokit_scene": 1, "objects": [{"shape": "cone"}]}"#,
+                "unknown shape",
+            ),
+            (
+                r#"{"aokit_scene": 1, "objects": [{"shape": "box", "mesh": "a.obj"}]}"#,
+                "exactly one",
+            ),
+            (
+                r#"{"aokit_scene": 1, "objects": [{"mesh": "missing.obj"}]}"#,
+                "no such file",
+            ),
+            (
+                r#"{"aokit_scene": 1, "objects": [{"shape": "box", "scale": 0}]}"#,
+                "scale must be positive",
+            ),
+            (
+                r#"{"aokit_scene": 1, "objects": [{"shape": "box", "rotation": [0, 0, 0, 2]}]}"#,
+                "unit quaternion",
+            ),
+            (
+                r#"{"aokit_scene": 1, "objects": [{"shape": "box", "keys": [{"time": 1}, {"time": 1}]}]}"#,
+                "must increase",
+            ),
+        ] {
+            let e = parse(text, base)
+                .err()
+                .unwrap_or_else(|| panic!("accepted {text}"));
+            assert!(e.to_string().contains(want), "{text}: {e}");
+        }
+    }
+}
