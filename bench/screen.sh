@@ -23,4 +23,8 @@ $A bench screen "$scene" --width 1280 --height 720 --repeat 11 \
 $A compare "$scene" --view --width 640 --height 360 --reference-samples 1024 --quiet \
   --methods "gtao@low,gtao@medium,gtao@high,gtao@ultra,gtao@medium:normalize=0,gtao@medium:falloff=0.615,gtao@medium-raw,screen@hf16,screen@hf32,screen,screen@clamp,screen@sum,screen@eq14,screen@all-pixels,screen:spheres=64,screen:spheres=1024" \
   --images "$out/images" --json "$out/errors_640x360.json" > "$out/errors_640x360.md"
+# The shipped rigid-object scene at t = 2 s (objects close together), same error rows.
+$A compare assets/scenes/contact.json --time 2 --view --width 640 --height 360 --reference-samples 1024 --quiet \
+  --methods "gtao@low,gtao@medium,gtao@high,screen@hf16,screen@hf32,screen,screen@clamp,screen@eq14" \
+  --images "$out/contact_images" --json "$out/contact_t2_640x360.json" > "$out/contact_t2_640x360.md"
 echo "wrote $out"
