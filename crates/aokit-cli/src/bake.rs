@@ -62,6 +62,16 @@ pub fn run(a: BakeArgs) -> anyhow::Result<()> {
     let params =
         a.ao.params_for(&a.method, &Params::parse_list(&a.params)?)?;
     let mut method = registry::create(&a.method, &params)?;
+    if !method
+        .info()
+        .receivers
+        .contains(&aokit::method::ReceiverKind::Vertices)
+    {
+        anyhow::bail!(
+            "method '{}' works per pixel (image space): use `aokit render` or `aokit compare --view`",
+            a.method
+        );
+    }
     let (scene, load_s) = common::load_at(&a.input, a.ao.quiet, a.ao.time)?;
     let summary = bake_scene(
         &scene,

@@ -646,6 +646,19 @@ fn compare_view_writes_images_and_heat_maps() {
     let r = aokit(&["compare", &scene, "--view", "--methods", "discs"]);
     assert_eq!(r.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&r.stderr).contains("does not take pixel receivers"));
+    // Baking per vertex with an image-space method says where it belongs.
+    let out = p(&dir, "gtao.ply");
+    let r = aokit(&[
+        "bake",
+        &scene,
+        "--method",
+        "gtao",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("works per pixel"));
+    assert!(!out.exists());
     // And an image-space method in a vertex comparison.
     let r = aokit(&["compare", &scene, "--methods", "gtao"]);
     assert_eq!(r.status.code(), Some(2));
