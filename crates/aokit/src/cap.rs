@@ -32,6 +32,29 @@ pub fn cap_occlusion(cos_beta: f64, sin2_alpha: f64) -> f64 {
     (f.max(0.0) / std::f64::consts::PI).min(1.0)
 }
 
+/// [`cap_occlusion`] in single precision, for per-pixel loops (within 2·10⁻⁵ of it; tested).
+#[inline]
+pub fn cap_occlusion_f32(cos_beta: f32, sin2_alpha: f32) -> f32 {
+    let s2 = sin2_alpha.clamp(0.0, 1.0);
+    let c = cos_beta.clamp(-1.0, 1.0);
+    if s2 == 0.0 {
+        return 0.0;
+    }
+    if s2 >= 1.0 {
+        return 1.0;
+    }
+    let f = if c * c > s2 {
+        std::f32::consts::PI * s2 * c.max(0.0)
+    } else {
+        let sin_b = (1.0 - c * c).sqrt();
+        let x = (1.0 / s2 - 1.0).sqrt();
+        let y = (-x * c / sin_b).clamp(-1.0, 1.0);
+        let s = sin_b * (1.0 - y * y).sqrt();
+        (c * y.acos() - x * s) * s2 + (s / x).atan()
+    };
+    (f.max(0.0) / std::f32::consts::PI).min(1.0)
+}
+
 /// Occlusion of a sphere of radius `r` whose centre is at distance `d > r` in a direction
 /// making cosine `cos_beta` with the normal.
 pub fn sphere_occlusion(r: f64, d: f64, cos_beta: f64) -> f64 {
@@ -70,5 +93,20 @@ mod tests {
         let above = cap_occlusion(edge + 1e-9, s2);
         assert!((below - above).abs() < 1e-6, "{below} {above}");
         assert_eq!(cap_occlusion(-0.99, 0.01), 0.0);
+    }
+
+    #[test]
+    fn single_precision_matches() {
+        for a in 1..90 {
+            for b in 0..=180 {
+                let (alpha, beta) = ((a as f64).to_radians(), (b as f64).to_radians());
+                let want = cap_occlusion(beta.cos(), alpha.sin().powi(2));
+                let got = cap_occlusion_f32(beta.cos() as f32, alpha.sin().powi(2) as f32);
+                assert!(
+                    (got as f64 - want).abs() < 2e-5,
+                    "α {a}° β {b}°: {got} vs {want}"
+                );
+            }
+        }
     }
 }

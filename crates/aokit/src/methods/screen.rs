@@ -44,7 +44,7 @@
 //! peeling §4.1.2 suggests is not done (hidden occluders are the low-frequency part's job).
 //! `max_distance=inf` means a tenth of the scene's diagonal, as for GTAO.
 
-use crate::cap::cap_occlusion;
+use crate::cap::cap_occlusion_f32;
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::method::{
@@ -229,7 +229,7 @@ impl ScreenAo {
     }
 
     /// Occlusion of a sphere (`to` its centre from the receiver, radius `r`) at normal `n`.
-    #[inline]
+    #[inline(always)]
     fn sphere_occlusion(&self, to: Vec3, r: f32, n: Vec3) -> f32 {
         let height = n.dot(to);
         // Wholly below the horizon (as every neighbour on a flat surface is): nothing to add,
@@ -252,7 +252,7 @@ impl ScreenAo {
         if cos_b * cos_b > s2 {
             s2 * cos_b.max(0.0)
         } else {
-            cap_occlusion(cos_b as f64, s2 as f64) as f32
+            cap_occlusion_f32(cos_b, s2)
         }
     }
 
