@@ -34,8 +34,11 @@
 //! stay beyond `0.6 · near_radius`: masks are OR-ed, so the overlap band costs nothing in
 //! accuracy and leaves no gap between the two. Distances are to the triangle's nearest point,
 //! not its centroid: a large simplified triangle passing close by would otherwise darken a
-//! receiver falsely (bunny: max error 0.60 → 0.05). `near_radius=inf` rasterizes the full mesh for every vertex —
-//! the paper's O(n_v · n_t).
+//! receiver falsely (bunny: max error 0.60 → 0.05). `near_radius=inf` rasterizes the full mesh
+//! for every vertex — the paper's O(n_v · n_t). The radius is a share of the whole scene's
+//! diagonal, so a scene much larger than its detailed parts wants a smaller one: on the shipped
+//! contact scene (a 5 m ground under a 1 m bunny, t = 2 s) the default takes 15.4 s and
+//! `near_radius=0.01` 3.6 s, at mean visibility 0.5039 and 0.5037 against the reference's 0.5044.
 //!
 //! Beyond AO (eq. 12): with `sh=full` the transfer vector in SH bands 0–2 is summed over the
 //! visible pixels (through their moments, [`crate::sh::sum_from_moments`]); `sh=grey` uses the
