@@ -16,6 +16,11 @@
 //! `bias · texel · (1 + tan θ)` of the map's nearest surface (θ the angle between `n_i` and
 //! `l_j`; the tangent is capped at 10): a constant texel-sized offset plus a slope-scaled one.
 //!
+//! Scale: maps cover the scene's bounding sphere, so texels (and the bias) grow with the scene,
+//! not with its detail. On the shipped contact scene (a 5 m ground, a 1 m bunny, t = 2 s) the
+//! mean vertex visibility comes out 0.573 at 512² and 0.527 at 2048² against the reference's
+//! 0.504: contacts finer than a few texels go unseen. Raise `resolution` for such scenes.
+//!
 //! Environment lighting (§3.3.3, 4): with `environment=FILE` (an equirectangular PNG, JPEG or
 //! HDR, +Y up) each direction carries `I_j`, the map averaged over the cap of solid angle `w_j`
 //! around `l_j` — the map blurred to the footprint of one direction — and the vertex radiance of
