@@ -1,0 +1,277 @@
+//! Proximity grids: per occluder, a voxel grid of how much of the sphere around each point the
+//! occluder hides, looked up at receivers of other objects.
+//!
+//! This work is based on: M. Malmer, F. Malmer, U. Assarsson & N. Holzschuch, "Fast Precomputed
+//! Ambient Occlusion for Proximity Shadows", Journal of Graphics Tools 12(2), 2007 (the report's
+//! §2.2).
+//!
+//! Per voxel centre x, in the occluder's own frame: `a(x)`, the share of the *full* sphere of
+//! directions whose rays from x hit the occluder (stratified uniform directions, aokit's ray
+//! queries), and the mean of those directions, `d(x)`. The grid spans the occluder's bounding
+//! box grown by the distance where a sphere of the occluder's bounding radius r would hide only
+//! ε of the sphere, `a ≈ r²/(4D²)` (ERRATA §2.2, derived), i.e. `D = r/(2√ε)`. Voxels inside the
+//! occluder (a ray's first hit is a back face) take the mean of their nearest outside
+//! neighbours (§2.2.6). Values are rescaled, `a' = max(0, (a − ε)/(1 − ε))`, so they reach zero at
+//! the border instead of stopping at ε. Look-ups are trilinear; outside the grid the occluder
+//! counts for nothing.
+//!
+//! At a receiver with normal n: the simple mode takes occlusion `min(1, 2a)` (all occluded
+//! directions assumed above the horizon); the directional mode treats the occluded directions as
+//! a cone of the same solid angle, `cos α = 1 − 2a` (ERRATA, derived), about d, clipped by the
+//! horizon with the exact cap form of ERRATA.md: `T_clip(a, n·d)`. Occluders combine
+//! multiplicatively (eq. 7).
+//!
+//! This file holds the grids and their look-ups; scenes, files and the registry entry build on
+//! them.
+
+use crate::cap::cap_occlusion_f32;
+use crate::mesh::Mesh;
+use crate::raytrace::Bvh;
+use crate::sampling::{stratified_2d, uniform_sphere, Rng};
+use glam::{UVec3, Vec3};
+use rayon::prelude::*;
+
+/// How a grid value becomes occlusion at a receiver.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GridMode {
+    /// `min(1, 2a)`.
+    Simple,
+    /// `T_clip(a, n·d)`: the cone of solid angle `4πa` about d, clipped by the horizon.
+    Directional,
+}
+
+/// One occluder's proximity grid.
+#[derive(Debug, Clone)]
+pub struct ProximityGrid {
+    pub resolution: u32,
+    /// The grid's lower corner and voxel size, in the occluder's frame.
+    pub origin: Vec3,
+    pub voxel: Vec3,
+    pub epsilon: f32,
+    /// Occluded share of the sphere per voxel, rescaled to reach zero at the border.
+    pub occlusion: Vec<f32>,
+    /// Mean occluded direction per voxel (unit, or zero where nothing is occluded).
+    pub direction: Vec<Vec3>,
+}
+
+impl ProximityGrid {
+    /// Builds the grid of `mesh` (`resolution³` voxels, `rays` directions per voxel).
+    pub fn build(
+        mesh: &Mesh,
+        resolution: u32,
+        epsilon: f32,
+        rays: u32,
+        seed: u64,
+    ) -> ProximityGrid {
+        let (lo, hi) = mesh.bounds();
+        let centre = (lo + hi) * 0.5;
+        let r = mesh
+            .positions
+            .iter()
+            .map(|p| p.distance(centre))
+            .fold(0.0, f32::max)
+            .max(f32::MIN_POSITIVE);
+        let grow = r / (2.0 * epsilon.sqrt());
+        let (glo, ghi) = (lo - Vec3::splat(grow), hi + Vec3::splat(grow));
+        let n = resolution.max(2);
+        // Voxel centres sit on a lattice whose outermost layer lies on the grid's faces, so
+        // trilinear look-ups reach the border value exactly there.
+        let voxel = (ghi - glo) / (n - 1) as f32;
+        let bvh = Bvh::new(&mesh.positions, &mesh.triangles);
+        let mut u = Vec::new();
+        stratified_2d(&mut Rng::new(seed, 0), rays.max(1) as usize, &mut u);
+        let dirs: Vec<Vec3> = u.iter().map(|&u| uniform_sphere(u)).collect();
+        let count = (n * n * n) as usize;
+        let cells: Vec<(f32, Vec3, bool)> = (0..count)
+            .into_par_iter()
+            .map(|i| {
+                let c = UVec3::new(i as u32 % n, (i as u32 / n) % n, i as u32 / (n * n));
+                let x = glo + voxel * c.as_vec3();
+                let mut hits = 0u32;
+                let mut sum = Vec3::ZERO;
+                let mut inside = false;
+                for (k, &d) in dirs.iter().enumerate() {
+                    if k == 0 {
+                        if let Some(h) = bvh.closest_hit(x, d, 0.0, f32::INFINITY) {
+                            let [a, b, cc] = mesh.triangles[h.triangle as usize]
+                                .map(|v| mesh.positions[v as usize]);
+                            inside = (b - a).cross(cc - a).dot(d) > 0.0;
+                            hits += 1;
+                            sum += d;
+                        }
+                    } else if bvh.occluded(x, d, 0.0, f32::INFINITY) {
+                        hits += 1;
+                        sum += d;
+                    }
+                }
+                (
+                    hits as f32 / dirs.len() as f32,
+                    sum.normalize_or_zero(),
+                    inside,
+                )
+            })
+            .collect();
+        let mut occlusion: Vec<f32> = cells.iter().map(|c| c.0).collect();
+        let mut direction: Vec<Vec3> = cells.iter().map(|c| c.1).collect();
+        let mut inside: Vec<bool> = cells.iter().map(|c| c.2).collect();
+        fill_interior(n, &mut occlusion, &mut direction, &mut inside);
+        for a in &mut occlusion {
+            *a = ((*a - epsilon) / (1.0 - epsilon)).max(0.0);
+        }
+        ProximityGrid {
+            resolution: n,
+            origin: glo,
+            voxel,
+            epsilon,
+            occlusion,
+            direction,
+        }
+    }
+
+    /// Trilinear `(a, d)` at `x` (occluder frame); zero outside the grid.
+    pub fn sample(&self, x: Vec3) -> (f32, Vec3) {
+        let n = self.resolution;
+        let g = (x - self.origin) / self.voxel;
+        let max = (n - 1) as f32;
+        if g.min_element() < 0.0 || g.max_element() > max {
+            return (0.0, Vec3::ZERO);
+        }
+        let base = g.floor().min(Vec3::splat(max - 1.0));
+        let f = g - base;
+        let b = base.as_uvec3();
+        let (mut a, mut d) = (0.0, Vec3::ZERO);
+        for corner in 0..8u32 {
+            let o = UVec3::new(corner & 1, (corner >> 1) & 1, corner >> 2);
+            let w = [0, 1, 2]
+                .map(|k| if o[k] == 1 { f[k] } else { 1.0 - f[k] })
+                .iter()
+                .product::<f32>();
+            let c = b + o;
+            let i = ((c.z * n + c.y) * n + c.x) as usize;
+            a += self.occlusion[i] * w;
+            d += self.direction[i] * w;
+        }
+        (a, d.normalize_or_zero())
+    }
+
+    /// Occlusion (eq. 1's, 1 = blocked) at a receiver at `x` with unit normal `normal`, both in
+    /// the occluder's frame.
+    pub fn occlusion_at(&self, x: Vec3, normal: Vec3, mode: GridMode) -> f32 {
+        let (a, d) = self.sample(x);
+        if a <= 0.0 {
+            return 0.0;
+        }
+        match mode {
+            GridMode::Simple => (2.0 * a).min(1.0),
+            GridMode::Directional => {
+                let cos_alpha = 1.0 - 2.0 * a.min(0.5);
+                cap_occlusion_f32(normal.dot(d), 1.0 - cos_alpha * cos_alpha)
+            }
+        }
+    }
+}
+
+/// Sets voxels inside the occluder from their outside neighbours, layer by layer inwards.
+fn fill_interior(n: u32, a: &mut [f32], d: &mut [Vec3], inside: &mut [bool]) {
+    let idx = |x: u32, y: u32, z: u32| ((z * n + y) * n + x) as usize;
+    loop {
+        let mut updates = Vec::new();
+        for z in 0..n {
+            for y in 0..n {
+                for x in 0..n {
+                    let i = idx(x, y, z);
+                    if !inside[i] {
+                        continue;
+                    }
+                    let (mut sa, mut sd, mut k) = (0.0, Vec3::ZERO, 0);
+                    for (dx, dy, dz) in [
+                        (1i32, 0i32, 0i32),
+                        (-1, 0, 0),
+                        (0, 1, 0),
+                        (0, -1, 0),
+                        (0, 0, 1),
+                        (0, 0, -1),
+                    ] {
+                        let (qx, qy, qz) = (x as i32 + dx, y as i32 + dy, z as i32 + dz);
+                        if qx < 0
+                            || qy < 0
+                            || qz < 0
+                            || qx >= n as i32
+                            || qy >= n as i32
+                            || qz >= n as i32
+                        {
+                            continue;
+                        }
+                        let j = idx(qx as u32, qy as u32, qz as u32);
+                        if !inside[j] {
+                            sa += a[j];
+                            sd += d[j];
+                            k += 1;
+                        }
+                    }
+                    if k > 0 {
+                        updates.push((i, sa / k as f32, sd.normalize_or_zero()));
+                    }
+                }
+            }
+        }
+        if updates.is_empty() {
+            return;
+        }
+        for (i, va, vd) in updates {
+            a[i] = va;
+            d[i] = vd;
+            inside[i] = false;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::shapes::uv_sphere;
+
+    /// A sphere occluder has closed forms: it hides `(1 − √(1 − r²/D²))/2` of the sphere at
+    /// distance D, in the cone pointing at its centre, and the directional mode's occlusion is
+    /// then the exact cap occlusion at any normal.
+    #[test]
+    fn sphere_occluder_matches_the_closed_forms() {
+        let r = 0.5f32;
+        let mesh = uv_sphere(Vec3::ZERO, r, 48, 96);
+        let eps = 0.01;
+        let grid = ProximityGrid::build(&mesh, 32, eps, 512, 7);
+        for dist in [0.7f32, 1.0, 1.6] {
+            let x = Vec3::new(dist, 0.13, -0.07).normalize() * dist;
+            let (a, d) = grid.sample(x);
+            let raw = 0.5 * (1.0 - (1.0 - r * r / (dist * dist)).sqrt());
+            let want = ((raw - eps) / (1.0 - eps)).max(0.0);
+            assert!(
+                (a - want).abs() < 0.01,
+                "D = {dist}: a = {a}, closed form {want}"
+            );
+            assert!(d.dot(-x.normalize()) > 0.99, "direction {d} at {x}");
+            for beta in [0.0f32, 60.0, 100.0] {
+                let b = beta.to_radians();
+                // A normal making angle β with the direction to the centre.
+                let to = -x.normalize();
+                let side = to.cross(Vec3::Y).normalize();
+                let n = to * b.cos() + side * b.sin();
+                let got = grid.occlusion_at(x, n, GridMode::Directional);
+                let cos_alpha = 1.0 - 2.0 * want;
+                let exact = cap_occlusion_f32(b.cos(), 1.0 - cos_alpha * cos_alpha);
+                assert!(
+                    (got - exact).abs() < 0.015,
+                    "D {dist} β {beta}: {got} vs {exact}"
+                );
+            }
+            let simple = grid.occlusion_at(x, -x.normalize(), GridMode::Simple);
+            assert!((simple - (2.0 * want).min(1.0)).abs() < 0.02);
+        }
+        // Inside the occluder the values come from outside neighbours, never from nothing;
+        // beyond the grid, and at its border, nothing.
+        assert!(grid.sample(Vec3::ZERO).0 > 0.3);
+        assert_eq!(grid.sample(Vec3::splat(100.0)).0, 0.0);
+        let corner = grid.origin + Vec3::splat(1e-4);
+        assert!(grid.sample(corner).0 < 1e-3);
+    }
+}
