@@ -213,3 +213,68 @@ fn max_distance_cuts_occluders_off() {
     let part = reference_at(&scene, &p, SAMPLES, range as f32)[0];
     assert_within_4se(part, want, "sphere partly within max_distance");
 }
+
+/// `occluders=others`: a well's own walls no longer darken its floor, while a sphere (another
+/// object) over a plane still occludes the plane with the closed form 1 − r²/h²; pixels follow
+/// the object their primary ray hits.
+#[test]
+fn reference_with_other_objects_only() {
+    use aokit::mesh::shapes::{plane_grid, uv_sphere, well};
+    use aokit::method::{no_progress, Params, Receivers};
+    let run = |scene: &Scene, occluders: &str| {
+        let mut m = aokit::registry::create(
+            "reference",
+            &Params::new()
+                .with("samples", 1024)
+                .with("occluders", occluders)
+                .with("seed", 5),
+        )
+        .unwrap();
+        m.prepare(scene).unwrap();
+        m.evaluate(&Receivers::Vertices, &no_progress).unwrap()
+    };
+    let w = well(1.0, 2.0, 32);
+    let far = plane_grid(Vec3::new(0.0, -50.0, 0.0), 1.0, 2);
+    let scene = Scene::from_meshes(vec![w.clone(), far]);
+    let all = run(&scene, "all").visibility;
+    let others = run(&scene, "others").visibility;
+    let bottom = (0..w.vertex_count())
+        .min_by(|&a, &b| {
+            w.positions[a].y.total_cmp(&w.positions[b].y).then(
+                w.positions[a]
+                    .length_squared()
+                    .total_cmp(&w.positions[b].length_squared()),
+            )
+        })
+        .unwrap();
+    assert!(
+        all[bottom] < 0.5,
+        "the well's floor is shaded by its walls: {}",
+        all[bottom]
+    );
+    assert_eq!(
+        others[bottom], 1.0,
+        "no other object is above the well's floor"
+    );
+
+    let (r, h) = (0.5f32, 1.5f32);
+    let scene = Scene::from_meshes(vec![
+        plane_grid(Vec3::ZERO, 6.0, 24),
+        uv_sphere(Vec3::new(0.0, h, 0.0), r, 48, 96),
+    ]);
+    let out = run(&scene, "others");
+    let (v, se) = (
+        out.visibility[12 * 25 + 12],
+        out.std_error.unwrap()[12 * 25 + 12],
+    );
+    let want = 1.0 - r * r / (h * h);
+    assert!((v - want).abs() < 4.0 * se + 0.01, "{v} vs {want}");
+    let e = aokit::registry::create("reference", &Params::new().with("occluders", "self"))
+        .err()
+        .unwrap();
+    assert!(
+        e.message.contains("not one of all, others"),
+        "{}",
+        e.message
+    );
+}

@@ -16,6 +16,9 @@
 //! normals, and pixels (the first hit of the pixel-centre ray, with the interpolated normal
 //! turned to face the camera; background pixels get 1 and `covered = false`).
 //!
+//! Inter-object AO: `occluders=others` counts only the other objects (instances) of the scene
+//! as occluders of each receiver — the quantity AO fields and proximity grids compute.
+//!
 //! Deviations: none from eq. 1. Rays below the geometric surface (possible where an
 //! interpolated normal differs from the face normal) hit that surface and count as blocked,
 //! as they would in a renderer.
@@ -51,6 +54,11 @@ const PARAMS: &[ParamSpec] = &[
         name: "seed",
         default: "0",
         help: "random seed; results depend only on it and the receiver index",
+    },
+    ParamSpec {
+        name: "occluders",
+        default: "all",
+        help: "all, or others: only other objects of the scene occlude (inter-object AO)",
     },
 ];
 
@@ -97,6 +105,9 @@ pub struct ReferenceSettings {
     pub max_distance: f32,
     /// Seed of the per-receiver random streams. Defaults to 0.
     pub seed: u64,
+    /// Count only occluders of other objects (a scene's instances), as the inter-object methods
+    /// (AO fields, proximity grids) are judged. Defaults to false.
+    pub others_only: bool,
 }
 
 impl Default for ReferenceSettings {
@@ -105,6 +116,7 @@ impl Default for ReferenceSettings {
             samples: DEFAULT_SAMPLES,
             max_distance: f32::INFINITY,
             seed: 0,
+            others_only: false,
         }
     }
 }
@@ -122,6 +134,11 @@ pub struct ReferenceAo {
     pub settings: ReferenceSettings,
     bvh: Option<Bvh>,
     mesh: Option<Mesh>,
+    /// With `others_only`: per instance, a BVH of every other instance (None if there is none),
+    /// and the instance of each world vertex and triangle.
+    others: Vec<Option<Bvh>>,
+    vertex_object: Vec<u32>,
+    triangle_object: Vec<u32>,
 }
 
 impl ReferenceAo {
@@ -142,6 +159,9 @@ impl ReferenceAo {
             settings,
             bvh: None,
             mesh: None,
+            others: Vec::new(),
+            vertex_object: Vec::new(),
+            triangle_object: Vec::new(),
         })
     }
 
@@ -153,6 +173,7 @@ impl ReferenceAo {
             samples,
             max_distance: p.get_f32("max_distance", PARAMS)?,
             seed: p.get_u64("seed", PARAMS)?,
+            others_only: p.get_choice("occluders", PARAMS, &["all", "others"])? == "others",
         })
     }
 
@@ -268,6 +289,28 @@ impl AoMethod for ReferenceAo {
     fn prepare(&mut self, scene: &Scene) -> Result<()> {
         let mesh = scene.world_mesh();
         self.bvh = Some(Bvh::new(&mesh.positions, &mesh.triangles));
+        if self.settings.others_only {
+            self.vertex_object.clear();
+            self.triangle_object.clear();
+            for (k, inst) in scene.instances.iter().enumerate() {
+                self.vertex_object
+                    .extend(std::iter::repeat_n(k as u32, inst.mesh.vertex_count()));
+                self.triangle_object
+                    .extend(std::iter::repeat_n(k as u32, inst.mesh.triangles.len()));
+            }
+            self.others = (0..scene.instances.len())
+                .map(|k| {
+                    let tris: Vec<[u32; 3]> = mesh
+                        .triangles
+                        .iter()
+                        .zip(&self.triangle_object)
+                        .filter(|(_, &o)| o != k as u32)
+                        .map(|(t, _)| *t)
+                        .collect();
+                    (!tris.is_empty()).then(|| Bvh::new(&mesh.positions, &tris))
+                })
+                .collect();
+        }
         self.mesh = Some(mesh);
         Ok(())
     }
@@ -282,6 +325,11 @@ impl AoMethod for ReferenceAo {
         match *receivers {
             Receivers::Vertices => Ok(self.at_points(&mesh.positions, &mesh.normals, progress)),
             Receivers::Points { positions, normals } => {
+                if s.others_only {
+                    return Err(Error::parameter(
+                        "reference: occluders=others needs vertex or pixel receivers (points belong to no object)",
+                    ));
+                }
                 if positions.len() != normals.len() {
                     return Err(Error::parameter("points and normals differ in count"));
                 }
@@ -323,17 +371,26 @@ impl AoMethod for ReferenceAo {
                                     hit.v,
                                     d,
                                 );
-                                (
-                                    estimate(
-                                        bvh,
+                                let object = self
+                                    .settings
+                                    .others_only
+                                    .then(|| self.triangle_object[hit.triangle as usize]);
+                                let e = match self.occluders_of(object) {
+                                    Some(occ) => estimate(
+                                        occ,
                                         s,
                                         bvh.offset_origin(p, ng),
                                         ns,
                                         i as u64,
                                         scratch,
                                     ),
-                                    true,
-                                )
+                                    None => Estimate {
+                                        visibility: 1.0,
+                                        std_error: 0.0,
+                                        bent_normal: Vec3::ZERO,
+                                    },
+                                };
+                                (e, true)
                             }
                         };
                         if i % CHUNK == CHUNK - 1 {
@@ -358,30 +415,39 @@ impl AoMethod for ReferenceAo {
 }
 
 impl ReferenceAo {
+    /// The BVH whose triangles may occlude a receiver on `object` (None: nothing may).
+    fn occluders_of(&self, object: Option<u32>) -> Option<&Bvh> {
+        match object {
+            Some(k) if self.settings.others_only => self.others[k as usize].as_ref(),
+            _ => self.bvh.as_ref(),
+        }
+    }
+
     fn at_points(&self, positions: &[Vec3], normals: &[Vec3], progress: Progress) -> AoOutput {
-        let bvh = self.bvh.as_ref().expect("checked by ready()");
         let s = &self.settings;
+        let objects = s.others_only.then_some(&self.vertex_object);
         let results: Vec<Estimate> = (0..positions.len())
             .into_par_iter()
             .with_min_len(CHUNK)
             .map_init(Scratch::default, |scratch, i| {
                 let n = normals[i];
-                let r = if n == Vec3::ZERO {
-                    // No face uses this vertex (or the caller gave no direction): nothing to occlude.
-                    Estimate {
-                        visibility: 1.0,
-                        std_error: 0.0,
-                        bent_normal: Vec3::ZERO,
-                    }
-                } else {
-                    estimate(
+                let occluders = self.occluders_of(objects.map(|o| o[i]));
+                let r = match occluders {
+                    // No face uses this vertex (or the caller gave no direction), or no other
+                    // object may occlude it: nothing to occlude.
+                    Some(bvh) if n != Vec3::ZERO => estimate(
                         bvh,
                         s,
                         bvh.offset_origin(positions[i], n),
                         n,
                         i as u64,
                         scratch,
-                    )
+                    ),
+                    _ => Estimate {
+                        visibility: 1.0,
+                        std_error: 0.0,
+                        bent_normal: Vec3::ZERO,
+                    },
                 };
                 if i % CHUNK == CHUNK - 1 {
                     progress(CHUNK as u64);
