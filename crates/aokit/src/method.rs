@@ -58,6 +58,9 @@ pub struct MethodInfo {
     /// Named parameter sets (`--preset NAME`); those marked `compare` are `aokit compare`'s
     /// default rows.
     pub presets: &'static [Preset],
+    /// The method computes occlusion by the scene's *other* objects only (inter-object AO):
+    /// comparisons judge it against the reference with `occluders=others`.
+    pub inter_object: bool,
 }
 
 /// A named set of parameter values, `name=value,...`.

@@ -92,7 +92,8 @@ pub fn row(
 pub fn default_rows(kind: ReceiverKind, max_distance: f32, seed: u64) -> Vec<RowSpec> {
     registry::methods()
         .iter()
-        .filter(|info| info.receivers.contains(&kind))
+        // Inter-object methods need a reference of other objects only: asked for by name.
+        .filter(|info| info.receivers.contains(&kind) && !info.inter_object)
         .flat_map(|info| {
             info.presets.iter().filter(|p| p.compare).map(|p| {
                 row(info.name, Some(p.name), &Params::new(), max_distance, seed)
@@ -199,10 +200,23 @@ fn compare_on(
             )));
         }
     }
+    // Inter-object methods are judged against occlusion by the other objects only; mixing them
+    // with self-occluding methods in one table would judge one kind against the wrong truth.
+    let inter: Vec<bool> = rows
+        .iter()
+        .map(|r| registry::info(&r.method).map(|i| i.inter_object))
+        .collect::<Result<_>>()?;
+    let others = inter.iter().any(|&b| b);
+    if others && inter.iter().any(|&b| !b) {
+        return Err(crate::Error::parameter(
+            "inter-object methods (grid) and methods with self-occlusion need separate comparisons",
+        ));
+    }
     let ref_params = Params::new()
         .with("samples", reference_samples)
         .with("max_distance", max_distance)
-        .with("seed", seed.wrapping_add(1));
+        .with("seed", seed.wrapping_add(1))
+        .with("occluders", if others { "others" } else { "all" });
     let t0 = Instant::now();
     let mut reference = registry::create("reference", &ref_params)?;
     reference.prepare(scene)?;

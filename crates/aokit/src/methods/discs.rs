@@ -109,6 +109,7 @@ pub static INFO: MethodInfo = MethodInfo {
             compare: true,
         },
     ],
+    inter_object: false,
 };
 
 /// How the per-element shadow is computed.

@@ -21,15 +21,276 @@
 //! horizon with the exact cap form of ERRATA.md: `T_clip(a, n·d)`. Occluders combine
 //! multiplicatively (eq. 7).
 //!
-//! This file holds the grids and their look-ups; scenes, files and the registry entry build on
-//! them.
+//! In a scene, each instance's grid is built once in its own frame (`prepare`); a receiver of
+//! instance j looks up every other instance's grid after moving its point and normal into that
+//! instance's frame, so moving an occluder moves its shadow. Transforms are assumed similarities
+//! (rotation, translation, uniform scale), under which the stored sphere shares do not change.
+//! Receivers: the scene's vertices, and the pixels of a view (through the G-buffer).
+//!
+//! Measured on the shipped contact scene at t = 2 s against the reference with
+//! `occluders=others` (512 rays): RMSE 0.338 / 0.184 / 0.089 at 16³ / 32³ / 64³ (directional),
+//! 0.437 for the simple mode at 32³, all too bright near contacts — the voxels there are coarse
+//! against how fast the occluded share falls off the surface, most of all for the 5 m ground,
+//! whose grid spans 40 m. That is far from what the directional mode should reach.
 
 use crate::cap::cap_occlusion_f32;
+use crate::error::{Error, Result};
 use crate::mesh::Mesh;
+use crate::method::{
+    AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
+};
+use crate::raster::GBuffer;
 use crate::raytrace::Bvh;
 use crate::sampling::{stratified_2d, uniform_sphere, Rng};
-use glam::{UVec3, Vec3};
+use crate::scene::Scene;
+use glam::{Affine3A, Mat3, UVec3, Vec3};
 use rayon::prelude::*;
+use std::collections::BTreeMap;
+
+const PARAMS: &[ParamSpec] = &[
+    ParamSpec {
+        name: "resolution",
+        default: "32",
+        help: "voxels per side (8..=128)",
+    },
+    ParamSpec {
+        name: "mode",
+        default: "directional",
+        help: "simple (2a) or directional (the cone clipped by the horizon)",
+    },
+    ParamSpec {
+        name: "epsilon",
+        default: "0.01",
+        help: "the grid ends where the occluder hides this share of the sphere",
+    },
+    ParamSpec {
+        name: "rays",
+        default: "256",
+        help: "directions per voxel in the precomputation",
+    },
+    ParamSpec {
+        name: "seed",
+        default: "0",
+        help: "seed of the precomputation's directions",
+    },
+];
+
+pub static INFO: MethodInfo = MethodInfo {
+    name: "grid",
+    title: "Proximity grids of rigid occluders (Malmer et al.)",
+    paper: "Malmer, Malmer, Assarsson & Holzschuch 2007, JGT (report §2.2)",
+    receivers: &[ReceiverKind::Vertices, ReceiverKind::Pixels],
+    params: PARAMS,
+    presets: &[
+        Preset {
+            name: "16",
+            params: "resolution=16",
+            compare: true,
+        },
+        Preset {
+            name: "32",
+            params: "resolution=32",
+            compare: true,
+        },
+        Preset {
+            name: "64",
+            params: "resolution=64",
+            compare: false,
+        },
+        Preset {
+            name: "32-simple",
+            params: "resolution=32,mode=simple",
+            compare: true,
+        },
+    ],
+    inter_object: true,
+};
+
+/// The proximity-grid method over a scene's instances.
+pub struct GridAo {
+    pub resolution: u32,
+    pub mode: GridMode,
+    pub epsilon: f32,
+    pub rays: u32,
+    pub seed: u64,
+    grids: Vec<ProximityGrid>,
+    /// Per instance: world → instance frame, and the linear part for normals.
+    to_local: Vec<(Affine3A, Mat3)>,
+    mesh: Option<Mesh>,
+    vertex_object: Vec<u32>,
+    triangle_object: Vec<u32>,
+}
+
+impl GridAo {
+    pub fn from_params(p: &Params) -> Result<Self> {
+        let resolution = p.get_u64("resolution", PARAMS)?;
+        if !(8..=128).contains(&resolution) {
+            return Err(Error::parameter(format!(
+                "resolution must be in 8..=128, got {resolution}"
+            )));
+        }
+        let epsilon = p.get_f32("epsilon", PARAMS)?;
+        if !(epsilon > 0.0 && epsilon < 0.5) {
+            return Err(Error::parameter("epsilon must be in (0, 0.5)"));
+        }
+        let rays = p.get_u64("rays", PARAMS)?;
+        if !(1..=65536).contains(&rays) {
+            return Err(Error::parameter("rays must be in 1..=65536"));
+        }
+        Ok(GridAo {
+            resolution: resolution as u32,
+            mode: match p.get_choice("mode", PARAMS, &["simple", "directional"])? {
+                "simple" => GridMode::Simple,
+                _ => GridMode::Directional,
+            },
+            epsilon,
+            rays: rays as u32,
+            seed: p.get_u64("seed", PARAMS)?,
+            grids: Vec::new(),
+            to_local: Vec::new(),
+            mesh: None,
+            vertex_object: Vec::new(),
+            triangle_object: Vec::new(),
+        })
+    }
+
+    /// Visibility at world point `p` with unit normal `n` on instance `own`: the other
+    /// instances' grid occlusions combined multiplicatively (eq. 7).
+    fn visibility(&self, p: Vec3, n: Vec3, own: u32) -> f32 {
+        let mut v = 1.0;
+        for (k, (grid, (inv, lin))) in self.grids.iter().zip(&self.to_local).enumerate() {
+            if k as u32 == own {
+                continue;
+            }
+            let x = inv.transform_point3(p);
+            let nl = (*lin * n).normalize_or_zero();
+            v *= 1.0 - grid.occlusion_at(x, nl, self.mode);
+        }
+        v
+    }
+}
+
+impl AoMethod for GridAo {
+    fn info(&self) -> &MethodInfo {
+        &INFO
+    }
+
+    fn params(&self) -> BTreeMap<String, String> {
+        BTreeMap::from([
+            ("resolution".into(), self.resolution.to_string()),
+            (
+                "mode".into(),
+                match self.mode {
+                    GridMode::Simple => "simple",
+                    GridMode::Directional => "directional",
+                }
+                .into(),
+            ),
+            ("epsilon".into(), self.epsilon.to_string()),
+            ("rays".into(), self.rays.to_string()),
+            ("seed".into(), self.seed.to_string()),
+        ])
+    }
+
+    fn prepare(&mut self, scene: &Scene) -> Result<()> {
+        self.grids = scene
+            .instances
+            .iter()
+            .map(|inst| {
+                ProximityGrid::build(
+                    &inst.mesh,
+                    self.resolution,
+                    self.epsilon,
+                    self.rays,
+                    self.seed,
+                )
+            })
+            .collect();
+        self.to_local = scene
+            .instances
+            .iter()
+            .map(|inst| {
+                let inv = inst.transform.inverse();
+                (inv, Mat3::from(inv.matrix3))
+            })
+            .collect();
+        self.vertex_object.clear();
+        self.triangle_object.clear();
+        for (k, inst) in scene.instances.iter().enumerate() {
+            self.vertex_object
+                .extend(std::iter::repeat_n(k as u32, inst.mesh.vertex_count()));
+            self.triangle_object
+                .extend(std::iter::repeat_n(k as u32, inst.mesh.triangles.len()));
+        }
+        self.mesh = Some(scene.world_mesh());
+        Ok(())
+    }
+
+    fn memory_bytes(&self) -> usize {
+        // As computed: an f32 share and a direction per voxel.
+        self.grids.iter().map(|g| g.occlusion.len() * 16).sum()
+    }
+
+    fn evaluate(&self, receivers: &Receivers, progress: Progress) -> Result<AoOutput> {
+        let mesh = self
+            .mesh
+            .as_ref()
+            .ok_or_else(|| Error::parameter("grid: evaluate() before prepare()"))?;
+        let (visibility, covered) = match *receivers {
+            Receivers::Vertices => (
+                (0..mesh.vertex_count())
+                    .into_par_iter()
+                    .with_min_len(256)
+                    .map(|i| {
+                        let n = mesh.normals[i];
+                        if n == Vec3::ZERO {
+                            1.0
+                        } else {
+                            self.visibility(mesh.positions[i], n, self.vertex_object[i])
+                        }
+                    })
+                    .collect(),
+                None,
+            ),
+            Receivers::Pixels {
+                camera,
+                width,
+                height,
+            } => {
+                camera.validate().map_err(Error::parameter)?;
+                let g = GBuffer::render(mesh, camera, width, height);
+                let v = (0..g.len())
+                    .into_par_iter()
+                    .with_min_len(1024)
+                    .map(|i| {
+                        if g.covered(i) {
+                            let own = self.triangle_object[g.triangle[i] as usize];
+                            self.visibility(g.position[i], g.normal[i], own)
+                        } else {
+                            1.0
+                        }
+                    })
+                    .collect();
+                (v, Some((0..g.len()).map(|i| g.covered(i)).collect()))
+            }
+            Receivers::Points { .. } => {
+                return Err(Error::parameter(
+                    "grid: vertex or pixel receivers only (points belong to no object)",
+                ))
+            }
+        };
+        progress(0);
+        Ok(AoOutput {
+            visibility,
+            std_error: None,
+            bent_normals: None,
+            covered,
+            rays: 0,
+            sh_transfer: None,
+            radiance: None,
+        })
+    }
+}
 
 /// How a grid value becomes occlusion at a receiver.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -131,6 +131,7 @@ pub static INFO: MethodInfo = MethodInfo {
             compare: false,
         },
     ],
+    inter_object: false,
 };
 
 /// The GTAO method.

@@ -139,6 +139,7 @@ pub static INFO: MethodInfo = MethodInfo {
             compare: false,
         },
     ],
+    inter_object: false,
 };
 
 /// Triangles spanning at most this many mask pixels are rasterized exactly, per pixel.

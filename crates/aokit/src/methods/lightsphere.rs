@@ -141,6 +141,7 @@ pub static INFO: MethodInfo = MethodInfo {
             compare: true,
         },
     ],
+    inter_object: false,
 };
 
 /// Directions of an octahedron subdivided `level` times, with their solid angles (sum 4π).

@@ -94,6 +94,7 @@ pub static INFO: MethodInfo = MethodInfo {
             compare: false,
         },
     ],
+    inter_object: false,
 };
 
 /// Settings of the reference estimator.

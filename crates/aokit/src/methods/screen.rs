@@ -150,6 +150,7 @@ pub static INFO: MethodInfo = MethodInfo {
             compare: false,
         },
     ],
+    inter_object: false,
 };
 
 /// Pixels out to this distance (a 5 × 5 block) are gathered exactly before sampling.
