@@ -723,3 +723,32 @@ fn scene_files_pose_objects_at_a_time() {
     assert_eq!(e.lines().count(), 1);
     assert!(!out.exists());
 }
+
+/// Inter-object methods are compared against occlusion by the other objects only, and cannot
+/// share a table with self-occluding ones.
+#[test]
+fn grid_compares_against_other_objects_only() {
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/scenes/contact.json");
+    let r = aokit(&[
+        "compare",
+        scene.to_str().unwrap(),
+        "--time",
+        "2",
+        "--reference-samples",
+        "64",
+        "--methods",
+        "grid:resolution=8;rays=32",
+        "--quiet",
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(String::from_utf8_lossy(&r.stdout).contains("| grid |"));
+    let r = aokit(&[
+        "compare",
+        scene.to_str().unwrap(),
+        "--methods",
+        "grid,discs",
+        "--quiet",
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("separate comparisons"));
+}
