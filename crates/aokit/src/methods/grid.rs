@@ -10,8 +10,8 @@
 //! queries), and the mean of those directions, `d(x)`. The grid spans the occluder's bounding
 //! box grown by the distance where a sphere of the occluder's bounding radius r would hide only
 //! ε of the sphere, `a ≈ r²/(4D²)` (ERRATA §2.2, derived), i.e. `D = r/(2√ε)`. Voxels inside the
-//! occluder (a ray's first hit is a back face) take the mean of their nearest outside
-//! neighbours (§2.2.6). Values are rescaled, `a' = max(0, (a − ε)/(1 − ε))`, so they reach zero at
+//! occluder (most of their rays' first hits are back faces — inside a closed mesh, or behind an
+//! open one like a ground plane) take the mean of their nearest outside neighbours (§2.2.6). Values are rescaled, `a' = max(0, (a − ε)/(1 − ε))`, so they reach zero at
 //! the border instead of stopping at ε. Look-ups are trilinear; outside the grid the occluder
 //! counts for nothing.
 //!
@@ -28,10 +28,10 @@
 //! Receivers: the scene's vertices, and the pixels of a view (through the G-buffer).
 //!
 //! Measured on the shipped contact scene at t = 2 s against the reference with
-//! `occluders=others` (512 rays): RMSE 0.338 / 0.184 / 0.089 at 16³ / 32³ / 64³ (directional),
-//! 0.437 for the simple mode at 32³, all too bright near contacts — the voxels there are coarse
+//! `occluders=others` (512 rays): RMSE 0.218 / 0.092 / 0.061 at 16³ / 32³ / 64³ (directional),
+//! 0.438 for the simple mode at 32³, too bright near contacts — the voxels there are coarse
 //! against how fast the occluded share falls off the surface, most of all for the 5 m ground,
-//! whose grid spans 40 m. That is far from what the directional mode should reach.
+//! whose grid spans 40 m. Between two spheres alone the directional 32³ grid reaches 0.006.
 
 use crate::cap::cap_occlusion_f32;
 use crate::error::{Error, Result};
@@ -348,23 +348,21 @@ impl ProximityGrid {
             .map(|i| {
                 let c = UVec3::new(i as u32 % n, (i as u32 / n) % n, i as u32 / (n * n));
                 let x = glo + voxel * c.as_vec3();
-                let mut hits = 0u32;
+                let (mut hits, mut back) = (0u32, 0u32);
                 let mut sum = Vec3::ZERO;
-                let mut inside = false;
-                for (k, &d) in dirs.iter().enumerate() {
-                    if k == 0 {
-                        if let Some(h) = bvh.closest_hit(x, d, 0.0, f32::INFINITY) {
-                            let [a, b, cc] = mesh.triangles[h.triangle as usize]
-                                .map(|v| mesh.positions[v as usize]);
-                            inside = (b - a).cross(cc - a).dot(d) > 0.0;
-                            hits += 1;
-                            sum += d;
-                        }
-                    } else if bvh.occluded(x, d, 0.0, f32::INFINITY) {
+                for &d in &dirs {
+                    if let Some(h) = bvh.closest_hit(x, d, 0.0, f32::INFINITY) {
+                        let [a, b, cc] =
+                            mesh.triangles[h.triangle as usize].map(|v| mesh.positions[v as usize]);
+                        back += ((b - a).cross(cc - a).dot(d) > 0.0) as u32;
                         hits += 1;
                         sum += d;
                     }
                 }
+                // Inside when most first hits are back faces: inside a closed occluder, and
+                // behind an open one such as a ground plane (whose far side would otherwise
+                // store the opposite direction and cancel the near side's in interpolation).
+                let inside = 2 * back > hits;
                 (
                     hits as f32 / dirs.len() as f32,
                     sum.normalize_or_zero(),
