@@ -122,13 +122,7 @@ pub fn run(c: BenchCommand) -> anyhow::Result<()> {
             );
             let radius = aokit::raster::gbuffer::screen_radius_default(f32::INFINITY, &mesh);
             for item in methods.split(',').map(str::trim).filter(|s| !s.is_empty()) {
-                let (head, rest) = item.split_once(':').unwrap_or((item, ""));
-                let (name, preset) = match head.split_once('@') {
-                    Some((n, p)) => (n, Some(p)),
-                    None => (head, None),
-                };
-                let extra = aokit::method::Params::parse_list(&rest.replace(';', ","))?;
-                let row = aokit::eval::compare::row(name, preset, &extra, radius, 0)?;
+                let row = aokit::eval::compare::parse_row(item, radius, 0)?;
                 let mut m = aokit::registry::create(&row.method, &row.params)?;
                 m.prepare(&scene)?;
                 let receivers = aokit::method::Receivers::Pixels {

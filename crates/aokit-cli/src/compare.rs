@@ -1,9 +1,8 @@
 //! `aokit compare`: methods against a high-sample reference on the same vertices.
 
 use crate::common;
-use aokit::eval::compare::{compare_pixels, compare_vertices, default_rows, row, RowSpec};
+use aokit::eval::compare::{compare_pixels, compare_vertices, default_rows, parse_row, RowSpec};
 use aokit::eval::images::{write_grey, write_heat_map};
-use aokit::method::Params;
 use aokit::method::ReceiverKind;
 use aokit::raster::gbuffer::screen_radius_default;
 use std::path::PathBuf;
@@ -55,13 +54,7 @@ pub struct CompareArgs {
 fn parse_rows(s: &str, max_distance: f32, seed: u64) -> anyhow::Result<Vec<RowSpec>> {
     let mut rows = Vec::new();
     for item in s.split(',').map(str::trim).filter(|s| !s.is_empty()) {
-        let (head, rest) = item.split_once(':').unwrap_or((item, ""));
-        let (name, preset) = match head.split_once('@') {
-            Some((n, p)) => (n, Some(p)),
-            None => (head, None),
-        };
-        let extra = Params::parse_list(&rest.replace(';', ","))?;
-        rows.push(row(name, preset, &extra, max_distance, seed)?);
+        rows.push(parse_row(item, max_distance, seed)?);
     }
     if rows.is_empty() {
         anyhow::bail!("--methods lists no method");

@@ -171,16 +171,12 @@ fn interpolate_vertices(
     use rayon::prelude::*;
     let mesh = scene.world_mesh();
     let bvh = aokit::raytrace::Bvh::new(&mesh.positions, &mesh.triangles);
+    let view = aokit::raster::gbuffer::View::new(camera, width, height);
     let count = width as usize * height as usize;
     let (visibility, covered): (Vec<f32>, Vec<bool>) = (0..count)
         .into_par_iter()
         .map(|i| {
-            let (o, d) = camera.ray(
-                (i % width as usize) as u32,
-                (i / width as usize) as u32,
-                width,
-                height,
-            );
+            let (o, d) = view.ray((i % width as usize) as u32, (i / width as usize) as u32);
             match bvh.closest_hit(o, d, 0.0, f32::INFINITY) {
                 Some(h) => {
                     let [a, b, c] = mesh.triangles[h.triangle as usize].map(|k| values[k as usize]);

@@ -59,6 +59,17 @@ impl Scene {
         self.instances.iter().map(|i| i.mesh.triangles.len()).sum()
     }
 
+    /// The instance of each vertex and each triangle of [`Scene::world_mesh`], in its order:
+    /// what inter-object methods and the reference's `occluders=others` tell objects apart by.
+    pub fn object_ids(&self) -> (Vec<u32>, Vec<u32>) {
+        let (mut vertices, mut triangles) = (Vec::new(), Vec::new());
+        for (k, inst) in self.instances.iter().enumerate() {
+            vertices.extend(std::iter::repeat_n(k as u32, inst.mesh.vertex_count()));
+            triangles.extend(std::iter::repeat_n(k as u32, inst.mesh.triangles.len()));
+        }
+        (vertices, triangles)
+    }
+
     /// All instances transformed to world space and concatenated into one mesh.
     /// Normals use the inverse transpose, so non-uniform scales keep them perpendicular.
     pub fn world_mesh(&self) -> Mesh {

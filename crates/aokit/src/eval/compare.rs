@@ -86,6 +86,17 @@ pub fn row(
     })
 }
 
+/// Parses one row as written on the command line, `method[@preset][:name=value;...]`.
+pub fn parse_row(item: &str, max_distance: f32, seed: u64) -> Result<RowSpec> {
+    let (head, rest) = item.split_once(':').unwrap_or((item, ""));
+    let (name, preset) = match head.split_once('@') {
+        Some((n, p)) => (n, Some(p)),
+        None => (head, None),
+    };
+    let extra = Params::parse_list(&rest.replace(';', ","))?;
+    row(name, preset, &extra, max_distance, seed)
+}
+
 /// The rows `compare` runs by default on receivers of `kind`: the presets marked `compare` of
 /// every registered method that takes such receivers (the reference at 16, 64 and 256 samples
 /// first), so each new method brings its own.
@@ -186,6 +197,9 @@ fn compare_on(
     seed: u64,
     progress: Progress,
 ) -> Result<(CompareReport, Option<PixelResults>)> {
+    // Inter-object methods are judged against occlusion by the other objects only; mixing them
+    // with self-occluding methods in one table would judge one kind against the wrong truth.
+    let mut inter = Vec::with_capacity(rows.len());
     for r in rows {
         let info = registry::info(&r.method)?;
         if !info.receivers.contains(&receivers.kind()) {
@@ -199,13 +213,8 @@ fn compare_on(
                 }
             )));
         }
+        inter.push(info.inter_object);
     }
-    // Inter-object methods are judged against occlusion by the other objects only; mixing them
-    // with self-occluding methods in one table would judge one kind against the wrong truth.
-    let inter: Vec<bool> = rows
-        .iter()
-        .map(|r| registry::info(&r.method).map(|i| i.inter_object))
-        .collect::<Result<_>>()?;
     let others = inter.iter().any(|&b| b);
     if others && inter.iter().any(|&b| !b) {
         return Err(crate::Error::parameter(

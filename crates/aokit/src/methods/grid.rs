@@ -39,7 +39,7 @@ use crate::mesh::Mesh;
 use crate::method::{
     AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
 };
-use crate::raster::GBuffer;
+use crate::raster::gbuffer;
 use crate::raytrace::Bvh;
 use crate::sampling::{stratified_2d, uniform_sphere, Rng};
 use crate::scene::Scene;
@@ -214,14 +214,7 @@ impl AoMethod for GridAo {
                 (inv, Mat3::from(inv.matrix3))
             })
             .collect();
-        self.vertex_object.clear();
-        self.triangle_object.clear();
-        for (k, inst) in scene.instances.iter().enumerate() {
-            self.vertex_object
-                .extend(std::iter::repeat_n(k as u32, inst.mesh.vertex_count()));
-            self.triangle_object
-                .extend(std::iter::repeat_n(k as u32, inst.mesh.triangles.len()));
-        }
+        (self.vertex_object, self.triangle_object) = scene.object_ids();
         self.mesh = Some(scene.world_mesh());
         Ok(())
     }
@@ -252,13 +245,8 @@ impl AoMethod for GridAo {
                     .collect(),
                 None,
             ),
-            Receivers::Pixels {
-                camera,
-                width,
-                height,
-            } => {
-                camera.validate().map_err(Error::parameter)?;
-                let g = GBuffer::render(mesh, camera, width, height);
+            Receivers::Pixels { .. } => {
+                let g = gbuffer::for_pixels("grid", Some(mesh), receivers)?;
                 let v = (0..g.len())
                     .into_par_iter()
                     .with_min_len(1024)

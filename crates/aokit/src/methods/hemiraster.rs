@@ -302,15 +302,15 @@ impl HemiRasterAo {
             "grey" => ShMode::Grey,
             _ => ShMode::None,
         };
-        let env = p.get_str("environment", PARAMS);
-        let (environment, lighting, sh) = if env.is_empty() {
-            (None, None, sh)
-        } else {
-            let path = PathBuf::from(env);
-            let map = Environment::load(&path)?;
-            let sh = if sh == ShMode::None { ShMode::Full } else { sh };
-            (Some(path), Some(map.sh_projection()), sh)
-        };
+        let (environment, lighting, sh) =
+            match Environment::from_param(p.get_str("environment", PARAMS))? {
+                None => (None, None, sh),
+                Some((path, map)) => {
+                    // Lighting goes through the transfer vector, so it needs one.
+                    let sh = if sh == ShMode::None { ShMode::Full } else { sh };
+                    (Some(path), Some(map.sh_projection()), sh)
+                }
+            };
         Ok(HemiRasterAo {
             mask: mask as u32,
             near_radius,

@@ -222,14 +222,7 @@ impl LightSphereAo {
                 "bias must be a finite non-negative number",
             ));
         }
-        let env = p.get_str("environment", PARAMS);
-        let (environment, map) = if env.is_empty() {
-            (None, None)
-        } else {
-            let path = PathBuf::from(env);
-            let map = Environment::load(&path)?;
-            (Some(path), Some(map))
-        };
+        let (environment, map) = Environment::from_param(p.get_str("environment", PARAMS))?.unzip();
         Ok(LightSphereAo {
             level: level as u32,
             resolution: resolution as u32,

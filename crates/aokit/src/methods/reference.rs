@@ -291,14 +291,7 @@ impl AoMethod for ReferenceAo {
         let mesh = scene.world_mesh();
         self.bvh = Some(Bvh::new(&mesh.positions, &mesh.triangles));
         if self.settings.others_only {
-            self.vertex_object.clear();
-            self.triangle_object.clear();
-            for (k, inst) in scene.instances.iter().enumerate() {
-                self.vertex_object
-                    .extend(std::iter::repeat_n(k as u32, inst.mesh.vertex_count()));
-                self.triangle_object
-                    .extend(std::iter::repeat_n(k as u32, inst.mesh.triangles.len()));
-            }
+            (self.vertex_object, self.triangle_object) = scene.object_ids();
             self.others = (0..scene.instances.len())
                 .map(|k| {
                     let tris: Vec<[u32; 3]> = mesh
@@ -348,13 +341,14 @@ impl AoMethod for ReferenceAo {
                 height,
             } => {
                 camera.validate().map_err(Error::parameter)?;
+                let view = crate::raster::gbuffer::View::new(camera, width, height);
                 let count = width as usize * height as usize;
                 let results: Vec<(Estimate, bool)> = (0..count)
                     .into_par_iter()
                     .with_min_len(CHUNK)
                     .map_init(Scratch::default, |scratch, i| {
                         let (x, y) = ((i % width as usize) as u32, (i / width as usize) as u32);
-                        let (o, d) = camera.ray(x, y, width, height);
+                        let (o, d) = view.ray(x, y);
                         let r = match bvh.closest_hit(o, d, 0.0, f32::INFINITY) {
                             None => (
                                 Estimate {

@@ -50,7 +50,7 @@ use crate::mesh::Mesh;
 use crate::method::{
     AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
 };
-use crate::raster::gbuffer::{edge_aware_denoise, screen_radius_default, GBuffer, View};
+use crate::raster::gbuffer::{self, edge_aware_denoise, screen_radius_default, GBuffer, View};
 use crate::sampling::{mix64, Rng};
 use crate::scene::Scene;
 use glam::{Vec2, Vec3};
@@ -667,20 +667,7 @@ impl AoMethod for ScreenAo {
     }
 
     fn evaluate(&self, receivers: &Receivers, progress: Progress) -> Result<AoOutput> {
-        let Receivers::Pixels {
-            camera,
-            width,
-            height,
-        } = *receivers
-        else {
-            return Err(Error::parameter("screen: pixel receivers only"));
-        };
-        camera.validate().map_err(Error::parameter)?;
-        let mesh = self
-            .mesh
-            .as_ref()
-            .ok_or_else(|| Error::parameter("screen: evaluate() before prepare()"))?;
-        let g = GBuffer::render(mesh, camera, width, height);
+        let g = gbuffer::for_pixels("screen", self.mesh.as_ref(), receivers)?;
         Ok(self.evaluate_gbuffer(&g, progress))
     }
 }

@@ -59,14 +59,8 @@ impl Camera {
 
     /// The primary ray through the centre of pixel `(x, y)` of a `width × height` image
     /// (row 0 at the top): `(origin, unit direction)`.
+    /// Per-pixel loops should build the [`View`](super::gbuffer::View) once and call its `ray`.
     pub fn ray(&self, x: u32, y: u32, width: u32, height: u32) -> (Vec3, Vec3) {
-        let forward = (self.target - self.eye).normalize();
-        let right = forward.cross(self.up).normalize();
-        let up = right.cross(forward);
-        let half_y = (self.fov_y_deg.to_radians() * 0.5).tan();
-        let half_x = half_y * width as f32 / height as f32;
-        let sx = (2.0 * (x as f32 + 0.5) / width as f32 - 1.0) * half_x;
-        let sy = (1.0 - 2.0 * (y as f32 + 0.5) / height as f32) * half_y;
-        (self.eye, (forward + right * sx + up * sy).normalize())
+        super::gbuffer::View::new(self, width, height).ray(x, y)
     }
 }

@@ -333,6 +333,28 @@ fn resolve(mesh: &Mesh, camera: &Camera, view: &View, ids: Vec<u32>) -> GBuffer 
     }
 }
 
+/// The G-buffer of pixel `receivers` over a method's prepared `mesh` — the first step of every
+/// image-space method; `method` names it in the errors (other receivers, or no `prepare`).
+pub fn for_pixels(
+    method: &str,
+    mesh: Option<&Mesh>,
+    receivers: &crate::method::Receivers,
+) -> crate::Result<GBuffer> {
+    use crate::Error;
+    let crate::method::Receivers::Pixels {
+        camera,
+        width,
+        height,
+    } = *receivers
+    else {
+        return Err(Error::parameter(format!("{method}: pixel receivers only")));
+    };
+    camera.validate().map_err(Error::parameter)?;
+    let mesh =
+        mesh.ok_or_else(|| Error::parameter(format!("{method}: evaluate() before prepare()")))?;
+    Ok(GBuffer::render(mesh, camera, width, height))
+}
+
 /// The search radius of a screen-space method: `max_distance`, or where that is unbounded a
 /// tenth of the bounding-box diagonal (a screen-space search needs a radius).
 pub fn screen_radius_default(max_distance: f32, mesh: &Mesh) -> f32 {
