@@ -156,6 +156,34 @@ pub fn load_at(path: &Path, quiet: bool, time: f32) -> anyhow::Result<(Scene, f6
     Ok((scene, t.elapsed().as_secs_f64()))
 }
 
+/// The frames to run on: `frames` times spread evenly over a scene file's animation (both ends
+/// included), or the one scene at `time`.
+pub fn load_frames(
+    path: &Path,
+    quiet: bool,
+    time: f32,
+    frames: Option<u32>,
+) -> anyhow::Result<Vec<(f32, Scene)>> {
+    let Some(n) = frames else {
+        return Ok(vec![(time, load_at(path, quiet, time)?.0)]);
+    };
+    if n == 0 {
+        anyhow::bail!("--frames must be at least 1");
+    }
+    if aokit::mesh::io::Format::from_path(path)? != aokit::mesh::io::Format::Scene {
+        anyhow::bail!(
+            "{}: --frames needs an animated scene file (.json)",
+            path.display()
+        );
+    }
+    let file = aokit::mesh::io::scene_file::load_scene_file(path)?;
+    Ok(file
+        .frame_times(n)
+        .into_iter()
+        .map(|t| (t, file.at(t)))
+        .collect())
+}
+
 /// Parses `x,y,z`.
 pub fn parse_vec3(s: &str) -> Result<glam::Vec3, String> {
     let v: Vec<f32> = s

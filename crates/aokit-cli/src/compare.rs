@@ -24,8 +24,12 @@ pub struct CompareArgs {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// For a scene file (.json): the time, in seconds, at which to pose its objects.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, conflicts_with = "frames")]
     pub time: f32,
+    /// For an animated scene file: compare over N frames spread evenly over its animation (both
+    /// ends included); the errors pool every frame, and the worst frame is shown.
+    #[arg(long)]
+    pub frames: Option<u32>,
     /// Also write the table as JSON to this file.
     #[arg(long)]
     pub json: Option<PathBuf>,
@@ -76,15 +80,15 @@ fn rows_for(
 /// `compare --view`: per pixel, with images and heat maps.
 fn run_view(
     a: &CompareArgs,
-    scene: &aokit::scene::Scene,
+    frames: &[(f32, aokit::scene::Scene)],
     rows: &[RowSpec],
     max_distance: f32,
 ) -> anyhow::Result<()> {
-    let camera = a.camera.camera(scene, a.width, a.height)?;
-    let pixels = a.width as u64 * a.height as u64;
+    let camera = a.camera.camera(&frames[0].1, a.width, a.height)?;
+    let pixels = a.width as u64 * a.height as u64 * frames.len() as u64;
     let pb = common::progress_bar(pixels * (rows.len() as u64 + 1), "comparing", a.quiet);
     let (report, images) = compare_pixels(
-        scene,
+        frames,
         &a.input.display().to_string(),
         rows,
         &camera,
@@ -101,25 +105,18 @@ fn run_view(
         a.width, a.height, camera.eye, camera.target
     );
     print!("{}", report.to_markdown());
-    if let Some(dir) = &a.images {
-        std::fs::create_dir_all(dir).map_err(|e| aokit::Error::io(dir, &e))?;
-        let (w, h) = (images.width, images.height);
-        write_grey(&dir.join("reference.png"), w, h, &images.reference)?;
-        for (row, values) in report.rows.iter().zip(&images.rows) {
-            let name = file_stem(&format!("{}-{}", row.method, row.preset));
-            write_grey(&dir.join(format!("{name}.png")), w, h, values)?;
-            write_heat_map(
-                &dir.join(format!("{name}.error.png")),
-                w,
-                h,
-                values,
-                &images.reference,
-                &images.covered,
-                HEAT_RANGE,
-            )?;
+    if let Some(root) = &a.images {
+        for (f, images) in images.iter().enumerate() {
+            // One folder per frame when there are several.
+            let dir = if frames.len() > 1 {
+                root.join(format!("frame{f:03}"))
+            } else {
+                root.clone()
+            };
+            write_view_images(&dir, &report, images)?;
         }
         if !a.quiet {
-            eprintln!("wrote images to {}", dir.display());
+            eprintln!("wrote images to {}", root.display());
         }
     }
     if let Some(path) = &a.json {
@@ -131,6 +128,31 @@ fn run_view(
         });
         let text = serde_json::to_string_pretty(&j)?;
         aokit::mesh::io::write_atomic(path, |w| w.write_all(text.as_bytes()))?;
+    }
+    Ok(())
+}
+
+/// The reference and each row as PNG, and each row's error heat map, into `dir`.
+fn write_view_images(
+    dir: &std::path::Path,
+    report: &aokit::eval::compare::CompareReport,
+    images: &aokit::eval::compare::PixelResults,
+) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).map_err(|e| aokit::Error::io(dir, &e))?;
+    let (w, h) = (images.width, images.height);
+    write_grey(&dir.join("reference.png"), w, h, &images.reference)?;
+    for (row, values) in report.rows.iter().zip(&images.rows) {
+        let name = file_stem(&format!("{}-{}", row.method, row.preset));
+        write_grey(&dir.join(format!("{name}.png")), w, h, values)?;
+        write_heat_map(
+            &dir.join(format!("{name}.error.png")),
+            w,
+            h,
+            values,
+            &images.reference,
+            &images.covered,
+            HEAT_RANGE,
+        )?;
     }
     Ok(())
 }
@@ -181,23 +203,23 @@ pub fn run(a: CompareArgs) -> anyhow::Result<()> {
         Ok(())
     };
     check(&rows_for(&a, kind, f32::INFINITY)?)?;
-    let (scene, _) = common::load_at(&a.input, a.quiet, a.time)?;
+    let frames = common::load_frames(&a.input, a.quiet, a.time, a.frames)?;
     let max_distance = match (a.max_distance, a.view) {
         (Some(d), _) => d,
-        (None, true) => screen_radius_default(f32::INFINITY, &scene.world_mesh()),
+        (None, true) => screen_radius_default(f32::INFINITY, &frames[0].1.world_mesh()),
         (None, false) => f32::INFINITY,
     };
     let rows = rows_for(&a, kind, max_distance)?;
     if a.view {
-        return run_view(&a, &scene, &rows, max_distance);
+        return run_view(&a, &frames, &rows, max_distance);
     }
     let pb = common::progress_bar(
-        scene.vertex_count() as u64 * (rows.len() as u64 + 1),
+        frames[0].1.vertex_count() as u64 * frames.len() as u64 * (rows.len() as u64 + 1),
         "comparing",
         a.quiet,
     );
     let report = compare_vertices(
-        &scene,
+        &frames,
         &a.input.display().to_string(),
         &rows,
         a.reference_samples,

@@ -36,6 +36,8 @@ pub fn demo_scene() -> anyhow::Result<Scene> {
         name: "ground".into(),
         mesh: plane_grid(centre, half, 96),
         transform: Affine3A::IDENTITY,
+        occluder: true,
+        precomputed: Vec::new(),
     });
     Ok(scene)
 }

@@ -28,6 +28,7 @@ pub mod eval;
 pub mod mesh;
 pub mod method;
 pub mod methods;
+pub mod occluder;
 pub mod raster;
 pub mod raytrace;
 pub mod registry;

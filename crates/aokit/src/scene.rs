@@ -13,6 +13,13 @@ pub struct Instance {
     pub name: String,
     pub mesh: Mesh,
     pub transform: Affine3A,
+    /// Whether the instance casts occlusion on *other* instances (inter-object AO). A receiver
+    /// only, such as a ground plane that objects stand on, sets it false; it still counts for
+    /// plain eq. 1 AO (`occluders=all`).
+    pub occluder: bool,
+    /// Files of precomputed occluder data for this mesh (`aokit precompute`), which the
+    /// object-space methods load instead of precomputing when the parameters match.
+    pub precomputed: Vec<std::path::PathBuf>,
 }
 
 /// Meshes with their transforms, plus what loading them found.
@@ -30,6 +37,8 @@ impl Scene {
                 name: "mesh".into(),
                 mesh,
                 transform: Affine3A::IDENTITY,
+                occluder: true,
+                precomputed: Vec::new(),
             }],
             stats,
         }
@@ -45,6 +54,8 @@ impl Scene {
                     name: format!("mesh{i}"),
                     mesh,
                     transform: Affine3A::IDENTITY,
+                    occluder: true,
+                    precomputed: Vec::new(),
                 })
                 .collect(),
             stats: MeshStats::default(),

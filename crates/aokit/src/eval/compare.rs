@@ -5,7 +5,7 @@
 //! carry a value: vertices used by a face, or pixels that hit the scene.
 
 use crate::error::Result;
-use crate::eval::metrics::{error_stats, ErrorStats};
+use crate::eval::metrics::{error_stats, pool, ErrorStats};
 use crate::method::{Params, Progress, ReceiverKind, Receivers};
 use crate::raster::Camera;
 use crate::registry;
@@ -31,7 +31,10 @@ pub struct CompareRow {
     pub precompute_s: f64,
     pub evaluate_s: f64,
     pub memory_bytes: usize,
+    /// Over every frame together.
     pub errors: ErrorStats,
+    /// Per frame, in the report's frame order.
+    pub frame_errors: Vec<ErrorStats>,
 }
 
 /// The whole comparison.
@@ -42,6 +45,8 @@ pub struct CompareReport {
     pub reference_samples: u32,
     pub reference_mean_std_error: f64,
     pub reference_seconds: f64,
+    /// The animation times compared (one entry, 0, for a still scene).
+    pub frame_times: Vec<f32>,
     pub rows: Vec<CompareRow>,
 }
 
@@ -126,9 +131,11 @@ pub struct PixelResults {
     pub rows: Vec<Vec<f32>>,
 }
 
-/// Compares each row with a reference of `reference_samples` on the scene's vertices.
+/// Compares each row with a reference of `reference_samples` on the scene's vertices, over
+/// one or more frames (`(time, scene posed at that time)`; one method object per row sees
+/// every frame in turn, so precomputation that survives a rigid motion is done once).
 pub fn compare_vertices(
-    scene: &Scene,
+    frames: &[(f32, Scene)],
     input: &str,
     rows: &[RowSpec],
     reference_samples: u32,
@@ -136,13 +143,11 @@ pub fn compare_vertices(
     seed: u64,
     progress: Progress,
 ) -> Result<CompareReport> {
-    let mask = scene.world_mesh().used_vertices();
     let (report, _) = compare_on(
-        scene,
+        frames,
         input,
         rows,
         &Receivers::Vertices,
-        Some(mask),
         reference_samples,
         max_distance,
         seed,
@@ -152,10 +157,10 @@ pub fn compare_vertices(
 }
 
 /// Compares each row with a reference of `reference_samples` on the pixels of a camera view,
-/// judged where the reference and every row see the scene.
+/// judged where the reference and every row see the scene; one [`PixelResults`] per frame.
 #[allow(clippy::too_many_arguments)]
 pub fn compare_pixels(
-    scene: &Scene,
+    frames: &[(f32, Scene)],
     input: &str,
     rows: &[RowSpec],
     camera: &Camera,
@@ -165,38 +170,38 @@ pub fn compare_pixels(
     max_distance: f32,
     seed: u64,
     progress: Progress,
-) -> Result<(CompareReport, PixelResults)> {
+) -> Result<(CompareReport, Vec<PixelResults>)> {
     let receivers = Receivers::Pixels {
         camera,
         width,
         height,
     };
     compare_on(
-        scene,
+        frames,
         input,
         rows,
         &receivers,
-        None,
         reference_samples,
         max_distance,
         seed,
         progress,
     )
-    .map(|(report, images)| (report, images.expect("pixel comparisons keep their images")))
 }
 
 #[allow(clippy::too_many_arguments)]
 fn compare_on(
-    scene: &Scene,
+    frames: &[(f32, Scene)],
     input: &str,
     rows: &[RowSpec],
     receivers: &Receivers,
-    mask: Option<Vec<bool>>,
     reference_samples: u32,
     max_distance: f32,
     seed: u64,
     progress: Progress,
-) -> Result<(CompareReport, Option<PixelResults>)> {
+) -> Result<(CompareReport, Vec<PixelResults>)> {
+    if frames.is_empty() {
+        return Err(crate::Error::parameter("a comparison needs at least one frame"));
+    }
     // Inter-object methods are judged against occlusion by the other objects only; mixing them
     // with self-occluding methods in one table would judge one kind against the wrong truth.
     let mut inter = Vec::with_capacity(rows.len());
@@ -218,7 +223,7 @@ fn compare_on(
     let others = inter.iter().any(|&b| b);
     if others && inter.iter().any(|&b| !b) {
         return Err(crate::Error::parameter(
-            "inter-object methods (grid) and methods with self-occlusion need separate comparisons",
+            "inter-object methods (fields, grid) and methods with self-occlusion need separate comparisons",
         ));
     }
     let ref_params = Params::new()
@@ -226,80 +231,109 @@ fn compare_on(
         .with("max_distance", max_distance)
         .with("seed", seed.wrapping_add(1))
         .with("occluders", if others { "others" } else { "all" });
-    let t0 = Instant::now();
-    let mut reference = registry::create("reference", &ref_params)?;
-    reference.prepare(scene)?;
-    let truth = reference.evaluate(receivers, progress)?;
-    let reference_seconds = t0.elapsed().as_secs_f64();
-
-    let mut outputs = Vec::new();
-    let mut out = Vec::new();
-    for row in rows {
-        let mut m = registry::create(&row.method, &row.params)?;
-        let t = Instant::now();
-        m.prepare(scene)?;
-        let precompute_s = t.elapsed().as_secs_f64();
-        let t = Instant::now();
-        let values = m.evaluate(receivers, progress)?;
-        let evaluate_s = t.elapsed().as_secs_f64();
-        out.push(CompareRow {
+    let mut methods = rows
+        .iter()
+        .map(|r| registry::create(&r.method, &r.params))
+        .collect::<Result<Vec<_>>>()?;
+    let mut out: Vec<CompareRow> = rows
+        .iter()
+        .zip(&methods)
+        .map(|(row, m)| CompareRow {
             method: row.method.clone(),
             preset: row.preset.clone(),
             params: m.params(),
-            precompute_s,
-            evaluate_s,
-            memory_bytes: m.memory_bytes(),
+            precompute_s: 0.0,
+            evaluate_s: 0.0,
+            memory_bytes: 0,
             errors: ErrorStats::default(),
-        });
-        outputs.push(values);
-    }
-    // Pixels count where the reference and every row see the scene.
-    let mask = mask.unwrap_or_else(|| {
-        let mut m = truth
-            .covered
-            .clone()
-            .unwrap_or_else(|| vec![true; truth.visibility.len()]);
-        for o in &outputs {
-            if let Some(c) = &o.covered {
-                for (a, &b) in m.iter_mut().zip(c) {
-                    *a &= b;
-                }
+            frame_errors: Vec::new(),
+        })
+        .collect();
+    let (mut reference_seconds, mut se_sum, mut se_count) = (0.0, 0.0f64, 0usize);
+    let mut images = Vec::new();
+    let mut receivers0 = 0;
+    for (f, (_, scene)) in frames.iter().enumerate() {
+        let t0 = Instant::now();
+        let mut reference = registry::create("reference", &ref_params)?;
+        reference.prepare(scene)?;
+        let truth = reference.evaluate(receivers, progress)?;
+        reference_seconds += t0.elapsed().as_secs_f64();
+
+        let mut outputs = Vec::with_capacity(rows.len());
+        for (row, m) in out.iter_mut().zip(methods.iter_mut()) {
+            let t = Instant::now();
+            m.prepare(scene)?;
+            let prepare_s = t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            let values = m.evaluate(receivers, progress)?;
+            let evaluate_s = t.elapsed().as_secs_f64();
+            // The first frame's preparation is the precomputation; later frames' (moving the
+            // objects, rebuilding what a motion invalidates) is part of their per-frame cost.
+            if f == 0 {
+                row.precompute_s = prepare_s;
+                row.evaluate_s += evaluate_s;
+            } else {
+                row.evaluate_s += prepare_s + evaluate_s;
             }
+            row.memory_bytes = row.memory_bytes.max(m.memory_bytes());
+            outputs.push(values);
         }
-        m
-    });
-    for (row, values) in out.iter_mut().zip(&outputs) {
-        row.errors = error_stats(&values.visibility, &truth.visibility, Some(&mask));
+        // Vertices count where a face uses them; pixels where the reference and every row see
+        // the scene.
+        let mask = match receivers {
+            Receivers::Pixels { .. } => {
+                let mut m = truth
+                    .covered
+                    .clone()
+                    .unwrap_or_else(|| vec![true; truth.visibility.len()]);
+                for o in &outputs {
+                    if let Some(c) = &o.covered {
+                        for (a, &b) in m.iter_mut().zip(c) {
+                            *a &= b;
+                        }
+                    }
+                }
+                m
+            }
+            _ => scene.world_mesh().used_vertices(),
+        };
+        if f == 0 {
+            receivers0 = mask.iter().filter(|&&m| m).count();
+        }
+        for (row, values) in out.iter_mut().zip(&outputs) {
+            row.frame_errors
+                .push(error_stats(&values.visibility, &truth.visibility, Some(&mask)));
+        }
+        let se = truth
+            .std_error
+            .as_ref()
+            .expect("the reference reports its standard error");
+        for (&s, _) in se.iter().zip(&mask).filter(|(_, &m)| m) {
+            se_sum += s as f64;
+            se_count += 1;
+        }
+        if let Receivers::Pixels { width, height, .. } = *receivers {
+            images.push(PixelResults {
+                width,
+                height,
+                covered: mask,
+                reference: truth.visibility,
+                rows: outputs.into_iter().map(|o| o.visibility).collect(),
+            });
+        }
     }
-    let used = mask.iter().filter(|&&u| u).count();
-    let se = truth
-        .std_error
-        .as_ref()
-        .expect("the reference reports its standard error");
-    let mean_se = se
-        .iter()
-        .zip(&mask)
-        .filter(|(_, &m)| m)
-        .map(|(&s, _)| s as f64)
-        .sum::<f64>()
-        / used.max(1) as f64;
-    let images = match *receivers {
-        Receivers::Pixels { width, height, .. } => Some(PixelResults {
-            width,
-            height,
-            covered: mask,
-            reference: truth.visibility,
-            rows: outputs.into_iter().map(|o| o.visibility).collect(),
-        }),
-        _ => None,
-    };
+    for row in &mut out {
+        row.errors = pool(&row.frame_errors);
+        row.evaluate_s /= frames.len() as f64;
+    }
     Ok((
         CompareReport {
             input: input.to_string(),
-            receivers: used,
+            receivers: receivers0,
             reference_samples,
-            reference_mean_std_error: mean_se,
+            reference_mean_std_error: se_sum / se_count.max(1) as f64,
             reference_seconds,
+            frame_times: frames.iter().map(|(t, _)| *t).collect(),
             rows: out,
         },
         images,
@@ -317,6 +351,7 @@ impl CompareReport {
                 "mean_std_error": self.reference_mean_std_error,
                 "seconds": self.reference_seconds,
             },
+            "frame_times": self.frame_times,
             "rows": self.rows.iter().map(|r| json!({
                 "method": r.method,
                 "preset": r.preset,
@@ -328,22 +363,37 @@ impl CompareReport {
                 "mae": r.errors.mae,
                 "max_abs": r.errors.max_abs,
                 "bias": r.errors.bias,
+                "frames": r.frame_errors.iter().zip(&self.frame_times).map(|(e, t)| json!({
+                    "time": t, "rmse": e.rmse, "mae": e.mae, "max_abs": e.max_abs, "bias": e.bias,
+                })).collect::<Vec<_>>(),
             })).collect::<Vec<_>>(),
         })
     }
 
     /// A Markdown table, one row per method run.
     pub fn to_markdown(&self) -> String {
+        let several = self.frame_times.len() > 1;
         let mut s = format!(
-            "Compared on {} receivers of {} against the reference at {} samples (mean standard error {:.5}).\n\n",
+            "Compared on {} receivers of {} against the reference at {} samples (mean standard error {:.5}).\n",
             self.receivers, self.input, self.reference_samples, self.reference_mean_std_error
         );
-        s.push_str("| method | preset | parameters | precompute s | evaluate s | memory bytes | RMSE | MAE | max abs error | bias |\n");
-        s.push_str("|---|---|---|---:|---:|---:|---:|---:|---:|---:|\n");
+        if several {
+            let times: Vec<String> = self.frame_times.iter().map(|t| format!("{t:.3}")).collect();
+            s.push_str(&format!(
+                "{} frames at t = {} s; errors over all frames together, evaluate s per frame (from the second frame on including re-preparing), worst frame by RMSE.\n",
+                self.frame_times.len(),
+                times.join(", ")
+            ));
+        }
+        s.push('\n');
+        s.push_str("| method | preset | parameters | precompute s | evaluate s | memory bytes | RMSE | MAE | max abs error | bias |");
+        s.push_str(if several { " worst frame RMSE |\n" } else { "\n" });
+        s.push_str("|---|---|---|---:|---:|---:|---:|---:|---:|---:|");
+        s.push_str(if several { "---:|\n" } else { "\n" });
         for r in &self.rows {
             let params: Vec<String> = r.params.iter().map(|(k, v)| format!("{k}={v}")).collect();
             s.push_str(&format!(
-                "| {} | {} | {} | {:.3} | {:.3} | {} | {:.5} | {:.5} | {:.4} | {:+.5} |\n",
+                "| {} | {} | {} | {:.3} | {:.3} | {} | {:.5} | {:.5} | {:.4} | {:+.5} |",
                 r.method,
                 r.preset,
                 params.join(" "),
@@ -355,6 +405,16 @@ impl CompareReport {
                 r.errors.max_abs,
                 r.errors.bias
             ));
+            if several {
+                let (k, worst) = r
+                    .frame_errors
+                    .iter()
+                    .enumerate()
+                    .map(|(k, e)| (k, e.rmse))
+                    .fold((0, f64::NEG_INFINITY), |a, b| if b.1 > a.1 { b } else { a });
+                s.push_str(&format!(" {worst:.5} (t = {:.3}) |", self.frame_times[k]));
+            }
+            s.push('\n');
         }
         s
     }

@@ -47,9 +47,45 @@ pub fn error_stats(values: &[f32], reference: &[f32], mask: Option<&[bool]>) -> 
     }
 }
 
+/// The statistics of several sets of receivers (frames) taken together, as if compared in one.
+pub fn pool(parts: &[ErrorStats]) -> ErrorStats {
+    let n: usize = parts.iter().map(|s| s.count).sum();
+    if n == 0 {
+        return ErrorStats::default();
+    }
+    let nf = n as f64;
+    let sum = |f: &dyn Fn(&ErrorStats) -> f64| parts.iter().map(|s| f(s) * s.count as f64).sum::<f64>();
+    ErrorStats {
+        rmse: (sum(&|s| s.rmse * s.rmse) / nf).sqrt(),
+        mae: sum(&|s| s.mae) / nf,
+        max_abs: parts.iter().map(|s| s.max_abs).fold(0.0, f64::max),
+        bias: sum(&|s| s.bias) / nf,
+        count: n,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn pooling_equals_one_comparison_of_everything() {
+        let (a, ra) = ([1.0f32, 0.5, 0.25], [0.5f32, 0.5, 0.0]);
+        let (b, rb) = ([0.0f32, 0.9], [0.3f32, 0.1]);
+        let all: Vec<f32> = a.iter().chain(&b).copied().collect();
+        let rall: Vec<f32> = ra.iter().chain(&rb).copied().collect();
+        let whole = error_stats(&all, &rall, None);
+        let pooled = pool(&[error_stats(&a, &ra, None), error_stats(&b, &rb, None)]);
+        assert_eq!(pooled.count, 5);
+        for (x, y) in [
+            (pooled.rmse, whole.rmse),
+            (pooled.mae, whole.mae),
+            (pooled.max_abs, whole.max_abs),
+            (pooled.bias, whole.bias),
+        ] {
+            assert!((x - y).abs() < 1e-7, "{x} vs {y}");
+        }
+    }
 
     #[test]
     fn metrics_of_a_known_difference() {

@@ -39,11 +39,13 @@ use crate::mesh::Mesh;
 use crate::method::{
     AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
 };
-use crate::raster::gbuffer;
+use crate::occluder::{
+    parse_bits, quantize_in_place, OccluderFile, OccluderKind, RigidOccluders,
+};
 use crate::raytrace::Bvh;
 use crate::sampling::{stratified_2d, uniform_sphere, Rng};
 use crate::scene::Scene;
-use glam::{Affine3A, Mat3, UVec3, Vec3};
+use glam::{UVec3, Vec3};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 
@@ -72,6 +74,11 @@ const PARAMS: &[ParamSpec] = &[
         name: "seed",
         default: "0",
         help: "seed of the precomputation's directions",
+    },
+    ParamSpec {
+        name: "bits",
+        default: "8",
+        help: "bits per stored value: 8 (the paper's RGBA8), 16 or 32 (f32)",
     },
 ];
 
@@ -108,17 +115,44 @@ pub static INFO: MethodInfo = MethodInfo {
 
 /// The proximity-grid method over a scene's instances.
 pub struct GridAo {
-    pub resolution: u32,
+    pub build: GridBuild,
     pub mode: GridMode,
+    occluders: RigidOccluders<ProximityGrid>,
+}
+
+/// What a grid is built with: the parameters a precomputed file must match.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GridBuild {
+    pub resolution: u32,
     pub epsilon: f32,
     pub rays: u32,
     pub seed: u64,
-    grids: Vec<ProximityGrid>,
-    /// Per instance: world → instance frame, and the linear part for normals.
-    to_local: Vec<(Affine3A, Mat3)>,
-    mesh: Option<Mesh>,
-    vertex_object: Vec<u32>,
-    triangle_object: Vec<u32>,
+    /// Bits per stored value (8, 16 or 32).
+    pub bits: u8,
+    /// Whether the mean occluded direction is stored (the directional mode needs it).
+    pub directions: bool,
+}
+
+impl GridBuild {
+    pub fn params(&self) -> BTreeMap<String, String> {
+        BTreeMap::from([
+            ("resolution".into(), self.resolution.to_string()),
+            ("epsilon".into(), self.epsilon.to_string()),
+            ("rays".into(), self.rays.to_string()),
+            ("seed".into(), self.seed.to_string()),
+            ("bits".into(), self.bits.to_string()),
+            ("directions".into(), self.directions.to_string()),
+        ])
+    }
+
+    /// Whether a grid built with `other` serves a method asking for `self` (directions stored
+    /// but not needed are fine).
+    fn served_by(&self, other: &GridBuild) -> bool {
+        GridBuild {
+            directions: self.directions || other.directions,
+            ..*self
+        } == *other
+    }
 }
 
 impl GridAo {
@@ -137,36 +171,22 @@ impl GridAo {
         if !(1..=65536).contains(&rays) {
             return Err(Error::parameter("rays must be in 1..=65536"));
         }
+        let mode = match p.get_choice("mode", PARAMS, &["simple", "directional"])? {
+            "simple" => GridMode::Simple,
+            _ => GridMode::Directional,
+        };
         Ok(GridAo {
-            resolution: resolution as u32,
-            mode: match p.get_choice("mode", PARAMS, &["simple", "directional"])? {
-                "simple" => GridMode::Simple,
-                _ => GridMode::Directional,
+            build: GridBuild {
+                resolution: resolution as u32,
+                epsilon,
+                rays: rays as u32,
+                seed: p.get_u64("seed", PARAMS)?,
+                bits: parse_bits(p.get_u64("bits", PARAMS)?)?,
+                directions: mode == GridMode::Directional,
             },
-            epsilon,
-            rays: rays as u32,
-            seed: p.get_u64("seed", PARAMS)?,
-            grids: Vec::new(),
-            to_local: Vec::new(),
-            mesh: None,
-            vertex_object: Vec::new(),
-            triangle_object: Vec::new(),
+            mode,
+            occluders: RigidOccluders::default(),
         })
-    }
-
-    /// Visibility at world point `p` with unit normal `n` on instance `own`: the other
-    /// instances' grid occlusions combined multiplicatively (eq. 7).
-    fn visibility(&self, p: Vec3, n: Vec3, own: u32) -> f32 {
-        let mut v = 1.0;
-        for (k, (grid, (inv, lin))) in self.grids.iter().zip(&self.to_local).enumerate() {
-            if k as u32 == own {
-                continue;
-            }
-            let x = inv.transform_point3(p);
-            let nl = (*lin * n).normalize_or_zero();
-            v *= 1.0 - grid.occlusion_at(x, nl, self.mode);
-        }
-        v
     }
 }
 
@@ -176,107 +196,47 @@ impl AoMethod for GridAo {
     }
 
     fn params(&self) -> BTreeMap<String, String> {
-        BTreeMap::from([
-            ("resolution".into(), self.resolution.to_string()),
-            (
-                "mode".into(),
-                match self.mode {
-                    GridMode::Simple => "simple",
-                    GridMode::Directional => "directional",
-                }
-                .into(),
-            ),
-            ("epsilon".into(), self.epsilon.to_string()),
-            ("rays".into(), self.rays.to_string()),
-            ("seed".into(), self.seed.to_string()),
-        ])
+        let mut p = self.build.params();
+        p.remove("directions");
+        p.insert(
+            "mode".into(),
+            match self.mode {
+                GridMode::Simple => "simple",
+                GridMode::Directional => "directional",
+            }
+            .into(),
+        );
+        p
     }
 
     fn prepare(&mut self, scene: &Scene) -> Result<()> {
-        self.grids = scene
-            .instances
-            .iter()
-            .map(|inst| {
-                ProximityGrid::build(
-                    &inst.mesh,
-                    self.resolution,
-                    self.epsilon,
-                    self.rays,
-                    self.seed,
-                )
-            })
-            .collect();
-        self.to_local = scene
-            .instances
-            .iter()
-            .map(|inst| {
-                let inv = inst.transform.inverse();
-                (inv, Mat3::from(inv.matrix3))
-            })
-            .collect();
-        (self.vertex_object, self.triangle_object) = scene.object_ids();
-        self.mesh = Some(scene.world_mesh());
-        Ok(())
+        let build = self.build;
+        self.occluders.prepare(scene, |k, print| {
+            let inst = &scene.instances[k];
+            for path in &inst.precomputed {
+                let file = OccluderFile::read(path, None, Some(print))?;
+                if file.kind == OccluderKind::Grid {
+                    let grid = ProximityGrid::from_file(&file).map_err(|e| e.with_path(path))?;
+                    if build.served_by(&grid.build) {
+                        return Ok(grid);
+                    }
+                }
+            }
+            Ok(ProximityGrid::build(&inst.mesh, build))
+        })
     }
 
     fn memory_bytes(&self) -> usize {
-        // As computed: an f32 share and a direction per voxel.
-        self.grids.iter().map(|g| g.occlusion.len() * 16).sum()
+        self.occluders.occluders().map(|g| g.stored_bytes()).sum()
     }
 
     fn evaluate(&self, receivers: &Receivers, progress: Progress) -> Result<AoOutput> {
-        let mesh = self
-            .mesh
-            .as_ref()
-            .ok_or_else(|| Error::parameter("grid: evaluate() before prepare()"))?;
-        let (visibility, covered) = match *receivers {
-            Receivers::Vertices => (
-                (0..mesh.vertex_count())
-                    .into_par_iter()
-                    .with_min_len(256)
-                    .map(|i| {
-                        let n = mesh.normals[i];
-                        if n == Vec3::ZERO {
-                            1.0
-                        } else {
-                            self.visibility(mesh.positions[i], n, self.vertex_object[i])
-                        }
-                    })
-                    .collect(),
-                None,
-            ),
-            Receivers::Pixels { .. } => {
-                let g = gbuffer::for_pixels("grid", Some(mesh), receivers)?;
-                let v = (0..g.len())
-                    .into_par_iter()
-                    .with_min_len(1024)
-                    .map(|i| {
-                        if g.covered(i) {
-                            let own = self.triangle_object[g.triangle[i] as usize];
-                            self.visibility(g.position[i], g.normal[i], own)
-                        } else {
-                            1.0
-                        }
-                    })
-                    .collect();
-                (v, Some((0..g.len()).map(|i| g.covered(i)).collect()))
-            }
-            Receivers::Points { .. } => {
-                return Err(Error::parameter(
-                    "grid: vertex or pixel receivers only (points belong to no object)",
-                ))
-            }
-        };
+        let mode = self.mode;
+        let out = self.occluders.evaluate("grid", receivers, |g, x, n| {
+            g.occlusion_at(x, n, mode)
+        })?;
         progress(0);
-        Ok(AoOutput {
-            visibility,
-            std_error: None,
-            bent_normals: None,
-            covered,
-            rays: 0,
-            sh_transfer: None,
-            radiance: None,
-        })
+        Ok(out)
     }
 }
 
@@ -292,26 +252,28 @@ pub enum GridMode {
 /// One occluder's proximity grid.
 #[derive(Debug, Clone)]
 pub struct ProximityGrid {
-    pub resolution: u32,
+    pub build: GridBuild,
     /// The grid's lower corner and voxel size, in the occluder's frame.
     pub origin: Vec3,
     pub voxel: Vec3,
-    pub epsilon: f32,
     /// Occluded share of the sphere per voxel, rescaled to reach zero at the border.
     pub occlusion: Vec<f32>,
-    /// Mean occluded direction per voxel (unit, or zero where nothing is occluded).
+    /// Mean occluded direction per voxel (unit, or zero where nothing is occluded); empty when
+    /// built without directions.
     pub direction: Vec<Vec3>,
 }
 
 impl ProximityGrid {
-    /// Builds the grid of `mesh` (`resolution³` voxels, `rays` directions per voxel).
-    pub fn build(
-        mesh: &Mesh,
-        resolution: u32,
-        epsilon: f32,
-        rays: u32,
-        seed: u64,
-    ) -> ProximityGrid {
+    /// Builds the grid of `mesh` (`resolution³` voxels, `rays` directions per voxel), its
+    /// values rounded to what `bits`-bit storage keeps.
+    pub fn build(mesh: &Mesh, build: GridBuild) -> ProximityGrid {
+        let GridBuild {
+            resolution,
+            epsilon,
+            rays,
+            seed,
+            ..
+        } = build;
         let (lo, hi) = mesh.bounds();
         let centre = (lo + hi) * 0.5;
         let r = mesh
@@ -365,19 +327,101 @@ impl ProximityGrid {
         for a in &mut occlusion {
             *a = ((*a - epsilon) / (1.0 - epsilon)).max(0.0);
         }
+        quantize_in_place(&mut occlusion, build.bits);
+        if build.directions {
+            let mut xyz: [Vec<f32>; 3] =
+                std::array::from_fn(|k| direction.iter().map(|d| d[k]).collect());
+            for c in &mut xyz {
+                quantize_in_place(c, build.bits);
+            }
+            direction = (0..direction.len())
+                .map(|i| Vec3::new(xyz[0][i], xyz[1][i], xyz[2][i]))
+                .collect();
+        } else {
+            direction = Vec::new();
+        }
         ProximityGrid {
-            resolution: n,
+            build: GridBuild {
+                resolution: n,
+                ..build
+            },
             origin: glo,
             voxel,
-            epsilon,
             occlusion,
             direction,
         }
     }
 
-    /// Trilinear `(a, d)` at `x` (occluder frame); zero outside the grid.
+    /// Bytes of the stored values: one per voxel for the share, three more for a direction.
+    pub fn stored_bytes(&self) -> usize {
+        let channels = if self.direction.is_empty() { 1 } else { 4 };
+        self.occlusion.len() * channels * self.build.bits as usize / 8
+    }
+
+    /// The grid as an occluder file for the mesh with fingerprint `mesh`.
+    pub fn to_file(&self, mesh: u64) -> OccluderFile {
+        let mut channels = vec![self.occlusion.clone()];
+        if !self.direction.is_empty() {
+            channels.extend((0..3).map(|k| self.direction.iter().map(|d| d[k]).collect()));
+        }
+        OccluderFile {
+            kind: OccluderKind::Grid,
+            bits: self.build.bits,
+            fingerprint: mesh,
+            params: self.build.params(),
+            header: [self.origin.to_array(), self.voxel.to_array()].concat(),
+            channels,
+        }
+    }
+
+    /// The grid stored in an occluder file.
+    pub fn from_file(file: &OccluderFile) -> Result<ProximityGrid> {
+        let directions: bool = file.param("directions")?;
+        let resolution: u64 = file.param("resolution")?;
+        if !(2..=1024).contains(&resolution) {
+            return Err(Error::format(format!("grid resolution {resolution}")));
+        }
+        let build = GridBuild {
+            resolution: resolution as u32,
+            epsilon: file.param("epsilon")?,
+            rays: file.param("rays")?,
+            seed: file.param("seed")?,
+            bits: file.bits,
+            directions,
+        };
+        let count = (resolution * resolution * resolution) as usize;
+        let shape: &[usize] = if directions {
+            &[count; 4]
+        } else {
+            &[count]
+        };
+        file.expect_shape(6, shape)?;
+        let h = &file.header;
+        Ok(ProximityGrid {
+            build,
+            origin: Vec3::new(h[0], h[1], h[2]),
+            voxel: Vec3::new(h[3], h[4], h[5]),
+            occlusion: file.channels[0].clone(),
+            direction: if directions {
+                (0..count)
+                    .map(|i| {
+                        Vec3::new(
+                            file.channels[1][i],
+                            file.channels[2][i],
+                            file.channels[3][i],
+                        )
+                    })
+                    .collect()
+            } else {
+                Vec::new()
+            },
+        })
+    }
+
+    /// Trilinear `(a, d)` at `x` (occluder frame); zero outside the grid, and a zero direction
+    /// when the grid has none.
     pub fn sample(&self, x: Vec3) -> (f32, Vec3) {
-        let n = self.resolution;
+        let n = self.build.resolution;
         let g = (x - self.origin) / self.voxel;
         let max = (n - 1) as f32;
         if g.min_element() < 0.0 || g.max_element() > max {
@@ -396,7 +440,9 @@ impl ProximityGrid {
             let c = b + o;
             let i = ((c.z * n + c.y) * n + c.x) as usize;
             a += self.occlusion[i] * w;
-            d += self.direction[i] * w;
+            if let Some(di) = self.direction.get(i) {
+                d += *di * w;
+            }
         }
         (a, d.normalize_or_zero())
     }
@@ -410,6 +456,8 @@ impl ProximityGrid {
         }
         match mode {
             GridMode::Simple => (2.0 * a).min(1.0),
+            // Without stored directions a grid can only answer in the simple mode.
+            GridMode::Directional if self.direction.is_empty() => (2.0 * a).min(1.0),
             GridMode::Directional => {
                 let cos_alpha = 1.0 - 2.0 * a.min(0.5);
                 cap_occlusion_f32(normal.dot(d), 1.0 - cos_alpha * cos_alpha)
@@ -486,7 +534,17 @@ mod tests {
         let r = 0.5f32;
         let mesh = uv_sphere(Vec3::ZERO, r, 48, 96);
         let eps = 0.01;
-        let grid = ProximityGrid::build(&mesh, 32, eps, 512, 7);
+        let grid = ProximityGrid::build(
+            &mesh,
+            GridBuild {
+                resolution: 32,
+                epsilon: eps,
+                rays: 512,
+                seed: 7,
+                bits: 32,
+                directions: true,
+            },
+        );
         for dist in [0.7f32, 1.0, 1.6] {
             let x = Vec3::new(dist, 0.13, -0.07).normalize() * dist;
             let (a, d) = grid.sample(x);

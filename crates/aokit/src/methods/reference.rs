@@ -17,7 +17,8 @@
 //! turned to face the camera; background pixels get 1 and `covered = false`).
 //!
 //! Inter-object AO: `occluders=others` counts only the other objects (instances) of the scene
-//! as occluders of each receiver — the quantity AO fields and proximity grids compute.
+//! as occluders of each receiver — the quantity AO fields and proximity grids compute; objects
+//! marked receiver-only (`Instance::occluder` false) occlude nothing then.
 //!
 //! Deviations: none from eq. 1. Rays below the geometric surface (possible where an
 //! interpolated normal differs from the face normal) hit that surface and count as blocked,
@@ -298,7 +299,7 @@ impl AoMethod for ReferenceAo {
                         .triangles
                         .iter()
                         .zip(&self.triangle_object)
-                        .filter(|(_, &o)| o != k as u32)
+                        .filter(|(_, &o)| o != k as u32 && scene.instances[o as usize].occluder)
                         .map(|(t, _)| *t)
                         .collect();
                     (!tris.is_empty()).then(|| Bvh::new(&mesh.positions, &tris))

@@ -85,6 +85,8 @@ pub(super) fn read_gltf(bytes: &[u8], base: Option<&Path>, uv_set: usize) -> Res
                     name,
                     mesh: m,
                     transform: Affine3A::from_mat4(world),
+                    occluder: true,
+                    precomputed: Vec::new(),
                 });
             }
         }

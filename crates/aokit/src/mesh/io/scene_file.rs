@@ -24,7 +24,14 @@
 //! in degrees, applied X then Y then Z), then `translation`. `keys` animate it: each key has a
 //! `time` (seconds, increasing) and any of the transform fields, the rest taken from the
 //! object's own; between keys translation and scale interpolate linearly and rotation
-//! spherically; before the first key and after the last the transform holds. `duration` (default
+//! spherically; before the first key and after the last the transform holds. `"occluder": false`
+//! makes an object a receiver only for inter-object AO (the proximity grid, AO fields and the
+//! reference's `occluders=others`): it is shadowed by the others but casts nothing on them, which
+//! is how a ground plane is treated in the papers (a field or grid around a plane is as large as
+//! the plane and far too coarse at the objects standing on it). `precomputed` (a file name or a
+//! list, relative to the scene file) names files written by `aokit precompute fields|grid` for the
+//! object's mesh; the method uses one whose build parameters match its own and precomputes
+//! otherwise. `duration` (default
 //! the last key's time) is the animation's length.
 
 use crate::error::{Error, Result};
@@ -67,6 +74,10 @@ pub struct SceneObject {
     pub pose: Pose,
     /// Keyframes `(time, pose)`, times strictly increasing.
     pub keys: Vec<(f32, Pose)>,
+    /// Casts occlusion on other objects (`"occluder": false` makes it a receiver only).
+    pub occluder: bool,
+    /// Precomputed occluder files for its mesh, resolved against the scene file's folder.
+    pub precomputed: Vec<std::path::PathBuf>,
 }
 
 impl SceneObject {
@@ -110,6 +121,8 @@ impl SceneFile {
                     name: o.name.clone(),
                     mesh: o.mesh.clone(),
                     transform: o.pose_at(t).affine(),
+                    occluder: o.occluder,
+                    precomputed: o.precomputed.clone(),
                 })
                 .collect(),
             stats: self.stats.clone(),
@@ -322,11 +335,35 @@ pub fn parse(text: &str, base: &Path) -> Result<SceneFile> {
                 last_key = last_key.max(t);
             }
         }
+        let occluder = match o.get("occluder") {
+            None => true,
+            Some(Value::Bool(b)) => *b,
+            Some(_) => return Err(err(format!("{what}: occluder must be true or false"))),
+        };
+        let precomputed = match o.get("precomputed") {
+            None => Vec::new(),
+            Some(Value::String(s)) => vec![base.join(s)],
+            Some(Value::Array(list)) => list
+                .iter()
+                .map(|f| {
+                    f.as_str().map(|s| base.join(s)).ok_or_else(|| {
+                        err(format!("{what}: precomputed must list file names"))
+                    })
+                })
+                .collect::<Result<_>>()?,
+            Some(_) => {
+                return Err(err(format!(
+                    "{what}: precomputed must be a file name or a list of them"
+                )))
+            }
+        };
         objects.push(SceneObject {
             name,
             mesh,
             pose: pose0,
             keys,
+            occluder,
+            precomputed,
         });
     }
     let duration = match v.get("duration") {

@@ -1,0 +1,588 @@
+//! Precomputed rigid occluders, shared by the two object-space methods (AO fields and proximity
+//! grids): the per-instance bookkeeping of a scene, the receiver loop, and the versioned file
+//! that stores one occluder's precomputed data.
+//!
+//! Each occluder's data lives in its own frame and is built once; a receiver of instance j looks
+//! up every *other* occluding instance after moving its point and normal into that instance's
+//! frame, so moving an occluder moves its shadow. Transforms are assumed similarities (rotation,
+//! translation, uniform scale), under which solid angles and occluded shares do not change; a
+//! uniform scale s is carried by scaling the look-up point, which is exact for both methods'
+//! data (they store shares of the sphere and directions, both scale-free).
+//!
+//! # File format (`aokit precompute`)
+//!
+//! Little-endian binary: the magic `AOKITOCC`, format version (u32), kind (u8: 1 fields,
+//! 2 grid), bits per stored value (u8: 8, 16 or 32), two reserved bytes, the fingerprint of the
+//! mesh it was built for (u64), the build parameters as a JSON object (u32 length + UTF-8), the
+//! header floats (u32 count + f32s: grid origin, voxel size and so on), then the channels (u32
+//! count; each: u32 length, f32 min, f32 max, then the values quantized linearly between min
+//! and max — u8, u16 or f32), and last an FNV-1a checksum (u64) of everything before it. A
+//! wrong magic, version or kind, a short file and a checksum mismatch are each refused with a
+//! one-line error naming the file.
+
+use crate::error::{Error, Result};
+use crate::mesh::Mesh;
+use crate::method::{AoOutput, Receivers};
+use crate::raster::gbuffer;
+use crate::scene::Scene;
+use glam::{Affine3A, Mat3, Vec3};
+use rayon::prelude::*;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// What kind of data an occluder file holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OccluderKind {
+    Fields = 1,
+    Grid = 2,
+}
+
+impl OccluderKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            OccluderKind::Fields => "fields",
+            OccluderKind::Grid => "grid",
+        }
+    }
+}
+
+/// The instances of a scene with their precomputed occluder data (`None` for instances that
+/// occlude nothing: receiver-only ones).
+pub struct RigidOccluders<T> {
+    occluders: Vec<Option<T>>,
+    /// Fingerprint of each instance's mesh, to keep data across frames of a rigid animation.
+    prints: Vec<u64>,
+    /// Per instance: world → instance frame, and the linear part for normals.
+    to_local: Vec<(Affine3A, Mat3)>,
+    mesh: Option<Mesh>,
+    vertex_object: Vec<u32>,
+    triangle_object: Vec<u32>,
+}
+
+impl<T> Default for RigidOccluders<T> {
+    fn default() -> Self {
+        RigidOccluders {
+            occluders: Vec::new(),
+            prints: Vec::new(),
+            to_local: Vec::new(),
+            mesh: None,
+            vertex_object: Vec::new(),
+            triangle_object: Vec::new(),
+        }
+    }
+}
+
+impl<T: Send + Sync> RigidOccluders<T> {
+    /// Builds (or loads) every occluding instance's data with `build`, given the instance's
+    /// index and its mesh's fingerprint; receiver-only instances get none. Called again for
+    /// another frame of the same objects, it keeps the data of every instance whose mesh is
+    /// unchanged and only takes the new transforms: precomputation happens once per occluder.
+    pub fn prepare(
+        &mut self,
+        scene: &Scene,
+        build: impl Fn(usize, u64) -> Result<T>,
+    ) -> Result<()> {
+        let prints: Vec<u64> = scene.instances.iter().map(|i| fingerprint(&i.mesh)).collect();
+        let mut old = std::mem::take(&mut self.occluders);
+        let mut occluders = Vec::with_capacity(prints.len());
+        for (k, inst) in scene.instances.iter().enumerate() {
+            let kept = (self.prints.get(k) == Some(&prints[k]))
+                .then(|| old.get_mut(k).and_then(Option::take))
+                .flatten();
+            occluders.push(match (inst.occluder, kept) {
+                (false, _) => None,
+                (true, Some(data)) => Some(data),
+                (true, None) => Some(build(k, prints[k])?),
+            });
+        }
+        self.occluders = occluders;
+        self.prints = prints;
+        self.to_local = scene
+            .instances
+            .iter()
+            .map(|inst| {
+                let inv = inst.transform.inverse();
+                (inv, Mat3::from(inv.matrix3))
+            })
+            .collect();
+        (self.vertex_object, self.triangle_object) = scene.object_ids();
+        self.mesh = Some(scene.world_mesh());
+        Ok(())
+    }
+
+    /// The occluders' data, in instance order.
+    pub fn occluders(&self) -> impl Iterator<Item = &T> {
+        self.occluders.iter().flatten()
+    }
+
+    /// Visibility at world point `p` with unit normal `n` on instance `own`: every other
+    /// occluder's occlusion (`occlusion(data, local point, local normal)`) combined
+    /// multiplicatively (the report's eq. 7).
+    pub fn visibility(
+        &self,
+        p: Vec3,
+        n: Vec3,
+        own: u32,
+        occlusion: &(impl Fn(&T, Vec3, Vec3) -> f32 + Sync),
+    ) -> f32 {
+        let mut v = 1.0;
+        for (k, (data, (inv, lin))) in self.occluders.iter().zip(&self.to_local).enumerate() {
+            let Some(data) = data else { continue };
+            if k as u32 == own {
+                continue;
+            }
+            let x = inv.transform_point3(p);
+            let nl = (*lin * n).normalize_or_zero();
+            v *= 1.0 - occlusion(data, x, nl).clamp(0.0, 1.0);
+        }
+        v
+    }
+
+    /// Visibility at the scene's vertices or at a view's pixels.
+    pub fn evaluate(
+        &self,
+        method: &str,
+        receivers: &Receivers,
+        occlusion: impl Fn(&T, Vec3, Vec3) -> f32 + Sync,
+    ) -> Result<AoOutput> {
+        let mesh = self
+            .mesh
+            .as_ref()
+            .ok_or_else(|| Error::parameter(format!("{method}: evaluate() before prepare()")))?;
+        let (visibility, covered) = match *receivers {
+            Receivers::Vertices => (
+                (0..mesh.vertex_count())
+                    .into_par_iter()
+                    .with_min_len(256)
+                    .map(|i| {
+                        let n = mesh.normals[i];
+                        if n == Vec3::ZERO {
+                            1.0
+                        } else {
+                            self.visibility(
+                                mesh.positions[i],
+                                n,
+                                self.vertex_object[i],
+                                &occlusion,
+                            )
+                        }
+                    })
+                    .collect(),
+                None,
+            ),
+            Receivers::Pixels { .. } => {
+                let g = gbuffer::for_pixels(method, Some(mesh), receivers)?;
+                let v = (0..g.len())
+                    .into_par_iter()
+                    .with_min_len(1024)
+                    .map(|i| {
+                        if g.covered(i) {
+                            let own = self.triangle_object[g.triangle[i] as usize];
+                            self.visibility(g.position[i], g.normal[i], own, &occlusion)
+                        } else {
+                            1.0
+                        }
+                    })
+                    .collect();
+                (v, Some((0..g.len()).map(|i| g.covered(i)).collect()))
+            }
+            Receivers::Points { .. } => {
+                return Err(Error::parameter(format!(
+                    "{method}: vertex or pixel receivers only (points belong to no object)"
+                )))
+            }
+        };
+        Ok(AoOutput {
+            visibility,
+            std_error: None,
+            bent_normals: None,
+            covered,
+            rays: 0,
+            sh_transfer: None,
+            radiance: None,
+        })
+    }
+}
+
+/// A 64-bit FNV-1a hash.
+fn fnv1a(bytes: &[u8]) -> u64 {
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    for &b in bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
+}
+
+/// Identifies a mesh's geometry (positions and triangles), so that precomputed data is never
+/// applied to a mesh it was not built for.
+pub fn fingerprint(mesh: &Mesh) -> u64 {
+    let mut bytes = Vec::with_capacity(mesh.positions.len() * 12 + mesh.triangles.len() * 12);
+    for p in &mesh.positions {
+        for c in p.to_array() {
+            bytes.extend_from_slice(&c.to_le_bytes());
+        }
+    }
+    for t in &mesh.triangles {
+        for i in t {
+            bytes.extend_from_slice(&i.to_le_bytes());
+        }
+    }
+    fnv1a(&bytes)
+}
+
+/// Bits per stored value, as a parameter: 8, 16 or 32 (f32, unquantized).
+pub fn parse_bits(value: u64) -> Result<u8> {
+    match value {
+        8 | 16 | 32 => Ok(value as u8),
+        _ => Err(Error::parameter(format!(
+            "bits must be 8, 16 or 32, got {value}"
+        ))),
+    }
+}
+
+/// Rounds `values` to what `bits`-bit linear quantization over their range keeps (the values a
+/// file stores and a loader gets back), returning the range.
+pub fn quantize_in_place(values: &mut [f32], bits: u8) -> (f32, f32) {
+    let (lo, hi) = values
+        .iter()
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| {
+            (lo.min(v), hi.max(v))
+        });
+    let (lo, hi) = if lo.is_finite() { (lo, hi) } else { (0.0, 0.0) };
+    if bits < 32 && hi > lo {
+        let levels = ((1u32 << bits) - 1) as f32;
+        for v in values.iter_mut() {
+            let q = ((*v - lo) / (hi - lo) * levels).round();
+            *v = lo + q / levels * (hi - lo);
+        }
+    }
+    (lo, hi)
+}
+
+/// One occluder's precomputed data as stored in a file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OccluderFile {
+    pub kind: OccluderKind,
+    pub bits: u8,
+    pub fingerprint: u64,
+    /// The parameters it was built with.
+    pub params: BTreeMap<String, String>,
+    pub header: Vec<f32>,
+    /// Values per channel, already quantized to `bits` (see [`quantize_in_place`]).
+    pub channels: Vec<Vec<f32>>,
+}
+
+const MAGIC: &[u8; 8] = b"AOKITOCC";
+/// The occluder-file version this aokit reads and writes.
+pub const FILE_VERSION: u32 = 1;
+
+impl OccluderFile {
+    /// Bytes of the stored values (what the method keeps per occluder at run time).
+    pub fn payload_bytes(&self) -> usize {
+        let per = self.bits as usize / 8;
+        self.channels.iter().map(|c| c.len() * per).sum()
+    }
+
+    /// The file's bytes.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut b = Vec::with_capacity(self.payload_bytes() + 256);
+        b.extend_from_slice(MAGIC);
+        b.extend_from_slice(&FILE_VERSION.to_le_bytes());
+        b.push(self.kind as u8);
+        b.push(self.bits);
+        b.extend_from_slice(&[0, 0]);
+        b.extend_from_slice(&self.fingerprint.to_le_bytes());
+        let json = serde_json::to_string(&self.params).expect("string map serializes");
+        b.extend_from_slice(&(json.len() as u32).to_le_bytes());
+        b.extend_from_slice(json.as_bytes());
+        b.extend_from_slice(&(self.header.len() as u32).to_le_bytes());
+        for h in &self.header {
+            b.extend_from_slice(&h.to_le_bytes());
+        }
+        b.extend_from_slice(&(self.channels.len() as u32).to_le_bytes());
+        for c in &self.channels {
+            let (lo, hi) = c
+                .iter()
+                .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| {
+                    (lo.min(v), hi.max(v))
+                });
+            let (lo, hi) = if lo.is_finite() { (lo, hi) } else { (0.0, 0.0) };
+            b.extend_from_slice(&(c.len() as u32).to_le_bytes());
+            b.extend_from_slice(&lo.to_le_bytes());
+            b.extend_from_slice(&hi.to_le_bytes());
+            let levels = if self.bits < 32 {
+                ((1u32 << self.bits) - 1) as f32
+            } else {
+                0.0
+            };
+            for &v in c {
+                let q = if hi > lo {
+                    ((v - lo) / (hi - lo) * levels).round() as u32
+                } else {
+                    0
+                };
+                match self.bits {
+                    8 => b.push(q as u8),
+                    16 => b.extend_from_slice(&(q as u16).to_le_bytes()),
+                    _ => b.extend_from_slice(&v.to_le_bytes()),
+                }
+            }
+        }
+        let sum = fnv1a(&b);
+        b.extend_from_slice(&sum.to_le_bytes());
+        b
+    }
+
+    /// Parses a file's bytes.
+    pub fn from_bytes(bytes: &[u8]) -> Result<OccluderFile> {
+        let bad = |m: &str| Error::format(m.to_string());
+        if bytes.len() < 8 || &bytes[..8] != MAGIC {
+            return Err(bad("not an aokit occluder file (no AOKITOCC magic)"));
+        }
+        let mut r = Reader {
+            bytes,
+            at: 8,
+            end: bytes.len(),
+        };
+        let version = r.u32()?;
+        if version != FILE_VERSION {
+            return Err(Error::format(format!(
+                "aokit occluder file version {version}; this aokit reads version {FILE_VERSION}"
+            )));
+        }
+        if bytes.len() < 8 + 4 + 4 + 8 + 8 {
+            return Err(bad("file ends early (truncated)"));
+        }
+        r.end = bytes.len() - 8;
+        let stored_sum = u64::from_le_bytes(bytes[r.end..].try_into().expect("8 bytes"));
+        let kind = match r.u8()? {
+            1 => OccluderKind::Fields,
+            2 => OccluderKind::Grid,
+            k => return Err(Error::format(format!("unknown occluder kind {k}"))),
+        };
+        if fnv1a(&bytes[..r.end]) != stored_sum {
+            return Err(bad(
+                "checksum mismatch (the file is truncated or damaged)",
+            ));
+        }
+        let bits = r.u8()?;
+        if !matches!(bits, 8 | 16 | 32) {
+            return Err(Error::format(format!("{bits} bits per value is not 8, 16 or 32")));
+        }
+        r.take(2)?;
+        let fingerprint = r.u64()?;
+        let json_len = r.u32()? as usize;
+        let params: BTreeMap<String, String> = serde_json::from_slice(r.take(json_len)?)
+            .map_err(|e| Error::format(format!("parameters: {e}")))?;
+        let header_len = r.u32()? as usize;
+        let header = (0..header_len).map(|_| r.f32()).collect::<Result<_>>()?;
+        let channel_count = r.u32()? as usize;
+        let mut channels = Vec::new();
+        for _ in 0..channel_count {
+            let len = r.u32()? as usize;
+            let (lo, hi) = (r.f32()?, r.f32()?);
+            let per = bits as usize / 8;
+            let raw = r.take(len.checked_mul(per).ok_or_else(|| bad("bad length"))?)?;
+            let levels = if bits < 32 {
+                ((1u32 << bits) - 1) as f32
+            } else {
+                1.0
+            };
+            let c: Vec<f32> = raw
+                .chunks_exact(per)
+                .map(|q| match bits {
+                    8 => lo + q[0] as f32 / levels * (hi - lo),
+                    16 => lo + u16::from_le_bytes([q[0], q[1]]) as f32 / levels * (hi - lo),
+                    _ => f32::from_le_bytes([q[0], q[1], q[2], q[3]]),
+                })
+                .collect();
+            if c.iter().any(|v| !v.is_finite()) {
+                return Err(bad("non-finite value"));
+            }
+            channels.push(c);
+        }
+        if r.at != r.end {
+            return Err(bad("unexpected bytes after the last channel"));
+        }
+        Ok(OccluderFile {
+            kind,
+            bits,
+            fingerprint,
+            params,
+            header,
+            channels,
+        })
+    }
+
+    /// Writes the file atomically.
+    pub fn write(&self, path: &Path) -> Result<()> {
+        let bytes = self.to_bytes();
+        crate::mesh::io::write_atomic(path, |w| w.write_all(&bytes))
+    }
+
+    /// Reads a file, of kind `expect` when given, built for the mesh with fingerprint `mesh`
+    /// when given.
+    pub fn read(
+        path: &Path,
+        expect: Option<OccluderKind>,
+        mesh: Option<u64>,
+    ) -> Result<OccluderFile> {
+        let bytes = std::fs::read(path).map_err(|e| Error::io(path, &e))?;
+        let file = OccluderFile::from_bytes(&bytes).map_err(|e| e.with_path(path))?;
+        if let Some(k) = expect {
+            if k != file.kind {
+                return Err(Error::format(format!(
+                    "holds {} data, not {}",
+                    file.kind.name(),
+                    k.name()
+                ))
+                .with_path(path));
+            }
+        }
+        if let Some(m) = mesh {
+            if m != file.fingerprint {
+                return Err(Error::format(format!(
+                    "precomputed for another mesh (fingerprint {:016x}, this mesh {m:016x})",
+                    file.fingerprint
+                ))
+                .with_path(path));
+            }
+        }
+        Ok(file)
+    }
+
+    /// A build parameter, parsed.
+    pub fn param<T: std::str::FromStr>(&self, name: &str) -> Result<T> {
+        let s = self.params.get(name).ok_or_else(|| {
+            Error::format(format!("{} data without the parameter '{name}'", self.kind.name()))
+        })?;
+        s.parse()
+            .map_err(|_| Error::format(format!("parameter '{name}' = '{s}' is malformed")))
+    }
+
+    /// Checks the header and channel sizes a loader expects.
+    pub fn expect_shape(&self, header: usize, channels: &[usize]) -> Result<()> {
+        let got: Vec<usize> = self.channels.iter().map(Vec::len).collect();
+        if self.header.len() != header || got != channels {
+            return Err(Error::format(format!(
+                "{} data of the wrong shape ({} header values, channels {:?}; expected {header}, {:?})",
+                self.kind.name(),
+                self.header.len(),
+                got,
+                channels
+            )));
+        }
+        Ok(())
+    }
+}
+
+struct Reader<'a> {
+    bytes: &'a [u8],
+    at: usize,
+    end: usize,
+}
+
+impl<'a> Reader<'a> {
+    fn take(&mut self, n: usize) -> Result<&'a [u8]> {
+        if self.end - self.at < n {
+            return Err(Error::format("file ends early (truncated)"));
+        }
+        let s = &self.bytes[self.at..self.at + n];
+        self.at += n;
+        Ok(s)
+    }
+    fn u8(&mut self) -> Result<u8> {
+        Ok(self.take(1)?[0])
+    }
+    fn u32(&mut self) -> Result<u32> {
+        Ok(u32::from_le_bytes(self.take(4)?.try_into().expect("4")))
+    }
+    fn u64(&mut self) -> Result<u64> {
+        Ok(u64::from_le_bytes(self.take(8)?.try_into().expect("8")))
+    }
+    fn f32(&mut self) -> Result<f32> {
+        Ok(f32::from_le_bytes(self.take(4)?.try_into().expect("4")))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample() -> OccluderFile {
+        let mut a: Vec<f32> = (0..100).map(|i| (i as f32 * 0.37).sin()).collect();
+        let range = quantize_in_place(&mut a, 16);
+        assert!(range.0 < -0.99 && range.1 > 0.99);
+        OccluderFile {
+            kind: OccluderKind::Grid,
+            bits: 16,
+            fingerprint: 0x1234_5678_9abc_def0,
+            params: BTreeMap::from([("resolution".into(), "32".into())]),
+            header: vec![1.0, -2.5, 3.0],
+            channels: vec![a, vec![0.5; 7]],
+        }
+    }
+
+    #[test]
+    fn round_trip_keeps_every_value() {
+        for bits in [8u8, 16, 32] {
+            let mut f = sample();
+            f.bits = bits;
+            for c in &mut f.channels {
+                quantize_in_place(c, bits);
+            }
+            let back = OccluderFile::from_bytes(&f.to_bytes()).unwrap();
+            assert_eq!(back.params, f.params);
+            assert_eq!(back.header, f.header);
+            for (x, y) in back.channels.iter().zip(&f.channels) {
+                for (a, b) in x.iter().zip(y) {
+                    assert!((a - b).abs() < 1e-6, "{bits} bits: {a} vs {b}");
+                }
+            }
+            assert_eq!(f.payload_bytes(), 107 * bits as usize / 8);
+        }
+    }
+
+    #[test]
+    fn quantization_error_is_half_a_step() {
+        let orig: Vec<f32> = (0..1000).map(|i| i as f32 / 999.0).collect();
+        for bits in [8u8, 16] {
+            let mut q = orig.clone();
+            quantize_in_place(&mut q, bits);
+            let step = 1.0 / ((1u32 << bits) - 1) as f32;
+            let worst = q
+                .iter()
+                .zip(&orig)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f32::max);
+            assert!(worst <= 0.5 * step + 1e-6 && worst > 0.25 * step, "{bits}: {worst}");
+        }
+    }
+
+    #[test]
+    fn bad_files_are_refused() {
+        let good = sample().to_bytes();
+        let msg = |b: &[u8]| OccluderFile::from_bytes(b).unwrap_err().message;
+        assert!(msg(&good[..good.len() - 1]).contains("checksum"));
+        assert!(msg(&good[..20]).contains("truncated"));
+        assert!(msg(b"hello world").contains("magic"));
+        let mut v2 = good.clone();
+        v2[8] = 2;
+        assert!(msg(&v2).contains("version 2"));
+        let mut flipped = good.clone();
+        let mid = flipped.len() / 2;
+        flipped[mid] ^= 0x40;
+        assert!(msg(&flipped).contains("checksum"));
+        let dir = std::env::temp_dir().join(format!("aokit-occ-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("x.aogrid");
+        sample().write(&path).unwrap();
+        let e = OccluderFile::read(&path, Some(OccluderKind::Fields), None).unwrap_err();
+        assert!(e.to_string().contains("x.aogrid: holds grid data, not fields"), "{e}");
+        let e = OccluderFile::read(&path, None, Some(7)).unwrap_err();
+        assert!(e.to_string().contains("another mesh"), "{e}");
+        assert!(OccluderFile::read(&path, Some(OccluderKind::Grid), Some(0x1234_5678_9abc_def0)).is_ok());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
