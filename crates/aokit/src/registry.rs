@@ -19,6 +19,10 @@ const ENTRIES: &[Entry] = &[
         create: |p| Ok(Box::new(methods::discs::DiscAo::from_params(p)?)),
     },
     Entry {
+        info: || &methods::fields::INFO,
+        create: |p| Ok(Box::new(methods::fields::FieldsAo::from_params(p)?)),
+    },
+    Entry {
         info: || &methods::grid::INFO,
         create: |p| Ok(Box::new(methods::grid::GridAo::from_params(p)?)),
     },

@@ -27,11 +27,15 @@
 //! (rotation, translation, uniform scale), under which the stored sphere shares do not change.
 //! Receivers: the scene's vertices, and the pixels of a view (through the G-buffer).
 //!
-//! Measured on the shipped contact scene at t = 2 s against the reference with
-//! `occluders=others` (512 rays): RMSE 0.218 / 0.092 / 0.061 at 16³ / 32³ / 64³ (directional),
-//! 0.438 for the simple mode at 32³, too bright near contacts — the voxels there are coarse
-//! against how fast the occluded share falls off the surface, most of all for the 5 m ground,
-//! whose grid spans 40 m. Between two spheres alone the directional 32³ grid reaches 0.006.
+//! Values are stored in `bits` (8 by default, the paper's RGBA8: 32 KB for a 32³ grid without
+//! directions, 128 KB with them); the method rounds to them as a loaded file would.
+//!
+//! The extent's ε trades the cut-off (the rescaling subtracts ε everywhere, a bright bias)
+//! against voxel size. Measured on the shipped contact scene over 5 frames (BENCHMARKS.md):
+//! RMSE 0.021 / 0.017 / 0.017 / 0.024 / 0.032 at ε = 0.003 / 0.004 / 0.005 / 0.007 / 0.01 for
+//! 32³ — hence 0.005 by default, where the grid spans about 14 bounding radii. A large flat
+//! occluder is a poor fit for a grid whose voxels scale with its size: the scene's ground plane
+//! is a receiver only (`"occluder": false`), as in the paper's scenes.
 
 use crate::cap::cap_occlusion_f32;
 use crate::error::{Error, Result};
@@ -62,7 +66,7 @@ const PARAMS: &[ParamSpec] = &[
     },
     ParamSpec {
         name: "epsilon",
-        default: "0.01",
+        default: "0.005",
         help: "the grid ends where the occluder hides this share of the sphere",
     },
     ParamSpec {

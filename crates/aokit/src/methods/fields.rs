@@ -1,0 +1,851 @@
+//! Ambient occlusion fields: per occluder, two cube maps of radial functions from which the
+//! occluder's spherical cap, and so its occlusion, is read at any receiver around it.
+//!
+//! This work is based on: J. Kontkanen & S. Laine, "Ambient Occlusion Fields", Proc. ACM
+//! SIGGRAPH Symposium on Interactive 3D Graphics and Games (I3D) 2005 (the report's §2.1).
+//!
+//! Precomputation, in the occluder's frame, about its centre c (the area-weighted centroid of
+//! its surface, always inside its convex hull), with R its bounding radius about c and
+//! distances in units of R:
+//! - per cube-map texel direction ω: r₀(ω), the distance from c to the convex hull along ω. The
+//!   hull is taken as the intersection of 1024 support half-spaces (Fibonacci-sphere normals):
+//!   an outer bound of the true hull, exact where a support normal meets it, so samples at or
+//!   beyond r₀ are never inside it.
+//! - at radii r_i = r₀ + d_i, with the offsets d_i spaced logarithmically from 0.01 R to the far
+//!   radius, the cap size Ω (eq. 2, steradians) and the mean occluded direction Γ (eq. 3), from
+//!   `rays` directions over the full sphere with aokit's ray queries.
+//! - Low-pass (§2.1.5): each texel's Ω and Γ are averaged over 4×4 sub-directions spanning the
+//!   texel and half of each neighbour with tent weights — rendering at 4× resolution and
+//!   downsampling with a tent kernel of two texels. Sub-directions are cube coordinates that may
+//!   leave the face, turned into 3-D directions, so the filter crosses face seams seamlessly.
+//!   Each sub-direction is sampled at its own hull distance plus d_i.
+//! - Fit of eq. 4, `Ω̃(r) = 1/(a r² + b r + c)`, by least squares on Ω (a weighted linear fit of
+//!   1/Ω as the start, then Gauss–Newton), and of eq. 5 (ERRATA), `Γ̃(r) = normalize(C₀ − r ω)`,
+//!   with C₀ the point nearest, in the least-squares sense, to the lines through r_i ω along Γ_i
+//!   (weighted by Ω_i / distance², reweighted twice; a small pull towards c where the lines are
+//!   all parallel, as for a sphere).
+//! - Stored: (a, b, c, r₀) and C₀, seven values per texel, quantized to `bits` (16 by default,
+//!   as the paper's 16-bit fixed point; 8 and 32 also).
+//!
+//! Run time at a receiver x with normal n (the paper's fragment program): r = |x − c|, ω = the
+//! direction; beyond the far radius nothing; the seven values by seamless bilinear look-up
+//! (taps that fall off a face are read from the neighbouring face); `r_c = max(r, r₀)`,
+//! `Ω̃ = 1/(a r_c² + b r_c + c)` clamped to [0, 2π], `Γ̃ = normalize(C₀ − r_c ω)`; the cap of
+//! half-angle `cos α = 1 − Ω̃/2π` about Γ̃ gives the occlusion with the exact closed form of
+//! ERRATA.md (in place of the paper's look-up table); inside the hull the fade of eqs. 8–9,
+//! `t = (r/r₀)^p`, `A = t·A(r₀) + (1 − t)·A₀`; the occlusion fades to zero with a smoothstep
+//! between 0.8 and 1 times the far radius. Occluders combine multiplicatively (eq. 7).
+//!
+//! The far radius is where a sphere of radius R would hide `epsilon` of the sphere,
+//! `R/(2√ε)` (ERRATA §2.2, derived), the same rule as the proximity grid's extent. The paper's
+//! free parameters (r_near, r_far, A₀, p) were not published; aokit's defaults are chosen on
+//! the shipped contact scene and documented with the sweep in BENCHMARKS.md.
+
+use crate::cap::cap_occlusion_f32;
+use crate::error::{Error, Result};
+use crate::mesh::Mesh;
+use crate::method::{
+    AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
+};
+use crate::occluder::{parse_bits, quantize_in_place, OccluderFile, OccluderKind, RigidOccluders};
+use crate::raytrace::Bvh;
+use crate::sampling::{stratified_2d, uniform_sphere, Rng};
+use crate::scene::Scene;
+use glam::{DMat3, DVec3, Vec3};
+use rayon::prelude::*;
+use std::collections::BTreeMap;
+use std::f32::consts::PI;
+
+const PARAMS: &[ParamSpec] = &[
+    ParamSpec {
+        name: "resolution",
+        default: "32",
+        help: "cube-map texels per face side (4..=128)",
+    },
+    ParamSpec {
+        name: "radii",
+        default: "12",
+        help: "sample radii per texel for the radial fits (3..=64)",
+    },
+    ParamSpec {
+        name: "rays",
+        default: "256",
+        help: "rays per texel and radius in the precomputation (over its 16 sub-directions)",
+    },
+    ParamSpec {
+        name: "filter",
+        default: "tent",
+        help: "low-pass of the precomputed field: tent (4x supersampled) or none (texel centres)",
+    },
+    ParamSpec {
+        name: "epsilon",
+        default: "0.005",
+        help: "the far radius: where the occluder's bounding sphere would hide this share of the sphere",
+    },
+    ParamSpec {
+        name: "a0",
+        default: "0.5",
+        help: "occlusion towards the centre of the convex hull (eqs. 8-9)",
+    },
+    ParamSpec {
+        name: "p",
+        default: "2",
+        help: "exponent of the fade inside the convex hull (eq. 8)",
+    },
+    ParamSpec {
+        name: "bits",
+        default: "16",
+        help: "bits per stored value: 16 (the paper's fixed point), 8 or 32 (f32)",
+    },
+    ParamSpec {
+        name: "seed",
+        default: "0",
+        help: "seed of the precomputation's rays",
+    },
+];
+
+pub static INFO: MethodInfo = MethodInfo {
+    name: "fields",
+    title: "Ambient occlusion fields of rigid occluders (Kontkanen & Laine)",
+    paper: "Kontkanen & Laine 2005, I3D (report §2.1)",
+    receivers: &[ReceiverKind::Vertices, ReceiverKind::Pixels],
+    params: PARAMS,
+    presets: &[
+        Preset {
+            name: "8",
+            params: "resolution=8",
+            compare: true,
+        },
+        Preset {
+            name: "16",
+            params: "resolution=16",
+            compare: true,
+        },
+        Preset {
+            name: "32",
+            params: "resolution=32",
+            compare: true,
+        },
+        Preset {
+            name: "32-8bit",
+            params: "resolution=32,bits=8",
+            compare: false,
+        },
+        Preset {
+            name: "32-unfiltered",
+            params: "resolution=32,filter=none",
+            compare: false,
+        },
+    ],
+    inter_object: true,
+};
+
+/// What a field is built with: the parameters a precomputed file must match.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FieldBuild {
+    pub resolution: u32,
+    pub radii: u32,
+    pub rays: u32,
+    pub filtered: bool,
+    pub epsilon: f32,
+    pub bits: u8,
+    pub seed: u64,
+}
+
+impl FieldBuild {
+    pub fn params(&self) -> BTreeMap<String, String> {
+        BTreeMap::from([
+            ("resolution".into(), self.resolution.to_string()),
+            ("radii".into(), self.radii.to_string()),
+            ("rays".into(), self.rays.to_string()),
+            (
+                "filter".into(),
+                if self.filtered { "tent" } else { "none" }.into(),
+            ),
+            ("epsilon".into(), self.epsilon.to_string()),
+            ("bits".into(), self.bits.to_string()),
+            ("seed".into(), self.seed.to_string()),
+        ])
+    }
+
+    /// The far radius in units of the bounding radius.
+    fn far(&self) -> f32 {
+        1.0 / (2.0 * self.epsilon.sqrt())
+    }
+}
+
+/// The run-time parameters (not stored: they only shape the look-up).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FieldLookup {
+    pub a0: f32,
+    pub p: f32,
+}
+
+/// The AO-field method over a scene's instances.
+pub struct FieldsAo {
+    pub build: FieldBuild,
+    pub lookup: FieldLookup,
+    occluders: RigidOccluders<OcclusionField>,
+}
+
+impl FieldsAo {
+    pub fn from_params(p: &Params) -> Result<Self> {
+        let resolution = p.get_u64("resolution", PARAMS)?;
+        if !(4..=128).contains(&resolution) {
+            return Err(Error::parameter(format!(
+                "resolution must be in 4..=128, got {resolution}"
+            )));
+        }
+        let radii = p.get_u64("radii", PARAMS)?;
+        if !(3..=64).contains(&radii) {
+            return Err(Error::parameter("radii must be in 3..=64"));
+        }
+        let rays = p.get_u64("rays", PARAMS)?;
+        if !(1..=65536).contains(&rays) {
+            return Err(Error::parameter("rays must be in 1..=65536"));
+        }
+        let epsilon = p.get_f32("epsilon", PARAMS)?;
+        if !(epsilon > 0.0 && epsilon < 0.25) {
+            return Err(Error::parameter("epsilon must be in (0, 0.25)"));
+        }
+        let a0 = p.get_f32("a0", PARAMS)?;
+        if !(0.0..=1.0).contains(&a0) {
+            return Err(Error::parameter("a0 must be in [0, 1]"));
+        }
+        let pp = p.get_f32("p", PARAMS)?;
+        if !(pp > 0.0 && pp <= 16.0) {
+            return Err(Error::parameter("p must be in (0, 16]"));
+        }
+        Ok(FieldsAo {
+            build: FieldBuild {
+                resolution: resolution as u32,
+                radii: radii as u32,
+                rays: rays as u32,
+                filtered: p.get_choice("filter", PARAMS, &["tent", "none"])? == "tent",
+                epsilon,
+                bits: parse_bits(p.get_u64("bits", PARAMS)?)?,
+                seed: p.get_u64("seed", PARAMS)?,
+            },
+            lookup: FieldLookup { a0, p: pp },
+            occluders: RigidOccluders::default(),
+        })
+    }
+}
+
+impl AoMethod for FieldsAo {
+    fn info(&self) -> &MethodInfo {
+        &INFO
+    }
+
+    fn params(&self) -> BTreeMap<String, String> {
+        let mut p = self.build.params();
+        p.insert("a0".into(), self.lookup.a0.to_string());
+        p.insert("p".into(), self.lookup.p.to_string());
+        p
+    }
+
+    fn prepare(&mut self, scene: &Scene) -> Result<()> {
+        let build = self.build;
+        self.occluders.prepare(scene, |k, print| {
+            let inst = &scene.instances[k];
+            for path in &inst.precomputed {
+                let file = OccluderFile::read(path, None, Some(print))?;
+                if file.kind == OccluderKind::Fields {
+                    let field =
+                        OcclusionField::from_file(&file).map_err(|e| e.with_path(path))?;
+                    if field.build == build {
+                        return Ok(field);
+                    }
+                }
+            }
+            OcclusionField::build(&inst.mesh, build)
+        })
+    }
+
+    fn memory_bytes(&self) -> usize {
+        self.occluders.occluders().map(|f| f.stored_bytes()).sum()
+    }
+
+    fn evaluate(&self, receivers: &Receivers, progress: Progress) -> Result<AoOutput> {
+        let lookup = self.lookup;
+        let out = self
+            .occluders
+            .evaluate("fields", receivers, |f, x, n| f.occlusion_at(x, n, lookup))?;
+        progress(0);
+        Ok(out)
+    }
+}
+
+/// Cube-face bases: the face's axis, and the directions of its u and v coordinates.
+const FACES: [[Vec3; 3]; 6] = [
+    [Vec3::X, Vec3::Y, Vec3::Z],
+    [Vec3::NEG_X, Vec3::Y, Vec3::Z],
+    [Vec3::Y, Vec3::Z, Vec3::X],
+    [Vec3::NEG_Y, Vec3::Z, Vec3::X],
+    [Vec3::Z, Vec3::X, Vec3::Y],
+    [Vec3::NEG_Z, Vec3::X, Vec3::Y],
+];
+
+/// The face of direction `d` and its face coordinates (u, v) in [−1, 1].
+fn face_uv(d: Vec3) -> (usize, f32, f32) {
+    let a = d.abs();
+    let m = if a.x >= a.y && a.x >= a.z {
+        0
+    } else if a.y >= a.z {
+        1
+    } else {
+        2
+    };
+    let f = 2 * m + (d[m] < 0.0) as usize;
+    let inv = 1.0 / a[m];
+    (f, d.dot(FACES[f][1]) * inv, d.dot(FACES[f][2]) * inv)
+}
+
+/// The (unnormalized) direction at face coordinates (u, v), which may lie beyond the face.
+fn face_dir(f: usize, u: f32, v: f32) -> Vec3 {
+    FACES[f][0] + FACES[f][1] * u + FACES[f][2] * v
+}
+
+/// Index of the texel nearest to direction `d`.
+fn texel_of(d: Vec3, res: u32) -> usize {
+    let (f, u, v) = face_uv(d);
+    let n = res as f32;
+    let i = (((u + 1.0) * 0.5 * n) as u32).min(res - 1);
+    let j = (((v + 1.0) * 0.5 * n) as u32).min(res - 1);
+    (f * res as usize + j as usize) * res as usize + i as usize
+}
+
+/// The centre's face coordinate of texel `i` of `res`.
+fn texel_centre(i: u32, res: u32) -> f32 {
+    (i as f32 + 0.5) / res as f32 * 2.0 - 1.0
+}
+
+/// Seamless bilinear taps: four (texel index, weight) pairs for direction `d`.
+fn bilinear_taps(d: Vec3, res: u32) -> [(usize, f32); 4] {
+    let (f, u, v) = face_uv(d);
+    let n = res as f32;
+    let x = (u + 1.0) * 0.5 * n - 0.5;
+    let y = (v + 1.0) * 0.5 * n - 0.5;
+    let (x0, y0) = (x.floor(), y.floor());
+    let (fx, fy) = (x - x0, y - y0);
+    let (x0, y0) = (x0 as i32, y0 as i32);
+    let r = res as i32;
+    let tap = |i: i32, j: i32| -> usize {
+        if (0..r).contains(&i) && (0..r).contains(&j) {
+            (f * res as usize + j as usize) * res as usize + i as usize
+        } else {
+            // Off the face: the texel of the neighbouring face this direction falls in.
+            let uu = (i as f32 + 0.5) / n * 2.0 - 1.0;
+            let vv = (j as f32 + 0.5) / n * 2.0 - 1.0;
+            texel_of(face_dir(f, uu, vv), res)
+        }
+    };
+    [
+        (tap(x0, y0), (1.0 - fx) * (1.0 - fy)),
+        (tap(x0 + 1, y0), fx * (1.0 - fy)),
+        (tap(x0, y0 + 1), (1.0 - fx) * fy),
+        (tap(x0 + 1, y0 + 1), fx * fy),
+    ]
+}
+
+/// An outer bound of a mesh's convex hull: support half-spaces `u·x ≤ h`.
+struct HullBound {
+    planes: Vec<(Vec3, f32)>,
+}
+
+impl HullBound {
+    fn new(mesh: &Mesh, count: usize) -> HullBound {
+        let golden = PI * (3.0 - 5f32.sqrt());
+        let planes = (0..count)
+            .map(|i| {
+                let z = 1.0 - 2.0 * (i as f32 + 0.5) / count as f32;
+                let s = (1.0 - z * z).max(0.0).sqrt();
+                let phi = golden * i as f32;
+                let u = Vec3::new(s * phi.cos(), s * phi.sin(), z);
+                let h = mesh
+                    .positions
+                    .iter()
+                    .map(|p| u.dot(*p))
+                    .fold(f32::NEG_INFINITY, f32::max);
+                (u, h)
+            })
+            .collect();
+        HullBound { planes }
+    }
+
+    /// Distance from `c` (inside) to the bound along unit `w`.
+    fn exit(&self, c: Vec3, w: Vec3) -> f32 {
+        let mut t = f32::INFINITY;
+        for &(u, h) in &self.planes {
+            let uw = u.dot(w);
+            if uw > 1e-6 {
+                t = t.min((h - u.dot(c)) / uw);
+            }
+        }
+        t.max(0.0)
+    }
+}
+
+/// One occluder's AO field.
+#[derive(Debug, Clone)]
+pub struct OcclusionField {
+    pub build: FieldBuild,
+    /// The field's centre and bounding radius R, in the occluder's frame.
+    pub centre: Vec3,
+    pub radius: f32,
+    /// Per texel (face-major, then rows): a, b, c (of r in units of R), r₀ (units of R).
+    pub abc_r0: Vec<[f32; 4]>,
+    /// Per texel: C₀ relative to the centre, in units of R.
+    pub c0: Vec<Vec3>,
+}
+
+/// Per-texel samples of the precomputation: hull offsets and (Ω, Γ) at each.
+struct TexelSamples {
+    r0: f32,
+    radii: Vec<f32>,
+    omega: Vec<f32>,
+    gamma: Vec<Vec3>,
+}
+
+impl OcclusionField {
+    /// Precomputes the field of `mesh`.
+    pub fn build(mesh: &Mesh, build: FieldBuild) -> Result<OcclusionField> {
+        if mesh.triangles.is_empty() {
+            return Err(Error::parameter("fields: an occluder needs triangles"));
+        }
+        let (centre, radius) = centre_and_radius(mesh);
+        let hull = HullBound::new(mesh, 1024);
+        let bvh = Bvh::new(&mesh.positions, &mesh.triangles);
+        let res = build.resolution;
+        let far = build.far();
+        let m = build.radii as usize;
+        // Offsets from the hull, logarithmic from 0.01 R to the far radius.
+        let (d_min, d_max) = (0.01f32, far);
+        let offsets: Vec<f32> = (0..m)
+            .map(|i| d_min * (d_max / d_min).powf(i as f32 / (m - 1) as f32))
+            .collect();
+        // Sub-directions (face-coordinate offsets in texels) and their tent weights.
+        let subs: Vec<(f32, f32, f32)> = if build.filtered {
+            let o = [-0.75f32, -0.25, 0.25, 0.75];
+            o.iter()
+                .flat_map(|&a| o.iter().map(move |&b| (a, b, (1.0 - a.abs()) * (1.0 - b.abs()))))
+                .collect()
+        } else {
+            vec![(0.0, 0.0, 1.0)]
+        };
+        let per_sub = (build.rays as usize).div_ceil(subs.len()).max(1);
+        let texels = 6 * (res * res) as usize;
+        let samples: Vec<TexelSamples> = (0..texels)
+            .into_par_iter()
+            .map(|t| {
+                let f = t / (res * res) as usize;
+                let (j, i) = ((t / res as usize) % res as usize, t % res as usize);
+                let (u, v) = (texel_centre(i as u32, res), texel_centre(j as u32, res));
+                let w = face_dir(f, u, v).normalize();
+                let r0 = hull.exit(centre, w) / radius;
+                let mut rng = Rng::new(build.seed, t as u64);
+                let mut uv = Vec::new();
+                let mut omega = vec![0.0f32; m];
+                let mut gamma = vec![Vec3::ZERO; m];
+                let texel = 2.0 / res as f32;
+                let weight_sum: f32 = subs.iter().map(|s| s.2).sum();
+                for &(du, dv, weight) in &subs {
+                    let ws = face_dir(f, u + du * texel, v + dv * texel).normalize();
+                    let r0s = hull.exit(centre, ws) / radius;
+                    for (k, &d) in offsets.iter().enumerate() {
+                        let x = centre + ws * ((r0s + d) * radius);
+                        stratified_2d(&mut rng, per_sub, &mut uv);
+                        let mut hits = 0u32;
+                        let mut sum = Vec3::ZERO;
+                        for &s in &uv {
+                            let dir = uniform_sphere(s);
+                            if bvh.occluded(x, dir, 0.0, f32::INFINITY) {
+                                hits += 1;
+                                sum += dir;
+                            }
+                        }
+                        let share = weight / weight_sum;
+                        omega[k] += share * 4.0 * PI * hits as f32 / per_sub as f32;
+                        gamma[k] += share * sum / per_sub as f32;
+                    }
+                }
+                TexelSamples {
+                    r0,
+                    radii: offsets.iter().map(|d| r0 + d).collect(),
+                    omega,
+                    gamma: gamma.iter().map(|g| g.normalize_or_zero()).collect(),
+                }
+            })
+            .collect();
+        let mut abc_r0: Vec<[f32; 4]> = Vec::with_capacity(texels);
+        let mut c0 = Vec::with_capacity(texels);
+        for (t, s) in samples.iter().enumerate() {
+            let f = t / (res * res) as usize;
+            let (j, i) = ((t / res as usize) % res as usize, t % res as usize);
+            let w = face_dir(f, texel_centre(i as u32, res), texel_centre(j as u32, res))
+                .normalize();
+            let [a, b, c] = fit_cap_size(&s.radii, &s.omega);
+            abc_r0.push([a, b, c, s.r0]);
+            c0.push(fit_c0(w, &s.radii, &s.omega, &s.gamma));
+        }
+        let mut field = OcclusionField {
+            build,
+            centre,
+            radius,
+            abc_r0,
+            c0,
+        };
+        field.quantize();
+        Ok(field)
+    }
+
+    /// Rounds the stored values to `bits`.
+    fn quantize(&mut self) {
+        let mut channels = self.channels();
+        for c in &mut channels {
+            quantize_in_place(c, self.build.bits);
+        }
+        self.set_channels(&channels);
+    }
+
+    fn channels(&self) -> Vec<Vec<f32>> {
+        let mut ch: Vec<Vec<f32>> = (0..4)
+            .map(|k| self.abc_r0.iter().map(|t| t[k]).collect())
+            .collect();
+        ch.extend((0..3).map(|k| self.c0.iter().map(|c| c[k]).collect()));
+        ch
+    }
+
+    fn set_channels(&mut self, ch: &[Vec<f32>]) {
+        let n = ch[0].len();
+        self.abc_r0 = (0..n)
+            .map(|i| [ch[0][i], ch[1][i], ch[2][i], ch[3][i]])
+            .collect();
+        self.c0 = (0..n)
+            .map(|i| Vec3::new(ch[4][i], ch[5][i], ch[6][i]))
+            .collect();
+    }
+
+    /// Bytes of the stored values: seven per texel.
+    pub fn stored_bytes(&self) -> usize {
+        self.abc_r0.len() * 7 * self.build.bits as usize / 8
+    }
+
+    /// The field as an occluder file for the mesh with fingerprint `mesh`.
+    pub fn to_file(&self, mesh: u64) -> OccluderFile {
+        OccluderFile {
+            kind: OccluderKind::Fields,
+            bits: self.build.bits,
+            fingerprint: mesh,
+            params: self.build.params(),
+            header: vec![self.centre.x, self.centre.y, self.centre.z, self.radius],
+            channels: self.channels(),
+        }
+    }
+
+    /// The field stored in an occluder file.
+    pub fn from_file(file: &OccluderFile) -> Result<OcclusionField> {
+        let resolution: u32 = file.param("resolution")?;
+        if !(1..=1024).contains(&resolution) {
+            return Err(Error::format(format!("field resolution {resolution}")));
+        }
+        let filter: String = file.param("filter")?;
+        let build = FieldBuild {
+            resolution,
+            radii: file.param("radii")?,
+            rays: file.param("rays")?,
+            filtered: filter == "tent",
+            epsilon: file.param("epsilon")?,
+            bits: file.bits,
+            seed: file.param("seed")?,
+        };
+        if !(build.epsilon > 0.0 && build.epsilon < 0.25) {
+            return Err(Error::format("field epsilon out of range"));
+        }
+        let texels = 6 * (resolution * resolution) as usize;
+        file.expect_shape(4, &[texels; 7])?;
+        let h = &file.header;
+        if !(h[3] > 0.0) {
+            return Err(Error::format("field radius must be positive"));
+        }
+        let mut field = OcclusionField {
+            build,
+            centre: Vec3::new(h[0], h[1], h[2]),
+            radius: h[3],
+            abc_r0: Vec::new(),
+            c0: Vec::new(),
+        };
+        field.set_channels(&file.channels);
+        Ok(field)
+    }
+
+    /// Occlusion (eq. 1's, 1 = blocked) at `x` with unit normal `normal`, both in the
+    /// occluder's frame.
+    pub fn occlusion_at(&self, x: Vec3, normal: Vec3, lookup: FieldLookup) -> f32 {
+        let d = (x - self.centre) / self.radius;
+        let far = self.build.far();
+        let r2 = d.length_squared();
+        if r2 >= far * far {
+            return 0.0;
+        }
+        let r = r2.sqrt();
+        if r < 1e-6 {
+            return lookup.a0;
+        }
+        let w = d / r;
+        let (mut t4, mut c0) = ([0.0f32; 4], Vec3::ZERO);
+        for (i, wt) in bilinear_taps(w, self.build.resolution) {
+            for (acc, v) in t4.iter_mut().zip(self.abc_r0[i]) {
+                *acc += v * wt;
+            }
+            c0 += self.c0[i] * wt;
+        }
+        let [a, b, c, r0] = t4;
+        let rc = r.max(r0);
+        let q = (a * rc + b) * rc + c;
+        let omega = if q > 0.0 {
+            (1.0 / q).min(2.0 * PI)
+        } else {
+            2.0 * PI
+        };
+        let g = (c0 - w * rc).normalize_or_zero();
+        let cos_alpha = 1.0 - omega / (2.0 * PI);
+        let mut occ = if g == Vec3::ZERO {
+            0.0
+        } else {
+            cap_occlusion_f32(normal.dot(g), 1.0 - cos_alpha * cos_alpha)
+        };
+        if r < r0 {
+            let t = (r / r0).powf(lookup.p);
+            occ = t * occ + (1.0 - t) * lookup.a0;
+        }
+        let near = 0.8 * far;
+        if r > near {
+            let s = ((far - r) / (far - near)).clamp(0.0, 1.0);
+            occ *= s * s * (3.0 - 2.0 * s);
+        }
+        occ
+    }
+}
+
+/// The area-weighted centroid of the surface and the largest vertex distance from it.
+fn centre_and_radius(mesh: &Mesh) -> (Vec3, f32) {
+    let (mut sum, mut area) = (DVec3::ZERO, 0.0f64);
+    for t in &mesh.triangles {
+        let [a, b, c] = t.map(|i| mesh.positions[i as usize].as_dvec3());
+        let w = (b - a).cross(c - a).length();
+        sum += (a + b + c) / 3.0 * w;
+        area += w;
+    }
+    let centre = if area > 0.0 {
+        (sum / area).as_vec3()
+    } else {
+        mesh.positions[mesh.triangles[0][0] as usize]
+    };
+    let radius = mesh
+        .positions
+        .iter()
+        .map(|p| p.distance(centre))
+        .fold(0.0, f32::max)
+        .max(1e-6);
+    (centre, radius)
+}
+
+/// Least-squares fit of eq. 4, `Ω ≈ 1/(a r² + b r + c)`, to samples `(r_i, Ω_i)`.
+fn fit_cap_size(radii: &[f32], omega: &[f32]) -> [f32; 3] {
+    let basis = |r: f64| DVec3::new(r * r, r, 1.0);
+    // Start: 1/Ω linear in the basis, weighted by Ω² (so residuals approximate those in Ω).
+    let (mut m, mut rhs) = (DMat3::ZERO, DVec3::ZERO);
+    let mut used = 0;
+    for (&r, &o) in radii.iter().zip(omega) {
+        let o = o as f64;
+        if o > 1e-4 {
+            let x = basis(r as f64);
+            let w = o * o;
+            m += outer(x, x) * w;
+            rhs += x * (w / o);
+            used += 1;
+        }
+    }
+    if used < 3 {
+        // Too little is ever hit to fit: nothing there (Ω̃ ≈ 0).
+        return [0.0, 0.0, 1e6];
+    }
+    let mut p = solve(m, rhs).unwrap_or(DVec3::new(0.0, 0.0, 1e6));
+    let positive = |p: DVec3| radii.iter().all(|&r| basis(r as f64).dot(p) > 0.0);
+    if !positive(p) {
+        p = DVec3::new(0.0, 0.0, 1.0 / omega.iter().copied().fold(1e-4f32, f32::max) as f64);
+    }
+    let cost = |p: DVec3| -> f64 {
+        radii
+            .iter()
+            .zip(omega)
+            .map(|(&r, &o)| (o as f64 - 1.0 / basis(r as f64).dot(p)).powi(2))
+            .sum()
+    };
+    // Gauss–Newton on the residuals in Ω, with step halving to keep the cost falling and the
+    // quadratic positive at the samples.
+    let mut best = cost(p);
+    for _ in 0..20 {
+        let (mut jtj, mut jte) = (DMat3::ZERO, DVec3::ZERO);
+        for (&r, &o) in radii.iter().zip(omega) {
+            let x = basis(r as f64);
+            let q = x.dot(p);
+            let e = o as f64 - 1.0 / q;
+            let j = x * (1.0 / (q * q)); // d(−1/q)/dp = x/q², so de/dp = x/q²
+            jtj += outer(j, j);
+            jte += j * e;
+        }
+        let damp = DMat3::from_diagonal(DVec3::new(jtj.x_axis.x, jtj.y_axis.y, jtj.z_axis.z) * 1e-6);
+        let Some(step) = solve(jtj + damp, -jte) else {
+            break;
+        };
+        let mut s = 1.0;
+        let mut improved = false;
+        while s > 1e-4 {
+            let cand = p + step * s;
+            if positive(cand) {
+                let c = cost(cand);
+                if c < best {
+                    p = cand;
+                    best = c;
+                    improved = true;
+                    break;
+                }
+            }
+            s *= 0.5;
+        }
+        if !improved {
+            break;
+        }
+    }
+    [p.x as f32, p.y as f32, p.z as f32]
+}
+
+/// Fit of eq. 5's characteristic point C₀ for direction `w`: the point nearest the lines
+/// through `r_i w` along `Γ_i`.
+fn fit_c0(w: Vec3, radii: &[f32], omega: &[f32], gamma: &[Vec3]) -> Vec3 {
+    let w = w.as_dvec3();
+    let mut c0 = DVec3::ZERO;
+    for _ in 0..3 {
+        let (mut m, mut rhs, mut total) = (DMat3::ZERO, DVec3::ZERO, 0.0);
+        for ((&r, &o), g) in radii.iter().zip(omega).zip(gamma) {
+            if o <= 1e-4 || *g == Vec3::ZERO {
+                continue;
+            }
+            let g = g.as_dvec3();
+            let p = w * r as f64;
+            let dist2 = (c0 - p).length_squared().max(1e-6);
+            let weight = o as f64 / dist2;
+            let proj = DMat3::IDENTITY - outer(g, g);
+            m += proj * weight;
+            rhs += proj * p * weight;
+            total += weight;
+        }
+        if total == 0.0 {
+            return Vec3::ZERO;
+        }
+        // A weak pull towards the centre settles C₀ where every line is the same (a sphere).
+        let lambda = 1e-6 * total;
+        match solve(m + DMat3::IDENTITY * lambda, rhs) {
+            Some(c) => c0 = c,
+            None => break,
+        }
+    }
+    c0.as_vec3()
+}
+
+fn outer(a: DVec3, b: DVec3) -> DMat3 {
+    DMat3::from_cols(a * b.x, a * b.y, a * b.z)
+}
+
+fn solve(m: DMat3, rhs: DVec3) -> Option<DVec3> {
+    let det = m.determinant();
+    (det.abs() > 1e-300 && det.is_finite()).then(|| m.inverse() * rhs)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::shapes::uv_sphere;
+
+    #[test]
+    fn cube_map_addressing_is_consistent_and_seamless() {
+        let res = 8;
+        for t in 0..6 * res * res {
+            let f = t / (res * res);
+            let (j, i) = ((t / res) % res, t % res);
+            let d = face_dir(f as usize, texel_centre(i, res), texel_centre(j, res)).normalize();
+            assert_eq!(texel_of(d, res), t as usize);
+            // At a texel centre, bilinear taps put all weight on that texel.
+            let taps = bilinear_taps(d, res);
+            let w: f32 = taps.iter().filter(|(k, _)| *k == t as usize).map(|t| t.1).sum();
+            assert!((w - 1.0).abs() < 1e-4, "texel {t}: {w}");
+        }
+        // Across an edge between faces the taps reach the neighbouring face.
+        let d = Vec3::new(1.0, 0.999, 0.1).normalize();
+        let faces: Vec<usize> = bilinear_taps(d, res)
+            .iter()
+            .filter(|t| t.1 > 0.0)
+            .map(|t| t.0 / (res * res) as usize)
+            .collect();
+        assert!(faces.contains(&0) && faces.contains(&2), "{faces:?}");
+    }
+
+    #[test]
+    fn radial_fits_recover_a_rational_and_a_point() {
+        let radii: Vec<f32> = (0..10).map(|i| 1.2 + i as f32 * 0.5).collect();
+        let omega: Vec<f32> = radii
+            .iter()
+            .map(|&r| 1.0 / (0.3 * r * r + 0.1 * r + 0.05))
+            .collect();
+        let [a, b, c] = fit_cap_size(&radii, &omega);
+        assert!((a - 0.3).abs() < 1e-3 && (b - 0.1).abs() < 3e-3 && (c - 0.05).abs() < 5e-3);
+        let w = Vec3::new(0.0, 0.0, 1.0);
+        let target = Vec3::new(0.2, -0.1, 0.3);
+        let gamma: Vec<Vec3> = radii.iter().map(|&r| (target - w * r).normalize()).collect();
+        let c0 = fit_c0(w, &radii, &omega, &gamma);
+        assert!(c0.distance(target) < 0.02, "{c0}");
+    }
+
+    /// A sphere occluder: Ω = 2π(1 − √(1 − R²/r²)) towards its centre, so the field's
+    /// occlusion is the exact cap occlusion at every distance and normal.
+    #[test]
+    fn sphere_occluder_matches_the_closed_form() {
+        let rad = 0.5f32;
+        let mesh = uv_sphere(Vec3::ZERO, rad, 48, 96);
+        let build = FieldBuild {
+            resolution: 8,
+            radii: 12,
+            rays: 512,
+            filtered: true,
+            epsilon: 0.005,
+            bits: 16,
+            seed: 3,
+        };
+        let field = OcclusionField::build(&mesh, build).unwrap();
+        assert!(field.centre.length() < 1e-3 && (field.radius - rad).abs() < 1e-3);
+        let lookup = FieldLookup { a0: 0.5, p: 2.0 };
+        for dist in [0.6f32, 0.8, 1.2, 2.0] {
+            let x = Vec3::new(0.3, 0.8, -0.5).normalize() * dist;
+            let to = -x.normalize();
+            let side = to.cross(Vec3::Y).normalize();
+            for beta in [0.0f32, 45.0, 90.0, 120.0] {
+                let b = beta.to_radians();
+                let n = to * b.cos() + side * b.sin();
+                let got = field.occlusion_at(x, n, lookup);
+                let want = cap_occlusion_f32(b.cos(), rad * rad / (dist * dist));
+                assert!(
+                    (got - want).abs() < 0.02,
+                    "D {dist} β {beta}: {got} vs closed form {want}"
+                );
+            }
+        }
+        // Beyond the far radius the occluder counts for nothing.
+        let far = build.far() * rad;
+        assert_eq!(field.occlusion_at(Vec3::X * far * 1.01, Vec3::NEG_X, lookup), 0.0);
+        assert!(field.occlusion_at(Vec3::X * far * 0.7, Vec3::NEG_X, lookup) > 0.0);
+        // Inside, the fade goes to A₀ at the centre.
+        assert!((field.occlusion_at(Vec3::splat(1e-4), Vec3::Y, lookup) - 0.5).abs() < 0.05);
+    }
+}
