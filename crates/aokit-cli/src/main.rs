@@ -8,6 +8,7 @@ mod common;
 mod compare;
 mod demo;
 mod indirect;
+mod precompute;
 mod render;
 mod texture;
 
@@ -38,6 +39,8 @@ enum Command {
     Compare(compare::CompareArgs),
     /// Per-vertex radiance with bounces of indirect light from the disc hierarchy (Bunnell).
     Indirect(indirect::IndirectArgs),
+    /// Precompute one rigid occluder's AO field or proximity grid into a file.
+    Precompute(precompute::PrecomputeArgs),
     /// List the registered methods and their parameters.
     Methods,
     /// Benchmarks for ray queries (see BENCHMARKS.md).
@@ -53,6 +56,7 @@ fn run() -> anyhow::Result<()> {
         Command::Demo(a) => demo::run(a),
         Command::Compare(a) => compare::run(a),
         Command::Indirect(a) => indirect::run(a),
+        Command::Precompute(a) => precompute::run(a),
         Command::Methods => {
             for m in aokit::registry::methods() {
                 println!("{} — {}\n  {}", m.name, m.title, m.paper);

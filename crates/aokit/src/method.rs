@@ -4,6 +4,7 @@
 //! → [`AoMethod::evaluate`] on [`Receivers`] → an [`AoOutput`] of visibilities (1 = open).
 
 use crate::error::{Error, Result};
+use crate::mesh::Mesh;
 use crate::raster::Camera;
 use crate::scene::Scene;
 use glam::Vec3;
@@ -137,6 +138,12 @@ pub trait AoMethod: Send + Sync {
     fn memory_bytes(&self) -> usize;
     /// Computes visibility at `receivers`.
     fn evaluate(&self, receivers: &Receivers, progress: Progress) -> Result<AoOutput>;
+    /// For methods that precompute per rigid occluder (fields, grid): that data for `mesh`
+    /// (in its own frame) as a file, which scene files can name under `precomputed`.
+    fn occluder_file(&self, mesh: &Mesh) -> Result<Option<crate::occluder::OccluderFile>> {
+        let _ = mesh;
+        Ok(None)
+    }
 }
 
 /// Named parameter values as given by a user (`name=value`), checked against [`ParamSpec`]s.

@@ -82,7 +82,11 @@ impl<T: Send + Sync> RigidOccluders<T> {
         scene: &Scene,
         build: impl Fn(usize, u64) -> Result<T>,
     ) -> Result<()> {
-        let prints: Vec<u64> = scene.instances.iter().map(|i| fingerprint(&i.mesh)).collect();
+        let prints: Vec<u64> = scene
+            .instances
+            .iter()
+            .map(|i| fingerprint(&i.mesh))
+            .collect();
         let mut old = std::mem::take(&mut self.occluders);
         let mut occluders = Vec::with_capacity(prints.len());
         for (k, inst) in scene.instances.iter().enumerate() {
@@ -159,12 +163,7 @@ impl<T: Send + Sync> RigidOccluders<T> {
                         if n == Vec3::ZERO {
                             1.0
                         } else {
-                            self.visibility(
-                                mesh.positions[i],
-                                n,
-                                self.vertex_object[i],
-                                &occlusion,
-                            )
+                            self.visibility(mesh.positions[i], n, self.vertex_object[i], &occlusion)
                         }
                     })
                     .collect(),
@@ -362,13 +361,13 @@ impl OccluderFile {
             k => return Err(Error::format(format!("unknown occluder kind {k}"))),
         };
         if fnv1a(&bytes[..r.end]) != stored_sum {
-            return Err(bad(
-                "checksum mismatch (the file is truncated or damaged)",
-            ));
+            return Err(bad("checksum mismatch (the file is truncated or damaged)"));
         }
         let bits = r.u8()?;
         if !matches!(bits, 8 | 16 | 32) {
-            return Err(Error::format(format!("{bits} bits per value is not 8, 16 or 32")));
+            return Err(Error::format(format!(
+                "{bits} bits per value is not 8, 16 or 32"
+            )));
         }
         r.take(2)?;
         let fingerprint = r.u64()?;
@@ -455,7 +454,10 @@ impl OccluderFile {
     /// A build parameter, parsed.
     pub fn param<T: std::str::FromStr>(&self, name: &str) -> Result<T> {
         let s = self.params.get(name).ok_or_else(|| {
-            Error::format(format!("{} data without the parameter '{name}'", self.kind.name()))
+            Error::format(format!(
+                "{} data without the parameter '{name}'",
+                self.kind.name()
+            ))
         })?;
         s.parse()
             .map_err(|_| Error::format(format!("parameter '{name}' = '{s}' is malformed")))
@@ -556,7 +558,10 @@ mod tests {
                 .zip(&orig)
                 .map(|(a, b)| (a - b).abs())
                 .fold(0.0, f32::max);
-            assert!(worst <= 0.5 * step + 1e-6 && worst > 0.25 * step, "{bits}: {worst}");
+            assert!(
+                worst <= 0.5 * step + 1e-6 && worst > 0.25 * step,
+                "{bits}: {worst}"
+            );
         }
     }
 
@@ -579,10 +584,17 @@ mod tests {
         let path = dir.join("x.aogrid");
         sample().write(&path).unwrap();
         let e = OccluderFile::read(&path, Some(OccluderKind::Fields), None).unwrap_err();
-        assert!(e.to_string().contains("x.aogrid: holds grid data, not fields"), "{e}");
+        assert!(
+            e.to_string()
+                .contains("x.aogrid: holds grid data, not fields"),
+            "{e}"
+        );
         let e = OccluderFile::read(&path, None, Some(7)).unwrap_err();
         assert!(e.to_string().contains("another mesh"), "{e}");
-        assert!(OccluderFile::read(&path, Some(OccluderKind::Grid), Some(0x1234_5678_9abc_def0)).is_ok());
+        assert!(
+            OccluderFile::read(&path, Some(OccluderKind::Grid), Some(0x1234_5678_9abc_def0))
+                .is_ok()
+        );
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

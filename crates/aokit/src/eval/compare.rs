@@ -200,7 +200,9 @@ fn compare_on(
     progress: Progress,
 ) -> Result<(CompareReport, Vec<PixelResults>)> {
     if frames.is_empty() {
-        return Err(crate::Error::parameter("a comparison needs at least one frame"));
+        return Err(crate::Error::parameter(
+            "a comparison needs at least one frame",
+        ));
     }
     // Inter-object methods are judged against occlusion by the other objects only; mixing them
     // with self-occluding methods in one table would judge one kind against the wrong truth.
@@ -301,8 +303,11 @@ fn compare_on(
             receivers0 = mask.iter().filter(|&&m| m).count();
         }
         for (row, values) in out.iter_mut().zip(&outputs) {
-            row.frame_errors
-                .push(error_stats(&values.visibility, &truth.visibility, Some(&mask)));
+            row.frame_errors.push(error_stats(
+                &values.visibility,
+                &truth.visibility,
+                Some(&mask),
+            ));
         }
         let se = truth
             .std_error
@@ -387,7 +392,11 @@ impl CompareReport {
         }
         s.push('\n');
         s.push_str("| method | preset | parameters | precompute s | evaluate s | memory bytes | RMSE | MAE | max abs error | bias |");
-        s.push_str(if several { " worst frame RMSE |\n" } else { "\n" });
+        s.push_str(if several {
+            " worst frame RMSE |\n"
+        } else {
+            "\n"
+        });
         s.push_str("|---|---|---|---:|---:|---:|---:|---:|---:|---:|");
         s.push_str(if several { "---:|\n" } else { "\n" });
         for r in &self.rows {

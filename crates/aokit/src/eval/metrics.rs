@@ -54,7 +54,8 @@ pub fn pool(parts: &[ErrorStats]) -> ErrorStats {
         return ErrorStats::default();
     }
     let nf = n as f64;
-    let sum = |f: &dyn Fn(&ErrorStats) -> f64| parts.iter().map(|s| f(s) * s.count as f64).sum::<f64>();
+    let sum =
+        |f: &dyn Fn(&ErrorStats) -> f64| parts.iter().map(|s| f(s) * s.count as f64).sum::<f64>();
     ErrorStats {
         rmse: (sum(&|s| s.rmse * s.rmse) / nf).sqrt(),
         mae: sum(&|s| s.mae) / nf,

@@ -47,7 +47,9 @@ use crate::mesh::Mesh;
 use crate::method::{
     AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
 };
-use crate::occluder::{parse_bits, quantize_in_place, OccluderFile, OccluderKind, RigidOccluders};
+use crate::occluder::{
+    fingerprint, parse_bits, quantize_in_place, OccluderFile, OccluderKind, RigidOccluders,
+};
 use crate::raytrace::Bvh;
 use crate::sampling::{stratified_2d, uniform_sphere, Rng};
 use crate::scene::Scene;
@@ -64,12 +66,12 @@ const PARAMS: &[ParamSpec] = &[
     },
     ParamSpec {
         name: "radii",
-        default: "12",
+        default: "8",
         help: "sample radii per texel for the radial fits (3..=64)",
     },
     ParamSpec {
         name: "rays",
-        default: "256",
+        default: "512",
         help: "rays per texel and radius in the precomputation (over its 16 sub-directions)",
     },
     ParamSpec {
@@ -251,8 +253,7 @@ impl AoMethod for FieldsAo {
             for path in &inst.precomputed {
                 let file = OccluderFile::read(path, None, Some(print))?;
                 if file.kind == OccluderKind::Fields {
-                    let field =
-                        OcclusionField::from_file(&file).map_err(|e| e.with_path(path))?;
+                    let field = OcclusionField::from_file(&file).map_err(|e| e.with_path(path))?;
                     if field.build == build {
                         return Ok(field);
                     }
@@ -264,6 +265,11 @@ impl AoMethod for FieldsAo {
 
     fn memory_bytes(&self) -> usize {
         self.occluders.occluders().map(|f| f.stored_bytes()).sum()
+    }
+
+    fn occluder_file(&self, mesh: &Mesh) -> Result<Option<OccluderFile>> {
+        let field = OcclusionField::build(mesh, self.build)?;
+        Ok(Some(field.to_file(fingerprint(mesh))))
     }
 
     fn evaluate(&self, receivers: &Receivers, progress: Progress) -> Result<AoOutput> {
@@ -428,7 +434,10 @@ impl OcclusionField {
         let subs: Vec<(f32, f32, f32)> = if build.filtered {
             let o = [-0.75f32, -0.25, 0.25, 0.75];
             o.iter()
-                .flat_map(|&a| o.iter().map(move |&b| (a, b, (1.0 - a.abs()) * (1.0 - b.abs()))))
+                .flat_map(|&a| {
+                    o.iter()
+                        .map(move |&b| (a, b, (1.0 - a.abs()) * (1.0 - b.abs())))
+                })
                 .collect()
         } else {
             vec![(0.0, 0.0, 1.0)]
@@ -482,8 +491,8 @@ impl OcclusionField {
         for (t, s) in samples.iter().enumerate() {
             let f = t / (res * res) as usize;
             let (j, i) = ((t / res as usize) % res as usize, t % res as usize);
-            let w = face_dir(f, texel_centre(i as u32, res), texel_centre(j as u32, res))
-                .normalize();
+            let w =
+                face_dir(f, texel_centre(i as u32, res), texel_centre(j as u32, res)).normalize();
             let [a, b, c] = fit_cap_size(&s.radii, &s.omega);
             abc_r0.push([a, b, c, s.r0]);
             c0.push(fit_c0(w, &s.radii, &s.omega, &s.gamma));
@@ -674,7 +683,11 @@ fn fit_cap_size(radii: &[f32], omega: &[f32]) -> [f32; 3] {
     let mut p = solve(m, rhs).unwrap_or(DVec3::new(0.0, 0.0, 1e6));
     let positive = |p: DVec3| radii.iter().all(|&r| basis(r as f64).dot(p) > 0.0);
     if !positive(p) {
-        p = DVec3::new(0.0, 0.0, 1.0 / omega.iter().copied().fold(1e-4f32, f32::max) as f64);
+        p = DVec3::new(
+            0.0,
+            0.0,
+            1.0 / omega.iter().copied().fold(1e-4f32, f32::max) as f64,
+        );
     }
     let cost = |p: DVec3| -> f64 {
         radii
@@ -696,7 +709,8 @@ fn fit_cap_size(radii: &[f32], omega: &[f32]) -> [f32; 3] {
             jtj += outer(j, j);
             jte += j * e;
         }
-        let damp = DMat3::from_diagonal(DVec3::new(jtj.x_axis.x, jtj.y_axis.y, jtj.z_axis.z) * 1e-6);
+        let damp =
+            DMat3::from_diagonal(DVec3::new(jtj.x_axis.x, jtj.y_axis.y, jtj.z_axis.z) * 1e-6);
         let Some(step) = solve(jtj + damp, -jte) else {
             break;
         };
@@ -779,7 +793,11 @@ mod tests {
             assert_eq!(texel_of(d, res), t as usize);
             // At a texel centre, bilinear taps put all weight on that texel.
             let taps = bilinear_taps(d, res);
-            let w: f32 = taps.iter().filter(|(k, _)| *k == t as usize).map(|t| t.1).sum();
+            let w: f32 = taps
+                .iter()
+                .filter(|(k, _)| *k == t as usize)
+                .map(|t| t.1)
+                .sum();
             assert!((w - 1.0).abs() < 1e-4, "texel {t}: {w}");
         }
         // Across an edge between faces the taps reach the neighbouring face.
@@ -803,7 +821,10 @@ mod tests {
         assert!((a - 0.3).abs() < 1e-3 && (b - 0.1).abs() < 3e-3 && (c - 0.05).abs() < 5e-3);
         let w = Vec3::new(0.0, 0.0, 1.0);
         let target = Vec3::new(0.2, -0.1, 0.3);
-        let gamma: Vec<Vec3> = radii.iter().map(|&r| (target - w * r).normalize()).collect();
+        let gamma: Vec<Vec3> = radii
+            .iter()
+            .map(|&r| (target - w * r).normalize())
+            .collect();
         let c0 = fit_c0(w, &radii, &omega, &gamma);
         assert!(c0.distance(target) < 0.02, "{c0}");
     }
@@ -843,7 +864,10 @@ mod tests {
         }
         // Beyond the far radius the occluder counts for nothing.
         let far = build.far() * rad;
-        assert_eq!(field.occlusion_at(Vec3::X * far * 1.01, Vec3::NEG_X, lookup), 0.0);
+        assert_eq!(
+            field.occlusion_at(Vec3::X * far * 1.01, Vec3::NEG_X, lookup),
+            0.0
+        );
         assert!(field.occlusion_at(Vec3::X * far * 0.7, Vec3::NEG_X, lookup) > 0.0);
         // Inside, the fade goes to A₀ at the centre.
         assert!((field.occlusion_at(Vec3::splat(1e-4), Vec3::Y, lookup) - 0.5).abs() < 0.05);

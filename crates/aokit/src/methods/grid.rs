@@ -44,7 +44,7 @@ use crate::method::{
     AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
 };
 use crate::occluder::{
-    parse_bits, quantize_in_place, OccluderFile, OccluderKind, RigidOccluders,
+    fingerprint, parse_bits, quantize_in_place, OccluderFile, OccluderKind, RigidOccluders,
 };
 use crate::raytrace::Bvh;
 use crate::sampling::{stratified_2d, uniform_sphere, Rng};
@@ -71,7 +71,7 @@ const PARAMS: &[ParamSpec] = &[
     },
     ParamSpec {
         name: "rays",
-        default: "256",
+        default: "1024",
         help: "directions per voxel in the precomputation",
     },
     ParamSpec {
@@ -234,11 +234,19 @@ impl AoMethod for GridAo {
         self.occluders.occluders().map(|g| g.stored_bytes()).sum()
     }
 
+    fn occluder_file(&self, mesh: &Mesh) -> Result<Option<OccluderFile>> {
+        if mesh.triangles.is_empty() {
+            return Err(Error::parameter("grid: an occluder needs triangles"));
+        }
+        let grid = ProximityGrid::build(mesh, self.build);
+        Ok(Some(grid.to_file(fingerprint(mesh))))
+    }
+
     fn evaluate(&self, receivers: &Receivers, progress: Progress) -> Result<AoOutput> {
         let mode = self.mode;
-        let out = self.occluders.evaluate("grid", receivers, |g, x, n| {
-            g.occlusion_at(x, n, mode)
-        })?;
+        let out = self
+            .occluders
+            .evaluate("grid", receivers, |g, x, n| g.occlusion_at(x, n, mode))?;
         progress(0);
         Ok(out)
     }
@@ -293,18 +301,19 @@ impl ProximityGrid {
         // trilinear look-ups reach the border value exactly there.
         let voxel = (ghi - glo) / (n - 1) as f32;
         let bvh = Bvh::new(&mesh.positions, &mesh.triangles);
-        let mut u = Vec::new();
-        stratified_2d(&mut Rng::new(seed, 0), rays.max(1) as usize, &mut u);
-        let dirs: Vec<Vec3> = u.iter().map(|&u| uniform_sphere(u)).collect();
         let count = (n * n * n) as usize;
+        let rays = rays.max(1) as usize;
         let cells: Vec<(f32, Vec3, bool)> = (0..count)
             .into_par_iter()
-            .map(|i| {
+            .map_init(Vec::new, |u, i| {
+                // Each voxel its own stratified directions: one pattern shared by all would
+                // bias every voxel's mean direction the same way (a shadow shifted sideways).
+                stratified_2d(&mut Rng::new(seed, i as u64), rays, u);
                 let c = UVec3::new(i as u32 % n, (i as u32 / n) % n, i as u32 / (n * n));
                 let x = glo + voxel * c.as_vec3();
                 let (mut hits, mut back) = (0u32, 0u32);
                 let mut sum = Vec3::ZERO;
-                for &d in &dirs {
+                for d in u.iter().map(|&s| uniform_sphere(s)) {
                     if let Some(h) = bvh.closest_hit(x, d, 0.0, f32::INFINITY) {
                         let [a, b, cc] =
                             mesh.triangles[h.triangle as usize].map(|v| mesh.positions[v as usize]);
@@ -317,11 +326,7 @@ impl ProximityGrid {
                 // behind an open one such as a ground plane (whose far side would otherwise
                 // store the opposite direction and cancel the near side's in interpolation).
                 let inside = 2 * back > hits;
-                (
-                    hits as f32 / dirs.len() as f32,
-                    sum.normalize_or_zero(),
-                    inside,
-                )
+                (hits as f32 / rays as f32, sum.normalize_or_zero(), inside)
             })
             .collect();
         let mut occlusion: Vec<f32> = cells.iter().map(|c| c.0).collect();
@@ -394,11 +399,7 @@ impl ProximityGrid {
             directions,
         };
         let count = (resolution * resolution * resolution) as usize;
-        let shape: &[usize] = if directions {
-            &[count; 4]
-        } else {
-            &[count]
-        };
+        let shape: &[usize] = if directions { &[count; 4] } else { &[count] };
         file.expect_shape(6, shape)?;
         let h = &file.header;
         Ok(ProximityGrid {

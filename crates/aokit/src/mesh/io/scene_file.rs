@@ -346,9 +346,9 @@ pub fn parse(text: &str, base: &Path) -> Result<SceneFile> {
             Some(Value::Array(list)) => list
                 .iter()
                 .map(|f| {
-                    f.as_str().map(|s| base.join(s)).ok_or_else(|| {
-                        err(format!("{what}: precomputed must list file names"))
-                    })
+                    f.as_str()
+                        .map(|s| base.join(s))
+                        .ok_or_else(|| err(format!("{what}: precomputed must list file names")))
                 })
                 .collect::<Result<_>>()?,
             Some(_) => {
