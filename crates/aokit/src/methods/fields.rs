@@ -21,9 +21,11 @@
 //!   Each sub-direction is sampled at its own hull distance plus d_i.
 //! - Fit of eq. 4, `Ω̃(r) = 1/(a r² + b r + c)`, by least squares on Ω (a weighted linear fit of
 //!   1/Ω as the start, then Gauss–Newton), and of eq. 5 (ERRATA), `Γ̃(r) = normalize(C₀ − r ω)`,
-//!   with C₀ the point nearest, in the least-squares sense, to the lines through r_i ω along Γ_i
-//!   (weighted by Ω_i / distance², reweighted twice; a small pull towards c where the lines are
-//!   all parallel, as for a sphere).
+//!   minimizing the paper's `Σ (1 − Γ_i·Γ̃_i)²` (weighted by Ω_i) by Gauss–Newton from the
+//!   better of the centre and the point nearest to the lines through r_i ω along Γ_i. (The
+//!   lines alone fit directions only up to sign: near the hull their nearest point can fall
+//!   beyond r_i ω and flip Γ̃ — measured, ground under the bunny's belly went from visibility
+//!   0.36 to 0.97.)
 //! - Stored: (a, b, c, r₀) and C₀, seven values per texel, quantized to `bits` (16 by default,
 //!   as the paper's 16-bit fixed point; 8 and 32 also).
 //!
@@ -736,37 +738,77 @@ fn fit_cap_size(radii: &[f32], omega: &[f32]) -> [f32; 3] {
     [p.x as f32, p.y as f32, p.z as f32]
 }
 
-/// Fit of eq. 5's characteristic point C₀ for direction `w`: the point nearest the lines
-/// through `r_i w` along `Γ_i`.
+/// Fit of eq. 5's characteristic point C₀ for direction `w`: least squares of the paper's
+/// `Σ (1 − Γ_i·Γ̃_i)²`, weighted by Ω_i, by Gauss–Newton from the better of two starts: the
+/// point nearest the lines through `r_i w` along `Γ_i`, and the centre.
 fn fit_c0(w: Vec3, radii: &[f32], omega: &[f32], gamma: &[Vec3]) -> Vec3 {
     let w = w.as_dvec3();
-    let mut c0 = DVec3::ZERO;
-    for _ in 0..3 {
-        let (mut m, mut rhs, mut total) = (DMat3::ZERO, DVec3::ZERO, 0.0);
-        for ((&r, &o), g) in radii.iter().zip(omega).zip(gamma) {
-            if o <= 1e-4 || *g == Vec3::ZERO {
-                continue;
+    let samples: Vec<(DVec3, DVec3, f64)> = radii
+        .iter()
+        .zip(omega)
+        .zip(gamma)
+        .filter(|((_, &o), g)| o > 1e-4 && **g != Vec3::ZERO)
+        .map(|((&r, &o), g)| (w * r as f64, g.as_dvec3(), o as f64))
+        .collect();
+    if samples.is_empty() {
+        return Vec3::ZERO;
+    }
+    let cost = |c: DVec3| -> f64 {
+        samples
+            .iter()
+            .map(|(p, g, o)| o * (1.0 - g.dot((c - *p).normalize_or_zero())).powi(2))
+            .sum()
+    };
+    // The lines' nearest point fits directions only up to sign: near the hull it can land
+    // beyond r_i w and flip Γ̃, so it is only a start, kept when it beats the centre.
+    let (mut m, mut rhs) = (DMat3::ZERO, DVec3::ZERO);
+    for (p, g, o) in &samples {
+        let weight = o / p.length_squared().max(1e-6);
+        let proj = DMat3::IDENTITY - outer(*g, *g);
+        m += proj * weight;
+        rhs += proj * *p * weight;
+    }
+    let lambda = 1e-6 * m.x_axis.x.max(m.y_axis.y).max(m.z_axis.z);
+    let lines = solve(m + DMat3::IDENTITY * lambda, rhs).unwrap_or(DVec3::ZERO);
+    let mut c = if cost(lines) < cost(DVec3::ZERO) {
+        lines
+    } else {
+        DVec3::ZERO
+    };
+    let mut best = cost(c);
+    for _ in 0..30 {
+        let (mut jtj, mut jte) = (DMat3::ZERO, DVec3::ZERO);
+        for (p, g, o) in &samples {
+            let v = c - *p;
+            let len = v.length().max(1e-9);
+            let u = v / len;
+            let e = 1.0 - g.dot(u);
+            let j = -(*g - u * u.dot(*g)) / len;
+            jtj += outer(j, j) * *o;
+            jte += j * (e * o);
+        }
+        let damp = 1e-6 * (jtj.x_axis.x + jtj.y_axis.y + jtj.z_axis.z) + 1e-12;
+        let Some(step) = solve(jtj + DMat3::IDENTITY * damp, -jte) else {
+            break;
+        };
+        let mut s = 1.0;
+        let mut improved = false;
+        while s > 1e-4 {
+            let cand = c + step * s;
+            let k = cost(cand);
+            if k < best {
+                c = cand;
+                best = k;
+                improved = true;
+                break;
             }
-            let g = g.as_dvec3();
-            let p = w * r as f64;
-            let dist2 = (c0 - p).length_squared().max(1e-6);
-            let weight = o as f64 / dist2;
-            let proj = DMat3::IDENTITY - outer(g, g);
-            m += proj * weight;
-            rhs += proj * p * weight;
-            total += weight;
+            s *= 0.5;
         }
-        if total == 0.0 {
-            return Vec3::ZERO;
-        }
-        // A weak pull towards the centre settles C₀ where every line is the same (a sphere).
-        let lambda = 1e-6 * total;
-        match solve(m + DMat3::IDENTITY * lambda, rhs) {
-            Some(c) => c0 = c,
-            None => break,
+        if !improved {
+            break;
         }
     }
-    c0.as_vec3()
+    c.as_vec3()
 }
 
 fn outer(a: DVec3, b: DVec3) -> DMat3 {
