@@ -54,6 +54,9 @@ pub enum BenchCommand {
         height: u32,
         #[arg(long, default_value_t = 7)]
         repeat: u32,
+        /// For a scene file (.json): the time at which to pose its objects.
+        #[arg(long, default_value_t = 0.0)]
+        time: f32,
         #[command(flatten)]
         camera: crate::render::ViewArgs,
         #[arg(long)]
@@ -95,12 +98,13 @@ pub fn run(c: BenchCommand) -> anyhow::Result<()> {
             width,
             height,
             repeat,
+            time,
             camera,
             threads,
         } => {
             common::setup_threads(threads)?;
             crate::render::check_size(width, height)?;
-            let (scene, _) = common::load(&input, true)?;
+            let (scene, _) = common::load_at(&input, true, time)?;
             let cam = camera.camera(&scene, width, height)?;
             let mesh = scene.world_mesh();
             let times = |f: &mut dyn FnMut()| -> Vec<f64> {
@@ -124,7 +128,9 @@ pub fn run(c: BenchCommand) -> anyhow::Result<()> {
             for item in methods.split(',').map(str::trim).filter(|s| !s.is_empty()) {
                 let row = aokit::eval::compare::parse_row(item, radius, 0)?;
                 let mut m = aokit::registry::create(&row.method, &row.params)?;
+                let t = Instant::now();
                 m.prepare(&scene)?;
+                let prepare_ms = t.elapsed().as_secs_f64() * 1e3;
                 let receivers = aokit::method::Receivers::Pixels {
                     camera: &cam,
                     width,
@@ -141,7 +147,8 @@ pub fn run(c: BenchCommand) -> anyhow::Result<()> {
                 }
                 println!(
                     "{}",
-                    serde_json::json!({"row": item, "params": m.params(), "ms": ms})
+                    serde_json::json!({"row": item, "params": m.params(), "ms": ms,
+                        "prepare_ms": prepare_ms, "memory_bytes": m.memory_bytes()})
                 );
             }
             Ok(())

@@ -724,31 +724,172 @@ fn scene_files_pose_objects_at_a_time() {
     assert!(!out.exists());
 }
 
-/// Inter-object methods are compared against occlusion by the other objects only, and cannot
-/// share a table with self-occluding ones.
+/// Inter-object methods are compared against occlusion by the other objects only, over frames
+/// of the animation, and cannot share a table with self-occluding ones.
 #[test]
-fn grid_compares_against_other_objects_only() {
+fn object_methods_compare_over_frames_against_other_objects_only() {
     let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/scenes/contact.json");
     let r = aokit(&[
         "compare",
         scene.to_str().unwrap(),
-        "--time",
-        "2",
+        "--frames",
+        "3",
         "--reference-samples",
-        "64",
+        "256",
         "--methods",
-        "grid:resolution=8;rays=32",
+        "fields@8,grid@16,grid@16:mode=simple",
         "--quiet",
     ]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
-    assert!(String::from_utf8_lossy(&r.stdout).contains("| grid |"));
+    let table = String::from_utf8_lossy(&r.stdout);
+    assert!(
+        table.contains("3 frames at t = 0.000, 2.000, 4.000 s"),
+        "{table}"
+    );
+    assert!(table.contains("worst frame RMSE"), "{table}");
+    let rmse = |method: &str, preset: &str| -> f64 {
+        let line = table
+            .lines()
+            .find(|l| l.starts_with(&format!("| {method} | {preset} |")))
+            .unwrap_or_else(|| panic!("no row {method} {preset} in {table}"));
+        line.split('|').nth(7).unwrap().trim().parse().unwrap()
+    };
+    // Measured 0.009 (fields, 8² cube maps) and 0.05 / 0.09 (16³ grid directional / simple)
+    // over five frames at 4096 reference rays; 256 rays add about 0.02 of their own noise.
+    assert!(rmse("fields", "8") < 0.035, "{table}");
+    assert!(rmse("grid", "16") < 0.08, "{table}");
+    assert!(
+        rmse("grid", "16") < rmse("grid", "16 mode=simple"),
+        "{table}"
+    );
     let r = aokit(&[
         "compare",
         scene.to_str().unwrap(),
         "--methods",
-        "grid,discs",
+        "fields,discs",
         "--quiet",
     ]);
     assert_eq!(r.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&r.stderr).contains("separate comparisons"));
+    let r = aokit(&["compare", &bunny(), "--frames", "2", "--quiet"]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("needs an animated scene file"));
+}
+
+/// `aokit precompute` writes an occluder file a scene file can name; bake and render use it;
+/// bad files and methods without precomputed data are refused with exit code 2.
+#[test]
+fn precomputed_occluders_from_the_cli() {
+    let dir = tempfile::tempdir().unwrap();
+    let assets = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets");
+    let file = p(&dir, "bunny.aofield");
+    let r = aokit(&[
+        "precompute",
+        "fields",
+        &bunny(),
+        "--preset",
+        "8",
+        "-o",
+        file.to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let size = std::fs::metadata(&file).unwrap().len();
+    let said = String::from_utf8_lossy(&r.stdout);
+    // 8×8 texels × 6 faces × 7 values × 2 bytes, plus a header.
+    assert!(
+        said.contains(&format!("{size} bytes")) && said.contains("(5376 bytes of values)"),
+        "{said}"
+    );
+    let scene = p(&dir, "s.json");
+    let write_scene = |precomputed: Option<&Path>| {
+        let extra = precomputed.map_or(String::new(), |f| {
+            format!(r#", "precomputed": "{}""#, f.display())
+        });
+        std::fs::write(
+            &scene,
+            format!(
+                r#"{{"aokit_scene": 1, "objects": [
+                  {{"shape": "plane", "size": 3, "occluder": false}},
+                  {{"mesh": "{}", "scale": 6, "translation": [0, -0.2, 0]{extra}}}]}}"#,
+                assets.join("stanford-bunny.obj").display()
+            ),
+        )
+        .unwrap();
+    };
+    let bake = |out: &Path| {
+        aokit(&[
+            "bake",
+            scene.to_str().unwrap(),
+            "--method",
+            "fields",
+            "--preset",
+            "8",
+            "--json",
+            "-q",
+            "-o",
+            out.to_str().unwrap(),
+        ])
+    };
+    // Without the file the field is precomputed; with it, loaded: the same values either way.
+    write_scene(None);
+    let built = p(&dir, "built.ply");
+    assert!(bake(&built).status.success());
+    write_scene(Some(&file));
+    let out = p(&dir, "with-file.ply");
+    let r = bake(&out);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert_eq!(std::fs::read(&built).unwrap(), std::fs::read(&out).unwrap());
+    // Only the ground is shadowed (the bunny's 35,947 vertices have no other occluder).
+    let j: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+    let mean = j["mean_visibility"].as_f64().unwrap();
+    assert!(
+        mean < 0.9999 && mean > 0.99,
+        "the bunny shadows its ground: {mean}"
+    );
+    let png = p(&dir, "fields.png");
+    let r = aokit(&[
+        "render",
+        scene.to_str().unwrap(),
+        "--method",
+        "fields",
+        "--preset",
+        "8",
+        "--width",
+        "64",
+        "--height",
+        "48",
+        "-q",
+        "-o",
+        png.to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(png.exists());
+    // A truncated file: one line naming it, exit 2, no output.
+    let bytes = std::fs::read(&file).unwrap();
+    std::fs::write(&file, &bytes[..bytes.len() - 10]).unwrap();
+    let out = p(&dir, "broken.ply");
+    let r = bake(&out);
+    assert_eq!(r.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&r.stderr);
+    assert!(e.contains("bunny.aofield") && e.lines().count() == 1, "{e}");
+    assert!(!out.exists());
+    // A method without precomputed data, and a mesh that is not there.
+    let r = aokit(&[
+        "precompute",
+        "gtao",
+        &bunny(),
+        "-o",
+        p(&dir, "x").to_str().unwrap(),
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(!p(&dir, "x").exists());
+    let r = aokit(&[
+        "precompute",
+        "grid",
+        "missing.obj",
+        "-o",
+        p(&dir, "y").to_str().unwrap(),
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("missing.obj"));
 }

@@ -576,7 +576,7 @@ impl OcclusionField {
         let texels = 6 * (resolution * resolution) as usize;
         file.expect_shape(4, &[texels; 7])?;
         let h = &file.header;
-        if !(h[3] > 0.0) {
+        if h[3].is_nan() || h[3] <= 0.0 {
             return Err(Error::format("field radius must be positive"));
         }
         let mut field = OcclusionField {
