@@ -20,9 +20,14 @@ pub struct BakeArgs {
     /// Extra method parameters, `name=value,...`.
     #[arg(long, default_value = "")]
     pub params: String,
-    /// Print one JSON line with the figures on stdout.
+    /// Print one JSON line with the figures on stdout (one per frame with --frames).
     #[arg(long)]
     pub json: bool,
+    /// For an animated scene file: bake N frames spread evenly over its animation (both ends
+    /// included) into OUT.000.ply, OUT.001.ply, … (the output's stem, the frame number, its
+    /// extension); one method object sees every frame, so rigid occluders are precomputed once.
+    #[arg(long)]
+    pub frames: Option<u32>,
     #[command(flatten)]
     pub texture: crate::texture::TextureArgs,
     #[command(flatten)]
@@ -72,21 +77,54 @@ pub fn run(a: BakeArgs) -> anyhow::Result<()> {
             a.method
         );
     }
-    let (scene, load_s) = common::load_at(&a.input, a.ao.quiet, a.ao.time)?;
-    let summary = bake_scene(
-        &scene,
-        method.as_mut(),
-        &a.output,
-        kind,
-        a.ao.quantity(),
-        a.ao.quiet,
-    )?;
-    if a.json {
-        let mut j = summary.to_json();
-        j["input"] = a.input.display().to_string().into();
-        j["load_seconds"] = load_s.into();
-        println!("{j}");
+    if a.frames.is_some() && a.ao.time != 0.0 {
+        anyhow::bail!("--frames and --time exclude each other");
     }
+    let t = Instant::now();
+    let frames = common::load_frames(&a.input, a.ao.quiet, a.ao.time, a.frames)?;
+    let load_s = t.elapsed().as_secs_f64();
+    for (f, (time, scene)) in frames.iter().enumerate() {
+        let output = match a.frames {
+            Some(_) => frame_path(&a.output, f),
+            None => a.output.clone(),
+        };
+        let summary = bake_scene(
+            scene,
+            method.as_mut(),
+            &output,
+            kind,
+            a.ao.quantity(),
+            a.ao.quiet,
+        )?;
+        if a.json {
+            let mut j = summary.to_json();
+            j["input"] = a.input.display().to_string().into();
+            j["load_seconds"] = load_s.into();
+            if a.frames.is_some() {
+                j["time"] = (*time).into();
+                j["output"] = output.display().to_string().into();
+            }
+            println!("{j}");
+        }
+        report(&a, &summary, &output);
+    }
+    Ok(())
+}
+
+/// `OUT.ply` → `OUT.007.ply` for frame 7.
+fn frame_path(output: &Path, frame: usize) -> PathBuf {
+    let stem = output
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let ext = output
+        .extension()
+        .map(|e| e.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    output.with_file_name(format!("{stem}.{frame:03}.{ext}"))
+}
+
+fn report(a: &BakeArgs, summary: &BakeSummary, output: &Path) {
     if !a.ao.quiet {
         eprintln!(
             "{}: {} vertices ({} unused, given visibility 1), {} triangles; {} rays in {:.3} s ({}); mean visibility {:.4}; wrote {}",
@@ -98,10 +136,9 @@ pub fn run(a: BakeArgs) -> anyhow::Result<()> {
             summary.seconds,
             common::mrays(summary.rays as f64 / summary.seconds.max(1e-9)),
             summary.mean_visibility,
-            a.output.display()
+            output.display()
         );
     }
-    Ok(())
 }
 
 pub struct BakeSummary {

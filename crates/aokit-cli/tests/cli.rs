@@ -737,7 +737,7 @@ fn object_methods_compare_over_frames_against_other_objects_only() {
         "--reference-samples",
         "256",
         "--methods",
-        "fields@8,grid@16,grid@16:mode=simple",
+        "reference:samples=32,fields@8,grid@16,grid@16:mode=simple",
         "--quiet",
     ]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
@@ -762,6 +762,10 @@ fn object_methods_compare_over_frames_against_other_objects_only() {
         rmse("grid", "16") < rmse("grid", "16 mode=simple"),
         "{table}"
     );
+    // A reference row in such a table is the other-objects reference too (else its RMSE would
+    // be the whole self-occlusion, about 0.3).
+    assert!(table.contains("occluders=others"), "{table}");
+    assert!(rmse("reference", "samples=32") < 0.06, "{table}");
     let r = aokit(&[
         "compare",
         scene.to_str().unwrap(),
@@ -774,6 +778,37 @@ fn object_methods_compare_over_frames_against_other_objects_only() {
     let r = aokit(&["compare", &bunny(), "--frames", "2", "--quiet"]);
     assert_eq!(r.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&r.stderr).contains("needs an animated scene file"));
+    // Bake every frame into a numbered sequence.
+    let dir = tempfile::tempdir().unwrap();
+    let out = p(&dir, "seq.ply");
+    let r = aokit(&[
+        "bake",
+        scene.to_str().unwrap(),
+        "--method",
+        "grid",
+        "--preset",
+        "16",
+        "--frames",
+        "3",
+        "--json",
+        "-q",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&r.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 3);
+    for (f, j) in lines.iter().enumerate() {
+        assert!(p(&dir, &format!("seq.{f:03}.ply")).exists());
+        assert_eq!(j["time"].as_f64().unwrap(), 2.0 * f as f64);
+    }
+    // Objects closest at t = 2: darkest.
+    let mean = |j: &serde_json::Value| j["mean_visibility"].as_f64().unwrap();
+    assert!(mean(&lines[1]) < mean(&lines[0]) - 0.01);
+    assert!((mean(&lines[0]) - mean(&lines[2])).abs() < 1e-9);
 }
 
 /// `aokit precompute` writes an occluder file a scene file can name; bake and render use it;

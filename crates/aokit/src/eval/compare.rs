@@ -220,10 +220,11 @@ fn compare_on(
                 }
             )));
         }
-        inter.push(info.inter_object);
+        // Reference rows (lower sample counts, for scale) take the kind of the table.
+        inter.push((r.method != "reference").then_some(info.inter_object));
     }
-    let others = inter.iter().any(|&b| b);
-    if others && inter.iter().any(|&b| !b) {
+    let others = inter.iter().any(|&b| b == Some(true));
+    if others && inter.iter().any(|&b| b == Some(false)) {
         return Err(crate::Error::parameter(
             "inter-object methods (fields, grid) and methods with self-occlusion need separate comparisons",
         ));
@@ -235,7 +236,16 @@ fn compare_on(
         .with("occluders", if others { "others" } else { "all" });
     let mut methods = rows
         .iter()
-        .map(|r| registry::create(&r.method, &r.params))
+        .map(|r| {
+            let mut params = r.params.clone();
+            if others && r.method == "reference" {
+                params
+                    .0
+                    .entry("occluders".into())
+                    .or_insert("others".into());
+            }
+            registry::create(&r.method, &params)
+        })
         .collect::<Result<Vec<_>>>()?;
     let mut out: Vec<CompareRow> = rows
         .iter()

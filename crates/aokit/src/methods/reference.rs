@@ -285,6 +285,10 @@ impl AoMethod for ReferenceAo {
                 },
             ),
             ("seed".into(), s.seed.to_string()),
+            (
+                "occluders".into(),
+                if s.others_only { "others" } else { "all" }.into(),
+            ),
         ])
     }
 
