@@ -223,8 +223,8 @@ fn compare_on(
         // Reference rows (lower sample counts, for scale) take the kind of the table.
         inter.push((r.method != "reference").then_some(info.inter_object));
     }
-    let others = inter.iter().any(|&b| b == Some(true));
-    if others && inter.iter().any(|&b| b == Some(false)) {
+    let others = inter.contains(&Some(true));
+    if others && inter.contains(&Some(false)) {
         return Err(crate::Error::parameter(
             "inter-object methods (fields, grid) and methods with self-occlusion need separate comparisons",
         ));
