@@ -40,8 +40,13 @@
 //!
 //! The far radius is where a sphere of radius R would hide `epsilon` of the sphere,
 //! `R/(2√ε)` (ERRATA §2.2, derived), the same rule as the proximity grid's extent. The paper's
-//! free parameters (r_near, r_far, A₀, p) were not published; aokit's defaults are chosen on
-//! the shipped contact scene and documented with the sweep in BENCHMARKS.md.
+//! free parameters (r_near, r_far, A₀, p) were not published. aokit's: the fade starts at 0.8
+//! r_far; ε = 0.005 as the grid's (measured best there); A₀ = 0.5 and p = 2, which the shipped
+//! contact scene does not discriminate (RMSE 0.0093 for every A₀ in 0.25–1 and p in 1–4, few
+//! receivers lying deep inside another object's hull). Measured on that scene over five frames:
+//! RMSE 0.0083 / 0.0093 / 0.0093 at 8² / 16² / 32² (16-bit); 8-bit values lose too much of the
+//! rational coefficients (0.046). Deviations from the paper: the cap → occlusion table is the
+//! exact closed form; C₀'s fit and the hull are as described above.
 
 use crate::cap::cap_occlusion_f32;
 use crate::error::{Error, Result};
