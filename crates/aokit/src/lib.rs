@@ -21,6 +21,7 @@
 //! assert!(out.visibility.iter().all(|&v| v == 1.0));
 //! ```
 
+pub mod animated;
 pub mod cap;
 pub mod environment;
 pub mod error;

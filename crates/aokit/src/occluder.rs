@@ -204,7 +204,7 @@ impl<T: Send + Sync> RigidOccluders<T> {
 }
 
 /// A 64-bit FNV-1a hash.
-fn fnv1a(bytes: &[u8]) -> u64 {
+pub fn fnv1a(bytes: &[u8]) -> u64 {
     let mut h = 0xcbf2_9ce4_8422_2325u64;
     for &b in bytes {
         h ^= b as u64;

@@ -1,0 +1,544 @@
+//! Kirk & Arikan's clustered pose → AO model.
+//!
+//! This work is based on: A. G. Kirk & O. Arikan, "Real-Time Ambient Occlusion for Dynamic
+//! Character Skins", ACM SIGGRAPH Symposium on Interactive 3D Graphics and Games (I3D) 2007 (the
+//! report's §5.2).
+//!
+//! Training, from the poses' features x_p (eq. 17's, as the linear model's) and reference
+//! visibility a_p:
+//! - **Pose clusters** (§5.2.2): k-means (`clusters`, k-means++ seeding from `seed`, Lloyd
+//!   iterations) over the feature vectors; per cluster a PCA of its poses about their centre,
+//!   keeping `components` directions (at most the cluster's poses − 1).
+//! - **Vertex clusters** (§5.2.2's greedy hierarchical scheme): all vertices start in one
+//!   cluster; the cluster with the largest spread is split by making its vertex farthest from
+//!   the centre a new cluster's seed and assigning each of its vertices to the nearer centre
+//!   (two refinement passes), until there are `vertex_clusters`. Vertices are compared by their
+//!   AO over the training poses, so a cluster holds vertices whose occlusion changes alike.
+//!   Per vertex cluster, the SVD of its vertices' mean-removed AO signals keeps `basis` signals;
+//!   each vertex stores its mean and `basis` weights. This is the compression: a vertex's AO in
+//!   any pose is its mean plus a few shared signals.
+//! - **Per-cluster linear maps** (as Kontkanen & Aila's, per cluster): from a pose's PCA
+//!   coordinates and a constant to each vertex cluster's basis signals, by the ridge
+//!   pseudo-inverse of [`super::linear::ridge_pinv`].
+//!
+//! Run time (§5.2.3): each pose cluster's prediction weighted by a normalized Gaussian of the
+//! pose's distance to the cluster centre (bandwidth: twice the cluster's RMS radius) — the
+//! zeroth-order moving-least-squares (Shepard) blend, so AO changes smoothly where an animation
+//! crosses from one cluster to the next; clusters weighing under 1e-4 are skipped. Then per
+//! vertex its mean plus `basis` multiply-adds, clamped to [0, 1]. Fixed-size scratch on the
+//! stack: no allocation per frame.
+
+use super::linear::{ridge_pinv, shape};
+use super::{put_count, put_f32s, put_str, ByteReader, PoseModel, PoseSet};
+use crate::error::{Error, Result};
+use crate::method::{ParamSpec, Params};
+use crate::sampling::Rng;
+use nalgebra::DMatrix;
+use std::collections::BTreeMap;
+
+pub const PARAMS: &[ParamSpec] = &[
+    ParamSpec {
+        name: "clusters",
+        default: "4",
+        help: "pose clusters (k-means)",
+    },
+    ParamSpec {
+        name: "components",
+        default: "8",
+        help: "PCA directions per pose cluster (at most 32)",
+    },
+    ParamSpec {
+        name: "vertex_clusters",
+        default: "32",
+        help: "vertex clusters (greedy hierarchical)",
+    },
+    ParamSpec {
+        name: "basis",
+        default: "6",
+        help: "AO signals per vertex cluster (at most 16)",
+    },
+    ParamSpec {
+        name: "ridge",
+        default: "1e-3",
+        help: "ridge term of the per-cluster linear maps",
+    },
+    ParamSpec {
+        name: "seed",
+        default: "0",
+        help: "seed of the k-means seeding",
+    },
+];
+
+const MAX_COMPONENTS: usize = 32;
+const MAX_BASIS: usize = 16;
+const MAX_SIGNALS: usize = 4096;
+
+/// One pose cluster: its centre, PCA basis, bandwidth and maps.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PoseCluster {
+    pub centre: Vec<f32>,
+    /// `components` rows of `features` numbers.
+    pub axes: Vec<f32>,
+    pub components: usize,
+    pub bandwidth: f32,
+    /// Per vertex cluster: a (components + 1) × basis map, row-major.
+    pub maps: Vec<f32>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClusteredModel {
+    pub features: usize,
+    pub vertices: usize,
+    pub basis: usize,
+    pub vertex_clusters: usize,
+    pub settings: BTreeMap<String, String>,
+    pub clusters: Vec<PoseCluster>,
+    /// Per vertex: its cluster, mean, and `basis` weights.
+    pub vertex_cluster: Vec<u32>,
+    pub mean: Vec<f32>,
+    pub weights: Vec<f32>,
+}
+
+fn dist2(a: &[f32], b: &[f32]) -> f32 {
+    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
+}
+
+/// k-means with k-means++ seeding: labels and centres.
+fn kmeans(points: &[Vec<f32>], k: usize, seed: u64) -> (Vec<usize>, Vec<Vec<f32>>) {
+    let mut rng = Rng::new(seed, 0x6b6d);
+    let mut centres = vec![points[(rng.next_u64() % points.len() as u64) as usize].clone()];
+    while centres.len() < k {
+        let d: Vec<f32> = points
+            .iter()
+            .map(|p| {
+                centres
+                    .iter()
+                    .map(|c| dist2(p, c))
+                    .fold(f32::INFINITY, f32::min)
+            })
+            .collect();
+        let total: f32 = d.iter().sum();
+        if total <= 0.0 {
+            break;
+        }
+        let mut r = rng.next_f32() * total;
+        let mut pick = points.len() - 1;
+        for (i, &x) in d.iter().enumerate() {
+            if r < x {
+                pick = i;
+                break;
+            }
+            r -= x;
+        }
+        centres.push(points[pick].clone());
+    }
+    let mut labels = vec![0; points.len()];
+    for _ in 0..50 {
+        let mut changed = false;
+        for (i, p) in points.iter().enumerate() {
+            let best = (0..centres.len())
+                .min_by(|&a, &b| dist2(p, &centres[a]).total_cmp(&dist2(p, &centres[b])))
+                .expect("a centre");
+            changed |= best != labels[i];
+            labels[i] = best;
+        }
+        for (c, centre) in centres.iter_mut().enumerate() {
+            let members: Vec<&Vec<f32>> = points
+                .iter()
+                .zip(&labels)
+                .filter(|(_, &l)| l == c)
+                .map(|(p, _)| p)
+                .collect();
+            if members.is_empty() {
+                continue;
+            }
+            for (f, x) in centre.iter_mut().enumerate() {
+                *x = members.iter().map(|m| m[f]).sum::<f32>() / members.len() as f32;
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+    // Drop clusters left empty.
+    let used: Vec<usize> = (0..centres.len()).filter(|c| labels.contains(c)).collect();
+    let labels = labels
+        .iter()
+        .map(|l| used.iter().position(|u| u == l).expect("used"))
+        .collect();
+    (
+        labels,
+        used.into_iter().map(|c| centres[c].clone()).collect(),
+    )
+}
+
+/// The greedy hierarchical vertex clustering on the columns of `signals` (poses × vertices).
+fn vertex_clusters(signals: &DMatrix<f64>, target: usize) -> Vec<usize> {
+    let v = signals.ncols();
+    let mut label = vec![0usize; v];
+    let mut count = 1;
+    let column = |i: usize| signals.column(i);
+    let centre_of = |label: &[usize], c: usize| {
+        let members: Vec<usize> = (0..v).filter(|&i| label[i] == c).collect();
+        let mut m = nalgebra::DVector::<f64>::zeros(signals.nrows());
+        for &i in &members {
+            m += column(i);
+        }
+        (m / members.len().max(1) as f64, members)
+    };
+    while count < target.min(v) {
+        // The cluster with the largest spread.
+        let mut worst = (0, -1.0f64);
+        for c in 0..count {
+            let (m, members) = centre_of(&label, c);
+            let spread: f64 = members
+                .iter()
+                .map(|&i| (column(i) - &m).norm_squared())
+                .sum();
+            if spread > worst.1 && members.len() > 1 {
+                worst = (c, spread);
+            }
+        }
+        if worst.1 <= 0.0 {
+            break;
+        }
+        let (c, _) = worst;
+        let (mut m_old, members) = centre_of(&label, c);
+        let far = *members
+            .iter()
+            .max_by(|&&a, &&b| {
+                (column(a) - &m_old)
+                    .norm_squared()
+                    .total_cmp(&(column(b) - &m_old).norm_squared())
+            })
+            .expect("members");
+        let mut m_new = column(far).into_owned();
+        for _ in 0..2 {
+            for &i in &members {
+                label[i] =
+                    if (column(i) - &m_new).norm_squared() < (column(i) - &m_old).norm_squared() {
+                        count
+                    } else {
+                        c
+                    };
+            }
+            if !label.contains(&count) {
+                label[far] = count;
+            }
+            m_old = centre_of(&label, c).0;
+            m_new = centre_of(&label, count).0;
+        }
+        count += 1;
+    }
+    label
+}
+
+impl ClusteredModel {
+    pub fn train(set: &PoseSet, p: &Params) -> Result<ClusteredModel> {
+        p.check_names("clustered", PARAMS)?;
+        let (poses, features, vertices) = shape(set)?;
+        let k = p.get_u64("clusters", PARAMS)?.clamp(1, poses as u64) as usize;
+        let components = p.get_u64("components", PARAMS)? as usize;
+        let m = p.get_u64("vertex_clusters", PARAMS)? as usize;
+        let basis = p.get_u64("basis", PARAMS)? as usize;
+        let ridge = p.get_f32("ridge", PARAMS)? as f64;
+        if !(1..=MAX_COMPONENTS).contains(&components) {
+            return Err(Error::parameter("components must be in 1..=32"));
+        }
+        if !(1..=MAX_BASIS).contains(&basis) || m == 0 || m * basis > MAX_SIGNALS {
+            return Err(Error::parameter(
+                "basis must be in 1..=16 and vertex_clusters × basis at most 4096",
+            ));
+        }
+        let seed = p.get_u64("seed", PARAMS)?;
+        let a = DMatrix::from_fn(poses, vertices, |r, c| set.visibility[r][c] as f64);
+
+        // Vertex clusters and their AO signals.
+        let vc = vertex_clusters(&a, m);
+        let m = vc.iter().max().map_or(1, |x| x + 1);
+        let mut mean = vec![0f32; vertices];
+        let mut weights = vec![0f32; vertices * basis];
+        let mut signals: Vec<DMatrix<f64>> = Vec::with_capacity(m); // poses × basis per cluster
+        for c in 0..m {
+            let members: Vec<usize> = (0..vertices).filter(|&i| vc[i] == c).collect();
+            let mut centred = DMatrix::<f64>::zeros(poses, members.len());
+            for (col, &v) in members.iter().enumerate() {
+                let mu = a.column(v).mean();
+                mean[v] = mu as f32;
+                for r in 0..poses {
+                    centred[(r, col)] = a[(r, v)] - mu;
+                }
+            }
+            let svd = centred.svd(true, true);
+            let (u, vt) = (svd.u.expect("computed"), svd.v_t.expect("computed"));
+            let keep = basis.min(svd.singular_values.len());
+            let mut s = DMatrix::<f64>::zeros(poses, basis);
+            for b in 0..keep {
+                let sigma = svd.singular_values[b];
+                for r in 0..poses {
+                    s[(r, b)] = u[(r, b)] * sigma;
+                }
+                for (col, &v) in members.iter().enumerate() {
+                    weights[v * basis + b] = vt[(b, col)] as f32;
+                }
+            }
+            signals.push(s);
+        }
+
+        // Pose clusters, their PCA and maps.
+        let (labels, centres) = kmeans(&set.features, k, seed);
+        let mut clusters = Vec::new();
+        for (c, centre) in centres.iter().enumerate() {
+            let rows: Vec<usize> = (0..poses).filter(|&i| labels[i] == c).collect();
+            let x = DMatrix::from_fn(rows.len(), features, |r, f| {
+                (set.features[rows[r]][f] - centre[f]) as f64
+            });
+            let d = components.min(rows.len().saturating_sub(1)).min(features);
+            let mut axes = vec![0f32; d * features];
+            if d > 0 {
+                let svd = x.clone().svd(false, true);
+                let vt = svd.v_t.expect("computed");
+                for a in 0..d.min(vt.nrows()) {
+                    for f in 0..features {
+                        axes[a * features + f] = vt[(a, f)] as f32;
+                    }
+                }
+            }
+            let coords = |r: usize| -> Vec<f64> {
+                let mut z: Vec<f64> = (0..d)
+                    .map(|a| {
+                        (0..features)
+                            .map(|f| axes[a * features + f] as f64 * x[(r, f)])
+                            .sum()
+                    })
+                    .collect();
+                z.push(1.0);
+                z
+            };
+            let z = DMatrix::from_fn(rows.len(), d + 1, |r, col| coords(r)[col]);
+            let zinv = ridge_pinv(&z, ridge);
+            let mut maps = Vec::with_capacity(m * (d + 1) * basis);
+            for s in &signals {
+                let target = DMatrix::from_fn(rows.len(), basis, |r, b| s[(rows[r], b)]);
+                let map = &zinv * target;
+                for row in 0..=d {
+                    for b in 0..basis {
+                        maps.push(map[(row, b)] as f32);
+                    }
+                }
+            }
+            let rms = (rows
+                .iter()
+                .map(|&r| dist2(&set.features[r], centre) as f64)
+                .sum::<f64>()
+                / rows.len() as f64)
+                .sqrt() as f32;
+            clusters.push(PoseCluster {
+                centre: centre.clone(),
+                axes,
+                components: d,
+                bandwidth: (2.0 * rms).max(1e-3),
+                maps,
+            });
+        }
+        let settings = [
+            "clusters",
+            "components",
+            "vertex_clusters",
+            "basis",
+            "ridge",
+            "seed",
+        ]
+        .iter()
+        .map(|&n| (n.to_string(), p.get_str(n, PARAMS).to_string()))
+        .collect();
+        Ok(ClusteredModel {
+            features,
+            vertices,
+            basis,
+            vertex_clusters: m,
+            settings,
+            clusters,
+            vertex_cluster: vc.iter().map(|&c| c as u32).collect(),
+            mean,
+            weights,
+        })
+    }
+
+    pub fn read_body(r: &mut ByteReader) -> Result<ClusteredModel> {
+        let bad = || Error::format("clustered model of the wrong shape");
+        let features = r.count()?;
+        let vertices = r.count()?;
+        let basis = r.count()?;
+        let m = r.count()?;
+        if !(1..=MAX_BASIS).contains(&basis) || m == 0 || m * basis > MAX_SIGNALS {
+            return Err(bad());
+        }
+        let n_settings = r.count()?;
+        let mut settings = BTreeMap::new();
+        for _ in 0..n_settings.min(64) {
+            let k = r.string()?;
+            settings.insert(k, r.string()?);
+        }
+        let n_clusters = r.count()?;
+        let mut clusters = Vec::new();
+        for _ in 0..n_clusters.min(4096) {
+            let components = r.count()?;
+            let centre = r.f32s()?;
+            let axes = r.f32s()?;
+            let bandwidth = r.f32s()?;
+            let maps = r.f32s()?;
+            if components > MAX_COMPONENTS
+                || centre.len() != features
+                || axes.len() != components * features
+                || bandwidth.len() != 1
+                || maps.len() != m * (components + 1) * basis
+            {
+                return Err(bad());
+            }
+            clusters.push(PoseCluster {
+                centre,
+                axes,
+                components,
+                bandwidth: bandwidth[0],
+                maps,
+            });
+        }
+        let vertex_cluster: Vec<u32> = r.f32s()?.iter().map(|&c| c as u32).collect();
+        let mean = r.f32s()?;
+        let weights = r.f32s()?;
+        if clusters.is_empty()
+            || vertex_cluster.len() != vertices
+            || vertex_cluster.iter().any(|&c| c as usize >= m)
+            || mean.len() != vertices
+            || weights.len() != vertices * basis
+        {
+            return Err(bad());
+        }
+        Ok(ClusteredModel {
+            features,
+            vertices,
+            basis,
+            vertex_clusters: m,
+            settings,
+            clusters,
+            vertex_cluster,
+            mean,
+            weights,
+        })
+    }
+
+    /// The normalized blending weights of the pose clusters for `x`.
+    fn blend(&self, x: &[f32], w: &mut [f32]) {
+        let mut total = 0.0;
+        let mut nearest = (0, f32::INFINITY);
+        for (k, c) in self.clusters.iter().enumerate() {
+            let d2 = dist2(x, &c.centre);
+            if d2 < nearest.1 {
+                nearest = (k, d2);
+            }
+            w[k] = (-d2 / (c.bandwidth * c.bandwidth)).exp();
+            total += w[k];
+        }
+        if total < 1e-12 {
+            w[..self.clusters.len()].fill(0.0);
+            w[nearest.0] = 1.0;
+            return;
+        }
+        for x in &mut w[..self.clusters.len()] {
+            *x /= total;
+        }
+    }
+}
+
+impl PoseModel for ClusteredModel {
+    fn name(&self) -> &'static str {
+        "clustered"
+    }
+
+    fn evaluate_into(&self, x: &[f32], out: &mut [f32]) {
+        let (m, b) = (self.vertex_clusters, self.basis);
+        let mut w = [0f32; 4096];
+        let k = self.clusters.len().min(w.len());
+        self.blend(x, &mut w[..k.max(1)]);
+        let mut s = [0f32; MAX_SIGNALS];
+        let s = &mut s[..m * b];
+        for (c, &wk) in self.clusters.iter().zip(&w[..k]) {
+            if wk < 1e-4 {
+                continue;
+            }
+            let d = c.components;
+            let mut z = [0f32; MAX_COMPONENTS + 1];
+            for (a, za) in z.iter_mut().enumerate().take(d) {
+                let axis = &c.axes[a * self.features..(a + 1) * self.features];
+                *za = axis
+                    .iter()
+                    .zip(x)
+                    .zip(&c.centre)
+                    .map(|((ax, xi), ci)| ax * (xi - ci))
+                    .sum();
+            }
+            z[d] = 1.0;
+            for vc in 0..m {
+                let map = &c.maps[vc * (d + 1) * b..(vc + 1) * (d + 1) * b];
+                for (row, &zr) in z[..=d].iter().enumerate() {
+                    let r = &map[row * b..(row + 1) * b];
+                    for (o, &mv) in s[vc * b..(vc + 1) * b].iter_mut().zip(r) {
+                        *o += wk * zr * mv;
+                    }
+                }
+            }
+        }
+        for v in 0..self.vertices {
+            let c = self.vertex_cluster[v] as usize;
+            let sig = &s[c * b..(c + 1) * b];
+            let wv = &self.weights[v * b..(v + 1) * b];
+            let a = self.mean[v] + sig.iter().zip(wv).map(|(x, y)| x * y).sum::<f32>();
+            out[v] = a.clamp(0.0, 1.0);
+        }
+    }
+
+    fn bytes(&self) -> usize {
+        let per_cluster: usize = self
+            .clusters
+            .iter()
+            .map(|c| c.centre.len() + c.axes.len() + 1 + c.maps.len())
+            .sum();
+        // Vertex cluster indices as u16 would do; counted as stored (4 bytes) to stay honest.
+        4 * (per_cluster + self.vertex_cluster.len() + self.mean.len() + self.weights.len())
+    }
+
+    fn params(&self) -> BTreeMap<String, String> {
+        self.settings.clone()
+    }
+
+    fn write_body(&self, out: &mut Vec<u8>) {
+        put_count(out, self.features);
+        put_count(out, self.vertices);
+        put_count(out, self.basis);
+        put_count(out, self.vertex_clusters);
+        put_count(out, self.settings.len());
+        for (k, v) in &self.settings {
+            put_str(out, k);
+            put_str(out, v);
+        }
+        put_count(out, self.clusters.len());
+        for c in &self.clusters {
+            put_count(out, c.components);
+            put_f32s(out, &c.centre);
+            put_f32s(out, &c.axes);
+            put_f32s(out, &[c.bandwidth]);
+            put_f32s(out, &c.maps);
+        }
+        put_f32s(
+            out,
+            &self
+                .vertex_cluster
+                .iter()
+                .map(|&c| c as f32)
+                .collect::<Vec<_>>(),
+        );
+        put_f32s(out, &self.mean);
+        put_f32s(out, &self.weights);
+    }
+}

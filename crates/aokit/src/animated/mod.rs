@@ -1,0 +1,372 @@
+//! Animated characters: skinned glTF ([`skin`]), the per-pose reference AO they are trained on,
+//! pose features, and the learned pose → AO models of the report's §5 ([`linear`], Kontkanen &
+//! Aila 2006; [`clustered`], Kirk & Arikan 2007), each behind [`PoseModel`] and named in
+//! [`MODELS`].
+//!
+//! Pose features (eq. 17's j): per skin joint below the skeleton's roots, its local rotation
+//! relative to its rest rotation, `R_rest⁻¹ · R`, encoded as the nine entries of the rotation
+//! matrix (linear in the rotation's effect on bone directions, and free of wrap-around) or as
+//! a unit quaternion with w ≥ 0 (four numbers, but double-covered rotations flip sign near
+//! 180°); then the constant 1 of §5.1.4. Root joints are left out: their rotation moves the
+//! whole character rigidly, which its self-occlusion ignores.
+
+pub mod clustered;
+pub mod linear;
+pub mod skin;
+
+use crate::error::{Error, Result};
+use crate::method::{no_progress, Params, Receivers};
+use crate::registry;
+use glam::Mat3;
+use skin::{Character, Trs};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// How joint rotations become features.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Encoding {
+    Matrix,
+    Quaternion,
+}
+
+impl Encoding {
+    pub fn parse(s: &str) -> Result<Encoding> {
+        match s {
+            "matrix" => Ok(Encoding::Matrix),
+            "quaternion" => Ok(Encoding::Quaternion),
+            _ => Err(Error::parameter(format!(
+                "features '{s}' is not matrix or quaternion"
+            ))),
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Encoding::Matrix => "matrix",
+            Encoding::Quaternion => "quaternion",
+        }
+    }
+}
+
+/// The joints whose rotations are features: those with a parent among the skin's joints.
+pub fn feature_joints(c: &Character) -> Vec<usize> {
+    (0..c.joints.len())
+        .filter(|&k| c.parents[c.joints[k]].is_some_and(|p| c.joints.contains(&p)))
+        .collect()
+}
+
+/// Eq. 17's animation parameters of a pose, with the constant 1 last.
+pub fn pose_features(c: &Character, locals: &[Trs], encoding: Encoding) -> Vec<f32> {
+    let rel = c.relative_rotations(locals);
+    let mut f = Vec::new();
+    for k in feature_joints(c) {
+        let q = rel[k];
+        match encoding {
+            Encoding::Matrix => f.extend(Mat3::from_quat(q).to_cols_array()),
+            Encoding::Quaternion => {
+                let q = if q.w < 0.0 { -q } else { q };
+                f.extend(q.to_array());
+            }
+        }
+    }
+    f.push(1.0);
+    f
+}
+
+/// A pose of a clip: which clip, and when.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PoseRef {
+    pub clip: String,
+    pub time: f32,
+}
+
+/// Reference per-vertex visibility of posed meshes, and their features.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PoseSet {
+    pub poses: Vec<PoseRef>,
+    pub features: Vec<Vec<f32>>,
+    pub visibility: Vec<Vec<f32>>,
+}
+
+/// `frames` times spread over a clip, both ends included, or the frames strictly between
+/// (midpoints) when `between` — poses a model trained on the first set never saw.
+pub fn clip_times(c: &Character, clip: usize, frames: u32, between: bool) -> Vec<f32> {
+    let d = c.clips[clip].duration();
+    let n = frames.max(1);
+    if n == 1 {
+        return vec![if between { d * 0.5 } else { 0.0 }];
+    }
+    let step = d / (n - 1) as f32;
+    if between {
+        (0..n - 1).map(|i| (i as f32 + 0.5) * step).collect()
+    } else {
+        (0..n).map(|i| i as f32 * step).collect()
+    }
+}
+
+/// The reference visibility of one pose (self-occlusion, eq. 1) at `samples` rays per vertex.
+pub fn reference_visibility(
+    c: &Character,
+    locals: &[Trs],
+    samples: u32,
+    seed: u64,
+) -> Result<Vec<f32>> {
+    let mesh = c.pose(locals);
+    let scene = crate::scene::Scene::from_mesh(mesh, Default::default());
+    let mut m = registry::create(
+        "reference",
+        &Params::new().with("samples", samples).with("seed", seed),
+    )?;
+    m.prepare(&scene)?;
+    Ok(m.evaluate(&Receivers::Vertices, &no_progress)?.visibility)
+}
+
+/// Computes the reference and features of `poses`.
+pub fn pose_set(
+    c: &Character,
+    poses: &[PoseRef],
+    encoding: Encoding,
+    samples: u32,
+    seed: u64,
+) -> Result<PoseSet> {
+    let mut set = PoseSet {
+        poses: poses.to_vec(),
+        features: Vec::new(),
+        visibility: Vec::new(),
+    };
+    for p in poses {
+        let locals = c.locals_at(c.clip_index(&p.clip)?, p.time);
+        set.features.push(pose_features(c, &locals, encoding));
+        set.visibility
+            .push(reference_visibility(c, &locals, samples, seed)?);
+    }
+    Ok(set)
+}
+
+/// A learned pose → per-vertex visibility model.
+pub trait PoseModel: Send + Sync {
+    /// The registered name (`linear`, `clustered`).
+    fn name(&self) -> &'static str;
+    /// Visibility per vertex for a pose's features, into `out` (no allocation).
+    fn evaluate_into(&self, features: &[f32], out: &mut [f32]);
+    /// Bytes of the model's coefficients.
+    fn bytes(&self) -> usize;
+    /// The model's parameters.
+    fn params(&self) -> BTreeMap<String, String>;
+    /// Serializes the model's coefficients (after the common header of a model file).
+    fn write_body(&self, out: &mut Vec<u8>);
+}
+
+/// A registered model kind.
+pub struct ModelEntry {
+    pub name: &'static str,
+    pub help: &'static str,
+    pub train: fn(&PoseSet, &Params) -> Result<Box<dyn PoseModel>>,
+    pub read_body: fn(&mut ByteReader) -> Result<Box<dyn PoseModel>>,
+}
+
+/// Every model kind.
+pub const MODELS: &[ModelEntry] = &[
+    ModelEntry {
+        name: "linear",
+        help: "Kontkanen & Aila 2006: T = J⁺A, one dot product per vertex (ridge=1e-3)",
+        train: |s, p| Ok(Box::new(linear::LinearModel::train(s, p)?)),
+        read_body: |r| Ok(Box::new(linear::LinearModel::read_body(r)?)),
+    },
+    ModelEntry {
+        name: "clustered",
+        help: "Kirk & Arikan 2007: pose clusters with PCA and per-cluster linear maps, vertex clusters, blended across clusters",
+        train: |s, p| Ok(Box::new(clustered::ClusteredModel::train(s, p)?)),
+        read_body: |r| Ok(Box::new(clustered::ClusteredModel::read_body(r)?)),
+    },
+];
+
+pub fn model_entry(name: &str) -> Result<&'static ModelEntry> {
+    MODELS.iter().find(|m| m.name == name).ok_or_else(|| {
+        let names: Vec<&str> = MODELS.iter().map(|m| m.name).collect();
+        Error::parameter(format!(
+            "unknown model '{name}' (known: {})",
+            names.join(", ")
+        ))
+    })
+}
+
+/// A trained model with what it was trained on.
+pub struct ModelFile {
+    pub model: Box<dyn PoseModel>,
+    pub encoding: Encoding,
+    /// Fingerprint of the character's rest mesh.
+    pub character: u64,
+    pub vertices: usize,
+    /// Training poses.
+    pub poses: Vec<PoseRef>,
+}
+
+const MODEL_MAGIC: &[u8; 8] = b"AOKITPOS";
+/// The model-file version this aokit reads and writes.
+pub const MODEL_VERSION: u32 = 1;
+
+impl ModelFile {
+    /// The file's bytes: magic, version (u32), model name, encoding, character fingerprint,
+    /// vertex count, training poses, the model's body, and an FNV-1a checksum of all of it.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut b = Vec::new();
+        b.extend_from_slice(MODEL_MAGIC);
+        put_u32(&mut b, MODEL_VERSION);
+        put_str(&mut b, self.model.name());
+        put_str(&mut b, self.encoding.name());
+        b.extend_from_slice(&self.character.to_le_bytes());
+        put_u32(&mut b, self.vertices as u32);
+        put_u32(&mut b, self.poses.len() as u32);
+        for p in &self.poses {
+            put_str(&mut b, &p.clip);
+            put_f32s(&mut b, &[p.time]);
+        }
+        self.model.write_body(&mut b);
+        let sum = crate::occluder::fnv1a(&b);
+        b.extend_from_slice(&sum.to_le_bytes());
+        b
+    }
+
+    pub fn from_bytes(bytes: &[u8]) -> Result<ModelFile> {
+        if bytes.len() < 8 || &bytes[..8] != MODEL_MAGIC {
+            return Err(Error::format("not an aokit pose model (no AOKITPOS magic)"));
+        }
+        let mut r = ByteReader {
+            bytes,
+            at: 8,
+            end: bytes.len(),
+        };
+        let version = r.u32()?;
+        if version != MODEL_VERSION {
+            return Err(Error::format(format!(
+                "aokit pose model version {version}; this aokit reads version {MODEL_VERSION}"
+            )));
+        }
+        if bytes.len() < 20 {
+            return Err(Error::format("file ends early (truncated)"));
+        }
+        r.end = bytes.len() - 8;
+        let sum = u64::from_le_bytes(bytes[r.end..].try_into().expect("8 bytes"));
+        if crate::occluder::fnv1a(&bytes[..r.end]) != sum {
+            return Err(Error::format(
+                "checksum mismatch (the file is truncated or damaged)",
+            ));
+        }
+        let name = r.string()?;
+        let entry = model_entry(&name).map_err(|e| Error::format(e.message))?;
+        let encoding = Encoding::parse(&r.string()?).map_err(|e| Error::format(e.message))?;
+        let character = r.u64()?;
+        let vertices = r.u32()? as usize;
+        let count = r.u32()? as usize;
+        let mut poses = Vec::new();
+        for _ in 0..count.min(1 << 20) {
+            let clip = r.string()?;
+            let time = r.f32()?;
+            poses.push(PoseRef { clip, time });
+        }
+        let model = (entry.read_body)(&mut r)?;
+        if r.at != r.end {
+            return Err(Error::format("unexpected bytes after the model"));
+        }
+        Ok(ModelFile {
+            model,
+            encoding,
+            character,
+            vertices,
+            poses,
+        })
+    }
+
+    pub fn write(&self, path: &Path) -> Result<()> {
+        let bytes = self.to_bytes();
+        crate::mesh::io::write_atomic(path, |w| w.write_all(&bytes))
+    }
+
+    /// Reads a model file, checking that it was trained on `character` (when given).
+    pub fn read(path: &Path, character: Option<&Character>) -> Result<ModelFile> {
+        let bytes = std::fs::read(path).map_err(|e| Error::io(path, &e))?;
+        let m = ModelFile::from_bytes(&bytes).map_err(|e| e.with_path(path))?;
+        if let Some(c) = character {
+            if crate::occluder::fingerprint(&c.rest) != m.character
+                || c.rest.vertex_count() != m.vertices
+            {
+                return Err(Error::format("trained on another character").with_path(path));
+            }
+        }
+        Ok(m)
+    }
+}
+
+fn put_u32(b: &mut Vec<u8>, v: u32) {
+    b.extend_from_slice(&v.to_le_bytes());
+}
+
+/// Appends a length-prefixed UTF-8 string.
+pub fn put_str(b: &mut Vec<u8>, s: &str) {
+    put_u32(b, s.len() as u32);
+    b.extend_from_slice(s.as_bytes());
+}
+
+/// Appends a length-prefixed list of f32.
+pub fn put_f32s(b: &mut Vec<u8>, v: &[f32]) {
+    put_u32(b, v.len() as u32);
+    for x in v {
+        b.extend_from_slice(&x.to_le_bytes());
+    }
+}
+
+/// Appends a u32.
+pub fn put_count(b: &mut Vec<u8>, v: usize) {
+    put_u32(b, v as u32);
+}
+
+/// Reads what the writers above wrote, refusing to run past the end.
+pub struct ByteReader<'a> {
+    bytes: &'a [u8],
+    at: usize,
+    end: usize,
+}
+
+impl<'a> ByteReader<'a> {
+    fn take(&mut self, n: usize) -> Result<&'a [u8]> {
+        if self.end - self.at < n {
+            return Err(Error::format("file ends early (truncated)"));
+        }
+        let s = &self.bytes[self.at..self.at + n];
+        self.at += n;
+        Ok(s)
+    }
+    pub fn u32(&mut self) -> Result<u32> {
+        Ok(u32::from_le_bytes(self.take(4)?.try_into().expect("4")))
+    }
+    pub fn count(&mut self) -> Result<usize> {
+        Ok(self.u32()? as usize)
+    }
+    fn u64(&mut self) -> Result<u64> {
+        Ok(u64::from_le_bytes(self.take(8)?.try_into().expect("8")))
+    }
+    fn f32(&mut self) -> Result<f32> {
+        Ok(f32::from_le_bytes(self.take(4)?.try_into().expect("4")))
+    }
+    pub fn string(&mut self) -> Result<String> {
+        let n = self.count()?;
+        String::from_utf8(self.take(n)?.to_vec()).map_err(|_| Error::format("bad string"))
+    }
+    /// A length-prefixed list of f32, all finite.
+    pub fn f32s(&mut self) -> Result<Vec<f32>> {
+        let n = self.count()?;
+        let raw = self.take(
+            n.checked_mul(4)
+                .ok_or_else(|| Error::format("bad length"))?,
+        )?;
+        let v: Vec<f32> = raw
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        if v.iter().any(|x| !x.is_finite()) {
+            return Err(Error::format("a model coefficient is not finite"));
+        }
+        Ok(v)
+    }
+}

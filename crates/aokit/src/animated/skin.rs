@@ -1,0 +1,548 @@
+//! Skinned glTF characters: the node hierarchy, one skin, its animation clips, and linear blend
+//! skinning to posed vertex positions and normals.
+//!
+//! What is read: every mesh primitive of the nodes that use the (first) skin, concatenated in
+//! node order, with `JOINTS_0`/`WEIGHTS_0` and the skin's inverse bind matrices (identity when
+//! absent, as the glTF specification says); the nodes' rest transforms (TRS, or a matrix,
+//! decomposed); every animation as a clip of translation, rotation and scale channels with
+//! `LINEAR` (rotations by normalized spherical interpolation), `STEP` or `CUBICSPLINE`
+//! interpolation (Hermite with tangents scaled by the key interval, rotations normalized after),
+//! clamped to the clip's first and last key outside it. Morph-target weights are ignored: they do
+//! not move a skinned character's shadows.
+//!
+//! Skinning is glTF's: a vertex's position is `Σ wᵢ · (G(jointᵢ) · IBMᵢ) · p`, with G the joint
+//! node's global transform; the transform of the node holding the mesh is ignored (the
+//! specification says so for skinned meshes). Normals use the inverse transpose of the blended
+//! matrix. Weights that do not sum to 1 are normalized, and counted in
+//! [`Character::normalized_weights`] so that callers can say so once.
+
+use crate::error::{Error, Result};
+use crate::mesh::Mesh;
+use glam::{Mat3, Mat4, Quat, Vec3, Vec4};
+use std::path::Path;
+
+/// A node's local transform.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Trs {
+    pub translation: Vec3,
+    pub rotation: Quat,
+    pub scale: Vec3,
+}
+
+impl Trs {
+    pub fn matrix(&self) -> Mat4 {
+        Mat4::from_scale_rotation_translation(self.scale, self.rotation, self.translation)
+    }
+}
+
+/// How a channel interpolates between keys.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Interpolation {
+    Linear,
+    Step,
+    CubicSpline,
+}
+
+/// Which part of a node's transform a channel drives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Path3 {
+    Translation,
+    Rotation,
+    Scale,
+}
+
+/// One animated property of one node.
+#[derive(Debug, Clone)]
+pub struct Channel {
+    pub node: usize,
+    pub path: Path3,
+    pub interpolation: Interpolation,
+    pub times: Vec<f32>,
+    /// Per key: the value (xyz, or a quaternion's xyzw); for cubic splines three per key:
+    /// in-tangent, value, out-tangent.
+    pub values: Vec<Vec4>,
+}
+
+/// One animation.
+#[derive(Debug, Clone)]
+pub struct Clip {
+    pub name: String,
+    pub start: f32,
+    pub end: f32,
+    pub channels: Vec<Channel>,
+}
+
+impl Clip {
+    pub fn duration(&self) -> f32 {
+        self.end - self.start
+    }
+}
+
+/// A skinned character.
+#[derive(Debug, Clone)]
+pub struct Character {
+    /// The bind-pose mesh (positions and normals in mesh space, as stored).
+    pub rest: Mesh,
+    /// Per vertex: four joints (indices into `joints`) and their weights (summing to 1).
+    pub vertex_joints: Vec<[u16; 4]>,
+    pub vertex_weights: Vec<[f32; 4]>,
+    /// Per node: its parent and rest transform.
+    pub parents: Vec<Option<usize>>,
+    pub rest_locals: Vec<Trs>,
+    /// The skin's joints (node indices) and inverse bind matrices.
+    pub joints: Vec<usize>,
+    pub inverse_bind: Vec<Mat4>,
+    pub clips: Vec<Clip>,
+    /// Vertices whose weights did not sum to 1 (within 1e-3) and were normalized.
+    pub normalized_weights: usize,
+    /// Parents before children: the order in which global transforms are computed.
+    order: Vec<usize>,
+}
+
+impl Character {
+    /// Loads a skinned character from a glTF file (`.glb` or `.gltf`).
+    pub fn load(path: &Path) -> Result<Character> {
+        let bytes = std::fs::read(path).map_err(|e| Error::io(path, &e))?;
+        Self::from_bytes(&bytes, path.parent()).map_err(|e| e.with_path(path))
+    }
+
+    pub fn from_bytes(bytes: &[u8], base: Option<&Path>) -> Result<Character> {
+        let gltf = gltf::Gltf::from_slice(bytes)
+            .map_err(|e| Error::format(format!("malformed glTF: {e}")))?;
+        let buffers = gltf::import_buffers(&gltf.document, base, gltf.blob.clone())
+            .map_err(|e| Error::format(format!("glTF buffers: {e}")))?;
+        let doc = &gltf.document;
+        let data = |b: gltf::Buffer| buffers.get(b.index()).map(|d| &d.0[..]);
+        let skin = doc
+            .skins()
+            .next()
+            .ok_or_else(|| Error::format("no skin: not a skinned character"))?;
+        let joints: Vec<usize> = skin.joints().map(|n| n.index()).collect();
+        if joints.is_empty() || joints.len() > u16::MAX as usize {
+            return Err(Error::format("the skin has no joints"));
+        }
+        let inverse_bind: Vec<Mat4> = match skin.reader(data).read_inverse_bind_matrices() {
+            Some(it) => it.map(|m| Mat4::from_cols_array_2d(&m)).collect(),
+            None => vec![Mat4::IDENTITY; joints.len()],
+        };
+        if inverse_bind.len() != joints.len() || inverse_bind.iter().any(|m| !m.is_finite()) {
+            return Err(Error::format(
+                "inverse bind matrices do not match the joints or are not finite",
+            ));
+        }
+        let node_count = doc.nodes().len();
+        let mut parents = vec![None; node_count];
+        for n in doc.nodes() {
+            for c in n.children() {
+                parents[c.index()] = Some(n.index());
+            }
+        }
+        let rest_locals: Vec<Trs> = doc
+            .nodes()
+            .map(|n| {
+                let (t, r, s) = n.transform().decomposed();
+                Trs {
+                    translation: Vec3::from(t),
+                    rotation: Quat::from_array(r).normalize(),
+                    scale: Vec3::from(s),
+                }
+            })
+            .collect();
+        let order = topological_order(&parents)?;
+
+        // The skinned primitives, concatenated.
+        let (mut positions, mut normals, mut triangles) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut vertex_joints, mut vertex_weights) = (Vec::new(), Vec::new());
+        for node in doc.nodes() {
+            let (Some(mesh), Some(s)) = (node.mesh(), node.skin()) else {
+                continue;
+            };
+            if s.index() != skin.index() {
+                continue;
+            }
+            for prim in mesh.primitives() {
+                if prim.mode() != gltf::mesh::Mode::Triangles {
+                    continue;
+                }
+                let r = prim.reader(data);
+                let p: Vec<Vec3> = r
+                    .read_positions()
+                    .ok_or_else(|| Error::format("a skinned primitive has no POSITION"))?
+                    .map(Vec3::from)
+                    .collect();
+                let base = positions.len() as u32;
+                let j: Vec<[u16; 4]> = r
+                    .read_joints(0)
+                    .ok_or_else(|| Error::format("a skinned primitive has no JOINTS_0"))?
+                    .into_u16()
+                    .collect();
+                let w: Vec<[f32; 4]> = r
+                    .read_weights(0)
+                    .ok_or_else(|| Error::format("a skinned primitive has no WEIGHTS_0"))?
+                    .into_f32()
+                    .collect();
+                if j.len() != p.len() || w.len() != p.len() {
+                    return Err(Error::format("JOINTS_0/WEIGHTS_0 do not match POSITION"));
+                }
+                let n: Option<Vec<Vec3>> = r.read_normals().map(|it| it.map(Vec3::from).collect());
+                let idx: Vec<u32> = match r.read_indices() {
+                    Some(it) => it.into_u32().collect(),
+                    None => (0..p.len() as u32).collect(),
+                };
+                if !idx.len().is_multiple_of(3) {
+                    return Err(Error::format("indices are not a multiple of 3"));
+                }
+                if let Some(&bad) = idx.iter().find(|&&i| i as usize >= p.len()) {
+                    return Err(Error::format(format!("index {bad} is out of range")));
+                }
+                triangles.extend(
+                    idx.chunks_exact(3)
+                        .map(|c| [c[0] + base, c[1] + base, c[2] + base]),
+                );
+                normals.extend(n.unwrap_or_else(|| vec![Vec3::ZERO; p.len()]));
+                positions.extend(p);
+                vertex_joints.extend(j);
+                vertex_weights.extend(w);
+            }
+        }
+        if positions.is_empty() {
+            return Err(Error::format("no triangle primitive uses the skin"));
+        }
+        let mut normalized_weights = 0;
+        for (j, w) in vertex_joints.iter().zip(vertex_weights.iter_mut()) {
+            if j.iter().any(|&k| k as usize >= joints.len()) {
+                return Err(Error::format(format!(
+                    "a vertex names joint {} of a skin with {}",
+                    j.iter().max().unwrap(),
+                    joints.len()
+                )));
+            }
+            if w.iter().any(|x| !x.is_finite() || *x < 0.0) {
+                return Err(Error::format("a skin weight is negative or not finite"));
+            }
+            let sum: f32 = w.iter().sum();
+            if sum <= 0.0 {
+                return Err(Error::format("a vertex has skin weights summing to 0"));
+            }
+            if (sum - 1.0).abs() > 1e-3 {
+                normalized_weights += 1;
+            }
+            for x in w.iter_mut() {
+                *x /= sum;
+            }
+        }
+        let had_normals = normals.iter().all(|n| *n != Vec3::ZERO);
+        let (rest, _) =
+            Mesh::from_parts(positions, triangles, had_normals.then_some(normals), None)?;
+        let clips = doc
+            .animations()
+            .map(|a| read_clip(&a, &data, node_count))
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Character {
+            rest,
+            vertex_joints,
+            vertex_weights,
+            parents,
+            rest_locals,
+            joints,
+            inverse_bind,
+            clips,
+            normalized_weights,
+            order,
+        })
+    }
+
+    /// The index of the clip called `name`, or the list of names in the error.
+    pub fn clip_index(&self, name: &str) -> Result<usize> {
+        self.clips
+            .iter()
+            .position(|c| c.name == name)
+            .ok_or_else(|| {
+                let names: Vec<&str> = self.clips.iter().map(|c| c.name.as_str()).collect();
+                Error::parameter(format!("no clip '{name}' (clips: {})", names.join(", ")))
+            })
+    }
+
+    /// Every node's local transform in `clip` at time `t` (seconds from the clip's start).
+    pub fn locals_at(&self, clip: usize, t: f32) -> Vec<Trs> {
+        let mut locals = self.rest_locals.clone();
+        let c = &self.clips[clip];
+        let time = c.start + t;
+        for ch in &c.channels {
+            let v = sample(ch, time);
+            let l = &mut locals[ch.node];
+            match ch.path {
+                Path3::Translation => l.translation = v.truncate(),
+                Path3::Scale => l.scale = v.truncate(),
+                Path3::Rotation => l.rotation = Quat::from_vec4(v).normalize(),
+            }
+        }
+        locals
+    }
+
+    /// Global transforms of every node from local ones.
+    pub fn globals(&self, locals: &[Trs]) -> Vec<Mat4> {
+        let mut g = vec![Mat4::IDENTITY; locals.len()];
+        for &n in &self.order {
+            let m = locals[n].matrix();
+            g[n] = match self.parents[n] {
+                Some(p) => g[p] * m,
+                None => m,
+            };
+        }
+        g
+    }
+
+    /// Skinning matrices (`G(joint) · IBM`) of every joint.
+    pub fn skinning_matrices(&self, locals: &[Trs]) -> Vec<Mat4> {
+        let g = self.globals(locals);
+        self.joints
+            .iter()
+            .zip(&self.inverse_bind)
+            .map(|(&j, ibm)| g[j] * *ibm)
+            .collect()
+    }
+
+    /// The mesh posed by `locals`: linear blend skinning of positions and normals.
+    pub fn pose(&self, locals: &[Trs]) -> Mesh {
+        let m = self.skinning_matrices(locals);
+        let mut mesh = self.rest.clone();
+        for (i, (p, n)) in mesh
+            .positions
+            .iter_mut()
+            .zip(mesh.normals.iter_mut())
+            .enumerate()
+        {
+            let mut blend = Mat4::ZERO;
+            for (&j, &w) in self.vertex_joints[i].iter().zip(&self.vertex_weights[i]) {
+                if w > 0.0 {
+                    blend += m[j as usize] * w;
+                }
+            }
+            *p = blend.transform_point3(*p);
+            let normal_matrix = Mat3::from_mat4(blend).inverse().transpose();
+            *n = (normal_matrix * *n).normalize_or_zero();
+        }
+        mesh
+    }
+
+    /// Each joint's local rotation relative to its rest rotation (`R_rest⁻¹ · R`).
+    pub fn relative_rotations(&self, locals: &[Trs]) -> Vec<Quat> {
+        self.joints
+            .iter()
+            .map(|&j| self.rest_locals[j].rotation.inverse() * locals[j].rotation)
+            .collect()
+    }
+}
+
+/// Parents before children; an error for a cycle.
+fn topological_order(parents: &[Option<usize>]) -> Result<Vec<usize>> {
+    let n = parents.len();
+    let mut depth = vec![usize::MAX; n];
+    for start in 0..n {
+        let mut chain = Vec::new();
+        let mut k = start;
+        while depth[k] == usize::MAX {
+            chain.push(k);
+            if chain.len() > n {
+                return Err(Error::format("the node hierarchy has a cycle"));
+            }
+            match parents[k] {
+                Some(p) => k = p,
+                None => break,
+            }
+        }
+        let mut d = if depth[k] == usize::MAX {
+            0
+        } else {
+            depth[k] + 1
+        };
+        for &c in chain.iter().rev() {
+            if depth[c] == usize::MAX {
+                depth[c] = d;
+                d += 1;
+            }
+        }
+    }
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by_key(|&i| depth[i]);
+    Ok(order)
+}
+
+fn read_clip<'a>(
+    a: &gltf::Animation<'a>,
+    data: &(impl Fn(gltf::Buffer<'a>) -> Option<&'a [u8]> + Clone),
+    node_count: usize,
+) -> Result<Clip> {
+    use gltf::animation::util::ReadOutputs;
+    let mut channels = Vec::new();
+    let (mut start, mut end) = (f32::INFINITY, f32::NEG_INFINITY);
+    for ch in a.channels() {
+        let node = ch.target().node().index();
+        if node >= node_count {
+            return Err(Error::format("an animation targets a missing node"));
+        }
+        let interpolation = match ch.sampler().interpolation() {
+            gltf::animation::Interpolation::Linear => Interpolation::Linear,
+            gltf::animation::Interpolation::Step => Interpolation::Step,
+            gltf::animation::Interpolation::CubicSpline => Interpolation::CubicSpline,
+        };
+        let r = ch.reader(data.clone());
+        let times: Vec<f32> = r
+            .read_inputs()
+            .ok_or_else(|| Error::format("an animation channel has no key times"))?
+            .collect();
+        let (path, values): (Path3, Vec<Vec4>) = match r
+            .read_outputs()
+            .ok_or_else(|| Error::format("an animation channel has no values"))?
+        {
+            ReadOutputs::Translations(it) => (
+                Path3::Translation,
+                it.map(|v| Vec3::from(v).extend(0.0)).collect(),
+            ),
+            ReadOutputs::Scales(it) => (
+                Path3::Scale,
+                it.map(|v| Vec3::from(v).extend(0.0)).collect(),
+            ),
+            ReadOutputs::Rotations(it) => {
+                (Path3::Rotation, it.into_f32().map(Vec4::from).collect())
+            }
+            ReadOutputs::MorphTargetWeights(_) => continue,
+        };
+        let per_key = if interpolation == Interpolation::CubicSpline {
+            3
+        } else {
+            1
+        };
+        if times.is_empty() || values.len() != times.len() * per_key {
+            return Err(Error::format(
+                "an animation channel's key times and values do not match",
+            ));
+        }
+        if times.windows(2).any(|w| !(w[1] > w[0])) || times.iter().any(|t| !t.is_finite()) {
+            return Err(Error::format("animation key times must increase"));
+        }
+        if values.iter().any(|v| !v.is_finite()) {
+            return Err(Error::format("an animation value is not finite"));
+        }
+        start = start.min(times[0]);
+        end = end.max(*times.last().unwrap());
+        channels.push(Channel {
+            node,
+            path,
+            interpolation,
+            times,
+            values,
+        });
+    }
+    if channels.is_empty() {
+        start = 0.0;
+        end = 0.0;
+    }
+    Ok(Clip {
+        name: a
+            .name()
+            .map(str::to_string)
+            .unwrap_or_else(|| format!("animation{}", a.index())),
+        start,
+        end,
+        channels,
+    })
+}
+
+/// A channel's value at `time` (clamped to its keys).
+fn sample(ch: &Channel, time: f32) -> Vec4 {
+    let n = ch.times.len();
+    let cubic = ch.interpolation == Interpolation::CubicSpline;
+    let value = |k: usize| {
+        if cubic {
+            ch.values[3 * k + 1]
+        } else {
+            ch.values[k]
+        }
+    };
+    if time <= ch.times[0] || n == 1 {
+        return value(0);
+    }
+    if time >= ch.times[n - 1] {
+        return value(n - 1);
+    }
+    let k = ch.times.partition_point(|&t| t <= time) - 1;
+    let (t0, t1) = (ch.times[k], ch.times[k + 1]);
+    let dt = t1 - t0;
+    let u = (time - t0) / dt;
+    match ch.interpolation {
+        Interpolation::Step => value(k),
+        Interpolation::Linear => {
+            let (a, b) = (value(k), value(k + 1));
+            if ch.path == Path3::Rotation {
+                let (qa, qb) = (Quat::from_vec4(a), Quat::from_vec4(b));
+                Vec4::from(qa.slerp(qb, u))
+            } else {
+                a.lerp(b, u)
+            }
+        }
+        Interpolation::CubicSpline => {
+            // glTF's Hermite spline: tangents are per second, scaled by the key interval.
+            let p0 = ch.values[3 * k + 1];
+            let m0 = ch.values[3 * k + 2] * dt;
+            let p1 = ch.values[3 * (k + 1) + 1];
+            let m1 = ch.values[3 * (k + 1)] * dt;
+            let (u2, u3) = (u * u, u * u * u);
+            p0 * (2.0 * u3 - 3.0 * u2 + 1.0)
+                + m0 * (u3 - 2.0 * u2 + u)
+                + p1 * (-2.0 * u3 + 3.0 * u2)
+                + m1 * (u3 - u2)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn channel(interpolation: Interpolation, times: Vec<f32>, values: Vec<Vec4>) -> Channel {
+        Channel {
+            node: 0,
+            path: Path3::Translation,
+            interpolation,
+            times,
+            values,
+        }
+    }
+
+    #[test]
+    fn interpolation_modes() {
+        let v = |x: f32| Vec4::new(x, 0.0, 0.0, 0.0);
+        let lin = channel(Interpolation::Linear, vec![0.0, 1.0], vec![v(0.0), v(2.0)]);
+        assert_eq!(sample(&lin, 0.25).x, 0.5);
+        assert_eq!(sample(&lin, -1.0).x, 0.0);
+        assert_eq!(sample(&lin, 5.0).x, 2.0);
+        let step = channel(Interpolation::Step, vec![0.0, 1.0], vec![v(0.0), v(2.0)]);
+        assert_eq!(sample(&step, 0.99).x, 0.0);
+        // A cubic spline with zero tangents is smoothstep between the values; with tangents
+        // matching a line it is that line.
+        let flat = channel(
+            Interpolation::CubicSpline,
+            vec![0.0, 2.0],
+            vec![v(0.0), v(0.0), v(0.0), v(0.0), v(1.0), v(0.0)],
+        );
+        assert!((sample(&flat, 1.0).x - 0.5).abs() < 1e-6);
+        assert!((sample(&flat, 0.5).x - 0.15625).abs() < 1e-6);
+        let line = channel(
+            Interpolation::CubicSpline,
+            vec![0.0, 2.0],
+            vec![v(0.5), v(0.0), v(0.5), v(0.5), v(1.0), v(0.5)],
+        );
+        assert!((sample(&line, 0.5).x - 0.25).abs() < 1e-6);
+    }
+
+    #[test]
+    fn parents_come_first() {
+        let parents = vec![Some(2), None, Some(1), Some(0)];
+        let order = topological_order(&parents).unwrap();
+        let pos = |n: usize| order.iter().position(|&x| x == n).unwrap();
+        assert!(pos(1) < pos(2) && pos(2) < pos(0) && pos(0) < pos(3));
+        assert!(topological_order(&[Some(1), Some(0)]).is_err());
+    }
+}
