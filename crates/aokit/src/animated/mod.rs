@@ -206,6 +206,17 @@ const MODEL_MAGIC: &[u8; 8] = b"AOKITPOS";
 /// The model-file version this aokit reads and writes.
 pub const MODEL_VERSION: u32 = 1;
 
+impl std::fmt::Debug for ModelFile {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ModelFile")
+            .field("model", &self.model.name())
+            .field("encoding", &self.encoding)
+            .field("vertices", &self.vertices)
+            .field("poses", &self.poses.len())
+            .finish()
+    }
+}
+
 impl ModelFile {
     /// The file's bytes: magic, version (u32), model name, encoding, character fingerprint,
     /// vertex count, training poses, the model's body, and an FNV-1a checksum of all of it.
@@ -220,7 +231,7 @@ impl ModelFile {
         put_u32(&mut b, self.poses.len() as u32);
         for p in &self.poses {
             put_str(&mut b, &p.clip);
-            put_f32s(&mut b, &[p.time]);
+            b.extend_from_slice(&p.time.to_le_bytes());
         }
         self.model.write_body(&mut b);
         let sum = crate::occluder::fnv1a(&b);

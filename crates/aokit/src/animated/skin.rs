@@ -148,7 +148,6 @@ impl Character {
                 }
             })
             .collect();
-        let order = topological_order(&parents)?;
 
         // The skinned primitives, concatenated.
         let (mut positions, mut normals, mut triangles) = (Vec::new(), Vec::new(), Vec::new());
@@ -208,6 +207,48 @@ impl Character {
         if positions.is_empty() {
             return Err(Error::format("no triangle primitive uses the skin"));
         }
+        let had_normals = normals.iter().all(|n| *n != Vec3::ZERO);
+        let (rest, _) =
+            Mesh::from_parts(positions, triangles, had_normals.then_some(normals), None)?;
+        let clips = doc
+            .animations()
+            .map(|a| read_clip(&a, &data, node_count))
+            .collect::<Result<Vec<_>>>()?;
+        Character::from_parts(
+            rest,
+            vertex_joints,
+            vertex_weights,
+            parents,
+            rest_locals,
+            joints,
+            inverse_bind,
+            clips,
+        )
+    }
+
+    /// A character from its parts: checks joints and weights, normalizes the weights.
+    #[allow(clippy::too_many_arguments)]
+    pub fn from_parts(
+        rest: Mesh,
+        vertex_joints: Vec<[u16; 4]>,
+        mut vertex_weights: Vec<[f32; 4]>,
+        parents: Vec<Option<usize>>,
+        rest_locals: Vec<Trs>,
+        joints: Vec<usize>,
+        inverse_bind: Vec<Mat4>,
+        clips: Vec<Clip>,
+    ) -> Result<Character> {
+        let n = rest.vertex_count();
+        if vertex_joints.len() != n || vertex_weights.len() != n {
+            return Err(Error::format("skin attributes do not match the vertices"));
+        }
+        if parents.len() != rest_locals.len()
+            || joints.iter().any(|&j| j >= parents.len())
+            || inverse_bind.len() != joints.len()
+        {
+            return Err(Error::format("the skin's joints do not match the nodes"));
+        }
+        let order = topological_order(&parents)?;
         let mut normalized_weights = 0;
         for (j, w) in vertex_joints.iter().zip(vertex_weights.iter_mut()) {
             if j.iter().any(|&k| k as usize >= joints.len()) {
@@ -231,13 +272,6 @@ impl Character {
                 *x /= sum;
             }
         }
-        let had_normals = normals.iter().all(|n| *n != Vec3::ZERO);
-        let (rest, _) =
-            Mesh::from_parts(positions, triangles, had_normals.then_some(normals), None)?;
-        let clips = doc
-            .animations()
-            .map(|a| read_clip(&a, &data, node_count))
-            .collect::<Result<Vec<_>>>()?;
         Ok(Character {
             rest,
             vertex_joints,

@@ -1,0 +1,322 @@
+//! Animated characters: skinning against a hand-computed pose, the shipped glTF characters, the
+//! learned models on a two-bone tube whose bend occludes its inside, and model files.
+
+use aokit::animated::skin::{Character, Trs};
+use aokit::animated::{
+    model_entry, pose_features, reference_visibility, Encoding, ModelFile, PoseRef, PoseSet,
+};
+use aokit::mesh::Mesh;
+use aokit::method::Params;
+use glam::{Mat4, Quat, Vec3};
+use std::path::Path;
+
+const R: f32 = 0.15;
+
+/// A closed tube of radius R along x from 0 to 2 (capped), skinned to two joints: the first at
+/// the origin, the second at x = 1, blending over 0.9 < x < 1.1.
+fn tube() -> Character {
+    let (rings, segs) = (41u32, 16u32);
+    let mut positions = Vec::new();
+    for i in 0..rings {
+        let x = 2.0 * i as f32 / (rings - 1) as f32;
+        for s in 0..segs {
+            let a = std::f32::consts::TAU * s as f32 / segs as f32;
+            positions.push(Vec3::new(x, R * a.cos(), R * a.sin()));
+        }
+    }
+    let mut triangles = Vec::new();
+    for i in 0..rings - 1 {
+        for s in 0..segs {
+            let (a, b) = (i * segs + s, i * segs + (s + 1) % segs);
+            let (c, d) = (a + segs, b + segs);
+            triangles.push([a, b, c]);
+            triangles.push([b, d, c]);
+        }
+    }
+    // Caps: a centre vertex at each end.
+    let (c0, c1) = (positions.len() as u32, positions.len() as u32 + 1);
+    positions.push(Vec3::ZERO);
+    positions.push(Vec3::new(2.0, 0.0, 0.0));
+    let last = (rings - 1) * segs;
+    for s in 0..segs {
+        triangles.push([c0, (s + 1) % segs, s]);
+        triangles.push([c1, last + s, last + (s + 1) % segs]);
+    }
+    let (rest, _) = Mesh::from_parts(positions, triangles, None, None).unwrap();
+    let weights: Vec<[f32; 4]> = rest
+        .positions
+        .iter()
+        .map(|p| {
+            let w1 = ((p.x - 0.9) / 0.2).clamp(0.0, 1.0);
+            [1.0 - w1, w1, 0.0, 0.0]
+        })
+        .collect();
+    let identity = Trs {
+        translation: Vec3::ZERO,
+        rotation: Quat::IDENTITY,
+        scale: Vec3::ONE,
+    };
+    Character::from_parts(
+        rest.clone(),
+        vec![[0, 1, 0, 0]; rest.vertex_count()],
+        weights,
+        vec![None, Some(0)],
+        vec![
+            identity,
+            Trs {
+                translation: Vec3::X,
+                ..identity
+            },
+        ],
+        vec![0, 1],
+        vec![Mat4::IDENTITY, Mat4::from_translation(Vec3::NEG_X)],
+        Vec::new(),
+    )
+    .unwrap()
+}
+
+/// The tube bent by `deg` degrees towards +y at its joint.
+fn bent(c: &Character, deg: f32) -> Vec<Trs> {
+    let mut l = c.rest_locals.clone();
+    l[1].rotation = Quat::from_rotation_z(deg.to_radians());
+    l
+}
+
+#[test]
+fn skinning_matches_a_hand_computed_pose() {
+    let c = tube();
+    let theta = 50f32.to_radians();
+    let posed = c.pose(&bent(&c, 50.0));
+    for (i, p) in c.rest.positions.iter().enumerate() {
+        let want = if p.x <= 0.9 {
+            *p
+        } else if p.x >= 1.1 {
+            // (1, 0, 0) + R(θ)·(p − (1, 0, 0)).
+            Vec3::X + Quat::from_rotation_z(theta) * (*p - Vec3::X)
+        } else {
+            continue;
+        };
+        assert!(posed.positions[i].distance(want) < 1e-5, "vertex {i}");
+        assert!((posed.normals[i].length() - 1.0).abs() < 1e-4);
+    }
+    // A vertex at (1.5, R, 0): (1 + 0.5 cos θ − R sin θ, 0.5 sin θ + R cos θ, 0).
+    let i = c
+        .rest
+        .positions
+        .iter()
+        .position(|p| (p.x - 1.5).abs() < 1e-4 && (p.y - R).abs() < 1e-5)
+        .unwrap();
+    let want = Vec3::new(
+        1.0 + 0.5 * theta.cos() - R * theta.sin(),
+        0.5 * theta.sin() + R * theta.cos(),
+        0.0,
+    );
+    assert!(posed.positions[i].distance(want) < 1e-5);
+    // Halfway through the blend, the vertex is the average of both joints' placements.
+    let j = c
+        .rest
+        .positions
+        .iter()
+        .position(|p| (p.x - 1.0).abs() < 1e-4 && (p.y - R).abs() < 1e-5)
+        .unwrap();
+    let p = c.rest.positions[j];
+    let avg = (p + (Vec3::X + Quat::from_rotation_z(theta) * (p - Vec3::X))) * 0.5;
+    assert!(posed.positions[j].distance(avg) < 1e-5);
+}
+
+fn tube_set(c: &Character, angles: &[f32]) -> PoseSet {
+    let mut set = PoseSet {
+        poses: Vec::new(),
+        features: Vec::new(),
+        visibility: Vec::new(),
+    };
+    for &a in angles {
+        let l = bent(c, a);
+        set.poses.push(PoseRef {
+            clip: "bend".into(),
+            time: a,
+        });
+        set.features.push(pose_features(c, &l, Encoding::Matrix));
+        set.visibility
+            .push(reference_visibility(c, &l, 512, 3).unwrap());
+    }
+    set
+}
+
+/// AO inside the bend rises with the angle; both models reproduce unseen angles.
+#[test]
+fn models_reproduce_a_bending_tube_at_unseen_angles() {
+    let c = tube();
+    let train: Vec<f32> = (0..=12).map(|k| k as f32 * 10.0).collect();
+    let test = [15.0f32, 45.0, 75.0, 105.0];
+    let train_set = tube_set(&c, &train);
+    let test_set = tube_set(&c, &test);
+    // Vertices on the inside of the bend near the joint (+y side, 0.7 < x < 1.3).
+    let inside: Vec<usize> = c
+        .rest
+        .positions
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| p.y > 0.1 && (0.7..1.3).contains(&p.x))
+        .map(|(i, _)| i)
+        .collect();
+    let mean_inside = |v: &[f32]| inside.iter().map(|&i| v[i]).sum::<f32>() / inside.len() as f32;
+    let open: Vec<f32> = train_set
+        .visibility
+        .iter()
+        .map(|v| mean_inside(v))
+        .collect();
+    assert!(
+        open[0] > open[6] + 0.05 && open[6] > open[12] + 0.05,
+        "the inside darkens with the bend: {open:?}"
+    );
+    // Tolerances (RMSE over all vertices at each unseen angle): the inside's visibility falls
+    // from 0.95 to 0.36 between 45° and 105°, steeper than the linear model's a + b cos θ +
+    // c sin θ can follow (measured worst 0.058, at 75°); clustering the poses fits it better
+    // (worst 0.047).
+    for (name, params, tol) in [
+        ("linear", Params::new(), 0.08),
+        (
+            "clustered",
+            Params::new().with("clusters", 2).with("vertex_clusters", 8),
+            0.06,
+        ),
+    ] {
+        let model = (model_entry(name).unwrap().train)(&train_set, &params).unwrap();
+        let mut out = vec![0.0; c.rest.vertex_count()];
+        let mut predicted = Vec::new();
+        for (k, (x, truth)) in test_set
+            .features
+            .iter()
+            .zip(&test_set.visibility)
+            .enumerate()
+        {
+            model.evaluate_into(x, &mut out);
+            let rmse = (out
+                .iter()
+                .zip(truth)
+                .map(|(a, b)| ((a - b) as f64).powi(2))
+                .sum::<f64>()
+                / out.len() as f64)
+                .sqrt();
+            let (got, want) = (mean_inside(&out), mean_inside(truth));
+            assert!(
+                rmse < tol && (got - want).abs() < 0.05,
+                "{name} at {}°: RMSE {rmse:.4} (tolerance {tol}), inside {got:.4} vs {want:.4}",
+                test[k]
+            );
+            predicted.push(got);
+        }
+        assert!(
+            predicted.windows(2).all(|w| w[1] < w[0]),
+            "{name}: the inside must darken with the angle: {predicted:?}"
+        );
+    }
+}
+
+#[test]
+fn model_files_round_trip_and_bad_ones_are_refused() {
+    let c = tube();
+    let set = tube_set(&c, &[0.0, 30.0, 60.0, 90.0, 120.0]);
+    let dir = std::env::temp_dir().join(format!("aokit-animated-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for name in ["linear", "clustered"] {
+        let params = Params::new().with("clusters", 2).with("vertex_clusters", 4);
+        let params = if name == "linear" {
+            Params::new()
+        } else {
+            params
+        };
+        let model = (model_entry(name).unwrap().train)(&set, &params).unwrap();
+        let file = ModelFile {
+            model,
+            encoding: Encoding::Matrix,
+            character: aokit::occluder::fingerprint(&c.rest),
+            vertices: c.rest.vertex_count(),
+            poses: set.poses.clone(),
+        };
+        let path = dir.join(format!("{name}.aomodel"));
+        file.write(&path).unwrap();
+        let back = ModelFile::read(&path, Some(&c)).unwrap();
+        assert_eq!(back.model.name(), name);
+        assert_eq!(back.poses, set.poses);
+        let (mut a, mut b) = (vec![0.0; 700], vec![0.0; 700]);
+        let x = pose_features(&c, &bent(&c, 45.0), Encoding::Matrix);
+        file.model.evaluate_into(&x, &mut a);
+        back.model.evaluate_into(&x, &mut b);
+        assert_eq!(a, b, "{name}: the loaded model must evaluate identically");
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::write(&path, &bytes[..bytes.len() - 3]).unwrap();
+        let e = ModelFile::read(&path, Some(&c)).unwrap_err().to_string();
+        assert!(
+            e.contains(&format!("{name}.aomodel")) && e.contains("checksum"),
+            "{e}"
+        );
+        let mut v2 = bytes.clone();
+        v2[8] = 9;
+        std::fs::write(&path, &v2).unwrap();
+        let e = ModelFile::read(&path, None).unwrap_err().to_string();
+        assert!(e.contains("version 9"), "{e}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+fn asset(name: &str) -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../assets/animated")
+        .join(name)
+}
+
+#[test]
+fn shipped_characters_load_and_pose() {
+    let man = Character::load(&asset("CesiumMan.glb")).unwrap();
+    assert_eq!(man.rest.vertex_count(), 3273);
+    assert_eq!(man.joints.len(), 19);
+    assert_eq!(man.clips.len(), 1);
+    assert_eq!(man.normalized_weights, 0);
+    let a = man.pose(&man.locals_at(0, 0.5));
+    let b = man.pose(&man.locals_at(0, 1.0));
+    let moved = a
+        .positions
+        .iter()
+        .zip(&b.positions)
+        .filter(|(p, q)| p.distance(**q) > 0.01)
+        .count();
+    assert!(moved > 500, "walking moves the legs: {moved} vertices");
+    let (lo, hi) = a.bounds();
+    let size = hi - lo;
+    assert!(
+        size.max_element() > 1.0 && size.max_element() < 2.5,
+        "{size}"
+    );
+    assert!(a.normals.iter().all(|n| (n.length() - 1.0).abs() < 1e-3));
+
+    let fox = Character::load(&asset("Fox.glb")).unwrap();
+    let names: Vec<&str> = fox.clips.iter().map(|c| c.name.as_str()).collect();
+    assert_eq!(names, ["Survey", "Walk", "Run"]);
+    for (clip, d) in [(0, 3.417f32), (1, 0.708), (2, 1.158)] {
+        assert!((fox.clips[clip].duration() - d).abs() < 0.01);
+    }
+    assert!(fox
+        .clip_index("Jump")
+        .unwrap_err()
+        .message
+        .contains("Survey, Walk, Run"));
+    // The features: 9 per non-root joint and the constant.
+    let f = pose_features(&fox, &fox.locals_at(2, 0.3), Encoding::Matrix);
+    assert_eq!((f.len() - 1) % 9, 0);
+    assert_eq!(*f.last().unwrap(), 1.0);
+    let q = pose_features(&fox, &fox.locals_at(2, 0.3), Encoding::Quaternion);
+    assert_eq!((q.len() - 1) / 4, (f.len() - 1) / 9);
+    // Rest pose: every relative rotation is the identity.
+    let rest = pose_features(&fox, &fox.rest_locals, Encoding::Matrix);
+    for k in 0..(rest.len() - 1) / 9 {
+        let m = &rest[9 * k..9 * k + 9];
+        assert!((m[0] - 1.0).abs() < 1e-5 && (m[4] - 1.0).abs() < 1e-5 && m[1].abs() < 1e-5);
+    }
+    // A file that is not a character.
+    let e = Character::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/spot.obj"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("spot.obj"), "{e}");
+}
