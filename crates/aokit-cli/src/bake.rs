@@ -28,6 +28,14 @@ pub struct BakeArgs {
     /// extension); one method object sees every frame, so rigid occluders are precomputed once.
     #[arg(long)]
     pub frames: Option<u32>,
+    /// The input is a skinned glTF character: bake its pose in this clip at --time (seconds from
+    /// the clip's start), or --frames N poses over the clip, as the posed mesh with its AO.
+    #[arg(long)]
+    pub clip: Option<String>,
+    /// With --clip: the visibility from this trained pose model (`aokit train`) instead of
+    /// running --method on the posed mesh.
+    #[arg(long, requires = "clip")]
+    pub model: Option<PathBuf>,
     #[command(flatten)]
     pub texture: crate::texture::TextureArgs,
     #[command(flatten)]
@@ -64,6 +72,9 @@ pub fn run(a: BakeArgs) -> anyhow::Result<()> {
     a.texture.reject_without_texture()?;
     a.ao.setup_threads()?;
     let kind = output_kind(&a.output)?;
+    if a.clip.is_some() {
+        return bake_character(&a, kind);
+    }
     let params =
         a.ao.params_for(&a.method, &Params::parse_list(&a.params)?)?;
     let mut method = registry::create(&a.method, &params)?;
@@ -107,6 +118,80 @@ pub fn run(a: BakeArgs) -> anyhow::Result<()> {
             println!("{j}");
         }
         report(&a, &summary, &output);
+    }
+    Ok(())
+}
+
+/// `bake CHARACTER --clip NAME [--model MODEL]`: posed meshes with their visibility.
+fn bake_character(a: &BakeArgs, kind: OutputKind) -> anyhow::Result<()> {
+    let path = &a.input;
+    let c = crate::animated::load_character(path, a.ao.quiet)?;
+    let clip = c.clip_index(a.clip.as_deref().expect("checked by the caller"))?;
+    let model = a
+        .model
+        .as_deref()
+        .map(|m| aokit::animated::ModelFile::read(m, Some(&c)))
+        .transpose()?;
+    let mut method = match model {
+        Some(_) => None,
+        None => {
+            let params =
+                a.ao.params_for(&a.method, &Params::parse_list(&a.params)?)?;
+            Some(registry::create(&a.method, &params)?)
+        }
+    };
+    if !a.ao.time.is_finite() {
+        anyhow::bail!("--time must be a finite number of seconds");
+    }
+    let times = match a.frames {
+        Some(0) => anyhow::bail!("--frames must be at least 1"),
+        Some(n) => aokit::animated::clip_times(&c, clip, n, false),
+        None => vec![a.ao.time],
+    };
+    for (f, &t) in times.iter().enumerate() {
+        let output = match a.frames {
+            Some(_) => frame_path(&a.output, f),
+            None => a.output.clone(),
+        };
+        let locals = c.locals_at(clip, t);
+        let mesh = c.pose(&locals);
+        let timer = Instant::now();
+        let (visibility, name) = match (&model, method.as_mut()) {
+            (Some(m), _) => {
+                let x = aokit::animated::pose_features(&c, &locals, m.encoding);
+                let mut out = vec![0.0; mesh.vertex_count()];
+                m.model.evaluate_into(&x, &mut out);
+                (out, m.model.name().to_string())
+            }
+            (None, Some(method)) => {
+                let scene = aokit::scene::Scene::from_mesh(mesh.clone(), Default::default());
+                let (_, out, _) = compute(&scene, method.as_mut(), a.ao.quiet)?;
+                (out.visibility, method.info().name.to_string())
+            }
+            (None, None) => unreachable!("a model or a method"),
+        };
+        let seconds = timer.elapsed().as_secs_f64();
+        write_values(&output, kind, &mesh, &visibility, a.ao.quantity())?;
+        let mean = visibility.iter().map(|&v| v as f64).sum::<f64>() / visibility.len() as f64;
+        if a.json {
+            println!(
+                "{}",
+                serde_json::json!({
+                    "input": path.display().to_string(), "clip": c.clips[clip].name,
+                    "time": t, "output": output.display().to_string(), "by": name,
+                    "vertices": mesh.vertex_count(), "seconds": seconds, "mean_visibility": mean,
+                })
+            );
+        }
+        if !a.ao.quiet {
+            eprintln!(
+                "{}: clip {} at {t:.3} s, {} vertices by {name} in {seconds:.4} s; mean visibility {mean:.4}; wrote {}",
+                path.display(),
+                c.clips[clip].name,
+                mesh.vertex_count(),
+                output.display()
+            );
+        }
     }
     Ok(())
 }

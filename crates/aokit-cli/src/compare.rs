@@ -48,10 +48,64 @@ pub struct CompareArgs {
     /// (|error| from 0, black, to 0.25, pale yellow; colour bar below), into this folder.
     #[arg(long)]
     pub images: Option<PathBuf>,
+    /// Skinned character with pose models (`--methods reference,linear,clustered`): clips to
+    /// train on (default: all but --test-clip).
+    #[arg(long)]
+    pub train_clips: Option<String>,
+    /// Skinned character: a clip left out of training, judged as held-out poses.
+    #[arg(long)]
+    pub test_clip: Option<String>,
+    /// Skinned character: rays per vertex of the training poses' reference.
+    #[arg(long, default_value_t = 256)]
+    pub training_samples: u32,
+    /// Skinned character: pose features, matrix or quaternion.
+    #[arg(long, default_value = "matrix")]
+    pub features: String,
+    /// Skinned character: keep the training poses' reference AO in this file.
+    #[arg(long)]
+    pub cache: Option<PathBuf>,
     #[arg(long)]
     pub threads: Option<usize>,
     #[arg(long, short)]
     pub quiet: bool,
+}
+
+/// `compare CHARACTER --methods reference,linear,clustered`: pose models on held-out poses.
+fn run_pose_models(a: &CompareArgs, methods: &str) -> anyhow::Result<()> {
+    let mut rows = Vec::new();
+    for item in methods.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        let (name, rest) = item.split_once(':').unwrap_or((item, ""));
+        if !crate::animated::is_model(name) && name != "reference" {
+            anyhow::bail!(
+                "'{name}': a character comparison takes the reference and the pose models (linear, clustered)"
+            );
+        }
+        let params = aokit::method::Params::parse_list(&rest.replace(';', ","))?;
+        let label = if rest.is_empty() {
+            "default".to_string()
+        } else {
+            rest.to_string()
+        };
+        rows.push((name.to_string(), params, label));
+    }
+    let json = crate::animated::compare(crate::animated::HeldOut {
+        input: &a.input,
+        rows,
+        train_clips: a.train_clips.as_deref(),
+        test_clip: a.test_clip.as_deref(),
+        frames: a.frames.unwrap_or(30),
+        samples: a.training_samples,
+        reference_samples: a.reference_samples,
+        seed: a.seed,
+        encoding: aokit::animated::Encoding::parse(&a.features)?,
+        cache: a.cache.as_deref(),
+        quiet: a.quiet,
+    })?;
+    if let Some(path) = &a.json {
+        let text = serde_json::to_string_pretty(&json)?;
+        aokit::mesh::io::write_atomic(path, |w| w.write_all(text.as_bytes()))?;
+    }
+    Ok(())
 }
 
 /// Parses `reference:samples=16;seed=3,lightsphere@258x512,hemiraster` into rows.
@@ -189,6 +243,12 @@ pub fn run(a: CompareArgs) -> anyhow::Result<()> {
     }
     if a.view {
         crate::render::check_size(a.width, a.height)?;
+    }
+    if let Some(m) = &a.methods {
+        let names = m.split(',').map(|r| r.split([':', '@']).next().unwrap_or("").trim());
+        if names.clone().any(crate::animated::is_model) {
+            return run_pose_models(&a, m);
+        }
     }
     let kind = if a.view {
         ReceiverKind::Pixels

@@ -2,6 +2,7 @@
 //!
 //! Errors print one line naming the file and the problem and exit with code 2.
 
+mod animated;
 mod bake;
 mod bench;
 mod common;
@@ -39,6 +40,8 @@ enum Command {
     Compare(compare::CompareArgs),
     /// Per-vertex radiance with bounces of indirect light from the disc hierarchy (Bunnell).
     Indirect(indirect::IndirectArgs),
+    /// Train a pose → AO model (linear or clustered) on a skinned glTF character.
+    Train(animated::TrainArgs),
     /// Precompute one rigid occluder's AO field or proximity grid into a file.
     Precompute(precompute::PrecomputeArgs),
     /// List the registered methods and their parameters.
@@ -57,6 +60,7 @@ fn run() -> anyhow::Result<()> {
         Command::Compare(a) => compare::run(a),
         Command::Indirect(a) => indirect::run(a),
         Command::Precompute(a) => precompute::run(a),
+        Command::Train(a) => animated::train(a),
         Command::Methods => {
             for m in aokit::registry::methods() {
                 println!("{} — {}\n  {}", m.name, m.title, m.paper);
@@ -75,6 +79,16 @@ fn run() -> anyhow::Result<()> {
                     "  presets (* = compared by default): {}",
                     presets.join(", ")
                 );
+            }
+            for m in aokit::animated::MODELS {
+                println!("{} (pose model, `aokit train`) — {}", m.name, m.help);
+                let specs = match m.name {
+                    "linear" => aokit::animated::linear::PARAMS,
+                    _ => aokit::animated::clustered::PARAMS,
+                };
+                for p in specs {
+                    println!("  {}={}  {}", p.name, p.default, p.help);
+                }
             }
             Ok(())
         }

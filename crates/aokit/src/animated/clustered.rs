@@ -29,7 +29,7 @@
 //! stack: no allocation per frame.
 
 use super::linear::{ridge_pinv, shape};
-use super::{put_count, put_f32s, put_str, ByteReader, PoseModel, PoseSet};
+use super::{put_bytes, put_count, put_f32s, put_str, ByteReader, PoseModel, PoseSet};
 use crate::error::{Error, Result};
 use crate::method::{ParamSpec, Params};
 use crate::sampling::Rng;
@@ -39,7 +39,7 @@ use std::collections::BTreeMap;
 pub const PARAMS: &[ParamSpec] = &[
     ParamSpec {
         name: "clusters",
-        default: "4",
+        default: "16",
         help: "pose clusters (k-means)",
     },
     ParamSpec {
@@ -58,9 +58,14 @@ pub const PARAMS: &[ParamSpec] = &[
         help: "AO signals per vertex cluster (at most 16)",
     },
     ParamSpec {
+        name: "min_spread",
+        default: "0.1",
+        help: "keep PCA directions whose spread is at least this share of the first's",
+    },
+    ParamSpec {
         name: "ridge",
-        default: "1e-3",
-        help: "ridge term of the per-cluster linear maps",
+        default: "1e-2",
+        help: "ridge term of the per-cluster linear maps (on whitened PCA coordinates)",
     },
     ParamSpec {
         name: "seed",
@@ -93,10 +98,12 @@ pub struct ClusteredModel {
     pub vertex_clusters: usize,
     pub settings: BTreeMap<String, String>,
     pub clusters: Vec<PoseCluster>,
-    /// Per vertex: its cluster, mean, and `basis` weights.
+    /// Per vertex: its cluster, mean, and `basis` weights (as stored: 16-bit means, 8-bit
+    /// weights scaled per vertex cluster and signal by `scales`).
     pub vertex_cluster: Vec<u32>,
     pub mean: Vec<f32>,
     pub weights: Vec<f32>,
+    pub scales: Vec<f32>,
 }
 
 fn dist2(a: &[f32], b: &[f32]) -> f32 {
@@ -251,6 +258,10 @@ impl ClusteredModel {
             ));
         }
         let seed = p.get_u64("seed", PARAMS)?;
+        let min_spread = p.get_f32("min_spread", PARAMS)? as f64;
+        if !(0.0..1.0).contains(&min_spread) {
+            return Err(Error::parameter("min_spread must be in [0, 1)"));
+        }
         let a = DMatrix::from_fn(poses, vertices, |r, c| set.visibility[r][c] as f64);
 
         // Vertex clusters and their AO signals.
@@ -293,14 +304,25 @@ impl ClusteredModel {
             let x = DMatrix::from_fn(rows.len(), features, |r, f| {
                 (set.features[rows[r]][f] - centre[f]) as f64
             });
-            let d = components.min(rows.len().saturating_sub(1)).min(features);
-            let mut axes = vec![0f32; d * features];
+            // Directions that carry at least `min_spread` of the first one's spread, at most
+            // `components` and one fewer than the cluster's poses (so the fit stays
+            // overdetermined); each scaled to unit variance over the cluster, so that the ridge
+            // treats them alike and faint directions cannot carry huge coefficients.
+            let mut d = components.min(rows.len().saturating_sub(1)).min(features);
+            let mut axes = Vec::new();
             if d > 0 {
                 let svd = x.clone().svd(false, true);
                 let vt = svd.v_t.expect("computed");
-                for a in 0..d.min(vt.nrows()) {
+                let sv = &svd.singular_values;
+                let first = sv.iter().copied().fold(0.0, f64::max);
+                d = (0..d.min(vt.nrows()))
+                    .take_while(|&a| sv[a] > min_spread * first && sv[a] > 1e-9)
+                    .count();
+                let n = rows.len() as f64;
+                for a in 0..d {
+                    let scale = n.sqrt() / sv[a];
                     for f in 0..features {
-                        axes[a * features + f] = vt[(a, f)] as f32;
+                        axes.push((vt[(a, f)] * scale) as f32);
                     }
                 }
             }
@@ -344,6 +366,7 @@ impl ClusteredModel {
         let settings = [
             "clusters",
             "components",
+            "min_spread",
             "vertex_clusters",
             "basis",
             "ridge",
@@ -352,7 +375,7 @@ impl ClusteredModel {
         .iter()
         .map(|&n| (n.to_string(), p.get_str(n, PARAMS).to_string()))
         .collect();
-        Ok(ClusteredModel {
+        let mut model = ClusteredModel {
             features,
             vertices,
             basis,
@@ -362,7 +385,33 @@ impl ClusteredModel {
             vertex_cluster: vc.iter().map(|&c| c as u32).collect(),
             mean,
             weights,
-        })
+            scales: Vec::new(),
+        };
+        model.quantize();
+        Ok(model)
+    }
+
+    /// Rounds the per-vertex data to what the file stores: means to 16 bits over [0, 1],
+    /// weights to 8 bits signed with one scale per vertex cluster and signal.
+    fn quantize(&mut self) {
+        let b = self.basis;
+        self.scales = vec![0.0; self.vertex_clusters * b];
+        for v in 0..self.vertices {
+            let c = self.vertex_cluster[v] as usize;
+            for k in 0..b {
+                let s = &mut self.scales[c * b + k];
+                *s = s.max(self.weights[v * b + k].abs());
+            }
+        }
+        for v in 0..self.vertices {
+            self.mean[v] = (self.mean[v].clamp(0.0, 1.0) * 65535.0).round() / 65535.0;
+            let c = self.vertex_cluster[v] as usize;
+            for k in 0..b {
+                let s = self.scales[c * b + k];
+                let w = &mut self.weights[v * b + k];
+                *w = if s > 0.0 { (*w / s * 127.0).round() / 127.0 * s } else { 0.0 };
+            }
+        }
     }
 
     pub fn read_body(r: &mut ByteReader) -> Result<ClusteredModel> {
@@ -404,17 +453,35 @@ impl ClusteredModel {
                 maps,
             });
         }
-        let vertex_cluster: Vec<u32> = r.f32s()?.iter().map(|&c| c as u32).collect();
-        let mean = r.f32s()?;
-        let weights = r.f32s()?;
+        let scales = r.f32s()?;
+        let index = r.byte_run()?;
+        let means = r.byte_run()?;
+        let quantized = r.byte_run()?;
         if clusters.is_empty()
-            || vertex_cluster.len() != vertices
-            || vertex_cluster.iter().any(|&c| c as usize >= m)
-            || mean.len() != vertices
-            || weights.len() != vertices * basis
+            || scales.len() != m * basis
+            || index.len() != 2 * vertices
+            || means.len() != 2 * vertices
+            || quantized.len() != vertices * basis
         {
             return Err(bad());
         }
+        let vertex_cluster: Vec<u32> = index
+            .chunks_exact(2)
+            .map(|c| u16::from_le_bytes([c[0], c[1]]) as u32)
+            .collect();
+        if vertex_cluster.iter().any(|&c| c as usize >= m) {
+            return Err(bad());
+        }
+        let mean: Vec<f32> = means
+            .chunks_exact(2)
+            .map(|c| u16::from_le_bytes([c[0], c[1]]) as f32 / 65535.0)
+            .collect();
+        let weights: Vec<f32> = (0..vertices * basis)
+            .map(|i| {
+                let c = vertex_cluster[i / basis] as usize;
+                quantized[i] as i8 as f32 / 127.0 * scales[c * basis + i % basis]
+            })
+            .collect();
         Ok(ClusteredModel {
             features,
             vertices,
@@ -425,6 +492,7 @@ impl ClusteredModel {
             vertex_cluster,
             mean,
             weights,
+            scales,
         })
     }
 
@@ -504,8 +572,9 @@ impl PoseModel for ClusteredModel {
             .iter()
             .map(|c| c.centre.len() + c.axes.len() + 1 + c.maps.len())
             .sum();
-        // Vertex cluster indices as u16 would do; counted as stored (4 bytes) to stay honest.
-        4 * (per_cluster + self.vertex_cluster.len() + self.mean.len() + self.weights.len())
+        // As stored: f32 per-cluster data and scales, per vertex a u16 cluster index, a u16
+        // mean and one signed byte per signal.
+        4 * (per_cluster + self.scales.len()) + self.vertices * (4 + self.basis)
     }
 
     fn params(&self) -> BTreeMap<String, String> {
@@ -530,15 +599,27 @@ impl PoseModel for ClusteredModel {
             put_f32s(out, &[c.bandwidth]);
             put_f32s(out, &c.maps);
         }
-        put_f32s(
-            out,
-            &self
-                .vertex_cluster
-                .iter()
-                .map(|&c| c as f32)
-                .collect::<Vec<_>>(),
-        );
-        put_f32s(out, &self.mean);
-        put_f32s(out, &self.weights);
+        put_f32s(out, &self.scales);
+        let index: Vec<u8> = self
+            .vertex_cluster
+            .iter()
+            .flat_map(|&c| (c as u16).to_le_bytes())
+            .collect();
+        put_bytes(out, &index);
+        let means: Vec<u8> = self
+            .mean
+            .iter()
+            .flat_map(|&m| ((m.clamp(0.0, 1.0) * 65535.0).round() as u16).to_le_bytes())
+            .collect();
+        put_bytes(out, &means);
+        let b = self.basis;
+        let quantized: Vec<u8> = (0..self.vertices * b)
+            .map(|i| {
+                let s = self.scales[self.vertex_cluster[i / b] as usize * b + i % b];
+                let q = if s > 0.0 { (self.weights[i] / s * 127.0).round() } else { 0.0 };
+                q.clamp(-127.0, 127.0) as i8 as u8
+            })
+            .collect();
+        put_bytes(out, &quantized);
     }
 }

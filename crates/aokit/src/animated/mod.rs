@@ -7,8 +7,10 @@
 //! relative to its rest rotation, `R_rest⁻¹ · R`, encoded as the nine entries of the rotation
 //! matrix (linear in the rotation's effect on bone directions, and free of wrap-around) or as
 //! a unit quaternion with w ≥ 0 (four numbers, but double-covered rotations flip sign near
-//! 180°); then the constant 1 of §5.1.4. Root joints are left out: their rotation moves the
-//! whole character rigidly, which its self-occlusion ignores.
+//! 180°); then the constant 1 of §5.1.4. Joints whose subtree holds every weighted joint (the
+//! root, and a hip under a weightless root) are left out: their rotation moves the whole
+//! character rigidly, which its self-occlusion ignores, and would only give the models
+//! directions to extrapolate along.
 
 pub mod clustered;
 pub mod linear;
@@ -48,10 +50,30 @@ impl Encoding {
     }
 }
 
-/// The joints whose rotations are features: those with a parent among the skin's joints.
+/// The joints whose rotations are features: every skin joint except those whose subtree holds
+/// every joint that carries skin weight — rotating such a joint (a root, or a hip under a
+/// weightless root) moves the whole skinned mesh rigidly, which its self-occlusion ignores.
 pub fn feature_joints(c: &Character) -> Vec<usize> {
+    let weighted: Vec<usize> = (0..c.joints.len())
+        .filter(|&k| {
+            c.vertex_joints
+                .iter()
+                .zip(&c.vertex_weights)
+                .any(|(j, w)| j.iter().zip(w).any(|(&jj, &ww)| jj as usize == k && ww > 0.0))
+        })
+        .collect();
+    let below = |node: usize, top: usize| {
+        let mut n = Some(node);
+        while let Some(x) = n {
+            if x == top {
+                return true;
+            }
+            n = c.parents[x];
+        }
+        false
+    };
     (0..c.joints.len())
-        .filter(|&k| c.parents[c.joints[k]].is_some_and(|p| c.joints.contains(&p)))
+        .filter(|&k| !weighted.iter().all(|&w| below(c.joints[w], c.joints[k])))
         .collect()
 }
 
@@ -141,6 +163,129 @@ pub fn pose_set(
             .push(reference_visibility(c, &locals, samples, seed)?);
     }
     Ok(set)
+}
+
+const CACHE_MAGIC: &[u8; 8] = b"AOKITREF";
+/// The reference-cache version this aokit reads and writes.
+pub const CACHE_VERSION: u32 = 1;
+
+/// [`pose_set`] through a cache file: poses already in `cache` (same character, samples and
+/// seed) are read from it, the others computed, and the file rewritten with all of them. The
+/// cache: magic `AOKITREF`, version, the character's fingerprint, samples, seed, then per pose
+/// its clip, time and visibility, and an FNV-1a checksum.
+pub fn cached_pose_set(
+    c: &Character,
+    poses: &[PoseRef],
+    encoding: Encoding,
+    samples: u32,
+    seed: u64,
+    cache: Option<&Path>,
+) -> Result<PoseSet> {
+    let Some(path) = cache else {
+        return pose_set(c, poses, encoding, samples, seed);
+    };
+    let print = crate::occluder::fingerprint(&c.rest);
+    let mut known: Vec<(PoseRef, Vec<f32>)> = Vec::new();
+    if path.exists() {
+        let bytes = std::fs::read(path).map_err(|e| Error::io(path, &e))?;
+        known = read_cache(&bytes, print, samples, seed, c.rest.vertex_count())
+            .map_err(|e| e.with_path(path))?;
+    }
+    let mut set = PoseSet {
+        poses: poses.to_vec(),
+        features: Vec::new(),
+        visibility: Vec::new(),
+    };
+    let mut added = false;
+    for p in poses {
+        let locals = c.locals_at(c.clip_index(&p.clip)?, p.time);
+        set.features.push(pose_features(c, &locals, encoding));
+        let hit = known
+            .iter()
+            .find(|(k, _)| k.clip == p.clip && k.time.to_bits() == p.time.to_bits());
+        let v = match hit {
+            Some((_, v)) => v.clone(),
+            None => {
+                let v = reference_visibility(c, &locals, samples, seed)?;
+                known.push((p.clone(), v.clone()));
+                added = true;
+                v
+            }
+        };
+        set.visibility.push(v);
+    }
+    if added {
+        let mut b = Vec::new();
+        b.extend_from_slice(CACHE_MAGIC);
+        put_u32(&mut b, CACHE_VERSION);
+        b.extend_from_slice(&print.to_le_bytes());
+        put_u32(&mut b, samples);
+        b.extend_from_slice(&seed.to_le_bytes());
+        put_u32(&mut b, known.len() as u32);
+        for (p, v) in &known {
+            put_str(&mut b, &p.clip);
+            b.extend_from_slice(&p.time.to_le_bytes());
+            put_f32s(&mut b, v);
+        }
+        let sum = crate::occluder::fnv1a(&b);
+        b.extend_from_slice(&sum.to_le_bytes());
+        crate::mesh::io::write_atomic(path, |w| w.write_all(&b))?;
+    }
+    Ok(set)
+}
+
+fn read_cache(
+    bytes: &[u8],
+    print: u64,
+    samples: u32,
+    seed: u64,
+    vertices: usize,
+) -> Result<Vec<(PoseRef, Vec<f32>)>> {
+    if bytes.len() < 8 || &bytes[..8] != CACHE_MAGIC {
+        return Err(Error::format("not an aokit reference cache (no AOKITREF magic)"));
+    }
+    let mut r = ByteReader {
+        bytes,
+        at: 8,
+        end: bytes.len(),
+    };
+    let version = r.u32()?;
+    if version != CACHE_VERSION {
+        return Err(Error::format(format!(
+            "aokit reference cache version {version}; this aokit reads version {CACHE_VERSION}"
+        )));
+    }
+    if bytes.len() < 20 {
+        return Err(Error::format("file ends early (truncated)"));
+    }
+    r.end = bytes.len() - 8;
+    let sum = u64::from_le_bytes(bytes[r.end..].try_into().expect("8 bytes"));
+    if crate::occluder::fnv1a(&bytes[..r.end]) != sum {
+        return Err(Error::format(
+            "checksum mismatch (the file is truncated or damaged)",
+        ));
+    }
+    if r.u64()? != print {
+        return Err(Error::format("a reference cache of another character"));
+    }
+    let (s, sd) = (r.u32()?, r.u64()?);
+    if s != samples || sd != seed {
+        return Err(Error::format(format!(
+            "a reference cache of {s} samples and seed {sd}, not {samples} and {seed}: use another file"
+        )));
+    }
+    let n = r.count()?;
+    let mut out = Vec::new();
+    for _ in 0..n.min(1 << 20) {
+        let clip = r.string()?;
+        let time = r.f32()?;
+        let v = r.f32s()?;
+        if v.len() != vertices {
+            return Err(Error::format("a cached pose of the wrong size"));
+        }
+        out.push((PoseRef { clip, time }, v));
+    }
+    Ok(out)
 }
 
 /// A learned pose → per-vertex visibility model.
@@ -327,6 +472,12 @@ pub fn put_f32s(b: &mut Vec<u8>, v: &[f32]) {
     }
 }
 
+/// Appends a length-prefixed run of bytes.
+pub fn put_bytes(b: &mut Vec<u8>, v: &[u8]) {
+    put_u32(b, v.len() as u32);
+    b.extend_from_slice(v);
+}
+
 /// Appends a u32.
 pub fn put_count(b: &mut Vec<u8>, v: usize) {
     put_u32(b, v as u32);
@@ -363,6 +514,11 @@ impl<'a> ByteReader<'a> {
     pub fn string(&mut self) -> Result<String> {
         let n = self.count()?;
         String::from_utf8(self.take(n)?.to_vec()).map_err(|_| Error::format("bad string"))
+    }
+    /// A length-prefixed run of bytes.
+    pub fn byte_run(&mut self) -> Result<&'a [u8]> {
+        let n = self.count()?;
+        self.take(n)
     }
     /// A length-prefixed list of f32, all finite.
     pub fn f32s(&mut self) -> Result<Vec<f32>> {
