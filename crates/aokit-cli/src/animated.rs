@@ -179,8 +179,10 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
     let set = cached_pose_set(&c, &train, h.encoding, h.samples, h.seed, h.cache)?;
     let training_reference_s = t.elapsed().as_secs_f64();
     // Held-out poses and their reference.
-    let mut groups: Vec<(String, Vec<PoseRef>)> =
-        vec![("between training frames".into(), poses(&c, &train_clips, h.frames, true))];
+    let mut groups: Vec<(String, Vec<PoseRef>)> = vec![(
+        "between training frames".into(),
+        poses(&c, &train_clips, h.frames, true),
+    )];
     if let Some(k) = test_clip {
         groups.push((
             format!("clip {} (not trained on)", c.clips[k].name),
@@ -189,9 +191,7 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
     }
     let truth: Vec<PoseSet> = groups
         .iter()
-        .map(|(_, p)| {
-            aokit::animated::pose_set(&c, p, h.encoding, h.reference_samples, h.seed + 1)
-        })
+        .map(|(_, p)| aokit::animated::pose_set(&c, p, h.encoding, h.reference_samples, h.seed + 1))
         .collect::<aokit::Result<_>>()?;
     let stored = train.len() * c.rest.vertex_count() * 4;
     let mut rows_json = Vec::new();

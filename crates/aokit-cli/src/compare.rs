@@ -245,7 +245,9 @@ pub fn run(a: CompareArgs) -> anyhow::Result<()> {
         crate::render::check_size(a.width, a.height)?;
     }
     if let Some(m) = &a.methods {
-        let names = m.split(',').map(|r| r.split([':', '@']).next().unwrap_or("").trim());
+        let names = m
+            .split(',')
+            .map(|r| r.split([':', '@']).next().unwrap_or("").trim());
         if names.clone().any(crate::animated::is_model) {
             return run_pose_models(&a, m);
         }

@@ -928,3 +928,155 @@ fn precomputed_occluders_from_the_cli() {
     assert_eq!(r.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&r.stderr).contains("missing.obj"));
 }
+
+/// Skinned characters: train both pose models, bake poses with them and with the reference,
+/// compare on held-out poses, and refuse what does not fit.
+#[test]
+fn characters_train_bake_and_compare() {
+    let dir = tempfile::tempdir().unwrap();
+    let fox = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/animated/Fox.glb");
+    let fox = fox.to_str().unwrap();
+    let cache = p(&dir, "fox.cache");
+    for model in ["linear", "clustered"] {
+        let out = p(&dir, &format!("{model}.aomodel"));
+        let r = aokit(&[
+            "train",
+            model,
+            fox,
+            "--clips",
+            "Survey,Walk",
+            "--frames",
+            "12",
+            "--samples",
+            "64",
+            "--cache",
+            cache.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+        ]);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        let said = String::from_utf8_lossy(&r.stdout);
+        assert!(said.contains("of 24 poses (1728 vertices"), "{said}");
+        assert!(out.exists() && cache.exists());
+    }
+    // A model's bake of a sequence, and the reference's of one pose.
+    let seq = p(&dir, "run.ply");
+    let r = aokit(&[
+        "bake",
+        fox,
+        "--clip",
+        "Run",
+        "--frames",
+        "2",
+        "--model",
+        p(&dir, "clustered.aomodel").to_str().unwrap(),
+        "--json",
+        "-q",
+        "-o",
+        seq.to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(p(&dir, "run.000.ply").exists() && p(&dir, "run.001.ply").exists());
+    let j: serde_json::Value =
+        serde_json::from_str(String::from_utf8_lossy(&r.stdout).lines().next().unwrap()).unwrap();
+    assert_eq!(j["by"], "clustered");
+    let v = j["mean_visibility"].as_f64().unwrap();
+    assert!(v > 0.6 && v < 1.0, "{v}");
+    let r = aokit(&[
+        "bake",
+        fox,
+        "--clip",
+        "Walk",
+        "--time",
+        "0.3",
+        "--samples",
+        "32",
+        "-q",
+        "-o",
+        p(&dir, "walk.glb").to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    // The held-out comparison: between training frames and a clip left out.
+    let r = aokit(&[
+        "compare",
+        fox,
+        "--methods",
+        "reference:samples=32,linear,clustered:clusters=4",
+        "--train-clips",
+        "Survey,Walk",
+        "--test-clip",
+        "Run",
+        "--frames",
+        "12",
+        "--training-samples",
+        "64",
+        "--reference-samples",
+        "128",
+        "--cache",
+        cache.to_str().unwrap(),
+        "--json",
+        p(&dir, "held.json").to_str().unwrap(),
+        "-q",
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let table = String::from_utf8_lossy(&r.stdout);
+    assert!(table.contains("between training frames (22)"), "{table}");
+    assert!(table.contains("clip Run (not trained on) (12)"), "{table}");
+    let j: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(p(&dir, "held.json")).unwrap()).unwrap();
+    let rows = j["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 6);
+    for row in rows {
+        let rmse = row["rmse_mean"].as_f64().unwrap();
+        assert!(rmse.is_finite() && rmse > 0.0 && rmse < 0.5, "{row}");
+    }
+    // With 12 poses per clip, measured between training frames: linear 0.043, clustered (4
+    // clusters of 6 poses) 0.067; on the clip left out 0.22 and 0.19: in-distribution poses
+    // must come out better than the unseen clip's.
+    let rmse = |m: &str, held: &str| {
+        rows.iter()
+            .find(|r| r["method"] == m && r["held_out"].as_str().unwrap().starts_with(held))
+            .unwrap()["rmse_mean"]
+            .as_f64()
+            .unwrap()
+    };
+    assert!(rmse("linear", "between") < 0.07 && rmse("clustered", "between") < 0.1);
+    for m in ["linear", "clustered"] {
+        assert!(rmse(m, "between") < rmse(m, "clip Run"), "{m}");
+    }
+    assert!(rmse("reference", "between") < 0.04);
+    // A model of another character, and a clip that is not there.
+    let man = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/animated/CesiumMan.glb");
+    let r = aokit(&[
+        "bake",
+        man.to_str().unwrap(),
+        "--clip",
+        "animation0",
+        "--model",
+        p(&dir, "linear.aomodel").to_str().unwrap(),
+        "-o",
+        p(&dir, "x.ply").to_str().unwrap(),
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("trained on another character"));
+    assert!(!p(&dir, "x.ply").exists());
+    let r = aokit(&[
+        "bake",
+        fox,
+        "--clip",
+        "Jump",
+        "-o",
+        p(&dir, "y.ply").to_str().unwrap(),
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("Survey, Walk, Run"));
+    let r = aokit(&[
+        "train",
+        "linear",
+        &bunny(),
+        "-o",
+        p(&dir, "z").to_str().unwrap(),
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("not a skinned character"));
+}

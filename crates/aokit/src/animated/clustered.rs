@@ -409,7 +409,11 @@ impl ClusteredModel {
             for k in 0..b {
                 let s = self.scales[c * b + k];
                 let w = &mut self.weights[v * b + k];
-                *w = if s > 0.0 { (*w / s * 127.0).round() / 127.0 * s } else { 0.0 };
+                *w = if s > 0.0 {
+                    (*w / s * 127.0).round() / 127.0 * s
+                } else {
+                    0.0
+                };
             }
         }
     }
@@ -557,12 +561,12 @@ impl PoseModel for ClusteredModel {
                 }
             }
         }
-        for v in 0..self.vertices {
+        for (v, o) in out.iter_mut().enumerate().take(self.vertices) {
             let c = self.vertex_cluster[v] as usize;
             let sig = &s[c * b..(c + 1) * b];
             let wv = &self.weights[v * b..(v + 1) * b];
             let a = self.mean[v] + sig.iter().zip(wv).map(|(x, y)| x * y).sum::<f32>();
-            out[v] = a.clamp(0.0, 1.0);
+            *o = a.clamp(0.0, 1.0);
         }
     }
 
@@ -616,7 +620,11 @@ impl PoseModel for ClusteredModel {
         let quantized: Vec<u8> = (0..self.vertices * b)
             .map(|i| {
                 let s = self.scales[self.vertex_cluster[i / b] as usize * b + i % b];
-                let q = if s > 0.0 { (self.weights[i] / s * 127.0).round() } else { 0.0 };
+                let q = if s > 0.0 {
+                    (self.weights[i] / s * 127.0).round()
+                } else {
+                    0.0
+                };
                 q.clamp(-127.0, 127.0) as i8 as u8
             })
             .collect();

@@ -7,7 +7,9 @@
 //! relative to its rest rotation, `R_rest⁻¹ · R`, encoded as the nine entries of the rotation
 //! matrix (linear in the rotation's effect on bone directions, and free of wrap-around) or as
 //! a unit quaternion with w ≥ 0 (four numbers, but double-covered rotations flip sign near
-//! 180°); then the constant 1 of §5.1.4. Joints whose subtree holds every weighted joint (the
+//! 180°); or as Kirk & Arikan's handles (`handles`): each joint's position, in units of the
+//! character's size, and the direction of its local x axis, both in the frame of the joint
+//! that moves the whole mesh (six numbers per joint); then the constant 1 of §5.1.4. Joints whose subtree holds every weighted joint (the
 //! root, and a hip under a weightless root) are left out: their rotation moves the whole
 //! character rigidly, which its self-occlusion ignores, and would only give the models
 //! directions to extrapolate along.
@@ -29,6 +31,7 @@ use std::path::Path;
 pub enum Encoding {
     Matrix,
     Quaternion,
+    Handles,
 }
 
 impl Encoding {
@@ -36,8 +39,9 @@ impl Encoding {
         match s {
             "matrix" => Ok(Encoding::Matrix),
             "quaternion" => Ok(Encoding::Quaternion),
+            "handles" => Ok(Encoding::Handles),
             _ => Err(Error::parameter(format!(
-                "features '{s}' is not matrix or quaternion"
+                "features '{s}' is not matrix, quaternion or handles"
             ))),
         }
     }
@@ -46,48 +50,42 @@ impl Encoding {
         match self {
             Encoding::Matrix => "matrix",
             Encoding::Quaternion => "quaternion",
+            Encoding::Handles => "handles",
         }
     }
 }
 
-/// The joints whose rotations are features: every skin joint except those whose subtree holds
-/// every joint that carries skin weight — rotating such a joint (a root, or a hip under a
-/// weightless root) moves the whole skinned mesh rigidly, which its self-occlusion ignores.
-pub fn feature_joints(c: &Character) -> Vec<usize> {
-    let weighted: Vec<usize> = (0..c.joints.len())
-        .filter(|&k| {
-            c.vertex_joints
-                .iter()
-                .zip(&c.vertex_weights)
-                .any(|(j, w)| j.iter().zip(w).any(|(&jj, &ww)| jj as usize == k && ww > 0.0))
-        })
-        .collect();
-    let below = |node: usize, top: usize| {
-        let mut n = Some(node);
-        while let Some(x) = n {
-            if x == top {
-                return true;
-            }
-            n = c.parents[x];
-        }
-        false
-    };
-    (0..c.joints.len())
-        .filter(|&k| !weighted.iter().all(|&w| below(c.joints[w], c.joints[k])))
-        .collect()
-}
-
 /// Eq. 17's animation parameters of a pose, with the constant 1 last.
 pub fn pose_features(c: &Character, locals: &[Trs], encoding: Encoding) -> Vec<f32> {
-    let rel = c.relative_rotations(locals);
     let mut f = Vec::new();
-    for k in feature_joints(c) {
-        let q = rel[k];
-        match encoding {
-            Encoding::Matrix => f.extend(Mat3::from_quat(q).to_cols_array()),
-            Encoding::Quaternion => {
-                let q = if q.w < 0.0 { -q } else { q };
-                f.extend(q.to_array());
+    match encoding {
+        Encoding::Matrix | Encoding::Quaternion => {
+            let rel = c.relative_rotations(locals);
+            for &k in &c.feature_joints {
+                let q = rel[k];
+                if encoding == Encoding::Matrix {
+                    f.extend(Mat3::from_quat(q).to_cols_array());
+                } else {
+                    let q = if q.w < 0.0 { -q } else { q };
+                    f.extend(q.to_array());
+                }
+            }
+        }
+        Encoding::Handles => {
+            // Kirk & Arikan's handles: each joint's position and the direction of its local x
+            // axis, in the frame of the joint that moves the whole mesh (or the scene's).
+            let g = c.globals(locals);
+            let frame = c
+                .frame_joint
+                .map_or(glam::Mat4::IDENTITY, |k| g[c.joints[k]]);
+            let inv = frame.inverse();
+            let size = c.size.max(1e-6);
+            for &k in &c.feature_joints {
+                let m = inv * g[c.joints[k]];
+                let p = m.transform_point3(glam::Vec3::ZERO);
+                let x = m.transform_vector3(glam::Vec3::X).normalize_or_zero();
+                f.extend((p / size).to_array());
+                f.extend(x.to_array());
             }
         }
     }
@@ -242,7 +240,9 @@ fn read_cache(
     vertices: usize,
 ) -> Result<Vec<(PoseRef, Vec<f32>)>> {
     if bytes.len() < 8 || &bytes[..8] != CACHE_MAGIC {
-        return Err(Error::format("not an aokit reference cache (no AOKITREF magic)"));
+        return Err(Error::format(
+            "not an aokit reference cache (no AOKITREF magic)",
+        ));
     }
     let mut r = ByteReader {
         bytes,

@@ -97,11 +97,28 @@ pub struct Character {
     pub normalized_weights: usize,
     /// Parents before children: the order in which global transforms are computed.
     order: Vec<usize>,
+    /// The joints whose motion the pose features describe (see [`feature_joints`]).
+    pub feature_joints: Vec<usize>,
+    /// The deepest joint that moves the whole skinned mesh rigidly (its frame is the handles'
+    /// frame), if any.
+    pub frame_joint: Option<usize>,
+    /// The rest mesh's bounding radius.
+    pub size: f32,
 }
 
 impl Character {
     /// Loads a skinned character from a glTF file (`.glb` or `.gltf`).
     pub fn load(path: &Path) -> Result<Character> {
+        let gltf_ext = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .is_some_and(|e| e.eq_ignore_ascii_case("glb") || e.eq_ignore_ascii_case("gltf"));
+        if !gltf_ext {
+            return Err(Error::format(
+                "not a skinned character (a skinned character is a .glb or .gltf file)",
+            )
+            .with_path(path));
+        }
         let bytes = std::fs::read(path).map_err(|e| Error::io(path, &e))?;
         Self::from_bytes(&bytes, path.parent()).map_err(|e| e.with_path(path))
     }
@@ -272,7 +289,7 @@ impl Character {
                 *x /= sum;
             }
         }
-        Ok(Character {
+        let mut c = Character {
             rest,
             vertex_joints,
             vertex_weights,
@@ -283,7 +300,16 @@ impl Character {
             clips,
             normalized_weights,
             order,
-        })
+            feature_joints: Vec::new(),
+            frame_joint: None,
+            size: 0.0,
+        };
+        let (features, frame) = feature_joints(&c);
+        c.feature_joints = features;
+        c.frame_joint = frame;
+        let (lo, hi) = c.rest.bounds();
+        c.size = (hi - lo).length() * 0.5;
+        Ok(c)
     }
 
     /// The index of the clip called `name`, or the list of names in the error.
@@ -367,6 +393,51 @@ impl Character {
             .map(|&j| self.rest_locals[j].rotation.inverse() * locals[j].rotation)
             .collect()
     }
+}
+
+/// The joints whose motion is a pose feature — every skin joint except those whose subtree
+/// holds every joint that carries skin weight: rotating such a joint (a root, or a hip under a
+/// weightless root) moves the whole skinned mesh rigidly, which its self-occlusion ignores —
+/// and the deepest of those excluded joints.
+pub fn feature_joints(c: &Character) -> (Vec<usize>, Option<usize>) {
+    let mut weighted = vec![false; c.joints.len()];
+    for (j, w) in c.vertex_joints.iter().zip(&c.vertex_weights) {
+        for (&jj, &ww) in j.iter().zip(w) {
+            if ww > 0.0 {
+                weighted[jj as usize] = true;
+            }
+        }
+    }
+    let below = |node: usize, top: usize| {
+        let mut n = Some(node);
+        while let Some(x) = n {
+            if x == top {
+                return true;
+            }
+            n = c.parents[x];
+        }
+        false
+    };
+    let depth = |node: usize| {
+        let (mut d, mut n) = (0, c.parents[node]);
+        while let Some(x) = n {
+            d += 1;
+            n = c.parents[x];
+        }
+        d
+    };
+    let global: Vec<bool> = (0..c.joints.len())
+        .map(|k| {
+            (0..c.joints.len())
+                .filter(|&w| weighted[w])
+                .all(|w| below(c.joints[w], c.joints[k]))
+        })
+        .collect();
+    let features = (0..c.joints.len()).filter(|&k| !global[k]).collect();
+    let frame = (0..c.joints.len())
+        .filter(|&k| global[k])
+        .max_by_key(|&k| depth(c.joints[k]));
+    (features, frame)
 }
 
 /// Parents before children; an error for a cycle.
@@ -453,7 +524,7 @@ fn read_clip<'a>(
                 "an animation channel's key times and values do not match",
             ));
         }
-        if times.windows(2).any(|w| !(w[1] > w[0])) || times.iter().any(|t| !t.is_finite()) {
+        if times.iter().any(|t| !t.is_finite()) || times.windows(2).any(|w| w[1] <= w[0]) {
             return Err(Error::format("animation key times must increase"));
         }
         if values.iter().any(|v| !v.is_finite()) {
