@@ -65,9 +65,10 @@ pub struct TrainArgs {
     /// Training poses per clip, spread over it with both ends included.
     #[arg(long, default_value_t = 30)]
     pub frames: u32,
-    /// Pose features: matrix (rotation-matrix entries) or quaternion.
-    #[arg(long, default_value = "matrix")]
-    pub features: String,
+    /// Pose features: matrix (rotation-matrix entries), quaternion or handles (joint positions
+    /// and axes); default: the model's own (linear: matrix, clustered: handles).
+    #[arg(long)]
+    pub features: Option<String>,
     /// Rays per vertex of the training poses' reference AO.
     #[arg(long, default_value_t = 256)]
     pub samples: u32,
@@ -113,8 +114,11 @@ fn train_model(
 
 pub fn train(a: TrainArgs) -> anyhow::Result<()> {
     common::setup_threads(a.threads)?;
-    model_entry(&a.model)?;
-    let encoding = Encoding::parse(&a.features)?;
+    let entry = model_entry(&a.model)?;
+    let encoding = match &a.features {
+        Some(f) => Encoding::parse(f)?,
+        None => entry.default_features,
+    };
     let params = Params::parse_list(&a.params)?;
     if a.frames == 0 || a.samples == 0 {
         anyhow::bail!("--frames and --samples must be at least 1");
@@ -152,7 +156,8 @@ pub struct HeldOut<'a> {
     pub samples: u32,
     pub reference_samples: u32,
     pub seed: u64,
-    pub encoding: Encoding,
+    /// Features for every model row; `None`: each model's own (a row's `features=` wins).
+    pub encoding: Option<Encoding>,
     pub cache: Option<&'a Path>,
     pub quiet: bool,
 }
@@ -176,7 +181,7 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
     }
     let train = poses(&c, &train_clips, h.frames, false);
     let t = Instant::now();
-    let set = cached_pose_set(&c, &train, h.encoding, h.samples, h.seed, h.cache)?;
+    let set = cached_pose_set(&c, &train, Encoding::Matrix, h.samples, h.seed, h.cache)?;
     let training_reference_s = t.elapsed().as_secs_f64();
     // Held-out poses and their reference.
     let mut groups: Vec<(String, Vec<PoseRef>)> = vec![(
@@ -191,7 +196,7 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
     }
     let truth: Vec<PoseSet> = groups
         .iter()
-        .map(|(_, p)| aokit::animated::pose_set(&c, p, h.encoding, h.reference_samples, h.seed + 1))
+        .map(|(_, p)| aokit::animated::pose_set(&c, p, Encoding::Matrix, h.reference_samples, h.seed + 1))
         .collect::<aokit::Result<_>>()?;
     let stored = train.len() * c.rest.vertex_count() * 4;
     let mut rows_json = Vec::new();
@@ -209,7 +214,13 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
     for (name, params, label) in &h.rows {
         let (mut fit_s, mut bytes) = (0.0, 0usize);
         let model = if is_model(name) {
-            let (file, fit) = train_model(&c, &set, name, params, h.encoding)?;
+            let mut params = params.clone();
+            let encoding = match params.0.remove("features") {
+                Some(f) => Encoding::parse(&f)?,
+                None => h.encoding.unwrap_or(model_entry(name)?.default_features),
+            };
+            let set = aokit::animated::with_features(&c, &set, encoding)?;
+            let (file, fit) = train_model(&c, &set, name, &params, encoding)?;
             fit_s = fit;
             bytes = file.model.bytes();
             Some(file)
@@ -262,7 +273,12 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
                 "rmse_mean": mean(&|s| s.rmse), "rmse_worst": worst(&|s| s.rmse),
                 "max_mean": mean(&|s| s.max_abs), "max_worst": worst(&|s| s.max_abs),
                 "params": model.as_ref().map(|m| m.model.params()),
+                "features": model.as_ref().map(|m| m.encoding.name()),
             });
+            let label = match &model {
+                Some(m) => format!("{label} ({})", m.encoding.name()),
+                None => label.clone(),
+            };
             table.push_str(&format!(
                 "| {name} | {label} | {group} ({}) | {fit_s:.3} | {bytes} | {} | {:.4} | {:.4} | {:.4} | {:.3} | {:.3} |\n",
                 poses.len(),

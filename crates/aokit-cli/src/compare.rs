@@ -58,9 +58,10 @@ pub struct CompareArgs {
     /// Skinned character: rays per vertex of the training poses' reference.
     #[arg(long, default_value_t = 256)]
     pub training_samples: u32,
-    /// Skinned character: pose features, matrix or quaternion.
-    #[arg(long, default_value = "matrix")]
-    pub features: String,
+    /// Skinned character: pose features for every model row, matrix, quaternion or handles
+    /// (default: each model's own; a row's `features=` wins).
+    #[arg(long)]
+    pub features: Option<String>,
     /// Skinned character: keep the training poses' reference AO in this file.
     #[arg(long)]
     pub cache: Option<PathBuf>,
@@ -97,7 +98,11 @@ fn run_pose_models(a: &CompareArgs, methods: &str) -> anyhow::Result<()> {
         samples: a.training_samples,
         reference_samples: a.reference_samples,
         seed: a.seed,
-        encoding: aokit::animated::Encoding::parse(&a.features)?,
+        encoding: a
+            .features
+            .as_deref()
+            .map(aokit::animated::Encoding::parse)
+            .transpose()?,
         cache: a.cache.as_deref(),
         quiet: a.quiet,
     })?;

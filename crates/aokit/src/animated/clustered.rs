@@ -16,7 +16,10 @@
 //!   AO over the training poses, so a cluster holds vertices whose occlusion changes alike.
 //!   Per vertex cluster, the SVD of its vertices' mean-removed AO signals keeps `basis` signals;
 //!   each vertex stores its mean and `basis` weights. This is the compression: a vertex's AO in
-//!   any pose is its mean plus a few shared signals.
+//!   any pose is its mean plus a few shared signals. Stored: means at 16 bits, weights at 8
+//!   bits (one scale per vertex cluster and signal), cluster centres, PCA axes and maps at 16
+//!   bits over each array's range; the model evaluates the rounded values, as a loaded file
+//!   does.
 //! - **Per-cluster linear maps** (as Kontkanen & Aila's, per cluster): from a pose's PCA
 //!   coordinates and a constant to each vertex cluster's basis signals, by the ridge
 //!   pseudo-inverse of [`super::linear::ridge_pinv`].
@@ -29,7 +32,7 @@
 //! stack: no allocation per frame.
 
 use super::linear::{ridge_pinv, shape};
-use super::{put_bytes, put_count, put_f32s, put_str, ByteReader, PoseModel, PoseSet};
+use super::{put_bytes, put_count, put_f32s, put_q16, put_str, ByteReader, PoseModel, PoseSet};
 use crate::error::{Error, Result};
 use crate::method::{ParamSpec, Params};
 use crate::sampling::Rng;
@@ -394,6 +397,12 @@ impl ClusteredModel {
     /// Rounds the per-vertex data to what the file stores: means to 16 bits over [0, 1],
     /// weights to 8 bits signed with one scale per vertex cluster and signal.
     fn quantize(&mut self) {
+        // Per pose cluster, centre, axes and maps as 16-bit fixed point over each one's range.
+        for c in &mut self.clusters {
+            for v in [&mut c.centre, &mut c.axes, &mut c.maps] {
+                crate::occluder::quantize_in_place(v, 16);
+            }
+        }
         let b = self.basis;
         self.scales = vec![0.0; self.vertex_clusters * b];
         for v in 0..self.vertices {
@@ -437,10 +446,10 @@ impl ClusteredModel {
         let mut clusters = Vec::new();
         for _ in 0..n_clusters.min(4096) {
             let components = r.count()?;
-            let centre = r.f32s()?;
-            let axes = r.f32s()?;
+            let centre = r.q16s()?;
+            let axes = r.q16s()?;
             let bandwidth = r.f32s()?;
-            let maps = r.f32s()?;
+            let maps = r.q16s()?;
             if components > MAX_COMPONENTS
                 || centre.len() != features
                 || axes.len() != components * features
@@ -571,14 +580,15 @@ impl PoseModel for ClusteredModel {
     }
 
     fn bytes(&self) -> usize {
+        // As stored: per pose cluster 16-bit centre, axes and maps (each with an f32 range) and
+        // an f32 bandwidth; f32 scales; per vertex a u16 cluster index, a u16 mean and one
+        // signed byte per signal.
         let per_cluster: usize = self
             .clusters
             .iter()
-            .map(|c| c.centre.len() + c.axes.len() + 1 + c.maps.len())
+            .map(|c| 2 * (c.centre.len() + c.axes.len() + c.maps.len()) + 3 * 8 + 4)
             .sum();
-        // As stored: f32 per-cluster data and scales, per vertex a u16 cluster index, a u16
-        // mean and one signed byte per signal.
-        4 * (per_cluster + self.scales.len()) + self.vertices * (4 + self.basis)
+        per_cluster + 4 * self.scales.len() + self.vertices * (4 + self.basis)
     }
 
     fn params(&self) -> BTreeMap<String, String> {
@@ -598,10 +608,10 @@ impl PoseModel for ClusteredModel {
         put_count(out, self.clusters.len());
         for c in &self.clusters {
             put_count(out, c.components);
-            put_f32s(out, &c.centre);
-            put_f32s(out, &c.axes);
+            put_q16(out, &c.centre);
+            put_q16(out, &c.axes);
             put_f32s(out, &[c.bandwidth]);
-            put_f32s(out, &c.maps);
+            put_q16(out, &c.maps);
         }
         put_f32s(out, &self.scales);
         let index: Vec<u8> = self

@@ -93,6 +93,17 @@ pub fn pose_features(c: &Character, locals: &[Trs], encoding: Encoding) -> Vec<f
     f
 }
 
+/// The same poses with the features of another encoding (the reference AO is unchanged).
+pub fn with_features(c: &Character, set: &PoseSet, encoding: Encoding) -> Result<PoseSet> {
+    let mut out = set.clone();
+    out.features = set
+        .poses
+        .iter()
+        .map(|p| Ok(pose_features(c, &c.locals_at(c.clip_index(&p.clip)?, p.time), encoding)))
+        .collect::<Result<_>>()?;
+    Ok(out)
+}
+
 /// A pose of a clip: which clip, and when.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PoseRef {
@@ -306,6 +317,8 @@ pub trait PoseModel: Send + Sync {
 pub struct ModelEntry {
     pub name: &'static str,
     pub help: &'static str,
+    /// The pose features it uses unless told otherwise (its paper's).
+    pub default_features: Encoding,
     pub train: fn(&PoseSet, &Params) -> Result<Box<dyn PoseModel>>,
     pub read_body: fn(&mut ByteReader) -> Result<Box<dyn PoseModel>>,
 }
@@ -315,12 +328,14 @@ pub const MODELS: &[ModelEntry] = &[
     ModelEntry {
         name: "linear",
         help: "Kontkanen & Aila 2006: T = J⁺A, one dot product per vertex (ridge=1e-3)",
+        default_features: Encoding::Matrix,
         train: |s, p| Ok(Box::new(linear::LinearModel::train(s, p)?)),
         read_body: |r| Ok(Box::new(linear::LinearModel::read_body(r)?)),
     },
     ModelEntry {
         name: "clustered",
         help: "Kirk & Arikan 2007: pose clusters with PCA and per-cluster linear maps, vertex clusters, blended across clusters",
+        default_features: Encoding::Handles,
         train: |s, p| Ok(Box::new(clustered::ClusteredModel::train(s, p)?)),
         read_body: |r| Ok(Box::new(clustered::ClusteredModel::read_body(r)?)),
     },
@@ -478,6 +493,21 @@ pub fn put_bytes(b: &mut Vec<u8>, v: &[u8]) {
     b.extend_from_slice(v);
 }
 
+/// Appends a list of f32 as 16-bit fixed point over its range (count, min, max, values).
+pub fn put_q16(b: &mut Vec<u8>, v: &[f32]) {
+    let (lo, hi) = v
+        .iter()
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, z), &x| (a.min(x), z.max(x)));
+    let (lo, hi) = if lo.is_finite() { (lo, hi) } else { (0.0, 0.0) };
+    put_u32(b, v.len() as u32);
+    b.extend_from_slice(&lo.to_le_bytes());
+    b.extend_from_slice(&hi.to_le_bytes());
+    for &x in v {
+        let q = if hi > lo { ((x - lo) / (hi - lo) * 65535.0).round() } else { 0.0 };
+        b.extend_from_slice(&(q as u16).to_le_bytes());
+    }
+}
+
 /// Appends a u32.
 pub fn put_count(b: &mut Vec<u8>, v: usize) {
     put_u32(b, v as u32);
@@ -519,6 +549,19 @@ impl<'a> ByteReader<'a> {
     pub fn byte_run(&mut self) -> Result<&'a [u8]> {
         let n = self.count()?;
         self.take(n)
+    }
+    /// A list written by [`put_q16`].
+    pub fn q16s(&mut self) -> Result<Vec<f32>> {
+        let n = self.count()?;
+        let (lo, hi) = (self.f32()?, self.f32()?);
+        if !lo.is_finite() || !hi.is_finite() {
+            return Err(Error::format("a model range is not finite"));
+        }
+        let raw = self.take(n.checked_mul(2).ok_or_else(|| Error::format("bad length"))?)?;
+        Ok(raw
+            .chunks_exact(2)
+            .map(|c| lo + u16::from_le_bytes([c[0], c[1]]) as f32 / 65535.0 * (hi - lo))
+            .collect())
     }
     /// A length-prefixed list of f32, all finite.
     pub fn f32s(&mut self) -> Result<Vec<f32>> {

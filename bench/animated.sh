@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# Learned pose → AO models on the shipped characters: training time, model bytes against the
+# training poses' AO, per-frame evaluation, and errors on held-out poses (between training
+# frames; Fox's Run clip left out of training), for each pose-feature encoding.
+#   bash bench/animated.sh OUT_DIR
+set -euo pipefail
+out=${1:?usage: bench/animated.sh OUT_DIR}
+mkdir -p "$out"
+cargo build --release -q
+A=target/release/aokit
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+{
+  date -u +%Y-%m-%dT%H:%MZ
+  grep -m1 "model name" /proc/cpuinfo
+  echo "cores: $(nproc)"
+  $A --version
+} > "$out/machine.txt"
+# Rows: each model with its own features (linear: matrix, clustered: handles), then the other
+# encodings and a few parameters.
+rows="reference:samples=256,linear,linear:features=handles,linear:features=quaternion,linear:ridge=0.01,clustered,clustered:features=matrix,clustered:features=quaternion,clustered:basis=4,clustered:vertex_clusters=16;basis=8"
+# CesiumMan: one 2 s clip, 120 training poses, judged on the 119 midpoints between them.
+$A compare assets/animated/CesiumMan.glb --methods "$rows" --frames 120 \
+  --reference-samples 2048 --cache "$tmp/man.cache" --quiet \
+  --json "$out/cesiumman.json" > "$out/cesiumman.md"
+# Fox: trained on Survey and Walk (120 poses each), judged between their frames and on Run.
+$A compare assets/animated/Fox.glb --methods "$rows" --train-clips Survey,Walk --test-clip Run \
+  --frames 120 --reference-samples 2048 --cache "$tmp/fox.cache" --quiet \
+  --json "$out/fox.json" > "$out/fox.md"
+# Training from the command line (reference AO of the training poses included).
+for model in linear clustered; do
+  $A train "$model" assets/animated/CesiumMan.glb --frames 120 -o "$tmp/man.$model" --quiet >> "$out/train.txt"
+  $A train "$model" assets/animated/Fox.glb --clips Survey,Walk --frames 120 -o "$tmp/fox.$model" --quiet >> "$out/train.txt"
+done
+echo "wrote $out"
