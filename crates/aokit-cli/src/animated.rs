@@ -196,7 +196,9 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
     }
     let truth: Vec<PoseSet> = groups
         .iter()
-        .map(|(_, p)| aokit::animated::pose_set(&c, p, Encoding::Matrix, h.reference_samples, h.seed + 1))
+        .map(|(_, p)| {
+            aokit::animated::pose_set(&c, p, Encoding::Matrix, h.reference_samples, h.seed + 1)
+        })
         .collect::<aokit::Result<_>>()?;
     let stored = train.len() * c.rest.vertex_count() * 4;
     let mut rows_json = Vec::new();

@@ -99,7 +99,13 @@ pub fn with_features(c: &Character, set: &PoseSet, encoding: Encoding) -> Result
     out.features = set
         .poses
         .iter()
-        .map(|p| Ok(pose_features(c, &c.locals_at(c.clip_index(&p.clip)?, p.time), encoding)))
+        .map(|p| {
+            Ok(pose_features(
+                c,
+                &c.locals_at(c.clip_index(&p.clip)?, p.time),
+                encoding,
+            ))
+        })
         .collect::<Result<_>>()?;
     Ok(out)
 }
@@ -497,13 +503,19 @@ pub fn put_bytes(b: &mut Vec<u8>, v: &[u8]) {
 pub fn put_q16(b: &mut Vec<u8>, v: &[f32]) {
     let (lo, hi) = v
         .iter()
-        .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, z), &x| (a.min(x), z.max(x)));
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, z), &x| {
+            (a.min(x), z.max(x))
+        });
     let (lo, hi) = if lo.is_finite() { (lo, hi) } else { (0.0, 0.0) };
     put_u32(b, v.len() as u32);
     b.extend_from_slice(&lo.to_le_bytes());
     b.extend_from_slice(&hi.to_le_bytes());
     for &x in v {
-        let q = if hi > lo { ((x - lo) / (hi - lo) * 65535.0).round() } else { 0.0 };
+        let q = if hi > lo {
+            ((x - lo) / (hi - lo) * 65535.0).round()
+        } else {
+            0.0
+        };
         b.extend_from_slice(&(q as u16).to_le_bytes());
     }
 }
@@ -557,7 +569,10 @@ impl<'a> ByteReader<'a> {
         if !lo.is_finite() || !hi.is_finite() {
             return Err(Error::format("a model range is not finite"));
         }
-        let raw = self.take(n.checked_mul(2).ok_or_else(|| Error::format("bad length"))?)?;
+        let raw = self.take(
+            n.checked_mul(2)
+                .ok_or_else(|| Error::format("bad length"))?,
+        )?;
         Ok(raw
             .chunks_exact(2)
             .map(|c| lo + u16::from_le_bytes([c[0], c[1]]) as f32 / 65535.0 * (hi - lo))
