@@ -53,7 +53,7 @@ use crate::method::{
 use crate::raster::gbuffer::{self, edge_aware_denoise, screen_radius_default, GBuffer, View};
 use crate::sampling::{mix64, Rng};
 use crate::scene::Scene;
-use glam::{Vec2, Vec3};
+use glam::{Vec2, Vec3, Vec4};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::f32::consts::PI;
@@ -153,7 +153,10 @@ pub static INFO: MethodInfo = MethodInfo {
     inter_object: false,
 };
 
-/// Pixels out to this distance (a 5 × 5 block) are gathered exactly before sampling.
+/// Pixels out to this distance (a 5 × 5 block) are gathered exactly before sampling. A 3 × 3
+/// block would cut the 1280×720 high-frequency pass from about 70 to 50 ms over the G-buffer,
+/// but the ground beside a resting sphere's contact then errs by 0.20 instead of under 0.12
+/// (`tests/screen.rs`): the spheres of the pixels right beside a contact loom largest.
 const NEAR_PIXELS: i64 = 2;
 
 /// A proxy sphere.
@@ -277,8 +280,9 @@ impl ScreenAo {
         }
     }
 
-    /// High-frequency occlusion at pixel `i`.
-    fn high_frequency(&self, g: &GBuffer, view: &View, spheres: &[f32], i: usize) -> f32 {
+    /// High-frequency occlusion at pixel `i`; `spheres` holds every pixel's sphere (centre in
+    /// view space, radius; a radius of 0 for pixels that see nothing).
+    fn high_frequency(&self, g: &GBuffer, view: &View, spheres: &[Vec4], i: usize) -> f32 {
         let p = g.view_position[i];
         let n = g.view_normal[i];
         let (w, h) = (g.width as i64, g.height as i64);
@@ -286,14 +290,16 @@ impl ScreenAo {
         let r_px = self.radius / view.pixel_size(p.z);
         let r2 = self.radius * self.radius;
         let mut sum = 0.0;
+        // One 16-byte load per neighbour: its sphere's centre, tangent behind its pixel's
+        // surface (see the header), and radius.
         let mut gather = |j: usize| {
-            if j == i || !g.covered(j) {
+            let s = spheres[j];
+            if j == i || s.w == 0.0 {
                 return;
             }
-            // The sphere sits tangent behind its pixel's surface (see the header).
-            let to = g.view_position[j] - g.view_normal[j] * spheres[j] - p;
+            let to = s.truncate() - p;
             if to.length_squared() < r2 {
-                let a = self.sphere_occlusion(to, spheres[j], n);
+                let a = self.sphere_occlusion(to, s.w, n);
                 if a > 0.0 {
                     sum += self.term(a);
                 }
@@ -316,8 +322,9 @@ impl ScreenAo {
         // distance) with golden-angle turns, each weighted by the area it stands for.
         let near = NEAR_PIXELS.min(r_px.floor() as i64);
         for qy in (y - near).max(0)..=(y + near).min(h - 1) {
+            let row = (qy * w) as usize;
             for qx in (x - near).max(0)..=(x + near).min(w - 1) {
-                gather((qy * w + qx) as usize);
+                gather(row + qx as usize);
             }
         }
         let (lo, hi) = (near as f32 + 0.5, r_px);
@@ -328,25 +335,35 @@ impl ScreenAo {
         let (turn, jitter) = (rng.next_f32(), rng.next_f32());
         let log_span = (hi / lo).ln();
         let centre = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
+        // Radii lo·e^{u_k log_span} and angles 2π(turn + kφ), stepped by one multiplication
+        // and one rotation per sample rather than an exp and a sin/cos each.
+        let step = log_span / self.samples as f32;
+        let mut rho = lo * (jitter * step).exp();
+        let grow = step.exp();
+        let mut dir = Vec2::from_angle(2.0 * PI * turn);
+        let rotate = Vec2::from_angle(2.0 * PI * 0.618_034);
         let mut far = 0.0;
-        for k in 0..self.samples {
-            let u = (k as f32 + jitter) / self.samples as f32;
-            let rho = lo * (u * log_span).exp();
-            let angle = 2.0 * PI * (turn + k as f32 * 0.618_034);
-            let q = centre + Vec2::from_angle(angle) * rho;
+        for _ in 0..self.samples {
+            let q = centre + dir * rho;
             let (qx, qy) = (q.x.floor() as i64, q.y.floor() as i64);
+            let (r, d) = (rho, dir);
+            rho *= grow;
+            dir = rotate.rotate(d);
             if qx < 0 || qy < 0 || qx >= w || qy >= h {
                 continue;
             }
-            let j = (qy * w + qx) as usize;
-            if (qx - x).abs() <= near && (qy - y).abs() <= near || !g.covered(j) {
+            if (qx - x).abs() <= near && (qy - y).abs() <= near {
                 continue;
             }
-            let to = g.view_position[j] - g.view_normal[j] * spheres[j] - p;
+            let s = spheres[(qy * w + qx) as usize];
+            if s.w == 0.0 {
+                continue;
+            }
+            let to = s.truncate() - p;
             if to.length_squared() < r2 {
-                let a = self.sphere_occlusion(to, spheres[j], n);
+                let a = self.sphere_occlusion(to, s.w, n);
                 if a > 0.0 {
-                    far += self.term(a) * rho * rho;
+                    far += self.term(a) * r * r;
                 }
             }
         }
@@ -442,17 +459,19 @@ impl ScreenAo {
     /// Both parts on a G-buffer already rendered.
     pub fn evaluate_gbuffer(&self, g: &GBuffer, progress: Progress) -> AoOutput {
         let view = g.view();
-        // Each pixel's sphere radius: the disc of its footprint on the surface.
-        let spheres: Vec<f32> = (0..g.len())
+        // Each pixel's sphere: radius the disc of its footprint on the surface, centre tangent
+        // behind the surface; radius 0 where the pixel sees nothing.
+        let spheres: Vec<Vec4> = (0..g.len())
             .into_par_iter()
             .with_min_len(4096)
             .map(|i| {
                 if !g.covered(i) {
-                    return 0.0;
+                    return Vec4::ZERO;
                 }
                 let p = g.view_position[i];
                 let cos = g.view_normal[i].dot(-p.normalize()).abs().max(0.25);
-                view.pixel_size(p.z) * (1.0 / (2.0 * PI * cos)).sqrt()
+                let r = view.pixel_size(p.z) * (1.0 / (2.0 * PI * cos)).sqrt();
+                (p - g.view_normal[i] * r).extend(r)
             })
             .collect();
         let high: Vec<f32> = (0..g.len())
