@@ -18,7 +18,7 @@ trap 'rm -rf "$tmp"' EXIT
 } > "$out/machine.txt"
 # Rows: each model with its own features (linear: matrix, clustered: handles), then the other
 # encodings and a few parameters.
-rows="reference:samples=256,linear,linear:features=handles,linear:features=quaternion,linear:ridge=0.01,clustered,clustered:features=matrix,clustered:features=quaternion,clustered:basis=4,clustered:vertex_clusters=16;basis=8"
+rows="reference:samples=256,linear,linear:features=handles,linear:features=quaternion,linear:ridge=0.01,clustered,clustered:features=matrix,clustered:features=quaternion,clustered:clusters=8,clustered:clusters=16,clustered:basis=4,clustered:vertex_clusters=64;basis=8"
 # CesiumMan: one 2 s clip, 120 training poses, judged on the 119 midpoints between them.
 $A compare assets/animated/CesiumMan.glb --methods "$rows" --frames 120 \
   --reference-samples 2048 --cache "$tmp/man.cache" --quiet \

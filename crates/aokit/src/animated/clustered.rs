@@ -42,8 +42,8 @@ use std::collections::BTreeMap;
 pub const PARAMS: &[ParamSpec] = &[
     ParamSpec {
         name: "clusters",
-        default: "16",
-        help: "pose clusters (k-means)",
+        default: "24",
+        help: "pose clusters (k-means; 24 from the sweep on the shipped characters)",
     },
     ParamSpec {
         name: "components",
