@@ -320,3 +320,42 @@ fn shipped_characters_load_and_pose() {
         .to_string();
     assert!(e.contains("spot.obj"), "{e}");
 }
+
+/// Weights that do not sum to 1 are normalized and counted (the CLI says so once).
+#[test]
+fn unnormalized_weights_are_normalized_and_counted() {
+    let c = tube();
+    let mut weights = c.vertex_weights.clone();
+    weights[0] = [0.5, 0.25, 0.0, 0.0];
+    weights[1] = [2.0, 2.0, 0.0, 0.0];
+    let fixed = Character::from_parts(
+        c.rest.clone(),
+        c.vertex_joints.clone(),
+        weights,
+        c.parents.clone(),
+        c.rest_locals.clone(),
+        c.joints.clone(),
+        c.inverse_bind.clone(),
+        Vec::new(),
+    )
+    .unwrap();
+    assert_eq!(fixed.normalized_weights, 2);
+    assert_eq!(fixed.vertex_weights[0], [2.0 / 3.0, 1.0 / 3.0, 0.0, 0.0]);
+    assert_eq!(fixed.vertex_weights[1], [0.5, 0.5, 0.0, 0.0]);
+    assert_eq!(c.normalized_weights, 0);
+    // Zero or negative weights are refused.
+    let mut bad = c.vertex_weights.clone();
+    bad[0] = [0.0; 4];
+    let e = Character::from_parts(
+        c.rest.clone(),
+        c.vertex_joints.clone(),
+        bad,
+        c.parents.clone(),
+        c.rest_locals.clone(),
+        c.joints.clone(),
+        c.inverse_bind.clone(),
+        Vec::new(),
+    )
+    .unwrap_err();
+    assert!(e.message.contains("summing to 0"), "{}", e.message);
+}
