@@ -3,24 +3,10 @@
 
 use aokit::animated::{model_entry, PoseRef, PoseSet};
 use aokit::method::Params;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-struct Counting;
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
+mod counting;
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: counting::Counting = counting::Counting;
 
 #[test]
 fn evaluation_allocates_nothing() {
@@ -59,11 +45,11 @@ fn evaluation_allocates_nothing() {
         let mut out = vec![0.0f32; vertices];
         let x = set.features[3].clone();
         model.evaluate_into(&x, &mut out);
-        let before = ALLOCATIONS.load(Ordering::Relaxed);
+        let before = counting::allocations();
         for _ in 0..10 {
             model.evaluate_into(&x, &mut out);
         }
-        let during = ALLOCATIONS.load(Ordering::Relaxed) - before;
+        let during = counting::allocations() - before;
         assert_eq!(during, 0, "{name}: {during} allocations in 10 evaluations");
         // And it reproduces a training pose closely.
         let rmse = (out

@@ -4,24 +4,10 @@
 //! so a count across threads would be flaky.)
 
 use aokit::methods::discs::{DiscSettings, DiscSolver};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-struct Counting;
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
+mod counting;
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: counting::Counting = counting::Counting;
 
 #[test]
 fn frames_allocate_nothing() {
@@ -35,7 +21,7 @@ fn frames_allocate_nothing() {
         let mut solver = DiscSolver::new(&mesh.positions, &mesh.triangles, DiscSettings::default());
         let mut moved = mesh.positions.clone();
         solver.solve(); // warm up the pool's worker
-        let before = ALLOCATIONS.load(Ordering::Relaxed);
+        let before = counting::allocations();
         for frame in 0..5 {
             for (m, p) in moved.iter_mut().zip(&mesh.positions) {
                 *m = *p * (1.0 + 0.05 * (frame as f32 + p.y).sin());
@@ -43,7 +29,7 @@ fn frames_allocate_nothing() {
             solver.update(&moved);
             solver.solve();
         }
-        let during = ALLOCATIONS.load(Ordering::Relaxed) - before;
+        let during = counting::allocations() - before;
         assert_eq!(
             during, 0,
             "{threads} thread(s): {during} allocations in 5 frames"
