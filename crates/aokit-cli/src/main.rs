@@ -82,11 +82,7 @@ fn run() -> anyhow::Result<()> {
             }
             for m in aokit::animated::MODELS {
                 println!("{} (pose model, `aokit train`) — {}", m.name, m.help);
-                let specs = match m.name {
-                    "linear" => aokit::animated::linear::PARAMS,
-                    _ => aokit::animated::clustered::PARAMS,
-                };
-                for p in specs {
+                for p in m.params {
                     println!("  {}={}  {}", p.name, p.default, p.help);
                 }
             }

@@ -325,6 +325,7 @@ pub struct ModelEntry {
     pub help: &'static str,
     /// The pose features it uses unless told otherwise (its paper's).
     pub default_features: Encoding,
+    pub params: &'static [crate::method::ParamSpec],
     pub train: fn(&PoseSet, &Params) -> Result<Box<dyn PoseModel>>,
     pub read_body: fn(&mut ByteReader) -> Result<Box<dyn PoseModel>>,
 }
@@ -335,6 +336,7 @@ pub const MODELS: &[ModelEntry] = &[
         name: "linear",
         help: "Kontkanen & Aila 2006: T = J⁺A, one dot product per vertex (ridge=1e-3)",
         default_features: Encoding::Matrix,
+        params: linear::PARAMS,
         train: |s, p| Ok(Box::new(linear::LinearModel::train(s, p)?)),
         read_body: |r| Ok(Box::new(linear::LinearModel::read_body(r)?)),
     },
@@ -342,6 +344,7 @@ pub const MODELS: &[ModelEntry] = &[
         name: "clustered",
         help: "Kirk & Arikan 2007: pose clusters with PCA and per-cluster linear maps, vertex clusters, blended across clusters",
         default_features: Encoding::Handles,
+        params: clustered::PARAMS,
         train: |s, p| Ok(Box::new(clustered::ClusteredModel::train(s, p)?)),
         read_body: |r| Ok(Box::new(clustered::ClusteredModel::read_body(r)?)),
     },
