@@ -26,14 +26,14 @@ pub fn load_character(path: &Path, quiet: bool) -> anyhow::Result<Character> {
 }
 
 /// The clips named in `list` (comma-separated), or all of them.
-fn clips(c: &Character, list: Option<&str>) -> anyhow::Result<Vec<usize>> {
+fn clips(c: &Character, path: &Path, list: Option<&str>) -> anyhow::Result<Vec<usize>> {
     match list {
         None => Ok((0..c.clips.len()).collect()),
         Some(s) => s
             .split(',')
             .map(str::trim)
             .filter(|s| !s.is_empty())
-            .map(|n| Ok(c.clip_index(n)?))
+            .map(|n| Ok(c.clip_index(n).map_err(|e| e.with_path(path))?))
             .collect(),
     }
 }
@@ -124,7 +124,7 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
         anyhow::bail!("--frames and --samples must be at least 1");
     }
     let c = load_character(&a.input, a.quiet)?;
-    let clips = clips(&c, a.clips.as_deref())?;
+    let clips = clips(&c, &a.input, a.clips.as_deref())?;
     let poses = poses(&c, &clips, a.frames, false);
     let t = Instant::now();
     let set = cached_pose_set(&c, &poses, encoding, a.samples, a.seed, a.cache.as_deref())?;
@@ -171,8 +171,11 @@ pub fn is_model(name: &str) -> bool {
 /// for scale, on held-out poses: midpoints between training frames, and a clip left out.
 pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
     let c = load_character(h.input, h.quiet)?;
-    let test_clip = h.test_clip.map(|n| c.clip_index(n)).transpose()?;
-    let mut train_clips = clips(&c, h.train_clips)?;
+    let test_clip = h
+        .test_clip
+        .map(|n| c.clip_index(n).map_err(|e| e.with_path(h.input)))
+        .transpose()?;
+    let mut train_clips = clips(&c, h.input, h.train_clips)?;
     if h.train_clips.is_none() {
         train_clips.retain(|&k| Some(k) != test_clip);
     }

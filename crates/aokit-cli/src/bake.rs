@@ -126,7 +126,9 @@ pub fn run(a: BakeArgs) -> anyhow::Result<()> {
 fn bake_character(a: &BakeArgs, kind: OutputKind) -> anyhow::Result<()> {
     let path = &a.input;
     let c = crate::animated::load_character(path, a.ao.quiet)?;
-    let clip = c.clip_index(a.clip.as_deref().expect("checked by the caller"))?;
+    let clip = c
+        .clip_index(a.clip.as_deref().expect("checked by the caller"))
+        .map_err(|e| e.with_path(path))?;
     let model = a
         .model
         .as_deref()
