@@ -474,27 +474,20 @@ impl ScreenAo {
                 (p - g.view_normal[i] * r).extend(r)
             })
             .collect();
-        let high: Vec<f32> = (0..g.len())
+        // The low-frequency part first (when there is one), so that the high-frequency pass
+        // writes the combined visibility straight into the output: one full-frame buffer fewer
+        // to allocate and fault in per frame.
+        let low = (!self.proxies.is_empty()).then(|| self.low_frequency(g, &view));
+        let mut visibility: Vec<f32> = (0..g.len())
             .into_par_iter()
             .with_min_len(1024)
             .map(|i| {
-                if g.covered(i) {
+                let a = if g.covered(i) {
                     self.high_frequency(g, &view, &spheres, i)
                 } else {
                     0.0
-                }
-            })
-            .collect();
-        let low = if self.proxies.is_empty() {
-            vec![0.0; g.len()]
-        } else {
-            self.low_frequency(g, &view)
-        };
-        progress(g.len() as u64);
-        let mut visibility: Vec<f32> = high
-            .iter()
-            .zip(&low)
-            .map(|(&a, &b)| {
+                };
+                let b = low.as_ref().map_or(0.0, |l| l[i]);
                 let v = if self.clamp {
                     1.0 - (a + b).min(1.0)
                 } else {
@@ -503,6 +496,7 @@ impl ScreenAo {
                 v.clamp(0.0, 1.0)
             })
             .collect();
+        progress(g.len() as u64);
         if self.denoise > 0 {
             visibility = edge_aware_denoise(g, &visibility, self.denoise);
         }
