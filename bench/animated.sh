@@ -8,13 +8,12 @@ out=${1:?usage: bench/animated.sh OUT_DIR}
 mkdir -p "$out"
 cargo build --release -q
 A=target/release/aokit
+# shellcheck source=bench/machine.sh
+source "$(dirname "$0")/machine.sh"
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 {
-  date -u +%Y-%m-%dT%H:%MZ
-  grep -m1 "model name" /proc/cpuinfo
-  echo "cores: $(nproc)"
-  $A --version
+  machine_info "$A"
 } > "$out/machine.txt"
 # Rows: each model with its own features (linear: matrix, clustered: handles), then the other
 # encodings and a few parameters.

@@ -11,6 +11,8 @@ mesh=assets/stanford-bunny.obj
 mkdir -p "$out"
 cargo build --release -q
 A=target/release/aokit
+# shellcheck source=bench/machine.sh
+source "$(dirname "$0")/machine.sh"
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 pip download -q --no-deps PyQt5-Qt5==5.15.2 -d "$tmp/qt"
@@ -22,10 +24,7 @@ meshlab() {
     python3 bench/meshlab_peer.py "$@"
 }
 {
-  date -u +%Y-%m-%dT%H:%MZ
-  grep -m1 "model name" /proc/cpuinfo
-  echo "cores: $(nproc)"
-  $A --version
+  machine_info "$A"
   python3 -c "import importlib.metadata as m; print('pymeshlab', m.version('pymeshlab'))"
 } > "$out/machine.txt"
 $A bake $mesh --samples 2048 -o "$tmp/ref.ply" --quiet

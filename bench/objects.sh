@@ -8,14 +8,13 @@ out=${1:?usage: bench/objects.sh OUT_DIR}
 mkdir -p "$out"
 cargo build --release -q
 A=target/release/aokit
+# shellcheck source=bench/machine.sh
+source "$(dirname "$0")/machine.sh"
 scene=assets/scenes/contact.json
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 {
-  date -u +%Y-%m-%dT%H:%MZ
-  grep -m1 "model name" /proc/cpuinfo
-  echo "cores: $(nproc)"
-  $A --version
+  machine_info "$A"
 } > "$out/machine.txt"
 # Precompute per occluder, three runs each (the bunny: 35,947 vertices; spot: 2,930).
 : > "$out/precompute.txt"

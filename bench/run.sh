@@ -7,13 +7,12 @@ mesh=${2:-assets/stanford-bunny.obj}
 mkdir -p "$out"
 cargo build --release -q
 A=target/release/aokit
+# shellcheck source=bench/machine.sh
+source "$(dirname "$0")/machine.sh"
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 {
-  date -u +%Y-%m-%dT%H:%MZ
-  grep -m1 "model name" /proc/cpuinfo
-  echo "cores: $(nproc)"
-  $A --version
+  machine_info "$A"
   python3 -c "import importlib.metadata as m; print('embreex', m.version('embreex'), 'numpy', m.version('numpy'))"
 } > "$out/machine.txt"
 $A bench rays "$mesh" -o "$tmp/rays_inf.bin" > /dev/null

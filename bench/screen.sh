@@ -8,15 +8,14 @@ out=${1:?usage: bench/screen.sh OUT_DIR}
 mkdir -p "$out"
 cargo build --release -q
 A=target/release/aokit
+# shellcheck source=bench/machine.sh
+source "$(dirname "$0")/machine.sh"
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 $A demo -o "$tmp/demo" --quiet
 scene="$tmp/demo/demo.glb"
 {
-  date -u +%Y-%m-%dT%H:%MZ
-  grep -m1 "model name" /proc/cpuinfo
-  echo "cores: $(nproc)"
-  $A --version
+  machine_info "$A"
 } > "$out/machine.txt"
 $A bench screen "$scene" --width 1280 --height 720 --repeat 11 \
   --methods "gtao@low,gtao@medium,gtao@high,screen@hf16,screen@hf32,screen,screen:samples=1;spheres=0,screen:samples=1" > "$out/times_1280x720.jsonl"
