@@ -22,6 +22,7 @@
 //! ```
 
 pub mod animated;
+pub mod binfile;
 pub mod cap;
 pub mod environment;
 pub mod error;

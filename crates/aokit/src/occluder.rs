@@ -20,6 +20,7 @@
 //! wrong magic, version or kind, a short file and a checksum mismatch are each refused with a
 //! one-line error naming the file.
 
+use crate::binfile::{self, fnv1a, fnv1a_extend};
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::method::{AoOutput, Receivers};
@@ -203,31 +204,21 @@ impl<T: Send + Sync> RigidOccluders<T> {
     }
 }
 
-/// A 64-bit FNV-1a hash.
-pub fn fnv1a(bytes: &[u8]) -> u64 {
-    let mut h = 0xcbf2_9ce4_8422_2325u64;
-    for &b in bytes {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    h
-}
-
 /// Identifies a mesh's geometry (positions and triangles), so that precomputed data is never
 /// applied to a mesh it was not built for.
 pub fn fingerprint(mesh: &Mesh) -> u64 {
-    let mut bytes = Vec::with_capacity(mesh.positions.len() * 12 + mesh.triangles.len() * 12);
+    let mut h = fnv1a(&[]);
     for p in &mesh.positions {
         for c in p.to_array() {
-            bytes.extend_from_slice(&c.to_le_bytes());
+            h = fnv1a_extend(h, &c.to_le_bytes());
         }
     }
     for t in &mesh.triangles {
         for i in t {
-            bytes.extend_from_slice(&i.to_le_bytes());
+            h = fnv1a_extend(h, &i.to_le_bytes());
         }
     }
-    fnv1a(&bytes)
+    h
 }
 
 /// Bits per stored value, as a parameter: 8, 16 or 32 (f32, unquantized).
@@ -238,25 +229,6 @@ pub fn parse_bits(value: u64) -> Result<u8> {
             "bits must be 8, 16 or 32, got {value}"
         ))),
     }
-}
-
-/// Rounds `values` to what `bits`-bit linear quantization over their range keeps (the values a
-/// file stores and a loader gets back), returning the range.
-pub fn quantize_in_place(values: &mut [f32], bits: u8) -> (f32, f32) {
-    let (lo, hi) = values
-        .iter()
-        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| {
-            (lo.min(v), hi.max(v))
-        });
-    let (lo, hi) = if lo.is_finite() { (lo, hi) } else { (0.0, 0.0) };
-    if bits < 32 && hi > lo {
-        let levels = ((1u32 << bits) - 1) as f32;
-        for v in values.iter_mut() {
-            let q = ((*v - lo) / (hi - lo) * levels).round();
-            *v = lo + q / levels * (hi - lo);
-        }
-    }
-    (lo, hi)
 }
 
 /// One occluder's precomputed data as stored in a file.
@@ -285,84 +257,30 @@ impl OccluderFile {
 
     /// The file's bytes.
     pub fn to_bytes(&self) -> Vec<u8> {
-        let mut b = Vec::with_capacity(self.payload_bytes() + 256);
-        b.extend_from_slice(MAGIC);
-        b.extend_from_slice(&FILE_VERSION.to_le_bytes());
+        let mut b = binfile::begin(MAGIC, FILE_VERSION);
+        b.reserve(self.payload_bytes() + 256);
         b.push(self.kind as u8);
         b.push(self.bits);
         b.extend_from_slice(&[0, 0]);
         b.extend_from_slice(&self.fingerprint.to_le_bytes());
         let json = serde_json::to_string(&self.params).expect("string map serializes");
-        b.extend_from_slice(&(json.len() as u32).to_le_bytes());
-        b.extend_from_slice(json.as_bytes());
-        b.extend_from_slice(&(self.header.len() as u32).to_le_bytes());
-        for h in &self.header {
-            b.extend_from_slice(&h.to_le_bytes());
-        }
-        b.extend_from_slice(&(self.channels.len() as u32).to_le_bytes());
+        binfile::put_str(&mut b, &json);
+        binfile::put_f32s(&mut b, &self.header);
+        binfile::put_count(&mut b, self.channels.len());
         for c in &self.channels {
-            let (lo, hi) = c
-                .iter()
-                .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| {
-                    (lo.min(v), hi.max(v))
-                });
-            let (lo, hi) = if lo.is_finite() { (lo, hi) } else { (0.0, 0.0) };
-            b.extend_from_slice(&(c.len() as u32).to_le_bytes());
-            b.extend_from_slice(&lo.to_le_bytes());
-            b.extend_from_slice(&hi.to_le_bytes());
-            let levels = if self.bits < 32 {
-                ((1u32 << self.bits) - 1) as f32
-            } else {
-                0.0
-            };
-            for &v in c {
-                let q = if hi > lo {
-                    ((v - lo) / (hi - lo) * levels).round() as u32
-                } else {
-                    0
-                };
-                match self.bits {
-                    8 => b.push(q as u8),
-                    16 => b.extend_from_slice(&(q as u16).to_le_bytes()),
-                    _ => b.extend_from_slice(&v.to_le_bytes()),
-                }
-            }
+            binfile::put_quantized(&mut b, c, self.bits);
         }
-        let sum = fnv1a(&b);
-        b.extend_from_slice(&sum.to_le_bytes());
-        b
+        binfile::seal(b)
     }
 
     /// Parses a file's bytes.
     pub fn from_bytes(bytes: &[u8]) -> Result<OccluderFile> {
-        let bad = |m: &str| Error::format(m.to_string());
-        if bytes.len() < 8 || &bytes[..8] != MAGIC {
-            return Err(bad("not an aokit occluder file (no AOKITOCC magic)"));
-        }
-        let mut r = Reader {
-            bytes,
-            at: 8,
-            end: bytes.len(),
-        };
-        let version = r.u32()?;
-        if version != FILE_VERSION {
-            return Err(Error::format(format!(
-                "aokit occluder file version {version}; this aokit reads version {FILE_VERSION}"
-            )));
-        }
-        if bytes.len() < 8 + 4 + 4 + 8 + 8 {
-            return Err(bad("file ends early (truncated)"));
-        }
-        r.end = bytes.len() - 8;
-        let stored_sum = u64::from_le_bytes(bytes[r.end..].try_into().expect("8 bytes"));
+        let mut r = binfile::open(bytes, MAGIC, "aokit occluder file", FILE_VERSION)?;
         let kind = match r.u8()? {
             1 => OccluderKind::Fields,
             2 => OccluderKind::Grid,
             k => return Err(Error::format(format!("unknown occluder kind {k}"))),
         };
-        if fnv1a(&bytes[..r.end]) != stored_sum {
-            return Err(bad("checksum mismatch (the file is truncated or damaged)"));
-        }
         let bits = r.u8()?;
         if !matches!(bits, 8 | 16 | 32) {
             return Err(Error::format(format!(
@@ -371,39 +289,14 @@ impl OccluderFile {
         }
         r.take(2)?;
         let fingerprint = r.u64()?;
-        let json_len = r.u32()? as usize;
-        let params: BTreeMap<String, String> = serde_json::from_slice(r.take(json_len)?)
+        let params: BTreeMap<String, String> = serde_json::from_str(&r.string()?)
             .map_err(|e| Error::format(format!("parameters: {e}")))?;
-        let header_len = r.u32()? as usize;
-        let header = (0..header_len).map(|_| r.f32()).collect::<Result<_>>()?;
-        let channel_count = r.u32()? as usize;
-        let mut channels = Vec::new();
-        for _ in 0..channel_count {
-            let len = r.u32()? as usize;
-            let (lo, hi) = (r.f32()?, r.f32()?);
-            let per = bits as usize / 8;
-            let raw = r.take(len.checked_mul(per).ok_or_else(|| bad("bad length"))?)?;
-            let levels = if bits < 32 {
-                ((1u32 << bits) - 1) as f32
-            } else {
-                1.0
-            };
-            let c: Vec<f32> = raw
-                .chunks_exact(per)
-                .map(|q| match bits {
-                    8 => lo + q[0] as f32 / levels * (hi - lo),
-                    16 => lo + u16::from_le_bytes([q[0], q[1]]) as f32 / levels * (hi - lo),
-                    _ => f32::from_le_bytes([q[0], q[1], q[2], q[3]]),
-                })
-                .collect();
-            if c.iter().any(|v| !v.is_finite()) {
-                return Err(bad("non-finite value"));
-            }
-            channels.push(c);
-        }
-        if r.at != r.end {
-            return Err(bad("unexpected bytes after the last channel"));
-        }
+        let header = r.f32s()?;
+        let channel_count = r.count()?;
+        let channels = (0..channel_count)
+            .map(|_| r.quantized(bits))
+            .collect::<Result<_>>()?;
+        r.finish("the last channel")?;
         Ok(OccluderFile {
             kind,
             bits,
@@ -479,38 +372,10 @@ impl OccluderFile {
     }
 }
 
-struct Reader<'a> {
-    bytes: &'a [u8],
-    at: usize,
-    end: usize,
-}
-
-impl<'a> Reader<'a> {
-    fn take(&mut self, n: usize) -> Result<&'a [u8]> {
-        if self.end - self.at < n {
-            return Err(Error::format("file ends early (truncated)"));
-        }
-        let s = &self.bytes[self.at..self.at + n];
-        self.at += n;
-        Ok(s)
-    }
-    fn u8(&mut self) -> Result<u8> {
-        Ok(self.take(1)?[0])
-    }
-    fn u32(&mut self) -> Result<u32> {
-        Ok(u32::from_le_bytes(self.take(4)?.try_into().expect("4")))
-    }
-    fn u64(&mut self) -> Result<u64> {
-        Ok(u64::from_le_bytes(self.take(8)?.try_into().expect("8")))
-    }
-    fn f32(&mut self) -> Result<f32> {
-        Ok(f32::from_le_bytes(self.take(4)?.try_into().expect("4")))
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::binfile::quantize_in_place;
 
     fn sample() -> OccluderFile {
         let mut a: Vec<f32> = (0..100).map(|i| (i as f32 * 0.37).sin()).collect();
@@ -543,25 +408,6 @@ mod tests {
                 }
             }
             assert_eq!(f.payload_bytes(), 107 * bits as usize / 8);
-        }
-    }
-
-    #[test]
-    fn quantization_error_is_half_a_step() {
-        let orig: Vec<f32> = (0..1000).map(|i| i as f32 / 999.0).collect();
-        for bits in [8u8, 16] {
-            let mut q = orig.clone();
-            quantize_in_place(&mut q, bits);
-            let step = 1.0 / ((1u32 << bits) - 1) as f32;
-            let worst = q
-                .iter()
-                .zip(&orig)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0, f32::max);
-            assert!(
-                worst <= 0.5 * step + 1e-6 && worst > 0.25 * step,
-                "{bits}: {worst}"
-            );
         }
     }
 

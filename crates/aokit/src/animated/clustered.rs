@@ -32,7 +32,8 @@
 //! stack: no allocation per frame.
 
 use super::linear::{ridge_pinv, shape};
-use super::{put_bytes, put_count, put_f32s, put_q16, put_str, ByteReader, PoseModel, PoseSet};
+use super::{PoseModel, PoseSet};
+use crate::binfile::{put_bytes, put_count, put_f32s, put_quantized, put_str, ByteReader};
 use crate::error::{Error, Result};
 use crate::method::{ParamSpec, Params};
 use crate::sampling::Rng;
@@ -400,7 +401,7 @@ impl ClusteredModel {
         // Per pose cluster, centre, axes and maps as 16-bit fixed point over each one's range.
         for c in &mut self.clusters {
             for v in [&mut c.centre, &mut c.axes, &mut c.maps] {
-                crate::occluder::quantize_in_place(v, 16);
+                crate::binfile::quantize_in_place(v, 16);
             }
         }
         let b = self.basis;
@@ -446,10 +447,10 @@ impl ClusteredModel {
         let mut clusters = Vec::new();
         for _ in 0..n_clusters.min(4096) {
             let components = r.count()?;
-            let centre = r.q16s()?;
-            let axes = r.q16s()?;
+            let centre = r.quantized(16)?;
+            let axes = r.quantized(16)?;
             let bandwidth = r.f32s()?;
-            let maps = r.q16s()?;
+            let maps = r.quantized(16)?;
             if components > MAX_COMPONENTS
                 || centre.len() != features
                 || axes.len() != components * features
@@ -608,10 +609,10 @@ impl PoseModel for ClusteredModel {
         put_count(out, self.clusters.len());
         for c in &self.clusters {
             put_count(out, c.components);
-            put_q16(out, &c.centre);
-            put_q16(out, &c.axes);
+            put_quantized(out, &c.centre, 16);
+            put_quantized(out, &c.axes, 16);
             put_f32s(out, &[c.bandwidth]);
-            put_q16(out, &c.maps);
+            put_quantized(out, &c.maps, 16);
         }
         put_f32s(out, &self.scales);
         let index: Vec<u8> = self

@@ -14,7 +14,8 @@
 //! Deviation: the model predicts visibility (aokit's convention) rather than occlusion; the two
 //! differ by the constant column, so the fit is the same.
 
-use super::{put_count, put_f32s, ByteReader, PoseModel, PoseSet};
+use super::{PoseModel, PoseSet};
+use crate::binfile::{put_count, put_f32s, ByteReader};
 use crate::error::{Error, Result};
 use crate::method::{ParamSpec, Params};
 use nalgebra::DMatrix;

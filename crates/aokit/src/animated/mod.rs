@@ -18,6 +18,7 @@ pub mod clustered;
 pub mod linear;
 pub mod skin;
 
+use crate::binfile::{self, ByteReader};
 use crate::error::{Error, Result};
 use crate::method::{no_progress, Params, Receivers};
 use crate::registry;
@@ -166,18 +167,7 @@ pub fn pose_set(
     samples: u32,
     seed: u64,
 ) -> Result<PoseSet> {
-    let mut set = PoseSet {
-        poses: poses.to_vec(),
-        features: Vec::new(),
-        visibility: Vec::new(),
-    };
-    for p in poses {
-        let locals = c.locals_at(c.clip_index(&p.clip)?, p.time);
-        set.features.push(pose_features(c, &locals, encoding));
-        set.visibility
-            .push(reference_visibility(c, &locals, samples, seed)?);
-    }
-    Ok(set)
+    cached_pose_set(c, poses, encoding, samples, seed, None)
 }
 
 const CACHE_MAGIC: &[u8; 8] = b"AOKITREF";
@@ -196,12 +186,9 @@ pub fn cached_pose_set(
     seed: u64,
     cache: Option<&Path>,
 ) -> Result<PoseSet> {
-    let Some(path) = cache else {
-        return pose_set(c, poses, encoding, samples, seed);
-    };
     let print = crate::occluder::fingerprint(&c.rest);
     let mut known: Vec<(PoseRef, Vec<f32>)> = Vec::new();
-    if path.exists() {
+    if let Some(path) = cache.filter(|p| p.exists()) {
         let bytes = std::fs::read(path).map_err(|e| Error::io(path, &e))?;
         known = read_cache(&bytes, print, samples, seed, c.rest.vertex_count())
             .map_err(|e| e.with_path(path))?;
@@ -229,21 +216,18 @@ pub fn cached_pose_set(
         };
         set.visibility.push(v);
     }
-    if added {
-        let mut b = Vec::new();
-        b.extend_from_slice(CACHE_MAGIC);
-        put_u32(&mut b, CACHE_VERSION);
+    if let Some(path) = cache.filter(|_| added) {
+        let mut b = binfile::begin(CACHE_MAGIC, CACHE_VERSION);
         b.extend_from_slice(&print.to_le_bytes());
-        put_u32(&mut b, samples);
+        binfile::put_u32(&mut b, samples);
         b.extend_from_slice(&seed.to_le_bytes());
-        put_u32(&mut b, known.len() as u32);
+        binfile::put_count(&mut b, known.len());
         for (p, v) in &known {
-            put_str(&mut b, &p.clip);
+            binfile::put_str(&mut b, &p.clip);
             b.extend_from_slice(&p.time.to_le_bytes());
-            put_f32s(&mut b, v);
+            binfile::put_f32s(&mut b, v);
         }
-        let sum = crate::occluder::fnv1a(&b);
-        b.extend_from_slice(&sum.to_le_bytes());
+        let b = binfile::seal(b);
         crate::mesh::io::write_atomic(path, |w| w.write_all(&b))?;
     }
     Ok(set)
@@ -256,32 +240,7 @@ fn read_cache(
     seed: u64,
     vertices: usize,
 ) -> Result<Vec<(PoseRef, Vec<f32>)>> {
-    if bytes.len() < 8 || &bytes[..8] != CACHE_MAGIC {
-        return Err(Error::format(
-            "not an aokit reference cache (no AOKITREF magic)",
-        ));
-    }
-    let mut r = ByteReader {
-        bytes,
-        at: 8,
-        end: bytes.len(),
-    };
-    let version = r.u32()?;
-    if version != CACHE_VERSION {
-        return Err(Error::format(format!(
-            "aokit reference cache version {version}; this aokit reads version {CACHE_VERSION}"
-        )));
-    }
-    if bytes.len() < 20 {
-        return Err(Error::format("file ends early (truncated)"));
-    }
-    r.end = bytes.len() - 8;
-    let sum = u64::from_le_bytes(bytes[r.end..].try_into().expect("8 bytes"));
-    if crate::occluder::fnv1a(&bytes[..r.end]) != sum {
-        return Err(Error::format(
-            "checksum mismatch (the file is truncated or damaged)",
-        ));
-    }
+    let mut r = binfile::open(bytes, CACHE_MAGIC, "aokit reference cache", CACHE_VERSION)?;
     if r.u64()? != print {
         return Err(Error::format("a reference cache of another character"));
     }
@@ -390,55 +349,28 @@ impl ModelFile {
     /// The file's bytes: magic, version (u32), model name, encoding, character fingerprint,
     /// vertex count, training poses, the model's body, and an FNV-1a checksum of all of it.
     pub fn to_bytes(&self) -> Vec<u8> {
-        let mut b = Vec::new();
-        b.extend_from_slice(MODEL_MAGIC);
-        put_u32(&mut b, MODEL_VERSION);
-        put_str(&mut b, self.model.name());
-        put_str(&mut b, self.encoding.name());
+        let mut b = binfile::begin(MODEL_MAGIC, MODEL_VERSION);
+        binfile::put_str(&mut b, self.model.name());
+        binfile::put_str(&mut b, self.encoding.name());
         b.extend_from_slice(&self.character.to_le_bytes());
-        put_u32(&mut b, self.vertices as u32);
-        put_u32(&mut b, self.poses.len() as u32);
+        binfile::put_count(&mut b, self.vertices);
+        binfile::put_count(&mut b, self.poses.len());
         for p in &self.poses {
-            put_str(&mut b, &p.clip);
+            binfile::put_str(&mut b, &p.clip);
             b.extend_from_slice(&p.time.to_le_bytes());
         }
         self.model.write_body(&mut b);
-        let sum = crate::occluder::fnv1a(&b);
-        b.extend_from_slice(&sum.to_le_bytes());
-        b
+        binfile::seal(b)
     }
 
     pub fn from_bytes(bytes: &[u8]) -> Result<ModelFile> {
-        if bytes.len() < 8 || &bytes[..8] != MODEL_MAGIC {
-            return Err(Error::format("not an aokit pose model (no AOKITPOS magic)"));
-        }
-        let mut r = ByteReader {
-            bytes,
-            at: 8,
-            end: bytes.len(),
-        };
-        let version = r.u32()?;
-        if version != MODEL_VERSION {
-            return Err(Error::format(format!(
-                "aokit pose model version {version}; this aokit reads version {MODEL_VERSION}"
-            )));
-        }
-        if bytes.len() < 20 {
-            return Err(Error::format("file ends early (truncated)"));
-        }
-        r.end = bytes.len() - 8;
-        let sum = u64::from_le_bytes(bytes[r.end..].try_into().expect("8 bytes"));
-        if crate::occluder::fnv1a(&bytes[..r.end]) != sum {
-            return Err(Error::format(
-                "checksum mismatch (the file is truncated or damaged)",
-            ));
-        }
+        let mut r = binfile::open(bytes, MODEL_MAGIC, "aokit pose model", MODEL_VERSION)?;
         let name = r.string()?;
         let entry = model_entry(&name).map_err(|e| Error::format(e.message))?;
         let encoding = Encoding::parse(&r.string()?).map_err(|e| Error::format(e.message))?;
         let character = r.u64()?;
-        let vertices = r.u32()? as usize;
-        let count = r.u32()? as usize;
+        let vertices = r.count()?;
+        let count = r.count()?;
         let mut poses = Vec::new();
         for _ in 0..count.min(1 << 20) {
             let clip = r.string()?;
@@ -446,9 +378,7 @@ impl ModelFile {
             poses.push(PoseRef { clip, time });
         }
         let model = (entry.read_body)(&mut r)?;
-        if r.at != r.end {
-            return Err(Error::format("unexpected bytes after the model"));
-        }
+        r.finish("the model")?;
         Ok(ModelFile {
             model,
             encoding,
@@ -475,126 +405,5 @@ impl ModelFile {
             }
         }
         Ok(m)
-    }
-}
-
-fn put_u32(b: &mut Vec<u8>, v: u32) {
-    b.extend_from_slice(&v.to_le_bytes());
-}
-
-/// Appends a length-prefixed UTF-8 string.
-pub fn put_str(b: &mut Vec<u8>, s: &str) {
-    put_u32(b, s.len() as u32);
-    b.extend_from_slice(s.as_bytes());
-}
-
-/// Appends a length-prefixed list of f32.
-pub fn put_f32s(b: &mut Vec<u8>, v: &[f32]) {
-    put_u32(b, v.len() as u32);
-    for x in v {
-        b.extend_from_slice(&x.to_le_bytes());
-    }
-}
-
-/// Appends a length-prefixed run of bytes.
-pub fn put_bytes(b: &mut Vec<u8>, v: &[u8]) {
-    put_u32(b, v.len() as u32);
-    b.extend_from_slice(v);
-}
-
-/// Appends a list of f32 as 16-bit fixed point over its range (count, min, max, values).
-pub fn put_q16(b: &mut Vec<u8>, v: &[f32]) {
-    let (lo, hi) = v
-        .iter()
-        .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, z), &x| {
-            (a.min(x), z.max(x))
-        });
-    let (lo, hi) = if lo.is_finite() { (lo, hi) } else { (0.0, 0.0) };
-    put_u32(b, v.len() as u32);
-    b.extend_from_slice(&lo.to_le_bytes());
-    b.extend_from_slice(&hi.to_le_bytes());
-    for &x in v {
-        let q = if hi > lo {
-            ((x - lo) / (hi - lo) * 65535.0).round()
-        } else {
-            0.0
-        };
-        b.extend_from_slice(&(q as u16).to_le_bytes());
-    }
-}
-
-/// Appends a u32.
-pub fn put_count(b: &mut Vec<u8>, v: usize) {
-    put_u32(b, v as u32);
-}
-
-/// Reads what the writers above wrote, refusing to run past the end.
-pub struct ByteReader<'a> {
-    bytes: &'a [u8],
-    at: usize,
-    end: usize,
-}
-
-impl<'a> ByteReader<'a> {
-    fn take(&mut self, n: usize) -> Result<&'a [u8]> {
-        if self.end - self.at < n {
-            return Err(Error::format("file ends early (truncated)"));
-        }
-        let s = &self.bytes[self.at..self.at + n];
-        self.at += n;
-        Ok(s)
-    }
-    pub fn u32(&mut self) -> Result<u32> {
-        Ok(u32::from_le_bytes(self.take(4)?.try_into().expect("4")))
-    }
-    pub fn count(&mut self) -> Result<usize> {
-        Ok(self.u32()? as usize)
-    }
-    fn u64(&mut self) -> Result<u64> {
-        Ok(u64::from_le_bytes(self.take(8)?.try_into().expect("8")))
-    }
-    fn f32(&mut self) -> Result<f32> {
-        Ok(f32::from_le_bytes(self.take(4)?.try_into().expect("4")))
-    }
-    pub fn string(&mut self) -> Result<String> {
-        let n = self.count()?;
-        String::from_utf8(self.take(n)?.to_vec()).map_err(|_| Error::format("bad string"))
-    }
-    /// A length-prefixed run of bytes.
-    pub fn byte_run(&mut self) -> Result<&'a [u8]> {
-        let n = self.count()?;
-        self.take(n)
-    }
-    /// A list written by [`put_q16`].
-    pub fn q16s(&mut self) -> Result<Vec<f32>> {
-        let n = self.count()?;
-        let (lo, hi) = (self.f32()?, self.f32()?);
-        if !lo.is_finite() || !hi.is_finite() {
-            return Err(Error::format("a model range is not finite"));
-        }
-        let raw = self.take(
-            n.checked_mul(2)
-                .ok_or_else(|| Error::format("bad length"))?,
-        )?;
-        Ok(raw
-            .chunks_exact(2)
-            .map(|c| lo + u16::from_le_bytes([c[0], c[1]]) as f32 / 65535.0 * (hi - lo))
-            .collect())
-    }
-    /// A length-prefixed list of f32, all finite.
-    pub fn f32s(&mut self) -> Result<Vec<f32>> {
-        let n = self.count()?;
-        let raw = self.take(
-            n.checked_mul(4)
-                .ok_or_else(|| Error::format("bad length"))?,
-        )?;
-        let v: Vec<f32> = raw
-            .chunks_exact(4)
-            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-            .collect();
-        if v.iter().any(|x| !x.is_finite()) {
-            return Err(Error::format("a model coefficient is not finite"));
-        }
-        Ok(v)
     }
 }

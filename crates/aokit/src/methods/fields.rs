@@ -48,15 +48,14 @@
 //! rational coefficients (0.046). Deviations from the paper: the cap → occlusion table is the
 //! exact closed form; C₀'s fit and the hull are as described above.
 
+use crate::binfile::quantize_in_place;
 use crate::cap::cap_occlusion_f32;
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::method::{
     AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
 };
-use crate::occluder::{
-    fingerprint, parse_bits, quantize_in_place, OccluderFile, OccluderKind, RigidOccluders,
-};
+use crate::occluder::{fingerprint, parse_bits, OccluderFile, OccluderKind, RigidOccluders};
 use crate::raytrace::Bvh;
 use crate::sampling::{stratified_2d, uniform_sphere, Rng};
 use crate::scene::Scene;

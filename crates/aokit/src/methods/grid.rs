@@ -37,15 +37,14 @@
 //! occluder is a poor fit for a grid whose voxels scale with its size: the scene's ground plane
 //! is a receiver only (`"occluder": false`), as in the paper's scenes.
 
+use crate::binfile::quantize_in_place;
 use crate::cap::cap_occlusion_f32;
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::method::{
     AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
 };
-use crate::occluder::{
-    fingerprint, parse_bits, quantize_in_place, OccluderFile, OccluderKind, RigidOccluders,
-};
+use crate::occluder::{fingerprint, parse_bits, OccluderFile, OccluderKind, RigidOccluders};
 use crate::raytrace::Bvh;
 use crate::sampling::{stratified_2d, uniform_sphere, Rng};
 use crate::scene::Scene;
