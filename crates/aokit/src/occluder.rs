@@ -204,6 +204,26 @@ impl<T: Send + Sync> RigidOccluders<T> {
     }
 }
 
+/// The data of the first of `inst.precomputed` that holds `kind` data `accept` takes (it
+/// returns `None` for data built with other parameters); files of another kind are skipped, and
+/// one that cannot be read, or was made for another mesh than `print`, is an error naming it.
+pub fn load_precomputed<T>(
+    inst: &crate::scene::Instance,
+    print: u64,
+    kind: OccluderKind,
+    accept: impl Fn(&OccluderFile) -> Result<Option<T>>,
+) -> Result<Option<T>> {
+    for path in &inst.precomputed {
+        let file = OccluderFile::read(path, None, Some(print))?;
+        if file.kind == kind {
+            if let Some(data) = accept(&file).map_err(|e| e.with_path(path))? {
+                return Ok(Some(data));
+            }
+        }
+    }
+    Ok(None)
+}
+
 /// Identifies a mesh's geometry (positions and triangles), so that precomputed data is never
 /// applied to a mesh it was not built for.
 pub fn fingerprint(mesh: &Mesh) -> u64 {

@@ -55,7 +55,9 @@ use crate::mesh::Mesh;
 use crate::method::{
     AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
 };
-use crate::occluder::{fingerprint, parse_bits, OccluderFile, OccluderKind, RigidOccluders};
+use crate::occluder::{
+    fingerprint, load_precomputed, parse_bits, OccluderFile, OccluderKind, RigidOccluders,
+};
 use crate::raytrace::Bvh;
 use crate::sampling::{stratified_2d, uniform_sphere, Rng};
 use crate::scene::Scene;
@@ -256,16 +258,14 @@ impl AoMethod for FieldsAo {
         let build = self.build;
         self.occluders.prepare(scene, |k, print| {
             let inst = &scene.instances[k];
-            for path in &inst.precomputed {
-                let file = OccluderFile::read(path, None, Some(print))?;
-                if file.kind == OccluderKind::Fields {
-                    let field = OcclusionField::from_file(&file).map_err(|e| e.with_path(path))?;
-                    if field.build == build {
-                        return Ok(field);
-                    }
-                }
+            let loaded = load_precomputed(inst, print, OccluderKind::Fields, |file| {
+                let field = OcclusionField::from_file(file)?;
+                Ok((field.build == build).then_some(field))
+            })?;
+            match loaded {
+                Some(field) => Ok(field),
+                None => OcclusionField::build(&inst.mesh, build),
             }
-            OcclusionField::build(&inst.mesh, build)
         })
     }
 

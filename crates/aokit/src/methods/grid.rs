@@ -44,7 +44,9 @@ use crate::mesh::Mesh;
 use crate::method::{
     AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
 };
-use crate::occluder::{fingerprint, parse_bits, OccluderFile, OccluderKind, RigidOccluders};
+use crate::occluder::{
+    fingerprint, load_precomputed, parse_bits, OccluderFile, OccluderKind, RigidOccluders,
+};
 use crate::raytrace::Bvh;
 use crate::sampling::{stratified_2d, uniform_sphere, Rng};
 use crate::scene::Scene;
@@ -216,16 +218,11 @@ impl AoMethod for GridAo {
         let build = self.build;
         self.occluders.prepare(scene, |k, print| {
             let inst = &scene.instances[k];
-            for path in &inst.precomputed {
-                let file = OccluderFile::read(path, None, Some(print))?;
-                if file.kind == OccluderKind::Grid {
-                    let grid = ProximityGrid::from_file(&file).map_err(|e| e.with_path(path))?;
-                    if build.served_by(&grid.build) {
-                        return Ok(grid);
-                    }
-                }
-            }
-            Ok(ProximityGrid::build(&inst.mesh, build))
+            let loaded = load_precomputed(inst, print, OccluderKind::Grid, |file| {
+                let grid = ProximityGrid::from_file(file)?;
+                Ok(build.served_by(&grid.build).then_some(grid))
+            })?;
+            Ok(loaded.unwrap_or_else(|| ProximityGrid::build(&inst.mesh, build)))
         })
     }
 
