@@ -307,7 +307,12 @@ fn compare_on(
                 }
                 m
             }
-            _ => scene.world_mesh().used_vertices(),
+            // The world mesh's vertices are the instances' in order: no need to transform them.
+            _ => scene
+                .instances
+                .iter()
+                .flat_map(|inst| inst.mesh.used_vertices())
+                .collect(),
         };
         if f == 0 {
             receivers0 = mask.iter().filter(|&&m| m).count();
