@@ -269,11 +269,30 @@ fn reference_with_other_objects_only() {
     );
     let want = 1.0 - r * r / (h * h);
     assert!((v - want).abs() < 4.0 * se + 0.01, "{v} vs {want}");
+    // `own` is the converse: the plane alone is open, the sphere alone is a convex body (open).
+    let own = run(&scene, "own").visibility;
+    assert_eq!(own[12 * 25 + 12], 1.0, "the plane alone sees the whole sky");
+    assert!(
+        own.iter().all(|&v| v > 0.999),
+        "two convex objects alone occlude nothing"
+    );
+    let w_scene = Scene::from_meshes(vec![
+        w.clone(),
+        uv_sphere(Vec3::new(0.0, 1.5, 0.0), 0.4, 24, 48),
+    ]);
+    let own_well = run(&w_scene, "own").visibility;
+    let all_well = run(&w_scene, "all").visibility;
+    assert!(
+        own_well[bottom] < 0.5 && own_well[bottom] > all_well[bottom] + 0.02,
+        "the well's own walls shade its floor, the ball above it only with all: own {} all {}",
+        own_well[bottom],
+        all_well[bottom]
+    );
     let e = aokit::registry::create("reference", &Params::new().with("occluders", "self"))
         .err()
         .unwrap();
     assert!(
-        e.message.contains("not one of all, others"),
+        e.message.contains("not one of all, others, own"),
         "{}",
         e.message
     );

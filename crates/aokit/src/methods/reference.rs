@@ -19,6 +19,8 @@
 //! Inter-object AO: `occluders=others` counts only the other objects (instances) of the scene
 //! as occluders of each receiver — the quantity AO fields and proximity grids compute; objects
 //! marked receiver-only (`Instance::occluder` false) occlude nothing then.
+//! `occluders=own` is the converse, self-occlusion only: each object as if it were alone
+//! (what a method without inter-object occlusion can at best reach).
 //!
 //! Deviations: none from eq. 1. Rays below the geometric surface (possible where an
 //! interpolated normal differs from the face normal) hit that surface and count as blocked,
@@ -59,7 +61,7 @@ const PARAMS: &[ParamSpec] = &[
     ParamSpec {
         name: "occluders",
         default: "all",
-        help: "all, or others: only other objects of the scene occlude (inter-object AO)",
+        help: "all; others: only other objects of the scene occlude (inter-object AO); own: only the receiver's own object (self-occlusion)",
     },
 ];
 
@@ -107,9 +109,32 @@ pub struct ReferenceSettings {
     pub max_distance: f32,
     /// Seed of the per-receiver random streams. Defaults to 0.
     pub seed: u64,
-    /// Count only occluders of other objects (a scene's instances), as the inter-object methods
-    /// (AO fields, proximity grids) are judged. Defaults to false.
-    pub others_only: bool,
+    /// Which objects occlude a receiver. Defaults to [`OccluderSet::All`].
+    pub occluders: OccluderSet,
+}
+
+/// Which of a scene's objects (instances) may occlude a receiver.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OccluderSet {
+    /// Every triangle of the scene: eq. 1.
+    All,
+    /// Only the other objects (receiver-only objects excluded): inter-object AO, the quantity
+    /// AO fields and proximity grids compute.
+    Others,
+    /// Only the receiver's own object: self-occlusion, each object as if it were alone.
+    Own,
+}
+
+impl OccluderSet {
+    pub const NAMES: [&'static str; 3] = ["all", "others", "own"];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            OccluderSet::All => "all",
+            OccluderSet::Others => "others",
+            OccluderSet::Own => "own",
+        }
+    }
 }
 
 impl Default for ReferenceSettings {
@@ -118,7 +143,7 @@ impl Default for ReferenceSettings {
             samples: DEFAULT_SAMPLES,
             max_distance: f32::INFINITY,
             seed: 0,
-            others_only: false,
+            occluders: OccluderSet::All,
         }
     }
 }
@@ -136,9 +161,9 @@ pub struct ReferenceAo {
     pub settings: ReferenceSettings,
     bvh: Option<Bvh>,
     mesh: Option<Mesh>,
-    /// With `others_only`: per instance, a BVH of every other instance (None if there is none),
-    /// and the instance of each world vertex and triangle.
-    others: Vec<Option<Bvh>>,
+    /// Unless every triangle occludes: per instance, a BVH of the triangles that may occlude it
+    /// (None if there are none), and the instance of each world vertex and triangle.
+    per_object: Vec<Option<Bvh>>,
     vertex_object: Vec<u32>,
     triangle_object: Vec<u32>,
 }
@@ -161,7 +186,7 @@ impl ReferenceAo {
             settings,
             bvh: None,
             mesh: None,
-            others: Vec::new(),
+            per_object: Vec::new(),
             vertex_object: Vec::new(),
             triangle_object: Vec::new(),
         })
@@ -175,7 +200,11 @@ impl ReferenceAo {
             samples,
             max_distance: p.get_f32("max_distance", PARAMS)?,
             seed: p.get_u64("seed", PARAMS)?,
-            others_only: p.get_choice("occluders", PARAMS, &["all", "others"])? == "others",
+            occluders: match p.get_choice("occluders", PARAMS, &OccluderSet::NAMES)? {
+                "others" => OccluderSet::Others,
+                "own" => OccluderSet::Own,
+                _ => OccluderSet::All,
+            },
         })
     }
 
@@ -285,25 +314,27 @@ impl AoMethod for ReferenceAo {
                 },
             ),
             ("seed".into(), s.seed.to_string()),
-            (
-                "occluders".into(),
-                if s.others_only { "others" } else { "all" }.into(),
-            ),
+            ("occluders".into(), s.occluders.name().into()),
         ])
     }
 
     fn prepare(&mut self, scene: &Scene) -> Result<()> {
         let mesh = scene.world_mesh();
         self.bvh = Some(Bvh::new(&mesh.positions, &mesh.triangles));
-        if self.settings.others_only {
+        let set = self.settings.occluders;
+        if set != OccluderSet::All {
             (self.vertex_object, self.triangle_object) = scene.object_ids();
-            self.others = (0..scene.instances.len())
+            self.per_object = (0..scene.instances.len())
                 .map(|k| {
+                    let occludes = |o: u32| match set {
+                        OccluderSet::Own => o == k as u32,
+                        _ => o != k as u32 && scene.instances[o as usize].occluder,
+                    };
                     let tris: Vec<[u32; 3]> = mesh
                         .triangles
                         .iter()
                         .zip(&self.triangle_object)
-                        .filter(|(_, &o)| o != k as u32 && scene.instances[o as usize].occluder)
+                        .filter(|(_, &o)| occludes(o))
                         .map(|(t, _)| *t)
                         .collect();
                     (!tris.is_empty()).then(|| Bvh::new(&mesh.positions, &tris))
@@ -324,10 +355,11 @@ impl AoMethod for ReferenceAo {
         match *receivers {
             Receivers::Vertices => Ok(self.at_points(&mesh.positions, &mesh.normals, progress)),
             Receivers::Points { positions, normals } => {
-                if s.others_only {
-                    return Err(Error::parameter(
-                        "reference: occluders=others needs vertex or pixel receivers (points belong to no object)",
-                    ));
+                if s.occluders != OccluderSet::All {
+                    return Err(Error::parameter(format!(
+                        "reference: occluders={} needs vertex or pixel receivers (points belong to no object)",
+                        s.occluders.name()
+                    )));
                 }
                 if positions.len() != normals.len() {
                     return Err(Error::parameter("points and normals differ in count"));
@@ -371,9 +403,7 @@ impl AoMethod for ReferenceAo {
                                     hit.v,
                                     d,
                                 );
-                                let object = self
-                                    .settings
-                                    .others_only
+                                let object = (self.settings.occluders != OccluderSet::All)
                                     .then(|| self.triangle_object[hit.triangle as usize]);
                                 let e = match self.occluders_of(object) {
                                     Some(occ) => estimate(
@@ -418,14 +448,16 @@ impl ReferenceAo {
     /// The BVH whose triangles may occlude a receiver on `object` (None: nothing may).
     fn occluders_of(&self, object: Option<u32>) -> Option<&Bvh> {
         match object {
-            Some(k) if self.settings.others_only => self.others[k as usize].as_ref(),
+            Some(k) if self.settings.occluders != OccluderSet::All => {
+                self.per_object[k as usize].as_ref()
+            }
             _ => self.bvh.as_ref(),
         }
     }
 
     fn at_points(&self, positions: &[Vec3], normals: &[Vec3], progress: Progress) -> AoOutput {
         let s = &self.settings;
-        let objects = s.others_only.then_some(&self.vertex_object);
+        let objects = (s.occluders != OccluderSet::All).then_some(&self.vertex_object);
         let results: Vec<Estimate> = (0..positions.len())
             .into_par_iter()
             .with_min_len(CHUNK)
