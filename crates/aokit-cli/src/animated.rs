@@ -39,7 +39,7 @@ fn clips(c: &Character, path: &Path, list: Option<&str>) -> anyhow::Result<Vec<u
 }
 
 /// `frames` poses over each clip, both ends included (or the midpoints between them).
-fn poses(c: &Character, clips: &[usize], frames: u32, between: bool) -> Vec<PoseRef> {
+pub fn poses(c: &Character, clips: &[usize], frames: u32, between: bool) -> Vec<PoseRef> {
     clips
         .iter()
         .flat_map(|&k| {
@@ -89,7 +89,7 @@ pub struct TrainArgs {
 }
 
 /// A trained model and its timings: (model file, reference seconds, fit seconds).
-fn train_model(
+pub fn train_model(
     c: &Character,
     set: &PoseSet,
     model: &str,

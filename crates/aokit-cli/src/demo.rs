@@ -10,7 +10,7 @@ use glam::{Affine3A, Vec3};
 use std::path::PathBuf;
 use std::time::Instant;
 
-const BUNNY_OBJ: &[u8] = include_bytes!("../../../assets/stanford-bunny.obj");
+pub const BUNNY_OBJ: &[u8] = include_bytes!("../../../assets/stanford-bunny.obj");
 
 #[derive(clap::Args, Debug)]
 pub struct DemoArgs {

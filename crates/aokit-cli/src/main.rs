@@ -11,6 +11,7 @@ mod demo;
 mod indirect;
 mod precompute;
 mod render;
+mod report;
 mod texture;
 
 use clap::{Parser, Subcommand};
@@ -44,6 +45,9 @@ enum Command {
     Train(animated::TrainArgs),
     /// Precompute one rigid occluder's AO field or proximity grid into a file.
     Precompute(precompute::PrecomputeArgs),
+    /// Run every method on a fixed suite against the reference: Table 1 measured, pictures,
+    /// plots, results.json and an HTML page.
+    Report(report::ReportArgs),
     /// List the registered methods and their parameters.
     Methods,
     /// Benchmarks for ray queries (see BENCHMARKS.md).
@@ -61,6 +65,7 @@ fn run() -> anyhow::Result<()> {
         Command::Indirect(a) => indirect::run(a),
         Command::Precompute(a) => precompute::run(a),
         Command::Train(a) => animated::train(a),
+        Command::Report(a) => report::run(a),
         Command::Methods => {
             for m in aokit::registry::methods() {
                 println!("{} — {}\n  {}", m.name, m.title, m.paper);

@@ -62,6 +62,44 @@ pub struct MethodInfo {
     /// The method computes occlusion by the scene's *other* objects only (inter-object AO):
     /// comparisons judge it against the reference with `occluders=others`.
     pub inter_object: bool,
+    /// The method's row of the report's Table 1, as the report states it (None for methods
+    /// beyond the report).
+    pub survey: Option<SurveyRow>,
+    /// The cost's growth as its paper or the report states it, e.g. `O(n_v log n_v)`.
+    pub complexity: &'static str,
+    /// What `aokit report` varies to measure that growth.
+    pub scaling: Scaling,
+}
+
+/// A row of the report's Table 1 (§4.2): the symbols as printed there.
+#[derive(Debug, Clone, Copy)]
+pub struct SurveyRow {
+    /// The report's section, e.g. `2.1`.
+    pub section: &'static str,
+    /// `object`, `vertex` or `image`.
+    pub family: &'static str,
+    /// Preprocessing: `+` needed, `≪` a small mesh approximation, `-` none.
+    pub p: &'static str,
+    /// Inter-object occlusion, self-occlusion, deformable meshes: `+` or `-`.
+    pub i: &'static str,
+    pub s: &'static str,
+    pub d: &'static str,
+}
+
+/// The problem size a method's cost is measured against.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Scaling {
+    /// Vertices of a self-occluding mesh (simplified to several sizes).
+    Vertices,
+    /// Directions of a sphere sampling, set through parameter `param`: `(value, directions)`.
+    Directions {
+        param: &'static str,
+        counts: &'static [(u32, u32)],
+    },
+    /// Occluding objects and, separately, receivers of a scene of rigid objects.
+    ObjectsAndReceivers,
+    /// Pixels of a camera view.
+    Pixels,
 }
 
 /// A named set of parameter values, `name=value,...`.

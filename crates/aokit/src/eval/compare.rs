@@ -6,7 +6,8 @@
 
 use crate::error::Result;
 use crate::eval::metrics::{error_stats, pool, ErrorStats};
-use crate::method::{Params, Progress, ReceiverKind, Receivers};
+use crate::method::{AoMethod, AoOutput, Params, Progress, ReceiverKind, Receivers};
+use crate::methods::reference::OccluderSet;
 use crate::raster::Camera;
 use crate::registry;
 use crate::scene::Scene;
@@ -188,6 +189,140 @@ pub fn compare_pixels(
     )
 }
 
+/// One row run over every frame: its outputs and what they cost.
+#[derive(Debug, Clone)]
+pub struct RowRun {
+    pub params: BTreeMap<String, String>,
+    /// The first frame's preparation.
+    pub precompute_s: f64,
+    /// Per frame, the mean over frames: evaluation, and from the second frame on the
+    /// re-preparation too (moving the objects, rebuilding what a motion invalidates).
+    pub evaluate_s: f64,
+    pub memory_bytes: usize,
+    /// One output per frame.
+    pub outputs: Vec<AoOutput>,
+}
+
+/// Runs one method object over every frame in turn (so precomputation that survives a rigid
+/// motion is done once), timing its preparation and evaluation.
+pub fn run_method(
+    method: &mut dyn AoMethod,
+    frames: &[(f32, Scene)],
+    receivers: &Receivers,
+    progress: Progress,
+) -> Result<RowRun> {
+    let mut run = RowRun {
+        params: method.params(),
+        precompute_s: 0.0,
+        evaluate_s: 0.0,
+        memory_bytes: 0,
+        outputs: Vec::with_capacity(frames.len()),
+    };
+    for (f, (_, scene)) in frames.iter().enumerate() {
+        let t = Instant::now();
+        method.prepare(scene)?;
+        let prepare_s = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let values = method.evaluate(receivers, progress)?;
+        let evaluate_s = t.elapsed().as_secs_f64();
+        if f == 0 {
+            run.precompute_s = prepare_s;
+            run.evaluate_s += evaluate_s;
+        } else {
+            run.evaluate_s += prepare_s + evaluate_s;
+        }
+        run.memory_bytes = run.memory_bytes.max(method.memory_bytes());
+        run.outputs.push(values);
+    }
+    run.evaluate_s /= frames.len().max(1) as f64;
+    Ok(run)
+}
+
+/// [`run_method`] for a row spec, built through the registry.
+pub fn run_row(
+    row: &RowSpec,
+    frames: &[(f32, Scene)],
+    receivers: &Receivers,
+    progress: Progress,
+) -> Result<RowRun> {
+    let mut m = registry::create(&row.method, &row.params)?;
+    run_method(m.as_mut(), frames, receivers, progress)
+}
+
+/// The reference on every frame, with `occluders` counted, at exactly `seed`; and its seconds.
+#[allow(clippy::too_many_arguments)]
+pub fn reference_truth(
+    frames: &[(f32, Scene)],
+    receivers: &Receivers,
+    samples: u32,
+    max_distance: f32,
+    seed: u64,
+    occluders: OccluderSet,
+    progress: Progress,
+) -> Result<(Vec<AoOutput>, f64)> {
+    let params = Params::new()
+        .with("samples", samples)
+        .with("max_distance", max_distance)
+        .with("seed", seed)
+        .with("occluders", occluders.name());
+    let t0 = Instant::now();
+    let mut truth = Vec::with_capacity(frames.len());
+    for (_, scene) in frames {
+        // A fresh object per frame: the reference has no precomputation to keep.
+        let mut reference = registry::create("reference", &params)?;
+        reference.prepare(scene)?;
+        truth.push(reference.evaluate(receivers, progress)?);
+    }
+    Ok((truth, t0.elapsed().as_secs_f64()))
+}
+
+/// The receivers a frame is judged on: vertices a face uses, or pixels where the reference and
+/// every output see the scene.
+pub fn judged_mask<'a>(
+    scene: &Scene,
+    truth: &AoOutput,
+    outputs: impl IntoIterator<Item = &'a AoOutput>,
+) -> Vec<bool> {
+    match &truth.covered {
+        Some(covered) => {
+            let mut m = covered.clone();
+            for o in outputs {
+                if let Some(c) = &o.covered {
+                    for (a, &b) in m.iter_mut().zip(c) {
+                        *a &= b;
+                    }
+                }
+            }
+            m
+        }
+        // The world mesh's vertices are the instances' in order: no need to transform them.
+        None => scene
+            .instances
+            .iter()
+            .flat_map(|inst| inst.mesh.used_vertices())
+            .collect(),
+    }
+}
+
+/// The mean of the reference's standard error and the root of its mean square over the judged
+/// receivers of every frame.
+pub fn std_error_summary(truth: &[AoOutput], masks: &[Vec<bool>]) -> (f64, f64) {
+    let (mut sum, mut sq, mut n) = (0.0f64, 0.0f64, 0usize);
+    for (t, mask) in truth.iter().zip(masks) {
+        let se = t
+            .std_error
+            .as_ref()
+            .expect("the reference reports its standard error");
+        for (&s, _) in se.iter().zip(mask).filter(|(_, &m)| m) {
+            sum += s as f64;
+            sq += s as f64 * s as f64;
+            n += 1;
+        }
+    }
+    let n = n.max(1) as f64;
+    (sum / n, (sq / n).sqrt())
+}
+
 #[allow(clippy::too_many_arguments)]
 fn compare_on(
     frames: &[(f32, Scene)],
@@ -229,11 +364,12 @@ fn compare_on(
             "inter-object methods (fields, grid) and methods with self-occlusion need separate comparisons",
         ));
     }
-    let ref_params = Params::new()
-        .with("samples", reference_samples)
-        .with("max_distance", max_distance)
-        .with("seed", seed.wrapping_add(1))
-        .with("occluders", if others { "others" } else { "all" });
+    let occluders = if others {
+        OccluderSet::Others
+    } else {
+        OccluderSet::All
+    };
+    // Fail on a bad row before the expensive reference.
     let mut methods = rows
         .iter()
         .map(|r| {
@@ -247,111 +383,72 @@ fn compare_on(
             registry::create(&r.method, &params)
         })
         .collect::<Result<Vec<_>>>()?;
-    let mut out: Vec<CompareRow> = rows
+    let (truth, reference_seconds) = reference_truth(
+        frames,
+        receivers,
+        reference_samples,
+        max_distance,
+        seed.wrapping_add(1),
+        occluders,
+        progress,
+    )?;
+    let runs = methods
+        .iter_mut()
+        .map(|m| run_method(m.as_mut(), frames, receivers, progress))
+        .collect::<Result<Vec<_>>>()?;
+    let masks: Vec<Vec<bool>> = frames
         .iter()
-        .zip(&methods)
-        .map(|(row, m)| CompareRow {
-            method: row.method.clone(),
-            preset: row.preset.clone(),
-            params: m.params(),
-            precompute_s: 0.0,
-            evaluate_s: 0.0,
-            memory_bytes: 0,
-            errors: ErrorStats::default(),
-            frame_errors: Vec::new(),
+        .enumerate()
+        .map(|(f, (_, scene))| judged_mask(scene, &truth[f], runs.iter().map(|r| &r.outputs[f])))
+        .collect();
+    let out: Vec<CompareRow> = rows
+        .iter()
+        .zip(&runs)
+        .map(|(row, run)| {
+            let frame_errors: Vec<ErrorStats> = masks
+                .iter()
+                .enumerate()
+                .map(|(f, mask)| {
+                    error_stats(&run.outputs[f].visibility, &truth[f].visibility, Some(mask))
+                })
+                .collect();
+            CompareRow {
+                method: row.method.clone(),
+                preset: row.preset.clone(),
+                params: run.params.clone(),
+                precompute_s: run.precompute_s,
+                evaluate_s: run.evaluate_s,
+                memory_bytes: run.memory_bytes,
+                errors: pool(&frame_errors),
+                frame_errors,
+            }
         })
         .collect();
-    let (mut reference_seconds, mut se_sum, mut se_count) = (0.0, 0.0f64, 0usize);
-    let mut images = Vec::new();
-    let mut receivers0 = 0;
-    for (f, (_, scene)) in frames.iter().enumerate() {
-        let t0 = Instant::now();
-        let mut reference = registry::create("reference", &ref_params)?;
-        reference.prepare(scene)?;
-        let truth = reference.evaluate(receivers, progress)?;
-        reference_seconds += t0.elapsed().as_secs_f64();
-
-        let mut outputs = Vec::with_capacity(rows.len());
-        for (row, m) in out.iter_mut().zip(methods.iter_mut()) {
-            let t = Instant::now();
-            m.prepare(scene)?;
-            let prepare_s = t.elapsed().as_secs_f64();
-            let t = Instant::now();
-            let values = m.evaluate(receivers, progress)?;
-            let evaluate_s = t.elapsed().as_secs_f64();
-            // The first frame's preparation is the precomputation; later frames' (moving the
-            // objects, rebuilding what a motion invalidates) is part of their per-frame cost.
-            if f == 0 {
-                row.precompute_s = prepare_s;
-                row.evaluate_s += evaluate_s;
-            } else {
-                row.evaluate_s += prepare_s + evaluate_s;
-            }
-            row.memory_bytes = row.memory_bytes.max(m.memory_bytes());
-            outputs.push(values);
-        }
-        // Vertices count where a face uses them; pixels where the reference and every row see
-        // the scene.
-        let mask = match receivers {
-            Receivers::Pixels { .. } => {
-                let mut m = truth
-                    .covered
-                    .clone()
-                    .unwrap_or_else(|| vec![true; truth.visibility.len()]);
-                for o in &outputs {
-                    if let Some(c) = &o.covered {
-                        for (a, &b) in m.iter_mut().zip(c) {
-                            *a &= b;
-                        }
-                    }
-                }
-                m
-            }
-            // The world mesh's vertices are the instances' in order: no need to transform them.
-            _ => scene
-                .instances
-                .iter()
-                .flat_map(|inst| inst.mesh.used_vertices())
-                .collect(),
-        };
-        if f == 0 {
-            receivers0 = mask.iter().filter(|&&m| m).count();
-        }
-        for (row, values) in out.iter_mut().zip(&outputs) {
-            row.frame_errors.push(error_stats(
-                &values.visibility,
-                &truth.visibility,
-                Some(&mask),
-            ));
-        }
-        let se = truth
-            .std_error
-            .as_ref()
-            .expect("the reference reports its standard error");
-        for (&s, _) in se.iter().zip(&mask).filter(|(_, &m)| m) {
-            se_sum += s as f64;
-            se_count += 1;
-        }
-        if let Receivers::Pixels { width, height, .. } = *receivers {
-            images.push(PixelResults {
+    let (mean_se, _) = std_error_summary(&truth, &masks);
+    let images = match *receivers {
+        Receivers::Pixels { width, height, .. } => truth
+            .into_iter()
+            .zip(masks.iter().cloned())
+            .enumerate()
+            .map(|(f, (t, covered))| PixelResults {
                 width,
                 height,
-                covered: mask,
-                reference: truth.visibility,
-                rows: outputs.into_iter().map(|o| o.visibility).collect(),
-            });
-        }
-    }
-    for row in &mut out {
-        row.errors = pool(&row.frame_errors);
-        row.evaluate_s /= frames.len() as f64;
-    }
+                covered,
+                reference: t.visibility,
+                rows: runs
+                    .iter()
+                    .map(|r| r.outputs[f].visibility.clone())
+                    .collect(),
+            })
+            .collect(),
+        _ => Vec::new(),
+    };
     Ok((
         CompareReport {
             input: input.to_string(),
-            receivers: receivers0,
+            receivers: masks[0].iter().filter(|&&m| m).count(),
             reference_samples,
-            reference_mean_std_error: se_sum / se_count.max(1) as f64,
+            reference_mean_std_error: mean_se,
             reference_seconds,
             frame_times: frames.iter().map(|(t, _)| *t).collect(),
             rows: out,

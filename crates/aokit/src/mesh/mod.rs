@@ -200,6 +200,36 @@ impl Mesh {
         self.positions.len()
     }
 
+    /// The mesh simplified (meshoptimizer) to about `target_vertices`, welded by position first
+    /// so seams do not pin the simplifier, unused vertices dropped and normals recomputed; for
+    /// the same shape at several sizes.
+    pub fn simplified(&self, target_vertices: usize) -> Result<Mesh> {
+        let points: Vec<[f32; 3]> = self.positions.iter().map(|p| p.to_array()).collect();
+        let (unique, remap) = meshopt::generate_vertex_remap(&points, None);
+        let welded = meshopt::remap_vertex_buffer(&points, unique, &remap);
+        let indices: Vec<u32> = self
+            .triangles
+            .iter()
+            .flat_map(|t| t.map(|i| remap[i as usize]))
+            .collect();
+        // A closed surface has about twice as many triangles as vertices.
+        let target = (target_vertices * 2).clamp(1, self.triangles.len()) * 3;
+        let mut out = meshopt::simplify_decoder(
+            &indices,
+            &welded,
+            target,
+            1.0,
+            meshopt::SimplifyOptions::None,
+            None,
+        );
+        let mut positions = welded;
+        let used = meshopt::optimize_vertex_fetch_in_place(&mut out, &mut positions);
+        positions.truncate(used);
+        let triangles: Vec<[u32; 3]> = out.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect();
+        let positions: Vec<Vec3> = positions.iter().map(|&p| Vec3::from_array(p)).collect();
+        Ok(Mesh::from_parts(positions, triangles, None, None)?.0)
+    }
+
     /// True for each position referenced by at least one triangle.
     pub fn used_vertices(&self) -> Vec<bool> {
         let mut used = vec![false; self.positions.len()];
@@ -343,5 +373,24 @@ mod tests {
             .unwrap_err()
             .message
             .contains("vertex 2"));
+    }
+
+    #[test]
+    fn simplified_keeps_the_shape_at_the_size_asked() {
+        let sphere = crate::mesh::shapes::uv_sphere(Vec3::ZERO, 1.0, 64, 128);
+        let small = sphere.simplified(1000).unwrap();
+        let n = small.vertex_count();
+        assert!((700..=1300).contains(&n), "{n} vertices for 1000 asked");
+        assert!(
+            small.used_vertices().iter().all(|&u| u),
+            "unused vertices dropped"
+        );
+        for p in &small.positions {
+            assert!((p.length() - 1.0).abs() < 0.02, "on the sphere: {p}");
+        }
+        // Normals point outwards, as the sphere's.
+        for (p, nrm) in small.positions.iter().zip(&small.normals) {
+            assert!(p.normalize().dot(*nrm) > 0.9, "{p} {nrm}");
+        }
     }
 }

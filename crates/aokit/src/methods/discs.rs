@@ -46,6 +46,7 @@
 use crate::error::{Error, Result};
 use crate::method::{
     AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
+    Scaling, SurveyRow,
 };
 use crate::scene::Scene;
 use glam::Vec3;
@@ -110,6 +111,16 @@ pub static INFO: MethodInfo = MethodInfo {
         },
     ],
     inter_object: false,
+    survey: Some(SurveyRow {
+        section: "3.1",
+        family: "vertex",
+        p: "≪",
+        i: "+",
+        s: "+",
+        d: "+",
+    }),
+    complexity: "O(n_v log n_v)",
+    scaling: Scaling::Vertices,
 };
 
 /// How the per-element shadow is computed.

@@ -54,6 +54,7 @@ use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::method::{
     AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
+    Scaling, SurveyRow,
 };
 use crate::occluder::{
     fingerprint, load_precomputed, parse_bits, OccluderFile, OccluderKind, RigidOccluders,
@@ -148,6 +149,16 @@ pub static INFO: MethodInfo = MethodInfo {
         },
     ],
     inter_object: true,
+    survey: Some(SurveyRow {
+        section: "2.1",
+        family: "object",
+        p: "+",
+        i: "+",
+        s: "-",
+        d: "-",
+    }),
+    complexity: "O(n_o n_r)",
+    scaling: Scaling::ObjectsAndReceivers,
 };
 
 /// What a field is built with: the parameters a precomputed file must match.

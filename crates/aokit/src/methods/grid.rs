@@ -43,6 +43,7 @@ use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::method::{
     AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
+    Scaling, SurveyRow,
 };
 use crate::occluder::{
     fingerprint, load_precomputed, parse_bits, OccluderFile, OccluderKind, RigidOccluders,
@@ -116,6 +117,16 @@ pub static INFO: MethodInfo = MethodInfo {
         },
     ],
     inter_object: true,
+    survey: Some(SurveyRow {
+        section: "2.2",
+        family: "object",
+        p: "+",
+        i: "+",
+        s: "+",
+        d: "-",
+    }),
+    complexity: "O(n_o n_r)",
+    scaling: Scaling::ObjectsAndReceivers,
 };
 
 /// The proximity-grid method over a scene's instances.

@@ -41,6 +41,7 @@ use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::method::{
     AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
+    Scaling,
 };
 use crate::raster::gbuffer::{self, edge_aware_denoise, screen_radius_default, GBuffer, View};
 use crate::sampling::{mix64, Rng};
@@ -132,6 +133,9 @@ pub static INFO: MethodInfo = MethodInfo {
         },
     ],
     inter_object: false,
+    survey: None,
+    complexity: "O(s_x s_y)",
+    scaling: Scaling::Pixels,
 };
 
 /// The GTAO method.

@@ -55,6 +55,7 @@ use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::method::{
     AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
+    Scaling, SurveyRow,
 };
 use crate::scene::Scene;
 use crate::sh::{self, Sh9};
@@ -140,6 +141,16 @@ pub static INFO: MethodInfo = MethodInfo {
         },
     ],
     inter_object: false,
+    survey: Some(SurveyRow {
+        section: "3.2",
+        family: "vertex",
+        p: "≪",
+        i: "-",
+        s: "+",
+        d: "+",
+    }),
+    complexity: "≈O(n_v log n_t)",
+    scaling: Scaling::Vertices,
 };
 
 /// Triangles spanning at most this many mask pixels are rasterized exactly, per pixel.

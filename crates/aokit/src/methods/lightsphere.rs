@@ -42,6 +42,7 @@ use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::method::{
     AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
+    Scaling, SurveyRow,
 };
 use crate::raster::DepthMap;
 use crate::scene::Scene;
@@ -142,6 +143,19 @@ pub static INFO: MethodInfo = MethodInfo {
         },
     ],
     inter_object: false,
+    survey: Some(SurveyRow {
+        section: "3.3",
+        family: "vertex",
+        p: "-",
+        i: "+",
+        s: "+",
+        d: "+",
+    }),
+    complexity: "O(n_l)",
+    scaling: Scaling::Directions {
+        param: "level",
+        counts: &[(1, 18), (2, 66), (3, 258), (4, 1026)],
+    },
 };
 
 /// Directions of an octahedron subdivided `level` times, with their solid angles (sum 4π).

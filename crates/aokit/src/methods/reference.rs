@@ -30,6 +30,7 @@ use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::method::{
     AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
+    Scaling,
 };
 use crate::raytrace::Bvh;
 use crate::sampling::{cosine_hemisphere, orthonormal_basis, stratified_2d, Rng};
@@ -98,6 +99,9 @@ pub static INFO: MethodInfo = MethodInfo {
         },
     ],
     inter_object: false,
+    survey: None,
+    complexity: "O(n_r N log n_t)",
+    scaling: Scaling::Vertices,
 };
 
 /// Settings of the reference estimator.

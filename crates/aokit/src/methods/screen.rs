@@ -49,6 +49,7 @@ use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::method::{
     AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
+    Scaling, SurveyRow,
 };
 use crate::raster::gbuffer::{self, edge_aware_denoise, screen_radius_default, GBuffer, View};
 use crate::sampling::{mix64, Rng};
@@ -151,6 +152,16 @@ pub static INFO: MethodInfo = MethodInfo {
         },
     ],
     inter_object: false,
+    survey: Some(SurveyRow {
+        section: "4.1",
+        family: "image",
+        p: "≪",
+        i: "+",
+        s: "+",
+        d: "+",
+    }),
+    complexity: "O(s_x s_y)",
+    scaling: Scaling::Pixels,
 };
 
 /// Pixels out to this distance (a 5 × 5 block) are gathered exactly before sampling. A 3 × 3
