@@ -19,7 +19,7 @@ use aokit::eval::compare::{
     judged_mask, reference_truth, row, run_row, std_error_summary, RowRun, RowSpec,
 };
 use aokit::eval::images::{write_grey, write_heat_map};
-use aokit::eval::metrics::{captured_fraction, error_stats, pool};
+use aokit::eval::metrics::{captured_fraction, error_stats, pool, SignalFrame};
 use aokit::method::{no_progress, AoOutput, MethodInfo, Params, ReceiverKind, Receivers};
 use aokit::methods::reference::OccluderSet;
 use aokit::raster::gbuffer::screen_radius_default;
@@ -306,14 +306,12 @@ fn judge(ctx: &Ctx, t: TableSpec, rows: &[Ran]) -> anyhow::Result<Value> {
         let captured: serde_json::Map<String, Value> = baselines
             .iter()
             .map(|(name, base)| {
-                let parts: Vec<(&[f32], &[f32], &[f32], &[bool])> = (0..t.frames.len())
-                    .map(|f| {
-                        (
-                            &r.run.outputs[f].visibility[..],
-                            &truth[f].visibility[..],
-                            &base[f][..],
-                            &masks[f][..],
-                        )
+                let parts: Vec<SignalFrame> = (0..t.frames.len())
+                    .map(|f| SignalFrame {
+                        values: &r.run.outputs[f].visibility,
+                        truth: &truth[f].visibility,
+                        baseline: &base[f],
+                        mask: &masks[f],
                     })
                     .collect();
                 let c = captured_fraction(&parts, SIGNAL_THRESHOLD).map(|(c, _)| c);

@@ -149,7 +149,7 @@ fn table_section(t: &Value) -> String {
             s.push_str(&format!("<td>{}</td>", num(&row["captured"][e], 2)));
         }
         s.push_str(&format!(
-            "<td class=\"l\">{}</td></tr>\n",
+            "<td class=\"l wrap\">{}</td></tr>\n",
             esc(&params.join(" "))
         ));
     }

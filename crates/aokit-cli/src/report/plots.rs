@@ -130,9 +130,12 @@ pub fn error_against_time(table: &Value) -> anyhow::Result<String> {
     Ok(svg)
 }
 
+/// One method's sweep: name, (size, seconds) points, fitted exponent.
+type Series = (String, Vec<(f64, f64)>, Option<f64>);
+
 /// Seconds against size for every sweep of `variable`, with each fitted line.
 pub fn sweep(variable: &str, sweeps: &[&Value]) -> anyhow::Result<String> {
-    let series: Vec<(String, Vec<(f64, f64)>, Option<f64>)> = sweeps
+    let series: Vec<Series> = sweeps
         .iter()
         .map(|s| {
             let pts = s["points"]

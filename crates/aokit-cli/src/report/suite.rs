@@ -20,7 +20,7 @@ pub struct CharacterCase {
 }
 
 /// One suite's settings (all written into results.json).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct Suite {
     pub name: &'static str,
     pub about: &'static str,

@@ -48,18 +48,30 @@ pub fn error_stats(values: &[f32], reference: &[f32], mask: Option<&[bool]>) -> 
 }
 
 /// The statistics of several sets of receivers (frames) taken together, as if compared in one.
+/// One frame of [`captured_fraction`]'s input, per receiver.
+#[derive(Debug, Clone, Copy)]
+pub struct SignalFrame<'a> {
+    pub values: &'a [f32],
+    pub truth: &'a [f32],
+    pub baseline: &'a [f32],
+    pub mask: &'a [bool],
+}
+
 /// How much of an occlusion *signal* a method reproduces: the signal is what separates the
 /// `truth` from a `baseline` that lacks the effect (1 everywhere for occlusion itself; each
 /// object alone for inter-object occlusion; the rest pose's AO for a deformation). Over the
 /// receivers where the signal exceeds `threshold` (and `mask` allows), summed over frames:
 /// `1 − ‖values − truth‖ / ‖baseline − truth‖` — 1 reproduces it exactly, 0 is no better than
 /// the baseline, negative is worse. `None` where no receiver carries the signal.
-pub fn captured_fraction(
-    frames: &[(&[f32], &[f32], &[f32], &[bool])],
-    threshold: f32,
-) -> Option<(f64, usize)> {
+pub fn captured_fraction(frames: &[SignalFrame], threshold: f32) -> Option<(f64, usize)> {
     let (mut err, mut sig, mut n) = (0.0f64, 0.0f64, 0usize);
-    for &(values, truth, baseline, mask) in frames {
+    for &SignalFrame {
+        values,
+        truth,
+        baseline,
+        mask,
+    } in frames
+    {
         assert!(
             values.len() == truth.len()
                 && baseline.len() == truth.len()
@@ -136,20 +148,28 @@ mod tests {
         let truth = [0.5f32, 0.5, 1.0, 0.8];
         let base = [1.0f32, 1.0, 1.0, 1.0];
         let mask = [true, true, true, false];
-        let f = |v: &[f32]| captured_fraction(&[(v, &truth[..], &base[..], &mask[..])], 0.05);
+        let f = |v: &[f32]| {
+            let frame = SignalFrame {
+                values: v,
+                truth: &truth,
+                baseline: &base,
+                mask: &mask,
+            };
+            captured_fraction(&[frame], 0.05)
+        };
         // Only the first two receivers carry the signal (the third has none, the fourth is masked).
         assert_eq!(f(&truth), Some((1.0, 2)));
         assert_eq!(f(&base), Some((0.0, 2)));
         let (half, n) = f(&[0.75, 0.75, 0.0, 0.0]).unwrap();
         assert!((half - 0.5).abs() < 1e-12 && n == 2, "{half}");
         let (worse, _) = f(&[0.0, 0.0, 1.0, 1.0]).unwrap();
-        assert!(
-            (worse - 0.0).abs() < 1e-12,
-            "error as large as the signal: {worse}"
-        );
-        assert_eq!(
-            captured_fraction(&[(&base[..], &base[..], &base[..], &mask[..])], 0.05),
-            None
-        );
+        assert!(worse.abs() < 1e-12, "error as large as the signal: {worse}");
+        let none = SignalFrame {
+            values: &base,
+            truth: &base,
+            baseline: &base,
+            mask: &mask,
+        };
+        assert_eq!(captured_fraction(&[none], 0.05), None);
     }
 }

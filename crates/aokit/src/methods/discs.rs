@@ -99,6 +99,13 @@ pub static INFO: MethodInfo = MethodInfo {
             params: "passes=1",
             compare: true,
         },
+        // The back-face listing form assumes closed meshes; open one-sided surfaces (a ground
+        // plane) cast nothing with it. The report compares both.
+        Preset {
+            name: "frontface",
+            params: "form=frontface",
+            compare: true,
+        },
         Preset {
             name: "default",
             params: "",
