@@ -143,8 +143,9 @@ fn bake_to_glb_render_and_compare_a_small_scene() {
     assert_eq!(j["receivers"], 12, "4 ground and 8 box vertices, all used");
     assert_eq!(j["reference"]["samples"], 1024);
     let rows = j["rows"].as_array().unwrap();
-    // Every method's comparison presets: the reference at 16, 64, 256 samples, then three
-    // each for discs, hemiraster and the light sphere.
+    // Every method's comparison presets: the reference at 16, 64, 256 samples, four for
+    // discs (one pass, the front-face form, default, real time), three each for hemiraster
+    // and the light sphere.
     let methods: Vec<&str> = rows.iter().map(|r| r["method"].as_str().unwrap()).collect();
     assert_eq!(
         methods,
@@ -152,6 +153,7 @@ fn bake_to_glb_render_and_compare_a_small_scene() {
             "reference",
             "reference",
             "reference",
+            "discs",
             "discs",
             "discs",
             "discs",

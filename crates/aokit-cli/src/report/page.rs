@@ -260,6 +260,20 @@ pub fn render(results: &Value) -> String {
     );
     s.push_str("<h2 id=\"table-1\">Table 1, measured</h2>\n<p>Each cell: the report's claim → what this run measured. i, s, d: <b>+</b> when the method reproduces at least half of the effect on the suite (its captured fraction in brackets: 1 exact, 0 no better than ignoring the effect; i on the rigid-object scene, s on the meshes alone, d on a character's held-out poses against its rest-pose AO carried by the skin). p: <b>+</b> when preparing costs at least one frame's evaluation, <b>≪</b> at least 1 % of one. Per frame: evaluation, plus any re-preparation a frame forces. RMSE on the scene named, against the reference.</p>\n");
     s.push_str(&table1(results));
+    let (ids, rows) = super::table1::errors_by_scene(results);
+    s.push_str("<p>RMSE / max error against the reference of each method's representative preset, per table:</p><table id=\"errors\"><tr><th class=\"l\">method</th>");
+    for id in &ids {
+        s.push_str(&format!("<th><a href=\"#{0}\">{0}</a></th>", esc(id)));
+    }
+    s.push_str("</tr>\n");
+    for (m, cells) in rows {
+        s.push_str(&format!("<tr><td class=\"l\">{}</td>", esc(&m)));
+        for c in cells {
+            s.push_str(&format!("<td>{}</td>", esc(&c)));
+        }
+        s.push_str("</tr>\n");
+    }
+    s.push_str("</table>\n");
     s.push_str("<p>Contents: ");
     let links: Vec<String> = results["tables"]
         .as_array()

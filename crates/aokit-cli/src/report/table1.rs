@@ -173,6 +173,14 @@ pub fn derive(tables: &[Value], sweeps: &[Value]) -> Vec<Value> {
                     Some((id.to_string(), r["rmse"].clone()))
                 })
                 .collect();
+            let max_abs: serde_json::Map<String, Value> = tables
+                .iter()
+                .filter_map(|t| {
+                    let id = t["id"].as_str()?;
+                    let r = rep_row(tables, id, &name)?;
+                    Some((id.to_string(), r["max_abs"].clone()))
+                })
+                .collect();
             let measured_complexity: Vec<Value> = sweeps
                 .iter()
                 .filter(|s| s["method"] == name.as_str())
@@ -190,6 +198,7 @@ pub fn derive(tables: &[Value], sweeps: &[Value]) -> Vec<Value> {
                 "s": captured(tables, &h.s, &name, "self-occlusion"),
                 "d": captured(tables, &h.d, &name, "deformation"),
                 "rmse": rmse,
+                "max_abs": max_abs,
                 "complexity": measured_complexity,
             })
         })
@@ -260,6 +269,34 @@ fn exponents(row: &Value) -> String {
     }
 }
 
+/// Each method's RMSE / max error on every table it ran in, as (table ids, rows of cells).
+pub fn errors_by_scene(results: &Value) -> (Vec<String>, Vec<(String, Vec<String>)>) {
+    let ids: Vec<String> = results["tables"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|t| t["id"].as_str().map(str::to_string))
+        .collect();
+    let rows = results["table1"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .map(|row| {
+            let cells = ids
+                .iter()
+                .map(
+                    |id| match (row["rmse"][id].as_f64(), row["max_abs"][id].as_f64()) {
+                        (Some(e), Some(m)) => format!("{e:.4} / {m:.3}"),
+                        _ => "—".into(),
+                    },
+                )
+                .collect();
+            (row["method"].as_str().unwrap_or("").to_string(), cells)
+        })
+        .collect();
+    (ids, rows)
+}
+
 /// Table 1 as Markdown, from results.json's `table1`: the report's claim → what was measured.
 pub fn markdown(results: &Value) -> String {
     let mut s = String::from(
@@ -284,6 +321,15 @@ pub fn markdown(results: &Value) -> String {
             row["claimed_complexity"].as_str().unwrap_or("—"),
             exponents(row),
         ));
+    }
+    let (ids, rows) = errors_by_scene(results);
+    s.push_str(&format!(
+        "\nRMSE / max error against the reference, each method's representative preset, per table:\n\n| method | {} |\n|---|{}\n",
+        ids.join(" | "),
+        "---:|".repeat(ids.len())
+    ));
+    for (m, cells) in rows {
+        s.push_str(&format!("| {m} | {} |\n", cells.join(" | ")));
     }
     s.push_str(&format!(
         "\nClaimed (the report's Table 1) → measured by `{}` (suite {}, {}, {}). i, s, d: `+` when the method reproduces at least half of the effect (the captured fraction in brackets: 1 exact, 0 no better than ignoring the effect); p: `+` when preparing costs at least one frame's evaluation, `≪` at least 1 % of one. Per frame: evaluation, plus re-preparation where a frame changes the scene.\n",
