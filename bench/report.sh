@@ -13,7 +13,7 @@ source "$(dirname "$0")/machine.sh"
 $A report --suite default -o "$out" --readme README.md > /dev/null
 machine_info "$A" > "$out/machine.txt"
 rm -rf docs/report && mkdir -p docs/report/plots
-cp "$out/results.json" "$out/table1.md" docs/report/
+cp "$out/results.json" "$out/table1.md" "$out/machine.txt" docs/report/
 cp "$out"/plots/*.svg docs/report/plots/
 for pair in scene-all:reference scene-all:hemiraster view-scene:reference view-scene:gtao; do
   t=${pair%%:*} m=${pair##*:}

@@ -34,6 +34,10 @@ pub struct ReportArgs {
     /// `<!-- table1:end -->` (the README's table).
     #[arg(long)]
     pub readme: Option<PathBuf>,
+    /// Redraw the page, table1.md and the plots of the report in -o DIR from its results.json,
+    /// measuring nothing (its pictures stay as they are).
+    #[arg(long)]
+    pub redraw: bool,
     #[arg(long)]
     pub threads: Option<usize>,
     #[arg(long, short)]
@@ -238,6 +242,43 @@ fn measure_all(
     }))
 }
 
+/// `--redraw`: the outputs drawn again from an existing report's results.json.
+fn redraw(a: &ReportArgs, readme: Option<(PathBuf, String)>) -> anyhow::Result<()> {
+    let path = a.output.join("results.json");
+    let text = std::fs::read_to_string(&path).map_err(io(&path))?;
+    let mut results: Value = serde_json::from_str(&text)
+        .map_err(|e| anyhow::anyhow!("{}: not JSON ({e})", path.display()))?;
+    match results.get("aokit_report").and_then(Value::as_u64) {
+        Some(1) => {}
+        Some(v) => anyhow::bail!(
+            "{}: an aokit report of version {v}; this aokit draws version 1",
+            path.display()
+        ),
+        None => anyhow::bail!("{}: not an aokit report's results", path.display()),
+    }
+    write_outputs(&a.output, &mut results)?;
+    finish(&results, readme, a.quiet, &a.output)
+}
+
+/// Table 1 into the README (when asked) and on stdout.
+fn finish(
+    results: &Value,
+    readme: Option<(PathBuf, String)>,
+    quiet: bool,
+    dir: &Path,
+) -> anyhow::Result<()> {
+    let table = table1::markdown(results);
+    if let Some((path, text)) = readme {
+        let spliced = splice(&text, &table).expect("checked before");
+        aokit::mesh::io::write_atomic(&path, |w| w.write_all(spliced.as_bytes()))?;
+    }
+    print!("{table}");
+    if !quiet {
+        eprintln!("aokit report: wrote {}", dir.join("index.html").display());
+    }
+    Ok(())
+}
+
 pub fn run(a: ReportArgs) -> anyhow::Result<()> {
     crate::common::setup_threads(a.threads)?;
     let suite = suite::suite(&a.suite)?;
@@ -255,6 +296,9 @@ pub fn run(a: ReportArgs) -> anyhow::Result<()> {
         }
         None => None,
     };
+    if a.redraw {
+        return redraw(&a, readme);
+    }
     let mut partial = a.output.clone().into_os_string();
     partial.push(".partial");
     let work = PathBuf::from(partial);
@@ -286,20 +330,7 @@ pub fn run(a: ReportArgs) -> anyhow::Result<()> {
         std::fs::remove_dir_all(&a.output).map_err(io(&a.output))?;
     }
     std::fs::rename(&work, &a.output).map_err(io(&a.output))?;
-    let table = table1::markdown(&results);
-    if let Some((path, text)) = readme {
-        let spliced = splice(&text, &table).expect("checked above");
-        aokit::mesh::io::write_atomic(&path, |w| w.write_all(spliced.as_bytes()))?;
-    }
-    print!("{table}");
-    if !a.quiet {
-        eprintln!(
-            "aokit report: wrote {} ({:.0} s)",
-            a.output.join("index.html").display(),
-            results["seconds"].as_f64().unwrap_or(0.0)
-        );
-    }
-    Ok(())
+    finish(&results, readme, a.quiet, &a.output)
 }
 
 #[cfg(test)]
@@ -335,5 +366,34 @@ mod tests {
             check_destination(dir.path()).is_ok(),
             "an earlier report is replaced"
         );
+    }
+
+    /// The README's Table 1 is the committed run's: docs/report/table1.md, drawn from
+    /// docs/report/results.json by this code, and every picture it shows is there.
+    #[test]
+    fn readme_table_is_the_committed_run() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let read = |p: &str| std::fs::read_to_string(root.join(p)).unwrap();
+        let results: Value = serde_json::from_str(&read("docs/report/results.json")).unwrap();
+        assert_eq!(results["aokit_report"], 1);
+        let md = table1::markdown(&results);
+        assert_eq!(
+            read("docs/report/table1.md"),
+            md,
+            "table1.md is results.json's"
+        );
+        let readme = read("README.md");
+        assert_eq!(
+            splice(&readme, &md).unwrap(),
+            readme,
+            "README's Table 1 is docs/report/table1.md"
+        );
+        for part in readme.split("](docs/report/").skip(1) {
+            let file = &part[..part.find(')').unwrap()];
+            assert!(
+                root.join("docs/report").join(file).is_file(),
+                "README shows docs/report/{file}"
+            );
+        }
     }
 }

@@ -39,6 +39,20 @@ fn log_range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
     lo / 1.6..hi * 1.6
 }
 
+/// A log axis's label: only at powers of ten (the sub-decade ticks crowd the axis otherwise).
+fn decade_label(x: &f64) -> String {
+    let k = x.log10();
+    if (k - k.round()).abs() > 1e-6 {
+        return String::new();
+    }
+    let k = k.round() as i32;
+    if (0..=6).contains(&k) {
+        format!("{}", 10f64.powi(k))
+    } else {
+        format!("1e{k}")
+    }
+}
+
 fn to_err(e: impl std::fmt::Debug) -> anyhow::Error {
     anyhow::anyhow!("plot: {e:?}")
 }
@@ -97,8 +111,8 @@ pub fn error_against_time(table: &Value) -> anyhow::Result<String> {
             .configure_mesh()
             .x_desc("seconds per frame")
             .y_desc("RMSE against the reference")
-            .x_label_formatter(&|x| format!("{x:.0e}"))
-            .y_label_formatter(&|y| format!("{y:.0e}"))
+            .x_label_formatter(&decade_label)
+            .y_label_formatter(&decade_label)
             .draw()
             .map_err(to_err)?;
         let front = pareto_front(&pts.iter().map(|p| (p.2, p.3)).collect::<Vec<_>>());
@@ -170,7 +184,8 @@ pub fn sweep(variable: &str, sweeps: &[&Value]) -> anyhow::Result<String> {
             .configure_mesh()
             .x_desc(variable)
             .y_desc("seconds")
-            .y_label_formatter(&|y| format!("{y:.0e}"))
+            .x_label_formatter(&decade_label)
+            .y_label_formatter(&decade_label)
             .draw()
             .map_err(to_err)?;
         for (m, pts, k) in &series {
@@ -205,6 +220,13 @@ pub fn sweep(variable: &str, sweeps: &[&Value]) -> anyhow::Result<String> {
 mod tests {
     use super::*;
     use serde_json::json;
+
+    #[test]
+    fn labels_only_at_decades() {
+        assert_eq!(decade_label(&1000.0), "1000");
+        assert_eq!(decade_label(&0.01), "1e-2");
+        assert_eq!(decade_label(&2000.0), "");
+    }
 
     #[test]
     fn the_front_keeps_what_nothing_beats() {
