@@ -203,3 +203,17 @@ pub fn parse_vec3(s: &str) -> Result<glam::Vec3, String> {
 pub fn mrays(r: f64) -> String {
     format!("{:.1} M rays/s", r / 1e6)
 }
+
+/// A file name from a row label: letters, digits, `-`, `_` and `.` kept, the rest `_`.
+pub fn file_stem(label: &str) -> String {
+    label
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || "-_.".contains(c) {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}

@@ -201,7 +201,7 @@ fn write_view_images(
     let (w, h) = (images.width, images.height);
     write_grey(&dir.join("reference.png"), w, h, &images.reference)?;
     for (row, values) in report.rows.iter().zip(&images.rows) {
-        let name = file_stem(&format!("{}-{}", row.method, row.preset));
+        let name = common::file_stem(&format!("{}-{}", row.method, row.preset));
         write_grey(&dir.join(format!("{name}.png")), w, h, values)?;
         write_heat_map(
             &dir.join(format!("{name}.error.png")),
@@ -218,20 +218,6 @@ fn write_view_images(
 
 /// Heat maps saturate at this absolute error.
 const HEAT_RANGE: f32 = 0.25;
-
-/// A file name from a row label: letters, digits, `-`, `_` and `.` kept, the rest `_`.
-fn file_stem(label: &str) -> String {
-    label
-        .chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || "-_.".contains(c) {
-                c
-            } else {
-                '_'
-            }
-        })
-        .collect()
-}
 
 pub fn run(a: CompareArgs) -> anyhow::Result<()> {
     common::setup_threads(a.threads)?;

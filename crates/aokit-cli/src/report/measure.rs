@@ -320,7 +320,7 @@ fn judge(ctx: &Ctx, t: TableSpec, rows: &[Ran]) -> anyhow::Result<Value> {
             .collect();
         let mut row_images = json!(null);
         if let (Some((f, pic, covered, w, h)), true) = (&picture, r.representative) {
-            let stem = file_stem(&r.method);
+            let stem = crate::common::file_stem(&r.method);
             let values = to_image(&r.run.outputs[*f].visibility, pic);
             let reference = to_image(&truth[*f].visibility, pic);
             write_grey(&dir.join(format!("{stem}.png")), *w, *h, &values)?;
@@ -377,20 +377,6 @@ fn judge(ctx: &Ctx, t: TableSpec, rows: &[Ran]) -> anyhow::Result<Value> {
         "images": images,
         "rows": rows_json,
     }))
-}
-
-/// A file name from a label: letters, digits, `-`, `_` and `.` kept, the rest `_`.
-pub fn file_stem(label: &str) -> String {
-    label
-        .chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || "-_.".contains(c) {
-                c
-            } else {
-                '_'
-            }
-        })
-        .collect()
 }
 
 /// A camera framing the scene's occluding objects (a receiver-only ground would otherwise

@@ -158,7 +158,7 @@ fn write_outputs(dir: &Path, results: &mut Value) -> anyhow::Result<()> {
     std::fs::create_dir_all(&plots).map_err(io(&plots))?;
     for t in results["tables"].as_array_mut().into_iter().flatten() {
         let id = t["id"].as_str().unwrap_or("table").to_string();
-        let file = format!("plots/{}.svg", measure::file_stem(&id));
+        let file = format!("plots/{}.svg", crate::common::file_stem(&id));
         let svg = plots::error_against_time(t)?;
         std::fs::write(dir.join(&file), svg).map_err(io(&dir.join(&file)))?;
         t["plot"] = json!(file);
@@ -176,7 +176,7 @@ fn write_outputs(dir: &Path, results: &mut Value) -> anyhow::Result<()> {
             .iter()
             .filter(|s| s["variable"] == v.as_str())
             .collect();
-        let file = format!("plots/sweep-{}.svg", measure::file_stem(v));
+        let file = format!("plots/sweep-{}.svg", crate::common::file_stem(v));
         std::fs::write(dir.join(&file), plots::sweep(v, &of)?).map_err(io(&dir.join(&file)))?;
         sweep_plots.push(json!({"variable": v, "file": file}));
     }

@@ -165,22 +165,18 @@ pub fn derive(tables: &[Value], sweeps: &[Value]) -> Vec<Value> {
                 }
                 None => json!({"symbol": "n/a"}),
             };
-            let rmse: serde_json::Map<String, Value> = tables
-                .iter()
-                .filter_map(|t| {
-                    let id = t["id"].as_str()?;
-                    let r = rep_row(tables, id, &name)?;
-                    Some((id.to_string(), r["rmse"].clone()))
-                })
-                .collect();
-            let max_abs: serde_json::Map<String, Value> = tables
-                .iter()
-                .filter_map(|t| {
-                    let id = t["id"].as_str()?;
-                    let r = rep_row(tables, id, &name)?;
-                    Some((id.to_string(), r["max_abs"].clone()))
-                })
-                .collect();
+            // Per table the method ran in: its representative row's `key`.
+            let per_table = |key: &str| -> serde_json::Map<String, Value> {
+                tables
+                    .iter()
+                    .filter_map(|t| {
+                        let id = t["id"].as_str()?;
+                        let r = rep_row(tables, id, &name)?;
+                        Some((id.to_string(), r[key].clone()))
+                    })
+                    .collect()
+            };
+            let (rmse, max_abs) = (per_table("rmse"), per_table("max_abs"));
             let measured_complexity: Vec<Value> = sweeps
                 .iter()
                 .filter(|s| s["method"] == name.as_str())

@@ -200,18 +200,25 @@ impl Mesh {
         self.positions.len()
     }
 
-    /// The mesh simplified (meshoptimizer) to about `target_vertices`, welded by position first
-    /// so seams do not pin the simplifier, unused vertices dropped and normals recomputed; for
-    /// the same shape at several sizes.
-    pub fn simplified(&self, target_vertices: usize) -> Result<Mesh> {
+    /// Positions welded by position (meshoptimizer's remap) and the triangles' indices into
+    /// them: what the simplifier takes, so that UV or normal seams do not pin it.
+    pub fn welded(&self) -> (Vec<[f32; 3]>, Vec<u32>) {
         let points: Vec<[f32; 3]> = self.positions.iter().map(|p| p.to_array()).collect();
         let (unique, remap) = meshopt::generate_vertex_remap(&points, None);
         let welded = meshopt::remap_vertex_buffer(&points, unique, &remap);
-        let indices: Vec<u32> = self
+        let indices = self
             .triangles
             .iter()
             .flat_map(|t| t.map(|i| remap[i as usize]))
             .collect();
+        (welded, indices)
+    }
+
+    /// The mesh simplified (meshoptimizer) to about `target_vertices`, welded by position first
+    /// so seams do not pin the simplifier, unused vertices dropped and normals recomputed; for
+    /// the same shape at several sizes.
+    pub fn simplified(&self, target_vertices: usize) -> Result<Mesh> {
+        let (welded, indices) = self.welded();
         // A closed surface has about twice as many triangles as vertices.
         let target = (target_vertices * 2).clamp(1, self.triangles.len()) * 3;
         let mut out = meshopt::simplify_decoder(

@@ -630,14 +630,7 @@ impl Grid {
 /// The far-field mesh: `ratio` of the triangles, welded by position first so UV seams do not
 /// pin the simplifier.
 fn simplify(mesh: &Mesh, ratio: f32, max_error: f32) -> FarMesh {
-    let points: Vec<[f32; 3]> = mesh.positions.iter().map(|p| p.to_array()).collect();
-    let (unique, remap) = meshopt::generate_vertex_remap(&points, None);
-    let welded = meshopt::remap_vertex_buffer(&points, unique, &remap);
-    let indices: Vec<u32> = mesh
-        .triangles
-        .iter()
-        .flat_map(|t| t.map(|i| remap[i as usize]))
-        .collect();
+    let (welded, indices) = mesh.welded();
     let target = ((mesh.triangles.len() as f32 * ratio) as usize).max(1) * 3;
     // The error bound (absolute, in scene units) stops the simplifier before it folds away
     // whole open parts to meet the triangle budget.
