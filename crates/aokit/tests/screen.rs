@@ -1,6 +1,6 @@
 //! Image-space methods (GTAO; Shanmugam & Arikan): a flat plane is open, a floor beside a wall
 //! has the closed-form visibility, ground pixels around a sphere resting on a plane follow the
-//! cap closed form, results do not depend on the thread count.
+//! cap closed form (with and without depth peeling), results do not depend on the thread count.
 
 use aokit::cap::sphere_occlusion;
 use aokit::mesh::shapes::{plane_grid, quad_grid, uv_sphere};
@@ -141,8 +141,11 @@ fn ground_around_a_resting_sphere() {
     let mut worst_of = Vec::new();
     for (method, preset, tolerance) in [
         ("gtao", "slices=8,steps=16,denoise=0,falloff=0.05", 0.06f32),
-        ("screen", "samples=64,spheres=0,denoise=0", 0.2),
-        ("screen", "samples=64,denoise=0", 0.12),
+        ("screen", "samples=64,spheres=0,denoise=0,layers=1", 0.2),
+        ("screen", "samples=64,denoise=0,layers=1", 0.12),
+        // Depth peeling shows the underside to the high-frequency part itself.
+        ("screen", "samples=64,spheres=0,denoise=0,layers=2", 0.12),
+        ("screen", "samples=64,denoise=0,layers=2", 0.12),
     ] {
         let out = pixels(&scene, method, &format!("{params},{preset}"), &camera, w, h);
         let mut worst = 0.0f32;
@@ -167,6 +170,7 @@ fn ground_around_a_resting_sphere() {
         worst_of.push(worst);
     }
     assert!(worst_of[2] < worst_of[1], "two parts {worst_of:?}");
+    assert!(worst_of[3] < worst_of[1], "peeled layers {worst_of:?}");
 }
 
 /// A sphere resting on a small plane, and a camera looking at both.

@@ -40,8 +40,17 @@
 //! (`combine`) multiplicatively, `(1 − A_hf)(1 − A_lf)`, or as a clamped sum of occlusions,
 //! `min(1, A_hf + A_lf)` (both measured in BENCHMARKS.md).
 //!
-//! Deviations: the GPU's billboards and blending become a tiled loop over pixels; the depth
-//! peeling §4.1.2 suggests is not done (hidden occluders are the low-frequency part's job).
+//! Depth peeling (§4.1.2, `layers`, 2 by default): the pixels of up to three more
+//! depth-peeled layers ([`GBuffer::render_layers`]) are occluder spheres too, gathered at the
+//! same neighbour pixels as the first layer's; a proxy sphere whose cluster any layer shows is
+//! left to the high-frequency part. Measured (640×360, RMSE against the reference at 1024 rays,
+//! BENCHMARKS.md): on the rigid-object scene at t = 2 one layer gives 0.0717 for both parts and
+//! 0.0661 for the high-frequency part alone (the proxies of hidden surfaces double count), two
+//! layers 0.0422 and 0.0444, three 0.0402; on the demo view 0.0374 → 0.0351. Two layers cost
+//! about a third more time at 1280×720 (150 → 205 ms with the software G-buffer), so they are
+//! the default and `hf16`/`hf32` (the paper's single ND-buffer pass) and `single-layer` keep one.
+//!
+//! Deviations: the GPU's billboards and blending become a tiled loop over pixels.
 //! `max_distance=inf` means a tenth of the scene's diagonal, as for GTAO.
 
 use crate::cap::cap_occlusion_f32;
@@ -102,6 +111,11 @@ const PARAMS: &[ParamSpec] = &[
         help: "passes of the edge-aware 5x5 filter over the result (0 = off)",
     },
     ParamSpec {
+        name: "layers",
+        default: "2",
+        help: "depth-peeled layers whose pixels are occluder spheres (§4.1.2; 1 = the visible surface only)",
+    },
+    ParamSpec {
         name: "seed",
         default: "0",
         help: "seed of the gather pattern",
@@ -117,12 +131,12 @@ pub static INFO: MethodInfo = MethodInfo {
     presets: &[
         Preset {
             name: "hf16",
-            params: "samples=16,spheres=0",
+            params: "samples=16,spheres=0,layers=1",
             compare: true,
         },
         Preset {
             name: "hf32",
-            params: "samples=32,spheres=0",
+            params: "samples=32,spheres=0,layers=1",
             compare: true,
         },
         Preset {
@@ -138,6 +152,11 @@ pub static INFO: MethodInfo = MethodInfo {
         Preset {
             name: "sum",
             params: "hf_combine=sum",
+            compare: true,
+        },
+        Preset {
+            name: "single-layer",
+            params: "layers=1",
             compare: true,
         },
         Preset {
@@ -189,6 +208,8 @@ pub struct ScreenAo {
     pub epsilon: f32,
     pub clamp: bool,
     pub denoise: u32,
+    /// Depth-peeled layers gathered by the high-frequency part.
+    pub layers: u32,
     pub seed: u64,
     radius: f32,
     mesh: Option<Mesh>,
@@ -229,6 +250,13 @@ impl ScreenAo {
                     return Err(Error::parameter("denoise must be in 0..=8"));
                 }
                 d as u32
+            },
+            layers: {
+                let l = p.get_u64("layers", PARAMS)?;
+                if !(1..=4).contains(&l) {
+                    return Err(Error::parameter("layers must be in 1..=4"));
+                }
+                l as u32
             },
             seed: p.get_u64("seed", PARAMS)?,
             radius: max_distance,
@@ -292,8 +320,10 @@ impl ScreenAo {
     }
 
     /// High-frequency occlusion at pixel `i`; `spheres` holds every pixel's sphere (centre in
-    /// view space, radius; a radius of 0 for pixels that see nothing).
+    /// view space, radius; a radius of 0 for pixels that see nothing), layer after layer.
     fn high_frequency(&self, g: &GBuffer, view: &View, spheres: &[Vec4], i: usize) -> f32 {
+        let n_px = g.len();
+        let layers = spheres.len() / n_px;
         let p = g.view_position[i];
         let n = g.view_normal[i];
         let (w, h) = (g.width as i64, g.height as i64);
@@ -304,15 +334,17 @@ impl ScreenAo {
         // One 16-byte load per neighbour: its sphere's centre, tangent behind its pixel's
         // surface (see the header), and radius.
         let mut gather = |j: usize| {
-            let s = spheres[j];
-            if j == i || s.w == 0.0 {
-                return;
-            }
-            let to = s.truncate() - p;
-            if to.length_squared() < r2 {
-                let a = self.sphere_occlusion(to, s.w, n);
-                if a > 0.0 {
-                    sum += self.term(a);
+            for l in 0..layers {
+                let s = spheres[l * n_px + j];
+                if (l == 0 && j == i) || s.w == 0.0 {
+                    continue;
+                }
+                let to = s.truncate() - p;
+                if to.length_squared() < r2 {
+                    let a = self.sphere_occlusion(to, s.w, n);
+                    if a > 0.0 {
+                        sum += self.term(a);
+                    }
                 }
             }
         };
@@ -366,15 +398,17 @@ impl ScreenAo {
             if (qx - x).abs() <= near && (qy - y).abs() <= near {
                 continue;
             }
-            let s = spheres[(qy * w + qx) as usize];
-            if s.w == 0.0 {
-                continue;
-            }
-            let to = s.truncate() - p;
-            if to.length_squared() < r2 {
-                let a = self.sphere_occlusion(to, s.w, n);
-                if a > 0.0 {
-                    far += self.term(a) * r * r;
+            for l in 0..layers {
+                let s = spheres[l * n_px + (qy * w + qx) as usize];
+                if s.w == 0.0 {
+                    continue;
+                }
+                let to = s.truncate() - p;
+                if to.length_squared() < r2 {
+                    let a = self.sphere_occlusion(to, s.w, n);
+                    if a > 0.0 {
+                        far += self.term(a) * r * r;
+                    }
                 }
             }
         }
@@ -382,8 +416,9 @@ impl ScreenAo {
     }
 
     /// Low-frequency occlusion per pixel from the proxy spheres, splatted per 16×16 tile.
-    fn low_frequency(&self, g: &GBuffer, view: &View) -> Vec<f32> {
+    fn low_frequency(&self, layers: &[GBuffer], view: &View) -> Vec<f32> {
         const TILE: i64 = 16;
+        let g = &layers[0];
         let (w, h) = (g.width as i64, g.height as i64);
         let (tw, th) = ((w + TILE - 1) / TILE, (h + TILE - 1) / TILE);
         let mut bins: Vec<Vec<u32>> = vec![Vec::new(); (tw * th) as usize];
@@ -396,7 +431,7 @@ impl ScreenAo {
             influence.push((c, d_far));
             if s.radius <= 0.0
                 || !hidden(
-                    g,
+                    layers,
                     view,
                     view.to_view(s.anchor),
                     s.radius,
@@ -469,26 +504,33 @@ impl ScreenAo {
 
     /// Both parts on a G-buffer already rendered.
     pub fn evaluate_gbuffer(&self, g: &GBuffer, progress: Progress) -> AoOutput {
+        self.evaluate_layers(std::slice::from_ref(g), progress)
+    }
+
+    /// Both parts on depth-peeled G-buffers (the first one's pixels are the receivers).
+    pub fn evaluate_layers(&self, layers: &[GBuffer], progress: Progress) -> AoOutput {
+        let g = &layers[0];
         let view = g.view();
-        // Each pixel's sphere: radius the disc of its footprint on the surface, centre tangent
-        // behind the surface; radius 0 where the pixel sees nothing.
-        let spheres: Vec<Vec4> = (0..g.len())
+        // Each pixel's sphere, layer after layer: radius the disc of its footprint on the
+        // surface, centre tangent behind the surface; radius 0 where the pixel sees nothing.
+        let spheres: Vec<Vec4> = (0..g.len() * layers.len())
             .into_par_iter()
             .with_min_len(4096)
-            .map(|i| {
-                if !g.covered(i) {
+            .map(|k| {
+                let (l, i) = (&layers[k / g.len()], k % g.len());
+                if !l.covered(i) {
                     return Vec4::ZERO;
                 }
-                let p = g.view_position[i];
-                let cos = g.view_normal[i].dot(-p.normalize()).abs().max(0.25);
+                let p = l.view_position[i];
+                let cos = l.view_normal[i].dot(-p.normalize()).abs().max(0.25);
                 let r = view.pixel_size(p.z) * (1.0 / (2.0 * PI * cos)).sqrt();
-                (p - g.view_normal[i] * r).extend(r)
+                (p - l.view_normal[i] * r).extend(r)
             })
             .collect();
         // The low-frequency part first (when there is one), so that the high-frequency pass
         // writes the combined visibility straight into the output: one full-frame buffer fewer
         // to allocate and fault in per frame.
-        let low = (!self.proxies.is_empty()).then(|| self.low_frequency(g, &view));
+        let low = (!self.proxies.is_empty()).then(|| self.low_frequency(layers, &view));
         let mut visibility: Vec<f32> = (0..g.len())
             .into_par_iter()
             .with_min_len(1024)
@@ -529,7 +571,8 @@ impl ScreenAo {
 /// other surfaces — so that only the low-frequency part can account for it. A sphere whose
 /// triangles are visible is the high-frequency part's, and counting it again would darken
 /// twice.
-fn hidden(g: &GBuffer, view: &View, c: Vec3, radius: f32, k: u32, cluster: &[u32]) -> bool {
+fn hidden(layers: &[GBuffer], view: &View, c: Vec3, radius: f32, k: u32, cluster: &[u32]) -> bool {
+    let g = &layers[0];
     if c.z <= radius {
         return true;
     }
@@ -542,7 +585,11 @@ fn hidden(g: &GBuffer, view: &View, c: Vec3, radius: f32, k: u32, cluster: &[u32
             continue;
         }
         let i = (y * g.width as i64 + x) as usize;
-        if g.covered(i) && cluster[g.triangle[i] as usize] == k {
+        // Shown by any peeled layer: the high-frequency part has its pixels.
+        if layers
+            .iter()
+            .any(|l| l.covered(i) && cluster[l.triangle[i] as usize] == k)
+        {
             return false;
         }
     }
@@ -674,6 +721,7 @@ impl AoMethod for ScreenAo {
                 if self.clamp { "clamp" } else { "multiply" }.into(),
             ),
             ("denoise".into(), self.denoise.to_string()),
+            ("layers".into(), self.layers.to_string()),
             ("seed".into(), self.seed.to_string()),
         ])
     }
@@ -691,7 +739,8 @@ impl AoMethod for ScreenAo {
     }
 
     fn evaluate(&self, receivers: &Receivers, progress: Progress) -> Result<AoOutput> {
-        let g = gbuffer::for_pixels("screen", self.mesh.as_ref(), receivers)?;
-        Ok(self.evaluate_gbuffer(&g, progress))
+        let layers =
+            gbuffer::for_pixels_layers("screen", self.mesh.as_ref(), receivers, self.layers)?;
+        Ok(self.evaluate_layers(&layers, progress))
     }
 }

@@ -122,6 +122,22 @@ struct ScreenTriangle {
 impl GBuffer {
     /// Rasterizes `mesh` seen by `camera` into a `width × height` G-buffer.
     pub fn render(mesh: &Mesh, camera: &Camera, width: u32, height: u32) -> GBuffer {
+        Self::render_layers(mesh, camera, width, height, 1)
+            .pop()
+            .expect("one layer")
+    }
+
+    /// Depth peeling (the report's §4.1.2): `layers` G-buffers, the first the nearest surface
+    /// at each pixel, each next one the nearest surface lying at least [`PEEL_GAP`] (relative
+    /// depth) behind the previous layer's; a pixel with no surface left is uncovered. The
+    /// projection and binning are done once for every layer.
+    pub fn render_layers(
+        mesh: &Mesh,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+        layers: u32,
+    ) -> Vec<GBuffer> {
         let view = View::new(camera, width, height);
         let vpos: Vec<Vec3> = mesh
             .positions
@@ -160,21 +176,30 @@ impl GBuffer {
                 bin.push(k as u32);
             }
         }
-        let ids: Vec<u32> = bins
-            .par_iter()
-            .enumerate()
-            .flat_map_iter(|(b, bin)| {
-                let row0 = b as u32 * BAND;
-                let rows = BAND.min(height - row0);
-                let mut depth = vec![f32::NEG_INFINITY; (rows * width) as usize];
-                let mut id = vec![NO_TRIANGLE; (rows * width) as usize];
-                for &k in bin {
-                    raster_band(&screen[k as usize], row0, rows, width, &mut depth, &mut id);
-                }
-                id
-            })
-            .collect();
-        resolve(mesh, camera, &view, ids)
+        let mut out = Vec::with_capacity(layers.max(1) as usize);
+        let mut limit: Option<Vec<f32>> = None;
+        for _ in 0..layers.max(1) {
+            let (ids, depth): (Vec<u32>, Vec<f32>) = bins
+                .par_iter()
+                .enumerate()
+                .flat_map_iter(|(b, bin)| {
+                    let row0 = b as u32 * BAND;
+                    let rows = BAND.min(height - row0);
+                    let span = (row0 * width) as usize..((row0 + rows) * width) as usize;
+                    let behind = limit.as_ref().map(|l| &l[span]);
+                    let mut depth = vec![f32::NEG_INFINITY; (rows * width) as usize];
+                    let mut id = vec![NO_TRIANGLE; (rows * width) as usize];
+                    for &k in bin {
+                        let s = &screen[k as usize];
+                        raster_band(s, row0, rows, width, behind, &mut depth, &mut id);
+                    }
+                    id.into_iter().zip(depth)
+                })
+                .unzip();
+            out.push(resolve(mesh, camera, &view, ids));
+            limit = Some(depth);
+        }
+        out
     }
 
     pub fn len(&self) -> usize {
@@ -231,12 +256,18 @@ fn clip_and_project(view: &View, v: [Vec3; 3], near: f32, id: u32, out: &mut Vec
     }
 }
 
-/// Depth-tests one triangle's pixel centres within rows `row0 .. row0 + rows`.
+/// Relative depth by which a peeled layer's surface lies behind the previous layer's: what tells
+/// another surface from the same one seen again.
+pub const PEEL_GAP: f32 = 1e-4;
+
+/// Depth-tests one triangle's pixel centres within rows `row0 .. row0 + rows`; with `behind`
+/// (the previous layer's `1/z` per pixel of the band), only points at least [`PEEL_GAP`] farther.
 fn raster_band(
     s: &ScreenTriangle,
     row0: u32,
     rows: u32,
     width: u32,
+    behind: Option<&[f32]>,
     depth: &mut [f32],
     id: &mut [u32],
 ) {
@@ -266,6 +297,10 @@ fn raster_band(
             }
             let z = w0 * s.inv_z[0] + w1 * s.inv_z[1] + w2 * s.inv_z[2];
             let k = ((y - row0) * width + x) as usize;
+            // `1/z` shrinks with distance: farther than the previous layer by the gap.
+            if behind.is_some_and(|b| z >= b[k] * (1.0 - PEEL_GAP)) {
+                continue;
+            }
             if z > depth[k] || (z == depth[k] && s.id < id[k]) {
                 depth[k] = z;
                 id[k] = s.id;
@@ -340,6 +375,18 @@ pub fn for_pixels(
     mesh: Option<&Mesh>,
     receivers: &crate::method::Receivers,
 ) -> crate::Result<GBuffer> {
+    Ok(for_pixels_layers(method, mesh, receivers, 1)?
+        .pop()
+        .expect("one layer"))
+}
+
+/// [`for_pixels`] with `layers` depth-peeled layers ([`GBuffer::render_layers`]).
+pub fn for_pixels_layers(
+    method: &str,
+    mesh: Option<&Mesh>,
+    receivers: &crate::method::Receivers,
+    layers: u32,
+) -> crate::Result<Vec<GBuffer>> {
     use crate::Error;
     let crate::method::Receivers::Pixels {
         camera,
@@ -352,7 +399,7 @@ pub fn for_pixels(
     camera.validate().map_err(Error::parameter)?;
     let mesh =
         mesh.ok_or_else(|| Error::parameter(format!("{method}: evaluate() before prepare()")))?;
-    Ok(GBuffer::render(mesh, camera, width, height))
+    Ok(GBuffer::render_layers(mesh, camera, width, height, layers))
 }
 
 /// The search radius of a screen-space method: `max_distance`, or where that is unbounded a
@@ -448,6 +495,40 @@ mod tests {
     use super::*;
     use crate::mesh::shapes::{plane_grid, uv_sphere};
     use crate::raytrace::Bvh;
+
+    /// Peeling a sphere over a plane: layer 0 is the sphere's front, layer 1 its back, layer 2
+    /// the plane behind it; where the plane is seen directly, layer 1 has nothing left.
+    #[test]
+    fn depth_peeling_finds_the_surfaces_behind() {
+        let mut mesh = plane_grid(Vec3::new(0.0, 0.0, -2.0), 4.0, 8);
+        mesh.triangles.iter_mut().for_each(|t| t.swap(1, 2));
+        // Turn the plane to face +z, behind the sphere.
+        for p in &mut mesh.positions {
+            *p = Vec3::new(p.x, p.z + 2.0, -2.0);
+        }
+        mesh.append(&uv_sphere(Vec3::ZERO, 0.5, 24, 48));
+        let camera = Camera {
+            eye: Vec3::new(0.0, 0.0, 3.0),
+            target: Vec3::ZERO,
+            up: Vec3::Y,
+            fov_y_deg: 40.0,
+        };
+        let layers = GBuffer::render_layers(&mesh, &camera, 64, 64, 3);
+        assert_eq!(layers.len(), 3);
+        let plane_tris = 8 * 8 * 2;
+        let centre = 32 * 64 + 32;
+        let z = |l: usize, i: usize| layers[l].position[i].z;
+        assert!((z(0, centre) - 0.5).abs() < 0.01, "front of the sphere: {}", z(0, centre));
+        assert!((z(1, centre) + 0.5).abs() < 0.01, "back of the sphere: {}", z(1, centre));
+        assert!((z(2, centre) + 2.0).abs() < 1e-3, "the plane: {}", z(2, centre));
+        assert!((layers[2].triangle[centre] as usize) < plane_tris);
+        // A corner pixel sees the plane first and nothing behind it.
+        assert!(layers[0].covered(0) && (layers[0].triangle[0] as usize) < plane_tris);
+        assert!(!layers[1].covered(0));
+        // One layer is the plain render.
+        let one = GBuffer::render(&mesh, &camera, 64, 64);
+        assert_eq!(one.triangle, layers[0].triangle);
+    }
 
     /// The rasterizer sees what pixel-centre rays hit, on a sphere over a plane (curved
     /// silhouettes, an occluded region behind the sphere, a plane cut by the near plane).
