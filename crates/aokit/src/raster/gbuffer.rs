@@ -518,9 +518,21 @@ mod tests {
         let plane_tris = 8 * 8 * 2;
         let centre = 32 * 64 + 32;
         let z = |l: usize, i: usize| layers[l].position[i].z;
-        assert!((z(0, centre) - 0.5).abs() < 0.01, "front of the sphere: {}", z(0, centre));
-        assert!((z(1, centre) + 0.5).abs() < 0.01, "back of the sphere: {}", z(1, centre));
-        assert!((z(2, centre) + 2.0).abs() < 1e-3, "the plane: {}", z(2, centre));
+        assert!(
+            (z(0, centre) - 0.5).abs() < 0.01,
+            "front of the sphere: {}",
+            z(0, centre)
+        );
+        assert!(
+            (z(1, centre) + 0.5).abs() < 0.01,
+            "back of the sphere: {}",
+            z(1, centre)
+        );
+        assert!(
+            (z(2, centre) + 2.0).abs() < 1e-3,
+            "the plane: {}",
+            z(2, centre)
+        );
         assert!((layers[2].triangle[centre] as usize) < plane_tris);
         // A corner pixel sees the plane first and nothing behind it.
         assert!(layers[0].covered(0) && (layers[0].triangle[0] as usize) < plane_tris);
