@@ -135,16 +135,13 @@ fn smoke_suite_writes_a_complete_report_whose_numbers_come_from_results_json() {
     // The printed table is table1.md.
     assert_eq!(String::from_utf8(o.stdout).unwrap(), md);
 
-    // Run again into the same folder: an earlier report is replaced.
-    let o = aokit(&[
-        "report",
-        "--suite",
-        "smoke",
-        "-o",
-        out.to_str().unwrap(),
-        "--quiet",
-    ]);
-    assert!(o.status.success());
+    // Run again into the same folder, named with a trailing separator: the earlier report is
+    // replaced, the partial folder built beside it, not inside.
+    let slashed = format!("{}/", out.display());
+    let o = aokit(&["report", "--suite", "smoke", "-o", &slashed, "--quiet"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.join("results.json").is_file() && !out.join(".partial").exists());
+    assert!(!dir.path().join("report.partial").exists());
 }
 
 #[test]
@@ -180,6 +177,24 @@ fn refusals_are_one_line_and_write_nothing() {
         std::fs::read_to_string(mine.join("notes.txt")).unwrap(),
         "keep"
     );
+
+    // The current folder is no report folder to replace.
+    let o = aokit(&["report", "--suite", "smoke", "-o", "."]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("name a folder"));
+
+    // Redrawing needs a report's results.json.
+    let fake = dir.path().join("fake");
+    std::fs::create_dir(&fake).unwrap();
+    std::fs::write(fake.join("results.json"), r#"{"aokit_report": 7}"#).unwrap();
+    let o = aokit(&["report", "--redraw", "-o", fake.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("version 7") && err.lines().count() == 1,
+        "{err}"
+    );
+    assert!(!fake.join("index.html").exists());
 
     // A README without the markers is refused before anything runs.
     let readme = dir.path().join("README.md");

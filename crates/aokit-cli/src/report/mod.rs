@@ -243,8 +243,8 @@ fn measure_all(
 }
 
 /// `--redraw`: the outputs drawn again from an existing report's results.json.
-fn redraw(a: &ReportArgs, readme: Option<(PathBuf, String)>) -> anyhow::Result<()> {
-    let path = a.output.join("results.json");
+fn redraw(output: &Path, quiet: bool, readme: Option<(PathBuf, String)>) -> anyhow::Result<()> {
+    let path = output.join("results.json");
     let text = std::fs::read_to_string(&path).map_err(io(&path))?;
     let mut results: Value = serde_json::from_str(&text)
         .map_err(|e| anyhow::anyhow!("{}: not JSON ({e})", path.display()))?;
@@ -256,8 +256,8 @@ fn redraw(a: &ReportArgs, readme: Option<(PathBuf, String)>) -> anyhow::Result<(
         ),
         None => anyhow::bail!("{}: not an aokit report's results", path.display()),
     }
-    write_outputs(&a.output, &mut results)?;
-    finish(&results, readme, a.quiet, &a.output)
+    write_outputs(output, &mut results)?;
+    finish(&results, readme, quiet, output)
 }
 
 /// Table 1 into the README (when asked) and on stdout.
@@ -281,8 +281,13 @@ fn finish(
 
 pub fn run(a: ReportArgs) -> anyhow::Result<()> {
     crate::common::setup_threads(a.threads)?;
+    // Without trailing separators, so that DIR.partial lies beside DIR, not inside it.
+    let output: PathBuf = a.output.components().collect();
+    if output.file_name().is_none() {
+        anyhow::bail!("{}: name a folder for the report", a.output.display());
+    }
     let suite = suite::suite(&a.suite)?;
-    check_destination(&a.output)?;
+    check_destination(&output)?;
     let readme = match &a.readme {
         Some(path) => {
             let text = std::fs::read_to_string(path).map_err(io(path))?;
@@ -297,9 +302,9 @@ pub fn run(a: ReportArgs) -> anyhow::Result<()> {
         None => None,
     };
     if a.redraw {
-        return redraw(&a, readme);
+        return redraw(&output, a.quiet, readme);
     }
-    let mut partial = a.output.clone().into_os_string();
+    let mut partial = output.clone().into_os_string();
     partial.push(".partial");
     let work = PathBuf::from(partial);
     if work.exists() {
@@ -326,11 +331,11 @@ pub fn run(a: ReportArgs) -> anyhow::Result<()> {
             return Err(e);
         }
     };
-    if a.output.exists() {
-        std::fs::remove_dir_all(&a.output).map_err(io(&a.output))?;
+    if output.exists() {
+        std::fs::remove_dir_all(&output).map_err(io(&output))?;
     }
-    std::fs::rename(&work, &a.output).map_err(io(&a.output))?;
-    finish(&results, readme, a.quiet, &a.output)
+    std::fs::rename(&work, &output).map_err(io(&output))?;
+    finish(&results, readme, a.quiet, &output)
 }
 
 #[cfg(test)]
