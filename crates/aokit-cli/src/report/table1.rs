@@ -328,7 +328,7 @@ pub fn markdown(results: &Value) -> String {
         s.push_str(&format!("| {m} | {} |\n", cells.join(" | ")));
     }
     s.push_str(&format!(
-        "\nClaimed (the report's Table 1) → measured by `{}` (suite {}, {}, {}). i, s, d: `+` when the method reproduces at least half of the effect (the captured fraction in brackets: 1 exact, 0 no better than ignoring the effect); p: `+` when preparing costs at least one frame's evaluation, `≪` at least 1 % of one. Per frame: evaluation, plus re-preparation where a frame changes the scene.\n",
+        "\nClaimed (the report's Table 1) → measured by `{}` (suite {}, {}, {}). i, s, d: `+` when the method reproduces at least half of the effect (the captured fraction in brackets: 1 exact, 0 no better than ignoring the effect); p: `+` when preparing costs at least one frame's evaluation, `≪` at least 1 % of one. Per frame: evaluation (for image-space methods including aokit's software G-buffer), plus re-preparation where a frame changes the scene. RMSE on the table named; the second table lists every table.\n",
         results["command"].as_str().unwrap_or("aokit report"),
         results["suite"]["name"].as_str().unwrap_or("?"),
         results["machine"]["summary"].as_str().unwrap_or("?"),
