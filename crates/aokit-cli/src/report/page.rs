@@ -2,7 +2,7 @@
 //! from results.json alone, so every number on it traces to that file.
 
 use super::measure::HEAT_RANGE;
-use super::table1::{bytes, duration};
+use super::table1::{bytes, claimed, duration, exponents, symbol};
 use serde_json::Value;
 
 /// Escapes text for HTML.
@@ -43,13 +43,11 @@ fn table1(results: &Value) -> String {
     );
     for row in results["table1"].as_array().into_iter().flatten() {
         let cell = |col: &str| {
-            let claimed = row["survey"][col].as_str().unwrap_or("—");
-            let m = &row[col];
-            let measured = match m["captured"].as_f64() {
-                Some(c) => format!("{} ({c:.2})", m["symbol"].as_str().unwrap_or("")),
-                None => m["symbol"].as_str().unwrap_or("n/a").to_string(),
-            };
-            format!("<td>{} → {}</td>", esc(claimed), esc(&measured))
+            format!(
+                "<td>{} → {}</td>",
+                esc(&claimed(row, col)),
+                esc(&symbol(&row[col]))
+            )
         };
         let p = &row["p"];
         let id = p["table"].as_str().unwrap_or("");
@@ -57,18 +55,6 @@ fn table1(results: &Value) -> String {
             Some(e) => format!("{e:.4} (<a href=\"#{0}\">{0}</a>)", esc(id)),
             None => "—".into(),
         };
-        let exps: Vec<String> = row["complexity"]
-            .as_array()
-            .into_iter()
-            .flatten()
-            .filter_map(|c| {
-                Some(format!(
-                    "{:.2} in {}",
-                    c["exponent"].as_f64()?,
-                    esc(c["variable"].as_str()?)
-                ))
-            })
-            .collect();
         s.push_str(&format!(
             "<tr><td class=\"l\" title=\"{}\">{}</td><td>{}</td><td>{} → {}</td>{}{}{}<td>{}</td><td>{}</td><td>{}</td><td>{rmse}</td><td class=\"l\">{}</td><td class=\"l\">{}</td></tr>\n",
             text(&row["title"]),
@@ -83,7 +69,7 @@ fn table1(results: &Value) -> String {
             p["evaluate_s"].as_f64().map_or("—".into(), duration),
             p["memory_bytes"].as_f64().map_or("—".into(), bytes),
             text(&row["claimed_complexity"]),
-            if exps.is_empty() { "not swept".into() } else { exps.join(", ") },
+            esc(&exponents(row)),
         ));
     }
     s.push_str("</table>\n");

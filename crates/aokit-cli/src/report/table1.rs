@@ -201,7 +201,8 @@ pub fn derive(tables: &[Value], sweeps: &[Value]) -> Vec<Value> {
         .collect()
 }
 
-fn symbol(v: &Value) -> String {
+/// A measured column as printed: its symbol and, when measured, the captured fraction.
+pub fn symbol(v: &Value) -> String {
     let s = v["symbol"].as_str().unwrap_or("n/a");
     match v["captured"].as_f64() {
         Some(c) => format!("{s} ({c:.2})"),
@@ -209,7 +210,8 @@ fn symbol(v: &Value) -> String {
     }
 }
 
-fn claimed(row: &Value, col: &str) -> String {
+/// The report's own symbol for column `col` (— for methods beyond its Table 1).
+pub fn claimed(row: &Value, col: &str) -> String {
     row["survey"][col].as_str().unwrap_or("—").to_string()
 }
 
@@ -243,7 +245,8 @@ fn home_rmse(row: &Value) -> String {
     }
 }
 
-fn exponents(row: &Value) -> String {
+/// The fitted exponents of a method's sweeps, e.g. `1.02 in vertices`.
+pub fn exponents(row: &Value) -> String {
     let parts: Vec<String> = row["complexity"]
         .as_array()
         .map(|a| {
