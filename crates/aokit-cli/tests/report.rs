@@ -135,13 +135,42 @@ fn smoke_suite_writes_a_complete_report_whose_numbers_come_from_results_json() {
     // The printed table is table1.md.
     assert_eq!(String::from_utf8(o.stdout).unwrap(), md);
 
-    // Run again into the same folder, named with a trailing separator: the earlier report is
-    // replaced, the partial folder built beside it, not inside.
+    // Run again on one thread into the same folder, named with a trailing separator: the
+    // earlier report is replaced (the partial folder built beside it, not inside), and every
+    // error and captured fraction is the same as on two threads.
     let slashed = format!("{}/", out.display());
-    let o = aokit(&["report", "--suite", "smoke", "-o", &slashed, "--quiet"]);
+    let o = aokit(&[
+        "report",
+        "--suite",
+        "smoke",
+        "-o",
+        &slashed,
+        "--quiet",
+        "--threads",
+        "1",
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(out.join("results.json").is_file() && !out.join(".partial").exists());
     assert!(!dir.path().join("report.partial").exists());
+    let again: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    assert_eq!(again["machine"]["threads"], 1);
+    for (a, b) in tables.iter().zip(again["tables"].as_array().unwrap()) {
+        assert_eq!(
+            a["reference"]["mean_std_error"],
+            b["reference"]["mean_std_error"]
+        );
+        for (ra, rb) in a["rows"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .zip(b["rows"].as_array().unwrap())
+        {
+            for key in ["rmse", "mae", "max_abs", "bias", "captured"] {
+                assert_eq!(ra[key], rb[key], "{} {} {key}", a["id"], ra["method"]);
+            }
+        }
+    }
 }
 
 #[test]
