@@ -88,6 +88,23 @@ pub struct TrainArgs {
     pub quiet: bool,
 }
 
+/// A model's run-time cost for one pose, its features and the model into `out`, in seconds:
+/// the mean of 20 repetitions, for a stable figure.
+pub fn timed_evaluation(
+    c: &Character,
+    m: &ModelFile,
+    locals: &[aokit::animated::skin::Trs],
+    out: &mut [f32],
+) -> f64 {
+    let reps = 20;
+    let t = Instant::now();
+    for _ in 0..reps {
+        let x = pose_features(c, locals, m.encoding);
+        m.model.evaluate_into(&x, out);
+    }
+    t.elapsed().as_secs_f64() / reps as f64
+}
+
 /// A trained model and its timings: (model file, reference seconds, fit seconds).
 pub fn train_model(
     c: &Character,
@@ -245,18 +262,10 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
             for (p, want) in poses.iter().zip(&truth.visibility) {
                 let k = c.clip_index(&p.clip)?;
                 let locals = c.locals_at(k, p.time);
-                let t = Instant::now();
                 match &model {
-                    Some(m) => {
-                        // The run-time cost: features and the model, repeated for a stable figure.
-                        let reps = 20;
-                        for _ in 0..reps {
-                            let x = pose_features(&c, &locals, m.encoding);
-                            m.model.evaluate_into(&x, &mut out);
-                        }
-                        ms += t.elapsed().as_secs_f64() * 1e3 / reps as f64;
-                    }
+                    Some(m) => ms += timed_evaluation(&c, m, &locals, &mut out) * 1e3,
                     None => {
+                        let t = Instant::now();
                         out = aokit::animated::reference_visibility(&c, &locals, samples, h.seed)?;
                         ms += t.elapsed().as_secs_f64() * 1e3;
                     }

@@ -13,13 +13,14 @@
 
 use super::pictures::VertexPicture;
 use super::suite::{CharacterCase, Suite};
-use crate::animated::{load_character, poses, train_model};
-use aokit::animated::{model_entry, pose_features, pose_set, with_features, Encoding, MODELS};
+use crate::animated::{load_character, poses, timed_evaluation, train_model};
+use aokit::animated::skin::Character;
+use aokit::animated::{model_entry, pose_set, with_features, Encoding, PoseRef, MODELS};
 use aokit::eval::compare::{
     judged_mask, reference_truth, row, run_row, std_error_summary, RowRun, RowSpec,
 };
 use aokit::eval::images::{write_grey, write_heat_map};
-use aokit::eval::metrics::{captured_fraction, error_stats, pool, SignalFrame};
+use aokit::eval::metrics::{captured_fraction, pool, SignalFrame};
 use aokit::method::{no_progress, AoOutput, MethodInfo, Params, ReceiverKind, Receivers};
 use aokit::methods::reference::OccluderSet;
 use aokit::raster::gbuffer::screen_radius_default;
@@ -296,11 +297,7 @@ fn judge(ctx: &Ctx, t: TableSpec, rows: &[Ran]) -> anyhow::Result<Value> {
 
     let mut rows_json = Vec::new();
     for r in rows {
-        let frame_errors: Vec<_> = masks
-            .iter()
-            .enumerate()
-            .map(|(f, m)| error_stats(&r.run.outputs[f].visibility, &truth[f].visibility, Some(m)))
-            .collect();
+        let frame_errors = r.run.frame_errors(&truth, &masks);
         let e = pool(&frame_errors);
         let worst = frame_errors.iter().map(|s| s.rmse).fold(0.0, f64::max);
         let captured: serde_json::Map<String, Value> = baselines
@@ -614,6 +611,18 @@ fn spread<T: Clone>(items: &[T], n: usize) -> Vec<T> {
         .collect()
 }
 
+/// Each pose's mesh as a one-object scene, at the pose's time.
+fn posed_frames(c: &Character, poses: &[PoseRef]) -> Vec<(f32, Scene)> {
+    poses
+        .iter()
+        .map(|p| {
+            let k = c.clip_index(&p.clip).expect("a clip of the character");
+            let mesh = c.pose(&c.locals_at(k, p.time));
+            (p.time, Scene::from_mesh(mesh, Default::default()))
+        })
+        .collect()
+}
+
 /// A skinned character: both pose models trained on its training poses, judged with every
 /// vertex method on held-out poses (between the training frames; a clip left out), and the
 /// image-space methods on a view of held-out poses.
@@ -679,14 +688,7 @@ pub fn character(ctx: &Ctx, case: &CharacterCase) -> anyhow::Result<(Vec<Value>,
     let mut tables = Vec::new();
     for (gid, group, poses) in &groups {
         ctx.stage(&format!("  held-out poses: {group}"));
-        let frames: Vec<(f32, Scene)> = poses
-            .iter()
-            .map(|p| {
-                let k = c.clip_index(&p.clip).expect("a clip of the character");
-                let mesh = c.pose(&c.locals_at(k, p.time));
-                (p.time, Scene::from_mesh(mesh, Default::default()))
-            })
-            .collect();
+        let frames = posed_frames(&c, poses);
         let mut rows = rows_for(ctx, ReceiverKind::Vertices, false, f32::INFINITY);
         rows.extend(inter_rows(ctx, ReceiverKind::Vertices, f32::INFINITY));
         let mut ran = run_planned(ctx, rows, &frames, &Receivers::Vertices)?;
@@ -697,14 +699,7 @@ pub fn character(ctx: &Ctx, case: &CharacterCase) -> anyhow::Result<(Vec<Value>,
             for p in poses {
                 let k = c.clip_index(&p.clip)?;
                 let locals = c.locals_at(k, p.time);
-                // The run-time cost, features and model, repeated for a stable figure.
-                let reps = 20;
-                let t = Instant::now();
-                for _ in 0..reps {
-                    let x = pose_features(&c, &locals, file.encoding);
-                    file.model.evaluate_into(&x, &mut out);
-                }
-                seconds += t.elapsed().as_secs_f64() / reps as f64;
+                seconds += timed_evaluation(&c, file, &locals, &mut out);
                 outputs.push(AoOutput {
                     visibility: out.clone(),
                     ..Default::default()
@@ -759,16 +754,7 @@ pub fn character(ctx: &Ctx, case: &CharacterCase) -> anyhow::Result<(Vec<Value>,
 
     // Image space on the deforming character: a few held-out poses under one camera.
     let view_poses = spread(&groups[0].2, s.view_poses);
-    let frames: Vec<(f32, Scene)> = view_poses
-        .iter()
-        .map(|p| {
-            let k = c.clip_index(&p.clip).expect("a clip of the character");
-            (
-                p.time,
-                Scene::from_mesh(c.pose(&c.locals_at(k, p.time)), Default::default()),
-            )
-        })
-        .collect();
+    let frames = posed_frames(&c, &view_poses);
     let (w, h) = s.view;
     let mut all = Scene::default();
     for (_, f) in &frames {

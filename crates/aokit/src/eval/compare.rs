@@ -238,6 +238,23 @@ pub fn run_method(
     Ok(run)
 }
 
+impl RowRun {
+    /// Each frame's errors against `truth` on the receivers its mask judges.
+    pub fn frame_errors(&self, truth: &[AoOutput], masks: &[Vec<bool>]) -> Vec<ErrorStats> {
+        masks
+            .iter()
+            .enumerate()
+            .map(|(f, mask)| {
+                error_stats(
+                    &self.outputs[f].visibility,
+                    &truth[f].visibility,
+                    Some(mask),
+                )
+            })
+            .collect()
+    }
+}
+
 /// [`run_method`] for a row spec, built through the registry.
 pub fn run_row(
     row: &RowSpec,
@@ -405,13 +422,7 @@ fn compare_on(
         .iter()
         .zip(&runs)
         .map(|(row, run)| {
-            let frame_errors: Vec<ErrorStats> = masks
-                .iter()
-                .enumerate()
-                .map(|(f, mask)| {
-                    error_stats(&run.outputs[f].visibility, &truth[f].visibility, Some(mask))
-                })
-                .collect();
+            let frame_errors = run.frame_errors(&truth, &masks);
             CompareRow {
                 method: row.method.clone(),
                 preset: row.preset.clone(),

@@ -333,7 +333,10 @@ impl ScreenAo {
         let mut sum = 0.0;
         // One 16-byte load per neighbour: its sphere's centre, tangent behind its pixel's
         // surface (see the header), and radius.
-        let mut gather = |j: usize| {
+        // Pixel j's spheres, one per layer (the receiver's own first-layer sphere left out):
+        // the sum of their terms.
+        let terms = |j: usize| {
+            let mut t = 0.0;
             for l in 0..layers {
                 let s = spheres[l * n_px + j];
                 if (l == 0 && j == i) || s.w == 0.0 {
@@ -343,11 +346,13 @@ impl ScreenAo {
                 if to.length_squared() < r2 {
                     let a = self.sphere_occlusion(to, s.w, n);
                     if a > 0.0 {
-                        sum += self.term(a);
+                        t += self.term(a);
                     }
                 }
             }
+            t
         };
+        let mut gather = |j: usize| sum += terms(j);
         if self.samples == 0 {
             let k = r_px.ceil() as i64;
             for qy in (y - k).max(0)..=(y + k).min(h - 1) {
@@ -398,19 +403,8 @@ impl ScreenAo {
             if (qx - x).abs() <= near && (qy - y).abs() <= near {
                 continue;
             }
-            for l in 0..layers {
-                let s = spheres[l * n_px + (qy * w + qx) as usize];
-                if s.w == 0.0 {
-                    continue;
-                }
-                let to = s.truncate() - p;
-                if to.length_squared() < r2 {
-                    let a = self.sphere_occlusion(to, s.w, n);
-                    if a > 0.0 {
-                        far += self.term(a) * r * r;
-                    }
-                }
-            }
+            // Outside the near block, so never the receiver's own pixel.
+            far += terms((qy * w + qx) as usize) * r * r;
         }
         self.finish(sum + far * 2.0 * PI * log_span / self.samples as f32)
     }
