@@ -26,7 +26,7 @@ use aokit::methods::reference::OccluderSet;
 use aokit::raster::gbuffer::screen_radius_default;
 use aokit::raster::Camera;
 use aokit::registry;
-use aokit::scene::Scene;
+use aokit::scene::{Instance, Scene};
 use serde_json::{json, Value};
 use std::path::Path;
 use std::time::Instant;
@@ -379,17 +379,28 @@ fn judge(ctx: &Ctx, t: TableSpec, rows: &[Ran]) -> anyhow::Result<Value> {
 /// A camera framing the scene's occluding objects (a receiver-only ground would otherwise
 /// shrink them to a corner), looking down at them as `aokit render` does.
 pub fn framing(scene: &Scene, width: u32, height: u32) -> Camera {
-    let objects: Vec<_> = scene.instances.iter().filter(|i| i.occluder).collect();
+    let any_occluder = scene.instances.iter().any(|i| i.occluder);
+    framing_of(
+        scene
+            .instances
+            .iter()
+            .filter(|i| i.occluder || !any_occluder),
+        width,
+        height,
+    )
+}
+
+/// A camera framing the world bounds of `instances`.
+fn framing_of<'a>(
+    instances: impl IntoIterator<Item = &'a Instance>,
+    width: u32,
+    height: u32,
+) -> Camera {
     let (mut lo, mut hi) = (
         glam::Vec3::splat(f32::INFINITY),
         glam::Vec3::splat(f32::NEG_INFINITY),
     );
-    let chosen = if objects.is_empty() || objects.len() == scene.instances.len() {
-        scene.instances.iter().collect()
-    } else {
-        objects
-    };
-    for inst in chosen {
+    for inst in instances {
         for p in &inst.mesh.positions {
             let w = inst.transform.transform_point3(*p);
             lo = lo.min(w);
@@ -756,11 +767,8 @@ pub fn character(ctx: &Ctx, case: &CharacterCase) -> anyhow::Result<(Vec<Value>,
     let view_poses = spread(&groups[0].2, s.view_poses);
     let frames = posed_frames(&c, &view_poses);
     let (w, h) = s.view;
-    let mut all = Scene::default();
-    for (_, f) in &frames {
-        all.instances.extend(f.instances.iter().cloned());
-    }
-    let camera = framing(&all, w, h);
+    // One camera holding every pose.
+    let camera = framing_of(frames.iter().flat_map(|(_, f)| &f.instances), w, h);
     let stale: Vec<Vec<f32>> = frames
         .iter()
         .map(|(_, f)| VertexPicture::new(&f.world_mesh(), &camera, w, h).image(&rest))
