@@ -48,7 +48,8 @@ use crate::method::{
     AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
     Scaling,
 };
-use crate::raster::gbuffer::{self, edge_aware_denoise, screen_radius_default, GBuffer, View};
+use crate::raster::denoise::EdgeAwareDenoiser;
+use crate::raster::gbuffer::{self, screen_radius_default, GBuffer, View};
 use crate::sampling::{mix64, Rng};
 use crate::scene::Scene;
 use glam::{Vec2, Vec3};
@@ -161,6 +162,8 @@ pub struct GtaoAo {
     /// Per pixel view depth (0 where nothing is seen) and view-space normal, refilled each
     /// frame and kept between frames.
     surfaces: Mutex<Vec<[f32; 4]>>,
+    /// The denoise filter's scratch, kept between frames.
+    denoiser: Mutex<EdgeAwareDenoiser>,
 }
 
 impl GtaoAo {
@@ -212,6 +215,7 @@ impl GtaoAo {
             mesh: None,
             radius: max_distance,
             surfaces: Mutex::new(Vec::new()),
+            denoiser: Mutex::new(EdgeAwareDenoiser::default()),
         })
     }
 
@@ -571,7 +575,8 @@ impl GtaoAo {
             });
         progress(g.len() as u64);
         if self.denoise > 0 {
-            visibility = edge_aware_denoise(g, &visibility, self.denoise);
+            let mut denoiser = self.denoiser.lock().unwrap_or_else(|e| e.into_inner());
+            visibility = denoiser.run(g, &visibility, self.denoise);
         }
         AoOutput {
             visibility,

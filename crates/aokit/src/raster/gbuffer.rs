@@ -413,63 +413,6 @@ pub fn screen_radius_default(max_distance: f32, mesh: &Mesh) -> f32 {
     }
 }
 
-/// `passes` of an edge-aware 5×5 filter over per-pixel `values`: neighbours count with a
-/// spatial Gaussian (σ = 1.5 pixels) times a plane weight `1/(1 + t² + t⁴)` (t: their distance
-/// from the pixel's tangent plane, in units of two pixel footprints; a rational stand-in for a
-/// Gaussian, whose `exp` per tap cost more than the rest of the filter) times a normal weight
-/// `(n·n')⁸`, so the filter
-/// smooths along surfaces and stops at creases and depth edges. Uncovered pixels keep their value
-/// and contribute nothing.
-pub fn edge_aware_denoise(g: &GBuffer, values: &[f32], passes: u32) -> Vec<f32> {
-    let view = g.view();
-    let (w, h) = (g.width as i64, g.height as i64);
-    let spatial: Vec<f32> = (-2..=2)
-        .flat_map(|dy: i64| {
-            (-2..=2).map(move |dx: i64| (-((dx * dx + dy * dy) as f32) / 4.5).exp())
-        })
-        .collect();
-    let mut cur = values.to_vec();
-    for _ in 0..passes {
-        cur = (0..g.len())
-            .into_par_iter()
-            .with_min_len(1024)
-            .map(|i| {
-                if !g.covered(i) {
-                    return cur[i];
-                }
-                let (x, y) = (i as i64 % w, i as i64 / w);
-                let (p, n) = (g.view_position[i], g.view_normal[i]);
-                let scale = 1.0 / (2.0 * view.pixel_size(p.z));
-                let (mut sum, mut weight) = (0.0, 0.0);
-                for dy in -2..=2i64 {
-                    for dx in -2..=2i64 {
-                        let (qx, qy) = (x + dx, y + dy);
-                        if qx < 0 || qy < 0 || qx >= w || qy >= h {
-                            continue;
-                        }
-                        let j = (qy * w + qx) as usize;
-                        if !g.covered(j) {
-                            continue;
-                        }
-                        let plane = (g.view_position[j] - p).dot(n).abs() * scale;
-                        let nn = n.dot(g.view_normal[j]).max(0.0).powi(8);
-                        let wt = spatial[((dy + 2) * 5 + dx + 2) as usize] * nn
-                            / (1.0 + plane * plane * (1.0 + plane * plane));
-                        sum += cur[j] * wt;
-                        weight += wt;
-                    }
-                }
-                if weight > 0.0 {
-                    sum / weight
-                } else {
-                    cur[i]
-                }
-            })
-            .collect();
-    }
-    cur
-}
-
 /// The point at barycentrics (`u`, `v`) of triangle `tri` seen along `dir`: its position, its
 /// geometric normal facing against `dir`, and the interpolated shading normal flipped to the
 /// geometric normal's side — the rule the reference's primary rays follow too.

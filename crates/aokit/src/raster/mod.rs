@@ -1,6 +1,7 @@
 //! Cameras (and, for the image-space methods, rasterization).
 
 mod camera;
+pub mod denoise;
 pub mod depth;
 pub mod gbuffer;
 

@@ -65,7 +65,8 @@ use crate::method::{
     AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
     Scaling, SurveyRow,
 };
-use crate::raster::gbuffer::{self, edge_aware_denoise, screen_radius_default, GBuffer, View};
+use crate::raster::denoise::EdgeAwareDenoiser;
+use crate::raster::gbuffer::{self, screen_radius_default, GBuffer, View};
 use crate::scene::Scene;
 use gather::SphereField;
 use glam::{Vec2, Vec3};
@@ -236,6 +237,8 @@ pub struct ScreenAo {
     /// The per-pixel spheres' storage, kept between frames as a renderer keeps its buffers
     /// (a fresh 15 MB per layer at 1280×720 costs thousands of page faults every frame).
     field: Mutex<SphereField>,
+    /// The denoise filter's scratch, kept between frames.
+    denoiser: Mutex<EdgeAwareDenoiser>,
 }
 
 impl ScreenAo {
@@ -285,6 +288,7 @@ impl ScreenAo {
             cluster: Vec::new(),
             turns: gather::golden_turns(samples as usize),
             field: Mutex::new(SphereField::default()),
+            denoiser: Mutex::new(EdgeAwareDenoiser::default()),
         })
     }
 
@@ -445,7 +449,8 @@ impl ScreenAo {
         drop(field);
         progress(g.len() as u64);
         if self.denoise > 0 {
-            visibility = edge_aware_denoise(g, &visibility, self.denoise);
+            let mut denoiser = self.denoiser.lock().unwrap_or_else(|e| e.into_inner());
+            visibility = denoiser.run(g, &visibility, self.denoise);
         }
         let covered = Some((0..g.len()).map(|i| g.covered(i)).collect());
         AoOutput {
