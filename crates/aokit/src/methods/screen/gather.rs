@@ -4,23 +4,24 @@
 //! view space and radius — in rows padded by empty spheres (radius 0), so that the near block
 //! of a group of eight receivers is, per neighbour offset and layer, four unaligned vector
 //! loads with no bounds tests: the lanes are eight receivers side by side, and their eight
-//! neighbours at one offset lie side by side too. The scattered far samples are loaded lane
-//! by lane but evaluated eight at a time. The arithmetic is the scalar method's, lane for lane
-//! (the sphere's cap by [`cap_occlusion_x8`]); the near block multiplies visibilities instead
-//! of summing logarithms, which is the same product without a logarithm per neighbour.
+//! neighbours at one offset lie side by side too. The far samples share one offset pattern
+//! per group, so they are window loads too (see [`ScreenAo::sampled`]: scattered per-pixel
+//! samples missed the cache one by one, and cost twice as much). The arithmetic is the scalar
+//! method's, lane for lane (the sphere's cap by [`cap_occlusion_x8`]); the near block
+//! multiplies visibilities instead of summing logarithms, which is the same product without a
+//! logarithm per neighbour.
 //!
 //! A receiver's result depends only on its pixel (the groups are fixed eight-pixel spans of a
-//! row and each lane's sample pattern is seeded by its pixel), so it is the same for any
+//! row and each group's sample pattern is seeded by its first pixel), so it is the same for any
 //! number of threads.
 
 use super::{ScreenAo, HORIZON_SLACK, NEAR_PIXELS};
 use crate::cap::cap_occlusion_x8;
 use crate::raster::gbuffer::{GBuffer, View};
 use crate::sampling::{mix64, Rng};
-use glam::Vec2;
 use rayon::prelude::*;
 use std::f32::consts::PI;
-use wide::{f32x8, CmpGe, CmpGt, CmpLe, CmpLt};
+use wide::{f32x8, CmpGt, CmpLe, CmpLt};
 
 /// Receivers per group, the vector width.
 const LANES: usize = 8;
@@ -87,47 +88,38 @@ impl SphereField {
             });
     }
 
-    /// Where row `y` (image rows, −PAD..height+PAD) of layer `l` starts, if it is stored.
+    /// The spheres of row `y` (inside the image), columns `x..x + 8` of layer `l` as (centre
+    /// x, y, z, radius); empty outside the stored area. Within `PAD` of the image (the near
+    /// block) that is four unaligned loads.
     #[inline(always)]
-    fn row(&self, l: usize, y: i64) -> Option<usize> {
-        let yy = y + PAD as i64;
-        (yy >= 0 && (yy as usize) < self.rows)
-            .then(|| (l * self.rows + yy as usize) * 4 * self.stride)
-    }
-
-    /// The spheres of row `y`, columns `x..x + 8` of layer `l` as (centre x, y, z, radius);
-    /// empty where outside the stored area.
-    #[inline(always)]
-    fn window(&self, l: usize, x: i64, y: i64) -> [f32x8; 4] {
-        let Some(base) = self.row(l, y) else {
-            return [f32x8::ZERO; 4];
-        };
+    fn window(&self, l: usize, x: i64, y: usize) -> [f32x8; 4] {
+        let row = (l * self.rows + y + PAD) * 4 * self.stride;
         let col = x + PAD as i64;
-        let plane = |k: usize| -> f32x8 {
-            let start = base + k * self.stride;
-            if col >= 0 && col as usize + LANES <= self.stride {
-                let s = start + col as usize;
-                let lanes: [f32; LANES] = self.data[s..s + LANES].try_into().unwrap();
-                f32x8::from(lanes)
-            } else {
-                let mut lanes = [0.0; LANES];
-                for (j, v) in lanes.iter_mut().enumerate() {
-                    let c = col + j as i64;
-                    if c >= 0 && (c as usize) < self.stride {
-                        *v = self.data[start + c as usize];
-                    }
-                }
-                f32x8::from(lanes)
-            }
-        };
-        [plane(0), plane(1), plane(2), plane(3)]
+        if col < 0 || col as usize + LANES > self.stride {
+            return self.window_clipped(row, col);
+        }
+        let start = row + col as usize;
+        [0, 1, 2, 3].map(|k| {
+            let s = start + k * self.stride;
+            let lanes: [f32; LANES] = self.data[s..s + LANES].try_into().unwrap();
+            f32x8::from(lanes)
+        })
     }
 
-    /// The sphere of pixel (`x`, `y`), inside the image, of layer `l`.
-    #[inline(always)]
-    fn sphere(&self, l: usize, x: usize, y: usize) -> [f32; 4] {
-        let s = (l * self.rows + y + PAD) * 4 * self.stride + PAD + x;
-        [0, 1, 2, 3].map(|k| self.data[s + k * self.stride])
+    /// [`SphereField::window`] reaching beyond the padding (the all-pixels gather), lane by lane.
+    #[cold]
+    fn window_clipped(&self, row: usize, col: i64) -> [f32x8; 4] {
+        [0, 1, 2, 3].map(|k| {
+            let lanes = std::array::from_fn::<f32, LANES, _>(|j| {
+                let c = col + j as i64;
+                if c >= 0 && (c as usize) < self.stride {
+                    self.data[row + k * self.stride + c as usize]
+                } else {
+                    0.0
+                }
+            });
+            f32x8::from(lanes)
+        })
     }
 }
 
@@ -268,6 +260,7 @@ impl ScreenAo {
             if y + dy < 0 || y + dy >= field.height as i64 {
                 continue;
             }
+            let row = (y + dy) as usize;
             for dx in -extent..=extent {
                 let live = group.live & inside(dx, dy);
                 if live.none() {
@@ -277,7 +270,7 @@ impl ScreenAo {
                     if l == 0 && dx == 0 && dy == 0 {
                         continue;
                     }
-                    let [cx, cy, cz, r] = field.window(l, x0 + dx, y + dy);
+                    let [cx, cy, cz, r] = field.window(l, x0 + dx, row);
                     let to = [cx - group.p[0], cy - group.p[1], cz - group.p[2]];
                     acc = self.accumulate(acc, self.sphere_occlusion_x8(to, r, &group.n, live));
                 }
@@ -322,134 +315,109 @@ impl ScreenAo {
         let acc = self.block(field, group, x0, y, extent, |dx, dy| {
             f32x8::splat(dx.abs().max(dy.abs()) as f32).cmp_le(near_v)
         });
-        let near_part = acc.to_array();
-        let live = group.live.to_array();
-        let mut out = [0.0; LANES];
-        for j in 0..LANES {
-            if live[j].to_bits() == 0 {
-                continue;
-            }
-            let far = self.sampled(field, group, x0 + j, y, j, near[j]);
-            out[j] = if self.hf_multiply {
-                1.0 - near_part[j] * far.exp()
-            } else {
-                near_part[j] + far
-            };
-        }
-        out
+        let far = self.sampled(field, group, x0, y, near_v);
+        let occlusion = if self.hf_multiply {
+            f32x8::ONE - acc * far.exp()
+        } else {
+            acc + far
+        };
+        group.live.blend(occlusion, f32x8::ZERO).to_array()
     }
 
-    /// Lane `j`'s far samples (pixel `x`, `y`): the area-weighted sum of their terms (log-
-    /// visibilities, or occlusions), eight samples at a time.
+    /// The far samples of the eight receivers (pixels `x0..x0 + 8` of row `y`, near blocks of
+    /// half-width `near`), a receiver per lane: the area-weighted sums of their terms (log-
+    /// visibilities, or occlusions).
+    ///
+    /// The eight receivers share one pattern of pixel offsets, drawn log-uniformly in radius
+    /// between the smallest near block and the largest projected r_far of the group, so each
+    /// sample is eight neighbouring spheres read with one window load instead of eight
+    /// scattered ones (far samples otherwise miss the cache one by one). For every lane the
+    /// estimate stays unbiased: samples beyond its own r_far add nothing (the reach test), and
+    /// samples inside its own near block are left out, since the block counted them.
     #[inline(always)]
     fn sampled(
         &self,
         field: &SphereField,
         group: &Group,
-        x: usize,
+        x0: usize,
         y: usize,
-        j: usize,
-        near: f32,
-    ) -> f32 {
-        let (lo, hi) = (near + 0.5, group.r_px[j]);
-        if hi <= lo {
-            return 0.0;
+        near: f32x8,
+    ) -> f32x8 {
+        let live = group.live.to_array();
+        let near_px = near.to_array();
+        let (mut lo, mut hi) = (f32::INFINITY, 0.0f32);
+        for j in 0..LANES {
+            if live[j].to_bits() != 0 {
+                lo = lo.min(near_px[j] + 0.5);
+                hi = hi.max(group.r_px[j]);
+            }
         }
-        let (w, h) = (field.width as f32, field.height as f32);
-        let i = y * field.width + x;
-        let mut rng = Rng::new(mix64(self.seed ^ 0x5a), i as u64);
+        if hi <= lo {
+            return f32x8::ZERO;
+        }
+        let mut rng = Rng::new(mix64(self.seed ^ 0x5a), (y * field.width + x0) as u64);
         let (turn, jitter) = (rng.next_f32(), rng.next_f32());
         let log_span = (hi / lo).ln();
         let step = log_span / self.samples as f32;
-        let centre = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
-        let dir = Vec2::from_angle(2.0 * PI * turn);
-        let splat = |k: usize, v: &[f32x8; 3]| f32x8::splat(v[k].as_array_ref()[j]);
-        let p = [0, 1, 2].map(|k| splat(k, &group.p));
-        let n = [0, 1, 2].map(|k| splat(k, &group.n));
+        // Sample k: radius lo·e^{(jitter + k)·step}, stepped by multiplication, and angle
+        // 2π(turn + kφ), φ the golden ratio's fraction, from the per-evaluation table.
+        let mut rho = lo * (jitter * step).exp();
+        let ratio = step.exp();
+        let (dir_y, dir_x) = (2.0 * PI * turn).sin_cos();
         let mut sum = f32x8::ZERO;
-        for k0 in (0..self.samples as usize).step_by(LANES) {
-            // Sample k: radius lo·e^{(jitter + k)·step}, angle 2π(turn + kφ), φ the golden
-            // ratio's fraction; the turns come from the per-evaluation table.
-            let k = f32x8::from(std::array::from_fn::<f32, LANES, _>(|m| (k0 + m) as f32));
-            let rho = f32x8::splat(lo) * ((k + jitter) * step).exp();
-            let [cos_k, sin_k] = self.turns[k0 / LANES];
-            let dx = f32x8::splat(dir.x) * cos_k - f32x8::splat(dir.y) * sin_k;
-            let dy = f32x8::splat(dir.x) * sin_k + f32x8::splat(dir.y) * cos_k;
-            let qx = f32x8::splat(centre.x) + dx * rho;
-            let qy = f32x8::splat(centre.y) + dy * rho;
-            let counted = k.cmp_lt(f32x8::splat(self.samples as f32));
-            let on_image = qx.cmp_ge(f32x8::ZERO)
-                & qy.cmp_ge(f32x8::ZERO)
-                & qx.cmp_lt(f32x8::splat(w))
-                & qy.cmp_lt(f32x8::splat(h));
-            let candidates = (counted & on_image).move_mask();
-            if candidates == 0 {
+        for &[cos_k, sin_k] in &self.turns {
+            let offset_x = (dir_x * cos_k - dir_y * sin_k) * rho;
+            let offset_y = (dir_x * sin_k + dir_y * cos_k) * rho;
+            let weight = rho * rho;
+            rho *= ratio;
+            // Every lane's sample pixel is floor(its centre + offset): the same whole offset.
+            let (dx, dy) = (round_to_i64(offset_x), round_to_i64(offset_y));
+            let row = y as i64 + dy;
+            if row < 0 || row >= field.height as i64 {
                 continue;
             }
-            // Lane by lane: the pixel (a cast floors the non-negative coordinates; `floor`
-            // itself is a library call per lane without SSE4.1), skipped where the near block
-            // already gathered it exactly.
-            let (qx, qy) = (qx.to_array(), qy.to_array());
-            let mut pixels = [(0usize, 0usize); LANES];
-            let mut live_lanes = [0.0f32; LANES];
-            for m in 0..LANES {
-                if candidates & (1 << m) == 0 {
-                    continue;
-                }
-                let (px, py) = (qx[m] as usize, qy[m] as usize);
-                if px.abs_diff(x).max(py.abs_diff(y)) as f32 > near {
-                    pixels[m] = (px, py);
-                    live_lanes[m] = f32::from_bits(u32::MAX);
-                }
-            }
-            let live = f32x8::from(live_lanes);
-            let mask = live.move_mask();
-            if mask == 0 {
+            let ring = dx.abs().max(dy.abs()) as f32;
+            let counted = group.live & f32x8::splat(ring).cmp_gt(near);
+            if counted.none() {
                 continue;
             }
             let mut acc = f32x8::ZERO;
             for l in 0..field.layers {
-                let mut s = [[0.0f32; LANES]; 4];
-                for m in 0..LANES {
-                    if mask & (1 << m) != 0 {
-                        let v = field.sphere(l, pixels[m].0, pixels[m].1);
-                        for c in 0..4 {
-                            s[c][m] = v[c];
-                        }
-                    }
-                }
-                let [cx, cy, cz, r] = s.map(f32x8::from);
-                let a = self.sphere_occlusion_x8([cx - p[0], cy - p[1], cz - p[2]], r, &n, live);
+                let [cx, cy, cz, r] = field.window(l, x0 as i64 + dx, row as usize);
+                let to = [cx - group.p[0], cy - group.p[1], cz - group.p[2]];
+                let a = self.sphere_occlusion_x8(to, r, &group.n, counted);
                 acc += if self.hf_multiply {
                     // ln 1 need not be exactly 0 in the polynomial: masked lanes add nothing.
-                    live.blend((f32x8::ONE - a.min(f32x8::splat(0.999))).ln(), f32x8::ZERO)
+                    counted.blend((f32x8::ONE - a.min(f32x8::splat(0.999))).ln(), f32x8::ZERO)
                 } else {
                     a
                 };
             }
-            sum += acc * rho * rho;
+            sum += acc * f32x8::splat(weight);
         }
-        sum.reduce_add() * 2.0 * PI * log_span / self.samples as f32
+        sum * f32x8::splat(2.0 * PI * log_span / self.samples as f32)
     }
 }
 
-/// The turns 2π·frac(kφ) of samples k = 0..count (φ the golden ratio's fraction) as cosines
-/// and sines, eight samples per entry.
-pub(super) fn golden_turns(count: usize) -> Vec<[f32x8; 2]> {
-    (0..count.div_ceil(LANES))
-        .map(|e| {
-            let angle = |m: usize| {
-                let k = (e * LANES + m) as f64;
-                2.0 * std::f64::consts::PI * (k * 0.618_033_988_749_894_9).fract()
-            };
-            [
-                f32x8::from(std::array::from_fn::<f32, LANES, _>(|m| {
-                    angle(m).cos() as f32
-                })),
-                f32x8::from(std::array::from_fn::<f32, LANES, _>(|m| {
-                    angle(m).sin() as f32
-                })),
-            ]
+/// `floor(v + 0.5)` without the library call `floor` is without SSE4.1.
+#[inline(always)]
+fn round_to_i64(v: f32) -> i64 {
+    let t = v + 0.5;
+    let i = t as i64;
+    if (i as f32) > t {
+        i - 1
+    } else {
+        i
+    }
+}
+
+/// The turns 2π·frac(kφ) of samples k = 0..count (φ the golden ratio's fraction) as cosine
+/// and sine.
+pub(super) fn golden_turns(count: usize) -> Vec<[f32; 2]> {
+    (0..count)
+        .map(|k| {
+            let angle = 2.0 * std::f64::consts::PI * (k as f64 * 0.618_033_988_749_894_9).fract();
+            [angle.cos() as f32, angle.sin() as f32]
         })
         .collect()
 }

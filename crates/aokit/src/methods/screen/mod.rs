@@ -25,7 +25,11 @@
 //! eq. 15 writes (`hf_combine=sum`) or, by default, combined as independent occluders (eq. 7,
 //! `hf_combine=multiply`), which stops overlapping caps from counting twice. Near pixels (a 5 × 5
 //! block) are gathered exactly and the rest sampled in log-radius, so the many small, distant
-//! spheres do not drown the few large, near ones in noise.
+//! spheres do not drown the few large, near ones in noise. Eight neighbouring receivers of a row
+//! share one sample pattern (one cache line per sample instead of eight; each receiver's
+//! estimate stays unbiased): at equal sample counts that costs about 1 % RMSE on the demo view
+//! (hf16 0.0480 → 0.0485, hf32 0.0472 → 0.0477) and halves the far samples' time, so at equal
+//! time it is the better estimator.
 //!
 //! Low frequency: a sphere set per scene (`spheres`, 0 = off) from an area-weighted k-means of
 //! the triangles (deterministic farthest-point seeds, 8 rounds; no sphere-tree library for
@@ -46,7 +50,10 @@
 //! left to the high-frequency part. Measured (640×360, RMSE against the reference at 1024 rays,
 //! BENCHMARKS.md): on the rigid-object scene at t = 2 one layer gives 0.0717 for both parts and
 //! 0.0661 for the high-frequency part alone (the proxies of hidden surfaces double count), two
-//! layers 0.0422 and 0.0444, three 0.0402; on the demo view 0.0374 → 0.0351. Two layers cost
+//! layers 0.0422 and 0.0444, three 0.0402; on the demo view 0.0374 → 0.0351. Where the visible
+//! half of an object already covers its cap, as from the ground around a lone sphere resting on
+//! a plane, the hidden half occludes directions already blocked and the product counts them
+//! twice (ground 0.06–0.16 too dark there against 0.04 for one layer; `tests/screen.rs`). Two layers cost
 //! about a third more time at 1280×720 (150 → 205 ms with the software G-buffer), so they are
 //! the default and `hf16`/`hf32` (the paper's single ND-buffer pass) and `single-layer` keep one.
 //!
@@ -74,7 +81,6 @@ use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::f32::consts::PI;
 use std::sync::Mutex;
-use wide::f32x8;
 
 const PARAMS: &[ParamSpec] = &[
     ParamSpec {
@@ -193,8 +199,9 @@ pub static INFO: MethodInfo = MethodInfo {
 
 /// Pixels out to this distance (a 5 × 5 block) are gathered exactly before sampling. A 3 × 3
 /// block would cut the 1280×720 high-frequency pass from about 70 to 50 ms over the G-buffer,
-/// but the ground beside a resting sphere's contact then errs by 0.20 instead of under 0.12
-/// (`tests/screen.rs`): the spheres of the pixels right beside a contact loom largest.
+/// but the ground beside a resting sphere's contact then erred by 0.20 instead of under 0.12
+/// (`tests/screen.rs` at the time, one 64-sample draw): the spheres of the pixels right beside a
+/// contact loom largest.
 const NEAR_PIXELS: i64 = 2;
 
 /// A sphere whose centre lies more than this fraction of its radius below the receiver's
@@ -232,8 +239,8 @@ pub struct ScreenAo {
     proxies: Vec<Sphere>,
     /// The proxy each triangle belongs to.
     cluster: Vec<u32>,
-    /// The far samples' turns, eight per entry.
-    turns: Vec<[f32x8; 2]>,
+    /// The far samples' turns (cosine, sine).
+    turns: Vec<[f32; 2]>,
     /// The per-pixel spheres' storage, kept between frames as a renderer keeps its buffers
     /// (a fresh 15 MB per layer at 1280×720 costs thousands of page faults every frame).
     field: Mutex<SphereField>,
