@@ -17,8 +17,13 @@ scene="$tmp/demo/demo.glb"
 {
   machine_info "$A"
 } > "$out/machine.txt"
-$A bench screen "$scene" --width 1280 --height 720 --repeat 11 \
-  --methods "gtao@low,gtao@medium,gtao@high,screen@hf16,screen@hf32,screen,screen:samples=1;spheres=0,screen:samples=1" > "$out/times_1280x720.jsonl"
+# Two views: the default framing (the whole scene with its ground; about a tenth of the frame
+# sees the scene) and the close view `aokit demo` renders its picture from, at 16:9 (about half
+# the frame). Every row renders its own G-buffer; the `gbuffer` row is that alone.
+rows="gtao@low,gtao@medium,gtao@medium-raw,gtao@high,screen@hf16,screen@hf16:denoise=0,screen@hf16:denoise=0;samples=1,screen@hf16:spheres=256,screen@hf32,screen"
+$A bench screen "$scene" --width 1280 --height 720 --repeat 15 --methods "$rows" > "$out/times_1280x720.jsonl"
+$A bench screen "$scene" --width 1280 --height 720 --repeat 15 \
+  --eye=0.1505,0.2470,0.3026 --target=-0.0168,0.1102,-0.0015 --methods "$rows" > "$out/times_1280x720_close.jsonl"
 $A compare "$scene" --view --width 640 --height 360 --reference-samples 1024 --quiet \
   --methods "gtao@low,gtao@medium,gtao@high,gtao@ultra,gtao@medium:normalize=0,gtao@medium:falloff=0.615,gtao@medium-raw,screen@hf16,screen@hf32,screen,screen@clamp,screen@sum,screen@eq14,screen@all-pixels,screen:spheres=64,screen:spheres=1024" \
   --images "$out/images" --json "$out/errors_640x360.json" > "$out/errors_640x360.md"

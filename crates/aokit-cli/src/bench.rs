@@ -38,8 +38,9 @@ pub enum BenchCommand {
         #[arg(long)]
         threads: Option<usize>,
     },
-    /// Per-frame time of image-space methods on a view: the G-buffer alone, then each row
-    /// (G-buffer included, as a renderer pays it each frame); prints JSON lines.
+    /// Per-frame time of image-space methods on a view: the G-buffer alone, then each row as a
+    /// whole frame (`ms`, its own G-buffer included) and as its pass alone on G-buffers rendered
+    /// beforehand (`pass_ms`, what a renderer's frame adds); prints JSON lines.
     Screen {
         input: PathBuf,
         /// Rows `method@preset[:name=value;...]`, comma-separated.
@@ -119,10 +120,20 @@ pub fn run(c: BenchCommand) -> anyhow::Result<()> {
             let g = times(&mut || {
                 std::hint::black_box(aokit::raster::GBuffer::render(&mesh, &cam, width, height));
             });
+            // The G-buffers (up to the four layers a peeling method may ask for) a renderer
+            // would hand over, for the passes timed alone.
+            let rendered = aokit::raster::GBuffer::render_layers(&mesh, &cam, width, height, 4);
+            // How much of the frame sees the scene: the per-pixel passes cost in proportion.
+            let covered = rendered[0]
+                .triangle
+                .iter()
+                .filter(|&&t| t != aokit::raster::gbuffer::NO_TRIANGLE)
+                .count();
             println!(
                 "{}",
                 serde_json::json!({"row": "gbuffer", "width": width, "height": height,
-                    "triangles": mesh.triangles.len(), "ms": g, "threads": rayon::current_num_threads()})
+                    "triangles": mesh.triangles.len(), "covered_pixels": covered, "ms": g,
+                    "threads": rayon::current_num_threads()})
             );
             let radius = aokit::raster::gbuffer::screen_radius_default(f32::INFINITY, &mesh);
             for item in methods.split(',').map(str::trim).filter(|s| !s.is_empty()) {
@@ -137,18 +148,24 @@ pub fn run(c: BenchCommand) -> anyhow::Result<()> {
                     height,
                 };
                 let mut err = None;
-                let ms = times(&mut || {
-                    if let Err(e) = m.evaluate(&receivers, &aokit::method::no_progress) {
-                        err = Some(e);
-                    }
-                });
+                let mut timed = |receivers: &aokit::method::Receivers| {
+                    times(&mut || {
+                        if let Err(e) = m.evaluate(receivers, &aokit::method::no_progress) {
+                            err = Some(e);
+                        }
+                    })
+                };
+                // The whole frame (its own G-buffer included), then the pass alone.
+                let ms = timed(&receivers);
+                let pass_ms = timed(&aokit::method::Receivers::Rendered(&rendered));
                 if let Some(e) = err {
                     return Err(e.into());
                 }
                 println!(
                     "{}",
                     serde_json::json!({"row": item, "params": m.params(), "ms": ms,
-                        "prepare_ms": prepare_ms, "memory_bytes": m.memory_bytes()})
+                        "pass_ms": pass_ms, "prepare_ms": prepare_ms,
+                        "memory_bytes": m.memory_bytes()})
                 );
             }
             Ok(())

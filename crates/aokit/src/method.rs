@@ -5,7 +5,7 @@
 
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
-use crate::raster::Camera;
+use crate::raster::{Camera, GBuffer};
 use crate::scene::Scene;
 use glam::Vec3;
 use std::collections::BTreeMap;
@@ -34,6 +34,10 @@ pub enum Receivers<'a> {
         width: u32,
         height: u32,
     },
+    /// Pixels of G-buffers already rendered (the first layer and, for methods that peel, the
+    /// layers behind it): what a renderer hands an image-space method each frame. Methods that
+    /// trace the pixels' rays take the first layer's camera and size.
+    Rendered(&'a [GBuffer]),
 }
 
 impl Receivers<'_> {
@@ -41,7 +45,7 @@ impl Receivers<'_> {
         match self {
             Receivers::Vertices => ReceiverKind::Vertices,
             Receivers::Points { .. } => ReceiverKind::Points,
-            Receivers::Pixels { .. } => ReceiverKind::Pixels,
+            Receivers::Pixels { .. } | Receivers::Rendered(_) => ReceiverKind::Pixels,
         }
     }
 }

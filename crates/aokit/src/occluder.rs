@@ -170,7 +170,7 @@ impl<T: Send + Sync> RigidOccluders<T> {
                     .collect(),
                 None,
             ),
-            Receivers::Pixels { .. } => {
+            Receivers::Pixels { .. } | Receivers::Rendered(_) => {
                 let g = gbuffer::for_pixels(method, Some(mesh), receivers)?;
                 let v = (0..g.len())
                     .into_par_iter()

@@ -255,3 +255,46 @@ fn sampled_and_exhaustive_gathers_agree() {
         );
     }
 }
+
+/// G-buffers handed over already rendered give the pixels the methods' own rendering gives, and
+/// too few peeled layers are refused with the method's name.
+#[test]
+fn rendered_g_buffers_give_the_same_pixels() {
+    let scene = Scene::from_meshes(vec![
+        plane_grid(Vec3::ZERO, 4.0, 16),
+        uv_sphere(Vec3::new(0.0, 0.5, 0.0), 0.5, 16, 32),
+    ]);
+    let camera = Camera {
+        eye: Vec3::new(0.0, 2.2, 2.6),
+        target: Vec3::new(0.0, 0.2, 0.0),
+        up: Vec3::Y,
+        fov_y_deg: 50.0,
+    };
+    let (w, h) = (90, 60);
+    let mesh = scene.world_mesh();
+    let layers = aokit::raster::GBuffer::render_layers(&mesh, &camera, w, h, 2);
+    for (method, params) in [
+        ("gtao", "max_distance=1"),
+        ("screen", "max_distance=1,layers=2"),
+        ("reference", "samples=16"),
+    ] {
+        let mut m = registry::create(method, &Params::parse_list(params).unwrap()).unwrap();
+        m.prepare(&scene).unwrap();
+        let own = pixels(&scene, method, params, &camera, w, h);
+        let given = m
+            .evaluate(&Receivers::Rendered(&layers), &no_progress)
+            .unwrap();
+        assert_eq!(own.visibility, given.visibility, "{method}");
+        assert_eq!(own.covered, given.covered, "{method}");
+    }
+    let mut m = registry::create("screen", &Params::parse_list("layers=2").unwrap()).unwrap();
+    m.prepare(&scene).unwrap();
+    let err = m
+        .evaluate(&Receivers::Rendered(&layers[..1]), &no_progress)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("screen") && err.contains("2 rendered layers"),
+        "{err}"
+    );
+}

@@ -923,7 +923,7 @@ impl AoMethod for HemiRasterAo {
                 }
                 (*positions, *normals)
             }
-            Receivers::Pixels { .. } => {
+            Receivers::Pixels { .. } | Receivers::Rendered(_) => {
                 return Err(Error::parameter(
                     "hemiraster: vertex or point receivers only",
                 ))

@@ -357,6 +357,20 @@ impl AoMethod for ReferenceAo {
         let (bvh, mesh) = self.ready()?;
         let s = &self.settings;
         match *receivers {
+            // The reference traces each pixel's own ray: a rendered G-buffer gives only the view.
+            Receivers::Rendered(layers) => {
+                let g = layers
+                    .first()
+                    .ok_or_else(|| Error::parameter("reference: no rendered G-buffer given"))?;
+                self.evaluate(
+                    &Receivers::Pixels {
+                        camera: &g.camera,
+                        width: g.width,
+                        height: g.height,
+                    },
+                    progress,
+                )
+            }
             Receivers::Vertices => Ok(self.at_points(&mesh.positions, &mesh.normals, progress)),
             Receivers::Points { positions, normals } => {
                 if s.occluders != OccluderSet::All {

@@ -116,6 +116,12 @@ impl EdgeAwareDenoiser {
         next.par_chunks_mut(w).enumerate().for_each(|(y, out)| {
             let yy = y + PAD;
             for x0 in (0..w).step_by(LANES) {
+                let end = (x0 + LANES).min(w);
+                // Background keeps its value: most of a frame may see nothing.
+                if (y * w + x0..y * w + end).all(|i| !g.covered(i)) {
+                    out[x0..end].copy_from_slice(&cur[y * w + x0..y * w + end]);
+                    continue;
+                }
                 let col = PAD + x0;
                 let p = [0, 1, 2].map(|k| self.load(yy, k, col));
                 let n = [3, 4, 5].map(|k| self.load(yy, k, col));
@@ -138,7 +144,6 @@ impl EdgeAwareDenoiser {
                 }
                 let smoothed = (sum / weight).to_array();
                 let has_weight = weight.cmp_gt(f32x8::ZERO).to_array();
-                let end = (x0 + LANES).min(w);
                 for (j, o) in out[x0..end].iter_mut().enumerate() {
                     let i = y * w + x0 + j;
                     *o = if has_weight[j] != 0.0 && g.covered(i) {

@@ -15,6 +15,7 @@ use crate::mesh::Mesh;
 use crate::raster::Camera;
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
+use std::borrow::Cow;
 
 /// Triangle id of a pixel that sees nothing.
 pub const NO_TRIANGLE: u32 = u32::MAX;
@@ -370,36 +371,52 @@ fn resolve(mesh: &Mesh, camera: &Camera, view: &View, ids: Vec<u32>) -> GBuffer 
 
 /// The G-buffer of pixel `receivers` over a method's prepared `mesh` — the first step of every
 /// image-space method; `method` names it in the errors (other receivers, or no `prepare`).
-pub fn for_pixels(
+/// Rendered receivers are borrowed as they are.
+pub fn for_pixels<'a>(
     method: &str,
     mesh: Option<&Mesh>,
-    receivers: &crate::method::Receivers,
-) -> crate::Result<GBuffer> {
-    Ok(for_pixels_layers(method, mesh, receivers, 1)?
-        .pop()
-        .expect("one layer"))
+    receivers: &crate::method::Receivers<'a>,
+) -> crate::Result<Cow<'a, GBuffer>> {
+    Ok(match for_pixels_layers(method, mesh, receivers, 1)? {
+        Cow::Borrowed(layers) => Cow::Borrowed(&layers[0]),
+        Cow::Owned(mut layers) => Cow::Owned(layers.pop().expect("one layer")),
+    })
 }
 
-/// [`for_pixels`] with `layers` depth-peeled layers ([`GBuffer::render_layers`]).
-pub fn for_pixels_layers(
+/// [`for_pixels`] with `layers` depth-peeled layers ([`GBuffer::render_layers`]); rendered
+/// receivers must hold at least that many.
+pub fn for_pixels_layers<'a>(
     method: &str,
     mesh: Option<&Mesh>,
-    receivers: &crate::method::Receivers,
+    receivers: &crate::method::Receivers<'a>,
     layers: u32,
-) -> crate::Result<Vec<GBuffer>> {
+) -> crate::Result<Cow<'a, [GBuffer]>> {
+    use crate::method::Receivers;
     use crate::Error;
-    let crate::method::Receivers::Pixels {
-        camera,
-        width,
-        height,
-    } = *receivers
-    else {
-        return Err(Error::parameter(format!("{method}: pixel receivers only")));
-    };
-    camera.validate().map_err(Error::parameter)?;
     let mesh =
         mesh.ok_or_else(|| Error::parameter(format!("{method}: evaluate() before prepare()")))?;
-    Ok(GBuffer::render_layers(mesh, camera, width, height, layers))
+    match *receivers {
+        Receivers::Pixels {
+            camera,
+            width,
+            height,
+        } => {
+            camera.validate().map_err(Error::parameter)?;
+            Ok(Cow::Owned(GBuffer::render_layers(
+                mesh, camera, width, height, layers,
+            )))
+        }
+        Receivers::Rendered(given) => {
+            if given.len() < layers as usize {
+                return Err(Error::parameter(format!(
+                    "{method}: {layers} rendered layers needed, {} given",
+                    given.len()
+                )));
+            }
+            Ok(Cow::Borrowed(&given[..layers as usize]))
+        }
+        _ => Err(Error::parameter(format!("{method}: pixel receivers only"))),
+    }
 }
 
 /// The search radius of a screen-space method: `max_distance`, or where that is unbounded a
