@@ -41,6 +41,10 @@
 //! `sin n` and `cos(n ± π/2)` from `cos n` instead of trigonometry), and the taps read a
 //! per-frame buffer of depth and normal side by side, the sample's position rebuilt on its
 //! pixel-centre ray: a tap far along a slice is then one cache line rather than three.
+//! Far taps read coarser levels of that buffer (`mips`, 4 by default; XeGTAO's depth MIP chain
+//! and its sampling offset of 3.3, see `SurfaceLevels`), which stay in cache. Measured on the
+//! close demo view at 1280×720 against the reference at 256 rays: RMSE at the medium preset
+//! 0.0736 without levels and 0.0745 with four, at the high preset 0.0578 and 0.0591.
 
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
@@ -94,6 +98,11 @@ const PARAMS: &[ParamSpec] = &[
         name: "denoise",
         default: "1",
         help: "passes of the edge-aware 5x5 filter (0 = off)",
+    },
+    ParamSpec {
+        name: "mips",
+        default: "4",
+        help: "coarser depth-and-normal levels that far taps read (XeGTAO's depth MIPs; 0 = full resolution only, ..=6)",
     },
     ParamSpec {
         name: "normalize",
@@ -156,12 +165,13 @@ pub struct GtaoAo {
     pub multibounce: f32,
     pub denoise: u32,
     pub normalize: bool,
+    pub mips: u32,
     pub seed: u64,
     mesh: Option<Mesh>,
     radius: f32,
     /// Per pixel view depth (0 where nothing is seen) and view-space normal, refilled each
     /// frame and kept between frames.
-    surfaces: Mutex<Vec<[f32; 4]>>,
+    surfaces: Mutex<SurfaceLevels>,
     /// The denoise filter's scratch, kept between frames.
     denoiser: Mutex<EdgeAwareDenoiser>,
 }
@@ -197,6 +207,10 @@ impl GtaoAo {
         if denoise > 8 {
             return Err(Error::parameter("denoise must be in 0..=8"));
         }
+        let mips = p.get_u64("mips", PARAMS)?;
+        if mips > 6 {
+            return Err(Error::parameter("mips must be in 0..=6"));
+        }
         let normalize = match p.get_u64("normalize", PARAMS)? {
             0 => false,
             1 => true,
@@ -204,6 +218,7 @@ impl GtaoAo {
         };
         Ok(GtaoAo {
             normalize,
+            mips: mips as u32,
             max_distance,
             slices: slices as u32,
             steps: steps as u32,
@@ -214,7 +229,7 @@ impl GtaoAo {
             seed: p.get_u64("seed", PARAMS)?,
             mesh: None,
             radius: max_distance,
-            surfaces: Mutex::new(Vec::new()),
+            surfaces: Mutex::new(SurfaceLevels::default()),
             denoiser: Mutex::new(EdgeAwareDenoiser::default()),
         })
     }
@@ -223,7 +238,7 @@ impl GtaoAo {
     /// side by side in the lanes (fewer at the row's end), into `vis` and `bent`.
     fn pixels_x8(
         &self,
-        surfaces: &[[f32; 4]],
+        levels: &SurfaceLevels,
         view: &View,
         (x0, y): (usize, usize),
         vis: &mut [f32],
@@ -238,9 +253,9 @@ impl GtaoAo {
         let mut jitter = [[0.0f32; LANES]; 2];
         for j in 0..lanes {
             let i = y * w + x0 + j;
-            let [z, nx, ny, nz] = surfaces[i];
+            let [z, nx, ny, nz] = levels.full()[i];
             if z > 0.0 {
-                p[j] = tangent.centre(x0 + j, y, z);
+                p[j] = tangent.centre((x0 + j) as f32 + 0.5, y as f32 + 0.5, z);
                 n[j] = [nx, ny, nz];
                 live[j] = f32::from_bits(u32::MAX);
                 let mut rng = Rng::new(mix64(self.seed), i as u64);
@@ -319,6 +334,7 @@ impl GtaoAo {
                         break;
                     }
                     let (qx, qy) = (q[0].to_array(), q[1].to_array());
+                    let reach_px = reach.abs().to_array();
                     let inside_mask = inside.to_array();
                     let mut sp = [[0.0f32; 3]; LANES];
                     let mut sn = [[0.0f32; 3]; LANES];
@@ -329,9 +345,10 @@ impl GtaoAo {
                         }
                         // Non-negative inside the image, so truncation is the floor.
                         let (sx, sy) = (qx[j] as usize, qy[j] as usize);
-                        let [z, nx, ny, nz] = surfaces[sy * w + sx];
+                        let (z, n, centre_px) = levels.tap(sx, sy, reach_px[j]);
+                        let [nx, ny, nz] = n;
                         if z > 0.0 {
-                            sp[j] = tangent.centre(sx, sy, z);
+                            sp[j] = tangent.centre(centre_px[0], centre_px[1], z);
                             sn[j] = [nx, ny, nz];
                             found[j] = f32::from_bits(u32::MAX);
                         }
@@ -453,13 +470,14 @@ struct TangentPlanes {
 }
 
 impl TangentPlanes {
-    /// The view-space point at depth `z` on the ray through pixel (`x`, `y`)'s centre: the
-    /// G-buffer resolves every pixel there, so this is its `view_position` up to rounding.
+    /// The view-space point at depth `z` on the ray through continuous pixel position (`x`,
+    /// `y`): at a pixel's centre that is its `view_position` up to rounding, since the G-buffer
+    /// resolves every pixel there.
     #[inline(always)]
-    fn centre(&self, x: usize, y: usize, z: f32) -> [f32; 3] {
+    fn centre(&self, x: f32, y: f32, z: f32) -> [f32; 3] {
         [
-            ((x as f32 + 0.5) * self.scale.x - self.half.x) * z,
-            (self.half.y - (y as f32 + 0.5) * self.scale.y) * z,
+            (x * self.scale.x - self.half.x) * z,
+            (self.half.y - y * self.scale.y) * z,
             z,
         ]
     }
@@ -495,6 +513,112 @@ impl TangentPlanes {
     }
 }
 
+/// Per pixel view depth (0 where nothing is seen) and view-space normal side by side, so that a
+/// tap far along a slice costs one cache line instead of one in each of the G-buffer's triangle,
+/// position and normal arrays; then `mips` levels of half the size before, as XeGTAO's depth
+/// MIP chain, for the far taps. A far tap misses the cache at full resolution (up to about 220
+/// pixels away on a close 1280×720 view, in a 15 MB buffer); a level whose texels are as large as
+/// the tap's distance over 2^3.3 is small enough to stay cached. Each texel of a level averages
+/// the seen texels below it with XeGTAO's weights, which favour the farthest one — so a
+/// silhouette's texel sits on the background rather than floating between the surfaces — and
+/// drop any nearer than it by more than 0.75·`max_distance`.
+#[derive(Default)]
+struct SurfaceLevels {
+    /// Width, height and texels of each level, the full resolution first.
+    levels: Vec<(usize, usize, Vec<[f32; 4]>)>,
+}
+
+/// XeGTAO's `DepthMIPSamplingOffset` of 3.3: a tap `d` pixels away reads level
+/// `floor(log2(d) − 3.3) = floor(log2(d·2^−3.3))`; this is 2^−3.3.
+const MIP_SCALE: f32 = 0.101_531_54;
+
+impl SurfaceLevels {
+    fn fill(&mut self, g: &GBuffer, mips: usize, radius: f32) {
+        let (w, h) = (g.width as usize, g.height as usize);
+        self.levels.resize_with(mips + 1, Default::default);
+        let full = &mut self.levels[0];
+        full.0 = w;
+        full.1 = h;
+        full.2.resize(w * h, [0.0; 4]);
+        full.2
+            .par_chunks_mut(w.max(1))
+            .enumerate()
+            .for_each(|(y, row)| {
+                for (x, out) in row.iter_mut().enumerate() {
+                    let i = y * w + x;
+                    *out = if g.covered(i) {
+                        let n = g.view_normal[i];
+                        [g.view_position[i].z, n.x, n.y, n.z]
+                    } else {
+                        [0.0; 4]
+                    };
+                }
+            });
+        let effect = 0.75 * radius;
+        let falloff_range = 0.615 * effect;
+        let falloff_mul = -1.0 / falloff_range;
+        let falloff_add = effect * (1.0 - 0.615) / falloff_range + 1.0;
+        for m in 1..=mips {
+            let (below, above) = self.levels.split_at_mut(m);
+            let (bw, bh, ref src) = below[m - 1];
+            let (lw, lh) = (bw.div_ceil(2), bh.div_ceil(2));
+            let level = &mut above[0];
+            level.0 = lw;
+            level.1 = lh;
+            level.2.resize(lw * lh, [0.0; 4]);
+            level
+                .2
+                .par_chunks_mut(lw.max(1))
+                .enumerate()
+                .for_each(|(ty, row)| {
+                    for (tx, out) in row.iter_mut().enumerate() {
+                        let children = [(0, 0), (1, 0), (0, 1), (1, 1)].map(|(dx, dy)| {
+                            let (x, y) = ((2 * tx + dx).min(bw - 1), (2 * ty + dy).min(bh - 1));
+                            src[y * bw + x]
+                        });
+                        let far = children.iter().fold(0.0f32, |m, c| m.max(c[0]));
+                        if far <= 0.0 {
+                            *out = [0.0; 4];
+                            continue;
+                        }
+                        let (mut z, mut n, mut weight) = (0.0, Vec3::ZERO, 0.0);
+                        for c in children.iter().filter(|c| c[0] > 0.0) {
+                            let wt = ((far - c[0]) * falloff_mul + falloff_add).clamp(0.0, 1.0);
+                            z += wt * c[0];
+                            n += wt * Vec3::new(c[1], c[2], c[3]);
+                            weight += wt;
+                        }
+                        let n = n.normalize_or_zero();
+                        *out = [z / weight, n.x, n.y, n.z];
+                    }
+                });
+        }
+    }
+
+    fn full(&self) -> &[[f32; 4]] {
+        &self.levels[0].2
+    }
+
+    /// What a tap at pixel (`x`, `y`), `reach` pixels from its receiver, reads: depth (0 where
+    /// nothing is seen), normal, and the centre of the texel in pixel coordinates.
+    #[inline(always)]
+    fn tap(&self, x: usize, y: usize, reach: f32) -> (f32, [f32; 3], [f32; 2]) {
+        // floor(log2(reach) − offset) from the float's exponent; 0 below a pixel.
+        let scaled = reach * MIP_SCALE;
+        let exponent = ((scaled.to_bits() >> 23) & 0xff) as i32 - 127;
+        let m = exponent.clamp(0, self.levels.len() as i32 - 1) as usize;
+        let (lw, _, texels) = &self.levels[m];
+        let (tx, ty) = (x >> m, y >> m);
+        let [z, nx, ny, nz] = texels[ty * lw + tx];
+        let size = (1usize << m) as f32;
+        (
+            z,
+            [nx, ny, nz],
+            [(tx as f32 + 0.5) * size, (ty as f32 + 0.5) * size],
+        )
+    }
+}
+
 impl AoMethod for GtaoAo {
     fn info(&self) -> &MethodInfo {
         &INFO
@@ -510,6 +634,7 @@ impl AoMethod for GtaoAo {
             ("multibounce".into(), self.multibounce.to_string()),
             ("denoise".into(), self.denoise.to_string()),
             ("normalize".into(), (self.normalize as u8).to_string()),
+            ("mips".into(), self.mips.to_string()),
             ("seed".into(), self.seed.to_string()),
         ])
     }
@@ -536,22 +661,9 @@ impl GtaoAo {
     pub fn evaluate_gbuffer(&self, g: &GBuffer, progress: Progress) -> AoOutput {
         let view = g.view();
         let w = g.width as usize;
-        // Depth and normal side by side: a tap far along a slice then costs one cache line
-        // instead of one in each of the G-buffer's triangle, position and normal arrays.
-        // A poisoned lock only means another frame panicked; the buffer is refilled anyway.
+        // A poisoned lock only means another frame panicked; the levels are refilled anyway.
         let mut surfaces = self.surfaces.lock().unwrap_or_else(|e| e.into_inner());
-        surfaces.resize(g.len(), [0.0; 4]);
-        surfaces.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
-            for (x, out) in row.iter_mut().enumerate() {
-                let i = y * w + x;
-                *out = if g.covered(i) {
-                    let n = g.view_normal[i];
-                    [g.view_position[i].z, n.x, n.y, n.z]
-                } else {
-                    [0.0; 4]
-                };
-            }
-        });
+        surfaces.fill(g, self.mips as usize, self.radius);
         let mut visibility = vec![1.0f32; g.len()];
         let mut bent = vec![Vec3::ZERO; g.len()];
         visibility
@@ -592,7 +704,83 @@ impl GtaoAo {
 
 #[cfg(test)]
 mod tests {
+    use super::SurfaceLevels;
+    use crate::mesh::shapes::quad_grid;
+    use crate::raster::{Camera, GBuffer};
+    use glam::Vec3;
     use wide::f32x8;
+
+    /// Two walls facing the camera, at depths 2 and 5, meeting near the image's middle column:
+    /// coarser levels keep each wall's depth and normal away from the seam, the farther wall's
+    /// depth on it (the nearer wall is more than 0.75·max_distance in front), and taps read the
+    /// level their distance asks for.
+    #[test]
+    fn depth_levels_keep_the_far_side_of_a_step() {
+        let mut mesh = quad_grid(
+            Vec3::new(-4.0, -4.0, -2.0),
+            Vec3::new(4.1, 0.0, 0.0),
+            Vec3::new(0.0, 8.0, 0.0),
+            2,
+        );
+        mesh.append(&quad_grid(
+            Vec3::new(0.0, -10.0, -5.0),
+            Vec3::new(10.0, 0.0, 0.0),
+            Vec3::new(0.0, 20.0, 0.0),
+            2,
+        ));
+        let camera = Camera {
+            eye: Vec3::ZERO,
+            target: Vec3::new(0.0, 0.0, -1.0),
+            up: Vec3::Y,
+            fov_y_deg: 60.0,
+        };
+        let (w, h) = (63, 40);
+        let g = GBuffer::render(&mesh, &camera, w, h);
+        // The first column that sees the far wall; odd, so that coarser texels straddle it.
+        let seam = (0..w as usize)
+            .find(|&x| g.view_position[x].z > 3.0)
+            .unwrap();
+        assert_eq!(seam % 2, 1, "seam at {seam}");
+        let mut levels = SurfaceLevels::default();
+        levels.fill(&g, 3, 1.0);
+        assert_eq!(levels.levels.len(), 4);
+        assert_eq!((levels.levels[3].0, levels.levels[3].1), (8, 5));
+        for m in 1..=3 {
+            let (lw, lh, texels) = &levels.levels[m];
+            for ty in 0..*lh {
+                for (tx, t) in texels[ty * lw..(ty + 1) * lw].iter().enumerate() {
+                    let left = ((tx + 1) << m) <= seam;
+                    let want = if left { 2.0 } else { 5.0 };
+                    assert!(
+                        (t[0] - want).abs() < 1e-3,
+                        "level {m} texel ({tx}, {ty}): z {}",
+                        t[0]
+                    );
+                    assert!(
+                        (t[3] - 1.0).abs() < 1e-4 || (t[3] + 1.0).abs() < 1e-4,
+                        "normal {t:?}"
+                    );
+                }
+            }
+        }
+        // A tap 10 pixels out reads level 0; 20 pixels, level 1 (20·2^−3.3 = 2.03); 80, 3.
+        for (reach, level) in [
+            (0.5, 0),
+            (10.0, 0),
+            (20.0, 1),
+            (45.0, 2),
+            (80.0, 3),
+            (500.0, 3),
+        ] {
+            let (_, _, centre) = levels.tap(40, 20, reach);
+            let size = (1 << level) as f32;
+            let want = [
+                ((40 >> level) as f32 + 0.5) * size,
+                ((20 >> level) as f32 + 0.5) * size,
+            ];
+            assert_eq!(centre, want, "reach {reach}");
+        }
+    }
 
     #[test]
     fn fast_acos_is_within_its_bound() {
