@@ -125,24 +125,32 @@ impl SphereField {
 
 /// Eight receivers: view-space positions and normals, which lanes are covered pixels, and the
 /// projected radius of `max_distance` in pixels.
-struct Group {
-    p: [f32x8; 3],
-    n: [f32x8; 3],
-    live: f32x8,
+pub(super) struct Group {
+    pub(super) p: [f32x8; 3],
+    pub(super) n: [f32x8; 3],
+    pub(super) live: f32x8,
     r_px: [f32; LANES],
 }
 
 impl ScreenAo {
     /// The occlusion of eight spheres (`to` their centres from the receivers, radii `r`) at
-    /// normals `n`, where `live`; what [`ScreenAo::sphere_occlusion`] gives lane by lane.
+    /// normals `n`, where `live` and the centre lies within `√reach2`: the exact cap of
+    /// ERRATA.md (or eq. 14 with `formula=eq14`).
     #[inline(always)]
-    fn sphere_occlusion_x8(&self, to: [f32x8; 3], r: f32x8, n: &[f32x8; 3], live: f32x8) -> f32x8 {
+    pub(super) fn sphere_occlusion_x8(
+        &self,
+        to: [f32x8; 3],
+        r: f32x8,
+        n: &[f32x8; 3],
+        live: f32x8,
+        reach2: f32x8,
+    ) -> f32x8 {
         let zero = f32x8::ZERO;
         let height = n[0] * to[0] + n[1] * to[1] + n[2] * to[2];
         let d2 = to[0] * to[0] + to[1] * to[1] + to[2] * to[2];
         let r2 = r * r;
-        let reach = f32x8::splat(self.radius * self.radius);
-        // Empty spheres, spheres beyond r_far, wholly below the horizon or around the
+        let reach = reach2;
+        // Empty spheres, spheres out of reach, wholly below the horizon or around the
         // receiver add nothing.
         let mut live = live
             & r.cmp_gt(zero)
@@ -172,7 +180,7 @@ impl ScreenAo {
     }
 
     /// The receivers of row `y`, columns `x0..x0 + 8`.
-    fn group(&self, g: &GBuffer, view: &View, x0: usize, y: usize) -> Group {
+    pub(super) fn group(&self, g: &GBuffer, view: &View, x0: usize, y: usize) -> Group {
         let mut p = [[0.0f32; LANES]; 3];
         let mut n = [[0.0f32; LANES]; 3];
         let mut live = [0.0f32; LANES];
@@ -256,6 +264,7 @@ impl ScreenAo {
             f32x8::ZERO
         };
         let (x0, y) = (x0 as i64, y as i64);
+        let reach2 = f32x8::splat(self.radius * self.radius);
         for dy in -extent..=extent {
             if y + dy < 0 || y + dy >= field.height as i64 {
                 continue;
@@ -272,7 +281,8 @@ impl ScreenAo {
                     }
                     let [cx, cy, cz, r] = field.window(l, x0 + dx, row);
                     let to = [cx - group.p[0], cy - group.p[1], cz - group.p[2]];
-                    acc = self.accumulate(acc, self.sphere_occlusion_x8(to, r, &group.n, live));
+                    let a = self.sphere_occlusion_x8(to, r, &group.n, live, reach2);
+                    acc = self.accumulate(acc, a);
                 }
             }
         }
@@ -364,6 +374,7 @@ impl ScreenAo {
         let mut rho = lo * (jitter * step).exp();
         let ratio = step.exp();
         let (dir_y, dir_x) = (2.0 * PI * turn).sin_cos();
+        let reach2 = f32x8::splat(self.radius * self.radius);
         let mut sum = f32x8::ZERO;
         for &[cos_k, sin_k] in &self.turns {
             let offset_x = (dir_x * cos_k - dir_y * sin_k) * rho;
@@ -385,7 +396,7 @@ impl ScreenAo {
             for l in 0..field.layers {
                 let [cx, cy, cz, r] = field.window(l, x0 as i64 + dx, row as usize);
                 let to = [cx - group.p[0], cy - group.p[1], cz - group.p[2]];
-                let a = self.sphere_occlusion_x8(to, r, &group.n, counted);
+                let a = self.sphere_occlusion_x8(to, r, &group.n, counted, reach2);
                 acc += if self.hf_multiply {
                     // ln 1 need not be exactly 0 in the polynomial: masked lanes add nothing.
                     counted.blend((f32x8::ONE - a.min(f32x8::splat(0.999))).ln(), f32x8::ZERO)

@@ -57,15 +57,14 @@
 //! about a third more time at 1280×720 (150 → 205 ms with the software G-buffer), so they are
 //! the default and `hf16`/`hf32` (the paper's single ND-buffer pass) and `single-layer` keep one.
 //!
-//! Deviations: the GPU's billboards and blending become a tiled loop over pixels, and the
-//! high-frequency gather runs eight receivers of a row at a time in vector lanes (`gather.rs`);
+//! Deviations: the GPU's billboards and blending become a tiled loop over pixels, and both
+//! parts run eight receivers of a row at a time in vector lanes (`gather.rs`);
 //! spheres more than [`HORIZON_SLACK`] of their radius below the horizon are skipped (a sliver
 //! under 3·10⁻⁶ neglected).
 //! `max_distance=inf` means a tenth of the scene's diagonal, as for GTAO.
 
 mod gather;
 
-use crate::cap::cap_occlusion_f32;
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::method::{
@@ -81,6 +80,7 @@ use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::f32::consts::PI;
 use std::sync::Mutex;
+use wide::f32x8;
 
 const PARAMS: &[ParamSpec] = &[
     ParamSpec {
@@ -304,34 +304,6 @@ impl ScreenAo {
         &self.proxies
     }
 
-    /// Occlusion of a sphere (`to` its centre from the receiver, radius `r`) at normal `n`.
-    #[inline(always)]
-    fn sphere_occlusion(&self, to: Vec3, r: f32, n: Vec3) -> f32 {
-        let height = n.dot(to);
-        // Wholly below the horizon (as every neighbour on a flat surface is): nothing to add,
-        // decided before any square root.
-        if height <= -HORIZON_SLACK * r || (self.eq14 && height <= 0.0) {
-            return 0.0;
-        }
-        let d2 = to.length_squared();
-        let r2 = r * r;
-        if d2 <= r2 {
-            return 0.0; // the receiver is inside: no meaningful cap
-        }
-        let d = d2.sqrt();
-        let cos_b = height / d;
-        let s2 = r2 / d2;
-        if self.eq14 {
-            let solid = 2.0 * PI * (1.0 - (1.0 - s2).sqrt());
-            return solid * cos_b.max(0.0) / PI;
-        }
-        if cos_b * cos_b > s2 {
-            s2 * cos_b.max(0.0)
-        } else {
-            cap_occlusion_f32(cos_b, s2)
-        }
-    }
-
     /// Low-frequency occlusion per pixel from the proxy spheres, splatted per 16×16 tile.
     fn low_frequency(&self, layers: &[GBuffer], view: &View) -> Vec<f32> {
         const TILE: i64 = 16;
@@ -389,24 +361,32 @@ impl ScreenAo {
             .map(|(t, bin)| {
                 let (tx, ty) = (t as i64 % tw, t as i64 / tw);
                 let mut out = Vec::new();
+                if bin.is_empty() {
+                    return out;
+                }
+                // Eight pixels of a tile row at a time (the tiles are 16 wide).
                 for y in ty * TILE..((ty + 1) * TILE).min(h) {
-                    for x in tx * TILE..((tx + 1) * TILE).min(w) {
-                        let i = (y * w + x) as usize;
-                        if !g.covered(i) {
+                    for x0 in (tx * TILE..((tx + 1) * TILE).min(w)).step_by(8) {
+                        let group = self.group(g, view, x0 as usize, y as usize);
+                        if group.live.none() {
                             continue;
                         }
-                        let (p, n) = (g.view_position[i], g.view_normal[i]);
-                        let mut vis = 1.0f32;
+                        let mut vis = f32x8::ONE;
                         for &k in bin {
                             let (c, d_far) = influence[k as usize];
-                            let to = c - p;
-                            if to.length_squared() < d_far * d_far {
-                                let a =
-                                    self.sphere_occlusion(to, self.proxies[k as usize].radius, n);
-                                vis *= 1.0 - a.min(1.0);
+                            let to = [0, 1, 2].map(|a| f32x8::splat(c[a]) - group.p[a]);
+                            let r = f32x8::splat(self.proxies[k as usize].radius);
+                            let reach2 = f32x8::splat(d_far * d_far);
+                            let a = self.sphere_occlusion_x8(to, r, &group.n, group.live, reach2);
+                            vis *= f32x8::ONE - a.min(f32x8::ONE);
+                        }
+                        let occlusion = (f32x8::ONE - vis).to_array();
+                        let live = group.live.to_array();
+                        for j in 0..8.min((w - x0) as usize) {
+                            if live[j].to_bits() != 0 {
+                                out.push(((y * w + x0) as usize + j, occlusion[j]));
                             }
                         }
-                        out.push((i, 1.0 - vis));
                     }
                 }
                 out
