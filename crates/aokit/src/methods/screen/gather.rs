@@ -163,17 +163,19 @@ impl ScreenAo {
         if live.none() {
             return zero;
         }
-        let cos_b = height / d2.sqrt();
-        let s2 = r2 / d2;
+        let d = d2.sqrt();
         let a = if self.eq14 {
+            let (cos_b, s2) = (height / d, r2 / d2);
             f32x8::splat(2.0) * (f32x8::ONE - (f32x8::ONE - s2).max(zero).sqrt()) * cos_b.max(zero)
         } else {
-            let whole = (cos_b * cos_b).cmp_gt(s2);
-            let above = s2 * cos_b.max(zero);
+            // cos²β > sin²α is h² > r²; below the horizon was ruled out, so the cap lies wholly
+            // above it exactly where h > r, and then sin²α·cos β = r²·h/d³: one division.
+            let whole = height.cmp_gt(r);
+            let above = r2 * height / (d2 * d);
             if (whole | !live).all() {
                 above
             } else {
-                whole.blend(above, cap_occlusion_x8(cos_b, s2))
+                whole.blend(above, cap_occlusion_x8(height / d, r2 / d2))
             }
         };
         live.blend(a, zero)
