@@ -124,10 +124,8 @@ pub fn run(c: BenchCommand) -> anyhow::Result<()> {
             // would hand over, for the passes timed alone.
             let rendered = aokit::raster::GBuffer::render_layers(&mesh, &cam, width, height, 4);
             // How much of the frame sees the scene: the per-pixel passes cost in proportion.
-            let covered = rendered[0]
-                .triangle
-                .iter()
-                .filter(|&&t| t != aokit::raster::gbuffer::NO_TRIANGLE)
+            let covered = (0..rendered[0].len())
+                .filter(|&i| rendered[0].covered(i))
                 .count();
             println!(
                 "{}",

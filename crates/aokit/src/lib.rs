@@ -27,6 +27,7 @@ pub mod cap;
 pub mod environment;
 pub mod error;
 pub mod eval;
+pub mod lanes;
 pub mod mesh;
 pub mod method;
 pub mod methods;

@@ -47,6 +47,7 @@
 //! 0.0736 without levels and 0.0745 with four, at the high preset 0.0578 and 0.0591.
 
 use crate::error::{Error, Result};
+use crate::lanes::{cross, dot, normalize_or_zero, planes, LANES};
 use crate::mesh::Mesh;
 use crate::method::{
     AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
@@ -282,8 +283,8 @@ impl GtaoAo {
             splat(y as f32 + 0.5),
         ];
         let r = self.radius;
-        // r / pixel_size(z), pixel_size(z) = 2·half.y·z / height.
-        let r_px = splat(r * h as f32 / (2.0 * view.half.y)) / p[2];
+        // r / pixel_size(z), the pixel size growing in proportion to z.
+        let r_px = splat(r / view.pixel_size(1.0)) / p[2];
         let falloff_range = self.falloff * r;
         let falloff_mul = splat(-1.0 / falloff_range);
         let falloff_add = splat((r - falloff_range) / falloff_range + 1.0);
@@ -346,10 +347,9 @@ impl GtaoAo {
                         // Non-negative inside the image, so truncation is the floor.
                         let (sx, sy) = (qx[j] as usize, qy[j] as usize);
                         let (z, n, centre_px) = levels.tap(sx, sy, reach_px[j]);
-                        let [nx, ny, nz] = n;
                         if z > 0.0 {
                             sp[j] = tangent.centre(centre_px[0], centre_px[1], z);
-                            sn[j] = [nx, ny, nz];
+                            sn[j] = n;
                             found[j] = f32::from_bits(u32::MAX);
                         }
                     }
@@ -416,37 +416,6 @@ impl GtaoAo {
             bent[j] = Vec3::new(bent_unit[0][j], bent_unit[1][j], bent_unit[2][j]);
         }
     }
-}
-
-/// Pixels per vector: eight of a row side by side.
-const LANES: usize = 8;
-
-/// Eight 3-vectors as three planes of lanes.
-#[inline(always)]
-fn planes(v: &[[f32; 3]; LANES]) -> [f32x8; 3] {
-    [0, 1, 2].map(|k| f32x8::from(std::array::from_fn::<f32, LANES, _>(|j| v[j][k])))
-}
-
-#[inline(always)]
-fn dot(a: [f32x8; 3], b: [f32x8; 3]) -> f32x8 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-#[inline(always)]
-fn cross(a: [f32x8; 3], b: [f32x8; 3]) -> [f32x8; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-
-/// Unit vectors, zero where the length is zero.
-#[inline(always)]
-fn normalize_or_zero(a: [f32x8; 3]) -> [f32x8; 3] {
-    let len = dot(a, a).sqrt();
-    let nonzero = len.cmp_gt(f32x8::ZERO);
-    a.map(|c| nonzero.blend(c / len, f32x8::ZERO))
 }
 
 /// `acos` to within 7·10⁻⁵ rad (Abramowitz & Stegun 4.4.45, a cubic in |x| times √(1 − |x|)),

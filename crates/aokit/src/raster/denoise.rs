@@ -12,12 +12,11 @@
 //! bounds tests. The sums run in the same order as a pixel-by-pixel loop would, so a pixel's
 //! result depends only on its neighbourhood, never on the thread count.
 
+use crate::lanes::{dot, LANES};
 use crate::raster::gbuffer::GBuffer;
 use rayon::prelude::*;
 use wide::{f32x8, CmpGt};
 
-/// Pixels per vector.
-const LANES: usize = 8;
 /// The filter's reach, and the empty pixels beside the image on every side.
 const PAD: usize = 2;
 /// Planes per row: view-space position x, y, z, normal x, y, z, the value being filtered.
@@ -108,7 +107,7 @@ impl EdgeAwareDenoiser {
         let w = self.width;
         let view = g.view();
         // 1 / (2 · pixel size at depth z) = this / z.
-        let scale_over_z = view.height as f32 / (4.0 * view.half.y);
+        let scale_over_z = 1.0 / (2.0 * view.pixel_size(1.0));
         let spatial: [f32; 25] = std::array::from_fn(|k| {
             let (dx, dy) = ((k % 5) as f32 - 2.0, (k / 5) as f32 - 2.0);
             (-(dx * dx + dy * dy) / 4.5).exp()
@@ -132,10 +131,8 @@ impl EdgeAwareDenoiser {
                     let (ty, tx) = (yy + k / 5 - PAD, col + k % 5 - PAD);
                     let q = [0, 1, 2].map(|c| self.load(ty, c, tx));
                     let nq = [3, 4, 5].map(|c| self.load(ty, c, tx));
-                    let plane =
-                        ((q[0] - p[0]) * n[0] + (q[1] - p[1]) * n[1] + (q[2] - p[2]) * n[2]).abs()
-                            * scale;
-                    let cos = (n[0] * nq[0] + n[1] * nq[1] + n[2] * nq[2]).max(f32x8::ZERO);
+                    let plane = dot([0, 1, 2].map(|c| q[c] - p[c]), n).abs() * scale;
+                    let cos = dot(n, nq).max(f32x8::ZERO);
                     let (c2, pl2) = (cos * cos, plane * plane);
                     let c8 = (c2 * c2) * (c2 * c2);
                     let wt = f32x8::splat(spatial_k) * c8 / (f32x8::ONE + pl2 * (f32x8::ONE + pl2));
@@ -155,12 +152,6 @@ impl EdgeAwareDenoiser {
             }
         });
     }
-}
-
-/// `passes` of the filter over per-pixel `values`, with fresh scratch (see
-/// [`EdgeAwareDenoiser`] to keep it between frames).
-pub fn edge_aware_denoise(g: &GBuffer, values: &[f32], passes: u32) -> Vec<f32> {
-    EdgeAwareDenoiser::default().run(g, values, passes)
 }
 
 #[cfg(test)]

@@ -17,14 +17,13 @@
 
 use super::{ScreenAo, HORIZON_SLACK, NEAR_PIXELS};
 use crate::cap::cap_occlusion_x8;
+use crate::lanes::{dot, LANES};
 use crate::raster::gbuffer::{GBuffer, View};
 use crate::sampling::{mix64, Rng};
 use rayon::prelude::*;
 use std::f32::consts::PI;
 use wide::{f32x8, CmpGt, CmpLe, CmpLt};
 
-/// Receivers per group, the vector width.
-const LANES: usize = 8;
 /// Empty spheres beside the image on every side: the near block never leaves the arrays.
 const PAD: usize = NEAR_PIXELS as usize;
 
@@ -146,8 +145,8 @@ impl ScreenAo {
         reach2: f32x8,
     ) -> f32x8 {
         let zero = f32x8::ZERO;
-        let height = n[0] * to[0] + n[1] * to[1] + n[2] * to[2];
-        let d2 = to[0] * to[0] + to[1] * to[1] + to[2] * to[2];
+        let height = dot(*n, to);
+        let d2 = dot(to, to);
         let r2 = r * r;
         let reach = reach2;
         // Empty spheres, spheres out of reach, wholly below the horizon or around the
