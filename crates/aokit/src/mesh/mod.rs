@@ -10,6 +10,34 @@ pub mod shapes;
 use crate::error::{Error, Result};
 use glam::{Vec2, Vec3};
 
+/// The largest coordinate magnitude aokit accepts, in scene units, after every transform.
+/// Float32 resolves nothing finer than 64 units there, and the products that normals, areas
+/// and ray tests form from such coordinates would overflow; readers refuse larger ones.
+pub const MAX_COORDINATE: f32 = 1e9;
+
+/// Checks world-space positions against [`MAX_COORDINATE`]: the index and value of the first
+/// that is not finite or too large, as a one-line message.
+pub fn check_coordinates(positions: &[Vec3]) -> Result<()> {
+    match positions
+        .iter()
+        .position(|p| !p.is_finite() || p.abs().max_element() > MAX_COORDINATE)
+    {
+        None => Ok(()),
+        Some(i) => {
+            let p = positions[i];
+            let why = if p.is_finite() {
+                "beyond ±1e9 scene units"
+            } else {
+                "not finite"
+            };
+            Err(Error::format(format!(
+                "vertex {i} at ({}, {}, {}) is {why}",
+                p.x, p.y, p.z
+            )))
+        }
+    }
+}
+
 /// An indexed triangle mesh.
 #[derive(Debug, Clone, Default)]
 pub struct Mesh {
@@ -92,12 +120,7 @@ impl Mesh {
         if positions.is_empty() {
             return Err(Error::format("no vertices"));
         }
-        if let Some(i) = positions.iter().position(|p| !p.is_finite()) {
-            return Err(Error::format(format!(
-                "vertex {i} has a non-finite coordinate ({}, {}, {})",
-                positions[i].x, positions[i].y, positions[i].z
-            )));
-        }
+        check_coordinates(&positions)?;
         let n = positions.len();
         if let Some((t, tri)) = triangles
             .iter()
