@@ -15,7 +15,16 @@
 //! the constant does not scale with the mesh. Here the tree's 8-wide nodes are decoded once into
 //! exact `f32` child boxes (tighter than the 8-bit quantized ones), and the kernel honours each
 //! ray's own `t_min`. Ray origins are offset by a bound on the floating-point error of the
-//! position ([`Bvh::offset_origin`]), not by an epsilon tuned per mesh.
+//! position and of the triangles it lies on ([`Bvh::offset_origin`]), not by an epsilon tuned per
+//! mesh nor by the scene's extent: a stray triangle far away or a translation of the whole mesh
+//! does not change the offsets of the others.
+//!
+//! Robustness: triangles that coincide exactly (the same three corners) are built into the tree
+//! once, since the PLOC builder's nearest-neighbour merging degrades to quadratic time on equal
+//! boxes (16,000 copies of one triangle took 3.5 s, 100,000 would take minutes); occlusion is the
+//! same and a closest hit returns the lowest-numbered copy. The traversal stack is fixed-size for
+//! speed and spills into a heap vector on the rare trees deeper than it, so no child is ever
+//! dropped.
 
 use glam::Vec3;
 use obvhs::cwbvh::builder::build_cwbvh_from_tris;
@@ -26,10 +35,19 @@ use std::time::Duration;
 /// Marks a child slot as a leaf: bits 0..28 first triangle, bits 28..31 count.
 const LEAF_BIT: u32 = 1 << 31;
 const EMPTY: u32 = u32::MAX;
-/// Traversal stack entries. A node pushes at most 7 children above the one it visits next, and
-/// obvhs builds CWBVHs less than 32 levels deep (its own traversal stack), so 7·32 < 256 entries
-/// never overflow; `validate` checks the depth.
+/// Triangles a tree can index: a leaf's first triangle has 28 bits.
+pub const MAX_TRIANGLES: usize = (1 << 28) - 1;
+/// Fixed traversal stack entries. A node pushes at most 7 children above the one it visits
+/// next, so trees up to 36 levels deep never spill; deeper ones spill into a heap vector.
 const STACK: usize = 256;
+
+/// Whether the AVX2 kernels may run: they use FMA as well, which a few AVX2 machines (and
+/// emulators) lack.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn simd() -> bool {
+    std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+}
 
 /// One 8-wide node with exact child boxes in structure-of-arrays form, so that one loop over
 /// eight lanes compiles to vector code.
@@ -70,10 +88,6 @@ pub struct Bvh {
     tri_ids: Vec<u32>,
     lo: Vec3,
     hi: Vec3,
-    /// Floor of the origin offset: the error of intersection tests scales with the coordinates
-    /// of the triangles involved, so a point near the coordinate origin still needs a margin
-    /// proportional to the scene's magnitude.
-    offset_floor: f32,
     pub build_time: Duration,
 }
 
@@ -92,12 +106,22 @@ const BOX_EXIT_SLACK: f32 = 1.0 + 4.0 * f32::EPSILON;
 
 impl Bvh {
     /// Builds a BVH over `triangles` (given by corner positions).
+    ///
+    /// # Panics
+    /// With more than [`MAX_TRIANGLES`] triangles, or an index out of range; readers refuse
+    /// such meshes before they get here ([`crate::mesh::Mesh::from_parts`]).
     pub fn new(positions: &[Vec3], triangles: &[[u32; 3]]) -> Bvh {
         let start = std::time::Instant::now();
-        let soup: Vec<Triangle> = triangles
+        assert!(
+            triangles.len() <= MAX_TRIANGLES,
+            "{} triangles: a BVH indexes at most {MAX_TRIANGLES}",
+            triangles.len()
+        );
+        let unique = unique_triangles(positions, triangles);
+        let soup: Vec<Triangle> = unique
             .iter()
-            .map(|t| {
-                let [a, b, c] = t.map(|i| positions[i as usize].into());
+            .map(|&k| {
+                let [a, b, c] = triangles[k as usize].map(|i| positions[i as usize].into());
                 Triangle {
                     v0: a,
                     v1: b,
@@ -106,18 +130,12 @@ impl Bvh {
             })
             .collect();
         let (lo, hi) = crate::mesh::bounds_of(positions);
-        let magnitude = if positions.is_empty() {
-            0.0
-        } else {
-            lo.abs().max(hi.abs()).max_element()
-        };
         let mut bvh = Bvh {
             nodes: Vec::new(),
             tris: Vec::new(),
             tri_ids: Vec::new(),
             lo,
             hi,
-            offset_floor: magnitude * (1.0 / 1024.0),
             build_time: Duration::ZERO,
         };
         if soup.is_empty() {
@@ -128,7 +146,11 @@ impl Bvh {
         // 10.13 M rays/s per core, bundles) and as `slow_build` (10.0), and builds in 25 ms
         // instead of 30 ms (73 ms): for AO the build is a visible part of a bake.
         let cw = build_cwbvh_from_tris(&soup, BvhBuildParams::fast_build(), &mut core);
-        bvh.tri_ids = cw.primitive_indices.clone();
+        bvh.tri_ids = cw
+            .primitive_indices
+            .iter()
+            .map(|&i| unique[i as usize])
+            .collect();
         bvh.tris = cw
             .primitive_indices
             .iter()
@@ -178,6 +200,7 @@ impl Bvh {
                         hi = hi.max(v.into());
                     }
                 }
+                // `new` bounds the triangle count, so `first` fits its 28 bits.
                 debug_assert!((1..8).contains(&count) && first < (1 << 28));
                 (lo, hi, LEAF_BIT | (count << 28) | first)
             } else {
@@ -213,17 +236,76 @@ impl Bvh {
     }
 
     /// A ray origin for leaving the surface at `p` with unit normal `n` (either side): `p` moved
-    /// along `n` by a bound on the rounding error of positions and intersection tests at that
-    /// magnitude (2⁻¹⁸ relative, about 32 ulp), never by a fixed distance.
+    /// along `n` by [`Bvh::offset_distance`], never by a fixed distance.
     #[inline]
     pub fn offset_origin(&self, p: Vec3, n: Vec3) -> Vec3 {
         p + n * self.offset_distance(p)
     }
 
-    /// The distance [`Bvh::offset_origin`] moves a point.
-    #[inline]
+    /// The distance [`Bvh::offset_origin`] moves a point: a bound on two errors, each scaled by
+    /// what causes it (pbrt-v4 §6.8's approach, with margins rather than tight γ bounds):
+    /// - the point's own rounding (`8 ε |p|∞`): an interpolated hit point lies off its triangle's
+    ///   plane by a few ulp of its coordinates, and so does the offset origin once rounded;
+    /// - the intersection test's rounding against the triangles `p` lies on (`64 ε L`, `L` their
+    ///   largest edge extent, [`Bvh::local_scale`]): Möller–Trumbore's `t` for a triangle
+    ///   through the origin errs by a few ulp of the triangle's size.
+    ///
+    /// Neither depends on the scene's extent, so a stray far triangle or a translation leaves the
+    /// offsets of everything else as they were.
     pub fn offset_distance(&self, p: Vec3) -> f32 {
-        (p.abs().max_element().max(self.offset_floor)) * (1.0 / 262_144.0)
+        8.0 * f32::EPSILON * p.abs().max_element() + 64.0 * f32::EPSILON * self.local_scale(p)
+    }
+
+    /// The largest extent of the triangles that `p` lies on (within rounding of its coordinates
+    /// and theirs), 0 for a point on none: a point query down the boxes that contain `p`.
+    pub fn local_scale(&self, p: Vec3) -> f32 {
+        if self.nodes.is_empty() || !p.is_finite() {
+            return 0.0;
+        }
+        let pm = p.abs().max_element();
+        let mut scale = 0f32;
+        let mut stack = Stack::<u32, STACK>::new(0);
+        while let Some(node_index) = stack.pop() {
+            let node = &self.nodes[node_index as usize];
+            for c in 0..8 {
+                let child = node.child[c];
+                if child == EMPTY {
+                    continue;
+                }
+                let lo = Vec3::new(node.planes[0][c], node.planes[1][c], node.planes[2][c]);
+                let hi = Vec3::new(node.planes[3][c], node.planes[4][c], node.planes[5][c]);
+                let slack = 16.0 * f32::EPSILON * pm.max(lo.abs().max(hi.abs()).max_element());
+                if !(p.cmpge(lo - slack).all() && p.cmple(hi + slack).all()) {
+                    continue;
+                }
+                if child & LEAF_BIT == 0 {
+                    stack.push(child);
+                    continue;
+                }
+                let first = (child & 0x0fff_ffff) as usize;
+                let count = ((child >> 28) & 7) as usize;
+                for tri in &self.tris[first..first + count] {
+                    let extent = tri
+                        .e1
+                        .abs()
+                        .max(tri.e2.abs())
+                        .max((tri.e2 - tri.e1).abs())
+                        .max_element();
+                    if extent <= scale {
+                        continue;
+                    }
+                    let tol = 16.0 * f32::EPSILON * (pm.max(tri.v0.abs().max_element()) + extent);
+                    let (a, b, c) = (tri.v0, tri.v0 + tri.e1, tri.v0 + tri.e2);
+                    let in_box = p.cmpge(a.min(b).min(c) - tol).all()
+                        && p.cmple(a.max(b).max(c) + tol).all();
+                    let normal = tri.e1.cross(tri.e2);
+                    if in_box && (p - tri.v0).dot(normal).abs() <= tol * normal.length() {
+                        scale = extent;
+                    }
+                }
+            }
+        }
+        scale
     }
 
     /// True if any triangle is hit at `t_min < t < t_max` along `origin + t·dir`.
@@ -231,12 +313,12 @@ impl Bvh {
     pub fn occluded(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> bool {
         #[cfg(target_arch = "x86_64")]
         {
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU supports AVX2, checked just above.
+            if simd() {
+                // SAFETY: the CPU supports AVX2 and FMA, checked just above.
                 return unsafe { self.occluded_avx2(origin, dir, t_min, t_max) };
             }
         }
-        self.traverse::<true, false>(origin, dir, t_min, t_max)
+        self.traverse::<true, false, STACK>(origin, dir, t_min, t_max)
             .is_some()
     }
 
@@ -258,10 +340,11 @@ impl Bvh {
         assert_eq!(dirs.len(), occluded.len(), "one answer per ray");
         #[cfg(target_arch = "x86_64")]
         {
-            if std::arch::is_x86_feature_detected!("avx2") {
+            if simd() {
                 for (d, out) in dirs.chunks(8).zip(occluded.chunks_mut(8)) {
-                    // SAFETY: the CPU supports AVX2, checked just above.
-                    let mask = unsafe { self.occluded_packet_avx2(origin, d, t_min, t_max) };
+                    // SAFETY: the CPU supports AVX2 and FMA, checked just above.
+                    let mask =
+                        unsafe { self.occluded_packet_avx2::<STACK>(origin, d, t_min, t_max) };
                     for (k, o) in out.iter_mut().enumerate() {
                         *o = mask & (1 << k) != 0;
                     }
@@ -271,7 +354,7 @@ impl Bvh {
         }
         for (d, out) in dirs.iter().zip(occluded.iter_mut()) {
             *out = self
-                .traverse::<true, false>(origin, *d, t_min, t_max)
+                .traverse::<true, false, STACK>(origin, *d, t_min, t_max)
                 .is_some();
         }
     }
@@ -279,7 +362,13 @@ impl Bvh {
     /// Up to eight rays from one origin through the tree together; returns the occluded lanes.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn occluded_packet_avx2(&self, o: Vec3, dirs: &[Vec3], t_min: f32, t_max: f32) -> u32 {
+    unsafe fn occluded_packet_avx2<const N: usize>(
+        &self,
+        o: Vec3,
+        dirs: &[Vec3],
+        t_min: f32,
+        t_max: f32,
+    ) -> u32 {
         use std::arch::x86_64::*;
         let n = dirs.len().min(8);
         if self.nodes.is_empty() || n == 0 || t_max.is_nan() || t_min.is_nan() || t_max <= t_min {
@@ -311,13 +400,8 @@ impl Bvh {
         let zero = _mm256_setzero_ps();
         let valid: u32 = (1u32 << n) - 1;
         let mut active = valid;
-        let mut stack = [std::mem::MaybeUninit::<(u32, u32)>::uninit(); STACK];
-        stack[0].write((0, active));
-        let mut sp = 1usize;
-        while sp > 0 {
-            sp -= 1;
-            // SAFETY: entries below `sp` were written before being counted.
-            let (node_index, mask) = unsafe { stack[sp].assume_init() };
+        let mut stack = Stack::<(u32, u32), N>::new((0, active));
+        while let Some((node_index, mask)) = stack.pop() {
             let mask = mask & active;
             if mask == 0 {
                 continue;
@@ -365,10 +449,7 @@ impl Bvh {
                     continue;
                 }
                 if child & LEAF_BIT == 0 {
-                    if sp < STACK {
-                        stack[sp].write((child, hit));
-                        sp += 1;
-                    }
+                    stack.push((child, hit));
                     continue;
                 }
                 let first = (child & 0x0fff_ffff) as usize;
@@ -449,31 +530,32 @@ impl Bvh {
     pub fn closest_hit(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> Option<Hit> {
         #[cfg(target_arch = "x86_64")]
         {
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU supports AVX2, checked just above.
+            if simd() {
+                // SAFETY: the CPU supports AVX2 and FMA, checked just above.
                 return unsafe { self.closest_avx2(origin, dir, t_min, t_max) };
             }
         }
-        self.traverse::<false, false>(origin, dir, t_min, t_max)
+        self.traverse::<false, false, STACK>(origin, dir, t_min, t_max)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     unsafe fn occluded_avx2(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> bool {
-        self.traverse::<true, true>(origin, dir, t_min, t_max)
+        self.traverse::<true, true, STACK>(origin, dir, t_min, t_max)
             .is_some()
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     unsafe fn closest_avx2(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> Option<Hit> {
-        self.traverse::<false, true>(origin, dir, t_min, t_max)
+        self.traverse::<false, true, STACK>(origin, dir, t_min, t_max)
     }
 
     /// The traversal kernel. `ANY`: stop at the first hit (the triangle id is then arbitrary).
     /// `AVX`: test the eight child boxes with AVX2 intrinsics (only called where the CPU has them).
+    /// `N`: fixed stack entries before spilling to the heap.
     #[inline(always)]
-    fn traverse<const ANY: bool, const AVX: bool>(
+    fn traverse<const ANY: bool, const AVX: bool, const N: usize>(
         &self,
         o: Vec3,
         d: Vec3,
@@ -490,14 +572,9 @@ impl Bvh {
             u: 0.0,
             v: 0.0,
         };
-        // Uninitialized on purpose: zeroing 1 KB per ray showed up at 4% of the profile.
-        let mut stack = [std::mem::MaybeUninit::<u32>::uninit(); STACK];
-        let mut sp = 1usize;
-        stack[0].write(0);
-        while sp > 0 {
-            sp -= 1;
-            // SAFETY: entries below `sp` were written before being counted.
-            let node = &self.nodes[unsafe { stack[sp].assume_init() } as usize];
+        let mut stack = Stack::<u32, N>::new(0);
+        while let Some(node_index) = stack.pop() {
+            let node = &self.nodes[node_index as usize];
             let mut tnear = [0f32; 8];
             let mut mask = if AVX {
                 #[cfg(target_arch = "x86_64")]
@@ -534,10 +611,7 @@ impl Bvh {
                         }
                     }
                 } else if ANY {
-                    if sp < STACK {
-                        stack[sp].write(child);
-                        sp += 1;
-                    }
+                    stack.push(child);
                 } else {
                     let mut j = n_inner;
                     while j > 0 && inner[j - 1].0 < tnear[c] {
@@ -549,9 +623,8 @@ impl Bvh {
                 }
             }
             for &(tn, child) in &inner[..n_inner] {
-                if tn <= best.t && sp < STACK {
-                    stack[sp].write(child);
-                    sp += 1;
+                if tn <= best.t {
+                    stack.push(child);
                 }
             }
         }
@@ -583,8 +656,8 @@ impl Bvh {
         let mut ids = self.tri_ids.clone();
         ids.sort_unstable();
         assert!(
-            ids.iter().enumerate().all(|(i, &id)| i as u32 == id),
-            "triangle ids are not a permutation"
+            ids.windows(2).all(|w| w[0] < w[1]),
+            "a triangle id appears twice"
         );
     }
 
@@ -597,10 +670,6 @@ impl Bvh {
         visited: &mut usize,
         depth: usize,
     ) {
-        assert!(
-            depth < STACK / 7,
-            "tree deeper than the traversal stack allows"
-        );
         *visited += 1;
         let node = &self.nodes[i];
         for c in 0..8 {
@@ -735,4 +804,157 @@ fn intersect(tri: &Tri, o: Vec3, d: Vec3, t_min: f32, t_max: f32) -> Option<(f32
     let inv_det = 1.0 / det;
     let t = tri.e2.dot(q) * inv_det;
     (t > t_min && t < t_max).then_some((t, u * inv_det, v * inv_det))
+}
+
+/// A traversal stack: `N` entries inline (uninitialized on purpose: zeroing 1 KB per ray showed
+/// up at 4% of the profile), spilling into a heap vector past them, so that a tree deeper than
+/// expected costs an allocation instead of lost children.
+struct Stack<T: Copy, const N: usize> {
+    inline: [std::mem::MaybeUninit<T>; N],
+    sp: usize,
+    spill: Vec<T>,
+}
+
+impl<T: Copy, const N: usize> Stack<T, N> {
+    #[inline(always)]
+    fn new(first: T) -> Self {
+        let mut s = Stack {
+            inline: [std::mem::MaybeUninit::uninit(); N],
+            sp: 0,
+            spill: Vec::new(),
+        };
+        s.push(first);
+        s
+    }
+
+    #[inline(always)]
+    fn push(&mut self, v: T) {
+        if self.sp < N {
+            self.inline[self.sp].write(v);
+            self.sp += 1;
+        } else {
+            self.spill.push(v);
+        }
+    }
+
+    #[inline(always)]
+    fn pop(&mut self) -> Option<T> {
+        // Spilled entries were pushed after every inline one: pop them first.
+        if let Some(v) = self.spill.pop() {
+            return Some(v);
+        }
+        if self.sp == 0 {
+            return None;
+        }
+        self.sp -= 1;
+        // SAFETY: entries below `sp` were written before being counted.
+        Some(unsafe { self.inline[self.sp].assume_init() })
+    }
+}
+
+/// The indices of `triangles` with exact duplicates (the same three corner positions, in any
+/// order) removed, keeping the first of each: see the module header for why.
+fn unique_triangles(positions: &[Vec3], triangles: &[[u32; 3]]) -> Vec<u32> {
+    let key = |t: &[u32; 3]| {
+        let mut corners = t.map(|i| {
+            let p = positions[i as usize];
+            // -0.0 and 0.0 are the same corner.
+            [p.x + 0.0, p.y + 0.0, p.z + 0.0].map(f32::to_bits)
+        });
+        corners.sort_unstable();
+        corners
+    };
+    let mut seen = rustc_hash::FxHashSet::default();
+    seen.reserve(triangles.len());
+    (0..triangles.len() as u32)
+        .filter(|&k| seen.insert(key(&triangles[k as usize])))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sampling::{uniform_sphere, Rng};
+
+    /// A few thousand random triangles in a unit cube: a tree several levels deep.
+    fn soup() -> (Vec<Vec3>, Vec<[u32; 3]>) {
+        let mut rng = Rng::new(3, 0);
+        let mut r = || Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
+        let mut positions = Vec::new();
+        for _ in 0..3000 {
+            let c = r();
+            positions.extend([c, c + r() * 0.05, c + r() * 0.05]);
+        }
+        let tris = (0..3000u32)
+            .map(|k| [3 * k, 3 * k + 1, 3 * k + 2])
+            .collect();
+        (positions, tris)
+    }
+
+    /// A stack of two entries spills on every node: the answers must be those of the full stack
+    /// (they used to be silently wrong, children dropped, when the fixed stack filled).
+    #[test]
+    fn a_full_traversal_stack_spills_instead_of_dropping_children() {
+        let (positions, tris) = soup();
+        let bvh = Bvh::new(&positions, &tris);
+        let mut rng = Rng::new(5, 1);
+        let (mut hits, mut spilled_packets) = (0, 0);
+        for _ in 0..2000 {
+            let o = Vec3::splat(0.5) + uniform_sphere([rng.next_f32(), rng.next_f32()]);
+            let d = (Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) - o).normalize();
+            let full = bvh.traverse::<false, false, STACK>(o, d, 0.0, f32::INFINITY);
+            let tiny = bvh.traverse::<false, false, 2>(o, d, 0.0, f32::INFINITY);
+            assert_eq!(full, tiny);
+            let any_full = bvh.traverse::<true, false, STACK>(o, d, 0.0, 0.7).is_some();
+            let any_tiny = bvh.traverse::<true, false, 1>(o, d, 0.0, 0.7).is_some();
+            assert_eq!(any_full, any_tiny);
+            hits += full.is_some() as u32;
+            #[cfg(target_arch = "x86_64")]
+            if simd() {
+                let dirs: Vec<Vec3> = (0..8)
+                    .map(|k| (d + uniform_sphere([k as f32 / 8.0, 0.3]) * 0.2).normalize())
+                    .collect();
+                // SAFETY: the CPU supports AVX2 and FMA, checked just above.
+                let (a, b) = unsafe {
+                    (
+                        bvh.occluded_packet_avx2::<STACK>(o, &dirs, 0.0, 0.7),
+                        bvh.occluded_packet_avx2::<1>(o, &dirs, 0.0, 0.7),
+                    )
+                };
+                assert_eq!(a, b);
+                spilled_packets += 1;
+            }
+        }
+        assert!(
+            hits > 200,
+            "only {hits} rays hit: the test shoots past the soup"
+        );
+        let _ = spilled_packets;
+    }
+
+    #[test]
+    fn local_scale_is_the_largest_triangle_extent_through_the_point() {
+        let positions = vec![
+            Vec3::ZERO,
+            Vec3::new(10.0, 0.0, 0.0),
+            Vec3::new(0.0, 0.0, 10.0),
+            Vec3::new(1e6, 0.0, 0.0),
+            Vec3::new(1e6 + 1.0, 0.0, 0.0),
+            Vec3::new(1e6, 1.0, 0.0),
+        ];
+        let bvh = Bvh::new(&positions, &[[0, 1, 2], [3, 4, 5]]);
+        // Extent: the largest coordinate span of an edge.
+        assert_eq!(bvh.local_scale(Vec3::new(1.0, 0.0, 1.0)), 10.0);
+        assert_eq!(bvh.local_scale(Vec3::new(1e6 + 0.25, 0.25, 0.0)), 1.0);
+        assert_eq!(
+            bvh.local_scale(Vec3::new(1.0, 0.5, 1.0)),
+            0.0,
+            "off the plane"
+        );
+        assert_eq!(
+            bvh.local_scale(Vec3::new(11.0, 0.0, 1.0)),
+            0.0,
+            "outside the box"
+        );
+    }
 }

@@ -305,3 +305,78 @@ fn bundles_answer_as_single_rays() {
         "{blocked} of {total} blocked: the sample should mix hits and misses"
     );
 }
+
+/// Reference visibility of every vertex of `mesh` at 256 samples, seed 7.
+fn reference_at_vertices(mesh: aokit::mesh::Mesh) -> Vec<f32> {
+    let scene = aokit::scene::Scene::from_mesh(mesh, Default::default());
+    let mut m = registry::create(
+        "reference",
+        &Params::new().with("samples", 256).with("seed", 7),
+    )
+    .unwrap();
+    m.prepare(&scene).unwrap();
+    m.evaluate(&Receivers::Vertices, &no_progress)
+        .unwrap()
+        .visibility
+}
+
+fn rmse(a: &[f32], b: &[f32]) -> f64 {
+    let sum: f64 = a.iter().zip(b).map(|(x, y)| ((x - y) as f64).powi(2)).sum();
+    (sum / a.len() as f64).sqrt()
+}
+
+/// Ray origins are offset by the errors of the point and of the triangles it lies on, not by the
+/// scene's extent: one stray triangle at x = 1e8 used to raise every offset (RMSE 0.141 against
+/// the bunny alone) and a translation 400 bunny sizes away used to drift (0.0098).
+#[test]
+fn reference_ignores_a_stray_far_triangle_and_a_translation() {
+    let m = bunny();
+    let n = m.vertex_count();
+    let alone = reference_at_vertices(m.clone());
+
+    let mut positions = m.positions.clone();
+    let base = positions.len() as u32;
+    positions.extend([
+        Vec3::new(1e8, 0.0, 0.0),
+        Vec3::new(1e8 + 100.0, 0.0, 0.0),
+        Vec3::new(1e8, 100.0, 0.0),
+    ]);
+    let mut triangles = m.triangles.clone();
+    triangles.push([base, base + 1, base + 2]);
+    let (stray, _) = aokit::mesh::Mesh::from_parts(positions, triangles, None, None).unwrap();
+    let with_stray = reference_at_vertices(stray);
+    let e = rmse(&alone, &with_stray[..n]);
+    assert!(e <= 0.005, "stray triangle at 1e8: RMSE {e}");
+
+    let (lo, hi) = m.bounds();
+    let size = (hi - lo).max_element();
+    let shift = Vec3::new(400.0 * size, 0.0, 0.0);
+    let moved_positions: Vec<Vec3> = m.positions.iter().map(|&p| p + shift).collect();
+    let (moved, _) =
+        aokit::mesh::Mesh::from_parts(moved_positions, m.triangles.clone(), None, None).unwrap();
+    let far = reference_at_vertices(moved);
+    let e = rmse(&alone, &far);
+    assert!(e <= 0.005, "bunny moved by {shift}: RMSE {e}");
+}
+
+/// Coincident triangles used to make the PLOC build quadratic (16,000 copies: 3.5 s); 100,000
+/// copies must build like 100,000 distinct triangles. Timing is left to the benchmark: this
+/// checks the duplicates are built once and answer queries as one.
+#[test]
+fn coincident_triangles_are_built_once() {
+    let positions = vec![Vec3::ZERO, Vec3::X, Vec3::Y, Vec3::new(0.0, 0.0, 1.0)];
+    let mut tris = vec![[0u32, 1, 2]; 100_000];
+    tris.push([2, 1, 0]); // the same corners wound the other way
+    tris.push([0, 1, 3]);
+    let bvh = Bvh::new(&positions, &tris);
+    bvh.validate();
+    assert_eq!(bvh.triangle_count(), 2);
+    let hit = bvh
+        .closest_hit(Vec3::new(0.2, 0.2, 1.0), -Vec3::Z, 0.0, f32::INFINITY)
+        .unwrap();
+    assert_eq!(hit.triangle, 0, "the lowest-numbered copy answers");
+    let hit = bvh
+        .closest_hit(Vec3::new(0.2, -1.0, 0.2), Vec3::Y, 0.0, f32::INFINITY)
+        .unwrap();
+    assert_eq!(hit.triangle, 100_001);
+}

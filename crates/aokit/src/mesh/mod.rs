@@ -160,6 +160,13 @@ impl Mesh {
         if triangles.is_empty() {
             return Err(Error::format("no faces"));
         }
+        if triangles.len() > crate::raytrace::MAX_TRIANGLES {
+            return Err(Error::format(format!(
+                "{} faces: aokit handles at most {}",
+                triangles.len(),
+                crate::raytrace::MAX_TRIANGLES
+            )));
+        }
 
         let mut stats = MeshStats::default();
         let keep: Vec<bool> = triangles
