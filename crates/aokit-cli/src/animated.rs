@@ -140,6 +140,9 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
     if a.frames == 0 || a.samples == 0 {
         anyhow::bail!("--frames and --samples must be at least 1");
     }
+    let mut inputs = vec![a.input.as_path()];
+    inputs.extend(a.cache.as_deref());
+    aokit::mesh::io::check_output_is_not_input(&a.output, &inputs)?;
     let c = load_character(&a.input, a.quiet)?;
     let clips = clips(&c, &a.input, a.clips.as_deref())?;
     let poses = poses(&c, &clips, a.frames, false);

@@ -66,6 +66,7 @@ fn output_kind(path: &Path) -> anyhow::Result<OutputKind> {
 }
 
 pub fn run(a: BakeArgs) -> anyhow::Result<()> {
+    aokit::mesh::io::check_output_is_not_input(&a.output, &[&a.input])?;
     if a.texture.texture.is_some() {
         return crate::texture::run(&a);
     }
@@ -92,33 +93,45 @@ pub fn run(a: BakeArgs) -> anyhow::Result<()> {
         anyhow::bail!("--frames and --time exclude each other");
     }
     let t = Instant::now();
-    let frames = common::load_frames(&a.input, a.ao.quiet, a.ao.time, a.frames)?;
+    let frames = common::frames(&a.input, a.ao.quiet, a.ao.time, a.frames)?;
     let load_s = t.elapsed().as_secs_f64();
-    for (f, (time, scene)) in frames.iter().enumerate() {
+    common::check_memory(
+        &a.input,
+        frames.get(0).1.triangle_count(),
+        a.ao.memory_budget(),
+    )?;
+    // Frames are posed one at a time and written as one set: all of them, or none.
+    let mut outputs = aokit::mesh::io::OutputSet::new();
+    for f in 0..frames.len() {
+        let (time, scene) = frames.get(f);
+        scene.check_world().map_err(|e| e.with_path(&a.input))?;
         let output = match a.frames {
             Some(_) => frame_path(&a.output, f),
             None => a.output.clone(),
         };
-        let summary = bake_scene(
-            scene,
-            method.as_mut(),
-            &output,
-            kind,
-            a.ao.quantity(),
-            a.ao.quiet,
-        )?;
+        let summary = outputs.stage(|| {
+            bake_scene(
+                &scene,
+                method.as_mut(),
+                &output,
+                kind,
+                a.ao.quantity(),
+                a.ao.quiet,
+            )
+        })?;
         if a.json {
             let mut j = summary.to_json();
             j["input"] = a.input.display().to_string().into();
             j["load_seconds"] = load_s.into();
             if a.frames.is_some() {
-                j["time"] = (*time).into();
+                j["time"] = time.into();
                 j["output"] = output.display().to_string().into();
             }
             println!("{j}");
         }
         report(&a, &summary, &output);
     }
+    outputs.commit()?;
     Ok(())
 }
 
@@ -150,6 +163,8 @@ fn bake_character(a: &BakeArgs, kind: OutputKind) -> anyhow::Result<()> {
         Some(n) => aokit::animated::clip_times(&c, clip, n, false),
         None => vec![a.ao.time],
     };
+    common::check_memory(path, c.rest.triangles.len(), a.ao.memory_budget())?;
+    let mut outputs = aokit::mesh::io::OutputSet::new();
     for (f, &t) in times.iter().enumerate() {
         let output = match a.frames {
             Some(_) => frame_path(&a.output, f),
@@ -173,7 +188,9 @@ fn bake_character(a: &BakeArgs, kind: OutputKind) -> anyhow::Result<()> {
             (None, None) => unreachable!("a model or a method"),
         };
         let seconds = timer.elapsed().as_secs_f64();
-        write_values(&output, kind, &mesh, &visibility, a.ao.quantity())?;
+        outputs.stage(|| {
+            write_values(&output, kind, &mesh, &visibility, a.ao.quantity())
+        })?;
         let mean = visibility.iter().map(|&v| v as f64).sum::<f64>() / visibility.len() as f64;
         if a.json {
             println!(
@@ -195,6 +212,7 @@ fn bake_character(a: &BakeArgs, kind: OutputKind) -> anyhow::Result<()> {
             );
         }
     }
+    outputs.commit()?;
     Ok(())
 }
 

@@ -39,6 +39,10 @@ pub struct AoOptions {
     /// `environment` parameter: lightsphere, hemiraster).
     #[arg(long)]
     pub environment: Option<std::path::PathBuf>,
+    /// Refuse jobs estimated to need more memory than this (bytes, or with K, M, G, T);
+    /// default: three quarters of physical memory.
+    #[arg(long, value_parser = parse_memory)]
+    pub max_memory: Option<u64>,
 }
 
 fn parse_distance(s: &str) -> Result<f32, String> {
@@ -103,6 +107,11 @@ impl AoOptions {
     pub fn setup_threads(&self) -> anyhow::Result<()> {
         setup_threads(self.threads)
     }
+
+    /// The memory limit in bytes (`--max-memory`, else [`default_memory_budget`]).
+    pub fn memory_budget(&self) -> u64 {
+        self.max_memory.unwrap_or_else(default_memory_budget)
+    }
 }
 
 pub fn setup_threads(threads: Option<usize>) -> anyhow::Result<()> {
@@ -156,16 +165,42 @@ pub fn load_at(path: &Path, quiet: bool, time: f32) -> anyhow::Result<(Scene, f6
     Ok((scene, t.elapsed().as_secs_f64()))
 }
 
+/// The frames of a job: one scene, or an animated scene file posed frame by frame on demand,
+/// so that `--frames 2500` holds one posed scene at a time rather than all of them.
+pub enum Frames {
+    One(f32, Scene),
+    Animated(aokit::mesh::io::scene_file::SceneFile, Vec<f32>),
+}
+
+impl Frames {
+    pub fn len(&self) -> usize {
+        match self {
+            Frames::One(..) => 1,
+            Frames::Animated(_, times) => times.len(),
+        }
+    }
+
+    /// Frame `k`: its time and its scene.
+    pub fn get(&self, k: usize) -> (f32, std::borrow::Cow<'_, Scene>) {
+        match self {
+            Frames::One(t, scene) => (*t, std::borrow::Cow::Borrowed(scene)),
+            Frames::Animated(file, times) => {
+                (times[k], std::borrow::Cow::Owned(file.at(times[k])))
+            }
+        }
+    }
+}
+
 /// The frames to run on: `frames` times spread evenly over a scene file's animation (both ends
 /// included), or the one scene at `time`.
-pub fn load_frames(
+pub fn frames(
     path: &Path,
     quiet: bool,
     time: f32,
     frames: Option<u32>,
-) -> anyhow::Result<Vec<(f32, Scene)>> {
+) -> anyhow::Result<Frames> {
     let Some(n) = frames else {
-        return Ok(vec![(time, load_at(path, quiet, time)?.0)]);
+        return Ok(Frames::One(time, load_at(path, quiet, time)?.0));
     };
     if n == 0 {
         anyhow::bail!("--frames must be at least 1");
@@ -177,11 +212,123 @@ pub fn load_frames(
         );
     }
     let file = aokit::mesh::io::scene_file::load_scene_file(path)?;
-    Ok(file
-        .frame_times(n)
-        .into_iter()
-        .map(|t| (t, file.at(t)))
-        .collect())
+    let times = file.frame_times(n);
+    Ok(Frames::Animated(file, times))
+}
+
+/// Every frame posed at once, for the commands that compare frames together (their errors are
+/// over all frames). Refused up front when the posed scenes alone would exceed `budget` bytes.
+pub fn load_frames(
+    path: &Path,
+    quiet: bool,
+    time: f32,
+    frames: Option<u32>,
+    budget: u64,
+) -> anyhow::Result<Vec<(f32, Scene)>> {
+    let source = self::frames(path, quiet, time, frames)?;
+    let (_, first) = source.get(0);
+    let per_frame = scene_bytes(&first);
+    let total = per_frame.saturating_mul(source.len() as u64);
+    if total > budget {
+        anyhow::bail!(
+            "{}: {} frames of {} each need about {}, over the memory limit of {} (--max-memory)",
+            path.display(),
+            source.len(),
+            human_bytes(per_frame),
+            human_bytes(total),
+            human_bytes(budget)
+        );
+    }
+    drop(first);
+    Ok((0..source.len())
+        .map(|k| {
+            let (t, s) = source.get(k);
+            s.check_world().map_err(|e| e.with_path(path))?;
+            Ok((t, s.into_owned()))
+        })
+        .collect::<anyhow::Result<_>>()?)
+}
+
+/// Bytes a scene's meshes hold: positions, normals, triangles and corner UVs.
+pub fn scene_bytes(scene: &Scene) -> u64 {
+    scene
+        .instances
+        .iter()
+        .map(|i| {
+            let m = &i.mesh;
+            (m.positions.len() * 24
+                + m.triangles.len() * 12
+                + m.corner_uvs.as_ref().map_or(0, |u| u.len() * 24)) as u64
+        })
+        .sum()
+}
+
+pub fn human_bytes(b: u64) -> String {
+    const GIB: f64 = (1u64 << 30) as f64;
+    const MIB: f64 = (1u64 << 20) as f64;
+    if b as f64 >= GIB {
+        format!("{:.1} GiB", b as f64 / GIB)
+    } else {
+        format!("{:.1} MiB", b as f64 / MIB)
+    }
+}
+
+/// Parses a memory size: bytes, or with a K, M, G or T suffix (powers of 1024, an optional
+/// `iB` or `B` after it).
+pub fn parse_memory(s: &str) -> Result<u64, String> {
+    let t = s.trim();
+    let t = t
+        .strip_suffix("iB")
+        .or_else(|| t.strip_suffix('B'))
+        .unwrap_or(t);
+    let (digits, shift) = match t.chars().last().map(|c| c.to_ascii_uppercase()) {
+        Some('K') => (&t[..t.len() - 1], 10),
+        Some('M') => (&t[..t.len() - 1], 20),
+        Some('G') => (&t[..t.len() - 1], 30),
+        Some('T') => (&t[..t.len() - 1], 40),
+        _ => (t, 0),
+    };
+    let v: f64 = digits
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{s}' is not a memory size (e.g. 8G, 512M)"))?;
+    if !(v.is_finite() && v > 0.0) {
+        return Err(format!("'{s}' is not a positive memory size"));
+    }
+    Ok((v * (1u64 << shift) as f64) as u64)
+}
+
+/// The default memory limit: three quarters of the machine's physical memory (Linux's
+/// `/proc/meminfo`; 16 GiB where it cannot be read).
+pub fn default_memory_budget() -> u64 {
+    let total = std::fs::read_to_string("/proc/meminfo").ok().and_then(|m| {
+        m.lines()
+            .find(|l| l.starts_with("MemTotal:"))
+            .and_then(|l| l.split_whitespace().nth(1))
+            .and_then(|kb| kb.parse::<u64>().ok())
+            .map(|kb| kb * 1024)
+    });
+    total.unwrap_or(16 << 30) / 4 * 3
+}
+
+/// Bytes a job on a mesh of `triangles` triangles needs at most, for the memory guard: the
+/// mesh with its world copy, the BVH (nodes and triangles), per-vertex outputs and a method's
+/// own data, measured at about 330 bytes per triangle for a reference bake (BENCHMARKS); 400
+/// leaves a margin.
+pub const BYTES_PER_TRIANGLE: u64 = 400;
+
+/// Refuses a job whose estimate exceeds the memory limit, before it allocates.
+pub fn check_memory(path: &Path, triangles: usize, budget: u64) -> anyhow::Result<()> {
+    let need = triangles as u64 * BYTES_PER_TRIANGLE;
+    if need > budget {
+        anyhow::bail!(
+            "{}: {triangles} triangles need about {} (at {BYTES_PER_TRIANGLE} bytes each), over the memory limit of {} (--max-memory)",
+            path.display(),
+            human_bytes(need),
+            human_bytes(budget)
+        );
+    }
+    Ok(())
 }
 
 /// Parses `x,y,z`.

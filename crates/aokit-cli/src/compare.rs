@@ -33,6 +33,10 @@ pub struct CompareArgs {
     /// Also write the table as JSON to this file.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Refuse jobs estimated to need more memory than this (bytes, or with K, M, G, T);
+    /// default: three quarters of physical memory.
+    #[arg(long, value_parser = common::parse_memory)]
+    pub max_memory: Option<u64>,
     /// Compare per pixel of a camera view instead of per vertex (image-space methods; default
     /// rows: every pixel method's presets). Without --max-distance, a tenth of the scene's
     /// diagonal, for the reference and every row.
@@ -256,7 +260,11 @@ pub fn run(a: CompareArgs) -> anyhow::Result<()> {
         Ok(())
     };
     check(&rows_for(&a, kind, f32::INFINITY)?)?;
-    let frames = common::load_frames(&a.input, a.quiet, a.time, a.frames)?;
+    let budget = a
+        .max_memory
+        .unwrap_or_else(common::default_memory_budget);
+    let frames = common::load_frames(&a.input, a.quiet, a.time, a.frames, budget)?;
+    common::check_memory(&a.input, frames[0].1.triangle_count(), budget)?;
     let max_distance = match (a.max_distance, a.view) {
         (Some(d), _) => d,
         (None, true) => screen_radius_default(f32::INFINITY, &frames[0].1.world_mesh()),

@@ -97,12 +97,48 @@ fn run() -> anyhow::Result<()> {
     }
 }
 
+/// The message of the last panic, kept by the panic hook for `main` to print as one line.
+static PANIC: std::sync::Mutex<Option<String>> = std::sync::Mutex::new(None);
+
 fn main() -> ExitCode {
-    match run() {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
+    // A panic is a bug, but the user still gets one line, not the runtime's three; the readers
+    // catch parsers' panics themselves and turn them into format errors, silently.
+    std::panic::set_hook(Box::new(|info| {
+        let what = info
+            .payload()
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| info.payload().downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "unknown panic".into());
+        let at = info
+            .location()
+            .map(|l| format!(" at {}:{}", l.file(), l.line()))
+            .unwrap_or_default();
+        if let Ok(mut p) = PANIC.lock() {
+            *p = Some(format!("{what}{at}"));
+        }
+    }));
+    // Ctrl-C or a termination request: remove the temporary files being written, so an
+    // interrupted bake leaves neither a partial output nor a `.NAME.tmpPID` behind.
+    let _ = ctrlc::set_handler(|| {
+        aokit::mesh::io::remove_temporaries();
+        std::process::exit(130);
+    });
+    match std::panic::catch_unwind(run) {
+        Ok(Ok(())) => ExitCode::SUCCESS,
+        Ok(Err(e)) => {
             eprintln!("aokit: error: {e:#}");
             ExitCode::from(2)
+        }
+        Err(_) => {
+            aokit::mesh::io::remove_temporaries();
+            let what = PANIC
+                .lock()
+                .ok()
+                .and_then(|p| p.clone())
+                .unwrap_or_else(|| "unknown panic".into());
+            eprintln!("aokit: error: internal error (a bug in aokit, please report it): {what}");
+            ExitCode::from(101)
         }
     }
 }

@@ -29,6 +29,7 @@ pub struct PrecomputeArgs {
 
 pub fn run(a: PrecomputeArgs) -> anyhow::Result<()> {
     common::setup_threads(a.threads)?;
+    aokit::mesh::io::check_output_is_not_input(&a.output, &[&a.input])?;
     let info = aokit::registry::info(&a.method)?;
     let mut params = Params::new();
     if let Some(name) = &a.preset {

@@ -1082,3 +1082,179 @@ fn characters_train_bake_and_compare() {
     assert_eq!(r.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&r.stderr).contains("not a skinned character"));
 }
+
+/// An animated scene of built-in shapes, for multi-frame runs.
+fn animated_scene(dir: &tempfile::TempDir) -> PathBuf {
+    let path = p(dir, "anim.json");
+    std::fs::write(
+        &path,
+        r#"{ "aokit_scene": 1, "duration": 2.0, "objects": [
+            { "name": "ground", "shape": "plane", "size": 4.0 },
+            { "name": "crate", "shape": "box", "size": 0.5,
+              "keys": [ { "time": 0.0, "translation": [0, 0, 0] },
+                        { "time": 2.0, "translation": [1, 0, 0] } ] } ] }"#,
+    )
+    .unwrap();
+    path
+}
+
+/// Frames are written as one set: a failure at frame 2 (its output path is taken by a folder)
+/// used to leave frames 0 and 1 behind.
+#[test]
+fn multi_frame_bakes_write_all_frames_or_none() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = animated_scene(&dir);
+    std::fs::create_dir(p(&dir, "out.002.ply")).unwrap();
+    let out = p(&dir, "out.ply");
+    let r = aokit(&[
+        "bake",
+        scene.to_str().unwrap(),
+        "--frames",
+        "3",
+        "--samples",
+        "8",
+        "-o",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&r.stderr);
+    assert!(e.contains("out.002.ply"), "{e}");
+    let left: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n != "anim.json" && n != "out.002.ply")
+        .collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
+
+    // Without the obstacle, all three frames.
+    std::fs::remove_dir(p(&dir, "out.002.ply")).unwrap();
+    let r = aokit(&[
+        "bake",
+        scene.to_str().unwrap(),
+        "--frames",
+        "3",
+        "--samples",
+        "8",
+        "-o",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    for f in 0..3 {
+        assert!(p(&dir, &format!("out.{f:03}.ply")).is_file());
+    }
+}
+
+/// `-o` naming the input (through any spelling of its path) is refused before anything runs,
+/// and the input is left as it was.
+#[test]
+fn output_equal_to_input_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = p(&dir, "mesh.ply");
+    let r = aokit(&[
+        "bake",
+        &small_scene(&dir),
+        "--samples",
+        "4",
+        "-o",
+        input.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let before = std::fs::read(&input).unwrap();
+    let same = dir.path().join(".").join("mesh.ply");
+    for args in [
+        vec!["bake", input.to_str().unwrap(), "-o", same.to_str().unwrap()],
+        vec![
+            "precompute",
+            "fields",
+            input.to_str().unwrap(),
+            "-o",
+            same.to_str().unwrap(),
+        ],
+    ] {
+        let r = aokit(&args);
+        assert_eq!(r.status.code(), Some(2), "{args:?}");
+        let e = String::from_utf8_lossy(&r.stderr);
+        assert!(e.contains("refusing to overwrite"), "{e}");
+        assert_eq!(e.lines().count(), 1, "{e}");
+    }
+    let fox = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/animated/Fox.glb");
+    let copy = p(&dir, "fox.glb");
+    std::fs::copy(&fox, &copy).unwrap();
+    let r = aokit(&["train", copy.to_str().unwrap(), "-o", copy.to_str().unwrap()]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("refusing to overwrite"));
+    assert_eq!(std::fs::read(&input).unwrap(), before);
+    assert_eq!(std::fs::read(&copy).unwrap(), std::fs::read(&fox).unwrap());
+}
+
+/// Devices and FIFOs are refused as inputs instead of being read until memory runs out or
+/// forever.
+#[test]
+fn non_regular_input_files_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let zero = p(&dir, "zero.obj");
+    std::os::unix::fs::symlink("/dev/zero", &zero).unwrap();
+    let r = aokit(&["bake", zero.to_str().unwrap(), "-o", "never.ply"]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("not a regular file"));
+    let fifo = p(&dir, "pipe.obj");
+    let made = Command::new("mkfifo").arg(&fifo).status();
+    if made.is_ok_and(|s| s.success()) {
+        let out = p(&dir, "out.ply");
+        let r = aokit(&["bake", fifo.to_str().unwrap(), "-o", out.to_str().unwrap()]);
+        assert_eq!(r.status.code(), Some(2));
+        let e = String::from_utf8_lossy(&r.stderr);
+        assert!(e.contains("not a regular file"), "{e}");
+        assert!(!out.exists());
+    }
+}
+
+/// A termination request removes what is being written and exits with 130.
+#[test]
+fn sigterm_exits_cleanly() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = p(&dir, "bunny.ply");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_aokit"))
+        .args([
+            "bake",
+            &bunny(),
+            "--samples",
+            "100000",
+            "-o",
+            out.to_str().unwrap(),
+            "--quiet",
+        ])
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(700));
+    let killed = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(130));
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+}
+
+/// The memory guard refuses, with its estimate, a job over `--max-memory`.
+#[test]
+fn jobs_over_the_memory_limit_are_refused_up_front() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = p(&dir, "bunny.ply");
+    let r = aokit(&[
+        "bake",
+        &bunny(),
+        "--max-memory",
+        "1M",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&r.stderr);
+    assert!(e.contains("over the memory limit of 1.0 MiB"), "{e}");
+    assert!(!out.exists());
+}

@@ -25,15 +25,17 @@ pub fn check_coordinates(positions: &[Vec3]) -> Result<()> {
         None => Ok(()),
         Some(i) => {
             let p = positions[i];
-            let why = if p.is_finite() {
-                "beyond ±1e9 scene units"
+            Err(Error::format(if p.is_finite() {
+                format!(
+                    "vertex {i} at ({}, {}, {}) lies beyond ±1e9 scene units",
+                    p.x, p.y, p.z
+                )
             } else {
-                "not finite"
-            };
-            Err(Error::format(format!(
-                "vertex {i} at ({}, {}, {}) is {why}",
-                p.x, p.y, p.z
-            )))
+                format!(
+                    "vertex {i} has a non-finite coordinate ({}, {}, {})",
+                    p.x, p.y, p.z
+                )
+            }))
         }
     }
 }

@@ -187,6 +187,10 @@ struct Prepared {
     large: Vec<u32>,
     full: Bounds,
     radius: f32,
+    /// One over the scene's diagonal: tangent-space coordinates are scaled by it, so that the
+    /// mask tests' products (up to the sixth power of a coordinate) neither underflow on
+    /// micrometre scenes nor overflow on large ones — the tests are scale-invariant.
+    unit: f32,
     far: FarMesh,
     tables: TablesAny,
 }
@@ -671,10 +675,13 @@ fn rasterize_outside<const W: usize>(
             .distance(centroid)
             .max(b.distance(centroid))
             .max(c.distance(centroid));
+        // Far from the origin, midpoints stop shrinking once parts reach a few ulp of their
+        // coordinates: subdividing further would loop forever (a 1 × 1 square at x = 1e5 did).
+        let floor = 64.0 * f32::EPSILON * centroid.abs().max_element();
         let dc = centroid.distance(p);
         if dc - extent >= radius || (dc >= radius && triangle_distance(p, [a, b, c]) >= radius) {
             tables.rasterize(local(a), local(b), local(c), acc);
-        } else if dc + extent > radius && extent > smallest {
+        } else if dc + extent > radius && extent > smallest.max(floor) {
             let (ab, bc, ca) = ((a + b) * 0.5, (b + c) * 0.5, (c + a) * 0.5);
             stack.extend([[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]]);
         }
@@ -705,7 +712,7 @@ impl HemiRasterAo {
         }
         let (t, b) = crate::sampling::orthonormal_basis(n);
         let local = |q: Vec3| {
-            let d = q - p;
+            let d = (q - p) * prep.unit;
             Vec3::new(d.dot(t), d.dot(b), d.dot(n))
         };
         let mut acc = [0u64; W];
@@ -863,7 +870,13 @@ impl AoMethod for HemiRasterAo {
     fn prepare(&mut self, scene: &Scene) -> Result<()> {
         let mesh = scene.world_mesh();
         let (lo, hi) = mesh.bounds();
-        let radius = self.near_radius * (hi - lo).length();
+        let diagonal = (hi - lo).length();
+        let radius = self.near_radius * diagonal;
+        let unit = if diagonal > 0.0 && diagonal.is_finite() {
+            1.0 / diagonal
+        } else {
+            1.0
+        };
         let (grid, large, full, far) = if radius.is_finite() && !mesh.triangles.is_empty() {
             let full = Bounds::new(&mesh.positions, &mesh.triangles);
             let (small, large): (Vec<u32>, Vec<u32>) =
@@ -890,6 +903,7 @@ impl AoMethod for HemiRasterAo {
             large,
             full,
             radius,
+            unit,
             far,
             tables,
         });

@@ -22,7 +22,7 @@ use crate::error::{Error, ErrorKind, Result};
 use crate::mesh::Mesh;
 use crate::scene::Scene;
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// What a file's per-vertex or per-pixel values mean.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -115,10 +115,27 @@ pub fn load_with(path: &Path, options: &LoadOptions) -> Result<Scene> {
         if options.uv_set > 0 {
             return Err(Error::format("scene files carry no UV sets").with_path(path));
         }
-        return Ok(scene_file::load_scene_file(path)?.at(options.time));
+        let scene = scene_file::load_scene_file(path)?.at(options.time);
+        scene.check_world().map_err(|e| e.with_path(path))?;
+        return Ok(scene);
     }
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, &e))?;
+    let bytes = read_regular_file(path)?;
     load_bytes_with(&bytes, format, path.parent(), options).map_err(|e| e.with_path(path))
+}
+
+/// Reads a whole file, refusing what is not a regular file: `/dev/zero` would be read until
+/// memory runs out and a FIFO would block forever.
+pub fn read_regular_file(path: &Path) -> Result<Vec<u8>> {
+    let meta = std::fs::metadata(path).map_err(|e| Error::io(path, &e))?;
+    if !meta.is_file() {
+        return Err(Error::format(if meta.is_dir() {
+            "is a directory, not a file"
+        } else {
+            "is not a regular file (a device, FIFO or socket)"
+        })
+        .with_path(path));
+    }
+    std::fs::read(path).map_err(|e| Error::io(path, &e))
 }
 
 /// Parses a mesh from memory. `base` resolves a glTF file's external buffers.
@@ -150,10 +167,12 @@ pub fn load_bytes_with(
         Format::Ply => ply::read_ply(bytes).map(|(m, s)| Scene::from_mesh(m, s)),
         Format::Gltf | Format::Glb => gltf_io::read_gltf(bytes, base, options.uv_set),
     });
-    match result {
-        Ok(r) => r,
-        Err(_) => Err(Error::format("malformed file (the parser gave up)")),
-    }
+    let scene = match result {
+        Ok(r) => r?,
+        Err(_) => return Err(Error::format("malformed file (the parser gave up)")),
+    };
+    scene.check_world()?;
+    Ok(scene)
 }
 
 /// Loads a single mesh: a scene's instances flattened into world space.
@@ -162,33 +181,170 @@ pub fn load_mesh(path: &Path) -> Result<(Mesh, crate::mesh::MeshStats)> {
     Ok((scene.world_mesh(), scene.stats))
 }
 
+/// Temporary files being written, so that an interrupted process can remove them
+/// ([`remove_temporaries`]) instead of leaving `.NAME.tmpPID` files behind.
+static TEMPORARIES: std::sync::Mutex<Vec<PathBuf>> = std::sync::Mutex::new(Vec::new());
+
+thread_local! {
+    /// Renames deferred by an [`OutputSet`] being staged on this thread.
+    static STAGED: std::cell::RefCell<Option<Vec<(PathBuf, PathBuf)>>> =
+        const { std::cell::RefCell::new(None) };
+}
+
+fn temporaries() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
+    // A panic while holding the lock leaves the list usable: it is only a list of paths.
+    TEMPORARIES.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+fn forget_temporary(tmp: &Path) {
+    temporaries().retain(|t| t != tmp);
+}
+
+/// Removes every temporary file this process is writing: for a signal handler, before exiting.
+pub fn remove_temporaries() {
+    for t in temporaries().drain(..) {
+        let _ = std::fs::remove_file(t);
+    }
+}
+
 /// Writes a file through a temporary sibling and a rename, so that readers never see a partial
-/// file and a failure leaves nothing behind.
+/// file and a failure leaves nothing behind. Inside [`OutputSet::stage`] the rename waits for
+/// [`OutputSet::commit`].
 pub fn write_atomic(
     path: &Path,
     write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
 ) -> Result<()> {
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => std::path::PathBuf::from("."),
+        _ => PathBuf::from("."),
     };
     let name = path
         .file_name()
         .and_then(|n| n.to_str())
         .unwrap_or("output");
     let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
+    temporaries().push(tmp.clone());
+    let staged = STAGED.with(|s| s.borrow().is_some());
     let result = (|| {
         let file = std::fs::File::create(&tmp)?;
         let mut w = std::io::BufWriter::new(file);
         write(&mut w)?;
         w.flush()?;
         w.into_inner().map_err(|e| e.into_error())?.sync_all()?;
+        if staged {
+            return Ok(());
+        }
         std::fs::rename(&tmp, path)
     })();
-    result.map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        Error::io(path, &e)
-    })
+    match result {
+        Ok(()) if staged => {
+            STAGED.with(|s| {
+                if let Some(list) = s.borrow_mut().as_mut() {
+                    list.push((tmp, path.to_path_buf()));
+                }
+            });
+            Ok(())
+        }
+        Ok(()) => {
+            forget_temporary(&tmp);
+            Ok(())
+        }
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            forget_temporary(&tmp);
+            Err(Error::io(path, &e))
+        }
+    }
+}
+
+/// Files written as one set, all or none: a multi-frame bake whose frame k fails leaves none of
+/// frames 0..k. Writers called inside [`OutputSet::stage`] write their temporary files; only
+/// [`OutputSet::commit`] renames them into place, and dropping an uncommitted set removes them.
+#[derive(Debug, Default)]
+pub struct OutputSet {
+    staged: Vec<(PathBuf, PathBuf)>,
+}
+
+impl OutputSet {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Runs `write` (any of this module's writers) with its renames deferred to `commit`.
+    pub fn stage<T, E>(&mut self, write: impl FnOnce() -> Result<T, E>) -> Result<T, E> {
+        STAGED.with(|s| *s.borrow_mut() = Some(Vec::new()));
+        let result = write();
+        let staged = STAGED.with(|s| s.borrow_mut().take()).unwrap_or_default();
+        self.staged.extend(staged);
+        result
+    }
+
+    /// Final paths staged so far.
+    pub fn len(&self) -> usize {
+        self.staged.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.staged.is_empty()
+    }
+
+    /// Renames every staged file into place. A rename fails only on a file system error (the
+    /// temporaries are siblings of their targets); the files not yet renamed are then removed.
+    pub fn commit(mut self) -> Result<()> {
+        let staged = std::mem::take(&mut self.staged);
+        let mut iter = staged.into_iter();
+        while let Some((tmp, path)) = iter.next() {
+            let renamed = std::fs::rename(&tmp, &path);
+            forget_temporary(&tmp);
+            if let Err(e) = renamed {
+                let _ = std::fs::remove_file(&tmp);
+                for (t, _) in iter {
+                    let _ = std::fs::remove_file(&t);
+                    forget_temporary(&t);
+                }
+                return Err(Error::io(&path, &e));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Drop for OutputSet {
+    fn drop(&mut self) {
+        for (tmp, _) in self.staged.drain(..) {
+            let _ = std::fs::remove_file(&tmp);
+            forget_temporary(&tmp);
+        }
+    }
+}
+
+/// Refuses an output path that names one of the inputs (the same file through any path), so
+/// that `-o` can never overwrite what is being read.
+pub fn check_output_is_not_input(output: &Path, inputs: &[&Path]) -> Result<()> {
+    // The output may not exist yet: compare through its (existing) parent directory.
+    let resolve = |p: &Path| -> Option<PathBuf> {
+        if let Ok(c) = p.canonicalize() {
+            return Some(c);
+        }
+        let parent = match p.parent() {
+            Some(d) if !d.as_os_str().is_empty() => d,
+            _ => Path::new("."),
+        };
+        Some(parent.canonicalize().ok()?.join(p.file_name()?))
+    };
+    let Some(out) = resolve(output) else {
+        return Ok(());
+    };
+    for input in inputs {
+        if resolve(input).as_deref() == Some(out.as_path()) {
+            return Err(Error::parameter(format!(
+                "the output {} is the input {}: refusing to overwrite it",
+                output.display(),
+                input.display()
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// Checks values before they go into a file: never write NaN.
