@@ -8,6 +8,24 @@
 //! (count, f32 min, f32 max, then each value as a u8 or u16 level between them, or a raw f32).
 
 use crate::error::{Error, Result};
+use std::path::Path;
+
+/// Reads one of aokit's files whole, after checking it is a regular file: a path naming a
+/// device (`/dev/zero`), a FIFO or a folder would otherwise be read until memory runs out, hang,
+/// or fail with a confusing message.
+pub fn read_regular(path: &Path) -> Result<Vec<u8>> {
+    check_regular(path)?;
+    std::fs::read(path).map_err(|e| Error::io(path, &e))
+}
+
+/// Refuses a path that is not a regular file (symbolic links are followed).
+pub fn check_regular(path: &Path) -> Result<()> {
+    let meta = std::fs::metadata(path).map_err(|e| Error::io(path, &e))?;
+    if !meta.is_file() {
+        return Err(Error::format("not a regular file (a folder, device or FIFO)").with_path(path));
+    }
+    Ok(())
+}
 
 /// A 64-bit FNV-1a hash.
 pub fn fnv1a(bytes: &[u8]) -> u64 {
@@ -66,7 +84,9 @@ pub fn open<'a>(
         return Err(Error::format("file ends early (truncated)"));
     }
     r.end = bytes.len() - 8;
-    let sum = u64::from_le_bytes(bytes[r.end..].try_into().expect("8 bytes"));
+    let mut sum = [0u8; 8];
+    sum.copy_from_slice(&bytes[r.end..]);
+    let sum = u64::from_le_bytes(sum);
     if fnv1a(&bytes[..r.end]) != sum {
         return Err(Error::format(
             "checksum mismatch (the file is truncated or damaged)",
@@ -168,28 +188,61 @@ pub struct ByteReader<'a> {
 }
 
 impl<'a> ByteReader<'a> {
+    /// Bytes left before the checksum.
+    pub fn remaining(&self) -> usize {
+        self.end - self.at
+    }
     pub fn take(&mut self, n: usize) -> Result<&'a [u8]> {
-        if self.end - self.at < n {
+        if self.remaining() < n {
             return Err(Error::format("file ends early (truncated)"));
         }
         let s = &self.bytes[self.at..self.at + n];
         self.at += n;
         Ok(s)
     }
+    /// The next `N` bytes as an array.
+    fn array<const N: usize>(&mut self) -> Result<[u8; N]> {
+        let mut a = [0u8; N];
+        a.copy_from_slice(self.take(N)?);
+        Ok(a)
+    }
     pub fn u8(&mut self) -> Result<u8> {
-        Ok(self.take(1)?[0])
+        Ok(self.array::<1>()?[0])
     }
     pub fn u32(&mut self) -> Result<u32> {
-        Ok(u32::from_le_bytes(self.take(4)?.try_into().expect("4")))
+        Ok(u32::from_le_bytes(self.array()?))
     }
+    /// A u32 count. It sizes nothing by itself: to allocate or loop by it, use
+    /// [`ByteReader::count_of`].
     pub fn count(&mut self) -> Result<usize> {
         Ok(self.u32()? as usize)
     }
+    /// A u32 count of items that take at least `min_bytes` each in the rest of the file,
+    /// refused when the bytes left cannot hold that many (`what` names them in the message):
+    /// a forged count can then never size an allocation or a loop beyond the file.
+    pub fn count_of(&mut self, min_bytes: usize, what: &str) -> Result<usize> {
+        let n = self.count()?;
+        let left = self.remaining();
+        match n.checked_mul(min_bytes) {
+            Some(need) if need <= left => Ok(n),
+            _ => Err(Error::format(format!(
+                "{n} {what} of at least {min_bytes} bytes each, but only {left} bytes remain"
+            ))),
+        }
+    }
     pub fn u64(&mut self) -> Result<u64> {
-        Ok(u64::from_le_bytes(self.take(8)?.try_into().expect("8")))
+        Ok(u64::from_le_bytes(self.array()?))
     }
     pub fn f32(&mut self) -> Result<f32> {
-        Ok(f32::from_le_bytes(self.take(4)?.try_into().expect("4")))
+        Ok(f32::from_le_bytes(self.array()?))
+    }
+    /// An f32 that must be finite (`what` names it in the message).
+    pub fn finite_f32(&mut self, what: &str) -> Result<f32> {
+        let x = self.f32()?;
+        if !x.is_finite() {
+            return Err(Error::format(format!("{what} is not finite")));
+        }
+        Ok(x)
     }
     pub fn string(&mut self) -> Result<String> {
         let n = self.count()?;
@@ -203,6 +256,7 @@ impl<'a> ByteReader<'a> {
     /// A length-prefixed list of f32, all finite.
     pub fn f32s(&mut self) -> Result<Vec<f32>> {
         let n = self.count()?;
+        // `take` checks the bytes exist before anything is allocated.
         let raw = self.take(
             n.checked_mul(4)
                 .ok_or_else(|| Error::format("bad length"))?,
@@ -216,23 +270,41 @@ impl<'a> ByteReader<'a> {
         }
         Ok(v)
     }
-    /// A list written by [`put_quantized`] with `bits`, all finite.
+    /// A list written by [`put_quantized`] with `bits` (8, 16 or 32), all finite.
     pub fn quantized(&mut self, bits: u8) -> Result<Vec<f32>> {
+        if !matches!(bits, 8 | 16 | 32) {
+            return Err(Error::format(format!(
+                "{bits} bits per value is not 8, 16 or 32"
+            )));
+        }
         let n = self.count()?;
         let (lo, hi) = (self.f32()?, self.f32()?);
+        // The writer stores the list's own range: finite and ordered. Refusing anything else
+        // keeps every decoded level between lo and hi.
+        if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+            return Err(Error::format(format!(
+                "a quantized list's range [{lo}, {hi}] is not a finite interval"
+            )));
+        }
         let per = bits as usize / 8;
         let raw = self.take(
             n.checked_mul(per)
                 .ok_or_else(|| Error::format("bad length"))?,
         )?;
-        let v: Vec<f32> = raw
-            .chunks_exact(per)
-            .map(|q| match bits {
-                8 => lo + q[0] as f32 / levels(8) * (hi - lo),
-                16 => lo + u16::from_le_bytes([q[0], q[1]]) as f32 / levels(16) * (hi - lo),
-                _ => f32::from_le_bytes([q[0], q[1], q[2], q[3]]),
-            })
-            .collect();
+        let v: Vec<f32> = match bits {
+            8 => raw
+                .iter()
+                .map(|&q| lo + q as f32 / levels(8) * (hi - lo))
+                .collect(),
+            16 => raw
+                .chunks_exact(2)
+                .map(|q| lo + u16::from_le_bytes([q[0], q[1]]) as f32 / levels(16) * (hi - lo))
+                .collect(),
+            _ => raw
+                .chunks_exact(4)
+                .map(|q| f32::from_le_bytes([q[0], q[1], q[2], q[3]]))
+                .collect(),
+        };
         if v.iter().any(|x| !x.is_finite()) {
             return Err(Error::format("a stored value is not finite"));
         }
@@ -294,5 +366,63 @@ mod tests {
         let mut bad = good.clone();
         bad[13] ^= 1;
         assert!(msg(&bad).contains("checksum"));
+    }
+
+    #[test]
+    fn counts_the_bytes_cannot_back_are_refused() {
+        let mut b = begin(b"TESTFILE", 3);
+        put_u32(&mut b, u32::MAX);
+        b.extend_from_slice(&[0; 16]);
+        let b = seal(b);
+        let mut r = open(&b, b"TESTFILE", "test file", 3).unwrap();
+        let e = r.count_of(8, "poses").unwrap_err().message;
+        assert!(
+            e.contains("4294967295 poses") && e.contains("only 16 bytes remain"),
+            "{e}"
+        );
+        let mut r = open(&b, b"TESTFILE", "test file", 3).unwrap();
+        // A bare count is only a number: it is `count_of` that ties it to the bytes.
+        assert_eq!(r.count().unwrap(), u32::MAX as usize);
+    }
+
+    #[test]
+    fn quantized_lists_with_bad_bits_or_ranges_are_refused() {
+        let mut b = begin(b"TESTFILE", 3);
+        put_quantized(&mut b, &[1.0, 2.0, 3.0], 8);
+        let b = seal(b);
+        for bits in [0u8, 1, 24, 64] {
+            let mut r = open(&b, b"TESTFILE", "test file", 3).unwrap();
+            let e = r.quantized(bits).unwrap_err().message;
+            assert!(e.contains("not 8, 16 or 32"), "{bits}: {e}");
+        }
+        // A range read back upside down or not finite.
+        for (lo, hi) in [(2.0f32, 1.0f32), (f32::NAN, 1.0), (0.0, f32::INFINITY)] {
+            let mut b = begin(b"TESTFILE", 3);
+            put_u32(&mut b, 1);
+            b.extend_from_slice(&lo.to_le_bytes());
+            b.extend_from_slice(&hi.to_le_bytes());
+            b.push(7);
+            let b = seal(b);
+            let mut r = open(&b, b"TESTFILE", "test file", 3).unwrap();
+            let e = r.quantized(8).unwrap_err().message;
+            assert!(e.contains("not a finite interval"), "{lo} {hi}: {e}");
+        }
+    }
+
+    #[test]
+    fn only_regular_files_are_read() {
+        let dir = tempfile::tempdir().unwrap();
+        let e = read_regular(dir.path()).unwrap_err().to_string();
+        assert!(e.contains("not a regular file"), "{e}");
+        #[cfg(unix)]
+        {
+            let e = read_regular(Path::new("/dev/zero"))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("/dev/zero: not a regular file"), "{e}");
+        }
+        let f = dir.path().join("x.bin");
+        std::fs::write(&f, b"abc").unwrap();
+        assert_eq!(read_regular(&f).unwrap(), b"abc");
     }
 }
