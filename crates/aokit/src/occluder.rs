@@ -312,7 +312,8 @@ impl OccluderFile {
         let params: BTreeMap<String, String> = serde_json::from_str(&r.string()?)
             .map_err(|e| Error::format(format!("parameters: {e}")))?;
         let header = r.f32s()?;
-        let channel_count = r.count()?;
+        // Each channel holds at least its count and range (12 bytes).
+        let channel_count = r.count_of(12, "channels")?;
         let channels = (0..channel_count)
             .map(|_| r.quantized(bits))
             .collect::<Result<_>>()?;
@@ -340,7 +341,7 @@ impl OccluderFile {
         expect: Option<OccluderKind>,
         mesh: Option<u64>,
     ) -> Result<OccluderFile> {
-        let bytes = std::fs::read(path).map_err(|e| Error::io(path, &e))?;
+        let bytes = binfile::read_regular(path)?;
         let file = OccluderFile::from_bytes(&bytes).map_err(|e| e.with_path(path))?;
         if let Some(k) = expect {
             if k != file.kind {
@@ -462,5 +463,25 @@ mod tests {
                 .is_ok()
         );
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn forged_counts_and_paths_are_refused() {
+        // A channel count the bytes cannot back, under a recomputed checksum.
+        let mut f = sample();
+        f.channels.clear();
+        let mut b = f.to_bytes();
+        b.truncate(b.len() - 8);
+        let n = b.len() - 4;
+        b[n..].copy_from_slice(&u32::MAX.to_le_bytes());
+        let e = OccluderFile::from_bytes(&binfile::seal(b))
+            .unwrap_err()
+            .message;
+        assert!(e.contains("4294967295 channels"), "{e}");
+        let dir = tempfile::tempdir().unwrap();
+        let e = OccluderFile::read(dir.path(), None, None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("not a regular file"), "{e}");
     }
 }

@@ -569,13 +569,22 @@ impl OcclusionField {
         }
     }
 
-    /// The field stored in an occluder file.
+    /// The field stored in an occluder file. Its checksum only proves the bytes are as written:
+    /// every parameter and value is checked against what [`OcclusionField::build`] can make,
+    /// so a forged file is refused instead of giving NaN or garbage at look-up.
     pub fn from_file(file: &OccluderFile) -> Result<OcclusionField> {
         let resolution: u32 = file.param("resolution")?;
         if !(1..=1024).contains(&resolution) {
-            return Err(Error::format(format!("field resolution {resolution}")));
+            return Err(Error::format(format!(
+                "field resolution {resolution} is not in 1..=1024"
+            )));
         }
         let filter: String = file.param("filter")?;
+        if filter != "tent" && filter != "none" {
+            return Err(Error::format(format!(
+                "field filter '{filter}' is not tent or none"
+            )));
+        }
         let build = FieldBuild {
             resolution,
             radii: file.param("radii")?,
@@ -586,18 +595,42 @@ impl OcclusionField {
             seed: file.param("seed")?,
         };
         if !(build.epsilon > 0.0 && build.epsilon < 0.25) {
-            return Err(Error::format("field epsilon out of range"));
+            return Err(Error::format(format!(
+                "field epsilon {} is not in (0, 0.25)",
+                build.epsilon
+            )));
         }
+        if !(3..=64).contains(&build.radii) || !(1..=65536).contains(&build.rays) {
+            return Err(Error::format(format!(
+                "field radii {} or rays {} out of range (3..=64, 1..=65536)",
+                build.radii, build.rays
+            )));
+        }
+        // At most 6 · 1024²: no overflow.
         let texels = 6 * (resolution * resolution) as usize;
         file.expect_shape(4, &[texels; 7])?;
-        let h = &file.header;
-        if h[3].is_nan() || h[3] <= 0.0 {
-            return Err(Error::format("field radius must be positive"));
+        // Header floats are finite (the reader checks).
+        let (centre, radius) = match file.header.as_slice() {
+            [x, y, z, r] => (Vec3::new(*x, *y, *z), *r),
+            _ => return Err(Error::format("field header of the wrong size")),
+        };
+        if radius <= 0.0 {
+            return Err(Error::format(format!(
+                "field radius {radius} must be positive"
+            )));
+        }
+        // r₀, a distance from the centre, is never negative as built (a quantized list never
+        // goes below its range's minimum, so no slack is needed).
+        if let Some(i) = file.channels[3].iter().position(|&r0| r0 < 0.0) {
+            return Err(Error::format(format!(
+                "field hull distance {} at texel {i} is negative",
+                file.channels[3][i]
+            )));
         }
         let mut field = OcclusionField {
             build,
-            centre: Vec3::new(h[0], h[1], h[2]),
-            radius: h[3],
+            centre,
+            radius,
             abc_r0: Vec::new(),
             c0: Vec::new(),
         };
@@ -928,5 +961,46 @@ mod tests {
         assert!(field.occlusion_at(Vec3::X * far * 0.7, Vec3::NEG_X, lookup) > 0.0);
         // Inside, the fade goes to A₀ at the centre.
         assert!((field.occlusion_at(Vec3::splat(1e-4), Vec3::Y, lookup) - 0.5).abs() < 0.05);
+    }
+
+    /// Forged files (as a file with a recomputed checksum would decode) are refused by what
+    /// makes no sense, not by their checksum.
+    #[test]
+    fn forged_field_files_are_refused() {
+        let build = FieldBuild {
+            resolution: 2,
+            radii: 3,
+            rays: 4,
+            filtered: false,
+            epsilon: 0.01,
+            bits: 32,
+            seed: 0,
+        };
+        let field = OcclusionField::build(&uv_sphere(Vec3::ZERO, 0.5, 6, 12), build).unwrap();
+        let good = field.to_file(7);
+        assert!(OcclusionField::from_file(&good).is_ok());
+        let refused = |f: &OccluderFile, want: &str| {
+            let f = OccluderFile::from_bytes(&f.to_bytes()).unwrap();
+            let e = OcclusionField::from_file(&f).unwrap_err().message;
+            assert!(e.contains(want), "{want}: {e}");
+        };
+        let mut f = good.clone();
+        f.header[3] = 0.0;
+        refused(&f, "radius 0 must be positive");
+        let mut f = good.clone();
+        f.channels[3][4] = -1.0;
+        refused(&f, "hull distance -1 at texel 4");
+        let mut f = good.clone();
+        f.params.insert("filter".into(), "gauss".into());
+        refused(&f, "filter 'gauss'");
+        let mut f = good.clone();
+        f.params.insert("radii".into(), "0".into());
+        refused(&f, "radii 0");
+        let mut f = good.clone();
+        f.params.insert("epsilon".into(), "0.5".into());
+        refused(&f, "epsilon 0.5");
+        let mut f = good.clone();
+        f.header.push(1.0);
+        refused(&f, "wrong shape");
     }
 }

@@ -390,12 +390,16 @@ impl ProximityGrid {
         }
     }
 
-    /// The grid stored in an occluder file.
+    /// The grid stored in an occluder file. Its checksum only proves the bytes are as written:
+    /// every parameter and value is checked against what [`ProximityGrid::build`] can make, so
+    /// a forged file is refused instead of giving NaN or garbage at look-up.
     pub fn from_file(file: &OccluderFile) -> Result<ProximityGrid> {
         let directions: bool = file.param("directions")?;
         let resolution: u64 = file.param("resolution")?;
         if !(2..=1024).contains(&resolution) {
-            return Err(Error::format(format!("grid resolution {resolution}")));
+            return Err(Error::format(format!(
+                "grid resolution {resolution} is not in 2..=1024"
+            )));
         }
         let build = GridBuild {
             resolution: resolution as u32,
@@ -405,28 +409,74 @@ impl ProximityGrid {
             bits: file.bits,
             directions,
         };
+        if !(build.epsilon > 0.0 && build.epsilon < 0.5) {
+            return Err(Error::format(format!(
+                "grid epsilon {} is not in (0, 0.5)",
+                build.epsilon
+            )));
+        }
+        if !(1..=65536).contains(&build.rays) {
+            return Err(Error::format(format!(
+                "grid rays {} is not in 1..=65536",
+                build.rays
+            )));
+        }
+        // At most 1024³: no overflow.
         let count = (resolution * resolution * resolution) as usize;
         let shape: &[usize] = if directions { &[count; 4] } else { &[count] };
         file.expect_shape(6, shape)?;
-        let h = &file.header;
+        let (origin, voxel) = match (file.header.get(0..3), file.header.get(3..6)) {
+            (Some(o), Some(v)) => (Vec3::from_slice(o), Vec3::from_slice(v)),
+            _ => return Err(Error::format("grid header too short")),
+        };
+        // Header floats are finite (the reader checks); the voxel must also have a size, and
+        // the far corner must stay finite, or look-ups divide by zero or overflow.
+        if voxel.min_element() <= 0.0 {
+            return Err(Error::format(format!(
+                "grid voxel size ({}, {}, {}) is not positive",
+                voxel.x, voxel.y, voxel.z
+            )));
+        }
+        if !(origin + voxel * (resolution - 1) as f32).is_finite() {
+            return Err(Error::format("grid extent overflows (not finite)"));
+        }
+        // Stored shares lie in [0, 1] and direction components in [-1, 1]; quantization can
+        // round the top of a list's range up by an ulp, hence the slack, then the clamp.
+        const SLACK: f32 = 1e-6;
+        let in_range = |values: &[f32], lo: f32, what: &str| -> Result<()> {
+            match values
+                .iter()
+                .position(|v| !(lo - SLACK..=1.0 + SLACK).contains(v))
+            {
+                None => Ok(()),
+                Some(i) => Err(Error::format(format!(
+                    "grid {what} {} at voxel {i} is not in [{lo}, 1]",
+                    values[i]
+                ))),
+            }
+        };
+        let channel = |k: usize| file.channels.get(k).map_or(&[][..], Vec::as_slice);
+        in_range(channel(0), 0.0, "occlusion")?;
+        let occlusion = channel(0).iter().map(|v| v.clamp(0.0, 1.0)).collect();
+        let direction = if directions {
+            for k in 1..4 {
+                in_range(channel(k), -1.0, "direction")?;
+            }
+            let (x, y, z) = (channel(1), channel(2), channel(3));
+            x.iter()
+                .zip(y)
+                .zip(z)
+                .map(|((&x, &y), &z)| Vec3::new(x, y, z).clamp(Vec3::NEG_ONE, Vec3::ONE))
+                .collect()
+        } else {
+            Vec::new()
+        };
         Ok(ProximityGrid {
             build,
-            origin: Vec3::new(h[0], h[1], h[2]),
-            voxel: Vec3::new(h[3], h[4], h[5]),
-            occlusion: file.channels[0].clone(),
-            direction: if directions {
-                (0..count)
-                    .map(|i| {
-                        Vec3::new(
-                            file.channels[1][i],
-                            file.channels[2][i],
-                            file.channels[3][i],
-                        )
-                    })
-                    .collect()
-            } else {
-                Vec::new()
-            },
+            origin,
+            voxel,
+            occlusion,
+            direction,
         })
     }
 
@@ -590,5 +640,61 @@ mod tests {
         assert_eq!(grid.sample(Vec3::splat(100.0)).0, 0.0);
         let corner = grid.origin + Vec3::splat(1e-4);
         assert!(grid.sample(corner).0 < 1e-3);
+    }
+
+    fn small_grid() -> ProximityGrid {
+        ProximityGrid::build(
+            &uv_sphere(Vec3::ZERO, 0.5, 8, 16),
+            GridBuild {
+                resolution: 8,
+                epsilon: 0.01,
+                rays: 16,
+                seed: 1,
+                bits: 32,
+                directions: true,
+            },
+        )
+    }
+
+    /// Forged files (as a file with a recomputed checksum would decode) are refused by what
+    /// makes no sense, not by their checksum.
+    #[test]
+    fn forged_grid_files_are_refused() {
+        let good = small_grid().to_file(7);
+        let back = ProximityGrid::from_file(&OccluderFile::from_bytes(&good.to_bytes()).unwrap());
+        assert_eq!(back.unwrap().occlusion.len(), 512);
+        let refused = |f: &OccluderFile, want: &str| {
+            // Through the bytes, as a forged file would come.
+            let f = OccluderFile::from_bytes(&f.to_bytes()).unwrap();
+            let e = ProximityGrid::from_file(&f).unwrap_err().message;
+            assert!(e.contains(want), "{want}: {e}");
+        };
+        let mut f = good.clone();
+        f.header[3] = 0.0;
+        refused(&f, "voxel size (0,");
+        let mut f = good.clone();
+        f.header[5] = -0.1;
+        refused(&f, "not positive");
+        let mut f = good.clone();
+        f.header[3] = 3e38;
+        refused(&f, "extent overflows");
+        let mut f = good.clone();
+        f.channels[0][5] = 3.0;
+        refused(&f, "occlusion 3 at voxel 5");
+        let mut f = good.clone();
+        f.channels[0][9] = -0.5;
+        refused(&f, "occlusion -0.5 at voxel 9");
+        let mut f = good.clone();
+        f.channels[2][1] = 1e20;
+        refused(&f, "direction");
+        let mut f = good.clone();
+        f.params.insert("epsilon".into(), "0".into());
+        refused(&f, "epsilon 0");
+        let mut f = good.clone();
+        f.params.insert("rays".into(), "0".into());
+        refused(&f, "rays 0");
+        let mut f = good.clone();
+        f.params.insert("resolution".into(), "1".into());
+        refused(&f, "resolution 1");
     }
 }
