@@ -81,6 +81,8 @@ pub const PARAMS: &[ParamSpec] = &[
 const MAX_COMPONENTS: usize = 32;
 const MAX_BASIS: usize = 16;
 const MAX_SIGNALS: usize = 4096;
+/// Pose clusters `evaluate_into` blends (its weights are fixed-size scratch on the stack).
+const MAX_CLUSTERS: usize = 4096;
 
 /// One pose cluster: its centre, PCA basis, bandwidth and maps.
 #[derive(Debug, Clone, PartialEq)]
@@ -428,24 +430,44 @@ impl ClusteredModel {
         }
     }
 
+    /// Reads a model written by `write_body`. Every stated dimension is checked against the
+    /// bytes (the lists' lengths) and the others, and against the fixed-size scratch of
+    /// `evaluate_into`: a forged file must be refused here, not index out of bounds at run time.
     pub fn read_body(r: &mut ByteReader) -> Result<ClusteredModel> {
-        let bad = || Error::format("clustered model of the wrong shape");
+        let shape = |what: String| Error::format(format!("clustered model: {what}"));
+        // Products of stated sizes, saturating: an overflow is a length no list can have.
+        let mul = |a: usize, b: usize| a.saturating_mul(b);
         let features = r.count()?;
         let vertices = r.count()?;
         let basis = r.count()?;
         let m = r.count()?;
-        if !(1..=MAX_BASIS).contains(&basis) || m == 0 || m * basis > MAX_SIGNALS {
-            return Err(bad());
+        if features == 0 || vertices == 0 {
+            return Err(shape(format!(
+                "{features} features and {vertices} vertices"
+            )));
         }
-        let n_settings = r.count()?;
+        if !(1..=MAX_BASIS).contains(&basis) || m == 0 || mul(m, basis) > MAX_SIGNALS {
+            return Err(shape(format!(
+                "{m} vertex clusters × {basis} signals (basis 1..={MAX_BASIS}, at most {MAX_SIGNALS} signals)"
+            )));
+        }
+        // Each setting is two strings of at least their length (4 bytes).
+        let n_settings = r.count_of(8, "settings")?;
         let mut settings = BTreeMap::new();
-        for _ in 0..n_settings.min(64) {
+        for _ in 0..n_settings {
             let k = r.string()?;
             settings.insert(k, r.string()?);
         }
-        let n_clusters = r.count()?;
-        let mut clusters = Vec::new();
-        for _ in 0..n_clusters.min(4096) {
+        // Each cluster at least: its component count, three quantized lists' headers and the
+        // bandwidth list (4 + 3 · 12 + 8 bytes).
+        let n_clusters = r.count_of(48, "pose clusters")?;
+        if !(1..=MAX_CLUSTERS).contains(&n_clusters) {
+            return Err(shape(format!(
+                "{n_clusters} pose clusters (1..={MAX_CLUSTERS})"
+            )));
+        }
+        let mut clusters = Vec::with_capacity(n_clusters);
+        for k in 0..n_clusters {
             let components = r.count()?;
             let centre = r.quantized(16)?;
             let axes = r.quantized(16)?;
@@ -453,17 +475,30 @@ impl ClusteredModel {
             let maps = r.quantized(16)?;
             if components > MAX_COMPONENTS
                 || centre.len() != features
-                || axes.len() != components * features
-                || bandwidth.len() != 1
-                || maps.len() != m * (components + 1) * basis
+                || axes.len() != mul(components, features)
+                || maps.len() != mul(mul(m, components + 1), basis)
             {
-                return Err(bad());
+                return Err(shape(format!(
+                    "pose cluster {k} of the wrong shape ({components} components, {} centre, {} axis and {} map values)",
+                    centre.len(),
+                    axes.len(),
+                    maps.len()
+                )));
             }
+            // The blend divides by the bandwidth squared; the writer keeps it at least 1e-3.
+            let bandwidth = match bandwidth.as_slice() {
+                [b] if *b > 0.0 => *b,
+                _ => {
+                    return Err(shape(format!(
+                        "pose cluster {k}: bandwidth is not one positive value"
+                    )))
+                }
+            };
             clusters.push(PoseCluster {
                 centre,
                 axes,
                 components,
-                bandwidth: bandwidth[0],
+                bandwidth,
                 maps,
             });
         }
@@ -471,20 +506,32 @@ impl ClusteredModel {
         let index = r.byte_run()?;
         let means = r.byte_run()?;
         let quantized = r.byte_run()?;
-        if clusters.is_empty()
-            || scales.len() != m * basis
-            || index.len() != 2 * vertices
-            || means.len() != 2 * vertices
-            || quantized.len() != vertices * basis
+        if scales.len() != m * basis
+            || index.len() != mul(2, vertices)
+            || means.len() != mul(2, vertices)
+            || quantized.len() != mul(vertices, basis)
         {
-            return Err(bad());
+            return Err(shape(format!(
+                "{} scales, {} index, {} mean and {} weight bytes for {vertices} vertices, {m} vertex clusters and {basis} signals",
+                scales.len(),
+                index.len(),
+                means.len(),
+                quantized.len()
+            )));
+        }
+        // Scales are largest absolute weights, never negative.
+        if scales.iter().any(|&s| s < 0.0) {
+            return Err(shape("a negative weight scale".into()));
         }
         let vertex_cluster: Vec<u32> = index
             .chunks_exact(2)
             .map(|c| u16::from_le_bytes([c[0], c[1]]) as u32)
             .collect();
-        if vertex_cluster.iter().any(|&c| c as usize >= m) {
-            return Err(bad());
+        if let Some(v) = vertex_cluster.iter().position(|&c| c as usize >= m) {
+            return Err(shape(format!(
+                "vertex {v} in vertex cluster {} of {m}",
+                vertex_cluster[v]
+            )));
         }
         let mean: Vec<f32> = means
             .chunks_exact(2)
@@ -492,6 +539,7 @@ impl ClusteredModel {
             .collect();
         let weights: Vec<f32> = (0..vertices * basis)
             .map(|i| {
+                // In range: checked above.
                 let c = vertex_cluster[i / basis] as usize;
                 quantized[i] as i8 as f32 / 127.0 * scales[c * basis + i % basis]
             })
@@ -538,9 +586,17 @@ impl PoseModel for ClusteredModel {
         "clustered"
     }
 
+    fn vertices(&self) -> usize {
+        self.vertices
+    }
+
+    fn features(&self) -> usize {
+        self.features
+    }
+
     fn evaluate_into(&self, x: &[f32], out: &mut [f32]) {
         let (m, b) = (self.vertex_clusters, self.basis);
-        let mut w = [0f32; 4096];
+        let mut w = [0f32; MAX_CLUSTERS];
         let k = self.clusters.len().min(w.len());
         self.blend(x, &mut w[..k.max(1)]);
         let mut s = [0f32; MAX_SIGNALS];
@@ -640,5 +696,122 @@ impl PoseModel for ClusteredModel {
             })
             .collect();
         put_bytes(out, &quantized);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::animated::PoseRef;
+    use crate::binfile;
+
+    const V: usize = 20;
+
+    fn model() -> ClusteredModel {
+        let poses = 8;
+        let set = PoseSet {
+            poses: (0..poses)
+                .map(|i| PoseRef {
+                    clip: "c".into(),
+                    time: i as f32,
+                })
+                .collect(),
+            features: (0..poses)
+                .map(|i| vec![(i as f32 * 0.7).sin(), (i as f32 * 0.3).cos(), 1.0])
+                .collect(),
+            visibility: (0..poses)
+                .map(|i| {
+                    (0..V)
+                        .map(|v| 0.5 + 0.4 * ((i * v) as f32 * 0.1).sin())
+                        .collect()
+                })
+                .collect(),
+        };
+        let p = Params::new()
+            .with("clusters", 2)
+            .with("vertex_clusters", 3)
+            .with("basis", 2);
+        ClusteredModel::train(&set, &p).unwrap()
+    }
+
+    fn body(m: &ClusteredModel) -> Vec<u8> {
+        let mut b = Vec::new();
+        m.write_body(&mut b);
+        b
+    }
+
+    /// Reads `body` as a file's body would be read (checksum recomputed: a forged file).
+    fn read(body: &[u8]) -> Result<ClusteredModel> {
+        let mut b = binfile::begin(b"TESTFILE", 1);
+        b.extend_from_slice(body);
+        let b = binfile::seal(b);
+        let mut r = binfile::open(&b, b"TESTFILE", "test", 1).unwrap();
+        let m = ClusteredModel::read_body(&mut r)?;
+        r.finish("the model")?;
+        Ok(m)
+    }
+
+    fn set_u32(b: &mut [u8], at: usize, v: u32) {
+        b[at..at + 4].copy_from_slice(&v.to_le_bytes());
+    }
+
+    #[test]
+    fn forged_clustered_models_are_refused() {
+        let good = model();
+        assert_eq!(read(&body(&good)).unwrap(), good);
+        let msg = |b: &[u8]| read(b).unwrap_err().message;
+        let settings: usize = 4 + good
+            .settings
+            .iter()
+            .map(|(k, v)| 8 + k.len() + v.len())
+            .sum::<usize>();
+        let clusters_at = 16 + settings;
+        // Header dimensions that disagree with the data or the run-time scratch.
+        let mut b = body(&good);
+        set_u32(&mut b, 0, 4);
+        assert!(
+            msg(&b).contains("pose cluster 0 of the wrong shape"),
+            "{}",
+            msg(&b)
+        );
+        let mut b = body(&good);
+        set_u32(&mut b, 4, V as u32 + 1);
+        assert!(
+            msg(&b).contains(&format!("for {} vertices", V + 1)),
+            "{}",
+            msg(&b)
+        );
+        let mut b = body(&good);
+        set_u32(&mut b, 8, 17);
+        assert!(msg(&b).contains("× 17 signals"), "{}", msg(&b));
+        let mut b = body(&good);
+        set_u32(&mut b, 12, 5000);
+        assert!(msg(&b).contains("5000 vertex clusters"), "{}", msg(&b));
+        let mut b = body(&good);
+        set_u32(&mut b, 16, u32::MAX);
+        assert!(msg(&b).contains("4294967295 settings"), "{}", msg(&b));
+        let mut b = body(&good);
+        set_u32(&mut b, clusters_at, u32::MAX);
+        assert!(msg(&b).contains("4294967295 pose clusters"), "{}", msg(&b));
+        let mut none = good.clone();
+        none.clusters.clear();
+        assert!(msg(&body(&none)).contains("0 pose clusters (1..=4096)"));
+        // A bandwidth of zero would divide by zero in the blend.
+        let mut m = good.clone();
+        m.clusters[1].bandwidth = 0.0;
+        assert!(msg(&body(&m)).contains("pose cluster 1: bandwidth"));
+        // A vertex in a cluster that does not exist.
+        let mut b = body(&good);
+        let index_at = b.len() - (4 + V * good.basis) - (4 + 2 * V) - 2 * V;
+        b[index_at..index_at + 2].copy_from_slice(&3u16.to_le_bytes());
+        assert!(
+            msg(&b).contains("vertex 0 in vertex cluster 3 of 3"),
+            "{}",
+            msg(&b)
+        );
+        // A negative weight scale.
+        let mut m = good.clone();
+        m.scales[0] = -1.0;
+        assert!(msg(&body(&m)).contains("negative weight scale"));
     }
 }

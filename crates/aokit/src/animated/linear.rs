@@ -76,18 +76,38 @@ impl LinearModel {
         })
     }
 
+    /// Reads a model written by `write_body`. Every stated dimension is checked against the
+    /// bytes (the lists' lengths) and the others: a forged file must be refused here, not
+    /// index out of bounds at run time.
     pub fn read_body(r: &mut ByteReader) -> Result<LinearModel> {
         let features = r.count()?;
         let vertices = r.count()?;
         let ridge = r.f32s()?;
         let t = r.f32s()?;
-        if ridge.len() != 1 || t.len() != features * vertices {
-            return Err(Error::format("linear model of the wrong shape"));
+        // Features include the constant 1, so there is always at least one.
+        if features == 0 || vertices == 0 {
+            return Err(Error::format(format!(
+                "linear model of {features} features and {vertices} vertices"
+            )));
+        }
+        let ridge = match ridge.as_slice() {
+            [x] if (0.0..1.0).contains(x) => *x,
+            _ => {
+                return Err(Error::format(
+                    "linear model: ridge is not one value in [0, 1)",
+                ))
+            }
+        };
+        if features.checked_mul(vertices) != Some(t.len()) {
+            return Err(Error::format(format!(
+                "linear model of the wrong shape: {} coefficients for {features} features × {vertices} vertices",
+                t.len()
+            )));
         }
         Ok(LinearModel {
             features,
             vertices,
-            ridge: ridge[0],
+            ridge,
             t,
         })
     }
@@ -111,14 +131,23 @@ impl PoseModel for LinearModel {
         "linear"
     }
 
+    fn vertices(&self) -> usize {
+        self.vertices
+    }
+
+    fn features(&self) -> usize {
+        self.features
+    }
+
     fn evaluate_into(&self, features: &[f32], out: &mut [f32]) {
-        let n = self.vertices;
+        // Loading checks the model against the character; a shorter buffer still only gets
+        // its own vertices rather than a panic.
+        let n = self.vertices.min(out.len());
         out[..n].fill(0.0);
-        for (f, &jf) in features.iter().enumerate().take(self.features) {
+        for (row, &jf) in self.t.chunks_exact(self.vertices.max(1)).zip(features) {
             if jf == 0.0 {
                 continue;
             }
-            let row = &self.t[f * n..(f + 1) * n];
             for (o, &t) in out[..n].iter_mut().zip(row) {
                 *o += jf * t;
             }

@@ -189,7 +189,7 @@ pub fn cached_pose_set(
     let print = crate::occluder::fingerprint(&c.rest);
     let mut known: Vec<(PoseRef, Vec<f32>)> = Vec::new();
     if let Some(path) = cache.filter(|p| p.exists()) {
-        let bytes = std::fs::read(path).map_err(|e| Error::io(path, &e))?;
+        let bytes = binfile::read_regular(path)?;
         known = read_cache(&bytes, print, samples, seed, c.rest.vertex_count())
             .map_err(|e| e.with_path(path))?;
     }
@@ -250,17 +250,30 @@ fn read_cache(
             "a reference cache of {s} samples and seed {sd}, not {samples} and {seed}: use another file"
         )));
     }
-    let n = r.count()?;
-    let mut out = Vec::new();
-    for _ in 0..n.min(1 << 20) {
+    // Each pose: its clip name's length, its time and its list's length.
+    let n = r.count_of(12, "cached poses")?;
+    let mut out = Vec::with_capacity(n);
+    for k in 0..n {
         let clip = r.string()?;
-        let time = r.f32()?;
+        let time = r.finite_f32("a cached pose's time")?;
         let v = r.f32s()?;
         if v.len() != vertices {
-            return Err(Error::format("a cached pose of the wrong size"));
+            return Err(Error::format(format!(
+                "cached pose {k} has {} vertices but the character has {vertices}",
+                v.len()
+            )));
+        }
+        // The reference writes open rays / rays, which IEEE division keeps exactly in [0, 1]:
+        // no slack. (NaN is refused by `f32s`, and by this test too.)
+        if let Some(i) = v.iter().position(|x| !(0.0..=1.0).contains(x)) {
+            return Err(Error::format(format!(
+                "cached pose {k}: visibility {} at vertex {i} is not in [0, 1]",
+                v[i]
+            )));
         }
         out.push((PoseRef { clip, time }, v));
     }
+    r.finish("the last cached pose")?;
     Ok(out)
 }
 
@@ -268,6 +281,10 @@ fn read_cache(
 pub trait PoseModel: Send + Sync {
     /// The registered name (`linear`, `clustered`).
     fn name(&self) -> &'static str;
+    /// Vertices it predicts (`evaluate_into` writes that many).
+    fn vertices(&self) -> usize;
+    /// Pose features it takes (the constant 1 included).
+    fn features(&self) -> usize;
     /// Visibility per vertex for a pose's features, into `out` (no allocation).
     fn evaluate_into(&self, features: &[f32], out: &mut [f32]);
     /// Bytes of the model's coefficients.
@@ -370,15 +387,23 @@ impl ModelFile {
         let encoding = Encoding::parse(&r.string()?).map_err(|e| Error::format(e.message))?;
         let character = r.u64()?;
         let vertices = r.count()?;
-        let count = r.count()?;
-        let mut poses = Vec::new();
-        for _ in 0..count.min(1 << 20) {
+        // Each pose: its clip name's length and its time.
+        let count = r.count_of(8, "training poses")?;
+        let mut poses = Vec::with_capacity(count);
+        for _ in 0..count {
             let clip = r.string()?;
-            let time = r.f32()?;
+            let time = r.finite_f32("a training pose's time")?;
             poses.push(PoseRef { clip, time });
         }
         let model = (entry.read_body)(&mut r)?;
         r.finish("the model")?;
+        if model.vertices() != vertices {
+            return Err(Error::format(format!(
+                "pose model: the file states {vertices} vertices but its {} model has {}",
+                name,
+                model.vertices()
+            )));
+        }
         Ok(ModelFile {
             model,
             encoding,
@@ -395,15 +420,199 @@ impl ModelFile {
 
     /// Reads a model file, checking that it was trained on `character` (when given).
     pub fn read(path: &Path, character: Option<&Character>) -> Result<ModelFile> {
-        let bytes = std::fs::read(path).map_err(|e| Error::io(path, &e))?;
+        let bytes = binfile::read_regular(path)?;
         let m = ModelFile::from_bytes(&bytes).map_err(|e| e.with_path(path))?;
         if let Some(c) = character {
-            if crate::occluder::fingerprint(&c.rest) != m.character
-                || c.rest.vertex_count() != m.vertices
-            {
-                return Err(Error::format("trained on another character").with_path(path));
-            }
+            m.check_character(c).map_err(|e| e.with_path(path))?;
         }
         Ok(m)
+    }
+
+    /// Checks that the model applies to `c`: the vertices it predicts, the features its
+    /// encoding makes of `c`'s joints, and the rest mesh it was trained on.
+    pub fn check_character(&self, c: &Character) -> Result<()> {
+        let vertices = c.rest.vertex_count();
+        if self.model.vertices() != vertices {
+            return Err(Error::format(format!(
+                "pose model: {} vertices but the character has {vertices}",
+                self.model.vertices()
+            )));
+        }
+        let features = pose_features(c, &c.rest_locals, self.encoding).len();
+        if self.model.features() != features {
+            return Err(Error::format(format!(
+                "pose model: {} features but the character's {} features are {features}",
+                self.model.features(),
+                self.encoding.name()
+            )));
+        }
+        if crate::occluder::fingerprint(&c.rest) != self.character {
+            return Err(Error::format("trained on another character"));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use linear::LinearModel;
+
+    fn linear(features: usize, vertices: usize) -> LinearModel {
+        LinearModel {
+            features,
+            vertices,
+            ridge: 1e-3,
+            t: vec![0.25; features * vertices],
+        }
+    }
+
+    fn file(model: LinearModel, vertices: usize) -> ModelFile {
+        ModelFile {
+            model: Box::new(model),
+            encoding: Encoding::Matrix,
+            character: 1,
+            vertices,
+            poses: vec![PoseRef {
+                clip: "walk".into(),
+                time: 0.5,
+            }],
+        }
+    }
+
+    fn cesium_man() -> Character {
+        let path =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/animated/CesiumMan.glb");
+        Character::load(&path).unwrap()
+    }
+
+    /// The body of a model file (`what` first), without the checksum: for forging.
+    fn unsealed(f: &ModelFile) -> Vec<u8> {
+        let mut b = f.to_bytes();
+        b.truncate(b.len() - 8);
+        b
+    }
+
+    #[test]
+    fn model_dimensions_must_agree_with_the_file_and_the_character() {
+        // The file's vertex count and its model's disagree.
+        let e = ModelFile::from_bytes(&file(linear(4, 50), 40).to_bytes())
+            .unwrap_err()
+            .message;
+        assert!(
+            e.contains("states 40 vertices but its linear model has 50"),
+            "{e}"
+        );
+        // A model that agrees with itself but not with the character it is applied to: it
+        // used to index past the caller's buffer (linear.rs) or read features it was not given.
+        let c = cesium_man();
+        let n = c.rest.vertex_count();
+        let features = pose_features(&c, &c.rest_locals, Encoding::Matrix).len();
+        let m = ModelFile::from_bytes(&file(linear(features, n + 7), n + 7).to_bytes()).unwrap();
+        let e = m.check_character(&c).unwrap_err().message;
+        assert_eq!(
+            e,
+            format!("pose model: {} vertices but the character has {n}", n + 7)
+        );
+        let m = ModelFile::from_bytes(&file(linear(features + 2, n), n).to_bytes()).unwrap();
+        let e = m.check_character(&c).unwrap_err().message;
+        assert!(
+            e.contains(&format!(
+                "{} features but the character's matrix features are {features}",
+                features + 2
+            )),
+            "{e}"
+        );
+        let m = ModelFile::from_bytes(&file(linear(features, n), n).to_bytes()).unwrap();
+        let e = m.check_character(&c).unwrap_err().message;
+        assert!(e.contains("another character"), "{e}");
+    }
+
+    #[test]
+    fn forged_linear_models_are_refused() {
+        let good = file(linear(3, 5), 5);
+        let body_at = unsealed(&good).len() - (4 + 4 + (4 + 4) + (4 + 15 * 4));
+        let forged = |edit: &dyn Fn(&mut Vec<u8>)| {
+            let mut b = unsealed(&good);
+            edit(&mut b);
+            ModelFile::from_bytes(&binfile::seal(b))
+                .unwrap_err()
+                .message
+        };
+        // More features than coefficients.
+        let e = forged(&|b| b[body_at..body_at + 4].copy_from_slice(&4u32.to_le_bytes()));
+        assert!(
+            e.contains("15 coefficients for 4 features × 5 vertices"),
+            "{e}"
+        );
+        // Dimensions whose product overflows cannot match any list.
+        let e = forged(&|b| {
+            b[body_at..body_at + 4].copy_from_slice(&u32::MAX.to_le_bytes());
+            b[body_at + 4..body_at + 8].copy_from_slice(&u32::MAX.to_le_bytes());
+        });
+        assert!(e.contains("wrong shape"), "{e}");
+        let e = forged(&|b| b[body_at..body_at + 4].copy_from_slice(&0u32.to_le_bytes()));
+        assert!(e.contains("0 features"), "{e}");
+        // A ridge outside [0, 1).
+        let e = forged(&|b| b[body_at + 12..body_at + 16].copy_from_slice(&(-1f32).to_le_bytes()));
+        assert!(e.contains("ridge"), "{e}");
+        // A training-pose count the bytes cannot back (the count follows the vertex count).
+        let at = 8 + 4 + (4 + 6) + (4 + 6) + 8 + 4;
+        let e = forged(&|b| b[at..at + 4].copy_from_slice(&u32::MAX.to_le_bytes()));
+        assert!(e.contains("4294967295 training poses"), "{e}");
+        // A pose time that is not finite.
+        let e = forged(&|b| b[at + 4 + 8..at + 4 + 12].copy_from_slice(&f32::NAN.to_le_bytes()));
+        assert!(e.contains("time is not finite"), "{e}");
+    }
+
+    fn cache(poses: &[(&str, f32, Vec<f32>)], count: Option<u32>) -> Vec<u8> {
+        let mut b = binfile::begin(CACHE_MAGIC, CACHE_VERSION);
+        b.extend_from_slice(&7u64.to_le_bytes());
+        binfile::put_u32(&mut b, 16);
+        b.extend_from_slice(&3u64.to_le_bytes());
+        binfile::put_u32(&mut b, count.unwrap_or(poses.len() as u32));
+        for (clip, time, v) in poses {
+            binfile::put_str(&mut b, clip);
+            b.extend_from_slice(&time.to_le_bytes());
+            binfile::put_f32s(&mut b, v);
+        }
+        binfile::seal(b)
+    }
+
+    #[test]
+    fn forged_reference_caches_are_refused() {
+        let read = |b: &[u8]| read_cache(b, 7, 16, 3, 3);
+        let good = cache(&[("walk", 0.0, vec![0.0, 0.5, 1.0])], None);
+        assert_eq!(read(&good).unwrap().len(), 1);
+        for bad in [3e38f32, -5.0, 1.0000001] {
+            let b = cache(&[("walk", 0.0, vec![0.0, bad, 1.0])], None);
+            let e = read(&b).unwrap_err().message;
+            assert!(
+                e.contains(&format!("visibility {bad} at vertex 1 is not in [0, 1]")),
+                "{e}"
+            );
+        }
+        let e = read(&cache(&[("walk", 0.0, vec![0.5; 4])], None))
+            .unwrap_err()
+            .message;
+        assert!(e.contains("4 vertices but the character has 3"), "{e}");
+        let e = read(&cache(&[("walk", f32::INFINITY, vec![0.5; 3])], None))
+            .unwrap_err()
+            .message;
+        assert!(e.contains("time is not finite"), "{e}");
+        let e = read(&cache(&[("walk", 0.0, vec![0.5; 3])], Some(u32::MAX)))
+            .unwrap_err()
+            .message;
+        assert!(e.contains("4294967295 cached poses"), "{e}");
+        // Fewer poses stated than stored: the rest used to be ignored.
+        let b = cache(
+            &[("walk", 0.0, vec![0.5; 3]), ("walk", 1.0, vec![0.5; 3])],
+            Some(1),
+        );
+        let e = read(&b).unwrap_err().message;
+        assert!(
+            e.contains("unexpected bytes after the last cached pose"),
+            "{e}"
+        );
     }
 }
