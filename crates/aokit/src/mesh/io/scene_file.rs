@@ -33,9 +33,18 @@
 //! object's mesh; the method uses one whose build parameters match its own and precomputes
 //! otherwise. `duration` (default
 //! the last key's time) is the animation's length.
+//!
+//! Limits, so that a hostile file is refused with a one-line error naming the object: mesh and
+//! precomputed paths must be regular files (not `/dev/zero`, a FIFO or a folder); at most
+//! [`MAX_OBJECTS`] objects; shape sizes as [`shapes::check_size`] allows; scales finite and
+//! positive, rotations unit quaternions, and every pose must keep the object's bounds within
+//! ±[`MAX_COORDINATE`] and its size at least [`shapes::MIN_SIZE`]. Between keys rotation can
+//! swing a corner further than at any key, so an animated object must also fit in the ball
+//! `|translation| + scale · (its radius about its own origin)` for the largest of each over
+//! its keys.
 
 use crate::error::{Error, Result};
-use crate::mesh::{shapes, Mesh, MeshStats};
+use crate::mesh::{check_coordinates, shapes, Mesh, MeshStats, MAX_COORDINATE};
 use crate::scene::{Instance, Scene};
 use glam::{Affine3A, EulerRot, Quat, Vec3};
 use serde_json::Value;
@@ -43,6 +52,10 @@ use std::path::Path;
 
 /// The version this aokit reads and writes.
 pub const VERSION: u64 = 1;
+
+/// The most objects a scene file holds: each can be a built-in shape of about a thousand
+/// vertices made from twenty bytes of text, so the count is what bounds memory.
+pub const MAX_OBJECTS: usize = 4096;
 
 /// A rigid transform: scale, then rotation, then translation.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -58,6 +71,7 @@ impl Pose {
     }
 
     fn lerp(&self, other: &Pose, t: f32) -> Pose {
+        let t = t.clamp(0.0, 1.0);
         Pose {
             translation: self.translation.lerp(other.translation, t),
             rotation: self.rotation.slerp(other.rotation, t),
@@ -93,7 +107,10 @@ impl SceneObject {
                 for w in keys.windows(2) {
                     let ((t0, p0), (t1, p1)) = (w[0], w[1]);
                     if t <= t1 {
-                        return p0.lerp(&p1, (t - t0) / (t1 - t0));
+                        // In f64: with times near ±f32::MAX, `t1 − t0` would overflow to
+                        // infinity and the fraction become NaN.
+                        let s = (t as f64 - t0 as f64) / (t1 as f64 - t0 as f64);
+                        return p0.lerp(&p1, s as f32);
                     }
                 }
                 keys[keys.len() - 1].1
@@ -221,15 +238,12 @@ fn pose(v: &Value, base: Pose, what: &str) -> Result<Pose> {
 }
 
 fn shape(o: &Value, kind: &str, what: &str) -> Result<Mesh> {
-    Ok(match kind {
+    let mesh = match kind {
         "plane" => {
             let size = o
                 .get("size")
                 .map_or(Ok(2.0), |s| number(s, &format!("{what}: size")))?;
-            if size <= 0.0 {
-                return Err(err(format!("{what}: size must be positive")));
-            }
-            shapes::plane_grid(Vec3::ZERO, size * 0.5, 16)
+            shapes::try_plane_grid(Vec3::ZERO, size * 0.5, 16)
         }
         "box" => {
             let size = match o.get("size") {
@@ -237,27 +251,84 @@ fn shape(o: &Value, kind: &str, what: &str) -> Result<Mesh> {
                 Some(s) if s.is_number() => Vec3::splat(number(s, &format!("{what}: size"))?),
                 Some(s) => vec3(s, &format!("{what}: size"))?,
             };
-            if size.min_element() <= 0.0 {
-                return Err(err(format!("{what}: size must be positive")));
-            }
             let half = Vec3::new(size.x * 0.5, 0.0, size.z * 0.5);
-            shapes::box_mesh(-half, half + Vec3::new(0.0, size.y, 0.0), false)
+            shapes::try_box_mesh(-half, half + Vec3::new(0.0, size.y, 0.0), false)
         }
         "sphere" => {
             let r = o
                 .get("radius")
                 .map_or(Ok(0.5), |s| number(s, &format!("{what}: radius")))?;
-            if r <= 0.0 {
-                return Err(err(format!("{what}: radius must be positive")));
-            }
-            shapes::uv_sphere(Vec3::ZERO, r, 24, 48)
+            shapes::try_uv_sphere(Vec3::ZERO, r, 24, 48)
         }
         other => {
             return Err(err(format!(
                 "{what}: unknown shape '{other}' (plane, box, sphere)"
             )))
         }
-    })
+    };
+    mesh.map_err(|e| err(format!("{what}: {}", e.message)))
+}
+
+/// Refuses a path that is not a regular file (`field` names it in the message): a device such
+/// as `/dev/zero` would be read until memory runs out, a FIFO would hang. A missing file is
+/// left to the reader, whose message says so.
+fn regular_file(path: &Path, what: &str, field: &str) -> Result<()> {
+    match std::fs::metadata(path) {
+        Ok(m) if !m.is_file() => Err(err(format!(
+            "{what}: {field} '{}' is not a regular file",
+            path.display()
+        ))),
+        _ => Ok(()),
+    }
+}
+
+/// Checks that `mesh` under `pose` stays within the coordinate limit and keeps a size
+/// (`when` says which pose, for the message). The corners of its bounds bound every vertex.
+fn check_placement(mesh: &Mesh, pose: &Pose, what: &str, when: &str) -> Result<()> {
+    let (lo, hi) = mesh.bounds();
+    let a = pose.affine();
+    let corners: Vec<Vec3> = (0..8)
+        .map(|k| {
+            a.transform_point3(Vec3::new(
+                if k & 1 == 0 { lo.x } else { hi.x },
+                if k & 2 == 0 { lo.y } else { hi.y },
+                if k & 4 == 0 { lo.z } else { hi.z },
+            ))
+        })
+        .collect();
+    check_coordinates(&corners).map_err(|e| {
+        err(format!(
+            "{what}{when}: its bounds reach beyond ±{MAX_COORDINATE:e} scene units ({})",
+            e.message
+        ))
+    })?;
+    let size = ((hi - lo) * pose.scale).max_element();
+    if size.is_nan() || size < shapes::MIN_SIZE {
+        return Err(err(format!(
+            "{what}{when}: scaled to size {size:?}, below the smallest size {:e}",
+            shapes::MIN_SIZE
+        )));
+    }
+    Ok(())
+}
+
+/// Checks the poses between `keys`: the object stays in the ball of the largest translation
+/// plus the largest scale times its radius about its own origin, whatever the rotation.
+fn check_between_keys(mesh: &Mesh, keys: &[(f32, Pose)], what: &str) -> Result<()> {
+    let (lo, hi) = mesh.bounds();
+    let radius = lo.abs().max(hi.abs()).length() as f64;
+    let (mut t, mut s) = (0.0f64, 0.0f64);
+    for (_, p) in keys {
+        t = t.max(p.translation.as_dvec3().length());
+        s = s.max(p.scale.max_element() as f64);
+    }
+    let reach = t + s * radius;
+    if reach > MAX_COORDINATE as f64 {
+        return Err(err(format!(
+            "{what}: between keys it can reach {reach:e} scene units from the origin, beyond ±{MAX_COORDINATE:e}"
+        )));
+    }
+    Ok(())
 }
 
 /// Parses a scene file's text; mesh paths resolve against `base`.
@@ -277,6 +348,12 @@ pub fn parse(text: &str, base: &Path) -> Result<SceneFile> {
         .and_then(Value::as_array)
         .filter(|a| !a.is_empty())
         .ok_or_else(|| err("\"objects\" must be a non-empty list"))?;
+    if list.len() > MAX_OBJECTS {
+        return Err(err(format!(
+            "{} objects; a scene holds at most {MAX_OBJECTS}",
+            list.len()
+        )));
+    }
     let identity = Pose {
         translation: Vec3::ZERO,
         rotation: Quat::IDENTITY,
@@ -303,6 +380,7 @@ pub fn parse(text: &str, base: &Path) -> Result<SceneFile> {
                 ) {
                     return Err(err(format!("{what}: a scene cannot contain a scene")));
                 }
+                regular_file(&path, &what, "mesh")?;
                 let scene = super::load(&path)?;
                 stats.merge(&scene.stats);
                 scene.world_mesh()
@@ -335,6 +413,16 @@ pub fn parse(text: &str, base: &Path) -> Result<SceneFile> {
                 last_key = last_key.max(t);
             }
         }
+        if keys.is_empty() {
+            check_placement(&mesh, &pose0, &what, "")?;
+        } else {
+            for (t, p) in &keys {
+                check_placement(&mesh, p, &what, &format!(" at t={t}"))?;
+            }
+            if keys.len() > 1 {
+                check_between_keys(&mesh, &keys, &what)?;
+            }
+        }
         let occluder = match o.get("occluder") {
             None => true,
             Some(Value::Bool(b)) => *b,
@@ -357,6 +445,9 @@ pub fn parse(text: &str, base: &Path) -> Result<SceneFile> {
                 )))
             }
         };
+        for p in &precomputed {
+            regular_file(p, &what, "precomputed")?;
+        }
         objects.push(SceneObject {
             name,
             mesh,
@@ -382,6 +473,7 @@ pub fn parse(text: &str, base: &Path) -> Result<SceneFile> {
 
 /// Loads a scene file.
 pub fn load_scene_file(path: &Path) -> Result<SceneFile> {
+    crate::binfile::check_regular(path)?;
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, &e))?;
     parse(&text, path.parent().unwrap_or(Path::new("."))).map_err(|e| e.with_path(path))
 }
@@ -456,5 +548,146 @@ mod tests {
                 .unwrap_or_else(|| panic!("accepted {text}"));
             assert!(e.to_string().contains(want), "{text}: {e}");
         }
+    }
+
+    fn one(object: &str) -> String {
+        format!(r#"{{"aokit_scene": 1, "objects": [{object}]}}"#)
+    }
+
+    #[test]
+    fn hostile_sizes_and_transforms_are_refused() {
+        let base = Path::new(".");
+        for (object, want) in [
+            // These used to panic in shapes.rs.
+            (
+                r#"{"name": "b", "shape": "box", "size": 1e-30}"#,
+                "object 'b': box: size x 1e-30 is below the smallest size 1e-7",
+            ),
+            (
+                r#"{"name": "s", "shape": "sphere", "radius": 1e-20}"#,
+                "object 's': sphere: radius 1e-20 is below",
+            ),
+            (
+                r#"{"name": "p", "shape": "plane", "size": 1e38}"#,
+                "object 'p': plane: size 1e38 is above the largest coordinate 1e9",
+            ),
+            (
+                r#"{"name": "p", "shape": "plane", "size": 1e300}"#,
+                "not a finite number",
+            ),
+            (
+                r#"{"name": "b", "shape": "box", "size": [1, 0, 1]}"#,
+                "box: size y 0.0 must be positive",
+            ),
+            (
+                r#"{"name": "b", "shape": "box", "scale": 1e-30}"#,
+                "object 'b': scaled to size 1e-30, below the smallest size 1e-7",
+            ),
+            (
+                r#"{"name": "b", "shape": "box", "translation": [2e9, 0, 0]}"#,
+                "object 'b': its bounds reach beyond ±1e9 scene units",
+            ),
+            (
+                r#"{"name": "b", "shape": "box", "scale": 3e38}"#,
+                "object 'b': its bounds reach beyond ±1e9",
+            ),
+            (
+                r#"{"name": "b", "shape": "box",
+                    "keys": [{"time": 0}, {"time": 1, "translation": [0, 0, 5e9]}]}"#,
+                "object 'b' at t=1: its bounds reach beyond",
+            ),
+            (
+                r#"{"name": "b", "shape": "box", "scale": 6e8, "translation": [6e8, 0, 0],
+                    "keys": [{"time": 0}, {"time": 1, "rotation_deg": [0, 0, 180]}]}"#,
+                "object 'b': between keys it can reach",
+            ),
+            (
+                r#"{"shape": "box", "rotation": [0, 0, 0, 0]}"#,
+                "not a unit quaternion",
+            ),
+            (
+                r#"{"shape": "box", "keys": [{"time": 1}, {"time": 0}]}"#,
+                "must increase",
+            ),
+        ] {
+            let text = one(object);
+            let e = parse(&text, base)
+                .err()
+                .unwrap_or_else(|| panic!("accepted {text}"));
+            assert!(e.to_string().contains(want), "{text}: {e}");
+        }
+        let many = vec![r#"{"shape": "box"}"#; MAX_OBJECTS + 1].join(",");
+        let e = parse(&one(&many), base).unwrap_err().to_string();
+        assert!(
+            e.contains("4097 objects; a scene holds at most 4096"),
+            "{e}"
+        );
+        // The supported range of sizes still loads: 1e-6 and 1e6 scenes.
+        for size in ["1e-6", "1e6"] {
+            let text = one(&format!(
+                r#"{{"shape": "sphere", "radius": {size}}}, {{"shape": "box", "size": {size}}},
+                   {{"shape": "plane", "size": {size}, "scale": 2}}"#
+            ));
+            let s = parse(&text, base).unwrap_or_else(|e| panic!("{size}: {e}"));
+            check_coordinates(&s.at(0.0).world_mesh().positions).unwrap();
+        }
+    }
+
+    #[test]
+    fn extreme_key_times_interpolate_to_finite_poses() {
+        let text = one(
+            r#"{"shape": "box", "keys": [{"time": -3e38, "translation": [0, 0, 0]},
+                                          {"time": 3e38, "translation": [1, 0, 0]}]}"#,
+        );
+        let s = parse(&text, Path::new(".")).unwrap();
+        for t in [2e38f32, 0.0, -2e38] {
+            let p = s.objects[0].pose_at(t);
+            assert!(
+                p.translation.is_finite() && p.rotation.is_finite(),
+                "{t}: {p:?}"
+            );
+        }
+        assert!((s.objects[0].pose_at(0.0).translation.x - 0.5).abs() < 1e-6);
+    }
+
+    #[test]
+    fn paths_that_are_not_regular_files_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::create_dir(dir.path().join("folder.obj")).unwrap();
+        let e = parse(&one(r#"{"name": "m", "mesh": "folder.obj"}"#), dir.path())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("object 'm': mesh '") && e.contains("folder.obj' is not a regular file"),
+            "{e}"
+        );
+        let e = parse(
+            &one(r#"{"name": "m", "shape": "box", "precomputed": ["folder.obj"]}"#),
+            dir.path(),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("object 'm': precomputed '"), "{e}");
+        #[cfg(unix)]
+        {
+            // A mesh path that names /dev/zero through a link was read until memory ran out.
+            std::os::unix::fs::symlink("/dev/zero", dir.path().join("zero.obj")).unwrap();
+            let e = parse(&one(r#"{"name": "z", "mesh": "zero.obj"}"#), dir.path())
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("zero.obj' is not a regular file"), "{e}");
+            let e = parse(&one(r#"{"name": "z", "mesh": "/dev/zero"}"#), dir.path())
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains("object 'z': mesh '/dev/zero' is not a regular file"),
+                "{e}"
+            );
+        }
+        std::fs::create_dir(dir.path().join("scene.json")).unwrap();
+        let e = load_scene_file(&dir.path().join("scene.json"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("scene.json: not a regular file"), "{e}");
     }
 }
