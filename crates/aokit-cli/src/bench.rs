@@ -76,6 +76,17 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
+    /// Time the BVH build of a mesh and of `duplicates` coincident copies of its first
+    /// triangle (the degenerate input that used to make the build quadratic); prints JSON.
+    Build {
+        input: PathBuf,
+        #[arg(long, default_value_t = 100_000)]
+        duplicates: usize,
+        #[arg(long, default_value_t = 5)]
+        repeat: u32,
+        #[arg(long)]
+        threads: Option<usize>,
+    },
     /// Build the BVH and answer every ray of a ray file with an any-hit query; prints JSON.
     Trace {
         input: PathBuf,
@@ -93,6 +104,33 @@ pub enum BenchCommand {
 
 pub fn run(c: BenchCommand) -> anyhow::Result<()> {
     match c {
+        BenchCommand::Build {
+            input,
+            duplicates,
+            repeat,
+            threads,
+        } => {
+            common::setup_threads(threads)?;
+            let (scene, _) = common::load(&input, true)?;
+            let mesh = scene.world_mesh();
+            let copies = vec![mesh.triangles[0]; duplicates];
+            for (what, tris) in [("mesh", &mesh.triangles), ("duplicates", &copies)] {
+                let ms: Vec<f64> = (0..repeat.max(1))
+                    .map(|_| {
+                        let t = Instant::now();
+                        std::hint::black_box(Bvh::new(&mesh.positions, tris));
+                        t.elapsed().as_secs_f64() * 1e3
+                    })
+                    .collect();
+                println!(
+                    "{}",
+                    serde_json::json!({"row": what, "input": input.display().to_string(),
+                        "triangles": tris.len(), "build_ms": ms,
+                        "threads": rayon::current_num_threads()})
+                );
+            }
+            Ok(())
+        }
         BenchCommand::Screen {
             input,
             methods,

@@ -1183,7 +1183,7 @@ fn output_equal_to_input_is_refused() {
     let fox = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/animated/Fox.glb");
     let copy = p(&dir, "fox.glb");
     std::fs::copy(&fox, &copy).unwrap();
-    let r = aokit(&["train", copy.to_str().unwrap(), "-o", copy.to_str().unwrap()]);
+    let r = aokit(&["train", "linear", copy.to_str().unwrap(), "-o", copy.to_str().unwrap()]);
     assert_eq!(r.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&r.stderr).contains("refusing to overwrite"));
     assert_eq!(std::fs::read(&input).unwrap(), before);

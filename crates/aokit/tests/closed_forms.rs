@@ -297,3 +297,41 @@ fn reference_with_other_objects_only() {
         e.message
     );
 }
+
+/// Every per-vertex method that claims self-occlusion, on the two scenes whose answer is exact
+/// at any scale: the vertices of an open plane see the whole sky (1) and the vertices of a
+/// closed box seen from inside see nothing (0). Sizes 1e-6 to 1e6 and offsets up to 1e6 (as
+/// far as float32 resolves the shape there); a fixed bias or epsilon anywhere shows up as a
+/// scale at which one of them fails.
+#[test]
+fn open_plane_and_closed_box_at_every_scale() {
+    let methods: Vec<&str> = registry::methods()
+        .into_iter()
+        .filter(|m| !m.inter_object && m.receivers.contains(&aokit::method::ReceiverKind::Vertices))
+        .map(|m| m.name)
+        .collect();
+    assert!(methods.len() >= 4, "{methods:?}");
+    let mut failures = Vec::new();
+    for (size, offset) in [(1e-6f32, 0.0f32), (1.0, 0.0), (1e6, 0.0), (1.0, 1e3), (1e-3, 1.0), (1e2, 1e6)] {
+        let shift = Vec3::new(offset, -offset, 0.5 * offset);
+        let place = |m: Mesh| -> Mesh {
+            let positions = m.positions.iter().map(|&p| p * size + shift).collect();
+            Mesh::from_parts(positions, m.triangles.clone(), None, None).unwrap().0
+        };
+        let plane = place(plane_grid(Vec3::ZERO, 1.0, 8));
+        let inside = place(box_mesh(Vec3::splat(-1.0), Vec3::splat(1.0), true));
+        for name in &methods {
+            for (scene, want) in [(&plane, 1.0f32), (&inside, 0.0)] {
+                let mut m = registry::create(name, &Params::new()).unwrap();
+                let scene = Scene::from_mesh(scene.clone(), Default::default());
+                m.prepare(&scene).unwrap();
+                let v = m.evaluate(&Receivers::Vertices, &no_progress).unwrap().visibility;
+                let worst = v.iter().map(|x| (x - want).abs()).fold(0.0f32, f32::max);
+                if worst > 0.0 {
+                    failures.push(format!("{name} size {size} offset {offset}: want {want}, worst error {worst}"));
+                }
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}

@@ -288,10 +288,12 @@ impl OutputSet {
         self.staged.is_empty()
     }
 
-    /// Renames every staged file into place. A rename fails only on a file system error (the
-    /// temporaries are siblings of their targets); the files not yet renamed are then removed.
+    /// Renames every staged file into place. A rename fails only on a file system error (say,
+    /// a folder where a frame's file should go); the set is then undone: the files already
+    /// renamed and the temporaries not yet renamed are removed.
     pub fn commit(mut self) -> Result<()> {
         let staged = std::mem::take(&mut self.staged);
+        let mut done: Vec<PathBuf> = Vec::with_capacity(staged.len());
         let mut iter = staged.into_iter();
         while let Some((tmp, path)) = iter.next() {
             let renamed = std::fs::rename(&tmp, &path);
@@ -302,8 +304,12 @@ impl OutputSet {
                     let _ = std::fs::remove_file(&t);
                     forget_temporary(&t);
                 }
+                for d in &done {
+                    let _ = std::fs::remove_file(d);
+                }
                 return Err(Error::io(&path, &e));
             }
+            done.push(path);
         }
         Ok(())
     }
@@ -359,4 +365,62 @@ pub(crate) fn check_values(values: &[f32], expected: usize) -> Result<()> {
         return Err(Error::parameter("refusing to write non-finite values"));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// What a signal handler removes: the temporary a writer is filling at that moment.
+    #[test]
+    fn temporaries_are_registered_while_written_and_removable() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("out.txt");
+        let result = write_atomic(&out, |w| {
+            w.write_all(b"partial")?;
+            let tmp = dir.path().join(format!(".out.txt.tmp{}", std::process::id()));
+            assert!(tmp.exists() && temporaries().contains(&tmp));
+            remove_temporaries();
+            assert!(!tmp.exists());
+            Ok(())
+        });
+        // The interrupted write cannot complete, and leaves nothing behind.
+        assert!(result.is_err());
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+    }
+
+    #[test]
+    fn an_output_set_is_all_or_nothing() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = |k: usize| dir.path().join(format!("f{k}.txt"));
+        // Dropped before commit: nothing.
+        let mut set = OutputSet::new();
+        for k in 0..3 {
+            set.stage(|| write_atomic(&path(k), |w| w.write_all(b"x")))
+                .unwrap();
+        }
+        assert_eq!(set.len(), 3);
+        assert!(!path(0).exists());
+        drop(set);
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+        // A rename failing at the last file undoes the first two.
+        std::fs::create_dir(path(2)).unwrap();
+        let mut set = OutputSet::new();
+        for k in 0..3 {
+            set.stage(|| write_atomic(&path(k), |w| w.write_all(b"x")))
+                .unwrap();
+        }
+        assert!(set.commit().is_err());
+        let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+        assert_eq!(left.len(), 1, "only the folder is left");
+        // Committed: all three.
+        std::fs::remove_dir(path(2)).unwrap();
+        let mut set = OutputSet::new();
+        for k in 0..3 {
+            set.stage(|| write_atomic(&path(k), |w| w.write_all(b"x")))
+                .unwrap();
+        }
+        set.commit().unwrap();
+        assert!((0..3).all(|k| path(k).is_file()));
+    }
 }
