@@ -17,6 +17,7 @@
 //! [`Character::normalized_weights`] so that callers can say so once.
 
 use crate::error::{Error, Result};
+use crate::mesh::io::gltf_check;
 use crate::mesh::Mesh;
 use glam::{Mat3, Mat4, Quat, Vec3, Vec4};
 use std::path::Path;
@@ -124,12 +125,11 @@ impl Character {
     }
 
     pub fn from_bytes(bytes: &[u8], base: Option<&Path>) -> Result<Character> {
-        let gltf = gltf::Gltf::from_slice(bytes)
-            .map_err(|e| Error::format(format!("malformed glTF: {e}")))?;
-        let buffers = gltf::import_buffers(&gltf.document, base, gltf.blob.clone())
-            .map_err(|e| Error::format(format!("glTF buffers: {e}")))?;
-        let doc = &gltf.document;
-        let data = |b: gltf::Buffer| buffers.get(b.index()).map(|d| &d.0[..]);
+        // One validation pass (accessor types and bounds, buffers, node trees, transforms,
+        // animation targets) before anything is read: see `mesh::io::gltf_check`.
+        let loaded = gltf_check::load(bytes, base, gltf_check::Purpose::Character)?;
+        let (doc, buffers) = (&loaded.doc, &loaded.buffers);
+        let data = |b: gltf::Buffer| buffers.get(b.index()).map(|d| &d[..]);
         let skin = doc
             .skins()
             .next()
@@ -138,9 +138,18 @@ impl Character {
         if joints.is_empty() || joints.len() > u16::MAX as usize {
             return Err(Error::format("the skin has no joints"));
         }
-        let inverse_bind: Vec<Mat4> = match skin.reader(data).read_inverse_bind_matrices() {
-            Some(it) => it.map(|m| Mat4::from_cols_array_2d(&m)).collect(),
-            None => vec![Mat4::IDENTITY; joints.len()],
+        let inverse_bind: Vec<Mat4> = match (
+            skin.inverse_bind_matrices(),
+            skin.reader(data).read_inverse_bind_matrices(),
+        ) {
+            (_, Some(it)) => it.map(|m| Mat4::from_cols_array_2d(&m)).collect(),
+            (None, None) => vec![Mat4::IDENTITY; joints.len()],
+            (Some(a), None) => {
+                return Err(Error::format(format!(
+                    "accessor {} (inverse bind matrices) cannot be read",
+                    a.index()
+                )))
+            }
         };
         if inverse_bind.len() != joints.len() || inverse_bind.iter().any(|m| !m.is_finite()) {
             return Err(Error::format(
@@ -157,14 +166,24 @@ impl Character {
         let rest_locals: Vec<Trs> = doc
             .nodes()
             .map(|n| {
+                // TRS is validated finite with a non-zero rotation; a matrix must decompose
+                // (a zero scale column does not).
                 let (t, r, s) = n.transform().decomposed();
-                Trs {
+                let trs = gltf_check::unit_rotation(r).map(|rotation| Trs {
                     translation: Vec3::from(t),
-                    rotation: Quat::from_array(r).normalize(),
+                    rotation,
                     scale: Vec3::from(s),
-                }
+                });
+                trs.filter(|t| t.translation.is_finite() && t.scale.is_finite())
+                    .ok_or_else(|| {
+                        Error::format(format!(
+                            "node {}: its matrix does not decompose into a finite translation, \
+                             rotation and scale",
+                            n.index()
+                        ))
+                    })
             })
-            .collect();
+            .collect::<Result<_>>()?;
 
         // The skinned primitives, concatenated.
         let (mut positions, mut normals, mut triangles) = (Vec::new(), Vec::new(), Vec::new());
@@ -201,9 +220,16 @@ impl Character {
                     return Err(Error::format("JOINTS_0/WEIGHTS_0 do not match POSITION"));
                 }
                 let n: Option<Vec<Vec3>> = r.read_normals().map(|it| it.map(Vec3::from).collect());
-                let idx: Vec<u32> = match r.read_indices() {
-                    Some(it) => it.into_u32().collect(),
-                    None => (0..p.len() as u32).collect(),
+                // Validated: a NORMAL accessor that is present is read, never silently absent.
+                if n.is_none() && prim.get(&gltf::mesh::Semantic::Normals).is_some() {
+                    return Err(Error::format("a skinned primitive's NORMAL cannot be read"));
+                }
+                let idx: Vec<u32> = match (r.read_indices(), prim.indices()) {
+                    (Some(it), _) => it.into_u32().collect(),
+                    (None, None) => (0..p.len() as u32).collect(),
+                    (None, Some(_)) => {
+                        return Err(Error::format("a skinned primitive's indices cannot be read"))
+                    }
                 };
                 if !idx.len().is_multiple_of(3) {
                     return Err(Error::format("indices are not a multiple of 3"));
@@ -229,7 +255,7 @@ impl Character {
             Mesh::from_parts(positions, triangles, had_normals.then_some(normals), None)?;
         let clips = doc
             .animations()
-            .map(|a| read_clip(&a, &data, node_count))
+            .map(|a| read_clip(doc, &a, &data))
             .collect::<Result<Vec<_>>>()?;
         Character::from_parts(
             rest,
@@ -245,15 +271,20 @@ impl Character {
 
     /// A character from its parts: checks joints and weights, normalizes the weights.
     #[allow(clippy::too_many_arguments)]
+    ///
+    /// Also proves that posing cannot go wrong (see [`Character::check_pose_bounds`]): rest
+    /// transforms, inverse bind matrices and key values must be finite, rotations non-zero
+    /// (rotation keys and rest rotations are normalized), and no clip at any time may move a
+    /// vertex beyond [`crate::mesh::MAX_COORDINATE`].
     pub fn from_parts(
         rest: Mesh,
         vertex_joints: Vec<[u16; 4]>,
         mut vertex_weights: Vec<[f32; 4]>,
         parents: Vec<Option<usize>>,
-        rest_locals: Vec<Trs>,
+        mut rest_locals: Vec<Trs>,
         joints: Vec<usize>,
         inverse_bind: Vec<Mat4>,
-        clips: Vec<Clip>,
+        mut clips: Vec<Clip>,
     ) -> Result<Character> {
         let n = rest.vertex_count();
         if vertex_joints.len() != n || vertex_weights.len() != n {
@@ -264,6 +295,30 @@ impl Character {
             || inverse_bind.len() != joints.len()
         {
             return Err(Error::format("the skin's joints do not match the nodes"));
+        }
+        for (i, t) in rest_locals.iter_mut().enumerate() {
+            let rotation = Vec4::from(t.rotation).try_normalize();
+            match rotation {
+                Some(r) if t.translation.is_finite() && t.scale.is_finite() => {
+                    t.rotation = Quat::from_vec4(r)
+                }
+                _ => {
+                    return Err(Error::format(format!(
+                        "node {i}: its rest transform is not finite or its rotation is zero"
+                    )))
+                }
+            }
+        }
+        if let Some(k) = inverse_bind.iter().position(|m| !m.is_finite()) {
+            return Err(Error::format(format!(
+                "the inverse bind matrix of joint {k} is not finite"
+            )));
+        }
+        for clip in &mut clips {
+            for (c, ch) in clip.channels.iter_mut().enumerate() {
+                check_channel(ch, parents.len())
+                    .map_err(|m| Error::format(format!("clip '{}' channel {c}: {m}", clip.name)))?;
+            }
         }
         let order = topological_order(&parents)?;
         let mut normalized_weights = 0;
@@ -309,7 +364,97 @@ impl Character {
         c.frame_joint = frame;
         let (lo, hi) = c.rest.bounds();
         c.size = (hi - lo).length() * 0.5;
+        c.check_pose_bounds()?;
         Ok(c)
+    }
+
+    /// Proves at load time that [`Character::pose`] cannot produce a position beyond
+    /// [`crate::mesh::MAX_COORDINATE`] (or a non-finite one) for any clip at any time, so that
+    /// posing needs no per-frame check or error path.
+    ///
+    /// The bound is conservative: per node, the largest scale and translation of the rest
+    /// pose and of every key (cubic splines: values plus tangents times the key interval,
+    /// which bounds the Hermite curve), composed down the hierarchy (rotations are unit) into
+    /// bounds on each global transform's linear part and translation; per vertex, the joints
+    /// that weigh it with their inverse bind matrices. Every intermediate magnitude must also
+    /// stay below [`INTERMEDIATE_LIMIT`], so that no f32 product along the way overflows.
+    fn check_pose_bounds(&self) -> Result<()> {
+        let n = self.parents.len();
+        let len = |v: Vec3| v.as_dvec3().length();
+        let mut scale: Vec<f64> = self.rest_locals.iter().map(|t| len(t.scale)).collect();
+        let mut translation: Vec<f64> = self
+            .rest_locals
+            .iter()
+            .map(|t| len(t.translation))
+            .collect();
+        for clip in &self.clips {
+            for ch in &clip.channels {
+                let b = channel_bound(ch);
+                match ch.path {
+                    Path3::Translation => translation[ch.node] = translation[ch.node].max(b),
+                    Path3::Scale => scale[ch.node] = scale[ch.node].max(b),
+                    Path3::Rotation => {}
+                }
+            }
+        }
+        // Bounds on the operator norm of each global transform's linear part and on its
+        // translation.
+        let (mut linear, mut offset) = (vec![0.0f64; n], vec![0.0f64; n]);
+        for &k in &self.order {
+            let (pl, po) = match self.parents[k] {
+                Some(p) => (linear[p], offset[p]),
+                None => (1.0, 0.0),
+            };
+            linear[k] = pl * scale[k];
+            offset[k] = po + pl * translation[k];
+            let worst = scale[k].max(translation[k]).max(linear[k]).max(offset[k]);
+            if !(worst <= INTERMEDIATE_LIMIT) {
+                return Err(Error::format(format!(
+                    "node {k}: its transform could reach {worst:e} in the rest pose or a clip, \
+                     beyond what can be composed in f32"
+                )));
+            }
+        }
+        // Per joint: bounds on the columns of G(joint) · IBM as used by `transform_point3`
+        // (xyz of each column; the IBM's fourth row multiplies the global translation).
+        let columns: Vec<[f64; 4]> = self
+            .joints
+            .iter()
+            .zip(&self.inverse_bind)
+            .map(|(&j, m)| {
+                std::array::from_fn(|l| {
+                    let col = m.col(l);
+                    linear[j] * len(col.truncate()) + offset[j] * f64::from(col.w.abs())
+                })
+            })
+            .collect();
+        let limit = f64::from(crate::mesh::MAX_COORDINATE);
+        for (v, ((p, js), ws)) in self
+            .rest
+            .positions
+            .iter()
+            .zip(&self.vertex_joints)
+            .zip(&self.vertex_weights)
+            .enumerate()
+        {
+            let p = p.as_dvec3().abs();
+            for (&j, &w) in js.iter().zip(ws) {
+                if w <= 0.0 {
+                    continue;
+                }
+                let c = columns[j as usize];
+                let bound = p.x * c[0] + p.y * c[1] + p.z * c[2] + c[3];
+                if !(bound <= limit && c.iter().all(|&x| x <= INTERMEDIATE_LIMIT)) {
+                    return Err(Error::format(format!(
+                        "vertex {v}: posed by joint {j} (node {}), it could reach {bound:e}, \
+                         beyond ±1e9 scene units (its inverse bind matrix, the rest pose or a \
+                         clip's keys are too large)",
+                        self.joints[j as usize]
+                    )));
+                }
+            }
+        }
+        Ok(())
     }
 
     /// The index of the clip called `name`, or the list of names in the error.
@@ -324,17 +469,25 @@ impl Character {
     }
 
     /// Every node's local transform in `clip` at time `t` (seconds from the clip's start).
+    /// A NaN time is taken as the clip's start.
     pub fn locals_at(&self, clip: usize, t: f32) -> Vec<Trs> {
         let mut locals = self.rest_locals.clone();
         let c = &self.clips[clip];
-        let time = c.start + t;
+        let time = if t.is_nan() { c.start } else { c.start + t };
         for ch in &c.channels {
             let v = sample(ch, time);
             let l = &mut locals[ch.node];
             match ch.path {
                 Path3::Translation => l.translation = v.truncate(),
                 Path3::Scale => l.scale = v.truncate(),
-                Path3::Rotation => l.rotation = Quat::from_vec4(v).normalize(),
+                // A cubic spline between keys of opposite sign can pass through zero: the key
+                // before then (unit, validated) stands in.
+                Path3::Rotation => {
+                    l.rotation = Quat::from_vec4(v.try_normalize().unwrap_or_else(|| {
+                        let k = ch.times.partition_point(|&x| x <= time).saturating_sub(1);
+                        key_value(ch, k)
+                    }))
+                }
             }
         }
         locals
@@ -474,18 +627,34 @@ fn topological_order(parents: &[Option<usize>]) -> Result<Vec<usize>> {
     Ok(order)
 }
 
+/// One glTF animation as a clip. Target nodes and paths come from the validated JSON (the
+/// crate's accessors for them unwrap); morph-target weight channels are skipped unread.
 fn read_clip<'a>(
+    doc: &gltf::Document,
     a: &gltf::Animation<'a>,
     data: &(impl Fn(gltf::Buffer<'a>) -> Option<&'a [u8]> + Clone),
-    node_count: usize,
 ) -> Result<Clip> {
     use gltf::animation::util::ReadOutputs;
+    use gltf::json::{animation::Property, validation::Checked};
+    let json = doc
+        .as_json()
+        .animations
+        .get(a.index())
+        .ok_or_else(|| Error::format("a missing animation"))?;
+    let name = a
+        .name()
+        .map(str::to_string)
+        .unwrap_or_else(|| format!("animation{}", a.index()));
     let mut channels = Vec::new();
     let (mut start, mut end) = (f32::INFINITY, f32::NEG_INFINITY);
-    for ch in a.channels() {
-        let node = ch.target().node().index();
-        if node >= node_count {
-            return Err(Error::format("an animation targets a missing node"));
+    for (c, (ch, target)) in a.channels().zip(&json.channels).enumerate() {
+        let what = || format!("animation {} ('{name}') channel {c}", a.index());
+        let fail = |m: &str| Err(Error::format(format!("{}: {m}", what())));
+        let node = target.target.node.value();
+        match target.target.path {
+            Checked::Valid(Property::MorphTargetWeights) => continue,
+            Checked::Valid(_) => {}
+            Checked::Invalid => return fail("animates an unknown path"),
         }
         let interpolation = match ch.sampler().interpolation() {
             gltf::animation::Interpolation::Linear => Interpolation::Linear,
@@ -493,14 +662,14 @@ fn read_clip<'a>(
             gltf::animation::Interpolation::CubicSpline => Interpolation::CubicSpline,
         };
         let r = ch.reader(data.clone());
-        let times: Vec<f32> = r
-            .read_inputs()
-            .ok_or_else(|| Error::format("an animation channel has no key times"))?
-            .collect();
-        let (path, values): (Path3, Vec<Vec4>) = match r
-            .read_outputs()
-            .ok_or_else(|| Error::format("an animation channel has no values"))?
-        {
+        let Some(inputs) = r.read_inputs() else {
+            return fail("its key times cannot be read");
+        };
+        let times: Vec<f32> = inputs.collect();
+        let Some(outputs) = r.read_outputs() else {
+            return fail("its values cannot be read");
+        };
+        let (path, mut values): (Path3, Vec<Vec4>) = match outputs {
             ReadOutputs::Translations(it) => (
                 Path3::Translation,
                 it.map(|v| Vec3::from(v).extend(0.0)).collect(),
@@ -520,18 +689,27 @@ fn read_clip<'a>(
             1
         };
         if times.is_empty() || values.len() != times.len() * per_key {
-            return Err(Error::format(
-                "an animation channel's key times and values do not match",
-            ));
+            return fail("its key times and values do not match");
         }
         if times.iter().any(|t| !t.is_finite()) || times.windows(2).any(|w| w[1] <= w[0]) {
-            return Err(Error::format("animation key times must increase"));
+            return fail("its key times must increase");
         }
-        if values.iter().any(|v| !v.is_finite()) {
-            return Err(Error::format("an animation value is not finite"));
+        if let Some(k) = values.iter().position(|v| !v.is_finite()) {
+            return fail(&format!("value {k} is not finite"));
+        }
+        if path == Path3::Rotation {
+            // Non-unit rotation keys are normalized (the spline's tangents are kept as they
+            // are, its result is normalized when sampled); a zero one has no direction.
+            for k in 0..times.len() {
+                let v = &mut values[per_key * k + per_key / 2];
+                match v.try_normalize() {
+                    Some(unit) => *v = unit,
+                    None => return fail(&format!("rotation key {k} is {v} (zero length)")),
+                }
+            }
         }
         start = start.min(times[0]);
-        end = end.max(*times.last().unwrap());
+        end = end.max(times[times.len() - 1]);
         channels.push(Channel {
             node,
             path,
@@ -545,14 +723,76 @@ fn read_clip<'a>(
         end = 0.0;
     }
     Ok(Clip {
-        name: a
-            .name()
-            .map(str::to_string)
-            .unwrap_or_else(|| format!("animation{}", a.index())),
+        name,
         start,
         end,
         channels,
     })
+}
+
+/// Larger magnitudes than this in a pose's intermediate transforms are refused: sums of a few
+/// products each below it stay far from f32's 3.4e38.
+const INTERMEDIATE_LIMIT: f64 = 1e30;
+
+/// Checks one channel of a clip given to [`Character::from_parts`]: an existing node, keys
+/// that increase, values that match them and are finite, rotation keys non-zero (normalized
+/// here; cubic-spline tangents are kept).
+fn check_channel(ch: &mut Channel, nodes: usize) -> std::result::Result<(), String> {
+    if ch.node >= nodes {
+        return Err(format!("targets node {} of {nodes}", ch.node));
+    }
+    let per_key = if ch.interpolation == Interpolation::CubicSpline {
+        3
+    } else {
+        1
+    };
+    if ch.times.is_empty() || ch.values.len() != ch.times.len() * per_key {
+        return Err("key times and values do not match".into());
+    }
+    if ch.times.iter().any(|t| !t.is_finite()) || ch.times.windows(2).any(|w| w[1] <= w[0]) {
+        return Err("key times must increase".into());
+    }
+    if let Some(k) = ch.values.iter().position(|v| !v.is_finite()) {
+        return Err(format!("value {k} is not finite"));
+    }
+    if ch.path == Path3::Rotation {
+        for k in 0..ch.times.len() {
+            let v = &mut ch.values[per_key * k + per_key / 2];
+            *v = v
+                .try_normalize()
+                .ok_or_else(|| format!("rotation key {k} is zero"))?;
+        }
+    }
+    Ok(())
+}
+
+/// The value of key `k` (the middle element of a cubic spline's triple).
+fn key_value(ch: &Channel, k: usize) -> Vec4 {
+    if ch.interpolation == Interpolation::CubicSpline {
+        ch.values[3 * k + 1]
+    } else {
+        ch.values[k]
+    }
+}
+
+/// A bound on the length of the xyz part of `ch`'s value at any time.
+fn channel_bound(ch: &Channel) -> f64 {
+    let len = |v: Vec4| v.truncate().as_dvec3().length();
+    let keys = (0..ch.times.len())
+        .map(|k| len(key_value(ch, k)))
+        .fold(0.0, f64::max);
+    if ch.interpolation != Interpolation::CubicSpline {
+        return keys;
+    }
+    // Hermite basis: the value weights lie in [0, 1], the tangent weights in [-4/27, 4/27].
+    (0..ch.times.len().saturating_sub(1))
+        .map(|k| {
+            let dt = f64::from(ch.times[k + 1] - ch.times[k]);
+            len(ch.values[3 * k + 1])
+                + len(ch.values[3 * k + 4])
+                + (len(ch.values[3 * k + 2]) + len(ch.values[3 * k + 3])) * dt
+        })
+        .fold(keys, f64::max)
 }
 
 /// A channel's value at `time` (clamped to its keys).

@@ -11,6 +11,7 @@
 //! colour). No application-specific `_VISIBILITY` attribute: the `gltf` crate, a common reader,
 //! rejects such semantics, and `COLOR_0` already holds the exact float.
 
+use super::gltf_check;
 use crate::error::{Error, Result};
 use crate::mesh::{Mesh, MeshStats};
 use crate::scene::{Instance, Scene};
@@ -18,15 +19,10 @@ use glam::{Affine3A, Mat4, Vec2, Vec3};
 use gltf::mesh::Mode;
 use std::path::Path;
 
-/// Deeper node hierarchies than this are taken as a cycle in a malformed file.
-const MAX_NODE_DEPTH: usize = 256;
-
 pub(super) fn read_gltf(bytes: &[u8], base: Option<&Path>, uv_set: usize) -> Result<Scene> {
-    let gltf =
-        gltf::Gltf::from_slice(bytes).map_err(|e| Error::format(format!("malformed glTF: {e}")))?;
-    let buffers = gltf::import_buffers(&gltf.document, base, gltf.blob.clone())
-        .map_err(|e| Error::format(format!("glTF buffers: {e}")))?;
-    let doc = &gltf.document;
+    let loaded = gltf_check::load(bytes, base, gltf_check::Purpose::Scene { uv_set })?;
+    let (doc, buffers) = (&loaded.doc, &loaded.buffers);
+    // The node graph is a forest of strict trees (validated), so each node is walked once.
     let roots: Vec<gltf::Node> = match doc.default_scene().or_else(|| doc.scenes().next()) {
         Some(scene) => scene.nodes().collect(),
         None => {
@@ -42,19 +38,13 @@ pub(super) fn read_gltf(bytes: &[u8], base: Option<&Path>, uv_set: usize) -> Res
     let mut out = Scene::default();
     out.stats.normals_from_file = true;
     let mut skipped_primitives = 0;
-    let mut stack: Vec<(gltf::Node, Mat4, usize)> = roots
-        .into_iter()
-        .rev()
-        .map(|n| (n, Mat4::IDENTITY, 0))
-        .collect();
-    while let Some((node, parent, depth)) = stack.pop() {
-        if depth > MAX_NODE_DEPTH {
-            return Err(Error::format("node hierarchy is too deep (a cycle?)"));
-        }
-        let world = parent * Mat4::from_cols_array_2d(&node.transform().matrix());
+    let mut stack: Vec<(gltf::Node, Mat4)> =
+        roots.into_iter().rev().map(|n| (n, Mat4::IDENTITY)).collect();
+    while let Some((node, parent)) = stack.pop() {
+        let world = parent * gltf_check::local_matrix(&node);
         if !world.is_finite() {
             return Err(Error::format(format!(
-                "node {} has a non-finite transform",
+                "node {} has a non-finite world transform",
                 node.index()
             )));
         }
@@ -68,7 +58,7 @@ pub(super) fn read_gltf(bytes: &[u8], base: Option<&Path>, uv_set: usize) -> Res
                         .unwrap_or_else(|| format!("node{}", node.index())),
                     prim.index()
                 );
-                let Some((m, s)) = read_primitive(&prim, &buffers, uv_set).map_err(|e| {
+                let Some((m, s)) = read_primitive(&prim, buffers, uv_set).map_err(|e| {
                     Error::format(format!(
                         "mesh {} primitive {}: {}",
                         mesh.index(),
@@ -80,18 +70,35 @@ pub(super) fn read_gltf(bytes: &[u8], base: Option<&Path>, uv_set: usize) -> Res
                     skipped_primitives += 1;
                     continue;
                 };
+                let transform = Affine3A::from_mat4(world);
+                // Positions far out (a translation or scale of 1e38) would overflow later, in
+                // the BVH: refuse them here, naming the node.
+                let placed: Vec<Vec3> = m
+                    .positions
+                    .iter()
+                    .map(|&p| transform.transform_point3(p))
+                    .collect();
+                crate::mesh::check_coordinates(&placed).map_err(|e| {
+                    Error::format(format!(
+                        "node {} (mesh {} primitive {}) in world space: {}",
+                        node.index(),
+                        mesh.index(),
+                        prim.index(),
+                        e.message
+                    ))
+                })?;
                 out.stats.merge(&s);
                 out.instances.push(Instance {
                     name,
                     mesh: m,
-                    transform: Affine3A::from_mat4(world),
+                    transform,
                     occluder: true,
                     precomputed: Vec::new(),
                 });
             }
         }
         for child in node.children().collect::<Vec<_>>().into_iter().rev() {
-            stack.push((child, world, depth + 1));
+            stack.push((child, world));
         }
     }
     if out.instances.is_empty() {
@@ -104,11 +111,27 @@ pub(super) fn read_gltf(bytes: &[u8], base: Option<&Path>, uv_set: usize) -> Res
     Ok(out)
 }
 
+/// Reads `accessor`'s data through `read`, which the validation pass guarantees to succeed for
+/// a present accessor; a `None` then would be a silent "absent", so it is an error.
+fn present<T>(
+    accessor: Option<gltf::Accessor>,
+    role: &str,
+    read: impl FnOnce() -> Option<T>,
+) -> Result<Option<T>> {
+    match accessor {
+        None => Ok(None),
+        Some(a) => read().map(Some).ok_or_else(|| {
+            Error::format(format!("accessor {} ({role}) cannot be read", a.index()))
+        }),
+    }
+}
+
 fn read_primitive(
     prim: &gltf::Primitive,
-    buffers: &[gltf::buffer::Data],
+    buffers: &[Vec<u8>],
     uv_set: usize,
 ) -> Result<Option<(Mesh, MeshStats)>> {
+    use gltf::mesh::Semantic;
     let mode = prim.mode();
     if !matches!(
         mode,
@@ -116,17 +139,23 @@ fn read_primitive(
     ) {
         return Ok(None);
     }
-    let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
-    let positions: Vec<Vec3> = reader
-        .read_positions()
-        .ok_or_else(|| Error::format("no POSITION attribute"))?
-        .map(Vec3::from)
-        .collect();
-    let normals: Option<Vec<Vec3>> = reader.read_normals().map(|it| it.map(Vec3::from).collect());
-    let uvs: Option<Vec<Vec2>> = reader
-        .read_tex_coords(uv_set as u32)
-        .map(|it| it.into_f32().map(Vec2::from).collect());
-    let indices: Vec<u32> = match reader.read_indices() {
+    let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d[..]));
+    let positions: Vec<Vec3> = present(prim.get(&Semantic::Positions), "POSITION", || {
+        reader.read_positions()
+    })?
+    .ok_or_else(|| Error::format("no POSITION attribute"))?
+    .map(Vec3::from)
+    .collect();
+    let normals: Option<Vec<Vec3>> =
+        present(prim.get(&Semantic::Normals), "NORMAL", || reader.read_normals())?
+            .map(|it| it.map(Vec3::from).collect());
+    let uvs: Option<Vec<Vec2>> = present(
+        prim.get(&Semantic::TexCoords(uv_set as u32)),
+        "TEXCOORD",
+        || reader.read_tex_coords(uv_set as u32),
+    )?
+    .map(|it| it.into_f32().map(Vec2::from).collect());
+    let indices: Vec<u32> = match present(prim.indices(), "indices", || reader.read_indices())? {
         Some(it) => it.into_u32().collect(),
         None => (0..positions.len() as u32).collect(),
     };
@@ -208,6 +237,7 @@ pub fn write_gltf_rgb(path: &Path, mesh: &Mesh, rgb: &[Vec3]) -> Result<()> {
             "one finite RGB value per vertex is needed",
         ));
     }
+    super::ply::check_finite_geometry(mesh)?;
     let binary = path
         .extension()
         .and_then(|e| e.to_str())
@@ -329,6 +359,12 @@ pub fn write_textured_glb(path: &Path, mesh: &Mesh, occlusion_png: &[u8]) -> Res
         .corner_uvs
         .as_ref()
         .ok_or_else(|| Error::parameter("a textured GLB needs texture coordinates"))?;
+    super::ply::check_finite_geometry(mesh)?;
+    if uvs.iter().flatten().any(|uv| !uv.is_finite()) {
+        return Err(Error::parameter(
+            "refusing to write non-finite texture coordinates",
+        ));
+    }
     let mut index_of: std::collections::HashMap<(u32, [u32; 2]), u32> =
         std::collections::HashMap::new();
     let (mut pos, mut nrm, mut tex, mut indices) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
@@ -430,8 +466,9 @@ pub fn add_occlusion_texture(
     let gltf = gltf::Gltf::from_slice(&bytes)
         .map_err(|e| Error::format(format!("malformed glTF: {e}")).with_path(input))?;
     let base = input.parent();
-    let buffers = gltf::import_buffers(&gltf.document, base, gltf.blob.clone())
-        .map_err(|e| Error::format(format!("glTF buffers: {e}")).with_path(input))?;
+    // Resolved with the readers' checks (regular files, at most byteLength bytes read).
+    let buffers = gltf_check::resolve_buffers(&gltf.document, base, gltf.blob.clone())
+        .map_err(|e| e.with_path(input))?;
     let mut root =
         serde_json::to_value(gltf.document.clone().into_json()).expect("glTF JSON serializes");
     let mut bin: Vec<u8> = Vec::new();
@@ -442,7 +479,7 @@ pub fn add_occlusion_texture(
             bin.push(0);
         }
         buffer_offset.push(bin.len());
-        bin.extend_from_slice(&b.0);
+        bin.extend_from_slice(b);
     }
     let views = root["bufferViews"]
         .as_array_mut()
@@ -465,33 +502,24 @@ pub fn add_occlusion_texture(
             let Some(uri) = img.get("uri").and_then(|u| u.as_str()).map(str::to_string) else {
                 continue;
             };
-            let (data, mime) = if let Some(rest) = uri.strip_prefix("data:") {
-                let (meta, payload) = rest
-                    .split_once(',')
-                    .ok_or_else(|| Error::format("malformed data URI").with_path(input))?;
-                use base64::Engine;
-                let data = base64::engine::general_purpose::STANDARD
-                    .decode(payload)
-                    .map_err(|_| Error::format("image data URI is not base64").with_path(input))?;
-                (
-                    data,
-                    meta.split(';').next().unwrap_or("image/png").to_string(),
-                )
-            } else {
-                // glTF URIs are percent-encoded (spaces and the like).
-                let decoded = urlencoding::decode(&uri)
-                    .map(|c| c.into_owned())
-                    .unwrap_or_else(|_| uri.clone());
-                let file = base.unwrap_or(Path::new(".")).join(&decoded);
-                let data = std::fs::read(&file).map_err(|e| Error::io(&file, &e))?;
-                let mime = if decoded.to_ascii_lowercase().ends_with(".jpg")
-                    || decoded.to_ascii_lowercase().ends_with(".jpeg")
-                {
-                    "image/jpeg"
-                } else {
-                    "image/png"
-                };
-                (data, mime.to_string())
+            // Files must be regular files (not a device or a FIFO), as for buffers.
+            let data = gltf_check::read_uri(&uri, base.or(Some(Path::new("."))), None)
+                .map_err(|m| Error::format(format!("image: {m}")).with_path(input))?;
+            let mime = match uri.strip_prefix("data:") {
+                Some(rest) => rest
+                    .split([';', ','])
+                    .next()
+                    .filter(|m| !m.is_empty())
+                    .unwrap_or("image/png")
+                    .to_string(),
+                None => {
+                    let lower = uri.to_ascii_lowercase();
+                    if lower.ends_with(".jpg") || lower.ends_with(".jpeg") {
+                        "image/jpeg".to_string()
+                    } else {
+                        "image/png".to_string()
+                    }
+                }
             };
             let (off, len) = push_aligned(&mut bin, &data);
             views.push(serde_json::json!({"buffer": 0, "byteOffset": off, "byteLength": len}));
@@ -603,10 +631,14 @@ fn pack_ao_into_orm(
         .as_u64()
         .ok_or_else(|| Error::format(format!("image {source} has no data")))?
         as usize;
-    let off = views[view]["byteOffset"].as_u64().unwrap_or(0) as usize;
-    let len = views[view]["byteLength"].as_u64().unwrap_or(0) as usize;
-    let bytes = bin
-        .get(off..off + len)
+    let entry = views
+        .get(view)
+        .ok_or_else(|| Error::format(format!("image {source} names a missing buffer view")))?;
+    let off = entry["byteOffset"].as_u64().unwrap_or(0) as usize;
+    let len = entry["byteLength"].as_u64().unwrap_or(0) as usize;
+    let bytes = off
+        .checked_add(len)
+        .and_then(|end| bin.get(off..end))
         .ok_or_else(|| Error::format(format!("image {source} lies outside its buffer")))?;
     let mut img = image::load_from_memory(bytes)
         .map_err(|e| Error::format(format!("ORM image {source}: {e}")))?

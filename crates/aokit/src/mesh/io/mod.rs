@@ -4,6 +4,7 @@
 //! line naming the file. Every writer goes through [`write_atomic`], so a failed write leaves no
 //! partial file behind.
 
+pub(crate) mod gltf_check;
 mod gltf_io;
 mod obj;
 mod ply;

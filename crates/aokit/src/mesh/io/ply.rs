@@ -102,6 +102,7 @@ pub fn write_ply_as(
     quantity: Quantity,
 ) -> Result<()> {
     super::check_values(values, mesh.vertex_count())?;
+    check_finite_geometry(mesh)?;
     let header = format!(
         "ply\nformat binary_little_endian 1.0\ncomment aokit {} ambient occlusion: {}\n\
          element vertex {}\nproperty float x\nproperty float y\nproperty float z\n\
@@ -133,6 +134,26 @@ pub fn write_ply_as(
     })
 }
 
+/// Refuses to write a mesh with a non-finite position or normal (a PLY reader would read `inf`
+/// back; a glTF writer would put `null` into the accessor's bounds): one line naming the vertex.
+pub(super) fn check_finite_geometry(mesh: &Mesh) -> Result<()> {
+    if let Some(i) = mesh.positions.iter().position(|p| !p.is_finite()) {
+        let p = mesh.positions[i];
+        return Err(Error::parameter(format!(
+            "refusing to write vertex {i}: its position ({}, {}, {}) is not finite",
+            p.x, p.y, p.z
+        )));
+    }
+    if let Some(i) = mesh.normals.iter().position(|n| !n.is_finite()) {
+        let n = mesh.normals[i];
+        return Err(Error::parameter(format!(
+            "refusing to write vertex {i}: its normal ({}, {}, {}) is not finite",
+            n.x, n.y, n.z
+        )));
+    }
+    Ok(())
+}
+
 /// Maps [0, 1] to 0–255 with rounding.
 pub(crate) fn unit_to_u8(v: f32) -> u8 {
     (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8
@@ -146,6 +167,7 @@ pub fn write_ply_rgb(path: &std::path::Path, mesh: &Mesh, rgb: &[Vec3]) -> Resul
             "one finite RGB value per vertex is needed",
         ));
     }
+    check_finite_geometry(mesh)?;
     let header = format!(
         "ply\nformat binary_little_endian 1.0\ncomment aokit {} per-vertex radiance, linear RGB\n\
          element vertex {}\nproperty float x\nproperty float y\nproperty float z\n\

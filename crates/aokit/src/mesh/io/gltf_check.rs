@@ -1,0 +1,601 @@
+//! One validation pass over a glTF document before either glTF reader (plain scenes in
+//! `gltf_io`, skinned characters in `animated::skin`) reads anything from it.
+//!
+//! The `gltf` crate (1.4) checks that indices name existing objects, enum values, and byteStride
+//! within 4..=252, but not what its `Reader` relies on: an accessor outside its buffer view reads
+//! as "absent" (`None`), a byteStride below the element size or an accessor type other than the
+//! one a role expects panics (`unreachable!`, a slice assertion), a sparse accessor's `count`
+//! sizes an allocation, animation channel targets are not checked at all (their node and path
+//! are unwrapped), and `import_buffers` reads whatever a URI names to its end. So here:
+//!
+//! - buffers are resolved here, not by `gltf::import_buffers`: data URIs are decoded, external
+//!   files must be regular files at least `byteLength` long and at most `byteLength` bytes are
+//!   read;
+//! - every accessor a reader uses has the type its role needs and lies within its buffer view,
+//!   every such view within its buffer; sparse parts likewise, with strictly increasing indices
+//!   below the accessor count;
+//! - nodes form strict trees (one parent at most, a scene root is nobody's child, no cycles),
+//!   at most [`MAX_NODE_DEPTH`] deep, so that walking them is linear in their number;
+//! - node transforms are finite and rotations non-zero (non-unit rotations are normalized by
+//!   [`local_matrix`] and [`unit_rotation`]);
+//! - for characters, every animation channel targets an existing node through a path aokit
+//!   reads (translation, rotation, scale; morph-target weights are skipped, see `skin`).
+
+use crate::error::{Error, Result};
+use glam::{Mat4, Quat, Vec3, Vec4};
+use gltf::accessor::{DataType, Dimensions};
+use gltf::mesh::{Mode, Semantic};
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+/// Deeper node hierarchies than this are refused: no real asset nests so deep, and the limit
+/// bounds the work of composing transforms.
+pub(crate) const MAX_NODE_DEPTH: usize = 256;
+
+/// What the caller is going to read, so that only those accessors are checked.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Purpose {
+    /// Plain meshes: positions, normals, indices and the texture-coordinate set `uv_set`.
+    Scene { uv_set: usize },
+    /// A skinned character: positions, normals, indices, `JOINTS_0`, `WEIGHTS_0`, inverse bind
+    /// matrices and animations.
+    Character,
+}
+
+/// A parsed, validated document and its buffers' bytes.
+pub(crate) struct Loaded {
+    pub doc: gltf::Document,
+    pub buffers: Vec<Vec<u8>>,
+}
+
+/// Parses `bytes` (`.gltf` JSON or `.glb`), resolves the buffers (external ones against
+/// `base`) and validates what `purpose` reads.
+pub(crate) fn load(bytes: &[u8], base: Option<&Path>, purpose: Purpose) -> Result<Loaded> {
+    let gltf::Gltf { document, blob } =
+        gltf::Gltf::from_slice(bytes).map_err(|e| Error::format(format!("malformed glTF: {e}")))?;
+    let buffers = resolve_buffers(&document, base, blob)?;
+    validate(&document, &buffers, purpose)?;
+    Ok(Loaded {
+        doc: document,
+        buffers,
+    })
+}
+
+/// The bytes of every buffer: the GLB chunk, a data URI, or a file beside the asset.
+pub(crate) fn resolve_buffers(
+    doc: &gltf::Document,
+    base: Option<&Path>,
+    mut blob: Option<Vec<u8>>,
+) -> Result<Vec<Vec<u8>>> {
+    doc.buffers()
+        .map(|b| {
+            let (i, want) = (b.index(), b.length());
+            let data = match b.source() {
+                gltf::buffer::Source::Bin => blob.take().ok_or_else(|| {
+                    Error::format(format!(
+                        "buffer {i} refers to the GLB binary chunk, which is missing"
+                    ))
+                })?,
+                gltf::buffer::Source::Uri(uri) => read_uri(uri, base, Some(want))
+                    .map_err(|m| Error::format(format!("buffer {i}: {m}")))?,
+            };
+            if data.len() < want {
+                return Err(Error::format(format!(
+                    "buffer {i} holds {} bytes, fewer than its byteLength {want}",
+                    data.len()
+                )));
+            }
+            Ok(data)
+        })
+        .collect()
+}
+
+/// The bytes a glTF URI names: a base64 data URI, or a file (relative to `base`,
+/// percent-decoded; `file:` URIs too). Files must be regular files (not `/dev/zero`, a FIFO or
+/// a directory); with `length`, the file must hold at least that many bytes and no more are
+/// read. The error is a message without the file name of the asset (the caller adds it).
+pub(crate) fn read_uri(
+    uri: &str,
+    base: Option<&Path>,
+    length: Option<usize>,
+) -> std::result::Result<Vec<u8>, String> {
+    if let Some(rest) = uri.strip_prefix("data:") {
+        let (meta, payload) = rest
+            .split_once(',')
+            .ok_or_else(|| "malformed data URI (no ',')".to_string())?;
+        if !meta.ends_with(";base64") {
+            return Err("data URI is not base64".into());
+        }
+        use base64::Engine;
+        return base64::engine::general_purpose::STANDARD
+            .decode(payload)
+            .map_err(|e| format!("data URI: {e}"));
+    }
+    let encoded = if let Some(rest) = uri.strip_prefix("file://") {
+        rest
+    } else if let Some(rest) = uri.strip_prefix("file:") {
+        rest
+    } else if uri.contains(':') {
+        return Err(format!("unsupported URI scheme in '{uri}'"));
+    } else {
+        uri
+    };
+    // glTF URIs are percent-encoded (spaces and the like).
+    let decoded =
+        urlencoding::decode(encoded).map_err(|_| format!("URI '{uri}' is not valid UTF-8"))?;
+    let Some(base) = base else {
+        return Err(format!(
+            "refers to the file '{decoded}', but the asset was read from memory"
+        ));
+    };
+    let path: PathBuf = base.join(&*decoded);
+    let shown = path.display();
+    let meta = std::fs::metadata(&path)
+        .map_err(|e| format!("{shown}: {}", Error::io(&path, &e).message))?;
+    if !meta.is_file() {
+        return Err(format!("{shown} is not a regular file"));
+    }
+    let available = usize::try_from(meta.len()).unwrap_or(usize::MAX);
+    let want = match length {
+        Some(n) if available < n => {
+            return Err(format!(
+                "{shown} has {available} bytes, fewer than the byteLength {n}"
+            ))
+        }
+        Some(n) => n,
+        None => available,
+    };
+    let file = std::fs::File::open(&path)
+        .map_err(|e| format!("{shown}: {}", Error::io(&path, &e).message))?;
+    // The file is regular and at least `want` bytes long, so the allocation is backed.
+    let mut data = Vec::with_capacity(want);
+    file.take(want as u64)
+        .read_to_end(&mut data)
+        .map_err(|e| format!("{shown}: {}", Error::io(&path, &e).message))?;
+    if data.len() < want {
+        return Err(format!("{shown} ended after {} bytes", data.len()));
+    }
+    Ok(data)
+}
+
+/// Checks what `purpose` will read from `doc` (see the module header).
+pub(crate) fn validate(doc: &gltf::Document, buffers: &[Vec<u8>], purpose: Purpose) -> Result<()> {
+    let check = Checker {
+        buffers,
+        // Sparse accessors without a buffer view are all zeros but for their sparse values, so
+        // their count is backed by no bytes at all. A real file gives such an accessor the
+        // count of its siblings (a morph target's vertex count), which dense accessors back
+        // with at least one byte per element; so no more elements than the file's buffers
+        // hold bytes is what a file can reasonably describe, and it bounds the allocation to
+        // a small multiple of the file's size.
+        sparse_only_limit: buffers.iter().map(Vec::len).sum(),
+    };
+    check_nodes(doc)?;
+    for mesh in doc.meshes() {
+        for prim in mesh.primitives() {
+            if !matches!(
+                prim.mode(),
+                Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan
+            ) {
+                continue;
+            }
+            let role = |what: &str| {
+                format!(
+                    "{what} of mesh {} primitive {}",
+                    mesh.index(),
+                    prim.index()
+                )
+            };
+            for (semantic, accessor) in prim.attributes() {
+                let expected = match (&semantic, purpose) {
+                    (Semantic::Positions | Semantic::Normals, _) => FLOAT_VEC3,
+                    (Semantic::TexCoords(n), Purpose::Scene { uv_set }) if *n as usize == uv_set => {
+                        TEXCOORD
+                    }
+                    (Semantic::Joints(0), Purpose::Character) => JOINTS,
+                    (Semantic::Weights(0), Purpose::Character) => WEIGHTS,
+                    _ => continue,
+                };
+                check.accessor(&accessor, &role(&semantic.to_string()), expected)?;
+            }
+            if let Some(accessor) = prim.indices() {
+                check.accessor(&accessor, &role("indices"), INDICES)?;
+            }
+        }
+    }
+    if purpose == Purpose::Character {
+        for skin in doc.skins() {
+            if let Some(accessor) = skin.inverse_bind_matrices() {
+                let role = format!("inverse bind matrices of skin {}", skin.index());
+                check.accessor(&accessor, &role, FLOAT_MAT4)?;
+            }
+        }
+        check_animations(doc, &check)?;
+    }
+    Ok(())
+}
+
+/// What an accessor of a role may be: the (component type, type) pairs and how to say so.
+struct Expected {
+    types: &'static [(DataType, Dimensions)],
+    text: &'static str,
+}
+
+const FLOAT_VEC3: Expected = Expected {
+    types: &[(DataType::F32, Dimensions::Vec3)],
+    text: "float VEC3",
+};
+const FLOAT_MAT4: Expected = Expected {
+    types: &[(DataType::F32, Dimensions::Mat4)],
+    text: "float MAT4",
+};
+const FLOAT_SCALAR: Expected = Expected {
+    types: &[(DataType::F32, Dimensions::Scalar)],
+    text: "float SCALAR",
+};
+const TEXCOORD: Expected = Expected {
+    types: &[
+        (DataType::F32, Dimensions::Vec2),
+        (DataType::U8, Dimensions::Vec2),
+        (DataType::U16, Dimensions::Vec2),
+    ],
+    text: "float, unsigned byte or unsigned short VEC2",
+};
+const JOINTS: Expected = Expected {
+    types: &[
+        (DataType::U8, Dimensions::Vec4),
+        (DataType::U16, Dimensions::Vec4),
+    ],
+    text: "unsigned byte or unsigned short VEC4",
+};
+const WEIGHTS: Expected = Expected {
+    types: &[
+        (DataType::F32, Dimensions::Vec4),
+        (DataType::U8, Dimensions::Vec4),
+        (DataType::U16, Dimensions::Vec4),
+    ],
+    text: "float, unsigned byte or unsigned short VEC4",
+};
+const INDICES: Expected = Expected {
+    types: &[
+        (DataType::U8, Dimensions::Scalar),
+        (DataType::U16, Dimensions::Scalar),
+        (DataType::U32, Dimensions::Scalar),
+    ],
+    text: "unsigned byte, short or int SCALAR",
+};
+const ROTATIONS: Expected = Expected {
+    types: &[
+        (DataType::F32, Dimensions::Vec4),
+        (DataType::I8, Dimensions::Vec4),
+        (DataType::U8, Dimensions::Vec4),
+        (DataType::I16, Dimensions::Vec4),
+        (DataType::U16, Dimensions::Vec4),
+    ],
+    text: "float or normalized integer VEC4",
+};
+
+struct Checker<'b> {
+    buffers: &'b [Vec<u8>],
+    sparse_only_limit: usize,
+}
+
+impl Checker<'_> {
+    fn accessor(&self, a: &gltf::Accessor, role: &str, expected: Expected) -> Result<()> {
+        let what = format!("accessor {} ({role})", a.index());
+        let fail = |m: String| Err(Error::format(format!("{what}: {m}")));
+        let (data_type, dimensions) = (a.data_type(), a.dimensions());
+        if !expected.types.contains(&(data_type, dimensions)) {
+            return fail(format!(
+                "{} {} is not {}",
+                type_name(data_type),
+                dimensions_name(dimensions),
+                expected.text
+            ));
+        }
+        let (count, elem) = (a.count(), a.size());
+        if count == 0 {
+            return fail("count is 0".into());
+        }
+        match a.view() {
+            Some(view) => {
+                self.range(&what, "byteOffset", a.offset(), count, elem, &view)?;
+            }
+            None if count > self.sparse_only_limit => {
+                return fail(format!(
+                    "count {count} without a buffer view is more than the {} bytes of the \
+                     file's buffers can describe",
+                    self.sparse_only_limit
+                ))
+            }
+            None => {}
+        }
+        if let Some(sparse) = a.sparse() {
+            let n = sparse.count();
+            if n == 0 || n > count {
+                return fail(format!(
+                    "sparse count {n} is not between 1 and the accessor count {count}"
+                ));
+            }
+            let indices = sparse.indices();
+            let index_size = match indices.index_type() {
+                gltf::accessor::sparse::IndexType::U8 => 1,
+                gltf::accessor::sparse::IndexType::U16 => 2,
+                gltf::accessor::sparse::IndexType::U32 => 4,
+            };
+            let view = indices.view();
+            let (start, stride) =
+                self.range(&what, "sparse indices byteOffset", indices.offset(), n, index_size, &view)?;
+            // The crate's sparse iterator only looks at the next index: indices out of order or
+            // out of range would silently drop values.
+            let bytes = &self.buffers[view.buffer().index()];
+            let mut previous: Option<u32> = None;
+            for k in 0..n {
+                let at = start + k * stride;
+                let index = match (index_size, bytes.get(at..at + index_size)) {
+                    (1, Some(b)) => u32::from(b[0]),
+                    (2, Some(b)) => u32::from(u16::from_le_bytes([b[0], b[1]])),
+                    (_, Some(b)) => u32::from_le_bytes([b[0], b[1], b[2], b[3]]),
+                    (_, None) => return fail(format!("sparse index {k} lies past its buffer")),
+                };
+                if index as usize >= count || previous.is_some_and(|p| index <= p) {
+                    return fail(format!(
+                        "sparse index {k} ({index}) is not increasing or not below the count {count}"
+                    ));
+                }
+                previous = Some(index);
+            }
+            let values = sparse.values();
+            self.range(&what, "sparse values byteOffset", values.offset(), n, elem, &values.view())?;
+        }
+        Ok(())
+    }
+
+    /// Checks that `count` elements of `elem` bytes from `offset` in `view` (at the view's
+    /// stride) lie within the view, and the view within its buffer; returns the absolute
+    /// start in the buffer and the stride.
+    fn range(
+        &self,
+        what: &str,
+        offset_name: &str,
+        offset: usize,
+        count: usize,
+        elem: usize,
+        view: &gltf::buffer::View,
+    ) -> Result<(usize, usize)> {
+        let v = view.index();
+        let stride = view.stride().unwrap_or(elem);
+        if stride < elem {
+            return Err(Error::format(format!(
+                "{what}: byteStride {stride} of buffer view {v} is less than the element size \
+                 {elem}"
+            )));
+        }
+        let buffer = view.buffer();
+        let buffer_len = buffer
+            .length()
+            .min(self.buffers.get(buffer.index()).map_or(0, Vec::len));
+        let view_end = view.offset().checked_add(view.length());
+        if view_end.is_none_or(|end| end > buffer_len) {
+            return Err(Error::format(format!(
+                "{what}: buffer view {v} (byteOffset {} + byteLength {}) lies past buffer {} \
+                 ({buffer_len} bytes)",
+                view.offset(),
+                view.length(),
+                buffer.index()
+            )));
+        }
+        let end = (count - 1)
+            .checked_mul(stride)
+            .and_then(|x| x.checked_add(elem))
+            .and_then(|x| x.checked_add(offset));
+        if end.is_none_or(|end| end > view.length()) {
+            let span = if stride == elem {
+                format!("{count} × {elem} bytes")
+            } else {
+                format!("{} × {stride} + {elem} bytes", count - 1)
+            };
+            return Err(Error::format(format!(
+                "{what}: {offset_name} {offset} + {span} lies past buffer view {v} ({} bytes)",
+                view.length()
+            )));
+        }
+        Ok((view.offset() + offset, stride))
+    }
+}
+
+fn type_name(t: DataType) -> &'static str {
+    match t {
+        DataType::I8 => "byte",
+        DataType::U8 => "unsigned byte",
+        DataType::I16 => "short",
+        DataType::U16 => "unsigned short",
+        DataType::U32 => "unsigned int",
+        DataType::F32 => "float",
+    }
+}
+
+fn dimensions_name(d: Dimensions) -> &'static str {
+    match d {
+        Dimensions::Scalar => "SCALAR",
+        Dimensions::Vec2 => "VEC2",
+        Dimensions::Vec3 => "VEC3",
+        Dimensions::Vec4 => "VEC4",
+        Dimensions::Mat2 => "MAT2",
+        Dimensions::Mat3 => "MAT3",
+        Dimensions::Mat4 => "MAT4",
+    }
+}
+
+/// Strict trees (the glTF specification's rule), not too deep, with finite transforms.
+fn check_nodes(doc: &gltf::Document) -> Result<()> {
+    let n = doc.nodes().len();
+    let mut parent: Vec<Option<usize>> = vec![None; n];
+    for node in doc.nodes() {
+        for child in node.children() {
+            let c = child.index();
+            if let Some(p) = parent[c] {
+                return Err(Error::format(format!(
+                    "node {c} is reached twice (a child of node {p} and of node {}): glTF nodes \
+                     must form trees",
+                    node.index()
+                )));
+            }
+            parent[c] = Some(node.index());
+        }
+    }
+    for scene in doc.scenes() {
+        let mut listed = vec![false; n];
+        for root in scene.nodes() {
+            let r = root.index();
+            if let Some(p) = parent[r] {
+                return Err(Error::format(format!(
+                    "node {r} is a root of scene {} and also a child of node {p}",
+                    scene.index()
+                )));
+            }
+            if std::mem::replace(&mut listed[r], true) {
+                return Err(Error::format(format!(
+                    "node {r} is listed twice in scene {}",
+                    scene.index()
+                )));
+            }
+        }
+    }
+    // Depths along the (single) parent links; a chain that meets itself is a cycle.
+    const UNSEEN: usize = usize::MAX;
+    const ON_CHAIN: usize = usize::MAX - 1;
+    let mut depth = vec![UNSEEN; n];
+    let mut chain = Vec::new();
+    for start in 0..n {
+        chain.clear();
+        let mut k = start;
+        let top = loop {
+            match depth[k] {
+                UNSEEN => {}
+                ON_CHAIN => {
+                    return Err(Error::format(format!(
+                        "node {k} is its own ancestor (the node hierarchy has a cycle)"
+                    )))
+                }
+                d => break d + 1,
+            }
+            depth[k] = ON_CHAIN;
+            chain.push(k);
+            match parent[k] {
+                Some(p) => k = p,
+                None => break 0,
+            }
+        };
+        for (i, &c) in chain.iter().rev().enumerate() {
+            depth[c] = top + i;
+            if depth[c] > MAX_NODE_DEPTH {
+                return Err(Error::format(format!(
+                    "node {c} is {} levels deep, more than {MAX_NODE_DEPTH}",
+                    depth[c]
+                )));
+            }
+        }
+    }
+    for node in doc.nodes() {
+        let i = node.index();
+        match node.transform() {
+            gltf::scene::Transform::Matrix { matrix } => {
+                if !matrix.iter().flatten().all(|x| x.is_finite()) {
+                    return Err(Error::format(format!("node {i}: matrix is not finite")));
+                }
+            }
+            gltf::scene::Transform::Decomposed {
+                translation,
+                rotation,
+                scale,
+            } => {
+                if !Vec3::from(translation).is_finite() {
+                    return Err(Error::format(format!("node {i}: translation is not finite")));
+                }
+                if !Vec3::from(scale).is_finite() {
+                    return Err(Error::format(format!("node {i}: scale is not finite")));
+                }
+                if unit_rotation(rotation).is_none() {
+                    return Err(Error::format(format!(
+                        "node {i}: rotation {rotation:?} is zero or not finite"
+                    )));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The unit quaternion of `xyzw`, or `None` for a zero-length or non-finite one.
+pub(crate) fn unit_rotation(xyzw: [f32; 4]) -> Option<Quat> {
+    Vec4::from_array(xyzw).try_normalize().map(Quat::from_vec4)
+}
+
+/// A node's local transform; TRS rotations normalized (validated non-zero by [`validate`]).
+pub(crate) fn local_matrix(node: &gltf::Node) -> Mat4 {
+    match node.transform() {
+        gltf::scene::Transform::Matrix { matrix } => Mat4::from_cols_array_2d(&matrix),
+        gltf::scene::Transform::Decomposed {
+            translation,
+            rotation,
+            scale,
+        } => Mat4::from_scale_rotation_translation(
+            Vec3::from(scale),
+            unit_rotation(rotation).unwrap_or(Quat::IDENTITY),
+            Vec3::from(translation),
+        ),
+    }
+}
+
+/// Animation channels: an existing node, a known path, and key times and values of the types
+/// the crate's reader expects, within their buffers.
+fn check_animations(doc: &gltf::Document, check: &Checker) -> Result<()> {
+    let json = doc.as_json();
+    let node_count = json.nodes.len();
+    for (a, anim) in json.animations.iter().enumerate() {
+        for (c, ch) in anim.channels.iter().enumerate() {
+            let what = format!("animation {a} channel {c}");
+            let node = ch.target.node.value();
+            if node >= node_count {
+                return Err(Error::format(format!(
+                    "{what} targets node {node}, but there are {node_count} nodes"
+                )));
+            }
+            use gltf::json::animation::Property;
+            let output = match ch.target.path {
+                gltf::json::validation::Checked::Valid(Property::Translation)
+                | gltf::json::validation::Checked::Valid(Property::Scale) => FLOAT_VEC3,
+                gltf::json::validation::Checked::Valid(Property::Rotation) => ROTATIONS,
+                // Morph-target weights do not move a skinned character: skipped unread.
+                gltf::json::validation::Checked::Valid(Property::MorphTargetWeights) => continue,
+                gltf::json::validation::Checked::Invalid => {
+                    return Err(Error::format(format!(
+                        "{what} animates a path other than translation, rotation, scale or \
+                         weights (an extension's?), which aokit cannot follow"
+                    )))
+                }
+            };
+            let sampler = anim
+                .samplers
+                .get(ch.sampler.value())
+                .ok_or_else(|| Error::format(format!("{what} names a missing sampler")))?;
+            let accessor = |index: gltf::json::Index<gltf::json::Accessor>| {
+                doc.accessors().nth(index.value()).ok_or_else(|| {
+                    Error::format(format!("{what} names a missing accessor"))
+                })
+            };
+            check.accessor(
+                &accessor(sampler.input)?,
+                &format!("key times of {what}"),
+                FLOAT_SCALAR,
+            )?;
+            check.accessor(
+                &accessor(sampler.output)?,
+                &format!("key values of {what}"),
+                output,
+            )?;
+        }
+    }
+    Ok(())
+}
