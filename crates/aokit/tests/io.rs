@@ -202,3 +202,39 @@ fn gltf_with_an_external_bin() {
         "{e}"
     );
 }
+
+/// No writer puts a non-finite position or normal into a file (a GLB got `max: [null, ...]`).
+#[test]
+fn writers_refuse_non_finite_geometry() {
+    use aokit::mesh::io::{write_gltf_rgb, write_ply_rgb, write_textured_glb};
+    let dir = tempfile::tempdir().unwrap();
+    let good = uv_sphere(Vec3::ZERO, 1.0, 4, 8);
+    let n = good.vertex_count();
+    let mut bad_position = good.clone();
+    bad_position.positions[3].y = f32::INFINITY;
+    let mut bad_normal = good.clone();
+    bad_normal.normals[5].x = f32::NAN;
+    for (m, needle) in [
+        (&bad_position, "vertex 3: its position (0, inf"),
+        (&bad_normal, "vertex 5: its normal (NaN"),
+    ] {
+        let mut textured = m.clone();
+        textured.corner_uvs = Some(vec![[glam::Vec2::ZERO; 3]; m.triangles.len()]);
+        let results = [
+            write_ply(&dir.path().join("x.ply"), m, &vec![0.5; n]),
+            write_ply_rgb(&dir.path().join("x.ply"), m, &vec![Vec3::ONE; n]),
+            write_gltf(&dir.path().join("x.glb"), m, &vec![0.5; n]),
+            write_gltf(&dir.path().join("x.gltf"), m, &vec![0.5; n]),
+            write_gltf_rgb(&dir.path().join("x.glb"), m, &vec![Vec3::ONE; n]),
+            write_textured_glb(&dir.path().join("t.glb"), &textured, b"png"),
+        ];
+        for (k, r) in results.into_iter().enumerate() {
+            let e = r.unwrap_err().to_string();
+            assert!(
+                e.contains(needle) && e.contains("not finite"),
+                "writer {k}: {e}"
+            );
+        }
+    }
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+}

@@ -8,7 +8,14 @@
 //! `LINEAR` (rotations by normalized spherical interpolation), `STEP` or `CUBICSPLINE`
 //! interpolation (Hermite with tangents scaled by the key interval, rotations normalized after),
 //! clamped to the clip's first and last key outside it. Morph-target weights are ignored: they do
-//! not move a skinned character's shadows.
+//! not move a skinned character's shadows. Channels of any other path (an extension's) are
+//! refused, since they might move a joint in a way aokit would not follow.
+//!
+//! The file is validated first (`mesh::io::gltf_check`: accessors, buffers, node trees,
+//! transforms, animation targets). Rotations, rest or keyed, that are not unit length are
+//! normalized; zero or non-finite ones are refused. At load, [`Character::from_parts`] also
+//! proves that no clip can pose a vertex beyond [`crate::mesh::MAX_COORDINATE`], so that
+//! posing needs no per-frame check.
 //!
 //! Skinning is glTF's: a vertex's position is `Σ wᵢ · (G(jointᵢ) · IBMᵢ) · p`, with G the joint
 //! node's global transform; the transform of the node holding the mesh is ignored (the
@@ -228,7 +235,9 @@ impl Character {
                     (Some(it), _) => it.into_u32().collect(),
                     (None, None) => (0..p.len() as u32).collect(),
                     (None, Some(_)) => {
-                        return Err(Error::format("a skinned primitive's indices cannot be read"))
+                        return Err(Error::format(
+                            "a skinned primitive's indices cannot be read",
+                        ))
                     }
                 };
                 if !idx.len().is_multiple_of(3) {
@@ -408,7 +417,7 @@ impl Character {
             linear[k] = pl * scale[k];
             offset[k] = po + pl * translation[k];
             let worst = scale[k].max(translation[k]).max(linear[k]).max(offset[k]);
-            if !(worst <= INTERMEDIATE_LIMIT) {
+            if worst.is_nan() || worst > INTERMEDIATE_LIMIT {
                 return Err(Error::format(format!(
                     "node {k}: its transform could reach {worst:e} in the rest pose or a clip, \
                      beyond what can be composed in f32"
@@ -444,7 +453,9 @@ impl Character {
                 }
                 let c = columns[j as usize];
                 let bound = p.x * c[0] + p.y * c[1] + p.z * c[2] + c[3];
-                if !(bound <= limit && c.iter().all(|&x| x <= INTERMEDIATE_LIMIT)) {
+                // NaN compares false: refused too.
+                let within = bound <= limit && c.iter().all(|&x| x <= INTERMEDIATE_LIMIT);
+                if !within {
                     return Err(Error::format(format!(
                         "vertex {v}: posed by joint {j} (node {}), it could reach {bound:e}, \
                          beyond ±1e9 scene units (its inverse bind matrix, the rest pose or a \
@@ -880,6 +891,106 @@ mod tests {
             vec![v(0.5), v(0.0), v(0.5), v(0.5), v(1.0), v(0.5)],
         );
         assert!((sample(&line, 0.5).x - 0.25).abs() < 1e-6);
+    }
+
+    /// A one-joint triangle with `clip`.
+    fn triangle(clip: Clip) -> Result<Character> {
+        let (rest, _) = Mesh::from_parts(
+            vec![Vec3::ZERO, Vec3::X, Vec3::Y],
+            vec![[0, 1, 2]],
+            None,
+            None,
+        )
+        .unwrap();
+        let identity = Trs {
+            translation: Vec3::ZERO,
+            rotation: Quat::IDENTITY,
+            scale: Vec3::ONE,
+        };
+        Character::from_parts(
+            rest,
+            vec![[0; 4]; 3],
+            vec![[1.0, 0.0, 0.0, 0.0]; 3],
+            vec![None],
+            vec![identity],
+            vec![0],
+            vec![Mat4::IDENTITY],
+            vec![clip],
+        )
+    }
+
+    fn clip(channel: Channel) -> Clip {
+        Clip {
+            name: "c".into(),
+            start: 0.0,
+            end: 1.0,
+            channels: vec![channel],
+        }
+    }
+
+    /// A cubic spline from q to −q with zero tangents passes through zero halfway: the pose
+    /// stays finite (it was NaN).
+    #[test]
+    fn a_cubic_rotation_through_zero_stays_finite() {
+        let q = Vec4::new(0.0, 0.0, 0.0, 1.0);
+        let c = triangle(clip(Channel {
+            path: Path3::Rotation,
+            ..channel(
+                Interpolation::CubicSpline,
+                vec![0.0, 1.0],
+                vec![Vec4::ZERO, q, Vec4::ZERO, Vec4::ZERO, -q, Vec4::ZERO],
+            )
+        }))
+        .unwrap();
+        let locals = c.locals_at(0, 0.5);
+        assert!(locals[0].rotation.is_finite(), "{}", locals[0].rotation);
+        assert!(c.pose(&locals).positions.iter().all(|p| p.is_finite()));
+        assert!(c.locals_at(0, f32::NAN)[0].rotation.is_finite());
+    }
+
+    /// Posing is proven bounded at load: keys that would carry vertices beyond ±1e9 (or
+    /// overflow f32 on the way) are refused, zero rotation keys too.
+    #[test]
+    fn clips_that_could_pose_out_of_range_are_refused() {
+        let v = |x: f32| Vec4::new(x, 0.0, 0.0, 0.0);
+        let far = triangle(clip(channel(
+            Interpolation::Linear,
+            vec![0.0, 1.0],
+            vec![v(0.0), v(2e9)],
+        )));
+        let e = far.unwrap_err().message;
+        assert!(
+            e.contains("joint 0 (node 0)") && e.contains("beyond ±1e9"),
+            "{e}"
+        );
+        // A cubic spline whose tangents overshoot, though its keys are small.
+        let overshoot = triangle(clip(channel(
+            Interpolation::CubicSpline,
+            vec![0.0, 1.0],
+            vec![v(0.0), v(0.0), v(1e12), v(0.0), v(0.0), v(0.0)],
+        )));
+        assert!(overshoot.unwrap_err().message.contains("beyond ±1e9"));
+        let huge_scale = triangle(clip(Channel {
+            path: Path3::Scale,
+            ..channel(Interpolation::Step, vec![0.0], vec![Vec4::splat(1e35)])
+        }));
+        assert!(huge_scale.unwrap_err().message.contains("node 0"));
+        let zero = triangle(clip(Channel {
+            path: Path3::Rotation,
+            ..channel(Interpolation::Linear, vec![0.0], vec![Vec4::ZERO])
+        }));
+        let e = zero.unwrap_err().message;
+        assert!(
+            e.contains("clip 'c' channel 0: rotation key 0 is zero"),
+            "{e}"
+        );
+        // Ordinary keys pass.
+        assert!(triangle(clip(channel(
+            Interpolation::Linear,
+            vec![0.0, 1.0],
+            vec![v(0.0), v(5.0)]
+        )))
+        .is_ok());
     }
 
     #[test]

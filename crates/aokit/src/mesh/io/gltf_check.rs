@@ -179,17 +179,14 @@ pub(crate) fn validate(doc: &gltf::Document, buffers: &[Vec<u8>], purpose: Purpo
             ) {
                 continue;
             }
-            let role = |what: &str| {
-                format!(
-                    "{what} of mesh {} primitive {}",
-                    mesh.index(),
-                    prim.index()
-                )
-            };
+            let role =
+                |what: &str| format!("{what} of mesh {} primitive {}", mesh.index(), prim.index());
             for (semantic, accessor) in prim.attributes() {
                 let expected = match (&semantic, purpose) {
                     (Semantic::Positions | Semantic::Normals, _) => FLOAT_VEC3,
-                    (Semantic::TexCoords(n), Purpose::Scene { uv_set }) if *n as usize == uv_set => {
+                    (Semantic::TexCoords(n), Purpose::Scene { uv_set })
+                        if *n as usize == uv_set =>
+                    {
                         TEXCOORD
                     }
                     (Semantic::Joints(0), Purpose::Character) => JOINTS,
@@ -324,8 +321,14 @@ impl Checker<'_> {
                 gltf::accessor::sparse::IndexType::U32 => 4,
             };
             let view = indices.view();
-            let (start, stride) =
-                self.range(&what, "sparse indices byteOffset", indices.offset(), n, index_size, &view)?;
+            let (start, stride) = self.range(
+                &what,
+                "sparse indices byteOffset",
+                indices.offset(),
+                n,
+                index_size,
+                &view,
+            )?;
             // The crate's sparse iterator only looks at the next index: indices out of order or
             // out of range would silently drop values.
             let bytes = &self.buffers[view.buffer().index()];
@@ -346,7 +349,14 @@ impl Checker<'_> {
                 previous = Some(index);
             }
             let values = sparse.values();
-            self.range(&what, "sparse values byteOffset", values.offset(), n, elem, &values.view())?;
+            self.range(
+                &what,
+                "sparse values byteOffset",
+                values.offset(),
+                n,
+                elem,
+                &values.view(),
+            )?;
         }
         Ok(())
     }
@@ -511,7 +521,9 @@ fn check_nodes(doc: &gltf::Document) -> Result<()> {
                 scale,
             } => {
                 if !Vec3::from(translation).is_finite() {
-                    return Err(Error::format(format!("node {i}: translation is not finite")));
+                    return Err(Error::format(format!(
+                        "node {i}: translation is not finite"
+                    )));
                 }
                 if !Vec3::from(scale).is_finite() {
                     return Err(Error::format(format!("node {i}: scale is not finite")));
@@ -581,9 +593,9 @@ fn check_animations(doc: &gltf::Document, check: &Checker) -> Result<()> {
                 .get(ch.sampler.value())
                 .ok_or_else(|| Error::format(format!("{what} names a missing sampler")))?;
             let accessor = |index: gltf::json::Index<gltf::json::Accessor>| {
-                doc.accessors().nth(index.value()).ok_or_else(|| {
-                    Error::format(format!("{what} names a missing accessor"))
-                })
+                doc.accessors()
+                    .nth(index.value())
+                    .ok_or_else(|| Error::format(format!("{what} names a missing accessor")))
             };
             check.accessor(
                 &accessor(sampler.input)?,
@@ -598,4 +610,490 @@ fn check_animations(doc: &gltf::Document, check: &Checker) -> Result<()> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::animated::skin::Character;
+    use crate::mesh::io::{load_bytes, Format};
+    use glam::Vec3;
+    use serde_json::{json, Value};
+
+    /// The binary buffer of [`asset`]: one triangle with normals, u16 indices, joints and
+    /// weights, and two animation keys (rotations and translations).
+    fn bin() -> Vec<u8> {
+        let f = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+        let mut b = f(&[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0]); // 0..36 positions
+        b.extend(f(&[0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0])); // 36..72 normals
+        b.extend([0u16, 1, 2].iter().flat_map(|x| x.to_le_bytes())); // 72..78 indices
+        b.extend([0, 0]);
+        b.extend([0u8; 12]); // 80..92 joints
+        b.extend(f(&[1.0, 0.0, 0.0, 0.0].repeat(3))); // 92..140 weights
+        b.extend(f(&[0.0, 1.0])); // 140..148 key times
+        b.extend(f(&[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0])); // 148..180 rotations
+        b.extend(f(&[0.0, 0.0, 0.0, 1.0, 0.0, 0.0])); // 180..204 translations
+        b
+    }
+
+    /// A skinned triangle (node 0, skin 0 with joint node 1) animated by one clip; the plain
+    /// reader sees a triangle.
+    fn asset() -> Value {
+        let views: Vec<Value> = [
+            (0, 36),
+            (36, 36),
+            (72, 6),
+            (80, 12),
+            (92, 48),
+            (140, 8),
+            (148, 32),
+            (180, 24),
+        ]
+        .iter()
+        .map(|&(o, l)| json!({"buffer": 0, "byteOffset": o, "byteLength": l}))
+        .collect();
+        json!({
+            "asset": {"version": "2.0"},
+            "scene": 0,
+            "scenes": [{"nodes": [0, 1]}],
+            "nodes": [{"mesh": 0, "skin": 0}, {"name": "joint"}],
+            "skins": [{"joints": [1]}],
+            "meshes": [{"primitives": [{
+                "attributes": {"POSITION": 0, "NORMAL": 1, "JOINTS_0": 3, "WEIGHTS_0": 4},
+                "indices": 2
+            }]}],
+            "accessors": [
+                {"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3", "min": [0.0, 0.0, 0.0], "max": [1.0, 1.0, 0.0]},
+                {"bufferView": 1, "componentType": 5126, "count": 3, "type": "VEC3"},
+                {"bufferView": 2, "componentType": 5123, "count": 3, "type": "SCALAR"},
+                {"bufferView": 3, "componentType": 5121, "count": 3, "type": "VEC4"},
+                {"bufferView": 4, "componentType": 5126, "count": 3, "type": "VEC4"},
+                {"bufferView": 5, "componentType": 5126, "count": 2, "type": "SCALAR"},
+                {"bufferView": 6, "componentType": 5126, "count": 2, "type": "VEC4"},
+                {"bufferView": 7, "componentType": 5126, "count": 2, "type": "VEC3"}
+            ],
+            "animations": [{
+                "name": "a",
+                "samplers": [{"input": 5, "output": 6}, {"input": 5, "output": 7}],
+                "channels": [
+                    {"sampler": 0, "target": {"node": 1, "path": "rotation"}},
+                    {"sampler": 1, "target": {"node": 1, "path": "translation"}}
+                ]
+            }],
+            "bufferViews": views,
+            "buffers": [{"byteLength": 204}]
+        })
+    }
+
+    /// A GLB container of `json` and `bin`.
+    fn glb(json: &Value, bin: &[u8]) -> Vec<u8> {
+        let mut text = serde_json::to_vec(json).unwrap();
+        while !text.len().is_multiple_of(4) {
+            text.push(b' ');
+        }
+        let mut bin = bin.to_vec();
+        while !bin.len().is_multiple_of(4) {
+            bin.push(0);
+        }
+        let mut out = b"glTF".to_vec();
+        out.extend(2u32.to_le_bytes());
+        out.extend(((28 + text.len() + bin.len()) as u32).to_le_bytes());
+        out.extend((text.len() as u32).to_le_bytes());
+        out.extend(b"JSON");
+        out.extend(text);
+        out.extend((bin.len() as u32).to_le_bytes());
+        out.extend(b"BIN\0");
+        out.extend(bin);
+        out
+    }
+
+    fn scene_error(json: &Value, bin: &[u8]) -> String {
+        let e = load_bytes(&glb(json, bin), Format::Glb, None).unwrap_err();
+        assert!(!e.message.contains('\n'));
+        e.message
+    }
+
+    fn character_error(json: &Value, bin: &[u8]) -> String {
+        Character::from_bytes(&glb(json, bin), None)
+            .unwrap_err()
+            .message
+    }
+
+    /// Both readers give an error containing every one of `needles`.
+    fn both_refuse(json: &Value, bin: &[u8], needles: &[&str]) {
+        for (reader, e) in [
+            ("scene", scene_error(json, bin)),
+            ("character", character_error(json, bin)),
+        ] {
+            for n in needles {
+                assert!(e.contains(n), "{reader}: '{e}' lacks '{n}'");
+            }
+        }
+    }
+
+    #[test]
+    fn the_fixture_loads_in_both_readers() {
+        let scene = load_bytes(&glb(&asset(), &bin()), Format::Glb, None).unwrap();
+        assert_eq!(scene.world_mesh().vertex_count(), 3);
+        let c = Character::from_bytes(&glb(&asset(), &bin()), None).unwrap();
+        assert_eq!(c.clips[0].channels.len(), 2);
+        let posed = c.pose(&c.locals_at(0, 1.0));
+        assert_eq!(posed.positions[1], Vec3::new(2.0, 0.0, 0.0));
+    }
+
+    #[test]
+    fn accessors_past_their_views_are_refused() {
+        // Indices past the view read as "no indices" before; normals past it as "no normals".
+        let mut j = asset();
+        j["accessors"][2]["byteOffset"] = 4096.into();
+        both_refuse(
+            &j,
+            &bin(),
+            &[
+                "accessor 2 (indices of mesh 0 primitive 0)",
+                "byteOffset 4096 + 3 × 2 bytes lies past buffer view 2 (6 bytes)",
+            ],
+        );
+        let mut j = asset();
+        j["accessors"][1]["byteOffset"] = 24.into();
+        both_refuse(
+            &j,
+            &bin(),
+            &[
+                "accessor 1 (NORMAL of mesh 0 primitive 0)",
+                "past buffer view 1",
+            ],
+        );
+        let mut j = asset();
+        j["accessors"][0]["count"] = 1000.into();
+        both_refuse(&j, &bin(), &["accessor 0 (POSITION", "1000 × 12 bytes"]);
+        // A view past its buffer.
+        let mut j = asset();
+        j["bufferViews"][1]["byteLength"] = 100_000.into();
+        both_refuse(
+            &j,
+            &bin(),
+            &[
+                "accessor 1 (NORMAL",
+                "buffer view 1",
+                "lies past buffer 0 (204 bytes)",
+            ],
+        );
+        // A stride below the element size panicked the character loader.
+        let mut j = asset();
+        j["bufferViews"][0]["byteStride"] = 4.into();
+        both_refuse(
+            &j,
+            &bin(),
+            &["accessor 0 (POSITION", "byteStride 4", "element size 12"],
+        );
+    }
+
+    #[test]
+    fn float_or_vector_indices_are_refused() {
+        let mut j = asset();
+        j["accessors"][2]["componentType"] = 5126.into();
+        both_refuse(
+            &j,
+            &bin(),
+            &[
+                "accessor 2 (indices",
+                "float SCALAR is not unsigned byte, short or int SCALAR",
+            ],
+        );
+        let mut j = asset();
+        j["accessors"][3]["componentType"] = 5126.into();
+        let e = character_error(&j, &bin());
+        assert!(
+            e.contains("accessor 3 (JOINTS_0") && e.contains("float VEC4"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn sparse_accessors_are_bounded_and_still_read() {
+        // A sparse count of 2^31 asked for 26 GB.
+        let mut j = asset();
+        j["accessors"][0]["sparse"] = json!({"count": 1u64 << 31,
+            "indices": {"bufferView": 2, "componentType": 5123},
+            "values": {"bufferView": 1}});
+        both_refuse(
+            &j,
+            &bin(),
+            &[
+                "accessor 0 (POSITION",
+                "sparse count 2147483648 is not between 1 and the accessor count 3",
+            ],
+        );
+        // Sparse-only (no view): the count cannot exceed what the buffers could describe.
+        let mut j = asset();
+        j["accessors"][0] = json!({"componentType": 5126, "count": 1u64 << 31, "type": "VEC3",
+            "min": [0.0, 0.0, 0.0], "max": [1.0, 1.0, 0.0],
+            "sparse": {"count": 1, "indices": {"bufferView": 2, "componentType": 5123}, "values": {"bufferView": 1}}});
+        both_refuse(
+            &j,
+            &bin(),
+            &[
+                "accessor 0 (POSITION",
+                "count 2147483648 without a buffer view",
+                "204 bytes",
+            ],
+        );
+        // Sparse values past their view.
+        let mut j = asset();
+        j["accessors"][0]["sparse"] = json!({"count": 3,
+            "indices": {"bufferView": 2, "componentType": 5123},
+            "values": {"bufferView": 1, "byteOffset": 12}});
+        both_refuse(
+            &j,
+            &bin(),
+            &[
+                "accessor 0 (POSITION",
+                "sparse values byteOffset 12 + 3 × 12 bytes lies past buffer view 1",
+            ],
+        );
+        // Indices that do not increase would silently drop values.
+        let mut j = asset();
+        j["accessors"][0]["sparse"] = json!({"count": 2,
+            "indices": {"bufferView": 5, "componentType": 5125},
+            "values": {"bufferView": 1}});
+        let mut b = bin();
+        b[140..148].copy_from_slice(&[2, 0, 0, 0, 1, 0, 0, 0]);
+        both_refuse(
+            &j,
+            &b,
+            &[
+                "accessor 0 (POSITION",
+                "sparse index 1 (1) is not increasing",
+            ],
+        );
+        // A well-formed sparse accessor still works: vertex 2 moves to the first normal's
+        // value (0, 0, 1), its index being the third u16 of the indices view.
+        let mut j = asset();
+        j["accessors"][0]["sparse"] = json!({"count": 1,
+            "indices": {"bufferView": 2, "byteOffset": 4, "componentType": 5123},
+            "values": {"bufferView": 1}});
+        let m = load_bytes(&glb(&j, &bin()), Format::Glb, None)
+            .unwrap()
+            .world_mesh();
+        assert_eq!(m.positions[2], Vec3::Z);
+    }
+
+    #[test]
+    fn nodes_must_form_strict_trees() {
+        // Node 2 under both 0 and 1: a DAG whose paths multiply.
+        let mut j = asset();
+        j["nodes"] = json!([{"children": [2]}, {"children": [2]}, {"mesh": 0}]);
+        j["scenes"] = json!([{"nodes": [0, 1]}]);
+        j["skins"] = json!([{"joints": [2]}]);
+        j["animations"] = json!([]);
+        let e = scene_error(&j, &bin());
+        assert!(e.contains("node 2 is reached twice"), "{e}");
+        let e = character_error(&j, &bin());
+        assert!(e.contains("node 2 is reached twice"), "{e}");
+        // A scene root that is also a child.
+        let mut j = asset();
+        j["nodes"][0]["children"] = json!([1]);
+        both_refuse(
+            &j,
+            &bin(),
+            &["node 1 is a root of scene 0 and also a child of node 0"],
+        );
+        // A cycle, with and without a scene.
+        for scenes in [json!([{"nodes": []}]), Value::Null] {
+            let mut j = asset();
+            j["nodes"][0]["children"] = json!([1]);
+            j["nodes"][1]["children"] = json!([0]);
+            j["scenes"] = scenes.clone();
+            if scenes.is_null() {
+                j.as_object_mut().unwrap().remove("scenes");
+                j.as_object_mut().unwrap().remove("scene");
+            } else {
+                j["scene"] = 0.into();
+            }
+            both_refuse(&j, &bin(), &["its own ancestor", "cycle"]);
+        }
+        // Too deep a chain.
+        let mut j = asset();
+        let mut nodes: Vec<Value> = (0..300).map(|i| json!({"children": [i + 1]})).collect();
+        nodes.push(json!({"mesh": 0}));
+        j["nodes"] = nodes.into();
+        j["scenes"] = json!([{"nodes": [0]}]);
+        j["skins"] = json!([{"joints": [300]}]);
+        j["animations"] = json!([]);
+        both_refuse(&j, &bin(), &["levels deep, more than 256"]);
+    }
+
+    #[test]
+    fn far_world_positions_are_refused_naming_the_node() {
+        for (key, value) in [
+            ("translation", json!([1e38, 0.0, 0.0])),
+            ("scale", json!([1e38, 1.0, 1.0])),
+            (
+                "matrix",
+                json!([
+                    1e38, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0
+                ]),
+            ),
+        ] {
+            let mut j = asset();
+            j["nodes"][0][key] = value;
+            let e = scene_error(&j, &bin());
+            assert!(
+                e.contains("node 0") && e.contains("beyond ±1e9"),
+                "{key}: {e}"
+            );
+        }
+        // The character: a joint's rest translation or an animation key that far.
+        let mut j = asset();
+        j["nodes"][1]["translation"] = json!([1e20, 0.0, 0.0]);
+        let e = character_error(&j, &bin());
+        assert!(
+            e.contains("joint 0 (node 1)") && e.contains("beyond ±1e9"),
+            "{e}"
+        );
+        let mut b = bin();
+        b[192..196].copy_from_slice(&1e25f32.to_le_bytes());
+        let e = character_error(&asset(), &b);
+        assert!(
+            e.contains("joint 0 (node 1)") && e.contains("beyond ±1e9"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn zero_rotations_are_refused_and_others_normalized() {
+        let mut j = asset();
+        j["nodes"][1]["rotation"] = json!([0.0, 0.0, 0.0, 0.0]);
+        both_refuse(
+            &j,
+            &bin(),
+            &["node 1: rotation [0.0, 0.0, 0.0, 0.0] is zero or not finite"],
+        );
+        // A non-unit rotation is normalized: 90° about z, stored with length 2.
+        let mut j = asset();
+        j["nodes"][0]["rotation"] =
+            json!([0.0, 0.0, std::f64::consts::SQRT_2, std::f64::consts::SQRT_2]);
+        let m = load_bytes(&glb(&j, &bin()), Format::Glb, None)
+            .unwrap()
+            .world_mesh();
+        assert!(
+            (m.positions[1] - Vec3::Y).length() < 1e-6,
+            "{}",
+            m.positions[1]
+        );
+        // An animation key of zero length.
+        let mut b = bin();
+        b[176..180].copy_from_slice(&0f32.to_le_bytes());
+        let e = character_error(&asset(), &b);
+        assert!(
+            e.contains("animation 0 ('a') channel 0") && e.contains("rotation key 1"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn animation_targets_are_checked() {
+        // An extension's path, which the crate unwraps.
+        let mut j = asset();
+        j["animations"][0]["channels"][0]["target"]["path"] = "pointer".into();
+        let e = character_error(&j, &bin());
+        assert!(
+            e.contains("animation 0 channel 0") && e.contains("path other than"),
+            "{e}"
+        );
+        // A missing node, which the crate does not check either.
+        let mut j = asset();
+        j["animations"][0]["channels"][1]["target"]["node"] = 99.into();
+        let e = character_error(&j, &bin());
+        assert!(e.contains("animation 0 channel 1 targets node 99"), "{e}");
+        // Morph-target weights are skipped unread, whatever their accessor holds.
+        let mut j = asset();
+        j["animations"][0]["samplers"][1]["output"] = 2.into();
+        j["animations"][0]["channels"][1]["target"]["path"] = "weights".into();
+        let c = Character::from_bytes(&glb(&j, &bin()), None).unwrap();
+        assert_eq!(c.clips[0].channels.len(), 1);
+        // And the plain reader ignores animations altogether.
+        let mut j = asset();
+        j["animations"][0]["channels"][0]["target"]["path"] = "pointer".into();
+        assert!(load_bytes(&glb(&j, &bin()), Format::Glb, None).is_ok());
+    }
+
+    #[test]
+    fn external_buffers_must_be_regular_files_long_enough() {
+        use base64::Engine;
+        let dir = tempfile::tempdir().unwrap();
+        let with_uri = |uri: &str| {
+            let mut j = asset();
+            j["buffers"][0]["uri"] = uri.into();
+            serde_json::to_vec(&j).unwrap()
+        };
+        let gltf_error = |uri: &str| {
+            let e = load_bytes(&with_uri(uri), Format::Gltf, Some(dir.path()))
+                .unwrap_err()
+                .message;
+            let c = Character::from_bytes(&with_uri(uri), Some(dir.path()))
+                .unwrap_err()
+                .message;
+            (e, c)
+        };
+        std::fs::create_dir(dir.path().join("sub")).unwrap();
+        let fifo = dir.path().join("fifo");
+        let made = std::process::Command::new("mkfifo")
+            .arg(&fifo)
+            .status()
+            .is_ok_and(|s| s.success());
+        let mut cases = vec!["/dev/zero", "sub"];
+        if made {
+            cases.push("fifo");
+        }
+        for uri in cases {
+            let (e, c) = gltf_error(uri);
+            for m in [e, c] {
+                assert!(
+                    m.contains("buffer 0") && m.contains("is not a regular file"),
+                    "{uri}: {m}"
+                );
+            }
+        }
+        std::fs::write(dir.path().join("short.bin"), [0u8; 10]).unwrap();
+        let (e, c) = gltf_error("short.bin");
+        for m in [e, c] {
+            assert!(m.contains("10 bytes, fewer than the byteLength 204"), "{m}");
+        }
+        // Relative, percent-decoded, longer than byteLength (only byteLength is read); and a
+        // data URI.
+        let mut long = bin();
+        long.extend([7u8; 1000]);
+        std::fs::write(dir.path().join("my file.bin"), &long).unwrap();
+        let scene = load_bytes(&with_uri("my%20file.bin"), Format::Gltf, Some(dir.path())).unwrap();
+        assert_eq!(scene.world_mesh().vertex_count(), 3);
+        let doc = gltf::Gltf::from_slice(&with_uri("my%20file.bin")).unwrap();
+        let buffers = super::resolve_buffers(&doc.document, Some(dir.path()), None).unwrap();
+        assert_eq!(buffers[0].len(), 204);
+        let data = format!(
+            "data:application/octet-stream;base64,{}",
+            base64::engine::general_purpose::STANDARD.encode(bin())
+        );
+        assert!(Character::from_bytes(&with_uri(&data), None).is_ok());
+        // An image that names a device, when its texture is rewritten.
+        let mut j = asset();
+        j["buffers"][0]["uri"] = data.into();
+        j["images"] = json!([{"uri": "/dev/zero"}]);
+        let input = dir.path().join("in.gltf");
+        std::fs::write(&input, serde_json::to_vec(&j).unwrap()).unwrap();
+        let e = crate::mesh::io::add_occlusion_texture(
+            &input,
+            &dir.path().join("out.glb"),
+            &[1.0; 4],
+            2,
+            0,
+            false,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("in.gltf") && e.contains("is not a regular file"),
+            "{e}"
+        );
+    }
 }

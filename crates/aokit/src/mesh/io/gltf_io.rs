@@ -4,7 +4,11 @@
 //! Reading: the default scene (else the first, else every root node) is walked with node
 //! transforms composed; each triangle primitive becomes one [`Instance`] in walk order, so
 //! per-vertex results are the primitives' vertices concatenated in that order. Strips and fans
-//! are converted to triangles; points and lines are skipped and counted.
+//! are converted to triangles; points and lines are skipped and counted. The document is first
+//! validated by [`super::gltf_check`] (accessors, buffers, node trees, transforms): node
+//! rotations that are not unit length are normalized, zero or non-finite ones refused, and an
+//! instance whose world-space positions lie beyond [`crate::mesh::MAX_COORDINATE`] is refused
+//! naming its node.
 //!
 //! Writing: one mesh in world space (the scene's transforms applied) with `POSITION`, `NORMAL`,
 //! `COLOR_0` (visibility as linear grey floats, exact, which viewers multiply into the base
@@ -38,8 +42,11 @@ pub(super) fn read_gltf(bytes: &[u8], base: Option<&Path>, uv_set: usize) -> Res
     let mut out = Scene::default();
     out.stats.normals_from_file = true;
     let mut skipped_primitives = 0;
-    let mut stack: Vec<(gltf::Node, Mat4)> =
-        roots.into_iter().rev().map(|n| (n, Mat4::IDENTITY)).collect();
+    let mut stack: Vec<(gltf::Node, Mat4)> = roots
+        .into_iter()
+        .rev()
+        .map(|n| (n, Mat4::IDENTITY))
+        .collect();
     while let Some((node, parent)) = stack.pop() {
         let world = parent * gltf_check::local_matrix(&node);
         if !world.is_finite() {
@@ -146,9 +153,10 @@ fn read_primitive(
     .ok_or_else(|| Error::format("no POSITION attribute"))?
     .map(Vec3::from)
     .collect();
-    let normals: Option<Vec<Vec3>> =
-        present(prim.get(&Semantic::Normals), "NORMAL", || reader.read_normals())?
-            .map(|it| it.map(Vec3::from).collect());
+    let normals: Option<Vec<Vec3>> = present(prim.get(&Semantic::Normals), "NORMAL", || {
+        reader.read_normals()
+    })?
+    .map(|it| it.map(Vec3::from).collect());
     let uvs: Option<Vec<Vec2>> = present(
         prim.get(&Semantic::TexCoords(uv_set as u32)),
         "TEXCOORD",
