@@ -738,6 +738,14 @@ mod tests {
         assert_eq!(c.clips[0].channels.len(), 2);
         let posed = c.pose(&c.locals_at(0, 1.0));
         assert_eq!(posed.positions[1], Vec3::new(2.0, 0.0, 0.0));
+        // Real files pass the plain reader's validation too.
+        for name in ["CesiumMan.glb", "Fox.glb"] {
+            let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../../assets/animated")
+                .join(name);
+            let scene = crate::mesh::io::load(&path).unwrap();
+            assert!(scene.world_mesh().vertex_count() > 1000, "{name}");
+        }
     }
 
     #[test]
