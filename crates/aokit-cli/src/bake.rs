@@ -188,9 +188,7 @@ fn bake_character(a: &BakeArgs, kind: OutputKind) -> anyhow::Result<()> {
             (None, None) => unreachable!("a model or a method"),
         };
         let seconds = timer.elapsed().as_secs_f64();
-        outputs.stage(|| {
-            write_values(&output, kind, &mesh, &visibility, a.ao.quantity())
-        })?;
+        outputs.stage(|| write_values(&output, kind, &mesh, &visibility, a.ao.quantity()))?;
         let mean = visibility.iter().map(|&v| v as f64).sum::<f64>() / visibility.len() as f64;
         if a.json {
             println!(

@@ -184,21 +184,14 @@ impl Frames {
     pub fn get(&self, k: usize) -> (f32, std::borrow::Cow<'_, Scene>) {
         match self {
             Frames::One(t, scene) => (*t, std::borrow::Cow::Borrowed(scene)),
-            Frames::Animated(file, times) => {
-                (times[k], std::borrow::Cow::Owned(file.at(times[k])))
-            }
+            Frames::Animated(file, times) => (times[k], std::borrow::Cow::Owned(file.at(times[k]))),
         }
     }
 }
 
 /// The frames to run on: `frames` times spread evenly over a scene file's animation (both ends
 /// included), or the one scene at `time`.
-pub fn frames(
-    path: &Path,
-    quiet: bool,
-    time: f32,
-    frames: Option<u32>,
-) -> anyhow::Result<Frames> {
+pub fn frames(path: &Path, quiet: bool, time: f32, frames: Option<u32>) -> anyhow::Result<Frames> {
     let Some(n) = frames else {
         return Ok(Frames::One(time, load_at(path, quiet, time)?.0));
     };
@@ -240,13 +233,13 @@ pub fn load_frames(
         );
     }
     drop(first);
-    Ok((0..source.len())
+    (0..source.len())
         .map(|k| {
             let (t, s) = source.get(k);
             s.check_world().map_err(|e| e.with_path(path))?;
             Ok((t, s.into_owned()))
         })
-        .collect::<anyhow::Result<_>>()?)
+        .collect()
 }
 
 /// Bytes a scene's meshes hold: positions, normals, triangles and corner UVs.

@@ -260,9 +260,7 @@ pub fn run(a: CompareArgs) -> anyhow::Result<()> {
         Ok(())
     };
     check(&rows_for(&a, kind, f32::INFINITY)?)?;
-    let budget = a
-        .max_memory
-        .unwrap_or_else(common::default_memory_budget);
+    let budget = a.max_memory.unwrap_or_else(common::default_memory_budget);
     let frames = common::load_frames(&a.input, a.quiet, a.time, a.frames, budget)?;
     common::check_memory(&a.input, frames[0].1.triangle_count(), budget)?;
     let max_distance = match (a.max_distance, a.view) {

@@ -48,6 +48,11 @@ pub fn run(a: DemoArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&a.output)
         .map_err(|e| anyhow::anyhow!("{}: {e}", a.output.display()))?;
     let scene = demo_scene()?;
+    common::check_memory(
+        std::path::Path::new("demo scene"),
+        scene.triangle_count(),
+        a.ao.memory_budget(),
+    )?;
     let ply = a.output.join("demo.ply");
     let glb = a.output.join("demo.glb");
     let png = a.output.join("demo.png");

@@ -75,6 +75,7 @@ pub fn run(a: RenderArgs) -> anyhow::Result<()> {
         a.ao.params_for(&a.method, &Params::parse_list(&a.params)?)?;
     registry::create(&a.method, &params)?;
     let (scene, _) = common::load_at(&a.input, a.ao.quiet, a.ao.time)?;
+    common::check_memory(&a.input, scene.triangle_count(), a.ao.memory_budget())?;
     let camera = a.view.camera(&scene, a.width, a.height)?;
     let (rays, secs) = render_scene(
         &scene, &camera, a.width, a.height, &a.method, &params, &a.output, &a.ao,

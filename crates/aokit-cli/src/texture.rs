@@ -136,6 +136,7 @@ pub fn run(a: &BakeArgs) -> anyhow::Result<()> {
         },
     )?;
     let load_s = start.elapsed().as_secs_f64();
+    crate::common::check_memory(&a.input, scene.triangle_count(), a.ao.memory_budget())?;
     let mesh = scene.world_mesh();
     let layout = TexelLayout::new(&mesh, size, t.supersample).map_err(|e| e.with_path(&a.input))?;
 

@@ -1165,7 +1165,12 @@ fn output_equal_to_input_is_refused() {
     let before = std::fs::read(&input).unwrap();
     let same = dir.path().join(".").join("mesh.ply");
     for args in [
-        vec!["bake", input.to_str().unwrap(), "-o", same.to_str().unwrap()],
+        vec![
+            "bake",
+            input.to_str().unwrap(),
+            "-o",
+            same.to_str().unwrap(),
+        ],
         vec![
             "precompute",
             "fields",
@@ -1183,7 +1188,13 @@ fn output_equal_to_input_is_refused() {
     let fox = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/animated/Fox.glb");
     let copy = p(&dir, "fox.glb");
     std::fs::copy(&fox, &copy).unwrap();
-    let r = aokit(&["train", "linear", copy.to_str().unwrap(), "-o", copy.to_str().unwrap()]);
+    let r = aokit(&[
+        "train",
+        "linear",
+        copy.to_str().unwrap(),
+        "-o",
+        copy.to_str().unwrap(),
+    ]);
     assert_eq!(r.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&r.stderr).contains("refusing to overwrite"));
     assert_eq!(std::fs::read(&input).unwrap(), before);

@@ -646,7 +646,6 @@ impl Bvh {
             Vec3::INFINITY,
             &mut seen,
             &mut visited_nodes,
-            0,
         );
         assert_eq!(visited_nodes, self.nodes.len(), "unreachable nodes");
         assert!(
@@ -661,15 +660,7 @@ impl Bvh {
         );
     }
 
-    fn validate_node(
-        &self,
-        i: usize,
-        plo: Vec3,
-        phi: Vec3,
-        seen: &mut [u32],
-        visited: &mut usize,
-        depth: usize,
-    ) {
+    fn validate_node(&self, i: usize, plo: Vec3, phi: Vec3, seen: &mut [u32], visited: &mut usize) {
         *visited += 1;
         let node = &self.nodes[i];
         for c in 0..8 {
@@ -704,7 +695,7 @@ impl Bvh {
                     }
                 }
             } else {
-                self.validate_node(child as usize, lo, hi, seen, visited, depth + 1);
+                self.validate_node(child as usize, lo, hi, seen, visited);
             }
         }
     }

@@ -423,9 +423,9 @@ fn check_scene(scene: &Scene) {
     if mesh.vertex_count() > 200_000 {
         return;
     }
-    let mut m =
-        aokit::registry::create("reference", &Params::new().with("samples", 4)).unwrap();
-    m.prepare(scene).expect("reference prepares on any scene that loads");
+    let mut m = aokit::registry::create("reference", &Params::new().with("samples", 4)).unwrap();
+    m.prepare(scene)
+        .expect("reference prepares on any scene that loads");
     let out = m.evaluate(&Receivers::Vertices, &no_progress).unwrap();
     check_visibility(&out.visibility, mesh.vertex_count());
 }
@@ -610,7 +610,7 @@ fn glb_seeds() -> Vec<Vec<u8>> {
     // The same file with a node hierarchy: a parent with a TRS and a child with a matrix.
     let (mut json, bin) = glb_split(&plain).unwrap();
     json["nodes"] = serde_json::json!([
-        { "children": [1], "translation": [1.0, 2.0, 3.0], "rotation": [0.0, 0.7071068, 0.0, 0.7071068], "scale": [2.0, 2.0, 2.0] },
+        { "children": [1], "translation": [1.0, 2.0, 3.0], "rotation": [0.0, 0.6, 0.0, 0.8], "scale": [2.0, 2.0, 2.0] },
         { "mesh": 0, "matrix": [1,0,0,0, 0,1,0,0, 0,0,1,0, 0.5,0,0,1] }
     ]);
     json["scenes"] = serde_json::json!([{ "nodes": [0] }]);
@@ -754,9 +754,14 @@ fn fuzz_scene_file() {
 fn fuzz_occluder_files() {
     let dir = tempfile::tempdir().unwrap();
     let crate_mesh = aokit::mesh::shapes::box_mesh(Vec3::splat(-0.5), Vec3::splat(0.5), false);
+    // Small settings, so that a mutant the methods refuse (and recompute) stays cheap.
+    let settings = |method: &str| match method {
+        "fields" => Params::new().with("resolution", 8).with("rays", 64),
+        _ => Params::new().with("resolution", 8).with("rays", 64),
+    };
     let mut seeds = Vec::new();
     for method in ["fields", "grid"] {
-        let m = aokit::registry::create(method, &Params::new()).unwrap();
+        let m = aokit::registry::create(method, &settings(method)).unwrap();
         let file = m.occluder_file(&crate_mesh).unwrap().unwrap();
         seeds.push(file.to_bytes());
     }
@@ -770,7 +775,7 @@ fn fuzz_occluder_files() {
         scene.instances[0].precomputed = vec![path.clone()];
         scene.instances[1].transform = glam::Affine3A::from_translation(Vec3::new(0.0, -0.5, 0.0));
         for method in ["fields", "grid"] {
-            let mut m = aokit::registry::create(method, &Params::new()).unwrap();
+            let mut m = aokit::registry::create(method, &settings(method)).unwrap();
             if m.prepare(&scene).is_ok() {
                 let out = m.evaluate(&Receivers::Vertices, &no_progress).unwrap();
                 check_visibility(&out.visibility, scene.vertex_count());
@@ -877,7 +882,10 @@ fn fuzz_model_and_cache_files() {
         let x = an::pose_features(&c, &locals, file.encoding);
         let mut out = vec![0.0; c.rest.vertex_count()];
         file.model.evaluate_into(&x, &mut out);
-        assert!(out.iter().all(|v| v.is_finite()), "a model evaluated to NaN");
+        assert!(
+            out.iter().all(|v| v.is_finite()),
+            "a model evaluated to NaN"
+        );
     };
     campaign("model", &seeds, mutate_sealed, &run);
 }

@@ -431,6 +431,11 @@ impl ModelFile {
     /// Checks that the model applies to `c`: the vertices it predicts, the features its
     /// encoding makes of `c`'s joints, and the rest mesh it was trained on.
     pub fn check_character(&self, c: &Character) -> Result<()> {
+        // Another character is the common mistake; mismatched sizes under the right
+        // fingerprint mean a forged or damaged file.
+        if crate::occluder::fingerprint(&c.rest) != self.character {
+            return Err(Error::format("trained on another character"));
+        }
         let vertices = c.rest.vertex_count();
         if self.model.vertices() != vertices {
             return Err(Error::format(format!(
@@ -445,9 +450,6 @@ impl ModelFile {
                 self.model.features(),
                 self.encoding.name()
             )));
-        }
-        if crate::occluder::fingerprint(&c.rest) != self.character {
-            return Err(Error::format("trained on another character"));
         }
         Ok(())
     }
@@ -508,13 +510,19 @@ mod tests {
         let c = cesium_man();
         let n = c.rest.vertex_count();
         let features = pose_features(&c, &c.rest_locals, Encoding::Matrix).len();
-        let m = ModelFile::from_bytes(&file(linear(features, n + 7), n + 7).to_bytes()).unwrap();
+        // Forged with the character's own fingerprint: only the sizes give them away.
+        let forged = |model: LinearModel, vertices: usize| {
+            let mut f = file(model, vertices);
+            f.character = crate::occluder::fingerprint(&c.rest);
+            ModelFile::from_bytes(&f.to_bytes()).unwrap()
+        };
+        let m = forged(linear(features, n + 7), n + 7);
         let e = m.check_character(&c).unwrap_err().message;
         assert_eq!(
             e,
             format!("pose model: {} vertices but the character has {n}", n + 7)
         );
-        let m = ModelFile::from_bytes(&file(linear(features + 2, n), n).to_bytes()).unwrap();
+        let m = forged(linear(features + 2, n), n);
         let e = m.check_character(&c).unwrap_err().message;
         assert!(
             e.contains(&format!(

@@ -42,6 +42,12 @@
 //!
 //! Deviations: elements of vertices that no face uses have zero area (they neither cast nor
 //! receive; their value is 1). `max_distance` drops emitters whose disc lies wholly beyond it.
+//!
+//! Known limit: the listing's back-face form assumes the outside of closed meshes, so surfaces
+//! seen from inside (a room, the inside of a closed box: every face turned towards the receiver)
+//! cast nothing and read 1 (tested); the front-face form in one pass reads about 0.44 there on an
+//! eight-vertex box, the elements being too coarse. Use the reference or the light sphere for
+//! interiors.
 
 use crate::error::{Error, Result};
 use crate::method::{
@@ -391,17 +397,21 @@ impl DiscSolver {
         for i in (0..self.nodes.len()).rev() {
             let node = self.nodes[i];
             let range = node.first as usize..(node.first + node.count) as usize;
-            let (mut area, mut centroid, mut normal) = (0.0f32, Vec3::ZERO, Vec3::ZERO);
+            // Relative to the first element: far from the origin the weighted sum of absolute
+            // positions rounds off the plane its elements share (a flat ground at y = 1e6 got a
+            // parent disc slightly above it, and its vertices shadows of 5e-7).
+            let origin = self.pos.get(range.start).copied().unwrap_or(Vec3::ZERO);
+            let (mut area, mut offset, mut normal) = (0.0f32, Vec3::ZERO, Vec3::ZERO);
             for e in range.clone() {
                 let a = self.area[e];
                 area += a;
-                centroid += self.pos[e] * a;
+                offset += (self.pos[e] - origin) * a;
                 normal += self.nrm[e] * a;
             }
             let centroid = if area > 0.0 {
-                centroid / area
+                origin + offset / area
             } else {
-                Vec3::ZERO
+                origin
             };
             let radius = self.pos[range]
                 .iter()

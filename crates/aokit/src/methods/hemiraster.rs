@@ -24,9 +24,13 @@
 //! Tangent-plane clipping: the cone test with the table's disc pixels (all above the tangent
 //! plane) is the exact clip — a triangle crossing the tangent plane covers precisely the
 //! directions that hit its upper part (tested against per-pixel ray casts); triangles wholly
-//! below are culled first. The receiver's own one-ring (every triangle with a vertex at the
-//! receiver's position, so UV seams count too) is skipped, as are triangles whose plane holds
-//! the receiver.
+//! below are culled first. The receiver looks from a point lifted by a millionth of the scene's
+//! diagonal along its normal (the reference's rays start just above the surface too), so its
+//! own one-ring is rasterized like every other triangle: on flat and convex ground it lies below
+//! the tangent plane and is culled, at a concave crease it blocks what lies behind its planes —
+//! the inside edges and corners of a closed box are exactly 0, which skipping the one-ring (the
+//! paper's receiver sits on the surface) left open by up to 0.6. Shared edges look up the same
+//! plane masks from either side, so a closed surface's masks tile the whole sphere.
 //!
 //! Far field (§3.2.3, 3): triangles of the full mesh that come within `near_radius` (a fraction
 //! of the bounding-box diagonal) of the receiver, and triangles of a simplified mesh
@@ -633,6 +637,10 @@ impl Grid {
 
 /// The far-field mesh: `ratio` of the triangles, welded by position first so UV seams do not
 /// pin the simplifier.
+/// How far above its surface a receiver looks from, as a share of the scene's diagonal: far
+/// below any triangle's size, far above float32's rounding of tangent-space coordinates.
+const RECEIVER_LIFT: f32 = 1.0 / 1_048_576.0;
+
 fn simplify(mesh: &Mesh, ratio: f32, max_error: f32) -> FarMesh {
     let (welded, indices) = mesh.welded();
     let target = ((mesh.triangles.len() as f32 * ratio) as usize).max(1) * 3;
@@ -711,9 +719,13 @@ impl HemiRasterAo {
             };
         }
         let (t, b) = crate::sampling::orthonormal_basis(n);
+        // Seen from just above the receiver (RECEIVER_LIFT of the scene's diagonal along its
+        // normal, applied in tangent space where the subtraction is exact at any offset), so
+        // that its own one-ring is rasterized like any other triangle: at a concave crease (the
+        // inside edge of a box) the adjacent faces block what lies behind their planes.
         let local = |q: Vec3| {
             let d = (q - p) * prep.unit;
-            Vec3::new(d.dot(t), d.dot(b), d.dot(n))
+            Vec3::new(d.dot(t), d.dot(b), d.dot(n) - RECEIVER_LIFT)
         };
         let mut acc = [0u64; W];
         let mesh = &prep.mesh;

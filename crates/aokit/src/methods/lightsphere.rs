@@ -10,11 +10,22 @@
 //! in solid angle). Per direction an orthographic depth map of the whole scene (`resolution²`,
 //! covering its bounding sphere) gives `V_ij`: vertex i sees direction j when no surface lies
 //! above it in the map, up to a bias. Eq. 13 with the ERRATA's indices and normalization:
-//! `visibility_i = 1/π · Σ_j w_j · V_ij · max(0, n_i·l_j)`.
+//! `visibility_i = 1/π · Σ_j w_j · V_ij · max(0, n_i·l_j)`, except that π — the exact cosine
+//! integral — is replaced by the directions' own quadrature of it, `Σ_j w_j · max(0, n_i·l_j)`,
+//! within about 1 % of π: a vertex that sees every direction is then exactly 1 (an open plane
+//! read 0.992 with π), and the quadrature's error cancels between numerator and denominator.
 //!
 //! Bias against acne: a vertex is lit when its height along `l_j` is within
 //! `bias · texel · (1 + tan θ)` of the map's nearest surface (θ the angle between `n_i` and
 //! `l_j`; the tangent is capped at 10): a constant texel-sized offset plus a slope-scaled one.
+//!
+//! The vertex's own faces: a depth map cannot tell the faces at a vertex from the vertex (their
+//! height there is the vertex's, within the bias), so a direction that leaves through one of
+//! them — behind an adjacent face at a concave crease, such as the inside edge of a box — would
+//! pass the depth test. A lit direction is therefore also traced against the triangles at the
+//! vertex's position and their neighbours, from just above it (exactly, a few dozen triangles
+//! per vertex); the inside of a closed box is then exactly 0, where the depth test alone left up
+//! to 0.65.
 //!
 //! Scale: maps cover the scene's bounding sphere, so texels (and the bias) grow with the scene,
 //! not with its detail. On the shipped contact scene (a 5 m ground, a 1 m bunny, t = 2 s) the
@@ -332,7 +343,98 @@ struct Renderer<'a> {
     bias: f32,
     centre: Vec3,
     radius: f32,
+    rings: Rings,
 }
+
+/// Per vertex, the triangles with a corner at its position (UV and normal seams included) and
+/// their neighbours: what a depth map cannot tell apart from the vertex itself — the other half
+/// of a quad whose diagonal misses the vertex lies in the same plane as the half that has it.
+struct Rings {
+    start: Vec<u32>,
+    triangles: Vec<u32>,
+}
+
+impl Rings {
+    fn new(mesh: &Mesh) -> Rings {
+        let points: Vec<[f32; 3]> = mesh.positions.iter().map(|p| p.to_array()).collect();
+        let (unique, remap) = meshopt::generate_vertex_remap(&points, None);
+        // One-rings by welded position (compressed rows).
+        let mut first = vec![0u32; unique + 1];
+        for t in &mesh.triangles {
+            for &i in t {
+                first[remap[i as usize] as usize + 1] += 1;
+            }
+        }
+        for k in 1..first.len() {
+            first[k] += first[k - 1];
+        }
+        let mut fill = first.clone();
+        let mut one = vec![0u32; first[unique] as usize];
+        for (ti, t) in mesh.triangles.iter().enumerate() {
+            for &i in t {
+                let w = remap[i as usize] as usize;
+                one[fill[w] as usize] = ti as u32;
+                fill[w] += 1;
+            }
+        }
+        let ring = |w: usize| &one[first[w] as usize..first[w + 1] as usize];
+        // Two-rings, per welded position, sorted and without repeats.
+        let mut start = vec![0u32; unique + 1];
+        let mut triangles = Vec::new();
+        let mut scratch = Vec::new();
+        for w in 0..unique {
+            scratch.clear();
+            for &t in ring(w) {
+                for &k in &mesh.triangles[t as usize] {
+                    scratch.extend_from_slice(ring(remap[k as usize] as usize));
+                }
+            }
+            scratch.sort_unstable();
+            scratch.dedup();
+            triangles.extend_from_slice(&scratch);
+            start[w + 1] = triangles.len() as u32;
+        }
+        // Per vertex, its welded position's range.
+        let start = remap
+            .iter()
+            .flat_map(|&w| [start[w as usize], start[w as usize + 1]])
+            .collect();
+        Rings { start, triangles }
+    }
+
+    /// Whether the ray leaving vertex `i` (position `p`, normal `n`) along `l` runs into one of
+    /// the triangles at its position: the inside edge or corner of a box, where the adjacent
+    /// faces block everything behind their planes. The ray starts a tiny lift along `n` above
+    /// the vertex, in coordinates relative to it (exact at any offset), as the reference's do.
+    fn blocks(&self, mesh: &Mesh, i: usize, p: Vec3, n: Vec3, l: Vec3) -> bool {
+        let ring = &self.triangles[self.start[2 * i] as usize..self.start[2 * i + 1] as usize];
+        let corners = |t: u32| mesh.triangles[t as usize].map(|k| mesh.positions[k as usize] - p);
+        let extent = ring
+            .iter()
+            .flat_map(|&t| corners(t))
+            .map(|v| v.abs().max_element())
+            .fold(0.0f32, f32::max);
+        let origin = n * (extent * RING_LIFT);
+        ring.iter().any(|&t| {
+            let [a, b, c] = corners(t);
+            let (e1, e2) = (b - a, c - a);
+            let q = l.cross(e2);
+            let det = e1.dot(q);
+            if det == 0.0 {
+                return false;
+            }
+            let inv = 1.0 / det;
+            let s = origin - a;
+            let u = s.dot(q) * inv;
+            let r = s.cross(e1);
+            let v = l.dot(r) * inv;
+            u >= 0.0 && v >= 0.0 && u + v <= 1.0 && e2.dot(r) * inv > 0.0
+        })
+    }
+}
+
+/// The lift of a vertex's ring test, as a share of its ring's extent.
+const RING_LIFT: f32 = 1.0 / 65_536.0;
 
 /// One bit per vertex: set where the vertex faces the direction and passes its depth test.
 type VertexBits = Vec<u64>;
@@ -346,6 +448,7 @@ impl<'a> Renderer<'a> {
             bias,
             centre: (lo + hi) * 0.5,
             radius: (hi - lo).length() * 0.5 * 1.01,
+            rings: Rings::new(mesh),
         }
     }
 
@@ -367,7 +470,9 @@ impl<'a> Renderer<'a> {
                     }
                     let tan = ((1.0 - c * c).max(0.0).sqrt() / c).min(10.0);
                     let slack = self.bias * map.texel * (1.0 + tan);
-                    if p.dot(l) + slack >= map.nearest_height(p) {
+                    if map.height(p) + slack >= map.nearest_height(p)
+                        && !self.rings.blocks(mesh, i, p, nrm, l)
+                    {
                         bits[i / 64] |= 1 << (i % 64);
                     }
                 }
@@ -377,11 +482,13 @@ impl<'a> Renderer<'a> {
     }
 }
 
-/// Per vertex, `Σ_j w_j V_ij max(0, n_i·l_j)` over one chunk of directions, and the same
-/// weighted by the directions' radiances when there is an environment.
+/// Per vertex, `Σ_j w_j V_ij max(0, n_i·l_j)` over one chunk of directions, the same weighted
+/// by the directions' radiances when there is an environment, and the cosine lobe
+/// `Σ_j w_j max(0, n_i·l_j)` that the sum reaches when nothing is occluded.
 struct ChunkSum {
     visibility: Vec<f32>,
     radiance: Option<Vec<Vec3>>,
+    lobe: Vec<f32>,
 }
 
 fn chunk_sum(
@@ -393,14 +500,18 @@ fn chunk_sum(
 ) -> ChunkSum {
     let n = mesh.vertex_count();
     let mut visibility = vec![0f32; n];
+    let mut lobe = vec![0f32; n];
     let mut radiance = radiances.map(|_| vec![Vec3::ZERO; n]);
     for (j, ((&l, &w), b)) in dirs.iter().zip(weights).zip(bits).enumerate() {
-        for (word_index, &word) in b.iter().enumerate() {
-            let mut word = word;
-            while word != 0 {
-                let i = word_index * 64 + word.trailing_zeros() as usize;
-                word &= word - 1;
-                let c = w * mesh.normals[i].dot(l);
+        for (i, nrm) in mesh.normals.iter().enumerate() {
+            let c = w * nrm.dot(l);
+            if c <= 0.0 {
+                continue;
+            }
+            // The same additions in the same order as the lobe's: an open vertex's sum equals
+            // its lobe bit for bit.
+            lobe[i] += c;
+            if b[i / 64] & (1 << (i % 64)) != 0 {
                 visibility[i] += c;
                 if let (Some(r), Some(e)) = (radiance.as_mut(), radiances) {
                     r[i] += e[j] * c;
@@ -411,14 +522,18 @@ fn chunk_sum(
     ChunkSum {
         visibility,
         radiance,
+        lobe,
     }
 }
 
 /// Adds the chunks in order (so the result does not depend on how they were scheduled) and
-/// normalizes by π.
+/// normalizes by the quadrature's own cosine lobe rather than by its exact value π: the
+/// directions integrate the lobe only to within about 1 % (an open plane read 0.992), and a
+/// vertex that sees every direction must be exactly 1.
 fn finish(mesh: &Mesh, sums: &[ChunkSum]) -> AoOutput {
     let n = mesh.vertex_count();
     let mut visibility = vec![0f32; n];
+    let mut lobe = vec![0f32; n];
     let mut radiance = sums
         .first()
         .and_then(|s| s.radiance.as_ref())
@@ -427,26 +542,30 @@ fn finish(mesh: &Mesh, sums: &[ChunkSum]) -> AoOutput {
         for (v, s) in visibility.iter_mut().zip(&c.visibility) {
             *v += *s;
         }
+        for (v, s) in lobe.iter_mut().zip(&c.lobe) {
+            *v += *s;
+        }
         if let (Some(r), Some(cr)) = (radiance.as_mut(), c.radiance.as_ref()) {
             for (v, s) in r.iter_mut().zip(cr) {
                 *v += *s;
             }
         }
     }
-    let open = |nrm: Vec3| nrm == Vec3::ZERO;
-    for (v, &nrm) in visibility.iter_mut().zip(&mesh.normals) {
-        *v = if open(nrm) {
+    // No lobe: an unused vertex (no normal), or a normal no direction faces.
+    let open = |lobe: f32| lobe <= 0.0;
+    for (v, &l) in visibility.iter_mut().zip(&lobe) {
+        *v = if open(l) {
             1.0
         } else {
-            (*v / std::f32::consts::PI).clamp(0.0, 1.0)
+            (*v / l).clamp(0.0, 1.0)
         };
     }
     if let Some(r) = radiance.as_mut() {
-        for (v, &nrm) in r.iter_mut().zip(&mesh.normals) {
-            *v = if open(nrm) {
+        for (v, &l) in r.iter_mut().zip(&lobe) {
+            *v = if open(l) {
                 Vec3::ZERO
             } else {
-                (*v / std::f32::consts::PI).max(Vec3::ZERO)
+                (*v / l).max(Vec3::ZERO)
             };
         }
     }
@@ -541,7 +660,8 @@ mod tests {
             let (fine, _) = octahedron_directions(level);
             assert_eq!(&fine[..coarse.len()], &coarse[..]);
         }
-        // The weighted cosine lobe integrates to π, which makes an open vertex exactly 1.
+        // The weighted cosine lobe integrates to about π (the sums are normalized by the lobe
+        // itself, so that an open vertex is exactly 1).
         let (d, w) = octahedron_directions(4);
         let lobe: f32 = d.iter().zip(&w).map(|(l, &w)| w * l.z.max(0.0)).sum();
         assert!((lobe - std::f32::consts::PI).abs() < 0.01, "{lobe}");

@@ -11,10 +11,16 @@ pub struct DepthMap {
     pub u: Vec3,
     pub v: Vec3,
     pub dir: Vec3,
-    /// Lower corner of the map in (u, v) and the size of one texel, in scene units.
+    /// The centre of the sphere the map covers: coordinates and heights are taken relative to
+    /// it, so that a scene far from the origin keeps float32's precision (its points minus the
+    /// centre round exactly, where dot products of absolute positions at 1e6 err by 0.1).
+    pub centre: Vec3,
+    /// Lower corner of the map in (u, v) relative to the centre, and the size of one texel, in
+    /// scene units.
     pub origin: Vec2,
     pub texel: f32,
-    /// Height along `dir` of the nearest surface per texel (`-inf` where empty).
+    /// Height along `dir`, relative to the centre, of the nearest surface per texel (`-inf`
+    /// where empty); [`DepthMap::height`] gives a point's on the same scale.
     pub depth: Vec<f32>,
 }
 
@@ -24,13 +30,13 @@ impl DepthMap {
     pub fn new(resolution: u32, dir: Vec3, centre: Vec3, radius: f32) -> DepthMap {
         let (u, v) = crate::sampling::orthonormal_basis(dir);
         let texel = 2.0 * radius.max(f32::MIN_POSITIVE) / resolution as f32;
-        let origin = Vec2::new(centre.dot(u) - radius, centre.dot(v) - radius);
         DepthMap {
             resolution,
             u,
             v,
             dir,
-            origin,
+            centre,
+            origin: Vec2::splat(-radius),
             texel,
             depth: vec![f32::NEG_INFINITY; (resolution * resolution) as usize],
         }
@@ -43,17 +49,25 @@ impl DepthMap {
         self.v = v;
         self.dir = dir;
         self.texel = 2.0 * radius.max(f32::MIN_POSITIVE) / self.resolution as f32;
-        self.origin = Vec2::new(centre.dot(u) - radius, centre.dot(v) - radius);
+        self.centre = centre;
+        self.origin = Vec2::splat(-radius);
         self.depth.iter_mut().for_each(|d| *d = f32::NEG_INFINITY);
     }
 
     /// Map coordinates (in texels) and height of a point.
     #[inline]
     pub fn project(&self, p: Vec3) -> (Vec2, f32) {
+        let d = p - self.centre;
         (
-            Vec2::new(p.dot(self.u) - self.origin.x, p.dot(self.v) - self.origin.y) / self.texel,
-            p.dot(self.dir),
+            Vec2::new(d.dot(self.u) - self.origin.x, d.dot(self.v) - self.origin.y) / self.texel,
+            d.dot(self.dir),
         )
+    }
+
+    /// A point's height along the map's direction, on the scale of [`DepthMap::depth`].
+    #[inline]
+    pub fn height(&self, p: Vec3) -> f32 {
+        (p - self.centre).dot(self.dir)
     }
 
     /// Rasterizes triangles (texel centres inside the triangle, edges inclusive), keeping the

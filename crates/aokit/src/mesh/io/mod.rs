@@ -379,7 +379,9 @@ mod tests {
         let out = dir.path().join("out.txt");
         let result = write_atomic(&out, |w| {
             w.write_all(b"partial")?;
-            let tmp = dir.path().join(format!(".out.txt.tmp{}", std::process::id()));
+            let tmp = dir
+                .path()
+                .join(format!(".out.txt.tmp{}", std::process::id()));
             assert!(tmp.exists() && temporaries().contains(&tmp));
             remove_temporaries();
             assert!(!tmp.exists());
