@@ -349,9 +349,6 @@ fn open_plane_and_closed_box_at_every_scale() {
                     // not meet in one point and may leave a mask pixel between them (two of the
                     // 812 disc pixels at 32², measured).
                     ("hemiraster", true) => 0.003,
-                    // Measured 0.013 on the box of size 100 at 1e6 (a ratio of 1e4), exact
-                    // elsewhere; the cause is not yet found.
-                    ("lightsphere", true) if offset >= 1e4 * size => 0.015,
                     _ => 0.0,
                 };
                 if worst > tolerance {

@@ -287,3 +287,52 @@ fn agrees_with_the_reference_on_spot_and_is_deterministic() {
         "16² masks should be worse than 32²: {coarse} vs {rmse}"
     );
 }
+
+/// The method's answer does not depend on the scene's scale: the bunny at a millionth of its
+/// size used to read 0.999 (its tangent-space products underflowed, every triangle was taken for
+/// one through the receiver) instead of 0.906.
+#[test]
+fn the_bunny_at_a_millionth_of_its_size_is_the_bunny() {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/stanford-bunny.obj");
+    let bunny = aokit::mesh::io::load(&path).unwrap().world_mesh();
+    let small: Vec<Vec3> = bunny.positions.iter().map(|&p| p * 1e-6).collect();
+    let (small, _) = Mesh::from_parts(small, bunny.triangles.clone(), None, None).unwrap();
+    let a = run(
+        &Scene::from_mesh(bunny, Default::default()),
+        "hemiraster",
+        "",
+    )
+    .visibility;
+    let b = run(
+        &Scene::from_mesh(small, Default::default()),
+        "hemiraster",
+        "",
+    )
+    .visibility;
+    let mean = |v: &[f32]| v.iter().map(|&x| x as f64).sum::<f64>() / v.len() as f64;
+    assert!(
+        (mean(&a) - mean(&b)).abs() < 1e-3,
+        "{} vs {}",
+        mean(&a),
+        mean(&b)
+    );
+    let e = error_stats(&b, &a, None);
+    assert!(e.rmse < 0.005, "RMSE {} between scales", e.rmse);
+}
+
+/// Far from the origin the far field's subdivision used to loop forever (a 1 × 1 square at
+/// x = 1e5 ran for over 15 minutes): it must finish, and the open square see the whole sky.
+#[test]
+fn a_small_square_far_from_the_origin_finishes() {
+    let x = 1e5;
+    let positions = vec![
+        Vec3::new(x, 0.0, 0.0),
+        Vec3::new(x + 1.0, 0.0, 0.0),
+        Vec3::new(x + 1.0, 0.0, 1.0),
+        Vec3::new(x, 0.0, 1.0),
+    ];
+    let (m, _) = Mesh::from_parts(positions, vec![[0, 2, 1], [0, 3, 2]], None, None).unwrap();
+    let v = run(&Scene::from_mesh(m, Default::default()), "hemiraster", "").visibility;
+    assert!(v.iter().all(|&x| x == 1.0), "{v:?}");
+}

@@ -428,7 +428,10 @@ impl Rings {
             let u = s.dot(q) * inv;
             let r = s.cross(e1);
             let v = l.dot(r) * inv;
-            u >= 0.0 && v >= 0.0 && u + v <= 1.0 && e2.dot(r) * inv > 0.0
+            // Edges count a little wide: a ray between two ring triangles must not slip
+            // through the crack Möller–Trumbore's rounding leaves along their shared edge.
+            const EDGE: f32 = 1e-5;
+            u >= -EDGE && v >= -EDGE && u + v <= 1.0 + EDGE && e2.dot(r) * inv > 0.0
         })
     }
 }
