@@ -828,26 +828,27 @@ impl<T: Copy, const N: usize> Stack<T, N> {
         }
     }
 
+    /// Inline entries first, then the spilled ones: the order of visits changes only on the
+    /// rare deep trees, and the hot path stays one compare (a closest hit prunes by distance,
+    /// not by order, so every order gives the same answer).
     #[inline(always)]
     fn pop(&mut self) -> Option<T> {
-        // Spilled entries were pushed after every inline one: pop them first.
-        if let Some(v) = self.spill.pop() {
-            return Some(v);
+        if self.sp > 0 {
+            self.sp -= 1;
+            // SAFETY: entries below `sp` were written before being counted.
+            return Some(unsafe { self.inline[self.sp].assume_init() });
         }
-        if self.sp == 0 {
-            return None;
-        }
-        self.sp -= 1;
-        // SAFETY: entries below `sp` were written before being counted.
-        Some(unsafe { self.inline[self.sp].assume_init() })
+        self.spill.pop()
     }
 }
 
 /// The indices of `triangles` with exact duplicates (the same three corner positions, in any
 /// order) removed, keeping the first of each: see the module header for why.
 fn unique_triangles(positions: &[Vec3], triangles: &[[u32; 3]]) -> Vec<u32> {
-    let key = |t: &[u32; 3]| {
-        let mut corners = t.map(|i| {
+    use rayon::prelude::*;
+    use std::hash::{Hash, Hasher};
+    let key = |k: u32| {
+        let mut corners = triangles[k as usize].map(|i| {
             let p = positions[i as usize];
             // -0.0 and 0.0 are the same corner.
             [p.x + 0.0, p.y + 0.0, p.z + 0.0].map(f32::to_bits)
@@ -855,10 +856,40 @@ fn unique_triangles(positions: &[Vec3], triangles: &[[u32; 3]]) -> Vec<u32> {
         corners.sort_unstable();
         corners
     };
-    let mut seen = rustc_hash::FxHashSet::default();
-    seen.reserve(triangles.len());
+    // Hash in parallel and sort the hashes: equal keys end up side by side, and a run of equal
+    // hashes is checked key by key (hash collisions keep both triangles).
+    let mut hashed: Vec<(u64, u32)> = (0..triangles.len() as u32)
+        .into_par_iter()
+        .map(|k| {
+            let mut h = rustc_hash::FxHasher::default();
+            key(k).hash(&mut h);
+            (h.finish(), k)
+        })
+        .collect();
+    hashed.par_sort_unstable();
+    let mut keep = vec![true; triangles.len()];
+    let mut run = 0;
+    while run < hashed.len() {
+        let end = run
+            + hashed[run..]
+                .iter()
+                .take_while(|e| e.0 == hashed[run].0)
+                .count();
+        if end - run > 1 {
+            // Sorted by key, then index: a triangle equal to the one before it is a later copy.
+            let mut group: Vec<([[u32; 3]; 3], u32)> =
+                hashed[run..end].iter().map(|e| (key(e.1), e.1)).collect();
+            group.sort_unstable();
+            for w in group.windows(2) {
+                if w[0].0 == w[1].0 {
+                    keep[w[1].1 as usize] = false;
+                }
+            }
+        }
+        run = end;
+    }
     (0..triangles.len() as u32)
-        .filter(|&k| seen.insert(key(&triangles[k as usize])))
+        .filter(|&k| keep[k as usize])
         .collect()
 }
 

@@ -23,9 +23,11 @@
 //! height there is the vertex's, within the bias), so a direction that leaves through one of
 //! them — behind an adjacent face at a concave crease, such as the inside edge of a box — would
 //! pass the depth test. A lit direction is therefore also traced against the triangles at the
-//! vertex's position and their neighbours, from just above it (exactly, a few dozen triangles
-//! per vertex); the inside of a closed box is then exactly 0, where the depth test alone left up
-//! to 0.65.
+//! vertex's position and their neighbours that rise above its tangent plane, from just above
+//! it (exactly); the inside of a closed box is then exactly 0, where the depth test alone left
+//! up to 0.65. On the bunny (a noisy scan: most vertices have a neighbour above their tangent
+//! plane) the test raises the evaluation from 0.69 to 1.25 s and lowers RMSE against the
+//! reference from 0.0091 to 0.0081 (BENCHMARKS, 2026-12-16); on smooth meshes it costs little.
 //!
 //! Scale: maps cover the scene's bounding sphere, so texels (and the bias) grow with the scene,
 //! not with its detail. On the shipped contact scene (a 5 m ground, a 1 m bunny, t = 2 s) the
@@ -347,11 +349,14 @@ struct Renderer<'a> {
 }
 
 /// Per vertex, the triangles with a corner at its position (UV and normal seams included) and
-/// their neighbours: what a depth map cannot tell apart from the vertex itself — the other half
-/// of a quad whose diagonal misses the vertex lies in the same plane as the half that has it.
+/// their neighbours — what a depth map cannot tell apart from the vertex itself: the other half
+/// of a quad whose diagonal misses the vertex lies in the same plane as the half that has it —
+/// as far as they rise above the vertex's tangent plane.
 struct Rings {
     start: Vec<u32>,
     triangles: Vec<u32>,
+    /// Per vertex, how far above it its ring test starts: [`RING_LIFT`] of the ring's extent.
+    lift: Vec<f32>,
 }
 
 impl Rings {
@@ -394,12 +399,33 @@ impl Rings {
             triangles.extend_from_slice(&scratch);
             start[w + 1] = triangles.len() as u32;
         }
-        // Per vertex, its welded position's range.
-        let start = remap
-            .iter()
-            .flat_map(|&w| [start[w as usize], start[w as usize + 1]])
-            .collect();
-        Rings { start, triangles }
+        // Per vertex, the triangles of its position's two-ring that rise above its tangent
+        // plane: only those can meet a ray that leaves just above the vertex upwards (on flat
+        // and convex ground the list is empty and the test costs nothing).
+        let mut per_vertex = Vec::new();
+        let mut bounds = Vec::with_capacity(mesh.vertex_count() + 1);
+        let mut lift = Vec::with_capacity(mesh.vertex_count());
+        bounds.push(0u32);
+        for (i, (&p, &n)) in mesh.positions.iter().zip(&mesh.normals).enumerate() {
+            let w = remap[i] as usize;
+            let mut extent = 0f32;
+            for &t in &triangles[start[w] as usize..start[w + 1] as usize] {
+                let corners = mesh.triangles[t as usize].map(|k| mesh.positions[k as usize] - p);
+                extent = corners
+                    .iter()
+                    .fold(extent, |e, v| e.max(v.abs().max_element()));
+                if corners.iter().any(|v| v.dot(n) > 0.0) {
+                    per_vertex.push(t);
+                }
+            }
+            bounds.push(per_vertex.len() as u32);
+            lift.push(extent * RING_LIFT);
+        }
+        Rings {
+            start: bounds,
+            triangles: per_vertex,
+            lift,
+        }
     }
 
     /// Whether the ray leaving vertex `i` (position `p`, normal `n`) along `l` runs into one of
@@ -407,16 +433,19 @@ impl Rings {
     /// faces block everything behind their planes. The ray starts a tiny lift along `n` above
     /// the vertex, in coordinates relative to it (exact at any offset), as the reference's do.
     fn blocks(&self, mesh: &Mesh, i: usize, p: Vec3, n: Vec3, l: Vec3) -> bool {
-        let ring = &self.triangles[self.start[2 * i] as usize..self.start[2 * i + 1] as usize];
+        let ring = &self.triangles[self.start[i] as usize..self.start[i + 1] as usize];
+        if ring.is_empty() {
+            return false;
+        }
         let corners = |t: u32| mesh.triangles[t as usize].map(|k| mesh.positions[k as usize] - p);
-        let extent = ring
-            .iter()
-            .flat_map(|&t| corners(t))
-            .map(|v| v.abs().max_element())
-            .fold(0.0f32, f32::max);
-        let origin = n * (extent * RING_LIFT);
+        let origin = n * self.lift[i];
         ring.iter().any(|&t| {
             let [a, b, c] = corners(t);
+            // Wholly behind the ray's start: it cannot be hit (most of the ring, for most
+            // directions; cheaper than the full test).
+            if a.dot(l) <= 0.0 && b.dot(l) <= 0.0 && c.dot(l) <= 0.0 {
+                return false;
+            }
             let (e1, e2) = (b - a, c - a);
             let q = l.cross(e2);
             let det = e1.dot(q);
