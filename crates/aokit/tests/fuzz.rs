@@ -275,9 +275,12 @@ fn json_paths(v: &Value, path: &mut Vec<Value>, out: &mut Vec<Vec<Value>>) {
 }
 
 fn json_at<'a>(v: &'a mut Value, path: &[Value]) -> &'a mut Value {
+    // Paths come from the same document, so every step exists.
     path.iter().fold(v, |v, k| match k {
-        Value::String(s) => &mut v[s.as_str()],
-        k => &mut v[k.as_u64().unwrap() as usize],
+        Value::String(s) => v.get_mut(s.as_str()).expect("an existing key"),
+        k => v
+            .get_mut(k.as_u64().expect("an index") as usize)
+            .expect("an existing index"),
     })
 }
 
@@ -386,7 +389,13 @@ fn mutate_glb(rng: &mut Rng, b: &mut Vec<u8>) {
             for _ in 0..1 + rng.below(4) {
                 mutate_bytes(rng, &mut bin);
             }
-            json["buffers"][0]["byteLength"] = Value::from(bin.len());
+            if let Some(buffer) = json
+                .get_mut("buffers")
+                .and_then(|b| b.get_mut(0))
+                .filter(|b| b.is_object())
+            {
+                buffer["byteLength"] = Value::from(bin.len());
+            }
             *b = glb_join(&json, &bin);
         }
         (_, Some((mut json, bin))) => {
@@ -476,6 +485,7 @@ fn campaign(target: &str, seeds: &[Vec<u8>], mutate: Mutator, run: &(dyn Fn(&[u8
     let mut rng = Rng::new(seed ^ aokit::binfile::fnv1a(target.as_bytes()));
     let start = Instant::now();
 
+    quiet_third_party_panics();
     // The seeds themselves must load and pass (a fuzzer over broken seeds tests nothing).
     for s in seeds {
         run(s);
@@ -483,13 +493,21 @@ fn campaign(target: &str, seeds: &[Vec<u8>], mutate: Mutator, run: &(dyn Fn(&[u8
     // Watchdog: a mutant running past MUTANT_TIME aborts the process, naming the saved input.
     let started = std::sync::Arc::new(std::sync::Mutex::new(Instant::now()));
     let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    // Stops the watchdog however the campaign ends, a failing mutant's panic included.
+    struct Done(std::sync::Arc<std::sync::atomic::AtomicBool>);
+    impl Drop for Done {
+        fn drop(&mut self) {
+            self.0.store(true, Ordering::Relaxed);
+        }
+    }
+    let _done = Done(done.clone());
     let watchdog = {
         let (started, done, current) = (started.clone(), done.clone(), current.clone());
         let target = target.to_string();
         std::thread::spawn(move || {
             while !done.load(Ordering::Relaxed) {
                 std::thread::sleep(Duration::from_millis(200));
-                let t = *started.lock().unwrap();
+                let t = *started.lock().unwrap_or_else(|e| e.into_inner());
                 if t.elapsed() > MUTANT_TIME && !done.load(Ordering::Relaxed) {
                     eprintln!(
                         "fuzz {target}: a mutant ran past {MUTANT_TIME:?}: {}",
@@ -507,7 +525,7 @@ fn campaign(target: &str, seeds: &[Vec<u8>], mutate: Mutator, run: &(dyn Fn(&[u8
             mutate(&mut rng, &mut b);
         }
         std::fs::write(&current, &b).unwrap();
-        *started.lock().unwrap() = Instant::now();
+        *started.lock().unwrap_or_else(|e| e.into_inner()) = Instant::now();
         let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run(&b)));
         if let Err(e) = result {
             std::fs::write(&failure, &b).unwrap();
@@ -525,11 +543,28 @@ fn campaign(target: &str, seeds: &[Vec<u8>], mutate: Mutator, run: &(dyn Fn(&[u8
         ran += 1;
     }
     done.store(true, Ordering::Relaxed);
-    watchdog.join().unwrap();
+    let _ = watchdog.join();
     eprintln!(
         "fuzz {target}: {ran} mutants in {:.1} s, no failure",
         start.elapsed().as_secs_f64()
     );
+}
+
+/// Panics inside third-party parsers that aokit's readers catch (and turn into a format error)
+/// would print their message for every such mutant: those are silenced, aokit's own are not.
+fn quiet_third_party_panics() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let default = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            let third_party = info
+                .location()
+                .is_some_and(|l| l.file().contains(".cargo/registry"));
+            if !third_party {
+                default(info);
+            }
+        }));
+    });
 }
 
 /// Loads bytes of a mesh format (with `dir` for external files) and checks the scene.

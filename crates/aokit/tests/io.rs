@@ -238,3 +238,29 @@ fn writers_refuse_non_finite_geometry() {
     }
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
 }
+
+/// The `gltf` crate's validation indexes a POSITION accessor it has not checked: a file naming
+/// accessor 99 of none panicked inside `Gltf::from_slice` (found by tests/fuzz.rs). Both readers
+/// answer with an error.
+#[test]
+fn an_out_of_range_position_accessor_is_an_error_in_both_readers() {
+    let json = br#"{"asset":{"version":"2.0"},"meshes":[{"primitives":[{"attributes":{"POSITION":99}}]}],"nodes":[{"mesh":0}],"scenes":[{"nodes":[0]}],"scene":0}"#;
+    let mut j = json.to_vec();
+    while j.len() % 4 != 0 {
+        j.push(b' ');
+    }
+    let mut glb = b"glTF".to_vec();
+    glb.extend_from_slice(&2u32.to_le_bytes());
+    glb.extend_from_slice(&(20 + j.len() as u32).to_le_bytes());
+    glb.extend_from_slice(&(j.len() as u32).to_le_bytes());
+    glb.extend_from_slice(b"JSON");
+    glb.extend_from_slice(&j);
+    let e = aokit::mesh::io::load_bytes(&glb, aokit::mesh::io::Format::Glb, None).unwrap_err();
+    assert!(!e.message.contains('\n'), "{}", e.message);
+    let e = aokit::animated::skin::Character::from_bytes(&glb, None).unwrap_err();
+    assert!(
+        e.message.contains("malformed") || e.message.contains("accessor"),
+        "{}",
+        e.message
+    );
+}

@@ -132,6 +132,14 @@ impl Character {
     }
 
     pub fn from_bytes(bytes: &[u8], base: Option<&Path>) -> Result<Character> {
+        // The `gltf` crate's own validation indexes unchecked (an out-of-range POSITION
+        // accessor panics inside `Gltf::from_slice`): a malformed file must give an error, as
+        // the mesh reader's does.
+        std::panic::catch_unwind(|| Self::from_bytes_unguarded(bytes, base))
+            .unwrap_or_else(|_| Err(Error::format("malformed glTF (the parser gave up)")))
+    }
+
+    fn from_bytes_unguarded(bytes: &[u8], base: Option<&Path>) -> Result<Character> {
         // One validation pass (accessor types and bounds, buffers, node trees, transforms,
         // animation targets) before anything is read: see `mesh::io::gltf_check`.
         let loaded = gltf_check::load(bytes, base, gltf_check::Purpose::Character)?;
