@@ -361,3 +361,69 @@ fn open_plane_and_closed_box_at_every_scale() {
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
+
+/// The image-space methods on an open plane seen from above, per pixel, at sizes 1e-6 to 1e6:
+/// the whole sky. (Inside a closed box a screen-space method sees only what the view shows
+/// within its radius: not a case they claim.)
+#[test]
+fn image_space_methods_on_an_open_plane_at_every_scale() {
+    let methods: Vec<&str> = registry::methods()
+        .into_iter()
+        .filter(|m| m.receivers == [aokit::method::ReceiverKind::Pixels])
+        .map(|m| m.name)
+        .collect();
+    assert!(methods.len() >= 2, "{methods:?}");
+    let mut failures = Vec::new();
+    for (size, offset) in [(1e-6f32, 0.0f32), (1.0, 0.0), (1e6, 0.0), (1.0, 1e3)] {
+        let shift = Vec3::new(offset, -offset, 0.5 * offset);
+        let positions = plane_grid(Vec3::ZERO, 1.0, 8)
+            .positions
+            .iter()
+            .map(|&p| p * size + shift)
+            .collect();
+        let plane = Mesh::from_parts(
+            positions,
+            plane_grid(Vec3::ZERO, 1.0, 8).triangles,
+            None,
+            None,
+        )
+        .unwrap()
+        .0;
+        let camera = aokit::raster::Camera {
+            eye: shift + Vec3::new(0.0, 2.0, 0.5) * size,
+            target: shift,
+            up: Vec3::Y,
+            fov_y_deg: 50.0,
+        };
+        let scene = Scene::from_mesh(plane, Default::default());
+        for name in &methods {
+            let params = Params::new().with("max_distance", 0.2 * size);
+            let mut m = registry::create(name, &params).unwrap();
+            m.prepare(&scene).unwrap();
+            let out = m
+                .evaluate(
+                    &Receivers::Pixels {
+                        camera: &camera,
+                        width: 64,
+                        height: 48,
+                    },
+                    &no_progress,
+                )
+                .unwrap();
+            let worst = out
+                .visibility
+                .iter()
+                .map(|x| (x - 1.0).abs())
+                .fold(0.0f32, f32::max);
+            // Float rounding only, the same at every scale: GTAO's polynomial arc cosine
+            // (XeGTAO's) errs by 4.5e-6 at a horizon on the tangent plane; S&A's reconstructed
+            // positions at offset 1e3 by a few ulp (2.4e-7), measured.
+            if worst > 1e-5 {
+                failures.push(format!(
+                    "{name} size {size} offset {offset}: worst error {worst}"
+                ));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
