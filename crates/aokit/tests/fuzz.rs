@@ -337,6 +337,19 @@ fn mutate_json(rng: &mut Rng, doc: &mut Value) {
     }
 }
 
+/// A JSON text (glTF, scene file): mostly structural changes, sometimes bytes and numbers.
+fn mutate_json_text(rng: &mut Rng, b: &mut Vec<u8>) {
+    match serde_json::from_slice::<Value>(b) {
+        Ok(mut json) if rng.below(4) != 0 => {
+            for _ in 0..1 + rng.below(3) {
+                mutate_json(rng, &mut json);
+            }
+            *b = serde_json::to_vec(&json).unwrap();
+        }
+        _ => mutate_text(rng, b),
+    }
+}
+
 // ---------------------------------------------------------------------------------------------
 // GLB framing, so that JSON-level mutants stay well-framed files.
 
@@ -738,20 +751,9 @@ fn fuzz_glb() {
 fn fuzz_gltf_with_external_buffer() {
     let dir = tempfile::tempdir().unwrap();
     let seed = gltf_with_bin(dir.path());
-    campaign(
-        "gltf",
-        &[seed],
-        |rng, b| match serde_json::from_slice::<Value>(b) {
-            Ok(mut json) if rng.below(4) != 0 => {
-                for _ in 0..1 + rng.below(3) {
-                    mutate_json(rng, &mut json);
-                }
-                *b = serde_json::to_vec(&json).unwrap();
-            }
-            _ => mutate_text(rng, b),
-        },
-        &|b| run_mesh(b, Format::Gltf, dir.path()),
-    );
+    campaign("gltf", &[seed], mutate_json_text, &|b| {
+        run_mesh(b, Format::Gltf, dir.path())
+    });
 }
 
 #[test]
@@ -768,20 +770,7 @@ fn fuzz_scene_file() {
             }
         }
     };
-    campaign(
-        "scene",
-        &[seed],
-        |rng, b| match serde_json::from_slice::<Value>(b) {
-            Ok(mut json) if rng.below(4) != 0 => {
-                for _ in 0..1 + rng.below(3) {
-                    mutate_json(rng, &mut json);
-                }
-                *b = serde_json::to_vec(&json).unwrap();
-            }
-            _ => mutate_text(rng, b),
-        },
-        &run,
-    );
+    campaign("scene", &[seed], mutate_json_text, &run);
 }
 
 /// Occluder files (`aokit precompute`) of both kinds, read by the methods that use them.
