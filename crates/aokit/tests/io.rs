@@ -246,7 +246,7 @@ fn writers_refuse_non_finite_geometry() {
 fn an_out_of_range_position_accessor_is_an_error_in_both_readers() {
     let json = br#"{"asset":{"version":"2.0"},"meshes":[{"primitives":[{"attributes":{"POSITION":99}}]}],"nodes":[{"mesh":0}],"scenes":[{"nodes":[0]}],"scene":0}"#;
     let mut j = json.to_vec();
-    while j.len() % 4 != 0 {
+    while !j.len().is_multiple_of(4) {
         j.push(b' ');
     }
     let mut glb = b"glTF".to_vec();
