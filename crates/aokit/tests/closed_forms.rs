@@ -345,9 +345,11 @@ fn open_plane_and_closed_box_at_every_scale() {
                     // assumes the outside of closed meshes), so the inside of a box, whose faces
                     // all turn towards the receiver, reads 1; discs are not for interiors.
                     ("discs", true) => 1.0,
-                    // Where several edges of the far walls meet, their quantized plane masks need
-                    // not meet in one point and may leave a mask pixel between them (two of the
-                    // 812 disc pixels at 32², measured).
+                    // At a corner of the eight-vertex box the planes of many edges pass through
+                    // the zenith (the opposite corner lies exactly there); quantized, they need not
+                    // meet in one point and leave one or two of the 812 disc pixels between them
+                    // (0.0012 to 0.0025, measured). A finer table (`plane_table=129`) or mask
+                    // (`mask=64`) closes them.
                     ("hemiraster", true) => 0.003,
                     _ => 0.0,
                 };
