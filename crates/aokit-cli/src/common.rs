@@ -259,10 +259,12 @@ pub fn scene_bytes(scene: &Scene) -> u64 {
 pub fn human_bytes(b: u64) -> String {
     const GIB: f64 = (1u64 << 30) as f64;
     const MIB: f64 = (1u64 << 20) as f64;
-    if b as f64 >= GIB {
-        format!("{:.1} GiB", b as f64 / GIB)
-    } else {
-        format!("{:.1} MiB", b as f64 / MIB)
+    const KIB: f64 = 1024.0;
+    match b as f64 {
+        x if x >= GIB => format!("{:.1} GiB", x / GIB),
+        x if x >= MIB => format!("{:.1} MiB", x / MIB),
+        x if x >= KIB => format!("{:.1} KiB", x / KIB),
+        x => format!("{x} bytes"),
     }
 }
 

@@ -1269,3 +1269,44 @@ fn jobs_over_the_memory_limit_are_refused_up_front() {
     assert!(e.contains("over the memory limit of 1.0 MiB"), "{e}");
     assert!(!out.exists());
 }
+
+/// `bake --frames` poses one frame at a time: under a memory limit that all the posed frames
+/// together exceed (which `compare --frames`, holding them together, refuses with its
+/// estimate), the bake writes every frame. It used to pose them all up front (`--frames 2500` of
+/// a 1.7 MB scene aborted at 4 GiB).
+#[test]
+fn multi_frame_bakes_stream_their_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = animated_scene(&dir);
+    let r = aokit(&[
+        "compare",
+        scene.to_str().unwrap(),
+        "--frames",
+        "200",
+        "--max-memory",
+        "1M",
+        "--quiet",
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        e.contains("200 frames of 13.") && e.contains("KiB each"),
+        "{e}"
+    );
+    let out = p(&dir, "f.ply");
+    let r = aokit(&[
+        "bake",
+        scene.to_str().unwrap(),
+        "--frames",
+        "200",
+        "--samples",
+        "1",
+        "--max-memory",
+        "1M",
+        "-o",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(p(&dir, "f.199.ply").is_file() && p(&dir, "f.000.ply").is_file());
+}
