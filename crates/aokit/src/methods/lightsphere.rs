@@ -25,9 +25,12 @@
 //! pass the depth test. A lit direction is therefore also traced against the triangles at the
 //! vertex's position and their neighbours that rise above its tangent plane, from just above
 //! it (exactly); the inside of a closed box is then exactly 0, where the depth test alone left
-//! up to 0.65. On the bunny (a noisy scan: most vertices have a neighbour above their tangent
-//! plane) the test raises the evaluation from 0.69 to 1.25 s and lowers RMSE against the
-//! reference from 0.0091 to 0.0081 (BENCHMARKS, 2026-12-16); on smooth meshes it costs little.
+//! up to 0.65. A direction steeper than the highest elevation at which the vertex sees any of
+//! those triangles (bounded exactly per triangle: its corners' spherical triangle, or its wedge
+//! when the vertex is a corner) skips the test. On the bunny (a noisy scan: most vertices have a
+//! neighbour above their tangent plane) the test raises the evaluation from 0.75–0.77 to
+//! 0.92–0.99 s and lowers RMSE against the reference from 0.0091 to 0.0081 (BENCHMARKS,
+//! 2026-12-16).
 //!
 //! Scale: maps cover the scene's bounding sphere, so texels (and the bias) grow with the scene,
 //! not with its detail. On the shipped contact scene (a 5 m ground, a 1 m bunny, t = 2 s) the
@@ -357,7 +360,55 @@ struct Rings {
     triangles: Vec<u32>,
     /// Per vertex, how far above it its ring test starts: [`RING_LIFT`] of the ring's extent.
     lift: Vec<f32>,
+    /// Per vertex, the sine of the highest elevation above its tangent plane at which it sees
+    /// a ring triangle (from the vertex itself; from the lifted start every point sits lower):
+    /// a direction steeper than that cannot meet the ring, and skips the test.
+    horizon: Vec<f32>,
 }
+
+/// The largest `d·n` over the unit directions `d` of the great-circle arc from `u` to `v`
+/// (unit vectors, less than π apart): at an end, or where `n` projects onto the arc's plane.
+fn arc_max(u: Vec3, v: Vec3, n: Vec3) -> f32 {
+    let mut m = u.dot(n).max(v.dot(n));
+    let k = u.cross(v);
+    let q = n - k * (n.dot(k) / k.length_squared().max(f32::MIN_POSITIVE));
+    if q.length_squared() > 0.0 {
+        let q = q.normalize();
+        if u.cross(q).dot(k) >= 0.0 && q.cross(v).dot(k) >= 0.0 {
+            m = m.max(q.dot(n));
+        }
+    }
+    m
+}
+
+/// The largest elevation sine `d·n` at which the vertex at the origin sees triangle
+/// `corners` (relative to it): over the spherical triangle of its corners' directions, or over
+/// the planar wedge of directions when one corner is the vertex itself.
+fn highest_elevation(corners: [Vec3; 3], n: Vec3) -> f32 {
+    let at_vertex = corners.iter().position(|c| *c == Vec3::ZERO);
+    let dirs: Vec<Vec3> = corners
+        .iter()
+        .filter(|c| **c != Vec3::ZERO)
+        .map(|c| c.normalize())
+        .collect();
+    match (at_vertex, dirs.as_slice()) {
+        (Some(_), [u, v]) => arc_max(*u, *v, n),
+        (None, [u, v, w]) => {
+            let (a, b, c) = (n.dot(u.cross(*v)), n.dot(v.cross(*w)), n.dot(w.cross(*u)));
+            if (a >= 0.0 && b >= 0.0 && c >= 0.0) || (a <= 0.0 && b <= 0.0 && c <= 0.0) {
+                return 1.0; // the normal points into the triangle
+            }
+            arc_max(*u, *v, n)
+                .max(arc_max(*v, *w, n))
+                .max(arc_max(*w, *u, n))
+        }
+        // Degenerate (two corners at the vertex): nothing to see but keep the test.
+        _ => 1.0,
+    }
+}
+
+/// Slack on [`Rings::horizon`] for rounding in the bound and the edge widening of the test.
+const HORIZON_MARGIN: f32 = 1e-3;
 
 impl Rings {
     fn new(mesh: &Mesh) -> Rings {
@@ -405,10 +456,11 @@ impl Rings {
         let mut per_vertex = Vec::new();
         let mut bounds = Vec::with_capacity(mesh.vertex_count() + 1);
         let mut lift = Vec::with_capacity(mesh.vertex_count());
+        let mut horizon = Vec::with_capacity(mesh.vertex_count());
         bounds.push(0u32);
         for (i, (&p, &n)) in mesh.positions.iter().zip(&mesh.normals).enumerate() {
             let w = remap[i] as usize;
-            let mut extent = 0f32;
+            let (mut extent, mut high) = (0f32, -1f32);
             for &t in &triangles[start[w] as usize..start[w + 1] as usize] {
                 let corners = mesh.triangles[t as usize].map(|k| mesh.positions[k as usize] - p);
                 extent = corners
@@ -416,15 +468,18 @@ impl Rings {
                     .fold(extent, |e, v| e.max(v.abs().max_element()));
                 if corners.iter().any(|v| v.dot(n) > 0.0) {
                     per_vertex.push(t);
+                    high = high.max(highest_elevation(corners, n));
                 }
             }
             bounds.push(per_vertex.len() as u32);
             lift.push(extent * RING_LIFT);
+            horizon.push(high + HORIZON_MARGIN);
         }
         Rings {
             start: bounds,
             triangles: per_vertex,
             lift,
+            horizon,
         }
     }
 
@@ -434,7 +489,7 @@ impl Rings {
     /// the vertex, in coordinates relative to it (exact at any offset), as the reference's do.
     fn blocks(&self, mesh: &Mesh, i: usize, p: Vec3, n: Vec3, l: Vec3) -> bool {
         let ring = &self.triangles[self.start[i] as usize..self.start[i + 1] as usize];
-        if ring.is_empty() {
+        if ring.is_empty() || l.dot(n) > self.horizon[i] {
             return false;
         }
         let corners = |t: u32| mesh.triangles[t as usize].map(|k| mesh.positions[k as usize] - p);
