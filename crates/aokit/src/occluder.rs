@@ -260,7 +260,7 @@ pub struct OccluderFile {
     /// The parameters it was built with.
     pub params: BTreeMap<String, String>,
     pub header: Vec<f32>,
-    /// Values per channel, already quantized to `bits` (see [`quantize_in_place`]).
+    /// Values per channel, already quantized to `bits` (see [`crate::binfile::quantize_in_place`]).
     pub channels: Vec<Vec<f32>>,
 }
 

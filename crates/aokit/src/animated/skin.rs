@@ -289,7 +289,7 @@ impl Character {
     /// A character from its parts: checks joints and weights, normalizes the weights.
     #[allow(clippy::too_many_arguments)]
     ///
-    /// Also proves that posing cannot go wrong (see [`Character::check_pose_bounds`]): rest
+    /// Also proves that posing cannot go wrong (see `Character::check_pose_bounds`): rest
     /// transforms, inverse bind matrices and key values must be finite, rotations non-zero
     /// (rotation keys and rest rotations are normalized), and no clip at any time may move a
     /// vertex beyond [`crate::mesh::MAX_COORDINATE`].

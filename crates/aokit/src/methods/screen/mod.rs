@@ -59,7 +59,7 @@
 //!
 //! Deviations: the GPU's billboards and blending become a tiled loop over pixels, and both
 //! parts run eight receivers of a row at a time in vector lanes (`gather.rs`);
-//! spheres more than [`HORIZON_SLACK`] of their radius below the horizon are skipped (a sliver
+//! spheres more than `HORIZON_SLACK` of their radius below the horizon are skipped (a sliver
 //! under 3·10⁻⁶ neglected).
 //! `max_distance=inf` means a tenth of the scene's diagonal, as for GTAO.
 
