@@ -104,7 +104,6 @@ pub fn run(a: BakeArgs) -> anyhow::Result<()> {
     let mut outputs = aokit::mesh::io::OutputSet::new();
     for f in 0..frames.len() {
         let (time, scene) = frames.get(f);
-        scene.check_world().map_err(|e| e.with_path(&a.input))?;
         let output = match a.frames {
             Some(_) => frame_path(&a.output, f),
             None => a.output.clone(),

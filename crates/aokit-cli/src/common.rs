@@ -219,7 +219,9 @@ pub fn load_frames(
     budget: u64,
 ) -> anyhow::Result<Vec<(f32, Scene)>> {
     let source = self::frames(path, quiet, time, frames)?;
-    let (_, first) = source.get(0);
+    let (t0, first) = source.get(0);
+    let first = first.into_owned();
+    // Every frame holds the same meshes, posed.
     let per_frame = scene_bytes(&first);
     let total = per_frame.saturating_mul(source.len() as u64);
     if total > budget {
@@ -232,14 +234,13 @@ pub fn load_frames(
             human_bytes(budget)
         );
     }
-    drop(first);
-    (0..source.len())
-        .map(|k| {
-            let (t, s) = source.get(k);
-            s.check_world().map_err(|e| e.with_path(path))?;
-            Ok((t, s.into_owned()))
-        })
-        .collect()
+    let mut all = Vec::with_capacity(source.len());
+    all.push((t0, first));
+    all.extend((1..source.len()).map(|k| {
+        let (t, s) = source.get(k);
+        (t, s.into_owned())
+    }));
+    Ok(all)
 }
 
 /// Bytes a scene's meshes hold: positions, normals, triangles and corner UVs.

@@ -59,6 +59,26 @@ struct Node {
     child: [u32; 8],
 }
 
+impl Node {
+    /// Child `c`'s box.
+    #[inline(always)]
+    fn child_box(&self, c: usize) -> (Vec3, Vec3) {
+        let p = &self.planes;
+        (
+            Vec3::new(p[0][c], p[1][c], p[2][c]),
+            Vec3::new(p[3][c], p[4][c], p[5][c]),
+        )
+    }
+}
+
+/// The triangles of a leaf child slot (`child` has [`LEAF_BIT`] set): first and count packed
+/// as its bits 0..28 and 28..31.
+#[inline(always)]
+fn leaf_range(child: u32) -> std::ops::Range<usize> {
+    let first = (child & 0x0fff_ffff) as usize;
+    first..first + ((child >> 28) & 7) as usize
+}
+
 /// A triangle prepared for Möller–Trumbore: a corner and two edges.
 #[derive(Clone, Copy, Debug)]
 #[repr(C)]
@@ -272,8 +292,7 @@ impl Bvh {
                 if child == EMPTY {
                     continue;
                 }
-                let lo = Vec3::new(node.planes[0][c], node.planes[1][c], node.planes[2][c]);
-                let hi = Vec3::new(node.planes[3][c], node.planes[4][c], node.planes[5][c]);
+                let (lo, hi) = node.child_box(c);
                 let slack = 16.0 * f32::EPSILON * pm.max(lo.abs().max(hi.abs()).max_element());
                 if !(p.cmpge(lo - slack).all() && p.cmple(hi + slack).all()) {
                     continue;
@@ -282,9 +301,7 @@ impl Bvh {
                     stack.push(child);
                     continue;
                 }
-                let first = (child & 0x0fff_ffff) as usize;
-                let count = ((child >> 28) & 7) as usize;
-                for tri in &self.tris[first..first + count] {
+                for tri in &self.tris[leaf_range(child)] {
                     let extent = tri
                         .e1
                         .abs()
@@ -452,9 +469,7 @@ impl Bvh {
                     stack.push((child, hit));
                     continue;
                 }
-                let first = (child & 0x0fff_ffff) as usize;
-                let count = ((child >> 28) & 7) as usize;
-                for tri in &self.tris[first..first + count] {
+                for tri in &self.tris[leaf_range(child)] {
                     // The single-ray test of `intersect`, with the origin terms shared.
                     let s = o - tri.v0;
                     let q = s.cross(tri.e1);
@@ -595,9 +610,7 @@ impl Bvh {
                 mask &= mask - 1;
                 let child = node.child[c];
                 if child & LEAF_BIT != 0 {
-                    let first = (child & 0x0fff_ffff) as usize;
-                    let count = ((child >> 28) & 7) as usize;
-                    for k in first..first + count {
+                    for k in leaf_range(child) {
                         if let Some((t, u, v)) = intersect(&self.tris[k], o, d, t_min, best.t) {
                             best = Hit {
                                 t,
@@ -668,21 +681,16 @@ impl Bvh {
             if child == EMPTY {
                 continue;
             }
-            let lo = Vec3::new(node.planes[0][c], node.planes[1][c], node.planes[2][c]);
-            let hi = Vec3::new(node.planes[3][c], node.planes[4][c], node.planes[5][c]);
+            let (lo, hi) = node.child_box(c);
             assert!(lo.cmple(hi).all(), "inverted box in node {i}");
             assert!(
                 lo.cmpge(plo).all() && hi.cmple(phi).all(),
                 "child box outside its parent in node {i}"
             );
             if child & LEAF_BIT != 0 {
-                let first = (child & 0x0fff_ffff) as usize;
-                let count = ((child >> 28) & 7) as usize;
-                assert!(count >= 1);
-                for (s, t) in seen[first..first + count]
-                    .iter_mut()
-                    .zip(&self.tris[first..first + count])
-                {
+                let range = leaf_range(child);
+                assert!(!range.is_empty());
+                for (s, t) in seen[range.clone()].iter_mut().zip(&self.tris[range]) {
                     *s += 1;
                     for v in [t.v0, t.v0 + t.e1, t.v0 + t.e2] {
                         // v0 + e1 can round by one ulp; allow for it.

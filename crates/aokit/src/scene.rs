@@ -64,9 +64,8 @@ impl Scene {
 
     /// Checks that every instance's world-space positions are finite and within
     /// [`crate::mesh::MAX_COORDINATE`], and that the scene has at most
-    /// [`crate::raytrace::MAX_TRIANGLES`] triangles: what the BVH and every method assume. A
-    /// transform's image of a box is bounded by the images of its corners, so eight points per
-    /// instance decide it.
+    /// [`crate::raytrace::MAX_TRIANGLES`] triangles: what the BVH and every method assume
+    /// ([`crate::mesh::check_placed`], eight points per instance).
     pub fn check_world(&self) -> crate::Result<()> {
         let triangles = self.triangle_count();
         if triangles > crate::raytrace::MAX_TRIANGLES {
@@ -76,18 +75,7 @@ impl Scene {
             )));
         }
         for inst in &self.instances {
-            let (lo, hi) = inst.mesh.bounds();
-            let corners: Vec<Vec3> = (0..8)
-                .map(|k| {
-                    let c = Vec3::new(
-                        if k & 1 == 0 { lo.x } else { hi.x },
-                        if k & 2 == 0 { lo.y } else { hi.y },
-                        if k & 4 == 0 { lo.z } else { hi.z },
-                    );
-                    inst.transform.transform_point3(c)
-                })
-                .collect();
-            crate::mesh::check_coordinates(&corners).map_err(|_| {
+            crate::mesh::check_placed(&inst.mesh, &inst.transform).map_err(|_| {
                 crate::Error::format(format!(
                     "object '{}' reaches coordinates beyond ±1e9 or not finite once placed in the scene",
                     inst.name

@@ -291,10 +291,14 @@ fn mutate_json(rng: &mut Rng, doc: &mut Value) {
     json_paths(doc, &mut Vec::new(), &mut paths);
     let path = rng.pick(&paths).clone();
     let other = rng.pick(&paths).clone();
-    let donor = {
-        let mut d = doc.clone();
-        json_at(&mut d, &other).clone()
-    };
+    let donor = other
+        .iter()
+        .try_fold(&*doc, |v, k| match k {
+            Value::String(s) => v.get(s.as_str()),
+            k => v.get(k.as_u64()? as usize),
+        })
+        .cloned()
+        .unwrap_or(Value::Null);
     let extreme: Value = match rng.below(4) {
         0 => Value::from(*rng.pick(&[-1i64, 0, 1, 2, 3, 255, 65535, 1 << 31, 1 << 32])),
         1 => serde_json::json!(*rng.pick(&[1e38f64, -1e38, 3e38, 1e-30, 1e-45, 0.5, 1e8, 1e20])),

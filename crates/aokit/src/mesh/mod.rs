@@ -40,6 +40,21 @@ pub fn check_coordinates(positions: &[Vec3]) -> Result<()> {
     }
 }
 
+/// Checks that `mesh` placed by `transform` stays within [`MAX_COORDINATE`]: an affine map's
+/// image of a box is bounded by the images of its eight corners, so they decide it for every
+/// vertex.
+pub fn check_placed(mesh: &Mesh, transform: &glam::Affine3A) -> Result<()> {
+    let (lo, hi) = mesh.bounds();
+    let corners = [0, 1, 2, 3, 4, 5, 6, 7].map(|k| {
+        transform.transform_point3(Vec3::new(
+            if k & 1 == 0 { lo.x } else { hi.x },
+            if k & 2 == 0 { lo.y } else { hi.y },
+            if k & 4 == 0 { lo.z } else { hi.z },
+        ))
+    });
+    check_coordinates(&corners)
+}
+
 /// An indexed triangle mesh.
 #[derive(Debug, Clone, Default)]
 pub struct Mesh {

@@ -120,23 +120,9 @@ pub fn load_with(path: &Path, options: &LoadOptions) -> Result<Scene> {
         scene.check_world().map_err(|e| e.with_path(path))?;
         return Ok(scene);
     }
-    let bytes = read_regular_file(path)?;
+    // Not `/dev/zero` (read until memory runs out) nor a FIFO (blocks forever).
+    let bytes = crate::binfile::read_regular(path)?;
     load_bytes_with(&bytes, format, path.parent(), options).map_err(|e| e.with_path(path))
-}
-
-/// Reads a whole file, refusing what is not a regular file: `/dev/zero` would be read until
-/// memory runs out and a FIFO would block forever.
-pub fn read_regular_file(path: &Path) -> Result<Vec<u8>> {
-    let meta = std::fs::metadata(path).map_err(|e| Error::io(path, &e))?;
-    if !meta.is_file() {
-        return Err(Error::format(if meta.is_dir() {
-            "is a directory, not a file"
-        } else {
-            "is not a regular file (a device, FIFO or socket)"
-        })
-        .with_path(path));
-    }
-    std::fs::read(path).map_err(|e| Error::io(path, &e))
 }
 
 /// Parses a mesh from memory. `base` resolves a glTF file's external buffers.

@@ -44,7 +44,7 @@
 //! its keys.
 
 use crate::error::{Error, Result};
-use crate::mesh::{check_coordinates, shapes, Mesh, MeshStats, MAX_COORDINATE};
+use crate::mesh::{check_placed, shapes, Mesh, MeshStats, MAX_COORDINATE};
 use crate::scene::{Instance, Scene};
 use glam::{Affine3A, EulerRot, Quat, Vec3};
 use serde_json::Value;
@@ -286,17 +286,7 @@ fn regular_file(path: &Path, what: &str, field: &str) -> Result<()> {
 /// (`when` says which pose, for the message). The corners of its bounds bound every vertex.
 fn check_placement(mesh: &Mesh, pose: &Pose, what: &str, when: &str) -> Result<()> {
     let (lo, hi) = mesh.bounds();
-    let a = pose.affine();
-    let corners: Vec<Vec3> = (0..8)
-        .map(|k| {
-            a.transform_point3(Vec3::new(
-                if k & 1 == 0 { lo.x } else { hi.x },
-                if k & 2 == 0 { lo.y } else { hi.y },
-                if k & 4 == 0 { lo.z } else { hi.z },
-            ))
-        })
-        .collect();
-    check_coordinates(&corners).map_err(|e| {
+    check_placed(mesh, &pose.affine()).map_err(|e| {
         err(format!(
             "{what}{when}: its bounds reach beyond ±{MAX_COORDINATE:e} scene units ({})",
             e.message
@@ -456,6 +446,15 @@ pub fn parse(text: &str, base: &Path) -> Result<SceneFile> {
             occluder,
             precomputed,
         });
+    }
+    // With every pose checked above, this makes any frame posed from the file one that
+    // `Scene::check_world` accepts: no need to check frame by frame.
+    let triangles: usize = objects.iter().map(|o| o.mesh.triangles.len()).sum();
+    if triangles > crate::raytrace::MAX_TRIANGLES {
+        return Err(err(format!(
+            "{triangles} triangles in the scene: aokit handles at most {}",
+            crate::raytrace::MAX_TRIANGLES
+        )));
     }
     let duration = match v.get("duration") {
         Some(d) => number(d, "duration")?,
@@ -629,7 +628,7 @@ mod tests {
                    {{"shape": "plane", "size": {size}, "scale": 2}}"#
             ));
             let s = parse(&text, base).unwrap_or_else(|e| panic!("{size}: {e}"));
-            check_coordinates(&s.at(0.0).world_mesh().positions).unwrap();
+            crate::mesh::check_coordinates(&s.at(0.0).world_mesh().positions).unwrap();
         }
     }
 
