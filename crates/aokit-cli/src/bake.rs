@@ -33,8 +33,8 @@ pub struct BakeArgs {
     #[arg(long)]
     pub clip: Option<String>,
     /// With --clip: the visibility from this trained pose model (`aokit train`) instead of
-    /// running --method on the posed mesh.
-    #[arg(long, requires = "clip")]
+    /// running --method on the posed mesh (the options of a method are then refused).
+    #[arg(long, requires = "clip", conflicts_with_all = ["method", "params", "preset", "samples", "seed", "max_distance", "environment"])]
     pub model: Option<PathBuf>,
     #[command(flatten)]
     pub texture: crate::texture::TextureArgs,

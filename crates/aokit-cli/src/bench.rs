@@ -16,6 +16,9 @@ const MAGIC: &[u8; 8] = b"AORAYS01";
 
 #[derive(clap::Subcommand, Debug)]
 pub enum BenchCommand {
+    /// The conformance matrix: every method on every receiver kind it declares, on a corpus of
+    /// asset classes, against the reference; an error (exit 2) when a cell fails.
+    Conformance(crate::conformance::ConformanceArgs),
     /// Per-frame time of the disc method on a mesh deforming every frame (update + solve).
     Discs {
         input: PathBuf,
@@ -104,6 +107,7 @@ pub enum BenchCommand {
 
 pub fn run(c: BenchCommand) -> anyhow::Result<()> {
     match c {
+        BenchCommand::Conformance(a) => crate::conformance::run(a),
         BenchCommand::Build {
             input,
             duplicates,

@@ -10,15 +10,16 @@ use std::time::Instant;
 /// Options shared by the subcommands that compute AO.
 #[derive(clap::Args, Clone, Debug)]
 pub struct AoOptions {
-    /// Rays per receiver.
-    #[arg(long, default_value_t = aokit::methods::reference::DEFAULT_SAMPLES)]
-    pub samples: u32,
+    /// Rays per receiver (methods with a `samples` parameter; default 256).
+    #[arg(long)]
+    pub samples: Option<u32>,
     /// Ignore occluders farther than this (scene units); unbounded by default (eq. 1).
     #[arg(long, value_parser = parse_distance)]
     pub max_distance: Option<f32>,
-    /// Random seed; results depend only on it, never on the thread count.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    /// Random seed (methods with a `seed` parameter; default 0); results depend only on it,
+    /// never on the thread count.
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -28,7 +29,8 @@ pub struct AoOptions {
     /// Write occlusion (eq. 1 itself, 1 = blocked) instead of visibility (1 = open).
     #[arg(long)]
     pub invert: bool,
-    /// For a scene file (.json): the time, in seconds, at which to pose its objects.
+    /// For a scene file (.json) or with --clip: the time, in seconds, at which to pose its
+    /// objects (refused for a static mesh).
     #[arg(long, default_value_t = 0.0)]
     pub time: f32,
     /// A named parameter set of the method (see `aokit methods`); `--params` override it.
@@ -66,19 +68,29 @@ impl AoOptions {
                     .unwrap()
             })?;
         let declares = |n: &str| info.params.iter().any(|p| p.name == n);
+        // An option the method cannot honour is refused, never dropped: a silently unbounded
+        // or unseeded result would be taken for what was asked.
+        let refuse = |flag: &str, param: &str| {
+            anyhow::anyhow!(
+                "{flag}: method '{method}' has no '{param}' parameter, so it cannot honour it (see `aokit methods`)"
+            )
+        };
         let mut p = Params::new();
-        if declares("samples") {
-            p = p.with("samples", self.samples);
+        match (self.samples, declares("samples")) {
+            (Some(n), true) => p = p.with("samples", n),
+            (Some(_), false) => return Err(refuse("--samples", "samples")),
+            (None, _) => {}
         }
-        if declares("max_distance") {
-            p = p.with(
-                "max_distance",
-                self.max_distance
-                    .map_or("inf".to_string(), |d| d.to_string()),
-            );
+        match (self.max_distance, declares("max_distance")) {
+            (Some(d), true) => p = p.with("max_distance", d),
+            (None, true) => p = p.with("max_distance", "inf"),
+            (Some(_), false) => return Err(refuse("--max-distance", "max_distance")),
+            (None, false) => {}
         }
-        if declares("seed") {
-            p = p.with("seed", self.seed);
+        match (self.seed, declares("seed")) {
+            (Some(s), true) => p = p.with("seed", s),
+            (Some(_), false) => return Err(refuse("--seed", "seed")),
+            (None, _) => {}
         }
         if let Some(name) = &self.preset {
             p.0.extend(info.preset(name)?.0);

@@ -66,7 +66,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<()> {
     let (lo, hi) = scene.instances[0].mesh.bounds();
     let camera = aokit::raster::Camera::framing(lo, hi, w as f32 / h as f32, 40.0);
     let mut pixel = a.ao.clone();
-    pixel.samples = a.pixel_samples;
+    pixel.samples = Some(a.pixel_samples);
     let (_, secs) = crate::render::render_scene(
         &scene,
         &camera,
@@ -81,7 +81,9 @@ pub fn run(a: DemoArgs) -> anyhow::Result<()> {
         "aokit demo: Stanford bunny on a ground plane, {} vertices, {} triangles\n  per-vertex AO ({} rays/vertex, {:.2} s, {}): {}\n  same as glTF (COLOR_0): {}\n  rendered {}x{} at {} rays/pixel ({:.2} s): {}\n  total {:.1} s",
         s.vertices,
         s.triangles,
-        a.ao.samples,
+        a.ao
+            .samples
+            .unwrap_or(aokit::methods::reference::DEFAULT_SAMPLES),
         s.seconds,
         common::mrays(s.rays as f64 / s.seconds.max(1e-9)),
         ply.display(),

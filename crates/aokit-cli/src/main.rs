@@ -7,6 +7,7 @@ mod bake;
 mod bench;
 mod common;
 mod compare;
+mod conformance;
 mod demo;
 mod indirect;
 mod precompute;
@@ -84,6 +85,28 @@ fn run() -> anyhow::Result<()> {
                     "  presets (* = compared by default): {}",
                     presets.join(", ")
                 );
+                let c = &m.conformance;
+                let tolerances: Vec<String> = [
+                    ("vertices", c.vertices),
+                    ("points", c.points),
+                    ("pixels", c.pixels),
+                ]
+                .iter()
+                .filter_map(|(k, t)| t.map(|t| format!("{k} {t}")))
+                .collect();
+                println!(
+                    "  accuracy (RMSE against the reference on the conformance corpus, `aokit bench conformance`): {}",
+                    tolerances.join(", ")
+                );
+                for l in c.limits {
+                    println!(
+                        "  known limit: {} ({}, RMSE {}): {}",
+                        l.class,
+                        aokit::eval::conformance::kind_name(l.receivers),
+                        l.rmse,
+                        l.why
+                    );
+                }
             }
             for m in aokit::animated::MODELS {
                 println!("{} (pose model, `aokit train`) — {}", m.name, m.help);

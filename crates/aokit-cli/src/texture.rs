@@ -141,9 +141,14 @@ pub fn run(a: &BakeArgs) -> anyhow::Result<()> {
     let layout = TexelLayout::new(&mesh, size, t.supersample).map_err(|e| e.with_path(&a.input))?;
 
     // The reference's rays of a texel are shared among its sample points.
-    let per_point = a.ao.samples.div_ceil(t.supersample * t.supersample).max(1);
+    let samples =
+        a.ao.samples
+            .unwrap_or(aokit::methods::reference::DEFAULT_SAMPLES);
+    let per_point = samples.div_ceil(t.supersample * t.supersample).max(1);
     let mut ao = a.ao.clone();
-    ao.samples = per_point;
+    if info.params.iter().any(|p| p.name == "samples") {
+        ao.samples = Some(per_point);
+    }
     let params = ao.params_for(&a.method, &Params::parse_list(&a.params)?)?;
     let mut method = aokit::registry::create(&a.method, &params)?;
     let t0 = Instant::now();

@@ -1310,3 +1310,113 @@ fn multi_frame_bakes_stream_their_frames() {
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     assert!(p(&dir, "f.199.ply").is_file() && p(&dir, "f.000.ply").is_file());
 }
+
+/// Every option reaches the method or is refused with a one-line error naming the method and
+/// the option (exit 2), never dropped: `--samples` and `--seed` for a deterministic method,
+/// `--max-distance` for one that cannot bound its occluders, `--time` on a static mesh, method
+/// options next to `--model`, and inter-object methods on a scene of one object (all 1).
+#[test]
+fn options_a_method_cannot_honour_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = small_scene(&dir);
+    let out = p(&dir, "o.ply");
+    let o = out.to_str().unwrap();
+    let refused = |args: &[&str], needle: &str| {
+        let r = aokit(args);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert!(!out.exists(), "{args:?} left an output");
+    };
+    let bake = |extra: &[&str]| {
+        let mut v = vec!["bake", &scene, "-q", "-o", o];
+        v.extend_from_slice(extra);
+        v.into_iter().map(String::from).collect::<Vec<_>>()
+    };
+    let run = |extra: &[&str], needle: &str| {
+        let args = bake(extra);
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        refused(&args, needle);
+    };
+    run(
+        &["--method", "hemiraster", "--samples", "64"],
+        "--samples: method 'hemiraster' has no 'samples' parameter",
+    );
+    run(
+        &["--method", "lightsphere", "--samples", "64"],
+        "--samples: method 'lightsphere'",
+    );
+    run(
+        &["--method", "discs", "--seed", "3"],
+        "--seed: method 'discs' has no 'seed' parameter",
+    );
+    run(
+        &["--method", "fields", "--max-distance", "0.5"],
+        "--max-distance: method 'fields'",
+    );
+    run(
+        &["--method", "fields"],
+        "method 'fields' computes occlusion between objects",
+    );
+    run(
+        &["--method", "grid"],
+        "method 'grid' computes occlusion between objects",
+    );
+    run(&["--time", "1.5"], "this mesh is static");
+    run(
+        &[
+            "--clip",
+            "Walk",
+            "--model",
+            "m.aomodel",
+            "--method",
+            "hemiraster",
+        ],
+        "cannot be used with",
+    );
+    run(
+        &["--clip", "Walk", "--model", "m.aomodel", "--samples", "64"],
+        "cannot be used with",
+    );
+    // Honoured where declared: a bound within the box's size opens its base.
+    let mean = |extra: &[&str]| {
+        let args = bake(extra);
+        let mut args: Vec<&str> = args.iter().map(String::as_str).collect();
+        args.push("--json");
+        let r = aokit(&args);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        let j: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+        j["mean_visibility"].as_f64().unwrap()
+    };
+    // (Discs barely darken this coarse scene at all: 0.998 unbounded.)
+    for (method, gain) in [
+        ("reference", 0.01),
+        ("hemiraster", 0.01),
+        ("lightsphere", 0.01),
+        ("discs", 0.001),
+    ] {
+        let unbounded = mean(&["--method", method]);
+        let bounded = mean(&["--method", method, "--max-distance", "0.05"]);
+        assert!(
+            bounded > unbounded + gain,
+            "{method}: bounded {bounded} against unbounded {unbounded}"
+        );
+    }
+    // compare: an inter-object row at a finite distance is refused, not run unbounded.
+    let r = aokit(&[
+        "compare",
+        &scene,
+        "--max-distance",
+        "0.5",
+        "--methods",
+        "fields@16",
+        "--quiet",
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&r.stderr)
+            .contains("method 'fields' has no 'max_distance' parameter"),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+}

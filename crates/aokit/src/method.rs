@@ -73,6 +73,34 @@ pub struct MethodInfo {
     pub complexity: &'static str,
     /// What `aokit report` varies to measure that growth.
     pub scaling: Scaling,
+    /// How close to the reference the method's defaults must come on the conformance corpus
+    /// ([`crate::eval::conformance`]), per receiver kind, and where it is known not to.
+    pub conformance: Conformance,
+}
+
+/// A method's declared accuracy: the largest RMSE against the reference (its own noise removed)
+/// that its default parameters may give on any class of the conformance corpus, per receiver
+/// kind it declares (`None` for a kind it declares is a failure of the matrix), and the classes
+/// it is known not to handle, with the error measured there.
+#[derive(Debug, Clone, Copy)]
+pub struct Conformance {
+    pub vertices: Option<f32>,
+    pub points: Option<f32>,
+    pub pixels: Option<f32>,
+    pub limits: &'static [KnownLimit],
+}
+
+/// A class of assets a method is fundamentally unable to handle.
+#[derive(Debug, Clone, Copy)]
+pub struct KnownLimit {
+    /// The corpus class (e.g. `hidden-interior`).
+    pub class: &'static str,
+    pub receivers: ReceiverKind,
+    /// The RMSE measured when the limit was recorded; a cell more than a quarter (plus 0.005)
+    /// above it is a regression, not the limit.
+    pub rmse: f32,
+    /// Why, in a few words.
+    pub why: &'static str,
 }
 
 /// A row of the report's Table 1 (§4.2): the symbols as printed there.

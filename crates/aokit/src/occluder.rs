@@ -204,6 +204,20 @@ impl<T: Send + Sync> RigidOccluders<T> {
     }
 }
 
+/// Refuses scenes on which an inter-object method (occlusion by the *other* objects only) can
+/// only answer 1 everywhere: one object, or no object that occludes. Such a result would read
+/// as "fully open" with RMSE 0 against a reference of other objects only.
+pub fn check_inter_object(scene: &Scene, method: &str) -> Result<()> {
+    let occluders = scene.instances.iter().filter(|i| i.occluder).count();
+    if scene.instances.len() < 2 || occluders == 0 {
+        return Err(Error::parameter(format!(
+            "method '{method}' computes occlusion between objects (inter-object AO) and this scene has {} object(s), {occluders} of them occluding: every value would be 1; use a self-occlusion method (reference, hemiraster, lightsphere, discs) or a scene of several objects (a scene file or a glTF file with several meshes)",
+            scene.instances.len()
+        )));
+    }
+    Ok(())
+}
+
 /// The data of the first of `inst.precomputed` that holds `kind` data `accept` takes (it
 /// returns `None` for data built with other parameters); files of another kind are skipped, and
 /// one that cannot be read, or was made for another mesh than `print`, is an error naming it.

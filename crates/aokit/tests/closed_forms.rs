@@ -429,3 +429,80 @@ fn image_space_methods_on_an_open_plane_at_every_scale() {
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
+
+/// `max_distance` on every per-vertex method that declares it, on a floor under a square
+/// ceiling at height 1: with the bound below the ceiling the floor sees the whole sky exactly
+/// as the reference does (1), unbounded it does not, and between (the ceiling's corners beyond
+/// the bound) each method follows the reference cut at the same distance. A method that
+/// declares no `max_distance` must be one of those that refuse it (inter-object fields and
+/// grid), never one that would compute unbounded AO silently.
+#[test]
+fn every_method_honours_max_distance() {
+    let floor = plane_grid(Vec3::ZERO, 1.0, 16);
+    // Facing up (the floor sees its back, as discs' form factor of closed meshes wants).
+    let ceiling = plane_grid(Vec3::new(0.0, 1.0, 0.0), 0.5, 8);
+    let scene = Scene::from_meshes(vec![floor.clone(), ceiling]);
+    // Floor vertices well under the ceiling (its nearest point is 1 away, its corners √1.5).
+    let under: Vec<usize> = (0..floor.vertex_count())
+        .filter(|&i| floor.positions[i].x.abs().max(floor.positions[i].z.abs()) <= 0.25)
+        .collect();
+    let mean = |v: &[f32]| under.iter().map(|&i| v[i] as f64).sum::<f64>() / under.len() as f64;
+    let run = |name: &str, d: &str| {
+        let params = Params::parse_list(&format!("max_distance={d}")).unwrap();
+        let mut m = registry::create(name, &params).unwrap();
+        m.prepare(&scene).unwrap();
+        m.evaluate(&Receivers::Vertices, &no_progress)
+            .unwrap()
+            .visibility
+    };
+    let reference = |d: &str| {
+        let params = Params::parse_list(&format!("max_distance={d},samples=4096")).unwrap();
+        let mut m = registry::create("reference", &params).unwrap();
+        m.prepare(&scene).unwrap();
+        mean(
+            &m.evaluate(&Receivers::Vertices, &no_progress)
+                .unwrap()
+                .visibility,
+        )
+    };
+    let (open, partial, full) = (reference("0.9"), reference("1.15"), reference("inf"));
+    assert_eq!(open, 1.0);
+    assert!(partial > full + 0.02 && partial < 0.99, "{partial} {full}");
+    let mut failures = Vec::new();
+    let mut refused = Vec::new();
+    for info in registry::methods() {
+        if !info
+            .receivers
+            .contains(&aokit::method::ReceiverKind::Vertices)
+        {
+            continue;
+        }
+        if !info.params.iter().any(|p| p.name == "max_distance") {
+            refused.push(info.name);
+            continue;
+        }
+        // Tolerances against the reference's mean under the ceiling, per method: what each
+        // method's approximation allows on this scene unbounded (discs' two passes read 0.88
+        // against 0.78 here); below the ceiling's distance the cut must be exact.
+        let tolerance = match info.name {
+            "reference" => 0.005,
+            "hemiraster" => 0.01,
+            "lightsphere" => 0.02,
+            _ => 0.12,
+        };
+        for (d, want) in [("0.9", open), ("1.15", partial), ("inf", full)] {
+            let got = mean(&run(info.name, d));
+            let tolerance = if want == 1.0 { 1e-6 } else { tolerance };
+            if (got - want).abs() > tolerance {
+                failures.push(format!(
+                    "{} max_distance={d}: {got:.4} against the reference's {want:.4}",
+                    info.name
+                ));
+            }
+            eprintln!("{} max_distance={d}: {got:.4} against {want:.4}", info.name);
+        }
+    }
+    refused.sort();
+    assert_eq!(refused, ["fields", "grid"], "methods without max_distance");
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}

@@ -58,6 +58,75 @@ fn ascii_ply_with_quads_and_normals() {
     assert!(scene.stats.normals_from_file);
 }
 
+/// Triangle strips (Turk's `tristrips` element, as in the Stanford scans): `-1` restarts, every
+/// second triangle is flipped to keep the winding, joints with a repeated corner are dropped; the
+/// same surface as faces gives the same reference AO.
+#[test]
+fn ply_tristrips_are_read_as_their_triangles() {
+    let header = "ply\nformat ascii 1.0\nelement vertex 6\nproperty float x\nproperty float y\nproperty float z\n";
+    let verts = "0 0 0\n1 0 0\n0 1 0\n1 1 0\n0 2 1\n1 2 1\n";
+    // Two strips in one list (a restart), then a joint (3 3) turning nothing.
+    let strips = format!(
+        "{header}element tristrips 1\nproperty list int int vertex_indices\nend_header\n{verts}9 0 1 2 3 -1 2 3 4 5\n"
+    );
+    let scene = load_bytes(strips.as_bytes(), Format::Ply, None).unwrap();
+    let m = scene.world_mesh();
+    assert_eq!(
+        m.triangles,
+        vec![[0, 1, 2], [2, 1, 3], [2, 3, 4], [4, 3, 5]]
+    );
+    for t in &m.triangles {
+        let [a, b, c] = t.map(|i| m.positions[i as usize]);
+        assert!(
+            (b - a).cross(c - a).z > 0.0,
+            "{t:?} keeps the strip's winding"
+        );
+    }
+    let joint = format!(
+        "{header}element tristrips 1\nproperty list int int vertex_indices\nend_header\n{verts}7 0 1 2 3 3 4 5\n"
+    );
+    let j = load_bytes(joint.as_bytes(), Format::Ply, None)
+        .unwrap()
+        .world_mesh();
+    assert!(j
+        .triangles
+        .iter()
+        .all(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2]));
+
+    // The same ribbon as faces, with a wall over it: identical reference AO.
+    let faces = format!(
+        "{header}element face 4\nproperty list uchar int vertex_indices\nend_header\n{verts}3 0 1 2\n3 2 1 3\n3 2 3 4\n3 4 3 5\n"
+    );
+    let f = load_bytes(faces.as_bytes(), Format::Ply, None).unwrap();
+    let run = |scene: &aokit::scene::Scene| {
+        let mut method = aokit::registry::create(
+            "reference",
+            &aokit::method::Params::new().with("samples", 64),
+        )
+        .unwrap();
+        method.prepare(scene).unwrap();
+        method
+            .evaluate(
+                &aokit::method::Receivers::Vertices,
+                &aokit::method::no_progress,
+            )
+            .unwrap()
+            .visibility
+    };
+    assert_eq!(run(&scene), run(&f));
+
+    let bad = format!(
+        "{header}element tristrips 1\nproperty list int int vertex_indices\nend_header\n{verts}4 0 1 -2 3\n"
+    );
+    let e = load_bytes(bad.as_bytes(), Format::Ply, None).unwrap_err();
+    assert!(e.message.contains("tristrips 0 has an index -2"), "{e}");
+    let edges = format!(
+        "{header}element edge 2\nproperty int vertex1\nproperty int vertex2\nend_header\n{verts}0 1\n1 2\n"
+    );
+    let e = load_bytes(edges.as_bytes(), Format::Ply, None).unwrap_err();
+    assert!(e.message.contains("the file holds: edge (2)"), "{e}");
+}
+
 #[test]
 fn gltf_and_glb_round_trip_with_colours() {
     let dir = tempfile::tempdir().unwrap();

@@ -4,7 +4,7 @@
 //! lower sample counts, seed `seed`) are independent of it. Metrics cover the receivers that
 //! carry a value: vertices used by a face, or pixels that hit the scene.
 
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::eval::metrics::{error_stats, pool, ErrorStats};
 use crate::method::{AoMethod, AoOutput, Params, Progress, ReceiverKind, Receivers};
 use crate::methods::reference::OccluderSet;
@@ -65,6 +65,12 @@ pub fn row(
     let mut params = Params::new();
     if declares("max_distance") {
         params = params.with("max_distance", max_distance);
+    } else if max_distance.is_finite() {
+        // Its rows would be judged against a reference cut at the distance while computing
+        // unbounded AO.
+        return Err(Error::parameter(format!(
+            "method '{method}' has no 'max_distance' parameter, so it cannot be compared at max distance {max_distance}"
+        )));
     }
     if declares("seed") {
         params = params.with("seed", seed);

@@ -41,7 +41,8 @@
 //! three passes and for eight damped passes); the teapot prefers one pass (0.075 against 0.087).
 //!
 //! Deviations: elements of vertices that no face uses have zero area (they neither cast nor
-//! receive; their value is 1). `max_distance` drops emitters whose disc lies wholly beyond it.
+//! receive; their value is 1). `max_distance` drops emitters whose centre lies beyond it; a
+//! parent disc is used whole only when all its elements lie within it.
 //!
 //! Known limit: the listing's back-face form assumes the outside of closed meshes, so surfaces
 //! seen from inside (a room, the inside of a closed box: every face turned towards the receiver)
@@ -89,7 +90,7 @@ const PARAMS: &[ParamSpec] = &[
     ParamSpec {
         name: "max_distance",
         default: "inf",
-        help: "emitters wholly farther than this are ignored",
+        help: "emitters farther than this are ignored (a parent disc counts whole only when all of it lies within)",
     },
 ];
 
@@ -134,6 +135,40 @@ pub static INFO: MethodInfo = MethodInfo {
     }),
     complexity: "O(n_v log n_v)",
     scaling: Scaling::Vertices,
+    // Declared on the quick conformance corpus (eval::conformance; BENCHMARKS has the full
+    // one): the largest error measured there, with a margin.
+    conformance: crate::method::Conformance {
+        vertices: Some(0.065),
+        points: None,
+        pixels: None,
+        limits: &[
+            crate::method::KnownLimit {
+                class: "hidden-interior",
+                receivers: ReceiverKind::Vertices,
+                rmse: 0.097,
+                why:
+                    "the form factor assumes the outside of closed meshes: enclosed parts read open",
+            },
+            crate::method::KnownLimit {
+                class: "open-shell",
+                receivers: ReceiverKind::Vertices,
+                rmse: 0.087,
+                why: "back-face form factor on single-sided open shells",
+            },
+            crate::method::KnownLimit {
+                class: "rigid-objects",
+                receivers: ReceiverKind::Vertices,
+                rmse: 0.092,
+                why: "objects in contact: nearby discs count without the visibility between them",
+            },
+            crate::method::KnownLimit {
+                class: "ground-plane",
+                receivers: ReceiverKind::Vertices,
+                rmse: 0.445,
+                why: "large coplanar ground elements against small objects over-darken",
+            },
+        ],
+    },
 };
 
 /// How the per-element shadow is computed.
@@ -484,7 +519,11 @@ impl DiscSolver {
                 continue;
             }
             let contains = rank >= node.first && rank < node.first + node.count;
+            // A parent straddling max_distance is opened rather than used whole: its elements
+            // beyond the bound must not count.
+            let within = !bounded || d2.sqrt() + node.radius <= s.max_distance;
             if !contains
+                && within
                 && node.left != NONE
                 && d2 >= s.threshold * (node.area / PI).max(node.radius * node.radius)
             {

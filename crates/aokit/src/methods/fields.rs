@@ -159,6 +159,19 @@ pub static INFO: MethodInfo = MethodInfo {
     }),
     complexity: "O(n_o n_r)",
     scaling: Scaling::ObjectsAndReceivers,
+    // Declared on the quick conformance corpus (eval::conformance; BENCHMARKS has the full
+    // one): the largest error measured there, with a margin.
+    conformance: crate::method::Conformance {
+        vertices: Some(0.05),
+        points: None,
+        pixels: Some(0.05),
+        limits: &[crate::method::KnownLimit {
+            class: "ground-plane",
+            receivers: ReceiverKind::Vertices,
+            rmse: 0.183,
+            why: "a ground plane's field is as coarse as the plane is large",
+        }],
+    },
 };
 
 /// What a field is built with: the parameters a precomputed file must match.
@@ -266,6 +279,7 @@ impl AoMethod for FieldsAo {
     }
 
     fn prepare(&mut self, scene: &Scene) -> Result<()> {
+        crate::occluder::check_inter_object(scene, INFO.name)?;
         let build = self.build;
         self.occluders.prepare(scene, |k, print| {
             let inst = &scene.instances[k];

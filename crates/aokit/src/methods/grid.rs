@@ -127,6 +127,19 @@ pub static INFO: MethodInfo = MethodInfo {
     }),
     complexity: "O(n_o n_r)",
     scaling: Scaling::ObjectsAndReceivers,
+    // Declared on the quick conformance corpus (eval::conformance; BENCHMARKS has the full
+    // one): the largest error measured there, with a margin.
+    conformance: crate::method::Conformance {
+        vertices: Some(0.05),
+        points: None,
+        pixels: Some(0.07),
+        limits: &[crate::method::KnownLimit {
+            class: "ground-plane",
+            receivers: ReceiverKind::Vertices,
+            rmse: 0.255,
+            why: "a ground plane's grid is as coarse as the plane is large",
+        }],
+    },
 };
 
 /// The proximity-grid method over a scene's instances.
@@ -226,6 +239,7 @@ impl AoMethod for GridAo {
     }
 
     fn prepare(&mut self, scene: &Scene) -> Result<()> {
+        crate::occluder::check_inter_object(scene, INFO.name)?;
         let build = self.build;
         self.occluders.prepare(scene, |k, print| {
             let inst = &scene.instances[k];

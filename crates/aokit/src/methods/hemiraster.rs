@@ -51,8 +51,12 @@
 //! projected to SH. The bent normal is the mean visible direction.
 //!
 //! Deviations: the 2004 method ran on the GPU per frame; here the masks are built on the CPU,
-//! one receiver per task. The method is unbounded — eq. 1's `max_distance` does not apply.
-//! Vertices without a normal (unused by any face) get 1.
+//! one receiver per task. Vertices without a normal (unused by any face) get 1.
+//!
+//! `max_distance` (eq. 1's bound, beyond the paper): triangles are clipped to the ball of that
+//! radius around the receiver — split into four until each part lies wholly inside or outside,
+//! down to a mask pixel's footprint at that distance — so a direction is blocked only by
+//! surface within reach, as the reference's rays of that length see it.
 
 use crate::environment::Environment;
 use crate::error::{Error, Result};
@@ -103,6 +107,11 @@ const PARAMS: &[ParamSpec] = &[
         name: "environment",
         default: "",
         help: "equirectangular map (PNG, JPEG or HDR) to light the vertices with through the SH transfer",
+    },
+    ParamSpec {
+        name: "max_distance",
+        default: "inf",
+        help: "the parts of triangles farther than this from the receiver are clipped away (scene units; inf = eq. 1)",
     },
 ];
 
@@ -155,6 +164,14 @@ pub static INFO: MethodInfo = MethodInfo {
     }),
     complexity: "≈O(n_v log n_t)",
     scaling: Scaling::Vertices,
+    // Declared on the quick conformance corpus (eval::conformance; BENCHMARKS has the full
+    // one): the largest error measured there, with a margin.
+    conformance: crate::method::Conformance {
+        vertices: Some(0.012),
+        points: Some(0.012),
+        pixels: None,
+        limits: &[],
+    },
 };
 
 /// Triangles spanning at most this many mask pixels are rasterized exactly, per pixel.
@@ -179,6 +196,7 @@ pub struct HemiRasterAo {
     pub plane_table: u32,
     pub sh: ShMode,
     pub environment: Option<PathBuf>,
+    pub max_distance: f32,
     lighting: Option<[Vec3; sh::COEFFICIENTS]>,
     prepared: Option<Prepared>,
 }
@@ -316,6 +334,10 @@ impl HemiRasterAo {
                 "plane_table must be odd and in 9..=513, got {plane_table}"
             )));
         }
+        let max_distance = p.get_f32("max_distance", PARAMS)?;
+        if max_distance <= 0.0 {
+            return Err(Error::parameter("max_distance must be positive"));
+        }
         let sh = match p.get_choice("sh", PARAMS, &["none", "full", "grey"])? {
             "full" => ShMode::Full,
             "grey" => ShMode::Grey,
@@ -338,6 +360,7 @@ impl HemiRasterAo {
             plane_table: plane_table as u32,
             sh,
             environment,
+            max_distance,
             lighting,
             prepared: None,
         })
@@ -663,36 +686,58 @@ fn simplify(mesh: &Mesh, ratio: f32, max_error: f32) -> FarMesh {
     }
 }
 
-/// Rasterizes the parts of triangle `v` that lie beyond `radius` of `p`, by splitting it into
-/// four until each part lies wholly inside or beyond, or is no larger than `smallest`, small
-/// enough to lie within the near radius the full mesh covers. Midpoints are computed the same way
-/// from either side of an edge, so the parts tile without cracks.
-fn rasterize_outside<const W: usize>(
+/// Rasterizes the parts of triangle `v` whose distance from `p` lies in `[inner, outer)`, by
+/// splitting it into four until each part lies wholly inside or outside that band, or is no
+/// larger than `smallest`. A small part that still crosses `inner` lies within the near radius,
+/// which the full mesh covers, and is dropped; one that crosses only `outer` (`max_distance`) is
+/// kept when its centroid lies within it. Midpoints are computed the same way from either side
+/// of an edge, so the parts tile without cracks. Recursive (depth about log2(size/smallest))
+/// rather than with a stack, so that the common case — a triangle wholly inside — allocates
+/// nothing.
+#[allow(clippy::too_many_arguments)]
+fn rasterize_band<const W: usize>(
     tables: &Tables<W>,
-    v: [Vec3; 3],
+    [a, b, c]: [Vec3; 3],
     p: Vec3,
-    radius: f32,
+    inner: f32,
+    outer: f32,
     smallest: f32,
     local: &impl Fn(Vec3) -> Vec3,
     acc: &mut [u64; W],
 ) {
-    let mut stack = vec![v];
-    while let Some([a, b, c]) = stack.pop() {
-        let centroid = (a + b + c) / 3.0;
-        let extent = a
-            .distance(centroid)
-            .max(b.distance(centroid))
-            .max(c.distance(centroid));
-        // Far from the origin, midpoints stop shrinking once parts reach a few ulp of their
-        // coordinates: subdividing further would loop forever (a 1 × 1 square at x = 1e5 did).
-        let floor = 64.0 * f32::EPSILON * centroid.abs().max_element();
-        let dc = centroid.distance(p);
-        if dc - extent >= radius || (dc >= radius && triangle_distance(p, [a, b, c]) >= radius) {
-            tables.rasterize(local(a), local(b), local(c), acc);
-        } else if dc + extent > radius && extent > smallest.max(floor) {
-            let (ab, bc, ca) = ((a + b) * 0.5, (b + c) * 0.5, (c + a) * 0.5);
-            stack.extend([[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]]);
+    let centroid = (a + b + c) / 3.0;
+    let extent = a
+        .distance(centroid)
+        .max(b.distance(centroid))
+        .max(c.distance(centroid));
+    let dc = centroid.distance(p);
+    if outer.is_finite()
+        && (dc - extent >= outer || (dc >= outer && triangle_distance(p, [a, b, c]) >= outer))
+    {
+        return; // wholly beyond max_distance
+    }
+    let beyond_inner = inner <= 0.0
+        || dc - extent >= inner
+        || (dc >= inner && triangle_distance(p, [a, b, c]) >= inner);
+    let within_outer =
+        !outer.is_finite() || a.distance(p).max(b.distance(p)).max(c.distance(p)) <= outer;
+    if beyond_inner && within_outer {
+        tables.rasterize(local(a), local(b), local(c), acc);
+        return;
+    }
+    if inner > 0.0 && dc + extent <= inner {
+        return; // wholly within the near radius
+    }
+    // Far from the origin, midpoints stop shrinking once parts reach a few ulp of their
+    // coordinates: subdividing further would loop forever (a 1 × 1 square at x = 1e5 did).
+    let floor = 64.0 * f32::EPSILON * centroid.abs().max_element();
+    if extent > smallest.max(floor) {
+        let (ab, bc, ca) = ((a + b) * 0.5, (b + c) * 0.5, (c + a) * 0.5);
+        for part in [[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]] {
+            rasterize_band(tables, part, p, inner, outer, smallest, local, acc);
         }
+    } else if beyond_inner && dc < outer {
+        tables.rasterize(local(a), local(b), local(c), acc);
     }
 }
 
@@ -710,6 +755,7 @@ impl HemiRasterAo {
         tables: &Tables<W>,
         p: Vec3,
         n: Vec3,
+        exact: bool,
     ) -> Value {
         if n == Vec3::ZERO {
             return Value {
@@ -723,15 +769,33 @@ impl HemiRasterAo {
         // normal, applied in tangent space where the subtraction is exact at any offset), so
         // that its own one-ring is rasterized like any other triangle: at a concave crease (the
         // inside edge of a box) the adjacent faces block what lies behind their planes.
+        // A point receiver (a texel) was interpolated, so it lies off its surface by the
+        // rounding of its coordinates: it looks from above that too, or its own triangle
+        // hides the sky (texels 2000 sizes from the origin read 0; a vertex lies exactly on
+        // its triangles).
+        let lift = if exact {
+            RECEIVER_LIFT
+        } else {
+            RECEIVER_LIFT + 8.0 * f32::EPSILON * p.abs().max_element() * prep.unit
+        };
         let local = |q: Vec3| {
             let d = (q - p) * prep.unit;
-            Vec3::new(d.dot(t), d.dot(b), d.dot(n) - RECEIVER_LIFT)
+            Vec3::new(d.dot(t), d.dot(b), d.dot(n) - lift)
         };
         let mut acc = [0u64; W];
         let mesh = &prep.mesh;
+        // With max_distance, the parts of triangles beyond it are clipped away (to within a
+        // mask pixel's footprint at that distance).
+        let bound = self.max_distance;
+        let fine = bound / tables.side as f32;
         let raster = |positions: &[Vec3], tri: &[u32; 3], acc: &mut [u64; W]| {
-            let [a, b, c] = tri.map(|i| local(positions[i as usize]));
-            tables.rasterize(a, b, c, acc);
+            let v = tri.map(|i| positions[i as usize]);
+            if bound.is_finite() {
+                rasterize_band(tables, v, p, 0.0, bound, fine, &local, acc);
+            } else {
+                let [a, b, c] = v.map(local);
+                tables.rasterize(a, b, c, acc);
+            }
         };
         match &prep.grid {
             None => {
@@ -759,16 +823,25 @@ impl HemiRasterAo {
                 // A part no larger than this that comes within `far_start` lies wholly within
                 // the near radius, which the full mesh covers: it may be dropped.
                 let smallest = 0.5 * (r - far_start);
-                for (t, tri) in far.triangles.iter().enumerate() {
+                let far_triangles = if bound > far_start {
+                    &far.triangles[..]
+                } else {
+                    &[] // max_distance within the overlap band: the near field holds it all
+                };
+                for (t, tri) in far_triangles.iter().enumerate() {
                     let v = tri.map(|i| far.positions[i as usize]);
-                    if !far.bounds.nearer_than(t, v, p, far_start) {
+                    if bound.is_finite() {
+                        let smallest = smallest.min(fine);
+                        rasterize_band(tables, v, p, far_start, bound, smallest, &local, &mut acc);
+                    } else if !far.bounds.nearer_than(t, v, p, far_start) {
                         let [a, b, c] = v.map(local);
                         tables.rasterize(a, b, c, &mut acc);
                     } else if far.bounds.extents[t] > smallest {
                         // A large simplified triangle reaching into the near region: keep its
                         // parts beyond the overlap band, or the region it spans beyond the
                         // near radius would be left empty.
-                        rasterize_outside(tables, v, p, far_start, smallest, &local, &mut acc);
+                        let inf = f32::INFINITY;
+                        rasterize_band(tables, v, p, far_start, inf, smallest, &local, &mut acc);
                     }
                 }
             }
@@ -802,6 +875,7 @@ impl HemiRasterAo {
         tables: &Tables<W>,
         positions: &[Vec3],
         normals: &[Vec3],
+        exact: bool,
         progress: Progress,
     ) -> AoOutput {
         const CHUNK: usize = 256;
@@ -812,7 +886,7 @@ impl HemiRasterAo {
                 let out: Vec<Value> = ps
                     .iter()
                     .zip(ns)
-                    .map(|(&p, &n)| self.receiver(prep, tables, p, n))
+                    .map(|(&p, &n)| self.receiver(prep, tables, p, n, exact))
                     .collect();
                 progress(ps.len() as u64);
                 out
@@ -860,6 +934,7 @@ impl AoMethod for HemiRasterAo {
             ("far_ratio".into(), self.far_ratio.to_string()),
             ("far_error".into(), self.far_error.to_string()),
             ("plane_table".into(), self.plane_table.to_string()),
+            ("max_distance".into(), self.max_distance.to_string()),
             (
                 "sh".into(),
                 match self.sh {
@@ -939,6 +1014,7 @@ impl AoMethod for HemiRasterAo {
             .prepared
             .as_ref()
             .ok_or_else(|| Error::parameter("hemiraster: evaluate() before prepare()"))?;
+        let exact = matches!(receivers, Receivers::Vertices);
         let (positions, normals) = match receivers {
             Receivers::Vertices => (&prep.mesh.positions[..], &prep.mesh.normals[..]),
             Receivers::Points { positions, normals } => {
@@ -956,9 +1032,9 @@ impl AoMethod for HemiRasterAo {
             }
         };
         Ok(match &prep.tables {
-            TablesAny::M16(t) => self.run(prep, t, positions, normals, progress),
-            TablesAny::M32(t) => self.run(prep, t, positions, normals, progress),
-            TablesAny::M64(t) => self.run(prep, t, positions, normals, progress),
+            TablesAny::M16(t) => self.run(prep, t, positions, normals, exact, progress),
+            TablesAny::M32(t) => self.run(prep, t, positions, normals, exact, progress),
+            TablesAny::M64(t) => self.run(prep, t, positions, normals, exact, progress),
         })
     }
 }

@@ -48,10 +48,16 @@
 //! directions; [`Progressive::moved`] discards them when the mesh moves. Its result at a level
 //! is bit-identical to a direct evaluation at that level (tested).
 //!
-//! Deviations: occlusion queries of 2004 are replaced by depth maps (as MeshLab does); the
-//! `max_distance` of eq. 1 cannot be honoured by a depth map, which keeps only the surface
-//! nearest the light, so the method is unbounded (it declares no `max_distance`). Vertices that
-//! no face uses get 1.
+//! `max_distance` (eq. 1's bound): a direction is occluded only when the depth map's surface lies
+//! above the vertex by at most the distance, as range-checked SSAO does; the vertex-ring test
+//! counts hits within it. A depth map keeps only the surface nearest the light, so where
+//! several surfaces lie along a direction the outermost decides: a nearer occluder within the
+//! distance behind a farther one beyond it is missed. The bound is therefore an upper bound on
+//! visibility — exact for one occluding layer (tested on a square over a plane), measured on the
+//! bunny in BENCHMARKS.
+//!
+//! Deviations: occlusion queries of 2004 are replaced by depth maps (as MeshLab does). Vertices
+//! that no face uses get 1.
 
 use crate::environment::Environment;
 use crate::error::{Error, Result};
@@ -87,6 +93,11 @@ const PARAMS: &[ParamSpec] = &[
         name: "environment",
         default: "",
         help: "equirectangular map (PNG, JPEG or HDR) to light the vertices with, blurred per direction",
+    },
+    ParamSpec {
+        name: "max_distance",
+        default: "inf",
+        help: "occluders higher above the vertex than this along a direction do not count (the depth map's outermost surface decides: an upper bound on visibility where surfaces overlap)",
     },
 ];
 
@@ -172,6 +183,19 @@ pub static INFO: MethodInfo = MethodInfo {
         param: "level",
         counts: &[(1, 18), (2, 66), (3, 258), (4, 1026)],
     },
+    // Declared on the quick conformance corpus (eval::conformance; BENCHMARKS has the full
+    // one): the largest error measured there, with a margin.
+    conformance: crate::method::Conformance {
+        vertices: Some(0.06),
+        points: None,
+        pixels: None,
+        limits: &[crate::method::KnownLimit {
+            class: "ground-plane",
+            receivers: ReceiverKind::Vertices,
+            rmse: 0.233,
+            why: "contacts finer than a depth-map texel over a scene-sized ground go unseen",
+        }],
+    },
 };
 
 /// Directions of an octahedron subdivided `level` times, with their solid angles (sum 4π).
@@ -228,6 +252,7 @@ pub struct LightSphereAo {
     pub resolution: u32,
     pub bias: f32,
     pub environment: Option<PathBuf>,
+    pub max_distance: f32,
     map: Option<Environment>,
     mesh: Option<Mesh>,
 }
@@ -252,11 +277,16 @@ impl LightSphereAo {
                 "bias must be a finite non-negative number",
             ));
         }
+        let max_distance = p.get_f32("max_distance", PARAMS)?;
+        if max_distance <= 0.0 {
+            return Err(Error::parameter("max_distance must be positive"));
+        }
         let (environment, map) = Environment::from_param(p.get_str("environment", PARAMS))?.unzip();
         Ok(LightSphereAo {
             level: level as u32,
             resolution: resolution as u32,
             bias,
+            max_distance,
             environment,
             map,
             mesh: None,
@@ -278,6 +308,7 @@ impl AoMethod for LightSphereAo {
             ("level".into(), self.level.to_string()),
             ("resolution".into(), self.resolution.to_string()),
             ("bias".into(), self.bias.to_string()),
+            ("max_distance".into(), self.max_distance.to_string()),
             (
                 "environment".into(),
                 self.environment
@@ -311,7 +342,7 @@ impl AoMethod for LightSphereAo {
             .map
             .as_ref()
             .map(|m| direction_radiances(m, &dirs, &weights));
-        let renderer = Renderer::new(mesh, self.resolution, self.bias);
+        let renderer = Renderer::new(mesh, self.resolution, self.bias, self.max_distance);
         let sums: Vec<ChunkSum> = dirs
             .par_chunks(DIRECTIONS_PER_TASK)
             .enumerate()
@@ -346,6 +377,7 @@ struct Renderer<'a> {
     mesh: &'a Mesh,
     resolution: u32,
     bias: f32,
+    max_distance: f32,
     centre: Vec3,
     radius: f32,
     rings: Rings,
@@ -487,7 +519,8 @@ impl Rings {
     /// the triangles at its position: the inside edge or corner of a box, where the adjacent
     /// faces block everything behind their planes. The ray starts a tiny lift along `n` above
     /// the vertex, in coordinates relative to it (exact at any offset), as the reference's do.
-    fn blocks(&self, mesh: &Mesh, i: usize, p: Vec3, n: Vec3, l: Vec3) -> bool {
+    /// Hits count up to `max_distance` along the ray.
+    fn blocks(&self, mesh: &Mesh, i: usize, p: Vec3, n: Vec3, l: Vec3, max_distance: f32) -> bool {
         let ring = &self.triangles[self.start[i] as usize..self.start[i + 1] as usize];
         if ring.is_empty() || l.dot(n) > self.horizon[i] {
             return false;
@@ -515,7 +548,8 @@ impl Rings {
             // Edges count a little wide: a ray between two ring triangles must not slip
             // through the crack Möller–Trumbore's rounding leaves along their shared edge.
             const EDGE: f32 = 1e-5;
-            u >= -EDGE && v >= -EDGE && u + v <= 1.0 + EDGE && e2.dot(r) * inv > 0.0
+            let t = e2.dot(r) * inv;
+            u >= -EDGE && v >= -EDGE && u + v <= 1.0 + EDGE && t > 0.0 && t < max_distance
         })
     }
 }
@@ -527,12 +561,13 @@ const RING_LIFT: f32 = 1.0 / 65_536.0;
 type VertexBits = Vec<u64>;
 
 impl<'a> Renderer<'a> {
-    fn new(mesh: &'a Mesh, resolution: u32, bias: f32) -> Self {
+    fn new(mesh: &'a Mesh, resolution: u32, bias: f32, max_distance: f32) -> Self {
         let (lo, hi) = mesh.bounds();
         Renderer {
             mesh,
             resolution,
             bias,
+            max_distance,
             centre: (lo + hi) * 0.5,
             radius: (hi - lo).length() * 0.5 * 1.01,
             rings: Rings::new(mesh),
@@ -557,8 +592,9 @@ impl<'a> Renderer<'a> {
                     }
                     let tan = ((1.0 - c * c).max(0.0).sqrt() / c).min(10.0);
                     let slack = self.bias * map.texel * (1.0 + tan);
-                    if map.height(p) + slack >= map.nearest_height(p)
-                        && !self.rings.blocks(mesh, i, p, nrm, l)
+                    let above = map.nearest_height(p) - map.height(p);
+                    if (above <= slack || above > self.max_distance)
+                        && !self.rings.blocks(mesh, i, p, nrm, l, self.max_distance)
                     {
                         bits[i / 64] |= 1 << (i % 64);
                     }
@@ -703,7 +739,7 @@ impl Progressive {
     pub fn evaluate(&mut self, mesh: &Mesh, level: u32) -> Vec<f32> {
         let (dirs, weights) = octahedron_directions(level);
         if self.bits.len() < dirs.len() {
-            let renderer = Renderer::new(mesh, self.resolution, self.bias);
+            let renderer = Renderer::new(mesh, self.resolution, self.bias, f32::INFINITY);
             // Each depth map is cleared per direction, so bits do not depend on grouping.
             let fresh: Vec<Vec<VertexBits>> = dirs[self.bits.len()..]
                 .par_chunks(DIRECTIONS_PER_TASK)

@@ -102,6 +102,14 @@ pub static INFO: MethodInfo = MethodInfo {
     survey: None,
     complexity: "O(n_r N log n_t)",
     scaling: Scaling::Vertices,
+    // Declared on the quick conformance corpus (eval::conformance; BENCHMARKS has the full
+    // one): the largest error measured there, with a margin.
+    conformance: crate::method::Conformance {
+        vertices: Some(0.012),
+        points: Some(0.012),
+        pixels: Some(0.012),
+        limits: &[],
+    },
 };
 
 /// Settings of the reference estimator.

@@ -143,6 +143,12 @@ pub fn load_bytes_with(
             options.uv_set
         )));
     }
+    if options.time != 0.0 && format != Format::Scene {
+        return Err(Error::parameter(format!(
+            "time {} s was asked for, but this mesh is static (scene files are posed at a time, skinned glTF characters with a clip)",
+            options.time
+        )));
+    }
     // The readers validate their input, but third-party parsers can still panic on inputs nobody
     // anticipated; a malformed file must give an error, never a crash.
     let result = std::panic::catch_unwind(|| match format {

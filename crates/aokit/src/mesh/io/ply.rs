@@ -57,16 +57,38 @@ pub(super) fn read_ply(bytes: &[u8]) -> Result<(Mesh, MeshStats)> {
     };
 
     let faces = ply.payload.get("face").map(Vec::as_slice).unwrap_or(&[]);
+    let strips = ply
+        .payload
+        .get("tristrips")
+        .map(Vec::as_slice)
+        .unwrap_or(&[]);
+    if faces.is_empty() && strips.is_empty() {
+        // Name what the file does hold, so an unsupported face element is not just "no faces".
+        let others: Vec<_> = ply
+            .payload
+            .iter()
+            .filter(|(name, els)| name.as_str() != "vertex" && !els.is_empty())
+            .map(|(name, els)| format!("{name} ({})", els.len()))
+            .collect();
+        return Err(Error::format(if others.is_empty() {
+            "no faces: neither a 'face' nor a 'tristrips' element has entries".to_string()
+        } else {
+            format!(
+                "no faces: neither a 'face' nor a 'tristrips' element has entries (the file holds: {})",
+                others.join(", ")
+            )
+        }));
+    }
     let mut stats = MeshStats::default();
     let mut triangles = Vec::with_capacity(faces.len());
     for (f, face) in faces.iter().enumerate() {
-        let list = face
-            .get("vertex_indices")
-            .or_else(|| face.get("vertex_index"))
-            .ok_or_else(|| Error::format(format!("face {f} has no 'vertex_indices' list")))?;
-        let idx = list.to_u32_list().ok_or_else(|| {
-            Error::format(format!("face {f} has a negative or non-integer index"))
-        })?;
+        let idx = index_list(face, "face", f)?
+            .into_iter()
+            .map(|i| {
+                u32::try_from(i)
+                    .map_err(|_| Error::format(format!("face {f} has a negative index {i}")))
+            })
+            .collect::<Result<Vec<u32>>>()?;
         if idx.len() < 3 {
             return Err(Error::format(format!(
                 "face {f} has {} corners, needs at least 3",
@@ -80,9 +102,61 @@ pub(super) fn read_ply(bytes: &[u8]) -> Result<(Mesh, MeshStats)> {
             triangles.push([idx[0], idx[k], idx[k + 1]]);
         }
     }
+    for (s, strip) in strips.iter().enumerate() {
+        strip_triangles(&index_list(strip, "tristrips", s)?, s, &mut triangles)?;
+    }
     let (mesh, mut s) = Mesh::from_parts(positions, triangles, normals, uvs)?;
     s.polygons_triangulated = stats.polygons_triangulated;
     Ok((mesh, s))
+}
+
+/// The `vertex_indices` (or `vertex_index`) list of entry `i` of element `element`, signed.
+fn index_list(entry: &DefaultElement, element: &str, i: usize) -> Result<Vec<i64>> {
+    use ply_rs_bw::ply::Property as P;
+    let list = entry
+        .get("vertex_indices")
+        .or_else(|| entry.get("vertex_index"))
+        .ok_or_else(|| Error::format(format!("{element} {i} has no 'vertex_indices' list")))?;
+    Ok(match list {
+        P::ListChar(v) => v.iter().map(|&x| x as i64).collect(),
+        P::ListUChar(v) => v.iter().map(|&x| x as i64).collect(),
+        P::ListShort(v) => v.iter().map(|&x| x as i64).collect(),
+        P::ListUShort(v) => v.iter().map(|&x| x as i64).collect(),
+        P::ListInt(v) => v.iter().map(|&x| x as i64).collect(),
+        P::ListUInt(v) => v.iter().map(|&x| x as i64).collect(),
+        _ => {
+            return Err(Error::format(format!(
+                "{element} {i}: 'vertex_indices' is not a list of integers"
+            )))
+        }
+    })
+}
+
+/// Appends the triangles of one triangle strip (the `tristrips` element of Turk's PLY and the
+/// Stanford scans): `-1` restarts the strip, and every second triangle is flipped so that all
+/// keep the strip's winding. Triangles with a repeated corner are the strips' joints (the
+/// swaps that turn a strip), not geometry, and are dropped.
+fn strip_triangles(idx: &[i64], strip: usize, out: &mut Vec<[u32; 3]>) -> Result<()> {
+    for run in idx.split(|&i| i == -1) {
+        let run = run
+            .iter()
+            .map(|&i| {
+                u32::try_from(i).map_err(|_| {
+                    Error::format(format!(
+                        "tristrips {strip} has an index {i} (only -1, a restart, may be negative)"
+                    ))
+                })
+            })
+            .collect::<Result<Vec<u32>>>()?;
+        for (k, w) in run.windows(3).enumerate() {
+            let (a, b, c) = (w[0], w[1], w[2]);
+            if a == b || b == c || a == c {
+                continue;
+            }
+            out.push(if k % 2 == 0 { [a, b, c] } else { [b, a, c] });
+        }
+    }
+    Ok(())
 }
 
 /// Writes `mesh` with one visibility value per vertex (see the module header for the layout).

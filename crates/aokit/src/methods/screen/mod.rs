@@ -195,6 +195,27 @@ pub static INFO: MethodInfo = MethodInfo {
     }),
     complexity: "O(s_x s_y)",
     scaling: Scaling::Pixels,
+    // Declared on the quick conformance corpus (eval::conformance; BENCHMARKS has the full
+    // one): the largest error measured there, with a margin.
+    conformance: crate::method::Conformance {
+        vertices: None,
+        points: None,
+        pixels: Some(0.075),
+        limits: &[
+            crate::method::KnownLimit {
+                class: "rigid-objects",
+                receivers: ReceiverKind::Pixels,
+                rmse: 0.122,
+                why: "occluders the view does not show (behind and under other objects) do not count",
+            },
+            crate::method::KnownLimit {
+                class: "ground-plane",
+                receivers: ReceiverKind::Pixels,
+                rmse: 0.081,
+                why: "occluders the view does not show (under and behind objects on the ground) do not count",
+            },
+        ],
+    },
 };
 
 /// Pixels out to this distance (a 5 × 5 block) are gathered exactly before sampling. A 3 × 3

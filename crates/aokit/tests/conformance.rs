@@ -1,0 +1,100 @@
+//! The conformance matrix on the quick corpus: every registered method, on every receiver kind
+//! it declares, within its declared tolerance of the reference or a known limit it lists.
+
+use aokit::eval::conformance::{self, Size, Verdict};
+use aokit::method::ReceiverKind;
+use aokit::registry;
+
+#[test]
+fn every_cell_passes_or_is_a_known_limit() {
+    let classes = conformance::corpus().unwrap();
+    assert!(classes.len() >= 7);
+    let cells = conformance::run(&classes, &[], Size::Quick, 0, &|c| {
+        eprintln!(
+            "{} {} {}: {:.4} (raw {:.4}, se {:.4}) {:?}",
+            c.method,
+            c.class,
+            conformance::kind_name(c.receivers),
+            c.rmse,
+            c.raw_rmse,
+            c.reference_se,
+            c.verdict
+        )
+    })
+    .unwrap();
+    println!("{}", conformance::to_markdown(&cells));
+    // Every method and every kind it declares has cells (inter-object ones on the classes of
+    // several objects), so nothing registered goes unjudged.
+    for info in registry::methods() {
+        for &kind in info.receivers {
+            let n = cells
+                .iter()
+                .filter(|c| c.method == info.name && c.receivers == kind)
+                .count();
+            let want = if info.inter_object {
+                let several = classes.iter().filter(|c| c.scene.instances.len() > 1);
+                several.count()
+            } else {
+                classes.len()
+            };
+            assert_eq!(n, want, "{} on {kind:?}", info.name);
+        }
+    }
+    let bad: Vec<String> = cells
+        .iter()
+        .filter(|c| matches!(c.verdict, Verdict::Fail | Verdict::Undeclared))
+        .map(|c| {
+            format!(
+                "{} on {} ({}): RMSE {:.4}, tolerance {:?}",
+                c.method,
+                c.class,
+                conformance::kind_name(c.receivers),
+                c.rmse,
+                c.tolerance
+            )
+        })
+        .collect();
+    assert!(bad.is_empty(), "{}", bad.join("\n"));
+}
+
+/// A method that declares no tolerance for a receiver kind it takes fails its cells, and one
+/// over its tolerance fails unless a known limit covers the class.
+#[test]
+fn undeclared_tolerances_and_unlisted_errors_fail() {
+    let mut info = registry::info("hemiraster").unwrap().clone();
+    info.conformance.points = None;
+    assert_eq!(
+        conformance::verdict(&info, "z-up", ReceiverKind::Points, 0.0),
+        Verdict::Undeclared
+    );
+    let tol = info.conformance.vertices.unwrap() as f64;
+    assert_eq!(
+        conformance::verdict(&info, "z-up", ReceiverKind::Vertices, tol * 0.5),
+        Verdict::Pass
+    );
+    assert_eq!(
+        conformance::verdict(&info, "z-up", ReceiverKind::Vertices, tol + 0.1),
+        Verdict::Fail
+    );
+    let limit: &'static [aokit::method::KnownLimit] =
+        Box::leak(Box::new([aokit::method::KnownLimit {
+            class: "z-up",
+            receivers: ReceiverKind::Vertices,
+            rmse: (tol + 0.1) as f32,
+            why: "test",
+        }]));
+    info.conformance.limits = limit;
+    assert_eq!(
+        conformance::verdict(&info, "z-up", ReceiverKind::Vertices, tol + 0.1),
+        Verdict::KnownLimit("test")
+    );
+    // On another class, or far beyond the error recorded for the limit: a failure.
+    assert_eq!(
+        conformance::verdict(&info, "cad-part", ReceiverKind::Vertices, tol + 0.1),
+        Verdict::Fail
+    );
+    assert_eq!(
+        conformance::verdict(&info, "z-up", ReceiverKind::Vertices, 2.0 * tol + 0.3),
+        Verdict::Fail
+    );
+}
