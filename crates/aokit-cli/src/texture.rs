@@ -8,12 +8,17 @@
 //! primitives are assumed to share one non-overlapping UV layout, as single-material assets do.
 //! Bent normals: object space exactly, or tangent space with per-triangle tangents from the UV
 //! derivatives (not MikkTSpace), encoded `0.5 + 0.5·n`.
+//!
+//! UVs outside `[0, 1]` (issue 16): by default each UV island is moved by its whole tile into
+//! `[0, 1]²` (one warning names the tiles; a GLB from OBJ/PLY then gets a REPEAT sampler);
+//! `--udim` writes one PNG per UDIM tile instead, all or none, each tile's receivers numbered
+//! from 0. UVs that cover no texel are an error, never a blank texture.
 
 use crate::bake::BakeArgs;
 use crate::common;
 use aokit::mesh::io::{self, LoadOptions};
 use aokit::method::{Params, Receivers};
-use aokit::texture::{denoise, dilate, TexelLayout};
+use aokit::texture::{denoise, dilate, TexelLayout, Tiling, UvTile, UvTiles};
 use glam::{Vec2, Vec3};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -48,6 +53,12 @@ pub struct TextureArgs {
     /// (metallicRoughness) texture and use that one image for both slots.
     #[arg(long)]
     pub orm: bool,
+    /// One texture per UDIM tile (1001 + u + 10·v) holding a UV island, written
+    /// as OUT.1001.png, OUT.1002.png, … (--png and --bent-normals likewise); a triangle that
+    /// straddles such tiles is baked into each. PNG output only. Without --udim, UVs outside
+    /// [0, 1] are wrapped into one tile.
+    #[arg(long)]
+    pub udim: bool,
 }
 
 impl TextureArgs {
@@ -58,9 +69,10 @@ impl TextureArgs {
             || self.denoise
             || self.supersample != 1
             || self.uv_set != 0
+            || self.udim
         {
             anyhow::bail!(
-                "--png, --bent-normals, --denoise, --supersample and --uv-set need --texture SIZE"
+                "--png, --bent-normals, --denoise, --supersample, --uv-set and --udim need --texture SIZE"
             );
         }
         Ok(())
@@ -101,6 +113,12 @@ pub fn run(a: &BakeArgs) -> anyhow::Result<()> {
         "tangent" => true,
         other => anyhow::bail!("--bent-normal-space '{other}' is not 'object' or 'tangent'"),
     };
+    if t.udim && out_kind == Out::Glb {
+        anyhow::bail!(
+            "{}: --udim writes one PNG per UDIM tile and glTF has no UDIM tiles: use -o OUT.png (the GLB's wrapped bake needs no --udim)",
+            a.output.display()
+        );
+    }
     if a.ao.invert && out_kind == Out::Glb {
         anyhow::bail!("glTF's occlusionTexture holds visibility (1 = open): --invert applies to PNG output only");
     }
@@ -138,7 +156,53 @@ pub fn run(a: &BakeArgs) -> anyhow::Result<()> {
     let load_s = start.elapsed().as_secs_f64();
     crate::common::check_memory(&a.input, scene.triangle_count(), a.ao.memory_budget())?;
     let mesh = scene.world_mesh();
-    let layout = TexelLayout::new(&mesh, size, t.supersample).map_err(|e| e.with_path(&a.input))?;
+    let tiles = UvTiles::of(&mesh, size).map_err(|e| e.with_path(&a.input))?;
+    // What to bake: one texture wrapping every tile, or one per UDIM tile.
+    let jobs: Vec<Tiling> = if t.udim {
+        if let Some((tile, n)) = tiles.home.iter().find(|(k, _)| k.udim().is_none()) {
+            anyhow::bail!(
+                "{}: {n} UV triangle(s) have their UV island in tile u {}, v {}, which has no UDIM number (u 0 to 9, v 0 to 99)",
+                a.input.display(),
+                tile.u,
+                tile.v
+            );
+        }
+        // The tiles holding islands; each gets every triangle overlapping it.
+        tiles.home.keys().map(|&k| Tiling::Only(k)).collect()
+    } else {
+        if tiles.wrapped() && !a.ao.quiet {
+            eprintln!(
+                "aokit: warning: {}: UVs lie in {}; wrapped into one tile; --udim writes one texture per tile",
+                a.input.display(),
+                describe_tiles(&tiles)
+            );
+        }
+        vec![Tiling::Wrap]
+    };
+    let mut layouts = Vec::new();
+    for &tiling in &jobs {
+        let layout = TexelLayout::new_tiled(&mesh, size, t.supersample, tiling)
+            .map_err(|e| e.with_path(&a.input))?;
+        // A tile whose triangles cover no texel (only possible at its very edge) is skipped.
+        if !layout.samples.is_empty() {
+            layouts.push((tiling, layout));
+        }
+    }
+    if layouts.is_empty() {
+        let triangles = mesh.triangles.len();
+        if tiles.degenerate == triangles {
+            anyhow::bail!(
+                "{}: no texel to bake: all {triangles} triangles have degenerate (zero-area) UVs",
+                a.input.display()
+            );
+        }
+        anyhow::bail!(
+            "{}: no texel to bake: the UVs of {} triangle(s) with a UV area cover no texel ({} degenerate)",
+            a.input.display(),
+            triangles - tiles.degenerate,
+            tiles.degenerate
+        );
+    }
 
     // The reference's rays of a texel are shared among its sample points.
     let per_point = a.ao.samples.div_ceil(t.supersample * t.supersample).max(1);
@@ -149,106 +213,165 @@ pub fn run(a: &BakeArgs) -> anyhow::Result<()> {
     let t0 = Instant::now();
     method.prepare(&scene)?;
     let prepare_s = t0.elapsed().as_secs_f64();
-    let pb = common::progress_bar(layout.positions.len() as u64, "texels", a.ao.quiet);
-    let t0 = Instant::now();
-    let out = method.evaluate(
-        &Receivers::Points {
-            positions: &layout.positions,
-            normals: &layout.normals,
-        },
-        &|n| pb.inc(n),
-    )?;
-    let ray_s = t0.elapsed().as_secs_f64();
-    pb.finish_and_clear();
-
-    let (mut values, covered) = layout.resolve(&out.visibility);
-    if t.denoise {
-        let (pos, _) = layout.resolve(&layout.positions);
-        let (nrm, _) = layout.resolve(&layout.normals);
-        values = denoise(&values, &covered, &pos, &nrm, size, 2);
-    }
-    let mut filled = covered.clone();
-    dilate(&mut values, &mut filled, size, t.margin);
-    for (v, &f) in values.iter_mut().zip(&filled) {
-        if !f {
-            *v = 1.0;
-        }
-    }
-    let covered_n = covered.iter().filter(|&&c| c).count();
-    let q = a.ao.quantity();
-    let written: Vec<f32> = values.iter().map(|&v| q.from_visibility(v)).collect();
-
-    if let Some(path) = &t.bent_normals {
-        let bent = out
-            .bent_normals
-            .as_ref()
-            .expect("the reference reports bent normals");
-        let local: Vec<Vec3> = if tangent {
-            tangent_space(&mesh, &layout, bent)
-        } else {
-            bent.clone()
-        };
-        let (mut dirs, _) = layout.resolve(&local);
-        let mut f = covered.clone();
-        dilate(&mut dirs, &mut f, size, t.margin);
-        let rgb: Vec<[f32; 3]> = dirs
-            .iter()
-            .zip(&f)
-            .map(|(d, &ok)| {
-                let d = if ok {
-                    d.normalize_or_zero()
-                } else {
-                    Vec3::ZERO
-                };
-                (d * 0.5 + Vec3::splat(0.5)).to_array()
-            })
-            .collect();
-        io::write_png_rgb8(path, size, size, &rgb)?;
-    }
-    if let Some(path) = &t.png {
-        io::write_png_gray16(path, size, size, &written)?;
-    }
+    let total_points: usize = layouts.iter().map(|(_, l)| l.positions.len()).sum();
+    let pb = common::progress_bar(total_points as u64, "texels", a.ao.quiet);
+    // Every file is staged and renamed into place only once all are written: all or none.
+    let mut outputs = io::OutputSet::new();
+    let mut baked = Vec::new();
     let mut materials = io::OcclusionSummary::default();
-    match out_kind {
-        Out::Png => io::write_png_gray16(&a.output, size, size, &written)?,
-        Out::Glb => match input_format {
-            io::Format::Gltf | io::Format::Glb => {
-                materials =
-                    io::add_occlusion_texture(&a.input, &a.output, &values, size, t.uv_set, t.orm)?
+    let q = a.ao.quantity();
+    for (tiling, layout) in &layouts {
+        let udim = match tiling {
+            Tiling::Only(tile) => tile.udim(),
+            Tiling::Wrap => None,
+        };
+        let name = |p: &Path| match udim {
+            Some(n) => tile_path(p, n),
+            None => p.to_path_buf(),
+        };
+        let output = name(&a.output);
+        // Receivers are numbered from 0 in each tile, so a tile bakes as that tile alone would.
+        let t0 = Instant::now();
+        let out = method.evaluate(
+            &Receivers::Points {
+                positions: &layout.positions,
+                normals: &layout.normals,
+            },
+            &|n| pb.inc(n),
+        )?;
+        let ray_s = t0.elapsed().as_secs_f64();
+
+        let (mut values, covered) = layout.resolve(&out.visibility);
+        if t.denoise {
+            let (pos, _) = layout.resolve(&layout.positions);
+            let (nrm, _) = layout.resolve(&layout.normals);
+            values = denoise(&values, &covered, &pos, &nrm, size, 2);
+        }
+        let mut filled = covered.clone();
+        dilate(&mut values, &mut filled, size, t.margin);
+        for (v, &f) in values.iter_mut().zip(&filled) {
+            if !f {
+                *v = 1.0;
             }
-            _ => io::write_textured_glb(
-                &a.output,
-                &mesh,
-                &io::encode_png_gray8(size, size, &values)?,
-            )?,
-        },
+        }
+        let covered_n = covered.iter().filter(|&&c| c).count();
+        let written: Vec<f32> = values.iter().map(|&v| q.from_visibility(v)).collect();
+        let covered_sum: f64 = values
+            .iter()
+            .zip(&covered)
+            .filter(|(_, &c)| c)
+            .map(|(&v, _)| v as f64)
+            .sum();
+
+        outputs.stage(|| -> anyhow::Result<()> {
+            if let Some(path) = &t.bent_normals {
+                let bent = out
+                    .bent_normals
+                    .as_ref()
+                    .expect("the reference reports bent normals");
+                let local: Vec<Vec3> = if tangent {
+                    tangent_space(&mesh, layout, bent)
+                } else {
+                    bent.clone()
+                };
+                let (mut dirs, _) = layout.resolve(&local);
+                let mut f = covered.clone();
+                dilate(&mut dirs, &mut f, size, t.margin);
+                let rgb: Vec<[f32; 3]> = dirs
+                    .iter()
+                    .zip(&f)
+                    .map(|(d, &ok)| {
+                        let d = if ok {
+                            d.normalize_or_zero()
+                        } else {
+                            Vec3::ZERO
+                        };
+                        (d * 0.5 + Vec3::splat(0.5)).to_array()
+                    })
+                    .collect();
+                io::write_png_rgb8(&name(path), size, size, &rgb)?;
+            }
+            if let Some(path) = &t.png {
+                io::write_png_gray16(&name(path), size, size, &written)?;
+            }
+            match out_kind {
+                Out::Png => io::write_png_gray16(&output, size, size, &written)?,
+                Out::Glb => match input_format {
+                    io::Format::Gltf | io::Format::Glb => {
+                        materials = io::add_occlusion_texture(
+                            &a.input, &output, &values, size, t.uv_set, t.orm,
+                        )?
+                    }
+                    _ => io::write_textured_glb(
+                        &output,
+                        &mesh,
+                        &io::encode_png_gray8(size, size, &values)?,
+                        tiles.wrapped(),
+                    )?,
+                },
+            }
+            Ok(())
+        })?;
+        baked.push(Baked {
+            udim,
+            output,
+            covered: covered_n,
+            covered_sum,
+            points: layout.positions.len(),
+            rays: out.rays,
+            seconds: ray_s,
+        });
     }
-    let texel_mean = values
-        .iter()
-        .zip(&covered)
-        .filter(|(_, &c)| c)
-        .map(|(&v, _)| v as f64)
-        .sum::<f64>()
-        / covered_n.max(1) as f64;
+    pb.finish_and_clear();
+    outputs.commit()?;
+
+    let covered_n: usize = baked.iter().map(|b| b.covered).sum();
+    let texel_mean = mean(baked.iter().map(|b| b.covered_sum).sum(), covered_n);
+    let rays: u64 = baked.iter().map(|b| b.rays).sum();
+    let ray_s: f64 = baked.iter().map(|b| b.seconds).sum();
     if a.json {
-        println!(
-            "{}",
-            serde_json::json!({
-                "input": a.input.display().to_string(),
-                "texture": size,
-                "covered_texels": covered_n,
-                "sample_points": layout.positions.len(),
-                "samples_per_point": per_point,
-                "degenerate_uv_triangles": layout.degenerate_uv_triangles,
-                "rays": out.rays,
-                "load_seconds": load_s,
-                "prepare_seconds": prepare_s,
-                "seconds": ray_s,
-                "rays_per_s": out.rays as f64 / ray_s.max(1e-9),
-                "mean_visibility": texel_mean,
-                "total_seconds": start.elapsed().as_secs_f64(),
-            })
-        );
+        let uv_tiles: Vec<serde_json::Value> = tiles
+            .home
+            .iter()
+            .map(
+                |(k, &n)| serde_json::json!({"u": k.u, "v": k.v, "udim": k.udim(), "triangles": n}),
+            )
+            .collect();
+        let mut j = serde_json::json!({
+            "input": a.input.display().to_string(),
+            "texture": size,
+            "covered_texels": covered_n,
+            "sample_points": total_points,
+            "samples_per_point": per_point,
+            "degenerate_uv_triangles": tiles.degenerate,
+            "uv_tiles": uv_tiles,
+            "wrapped": !t.udim && tiles.wrapped(),
+            "straddling_uv_triangles": tiles.straddling,
+            "rays": rays,
+            "load_seconds": load_s,
+            "prepare_seconds": prepare_s,
+            "seconds": ray_s,
+            "rays_per_s": rays as f64 / ray_s.max(1e-9),
+            "mean_visibility": texel_mean,
+            "total_seconds": start.elapsed().as_secs_f64(),
+        });
+        if t.udim {
+            j["tiles"] = baked
+                .iter()
+                .map(|b| {
+                    serde_json::json!({
+                        "udim": b.udim,
+                        "output": b.output.display().to_string(),
+                        "covered_texels": b.covered,
+                        "sample_points": b.points,
+                        "rays": b.rays,
+                        "seconds": b.seconds,
+                        "mean_visibility": mean(b.covered_sum, b.covered),
+                    })
+                })
+                .collect();
+        }
+        println!("{j}");
     }
     if !a.ao.quiet {
         if materials.replaced > 0 {
@@ -267,18 +390,92 @@ pub fn run(a: &BakeArgs) -> anyhow::Result<()> {
                 t.uv_set
             );
         }
-        eprintln!(
-            "{}: {size}x{size} texture, {covered_n} texels covered ({} points, {per_point} rays each); {} rays in {:.2} s ({}); mean visibility {:.4}; wrote {}",
-            a.input.display(),
-            layout.positions.len(),
-            out.rays,
-            ray_s,
-            common::mrays(out.rays as f64 / ray_s.max(1e-9)),
-            texel_mean,
-            a.output.display()
-        );
+        for b in &baked {
+            let tile = b.udim.map(|n| format!(" tile {n}:")).unwrap_or_default();
+            eprintln!(
+                "{}:{tile} {size}x{size} texture, {} texels covered ({} points, {per_point} rays each); {} rays in {:.2} s ({}); mean visibility {:.4}; wrote {}",
+                a.input.display(),
+                b.covered,
+                b.points,
+                b.rays,
+                b.seconds,
+                common::mrays(b.rays as f64 / b.seconds.max(1e-9)),
+                mean(b.covered_sum, b.covered),
+                b.output.display()
+            );
+        }
     }
     Ok(())
+}
+
+/// One written texture's figures.
+struct Baked {
+    udim: Option<u32>,
+    output: PathBuf,
+    covered: usize,
+    covered_sum: f64,
+    points: usize,
+    rays: u64,
+    seconds: f64,
+}
+
+/// A mean that is 0 (not −0, the empty float sum) over no texels.
+fn mean(sum: f64, n: usize) -> f64 {
+    if n == 0 {
+        0.0
+    } else {
+        sum / n as f64
+    }
+}
+
+/// `OUT.png` → `OUT.1001.png`: the output's stem, the UDIM number, its extension.
+fn tile_path(output: &Path, udim: u32) -> PathBuf {
+    let stem = output
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let ext = output
+        .extension()
+        .map(|e| e.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    output.with_file_name(format!("{stem}.{udim}.{ext}"))
+}
+
+/// "tiles u 1, v 2 (UDIM 1022)" or "tiles u 0 to 1, v 0 (UDIM 1001, 1002)": the range of the
+/// tiles holding UV islands, and their UDIM numbers.
+fn describe_tiles(tiles: &UvTiles) -> String {
+    let keys: Vec<UvTile> = tiles.home.keys().copied().collect();
+    let range = |f: fn(&UvTile) -> i32| {
+        let lo = keys.iter().map(f).min().unwrap_or(0);
+        let hi = keys.iter().map(f).max().unwrap_or(0);
+        if lo == hi {
+            format!("{lo}")
+        } else {
+            format!("{lo} to {hi}")
+        }
+    };
+    let mut udims: Vec<String> = keys
+        .iter()
+        .filter_map(|k| k.udim())
+        .map(|n| n.to_string())
+        .collect();
+    let without = keys.len() - udims.len();
+    if udims.len() > 8 {
+        let n = udims.len();
+        udims.truncate(8);
+        udims.push(format!("… {n} in all"));
+    }
+    let mut names = String::new();
+    if !udims.is_empty() {
+        names = format!("UDIM {}", udims.join(", "));
+    }
+    if without > 0 {
+        if !names.is_empty() {
+            names += "; ";
+        }
+        names += &format!("{without} tile(s) outside UDIM's u 0 to 9, v 0 to 99");
+    }
+    format!("tiles u {}, v {} ({names})", range(|k| k.u), range(|k| k.v))
 }
 
 /// Bent normals in each sample's tangent frame: tangent and bitangent from its triangle's UV

@@ -433,3 +433,273 @@ fn denoise_lowers_the_error_of_a_noisy_bake() {
         "denoise: RMSE {before:.4} → {after:.4}"
     );
 }
+
+/// spot.obj rewritten with its UVs on a 2⁻¹⁶ grid (so that a whole-tile shift is exact in f32)
+/// and, per face, `uv(face's centroid u)`: `Some((du, dv))` shifts that face's UVs by whole
+/// tiles (v upwards, as the OBJ stores it), `None` collapses them to one point (no UV area).
+fn spot_with_uvs(dir: &Path, name: &str, uv: impl Fn(f64) -> Option<(f64, f64)>) -> PathBuf {
+    let text = std::fs::read_to_string(asset("spot.obj")).unwrap();
+    let q = |s: &str| (s.parse::<f64>().unwrap() * 65536.0).round() / 65536.0;
+    let vts: Vec<(f64, f64)> = text
+        .lines()
+        .filter_map(|l| l.strip_prefix("vt "))
+        .map(|l| {
+            let mut it = l.split_whitespace();
+            (q(it.next().unwrap()), q(it.next().unwrap()))
+        })
+        .collect();
+    let mut out = String::new();
+    let mut extra = Vec::new();
+    let mut faces = String::new();
+    for line in text.lines() {
+        if line.starts_with("vt ") {
+            continue;
+        }
+        let Some(f) = line.strip_prefix("f ") else {
+            out += line;
+            out += "\n";
+            continue;
+        };
+        let corners: Vec<(&str, usize)> = f
+            .split_whitespace()
+            .map(|c| {
+                let mut p = c.split('/');
+                (
+                    p.next().unwrap(),
+                    p.next().unwrap().parse::<usize>().unwrap(),
+                )
+            })
+            .collect();
+        let cu = corners.iter().map(|c| vts[c.1 - 1].0).sum::<f64>() / corners.len() as f64;
+        faces += "f";
+        let shift = uv(cu);
+        for &(v, t) in &corners {
+            let (u, w) = vts[t - 1];
+            let (u, w) = match shift {
+                Some((du, dv)) => (u + du, w + dv),
+                None => (0.25, 0.25),
+            };
+            extra.push((u, w));
+            faces += &format!(" {v}/{}", extra.len());
+        }
+        faces += "\n";
+    }
+    for (u, w) in extra {
+        out += &format!("vt {u} {w}\n");
+    }
+    out += &faces;
+    let path = dir.join(name);
+    std::fs::write(&path, out).unwrap();
+    path
+}
+
+fn bake_png(input: &Path, out: &Path, extra: &[&str]) -> Output {
+    let mut args = vec![
+        "bake",
+        input.to_str().unwrap(),
+        "--texture",
+        "128",
+        "--samples",
+        "16",
+        "-o",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    aokit(&args)
+}
+
+/// Issue 16: UVs outside [0, 1] baked to an all-white texture ("0 texels covered") with exit 0.
+/// Now each triangle is wrapped into one tile: a layout moved by whole tiles bakes identically,
+/// with a warning naming the tiles, and a GLB's sampler repeats.
+#[test]
+fn uvs_moved_by_whole_tiles_bake_as_in_the_unit_square() {
+    let dir = tempfile::tempdir().unwrap();
+    let home = spot_with_uvs(dir.path(), "home.obj", |_| Some((0.0, 0.0)));
+    let moved = spot_with_uvs(dir.path(), "moved.obj", |_| Some((1.0, 2.0)));
+    let (a, b) = (dir.path().join("home.png"), dir.path().join("moved.png"));
+    let r = bake_png(&home, &a, &["--json"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(!err.contains("warning"), "{err}");
+    let j: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+    assert_eq!(j["wrapped"], false);
+    let r = bake_png(&moved, &b, &["--json"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        err.contains("moved.obj: UVs lie in tiles u 1, v 2 (UDIM 1022); wrapped into one tile")
+            && err.contains("--udim"),
+        "{err}"
+    );
+    assert_eq!(err.matches("warning").count(), 1, "{err}");
+    let k: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+    assert_eq!(k["wrapped"], true);
+    assert_eq!(k["uv_tiles"][0]["udim"], 1022);
+    assert_eq!(k["uv_tiles"].as_array().unwrap().len(), 1);
+    assert!(j["covered_texels"].as_u64().unwrap() > 5000);
+    assert_eq!(j["covered_texels"], k["covered_texels"]);
+    assert_eq!(j["mean_visibility"], k["mean_visibility"]);
+    let ((_, va), (_, vb)) = (read_png16(&a), read_png16(&b));
+    assert!(va.iter().any(|&v| v < 0.9));
+    assert_eq!(va, vb, "the moved layout's bake differs");
+
+    // The issue's own reproduction (awk, 6 decimals, no grid): f32 rounding moves a few
+    // points by ~1e-5 texel, nothing more.
+    let text = std::fs::read_to_string(asset("spot.obj")).unwrap();
+    let awk: String = text
+        .lines()
+        .map(|l| match l.strip_prefix("vt ") {
+            Some(t) => {
+                let c: Vec<f64> = t.split_whitespace().map(|x| x.parse().unwrap()).collect();
+                format!("vt {:.6} {:.6}\n", c[0] + 1.0, c[1] + 2.0)
+            }
+            None => format!("{l}\n"),
+        })
+        .collect();
+    let tiled = dir.path().join("spot-tiled.obj");
+    std::fs::write(&tiled, awk).unwrap();
+    let (c, d) = (dir.path().join("spot.png"), dir.path().join("tiled.png"));
+    assert!(bake_png(Path::new(&asset("spot.obj")), &c, &["--quiet"])
+        .status
+        .success());
+    assert!(bake_png(&tiled, &d, &["--quiet"]).status.success());
+    let ((_, vc), (_, vd)) = (read_png16(&c), read_png16(&d));
+    let differ = vc
+        .iter()
+        .zip(&vd)
+        .filter(|(x, y)| (*x - *y).abs() > 1.5 / 65535.0)
+        .count();
+    assert!(differ < vc.len() / 100, "{differ} texels differ");
+
+    // GLB: the sampler repeats for the wrapped layout (glTF's default), clamps otherwise.
+    for (input, wrap) in [
+        (&home, gltf::texture::WrappingMode::ClampToEdge),
+        (&moved, gltf::texture::WrappingMode::Repeat),
+    ] {
+        let glb = dir.path().join("x.glb");
+        let r = bake_png(input, &glb, &["--quiet"]);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        let (doc, _, _) = gltf::import(&glb).unwrap();
+        let occ = doc.materials().next().unwrap().occlusion_texture().unwrap();
+        let s = occ.texture().sampler();
+        assert_eq!((s.wrap_s(), s.wrap_t()), (wrap, wrap));
+    }
+}
+
+/// `--udim`: one texture per tile holding triangles, named OUT.<UDIM>.png, each the bake of
+/// that tile's triangles alone (receivers numbered from 0 per tile, so bit-identical).
+#[test]
+fn udim_writes_one_texture_per_tile_each_as_its_triangles_alone() {
+    let dir = tempfile::tempdir().unwrap();
+    // Faces right of u = 0.5 move to tile 1002.
+    let split = spot_with_uvs(dir.path(), "split.obj", |u| {
+        Some((if u >= 0.5 { 1.0 } else { 0.0 }, 0.0))
+    });
+    let left = spot_with_uvs(dir.path(), "left.obj", |u| (u < 0.5).then_some((0.0, 0.0)));
+    let right = spot_with_uvs(dir.path(), "right.obj", |u| {
+        (u >= 0.5).then_some((0.0, 0.0))
+    });
+    let out_dir = dir.path().join("out");
+    std::fs::create_dir(&out_dir).unwrap();
+    let r = bake_png(&split, &out_dir.join("ao.png"), &["--udim", "--json"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(!err.contains("warning"), "{err}");
+    assert!(
+        err.contains("tile 1001:") && err.contains("tile 1002:"),
+        "{err}"
+    );
+    let mut names: Vec<String> = std::fs::read_dir(&out_dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(names, ["ao.1001.png", "ao.1002.png"]);
+    let j: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+    let tiles = j["tiles"].as_array().unwrap();
+    assert_eq!(tiles.len(), 2);
+    assert_eq!(
+        (tiles[0]["udim"].as_u64(), tiles[1]["udim"].as_u64()),
+        (Some(1001), Some(1002))
+    );
+    for (tile, reference) in [("1001", &left), ("1002", &right)] {
+        let want = dir.path().join(format!("ref{tile}.png"));
+        let r = bake_png(reference, &want, &["--quiet"]);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        let (_, got) = read_png16(&out_dir.join(format!("ao.{tile}.png")));
+        let (_, want) = read_png16(&want);
+        assert!(
+            got.iter().filter(|&&v| v < 0.9).count() > 1000,
+            "tile {tile}"
+        );
+        assert_eq!(
+            got, want,
+            "tile {tile} differs from its triangles' own bake"
+        );
+    }
+    // Without --udim the two halves wrap back into one tile, where they fit side by side.
+    let r = bake_png(&split, &dir.path().join("one.png"), &["--json"]);
+    assert!(r.status.success());
+    assert!(String::from_utf8_lossy(&r.stderr).contains("(UDIM 1001, 1002)"));
+}
+
+/// UVs without area anywhere: a one-line error naming the file, exit 2, nothing written
+/// (not an all-white texture with "mean visibility -0.0000").
+#[test]
+fn all_degenerate_uvs_are_an_error_not_a_blank_texture() {
+    let dir = tempfile::tempdir().unwrap();
+    let flat = spot_with_uvs(dir.path(), "flat.obj", |_| None);
+    for out in ["flat.png", "flat.glb"] {
+        let out = dir.path().join(out);
+        let r = bake_png(&flat, &out, &[]);
+        assert_eq!(r.status.code(), Some(2));
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert!(
+            err.contains("flat.obj: no texel to bake: all 5856 triangles have degenerate"),
+            "{err}"
+        );
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert!(!out.exists());
+    }
+}
+
+/// `--udim` needs PNG output (glTF has no UDIM tiles), UDIM-numbered tiles, and --texture.
+#[test]
+fn udim_refuses_glb_output_and_tiles_without_a_number() {
+    let dir = tempfile::tempdir().unwrap();
+    let glb = dir.path().join("x.glb");
+    let r = bake_png(Path::new(&asset("spot.obj")), &glb, &["--udim"]);
+    assert_eq!(r.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        err.contains("--udim") && err.contains("glTF has no UDIM"),
+        "{err}"
+    );
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(!glb.exists());
+    // A tile left of u = 0 has no UDIM number.
+    let neg = spot_with_uvs(dir.path(), "neg.obj", |u| {
+        Some((if u >= 0.5 { -2.0 } else { 0.0 }, 0.0))
+    });
+    let png = dir.path().join("n.png");
+    let r = bake_png(&neg, &png, &["--udim"]);
+    assert_eq!(r.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        err.contains("neg.obj: ") && err.contains("tile u -2, v 0"),
+        "{err}"
+    );
+    assert_eq!(
+        std::fs::read_dir(dir.path()).unwrap().count(),
+        1,
+        "nothing written"
+    );
+    let r = aokit(&[
+        "bake",
+        &asset("spot.obj"),
+        "-o",
+        dir.path().join("s.ply").to_str().unwrap(),
+        "--udim",
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+}

@@ -8,6 +8,17 @@
 //! closest to it in UV space (distance 0 when inside, first triangle wins ties) and lies at the
 //! closest point of that triangle, so points outside a triangle's interior stay on its surface.
 //! Texel centres map back to the surface point whose UV is the centre (tested round trip).
+//!
+//! UV tiles: tile `(u, v)` is `[u, u+1] × [v, v+1]` in UV space with v counted *upwards*, as
+//! UDIM numbers tiles (1001 + u + 10·v) and as Blender shows UV space; aokit's UVs are stored
+//! with v downwards (glTF's convention; OBJ/PLY are flipped on reading), so tile `(u, v)` holds
+//! the stored UVs `[u, u+1] × [−v, 1−v]`. [`Tiling::Wrap`] shifts each triangle by its home
+//! tile ([`home_tiles`]: its UV island's) into tile (0, 0) and clips it there, so a layout moved
+//! by whole tiles bakes exactly as it would in `[0, 1]²`; the part of a triangle beyond its
+//! tile's edge is not baked (as before for triangles that overhang `[0, 1]²`).
+//! [`Tiling::Only`] bakes one tile: every triangle overlapping it, shifted by that tile and
+//! clipped to it, so a triangle straddling tiles is baked in each, each part where a UDIM
+//! renderer reads it.
 
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
@@ -38,13 +49,194 @@ pub struct TexelLayout {
 /// Largest texture side accepted (a 16384² float texture is 1 GiB).
 pub const MAX_SIZE: u32 = 16384;
 
+/// A UV tile: `[u, u+1] × [v, v+1]` with v counted upwards (see the module's notes).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct UvTile {
+    pub u: i32,
+    pub v: i32,
+}
+
+impl UvTile {
+    /// The tile holding a (stored, v-down) UV point.
+    pub fn of_point(uv: [f64; 2]) -> UvTile {
+        UvTile {
+            u: floor_i32(uv[0]),
+            v: floor_i32(1.0 - uv[1]),
+        }
+    }
+
+    /// The tiles a UV triangle's bounding box overlaps, as `(lowest, highest)` corners
+    /// (inclusive); a box that only touches a tile's edge does not overlap it.
+    pub fn overlapped(uv: &[Vec2; 3]) -> (UvTile, UvTile) {
+        let lo = uv[0].min(uv[1]).min(uv[2]);
+        let hi = uv[0].max(uv[1]).max(uv[2]);
+        let (u0, u1) = (lo.x as f64, hi.x as f64);
+        // Upward v spans [1 − hi.y, 1 − lo.y].
+        let (v0, v1) = (1.0 - hi.y as f64, 1.0 - lo.y as f64);
+        let last = |a: f64, b: f64| floor_i32(a).max(ceil_i32(b) - 1);
+        (
+            UvTile {
+                u: floor_i32(u0),
+                v: floor_i32(v0),
+            },
+            UvTile {
+                u: last(u0, u1),
+                v: last(v0, v1),
+            },
+        )
+    }
+
+    /// The UDIM number, 1001 + u + 10·v, for u in 0..=9 and v in 0..=99 (1001..=1999).
+    pub fn udim(self) -> Option<u32> {
+        ((0..10).contains(&self.u) && (0..100).contains(&self.v))
+            .then(|| 1001 + self.u as u32 + 10 * self.v as u32)
+    }
+
+    /// What is subtracted from a stored (v-down) UV to bring this tile to `[0, 1]²`.
+    fn offset(self) -> [f64; 2] {
+        [self.u as f64, -self.v as f64]
+    }
+}
+
+fn floor_i32(x: f64) -> i32 {
+    x.floor().clamp(i32::MIN as f64, i32::MAX as f64) as i32
+}
+
+fn ceil_i32(x: f64) -> i32 {
+    x.ceil().clamp(i32::MIN as f64, i32::MAX as f64) as i32
+}
+
+/// Which part of UV space a [`TexelLayout`] bakes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Tiling {
+    /// Every triangle, shifted by its home tile ([`home_tiles`]) into `[0, 1]²` and clipped there.
+    #[default]
+    Wrap,
+    /// The triangles overlapping one tile, shifted by it and clipped to it.
+    Only(UvTile),
+}
+
+/// Where a mesh's UV triangles lie, over its triangles with a UV area (degenerate ones left out).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct UvTiles {
+    /// Triangles per home tile ([`home_tiles`]: what [`Tiling::Wrap`] shifts by, and the tiles
+    /// `--udim` writes).
+    pub home: std::collections::BTreeMap<UvTile, usize>,
+    /// Triangles per tile their UV bounding box overlaps (what [`Tiling::Only`] bakes).
+    pub overlapped: std::collections::BTreeMap<UvTile, usize>,
+    /// Triangles whose bounding box overlaps more than one tile.
+    pub straddling: usize,
+    /// Triangles without a UV area.
+    pub degenerate: usize,
+}
+
+impl UvTiles {
+    /// The tiles of `mesh`'s corner UVs, degenerate meaning no area in a `size × size`
+    /// texture. Errors if the mesh has no UVs.
+    pub fn of(mesh: &Mesh, size: u32) -> Result<UvTiles> {
+        let uvs = corner_uvs(mesh)?;
+        let homes = home_tiles(mesh)?;
+        let mut t = UvTiles::default();
+        for (corner, &home) in uvs.iter().zip(&homes) {
+            if uv_degenerate(corner, size) {
+                t.degenerate += 1;
+                continue;
+            }
+            *t.home.entry(home).or_default() += 1;
+            let (lo, hi) = UvTile::overlapped(corner);
+            if lo != hi {
+                t.straddling += 1;
+            }
+            // A huge UV triangle would name millions of tiles: count at most 100 per axis.
+            for v in lo.v..=hi.v.min(lo.v.saturating_add(99)) {
+                for u in lo.u..=hi.u.min(lo.u.saturating_add(99)) {
+                    *t.overlapped.entry(UvTile { u, v }).or_default() += 1;
+                }
+            }
+        }
+        Ok(t)
+    }
+
+    /// Whether [`Tiling::Wrap`] moves any triangle (some home tile is not (0, 0)).
+    pub fn wrapped(&self) -> bool {
+        self.home.keys().any(|&k| k != UvTile { u: 0, v: 0 })
+    }
+}
+
+/// Each triangle's home tile: the tile holding the centre of the UV bounding box of its UV
+/// island, an island being the triangles joined through corners that share a vertex and its UV.
+/// An island moves as a whole, so one that overhangs its tile a little (spot's islands reach
+/// u = −0.05) stays where it is, and moving a layout by whole tiles moves every home with it.
+pub fn home_tiles(mesh: &Mesh) -> Result<Vec<UvTile>> {
+    let uvs = corner_uvs(mesh)?;
+    let n = uvs.len();
+    let mut parent: Vec<usize> = (0..n).collect();
+    fn find(parent: &mut [usize], mut i: usize) -> usize {
+        while parent[i] != i {
+            parent[i] = parent[parent[i]];
+            i = parent[i];
+        }
+        i
+    }
+    let mut first: std::collections::HashMap<(u32, [u32; 2]), usize> =
+        std::collections::HashMap::with_capacity(n * 2);
+    for (t, (tri, corner)) in mesh.triangles.iter().zip(uvs).enumerate() {
+        for k in 0..3 {
+            let key = (tri[k], corner[k].to_array().map(f32::to_bits));
+            let other = *first.entry(key).or_insert(t);
+            let (a, b) = (find(&mut parent, t), find(&mut parent, other));
+            if a != b {
+                parent[a.max(b)] = a.min(b);
+            }
+        }
+    }
+    let mut lo = vec![[f64::INFINITY; 2]; n];
+    let mut hi = vec![[f64::NEG_INFINITY; 2]; n];
+    for (t, corner) in uvs.iter().enumerate() {
+        let r = find(&mut parent, t);
+        for uv in corner {
+            for (d, x) in [uv.x as f64, uv.y as f64].into_iter().enumerate() {
+                lo[r][d] = lo[r][d].min(x);
+                hi[r][d] = hi[r][d].max(x);
+            }
+        }
+    }
+    Ok((0..n)
+        .map(|t| {
+            let r = find(&mut parent, t);
+            UvTile::of_point([0.5 * (lo[r][0] + hi[r][0]), 0.5 * (lo[r][1] + hi[r][1])])
+        })
+        .collect())
+}
+
+fn corner_uvs(mesh: &Mesh) -> Result<&Vec<[Vec2; 3]>> {
+    mesh.corner_uvs.as_ref().ok_or_else(|| {
+        Error::format("has no texture coordinates: bake per vertex instead (omit --texture)")
+    })
+}
+
+/// No UV area at texture size `size` (the rasterizer's test, before any tile shift).
+fn uv_degenerate(uv: &[Vec2; 3], size: u32) -> bool {
+    let p = uv.map(|uv| uv * size as f32);
+    (p[1] - p[0]).perp_dot(p[2] - p[0]).abs() < 1e-12
+}
+
 impl TexelLayout {
     /// Rasterizes `mesh`'s corner UVs into a `size × size` texture with `supersample²` points
-    /// per texel. Errors if the mesh has no UVs.
+    /// per texel, each triangle wrapped into `[0, 1]²` ([`Tiling::Wrap`]). Errors if the mesh
+    /// has no UVs.
     pub fn new(mesh: &Mesh, size: u32, supersample: u32) -> Result<TexelLayout> {
-        let uvs = mesh.corner_uvs.as_ref().ok_or_else(|| {
-            Error::format("has no texture coordinates: bake per vertex instead (omit --texture)")
-        })?;
+        Self::new_tiled(mesh, size, supersample, Tiling::Wrap)
+    }
+
+    /// As [`TexelLayout::new`], baking the part of UV space `tiling` names.
+    pub fn new_tiled(
+        mesh: &Mesh,
+        size: u32,
+        supersample: u32,
+        tiling: Tiling,
+    ) -> Result<TexelLayout> {
+        let uvs = corner_uvs(mesh)?;
         if size == 0 || size > MAX_SIZE {
             return Err(Error::parameter(format!(
                 "texture size {size} is not in 1..={MAX_SIZE}"
@@ -62,8 +254,30 @@ impl TexelLayout {
         let mut owner = vec![(u32::MAX, [0f32; 3]); points];
         let mut degenerate = 0;
         let scale = size as f32;
+        let homes = match tiling {
+            Tiling::Wrap => home_tiles(mesh)?,
+            Tiling::Only(_) => Vec::new(),
+        };
         for (t, corner) in uvs.iter().enumerate() {
-            let p = corner.map(|uv| uv * scale);
+            let tile = match tiling {
+                Tiling::Wrap => homes[t],
+                Tiling::Only(tile) => {
+                    let (lo, hi) = UvTile::overlapped(corner);
+                    if !(lo.u..=hi.u).contains(&tile.u) || !(lo.v..=hi.v).contains(&tile.v) {
+                        continue;
+                    }
+                    tile
+                }
+            };
+            // In f64, so that a whole-tile shift is exact: for tile (0, 0) this is the f32
+            // product `uv · size` (the f64 product of two f32s is exact, then rounded once).
+            let [du, dv] = tile.offset();
+            let p = corner.map(|uv| {
+                Vec2::new(
+                    ((uv.x as f64 - du) * scale as f64) as f32,
+                    ((uv.y as f64 - dv) * scale as f64) as f32,
+                )
+            });
             if (p[1] - p[0]).perp_dot(p[2] - p[0]).abs() < 1e-12 {
                 degenerate += 1;
                 continue;
@@ -377,6 +591,69 @@ mod tests {
                 "texel {x},{y}: {pos}"
             );
         }
+    }
+
+    #[test]
+    fn a_layout_moved_by_whole_tiles_wraps_back_exactly() {
+        let home = quad(1.0);
+        let mut moved = home.clone();
+        // Three tiles right and one up (stored v runs down).
+        for c in moved.corner_uvs.as_mut().unwrap() {
+            for uv in c {
+                *uv += Vec2::new(3.0, -1.0);
+            }
+        }
+        let tiles = UvTiles::of(&moved, 16).unwrap();
+        assert!(tiles.wrapped());
+        assert_eq!(
+            tiles.home.keys().copied().collect::<Vec<_>>(),
+            [UvTile { u: 3, v: 1 }]
+        );
+        assert_eq!(UvTile { u: 3, v: 1 }.udim(), Some(1014));
+        assert_eq!(UvTile { u: 10, v: 0 }.udim(), None);
+        assert_eq!(UvTile { u: 0, v: -1 }.udim(), None);
+        let (a, b) = (
+            TexelLayout::new(&home, 16, 2).unwrap(),
+            TexelLayout::new(&moved, 16, 2).unwrap(),
+        );
+        assert_eq!(a.samples, b.samples);
+        assert_eq!(a.positions, b.positions);
+        assert!(!UvTiles::of(&home, 16).unwrap().wrapped());
+    }
+
+    #[test]
+    fn a_triangle_straddling_tiles_is_baked_in_each_under_only() {
+        // The quad spans u in [0.5, 1.5]: half in tile (0, 0), half in tile (1, 0).
+        let mut m = quad(1.0);
+        for c in m.corner_uvs.as_mut().unwrap() {
+            for uv in c {
+                uv.x += 0.5;
+            }
+        }
+        let tiles = UvTiles::of(&m, 16).unwrap();
+        assert_eq!(tiles.straddling, 2);
+        assert_eq!(tiles.overlapped.len(), 2);
+        let columns = |tiling| {
+            let l = TexelLayout::new_tiled(&m, 16, 1, tiling).unwrap();
+            let mut c: Vec<u32> = l.samples.iter().map(|s| s.texel % 16).collect();
+            c.sort();
+            c.dedup();
+            (c, l)
+        };
+        let (left, l0) = columns(Tiling::Only(UvTile { u: 0, v: 0 }));
+        let (right, l1) = columns(Tiling::Only(UvTile { u: 1, v: 0 }));
+        assert_eq!(left, (8..16).collect::<Vec<_>>());
+        assert_eq!(right, (0..8).collect::<Vec<_>>());
+        // The right half's texel at column c is the surface point at u = 1 + (c + 0.5) / 16,
+        // i.e. x = u − 0.5 on the quad.
+        for (s, p) in l1.samples.iter().zip(&l1.positions) {
+            let u = 1.0 + ((s.texel % 16) as f32 + 0.5) / 16.0;
+            assert!((p.x - (u - 0.5)).abs() < 1e-6, "{s:?} {p}");
+        }
+        assert_eq!(l0.samples.len() + l1.samples.len(), 256);
+        // Nothing overlaps tile (2, 0).
+        let (none, _) = columns(Tiling::Only(UvTile { u: 2, v: 0 }));
+        assert!(none.is_empty());
     }
 
     #[test]

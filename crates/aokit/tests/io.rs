@@ -226,7 +226,7 @@ fn writers_refuse_non_finite_geometry() {
             write_gltf(&dir.path().join("x.glb"), m, &vec![0.5; n]),
             write_gltf(&dir.path().join("x.gltf"), m, &vec![0.5; n]),
             write_gltf_rgb(&dir.path().join("x.glb"), m, &vec![Vec3::ONE; n]),
-            write_textured_glb(&dir.path().join("t.glb"), &textured, b"png"),
+            write_textured_glb(&dir.path().join("t.glb"), &textured, b"png", false),
         ];
         for (k, r) in results.into_iter().enumerate() {
             let e = r.unwrap_err().to_string();

@@ -361,8 +361,15 @@ fn push_aligned(bin: &mut Vec<u8>, bytes: &[u8]) -> (usize, usize) {
 
 /// Writes `mesh` (with corner UVs) as a new GLB whose material's `occlusionTexture` is the PNG
 /// `occlusion_png` (R channel, 1 = unoccluded). Vertices are split where a position carries
-/// several UVs (glTF attributes are per vertex).
-pub fn write_textured_glb(path: &Path, mesh: &Mesh, occlusion_png: &[u8]) -> Result<()> {
+/// several UVs (glTF attributes are per vertex). The texture's sampler clamps to the edge, or
+/// with `repeat` repeats (glTF's default wrap, REPEAT 10497), as UVs outside `[0, 1]` that were
+/// baked wrapped into one tile need.
+pub fn write_textured_glb(
+    path: &Path,
+    mesh: &Mesh,
+    occlusion_png: &[u8],
+    repeat: bool,
+) -> Result<()> {
     let uvs = mesh
         .corner_uvs
         .as_ref()
@@ -412,6 +419,8 @@ pub fn write_textured_glb(path: &Path, mesh: &Mesh, occlusion_png: &[u8]) -> Res
     ];
     let buffer_views = buffer_views_json(&views);
     let (lo, hi) = crate::mesh::bounds_of(&pos);
+    // CLAMP_TO_EDGE or REPEAT.
+    let wrap = if repeat { 10497 } else { 33071 };
     let json = serde_json::json!({
         "asset": {"version": "2.0", "generator": format!("aokit {}", env!("CARGO_PKG_VERSION"))},
         "scene": 0,
@@ -429,7 +438,7 @@ pub fn write_textured_glb(path: &Path, mesh: &Mesh, occlusion_png: &[u8]) -> Res
             "occlusionTexture": {"index": 0, "texCoord": 0}
         }],
         "textures": [{"sampler": 0, "source": 0}],
-        "samplers": [{"magFilter": 9729, "minFilter": 9987, "wrapS": 33071, "wrapT": 33071}],
+        "samplers": [{"magFilter": 9729, "minFilter": 9987, "wrapS": wrap, "wrapT": wrap}],
         "images": [{"bufferView": 4, "mimeType": "image/png", "name": "occlusion"}],
         "accessors": [
             {"bufferView": 0, "componentType": 5126, "count": pos.len(), "type": "VEC3", "min": lo.to_array(), "max": hi.to_array()},
@@ -553,6 +562,8 @@ pub fn add_occlusion_texture(
         "images",
         serde_json::json!({"bufferView": view, "mimeType": "image/png", "name": "aokit occlusion"}),
     );
+    // No wrapS/wrapT: glTF's default, REPEAT, so UVs outside [0, 1] baked wrapped into one
+    // tile read what was baked for them.
     let sampler = push(
         &mut root,
         "samplers",
