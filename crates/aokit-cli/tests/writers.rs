@@ -1,0 +1,287 @@
+//! The writers in the conformance matrix: every registered method's output, through every file
+//! it can be written to (PLY, glTF vertex colours, texture PNG and GLB, rendered PNG), read back
+//! and judged against the reference written the same way, within the method's declared
+//! tolerance (`MethodInfo::conformance`) plus the truth's own noise and the format's rounding.
+
+use aokit::method::ReceiverKind;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn aokit(args: &[&str]) {
+    let r = Command::new(env!("CARGO_BIN_EXE_aokit"))
+        .args(args)
+        .output()
+        .expect("aokit runs");
+    assert!(
+        r.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+}
+
+fn spot() -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../assets/spot.obj")
+        .display()
+        .to_string()
+}
+
+/// The `visibility` property of a PLY aokit wrote (binary: x y z nx ny nz visibility, then
+/// red green blue as bytes).
+fn read_ply_visibility(path: &Path) -> Vec<f32> {
+    let bytes = std::fs::read(path).unwrap();
+    let end = bytes
+        .windows(11)
+        .position(|w| w == b"end_header\n")
+        .unwrap()
+        + 11;
+    let header = String::from_utf8_lossy(&bytes[..end]);
+    assert!(header.contains("property float visibility"), "{header}");
+    let n: usize = header
+        .lines()
+        .find_map(|l| l.strip_prefix("element vertex "))
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap();
+    (0..n)
+        .map(|i| {
+            let o = end + i * 31 + 24;
+            f32::from_le_bytes(bytes[o..o + 4].try_into().unwrap())
+        })
+        .collect()
+}
+
+/// COLOR_0's red channel of every vertex of a glTF file, in file order.
+fn read_gltf_colours(path: &Path) -> Vec<f32> {
+    let (doc, buffers, _) = gltf::import(path).unwrap();
+    let mut out = Vec::new();
+    for mesh in doc.meshes() {
+        for prim in mesh.primitives() {
+            let reader = prim.reader(|b| Some(&buffers[b.index()]));
+            out.extend(reader.read_colors(0).unwrap().into_rgb_f32().map(|c| c[0]));
+        }
+    }
+    out
+}
+
+/// A grey PNG, 0..1 per pixel.
+fn read_png(path: &Path) -> Vec<f32> {
+    let img = image::open(path).unwrap().into_luma16();
+    img.pixels().map(|p| p.0[0] as f32 / 65535.0).collect()
+}
+
+/// The occlusionTexture image of a GLB aokit wrote, 0..1 per texel (R channel).
+fn read_glb_occlusion(path: &Path) -> Vec<f32> {
+    let (doc, _, images) = gltf::import(path).unwrap();
+    let material = doc.materials().next().unwrap();
+    let tex = material.occlusion_texture().unwrap().texture();
+    let img = &images[tex.source().index()];
+    let channels = img.pixels.len() / (img.width * img.height) as usize;
+    img.pixels
+        .chunks(channels)
+        .map(|c| c[0] as f32 / 255.0)
+        .collect()
+}
+
+fn rmse(a: &[f32], b: &[f32], mask: impl Fn(usize) -> bool) -> f64 {
+    assert_eq!(a.len(), b.len(), "as many values as the reference's");
+    let (mut s, mut n) = (0.0f64, 0usize);
+    for i in (0..a.len()).filter(|&i| mask(i)) {
+        s += ((a[i] - b[i]) as f64).powi(2);
+        n += 1;
+    }
+    (s / n.max(1) as f64).sqrt()
+}
+
+/// Allowance for the truth's own noise (1024 stratified rays: about 0.005 RMS on spot) on top
+/// of each method's tolerance.
+const TRUTH_NOISE: f64 = 0.01;
+
+#[test]
+fn every_writer_carries_values_the_reference_judges_right() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = |name: &str| -> PathBuf { dir.path().join(name) };
+    let s = |p: &PathBuf| p.to_str().unwrap().to_string();
+    let spot = spot();
+    let mut failures = Vec::new();
+
+    // Vertices: PLY floats and glTF COLOR_0 (linear floats), against the reference's.
+    let truth = out("truth.ply");
+    aokit(&[
+        "bake",
+        &spot,
+        "-q",
+        "--samples",
+        "1024",
+        "--seed",
+        "1",
+        "-o",
+        &s(&truth),
+    ]);
+    let truth_v = read_ply_visibility(&truth);
+    // Textures: 16-bit PNG and the GLB's 8-bit occlusionTexture.
+    let truth_t = out("truth-tex.png");
+    aokit(&[
+        "bake",
+        &spot,
+        "-q",
+        "--texture",
+        "96",
+        "--samples",
+        "1024",
+        "--seed",
+        "1",
+        "-o",
+        &s(&truth_t),
+    ]);
+    let truth_tex = read_png(&truth_t);
+    // Pixels: the reference rendered unbounded, and cut at the image-space methods' radius
+    // (a tenth of the diagonal).
+    let mesh = aokit::mesh::io::load(Path::new(&spot))
+        .unwrap()
+        .world_mesh();
+    let (lo, hi) = mesh.bounds();
+    let radius = format!("{}", (hi - lo).length() * 0.1);
+    let render = |method: &str, extra: &[&str], name: &str| -> Vec<f32> {
+        let path = out(name);
+        let mut args = vec![
+            "render", &spot, "-q", "--width", "96", "--height", "72", "--method", method, "-o",
+        ];
+        let p = s(&path);
+        args.push(&p);
+        args.extend_from_slice(extra);
+        aokit(&args);
+        read_png(&path)
+    };
+    let truth_px = render(
+        "reference",
+        &["--samples", "1024", "--seed", "1"],
+        "truth-px.png",
+    );
+    let truth_px_cut = render(
+        "reference",
+        &[
+            "--samples",
+            "1024",
+            "--seed",
+            "1",
+            "--max-distance",
+            &radius,
+        ],
+        "truth-px-cut.png",
+    );
+
+    for info in aokit::registry::methods() {
+        if info.inter_object {
+            continue; // spot is one object: refused (tests/cli.rs)
+        }
+        let c = &info.conformance;
+        let name = info.name;
+        if info.receivers.contains(&ReceiverKind::Vertices) {
+            let tol = c.vertices.unwrap() as f64 + TRUTH_NOISE;
+            let ply = out(&format!("{name}.ply"));
+            let glb = out(&format!("{name}.glb"));
+            aokit(&["bake", &spot, "-q", "--method", name, "-o", &s(&ply)]);
+            aokit(&["bake", &spot, "-q", "--method", name, "-o", &s(&glb)]);
+            let v = read_ply_visibility(&ply);
+            let e = rmse(&v, &truth_v, |_| true);
+            eprintln!("{name} PLY: RMSE {e:.4} (tolerance {tol:.4})");
+            if e > tol {
+                failures.push(format!("{name} PLY: RMSE {e:.4} > {tol:.4}"));
+            }
+            let g = read_gltf_colours(&glb);
+            let worst = g
+                .iter()
+                .zip(&v)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0f32, f32::max);
+            if g.len() != v.len() || worst > 1e-6 {
+                failures.push(format!(
+                    "{name} glTF COLOR_0 differs from its PLY by {worst} ({} vs {} values)",
+                    g.len(),
+                    v.len()
+                ));
+            }
+            // Rendered (methods without pixel receivers): per-vertex values interpolated
+            // across faces, against per-pixel rays; the interpolation itself costs up to 0.03.
+        }
+        if info.receivers.contains(&ReceiverKind::Vertices)
+            && !info.receivers.contains(&ReceiverKind::Pixels)
+        {
+            let tol = c.vertices.unwrap() as f64 + TRUTH_NOISE;
+            let px = render(name, &[], &format!("{name}-px.png"));
+            let e = rmse(&px, &truth_px, |i| truth_px[i] < 1.0 || px[i] < 1.0);
+            eprintln!("{name} render (interpolated): RMSE {e:.4}");
+            if e > tol + 0.03 {
+                failures.push(format!("{name} render: RMSE {e:.4} > {:.4}", tol + 0.03));
+            }
+        }
+        if info.receivers.contains(&ReceiverKind::Points) {
+            let tol = c.points.unwrap() as f64 + TRUTH_NOISE;
+            let png = out(&format!("{name}-tex.png"));
+            let glb = out(&format!("{name}-tex.glb"));
+            aokit(&[
+                "bake",
+                &spot,
+                "-q",
+                "--texture",
+                "96",
+                "--method",
+                name,
+                "-o",
+                &s(&png),
+            ]);
+            aokit(&[
+                "bake",
+                &spot,
+                "-q",
+                "--texture",
+                "96",
+                "--method",
+                name,
+                "-o",
+                &s(&glb),
+            ]);
+            let t = read_png(&png);
+            let e = rmse(&t, &truth_tex, |i| truth_tex[i] < 1.0 || t[i] < 1.0);
+            eprintln!("{name} texture: RMSE {e:.4} (tolerance {tol:.4}), GLB vs PNG checked");
+            if e > tol {
+                failures.push(format!("{name} texture PNG: RMSE {e:.4} > {tol:.4}"));
+            }
+            let g = read_glb_occlusion(&glb);
+            let worst = g
+                .iter()
+                .zip(&t)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0f32, f32::max);
+            if g.len() != t.len() || worst > 0.5 / 255.0 + 1e-4 {
+                failures.push(format!(
+                    "{name} GLB occlusionTexture differs from its PNG by {worst}"
+                ));
+            }
+        }
+        if info.receivers.contains(&ReceiverKind::Pixels) && name != "reference" {
+            let tol = c.pixels.unwrap() as f64 + TRUTH_NOISE;
+            let px = render(
+                name,
+                &["--max-distance", &radius],
+                &format!("{name}-px.png"),
+            );
+            let e = rmse(&px, &truth_px_cut, |i| truth_px_cut[i] < 1.0 || px[i] < 1.0);
+            eprintln!("{name} render: RMSE {e:.4} (tolerance {tol:.4})");
+            if e > tol {
+                failures.push(format!("{name} render: RMSE {e:.4} > {tol:.4}"));
+            }
+        }
+        if name == "reference" {
+            let px = render(name, &[], "reference-px.png");
+            let tol = c.pixels.unwrap() as f64 + TRUTH_NOISE;
+            let e = rmse(&px, &truth_px, |i| truth_px[i] < 1.0 || px[i] < 1.0);
+            if e > tol {
+                failures.push(format!("reference render: RMSE {e:.4} > {tol:.4}"));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
