@@ -32,6 +32,7 @@ pub mod mesh;
 pub mod method;
 pub mod methods;
 pub mod occluder;
+pub mod planar;
 pub mod raster;
 pub mod raytrace;
 pub mod registry;

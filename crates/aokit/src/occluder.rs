@@ -2,6 +2,9 @@
 //! grids): the per-instance bookkeeping of a scene, the receiver loop, and the versioned file
 //! that stores one occluder's precomputed data.
 //!
+//! A planar occluding instance (a ground, a wall: [`PlanarOccluder::detect`]) is not built at all:
+//! it occludes in closed form, by Lambert's formula ([`crate::planar`]).
+//!
 //! Each occluder's data lives in its own frame and is built once; a receiver of instance j looks
 //! up every *other* occluding instance after moving its point and normal into that instance's
 //! frame, so moving an occluder moves its shadow. Transforms are assumed similarities (rotation,
@@ -24,6 +27,7 @@ use crate::binfile::{self, fnv1a, fnv1a_extend};
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::method::{AoOutput, Receivers};
+use crate::planar::PlanarOccluder;
 use crate::raster::gbuffer;
 use crate::scene::Scene;
 use glam::{Affine3A, Mat3, Vec3};
@@ -47,10 +51,18 @@ impl OccluderKind {
     }
 }
 
+/// One occluding instance: the method's precomputed data, or, for a planar object (a ground,
+/// a wall), its triangles in closed form ([`PlanarOccluder`]), which a field or grid as large as
+/// the plane resolves far too coarsely.
+enum Occluder<T> {
+    Built(T),
+    Planar(PlanarOccluder),
+}
+
 /// The instances of a scene with their precomputed occluder data (`None` for instances that
 /// occlude nothing: receiver-only ones).
 pub struct RigidOccluders<T> {
-    occluders: Vec<Option<T>>,
+    occluders: Vec<Option<Occluder<T>>>,
     /// Fingerprint of each instance's mesh, to keep data across frames of a rigid animation.
     prints: Vec<u64>,
     /// Per instance: world → instance frame, and the linear part for normals.
@@ -97,7 +109,10 @@ impl<T: Send + Sync> RigidOccluders<T> {
             occluders.push(match (inst.occluder, kept) {
                 (false, _) => None,
                 (true, Some(data)) => Some(data),
-                (true, None) => Some(build(k, prints[k])?),
+                (true, None) => Some(match PlanarOccluder::detect(&inst.mesh) {
+                    Some(plane) => Occluder::Planar(plane),
+                    None => Occluder::Built(build(k, prints[k])?),
+                }),
             });
         }
         self.occluders = occluders;
@@ -115,9 +130,24 @@ impl<T: Send + Sync> RigidOccluders<T> {
         Ok(())
     }
 
-    /// The occluders' data, in instance order.
+    /// The occluders' precomputed data, in instance order (planar occluders have none).
     pub fn occluders(&self) -> impl Iterator<Item = &T> {
-        self.occluders.iter().flatten()
+        self.occluders.iter().flatten().filter_map(|o| match o {
+            Occluder::Built(data) => Some(data),
+            Occluder::Planar(_) => None,
+        })
+    }
+
+    /// Bytes of the planar occluders' triangles.
+    pub fn planar_bytes(&self) -> usize {
+        self.occluders
+            .iter()
+            .flatten()
+            .map(|o| match o {
+                Occluder::Built(_) => 0,
+                Occluder::Planar(p) => p.memory_bytes(),
+            })
+            .sum()
     }
 
     /// Visibility at world point `p` with unit normal `n` on instance `own`: every other
@@ -138,7 +168,11 @@ impl<T: Send + Sync> RigidOccluders<T> {
             }
             let x = inv.transform_point3(p);
             let nl = (*lin * n).normalize_or_zero();
-            v *= 1.0 - occlusion(data, x, nl).clamp(0.0, 1.0);
+            let o = match data {
+                Occluder::Built(data) => occlusion(data, x, nl),
+                Occluder::Planar(plane) => plane.occlusion(x, nl),
+            };
+            v *= 1.0 - o.clamp(0.0, 1.0);
         }
         v
     }

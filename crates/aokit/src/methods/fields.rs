@@ -47,6 +47,16 @@
 //! RMSE 0.0083 / 0.0093 / 0.0093 at 8² / 16² / 32² (16-bit); 8-bit values lose too much of the
 //! rational coefficients (0.046). Deviations from the paper: the cap → occlusion table is the
 //! exact closed form; C₀'s fit and the hull are as described above.
+//!
+//! Planar objects (a ground, a wall) get no field: a cube map about a plane as large as the
+//! scene is far too coarse where objects stand on it; they occlude in closed form instead
+//! ([`crate::planar`], Lambert's formula; ground-plane class of the conformance corpus: RMSE
+//! 0.183 → 0.028).
+//!
+//! No `max_distance`: the stored caps are of the occluder's unbounded occlusion, and a cut at a
+//! distance is no cap (nor a rational function of r that eq. 4 could fit), so the method does
+//! not declare the parameter and the CLI and `compare` refuse it rather than compute unbounded
+//! AO in its name. A scene of one object is refused too: inter-object AO there is 1 everywhere.
 
 use crate::binfile::quantize_in_place;
 use crate::cap::cap_occlusion_f32;
@@ -165,12 +175,7 @@ pub static INFO: MethodInfo = MethodInfo {
         vertices: Some(0.05),
         points: None,
         pixels: Some(0.05),
-        limits: &[crate::method::KnownLimit {
-            class: "ground-plane",
-            receivers: ReceiverKind::Vertices,
-            rmse: 0.183,
-            why: "a ground plane's field is as coarse as the plane is large",
-        }],
+        limits: &[],
     },
 };
 
@@ -295,7 +300,11 @@ impl AoMethod for FieldsAo {
     }
 
     fn memory_bytes(&self) -> usize {
-        self.occluders.occluders().map(|f| f.stored_bytes()).sum()
+        self.occluders
+            .occluders()
+            .map(|f| f.stored_bytes())
+            .sum::<usize>()
+            + self.occluders.planar_bytes()
     }
 
     fn occluder_file(&self, mesh: &Mesh) -> Result<Option<OccluderFile>> {

@@ -34,8 +34,14 @@
 //! against voxel size. Measured on the shipped contact scene over 5 frames (BENCHMARKS.md):
 //! RMSE 0.021 / 0.017 / 0.017 / 0.024 / 0.032 at ε = 0.003 / 0.004 / 0.005 / 0.007 / 0.01 for
 //! 32³ — hence 0.005 by default, where the grid spans about 14 bounding radii. A large flat
-//! occluder is a poor fit for a grid whose voxels scale with its size: the scene's ground plane
-//! is a receiver only (`"occluder": false`), as in the paper's scenes.
+//! occluder is a poor fit for a grid whose voxels scale with its size: a planar object (a ground,
+//! a wall) is therefore not gridded but occludes in closed form ([`crate::planar`], Lambert's
+//! formula; ground-plane class of the conformance corpus: RMSE 0.255 → 0.042).
+//!
+//! No `max_distance`: voxels store the share of the sphere the occluder hides along unbounded
+//! rays, and the grid is built once per occluder in its own frame, before any distance in scene
+//! units is known; the method does not declare the parameter, and the CLI and `compare` refuse
+//! it. A scene of one object is refused too: inter-object AO there is 1 everywhere.
 
 use crate::binfile::quantize_in_place;
 use crate::cap::cap_occlusion_f32;
@@ -133,12 +139,7 @@ pub static INFO: MethodInfo = MethodInfo {
         vertices: Some(0.05),
         points: None,
         pixels: Some(0.07),
-        limits: &[crate::method::KnownLimit {
-            class: "ground-plane",
-            receivers: ReceiverKind::Vertices,
-            rmse: 0.255,
-            why: "a ground plane's grid is as coarse as the plane is large",
-        }],
+        limits: &[],
     },
 };
 
@@ -252,7 +253,11 @@ impl AoMethod for GridAo {
     }
 
     fn memory_bytes(&self) -> usize {
-        self.occluders.occluders().map(|g| g.stored_bytes()).sum()
+        self.occluders
+            .occluders()
+            .map(|g| g.stored_bytes())
+            .sum::<usize>()
+            + self.occluders.planar_bytes()
     }
 
     fn occluder_file(&self, mesh: &Mesh) -> Result<Option<OccluderFile>> {

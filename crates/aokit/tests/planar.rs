@@ -1,0 +1,135 @@
+//! Planar occluders in closed form (Lambert's formula, `aokit::planar`) against the ray-traced
+//! reference: rectangles, a disc and an L-shape, seen from above, beside and below, with the
+//! receiver's hemisphere cutting through them; each within four standard errors.
+
+use aokit::mesh::shapes::quad_grid;
+use aokit::mesh::Mesh;
+use aokit::method::{no_progress, Params, Receivers};
+use aokit::planar::PlanarOccluder;
+use aokit::registry;
+use aokit::scene::Scene;
+use glam::Vec3;
+
+fn reference(mesh: &Mesh, points: &[(Vec3, Vec3)]) -> Vec<(f64, f64)> {
+    let scene = Scene::from_mesh(mesh.clone(), Default::default());
+    let params = Params::new().with("samples", 65536).with("seed", 5);
+    let mut m = registry::create("reference", &params).unwrap();
+    m.prepare(&scene).unwrap();
+    let positions: Vec<Vec3> = points.iter().map(|p| p.0).collect();
+    let normals: Vec<Vec3> = points.iter().map(|p| p.1.normalize()).collect();
+    let out = m
+        .evaluate(
+            &Receivers::Points {
+                positions: &positions,
+                normals: &normals,
+            },
+            &no_progress,
+        )
+        .unwrap();
+    let se = out.std_error.unwrap();
+    out.visibility
+        .iter()
+        .zip(se)
+        .map(|(&v, s)| (1.0 - v as f64, s as f64))
+        .collect()
+}
+
+fn disc(centre: Vec3, r: f32, segments: u32) -> Mesh {
+    let mut positions = vec![centre];
+    for i in 0..segments {
+        let a = i as f32 / segments as f32 * std::f32::consts::TAU;
+        positions.push(centre + Vec3::new(r * a.cos(), 0.0, r * a.sin()));
+    }
+    let triangles = (0..segments)
+        .map(|i| [0, 1 + (i + 1) % segments, 1 + i])
+        .collect();
+    Mesh::from_parts(positions, triangles, None, None)
+        .unwrap()
+        .0
+}
+
+fn l_shape() -> Mesh {
+    // In y = 0.5: the square [0, 2]² without its [1, 2]² corner, wound either way.
+    let p = |x: f32, z: f32| Vec3::new(x, 0.5, z);
+    let positions = vec![
+        p(0.0, 0.0),
+        p(2.0, 0.0),
+        p(2.0, 1.0),
+        p(1.0, 1.0),
+        p(1.0, 2.0),
+        p(0.0, 2.0),
+    ];
+    let triangles = vec![[0, 2, 1], [0, 3, 2], [0, 5, 3], [3, 5, 4]];
+    Mesh::from_parts(positions, triangles, None, None)
+        .unwrap()
+        .0
+}
+
+#[test]
+fn lamberts_formula_matches_ray_tracing() {
+    let rect = quad_grid(
+        Vec3::new(-1.0, 1.0, -0.5),
+        Vec3::new(2.0, 0.0, 0.0),
+        Vec3::new(0.0, 0.0, 1.0),
+        3,
+    );
+    let shapes = [
+        ("rectangle", rect),
+        ("disc", disc(Vec3::new(0.3, -0.4, 0.0), 1.2, 48)),
+        ("L", l_shape()),
+    ];
+    // Above (looking at it), below (the other side), beside (its plane crossing the horizon),
+    // tilted, and far off to the side.
+    let points = [
+        (Vec3::new(0.1, -0.5, 0.1), Vec3::Y),
+        (Vec3::new(0.2, 2.0, -0.3), -Vec3::Y),
+        (Vec3::new(2.5, 0.8, 0.2), Vec3::new(-1.0, 0.2, 0.0)),
+        (Vec3::new(0.5, 0.0, 0.9), Vec3::new(0.3, 1.0, -0.5)),
+        (Vec3::new(-3.0, 0.1, 0.0), Vec3::X),
+        (Vec3::new(0.6, -0.2, 0.6), Vec3::new(1.0, 1.0, 1.0)),
+    ];
+    let mut failures = Vec::new();
+    for (name, mesh) in &shapes {
+        let plane = PlanarOccluder::detect(mesh).expect("planar");
+        let truth = reference(mesh, &points);
+        for ((p, n), (want, se)) in points.iter().zip(&truth) {
+            let got = plane.occlusion(*p, n.normalize()) as f64;
+            eprintln!("{name} at {p} facing {n}: {got:.5} against {want:.5} ± {se:.5}");
+            if (got - want).abs() > 4.0 * se + 1e-6 {
+                failures.push(format!(
+                    "{name} at {p} facing {n}: {got:.5} against {want:.5} ± {se:.5}"
+                ));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    // Some of those must be occluded at all, or the test proves nothing.
+    let some = points
+        .iter()
+        .filter(|(p, n)| {
+            PlanarOccluder::detect(&shapes[0].1)
+                .unwrap()
+                .occlusion(*p, n.normalize())
+                > 0.05
+        })
+        .count();
+    assert!(some >= 3, "{some}");
+}
+
+#[test]
+fn only_flat_objects_are_planar() {
+    let flat = quad_grid(Vec3::ZERO, Vec3::X, Vec3::Z, 4);
+    assert!(PlanarOccluder::detect(&flat).is_some());
+    let bent = aokit::mesh::shapes::box_mesh(Vec3::ZERO, Vec3::ONE, false);
+    assert!(PlanarOccluder::detect(&bent).is_none());
+    // A plane with one vertex lifted by a thousandth of its size is not flat.
+    let mut positions = flat.positions.clone();
+    positions[7].y += 1e-3;
+    let lifted = Mesh::from_parts(positions, flat.triangles.clone(), None, None)
+        .unwrap()
+        .0;
+    assert!(PlanarOccluder::detect(&lifted).is_none());
+    // In its own plane a receiver sees it edge-on.
+    let plane = PlanarOccluder::detect(&flat).unwrap();
+    assert_eq!(plane.occlusion(Vec3::new(2.0, 0.0, 0.5), Vec3::Y), 0.0);
+}
