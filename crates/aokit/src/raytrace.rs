@@ -6,7 +6,8 @@
 //!   Construction", IEEE TVCG 2018 (the builder, in `obvhs`);
 //! - H. Ylitie, T. Karras & S. Laine, "Efficient Incoherent Ray Traversal on GPUs Through
 //!   Compressed Wide BVHs", HPG 2017 (the 8-wide tree, in `obvhs`);
-//! - T. Möller & B. Trumbore, "Fast, Minimum Storage Ray/Triangle Intersection", JGT 1997;
+//! - S. Woop, C. Benthin & I. Wald, "Watertight Ray/Triangle Intersection", JCGT 2(1), 2013 (the
+//!   triangle test, in the form of pbrt-v4 §6.5.3);
 //! - M. Pharr, W. Jakob & G. Humphreys, "Physically Based Rendering", 4th ed., §6.8 (robust
 //!   ray origins and conservative box tests).
 //!
@@ -18,6 +19,23 @@
 //! position and of the triangles it lies on ([`Bvh::offset_origin`]), not by an epsilon tuned per
 //! mesh nor by the scene's extent: a stray triangle far away or a translation of the whole mesh
 //! does not change the offsets of the others.
+//!
+//! Why a watertight triangle test (Woop et al. rather than Möller–Trumbore, used before): no ray
+//! leaks between triangles that share an edge or a vertex. Möller–Trumbore evaluates a shared
+//! edge from a different corner in each of its two triangles (`v0 + u·e1 + v·e2`, edges stored
+//! per triangle), so the two round differently and a ray through the edge can miss both: isolated
+//! black pixels on closed meshes in `render` (the bunny's ear), AO rays escaping closed objects.
+//! Aimed at (or within 1e-7..1e-5 of) the shared edges and vertices of a closed icosphere, 2.2%
+//! of the rays went through it (tests/raytrace.rs). Woop et al. translate the triangle's exact
+//! corners by the ray origin and shear them into a space where the ray is the +z axis, so a corner
+//! shared by two triangles becomes the same bits in both, and each edge function
+//! `x_i·y_j − y_i·x_j` is exactly the negation of its neighbour's (recomputed in `f64`, exact in
+//! sign, where it rounds to zero): none of those rays leaks now, and a ray exactly on an edge hits
+//! at least one of its triangles. The distance along the ray is taken from the triangle's plane,
+//! not from the paper's ray-space sum, which fails on triangles much larger than the distance to
+//! the hit (see `plane_distance`). The slab test had its own leak, fixed with it: its fused
+//! `plane·(1/d) − origin/d` erred by an ulp of `origin/d`, which for a short ray towards a vertex
+//! is far more than the slack on box exits, so leaf boxes with the vertex on a face were skipped.
 //!
 //! Robustness: triangles that coincide exactly (the same three corners) are built into the tree
 //! once, since the PLOC builder's nearest-neighbour merging degrades to quadratic time on equal
@@ -79,13 +97,27 @@ fn leaf_range(child: u32) -> std::ops::Range<usize> {
     first..first + ((child >> 28) & 7) as usize
 }
 
-/// A triangle prepared for Möller–Trumbore: a corner and two edges.
+/// A triangle by its exact corners, as the mesh gives them: a corner shared by two triangles has
+/// the same bits in both, which the watertight test needs ([`intersect`]).
 #[derive(Clone, Copy, Debug)]
 #[repr(C)]
 struct Tri {
     v0: Vec3,
-    e1: Vec3,
-    e2: Vec3,
+    v1: Vec3,
+    v2: Vec3,
+}
+
+// The packet kernel loads a triangle's nine coordinates as two overlapping runs of eight.
+const _: () = assert!(std::mem::size_of::<Tri>() == 36);
+
+impl Tri {
+    /// The corners' coordinates: `v0.x, v0.y, v0.z, v1.x, ..., v2.z`.
+    #[inline(always)]
+    fn coords(&self) -> &[f32; 9] {
+        // SAFETY: `Tri` is `repr(C)` of three `Vec3`s, each `repr(C)` of three `f32`s, 36 bytes
+        // without padding (asserted above).
+        unsafe { &*(self as *const Tri as *const [f32; 9]) }
+    }
 }
 
 /// The nearest intersection along a ray.
@@ -178,8 +210,8 @@ impl Bvh {
                 let t = &soup[i as usize];
                 Tri {
                     v0: t.v0.into(),
-                    e1: (t.v1 - t.v0).into(),
-                    e2: (t.v2 - t.v0).into(),
+                    v1: t.v1.into(),
+                    v2: t.v2.into(),
                 }
             })
             .collect();
@@ -267,8 +299,12 @@ impl Bvh {
     /// - the point's own rounding (`8 ε |p|∞`): an interpolated hit point lies off its triangle's
     ///   plane by a few ulp of its coordinates, and so does the offset origin once rounded;
     /// - the intersection test's rounding against the triangles `p` lies on (`64 ε L`, `L` their
-    ///   largest edge extent, [`Bvh::local_scale`]): Möller–Trumbore's `t` for a triangle
-    ///   through the origin errs by a few ulp of the triangle's size.
+    ///   largest edge extent, [`Bvh::local_scale`]): the watertight test's `t` is the sum of the
+    ///   corners' ray-space depths weighted by their edge functions, over the determinant; each
+    ///   term errs by a few ulp of the corners' coordinates relative to the origin (pbrt-v4
+    ///   §6.8.7 bounds it), which for an origin on the triangle are at most its size, so `t`
+    ///   errs by a few ulp of the triangle's size, as Möller–Trumbore's did (rays nearly in
+    ///   the triangle's plane aside, for both).
     ///
     /// Neither depends on the scene's extent, so a stray far triangle or a translation leaves the
     /// offsets of everything else as they were.
@@ -302,21 +338,17 @@ impl Bvh {
                     continue;
                 }
                 for tri in &self.tris[leaf_range(child)] {
-                    let extent = tri
-                        .e1
-                        .abs()
-                        .max(tri.e2.abs())
-                        .max((tri.e2 - tri.e1).abs())
-                        .max_element();
+                    let (a, b, c) = (tri.v0, tri.v1, tri.v2);
+                    let (e1, e2) = (b - a, c - a);
+                    let extent = e1.abs().max(e2.abs()).max((c - b).abs()).max_element();
                     if extent <= scale {
                         continue;
                     }
-                    let tol = 16.0 * f32::EPSILON * (pm.max(tri.v0.abs().max_element()) + extent);
-                    let (a, b, c) = (tri.v0, tri.v0 + tri.e1, tri.v0 + tri.e2);
+                    let tol = 16.0 * f32::EPSILON * (pm.max(a.abs().max_element()) + extent);
                     let in_box = p.cmpge(a.min(b).min(c) - tol).all()
                         && p.cmple(a.max(b).max(c) + tol).all();
-                    let normal = tri.e1.cross(tri.e2);
-                    if in_box && (p - tri.v0).dot(normal).abs() <= tol * normal.length() {
+                    let normal = e1.cross(e2);
+                    if in_box && (p - a).dot(normal).abs() <= tol * normal.length() {
                         scale = extent;
                     }
                 }
@@ -343,9 +375,10 @@ impl Bvh {
     /// is set to whether ray `origin + t·dirs[k]` hits a triangle at `t_min < t < t_max`.
     ///
     /// On AVX2 machines the rays are traced eight at a time as a packet: each node is fetched
-    /// once for the eight, the box offsets `plane − origin` are shared, and so are the origin
-    /// terms of the triangle test. The triangle arithmetic is the single-ray test's, operation
-    /// for operation, so the answers are those of [`Bvh::occluded`].
+    /// once for the eight, the box offsets `plane − origin` are shared, and so are the
+    /// triangles' corners relative to the origin in the watertight test (each lane permutes and
+    /// shears them for its own ray). The box and triangle arithmetic is the single-ray test's,
+    /// operation for operation, so the answers are those of [`Bvh::occluded`].
     pub fn occluded_bundle(
         &self,
         origin: Vec3,
@@ -391,25 +424,47 @@ impl Bvh {
         if self.nodes.is_empty() || n == 0 || t_max.is_nan() || t_min.is_nan() || t_max <= t_min {
             return 0;
         }
-        let mut lane = [[0f32; 8]; 6]; // dx, dy, dz, 1/dx, 1/dy, 1/dz
+        // 1/dx, 1/dy, 1/dz, the shear (`ShearRay::s`), dx, dy, dz
+        let mut lane = [[0f32; 8]; 8];
+        // Where each lane finds its corners' permuted coordinates among the translated ones:
+        // corner 0's kx, ky, kz in the first run of eight (`lo` below), corner 1's at 3 + k,
+        // corner 2's in the second run (`hi`, which starts one coordinate later) at 5 + k.
+        let mut index = [[0i32; 8]; 9];
         for k in 0..8 {
             let d = dirs[k.min(n - 1)]; // padding lanes repeat a real ray and stay inactive
-            lane[0][k] = d.x;
-            lane[1][k] = d.y;
-            lane[2][k] = d.z;
-            lane[3][k] = safe_inv(d.x);
-            lane[4][k] = safe_inv(d.y);
-            lane[5][k] = safe_inv(d.z);
+            lane[0][k] = safe_inv(d.x);
+            lane[1][k] = safe_inv(d.y);
+            lane[2][k] = safe_inv(d.z);
+            lane[5][k] = d.x;
+            lane[6][k] = d.y;
+            lane[7][k] = d.z;
+            let r = ShearRay::new(o, d);
+            lane[3][k] = r.s[0];
+            lane[4][k] = r.s[1];
+            for a in 0..3 {
+                index[a][k] = r.k[a] as i32;
+                index[3 + a][k] = 3 + r.k[a] as i32;
+                index[6 + a][k] = 5 + r.k[a] as i32;
+            }
         }
+        let pick = index.map(|i| _mm256_loadu_si256(i.as_ptr() as *const __m256i));
+        let (sx, sy) = (
+            _mm256_loadu_ps(lane[3].as_ptr()),
+            _mm256_loadu_ps(lane[4].as_ptr()),
+        );
         let (dx, dy, dz) = (
+            _mm256_loadu_ps(lane[5].as_ptr()),
+            _mm256_loadu_ps(lane[6].as_ptr()),
+            _mm256_loadu_ps(lane[7].as_ptr()),
+        );
+        // The origin under each of the nine coordinates' two runs of eight.
+        let o_lo = _mm256_setr_ps(o.x, o.y, o.z, o.x, o.y, o.z, o.x, o.y);
+        let o_hi = _mm256_setr_ps(o.y, o.z, o.x, o.y, o.z, o.x, o.y, o.z);
+        let sign_bit = _mm256_set1_ps(-0.0);
+        let (ix, iy, iz) = (
             _mm256_loadu_ps(lane[0].as_ptr()),
             _mm256_loadu_ps(lane[1].as_ptr()),
             _mm256_loadu_ps(lane[2].as_ptr()),
-        );
-        let (ix, iy, iz) = (
-            _mm256_loadu_ps(lane[3].as_ptr()),
-            _mm256_loadu_ps(lane[4].as_ptr()),
-            _mm256_loadu_ps(lane[5].as_ptr()),
         );
         let t_min_v = _mm256_set1_ps(t_min);
         let t_max_v = _mm256_set1_ps(t_max);
@@ -470,64 +525,72 @@ impl Bvh {
                     continue;
                 }
                 for tri in &self.tris[leaf_range(child)] {
-                    // The single-ray test of `intersect`, with the origin terms shared.
-                    let s = o - tri.v0;
-                    let q = s.cross(tri.e1);
-                    let tq = _mm256_set1_ps(tri.e2.dot(q));
-                    let (e1, e2) = (tri.e1, tri.e2);
-                    let px = _mm256_sub_ps(
-                        _mm256_mul_ps(dy, _mm256_set1_ps(e2.z)),
-                        _mm256_mul_ps(_mm256_set1_ps(e2.y), dz),
-                    );
-                    let py = _mm256_sub_ps(
-                        _mm256_mul_ps(dz, _mm256_set1_ps(e2.x)),
-                        _mm256_mul_ps(_mm256_set1_ps(e2.z), dx),
-                    );
-                    let pz = _mm256_sub_ps(
-                        _mm256_mul_ps(dx, _mm256_set1_ps(e2.y)),
-                        _mm256_mul_ps(_mm256_set1_ps(e2.x), dy),
-                    );
-                    let dot = |ax: __m256, ay: __m256, az: __m256, bx: f32, by: f32, bz: f32| {
-                        _mm256_add_ps(
-                            _mm256_add_ps(
-                                _mm256_mul_ps(_mm256_set1_ps(bx), ax),
-                                _mm256_mul_ps(_mm256_set1_ps(by), ay),
-                            ),
-                            _mm256_mul_ps(_mm256_set1_ps(bz), az),
-                        )
+                    // `intersect`, lane by lane: the corners translated by the shared origin
+                    // (the nine coordinates as two overlapping runs of eight), then each lane's
+                    // permutation picked out of them.
+                    let c = tri.coords().as_ptr();
+                    let lo = _mm256_sub_ps(_mm256_loadu_ps(c), o_lo);
+                    let hi = _mm256_sub_ps(_mm256_loadu_ps(c.add(1)), o_hi);
+                    let z0 = _mm256_permutevar8x32_ps(lo, pick[2]);
+                    let z1 = _mm256_permutevar8x32_ps(lo, pick[5]);
+                    let z2 = _mm256_permutevar8x32_ps(hi, pick[8]);
+                    let shear = |k: __m256i, z: __m256, s: __m256| {
+                        _mm256_add_ps(_mm256_permutevar8x32_ps(lo, k), _mm256_mul_ps(s, z))
                     };
-                    let det = dot(px, py, pz, e1.x, e1.y, e1.z);
-                    let u = dot(px, py, pz, s.x, s.y, s.z);
-                    let v = dot(dx, dy, dz, q.x, q.y, q.z);
-                    let uv = _mm256_add_ps(u, v);
-                    let pos = _mm256_and_ps(
-                        _mm256_cmp_ps::<_CMP_GT_OQ>(det, zero),
-                        _mm256_and_ps(
-                            _mm256_and_ps(
-                                _mm256_cmp_ps::<_CMP_GE_OQ>(u, zero),
-                                _mm256_cmp_ps::<_CMP_GE_OQ>(v, zero),
-                            ),
-                            _mm256_cmp_ps::<_CMP_LE_OQ>(uv, det),
+                    let x0 = shear(pick[0], z0, sx);
+                    let y0 = shear(pick[1], z0, sy);
+                    let x1 = shear(pick[3], z1, sx);
+                    let y1 = shear(pick[4], z1, sy);
+                    let x2 =
+                        _mm256_add_ps(_mm256_permutevar8x32_ps(hi, pick[6]), _mm256_mul_ps(sx, z2));
+                    let y2 =
+                        _mm256_add_ps(_mm256_permutevar8x32_ps(hi, pick[7]), _mm256_mul_ps(sy, z2));
+                    let edge = |xi: __m256, yj: __m256, yi: __m256, xj: __m256| {
+                        _mm256_sub_ps(_mm256_mul_ps(xi, yj), _mm256_mul_ps(yi, xj))
+                    };
+                    let mut e0 = edge(x1, y2, y1, x2);
+                    let mut e1 = edge(x2, y0, y2, x0);
+                    let mut e2 = edge(x0, y1, y0, x1);
+                    let zeros = _mm256_or_ps(
+                        _mm256_or_ps(
+                            _mm256_cmp_ps::<_CMP_EQ_OQ>(e0, zero),
+                            _mm256_cmp_ps::<_CMP_EQ_OQ>(e1, zero),
                         ),
+                        _mm256_cmp_ps::<_CMP_EQ_OQ>(e2, zero),
                     );
-                    let neg = _mm256_and_ps(
-                        _mm256_cmp_ps::<_CMP_LT_OQ>(det, zero),
-                        _mm256_and_ps(
-                            _mm256_and_ps(
-                                _mm256_cmp_ps::<_CMP_LE_OQ>(u, zero),
-                                _mm256_cmp_ps::<_CMP_LE_OQ>(v, zero),
-                            ),
-                            _mm256_cmp_ps::<_CMP_GE_OQ>(uv, det),
+                    let exact = _mm256_movemask_ps(zeros) as u32 & hit;
+                    if exact != 0 {
+                        [e0, e1, e2] =
+                            edges_f64_lanes(exact, [x0, x1, x2], [y0, y1, y2], [e0, e1, e2]);
+                    }
+                    let mixed = _mm256_and_ps(
+                        _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_min_ps(_mm256_min_ps(e0, e1), e2), zero),
+                        _mm256_cmp_ps::<_CMP_GT_OQ>(_mm256_max_ps(_mm256_max_ps(e0, e1), e2), zero),
+                    );
+                    // Most triangles a packet reaches are missed by all its rays: skip the
+                    // distances then.
+                    let det = _mm256_add_ps(_mm256_add_ps(e0, e1), e2);
+                    let inside = _mm256_andnot_ps(mixed, _mm256_cmp_ps::<_CMP_NEQ_OQ>(det, zero));
+                    let inside = _mm256_movemask_ps(inside) as u32 & hit;
+                    if inside == 0 {
+                        continue;
+                    }
+                    let (num, n) = plane_distance(tri, o);
+                    let den = _mm256_add_ps(
+                        _mm256_add_ps(
+                            _mm256_mul_ps(dx, _mm256_set1_ps(n.x)),
+                            _mm256_mul_ps(dy, _mm256_set1_ps(n.y)),
                         ),
+                        _mm256_mul_ps(dz, _mm256_set1_ps(n.z)),
                     );
-                    let t = _mm256_mul_ps(tq, _mm256_div_ps(_mm256_set1_ps(1.0), det));
+                    let sign = _mm256_and_ps(den, sign_bit);
+                    let ts = _mm256_xor_ps(_mm256_set1_ps(num), sign);
+                    let dt = _mm256_xor_ps(den, sign);
                     let in_range = _mm256_and_ps(
-                        _mm256_cmp_ps::<_CMP_GT_OQ>(t, t_min_v),
-                        _mm256_cmp_ps::<_CMP_LT_OQ>(t, t_max_v),
+                        _mm256_cmp_ps::<_CMP_GT_OQ>(ts, _mm256_mul_ps(t_min_v, dt)),
+                        _mm256_cmp_ps::<_CMP_LT_OQ>(ts, _mm256_mul_ps(t_max_v, dt)),
                     );
-                    let lanes = _mm256_movemask_ps(_mm256_and_ps(_mm256_or_ps(pos, neg), in_range))
-                        as u32
-                        & hit;
+                    let lanes = _mm256_movemask_ps(in_range) as u32 & inside;
                     if lanes != 0 {
                         active &= !lanes;
                         if active == 0 {
@@ -581,6 +644,7 @@ impl Bvh {
             return None;
         }
         let ray = SlabRay::new(o, d);
+        let sheared = ShearRay::new(o, d);
         let mut best = Hit {
             t: t_max,
             triangle: u32::MAX,
@@ -611,7 +675,7 @@ impl Bvh {
                 let child = node.child[c];
                 if child & LEAF_BIT != 0 {
                     for k in leaf_range(child) {
-                        if let Some((t, u, v)) = intersect(&self.tris[k], o, d, t_min, best.t) {
+                        if let Some((t, u, v)) = intersect(&self.tris[k], &sheared, t_min, best.t) {
                             best = Hit {
                                 t,
                                 triangle: self.tri_ids[k],
@@ -692,12 +756,10 @@ impl Bvh {
                 assert!(!range.is_empty());
                 for (s, t) in seen[range.clone()].iter_mut().zip(&self.tris[range]) {
                     *s += 1;
-                    for v in [t.v0, t.v0 + t.e1, t.v0 + t.e2] {
-                        // v0 + e1 can round by one ulp; allow for it.
-                        let slack = (t.v0.abs().max(v.abs()) + t.e1.abs().max(t.e2.abs()))
-                            * (2.0 * f32::EPSILON);
+                    // The corners are stored exactly, and the box was taken over them.
+                    for v in [t.v0, t.v1, t.v2] {
                         assert!(
-                            v.cmpge(lo - slack).all() && v.cmple(hi + slack).all(),
+                            v.cmpge(lo).all() && v.cmple(hi).all(),
                             "triangle outside its leaf box"
                         );
                     }
@@ -709,11 +771,17 @@ impl Bvh {
     }
 }
 
-/// A ray prepared for slab tests: reciprocal direction, `−origin/direction`, and per axis the
-/// plane row (of [`Node::planes`]) met first.
+/// A ray prepared for slab tests: origin, reciprocal direction, and per axis the plane row (of
+/// [`Node::planes`]) met first.
+///
+/// A plane's distance is `(plane − origin) · (1/direction)`, as pbrt-v4 §6.8.2 has it: each step
+/// errs by half an ulp of its result, so [`BOX_EXIT_SLACK`] covers it. The fused
+/// `plane · (1/d) + (−origin/d)` used before erred by an ulp of `origin/d`, unbounded against the
+/// distance itself: rays aimed at a vertex from close by (`|o/d| ≫ t`) lost the boxes the vertex
+/// lies on the face of, and went through closed meshes.
 struct SlabRay {
+    o: [f32; 3],
     inv: [f32; 3],
-    oi: [f32; 3],
     near: [usize; 3],
     far: [usize; 3],
 }
@@ -722,11 +790,15 @@ impl SlabRay {
     #[inline(always)]
     fn new(o: Vec3, d: Vec3) -> SlabRay {
         let inv = [safe_inv(d.x), safe_inv(d.y), safe_inv(d.z)];
-        let oi = [-o.x * inv[0], -o.y * inv[1], -o.z * inv[2]];
         // The sign of the reciprocal, not of the direction: -0.0 has a negative reciprocal.
         let near = [0, 1, 2].map(|a| if inv[a] >= 0.0 { a } else { a + 3 });
         let far = near.map(|n| if n < 3 { n + 3 } else { n - 3 });
-        SlabRay { inv, oi, near, far }
+        SlabRay {
+            o: o.to_array(),
+            inv,
+            near,
+            far,
+        }
     }
 }
 
@@ -739,8 +811,8 @@ fn node_hits(node: &Node, r: &SlabRay, t_min: f32, t_max: f32, tnear: &mut [f32;
     for a in 0..3 {
         let (np, fp) = (&node.planes[r.near[a]], &node.planes[r.far[a]]);
         for c in 0..8 {
-            t0[c] = t0[c].max(np[c] * r.inv[a] + r.oi[a]);
-            t1[c] = t1[c].min((fp[c] * r.inv[a] + r.oi[a]) * BOX_EXIT_SLACK);
+            t0[c] = t0[c].max((np[c] - r.o[a]) * r.inv[a]);
+            t1[c] = t1[c].min((fp[c] - r.o[a]) * r.inv[a] * BOX_EXIT_SLACK);
         }
     }
     let mut mask = 0u32;
@@ -766,43 +838,184 @@ unsafe fn node_hits_avx2(
     let mut t1 = _mm256_set1_ps(t_max);
     for a in 0..3 {
         let ia = _mm256_set1_ps(r.inv[a]);
-        let oa = _mm256_set1_ps(r.oi[a]);
+        let oa = _mm256_set1_ps(r.o[a]);
         let np = _mm256_load_ps(node.planes[r.near[a]].as_ptr());
         let fp = _mm256_load_ps(node.planes[r.far[a]].as_ptr());
-        t0 = _mm256_max_ps(t0, _mm256_fmadd_ps(np, ia, oa));
+        t0 = _mm256_max_ps(t0, _mm256_mul_ps(_mm256_sub_ps(np, oa), ia));
         t1 = _mm256_min_ps(
             t1,
-            _mm256_mul_ps(_mm256_fmadd_ps(fp, ia, oa), _mm256_set1_ps(BOX_EXIT_SLACK)),
+            _mm256_mul_ps(
+                _mm256_mul_ps(_mm256_sub_ps(fp, oa), ia),
+                _mm256_set1_ps(BOX_EXIT_SLACK),
+            ),
         );
     }
     _mm256_storeu_ps(tnear.as_mut_ptr(), t0);
     _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(t0, t1)) as u32
 }
 
-/// Möller–Trumbore with edge-inclusive barycentric tests; `(t, u, v)` for `t_min < t < t_max`.
-/// The barycentric tests run on unnormalized values, so the division is paid only by candidates
-/// (most leaf triangles a ray reaches are misses).
-#[inline(always)]
-fn intersect(tri: &Tri, o: Vec3, d: Vec3, t_min: f32, t_max: f32) -> Option<(f32, f32, f32)> {
-    let p = d.cross(tri.e2);
-    let det = tri.e1.dot(p);
-    let s = o - tri.v0;
-    let u = s.dot(p);
-    let q = s.cross(tri.e1);
-    let v = d.dot(q);
-    let inside = if det > 0.0 {
-        u >= 0.0 && v >= 0.0 && u + v <= det
-    } else if det < 0.0 {
-        u <= 0.0 && v <= 0.0 && u + v >= det
-    } else {
-        false
+/// A ray prepared for the watertight test (Woop et al. 2013, §3): the axis along which the
+/// direction is largest becomes z (`kz`), the other two follow it cyclically (`kx`, `ky`), and the
+/// shear `(−d_kx/d_kz, −d_ky/d_kz)` in x and y maps the ray onto the z axis. (The paper's
+/// `1/d_kz` scale of z serves its distance, which [`intersect`] takes from the plane instead.)
+///
+/// The paper swaps `kx` and `ky` when `d_kz < 0` to keep the triangles' winding; that flips the
+/// sign of all three edge functions, of their sum and of the scaled distance, each exactly
+/// (negation commutes with rounding), so for a two-sided test it changes nothing and is left out.
+#[derive(Clone, Copy, Debug)]
+struct ShearRay {
+    /// `kx, ky, kz`, each below 3.
+    k: [usize; 3],
+    /// The origin's coordinates `o_kx, o_ky, o_kz`.
+    o: [f32; 3],
+    /// `−d_kx/d_kz, −d_ky/d_kz`.
+    s: [f32; 2],
+    /// The ray itself, for the distance to a triangle's plane.
+    origin: Vec3,
+    dir: Vec3,
+}
+
+impl ShearRay {
+    #[inline(always)]
+    fn new(o: Vec3, d: Vec3) -> ShearRay {
+        let a = d.abs();
+        let kz = if a.x >= a.y {
+            if a.x >= a.z {
+                0
+            } else {
+                2
+            }
+        } else if a.y >= a.z {
+            1
+        } else {
+            2
+        };
+        let k = [(kz + 1) % 3, (kz + 2) % 3, kz];
+        let (origin, dir) = (o, d);
+        let (o, d) = (o.to_array(), d.to_array());
+        let dz = d[kz];
+        ShearRay {
+            k,
+            o: k.map(|i| o[i]),
+            s: [-d[k[0]] / dz, -d[k[1]] / dz],
+            origin,
+            dir,
+        }
+    }
+}
+
+/// The edge functions `x1·y2 − y1·x2, x2·y0 − y2·x0, x0·y1 − y0·x1` of three sheared corners in
+/// `f64`, where the products of `f32`s are exact and the difference is rounded once, so each
+/// has its exact sign (Woop et al. §3.3): for rays through an edge or a vertex, where the `f32`
+/// value rounds to 0.
+#[cold]
+#[inline(never)]
+fn edges_f64(x: [f32; 3], y: [f32; 3]) -> [f32; 3] {
+    let e = |i: usize, j: usize| (x[i] as f64 * y[j] as f64 - y[i] as f64 * x[j] as f64) as f32;
+    [e(1, 2), e(2, 0), e(0, 1)]
+}
+
+/// [`edges_f64`] for the `lanes` of a packet (bit `k` for lane `k`), the other lanes' edge
+/// functions `e` kept.
+#[cfg(target_arch = "x86_64")]
+#[cold]
+#[inline(never)]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn edges_f64_lanes(
+    lanes: u32,
+    x: [std::arch::x86_64::__m256; 3],
+    y: [std::arch::x86_64::__m256; 3],
+    e: [std::arch::x86_64::__m256; 3],
+) -> [std::arch::x86_64::__m256; 3] {
+    use std::arch::x86_64::*;
+    let unpack = |v: [__m256; 3]| {
+        v.map(|v| {
+            let mut a = [0f32; 8];
+            _mm256_storeu_ps(a.as_mut_ptr(), v);
+            a
+        })
     };
-    if !inside {
+    let (x, y, mut e) = (unpack(x), unpack(y), unpack(e));
+    for k in 0..8 {
+        if lanes & (1 << k) != 0 {
+            let exact = edges_f64(x.map(|v| v[k]), y.map(|v| v[k]));
+            for i in 0..3 {
+                e[i][k] = exact[i];
+            }
+        }
+    }
+    e.map(|a| _mm256_loadu_ps(a.as_ptr()))
+}
+
+/// The watertight ray–triangle test of Woop, Benthin & Wald (2013), two-sided and
+/// edge-inclusive; `(t, u, v)` for hits with `t_min < t < t_max`. Barycentrics as in [`Hit`]:
+/// `p = (1−u−v)·v0 + u·v1 + v·v2`, the edge functions over their sum. The distance is the
+/// plane's ([`plane_distance`], not the paper's), its range tested before the division (the
+/// returned `t` may round onto an end of the range).
+///
+/// The corners are translated by the ray's origin, permuted and sheared ([`ShearRay`]) with the
+/// same operations in every triangle, so a shared corner gives the same bits everywhere and a
+/// shared edge's function in one triangle is exactly the negation of its function in the other:
+/// no ray passes between them. Written without fused multiply-adds, which would break that
+/// antisymmetry; the packet kernel in [`Bvh::occluded_bundle`] repeats it operation for operation.
+#[inline(always)]
+fn intersect(tri: &Tri, r: &ShearRay, t_min: f32, t_max: f32) -> Option<(f32, f32, f32)> {
+    let c = tri.coords();
+    let [kx, ky, kz] = r.k;
+    // Corner `i` in ray space: translated, permuted, sheared in x and y (its z is not needed:
+    // see `plane_distance`).
+    let corner = |i: usize| {
+        // SAFETY: `ShearRay::new` makes every `k` below 3, so `3i + k < 9` for `i < 3`.
+        let at = |k: usize| unsafe { *c.get_unchecked(3 * i + k) };
+        let z = at(kz) - r.o[2];
+        (
+            (at(kx) - r.o[0]) + r.s[0] * z,
+            (at(ky) - r.o[1]) + r.s[1] * z,
+        )
+    };
+    let (x0, y0) = corner(0);
+    let (x1, y1) = corner(1);
+    let (x2, y2) = corner(2);
+    let mut e0 = x1 * y2 - y1 * x2;
+    let mut e1 = x2 * y0 - y2 * x0;
+    let mut e2 = x0 * y1 - y0 * x1;
+    if e0 == 0.0 || e1 == 0.0 || e2 == 0.0 {
+        [e0, e1, e2] = edges_f64([x0, x1, x2], [y0, y1, y2]);
+    }
+    if (e0 < 0.0 || e1 < 0.0 || e2 < 0.0) && (e0 > 0.0 || e1 > 0.0 || e2 > 0.0) {
+        return None;
+    }
+    let det = e0 + e1 + e2;
+    if !(det != 0.0) {
+        return None;
+    }
+    let (num, den) = plane_distance(tri, r.origin);
+    let den = den.dot(r.dir);
+    // `t = num/den`; the range is tested on `num` and `den` with the sign of `den` folded into
+    // both (exact), so only hits pay the division, and a zero or NaN `den` fails.
+    let sign = den.to_bits() & 0x8000_0000;
+    let ts = f32::from_bits(num.to_bits() ^ sign);
+    let dt = f32::from_bits(den.to_bits() ^ sign);
+    if !(ts > t_min * dt && ts < t_max * dt) {
         return None;
     }
     let inv_det = 1.0 / det;
-    let t = tri.e2.dot(q) * inv_det;
-    (t > t_min && t < t_max).then_some((t, u * inv_det, v * inv_det))
+    Some((num / den, e1 * inv_det, e2 * inv_det))
+}
+
+/// The distance along a ray from `o` to the plane of `tri`, as `num / (n·d)`: returns `num =
+/// (v0 − o)·n` and the normal `n = (v1 − v0) × (v2 − v0)`.
+///
+/// Woop et al. take the distance in ray space instead, as `Σ e_i·z_i / det`; that sum cancels
+/// between terms of the size of the corners' distance from the origin cubed, so on triangles
+/// much larger than the distance to the hit it fails outright: on a 2 × 20,000 wall 0.5 away,
+/// 0.8% of the hemisphere's rays got a negative `t` and went through. The plane's distance errs
+/// by a few ulp of `|v0 − o|` over the angle's cosine, as Möller–Trumbore's did. Only triangles
+/// the ray passes through pay for it.
+#[inline(always)]
+fn plane_distance(tri: &Tri, o: Vec3) -> (f32, Vec3) {
+    let n = (tri.v1 - tri.v0).cross(tri.v2 - tri.v0);
+    ((tri.v0 - o).dot(n), n)
 }
 
 /// A traversal stack: `N` entries inline (uninitialized on purpose: zeroing 1 KB per ray showed

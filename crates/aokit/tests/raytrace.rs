@@ -380,3 +380,446 @@ fn coincident_triangles_are_built_once() {
         .unwrap();
     assert_eq!(hit.triangle, 100_001);
 }
+
+/// An icosahedron subdivided `levels` times (20·4^levels faces, outward winding), corners on the
+/// sphere of `radius` about `centre`; corners are shared by index.
+fn icosphere(levels: u32, centre: Vec3, radius: f32) -> (Vec<Vec3>, Vec<[u32; 3]>) {
+    let g = (1.0 + 5f32.sqrt()) / 2.0;
+    let mut unit: Vec<Vec3> = [
+        [-1.0, g, 0.0],
+        [1.0, g, 0.0],
+        [-1.0, -g, 0.0],
+        [1.0, -g, 0.0],
+        [0.0, -1.0, g],
+        [0.0, 1.0, g],
+        [0.0, -1.0, -g],
+        [0.0, 1.0, -g],
+        [g, 0.0, -1.0],
+        [g, 0.0, 1.0],
+        [-g, 0.0, -1.0],
+        [-g, 0.0, 1.0],
+    ]
+    .map(|p| Vec3::from(p).normalize())
+    .to_vec();
+    let mut faces: Vec<[u32; 3]> = vec![
+        [0, 11, 5],
+        [0, 5, 1],
+        [0, 1, 7],
+        [0, 7, 10],
+        [0, 10, 11],
+        [1, 5, 9],
+        [5, 11, 4],
+        [11, 10, 2],
+        [10, 7, 6],
+        [7, 1, 8],
+        [3, 9, 4],
+        [3, 4, 2],
+        [3, 2, 6],
+        [3, 6, 8],
+        [3, 8, 9],
+        [4, 9, 5],
+        [2, 4, 11],
+        [6, 2, 10],
+        [8, 6, 7],
+        [9, 8, 1],
+    ];
+    for _ in 0..levels {
+        let mut mid = std::collections::HashMap::new();
+        let mut midpoint = |a: u32, b: u32, unit: &mut Vec<Vec3>| {
+            *mid.entry((a.min(b), a.max(b))).or_insert_with(|| {
+                unit.push((unit[a as usize] + unit[b as usize]).normalize());
+                unit.len() as u32 - 1
+            })
+        };
+        faces = faces
+            .iter()
+            .flat_map(|&[a, b, c]| {
+                let ab = midpoint(a, b, &mut unit);
+                let bc = midpoint(b, c, &mut unit);
+                let ca = midpoint(c, a, &mut unit);
+                [[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]
+            })
+            .collect();
+    }
+    (unit.iter().map(|&p| centre + p * radius).collect(), faces)
+}
+
+/// Leaks through a closed mesh: rays aimed exactly at its shared edges and vertices (and at
+/// points 1e-7..1e-5 of an edge or a vertex away), per entry point (closest hit, any hit,
+/// bundles of eight); `by_target`: leaks of the three summed, for targets on an edge, near one,
+/// at a vertex (or near one).
+#[derive(Default, Debug)]
+struct Leaks {
+    rays: [u64; 3],
+    leaks: [u64; 3],
+    by_target: [u64; 3],
+    /// Rays whose direction does not cross every face around its target the same way (the
+    /// crossing is then not guaranteed): not counted. A few near the corners of the cow.
+    skipped: u64,
+}
+
+/// Every target `p_k` lies on the mesh, with the unit normals of the faces around it. Where `o`
+/// lies on the same side of all of them, the segment from `o` to a little past `p_k` crosses the
+/// surface (exactly at `p_k` unless something lies before it): a watertight test must report a
+/// hit at `t ≤ 1 + 1e-3` for `d = p_k − o`. (Where it does not, a line through a vertex can pass
+/// the surface by, tangent to it.)
+fn shoot(bvh: &Bvh, o: Vec3, targets: &[(Vec3, &[glam::DVec3])], kind: usize, leaks: &mut Leaks) {
+    const T_MAX: f32 = 1.0 + 1e-3;
+    let dirs: Vec<Vec3> = targets.iter().map(|&(p, _)| p - o).collect();
+    let counted: Vec<bool> = dirs
+        .iter()
+        .zip(targets)
+        .map(|(d, (_, normals))| {
+            let s: Vec<f64> = normals.iter().map(|n| n.dot(d.as_dvec3())).collect();
+            s.iter().all(|&x| x > 0.0) || s.iter().all(|&x| x < 0.0)
+        })
+        .collect();
+    let mut bundle = vec![false; dirs.len()];
+    bvh.occluded_bundle(o, &dirs, 0.0, T_MAX, &mut bundle);
+    for ((&d, &count), &b) in dirs.iter().zip(&counted).zip(&bundle) {
+        if !count {
+            leaks.skipped += 1;
+            continue;
+        }
+        let closest = bvh
+            .closest_hit(o, d, 0.0, f32::INFINITY)
+            .is_some_and(|h| h.t <= T_MAX);
+        for (k, hit) in [closest, bvh.occluded(o, d, 0.0, T_MAX), b]
+            .into_iter()
+            .enumerate()
+        {
+            leaks.rays[k] += 1;
+            leaks.leaks[k] += !hit as u64;
+            leaks.by_target[kind] += !hit as u64;
+        }
+    }
+}
+
+/// Shoots at every shared edge and every vertex of a closed, consistently wound mesh, from
+/// both sides (and from `deep` points, when given: points inside a convex mesh).
+fn shoot_edges_and_vertices(
+    positions: &[Vec3],
+    triangles: &[[u32; 3]],
+    deep: Option<&dyn Fn(&mut Rng) -> Vec3>,
+    seed: u64,
+) -> Leaks {
+    use glam::DVec3;
+    use std::collections::HashMap;
+    let bvh = Bvh::new(positions, triangles);
+    // Weld by position: a closed mesh may still split corners (seams of its texture).
+    let mut weld = HashMap::new();
+    let id: Vec<u32> = positions
+        .iter()
+        .map(|p| {
+            let n = weld.len() as u32;
+            *weld.entry(p.to_array().map(f32::to_bits)).or_insert(n)
+        })
+        .collect();
+    let face_normal = |t: &[u32; 3]| {
+        let [a, b, c] = t.map(|k| positions[k as usize].as_dvec3());
+        (b - a).cross(c - a).normalize()
+    };
+    // Each undirected edge: its corners (in the first face's order) and the opposite corner of
+    // each of its two faces.
+    let mut edges: HashMap<(u32, u32), Vec<(usize, u32)>> = HashMap::new();
+    let mut around: Vec<Vec<usize>> = vec![Vec::new(); weld.len()];
+    for (f, t) in triangles.iter().enumerate() {
+        for j in 0..3 {
+            let (a, b, c) = (t[j], t[(j + 1) % 3], t[(j + 2) % 3]);
+            let key = (
+                id[a as usize].min(id[b as usize]),
+                id[a as usize].max(id[b as usize]),
+            );
+            edges.entry(key).or_default().push((f, c));
+            around[id[a as usize] as usize].push(f);
+        }
+    }
+    let fans: Vec<Vec<DVec3>> = around
+        .iter()
+        .map(|faces| faces.iter().map(|&f| face_normal(&triangles[f])).collect())
+        .collect();
+    let mut rng = Rng::new(seed, 7);
+    let mut leaks = Leaks::default();
+    let mut edge_list: Vec<_> = edges.into_iter().collect();
+    edge_list.sort_unstable_by_key(|e| e.0);
+    for (_, faces) in &edge_list {
+        assert_eq!(faces.len(), 2, "the mesh must be closed");
+        let (f1, c1) = faces[0];
+        let (f2, c2) = faces[1];
+        let t = triangles[f1];
+        let j = t.iter().position(|&k| k == c1).unwrap();
+        let (ia, ib) = (t[(j + 1) % 3] as usize, t[(j + 2) % 3] as usize);
+        let (a, b) = (positions[ia], positions[ib]);
+        let (c1, c2) = (positions[c1 as usize], positions[c2 as usize]);
+        let lerp = |s: f32| a + (b - a) * s;
+        let mut r = |lo: f32, hi: f32| lo + (hi - lo) * rng.next_f32();
+        // (target, its fraction along the edge)
+        let on_edge: Vec<(Vec3, f32)> = (0..4)
+            .map(|_| r(0.0, 1.0))
+            .chain([1e-7, 1e-5, 1.0 - 1e-7, 1.0 - 1e-5])
+            .map(|s| (lerp(s), s))
+            .collect();
+        let mut near_edge = Vec::new();
+        for delta in [1e-7f32, 1e-6, 1e-5, r(1e-7, 1e-5)] {
+            for c in [c1, c2] {
+                let s = r(0.0, 1.0);
+                let p = lerp(s);
+                near_edge.push((p + (c - p) * delta, s));
+            }
+        }
+        let normals = [face_normal(&triangles[f1]), face_normal(&triangles[f2])];
+        let n = (normals[0] + normals[1]).normalize().as_vec3();
+        let along = (b - a).normalize();
+        let h = 0.5 * (b - a).length();
+        let mut origins = vec![
+            (a + b) * 0.5 - (n + along * r(-1.0, 1.0)) * h,
+            (a + b) * 0.5 + (n + along * r(-1.0, 1.0)) * h,
+        ];
+        if let Some(deep) = deep {
+            origins.push(deep(&mut rng));
+        }
+        // A target within rounding of a corner may lie on any face around it.
+        let on = |(p, s): (Vec3, f32)| -> (Vec3, &[DVec3]) {
+            if s < 1e-3 {
+                (p, &fans[id[ia] as usize])
+            } else if s > 1.0 - 1e-3 {
+                (p, &fans[id[ib] as usize])
+            } else {
+                (p, &normals)
+            }
+        };
+        let on_edge: Vec<_> = on_edge.into_iter().map(on).collect();
+        let near_edge: Vec<_> = near_edge.into_iter().map(on).collect();
+        for o in origins {
+            shoot(&bvh, o, &on_edge, 0, &mut leaks);
+            shoot(&bvh, o, &near_edge, 1, &mut leaks);
+        }
+    }
+    for (v, faces) in around.iter().enumerate() {
+        let Some(&f) = faces.first() else { continue };
+        let t = triangles[f];
+        let j = t.iter().position(|&k| id[k as usize] == v as u32).unwrap();
+        let (p, q1, q2) = (
+            positions[t[j] as usize],
+            positions[t[(j + 1) % 3] as usize],
+            positions[t[(j + 2) % 3] as usize],
+        );
+        let centroid = (p + q1 + q2) / 3.0;
+        let targets = [
+            p,
+            p + (q1 - p) * 1e-7,
+            p + (q1 - p) * 1e-6,
+            p + (q1 - p) * 1e-5,
+            p + (q2 - p) * 1e-7,
+            p + (q2 - p) * 1e-6,
+            p + (q2 - p) * 1e-5,
+            p + (centroid - p) * 1e-7,
+        ];
+        let normals = &fans[v];
+        let n = normals.iter().sum::<DVec3>().normalize().as_vec3();
+        let h = 0.5 * (q1 - p).length().min((q2 - p).length());
+        let tangent = (q1 - p).normalize() * (rng.next_f32() - 0.5) * 0.2;
+        let mut origins = vec![p - (n + tangent) * h, p + (n - tangent) * h];
+        if let Some(deep) = deep {
+            origins.push(deep(&mut rng));
+        }
+        let targets = targets.map(|p| (p, &normals[..]));
+        for o in origins {
+            shoot(&bvh, o, &targets, 2, &mut leaks);
+        }
+    }
+    leaks
+}
+
+/// The watertight test (Woop, Benthin & Wald 2013): rays aimed exactly at the shared edges and
+/// vertices of closed meshes, or 1e-7..1e-5 of them away, never slip through, on any of the three
+/// entry points. Möller–Trumbore evaluated each shared edge from a different corner in each of
+/// its two triangles and let some of these rays through both (black pixels on the bunny's ear).
+#[test]
+fn rays_at_shared_edges_and_vertices_of_closed_meshes_never_leak() {
+    let (centre, radius) = (Vec3::new(1.7, -0.4, 2.2), 0.3);
+    let (positions, triangles) = icosphere(5, centre, radius);
+    let deep = move |rng: &mut Rng| {
+        centre + uniform_sphere([rng.next_f32(), rng.next_f32()]) * (0.5 * radius * rng.next_f32())
+    };
+    let sphere = shoot_edges_and_vertices(&positions, &triangles, Some(&deep), 1);
+    let spot = load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/spot.obj"))
+        .unwrap()
+        .world_mesh();
+    let spot = shoot_edges_and_vertices(&spot.positions, &spot.triangles, None, 2);
+    eprintln!("icosphere: {sphere:?}\nspot: {spot:?}");
+    for (name, l) in [("icosphere", &sphere), ("spot", &spot)] {
+        assert!(
+            l.skipped * 100 < l.rays[0],
+            "{name}: {} rays skipped",
+            l.skipped
+        );
+        assert_eq!(
+            l.leaks, [0; 3],
+            "{name}: leaks (closest, any, bundle) of {:?}",
+            l.rays
+        );
+    }
+    let total: u64 = sphere.rays.iter().chain(&spot.rays).sum();
+    assert!(total >= 2_000_000, "only {total} rays");
+}
+
+/// `(t, u, v)` of the ray through triangle `tri` in f64, edges included.
+fn hit_f64(positions: &[Vec3], tri: [u32; 3], o: Vec3, d: Vec3) -> Option<(f64, f64, f64)> {
+    let [a, b, c] = tri.map(|k| positions[k as usize].as_dvec3());
+    let (o, d) = (o.as_dvec3(), d.as_dvec3());
+    let (e1, e2) = (b - a, c - a);
+    let p = d.cross(e2);
+    let det = e1.dot(p);
+    if det == 0.0 {
+        return None;
+    }
+    let s = o - a;
+    let u = s.dot(p) / det;
+    let q = s.cross(e1);
+    let v = d.dot(q) / det;
+    let t = e2.dot(q) / det;
+    (u >= 0.0 && v >= 0.0 && u + v <= 1.0 && t > 0.0).then_some((t, u, v))
+}
+
+/// A closest hit's distance and barycentrics agree with an f64 computation, within the rounding
+/// of the corners in ray space (a few ulp of their distance from the origin, stretched by
+/// `1/cos` of the ray's angle to the face), and its triangle is the nearest one or a neighbour
+/// across an edge the ray passes within that rounding of.
+#[test]
+fn closest_hit_distance_and_barycentrics_match_f64() {
+    use glam::DVec3;
+    let (positions, triangles) = icosphere(4, Vec3::ZERO, 1.0);
+    let spot = load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/spot.obj"))
+        .unwrap()
+        .world_mesh();
+    for (name, positions, triangles) in [
+        ("icosphere", &positions, &triangles),
+        ("spot", &spot.positions, &spot.triangles),
+    ] {
+        let bvh = Bvh::new(positions, triangles);
+        let mut rng = Rng::new(12, 3);
+        let (mut checked, mut neighbours) = (0, 0);
+        while checked < 3000 {
+            let f = (rng.next_u64() % triangles.len() as u64) as usize;
+            let [a, b, c] = triangles[f].map(|k| positions[k as usize]);
+            let (mut s, mut r) = (rng.next_f32(), rng.next_f32());
+            if s + r > 1.0 {
+                (s, r) = (1.0 - s, 1.0 - r);
+            }
+            let p = a + (b - a) * s + (c - a) * r;
+            let o = p + uniform_sphere([rng.next_f32(), rng.next_f32()]) * 0.3;
+            let d = (p - o) * (0.5 + rng.next_f32());
+            let mut want: Option<(f64, usize, f64, f64)> = None;
+            for (k, &t) in triangles.iter().enumerate() {
+                if let Some((tt, u, v)) = hit_f64(positions, t, o, d) {
+                    if want.is_none_or(|w| tt < w.0) {
+                        want = Some((tt, k, u, v));
+                    }
+                }
+            }
+            let Some((t, k, u, v)) = want else { continue };
+            let corners = triangles[k].map(|i| positions[i as usize].as_dvec3());
+            let [ca, cb, cc] = corners;
+            let normal = (cb - ca).cross(cc - ca);
+            let cos = normal.normalize().dot(d.as_dvec3().normalize()).abs();
+            if cos < 1e-3 {
+                continue; // too grazing for the bounds below to say much
+            }
+            let reach = corners
+                .iter()
+                .map(|&x| (x - o.as_dvec3()).abs().max_element())
+                .fold(0.0, f64::max);
+            let longest = [cb - ca, cc - cb, ca - cc]
+                .iter()
+                .map(|e| e.length())
+                .fold(0.0, f64::max);
+            let altitude = normal.length() / longest;
+            let eps = f32::EPSILON as f64;
+            let tol_t = 16.0 * eps * reach / (d.as_dvec3().length() * cos) + 4.0 * eps * t;
+            let tol_uv = 16.0 * eps * reach / (altitude * cos) + 1e-6;
+            let got = bvh
+                .closest_hit(o, d, 0.0, f32::INFINITY)
+                .unwrap_or_else(|| panic!("{name}: no hit, f64 hits {k} at {t}"));
+            assert!(
+                (got.t as f64 - t).abs() <= tol_t,
+                "{name}: t {} vs {t} (tolerance {tol_t})",
+                got.t
+            );
+            let (gu, gv) = if got.triangle as usize == k {
+                (u, v)
+            } else {
+                assert!(
+                    [u, v, 1.0 - u - v].iter().any(|&x| x <= tol_uv),
+                    "{name}: triangle {} instead of {k}, not at an edge",
+                    got.triangle
+                );
+                neighbours += 1;
+                // Barycentrics of the crossing with the reported triangle's plane.
+                let [a, b, c] =
+                    triangles[got.triangle as usize].map(|i| positions[i as usize].as_dvec3());
+                let (od, dd) = (o.as_dvec3(), d.as_dvec3());
+                let n = (b - a).cross(c - a);
+                let x = od + dd * ((a - od).dot(n) / dd.dot(n));
+                let area = |p: DVec3, q: DVec3| (q - p).cross(x - p).dot(n) / n.dot(n);
+                (area(c, a), area(a, b))
+            };
+            assert!(
+                (got.u as f64 - gu).abs() <= tol_uv && (got.v as f64 - gv).abs() <= tol_uv,
+                "{name}: (u, v) = ({}, {}) vs ({gu}, {gv}) (tolerance {tol_uv})",
+                got.u,
+                got.v
+            );
+            checked += 1;
+        }
+        assert!(neighbours < 30, "{name}: {neighbours} neighbours reported");
+    }
+}
+
+/// A wall 0.5 away, 2 high and 20,000 wide, of two triangles: Woop et al.'s own distance
+/// (`Σ e_i·z_i / det` in ray space) cancels between terms of the size of the far corners and
+/// came out negative for 0.8% of these rays, so the test takes the distance from the plane.
+/// Every ray that hits in f64 must hit, at the same distance, on every entry point.
+#[test]
+fn huge_triangles_near_the_origin_are_hit_where_f64_hits_them() {
+    let (d, h, w) = (0.5f32, 2.0f32, 1.0e4f32);
+    let positions = vec![
+        Vec3::new(d, 0.0, -w),
+        Vec3::new(d, 0.0, w),
+        Vec3::new(d, h, w),
+        Vec3::new(d, h, -w),
+    ];
+    let triangles = vec![[0u32, 1, 2], [0, 2, 3]];
+    let bvh = Bvh::new(&positions, &triangles);
+    let o = Vec3::new(0.0, 1e-6, 0.3);
+    let mut rng = Rng::new(1, 1);
+    let dirs: Vec<Vec3> = (0..40_000)
+        .map(|_| {
+            let d = uniform_sphere([rng.next_f32(), rng.next_f32()]);
+            Vec3::new(d.x, d.y.abs(), d.z)
+        })
+        .collect();
+    let mut bundle = vec![false; dirs.len()];
+    bvh.occluded_bundle(o, &dirs, 0.0, f32::INFINITY, &mut bundle);
+    let mut hits = 0;
+    for (&dir, &b) in dirs.iter().zip(&bundle) {
+        let want = triangles
+            .iter()
+            .filter_map(|&t| hit_f64(&positions, t, o, dir))
+            .map(|h| h.0)
+            .reduce(f64::min);
+        let got = bvh.closest_hit(o, dir, 0.0, f32::INFINITY);
+        assert_eq!(
+            want.is_some(),
+            got.is_some(),
+            "direction {dir}: {want:?} {got:?}"
+        );
+        assert_eq!(want.is_some(), bvh.occluded(o, dir, 0.0, f32::INFINITY));
+        assert_eq!(want.is_some(), b, "bundle, direction {dir}");
+        if let (Some(w), Some(g)) = (want, got) {
+            hits += 1;
+            assert!((g.t as f64 - w).abs() <= 1e-3 * w, "t {} vs {w}", g.t);
+        }
+    }
+    assert!(hits > 10_000, "{hits} hits");
+}
