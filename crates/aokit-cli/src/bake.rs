@@ -11,7 +11,8 @@ use std::time::Instant;
 pub struct BakeArgs {
     /// Input mesh (.obj, .ply, .gltf, .glb).
     pub input: PathBuf,
-    /// Output: .ply (float visibility + grey vertex colours) or .glb/.gltf (COLOR_0, linear).
+    /// Output: .ply (float visibility, linear, + grey vertex colours, sRGB) or .glb/.gltf
+    /// (COLOR_0, linear).
     #[arg(short, long)]
     pub output: PathBuf,
     /// Method to run (see `aokit methods`).

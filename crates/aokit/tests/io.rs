@@ -41,8 +41,35 @@ fn ply_round_trip_keeps_positions_faces_and_values() {
     let verts = &ply.payload["vertex"];
     for i in [0usize, 17, 35946] {
         assert_eq!(verts[i]["visibility"].to_f32_lossy().unwrap(), values[i]);
-        let grey = verts[i]["red"].to_u8_color_lossy().unwrap();
-        assert_eq!(grey, (values[i] * 255.0 + 0.5) as u8);
+        // The colours are sRGB-encoded (as Blender decodes 8-bit vertex colours).
+        let grey = verts[i]["red"].to_u8_color_lossy().unwrap() as f64 / 255.0;
+        let v = values[i] as f64;
+        let srgb = if v <= 0.0031308 {
+            12.92 * v
+        } else {
+            1.055 * v.powf(1.0 / 2.4) - 0.055
+        };
+        assert!((grey - srgb).abs() <= 0.5 / 255.0 + 1e-9, "{v}: {grey}");
+    }
+}
+
+/// Linear visibility 0.5 is written as sRGB 188, not 128 (which Blender shows as 0.21).
+#[test]
+fn ply_colours_are_srgb_and_the_floats_linear() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = uv_sphere(Vec3::ZERO, 1.0, 2, 3);
+    let n = m.vertex_count();
+    let values: Vec<f32> = (0..n).map(|i| [0.0, 0.001, 0.5, 1.0][i % 4]).collect();
+    let path = dir.path().join("c.ply");
+    write_ply(&path, &m, &values).unwrap();
+    let mut f = std::fs::File::open(&path).unwrap();
+    let ply = ply_rs_bw::parser::Parser::<ply_rs_bw::ply::DefaultElement>::new()
+        .read_ply(&mut f)
+        .unwrap();
+    let verts = &ply.payload["vertex"];
+    for (i, want) in [0u8, 3, 188, 255].into_iter().enumerate() {
+        assert_eq!(verts[i]["red"].to_u8_color_lossy().unwrap(), want);
+        assert_eq!(verts[i]["visibility"].to_f32_lossy().unwrap(), values[i]);
     }
 }
 

@@ -1,8 +1,10 @@
 //! PLY reader (ascii and binary, through `ply-rs-bw`) and writer (binary, direct).
 //!
 //! Output: `binary_little_endian` with `float x y z`, `float nx ny nz`, `float visibility`
-//! (1 = open) and grey `uchar red green blue` (visibility in sRGB-free linear 0–255, which is what
-//! MeshLab and Blender display as vertex colour), then `list uchar int vertex_indices`.
+//! (1 = open, linear) and grey `uchar red green blue` (the same value sRGB-encoded, as 8-bit vertex
+//! colours are read: Blender's importer decodes them as sRGB, and MeshLab shows them as they are on
+//! an sRGB display), then `list uchar int vertex_indices`. The float property is the data; the
+//! colours are for display.
 
 use super::Quantity;
 use crate::error::{Error, Result};
@@ -178,7 +180,7 @@ pub fn write_ply_as(
     super::check_values(values, mesh.vertex_count())?;
     check_finite_geometry(mesh)?;
     let header = format!(
-        "ply\nformat binary_little_endian 1.0\ncomment aokit {} ambient occlusion: {}\n\
+        "ply\nformat binary_little_endian 1.0\ncomment aokit {} ambient occlusion: {}; colours sRGB\n\
          element vertex {}\nproperty float x\nproperty float y\nproperty float z\n\
          property float nx\nproperty float ny\nproperty float nz\nproperty float {}\n\
          property uchar red\nproperty uchar green\nproperty uchar blue\n\
@@ -194,7 +196,7 @@ pub fn write_ply_as(
         for x in [p.x, p.y, p.z, n.x, n.y, n.z, v] {
             body.extend_from_slice(&x.to_le_bytes());
         }
-        body.extend_from_slice(&[unit_to_u8(v); 3]);
+        body.extend_from_slice(&[linear_to_srgb_u8(v); 3]);
     }
     for t in &mesh.triangles {
         body.push(3);
@@ -233,8 +235,21 @@ pub(crate) fn unit_to_u8(v: f32) -> u8 {
     (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8
 }
 
-/// Writes `mesh` with one linear RGB value per vertex: `float r g b` (unclamped) and
-/// `uchar red green blue` (clamped to [0, 1], linear).
+/// Maps linear [0, 1] to 8-bit sRGB (IEC 61966-2-1), as tools read 8-bit vertex colours:
+/// Blender's PLY importer decodes them as sRGB, so a linear 0.5 written as 128 displayed as
+/// 0.21; written as 188 it arrives as 0.5.
+pub(crate) fn linear_to_srgb_u8(v: f32) -> u8 {
+    let v = v.clamp(0.0, 1.0);
+    let s = if v <= 0.003_130_8 {
+        12.92 * v
+    } else {
+        1.055 * v.powf(1.0 / 2.4) - 0.055
+    };
+    unit_to_u8(s)
+}
+
+/// Writes `mesh` with one linear RGB value per vertex: `float r g b` (unclamped, linear) and
+/// `uchar red green blue` (clamped to [0, 1], sRGB-encoded).
 pub fn write_ply_rgb(path: &std::path::Path, mesh: &Mesh, rgb: &[Vec3]) -> Result<()> {
     if rgb.len() != mesh.vertex_count() || rgb.iter().any(|c| !c.is_finite()) {
         return Err(Error::parameter(
@@ -243,7 +258,7 @@ pub fn write_ply_rgb(path: &std::path::Path, mesh: &Mesh, rgb: &[Vec3]) -> Resul
     }
     check_finite_geometry(mesh)?;
     let header = format!(
-        "ply\nformat binary_little_endian 1.0\ncomment aokit {} per-vertex radiance, linear RGB\n\
+        "ply\nformat binary_little_endian 1.0\ncomment aokit {} per-vertex radiance, linear RGB floats, sRGB colours\n\
          element vertex {}\nproperty float x\nproperty float y\nproperty float z\n\
          property float nx\nproperty float ny\nproperty float nz\nproperty float r\nproperty float g\nproperty float b\n\
          property uchar red\nproperty uchar green\nproperty uchar blue\n\
@@ -257,7 +272,11 @@ pub fn write_ply_rgb(path: &std::path::Path, mesh: &Mesh, rgb: &[Vec3]) -> Resul
         for x in [p.x, p.y, p.z, n.x, n.y, n.z, c.x, c.y, c.z] {
             body.extend_from_slice(&x.to_le_bytes());
         }
-        body.extend_from_slice(&[unit_to_u8(c.x), unit_to_u8(c.y), unit_to_u8(c.z)]);
+        body.extend_from_slice(&[
+            linear_to_srgb_u8(c.x),
+            linear_to_srgb_u8(c.y),
+            linear_to_srgb_u8(c.z),
+        ]);
     }
     for t in &mesh.triangles {
         body.push(3);
