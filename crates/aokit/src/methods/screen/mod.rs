@@ -206,7 +206,7 @@ pub static INFO: MethodInfo = MethodInfo {
                 class: "rigid-objects",
                 receivers: ReceiverKind::Pixels,
                 rmse: 0.122,
-                why: "occluders the view does not show (behind and under other objects) do not count",
+                why: "over-darkens the faces of convex boxes, more at higher resolution (0.12 at 96x72, 0.22 at 320x240; cause not found yet)",
             },
             crate::method::KnownLimit {
                 class: "ground-plane",
