@@ -3,8 +3,7 @@
 //!
 //! The object-space methods (AO fields, proximity grids) store an occluder's occlusion in a cube
 //! map or voxel grid scaled to the occluder's size; for a plane that is as large as the scene the
-//! resolution is far too coarse where objects stand on it (RMSE 0.18 and 0.25 on the
-//! conformance corpus's ground plane). A planar object needs no table: the form factor from a
+//! resolution is far too coarse where objects stand on it (BENCHMARKS, "Conformance matrix"). A planar object needs no table: the form factor from a
 //! differential area at the receiver (normal n) to a polygon with vertices vᵢ relative to it is
 //! Lambert's formula,
 //!

@@ -50,8 +50,8 @@
 //!
 //! Planar objects (a ground, a wall) get no field: a cube map about a plane as large as the
 //! scene is far too coarse where objects stand on it; they occlude in closed form instead
-//! ([`crate::planar`], Lambert's formula; ground-plane class of the conformance corpus: RMSE
-//! 0.183 → 0.028).
+//! ([`crate::planar`], Lambert's formula; the conformance matrix's ground-plane class,
+//! BENCHMARKS).
 //!
 //! No `max_distance`: the stored caps are of the occluder's unbounded occlusion, and a cut at a
 //! distance is no cap (nor a rational function of r that eq. 4 could fit), so the method does

@@ -36,7 +36,7 @@
 //! 32³ — hence 0.005 by default, where the grid spans about 14 bounding radii. A large flat
 //! occluder is a poor fit for a grid whose voxels scale with its size: a planar object (a ground,
 //! a wall) is therefore not gridded but occludes in closed form ([`crate::planar`], Lambert's
-//! formula; ground-plane class of the conformance corpus: RMSE 0.255 → 0.042).
+//! formula; the conformance matrix's ground-plane class, BENCHMARKS).
 //!
 //! No `max_distance`: voxels store the share of the sphere the occluder hides along unbounded
 //! rays, and the grid is built once per occluder in its own frame, before any distance in scene

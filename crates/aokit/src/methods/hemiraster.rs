@@ -771,8 +771,8 @@ impl HemiRasterAo {
         // inside edge of a box) the adjacent faces block what lies behind their planes.
         // A point receiver (a texel) was interpolated, so it lies off its surface by the
         // rounding of its coordinates: it looks from above that too, or its own triangle
-        // hides the sky (texels 2000 sizes from the origin read 0; a vertex lies exactly on
-        // its triangles).
+        // hides the sky (far from the origin, texels read 0; a vertex lies exactly on its
+        // triangles).
         let lift = if exact {
             RECEIVER_LIFT
         } else {
