@@ -10,6 +10,7 @@ mod compare;
 mod conformance;
 mod demo;
 mod indirect;
+mod info;
 mod precompute;
 mod render;
 mod report;
@@ -49,6 +50,9 @@ enum Command {
     /// Run every method on a fixed suite against the reference: Table 1 measured, pictures,
     /// plots, results.json and an HTML page.
     Report(report::ReportArgs),
+    /// What a mesh, scene or character file holds: sizes, bounds, up axis, parts, UV tiles,
+    /// and for glTF materials, UV sets, skins and clips.
+    Info(info::InfoArgs),
     /// List the registered methods and their parameters.
     Methods,
     /// Benchmarks for ray queries (see BENCHMARKS.md).
@@ -67,6 +71,7 @@ fn run() -> anyhow::Result<()> {
         Command::Precompute(a) => precompute::run(a),
         Command::Train(a) => animated::train(a),
         Command::Report(a) => report::run(a),
+        Command::Info(a) => info::run(a),
         Command::Methods => {
             for m in aokit::registry::methods() {
                 println!("{} — {}\n  {}", m.name, m.title, m.paper);

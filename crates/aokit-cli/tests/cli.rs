@@ -1420,3 +1420,52 @@ fn options_a_method_cannot_honour_are_refused() {
         String::from_utf8_lossy(&r.stderr)
     );
 }
+
+/// `aokit info` on every format: sizes, bounds, up axis, parts, UV tiles, glTF clips and skins;
+/// a bad file is one line and exit 2.
+#[test]
+fn info_describes_every_format() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets");
+    let json = |path: &Path| -> serde_json::Value {
+        let r = aokit(&["info", path.to_str().unwrap(), "--json"]);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        serde_json::from_slice(&r.stdout).unwrap()
+    };
+    let spot = json(&root.join("spot.obj"));
+    assert_eq!(spot["vertices"], 2930);
+    assert_eq!(spot["uvs"], true);
+    assert_eq!(spot["uv_tiles"][0]["udim"], 1001);
+    let fox = json(&root.join("animated/Fox.glb"));
+    assert_eq!(fox["gltf"]["skins"], 1);
+    let clips: Vec<&str> = fox["gltf"]["clips"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(clips, ["Survey", "Walk", "Run"]);
+    assert!(fox["gltf"]["clips"][1]["duration"].as_f64().unwrap() > 0.5);
+    assert!(fox["up"].as_str().unwrap().starts_with("+y"));
+    let scene = json(&root.join("scenes/contact.json"));
+    assert_eq!(scene["parts"].as_array().unwrap().len(), 5);
+    assert_eq!(scene["occluders"], 4);
+    // A pyramid standing on its square base, Z-up: the flat base gives the axis.
+    let dir = tempfile::tempdir().unwrap();
+    let zup = p(&dir, "zup.obj");
+    std::fs::write(
+        &zup,
+        "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0.5 0.5 2\n\
+         f 1 4 3 2\nf 1 2 5\nf 2 3 5\nf 3 4 5\nf 4 1 5\n",
+    )
+    .unwrap();
+    let z = json(&zup);
+    assert!(z["up"].as_str().unwrap().starts_with("+z"), "{}", z["up"]);
+    let text = aokit(&["info", root.join("animated/Fox.glb").to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&text.stdout);
+    assert!(text.contains("clips: Survey ("), "{text}");
+    let bad = p(&dir, "bad.obj");
+    std::fs::write(&bad, "v 0 0 nan\n").unwrap();
+    let r = aokit(&["info", bad.to_str().unwrap()]);
+    assert_eq!(r.status.code(), Some(2));
+    assert_eq!(String::from_utf8_lossy(&r.stderr).lines().count(), 1);
+}

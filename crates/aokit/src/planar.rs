@@ -38,7 +38,7 @@ impl PlanarOccluder {
     pub fn detect(mesh: &Mesh) -> Option<PlanarOccluder> {
         let (lo, hi) = mesh.bounds();
         let diagonal = (hi - lo).as_dvec3().length();
-        if mesh.triangles.is_empty() || !(diagonal > 0.0) {
+        if mesh.triangles.is_empty() || diagonal.is_nan() || diagonal <= 0.0 {
             return None;
         }
         let corners = |t: &[u32; 3]| t.map(|i| mesh.positions[i as usize].as_dvec3());

@@ -697,3 +697,73 @@ fn bilinear(values: &[f32], size: u32, u: f32, v: f32) -> f32 {
     (at(x0, y0) * (1.0 - fx) + at(x1, y0) * fx) * (1.0 - fy)
         + (at(x0, y1) * (1.0 - fx) + at(x1, y1) * fx) * fy
 }
+
+/// What a glTF file holds beyond its triangles, for `aokit info`.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct GltfSummary {
+    pub nodes: usize,
+    pub meshes: usize,
+    pub primitives: usize,
+    pub materials: usize,
+    pub textures: usize,
+    /// Texture-coordinate sets: one more than the highest `TEXCOORD_n` of any primitive.
+    pub uv_sets: usize,
+    pub skins: usize,
+    /// Per animation: its name (or `animation N`) and its duration in seconds, from its
+    /// samplers' input ranges.
+    pub animations: Vec<(String, f32)>,
+    pub generator: Option<String>,
+}
+
+/// Summarizes the glTF document in `bytes` (validated as the mesh reader validates it).
+pub fn gltf_summary(bytes: &[u8], base: Option<&Path>) -> Result<GltfSummary> {
+    let loaded = std::panic::catch_unwind(|| {
+        gltf_check::load(bytes, base, gltf_check::Purpose::Scene { uv_set: 0 })
+    })
+    .unwrap_or_else(|_| Err(Error::format("malformed glTF (the parser gave up)")))?;
+    let doc = &loaded.doc;
+    let mut s = GltfSummary {
+        nodes: doc.nodes().len(),
+        meshes: doc.meshes().len(),
+        materials: doc.materials().len(),
+        textures: doc.textures().len(),
+        skins: doc.skins().len(),
+        generator: doc.as_json().asset.generator.clone(),
+        ..Default::default()
+    };
+    for mesh in doc.meshes() {
+        for prim in mesh.primitives() {
+            s.primitives += 1;
+            for (semantic, _) in prim.attributes() {
+                if let gltf::Semantic::TexCoords(n) = semantic {
+                    s.uv_sets = s.uv_sets.max(n as usize + 1);
+                }
+            }
+        }
+    }
+    for anim in doc.animations() {
+        let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+        for channel in anim.channels() {
+            let input = channel.sampler().input();
+            if let (Some(min), Some(max)) = (input.min(), input.max()) {
+                let first = |v: &gltf::json::Value| {
+                    v.as_array()
+                        .and_then(|a| a.first())
+                        .and_then(|x| x.as_f64())
+                        .map(|x| x as f32)
+                };
+                if let (Some(a), Some(b)) = (first(&min), first(&max)) {
+                    lo = lo.min(a);
+                    hi = hi.max(b);
+                }
+            }
+        }
+        let name = anim
+            .name()
+            .map(str::to_string)
+            .unwrap_or_else(|| format!("animation {}", anim.index()));
+        s.animations
+            .push((name, if hi >= lo { hi - lo } else { 0.0 }));
+    }
+    Ok(s)
+}
