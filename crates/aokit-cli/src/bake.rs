@@ -101,6 +101,8 @@ pub fn run(a: BakeArgs) -> anyhow::Result<()> {
         frames.get(0).1.triangle_count(),
         a.ao.memory_budget(),
     )?;
+    aokit::occluder::check_inter_object(&frames.get(0).1, method.info())
+        .map_err(|e| e.with_path(&a.input))?;
     // Frames are posed one at a time and written as one set: all of them, or none.
     let mut outputs = aokit::mesh::io::OutputSet::new();
     for f in 0..frames.len() {

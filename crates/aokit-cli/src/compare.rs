@@ -269,6 +269,10 @@ pub fn run(a: CompareArgs) -> anyhow::Result<()> {
         (None, false) => f32::INFINITY,
     };
     let rows = rows_for(&a, kind, max_distance)?;
+    for r in &rows {
+        aokit::occluder::check_inter_object(&frames[0].1, aokit::registry::info(&r.method)?)
+            .map_err(|e| e.with_path(&a.input))?;
+    }
     if a.view {
         return run_view(&a, &frames, &rows, max_distance);
     }

@@ -76,6 +76,8 @@ pub fn run(a: RenderArgs) -> anyhow::Result<()> {
     registry::create(&a.method, &params)?;
     let (scene, _) = common::load_at(&a.input, a.ao.quiet, a.ao.time)?;
     common::check_memory(&a.input, scene.triangle_count(), a.ao.memory_budget())?;
+    aokit::occluder::check_inter_object(&scene, registry::info(&a.method)?)
+        .map_err(|e| e.with_path(&a.input))?;
     let camera = a.view.camera(&scene, a.width, a.height)?;
     let (rays, secs) = render_scene(
         &scene, &camera, a.width, a.height, &a.method, &params, &a.output, &a.ao,

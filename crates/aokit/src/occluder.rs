@@ -240,8 +240,14 @@ impl<T: Send + Sync> RigidOccluders<T> {
 
 /// Refuses scenes on which an inter-object method (occlusion by the *other* objects only) can
 /// only answer 1 everywhere: one object, or no object that occludes. Such a result would read
-/// as "fully open" with RMSE 0 against a reference of other objects only.
-pub fn check_inter_object(scene: &Scene, method: &str) -> Result<()> {
+/// as "fully open" with RMSE 0 against a reference of other objects only. The commands that
+/// run a method a user chose call it; the methods themselves still answer 1 there, which the
+/// report's self-occlusion tables measure on purpose (the survey's "s" column).
+pub fn check_inter_object(scene: &Scene, method: &crate::method::MethodInfo) -> Result<()> {
+    if !method.inter_object {
+        return Ok(());
+    }
+    let method = method.name;
     let occluders = scene.instances.iter().filter(|i| i.occluder).count();
     if scene.instances.len() < 2 || occluders == 0 {
         return Err(Error::parameter(format!(

@@ -240,7 +240,6 @@ impl AoMethod for GridAo {
     }
 
     fn prepare(&mut self, scene: &Scene) -> Result<()> {
-        crate::occluder::check_inter_object(scene, INFO.name)?;
         let build = self.build;
         self.occluders.prepare(scene, |k, print| {
             let inst = &scene.instances[k];
