@@ -285,3 +285,139 @@ fn every_writer_carries_values_the_reference_judges_right() {
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
+
+/// A multi-material glTF with two UV sets (spot split into two primitives with their own
+/// materials; TEXCOORD_1 a second, smaller layout): `--uv-set 1` bakes into the second layout
+/// for every method with point receivers, judged against the reference's bake of the same set,
+/// and the GLB written from it gives both materials the occlusion texture on set 1.
+#[test]
+fn multi_material_gltf_with_two_uv_sets() {
+    let dir = tempfile::tempdir().unwrap();
+    let spot = aokit::mesh::io::load(Path::new(&spot()))
+        .unwrap()
+        .world_mesh();
+    let uvs = spot.corner_uvs.as_ref().unwrap();
+    // Unindexed corners: positions, normals, the two UV sets.
+    let (mut pos, mut nrm, mut uv0, mut uv1) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for (t, tri) in spot.triangles.iter().enumerate() {
+        for (k, &i) in tri.iter().enumerate() {
+            pos.extend(spot.positions[i as usize].to_array());
+            nrm.extend(spot.normals[i as usize].to_array());
+            let uv = uvs[t][k];
+            uv0.extend([uv.x, uv.y]);
+            uv1.extend([0.5 * uv.x + 0.25, 0.5 * uv.y + 0.25]);
+        }
+    }
+    let n = spot.triangles.len() * 3;
+    let half = (spot.triangles.len() / 2) * 3;
+    let mut bin: Vec<u8> = Vec::new();
+    let mut views = Vec::new();
+    for data in [&pos, &nrm, &uv0, &uv1] {
+        views.push(
+            serde_json::json!({"buffer": 0, "byteOffset": bin.len(), "byteLength": data.len() * 4}),
+        );
+        for x in data.iter() {
+            bin.extend(x.to_le_bytes());
+        }
+    }
+    let (lo, hi) = spot.bounds();
+    let mut accessors = Vec::new();
+    for (first, count) in [(0, half), (half, n - half)] {
+        let acc = |view: usize, comps: usize, ty: &str, minmax: bool| {
+            let mut a = serde_json::json!({
+                "bufferView": view, "byteOffset": first * comps * 4, "componentType": 5126,
+                "count": count, "type": ty,
+            });
+            if minmax {
+                a["min"] = serde_json::json!(lo.to_array());
+                a["max"] = serde_json::json!(hi.to_array());
+            }
+            a
+        };
+        accessors.push(acc(0, 3, "VEC3", true));
+        accessors.push(acc(1, 3, "VEC3", false));
+        accessors.push(acc(2, 2, "VEC2", false));
+        accessors.push(acc(3, 2, "VEC2", false));
+    }
+    let prim = |k: usize, material: usize| {
+        serde_json::json!({"attributes": {"POSITION": 4 * k, "NORMAL": 4 * k + 1,
+            "TEXCOORD_0": 4 * k + 2, "TEXCOORD_1": 4 * k + 3}, "material": material})
+    };
+    let doc = serde_json::json!({
+        "asset": {"version": "2.0"},
+        "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0, "name": "spot"}],
+        "meshes": [{"primitives": [prim(0, 0), prim(1, 1)]}],
+        "materials": [{"name": "hide"}, {"name": "horns"}],
+        "buffers": [{"byteLength": bin.len()}], "bufferViews": views, "accessors": accessors,
+    });
+    let mut json = serde_json::to_vec(&doc).unwrap();
+    while json.len() % 4 != 0 {
+        json.push(b' ');
+    }
+    let mut glb = Vec::new();
+    glb.extend(b"glTF");
+    glb.extend(2u32.to_le_bytes());
+    glb.extend(((12 + 8 + json.len() + 8 + bin.len()) as u32).to_le_bytes());
+    glb.extend((json.len() as u32).to_le_bytes());
+    glb.extend(b"JSON");
+    glb.extend(&json);
+    glb.extend((bin.len() as u32).to_le_bytes());
+    glb.extend(b"BIN\0");
+    glb.extend(&bin);
+    let input = dir.path().join("two-sets.glb");
+    std::fs::write(&input, &glb).unwrap();
+    let input = input.to_str().unwrap().to_string();
+
+    let bake = |method: &str, extra: &[&str], out: &str| -> PathBuf {
+        let path = dir.path().join(out);
+        let p = path.to_str().unwrap().to_string();
+        let mut args = vec![
+            "bake",
+            &input,
+            "-q",
+            "--texture",
+            "96",
+            "--uv-set",
+            "1",
+            "--method",
+            method,
+            "-o",
+            &p,
+        ];
+        args.extend_from_slice(extra);
+        aokit(&args);
+        path
+    };
+    let truth = read_png(&bake(
+        "reference",
+        &["--samples", "1024", "--seed", "1"],
+        "truth.png",
+    ));
+    // The second layout lies in [0.25, 0.75]²: texels outside it stay open.
+    let covered = truth.iter().filter(|&&v| v < 1.0).count();
+    assert!(covered > 500, "{covered} texels");
+    let mut failures = Vec::new();
+    for info in aokit::registry::methods() {
+        if !info.receivers.contains(&ReceiverKind::Points) {
+            continue;
+        }
+        let tol = info.conformance.points.unwrap() as f64 + TRUTH_NOISE;
+        let t = read_png(&bake(info.name, &[], &format!("{}.png", info.name)));
+        let e = rmse(&t, &truth, |i| truth[i] < 1.0 || t[i] < 1.0);
+        eprintln!(
+            "{} texture on UV set 1 of a two-material glTF: RMSE {e:.4}",
+            info.name
+        );
+        if e > tol {
+            failures.push(format!("{}: RMSE {e:.4} > {tol:.4}", info.name));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    let out = bake("hemiraster", &[], "out.glb");
+    let (doc, _, _) = gltf::import(&out).unwrap();
+    assert_eq!(doc.materials().len(), 2);
+    for m in doc.materials() {
+        let occ = m.occlusion_texture().expect("every material gets the bake");
+        assert_eq!(occ.tex_coord(), 1, "{:?}", m.name());
+    }
+}

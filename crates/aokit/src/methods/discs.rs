@@ -534,7 +534,10 @@ impl DiscSolver {
                         emit(self.pos[e], self.nrm[e], self.area[e], Source::Element(e));
                     }
                 }
-            } else if sp + 2 <= stack.len() {
+            } else {
+                // Median splits keep the tree balanced, depth ≤ log2(elements) + 1 (29 for the
+                // largest mesh aokit accepts), and a depth-first stack holds at most depth + 1
+                // entries: 64 cannot fill. (Indexing would panic rather than drop children.)
                 stack[sp] = node.left;
                 stack[sp + 1] = node.right;
                 sp += 2;
