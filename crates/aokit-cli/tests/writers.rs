@@ -351,7 +351,7 @@ fn multi_material_gltf_with_two_uv_sets() {
         "buffers": [{"byteLength": bin.len()}], "bufferViews": views, "accessors": accessors,
     });
     let mut json = serde_json::to_vec(&doc).unwrap();
-    while json.len() % 4 != 0 {
+    while !json.len().is_multiple_of(4) {
         json.push(b' ');
     }
     let mut glb = Vec::new();
