@@ -177,7 +177,8 @@ pub fn try_uv_sphere(centre: Vec3, radius: f32, stacks: u32, slices: u32) -> Res
     finish("sphere", positions, triangles)
 }
 
-/// The six faces of the box `[lo, hi]`; `inward` turns the normals to the inside.
+/// The six faces of the box `[lo, hi]`: facing out, four vertices each (flat normals); with
+/// `inward`, facing in, on eight shared corners (see the body for why).
 pub fn box_mesh(lo: Vec3, hi: Vec3, inward: bool) -> Mesh {
     expect_valid(try_box_mesh(lo, hi, inward))
 }
@@ -197,10 +198,14 @@ pub fn try_box_mesh(lo: Vec3, hi: Vec3, inward: bool) -> Result<Mesh> {
             if z { hi.z } else { lo.z },
         )
     };
-    let positions: Vec<Vec3> = (0..8)
-        .map(|k| c(k & 1 != 0, k & 2 != 0, k & 4 != 0))
-        .collect();
-    // Each face as a quad wound counter-clockwise seen from outside.
+    let corner = |k: u32| c(k & 1 != 0, k & 2 != 0, k & 4 != 0);
+    // Each face as a quad wound counter-clockwise seen from outside. Seen from outside (a crate),
+    // each face has its own four vertices: the faces meet at convex creases, so each keeps its
+    // flat normal (shared corners would average three faces' normals, tilting them up to 55° off
+    // every face, which image-space methods read as geometry: BENCHMARKS, "Conformance matrix",
+    // the screen cell). Seen from inside (a room), every edge is a concave crease, where a
+    // receiver on one face at the crease would look straight out through the neighbouring face:
+    // there the eight corners are shared, and their averaged normals point into the room.
     let quads = [
         [0, 4, 6, 2],
         [1, 3, 7, 5],
@@ -209,14 +214,25 @@ pub fn try_box_mesh(lo: Vec3, hi: Vec3, inward: bool) -> Result<Mesh> {
         [0, 2, 3, 1],
         [4, 5, 7, 6],
     ];
+    let mut positions: Vec<Vec3> = if inward {
+        (0..8).map(corner).collect()
+    } else {
+        Vec::with_capacity(24)
+    };
     let mut triangles = Vec::new();
     for q in quads {
+        let q = if inward {
+            q
+        } else {
+            let b = positions.len() as u32;
+            positions.extend(q.map(corner));
+            [b, b + 1, b + 2, b + 3]
+        };
         let (t1, t2) = ([q[0], q[1], q[2]], [q[0], q[2], q[3]]);
         for t in [t1, t2] {
             triangles.push(if inward { [t[0], t[2], t[1]] } else { t });
         }
     }
-    // Corner normals of a box are meaningless for AO; callers evaluate at points.
     finish("box", positions, triangles)
 }
 

@@ -145,7 +145,7 @@ pub static INFO: MethodInfo = MethodInfo {
             crate::method::KnownLimit {
                 class: "hidden-interior",
                 receivers: ReceiverKind::Vertices,
-                rmse: 0.097,
+                rmse: 0.107,
                 why:
                     "the form factor assumes the outside of closed meshes: enclosed parts read open",
             },

@@ -203,12 +203,6 @@ pub static INFO: MethodInfo = MethodInfo {
         pixels: Some(0.075),
         limits: &[
             crate::method::KnownLimit {
-                class: "rigid-objects",
-                receivers: ReceiverKind::Pixels,
-                rmse: 0.122,
-                why: "over-darkens the faces of convex boxes, more at higher resolution (0.12 at 96x72, 0.22 at 320x240; cause not found yet)",
-            },
-            crate::method::KnownLimit {
                 class: "ground-plane",
                 receivers: ReceiverKind::Pixels,
                 rmse: 0.081,
