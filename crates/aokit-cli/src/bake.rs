@@ -94,7 +94,13 @@ pub fn run(a: BakeArgs) -> anyhow::Result<()> {
         anyhow::bail!("--frames and --time exclude each other");
     }
     let t = Instant::now();
-    let frames = common::frames(&a.input, a.ao.quiet, a.ao.time, a.frames)?;
+    let frames = common::frames(
+        &a.input,
+        a.ao.quiet,
+        a.ao.time,
+        a.frames,
+        &a.ao.not_occluder,
+    )?;
     let load_s = t.elapsed().as_secs_f64();
     common::check_memory(
         &a.input,

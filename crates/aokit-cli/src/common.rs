@@ -45,6 +45,10 @@ pub struct AoOptions {
     /// default: three quarters of physical memory.
     #[arg(long, value_parser = parse_memory)]
     pub max_memory: Option<u64>,
+    /// Parts that receive but do not occlude other objects (a ground under inter-object
+    /// methods), by name as `aokit info` lists them (a glTF part `node/0` also by `node`).
+    #[arg(long, value_delimiter = ',')]
+    pub not_occluder: Vec<String>,
 }
 
 fn parse_distance(s: &str) -> Result<f32, String> {
@@ -177,18 +181,56 @@ pub fn load_at(path: &Path, quiet: bool, time: f32) -> anyhow::Result<(Scene, f6
     Ok((scene, t.elapsed().as_secs_f64()))
 }
 
+/// Marks the parts named in `names` (instance names, or a glTF part's node name before its `/`)
+/// as receivers only; a name that matches no part is an error listing the parts.
+pub fn mark_receivers_only(scene: &mut Scene, names: &[String]) -> aokit::Result<()> {
+    for name in names {
+        let mut found = false;
+        for inst in &mut scene.instances {
+            let node = inst.name.split('/').next().unwrap_or("");
+            if inst.name == *name || node == name {
+                inst.occluder = false;
+                found = true;
+            }
+        }
+        if !found {
+            let parts: Vec<&str> = scene
+                .instances
+                .iter()
+                .take(12)
+                .map(|i| i.name.as_str())
+                .collect();
+            return Err(aokit::Error::parameter(format!(
+                "--not-occluder: no part named '{name}' (parts: {}{})",
+                parts.join(", "),
+                if scene.instances.len() > 12 {
+                    ", …"
+                } else {
+                    ""
+                }
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// The frames of a job: one scene, or an animated scene file posed frame by frame on demand,
 /// so that `--frames 2500` holds one posed scene at a time rather than all of them.
 pub enum Frames {
     One(f32, Scene),
-    Animated(aokit::mesh::io::scene_file::SceneFile, Vec<f32>),
+    /// The scene file, the frame times, and the parts marked receivers only.
+    Animated(
+        aokit::mesh::io::scene_file::SceneFile,
+        Vec<f32>,
+        Vec<String>,
+    ),
 }
 
 impl Frames {
     pub fn len(&self) -> usize {
         match self {
             Frames::One(..) => 1,
-            Frames::Animated(_, times) => times.len(),
+            Frames::Animated(_, times, _) => times.len(),
         }
     }
 
@@ -196,16 +238,28 @@ impl Frames {
     pub fn get(&self, k: usize) -> (f32, std::borrow::Cow<'_, Scene>) {
         match self {
             Frames::One(t, scene) => (*t, std::borrow::Cow::Borrowed(scene)),
-            Frames::Animated(file, times) => (times[k], std::borrow::Cow::Owned(file.at(times[k]))),
+            Frames::Animated(file, times, names) => {
+                let mut scene = file.at(times[k]);
+                mark_receivers_only(&mut scene, names).expect("names checked on the first frame");
+                (times[k], std::borrow::Cow::Owned(scene))
+            }
         }
     }
 }
 
 /// The frames to run on: `frames` times spread evenly over a scene file's animation (both ends
 /// included), or the one scene at `time`.
-pub fn frames(path: &Path, quiet: bool, time: f32, frames: Option<u32>) -> anyhow::Result<Frames> {
+pub fn frames(
+    path: &Path,
+    quiet: bool,
+    time: f32,
+    frames: Option<u32>,
+    not_occluder: &[String],
+) -> anyhow::Result<Frames> {
     let Some(n) = frames else {
-        return Ok(Frames::One(time, load_at(path, quiet, time)?.0));
+        let mut scene = load_at(path, quiet, time)?.0;
+        mark_receivers_only(&mut scene, not_occluder).map_err(|e| e.with_path(path))?;
+        return Ok(Frames::One(time, scene));
     };
     if n == 0 {
         anyhow::bail!("--frames must be at least 1");
@@ -218,7 +272,9 @@ pub fn frames(path: &Path, quiet: bool, time: f32, frames: Option<u32>) -> anyho
     }
     let file = aokit::mesh::io::scene_file::load_scene_file(path)?;
     let times = file.frame_times(n);
-    Ok(Frames::Animated(file, times))
+    // The objects are the same in every frame: names are checked once, here.
+    mark_receivers_only(&mut file.at(times[0]), not_occluder).map_err(|e| e.with_path(path))?;
+    Ok(Frames::Animated(file, times, not_occluder.to_vec()))
 }
 
 /// Every frame posed at once, for the commands that compare frames together (their errors are
@@ -229,8 +285,9 @@ pub fn load_frames(
     time: f32,
     frames: Option<u32>,
     budget: u64,
+    not_occluder: &[String],
 ) -> anyhow::Result<Vec<(f32, Scene)>> {
-    let source = self::frames(path, quiet, time, frames)?;
+    let source = self::frames(path, quiet, time, frames, not_occluder)?;
     let (t0, first) = source.get(0);
     let first = first.into_owned();
     // Every frame holds the same meshes, posed.

@@ -44,6 +44,9 @@ pub fn demo_scene() -> anyhow::Result<Scene> {
 
 pub fn run(a: DemoArgs) -> anyhow::Result<()> {
     a.ao.setup_threads()?;
+    if !a.ao.not_occluder.is_empty() {
+        anyhow::bail!("--not-occluder: the demo scene is fixed (bake a file of your own)");
+    }
     let start = Instant::now();
     std::fs::create_dir_all(&a.output)
         .map_err(|e| anyhow::anyhow!("{}: {e}", a.output.display()))?;

@@ -146,13 +146,15 @@ pub fn run(a: &BakeArgs) -> anyhow::Result<()> {
     }
     let input_format = io::Format::from_path(&a.input)?;
     let start = Instant::now();
-    let scene = io::load_with(
+    let mut scene = io::load_with(
         &a.input,
         &LoadOptions {
             uv_set: t.uv_set,
             time: a.ao.time,
         },
     )?;
+    common::mark_receivers_only(&mut scene, &a.ao.not_occluder)
+        .map_err(|e| e.with_path(&a.input))?;
     let load_s = start.elapsed().as_secs_f64();
     crate::common::check_memory(&a.input, scene.triangle_count(), a.ao.memory_budget())?;
     let mesh = scene.world_mesh();

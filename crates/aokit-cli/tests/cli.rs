@@ -1469,3 +1469,60 @@ fn info_describes_every_format() {
     assert_eq!(r.status.code(), Some(2));
     assert_eq!(String::from_utf8_lossy(&r.stderr).lines().count(), 1);
 }
+
+/// `--not-occluder NAME` makes a part a receiver only, by the names `aokit info` lists: under
+/// occlusion by the other objects only, the scene gets lighter when the crate stops occluding;
+/// a name that matches no part is an error listing the parts.
+#[test]
+fn not_occluder_marks_parts_receivers_only() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../assets/scenes/contact.json")
+        .display()
+        .to_string();
+    let out = p(&dir, "o.ply");
+    let mean = |extra: &[&str]| {
+        let mut args = vec![
+            "bake",
+            &scene,
+            "--samples",
+            "16",
+            "--params",
+            "occluders=others",
+            "--time",
+            "2",
+            "--json",
+            "-q",
+            "-o",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let r = aokit(&args);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        let j: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+        j["mean_visibility"].as_f64().unwrap()
+    };
+    let all = mean(&[]);
+    let without_crate = mean(&["--not-occluder", "crate"]);
+    let without_more = mean(&["--not-occluder", "crate,bunny"]);
+    assert!(without_crate > all, "{without_crate} vs {all}");
+    assert!(
+        without_more > without_crate,
+        "{without_more} vs {without_crate}"
+    );
+    let r = aokit(&[
+        "bake",
+        &scene,
+        "--not-occluder",
+        "nope",
+        "-q",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        err.contains("no part named 'nope' (parts: ground, bunny"),
+        "{err}"
+    );
+}

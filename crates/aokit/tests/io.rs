@@ -360,3 +360,69 @@ fn an_out_of_range_position_accessor_is_an_error_in_both_readers() {
         e.message
     );
 }
+
+/// glTF node extras `{"aokit": {"occluder": false}}` make a node's meshes, and its descendants'
+/// unless they say otherwise, receivers only; malformed or unknown flags are refused by name.
+#[test]
+fn gltf_node_extras_mark_receivers_only() {
+    let tri: Vec<u8> = [0f32, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+        .iter()
+        .flat_map(|x| x.to_le_bytes())
+        .collect();
+    let uri = format!(
+        "data:application/octet-stream;base64,{}",
+        base64::Engine::encode(&base64::engine::general_purpose::STANDARD, &tri)
+    );
+    let doc = |ground_extras: &str| {
+        format!(
+            r#"{{"asset": {{"version": "2.0"}}, "scene": 0,
+            "scenes": [{{"nodes": [0, 3]}}],
+            "nodes": [
+              {{"name": "ground", "mesh": 0, "children": [1, 2], "extras": {ground_extras}}},
+              {{"name": "decal", "mesh": 0, "translation": [0, 1, 0]}},
+              {{"name": "post", "mesh": 0, "translation": [0, 2, 0], "extras": {{"aokit": {{"occluder": true}}}}}},
+              {{"name": "statue", "mesh": 0, "translation": [0, 3, 0], "extras": {{"author": "someone"}}}}
+            ],
+            "meshes": [{{"primitives": [{{"attributes": {{"POSITION": 0}}}}]}}],
+            "buffers": [{{"byteLength": 36, "uri": "{uri}"}}],
+            "bufferViews": [{{"buffer": 0, "byteLength": 36}}],
+            "accessors": [{{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3",
+              "min": [0, 0, 0], "max": [1, 0, 1]}}]}}"#
+        )
+    };
+    let scene = load_bytes(
+        doc(r#"{"aokit": {"occluder": false}}"#).as_bytes(),
+        Format::Gltf,
+        None,
+    )
+    .unwrap();
+    let flags: Vec<(&str, bool)> = scene
+        .instances
+        .iter()
+        .map(|i| (i.name.as_str(), i.occluder))
+        .collect();
+    assert_eq!(
+        flags,
+        [
+            ("ground/0", false),
+            ("decal/0", false),
+            ("post/0", true),
+            ("statue/0", true)
+        ]
+    );
+    for (extras, needle) in [
+        (
+            r#"{"aokit": {"occluder": "no"}}"#,
+            "aokit.occluder must be true or false",
+        ),
+        (
+            r#"{"aokit": {"receiver": false}}"#,
+            "unknown key 'aokit.receiver'",
+        ),
+        (r#"{"aokit": 1}"#, "'aokit' must be an object"),
+    ] {
+        let e = load_bytes(doc(extras).as_bytes(), Format::Gltf, None).unwrap_err();
+        assert!(e.message.contains("node 0 extras"), "{e}");
+        assert!(e.message.contains(needle), "{e}");
+    }
+}

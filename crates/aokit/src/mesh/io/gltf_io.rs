@@ -2,7 +2,9 @@
 //! crate) and writer.
 //!
 //! Reading: the default scene (else the first, else every root node) is walked with node
-//! transforms composed; each triangle primitive becomes one [`Instance`] in walk order, so
+//! transforms composed, and with the `extras` flag `{"aokit": {"occluder": false}}` inherited
+//! down the tree (a node's own flag overrides its parent's): such instances receive but do not
+//! occlude other objects, as a scene file's `"occluder": false`; each triangle primitive becomes one [`Instance`] in walk order, so
 //! per-vertex results are the primitives' vertices concatenated in that order. Strips and fans
 //! are converted to triangles; points and lines are skipped and counted. The document is first
 //! validated by [`super::gltf_check`] (accessors, buffers, node trees, transforms): node
@@ -42,13 +44,14 @@ pub(super) fn read_gltf(bytes: &[u8], base: Option<&Path>, uv_set: usize) -> Res
     let mut out = Scene::default();
     out.stats.normals_from_file = true;
     let mut skipped_primitives = 0;
-    let mut stack: Vec<(gltf::Node, Mat4)> = roots
+    let mut stack: Vec<(gltf::Node, Mat4, bool)> = roots
         .into_iter()
         .rev()
-        .map(|n| (n, Mat4::IDENTITY))
+        .map(|n| (n, Mat4::IDENTITY, true))
         .collect();
-    while let Some((node, parent)) = stack.pop() {
+    while let Some((node, parent, inherited)) = stack.pop() {
         let world = parent * gltf_check::local_matrix(&node);
+        let occluder = node_occluder_flag(&node)?.unwrap_or(inherited);
         if !world.is_finite() {
             return Err(Error::format(format!(
                 "node {} has a non-finite world transform",
@@ -99,13 +102,13 @@ pub(super) fn read_gltf(bytes: &[u8], base: Option<&Path>, uv_set: usize) -> Res
                     name,
                     mesh: m,
                     transform,
-                    occluder: true,
+                    occluder,
                     precomputed: Vec::new(),
                 });
             }
         }
         for child in node.children().collect::<Vec<_>>().into_iter().rev() {
-            stack.push((child, world));
+            stack.push((child, world, occluder));
         }
     }
     if out.instances.is_empty() {
@@ -116,6 +119,41 @@ pub(super) fn read_gltf(bytes: &[u8], base: Option<&Path>, uv_set: usize) -> Res
         }));
     }
     Ok(out)
+}
+
+/// The node's `extras.aokit.occluder` flag (`{"aokit": {"occluder": false}}` makes its meshes,
+/// and those of its descendants that do not say otherwise, receivers only), if it sets one.
+/// Other keys under `aokit` are refused rather than ignored.
+fn node_occluder_flag(node: &gltf::Node) -> Result<Option<bool>> {
+    let Some(raw) = node.extras().as_ref() else {
+        return Ok(None);
+    };
+    let bad = |what: String| Error::format(format!("node {} extras: {what}", node.index()));
+    let value: serde_json::Value =
+        serde_json::from_str(raw.get()).map_err(|e| bad(format!("not JSON ({e})")))?;
+    let Some(aokit) = value.get("aokit") else {
+        return Ok(None); // other tools' extras
+    };
+    let map = aokit
+        .as_object()
+        .ok_or_else(|| bad("'aokit' must be an object".into()))?;
+    let mut flag = None;
+    for (key, v) in map {
+        match key.as_str() {
+            "occluder" => {
+                flag =
+                    Some(v.as_bool().ok_or_else(|| {
+                        bad(format!("aokit.occluder must be true or false, got {v}"))
+                    })?)
+            }
+            other => {
+                return Err(bad(format!(
+                    "unknown key 'aokit.{other}' (aokit reads 'occluder')"
+                )))
+            }
+        }
+    }
+    Ok(flag)
 }
 
 /// Reads `accessor`'s data through `read`, which the validation pass guarantees to succeed for
