@@ -224,15 +224,7 @@ fn bake_character(a: &BakeArgs, kind: OutputKind) -> anyhow::Result<()> {
 
 /// `OUT.ply` → `OUT.007.ply` for frame 7.
 fn frame_path(output: &Path, frame: usize) -> PathBuf {
-    let stem = output
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let ext = output
-        .extension()
-        .map(|e| e.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    output.with_file_name(format!("{stem}.{frame:03}.{ext}"))
+    common::numbered_path(output, &format!("{frame:03}"))
 }
 
 fn report(a: &BakeArgs, summary: &BakeSummary, output: &Path) {

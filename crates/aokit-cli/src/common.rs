@@ -71,7 +71,7 @@ impl AoOptions {
                     .err()
                     .unwrap()
             })?;
-        let declares = |n: &str| info.params.iter().any(|p| p.name == n);
+        let declares = |n: &str| info.declares(n);
         // An option the method cannot honour is refused, never dropped: a silently unbounded
         // or unseeded result would be taken for what was asked.
         let refuse = |flag: &str, param: &str| {
@@ -179,6 +179,19 @@ pub fn load_at(path: &Path, quiet: bool, time: f32) -> anyhow::Result<(Scene, f6
         );
     }
     Ok((scene, t.elapsed().as_secs_f64()))
+}
+
+/// `OUT.ext` → `OUT.TAG.ext`: the output's stem, `tag` (a frame or UDIM number), its extension.
+pub fn numbered_path(output: &Path, tag: &str) -> std::path::PathBuf {
+    let stem = output
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let ext = output
+        .extension()
+        .map(|e| e.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    output.with_file_name(format!("{stem}.{tag}.{ext}"))
 }
 
 /// Marks the parts named in `names` (instance names, or a glTF part's node name before its `/`)

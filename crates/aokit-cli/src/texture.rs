@@ -212,7 +212,7 @@ pub fn run(a: &BakeArgs) -> anyhow::Result<()> {
             .unwrap_or(aokit::methods::reference::DEFAULT_SAMPLES);
     let per_point = samples.div_ceil(t.supersample * t.supersample).max(1);
     let mut ao = a.ao.clone();
-    if info.params.iter().any(|p| p.name == "samples") {
+    if info.declares("samples") {
         ao.samples = Some(per_point);
     }
     let params = ao.params_for(&a.method, &Params::parse_list(&a.params)?)?;
@@ -437,15 +437,7 @@ fn mean(sum: f64, n: usize) -> f64 {
 
 /// `OUT.png` → `OUT.1001.png`: the output's stem, the UDIM number, its extension.
 fn tile_path(output: &Path, udim: u32) -> PathBuf {
-    let stem = output
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let ext = output
-        .extension()
-        .map(|e| e.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    output.with_file_name(format!("{stem}.{udim}.{ext}"))
+    common::numbered_path(output, &udim.to_string())
 }
 
 /// "tiles u 1, v 2 (UDIM 1022)" or "tiles u 0 to 1, v 0 (UDIM 1001, 1002)": the range of the

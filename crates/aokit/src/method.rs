@@ -144,6 +144,11 @@ pub struct Preset {
 }
 
 impl MethodInfo {
+    /// Whether the method takes parameter `name`.
+    pub fn declares(&self, name: &str) -> bool {
+        self.params.iter().any(|p| p.name == name)
+    }
+
     /// The preset `name`, or an error listing the known ones.
     pub fn preset(&self, name: &str) -> Result<Params> {
         let p = self

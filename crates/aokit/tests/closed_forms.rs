@@ -477,7 +477,7 @@ fn every_method_honours_max_distance() {
         {
             continue;
         }
-        if !info.params.iter().any(|p| p.name == "max_distance") {
+        if !info.declares("max_distance") {
             refused.push(info.name);
             continue;
         }

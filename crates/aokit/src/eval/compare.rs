@@ -61,7 +61,7 @@ pub fn row(
     seed: u64,
 ) -> Result<RowSpec> {
     let info = registry::info(method)?;
-    let declares = |n: &str| info.params.iter().any(|p| p.name == n);
+    let declares = |n: &str| info.declares(n);
     let mut params = Params::new();
     if declares("max_distance") {
         params = params.with("max_distance", max_distance);

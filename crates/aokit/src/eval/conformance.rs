@@ -398,7 +398,7 @@ pub fn run(
                 let image_space = kind == ReceiverKind::Pixels
                     && !info.inter_object
                     && info.name != "reference"
-                    && info.params.iter().any(|p| p.name == "max_distance");
+                    && info.declares("max_distance");
                 let max_distance = if image_space {
                     crate::raster::gbuffer::screen_radius_default(f32::INFINITY, &mesh)
                 } else {
@@ -434,10 +434,10 @@ pub fn run(
                 }
                 let (truth, noise) = &truths.iter().find(|(k, _)| *k == key).expect("added").1;
                 let mut params = Params::new();
-                if info.params.iter().any(|p| p.name == "max_distance") {
+                if info.declares("max_distance") {
                     params = params.with("max_distance", max_distance);
                 }
-                if info.params.iter().any(|p| p.name == "seed") {
+                if info.declares("seed") {
                     params = params.with("seed", seed);
                 }
                 let t0 = Instant::now();
