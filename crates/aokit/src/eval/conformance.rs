@@ -368,6 +368,9 @@ pub fn run(
             ReceiverKind::Points,
             ReceiverKind::Pixels,
         ];
+        // One copy of the scene per class, for the truths' frame list, not one per kind.
+        let frames = vec![(0.0f32, scene.clone())];
+        let several = scene.instances.len() > 1;
         for kind in kinds {
             let (positions, normals) = if kind == ReceiverKind::Points {
                 surface_points(&mesh, (mesh.triangles.len() / 2000).max(1))
@@ -383,8 +386,6 @@ pub fn run(
                 size: (w, h),
             };
             let receivers = judged.receivers();
-            let several = scene.instances.len() > 1;
-            let frames = vec![(0.0f32, scene.clone())];
             // Truths, computed when a method needs them: all occluders unbounded, others only,
             // and (pixels) cut at the image-space methods' default radius.
             let mut truths: Vec<((OccluderSet, u32), (crate::method::AoOutput, f64))> = Vec::new();
