@@ -196,9 +196,21 @@ fn forget_temporary(tmp: &Path) {
 
 /// Removes every temporary file this process is writing: for a signal handler, before exiting.
 pub fn remove_temporaries() {
-    for t in temporaries().drain(..) {
-        let _ = std::fs::remove_file(t);
-    }
+    remove_temporaries_where(|_| true);
+}
+
+/// Removes the listed temporaries that `select` picks (tests pick their own folder, so that a
+/// test running beside them keeps its files).
+fn remove_temporaries_where(select: impl Fn(&Path) -> bool) {
+    let mut list = temporaries();
+    list.retain(|t| {
+        if select(t) {
+            let _ = std::fs::remove_file(t);
+            false
+        } else {
+            true
+        }
+    });
 }
 
 /// Writes a file through a temporary sibling and a rename, so that readers never see a partial
@@ -376,7 +388,9 @@ mod tests {
                 .path()
                 .join(format!(".out.txt.tmp{}", std::process::id()));
             assert!(tmp.exists() && temporaries().contains(&tmp));
-            remove_temporaries();
+            // What the signal handler's remove_temporaries does, limited to this test's folder:
+            // the other tests of this binary run beside it and stage their own temporaries.
+            remove_temporaries_where(|t| t.starts_with(dir.path()));
             assert!(!tmp.exists());
             Ok(())
         });
