@@ -10,7 +10,7 @@ use glam::{Affine3A, Vec3};
 use std::path::PathBuf;
 use std::time::Instant;
 
-pub const BUNNY_OBJ: &[u8] = include_bytes!("../../../assets/stanford-bunny.obj");
+pub const BUNNY_OBJ: &[u8] = aokit::assets::BUNNY_OBJ;
 
 #[derive(clap::Args, Debug)]
 pub struct DemoArgs {

@@ -1351,10 +1351,6 @@ fn options_a_method_cannot_honour_are_refused() {
         "--seed: method 'discs' has no 'seed' parameter",
     );
     run(
-        &["--method", "fields", "--max-distance", "0.5"],
-        "--max-distance: method 'fields'",
-    );
-    run(
         &["--method", "fields"],
         "method 'fields' computes occlusion between objects",
     );
@@ -1402,7 +1398,7 @@ fn options_a_method_cannot_honour_are_refused() {
             "{method}: bounded {bounded} against unbounded {unbounded}"
         );
     }
-    // compare: an inter-object row at a finite distance is refused, not run unbounded.
+    // compare: an inter-object row on this one-object scene is refused, bounded or not.
     let r = aokit(&[
         "compare",
         &scene,
@@ -1415,7 +1411,7 @@ fn options_a_method_cannot_honour_are_refused() {
     assert_eq!(r.status.code(), Some(2));
     assert!(
         String::from_utf8_lossy(&r.stderr)
-            .contains("method 'fields' has no 'max_distance' parameter"),
+            .contains("method 'fields' computes occlusion between objects"),
         "{}",
         String::from_utf8_lossy(&r.stderr)
     );

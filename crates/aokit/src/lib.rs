@@ -22,6 +22,7 @@
 //! ```
 
 pub mod animated;
+pub mod assets;
 pub mod binfile;
 pub mod cap;
 pub mod environment;

@@ -63,8 +63,11 @@ enum Occluder<T> {
 /// occlude nothing: receiver-only ones).
 pub struct RigidOccluders<T> {
     occluders: Vec<Option<Occluder<T>>>,
-    /// Fingerprint of each instance's mesh, to keep data across frames of a rigid animation.
-    prints: Vec<u64>,
+    /// Fingerprint of each instance's mesh and its `max_distance` in its own frame, to keep
+    /// data across frames of a rigid animation.
+    prints: Vec<(u64, u32)>,
+    /// Per instance: `max_distance` in the instance's frame (world bound / uniform scale).
+    reach: Vec<f32>,
     /// Per instance: world → instance frame, and the linear part for normals.
     to_local: Vec<(Affine3A, Mat3)>,
     mesh: Option<Mesh>,
@@ -77,6 +80,7 @@ impl<T> Default for RigidOccluders<T> {
         RigidOccluders {
             occluders: Vec::new(),
             prints: Vec::new(),
+            reach: Vec::new(),
             to_local: Vec::new(),
             mesh: None,
             vertex_object: Vec::new(),
@@ -87,18 +91,28 @@ impl<T> Default for RigidOccluders<T> {
 
 impl<T: Send + Sync> RigidOccluders<T> {
     /// Builds (or loads) every occluding instance's data with `build`, given the instance's
-    /// index and its mesh's fingerprint; receiver-only instances get none. Called again for
-    /// another frame of the same objects, it keeps the data of every instance whose mesh is
-    /// unchanged and only takes the new transforms: precomputation happens once per occluder.
+    /// index, its mesh's fingerprint and `max_distance` (world units, `f32::INFINITY` for none)
+    /// in the instance's own frame; receiver-only instances get none. Called again for another
+    /// frame of the same objects, it keeps the data of every instance whose mesh and local
+    /// bound are unchanged and only takes the new transforms: precomputation happens once per
+    /// occluder.
     pub fn prepare(
         &mut self,
         scene: &Scene,
-        build: impl Fn(usize, u64) -> Result<T>,
+        max_distance: f32,
+        build: impl Fn(usize, u64, f32) -> Result<T>,
     ) -> Result<()> {
-        let prints: Vec<u64> = scene
+        // Transforms are similarities: the length of any column is the uniform scale.
+        let reach: Vec<f32> = scene
             .instances
             .iter()
-            .map(|i| fingerprint(&i.mesh))
+            .map(|i| max_distance / i.transform.matrix3.x_axis.length())
+            .collect();
+        let prints: Vec<(u64, u32)> = scene
+            .instances
+            .iter()
+            .zip(&reach)
+            .map(|(i, r)| (fingerprint(&i.mesh), r.to_bits()))
             .collect();
         let mut old = std::mem::take(&mut self.occluders);
         let mut occluders = Vec::with_capacity(prints.len());
@@ -111,12 +125,13 @@ impl<T: Send + Sync> RigidOccluders<T> {
                 (true, Some(data)) => Some(data),
                 (true, None) => Some(match PlanarOccluder::detect(&inst.mesh) {
                     Some(plane) => Occluder::Planar(plane),
-                    None => Occluder::Built(build(k, prints[k])?),
+                    None => Occluder::Built(build(k, prints[k].0, reach[k])?),
                 }),
             });
         }
         self.occluders = occluders;
         self.prints = prints;
+        self.reach = reach;
         self.to_local = scene
             .instances
             .iter()
@@ -161,7 +176,13 @@ impl<T: Send + Sync> RigidOccluders<T> {
         occlusion: &(impl Fn(&T, Vec3, Vec3) -> f32 + Sync),
     ) -> f32 {
         let mut v = 1.0;
-        for (k, (data, (inv, lin))) in self.occluders.iter().zip(&self.to_local).enumerate() {
+        for (k, ((data, (inv, lin)), &reach)) in self
+            .occluders
+            .iter()
+            .zip(&self.to_local)
+            .zip(&self.reach)
+            .enumerate()
+        {
             let Some(data) = data else { continue };
             if k as u32 == own {
                 continue;
@@ -170,7 +191,7 @@ impl<T: Send + Sync> RigidOccluders<T> {
             let nl = (*lin * n).normalize_or_zero();
             let o = match data {
                 Occluder::Built(data) => occlusion(data, x, nl),
-                Occluder::Planar(plane) => plane.occlusion(x, nl),
+                Occluder::Planar(plane) => plane.occlusion(x, nl, reach),
             };
             v *= 1.0 - o.clamp(0.0, 1.0);
         }
@@ -429,6 +450,16 @@ impl OccluderFile {
         })?;
         s.parse()
             .map_err(|_| Error::format(format!("parameter '{name}' = '{s}' is malformed")))
+    }
+
+    /// A build parameter, parsed, or `default` when the file does not hold it (files written
+    /// before the parameter existed).
+    pub fn param_or<T: std::str::FromStr>(&self, name: &str, default: T) -> Result<T> {
+        if self.params.contains_key(name) {
+            self.param(name)
+        } else {
+            Ok(default)
+        }
     }
 
     /// Checks the header and channel sizes a loader expects.

@@ -433,9 +433,9 @@ fn image_space_methods_on_an_open_plane_at_every_scale() {
 /// `max_distance` on every per-vertex method that declares it, on a floor under a square
 /// ceiling at height 1: with the bound below the ceiling the floor sees the whole sky exactly
 /// as the reference does (1), unbounded it does not, and between (the ceiling's corners beyond
-/// the bound) each method follows the reference cut at the same distance. A method that
-/// declares no `max_distance` must be one of those that refuse it (inter-object fields and
-/// grid), never one that would compute unbounded AO silently.
+/// the bound) each method follows the reference cut at the same distance. Every method declares
+/// `max_distance` (one that did not would be refused by the CLI and `compare`): the inter-object
+/// fields and grid see the ceiling as a planar occluder here, clipped to the bound.
 #[test]
 fn every_method_honours_max_distance() {
     let floor = plane_grid(Vec3::ZERO, 1.0, 16);
@@ -488,6 +488,8 @@ fn every_method_honours_max_distance() {
             "reference" => 0.005,
             "hemiraster" => 0.01,
             "lightsphere" => 0.02,
+            // The ceiling is planar: both occlude by Lambert's formula clipped to the bound.
+            "fields" | "grid" => 0.005,
             _ => 0.12,
         };
         for (d, want) in [("0.9", open), ("1.15", partial), ("inf", full)] {
@@ -503,6 +505,72 @@ fn every_method_honours_max_distance() {
         }
     }
     refused.sort();
-    assert_eq!(refused, ["fields", "grid"], "methods without max_distance");
+    assert!(
+        refused.is_empty(),
+        "methods without max_distance: {refused:?}"
+    );
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// Fields and grids bounded by `max_distance` on a curved occluder: a sphere over a floor,
+/// whose bounded occlusion at a floor point is still a cap (the part of the sphere within D is
+/// bounded by its meeting with the ball of radius D, `cos θ_D = (ρ² + D² − a²)/(2ρD)`, or by the
+/// tangent cone once D passes the tangent length), clipped by the floor's horizon: exact per vertex.
+#[test]
+fn object_methods_honour_max_distance_on_a_sphere() {
+    let (a, h) = (0.3f32, 0.5f32);
+    let floor = plane_grid(Vec3::ZERO, 1.0, 24);
+    let sphere = uv_sphere(Vec3::new(0.0, h, 0.0), a, 48, 96);
+    let scene = Scene::from_meshes(vec![floor.clone(), sphere]);
+    let exact = |p: Vec3, d: f64| -> f64 {
+        let to = Vec3::new(0.0, h, 0.0) - p;
+        let rho = to.length() as f64;
+        let a = a as f64;
+        if rho - a >= d {
+            return 1.0;
+        }
+        let tangent = (1.0 - a * a / (rho * rho)).sqrt();
+        let rim = (rho * rho + d * d - a * a) / (2.0 * rho * d);
+        // Beyond the tangent length the ball holds the whole visible cap.
+        let cos_alpha = if d * d >= rho * rho - a * a {
+            tangent
+        } else {
+            rim
+        };
+        1.0 - cap_occlusion(to.y as f64 / rho, 1.0 - cos_alpha * cos_alpha)
+    };
+    // Floor vertices near the sphere's foot, where the bound matters.
+    let near: Vec<usize> = (0..floor.vertex_count())
+        .filter(|&i| floor.positions[i].length() <= 0.6)
+        .collect();
+    let mut failures = Vec::new();
+    for name in ["fields", "grid"] {
+        for (d, tolerance) in [
+            (0.15f32, 0.0),
+            (0.3, 0.02),
+            (0.5, 0.02),
+            (f32::INFINITY, 0.02),
+        ] {
+            let params = Params::new().with("max_distance", d);
+            let mut m = registry::create(name, &params).unwrap();
+            m.prepare(&scene).unwrap();
+            let got = m
+                .evaluate(&Receivers::Vertices, &no_progress)
+                .unwrap()
+                .visibility;
+            let rmse = (near
+                .iter()
+                .map(|&i| (got[i] as f64 - exact(floor.positions[i], d as f64)).powi(2))
+                .sum::<f64>()
+                / near.len() as f64)
+                .sqrt();
+            eprintln!("{name} max_distance={d}: RMSE {rmse:.4} against the closed form");
+            if rmse > tolerance {
+                failures.push(format!(
+                    "{name} max_distance={d}: RMSE {rmse:.4} > {tolerance}"
+                ));
+            }
+        }
+    }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }

@@ -47,11 +47,8 @@ pub struct ReportArgs {
 /// The suite's files, as shipped in `assets/`.
 const ASSETS: &[(&str, &[u8])] = &[
     ("stanford-bunny.obj", crate::demo::BUNNY_OBJ),
-    ("spot.obj", include_bytes!("../../../../assets/spot.obj")),
-    (
-        "teapot.obj",
-        include_bytes!("../../../../assets/teapot.obj"),
-    ),
+    ("spot.obj", aokit::assets::SPOT_OBJ),
+    ("teapot.obj", aokit::assets::TEAPOT_OBJ),
     (
         "scenes/contact.json",
         include_bytes!("../../../../assets/scenes/contact.json"),

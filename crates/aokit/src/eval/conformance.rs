@@ -13,8 +13,9 @@
 //! known limit; anything else fails. Methods join through the registry, so a new method cannot
 //! ship unjudged.
 //!
-//! Receivers: the scene's vertices; points on the surface (triangle centroids with interpolated
-//! normals, standing for texels); the pixels of a camera framing the scene. Inter-object methods
+//! Receivers: the scene's vertices; points on the surface — the texels of the class's UV layout
+//! where it has one (wrapped into [0, 1]² as `bake --texture` does; 48² quick, 128² full), else
+//! triangle centroids with interpolated normals standing for texels; the pixels of a camera framing the scene. Inter-object methods
 //! (fields, grids) are judged against the reference of other objects only, on classes of
 //! several objects; image-space methods against the reference cut at their default radius (a
 //! tenth of the scene's diagonal).
@@ -55,6 +56,14 @@ impl Size {
         }
     }
 
+    /// Texture side for classes judged on texels.
+    fn texture(self) -> u32 {
+        match self {
+            Size::Quick => 48,
+            Size::Full => 128,
+        }
+    }
+
     fn image(self) -> (u32, u32) {
         match self {
             Size::Quick => (96, 72),
@@ -63,8 +72,7 @@ impl Size {
     }
 }
 
-const SPOT_OBJ: &[u8] = include_bytes!("../../../../assets/spot.obj");
-const TEAPOT_OBJ: &[u8] = include_bytes!("../../../../assets/teapot.obj");
+use crate::assets::{BUNNY_OBJ, SPOT_OBJ, TEAPOT_OBJ};
 
 fn obj(bytes: &[u8]) -> Result<Mesh> {
     let scene = crate::mesh::io::load_bytes(bytes, crate::mesh::io::Format::Obj, None)?;
@@ -154,10 +162,128 @@ fn torus(big: f32, small: f32, major: u32, minor: u32) -> Result<Mesh> {
     Ok(Mesh::from_parts(positions, triangles, None, None)?.0)
 }
 
-/// The corpus, built by code from generators and the two shipped meshes (spot and the teapot).
+/// A GLB of a torus in two primitives with a material each and two UV sets: `TEXCOORD_0`
+/// collapsed to a point (no area: a loader or baker that reads set 0 finds nothing to bake),
+/// `TEXCOORD_1` the real layout, each half in its own side of the texture.
+fn two_material_glb() -> Vec<u8> {
+    let (major, minor, big, small) = (32u32, 16u32, 1.0f32, 0.35f32);
+    let mut bin: Vec<u8> = Vec::new();
+    let (mut views, mut accessors, mut primitives) = (Vec::new(), Vec::new(), Vec::new());
+    let mut push = |bytes: Vec<u8>, accessor: serde_json::Value| -> usize {
+        views.push(
+            serde_json::json!({"buffer": 0, "byteOffset": bin.len(), "byteLength": bytes.len()}),
+        );
+        bin.extend(bytes);
+        let mut a = accessor;
+        a["bufferView"] = (views.len() - 1).into();
+        accessors.push(a);
+        accessors.len() - 1
+    };
+    let f32s = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+    for half in 0..2u32 {
+        let cols = major / 2 + 1;
+        let (mut pos, mut uv0, mut uv1, mut idx) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+        for i in 0..cols {
+            let s = i as f32 / (cols - 1) as f32;
+            let u = (half as f32 + s) * std::f32::consts::PI;
+            for j in 0..=minor {
+                let t = j as f32 / minor as f32;
+                let v = t * std::f32::consts::TAU;
+                let r = big + small * v.cos();
+                let p = Vec3::new(r * u.cos(), small * v.sin(), r * u.sin());
+                (lo, hi) = (lo.min(p), hi.max(p));
+                pos.extend(p.to_array());
+                uv0.extend([0.25f32, 0.25]);
+                uv1.extend([0.02 + 0.5 * half as f32 + 0.46 * s, 0.02 + 0.96 * t]);
+            }
+        }
+        for i in 0..cols - 1 {
+            for j in 0..minor {
+                let at = |a: u32, b: u32| a * (minor + 1) + b;
+                let (a, b, c, d) = (at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1));
+                idx.extend([a, c, b, a, d, c]);
+            }
+        }
+        let count = pos.len() / 3;
+        let position = push(
+            f32s(&pos),
+            serde_json::json!({"componentType": 5126, "count": count, "type": "VEC3",
+                "min": lo.to_array(), "max": hi.to_array()}),
+        );
+        let set0 = push(
+            f32s(&uv0),
+            serde_json::json!({"componentType": 5126, "count": count, "type": "VEC2"}),
+        );
+        let set1 = push(
+            f32s(&uv1),
+            serde_json::json!({"componentType": 5126, "count": count, "type": "VEC2"}),
+        );
+        let indices = push(
+            idx.iter().flat_map(|x| x.to_le_bytes()).collect(),
+            serde_json::json!({"componentType": 5125, "count": idx.len(), "type": "SCALAR"}),
+        );
+        primitives.push(serde_json::json!({
+            "attributes": {"POSITION": position, "TEXCOORD_0": set0, "TEXCOORD_1": set1},
+            "indices": indices, "material": half,
+        }));
+    }
+    let json = serde_json::json!({
+        "asset": {"version": "2.0"},
+        "buffers": [{"byteLength": bin.len()}],
+        "bufferViews": views, "accessors": accessors,
+        "materials": [{"name": "front"}, {"name": "back"}],
+        "meshes": [{"primitives": primitives}],
+        "nodes": [{"mesh": 0}], "scenes": [{"nodes": [0]}], "scene": 0,
+    });
+    let mut text = serde_json::to_vec(&json).expect("JSON");
+    while text.len() % 4 != 0 {
+        text.push(b' ');
+    }
+    while bin.len() % 4 != 0 {
+        bin.push(0);
+    }
+    let mut glb = Vec::with_capacity(28 + text.len() + bin.len());
+    glb.extend(b"glTF");
+    glb.extend(2u32.to_le_bytes());
+    glb.extend(((28 + text.len() + bin.len()) as u32).to_le_bytes());
+    glb.extend((text.len() as u32).to_le_bytes());
+    glb.extend(b"JSON");
+    glb.extend(text);
+    glb.extend((bin.len() as u32).to_le_bytes());
+    glb.extend(b"BIN\0");
+    glb.extend(bin);
+    glb
+}
+
+/// The corpus, built by code from generators and the three shipped meshes (the bunny, spot and
+/// the teapot). Classes whose meshes carry a UV layout are judged on texels (see [`run`]).
 pub fn corpus() -> Result<Vec<AssetClass>> {
     let spot = obj(SPOT_OBJ)?;
     let teapot = obj(TEAPOT_OBJ)?;
+    // A range scan, simplified for the matrix's run time: irregular triangles, holes in its
+    // base, Y-up as scanned.
+    let bunny = obj(BUNNY_OBJ)?.simplified(8000)?;
+    let tiled = {
+        // Spot's UV layout moved to UDIM tile 1003 (two tiles to the right), as layouts are
+        // that keep one tile per material or per part.
+        let mut m = spot.clone();
+        if let Some(uvs) = m.corner_uvs.as_mut() {
+            for uv in uvs.iter_mut().flatten() {
+                uv.x += 2.0;
+            }
+        }
+        m
+    };
+    let two_materials = crate::mesh::io::load_bytes_with(
+        &two_material_glb(),
+        crate::mesh::io::Format::Glb,
+        None,
+        &crate::mesh::io::LoadOptions {
+            uv_set: 1,
+            ..Default::default()
+        },
+    )?;
     let one = |name: &str, breaks: &str, mesh: Mesh| AssetClass {
         name: name.into(),
         breaks: breaks.into(),
@@ -187,9 +313,9 @@ pub fn corpus() -> Result<Vec<AssetClass>> {
     Ok(vec![
         one(
             "z-up",
-            "Z-up model (spot turned from Y-up): methods or defaults that assume +Y is up",
+            "Z-up scan (the Stanford bunny turned from Y-up): methods or defaults that assume +Y is up, scan triangulation and holes",
             transformed(
-                &spot,
+                &bunny,
                 Affine3A::from_quat(Quat::from_rotation_x(std::f32::consts::FRAC_PI_2)),
             )?,
         ),
@@ -229,6 +355,16 @@ pub fn corpus() -> Result<Vec<AssetClass>> {
             name: "ground-plane".into(),
             breaks: "objects standing on a ground plane: contact, a receiver as large as the scene, several objects".into(),
             scene: ground,
+        },
+        one(
+            "tiled-uvs",
+            "spot with its UV layout in UDIM tile 1003 (u in [2, 3]): texels of a layout outside [0, 1], wrapped",
+            tiled,
+        ),
+        AssetClass {
+            name: "multi-material".into(),
+            breaks: "a glTF torus in two primitives with a material each, baked on its second UV set (the first has no area)".into(),
+            scene: two_materials,
         },
         one(
             "far-from-origin",
@@ -372,10 +508,14 @@ pub fn run(
         let frames = vec![(0.0f32, scene.clone())];
         let several = scene.instances.len() > 1;
         for kind in kinds {
-            let (positions, normals) = if kind == ReceiverKind::Points {
-                surface_points(&mesh, (mesh.triangles.len() / 2000).max(1))
-            } else {
-                (Vec::new(), Vec::new())
+            let (positions, normals) = match kind {
+                // A UV layout: its texels, as a texture bake places them.
+                ReceiverKind::Points if mesh.corner_uvs.is_some() => {
+                    let layout = crate::texture::TexelLayout::new(&mesh, size.texture(), 1)?;
+                    (layout.positions, layout.normals)
+                }
+                ReceiverKind::Points => surface_points(&mesh, (mesh.triangles.len() / 2000).max(1)),
+                _ => (Vec::new(), Vec::new()),
             };
             let judged = Judged {
                 kind,

@@ -53,10 +53,22 @@
 //! ([`crate::planar`], Lambert's formula; the conformance matrix's ground-plane class,
 //! BENCHMARKS).
 //!
-//! No `max_distance`: the stored caps are of the occluder's unbounded occlusion, and a cut at a
-//! distance is no cap (nor a rational function of r that eq. 4 could fit), so the method does
-//! not declare the parameter and the CLI and `compare` refuse it rather than compute unbounded
-//! AO in its name. A scene of one object is refused too: inter-object AO there is 1 everywhere.
+//! `max_distance` D (eq. 1's bound, beyond the paper): the precomputation's rays end at D, so
+//! each texel's samples are the cap of the part of the occluder within D of the sample point,
+//! and the sample radii end at D beyond the hull. A point farther than R + D from the centre is
+//! beyond reach of every part of the occluder: the look-up answers 0 from there (in place of the
+//! ε far radius and its fade, when that is nearer). Eq. 4's rational form cannot fall to zero at
+//! a finite radius, as bounded occlusion does where the ball of radius D leaves the occluder:
+//! fitted to bounded samples it missed `closed_forms.rs`'s sphere over a floor by more than that
+//! test's tolerance. A bounded field therefore keeps eq. 4's fit of the *unbounded* Ω (the same
+//! shells and rays as an unbounded field) and adds, per texel, the bounded cap's share of it at
+//! 2 × `radii` more offsets, evenly spaced out to D beyond the hull (one closest hit per ray gives
+//! both), which the look-up interpolates linearly and takes to 0 after the last; Γ (eq. 5) is
+//! fitted to the bounded shells. The precomputation costs about three times as much. D is
+//! converted into each
+//! occluder's frame (divided by its instance's scale) and the field is built for it: a field
+//! precomputed for another D (or none) is not used for a bounded run, and the reverse.
+//! A scene of one object is refused: inter-object AO there is 1 everywhere.
 
 use crate::binfile::quantize_in_place;
 use crate::cap::cap_occlusion_f32;
@@ -122,6 +134,11 @@ const PARAMS: &[ParamSpec] = &[
         name: "seed",
         default: "0",
         help: "seed of the precomputation's rays",
+    },
+    ParamSpec {
+        name: "max_distance",
+        default: "inf",
+        help: "occluders farther than this from the receiver do not count (the field is built for it)",
     },
 ];
 
@@ -189,6 +206,8 @@ pub struct FieldBuild {
     pub epsilon: f32,
     pub bits: u8,
     pub seed: u64,
+    /// Rays of the precomputation end here, in the occluder's frame (`f32::INFINITY`: none).
+    pub max_distance: f32,
 }
 
 impl FieldBuild {
@@ -204,12 +223,47 @@ impl FieldBuild {
             ("epsilon".into(), self.epsilon.to_string()),
             ("bits".into(), self.bits.to_string()),
             ("seed".into(), self.seed.to_string()),
+            ("max_distance".into(), self.max_distance.to_string()),
         ])
     }
 
-    /// The far radius in units of the bounding radius.
-    fn far(&self) -> f32 {
-        1.0 / (2.0 * self.epsilon.sqrt())
+    /// Offsets from the hull of eq. 4's sample radii, in units of the bounding radius: `radii`
+    /// of them, logarithmic from 0.01 R to the ε far radius.
+    fn fit_offsets(&self) -> Vec<f32> {
+        log_spaced(0.01, 1.0 / (2.0 * self.epsilon.sqrt()), self.radii as usize)
+    }
+
+    /// Values per texel of a bounded field's table (none for an unbounded field).
+    fn table_len(&self) -> usize {
+        if self.max_distance.is_finite() {
+            2 * self.radii as usize
+        } else {
+            0
+        }
+    }
+
+    /// A bounded field's table offsets, in units of the bounding radius `radius`: twice
+    /// `radii` of them, evenly spaced from the hull out to `max_distance` beyond it (or the far
+    /// radius, if nearer). Evenly, not logarithmically: the share falls from 1 to 0 over a
+    /// range of the order of D, wherever the ball of radius D starts to leave the occluder.
+    fn offsets(&self, radius: f32) -> Vec<f32> {
+        let d_max = self.far(radius).0.min(self.max_distance / radius);
+        let count = self.table_len();
+        (0..count)
+            .map(|i| d_max * (i as f32 + 0.5) / count as f32)
+            .collect()
+    }
+
+    /// The far radius in units of the bounding radius `radius`, and whether the occlusion fades
+    /// out towards it (the ε radius) or ends there by itself (the reach of `max_distance`).
+    fn far(&self, radius: f32) -> (f32, bool) {
+        let epsilon = 1.0 / (2.0 * self.epsilon.sqrt());
+        let reach = 1.0 + self.max_distance / radius;
+        if reach < epsilon {
+            (reach, false)
+        } else {
+            (epsilon, true)
+        }
     }
 }
 
@@ -222,6 +276,7 @@ pub struct FieldLookup {
 
 /// The AO-field method over a scene's instances.
 pub struct FieldsAo {
+    /// The build for an instance of scale 1 (`max_distance` in world units).
     pub build: FieldBuild,
     pub lookup: FieldLookup,
     occluders: RigidOccluders<OcclusionField>,
@@ -255,6 +310,10 @@ impl FieldsAo {
         if !(pp > 0.0 && pp <= 16.0) {
             return Err(Error::parameter("p must be in (0, 16]"));
         }
+        let max_distance = p.get_f32("max_distance", PARAMS)?;
+        if max_distance.is_nan() || max_distance <= 0.0 {
+            return Err(Error::parameter("max_distance must be positive"));
+        }
         Ok(FieldsAo {
             build: FieldBuild {
                 resolution: resolution as u32,
@@ -264,6 +323,7 @@ impl FieldsAo {
                 epsilon,
                 bits: parse_bits(p.get_u64("bits", PARAMS)?)?,
                 seed: p.get_u64("seed", PARAMS)?,
+                max_distance,
             },
             lookup: FieldLookup { a0, p: pp },
             occluders: RigidOccluders::default(),
@@ -284,18 +344,23 @@ impl AoMethod for FieldsAo {
     }
 
     fn prepare(&mut self, scene: &Scene) -> Result<()> {
-        let build = self.build;
-        self.occluders.prepare(scene, |k, print| {
-            let inst = &scene.instances[k];
-            let loaded = load_precomputed(inst, print, OccluderKind::Fields, |file| {
-                let field = OcclusionField::from_file(file)?;
-                Ok((field.build == build).then_some(field))
-            })?;
-            match loaded {
-                Some(field) => Ok(field),
-                None => OcclusionField::build(&inst.mesh, build),
-            }
-        })
+        let world = self.build;
+        self.occluders
+            .prepare(scene, world.max_distance, |k, print, reach| {
+                let inst = &scene.instances[k];
+                let build = FieldBuild {
+                    max_distance: reach,
+                    ..world
+                };
+                let loaded = load_precomputed(inst, print, OccluderKind::Fields, |file| {
+                    let field = OcclusionField::from_file(file)?;
+                    Ok((field.build == build).then_some(field))
+                })?;
+                match loaded {
+                    Some(field) => Ok(field),
+                    None => OcclusionField::build(&inst.mesh, build),
+                }
+            })
     }
 
     fn memory_bytes(&self) -> usize {
@@ -442,14 +507,58 @@ pub struct OcclusionField {
     pub abc_r0: Vec<[f32; 4]>,
     /// Per texel: C₀ relative to the centre, in units of R.
     pub c0: Vec<Vec3>,
+    /// Bounded fields only (empty otherwise): per texel, the bounded cap's share of eq. 4's
+    /// unbounded one at each of the table's offsets from the hull ([`FieldBuild::offsets`]).
+    pub omega_table: Vec<f32>,
 }
 
-/// Per-texel samples of the precomputation: hull offsets and (Ω, Γ) at each.
+/// Per-texel samples of the precomputation: the hull distance, the shells for eq. 4's fit,
+/// and (bounded fields) the shells within `max_distance`.
 struct TexelSamples {
     r0: f32,
-    radii: Vec<f32>,
+    fit: Shells,
+    near: Shells,
+}
+
+/// Cap sizes Ω and summed occluded directions per shell of sample points; `unbounded` is Ω
+/// along unbounded rays, kept by the bounded shells only.
+struct Shells {
     omega: Vec<f32>,
-    gamma: Vec<Vec3>,
+    sum: Vec<Vec3>,
+    unbounded: Vec<f32>,
+}
+
+impl Shells {
+    fn new(count: usize) -> Shells {
+        Shells {
+            omega: vec![0.0; count],
+            sum: vec![Vec3::ZERO; count],
+            unbounded: vec![0.0; count],
+        }
+    }
+
+    /// One sub-direction's `rays` at shell `k`, of weight `share`: `hits` occluded, with the
+    /// occluded directions summing to `sum`.
+    fn add(&mut self, k: usize, share: f32, hits: u32, sum: Vec3, rays: usize) {
+        self.omega[k] += share * 4.0 * PI * hits as f32 / rays as f32;
+        self.sum[k] += share * sum / rays as f32;
+    }
+
+    /// Γ per shell (eq. 3): the mean occluded direction.
+    fn directions(&self) -> Vec<Vec3> {
+        self.sum.iter().map(|g| g.normalize_or_zero()).collect()
+    }
+
+    /// Bounded over unbounded cap size per shell (1 where nothing is hit at all).
+    fn ratios(&self) -> impl Iterator<Item = f32> + '_ {
+        self.omega.iter().zip(&self.unbounded).map(|(&b, &u)| {
+            if u > 0.0 {
+                (b / u).clamp(0.0, 1.0)
+            } else {
+                1.0
+            }
+        })
+    }
 }
 
 impl OcclusionField {
@@ -462,13 +571,18 @@ impl OcclusionField {
         let hull = HullBound::new(mesh, 1024);
         let bvh = Bvh::new(&mesh.positions, &mesh.triangles);
         let res = build.resolution;
-        let far = build.far();
         let m = build.radii as usize;
-        // Offsets from the hull, logarithmic from 0.01 R to the far radius.
-        let (d_min, d_max) = (0.01f32, far);
-        let offsets: Vec<f32> = (0..m)
-            .map(|i| d_min * (d_max / d_min).powf(i as f32 / (m - 1) as f32))
-            .collect();
+        let bounded = build.max_distance.is_finite();
+        // Shells of sample points at offsets from the hull: eq. 4's fit takes unbounded rays
+        // (as an unbounded field's, drawing the same random numbers); a bounded field adds
+        // shells out to max_distance where one closest hit per ray gives both the bounded and
+        // the unbounded cap size, whose ratio it stores.
+        let fit_offsets = build.fit_offsets();
+        let bounded_offsets = if bounded {
+            build.offsets(radius)
+        } else {
+            Vec::new()
+        };
         // Sub-directions (face-coordinate offsets in texels) and their tent weights.
         let subs: Vec<(f32, f32, f32)> = if build.filtered {
             let o = [-0.75f32, -0.25, 0.25, 0.75];
@@ -493,18 +607,18 @@ impl OcclusionField {
                 let r0 = hull.exit(centre, w) / radius;
                 let mut rng = Rng::new(build.seed, t as u64);
                 let mut uv = Vec::new();
-                let mut omega = vec![0.0f32; m];
-                let mut gamma = vec![Vec3::ZERO; m];
+                let mut fit = Shells::new(m);
+                let mut near = Shells::new(bounded_offsets.len());
                 let texel = 2.0 / res as f32;
                 let weight_sum: f32 = subs.iter().map(|s| s.2).sum();
                 for &(du, dv, weight) in &subs {
                     let ws = face_dir(f, u + du * texel, v + dv * texel).normalize();
                     let r0s = hull.exit(centre, ws) / radius;
-                    for (k, &d) in offsets.iter().enumerate() {
+                    let share = weight / weight_sum;
+                    for (k, &d) in fit_offsets.iter().enumerate() {
                         let x = centre + ws * ((r0s + d) * radius);
                         stratified_2d(&mut rng, per_sub, &mut uv);
-                        let mut hits = 0u32;
-                        let mut sum = Vec3::ZERO;
+                        let (mut hits, mut sum) = (0u32, Vec3::ZERO);
                         for &s in &uv {
                             let dir = uniform_sphere(s);
                             if bvh.occluded(x, dir, 0.0, f32::INFINITY) {
@@ -512,19 +626,30 @@ impl OcclusionField {
                                 sum += dir;
                             }
                         }
-                        let share = weight / weight_sum;
-                        omega[k] += share * 4.0 * PI * hits as f32 / per_sub as f32;
-                        gamma[k] += share * sum / per_sub as f32;
+                        fit.add(k, share, hits, sum, per_sub);
+                    }
+                    for (k, &d) in bounded_offsets.iter().enumerate() {
+                        let x = centre + ws * ((r0s + d) * radius);
+                        stratified_2d(&mut rng, per_sub, &mut uv);
+                        let (mut hits, mut within, mut sum) = (0u32, 0u32, Vec3::ZERO);
+                        for &s in &uv {
+                            let dir = uniform_sphere(s);
+                            if let Some(hit) = bvh.closest_hit(x, dir, 0.0, f32::INFINITY) {
+                                hits += 1;
+                                if hit.t <= build.max_distance {
+                                    within += 1;
+                                    sum += dir;
+                                }
+                            }
+                        }
+                        near.add(k, share, within, sum, per_sub);
+                        near.unbounded[k] += share * 4.0 * PI * hits as f32 / per_sub as f32;
                     }
                 }
-                TexelSamples {
-                    r0,
-                    radii: offsets.iter().map(|d| r0 + d).collect(),
-                    omega,
-                    gamma: gamma.iter().map(|g| g.normalize_or_zero()).collect(),
-                }
+                TexelSamples { r0, fit, near }
             })
             .collect();
+        let mut omega_table: Vec<f32> = Vec::new();
         let mut abc_r0: Vec<[f32; 4]> = Vec::with_capacity(texels);
         let mut c0 = Vec::with_capacity(texels);
         for (t, s) in samples.iter().enumerate() {
@@ -532,9 +657,17 @@ impl OcclusionField {
             let (j, i) = ((t / res as usize) % res as usize, t % res as usize);
             let w =
                 face_dir(f, texel_centre(i as u32, res), texel_centre(j as u32, res)).normalize();
-            let [a, b, c] = fit_cap_size(&s.radii, &s.omega);
+            let fit_radii: Vec<f32> = fit_offsets.iter().map(|d| s.r0 + d).collect();
+            let [a, b, c] = fit_cap_size(&fit_radii, &s.fit.omega);
             abc_r0.push([a, b, c, s.r0]);
-            c0.push(fit_c0(w, &s.radii, &s.omega, &s.gamma));
+            if bounded {
+                // Γ as the bounded occluder's: fitted on the bounded shells.
+                let radii: Vec<f32> = bounded_offsets.iter().map(|d| s.r0 + d).collect();
+                c0.push(fit_c0(w, &radii, &s.near.omega, &s.near.directions()));
+                omega_table.extend(s.near.ratios());
+            } else {
+                c0.push(fit_c0(w, &fit_radii, &s.fit.omega, &s.fit.directions()));
+            }
         }
         let mut field = OcclusionField {
             build,
@@ -542,6 +675,7 @@ impl OcclusionField {
             radius,
             abc_r0,
             c0,
+            omega_table,
         };
         field.quantize();
         Ok(field)
@@ -561,6 +695,17 @@ impl OcclusionField {
             .map(|k| self.abc_r0.iter().map(|t| t[k]).collect())
             .collect();
         ch.extend((0..3).map(|k| self.c0.iter().map(|c| c[k]).collect()));
+        if !self.omega_table.is_empty() {
+            let m = self.build.table_len();
+            ch.extend((0..m).map(|k| {
+                self.omega_table
+                    .iter()
+                    .skip(k)
+                    .step_by(m)
+                    .copied()
+                    .collect()
+            }));
+        }
         ch
     }
 
@@ -572,11 +717,15 @@ impl OcclusionField {
         self.c0 = (0..n)
             .map(|i| Vec3::new(ch[4][i], ch[5][i], ch[6][i]))
             .collect();
+        let table = &ch[7.min(ch.len())..];
+        self.omega_table = (0..n * table.len())
+            .map(|j| table[j % table.len()][j / table.len()])
+            .collect();
     }
 
     /// Bytes of the stored values: seven per texel.
     pub fn stored_bytes(&self) -> usize {
-        self.abc_r0.len() * 7 * self.build.bits as usize / 8
+        (self.abc_r0.len() * 7 + self.omega_table.len()) * self.build.bits as usize / 8
     }
 
     /// The field as an occluder file for the mesh with fingerprint `mesh`.
@@ -615,7 +764,14 @@ impl OcclusionField {
             epsilon: file.param("epsilon")?,
             bits: file.bits,
             seed: file.param("seed")?,
+            max_distance: file.param_or("max_distance", f32::INFINITY)?,
         };
+        if build.max_distance.is_nan() || build.max_distance <= 0.0 {
+            return Err(Error::format(format!(
+                "field max_distance {} is not positive",
+                build.max_distance
+            )));
+        }
         if !(build.epsilon > 0.0 && build.epsilon < 0.25) {
             return Err(Error::format(format!(
                 "field epsilon {} is not in (0, 0.25)",
@@ -630,7 +786,8 @@ impl OcclusionField {
         }
         // At most 6 · 1024²: no overflow.
         let texels = 6 * (resolution * resolution) as usize;
-        file.expect_shape(4, &[texels; 7])?;
+        let table = build.table_len();
+        file.expect_shape(4, &vec![texels; 7 + table])?;
         // Header floats are finite (the reader checks).
         let (centre, radius) = match file.header.as_slice() {
             [x, y, z, r] => (Vec3::new(*x, *y, *z), *r),
@@ -649,12 +806,22 @@ impl OcclusionField {
                 file.channels[3][i]
             )));
         }
+        // Shares of the cap lie in [0, 1] (a quantized list never leaves its range).
+        for (k, ch) in file.channels[7..].iter().enumerate() {
+            if let Some(i) = ch.iter().position(|o| !(0.0..=1.0).contains(o)) {
+                return Err(Error::format(format!(
+                    "field bounded share {} at texel {i}, radius {k} is not in [0, 1]",
+                    ch[i]
+                )));
+            }
+        }
         let mut field = OcclusionField {
             build,
             centre,
             radius,
             abc_r0: Vec::new(),
             c0: Vec::new(),
+            omega_table: Vec::new(),
         };
         field.set_channels(&file.channels);
         Ok(field)
@@ -664,7 +831,7 @@ impl OcclusionField {
     /// occluder's frame.
     pub fn occlusion_at(&self, x: Vec3, normal: Vec3, lookup: FieldLookup) -> f32 {
         let d = (x - self.centre) / self.radius;
-        let far = self.build.far();
+        let (far, fade) = self.build.far(self.radius);
         let r2 = d.length_squared();
         if r2 >= far * far {
             return 0.0;
@@ -675,7 +842,8 @@ impl OcclusionField {
         }
         let w = d / r;
         let (mut t4, mut c0) = ([0.0f32; 4], Vec3::ZERO);
-        for (i, wt) in bilinear_taps(w, self.build.resolution) {
+        let taps = bilinear_taps(w, self.build.resolution);
+        for &(i, wt) in &taps {
             for (acc, v) in t4.iter_mut().zip(self.abc_r0[i]) {
                 *acc += v * wt;
             }
@@ -684,11 +852,14 @@ impl OcclusionField {
         let [a, b, c, r0] = t4;
         let rc = r.max(r0);
         let q = (a * rc + b) * rc + c;
-        let omega = if q > 0.0 {
+        let mut omega = if q > 0.0 {
             (1.0 / q).min(2.0 * PI)
         } else {
             2.0 * PI
         };
+        if !self.omega_table.is_empty() {
+            omega *= self.bounded_share(&taps, rc - r0);
+        }
         let g = (c0 - w * rc).normalize_or_zero();
         let cos_alpha = 1.0 - omega / (2.0 * PI);
         let mut occ = if g == Vec3::ZERO {
@@ -701,11 +872,41 @@ impl OcclusionField {
             occ = t * occ + (1.0 - t) * lookup.a0;
         }
         let near = 0.8 * far;
-        if r > near {
+        if fade && r > near {
             let s = ((far - r) / (far - near)).clamp(0.0, 1.0);
             occ *= s * s * (3.0 - 2.0 * s);
         }
         occ
+    }
+}
+
+/// `count` values from `lo` to `hi`, evenly spaced in their logarithm.
+fn log_spaced(lo: f32, hi: f32, count: usize) -> Vec<f32> {
+    (0..count)
+        .map(|i| lo * (hi / lo).powf(i as f32 / (count - 1) as f32))
+        .collect()
+}
+
+impl OcclusionField {
+    /// A bounded field's share of the unbounded cap at hull offset `d` (units of R): each
+    /// tap's ratios interpolated linearly between the table's offsets, the first value before
+    /// the first, and falling to zero after the last (where the ball of radius D leaves the
+    /// occluder).
+    fn bounded_share(&self, taps: &[(usize, f32); 4], d: f32) -> f32 {
+        let offsets = self.build.offsets(self.radius);
+        let m = offsets.len();
+        let (k, t) = match offsets.iter().position(|&o| o > d) {
+            Some(0) => (0, 0.0),
+            Some(k) => (k - 1, (d - offsets[k - 1]) / (offsets[k] - offsets[k - 1])),
+            None => return 0.0,
+        };
+        taps.iter()
+            .map(|&(i, wt)| {
+                let row = &self.omega_table[i * m..(i + 1) * m];
+                let next = if k + 1 < m { row[k + 1] } else { 0.0 };
+                wt * (row[k] + (next - row[k]) * t)
+            })
+            .sum()
     }
 }
 
@@ -955,6 +1156,7 @@ mod tests {
             epsilon: 0.005,
             bits: 16,
             seed: 3,
+            max_distance: f32::INFINITY,
         };
         let field = OcclusionField::build(&mesh, build).unwrap();
         assert!(field.centre.length() < 1e-3 && (field.radius - rad).abs() < 1e-3);
@@ -975,7 +1177,7 @@ mod tests {
             }
         }
         // Beyond the far radius the occluder counts for nothing.
-        let far = build.far() * rad;
+        let far = build.far(rad).0 * rad;
         assert_eq!(
             field.occlusion_at(Vec3::X * far * 1.01, Vec3::NEG_X, lookup),
             0.0
@@ -983,6 +1185,63 @@ mod tests {
         assert!(field.occlusion_at(Vec3::X * far * 0.7, Vec3::NEG_X, lookup) > 0.0);
         // Inside, the fade goes to A₀ at the centre.
         assert!((field.occlusion_at(Vec3::splat(1e-4), Vec3::Y, lookup) - 0.5).abs() < 0.05);
+    }
+
+    /// With `max_distance` D the part of a sphere (radius a, centre at distance ρ) within D of
+    /// a point is still a cap about the centre's direction: its rim is where the sphere meets
+    /// the ball of radius D, `cos θ_D = (ρ² + D² − a²)/(2ρD)` (law of cosines), unless the
+    /// tangent cone is narrower. The bounded field must follow that cap, and be 0 beyond reach.
+    #[test]
+    fn bounded_sphere_occluder_matches_the_closed_form() {
+        let rad = 0.5f32;
+        let mesh = uv_sphere(Vec3::ZERO, rad, 48, 96);
+        let lookup = FieldLookup { a0: 0.5, p: 2.0 };
+        for reach in [0.3f32, 1.0] {
+            let build = FieldBuild {
+                resolution: 8,
+                radii: 12,
+                rays: 512,
+                filtered: true,
+                epsilon: 0.005,
+                bits: 16,
+                seed: 3,
+                max_distance: reach,
+            };
+            let field = OcclusionField::build(&mesh, build).unwrap();
+            let mut worst = 0.0f32;
+            for dist in [0.55f32, 0.6, 0.7, 0.8, 1.0, 1.2, 1.4] {
+                let x = Vec3::new(0.3, 0.8, -0.5).normalize() * dist;
+                let to = -x.normalize();
+                let side = to.cross(Vec3::Y).normalize();
+                let tangent = (1.0 - rad * rad / (dist * dist)).sqrt();
+                let rim = (dist * dist + reach * reach - rad * rad) / (2.0 * dist * reach);
+                // Beyond the tangent length the ball holds the whole visible cap.
+                let cos_alpha = if reach * reach >= dist * dist - rad * rad {
+                    tangent
+                } else {
+                    rim
+                };
+                for beta in [0.0f32, 45.0, 90.0, 120.0] {
+                    let b = beta.to_radians();
+                    let n = to * b.cos() + side * b.sin();
+                    let got = field.occlusion_at(x, n, lookup);
+                    let want = if dist - rad >= reach {
+                        0.0
+                    } else {
+                        cap_occlusion_f32(b.cos(), 1.0 - cos_alpha * cos_alpha)
+                    };
+                    worst = worst.max((got - want).abs());
+                    assert!(
+                        (got - want).abs() < 0.03,
+                        "reach {reach}, ρ {dist}, β {beta}: {got} vs closed form {want}"
+                    );
+                }
+            }
+            // Nothing beyond R + D from the centre.
+            let out = Vec3::X * (rad + reach) * 1.001;
+            assert_eq!(field.occlusion_at(out, Vec3::NEG_X, lookup), 0.0);
+            eprintln!("reach {reach}: worst {worst}");
+        }
     }
 
     /// Forged files (as a file with a recomputed checksum would decode) are refused by what
@@ -997,6 +1256,7 @@ mod tests {
             epsilon: 0.01,
             bits: 32,
             seed: 0,
+            max_distance: f32::INFINITY,
         };
         let field = OcclusionField::build(&uv_sphere(Vec3::ZERO, 0.5, 6, 12), build).unwrap();
         let good = field.to_file(7);

@@ -38,10 +38,14 @@
 //! a wall) is therefore not gridded but occludes in closed form ([`crate::planar`], Lambert's
 //! formula; the conformance matrix's ground-plane class, BENCHMARKS).
 //!
-//! No `max_distance`: voxels store the share of the sphere the occluder hides along unbounded
-//! rays, and the grid is built once per occluder in its own frame, before any distance in scene
-//! units is known; the method does not declare the parameter, and the CLI and `compare` refuse
-//! it. A scene of one object is refused too: inter-object AO there is 1 everywhere.
+//! `max_distance` D (eq. 1's bound, beyond the paper): the precomputation's rays end at D, so a
+//! voxel stores the share of the sphere hidden by the part of the occluder within D of it. No
+//! point farther than D from the occluder's bounding box is within D of any of its parts, so
+//! when D is nearer than the ε extent the grid spans the box grown by D instead, its border
+//! values are exactly 0 and the ε rescaling is not applied (it would only subtract a bias). D is
+//! converted into each occluder's frame (divided by its instance's scale) and the grid is built
+//! for it: a grid precomputed for another D (or none) is not used for a bounded run, and the
+//! reverse. A scene of one object is refused: inter-object AO there is 1 everywhere.
 
 use crate::binfile::quantize_in_place;
 use crate::cap::cap_occlusion_f32;
@@ -91,6 +95,12 @@ const PARAMS: &[ParamSpec] = &[
         name: "bits",
         default: "8",
         help: "bits per stored value: 8 (the paper's RGBA8), 16 or 32 (f32)",
+    },
+    ParamSpec {
+        name: "max_distance",
+        default: "inf",
+        help:
+            "occluders farther than this from the receiver do not count (the grid is built for it)",
     },
 ];
 
@@ -161,6 +171,8 @@ pub struct GridBuild {
     pub bits: u8,
     /// Whether the mean occluded direction is stored (the directional mode needs it).
     pub directions: bool,
+    /// Rays of the precomputation end here, in the occluder's frame (`f32::INFINITY`: none).
+    pub max_distance: f32,
 }
 
 impl GridBuild {
@@ -172,6 +184,7 @@ impl GridBuild {
             ("seed".into(), self.seed.to_string()),
             ("bits".into(), self.bits.to_string()),
             ("directions".into(), self.directions.to_string()),
+            ("max_distance".into(), self.max_distance.to_string()),
         ])
     }
 
@@ -201,6 +214,10 @@ impl GridAo {
         if !(1..=65536).contains(&rays) {
             return Err(Error::parameter("rays must be in 1..=65536"));
         }
+        let max_distance = p.get_f32("max_distance", PARAMS)?;
+        if max_distance.is_nan() || max_distance <= 0.0 {
+            return Err(Error::parameter("max_distance must be positive"));
+        }
         let mode = match p.get_choice("mode", PARAMS, &["simple", "directional"])? {
             "simple" => GridMode::Simple,
             _ => GridMode::Directional,
@@ -213,6 +230,7 @@ impl GridAo {
                 seed: p.get_u64("seed", PARAMS)?,
                 bits: parse_bits(p.get_u64("bits", PARAMS)?)?,
                 directions: mode == GridMode::Directional,
+                max_distance,
             },
             mode,
             occluders: RigidOccluders::default(),
@@ -240,15 +258,20 @@ impl AoMethod for GridAo {
     }
 
     fn prepare(&mut self, scene: &Scene) -> Result<()> {
-        let build = self.build;
-        self.occluders.prepare(scene, |k, print| {
-            let inst = &scene.instances[k];
-            let loaded = load_precomputed(inst, print, OccluderKind::Grid, |file| {
-                let grid = ProximityGrid::from_file(file)?;
-                Ok(build.served_by(&grid.build).then_some(grid))
-            })?;
-            Ok(loaded.unwrap_or_else(|| ProximityGrid::build(&inst.mesh, build)))
-        })
+        let world = self.build;
+        self.occluders
+            .prepare(scene, world.max_distance, |k, print, reach| {
+                let inst = &scene.instances[k];
+                let build = GridBuild {
+                    max_distance: reach,
+                    ..world
+                };
+                let loaded = load_precomputed(inst, print, OccluderKind::Grid, |file| {
+                    let grid = ProximityGrid::from_file(file)?;
+                    Ok(build.served_by(&grid.build).then_some(grid))
+                })?;
+                Ok(loaded.unwrap_or_else(|| ProximityGrid::build(&inst.mesh, build)))
+            })
     }
 
     fn memory_bytes(&self) -> usize {
@@ -309,6 +332,7 @@ impl ProximityGrid {
             epsilon,
             rays,
             seed,
+            max_distance,
             ..
         } = build;
         let (lo, hi) = mesh.bounds();
@@ -319,7 +343,13 @@ impl ProximityGrid {
             .map(|p| p.distance(centre))
             .fold(0.0, f32::max)
             .max(f32::MIN_POSITIVE);
-        let grow = r / (2.0 * epsilon.sqrt());
+        // The ε extent, or max_distance beyond the box when that is nearer (see the header).
+        let bounded = max_distance < r / (2.0 * epsilon.sqrt());
+        let grow = if bounded {
+            max_distance
+        } else {
+            r / (2.0 * epsilon.sqrt())
+        };
         let (glo, ghi) = (lo - Vec3::splat(grow), hi + Vec3::splat(grow));
         let n = resolution.max(2);
         // Voxel centres sit on a lattice whose outermost layer lies on the grid's faces, so
@@ -339,7 +369,7 @@ impl ProximityGrid {
                 let (mut hits, mut back) = (0u32, 0u32);
                 let mut sum = Vec3::ZERO;
                 for d in u.iter().map(|&s| uniform_sphere(s)) {
-                    if let Some(h) = bvh.closest_hit(x, d, 0.0, f32::INFINITY) {
+                    if let Some(h) = bvh.closest_hit(x, d, 0.0, max_distance) {
                         let [a, b, cc] =
                             mesh.triangles[h.triangle as usize].map(|v| mesh.positions[v as usize]);
                         back += ((b - a).cross(cc - a).dot(d) > 0.0) as u32;
@@ -358,8 +388,10 @@ impl ProximityGrid {
         let mut direction: Vec<Vec3> = cells.iter().map(|c| c.1).collect();
         let mut inside: Vec<bool> = cells.iter().map(|c| c.2).collect();
         fill_interior(n, &mut occlusion, &mut direction, &mut inside);
-        for a in &mut occlusion {
-            *a = ((*a - epsilon) / (1.0 - epsilon)).max(0.0);
+        if !bounded {
+            for a in &mut occlusion {
+                *a = ((*a - epsilon) / (1.0 - epsilon)).max(0.0);
+            }
         }
         quantize_in_place(&mut occlusion, build.bits);
         if build.directions {
@@ -426,7 +458,14 @@ impl ProximityGrid {
             seed: file.param("seed")?,
             bits: file.bits,
             directions,
+            max_distance: file.param_or("max_distance", f32::INFINITY)?,
         };
+        if build.max_distance.is_nan() || build.max_distance <= 0.0 {
+            return Err(Error::format(format!(
+                "grid max_distance {} is not positive",
+                build.max_distance
+            )));
+        }
         if !(build.epsilon > 0.0 && build.epsilon < 0.5) {
             return Err(Error::format(format!(
                 "grid epsilon {} is not in (0, 0.5)",
@@ -623,6 +662,7 @@ mod tests {
                 seed: 7,
                 bits: 32,
                 directions: true,
+                max_distance: f32::INFINITY,
             },
         );
         for dist in [0.7f32, 1.0, 1.6] {
@@ -660,6 +700,54 @@ mod tests {
         assert!(grid.sample(corner).0 < 1e-3);
     }
 
+    /// With `max_distance` D the part of a sphere (radius r, centre at distance ρ) within D of
+    /// a point is a cap about the centre's direction whose rim is where the sphere meets the
+    /// ball of radius D, `cos θ_D = (ρ² + D² − r²)/(2ρD)`, or, once D passes the tangent length √(ρ² − r²), the tangent cone:
+    /// it hides `(1 − cos θ)/2` of the sphere. No rescaling, and 0 beyond reach.
+    #[test]
+    fn bounded_sphere_occluder_matches_the_closed_forms() {
+        let r = 0.5f32;
+        let mesh = uv_sphere(Vec3::ZERO, r, 48, 96);
+        for reach in [0.3f32, 1.0] {
+            let grid = ProximityGrid::build(
+                &mesh,
+                GridBuild {
+                    resolution: 32,
+                    epsilon: 0.01,
+                    rays: 512,
+                    seed: 7,
+                    bits: 32,
+                    directions: true,
+                    max_distance: reach,
+                },
+            );
+            for dist in [0.6f32, 0.7, 1.0, 1.3] {
+                let x = Vec3::new(dist, 0.13, -0.07).normalize() * dist;
+                let tangent = (1.0 - r * r / (dist * dist)).sqrt();
+                let rim = (dist * dist + reach * reach - r * r) / (2.0 * dist * reach);
+                let want = if dist - r >= reach {
+                    0.0
+                } else {
+                    // Beyond the tangent length the ball holds the whole visible cap.
+                    0.5 * (1.0
+                        - if reach * reach >= dist * dist - r * r {
+                            tangent
+                        } else {
+                            rim
+                        })
+                };
+                let (a, _) = grid.sample(x);
+                assert!(
+                    (a - want).abs() < 0.01,
+                    "reach {reach}, ρ {dist}: a = {a}, closed form {want}"
+                );
+            }
+            // The border lies D beyond the box: nothing there.
+            let corner = grid.origin + Vec3::splat(1e-4);
+            assert_eq!(grid.sample(corner).0, 0.0);
+        }
+    }
+
     fn small_grid() -> ProximityGrid {
         ProximityGrid::build(
             &uv_sphere(Vec3::ZERO, 0.5, 8, 16),
@@ -670,6 +758,7 @@ mod tests {
                 seed: 1,
                 bits: 32,
                 directions: true,
+                max_distance: f32::INFINITY,
             },
         )
     }
