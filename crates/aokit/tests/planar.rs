@@ -1,6 +1,7 @@
 //! Planar occluders in closed form (Lambert's formula, `aokit::planar`) against the ray-traced
 //! reference: rectangles, a disc and an L-shape, seen from above, beside and below, with the
-//! receiver's hemisphere cutting through them; each within four standard errors.
+//! receiver's hemisphere cutting through them, unbounded and clipped to `max_distance`; each
+//! within four standard errors.
 
 use aokit::mesh::shapes::quad_grid;
 use aokit::mesh::Mesh;
@@ -10,9 +11,12 @@ use aokit::registry;
 use aokit::scene::Scene;
 use glam::Vec3;
 
-fn reference(mesh: &Mesh, points: &[(Vec3, Vec3)]) -> Vec<(f64, f64)> {
+fn reference(mesh: &Mesh, points: &[(Vec3, Vec3)], max_distance: f32) -> Vec<(f64, f64)> {
     let scene = Scene::from_mesh(mesh.clone(), Default::default());
-    let params = Params::new().with("samples", 65536).with("seed", 5);
+    let params = Params::new()
+        .with("samples", 65536)
+        .with("seed", 5)
+        .with("max_distance", max_distance);
     let mut m = registry::create("reference", &params).unwrap();
     m.prepare(&scene).unwrap();
     let positions: Vec<Vec3> = points.iter().map(|p| p.0).collect();
@@ -89,28 +93,39 @@ fn lamberts_formula_matches_ray_tracing() {
         (Vec3::new(0.6, -0.2, 0.6), Vec3::new(1.0, 1.0, 1.0)),
     ];
     let mut failures = Vec::new();
-    for (name, mesh) in &shapes {
-        let plane = PlanarOccluder::detect(mesh).expect("planar");
-        let truth = reference(mesh, &points);
-        for ((p, n), (want, se)) in points.iter().zip(&truth) {
-            let got = plane.occlusion(*p, n.normalize()) as f64;
-            eprintln!("{name} at {p} facing {n}: {got:.5} against {want:.5} ± {se:.5}");
-            if (got - want).abs() > 4.0 * se + 1e-6 {
-                failures.push(format!(
-                    "{name} at {p} facing {n}: {got:.5} against {want:.5} ± {se:.5}"
-                ));
+    // The bounds cut the shapes' far parts off (the disc within the bound is a polygon of
+    // planar::DISC_SIDES sides: its rim's error must stay within the reference's noise).
+    let mut bounded = 0;
+    for max_distance in [f32::INFINITY, 1.3, 0.8] {
+        for (name, mesh) in &shapes {
+            let plane = PlanarOccluder::detect(mesh).expect("planar");
+            let truth = reference(mesh, &points, max_distance);
+            let open = PlanarOccluder::detect(mesh).unwrap();
+            for ((p, n), (want, se)) in points.iter().zip(&truth) {
+                let got = plane.occlusion(*p, n.normalize(), max_distance) as f64;
+                let unbounded = open.occlusion(*p, n.normalize(), f32::INFINITY) as f64;
+                bounded +=
+                    (max_distance.is_finite() && got > 0.01 && got < unbounded - 0.01) as usize;
+                let what = format!("{name} at {p} facing {n}, max_distance {max_distance}");
+                eprintln!("{what}: {got:.5} against {want:.5} ± {se:.5}");
+                if (got - want).abs() > 4.0 * se + 1e-6 {
+                    failures.push(format!("{what}: {got:.5} against {want:.5} ± {se:.5}"));
+                }
             }
         }
     }
+    // The bound must cut through some of them, not only open or leave them.
+    assert!(bounded >= 5, "{bounded} receivers partly cut off");
     assert!(failures.is_empty(), "{}", failures.join("\n"));
     // Some of those must be occluded at all, or the test proves nothing.
     let some = points
         .iter()
         .filter(|(p, n)| {
-            PlanarOccluder::detect(&shapes[0].1)
-                .unwrap()
-                .occlusion(*p, n.normalize())
-                > 0.05
+            PlanarOccluder::detect(&shapes[0].1).unwrap().occlusion(
+                *p,
+                n.normalize(),
+                f32::INFINITY,
+            ) > 0.05
         })
         .count();
     assert!(some >= 3, "{some}");
@@ -131,5 +146,8 @@ fn only_flat_objects_are_planar() {
     assert!(PlanarOccluder::detect(&lifted).is_none());
     // In its own plane a receiver sees it edge-on.
     let plane = PlanarOccluder::detect(&flat).unwrap();
-    assert_eq!(plane.occlusion(Vec3::new(2.0, 0.0, 0.5), Vec3::Y), 0.0);
+    assert_eq!(
+        plane.occlusion(Vec3::new(2.0, 0.0, 0.5), Vec3::Y, f32::INFINITY),
+        0.0
+    );
 }

@@ -237,10 +237,10 @@ fn two_material_glb() -> Vec<u8> {
         "nodes": [{"mesh": 0}], "scenes": [{"nodes": [0]}], "scene": 0,
     });
     let mut text = serde_json::to_vec(&json).expect("JSON");
-    while text.len() % 4 != 0 {
+    while !text.len().is_multiple_of(4) {
         text.push(b' ');
     }
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     let mut glb = Vec::with_capacity(28 + text.len() + bin.len());
