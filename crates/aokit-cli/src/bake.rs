@@ -12,9 +12,18 @@ pub struct BakeArgs {
     /// Input mesh (.obj, .ply, .gltf, .glb).
     pub input: PathBuf,
     /// Output: .ply (float visibility, linear, + grey vertex colours, sRGB) or .glb/.gltf
-    /// (COLOR_0, linear).
+    /// (COLOR_0, linear). From a glTF input, the glTF output keeps the input's whole document
+    /// (nodes, materials, skins, animations) with the AO added per primitive.
     #[arg(short, long)]
     pub output: PathBuf,
+    /// glTF from glTF: the vertex attribute that receives the AO (COLOR_n, or a name starting
+    /// with `_`). Default: COLOR_0 where a primitive has none, else _AO.
+    #[arg(long, value_name = "NAME")]
+    pub attribute: Option<String>,
+    /// glTF from glTF: write one static mesh in world space instead of keeping the input's
+    /// document.
+    #[arg(long)]
+    pub flatten: bool,
     /// Method to run (see `aokit methods`).
     #[arg(long, default_value = "reference")]
     pub method: String,
@@ -74,7 +83,13 @@ pub fn run(a: BakeArgs) -> anyhow::Result<()> {
     a.texture.reject_without_texture()?;
     a.ao.setup_threads()?;
     let kind = output_kind(&a.output)?;
+    let keep = keeps_document(&a, kind)?;
     if a.clip.is_some() {
+        if keep.is_some() {
+            anyhow::bail!(
+                "--clip writes the posed mesh as one static mesh: add --flatten (the input's document is kept only for a bake of the file as it is)"
+            );
+        }
         return bake_character(&a, kind);
     }
     let params =
@@ -121,9 +136,12 @@ pub fn run(a: BakeArgs) -> anyhow::Result<()> {
             bake_scene(
                 &scene,
                 method.as_mut(),
-                &output,
-                kind,
-                a.ao.quantity(),
+                &Written {
+                    output: &output,
+                    kind,
+                    quantity: a.ao.quantity(),
+                    keep: keep.as_ref(),
+                },
                 a.ao.quiet,
             )
         })?;
@@ -241,6 +259,24 @@ fn report(a: &BakeArgs, summary: &BakeSummary, output: &Path) {
             summary.mean_visibility,
             output.display()
         );
+        if let Some(d) = &summary.document {
+            let names: Vec<&str> = d.attributes.iter().map(String::as_str).collect();
+            eprintln!(
+                "kept the input's glTF document: {} primitive(s) given {}{}{}",
+                d.primitives,
+                names.join(", "),
+                if d.meshes_copied > 0 {
+                    format!("; {} mesh(es) copied for nodes that instance them again", d.meshes_copied)
+                } else {
+                    String::new()
+                },
+                if d.replaced > 0 {
+                    format!("; {} existing attribute(s) replaced", d.replaced)
+                } else {
+                    String::new()
+                }
+            );
+        }
     }
 }
 
@@ -254,6 +290,8 @@ pub struct BakeSummary {
     pub mean_visibility: f64,
     pub method: String,
     pub params: std::collections::BTreeMap<String, String>,
+    /// For a glTF output that kept its glTF input's document: what was added to it.
+    pub document: Option<aokit::mesh::io::VertexAoSummary>,
 }
 
 impl BakeSummary {
@@ -269,6 +307,10 @@ impl BakeSummary {
             "seconds": self.seconds,
             "rays_per_s": self.rays as f64 / self.seconds.max(1e-9),
             "mean_visibility": self.mean_visibility,
+            "gltf_document": self.document.as_ref().map(|d| serde_json::json!({
+                "primitives": d.primitives, "attributes": d.attributes,
+                "meshes_copied": d.meshes_copied, "replaced": d.replaced,
+            })),
         })
     }
 }
@@ -324,25 +366,79 @@ pub fn compute(
         mean_visibility: mean,
         method: method.info().name.to_string(),
         params: method.params(),
+        document: None,
     };
     Ok((summary, out, mesh))
+}
+
+/// A glTF input whose document a glTF output keeps, and the attribute asked for.
+struct KeptDocument {
+    input: PathBuf,
+    attribute: Option<String>,
+}
+
+/// Whether the bake keeps the input's glTF document (glTF in, glTF out, no --flatten); refuses
+/// --attribute where it would not be used.
+fn keeps_document(a: &BakeArgs, kind: OutputKind) -> anyhow::Result<Option<KeptDocument>> {
+    let gltf_in = matches!(
+        aokit::mesh::io::Format::from_path(&a.input),
+        Ok(aokit::mesh::io::Format::Gltf | aokit::mesh::io::Format::Glb)
+    );
+    let keep = gltf_in && matches!(kind, OutputKind::Gltf) && !a.flatten;
+    if a.attribute.is_some() && (!keep || a.clip.is_some()) {
+        anyhow::bail!(
+            "--attribute names the attribute of a glTF output that keeps a glTF input's document (glTF in, glTF out, without --flatten or --clip)"
+        );
+    }
+    Ok(keep.then(|| KeptDocument {
+        input: a.input.clone(),
+        attribute: a.attribute.clone(),
+    }))
+}
+
+/// Where and how a bake's values are written.
+struct Written<'a> {
+    output: &'a Path,
+    kind: OutputKind,
+    quantity: Quantity,
+    keep: Option<&'a KeptDocument>,
 }
 
 fn bake_scene(
     scene: &aokit::scene::Scene,
     method: &mut dyn aokit::method::AoMethod,
-    output: &Path,
-    kind: OutputKind,
-    quantity: Quantity,
+    to: &Written,
     quiet: bool,
 ) -> anyhow::Result<BakeSummary> {
-    let (summary, out, mesh) = compute(scene, method, quiet)?;
+    let (mut summary, out, mesh) = compute(scene, method, quiet)?;
+    let output = to.output;
+    if let Some(keep) = to.keep {
+        let values: Vec<f32>;
+        let values = match &out.radiance {
+            Some(rgb) => aokit::mesh::io::VertexValues::Rgb(rgb),
+            None => {
+                values = out
+                    .visibility
+                    .iter()
+                    .map(|&v| to.quantity.from_visibility(v))
+                    .collect();
+                aokit::mesh::io::VertexValues::Grey(&values)
+            }
+        };
+        summary.document = Some(aokit::mesh::io::add_vertex_occlusion(
+            &keep.input,
+            output,
+            values,
+            keep.attribute.as_deref(),
+        )?);
+        return Ok(summary);
+    }
     match &out.radiance {
-        Some(rgb) => match kind {
+        Some(rgb) => match to.kind {
             OutputKind::Ply => aokit::mesh::io::write_ply_rgb(output, &mesh, rgb)?,
             OutputKind::Gltf => aokit::mesh::io::write_gltf_rgb(output, &mesh, rgb)?,
         },
-        None => write_values(output, kind, &mesh, &out.visibility, quantity)?,
+        None => write_values(output, to.kind, &mesh, &out.visibility, to.quantity)?,
     }
     Ok(summary)
 }

@@ -421,3 +421,231 @@ fn multi_material_gltf_with_two_uv_sets() {
         assert_eq!(occ.tex_coord(), 1, "{:?}", m.name());
     }
 }
+
+/// Per-primitive values of the attribute `name` of a glTF aokit kept, walked as aokit's reader
+/// walks the default scene (depth first, children in order): first channel for colours.
+fn read_kept_attribute(path: &Path, pick: impl Fn(&gltf::Primitive) -> String) -> Vec<f32> {
+    let (doc, buffers, _) = gltf::import(path).unwrap();
+    let scene = doc.default_scene().or_else(|| doc.scenes().next()).unwrap();
+    let mut stack: Vec<gltf::Node> = scene.nodes().collect::<Vec<_>>().into_iter().rev().collect();
+    let mut out = Vec::new();
+    while let Some(node) = stack.pop() {
+        if let Some(mesh) = node.mesh() {
+            for prim in mesh.primitives() {
+                let name = pick(&prim);
+                let semantic = if name.starts_with("COLOR_") {
+                    gltf::Semantic::Colors(name[6..].parse().unwrap())
+                } else {
+                    gltf::Semantic::Extras(name[1..].to_string())
+                };
+                let accessor = prim
+                    .get(&semantic)
+                    .unwrap_or_else(|| panic!("primitive without {name}"));
+                let positions = prim.get(&gltf::Semantic::Positions).unwrap();
+                assert_eq!(accessor.count(), positions.count(), "{name}: one value per vertex");
+                let view = accessor.view().unwrap();
+                let data = &buffers[view.buffer().index()]
+                    [view.offset() + accessor.offset()..view.offset() + view.length()];
+                let width = accessor.dimensions().multiplicity();
+                out.extend(
+                    data.chunks_exact(4 * width)
+                        .take(accessor.count())
+                        .map(|c| f32::from_le_bytes(c[..4].try_into().unwrap())),
+                );
+            }
+        }
+        stack.extend(node.children().collect::<Vec<_>>().into_iter().rev());
+    }
+    out
+}
+
+/// The JSON of a glTF file (GLB or text).
+fn gltf_json(path: &Path) -> serde_json::Value {
+    let g = gltf::Gltf::open(path).unwrap();
+    serde_json::to_value(g.document.into_json()).unwrap()
+}
+
+/// A skinned, animated, textured character baked per vertex into glTF keeps its document —
+/// nodes, skins, animations, materials, textures — and gains, per primitive, exactly the values
+/// the same bake writes to PLY in the reference's vertex order.
+#[test]
+fn a_gltf_character_keeps_its_document_with_the_ao_per_primitive() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/animated/CesiumMan.glb");
+    let input = input.to_str().unwrap();
+    let kept = dir.path().join("kept.glb");
+    let flat = dir.path().join("flat.ply");
+    let common = ["--samples", "32", "--seed", "4", "-q"];
+    let with = |out: &Path| {
+        let mut v = vec!["bake", input, "-o", out.to_str().unwrap()];
+        v.extend(common);
+        v
+    };
+    aokit(&with(&kept));
+    aokit(&with(&flat));
+    let want = read_ply_visibility(&flat);
+    let got = read_kept_attribute(&kept, |_| "COLOR_0".into());
+    assert_eq!(got, want, "the kept document's COLOR_0 is the bake's visibility");
+    let (a, b) = (gltf_json(Path::new(input)), gltf_json(&kept));
+    for key in ["nodes", "skins", "animations", "materials", "textures", "images", "samplers"] {
+        let len = |v: &serde_json::Value| v[key].as_array().map_or(0, Vec::len);
+        assert_eq!(len(&a), len(&b), "{key}");
+    }
+    assert_eq!(a["skins"], b["skins"]);
+    assert_eq!(a["animations"], b["animations"]);
+    assert_eq!(a["nodes"], b["nodes"]);
+    assert!(a["skins"].as_array().is_some_and(|s| !s.is_empty()));
+    // The images, now in the buffer, are the same bytes.
+    let (_, _, ia) = gltf::import(input).unwrap();
+    let (_, _, ib) = gltf::import(&kept).unwrap();
+    assert_eq!(ia.len(), ib.len());
+    assert!(ia.iter().zip(&ib).all(|(x, y)| x.pixels == y.pixels));
+    // --flatten writes the old single static mesh; --attribute picks the name.
+    let flattened = dir.path().join("flattened.glb");
+    let mut args = with(&flattened);
+    args.push("--flatten");
+    aokit(&args);
+    assert_eq!(gltf_json(&flattened)["skins"].as_array().map_or(0, Vec::len), 0);
+    let named = dir.path().join("named.gltf");
+    let mut args = with(&named);
+    args.extend(["--attribute", "_OCCLUSION"]);
+    aokit(&args);
+    assert_eq!(read_kept_attribute(&named, |_| "_OCCLUSION".into()), want);
+}
+
+/// Instancing, shared accessors and an existing COLOR_0: a mesh drawn by two nodes gets a copy
+/// per further node (each instance its own AO), two primitives sharing one POSITION accessor
+/// get an accessor each, and a primitive that has COLOR_0 gets `_AO`.
+#[test]
+fn instanced_and_shared_primitives_keep_their_own_ao() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("scene.glb");
+    std::fs::write(&input, instanced_glb()).unwrap();
+    let input = input.to_str().unwrap();
+    let kept = dir.path().join("kept.glb");
+    let flat = dir.path().join("flat.ply");
+    for out in [&kept, &flat] {
+        aokit(&["bake", input, "-o", out.to_str().unwrap(), "--samples", "64", "-q"]);
+    }
+    let want = read_ply_visibility(&flat);
+    let pick = |p: &gltf::Primitive| {
+        if p.get(&gltf::Semantic::Extras("AO".into())).is_some() {
+            "_AO".to_string()
+        } else {
+            "COLOR_0".to_string()
+        }
+    };
+    let got = read_kept_attribute(&kept, pick);
+    assert_eq!(got, want);
+    let j = gltf_json(&kept);
+    // The crate drawn twice: two meshes now, each with _AO beside its own COLOR_0.
+    assert_eq!(j["meshes"].as_array().unwrap().len(), 3);
+    assert_ne!(j["nodes"][0]["mesh"], j["nodes"][1]["mesh"]);
+    for node in [0, 1] {
+        let m = j["nodes"][node]["mesh"].as_u64().unwrap() as usize;
+        let attrs = &j["meshes"][m]["primitives"][0]["attributes"];
+        assert_eq!(attrs["COLOR_0"], 2, "the crate's own colours are kept");
+        assert!(attrs["_AO"].is_u64());
+    }
+    // The two instances differ: the one nearer the wall is darker.
+    let crate_vertices = 24;
+    let mean = |r: std::ops::Range<usize>| got[r].iter().sum::<f32>() / crate_vertices as f32;
+    assert!(mean(0..24) + 0.01 < mean(24..48), "{} {}", mean(0..24), mean(24..48));
+    // The ground's two primitives shared POSITION; now each has its own COLOR_0.
+    let ground = &j["meshes"][1]["primitives"];
+    assert_eq!(ground[0]["attributes"]["POSITION"], ground[1]["attributes"]["POSITION"]);
+    assert_ne!(ground[0]["attributes"]["COLOR_0"], ground[1]["attributes"]["COLOR_0"]);
+}
+
+/// A GLB of a crate (a faceted box, 24 vertices, with its own COLOR_0) drawn by two nodes, one
+/// beside a wall, and a ground mesh of two primitives (the wall and the floor) sharing one
+/// POSITION accessor.
+fn instanced_glb() -> Vec<u8> {
+    let mut bin: Vec<u8> = Vec::new();
+    let mut views = Vec::new();
+    let mut accessors = Vec::new();
+    let mut add = |bytes: Vec<u8>, acc: serde_json::Value| {
+        while bin.len() % 4 != 0 {
+            bin.push(0);
+        }
+        views.push(serde_json::json!({"buffer": 0, "byteOffset": bin.len(), "byteLength": bytes.len()}));
+        bin.extend(bytes);
+        let mut a = acc;
+        a["bufferView"] = (views.len() - 1).into();
+        accessors.push(a);
+        accessors.len() - 1
+    };
+    let f = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+    let u = |v: &[u32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+    // The crate: [−0.5, 0.5]³, four vertices per face, outward.
+    let mut pos = Vec::new();
+    let mut idx = Vec::new();
+    for axis in 0..3 {
+        for sign in [-1.0f32, 1.0] {
+            let base = (pos.len() / 3) as u32;
+            let (a, b) = ((axis + 1) % 3, (axis + 2) % 3);
+            for (s, t) in [(-1.0f32, -1.0f32), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)] {
+                let mut p = [0.0f32; 3];
+                p[axis] = 0.5 * sign;
+                p[a] = 0.5 * s;
+                p[b] = 0.5 * t;
+                pos.extend(p);
+            }
+            if sign > 0.0 {
+                idx.extend([base, base + 1, base + 2, base, base + 2, base + 3]);
+            } else {
+                idx.extend([base, base + 2, base + 1, base, base + 3, base + 2]);
+            }
+        }
+    }
+    let crate_pos = add(f(&pos), serde_json::json!({"componentType": 5126, "count": 24, "type": "VEC3", "min": [-0.5, -0.5, -0.5], "max": [0.5, 0.5, 0.5]}));
+    let crate_idx = add(u(&idx), serde_json::json!({"componentType": 5125, "count": 36, "type": "SCALAR"}));
+    let colours = add(f(&[1.0; 96]), serde_json::json!({"componentType": 5126, "count": 24, "type": "VEC4"}));
+    assert_eq!(colours, 2, "the crate's COLOR_0 is accessor 2");
+    // The ground: a floor at y = −0.5 and a wall at x = −1.2, sharing their positions.
+    let g = [
+        -4.0f32, -0.5, -4.0, 4.0, -0.5, -4.0, 4.0, -0.5, 4.0, -4.0, -0.5, 4.0, // floor
+        -1.2, -0.5, -4.0, -1.2, -0.5, 4.0, -1.2, 3.0, 4.0, -1.2, 3.0, -4.0, // wall
+    ];
+    let ground_pos = add(f(&g), serde_json::json!({"componentType": 5126, "count": 8, "type": "VEC3", "min": [-4.0, -0.5, -4.0], "max": [4.0, 3.0, 4.0]}));
+    let floor = add(u(&[0, 2, 1, 0, 3, 2]), serde_json::json!({"componentType": 5125, "count": 6, "type": "SCALAR"}));
+    let wall = add(u(&[4, 5, 6, 4, 6, 7]), serde_json::json!({"componentType": 5125, "count": 6, "type": "SCALAR"}));
+    let json = serde_json::json!({
+        "asset": {"version": "2.0"},
+        "scene": 0,
+        "scenes": [{"nodes": [0, 1, 2]}],
+        "nodes": [
+            {"mesh": 0, "translation": [-0.6, 0.0, 0.0], "name": "crate by the wall"},
+            {"mesh": 0, "translation": [2.0, 0.0, 0.0], "name": "crate in the open"},
+            {"mesh": 1, "name": "ground"}
+        ],
+        "meshes": [
+            {"primitives": [{"attributes": {"POSITION": crate_pos, "COLOR_0": colours}, "indices": crate_idx}]},
+            {"primitives": [
+                {"attributes": {"POSITION": ground_pos}, "indices": floor},
+                {"attributes": {"POSITION": ground_pos}, "indices": wall}
+            ]}
+        ],
+        "accessors": accessors,
+        "bufferViews": views,
+        "buffers": [{"byteLength": bin.len()}],
+    });
+    let mut text = serde_json::to_vec(&json).unwrap();
+    while text.len() % 4 != 0 {
+        text.push(b' ');
+    }
+    while bin.len() % 4 != 0 {
+        bin.push(0);
+    }
+    let mut glb = Vec::new();
+    glb.extend(b"glTF");
+    glb.extend(2u32.to_le_bytes());
+    glb.extend(((28 + text.len() + bin.len()) as u32).to_le_bytes());
+    glb.extend((text.len() as u32).to_le_bytes());
+    glb.extend(b"JSON");
+    glb.extend(text);
+    glb.extend((bin.len() as u32).to_le_bytes());
+    glb.extend(b"BIN\0");
+    glb.extend(bin);
+    glb
+}

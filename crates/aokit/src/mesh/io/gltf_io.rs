@@ -25,9 +25,17 @@ use glam::{Affine3A, Mat4, Vec2, Vec3};
 use gltf::mesh::Mode;
 use std::path::Path;
 
-pub(super) fn read_gltf(bytes: &[u8], base: Option<&Path>, uv_set: usize) -> Result<Scene> {
-    let loaded = gltf_check::load(bytes, base, gltf_check::Purpose::Scene { uv_set })?;
-    let (doc, buffers) = (&loaded.doc, &loaded.buffers);
+/// A node reached by the scene walk, with its world transform and inherited occluder flag.
+struct Placed<'a> {
+    node: gltf::Node<'a>,
+    world: Mat4,
+    occluder: bool,
+}
+
+/// The nodes of the default scene (else the first, else every root node) in the order the
+/// reader makes instances of their primitives: depth first, children in order. The writers
+/// that put results back into the document walk it the same way.
+fn walk(doc: &gltf::Document) -> Result<Vec<Placed<'_>>> {
     // The node graph is a forest of strict trees (validated), so each node is walked once.
     let roots: Vec<gltf::Node> = match doc.default_scene().or_else(|| doc.scenes().next()) {
         Some(scene) => scene.nodes().collect(),
@@ -41,9 +49,7 @@ pub(super) fn read_gltf(bytes: &[u8], base: Option<&Path>, uv_set: usize) -> Res
             doc.nodes().filter(|n| !is_child[n.index()]).collect()
         }
     };
-    let mut out = Scene::default();
-    out.stats.normals_from_file = true;
-    let mut skipped_primitives = 0;
+    let mut placed = Vec::new();
     let mut stack: Vec<(gltf::Node, Mat4, bool)> = roots
         .into_iter()
         .rev()
@@ -58,6 +64,39 @@ pub(super) fn read_gltf(bytes: &[u8], base: Option<&Path>, uv_set: usize) -> Res
                 node.index()
             )));
         }
+        for child in node.children().collect::<Vec<_>>().into_iter().rev() {
+            stack.push((child, world, occluder));
+        }
+        placed.push(Placed {
+            node,
+            world,
+            occluder,
+        });
+    }
+    Ok(placed)
+}
+
+/// Whether the reader makes an instance of a primitive of this mode (triangles, strips and
+/// fans; points and lines are skipped).
+fn is_triangles(mode: Mode) -> bool {
+    matches!(
+        mode,
+        Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan
+    )
+}
+
+pub(super) fn read_gltf(bytes: &[u8], base: Option<&Path>, uv_set: usize) -> Result<Scene> {
+    let loaded = gltf_check::load(bytes, base, gltf_check::Purpose::Scene { uv_set })?;
+    let (doc, buffers) = (&loaded.doc, &loaded.buffers);
+    let mut out = Scene::default();
+    out.stats.normals_from_file = true;
+    let mut skipped_primitives = 0;
+    for Placed {
+        node,
+        world,
+        occluder,
+    } in walk(doc)?
+    {
         if let Some(mesh) = node.mesh() {
             for prim in mesh.primitives() {
                 let name = format!(
@@ -106,9 +145,6 @@ pub(super) fn read_gltf(bytes: &[u8], base: Option<&Path>, uv_set: usize) -> Res
                     precomputed: Vec::new(),
                 });
             }
-        }
-        for child in node.children().collect::<Vec<_>>().into_iter().rev() {
-            stack.push((child, world, occluder));
         }
     }
     if out.instances.is_empty() {
@@ -178,10 +214,7 @@ fn read_primitive(
 ) -> Result<Option<(Mesh, MeshStats)>> {
     use gltf::mesh::Semantic;
     let mode = prim.mode();
-    if !matches!(
-        mode,
-        Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan
-    ) {
+    if !is_triangles(mode) {
         return Ok(None);
     }
     let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d[..]));
@@ -517,73 +550,11 @@ pub fn add_occlusion_texture(
     pack_orm: bool,
 ) -> Result<OcclusionSummary> {
     let occlusion_png = super::encode_png_gray8(size, size, ao)?;
-    let bytes = std::fs::read(input).map_err(|e| Error::io(input, &e))?;
-    let gltf = gltf::Gltf::from_slice(&bytes)
-        .map_err(|e| Error::format(format!("malformed glTF: {e}")).with_path(input))?;
-    let base = input.parent();
-    // Resolved with the readers' checks (regular files, at most byteLength bytes read).
-    let buffers = gltf_check::resolve_buffers(&gltf.document, base, gltf.blob.clone())
-        .map_err(|e| e.with_path(input))?;
-    let mut root =
-        serde_json::to_value(gltf.document.clone().into_json()).expect("glTF JSON serializes");
-    let mut bin: Vec<u8> = Vec::new();
-    let mut buffer_offset = Vec::new();
-    for b in &buffers {
-        // 16-byte boundaries keep every accessor's component alignment.
-        while !bin.len().is_multiple_of(16) {
-            bin.push(0);
-        }
-        buffer_offset.push(bin.len());
-        bin.extend_from_slice(b);
-    }
-    let views = root["bufferViews"]
-        .as_array_mut()
-        .map(std::mem::take)
-        .unwrap_or_default();
-    let mut views: Vec<serde_json::Value> = views
-        .into_iter()
-        .map(|mut v| {
-            let b = v["buffer"].as_u64().unwrap_or(0) as usize;
-            let off = v["byteOffset"].as_u64().unwrap_or(0) as usize
-                + buffer_offset.get(b).copied().unwrap_or(0);
-            v["buffer"] = 0.into();
-            v["byteOffset"] = off.into();
-            v
-        })
-        .collect();
-    // Images stored by URI (files beside the input, or data URIs) move into the buffer.
-    if let Some(images) = root["images"].as_array_mut() {
-        for img in images.iter_mut() {
-            let Some(uri) = img.get("uri").and_then(|u| u.as_str()).map(str::to_string) else {
-                continue;
-            };
-            // Files must be regular files (not a device or a FIFO), as for buffers.
-            let data = gltf_check::read_uri(&uri, base.or(Some(Path::new("."))), None)
-                .map_err(|m| Error::format(format!("image: {m}")).with_path(input))?;
-            let mime = match uri.strip_prefix("data:") {
-                Some(rest) => rest
-                    .split([';', ','])
-                    .next()
-                    .filter(|m| !m.is_empty())
-                    .unwrap_or("image/png")
-                    .to_string(),
-                None => {
-                    let lower = uri.to_ascii_lowercase();
-                    if lower.ends_with(".jpg") || lower.ends_with(".jpeg") {
-                        "image/jpeg".to_string()
-                    } else {
-                        "image/png".to_string()
-                    }
-                }
-            };
-            let (off, len) = push_aligned(&mut bin, &data);
-            views.push(serde_json::json!({"buffer": 0, "byteOffset": off, "byteLength": len}));
-            let obj = img.as_object_mut().expect("an image is an object");
-            obj.remove("uri");
-            obj.insert("bufferView".into(), (views.len() - 1).into());
-            obj.insert("mimeType".into(), mime.into());
-        }
-    }
+    let Rewrite {
+        mut root,
+        mut bin,
+        mut views,
+    } = Rewrite::open(input)?;
     let (off, len) = push_aligned(&mut bin, &occlusion_png);
     views.push(serde_json::json!({"buffer": 0, "byteOffset": off, "byteLength": len}));
     let view = views.len() - 1;
@@ -664,9 +635,283 @@ pub fn add_occlusion_texture(
         root["materials"][m]["occlusionTexture"] =
             serde_json::json!({"index": orm_texture.unwrap_or(texture), "texCoord": uv_set});
     }
-    root["bufferViews"] = views.into();
-    root["buffers"] = serde_json::json!([{"byteLength": bin.len()}]);
-    super::write_atomic(output, |w| write_glb(w, &root, &bin))?;
+    Rewrite { root, bin, views }.finish(output)?;
+    Ok(summary)
+}
+
+/// A glTF document being extended: its JSON, with every buffer merged into one binary buffer
+/// and every image moved into it, so that new accessors and images can be appended.
+struct Rewrite {
+    root: serde_json::Value,
+    bin: Vec<u8>,
+    views: Vec<serde_json::Value>,
+}
+
+impl Rewrite {
+    /// Reads `input` (`.gltf` with its files, or `.glb`) with the readers' checks.
+    fn open(input: &Path) -> Result<Rewrite> {
+        let bytes = std::fs::read(input).map_err(|e| Error::io(input, &e))?;
+        let gltf = gltf::Gltf::from_slice(&bytes)
+            .map_err(|e| Error::format(format!("malformed glTF: {e}")).with_path(input))?;
+        let base = input.parent();
+        // Resolved with the readers' checks (regular files, at most byteLength bytes read).
+        let buffers = gltf_check::resolve_buffers(&gltf.document, base, gltf.blob.clone())
+            .map_err(|e| e.with_path(input))?;
+        let mut root =
+            serde_json::to_value(gltf.document.clone().into_json()).expect("glTF JSON serializes");
+        let mut bin: Vec<u8> = Vec::new();
+        let mut buffer_offset = Vec::new();
+        for b in &buffers {
+            // 16-byte boundaries keep every accessor's component alignment.
+            while !bin.len().is_multiple_of(16) {
+                bin.push(0);
+            }
+            buffer_offset.push(bin.len());
+            bin.extend_from_slice(b);
+        }
+        let views = root["bufferViews"]
+            .as_array_mut()
+            .map(std::mem::take)
+            .unwrap_or_default();
+        let mut views: Vec<serde_json::Value> = views
+            .into_iter()
+            .map(|mut v| {
+                let b = v["buffer"].as_u64().unwrap_or(0) as usize;
+                let off = v["byteOffset"].as_u64().unwrap_or(0) as usize
+                    + buffer_offset.get(b).copied().unwrap_or(0);
+                v["buffer"] = 0.into();
+                v["byteOffset"] = off.into();
+                v
+            })
+            .collect();
+        // Images stored by URI (files beside the input, or data URIs) move into the buffer.
+        if let Some(images) = root["images"].as_array_mut() {
+            for img in images.iter_mut() {
+                let Some(uri) = img.get("uri").and_then(|u| u.as_str()).map(str::to_string) else {
+                    continue;
+                };
+                // Files must be regular files (not a device or a FIFO), as for buffers.
+                let data = gltf_check::read_uri(&uri, base.or(Some(Path::new("."))), None)
+                    .map_err(|m| Error::format(format!("image: {m}")).with_path(input))?;
+                let mime = match uri.strip_prefix("data:") {
+                    Some(rest) => rest
+                        .split([';', ','])
+                        .next()
+                        .filter(|m| !m.is_empty())
+                        .unwrap_or("image/png")
+                        .to_string(),
+                    None => {
+                        let lower = uri.to_ascii_lowercase();
+                        if lower.ends_with(".jpg") || lower.ends_with(".jpeg") {
+                            "image/jpeg".to_string()
+                        } else {
+                            "image/png".to_string()
+                        }
+                    }
+                };
+                let (off, len) = push_aligned(&mut bin, &data);
+                views.push(serde_json::json!({"buffer": 0, "byteOffset": off, "byteLength": len}));
+                let obj = img.as_object_mut().expect("an image is an object");
+                obj.remove("uri");
+                obj.insert("bufferView".into(), (views.len() - 1).into());
+                obj.insert("mimeType".into(), mime.into());
+            }
+        }
+        Ok(Rewrite { root, bin, views })
+    }
+
+    /// Appends `bytes` as a new buffer view (of `target`, if any); returns its index.
+    fn push_view(&mut self, bytes: &[u8], target: Option<u32>) -> usize {
+        let (off, len) = push_aligned(&mut self.bin, bytes);
+        let mut view = serde_json::json!({"buffer": 0, "byteOffset": off, "byteLength": len});
+        if let Some(t) = target {
+            view["target"] = t.into();
+        }
+        self.views.push(view);
+        self.views.len() - 1
+    }
+
+    /// Appends `item` to the top-level array `key`; returns its index.
+    fn push(&mut self, key: &str, item: serde_json::Value) -> usize {
+        if !self.root[key].is_array() {
+            self.root[key] = serde_json::json!([]);
+        }
+        let arr = self.root[key].as_array_mut().expect("made an array");
+        arr.push(item);
+        arr.len() - 1
+    }
+
+    /// Writes the document: a GLB, or for a `.gltf` path a JSON file with the buffer as a
+    /// data URI (one self-contained file either way).
+    fn finish(mut self, output: &Path) -> Result<()> {
+        let text = output
+            .extension()
+            .and_then(|e| e.to_str())
+            .is_some_and(|e| e.eq_ignore_ascii_case("gltf"));
+        self.root["bufferViews"] = std::mem::take(&mut self.views).into();
+        self.root["buffers"] = if text {
+            use base64::Engine;
+            serde_json::json!([{
+                "byteLength": self.bin.len(),
+                "uri": format!("data:application/octet-stream;base64,{}", base64::engine::general_purpose::STANDARD.encode(&self.bin)),
+            }])
+        } else {
+            serde_json::json!([{"byteLength": self.bin.len()}])
+        };
+        let (root, bin) = (self.root, self.bin);
+        super::write_atomic(output, |w| {
+            if text {
+                w.write_all(&serde_json::to_vec(&root).expect("JSON of plain values serializes"))
+            } else {
+                write_glb(w, &root, &bin)
+            }
+        })
+    }
+}
+
+/// Per-vertex values to put back into a glTF document, one slice per instance of the scene
+/// the reader made of it (its triangle primitives in walk order, each in its own vertex order).
+pub enum VertexValues<'a> {
+    /// One value per vertex (visibility or occlusion).
+    Grey(&'a [f32]),
+    /// One linear RGB colour per vertex (environment-lit radiance).
+    Rgb(&'a [Vec3]),
+}
+
+/// What [`add_vertex_occlusion`] wrote.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct VertexAoSummary {
+    /// Primitives given the attribute.
+    pub primitives: usize,
+    /// The attribute names used (`COLOR_0` where a primitive had none, else `_AO`, or the one
+    /// asked for).
+    pub attributes: std::collections::BTreeSet<String>,
+    /// Meshes copied because several nodes instance them and their AO differs per instance.
+    pub meshes_copied: usize,
+    /// Primitives whose existing attribute of the asked-for name was replaced.
+    pub replaced: usize,
+}
+
+/// Rewrites the glTF document `input` into `output` with everything kept — nodes, meshes,
+/// materials, textures, skins, animations, extras — and per-vertex AO added to every triangle
+/// primitive the scene walk reaches, in the primitive's own vertex order: as `COLOR_0` (VEC3
+/// float, grey or RGB) where the primitive has no `COLOR_0`, else as `_AO` (SCALAR float for
+/// grey, VEC3 for RGB); `attribute` names another (`COLOR_n`, or an application-specific name
+/// starting with `_`). `values` holds one entry per vertex of the scene loaded from `input`,
+/// instances concatenated in walk order (as [`crate::scene::Scene::world_mesh`] orders them).
+///
+/// A mesh instanced by several nodes has one AO per instance, but a glTF attribute belongs to
+/// the mesh: each further node gets its own copy of the mesh (sharing every other accessor), so
+/// every instance keeps its own AO. Each primitive gets its own accessor, also where primitives
+/// share their vertex accessors.
+pub fn add_vertex_occlusion(
+    input: &Path,
+    output: &Path,
+    values: VertexValues,
+    attribute: Option<&str>,
+) -> Result<VertexAoSummary> {
+    if let Some(name) = attribute {
+        let color = name
+            .strip_prefix("COLOR_")
+            .is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()));
+        if !color && !(name.starts_with('_') && name.len() > 1) {
+            return Err(Error::parameter(format!(
+                "attribute '{name}' is neither COLOR_n nor an application-specific name starting with '_' (glTF 2.0 § 3.7.2.1)"
+            )));
+        }
+    }
+    let bytes = std::fs::read(input).map_err(|e| Error::io(input, &e))?;
+    let loaded = gltf_check::load(&bytes, input.parent(), gltf_check::Purpose::Scene { uv_set: 0 })
+        .map_err(|e| e.with_path(input))?;
+    let doc = &loaded.doc;
+    // The instances in the reader's order: (node, mesh, primitive, vertex count).
+    let mut instances = Vec::new();
+    for placed in walk(doc).map_err(|e| e.with_path(input))? {
+        if let Some(mesh) = placed.node.mesh() {
+            for prim in mesh.primitives().filter(|p| is_triangles(p.mode())) {
+                let count = prim
+                    .get(&gltf::mesh::Semantic::Positions)
+                    .map_or(0, |a| a.count());
+                instances.push((placed.node.index(), mesh.index(), prim.index(), count));
+            }
+        }
+    }
+    let total: usize = instances.iter().map(|i| i.3).sum();
+    let given = match values {
+        VertexValues::Grey(v) => v.len(),
+        VertexValues::Rgb(v) => v.len(),
+    };
+    let finite = match values {
+        VertexValues::Grey(v) => v.iter().all(|x| x.is_finite()),
+        VertexValues::Rgb(v) => v.iter().all(|x| x.is_finite()),
+    };
+    if given != total || !finite {
+        return Err(Error::parameter(format!(
+            "{given} values for the {total} vertices of {}'s triangle primitives (or some not finite)",
+            input.display()
+        )));
+    }
+    let mut rewrite = Rewrite::open(input)?;
+    let mut summary = VertexAoSummary::default();
+    // Which output mesh each node draws: the first node of a mesh keeps it, later ones get a
+    // copy made before any attribute was added.
+    let originals: Vec<serde_json::Value> = rewrite.root["meshes"]
+        .as_array()
+        .cloned()
+        .unwrap_or_default();
+    let mut owner: std::collections::HashMap<usize, usize> = std::collections::HashMap::new();
+    let mut target: std::collections::HashMap<usize, usize> = std::collections::HashMap::new();
+    for &(node, mesh, _, _) in &instances {
+        if target.contains_key(&node) {
+            continue;
+        }
+        let out = match owner.get(&mesh) {
+            None => {
+                owner.insert(mesh, node);
+                mesh
+            }
+            Some(_) => {
+                summary.meshes_copied += 1;
+                let copy = rewrite.push("meshes", originals[mesh].clone());
+                rewrite.root["nodes"][node]["mesh"] = copy.into();
+                copy
+            }
+        };
+        target.insert(node, out);
+    }
+    let mut start = 0;
+    for &(node, _, prim, count) in &instances {
+        let range = start..start + count;
+        start += count;
+        let mesh = target[&node];
+        let attrs = &rewrite.root["meshes"][mesh]["primitives"][prim]["attributes"];
+        let name = match attribute {
+            Some(n) => n.to_string(),
+            None if attrs.get("COLOR_0").is_none() => "COLOR_0".to_string(),
+            None => "_AO".to_string(),
+        };
+        summary.replaced += attrs.get(&name).is_some() as usize;
+        let rgb = name.starts_with("COLOR_") || matches!(values, VertexValues::Rgb(_));
+        let data: Vec<f32> = match values {
+            VertexValues::Grey(v) if rgb => v[range].iter().flat_map(|&x| [x; 3]).collect(),
+            VertexValues::Grey(v) => v[range].to_vec(),
+            // Colours are clamped to [0, 1], as glTF's float colours are.
+            VertexValues::Rgb(v) => v[range]
+                .iter()
+                .flat_map(|c| c.clamp(Vec3::ZERO, Vec3::ONE).to_array())
+                .collect(),
+        };
+        let view = rewrite.push_view(&f32_bytes(data.iter().copied()), Some(ARRAY_BUFFER));
+        let accessor = rewrite.push(
+            "accessors",
+            serde_json::json!({"bufferView": view, "componentType": 5126, "count": count,
+                "type": if rgb { "VEC3" } else { "SCALAR" }, "name": "aokit occlusion"}),
+        );
+        rewrite.root["meshes"][mesh]["primitives"][prim]["attributes"][&name] = accessor.into();
+        summary.primitives += 1;
+        summary.attributes.insert(name);
+    }
+    rewrite.finish(output)?;
     Ok(summary)
 }
 
