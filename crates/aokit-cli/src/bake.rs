@@ -21,7 +21,7 @@ pub struct BakeArgs {
     #[arg(long, value_name = "NAME")]
     pub attribute: Option<String>,
     /// glTF from glTF: write one static mesh in world space instead of keeping the input's
-    /// document.
+    /// document (with --clip, the posed mesh is always written that way).
     #[arg(long)]
     pub flatten: bool,
     /// Method to run (see `aokit methods`).
@@ -85,11 +85,6 @@ pub fn run(a: BakeArgs) -> anyhow::Result<()> {
     let kind = output_kind(&a.output)?;
     let keep = keeps_document(&a, kind)?;
     if a.clip.is_some() {
-        if keep.is_some() {
-            anyhow::bail!(
-                "--clip writes the posed mesh as one static mesh: add --flatten (the input's document is kept only for a bake of the file as it is)"
-            );
-        }
         return bake_character(&a, kind);
     }
     let params =
@@ -266,7 +261,10 @@ fn report(a: &BakeArgs, summary: &BakeSummary, output: &Path) {
                 d.primitives,
                 names.join(", "),
                 if d.meshes_copied > 0 {
-                    format!("; {} mesh(es) copied for nodes that instance them again", d.meshes_copied)
+                    format!(
+                        "; {} mesh(es) copied for nodes that instance them again",
+                        d.meshes_copied
+                    )
                 } else {
                     String::new()
                 },
@@ -377,18 +375,22 @@ struct KeptDocument {
     attribute: Option<String>,
 }
 
-/// Whether the bake keeps the input's glTF document (glTF in, glTF out, no --flatten); refuses
-/// --attribute where it would not be used.
+/// Whether the bake keeps the input's glTF document (glTF in, glTF out, no --flatten, no --clip:
+/// a posed character is written as the posed mesh, whose vertices the document's skin would
+/// pose again); refuses --attribute where it would not be used.
 fn keeps_document(a: &BakeArgs, kind: OutputKind) -> anyhow::Result<Option<KeptDocument>> {
     let gltf_in = matches!(
         aokit::mesh::io::Format::from_path(&a.input),
         Ok(aokit::mesh::io::Format::Gltf | aokit::mesh::io::Format::Glb)
     );
-    let keep = gltf_in && matches!(kind, OutputKind::Gltf) && !a.flatten;
-    if a.attribute.is_some() && (!keep || a.clip.is_some()) {
+    let keep = gltf_in && matches!(kind, OutputKind::Gltf) && !a.flatten && a.clip.is_none();
+    if a.attribute.is_some() && !keep {
         anyhow::bail!(
             "--attribute names the attribute of a glTF output that keeps a glTF input's document (glTF in, glTF out, without --flatten or --clip)"
         );
+    }
+    if let Some(name) = &a.attribute {
+        aokit::mesh::io::check_attribute_name(name)?;
     }
     Ok(keep.then(|| KeptDocument {
         input: a.input.clone(),

@@ -427,22 +427,30 @@ fn multi_material_gltf_with_two_uv_sets() {
 fn read_kept_attribute(path: &Path, pick: impl Fn(&gltf::Primitive) -> String) -> Vec<f32> {
     let (doc, buffers, _) = gltf::import(path).unwrap();
     let scene = doc.default_scene().or_else(|| doc.scenes().next()).unwrap();
-    let mut stack: Vec<gltf::Node> = scene.nodes().collect::<Vec<_>>().into_iter().rev().collect();
+    let mut stack: Vec<gltf::Node> = scene
+        .nodes()
+        .collect::<Vec<_>>()
+        .into_iter()
+        .rev()
+        .collect();
     let mut out = Vec::new();
     while let Some(node) = stack.pop() {
         if let Some(mesh) = node.mesh() {
             for prim in mesh.primitives() {
                 let name = pick(&prim);
-                let semantic = if name.starts_with("COLOR_") {
-                    gltf::Semantic::Colors(name[6..].parse().unwrap())
-                } else {
-                    gltf::Semantic::Extras(name[1..].to_string())
+                let semantic = match name.strip_prefix("COLOR_") {
+                    Some(set) => gltf::Semantic::Colors(set.parse().unwrap()),
+                    None => gltf::Semantic::Extras(name[1..].to_string()),
                 };
                 let accessor = prim
                     .get(&semantic)
                     .unwrap_or_else(|| panic!("primitive without {name}"));
                 let positions = prim.get(&gltf::Semantic::Positions).unwrap();
-                assert_eq!(accessor.count(), positions.count(), "{name}: one value per vertex");
+                assert_eq!(
+                    accessor.count(),
+                    positions.count(),
+                    "{name}: one value per vertex"
+                );
                 let view = accessor.view().unwrap();
                 let data = &buffers[view.buffer().index()]
                     [view.offset() + accessor.offset()..view.offset() + view.length()];
@@ -477,17 +485,31 @@ fn a_gltf_character_keeps_its_document_with_the_ao_per_primitive() {
     let flat = dir.path().join("flat.ply");
     let common = ["--samples", "32", "--seed", "4", "-q"];
     let with = |out: &Path| {
-        let mut v = vec!["bake", input, "-o", out.to_str().unwrap()];
-        v.extend(common);
+        let mut v: Vec<String> = ["bake", input, "-o", out.to_str().unwrap()]
+            .map(String::from)
+            .to_vec();
+        v.extend(common.map(String::from));
         v
     };
+    let aokit = |args: &[String]| aokit(&args.iter().map(String::as_str).collect::<Vec<_>>());
     aokit(&with(&kept));
     aokit(&with(&flat));
     let want = read_ply_visibility(&flat);
     let got = read_kept_attribute(&kept, |_| "COLOR_0".into());
-    assert_eq!(got, want, "the kept document's COLOR_0 is the bake's visibility");
+    assert_eq!(
+        got, want,
+        "the kept document's COLOR_0 is the bake's visibility"
+    );
     let (a, b) = (gltf_json(Path::new(input)), gltf_json(&kept));
-    for key in ["nodes", "skins", "animations", "materials", "textures", "images", "samplers"] {
+    for key in [
+        "nodes",
+        "skins",
+        "animations",
+        "materials",
+        "textures",
+        "images",
+        "samplers",
+    ] {
         let len = |v: &serde_json::Value| v[key].as_array().map_or(0, Vec::len);
         assert_eq!(len(&a), len(&b), "{key}");
     }
@@ -503,12 +525,17 @@ fn a_gltf_character_keeps_its_document_with_the_ao_per_primitive() {
     // --flatten writes the old single static mesh; --attribute picks the name.
     let flattened = dir.path().join("flattened.glb");
     let mut args = with(&flattened);
-    args.push("--flatten");
+    args.push("--flatten".into());
     aokit(&args);
-    assert_eq!(gltf_json(&flattened)["skins"].as_array().map_or(0, Vec::len), 0);
+    assert_eq!(
+        gltf_json(&flattened)["skins"]
+            .as_array()
+            .map_or(0, Vec::len),
+        0
+    );
     let named = dir.path().join("named.gltf");
     let mut args = with(&named);
-    args.extend(["--attribute", "_OCCLUSION"]);
+    args.extend(["--attribute".into(), "_OCCLUSION".into()]);
     aokit(&args);
     assert_eq!(read_kept_attribute(&named, |_| "_OCCLUSION".into()), want);
 }
@@ -525,7 +552,15 @@ fn instanced_and_shared_primitives_keep_their_own_ao() {
     let kept = dir.path().join("kept.glb");
     let flat = dir.path().join("flat.ply");
     for out in [&kept, &flat] {
-        aokit(&["bake", input, "-o", out.to_str().unwrap(), "--samples", "64", "-q"]);
+        aokit(&[
+            "bake",
+            input,
+            "-o",
+            out.to_str().unwrap(),
+            "--samples",
+            "64",
+            "-q",
+        ]);
     }
     let want = read_ply_visibility(&flat);
     let pick = |p: &gltf::Primitive| {
@@ -550,11 +585,22 @@ fn instanced_and_shared_primitives_keep_their_own_ao() {
     // The two instances differ: the one nearer the wall is darker.
     let crate_vertices = 24;
     let mean = |r: std::ops::Range<usize>| got[r].iter().sum::<f32>() / crate_vertices as f32;
-    assert!(mean(0..24) + 0.01 < mean(24..48), "{} {}", mean(0..24), mean(24..48));
+    assert!(
+        mean(0..24) + 0.01 < mean(24..48),
+        "{} {}",
+        mean(0..24),
+        mean(24..48)
+    );
     // The ground's two primitives shared POSITION; now each has its own COLOR_0.
     let ground = &j["meshes"][1]["primitives"];
-    assert_eq!(ground[0]["attributes"]["POSITION"], ground[1]["attributes"]["POSITION"]);
-    assert_ne!(ground[0]["attributes"]["COLOR_0"], ground[1]["attributes"]["COLOR_0"]);
+    assert_eq!(
+        ground[0]["attributes"]["POSITION"],
+        ground[1]["attributes"]["POSITION"]
+    );
+    assert_ne!(
+        ground[0]["attributes"]["COLOR_0"],
+        ground[1]["attributes"]["COLOR_0"]
+    );
 }
 
 /// A GLB of a crate (a faceted box, 24 vertices, with its own COLOR_0) drawn by two nodes, one
@@ -565,10 +611,12 @@ fn instanced_glb() -> Vec<u8> {
     let mut views = Vec::new();
     let mut accessors = Vec::new();
     let mut add = |bytes: Vec<u8>, acc: serde_json::Value| {
-        while bin.len() % 4 != 0 {
+        while !bin.len().is_multiple_of(4) {
             bin.push(0);
         }
-        views.push(serde_json::json!({"buffer": 0, "byteOffset": bin.len(), "byteLength": bytes.len()}));
+        views.push(
+            serde_json::json!({"buffer": 0, "byteOffset": bin.len(), "byteLength": bytes.len()}),
+        );
         bin.extend(bytes);
         let mut a = acc;
         a["bufferView"] = (views.len() - 1).into();
@@ -598,18 +646,36 @@ fn instanced_glb() -> Vec<u8> {
             }
         }
     }
-    let crate_pos = add(f(&pos), serde_json::json!({"componentType": 5126, "count": 24, "type": "VEC3", "min": [-0.5, -0.5, -0.5], "max": [0.5, 0.5, 0.5]}));
-    let crate_idx = add(u(&idx), serde_json::json!({"componentType": 5125, "count": 36, "type": "SCALAR"}));
-    let colours = add(f(&[1.0; 96]), serde_json::json!({"componentType": 5126, "count": 24, "type": "VEC4"}));
+    let crate_pos = add(
+        f(&pos),
+        serde_json::json!({"componentType": 5126, "count": 24, "type": "VEC3", "min": [-0.5, -0.5, -0.5], "max": [0.5, 0.5, 0.5]}),
+    );
+    let crate_idx = add(
+        u(&idx),
+        serde_json::json!({"componentType": 5125, "count": 36, "type": "SCALAR"}),
+    );
+    let colours = add(
+        f(&[1.0; 96]),
+        serde_json::json!({"componentType": 5126, "count": 24, "type": "VEC4"}),
+    );
     assert_eq!(colours, 2, "the crate's COLOR_0 is accessor 2");
     // The ground: a floor at y = −0.5 and a wall at x = −1.2, sharing their positions.
     let g = [
         -4.0f32, -0.5, -4.0, 4.0, -0.5, -4.0, 4.0, -0.5, 4.0, -4.0, -0.5, 4.0, // floor
         -1.2, -0.5, -4.0, -1.2, -0.5, 4.0, -1.2, 3.0, 4.0, -1.2, 3.0, -4.0, // wall
     ];
-    let ground_pos = add(f(&g), serde_json::json!({"componentType": 5126, "count": 8, "type": "VEC3", "min": [-4.0, -0.5, -4.0], "max": [4.0, 3.0, 4.0]}));
-    let floor = add(u(&[0, 2, 1, 0, 3, 2]), serde_json::json!({"componentType": 5125, "count": 6, "type": "SCALAR"}));
-    let wall = add(u(&[4, 5, 6, 4, 6, 7]), serde_json::json!({"componentType": 5125, "count": 6, "type": "SCALAR"}));
+    let ground_pos = add(
+        f(&g),
+        serde_json::json!({"componentType": 5126, "count": 8, "type": "VEC3", "min": [-4.0, -0.5, -4.0], "max": [4.0, 3.0, 4.0]}),
+    );
+    let floor = add(
+        u(&[0, 2, 1, 0, 3, 2]),
+        serde_json::json!({"componentType": 5125, "count": 6, "type": "SCALAR"}),
+    );
+    let wall = add(
+        u(&[4, 5, 6, 4, 6, 7]),
+        serde_json::json!({"componentType": 5125, "count": 6, "type": "SCALAR"}),
+    );
     let json = serde_json::json!({
         "asset": {"version": "2.0"},
         "scene": 0,
@@ -631,10 +697,10 @@ fn instanced_glb() -> Vec<u8> {
         "buffers": [{"byteLength": bin.len()}],
     });
     let mut text = serde_json::to_vec(&json).unwrap();
-    while text.len() % 4 != 0 {
+    while !text.len().is_multiple_of(4) {
         text.push(b' ');
     }
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     let mut glb = Vec::new();
@@ -648,4 +714,54 @@ fn instanced_glb() -> Vec<u8> {
     glb.extend(b"BIN\0");
     glb.extend(bin);
     glb
+}
+
+/// `--attribute` is refused, exit 2 and nothing written, where it names no glTF attribute aokit
+/// may write or where no document is kept.
+#[test]
+fn attribute_names_and_places_are_checked() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/animated/Fox.glb");
+    let input = input.to_str().unwrap();
+    for (out, extra, needle) in [
+        ("a.glb", vec!["--attribute", "AO"], "neither COLOR_n nor"),
+        (
+            "b.glb",
+            vec!["--attribute", "COLOR_x"],
+            "neither COLOR_n nor",
+        ),
+        (
+            "c.ply",
+            vec!["--attribute", "_AO"],
+            "--attribute names the attribute",
+        ),
+        (
+            "d.glb",
+            vec!["--attribute", "_AO", "--flatten"],
+            "--attribute names the attribute",
+        ),
+    ] {
+        let path = dir.path().join(out);
+        let mut args = vec![
+            "bake",
+            input,
+            "-o",
+            path.to_str().unwrap(),
+            "--samples",
+            "4",
+            "-q",
+        ];
+        args.extend(extra);
+        let r = Command::new(env!("CARGO_BIN_EXE_aokit"))
+            .args(&args)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.contains(needle) && err.lines().count() == 1,
+            "{args:?}: {err}"
+        );
+        assert!(!path.exists());
+    }
 }

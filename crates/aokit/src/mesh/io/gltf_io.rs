@@ -669,8 +669,9 @@ impl Rewrite {
             buffer_offset.push(bin.len());
             bin.extend_from_slice(b);
         }
-        let views = root["bufferViews"]
-            .as_array_mut()
+        let views = root
+            .get_mut("bufferViews")
+            .and_then(|v| v.as_array_mut())
             .map(std::mem::take)
             .unwrap_or_default();
         let mut views: Vec<serde_json::Value> = views
@@ -685,7 +686,8 @@ impl Rewrite {
             })
             .collect();
         // Images stored by URI (files beside the input, or data URIs) move into the buffer.
-        if let Some(images) = root["images"].as_array_mut() {
+        // (`get_mut`, not indexing: indexing a missing key would insert a null.)
+        if let Some(images) = root.get_mut("images").and_then(|i| i.as_array_mut()) {
             for img in images.iter_mut() {
                 let Some(uri) = img.get("uri").and_then(|u| u.as_str()).map(str::to_string) else {
                     continue;
@@ -792,6 +794,21 @@ pub struct VertexAoSummary {
     pub replaced: usize,
 }
 
+/// Refuses a vertex attribute name aokit may not write: `COLOR_n`, or an application-specific
+/// name starting with `_` (glTF 2.0, "Meshes").
+pub fn check_attribute_name(name: &str) -> Result<()> {
+    let color = name
+        .strip_prefix("COLOR_")
+        .is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()));
+    let application = name.starts_with('_') && name.len() > 1;
+    if !(color || application) {
+        return Err(Error::parameter(format!(
+            "attribute '{name}' is neither COLOR_n nor an application-specific name starting with '_' (glTF 2.0, Meshes)"
+        )));
+    }
+    Ok(())
+}
+
 /// Rewrites the glTF document `input` into `output` with everything kept — nodes, meshes,
 /// materials, textures, skins, animations, extras — and per-vertex AO added to every triangle
 /// primitive the scene walk reaches, in the primitive's own vertex order: as `COLOR_0` (VEC3
@@ -811,18 +828,15 @@ pub fn add_vertex_occlusion(
     attribute: Option<&str>,
 ) -> Result<VertexAoSummary> {
     if let Some(name) = attribute {
-        let color = name
-            .strip_prefix("COLOR_")
-            .is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()));
-        if !color && !(name.starts_with('_') && name.len() > 1) {
-            return Err(Error::parameter(format!(
-                "attribute '{name}' is neither COLOR_n nor an application-specific name starting with '_' (glTF 2.0 § 3.7.2.1)"
-            )));
-        }
+        check_attribute_name(name)?;
     }
     let bytes = std::fs::read(input).map_err(|e| Error::io(input, &e))?;
-    let loaded = gltf_check::load(&bytes, input.parent(), gltf_check::Purpose::Scene { uv_set: 0 })
-        .map_err(|e| e.with_path(input))?;
+    let loaded = gltf_check::load(
+        &bytes,
+        input.parent(),
+        gltf_check::Purpose::Scene { uv_set: 0 },
+    )
+    .map_err(|e| e.with_path(input))?;
     let doc = &loaded.doc;
     // The instances in the reader's order: (node, mesh, primitive, vertex count).
     let mut instances = Vec::new();
