@@ -148,7 +148,7 @@ pub fn run(c: BenchCommand) -> anyhow::Result<()> {
             common::setup_threads(threads)?;
             crate::render::check_size(width, height)?;
             let (scene, _) = common::load_at(&input, true, time)?;
-            let cam = camera.camera(&scene, width, height)?;
+            let cam = camera.camera(&scene, width, height, true)?;
             let mesh = scene.world_mesh();
             let times = |f: &mut dyn FnMut()| -> Vec<f64> {
                 (0..repeat.max(1))

@@ -410,6 +410,14 @@ pub fn check_memory(path: &Path, triangles: usize, budget: u64) -> anyhow::Resul
 }
 
 /// Parses `x,y,z`.
+/// An up direction: an axis name (`x`, `-z`, …) or a vector `x,y,z`.
+pub fn parse_up(s: &str) -> Result<glam::Vec3, String> {
+    if s.contains(',') {
+        return parse_vec3(s);
+    }
+    aokit::mesh::io::scene_file::parse_up(s).map_err(|e| e.message)
+}
+
 pub fn parse_vec3(s: &str) -> Result<glam::Vec3, String> {
     let v: Vec<f32> = s
         .split(',')

@@ -150,7 +150,7 @@ fn run_view(
     rows: &[RowSpec],
     max_distance: f32,
 ) -> anyhow::Result<()> {
-    let camera = a.camera.camera(&frames[0].1, a.width, a.height)?;
+    let camera = a.camera.camera(&frames[0].1, a.width, a.height, a.quiet)?;
     let pixels = a.width as u64 * a.height as u64 * frames.len() as u64;
     let pb = common::progress_bar(pixels * (rows.len() as u64 + 1), "comparing", a.quiet);
     let (report, images) = compare_pixels(

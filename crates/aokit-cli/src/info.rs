@@ -26,7 +26,7 @@ pub struct InfoArgs {
 /// The axis a flat base faces away from, e.g. `+y`: the largest area facing straight down
 /// (within 10°) within 2 % of the bottom along an axis, when it is at least 1 % of the surface
 /// and three times the runner-up's; else None (spot, a cow on rounded hooves, gives none).
-fn guess_up(mesh: &Mesh) -> Option<String> {
+pub(crate) fn guess_up(mesh: &Mesh) -> Option<String> {
     let (lo, hi) = mesh.bounds();
     let extent = hi - lo;
     let total: f32 = mesh
@@ -75,7 +75,12 @@ pub fn run(a: InfoArgs) -> anyhow::Result<()> {
     let stats = &scene.stats;
     let up = match format {
         Format::Gltf | Format::Glb => "+y (glTF is Y-up)".to_string(),
-        Format::Scene => "+y (scene files are Y-up)".to_string(),
+        Format::Scene => {
+            let u = scene.up.unwrap_or(glam::Vec3::Y);
+            let axis = ["x", "y", "z"][u.abs().max_position()];
+            let sign = if u.max_element() > 0.0 { "+" } else { "-" };
+            format!("{sign}{axis} (the scene file's \"up\", +y when it says none)")
+        }
         Format::Obj | Format::Ply => match guess_up(&mesh) {
             Some(axis) => format!("{axis} (guessed from a flat base; the format carries none)"),
             None => "unknown (no flat base; the format carries none)".to_string(),

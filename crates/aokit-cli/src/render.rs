@@ -38,25 +38,48 @@ pub struct ViewArgs {
     pub eye: Option<glam::Vec3>,
     #[arg(long, value_parser = common::parse_vec3)]
     pub target: Option<glam::Vec3>,
-    #[arg(long, value_parser = common::parse_vec3, default_value = "0,1,0")]
-    pub up: glam::Vec3,
+    /// The scene's up: an axis (x, y, z, optionally signed: -z) or a vector x,y,z. Default: the
+    /// file's (glTF +y; a scene file's "up"), else +y.
+    #[arg(long, value_parser = common::parse_up)]
+    pub up: Option<glam::Vec3>,
     /// Vertical field of view in degrees.
     #[arg(long, default_value_t = 40.0)]
     pub fov: f32,
 }
 
 impl ViewArgs {
-    pub fn camera(&self, scene: &Scene, width: u32, height: u32) -> anyhow::Result<Camera> {
-        let (lo, hi) = scene.world_mesh().bounds();
-        let framed = Camera::framing(lo, hi, width as f32 / height as f32, self.fov);
+    /// The camera: framed about the scene with its up axis unless `--eye`/`--target` say
+    /// otherwise; `quiet` silences the note on meshes that look upright along another axis.
+    pub fn camera(
+        &self,
+        scene: &Scene,
+        width: u32,
+        height: u32,
+        quiet: bool,
+    ) -> anyhow::Result<Camera> {
+        let mesh = scene.world_mesh();
+        let (lo, hi) = mesh.bounds();
+        let up = match (self.up, scene.up) {
+            (Some(u), _) | (None, Some(u)) => u,
+            (None, None) => {
+                // OBJ and PLY carry no up axis: +Y, with a word where the mesh looks otherwise.
+                let guess = (!quiet).then(|| crate::info::guess_up(&mesh)).flatten();
+                if let Some(axis) = guess.filter(|a| a != "+y") {
+                    eprintln!(
+                        "note: this mesh looks {axis}-up (a flat base; `aokit info`) and is framed with +y up: pass --up {axis} to frame it upright"
+                    );
+                }
+                glam::Vec3::Y
+            }
+        };
+        if up.length_squared() == 0.0 {
+            anyhow::bail!("--up must not be the zero vector");
+        }
+        let framed = Camera::framing_up(lo, hi, width as f32 / height as f32, self.fov, up);
         let cam = Camera {
             eye: self.eye.unwrap_or(framed.eye),
             target: self.target.unwrap_or(framed.target),
-            up: if self.eye.is_some() || self.target.is_some() {
-                self.up
-            } else {
-                framed.up
-            },
+            up: up.normalize(),
             fov_y_deg: self.fov,
         };
         cam.validate().map_err(|e| anyhow::anyhow!("camera: {e}"))?;
@@ -80,7 +103,7 @@ pub fn run(a: RenderArgs) -> anyhow::Result<()> {
     common::check_memory(&a.input, scene.triangle_count(), a.ao.memory_budget())?;
     aokit::occluder::check_inter_object(&scene, registry::info(&a.method)?)
         .map_err(|e| e.with_path(&a.input))?;
-    let camera = a.view.camera(&scene, a.width, a.height)?;
+    let camera = a.view.camera(&scene, a.width, a.height, a.ao.quiet)?;
     let (rays, secs) = render_scene(
         &scene, &camera, a.width, a.height, &a.method, &params, &a.output, &a.ao,
     )?;

@@ -1522,3 +1522,85 @@ fn not_occluder_marks_parts_receivers_only() {
         "{err}"
     );
 }
+
+/// Up axes: a Z-up OBJ (no convention in the format) is framed with +y and a note naming
+/// `--up z`; `--up z` frames it upright (eye above the target along z, image up +z); a scene
+/// file's `"up"` is its default; a bad axis is a usage error (exit 2) naming it.
+#[test]
+fn up_axis_frames_z_up_meshes_upright() {
+    let dir = tempfile::tempdir().unwrap();
+    let zup = p(&dir, "zup.obj");
+    std::fs::write(
+        &zup,
+        "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0.5 0.5 2\n\
+         f 1 4 3 2\nf 1 2 5\nf 2 3 5\nf 3 4 5\nf 4 1 5\n",
+    )
+    .unwrap();
+    let view = |input: &Path, extra: &[&str]| {
+        let json = p(&dir, "view.json");
+        let mut args = vec![
+            "compare",
+            input.to_str().unwrap(),
+            "--view",
+            "--width",
+            "24",
+            "--height",
+            "16",
+            "--methods",
+            "gtao@low",
+            "--reference-samples",
+            "4",
+            "--json",
+            json.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let r = aokit(&args);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        let j: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        let v = |k: &str| {
+            let a = j["view"][k].as_array().unwrap();
+            glam::Vec3::new(
+                a[0].as_f64().unwrap() as f32,
+                a[1].as_f64().unwrap() as f32,
+                a[2].as_f64().unwrap() as f32,
+            )
+        };
+        (
+            v("eye") - v("target"),
+            v("up"),
+            String::from_utf8_lossy(&r.stderr).to_string(),
+        )
+    };
+    let (_, up, err) = view(&zup, &[]);
+    assert_eq!(up, glam::Vec3::Y);
+    assert!(err.contains("pass --up +z"), "{err}");
+    let (_, _, err) = view(&zup, &["--quiet"]);
+    assert!(!err.contains("note:"), "{err}");
+    let (eye, up, err) = view(&zup, &["--up", "z"]);
+    assert_eq!(up, glam::Vec3::Z);
+    assert!(!err.contains("note:"), "{err}");
+    assert!(
+        eye.z > 0.3 * eye.length(),
+        "looking down at it along z: {eye}"
+    );
+    // A scene file that says "up": "z" frames that way by itself.
+    let scene = p(&dir, "zup.json");
+    std::fs::write(
+        &scene,
+        r#"{"aokit_scene": 1, "up": "z", "objects": [
+            {"name": "ground", "shape": "plane", "size": 3},
+            {"name": "crate", "shape": "box", "size": 0.5}]}"#,
+    )
+    .unwrap();
+    let (eye, up, _) = view(&scene, &[]);
+    assert_eq!(up, glam::Vec3::Z);
+    assert!(eye.z > 0.3 * eye.length(), "{eye}");
+    let r = aokit(&["render", zup.to_str().unwrap(), "-o", "x.png", "--up", "w"]);
+    assert_eq!(r.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        err.lines().next().unwrap().contains("is not an axis"),
+        "{err}"
+    );
+}

@@ -27,6 +27,9 @@ pub struct Instance {
 pub struct Scene {
     pub instances: Vec<Instance>,
     pub stats: MeshStats,
+    /// The up axis the file declares (a scene file's `"up"`; glTF is +Y by definition), `None`
+    /// where the format has no convention (OBJ, PLY). Cameras frame the scene with it.
+    pub up: Option<Vec3>,
 }
 
 impl Scene {
@@ -41,6 +44,7 @@ impl Scene {
                 precomputed: Vec::new(),
             }],
             stats,
+            up: None,
         }
     }
 
@@ -59,6 +63,7 @@ impl Scene {
                 })
                 .collect(),
             stats: MeshStats::default(),
+            up: None,
         }
     }
 

@@ -8,7 +8,7 @@ pub mod io;
 pub mod shapes;
 
 use crate::error::{Error, Result};
-use glam::{Vec2, Vec3};
+use glam::{Quat, Vec2, Vec3};
 
 /// The largest coordinate magnitude aokit accepts, in scene units, after every transform.
 /// Float32 resolves nothing finer than 64 units there, and the products that normals, areas
@@ -91,6 +91,19 @@ impl MeshStats {
 }
 
 impl Mesh {
+    /// The mesh rotated by `q` about the origin (positions and normals; UVs unchanged).
+    pub fn rotated(mut self, q: Quat) -> Mesh {
+        if q != Quat::IDENTITY {
+            for p in &mut self.positions {
+                *p = q * *p;
+            }
+            for n in &mut self.normals {
+                *n = (q * *n).normalize_or_zero();
+            }
+        }
+        self
+    }
+
     /// Builds a mesh from raw arrays, checking everything a file can get wrong.
     ///
     /// - positions must be finite; indices must be in range;

@@ -19,15 +19,22 @@ const FRAMING_DIRECTION: Vec3 = Vec3::new(0.55, 0.45, 1.0);
 impl Camera {
     /// Frames the box `[lo, hi]` (y up) so its bounding sphere fits the narrower field of view.
     pub fn framing(lo: Vec3, hi: Vec3, aspect: f32, fov_y_deg: f32) -> Camera {
+        Self::framing_up(lo, hi, aspect, fov_y_deg, Vec3::Y)
+    }
+
+    /// As [`Camera::framing`] with `up` (a unit axis) as the scene's up: the view comes from
+    /// front-right and above *with respect to `up`*, and the image's up is `up`.
+    pub fn framing_up(lo: Vec3, hi: Vec3, aspect: f32, fov_y_deg: f32, up: Vec3) -> Camera {
+        let turn = glam::Quat::from_rotation_arc(Vec3::Y, up.normalize());
         let centre = (lo + hi) * 0.5;
         let radius = ((hi - lo).length() * 0.5).max(f32::MIN_POSITIVE);
         let half_y = (fov_y_deg.to_radians() * 0.5).tan();
         let half = half_y.min(half_y * aspect).atan();
         let distance = radius / half.sin() * 1.02;
         Camera {
-            eye: centre + FRAMING_DIRECTION.normalize() * distance,
+            eye: centre + turn * FRAMING_DIRECTION.normalize() * distance,
             target: centre,
-            up: Vec3::Y,
+            up: up.normalize(),
             fov_y_deg,
         }
     }
@@ -62,5 +69,28 @@ impl Camera {
     /// Per-pixel loops should build the [`View`](super::gbuffer::View) once and call its `ray`.
     pub fn ray(&self, x: u32, y: u32, width: u32, height: u32) -> (Vec3, Vec3) {
         super::gbuffer::View::new(self, width, height).ray(x, y)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Framing with another up axis is the Y-up framing turned onto it: the eye as high above
+    /// the target along `up`, the image's up along `up`.
+    #[test]
+    fn framing_follows_the_up_axis() {
+        let (lo, hi) = (Vec3::new(-1.0, -0.5, 0.0), Vec3::new(1.0, 0.5, 2.0));
+        let y = Camera::framing(lo, hi, 1.5, 40.0);
+        assert_eq!(y, Camera::framing_up(lo, hi, 1.5, 40.0, Vec3::Y));
+        for up in [Vec3::Z, Vec3::NEG_Z, Vec3::X] {
+            let c = Camera::framing_up(lo, hi, 1.5, 40.0, up);
+            assert_eq!(c.up, up);
+            assert_eq!(c.target, y.target);
+            let height = |cam: &Camera, u: Vec3| (cam.eye - cam.target).dot(u);
+            assert!((height(&c, up) - height(&y, Vec3::Y)).abs() < 1e-4);
+            assert!(((c.eye - c.target).length() - (y.eye - y.target).length()).abs() < 1e-4);
+            c.validate().unwrap();
+        }
     }
 }

@@ -88,7 +88,11 @@ fn is_triangles(mode: Mode) -> bool {
 pub(super) fn read_gltf(bytes: &[u8], base: Option<&Path>, uv_set: usize) -> Result<Scene> {
     let loaded = gltf_check::load(bytes, base, gltf_check::Purpose::Scene { uv_set })?;
     let (doc, buffers) = (&loaded.doc, &loaded.buffers);
-    let mut out = Scene::default();
+    // glTF is +Y up by definition (glTF 2.0, "Coordinate System and Units").
+    let mut out = Scene {
+        up: Some(Vec3::Y),
+        ..Scene::default()
+    };
     out.stats.normals_from_file = true;
     let mut skipped_primitives = 0;
     for Placed {

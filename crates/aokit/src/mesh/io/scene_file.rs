@@ -19,7 +19,9 @@
 //!
 //! Each object is a mesh file (`mesh`, OBJ/PLY/glTF, relative to the scene file) or a built-in
 //! shape (`shape`: `plane` of side `size` in the y = 0 plane, facing +y; `box` of extents `size`
-//! standing on y = 0; `sphere` of `radius`). Its transform: `scale` (a number or `[x, y, z]`),
+//! standing on y = 0; `sphere` of `radius`). `"up": "z"` (x, y or z, optionally signed; +y when
+//! absent) turns the built-in shapes to stand on the plane across that axis instead, and is the
+//! up direction cameras frame the scene with; mesh files are placed as they are. Its transform: `scale` (a number or `[x, y, z]`),
 //! then `rotation` (a unit quaternion `[x, y, z, w]`, as glTF) or `rotation_deg` (Euler angles
 //! in degrees, applied X then Y then Z), then `translation`. `keys` animate it: each key has a
 //! `time` (seconds, increasing) and any of the transform fields, the rest taken from the
@@ -125,6 +127,8 @@ pub struct SceneFile {
     pub objects: Vec<SceneObject>,
     pub duration: f32,
     pub stats: MeshStats,
+    /// The file's `"up"` axis (+Y when it says none).
+    pub up: Vec3,
 }
 
 impl SceneFile {
@@ -143,6 +147,7 @@ impl SceneFile {
                 })
                 .collect(),
             stats: self.stats.clone(),
+            up: Some(self.up),
         }
     }
 
@@ -321,6 +326,26 @@ fn check_between_keys(mesh: &Mesh, keys: &[(f32, Pose)], what: &str) -> Result<(
     Ok(())
 }
 
+/// An up axis by name: `x`, `y`, `z`, optionally signed (`+z`, `-y`).
+pub fn parse_up(s: &str) -> Result<Vec3> {
+    let (sign, axis) = match s.as_bytes().first() {
+        Some(b'-') => (-1.0, &s[1..]),
+        Some(b'+') => (1.0, &s[1..]),
+        _ => (1.0, s),
+    };
+    let v = match axis {
+        "x" | "X" => Vec3::X,
+        "y" | "Y" => Vec3::Y,
+        "z" | "Z" => Vec3::Z,
+        _ => {
+            return Err(Error::parameter(format!(
+                "'{s}' is not an axis (x, y or z, optionally signed: -z)"
+            )))
+        }
+    };
+    Ok(v * sign)
+}
+
 /// Parses a scene file's text; mesh paths resolve against `base`.
 pub fn parse(text: &str, base: &Path) -> Result<SceneFile> {
     let v: Value = serde_json::from_str(text).map_err(|e| err(format!("not valid JSON: {e}")))?;
@@ -344,6 +369,12 @@ pub fn parse(text: &str, base: &Path) -> Result<SceneFile> {
             list.len()
         )));
     }
+    let up = match v.get("up") {
+        None => Vec3::Y,
+        Some(u) => parse_up(u.as_str().unwrap_or("")).map_err(|e| err(format!("\"up\": {e}")))?,
+    };
+    // Built-in shapes stand on the plane through the origin across `up`.
+    let upright = Quat::from_rotation_arc(Vec3::Y, up);
     let identity = Pose {
         translation: Vec3::ZERO,
         rotation: Quat::IDENTITY,
@@ -375,7 +406,7 @@ pub fn parse(text: &str, base: &Path) -> Result<SceneFile> {
                 stats.merge(&scene.stats);
                 scene.world_mesh()
             }
-            (None, Some(kind)) => shape(o, kind, &what)?,
+            (None, Some(kind)) => shape(o, kind, &what)?.rotated(upright),
             _ => {
                 return Err(err(format!(
                     "{what}: give exactly one of \"mesh\" (a file) or \"shape\""
@@ -467,6 +498,7 @@ pub fn parse(text: &str, base: &Path) -> Result<SceneFile> {
         objects,
         duration,
         stats,
+        up,
     })
 }
 
@@ -490,6 +522,32 @@ mod tests {
                         { "time": 2, "translation": [0, 0, 0], "rotation_deg": [0, 90, 0] } ] }
         ]
     }"#;
+
+    /// `"up": "z"` stands the built-in shapes on the z = 0 plane (mesh files stay as they are)
+    /// and tells cameras; a bad axis is refused by name.
+    #[test]
+    fn up_turns_the_built_in_shapes() {
+        let z = SCENE.replacen("\"objects\"", "\"up\": \"z\", \"objects\"", 1);
+        let scene = parse(&z, Path::new(".")).unwrap().at(0.0);
+        assert_eq!(scene.up, Some(Vec3::Z));
+        let (lo, hi) = scene.instances[0].mesh.bounds();
+        assert!(
+            lo.z.abs() < 1e-6 && hi.z.abs() < 1e-6,
+            "the ground lies in z = 0"
+        );
+        assert!((hi.x - lo.x - 4.0).abs() < 1e-5 && (hi.y - lo.y - 4.0).abs() < 1e-5);
+        assert!(scene.instances[0].mesh.normals.iter().all(|n| n.z > 0.999));
+        let (lo, hi) = scene.instances[1].mesh.bounds();
+        assert!(
+            lo.z.abs() < 1e-6 && (hi.z - 0.4).abs() < 1e-5,
+            "the crate stands on it"
+        );
+        let plain = parse(SCENE, Path::new(".")).unwrap().at(0.0);
+        assert_eq!(plain.up, Some(Vec3::Y));
+        let bad = SCENE.replacen("\"objects\"", "\"up\": \"w\", \"objects\"", 1);
+        let e = parse(&bad, Path::new(".")).unwrap_err().message;
+        assert!(e.contains("\"up\": 'w' is not an axis"), "{e}");
+    }
 
     #[test]
     fn keys_interpolate_and_hold() {
