@@ -26,7 +26,7 @@
 //! per triangle), so the two round differently and a ray through the edge can miss both: isolated
 //! black pixels on closed meshes in `render` (the bunny's ear), AO rays escaping closed objects.
 //! Aimed at (or within 1e-7..1e-5 of) the shared edges and vertices of a closed icosphere, 2.2%
-//! of the rays went through it (tests/raytrace.rs). Woop et al. translate the triangle's exact
+//! of the rays went through it (tests/it/raytrace.rs). Woop et al. translate the triangle's exact
 //! corners by the ray origin and shear them into a space where the ray is the +z axis, so a corner
 //! shared by two triangles becomes the same bits in both, and each edge function
 //! `x_i·y_j − y_i·x_j` is exactly the negation of its neighbour's (recomputed in `f64`, exact in

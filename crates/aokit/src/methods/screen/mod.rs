@@ -53,7 +53,7 @@
 //! layers 0.0422 and 0.0444, three 0.0402; on the demo view 0.0374 → 0.0351. Where the visible
 //! half of an object already covers its cap, as from the ground around a lone sphere resting on
 //! a plane, the hidden half occludes directions already blocked and the product counts them
-//! twice (ground 0.06–0.16 too dark there against 0.04 for one layer; `tests/screen.rs`). Two layers cost
+//! twice (ground 0.06–0.16 too dark there against 0.04 for one layer; `tests/it/screen.rs`). Two layers cost
 //! about a third more time at 1280×720 (150 → 205 ms with the software G-buffer), so they are
 //! the default and `hf16`/`hf32` (the paper's single ND-buffer pass) and `single-layer` keep one.
 //!
@@ -215,7 +215,7 @@ pub static INFO: MethodInfo = MethodInfo {
 /// Pixels out to this distance (a 5 × 5 block) are gathered exactly before sampling. A 3 × 3
 /// block would cut the 1280×720 high-frequency pass from about 70 to 50 ms over the G-buffer,
 /// but the ground beside a resting sphere's contact then erred by 0.20 instead of under 0.12
-/// (`tests/screen.rs` at the time, one 64-sample draw): the spheres of the pixels right beside a
+/// (`tests/it/screen.rs` at the time, one 64-sample draw): the spheres of the pixels right beside a
 /// contact loom largest.
 const NEAR_PIXELS: i64 = 2;
 

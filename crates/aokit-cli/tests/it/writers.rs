@@ -174,7 +174,7 @@ fn every_writer_carries_values_the_reference_judges_right() {
 
     for info in aokit::registry::methods() {
         if info.inter_object {
-            continue; // spot is one object: refused (tests/cli.rs)
+            continue; // spot is one object: refused (tests/it/cli.rs)
         }
         let c = &info.conformance;
         let name = info.name;
