@@ -104,13 +104,7 @@ pub fn run(a: BakeArgs) -> anyhow::Result<()> {
         anyhow::bail!("--frames and --time exclude each other");
     }
     let t = Instant::now();
-    let frames = common::frames(
-        &a.input,
-        a.ao.quiet,
-        a.ao.time,
-        a.frames,
-        &a.ao.not_occluder,
-    )?;
+    let frames = common::frames(&a.input, a.ao.quiet, a.ao.time, a.frames, &a.ao.marks())?;
     let load_s = t.elapsed().as_secs_f64();
     common::check_memory(
         &a.input,
@@ -243,10 +237,15 @@ fn frame_path(output: &Path, frame: usize) -> PathBuf {
 fn report(a: &BakeArgs, summary: &BakeSummary, output: &Path) {
     if !a.ao.quiet {
         eprintln!(
-            "{}: {} vertices ({} unused, given visibility 1), {} triangles; {} rays in {:.3} s ({}); mean visibility {:.4}; wrote {}",
+            "{}: {} vertices ({} unused{}, given visibility 1), {} triangles; {} rays in {:.3} s ({}); mean visibility {:.4}; wrote {}",
             a.input.display(),
             summary.vertices,
             summary.unused,
+            if summary.not_receiving > 0 {
+                format!(", {} of occluders only", summary.not_receiving)
+            } else {
+                String::new()
+            },
             summary.triangles,
             summary.rays,
             summary.seconds,
@@ -281,6 +280,8 @@ fn report(a: &BakeArgs, summary: &BakeSummary, output: &Path) {
 pub struct BakeSummary {
     pub vertices: usize,
     pub unused: usize,
+    /// Vertices of parts marked occluders only (given visibility 1).
+    pub not_receiving: usize,
     pub triangles: usize,
     pub rays: u64,
     pub prepare_seconds: f64,
@@ -299,6 +300,7 @@ impl BakeSummary {
             "params": self.params,
             "vertices": self.vertices,
             "unused_vertices": self.unused,
+            "not_receiving_vertices": self.not_receiving,
             "triangles": self.triangles,
             "rays": self.rays,
             "prepare_seconds": self.prepare_seconds,
@@ -341,10 +343,24 @@ pub fn compute(
     let mesh = scene.world_mesh();
     let pb = common::progress_bar(mesh.vertex_count() as u64, "baking", quiet);
     let t = Instant::now();
-    let out = method.evaluate(&Receivers::Vertices, &|n| pb.inc(n))?;
+    let mut out = method.evaluate(&Receivers::Vertices, &|n| pb.inc(n))?;
     let seconds = t.elapsed().as_secs_f64();
     pb.finish_and_clear();
-    let used = mesh.used_vertices();
+    // Occluders only (receiver: false): visibility 1, as for vertices no face uses.
+    let receiving = scene.receiving_vertices();
+    for (i, _) in receiving.iter().enumerate().filter(|(_, &r)| !r) {
+        out.visibility[i] = 1.0;
+        if let Some(rgb) = out.radiance.as_mut() {
+            rgb[i] = glam::Vec3::ONE;
+        }
+    }
+    let faced = mesh.used_vertices();
+    let unused = faced.iter().filter(|&&u| !u).count();
+    let used: Vec<bool> = faced
+        .iter()
+        .zip(&receiving)
+        .map(|(&u, &r)| u && r)
+        .collect();
     let n_used = used.iter().filter(|&&u| u).count();
     let mean = out
         .visibility
@@ -356,7 +372,8 @@ pub fn compute(
         / n_used.max(1) as f64;
     let summary = BakeSummary {
         vertices: mesh.vertex_count(),
-        unused: mesh.vertex_count() - n_used,
+        unused,
+        not_receiving: receiving.iter().filter(|&&r| !r).count(),
         triangles: mesh.triangles.len(),
         rays: out.rays,
         prepare_seconds,

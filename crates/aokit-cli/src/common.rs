@@ -49,6 +49,33 @@ pub struct AoOptions {
     /// methods), by name as `aokit info` lists them (a glTF part `node/0` also by `node`).
     #[arg(long, value_delimiter = ',')]
     pub not_occluder: Vec<String>,
+    /// Parts that occlude but whose own AO is not wanted (written as visibility 1, left out of
+    /// comparisons), by name as for --not-occluder.
+    #[arg(long, value_delimiter = ',')]
+    pub not_receiver: Vec<String>,
+}
+
+/// Parts marked on the command line: receivers only, occluders only.
+#[derive(Debug, Clone, Default)]
+pub struct Marks {
+    pub not_occluder: Vec<String>,
+    pub not_receiver: Vec<String>,
+}
+
+impl Marks {
+    pub fn is_empty(&self) -> bool {
+        self.not_occluder.is_empty() && self.not_receiver.is_empty()
+    }
+}
+
+impl AoOptions {
+    /// The parts this command line marks.
+    pub fn marks(&self) -> Marks {
+        Marks {
+            not_occluder: self.not_occluder.clone(),
+            not_receiver: self.not_receiver.clone(),
+        }
+    }
 }
 
 fn parse_distance(s: &str) -> Result<f32, String> {
@@ -194,15 +221,37 @@ pub fn numbered_path(output: &Path, tag: &str) -> std::path::PathBuf {
     output.with_file_name(format!("{stem}.{tag}.{ext}"))
 }
 
-/// Marks the parts named in `names` (instance names, or a glTF part's node name before its `/`)
-/// as receivers only; a name that matches no part is an error listing the parts.
-pub fn mark_receivers_only(scene: &mut Scene, names: &[String]) -> aokit::Result<()> {
+/// Marks the parts the command line names (instance names, or a glTF part's node name before
+/// its `/`) as receivers only or occluders only; a name that matches no part is an error listing
+/// the parts, and so is marking every part an occluder only.
+pub fn mark_parts(scene: &mut Scene, marks: &Marks) -> aokit::Result<()> {
+    let lists: [(&[String], &str); 2] = [
+        (&marks.not_occluder, "--not-occluder"),
+        (&marks.not_receiver, "--not-receiver"),
+    ];
+    for (which, (names, flag)) in lists.into_iter().enumerate() {
+        mark(scene, names, flag, which == 0)?;
+    }
+    if scene.instances.iter().all(|i| !i.receiver) {
+        return Err(aokit::Error::parameter(
+            "--not-receiver: every part is marked; nothing would receive AO",
+        ));
+    }
+    Ok(())
+}
+
+/// Marks the parts `names` as receivers only (`occluder`) or occluders only.
+fn mark(scene: &mut Scene, names: &[String], flag: &str, occluder: bool) -> aokit::Result<()> {
     for name in names {
         let mut found = false;
         for inst in &mut scene.instances {
             let node = inst.name.split('/').next().unwrap_or("");
             if inst.name == *name || node == name {
-                inst.occluder = false;
+                if occluder {
+                    inst.occluder = false;
+                } else {
+                    inst.receiver = false;
+                }
                 found = true;
             }
         }
@@ -214,7 +263,7 @@ pub fn mark_receivers_only(scene: &mut Scene, names: &[String]) -> aokit::Result
                 .map(|i| i.name.as_str())
                 .collect();
             return Err(aokit::Error::parameter(format!(
-                "--not-occluder: no part named '{name}' (parts: {}{})",
+                "{flag}: no part named '{name}' (parts: {}{})",
                 parts.join(", "),
                 if scene.instances.len() > 12 {
                     ", …"
@@ -231,12 +280,8 @@ pub fn mark_receivers_only(scene: &mut Scene, names: &[String]) -> aokit::Result
 /// so that `--frames 2500` holds one posed scene at a time rather than all of them.
 pub enum Frames {
     One(f32, Scene),
-    /// The scene file, the frame times, and the parts marked receivers only.
-    Animated(
-        aokit::mesh::io::scene_file::SceneFile,
-        Vec<f32>,
-        Vec<String>,
-    ),
+    /// The scene file, the frame times, and the parts the command line marks.
+    Animated(aokit::mesh::io::scene_file::SceneFile, Vec<f32>, Marks),
 }
 
 impl Frames {
@@ -251,9 +296,9 @@ impl Frames {
     pub fn get(&self, k: usize) -> (f32, std::borrow::Cow<'_, Scene>) {
         match self {
             Frames::One(t, scene) => (*t, std::borrow::Cow::Borrowed(scene)),
-            Frames::Animated(file, times, names) => {
+            Frames::Animated(file, times, marks) => {
                 let mut scene = file.at(times[k]);
-                mark_receivers_only(&mut scene, names).expect("names checked on the first frame");
+                mark_parts(&mut scene, marks).expect("names checked on the first frame");
                 (times[k], std::borrow::Cow::Owned(scene))
             }
         }
@@ -267,11 +312,11 @@ pub fn frames(
     quiet: bool,
     time: f32,
     frames: Option<u32>,
-    not_occluder: &[String],
+    marks: &Marks,
 ) -> anyhow::Result<Frames> {
     let Some(n) = frames else {
         let mut scene = load_at(path, quiet, time)?.0;
-        mark_receivers_only(&mut scene, not_occluder).map_err(|e| e.with_path(path))?;
+        mark_parts(&mut scene, marks).map_err(|e| e.with_path(path))?;
         return Ok(Frames::One(time, scene));
     };
     if n == 0 {
@@ -286,8 +331,8 @@ pub fn frames(
     let file = aokit::mesh::io::scene_file::load_scene_file(path)?;
     let times = file.frame_times(n);
     // The objects are the same in every frame: names are checked once, here.
-    mark_receivers_only(&mut file.at(times[0]), not_occluder).map_err(|e| e.with_path(path))?;
-    Ok(Frames::Animated(file, times, not_occluder.to_vec()))
+    mark_parts(&mut file.at(times[0]), marks).map_err(|e| e.with_path(path))?;
+    Ok(Frames::Animated(file, times, marks.clone()))
 }
 
 /// Every frame posed at once, for the commands that compare frames together (their errors are
@@ -298,9 +343,9 @@ pub fn load_frames(
     time: f32,
     frames: Option<u32>,
     budget: u64,
-    not_occluder: &[String],
+    marks: &Marks,
 ) -> anyhow::Result<Vec<(f32, Scene)>> {
-    let source = self::frames(path, quiet, time, frames, not_occluder)?;
+    let source = self::frames(path, quiet, time, frames, marks)?;
     let (t0, first) = source.get(0);
     let first = first.into_owned();
     // Every frame holds the same meshes, posed.

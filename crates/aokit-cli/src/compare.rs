@@ -24,6 +24,9 @@ pub struct CompareArgs {
     /// Parts that receive but do not occlude other objects (as `bake --not-occluder`).
     #[arg(long, value_delimiter = ',')]
     pub not_occluder: Vec<String>,
+    /// Parts that occlude but are left out of the comparison (as `bake --not-receiver`).
+    #[arg(long, value_delimiter = ',')]
+    pub not_receiver: Vec<String>,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// For a scene file (.json): the time, in seconds, at which to pose its objects.
@@ -264,7 +267,11 @@ pub fn run(a: CompareArgs) -> anyhow::Result<()> {
     };
     check(&rows_for(&a, kind, f32::INFINITY)?)?;
     let budget = a.max_memory.unwrap_or_else(common::default_memory_budget);
-    let frames = common::load_frames(&a.input, a.quiet, a.time, a.frames, budget, &a.not_occluder)?;
+    let marks = common::Marks {
+        not_occluder: a.not_occluder.clone(),
+        not_receiver: a.not_receiver.clone(),
+    };
+    let frames = common::load_frames(&a.input, a.quiet, a.time, a.frames, budget, &marks)?;
     common::check_memory(&a.input, frames[0].1.triangle_count(), budget)?;
     let max_distance = match (a.max_distance, a.view) {
         (Some(d), _) => d,

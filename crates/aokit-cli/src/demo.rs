@@ -37,6 +37,7 @@ pub fn demo_scene() -> anyhow::Result<Scene> {
         mesh: plane_grid(centre, half, 96),
         transform: Affine3A::IDENTITY,
         occluder: true,
+        receiver: true,
         precomputed: Vec::new(),
     });
     Ok(scene)
@@ -44,8 +45,10 @@ pub fn demo_scene() -> anyhow::Result<Scene> {
 
 pub fn run(a: DemoArgs) -> anyhow::Result<()> {
     a.ao.setup_threads()?;
-    if !a.ao.not_occluder.is_empty() {
-        anyhow::bail!("--not-occluder: the demo scene is fixed (bake a file of your own)");
+    if !a.ao.marks().is_empty() {
+        anyhow::bail!(
+            "--not-occluder, --not-receiver: the demo scene is fixed (bake a file of your own)"
+        );
     }
     let start = Instant::now();
     std::fs::create_dir_all(&a.output)

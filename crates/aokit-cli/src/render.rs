@@ -98,8 +98,7 @@ pub fn run(a: RenderArgs) -> anyhow::Result<()> {
         a.ao.params_for(&a.method, &Params::parse_list(&a.params)?)?;
     registry::create(&a.method, &params)?;
     let (mut scene, _) = common::load_at(&a.input, a.ao.quiet, a.ao.time)?;
-    common::mark_receivers_only(&mut scene, &a.ao.not_occluder)
-        .map_err(|e| e.with_path(&a.input))?;
+    common::mark_parts(&mut scene, &a.ao.marks()).map_err(|e| e.with_path(&a.input))?;
     common::check_memory(&a.input, scene.triangle_count(), a.ao.memory_budget())?;
     aokit::occluder::check_inter_object(&scene, registry::info(&a.method)?)
         .map_err(|e| e.with_path(&a.input))?;

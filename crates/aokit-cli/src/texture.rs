@@ -153,8 +153,7 @@ pub fn run(a: &BakeArgs) -> anyhow::Result<()> {
             time: a.ao.time,
         },
     )?;
-    common::mark_receivers_only(&mut scene, &a.ao.not_occluder)
-        .map_err(|e| e.with_path(&a.input))?;
+    common::mark_parts(&mut scene, &a.ao.marks()).map_err(|e| e.with_path(&a.input))?;
     let load_s = start.elapsed().as_secs_f64();
     crate::common::check_memory(&a.input, scene.triangle_count(), a.ao.memory_budget())?;
     let mesh = scene.world_mesh();
@@ -182,9 +181,14 @@ pub fn run(a: &BakeArgs) -> anyhow::Result<()> {
         vec![Tiling::Wrap]
     };
     let mut layouts = Vec::new();
+    let receiving = scene.receiving_triangles();
     for &tiling in &jobs {
-        let layout = TexelLayout::new_tiled(&mesh, size, t.supersample, tiling)
+        let mut layout = TexelLayout::new_tiled(&mesh, size, t.supersample, tiling)
             .map_err(|e| e.with_path(&a.input))?;
+        // Occluders only (receiver: false) get no texels.
+        if receiving.iter().any(|&r| !r) {
+            layout.retain_triangles(&receiving);
+        }
         // A tile whose triangles cover no texel (only possible at its very edge) is skipped.
         if !layout.samples.is_empty() {
             layouts.push((tiling, layout));

@@ -17,6 +17,10 @@ pub struct Instance {
     /// only, such as a ground plane that objects stand on, sets it false; it still counts for
     /// plain eq. 1 AO (`occluders=all`).
     pub occluder: bool,
+    /// Whether the instance's own AO is wanted. An occluder only (`receiver: false`: a wall
+    /// behind the asset, a prop that shadows it) still occludes; vertex and texture bakes write
+    /// visibility 1 for it and comparisons leave its vertices out.
+    pub receiver: bool,
     /// Files of precomputed occluder data for this mesh (`aokit precompute`), which the
     /// object-space methods load instead of precomputing when the parameters match.
     pub precomputed: Vec<std::path::PathBuf>,
@@ -41,6 +45,7 @@ impl Scene {
                 mesh,
                 transform: Affine3A::IDENTITY,
                 occluder: true,
+                receiver: true,
                 precomputed: Vec::new(),
             }],
             stats,
@@ -59,12 +64,29 @@ impl Scene {
                     mesh,
                     transform: Affine3A::IDENTITY,
                     occluder: true,
+                    receiver: true,
                     precomputed: Vec::new(),
                 })
                 .collect(),
             stats: MeshStats::default(),
             up: None,
         }
+    }
+
+    /// Per world-mesh vertex (instances' vertices in order): whether its instance receives.
+    pub fn receiving_vertices(&self) -> Vec<bool> {
+        self.instances
+            .iter()
+            .flat_map(|i| std::iter::repeat_n(i.receiver, i.mesh.vertex_count()))
+            .collect()
+    }
+
+    /// Per world-mesh triangle: whether its instance receives.
+    pub fn receiving_triangles(&self) -> Vec<bool> {
+        self.instances
+            .iter()
+            .flat_map(|i| std::iter::repeat_n(i.receiver, i.mesh.triangles.len()))
+            .collect()
     }
 
     /// Checks that every instance's world-space positions are finite and within

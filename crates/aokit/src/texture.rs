@@ -349,6 +349,27 @@ impl TexelLayout {
         })
     }
 
+    /// Keeps the samples on triangles `keep` marks (per triangle of the mesh the layout was made
+    /// from): the others' texels are left uncovered, as if those triangles had no UVs.
+    pub fn retain_triangles(&mut self, keep: &[bool]) {
+        let mut k = 0;
+        let kept: Vec<bool> = self
+            .samples
+            .iter()
+            .map(|s| keep.get(s.triangle as usize).copied().unwrap_or(true))
+            .collect();
+        self.samples.retain(|_| {
+            k += 1;
+            kept[k - 1]
+        });
+        let mut it = kept.iter();
+        self.positions
+            .retain(|_| *it.next().expect("one flag per sample"));
+        let mut it = kept.iter();
+        self.normals
+            .retain(|_| *it.next().expect("one flag per sample"));
+    }
+
     /// Averages per-sample values into per-texel ones: `(values, covered)`, both `size²` long.
     pub fn resolve<T>(&self, per_sample: &[T]) -> (Vec<T>, Vec<bool>)
     where
@@ -573,6 +594,24 @@ mod tests {
         Mesh::from_parts(p, vec![[0, 2, 1], [0, 3, 2]], None, Some(uv))
             .unwrap()
             .0
+    }
+
+    /// Dropping a triangle's samples uncovers its texels and keeps the others' with their
+    /// positions and normals in step.
+    #[test]
+    fn retained_triangles_keep_their_samples_in_step() {
+        let m = quad(1.0);
+        let full = TexelLayout::new(&m, 16, 1).unwrap();
+        let mut half = full.clone();
+        half.retain_triangles(&[true, false]);
+        assert!(!half.samples.is_empty() && half.samples.len() < full.samples.len());
+        assert!(half.samples.iter().all(|s| s.triangle == 0));
+        assert_eq!(half.positions.len(), half.samples.len());
+        assert_eq!(half.normals.len(), half.samples.len());
+        for (s, p) in half.samples.iter().zip(&half.positions) {
+            let k = full.samples.iter().position(|f| f == s).unwrap();
+            assert_eq!(*p, full.positions[k]);
+        }
     }
 
     #[test]

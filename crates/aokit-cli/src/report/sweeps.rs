@@ -94,6 +94,7 @@ fn spheres_over_ground(k: usize, n: u32) -> Scene {
             mesh: uv_sphere(Vec3::ZERO, 0.25, 4, 8),
             transform: Affine3A::from_translation(offset),
             occluder: true,
+            receiver: true,
             precomputed: Vec::new(),
         });
     }

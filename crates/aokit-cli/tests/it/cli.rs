@@ -1604,3 +1604,96 @@ fn up_axis_frames_z_up_meshes_upright() {
         "{err}"
     );
 }
+
+/// `--not-receiver NAME` (and `"receiver": false`) keeps a part occluding but leaves its own AO
+/// out: its vertices are written as exactly 1, every other vertex is what the unmarked bake
+/// gives (the part still shadows them), the summary counts them, and compare judges the rest.
+#[test]
+fn not_receiver_parts_occlude_but_are_written_open() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../assets/scenes/contact.json")
+        .display()
+        .to_string();
+    let bake = |name: &str, extra: &[&str]| {
+        let out = p(&dir, name);
+        let mut args = vec!["bake", &scene, "--samples", "16", "--json", "-q", "-o"];
+        let out_s = out.to_str().unwrap().to_string();
+        args.push(&out_s);
+        args.extend_from_slice(extra);
+        let r = aokit(&args);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        let j: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+        // The visibility floats of aokit's binary PLY (x y z nx ny nz visibility, r g b).
+        let bytes = std::fs::read(&out).unwrap();
+        let end = bytes
+            .windows(11)
+            .position(|w| w == b"end_header\n")
+            .unwrap()
+            + 11;
+        let n = j["vertices"].as_u64().unwrap() as usize;
+        let v: Vec<f32> = (0..n)
+            .map(|i| {
+                let o = end + i * 31 + 24;
+                f32::from_le_bytes(bytes[o..o + 4].try_into().unwrap())
+            })
+            .collect();
+        (j, v)
+    };
+    let (_, all) = bake("all.ply", &[]);
+    let (j, marked) = bake("marked.ply", &["--not-receiver", "ground"]);
+    let ground = j["not_receiving_vertices"].as_u64().unwrap() as usize;
+    assert!(ground > 100, "{ground}");
+    // The ground is the scene's first object: its vertices come first.
+    assert!(marked[..ground].iter().all(|&v| v == 1.0));
+    assert!(
+        all[..ground].iter().any(|&v| v < 0.9),
+        "the ground had shadows to lose"
+    );
+    assert_eq!(
+        marked[ground..],
+        all[ground..],
+        "the ground still occludes the rest"
+    );
+    // compare leaves its vertices out of the judged receivers.
+    let receivers = |extra: &[&str]| {
+        let json = p(&dir, "c.json");
+        let mut args = vec![
+            "compare",
+            &scene,
+            "--methods",
+            "discs",
+            "--reference-samples",
+            "8",
+            "--quiet",
+            "--json",
+            json.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let r = aokit(&args);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        let j: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        j["receivers"].as_u64().unwrap() as usize
+    };
+    assert_eq!(
+        receivers(&[]) - receivers(&["--not-receiver", "ground"]),
+        ground
+    );
+    // Marking every part leaves nothing to bake.
+    let r = aokit(&[
+        "bake",
+        &scene,
+        "--not-receiver",
+        "ground,bunny,spot,crate,ball",
+        "-q",
+        "-o",
+        p(&dir, "none.ply").to_str().unwrap(),
+    ]);
+    assert_eq!(
+        r.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+}

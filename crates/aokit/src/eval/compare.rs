@@ -299,8 +299,8 @@ pub fn reference_truth(
     Ok((truth, t0.elapsed().as_secs_f64()))
 }
 
-/// The receivers a frame is judged on: vertices a face uses, or pixels where the reference and
-/// every output see the scene.
+/// The receivers a frame is judged on: vertices a face uses on instances that receive, or pixels
+/// where the reference and every output see the scene.
 pub fn judged_mask<'a>(
     scene: &Scene,
     truth: &AoOutput,
@@ -322,7 +322,13 @@ pub fn judged_mask<'a>(
         None => scene
             .instances
             .iter()
-            .flat_map(|inst| inst.mesh.used_vertices())
+            .flat_map(|inst| {
+                let receives = inst.receiver;
+                inst.mesh
+                    .used_vertices()
+                    .into_iter()
+                    .map(move |u| u && receives)
+            })
             .collect(),
     }
 }

@@ -410,14 +410,34 @@ fn gltf_node_extras_mark_receivers_only() {
             ("statue/0", true)
         ]
     );
+    // receiver: false the same way, independent of occluder.
+    let scene = load_bytes(
+        doc(r#"{"aokit": {"receiver": false}}"#).as_bytes(),
+        Format::Gltf,
+        None,
+    )
+    .unwrap();
+    let flags: Vec<(bool, bool)> = scene
+        .instances
+        .iter()
+        .map(|i| (i.occluder, i.receiver))
+        .collect();
+    assert_eq!(
+        flags,
+        [(true, false), (true, false), (true, false), (true, true)]
+    );
     for (extras, needle) in [
         (
             r#"{"aokit": {"occluder": "no"}}"#,
             "aokit.occluder must be true or false",
         ),
         (
-            r#"{"aokit": {"receiver": false}}"#,
-            "unknown key 'aokit.receiver'",
+            r#"{"aokit": {"receiver": 0}}"#,
+            "aokit.receiver must be true or false",
+        ),
+        (
+            r#"{"aokit": {"shadow": false}}"#,
+            "unknown key 'aokit.shadow'",
         ),
         (r#"{"aokit": 1}"#, "'aokit' must be an object"),
     ] {

@@ -17,6 +17,7 @@ fn instance(name: &str, mesh: aokit::mesh::Mesh, transform: Affine3A, occluder: 
         mesh,
         transform,
         occluder,
+        receiver: true,
         precomputed: Vec::new(),
     }
 }

@@ -30,6 +30,7 @@ struct Placed<'a> {
     node: gltf::Node<'a>,
     world: Mat4,
     occluder: bool,
+    receiver: bool,
 }
 
 /// The nodes of the default scene (else the first, else every root node) in the order the
@@ -50,14 +51,18 @@ fn walk(doc: &gltf::Document) -> Result<Vec<Placed<'_>>> {
         }
     };
     let mut placed = Vec::new();
-    let mut stack: Vec<(gltf::Node, Mat4, bool)> = roots
+    let mut stack: Vec<(gltf::Node, Mat4, NodeFlags)> = roots
         .into_iter()
         .rev()
-        .map(|n| (n, Mat4::IDENTITY, true))
+        .map(|n| (n, Mat4::IDENTITY, NodeFlags::default()))
         .collect();
     while let Some((node, parent, inherited)) = stack.pop() {
         let world = parent * gltf_check::local_matrix(&node);
-        let occluder = node_occluder_flag(&node)?.unwrap_or(inherited);
+        let own = node_flags(&node)?;
+        let flags = NodeFlags {
+            occluder: own.occluder.or(inherited.occluder),
+            receiver: own.receiver.or(inherited.receiver),
+        };
         if !world.is_finite() {
             return Err(Error::format(format!(
                 "node {} has a non-finite world transform",
@@ -65,12 +70,13 @@ fn walk(doc: &gltf::Document) -> Result<Vec<Placed<'_>>> {
             )));
         }
         for child in node.children().collect::<Vec<_>>().into_iter().rev() {
-            stack.push((child, world, occluder));
+            stack.push((child, world, flags));
         }
         placed.push(Placed {
             node,
             world,
-            occluder,
+            occluder: flags.occluder.unwrap_or(true),
+            receiver: flags.receiver.unwrap_or(true),
         });
     }
     Ok(placed)
@@ -99,6 +105,7 @@ pub(super) fn read_gltf(bytes: &[u8], base: Option<&Path>, uv_set: usize) -> Res
         node,
         world,
         occluder,
+        receiver,
     } in walk(doc)?
     {
         if let Some(mesh) = node.mesh() {
@@ -146,6 +153,7 @@ pub(super) fn read_gltf(bytes: &[u8], base: Option<&Path>, uv_set: usize) -> Res
                     mesh: m,
                     transform,
                     occluder,
+                    receiver,
                     precomputed: Vec::new(),
                 });
             }
@@ -161,39 +169,46 @@ pub(super) fn read_gltf(bytes: &[u8], base: Option<&Path>, uv_set: usize) -> Res
     Ok(out)
 }
 
-/// The node's `extras.aokit.occluder` flag (`{"aokit": {"occluder": false}}` makes its meshes,
-/// and those of its descendants that do not say otherwise, receivers only), if it sets one.
-/// Other keys under `aokit` are refused rather than ignored.
-fn node_occluder_flag(node: &gltf::Node) -> Result<Option<bool>> {
+/// A node's `extras.aokit` flags, each unset where the node says nothing (then inherited).
+#[derive(Debug, Clone, Copy, Default)]
+struct NodeFlags {
+    occluder: Option<bool>,
+    receiver: Option<bool>,
+}
+
+/// The node's `extras.aokit` flags: `{"aokit": {"occluder": false}}` makes its meshes, and those
+/// of its descendants that do not say otherwise, receivers only; `"receiver": false` occluders
+/// only. Other keys under `aokit` are refused rather than ignored.
+fn node_flags(node: &gltf::Node) -> Result<NodeFlags> {
+    let mut flags = NodeFlags::default();
     let Some(raw) = node.extras().as_ref() else {
-        return Ok(None);
+        return Ok(flags);
     };
     let bad = |what: String| Error::format(format!("node {} extras: {what}", node.index()));
     let value: serde_json::Value =
         serde_json::from_str(raw.get()).map_err(|e| bad(format!("not JSON ({e})")))?;
     let Some(aokit) = value.get("aokit") else {
-        return Ok(None); // other tools' extras
+        return Ok(flags); // other tools' extras
     };
     let map = aokit
         .as_object()
         .ok_or_else(|| bad("'aokit' must be an object".into()))?;
-    let mut flag = None;
     for (key, v) in map {
-        match key.as_str() {
-            "occluder" => {
-                flag =
-                    Some(v.as_bool().ok_or_else(|| {
-                        bad(format!("aokit.occluder must be true or false, got {v}"))
-                    })?)
-            }
+        let slot = match key.as_str() {
+            "occluder" => &mut flags.occluder,
+            "receiver" => &mut flags.receiver,
             other => {
                 return Err(bad(format!(
-                    "unknown key 'aokit.{other}' (aokit reads 'occluder')"
+                    "unknown key 'aokit.{other}' (aokit reads 'occluder' and 'receiver')"
                 )))
             }
-        }
+        };
+        *slot = Some(
+            v.as_bool()
+                .ok_or_else(|| bad(format!("aokit.{key} must be true or false, got {v}")))?,
+        );
     }
-    Ok(flag)
+    Ok(flags)
 }
 
 /// Reads `accessor`'s data through `read`, which the validation pass guarantees to succeed for

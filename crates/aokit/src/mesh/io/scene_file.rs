@@ -26,7 +26,9 @@
 //! in degrees, applied X then Y then Z), then `translation`. `keys` animate it: each key has a
 //! `time` (seconds, increasing) and any of the transform fields, the rest taken from the
 //! object's own; between keys translation and scale interpolate linearly and rotation
-//! spherically; before the first key and after the last the transform holds. `"occluder": false`
+//! spherically; before the first key and after the last the transform holds. `"receiver": false`
+//! makes an object an occluder only: it occludes, but vertex and texture bakes write visibility
+//! 1 for it and comparisons leave it out. `"occluder": false`
 //! makes an object a receiver only for inter-object AO (the proximity grid, AO fields and the
 //! reference's `occluders=others`): it is shadowed by the others but casts nothing on them, which
 //! is how a ground plane is treated in the papers (a field or grid around a plane is as large as
@@ -92,6 +94,8 @@ pub struct SceneObject {
     pub keys: Vec<(f32, Pose)>,
     /// Casts occlusion on other objects (`"occluder": false` makes it a receiver only).
     pub occluder: bool,
+    /// Its own AO is wanted (`"receiver": false` makes it an occluder only).
+    pub receiver: bool,
     /// Precomputed occluder files for its mesh, resolved against the scene file's folder.
     pub precomputed: Vec<std::path::PathBuf>,
 }
@@ -143,6 +147,7 @@ impl SceneFile {
                     mesh: o.mesh.clone(),
                     transform: o.pose_at(t).affine(),
                     occluder: o.occluder,
+                    receiver: o.receiver,
                     precomputed: o.precomputed.clone(),
                 })
                 .collect(),
@@ -444,11 +449,12 @@ pub fn parse(text: &str, base: &Path) -> Result<SceneFile> {
                 check_between_keys(&mesh, &keys, &what)?;
             }
         }
-        let occluder = match o.get("occluder") {
-            None => true,
-            Some(Value::Bool(b)) => *b,
-            Some(_) => return Err(err(format!("{what}: occluder must be true or false"))),
+        let flag = |key: &str| match o.get(key) {
+            None => Ok(true),
+            Some(Value::Bool(b)) => Ok(*b),
+            Some(_) => Err(err(format!("{what}: {key} must be true or false"))),
         };
+        let (occluder, receiver) = (flag("occluder")?, flag("receiver")?);
         let precomputed = match o.get("precomputed") {
             None => Vec::new(),
             Some(Value::String(s)) => vec![base.join(s)],
@@ -475,6 +481,7 @@ pub fn parse(text: &str, base: &Path) -> Result<SceneFile> {
             pose: pose0,
             keys,
             occluder,
+            receiver,
             precomputed,
         });
     }
@@ -522,6 +529,26 @@ mod tests {
                         { "time": 2, "translation": [0, 0, 0], "rotation_deg": [0, 90, 0] } ] }
         ]
     }"#;
+
+    /// `"receiver": false` makes an object an occluder only; anything but a boolean is refused.
+    #[test]
+    fn receiver_flags_are_read() {
+        let s = SCENE.replacen(r#""size": 4 }"#, r#""size": 4, "receiver": false }"#, 1);
+        let scene = parse(&s, Path::new(".")).unwrap().at(0.0);
+        let flags: Vec<(bool, bool)> = scene
+            .instances
+            .iter()
+            .map(|i| (i.occluder, i.receiver))
+            .collect();
+        assert_eq!(flags, [(true, false), (true, true)]);
+        assert_eq!(
+            scene.receiving_vertices().iter().filter(|&&r| !r).count(),
+            { scene.instances[0].mesh.vertex_count() }
+        );
+        let bad = SCENE.replacen(r#""size": 4 }"#, r#""size": 4, "receiver": "no" }"#, 1);
+        let e = parse(&bad, Path::new(".")).unwrap_err().message;
+        assert!(e.contains("receiver must be true or false"), "{e}");
+    }
 
     /// `"up": "z"` stands the built-in shapes on the z = 0 plane (mesh files stay as they are)
     /// and tells cameras; a bad axis is refused by name.
