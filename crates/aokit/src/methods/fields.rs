@@ -64,10 +64,10 @@
 //! shells and rays as an unbounded field) and adds, per texel, the bounded cap's share of it at
 //! 2 × `radii` more offsets, evenly spaced out to D beyond the hull (one closest hit per ray gives
 //! both), which the look-up interpolates linearly and takes to 0 after the last; Γ (eq. 5) is
-//! fitted to the bounded shells. The precomputation costs about three times as much. D is
-//! converted into each
-//! occluder's frame (divided by its instance's scale) and the field is built for it: a field
-//! precomputed for another D (or none) is not used for a bounded run, and the reverse.
+//! fitted to the bounded shells. The precomputation traces three times the rays of an unbounded
+//! one (3 × `radii` shells instead of `radii`). D is converted into each occluder's frame
+//! (divided by its instance's scale) and the field is built for it: a field precomputed for
+//! another D (or none) is not used for a bounded run, and the reverse.
 //! A scene of one object is refused: inter-object AO there is 1 everywhere.
 
 use crate::binfile::quantize_in_place;
