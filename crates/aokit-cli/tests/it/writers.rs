@@ -350,20 +350,7 @@ fn multi_material_gltf_with_two_uv_sets() {
         "materials": [{"name": "hide"}, {"name": "horns"}],
         "buffers": [{"byteLength": bin.len()}], "bufferViews": views, "accessors": accessors,
     });
-    let mut json = serde_json::to_vec(&doc).unwrap();
-    while !json.len().is_multiple_of(4) {
-        json.push(b' ');
-    }
-    let mut glb = Vec::new();
-    glb.extend(b"glTF");
-    glb.extend(2u32.to_le_bytes());
-    glb.extend(((12 + 8 + json.len() + 8 + bin.len()) as u32).to_le_bytes());
-    glb.extend((json.len() as u32).to_le_bytes());
-    glb.extend(b"JSON");
-    glb.extend(&json);
-    glb.extend((bin.len() as u32).to_le_bytes());
-    glb.extend(b"BIN\0");
-    glb.extend(&bin);
+    let glb = aokit::mesh::io::glb_bytes(&doc, &bin);
     let input = dir.path().join("two-sets.glb");
     std::fs::write(&input, &glb).unwrap();
     let input = input.to_str().unwrap().to_string();
@@ -696,24 +683,7 @@ fn instanced_glb() -> Vec<u8> {
         "bufferViews": views,
         "buffers": [{"byteLength": bin.len()}],
     });
-    let mut text = serde_json::to_vec(&json).unwrap();
-    while !text.len().is_multiple_of(4) {
-        text.push(b' ');
-    }
-    while !bin.len().is_multiple_of(4) {
-        bin.push(0);
-    }
-    let mut glb = Vec::new();
-    glb.extend(b"glTF");
-    glb.extend(2u32.to_le_bytes());
-    glb.extend(((28 + text.len() + bin.len()) as u32).to_le_bytes());
-    glb.extend((text.len() as u32).to_le_bytes());
-    glb.extend(b"JSON");
-    glb.extend(text);
-    glb.extend((bin.len() as u32).to_le_bytes());
-    glb.extend(b"BIN\0");
-    glb.extend(bin);
-    glb
+    aokit::mesh::io::glb_bytes(&json, &bin)
 }
 
 /// `--attribute` is refused, exit 2 and nothing written, where it names no glTF attribute aokit

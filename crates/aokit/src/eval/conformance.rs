@@ -236,24 +236,7 @@ fn two_material_glb() -> Vec<u8> {
         "meshes": [{"primitives": primitives}],
         "nodes": [{"mesh": 0}], "scenes": [{"nodes": [0]}], "scene": 0,
     });
-    let mut text = serde_json::to_vec(&json).expect("JSON");
-    while !text.len().is_multiple_of(4) {
-        text.push(b' ');
-    }
-    while !bin.len().is_multiple_of(4) {
-        bin.push(0);
-    }
-    let mut glb = Vec::with_capacity(28 + text.len() + bin.len());
-    glb.extend(b"glTF");
-    glb.extend(2u32.to_le_bytes());
-    glb.extend(((28 + text.len() + bin.len()) as u32).to_le_bytes());
-    glb.extend((text.len() as u32).to_le_bytes());
-    glb.extend(b"JSON");
-    glb.extend(text);
-    glb.extend((bin.len() as u32).to_le_bytes());
-    glb.extend(b"BIN\0");
-    glb.extend(bin);
-    glb
+    crate::mesh::io::glb_bytes(&json, &bin)
 }
 
 /// The corpus, built by code from generators and the three shipped meshes (the bunny, spot and

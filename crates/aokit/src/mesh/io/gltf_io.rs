@@ -413,6 +413,13 @@ pub fn write_gltf_rgb(path: &Path, mesh: &Mesh, rgb: &[Vec3]) -> Result<()> {
     })
 }
 
+/// A GLB file's bytes: `json` and `bin` in the container (for generated test assets and corpora).
+pub fn glb_bytes(json: &serde_json::Value, bin: &[u8]) -> Vec<u8> {
+    let mut out = Vec::new();
+    write_glb(&mut out, json, bin).expect("writing to memory does not fail");
+    out
+}
+
 /// The GLB container: a JSON chunk and one binary chunk, each padded to 4 bytes.
 fn write_glb(
     w: &mut dyn std::io::Write,

@@ -12,8 +12,8 @@ mod png;
 pub mod scene_file;
 
 pub use gltf_io::{
-    add_occlusion_texture, add_vertex_occlusion, check_attribute_name, gltf_summary, write_gltf,
-    write_gltf_rgb, write_textured_glb, GltfSummary, OcclusionSummary, VertexAoSummary,
+    add_occlusion_texture, add_vertex_occlusion, check_attribute_name, glb_bytes, gltf_summary,
+    write_gltf, write_gltf_rgb, write_textured_glb, GltfSummary, OcclusionSummary, VertexAoSummary,
     VertexValues,
 };
 pub use ply::{write_ply, write_ply_as, write_ply_rgb};
