@@ -9,36 +9,14 @@ use aokit::registry;
 use aokit::scene::Scene;
 use glam::Vec3;
 
-/// Reference visibility and standard error at points.
+/// Reference visibility and standard error at points (seed 11).
 fn reference_at(
     scene: &Scene,
     points: &[(Vec3, Vec3)],
     samples: u32,
     max_distance: f32,
 ) -> Vec<(f64, f64)> {
-    let params = Params::new()
-        .with("samples", samples)
-        .with("max_distance", max_distance)
-        .with("seed", 11);
-    let mut m = registry::create("reference", &params).unwrap();
-    m.prepare(scene).unwrap();
-    let positions: Vec<Vec3> = points.iter().map(|p| p.0).collect();
-    let normals: Vec<Vec3> = points.iter().map(|p| p.1).collect();
-    let out = m
-        .evaluate(
-            &Receivers::Points {
-                positions: &positions,
-                normals: &normals,
-            },
-            &no_progress,
-        )
-        .unwrap();
-    let se = out.std_error.unwrap();
-    out.visibility
-        .iter()
-        .zip(se)
-        .map(|(&v, s)| (v as f64, s as f64))
-        .collect()
+    crate::support::reference_at(scene, points, samples, max_distance, 11)
 }
 
 fn assert_within_4se(got: (f64, f64), want: f64, what: &str) {

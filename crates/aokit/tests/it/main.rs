@@ -14,4 +14,5 @@ mod objects;
 mod planar;
 mod raytrace;
 mod screen;
+mod support;
 mod texture;

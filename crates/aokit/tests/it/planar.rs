@@ -5,36 +5,17 @@
 
 use aokit::mesh::shapes::quad_grid;
 use aokit::mesh::Mesh;
-use aokit::method::{no_progress, Params, Receivers};
 use aokit::planar::PlanarOccluder;
-use aokit::registry;
 use aokit::scene::Scene;
 use glam::Vec3;
 
+/// The reference's occlusion (1 − visibility) and standard error at points, by `mesh` alone.
 fn reference(mesh: &Mesh, points: &[(Vec3, Vec3)], max_distance: f32) -> Vec<(f64, f64)> {
     let scene = Scene::from_mesh(mesh.clone(), Default::default());
-    let params = Params::new()
-        .with("samples", 65536)
-        .with("seed", 5)
-        .with("max_distance", max_distance);
-    let mut m = registry::create("reference", &params).unwrap();
-    m.prepare(&scene).unwrap();
-    let positions: Vec<Vec3> = points.iter().map(|p| p.0).collect();
-    let normals: Vec<Vec3> = points.iter().map(|p| p.1.normalize()).collect();
-    let out = m
-        .evaluate(
-            &Receivers::Points {
-                positions: &positions,
-                normals: &normals,
-            },
-            &no_progress,
-        )
-        .unwrap();
-    let se = out.std_error.unwrap();
-    out.visibility
-        .iter()
-        .zip(se)
-        .map(|(&v, s)| (1.0 - v as f64, s as f64))
+    let unit: Vec<(Vec3, Vec3)> = points.iter().map(|&(p, n)| (p, n.normalize())).collect();
+    crate::support::reference_at(&scene, &unit, 65536, max_distance, 5)
+        .into_iter()
+        .map(|(v, se)| (1.0 - v, se))
         .collect()
 }
 
