@@ -322,13 +322,9 @@ pub fn judged_mask<'a>(
         None => scene
             .instances
             .iter()
-            .flat_map(|inst| {
-                let receives = inst.receiver;
-                inst.mesh
-                    .used_vertices()
-                    .into_iter()
-                    .map(move |u| u && receives)
-            })
+            .flat_map(|inst| inst.mesh.used_vertices())
+            .zip(scene.receiving_vertices())
+            .map(|(used, receives)| used && receives)
             .collect(),
     }
 }

@@ -679,15 +679,20 @@ impl Rewrite {
         let bytes = std::fs::read(input).map_err(|e| Error::io(input, &e))?;
         let gltf = gltf::Gltf::from_slice(&bytes)
             .map_err(|e| Error::format(format!("malformed glTF: {e}")).with_path(input))?;
-        let base = input.parent();
         // Resolved with the readers' checks (regular files, at most byteLength bytes read).
-        let buffers = gltf_check::resolve_buffers(&gltf.document, base, gltf.blob.clone())
+        let buffers = gltf_check::resolve_buffers(&gltf.document, input.parent(), gltf.blob)
             .map_err(|e| e.with_path(input))?;
-        let mut root =
-            serde_json::to_value(gltf.document.clone().into_json()).expect("glTF JSON serializes");
+        Self::new(&gltf.document, &buffers, input)
+    }
+
+    /// The document `doc` of `input` with its resolved `buffers` (images by URI are read
+    /// relative to `input`'s folder).
+    fn new(doc: &gltf::Document, buffers: &[Vec<u8>], input: &Path) -> Result<Rewrite> {
+        let base = input.parent();
+        let mut root = serde_json::to_value(doc.clone().into_json()).expect("glTF JSON serializes");
         let mut bin: Vec<u8> = Vec::new();
         let mut buffer_offset = Vec::new();
-        for b in &buffers {
+        for b in buffers {
             // 16-byte boundaries keep every accessor's component alignment.
             while !bin.len().is_multiple_of(16) {
                 bin.push(0);
@@ -891,7 +896,8 @@ pub fn add_vertex_occlusion(
             input.display()
         )));
     }
-    let mut rewrite = Rewrite::open(input)?;
+    // The validated document, read once, is also the one rewritten.
+    let mut rewrite = Rewrite::new(doc, &loaded.buffers, input)?;
     let mut summary = VertexAoSummary::default();
     // Which output mesh each node draws: the first node of a mesh keeps it, later ones get a
     // copy made before any attribute was added.
