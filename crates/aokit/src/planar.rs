@@ -114,28 +114,36 @@ impl PlanarOccluder {
         } else {
             None
         };
-        let mut total = 0.0;
-        let mut polygon = Vec::with_capacity(DISC_SIDES + 4);
-        let mut scratch = Vec::with_capacity(DISC_SIDES + 4);
-        for t in &self.triangles {
-            polygon.clear();
-            polygon.extend_from_slice(t);
-            if let Some(disc) = &disc {
-                if !disc.clip(&mut polygon, &mut scratch) {
-                    continue;
+        // This runs per receiver and occluder: the clipping buffers are the thread's, kept
+        // between calls, rather than allocated on each.
+        CLIP_BUFFERS.with_borrow_mut(|(polygon, scratch)| {
+            let mut total = 0.0;
+            for t in &self.triangles {
+                polygon.clear();
+                polygon.extend_from_slice(t);
+                if let Some(disc) = &disc {
+                    if !disc.clip(polygon, scratch) {
+                        continue;
+                    }
+                }
+                // Relative to the receiver, then against its horizon n·x ≥ 0.
+                for q in polygon.iter_mut() {
+                    *q -= p;
+                }
+                clip_half_space(polygon, n, 0.0, scratch);
+                if scratch.len() >= 3 {
+                    total += lambert(scratch, n).abs();
                 }
             }
-            // Relative to the receiver, then against its horizon n·x ≥ 0.
-            for q in polygon.iter_mut() {
-                *q -= p;
-            }
-            clip_half_space(&polygon, n, 0.0, &mut scratch);
-            if scratch.len() >= 3 {
-                total += lambert(&scratch, n).abs();
-            }
-        }
-        total.clamp(0.0, 1.0) as f32
+            total.clamp(0.0, 1.0) as f32
+        })
     }
+}
+
+thread_local! {
+    /// A polygon being clipped and the clipper's output, per thread.
+    static CLIP_BUFFERS: std::cell::RefCell<(Vec<DVec3>, Vec<DVec3>)> =
+        const { std::cell::RefCell::new((Vec::new(), Vec::new())) };
 }
 
 /// The plane's disc within reach of a receiver, as a regular polygon of the disc's area.

@@ -1624,21 +1624,7 @@ fn not_receiver_parts_occlude_but_are_written_open() {
         let r = aokit(&args);
         assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
         let j: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
-        // The visibility floats of aokit's binary PLY (x y z nx ny nz visibility, r g b).
-        let bytes = std::fs::read(&out).unwrap();
-        let end = bytes
-            .windows(11)
-            .position(|w| w == b"end_header\n")
-            .unwrap()
-            + 11;
-        let n = j["vertices"].as_u64().unwrap() as usize;
-        let v: Vec<f32> = (0..n)
-            .map(|i| {
-                let o = end + i * 31 + 24;
-                f32::from_le_bytes(bytes[o..o + 4].try_into().unwrap())
-            })
-            .collect();
-        (j, v)
+        (j, crate::writers::read_ply_visibility(&out))
     };
     let (_, all) = bake("all.ply", &[]);
     let (j, marked) = bake("marked.ply", &["--not-receiver", "ground"]);

@@ -28,7 +28,7 @@ fn spot() -> String {
 
 /// The `visibility` property of a PLY aokit wrote (binary: x y z nx ny nz visibility, then
 /// red green blue as bytes).
-fn read_ply_visibility(path: &Path) -> Vec<f32> {
+pub(crate) fn read_ply_visibility(path: &Path) -> Vec<f32> {
     let bytes = std::fs::read(path).unwrap();
     let end = bytes
         .windows(11)
