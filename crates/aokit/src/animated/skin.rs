@@ -1,9 +1,12 @@
 //! Skinned glTF characters: the node hierarchy, one skin, its animation clips, and linear blend
 //! skinning to posed vertex positions and normals.
 //!
-//! What is read: every mesh primitive of the nodes that use the (first) skin, concatenated in
-//! node order, with `JOINTS_0`/`WEIGHTS_0` and the skin's inverse bind matrices (identity when
-//! absent, as the glTF specification says); the nodes' rest transforms (TRS, or a matrix,
+//! What is read: every triangle primitive, concatenated in node order — those of skinned nodes
+//! with `JOINTS_0`/`WEIGHTS_0` and their skin's inverse bind matrices (identity when absent,
+//! as the glTF specification says), under any skin (skins over the same joint nodes share
+//! their pose features); those of plain nodes the scene draws (a robot's rigid parts hung
+//! under its joints, a prop) as rigid bones of their own node, stored in the rest pose, so
+//! that they follow every transform above them; the nodes' rest transforms (TRS, or a matrix,
 //! decomposed); every animation as a clip of translation, rotation and scale channels with
 //! `LINEAR` (rotations by normalized spherical interpolation), `STEP` or `CUBICSPLINE`
 //! interpolation (Hermite with tangents scaled by the key interval, rotations normalized after),
@@ -145,31 +148,8 @@ impl Character {
         let loaded = gltf_check::load(bytes, base, gltf_check::Purpose::Character)?;
         let (doc, buffers) = (&loaded.doc, &loaded.buffers);
         let data = |b: gltf::Buffer| buffers.get(b.index()).map(|d| &d[..]);
-        let skin = doc
-            .skins()
-            .next()
-            .ok_or_else(|| Error::format("no skin: not a skinned character"))?;
-        let joints: Vec<usize> = skin.joints().map(|n| n.index()).collect();
-        if joints.is_empty() || joints.len() > u16::MAX as usize {
-            return Err(Error::format("the skin has no joints"));
-        }
-        let inverse_bind: Vec<Mat4> = match (
-            skin.inverse_bind_matrices(),
-            skin.reader(data).read_inverse_bind_matrices(),
-        ) {
-            (_, Some(it)) => it.map(|m| Mat4::from_cols_array_2d(&m)).collect(),
-            (None, None) => vec![Mat4::IDENTITY; joints.len()],
-            (Some(a), None) => {
-                return Err(Error::format(format!(
-                    "accessor {} (inverse bind matrices) cannot be read",
-                    a.index()
-                )))
-            }
-        };
-        if inverse_bind.len() != joints.len() || inverse_bind.iter().any(|m| !m.is_finite()) {
-            return Err(Error::format(
-                "inverse bind matrices do not match the joints or are not finite",
-            ));
+        if doc.skins().next().is_none() {
+            return Err(Error::format("no skin: not a skinned character"));
         }
         let node_count = doc.nodes().len();
         let mut parents = vec![None; node_count];
@@ -200,52 +180,115 @@ impl Character {
             })
             .collect::<Result<_>>()?;
 
-        // The skinned primitives, concatenated.
+        // Every mesh the character draws, concatenated: skinned primitives under their skin's
+        // joints, and meshes on plain nodes (a robot's rigid parts hung under its joints) as
+        // rigid bones of their own node. Skins that share joint nodes share features.
+        let order = topological_order(&parents)?;
+        let rest_globals = globals_in(&order, &parents, &rest_locals);
+        let in_scene = scene_nodes(doc);
+        let mut bones = Bones::default();
+        let mut skin_bones: Vec<Option<Vec<u16>>> = vec![None; doc.skins().len()];
         let (mut positions, mut normals, mut triangles) = (Vec::new(), Vec::new(), Vec::new());
         let (mut vertex_joints, mut vertex_weights) = (Vec::new(), Vec::new());
+        let clips = doc
+            .animations()
+            .map(|a| read_clip(doc, &a, &data))
+            .collect::<Result<Vec<_>>>()?;
+        let mut animated = vec![false; node_count];
+        for ch in clips.iter().flat_map(|c| &c.channels) {
+            animated[ch.node] = true;
+        }
         for node in doc.nodes() {
-            let (Some(mesh), Some(s)) = (node.mesh(), node.skin()) else {
+            let Some(mesh) = node.mesh() else {
                 continue;
             };
-            if s.index() != skin.index() {
-                continue;
-            }
+            // Rigid meshes follow the scene, as the mesh reader does; skinned ones are placed
+            // by their joints wherever their node is.
+            let rigid_map: Option<Mat4> = match node.skin() {
+                Some(s) => {
+                    if skin_bones[s.index()].is_none() {
+                        skin_bones[s.index()] = Some(bones.add_skin(&s, &data)?);
+                    }
+                    None
+                }
+                None if in_scene[node.index()] => Some(rest_globals[node.index()]),
+                None => continue,
+            };
             for prim in mesh.primitives() {
                 if prim.mode() != gltf::mesh::Mode::Triangles {
                     continue;
                 }
+                let count = prim
+                    .get(&gltf::mesh::Semantic::Positions)
+                    .map_or(0, |a| a.count());
+                if positions.len() + count > crate::raytrace::MAX_TRIANGLES {
+                    return Err(Error::format(format!(
+                        "the character has more than {} vertices",
+                        crate::raytrace::MAX_TRIANGLES
+                    )));
+                }
                 let r = prim.reader(data);
-                let p: Vec<Vec3> = r
+                let mut p: Vec<Vec3> = r
                     .read_positions()
-                    .ok_or_else(|| Error::format("a skinned primitive has no POSITION"))?
+                    .ok_or_else(|| Error::format("a primitive has no POSITION"))?
                     .map(Vec3::from)
                     .collect();
                 let base = positions.len() as u32;
-                let j: Vec<[u16; 4]> = r
-                    .read_joints(0)
-                    .ok_or_else(|| Error::format("a skinned primitive has no JOINTS_0"))?
-                    .into_u16()
-                    .collect();
-                let w: Vec<[f32; 4]> = r
-                    .read_weights(0)
-                    .ok_or_else(|| Error::format("a skinned primitive has no WEIGHTS_0"))?
-                    .into_f32()
-                    .collect();
+                let (j, w): (Vec<[u16; 4]>, Vec<[f32; 4]>) = match (&rigid_map, node.skin()) {
+                    (None, Some(s)) => {
+                        let map = skin_bones[s.index()].as_ref().expect("added above");
+                        let j: Vec<[u16; 4]> = r
+                            .read_joints(0)
+                            .ok_or_else(|| Error::format("a skinned primitive has no JOINTS_0"))?
+                            .into_u16()
+                            .collect();
+                        let w = r
+                            .read_weights(0)
+                            .ok_or_else(|| Error::format("a skinned primitive has no WEIGHTS_0"))?
+                            .into_f32()
+                            .collect();
+                        // Joint indices are the skin's; bones are the character's.
+                        let j = j
+                            .into_iter()
+                            .map(|q| q.map(|k| map.get(k as usize).copied().unwrap_or(u16::MAX)))
+                            .collect();
+                        (j, w)
+                    }
+                    _ => {
+                        let bone = bones.add_rigid(
+                            node.index(),
+                            rest_globals[node.index()],
+                            animated[node.index()],
+                        )?;
+                        (
+                            vec![[bone, 0, 0, 0]; p.len()],
+                            vec![[1.0, 0.0, 0.0, 0.0]; p.len()],
+                        )
+                    }
+                };
                 if j.len() != p.len() || w.len() != p.len() {
                     return Err(Error::format("JOINTS_0/WEIGHTS_0 do not match POSITION"));
                 }
-                let n: Option<Vec<Vec3>> = r.read_normals().map(|it| it.map(Vec3::from).collect());
+                let mut n: Option<Vec<Vec3>> =
+                    r.read_normals().map(|it| it.map(Vec3::from).collect());
                 // Validated: a NORMAL accessor that is present is read, never silently absent.
                 if n.is_none() && prim.get(&gltf::mesh::Semantic::Normals).is_some() {
-                    return Err(Error::format("a skinned primitive's NORMAL cannot be read"));
+                    return Err(Error::format("a primitive's NORMAL cannot be read"));
+                }
+                if let Some(m) = rigid_map {
+                    // Rigid parts are stored in the rest pose, so that the rest mesh is the
+                    // assembled character; their bone undoes that placement.
+                    p.iter_mut().for_each(|x| *x = m.transform_point3(*x));
+                    let nm = Mat3::from_mat4(m).inverse().transpose();
+                    for x in n.iter_mut().flatten() {
+                        *x = (nm * *x).normalize_or_zero();
+                    }
                 }
                 let idx: Vec<u32> = match (r.read_indices(), prim.indices()) {
                     (Some(it), _) => it.into_u32().collect(),
                     (None, None) => (0..p.len() as u32).collect(),
                     (None, Some(_)) => {
-                        return Err(Error::format(
-                            "a skinned primitive's indices cannot be read",
-                        ))
+                        return Err(Error::format("a primitive's indices cannot be read"))
                     }
                 };
                 if !idx.len().is_multiple_of(3) {
@@ -265,23 +308,18 @@ impl Character {
             }
         }
         if positions.is_empty() {
-            return Err(Error::format("no triangle primitive uses the skin"));
+            return Err(Error::format("no triangle primitive in the scene"));
         }
         let had_normals = normals.iter().all(|n| *n != Vec3::ZERO);
         let (rest, _) =
             Mesh::from_parts(positions, triangles, had_normals.then_some(normals), None)?;
-        let clips = doc
-            .animations()
-            .map(|a| read_clip(doc, &a, &data))
-            .collect::<Result<Vec<_>>>()?;
-        Character::from_parts(
+        Character::assemble(
             rest,
             vertex_joints,
             vertex_weights,
             parents,
             rest_locals,
-            joints,
-            inverse_bind,
+            bones,
             clips,
         )
     }
@@ -296,13 +334,45 @@ impl Character {
     pub fn from_parts(
         rest: Mesh,
         vertex_joints: Vec<[u16; 4]>,
+        vertex_weights: Vec<[f32; 4]>,
+        parents: Vec<Option<usize>>,
+        rest_locals: Vec<Trs>,
+        joints: Vec<usize>,
+        inverse_bind: Vec<Mat4>,
+        clips: Vec<Clip>,
+    ) -> Result<Character> {
+        let feature = vec![true; joints.len()];
+        let bones = Bones {
+            nodes: joints,
+            inverse_bind,
+            feature,
+        };
+        Self::assemble(
+            rest,
+            vertex_joints,
+            vertex_weights,
+            parents,
+            rest_locals,
+            bones,
+            clips,
+        )
+    }
+
+    /// [`Character::from_parts`] with bones that may be left out of the pose features.
+    fn assemble(
+        rest: Mesh,
+        vertex_joints: Vec<[u16; 4]>,
         mut vertex_weights: Vec<[f32; 4]>,
         parents: Vec<Option<usize>>,
         mut rest_locals: Vec<Trs>,
-        joints: Vec<usize>,
-        inverse_bind: Vec<Mat4>,
+        bones: Bones,
         mut clips: Vec<Clip>,
     ) -> Result<Character> {
+        let Bones {
+            nodes: joints,
+            inverse_bind,
+            feature,
+        } = bones;
         let n = rest.vertex_count();
         if vertex_joints.len() != n || vertex_weights.len() != n {
             return Err(Error::format("skin attributes do not match the vertices"));
@@ -376,7 +446,7 @@ impl Character {
             frame_joint: None,
             size: 0.0,
         };
-        let (features, frame) = feature_joints(&c);
+        let (features, frame) = feature_joints(&c, &feature);
         c.feature_joints = features;
         c.frame_joint = frame;
         let (lo, hi) = c.rest.bounds();
@@ -514,15 +584,7 @@ impl Character {
 
     /// Global transforms of every node from local ones.
     pub fn globals(&self, locals: &[Trs]) -> Vec<Mat4> {
-        let mut g = vec![Mat4::IDENTITY; locals.len()];
-        for &n in &self.order {
-            let m = locals[n].matrix();
-            g[n] = match self.parents[n] {
-                Some(p) => g[p] * m,
-                None => m,
-            };
-        }
-        g
+        globals_in(&self.order, &self.parents, locals)
     }
 
     /// Skinning matrices (`G(joint) · IBM`) of every joint.
@@ -567,11 +629,11 @@ impl Character {
     }
 }
 
-/// The joints whose motion is a pose feature — every skin joint except those whose subtree
-/// holds every joint that carries skin weight: rotating such a joint (a root, or a hip under a
-/// weightless root) moves the whole skinned mesh rigidly, which its self-occlusion ignores —
-/// and the deepest of those excluded joints.
-pub fn feature_joints(c: &Character) -> (Vec<usize>, Option<usize>) {
+/// The joints whose motion is a pose feature — every candidate bone (a skin joint, or an
+/// animated node that holds a rigid mesh) except those whose subtree holds every bone that
+/// carries weight: rotating such a joint (a root, or a hip under a weightless root) moves the
+/// whole mesh rigidly, which its self-occlusion ignores — and the deepest of those excluded.
+fn feature_joints(c: &Character, candidates: &[bool]) -> (Vec<usize>, Option<usize>) {
     let mut weighted = vec![false; c.joints.len()];
     for (j, w) in c.vertex_joints.iter().zip(&c.vertex_weights) {
         for (&jj, &ww) in j.iter().zip(w) {
@@ -605,11 +667,133 @@ pub fn feature_joints(c: &Character) -> (Vec<usize>, Option<usize>) {
                 .all(|w| below(c.joints[w], c.joints[k]))
         })
         .collect();
-    let features = (0..c.joints.len()).filter(|&k| !global[k]).collect();
+    let candidate = |k: usize| candidates[k];
+    let features = (0..c.joints.len())
+        .filter(|&k| candidate(k) && !global[k])
+        .collect();
     let frame = (0..c.joints.len())
-        .filter(|&k| global[k])
+        .filter(|&k| candidate(k) && global[k])
         .max_by_key(|&k| depth(c.joints[k]));
     (features, frame)
+}
+
+/// Global transforms of every node, visiting `order` (parents first).
+fn globals_in(order: &[usize], parents: &[Option<usize>], locals: &[Trs]) -> Vec<Mat4> {
+    let mut g = vec![Mat4::IDENTITY; locals.len()];
+    for &n in order {
+        let m = locals[n].matrix();
+        g[n] = match parents[n] {
+            Some(p) => g[p] * m,
+            None => m,
+        };
+    }
+    g
+}
+
+/// Which nodes the default scene (else the first) draws; every node when there is no scene.
+fn scene_nodes(doc: &gltf::Document) -> Vec<bool> {
+    let n = doc.nodes().len();
+    let Some(scene) = doc.default_scene().or_else(|| doc.scenes().next()) else {
+        return vec![true; n];
+    };
+    let mut seen = vec![false; n];
+    // Node trees are validated acyclic with one parent each: each node is pushed once.
+    let mut stack: Vec<gltf::Node> = scene.nodes().collect();
+    while let Some(node) = stack.pop() {
+        if !std::mem::replace(&mut seen[node.index()], true) {
+            stack.extend(node.children());
+        }
+    }
+    seen
+}
+
+/// The character's bones: a node and its inverse bind matrix each (skin joints, and the nodes
+/// of rigid meshes), and whether its motion may be a pose feature.
+#[derive(Default)]
+struct Bones {
+    nodes: Vec<usize>,
+    inverse_bind: Vec<Mat4>,
+    feature: Vec<bool>,
+}
+
+impl Bones {
+    /// The bone of `node` bound by `ibm`, added if new. Only one bone per node is a feature
+    /// candidate, so skins over the same joints do not repeat their features.
+    fn bone(&mut self, node: usize, ibm: Mat4, feature: bool) -> Result<u16> {
+        let k = match (0..self.nodes.len())
+            .find(|&k| self.nodes[k] == node && self.inverse_bind[k] == ibm)
+        {
+            Some(k) => k,
+            None => {
+                if self.nodes.len() >= u16::MAX as usize {
+                    return Err(Error::format(format!(
+                        "more than {} bones (skin joints and rigid parts)",
+                        u16::MAX - 1
+                    )));
+                }
+                self.nodes.push(node);
+                self.inverse_bind.push(ibm);
+                self.feature.push(false);
+                self.nodes.len() - 1
+            }
+        };
+        let claimed = (0..self.nodes.len()).any(|b| self.feature[b] && self.nodes[b] == node);
+        if feature && !claimed {
+            self.feature[k] = true;
+        }
+        Ok(k as u16)
+    }
+
+    /// A skin's joints as bones: the bone of each joint index.
+    fn add_skin<'s>(
+        &mut self,
+        skin: &gltf::Skin,
+        data: &(impl for<'x> Fn(gltf::Buffer<'x>) -> Option<&'s [u8]> + Clone),
+    ) -> Result<Vec<u16>> {
+        let joints: Vec<usize> = skin.joints().map(|n| n.index()).collect();
+        if joints.is_empty() || joints.len() >= u16::MAX as usize {
+            return Err(Error::format(format!(
+                "skin {} has no joints or too many",
+                skin.index()
+            )));
+        }
+        let inverse_bind: Vec<Mat4> = match (
+            skin.inverse_bind_matrices(),
+            skin.reader(data.clone()).read_inverse_bind_matrices(),
+        ) {
+            (_, Some(it)) => it.map(|m| Mat4::from_cols_array_2d(&m)).collect(),
+            (None, None) => vec![Mat4::IDENTITY; joints.len()],
+            (Some(a), None) => {
+                return Err(Error::format(format!(
+                    "accessor {} (inverse bind matrices) cannot be read",
+                    a.index()
+                )))
+            }
+        };
+        if inverse_bind.len() != joints.len() || inverse_bind.iter().any(|m| !m.is_finite()) {
+            return Err(Error::format(format!(
+                "the inverse bind matrices of skin {} do not match its joints or are not finite",
+                skin.index()
+            )));
+        }
+        joints
+            .iter()
+            .zip(inverse_bind)
+            .map(|(&node, ibm)| self.bone(node, ibm, true))
+            .collect()
+    }
+
+    /// The bone of a rigid mesh on `node`, whose vertices are stored in the rest pose
+    /// (`rest_global` applied); a feature candidate only if an animation moves that node.
+    fn add_rigid(&mut self, node: usize, rest_global: Mat4, animated: bool) -> Result<u16> {
+        let ibm = rest_global.inverse();
+        if !ibm.is_finite() {
+            return Err(Error::format(format!(
+                "node {node}: its rest transform cannot be inverted"
+            )));
+        }
+        self.bone(node, ibm, animated)
+    }
 }
 
 /// Parents before children; an error for a cycle.

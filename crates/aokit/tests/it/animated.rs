@@ -359,3 +359,191 @@ fn unnormalized_weights_are_normalized_and_counted() {
     .unwrap_err();
     assert!(e.message.contains("summing to 0"), "{}", e.message);
 }
+
+/// A GLB of two joints (J0 at the origin, J1 at x = 1 with a clip turning it 90° about z by
+/// t = 1), two skinned triangles under two skins over the same joints, a rigid triangle hung
+/// under J1, and a rigid triangle on a node outside the scene.
+fn rigid_parts_glb() -> Vec<u8> {
+    let mut bin: Vec<u8> = Vec::new();
+    let mut views = Vec::new();
+    let mut accessors = Vec::new();
+    let mut push = |bytes: &[u8], count: usize, kind: &str, component: u32, minmax: bool| {
+        while bin.len() % 4 != 0 {
+            bin.push(0);
+        }
+        views.push(
+            serde_json::json!({"buffer": 0, "byteOffset": bin.len(), "byteLength": bytes.len()}),
+        );
+        bin.extend_from_slice(bytes);
+        let mut a = serde_json::json!({"bufferView": views.len() - 1, "count": count,
+            "type": kind, "componentType": component});
+        if minmax {
+            let f: Vec<f32> = bytes
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+                .collect();
+            let lo: Vec<f32> = (0..3)
+                .map(|k| {
+                    f.iter()
+                        .skip(k)
+                        .step_by(3)
+                        .copied()
+                        .fold(f32::MAX, f32::min)
+                })
+                .collect();
+            let hi: Vec<f32> = (0..3)
+                .map(|k| {
+                    f.iter()
+                        .skip(k)
+                        .step_by(3)
+                        .copied()
+                        .fold(f32::MIN, f32::max)
+                })
+                .collect();
+            a["min"] = serde_json::json!(lo);
+            a["max"] = serde_json::json!(hi);
+        }
+        accessors.push(a);
+        accessors.len() - 1
+    };
+    let f32s = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+    // Skinned triangle A (on J0 and J1), skinned triangle B (second skin, on J1 only).
+    let tri_a = push(
+        &f32s(&[0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0, 0.5, 0.0]),
+        3,
+        "VEC3",
+        5126,
+        true,
+    );
+    let tri_b = push(
+        &f32s(&[1.0, 0.0, 1.0, 2.0, 0.0, 1.0, 1.0, 0.5, 1.0]),
+        3,
+        "VEC3",
+        5126,
+        true,
+    );
+    let joints_a = push(
+        &[0u8, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0],
+        3,
+        "VEC4",
+        5121,
+        false,
+    );
+    let joints_b = push(
+        &[1u8, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0],
+        3,
+        "VEC4",
+        5121,
+        false,
+    );
+    let weights = push(
+        &f32s(&[1.0, 0.0, 0.0, 0.0].repeat(3)),
+        3,
+        "VEC4",
+        5126,
+        false,
+    );
+    // The rigid triangle in J1's frame: one unit beyond it along x.
+    let rigid = push(
+        &f32s(&[1.0, 0.0, 0.0, 1.5, 0.0, 0.0, 1.0, 0.5, 0.0]),
+        3,
+        "VEC3",
+        5126,
+        true,
+    );
+    // J1's inverse bind: translate by −1 along x.
+    let ibm: Vec<f32> = vec![
+        1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, // J0
+        1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0, 0.0, 0.0, 1.0, // J1
+    ];
+    let ibms = push(&f32s(&ibm), 2, "MAT4", 5126, false);
+    let times = push(&f32s(&[0.0, 1.0]), 2, "SCALAR", 5126, false);
+    let h = std::f32::consts::FRAC_1_SQRT_2;
+    let turns = push(
+        &f32s(&[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, h, h]),
+        2,
+        "VEC4",
+        5126,
+        false,
+    );
+    accessors[times]["min"] = serde_json::json!([0.0]);
+    accessors[times]["max"] = serde_json::json!([1.0]);
+    let prim = |pos: usize, j: Option<usize>| match j {
+        Some(j) => {
+            serde_json::json!({"attributes": {"POSITION": pos, "JOINTS_0": j, "WEIGHTS_0": weights}})
+        }
+        None => serde_json::json!({"attributes": {"POSITION": pos}}),
+    };
+    let json = serde_json::json!({
+        "asset": {"version": "2.0"},
+        "scene": 0,
+        "scenes": [{"nodes": [0, 3, 4]}],
+        "nodes": [
+            {"name": "J0", "children": [1]},
+            {"name": "J1", "translation": [1.0, 0.0, 0.0], "children": [2]},
+            {"name": "part", "mesh": 2},
+            {"name": "skinned A", "mesh": 0, "skin": 0},
+            {"name": "skinned B", "mesh": 1, "skin": 1},
+            {"name": "not in the scene", "mesh": 2},
+        ],
+        "meshes": [
+            {"primitives": [prim(tri_a, Some(joints_a))]},
+            {"primitives": [prim(tri_b, Some(joints_b))]},
+            {"primitives": [prim(rigid, None)]},
+        ],
+        "skins": [
+            {"joints": [0, 1], "inverseBindMatrices": ibms},
+            {"joints": [0, 1], "inverseBindMatrices": ibms},
+        ],
+        "animations": [{"name": "bend", "samplers": [{"input": times, "output": turns}],
+            "channels": [{"sampler": 0, "target": {"node": 1, "path": "rotation"}}]}],
+        "accessors": accessors,
+        "bufferViews": views,
+        "buffers": [{"byteLength": bin.len()}],
+    });
+    aokit::mesh::io::glb_bytes(&json, &bin)
+}
+
+/// Rigid meshes hung under joints move with them, skins over the same joints share their
+/// features, and a mesh node outside the scene is not part of the character.
+#[test]
+fn rigid_parts_and_several_skins_are_posed() {
+    let c = Character::from_bytes(&rigid_parts_glb(), None).unwrap();
+    assert_eq!(
+        c.rest.vertex_count(),
+        9,
+        "two skinned triangles and one rigid part"
+    );
+    // Node order: the rigid part (node 2) first, then skinned A and B. Its rest positions are
+    // in the world: J1 (x = 1) plus its local offsets.
+    let rest: Vec<Vec3> = c.rest.positions[0..3].to_vec();
+    assert!(
+        rest[0].distance(Vec3::new(2.0, 0.0, 0.0)) < 1e-6,
+        "{rest:?}"
+    );
+    assert!(
+        rest[1].distance(Vec3::new(2.5, 0.0, 0.0)) < 1e-6,
+        "{rest:?}"
+    );
+    // Posed at t = 1: J1 turned 90° about z carries the rigid part and skinned B.
+    let posed = c.pose(&c.locals_at(0, 1.0));
+    let turned = |p: Vec3| Vec3::new(1.0 - p.y, p.x - 1.0, p.z);
+    for (k, want) in [
+        (0, turned(Vec3::new(2.0, 0.0, 0.0))),
+        (1, turned(Vec3::new(2.5, 0.0, 0.0))),
+        (2, turned(Vec3::new(2.0, 0.5, 0.0))),
+        (6, turned(Vec3::new(1.0, 0.0, 1.0))),
+        (3, Vec3::ZERO),
+    ] {
+        assert!(
+            posed.positions[k].distance(want) < 1e-5,
+            "vertex {k}: {} against {want}",
+            posed.positions[k]
+        );
+    }
+    // Two skins over the same joints: J1's rotation is one feature block (9 numbers), not two;
+    // J0 holds every weighted bone below it and is no feature. The rigid part's bone is not
+    // animated itself and is no feature either.
+    let f = pose_features(&c, &c.locals_at(0, 1.0), Encoding::Matrix);
+    assert_eq!(f.len(), 9 + 1, "{f:?}");
+}
