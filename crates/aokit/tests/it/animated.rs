@@ -368,7 +368,7 @@ fn rigid_parts_glb() -> Vec<u8> {
     let mut views = Vec::new();
     let mut accessors = Vec::new();
     let mut push = |bytes: &[u8], count: usize, kind: &str, component: u32, minmax: bool| {
-        while bin.len() % 4 != 0 {
+        while !bin.len().is_multiple_of(4) {
             bin.push(0);
         }
         views.push(
