@@ -2,13 +2,17 @@
 //! held-out comparison behind `aokit compare CHARACTER --methods reference,linear,clustered`.
 
 use crate::common;
-use aokit::animated::skin::Character;
+use aokit::animated::select::{
+    offset_poses, reference_floor, select, Search, SearchProgress, Trial,
+};
+use aokit::animated::skin::{Character, Trs};
 use aokit::animated::{
-    cached_pose_set, clip_times, model_entry, pose_features, Encoding, ModelFile, PoseRef, PoseSet,
-    MODELS,
+    model_entry, pose_features, Encoding, ModelFile, PoseRef, PoseSet, ReferenceStore, MODELS,
 };
 use aokit::eval::metrics::error_stats;
 use aokit::method::Params;
+use std::cell::RefCell;
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -38,21 +42,6 @@ fn clips(c: &Character, path: &Path, list: Option<&str>) -> anyhow::Result<Vec<u
     }
 }
 
-/// `frames` poses over each clip, both ends included (or the midpoints between them).
-pub fn poses(c: &Character, clips: &[usize], frames: u32, between: bool) -> Vec<PoseRef> {
-    clips
-        .iter()
-        .flat_map(|&k| {
-            clip_times(c, k, frames, between)
-                .into_iter()
-                .map(move |t| PoseRef {
-                    clip: c.clips[k].name.clone(),
-                    time: t,
-                })
-        })
-        .collect()
-}
-
 #[derive(clap::Args, Debug)]
 pub struct TrainArgs {
     /// The model: linear (Kontkanen & Aila) or clustered (Kirk & Arikan).
@@ -62,22 +51,29 @@ pub struct TrainArgs {
     /// Clips to train on, comma-separated (default: all).
     #[arg(long)]
     pub clips: Option<String>,
-    /// Training poses per clip, spread over it with both ends included.
-    #[arg(long, default_value_t = 30)]
-    pub frames: u32,
+    /// Training poses per clip, spread over it with both ends included; default: grown (9,
+    /// 17, 33, … per clip) until the held-back error stops improving or --budget is reached.
+    #[arg(long)]
+    pub frames: Option<u32>,
+    /// The most training poses a grown training set may have, over all clips.
+    #[arg(long, default_value_t = 1024)]
+    pub budget: usize,
+    /// Poses held back from training to choose the training set and settings, spread over
+    /// the clips (at least two per clip).
+    #[arg(long, default_value_t = 32)]
+    pub validation: u32,
     /// Pose features: matrix (rotation-matrix entries), quaternion or handles (joint positions
     /// and axes); default: the model's own (linear: matrix, clustered: handles).
     #[arg(long)]
     pub features: Option<String>,
-    /// Rays per vertex of the training poses' reference AO.
+    /// Rays per vertex of the training and held-back poses' reference AO.
     #[arg(long, default_value_t = 256)]
     pub samples: u32,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Keep the training poses' reference AO in this file and reuse it.
-    #[arg(long)]
-    pub cache: Option<PathBuf>,
-    /// Model parameters, `name=value,...` (see `aokit methods`).
+    #[command(flatten)]
+    pub cache: CacheArgs,
+    /// Model parameters, `name=value,...` (see `aokit methods`); one set here is not searched.
     #[arg(long, default_value = "")]
     pub params: String,
     #[arg(short, long)]
@@ -88,14 +84,188 @@ pub struct TrainArgs {
     pub quiet: bool,
 }
 
+/// Where per-pose reference AO is kept between runs.
+#[derive(clap::Args, Debug, Clone)]
+pub struct CacheArgs {
+    /// Folder that keeps per-pose reference AO between runs (one file per character, sample
+    /// count and seed); default: $AOKIT_CACHE_DIR, else $XDG_CACHE_HOME/aokit, else
+    /// ~/.cache/aokit.
+    #[arg(long)]
+    pub cache: Option<PathBuf>,
+    /// Trace every pose's reference AO again and keep none of it.
+    #[arg(long, conflicts_with = "cache")]
+    pub no_cache: bool,
+}
+
+impl CacheArgs {
+    /// The cache folder, made if missing. A default folder that cannot be made is said once
+    /// and skipped (the job still runs); a folder named with `--cache` must work.
+    pub fn folder(&self, quiet: bool) -> anyhow::Result<Option<PathBuf>> {
+        if self.no_cache {
+            return Ok(None);
+        }
+        let env = |k: &str| {
+            std::env::var_os(k)
+                .filter(|v| !v.is_empty())
+                .map(PathBuf::from)
+        };
+        let (dir, explicit) = match &self.cache {
+            Some(d) => (d.clone(), true),
+            None => match env("AOKIT_CACHE_DIR")
+                .or_else(|| env("XDG_CACHE_HOME").map(|d| d.join("aokit")))
+                .or_else(|| env("HOME").map(|d| d.join(".cache").join("aokit")))
+            {
+                Some(d) => (d, false),
+                None => return Ok(None),
+            },
+        };
+        let made = std::fs::create_dir_all(&dir).map(|_| dir.is_dir());
+        match made {
+            Ok(true) => Ok(Some(dir)),
+            _ if explicit => anyhow::bail!(
+                "{}: cannot use this folder for the reference cache (--cache)",
+                dir.display()
+            ),
+            _ => {
+                if !quiet {
+                    eprintln!(
+                        "aokit: warning: {}: cannot make the reference cache folder; not caching",
+                        dir.display()
+                    );
+                }
+                Ok(None)
+            }
+        }
+    }
+}
+
+/// The reference store of `c` at `samples` and `seed`, backed by its file in `folder`.
+pub fn store<'c>(
+    c: &'c Character,
+    folder: Option<&Path>,
+    samples: u32,
+    seed: u64,
+) -> anyhow::Result<ReferenceStore<'c>> {
+    let print = aokit::occluder::fingerprint(&c.rest);
+    let file = folder.map(|d| d.join(format!("{print:016x}-{samples}-{seed}.aoref")));
+    Ok(ReferenceStore::open(c, samples, seed, file.as_deref())?)
+}
+
+/// The held-back poses' two independent half references (see `aokit::animated::select`).
+pub fn held_back_stores<'c>(
+    c: &'c Character,
+    folder: Option<&Path>,
+    samples: u32,
+    seed: u64,
+) -> anyhow::Result<[ReferenceStore<'c>; 2]> {
+    let half = (samples / 2).max(1);
+    Ok([
+        store(c, folder, half, seed + 2)?,
+        store(c, folder, half, seed + 3)?,
+    ])
+}
+
+/// Progress of reference tracing and of the model search: a bar with an ETA per stage on a
+/// terminal, one line per stage otherwise, nothing with `--quiet`.
+pub struct Stages {
+    quiet: bool,
+    terminal: bool,
+    bar: RefCell<Option<indicatif::ProgressBar>>,
+    /// Print each training set's best settings (`train` does; `compare` has its table).
+    trials: bool,
+}
+
+impl Stages {
+    pub fn new(quiet: bool, trials: bool) -> Stages {
+        Stages {
+            quiet,
+            terminal: std::io::stderr().is_terminal(),
+            bar: RefCell::new(None),
+            trials,
+        }
+    }
+
+    pub fn finish(&self) {
+        if let Some(b) = self.bar.borrow_mut().take() {
+            b.finish_and_clear();
+        }
+    }
+}
+
+impl SearchProgress for Stages {
+    fn stage(&self, label: &str, poses: usize) {
+        self.finish();
+        if self.quiet || poses == 0 {
+            return;
+        }
+        if self.terminal {
+            *self.bar.borrow_mut() = Some(common::progress_bar(poses as u64, label, false));
+        } else {
+            eprintln!("aokit: {label}: tracing the reference AO of {poses} poses");
+        }
+    }
+
+    fn traced(&self) {
+        if let Some(b) = self.bar.borrow().as_ref() {
+            b.inc(1);
+        }
+    }
+
+    fn searched(&self, t: &Trial, tried: usize) {
+        if self.quiet || !self.trials {
+            return;
+        }
+        let line = format!(
+            "aokit:   {} poses ({} per clip): best of {tried} settings {}, held-back RMSE {:.4}",
+            t.poses,
+            t.frames,
+            settings(&t.params),
+            t.rmse
+        );
+        match self.bar.borrow().as_ref() {
+            Some(b) => b.println(line),
+            None => eprintln!("{line}"),
+        }
+    }
+}
+
+/// `name=value` pairs, or "defaults".
+pub fn settings(p: &Params) -> String {
+    if p.0.is_empty() {
+        return "defaults".into();
+    }
+    p.0.iter()
+        .map(|(k, v)| format!("{k}={v}"))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// "4.1× smaller than" or "2.3× larger than": `bytes` against `stored`.
+pub fn size_ratio(bytes: usize, stored: usize) -> String {
+    if bytes <= stored {
+        format!("{:.1}× smaller than", stored as f64 / bytes.max(1) as f64)
+    } else {
+        format!("{:.1}× larger than", bytes as f64 / stored.max(1) as f64)
+    }
+}
+
+/// The warning for a model that fits every feature as it is, fitted with more features than
+/// training poses.
+pub fn underdetermined(input: &Path, model: &str, features: usize, poses: usize) -> Option<String> {
+    let every = model_entry(model).is_ok_and(|m| m.fits_every_feature);
+    (every && features > poses).then(|| {
+        format!(
+            "aokit: warning: {}: the {model} model fits {features} pose features to {poses} \
+             training poses, so it is underdetermined (the ridge term keeps it bounded); its \
+             held-back error says how well it generalizes (more poses: --frames or --budget)",
+            input.display()
+        )
+    })
+}
+
 /// A model's run-time cost for one pose, its features and the model into `out`, in seconds:
 /// the mean of 20 repetitions, for a stable figure.
-pub fn timed_evaluation(
-    c: &Character,
-    m: &ModelFile,
-    locals: &[aokit::animated::skin::Trs],
-    out: &mut [f32],
-) -> f64 {
+pub fn timed_evaluation(c: &Character, m: &ModelFile, locals: &[Trs], out: &mut [f32]) -> f64 {
     let reps = 20;
     let t = Instant::now();
     for _ in 0..reps {
@@ -103,30 +273,6 @@ pub fn timed_evaluation(
         m.model.evaluate_into(&x, out);
     }
     t.elapsed().as_secs_f64() / reps as f64
-}
-
-/// A trained model and its timings: (model file, reference seconds, fit seconds).
-pub fn train_model(
-    c: &Character,
-    set: &PoseSet,
-    model: &str,
-    params: &Params,
-    encoding: Encoding,
-) -> anyhow::Result<(ModelFile, f64)> {
-    let entry = model_entry(model)?;
-    let t = Instant::now();
-    let m = (entry.train)(set, params)?;
-    let fit = t.elapsed().as_secs_f64();
-    Ok((
-        ModelFile {
-            model: m,
-            encoding,
-            character: aokit::occluder::fingerprint(&c.rest),
-            vertices: c.rest.vertex_count(),
-            poses: set.poses.clone(),
-        },
-        fit,
-    ))
 }
 
 pub fn train(a: TrainArgs) -> anyhow::Result<()> {
@@ -137,30 +283,70 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
         None => entry.default_features,
     };
     let params = Params::parse_list(&a.params)?;
-    if a.frames == 0 || a.samples == 0 {
+    params.check_names(&a.model, entry.params)?;
+    if a.frames == Some(0) || a.samples == 0 {
         anyhow::bail!("--frames and --samples must be at least 1");
     }
-    let mut inputs = vec![a.input.as_path()];
-    inputs.extend(a.cache.as_deref());
-    aokit::mesh::io::check_output_is_not_input(&a.output, &inputs)?;
+    aokit::mesh::io::check_output_is_not_input(&a.output, &[a.input.as_path()])?;
+    let folder = a.cache.folder(a.quiet)?;
     let c = load_character(&a.input, a.quiet)?;
     let clips = clips(&c, &a.input, a.clips.as_deref())?;
-    let poses = poses(&c, &clips, a.frames, false);
+    let search = Search {
+        clips: clips.clone(),
+        frames: a.frames,
+        budget: a.budget,
+        validation: a.validation,
+        fixed: params,
+        encoding,
+    };
+    let mut training = store(&c, folder.as_deref(), a.samples, a.seed)?;
+    let mut held_back = held_back_stores(&c, folder.as_deref(), a.samples, a.seed)?;
+    let stages = Stages::new(a.quiet, true);
     let t = Instant::now();
-    let set = cached_pose_set(&c, &poses, encoding, a.samples, a.seed, a.cache.as_deref())?;
-    let reference_s = t.elapsed().as_secs_f64();
-    let (file, fit_s) = train_model(&c, &set, &a.model, &params, encoding)?;
-    file.write(&a.output)?;
-    let stored = poses.len() * c.rest.vertex_count() * 4;
-    let bytes = file.model.bytes();
+    let chosen = select(
+        &c,
+        &a.model,
+        &search,
+        &mut training,
+        &mut held_back,
+        &stages,
+    )?;
+    stages.finish();
+    let total_s = t.elapsed().as_secs_f64();
+    chosen.file.write(&a.output)?;
+    let poses = chosen.file.poses.len();
+    let features = chosen.file.model.features();
+    if !a.quiet {
+        if let Some(w) = underdetermined(&a.input, &a.model, features, poses) {
+            eprintln!("{w}");
+        }
+    }
+    let stored = poses * c.rest.vertex_count() * 4;
+    let bytes = chosen.file.model.bytes();
     println!(
-        "{}: {} model of {} poses ({} vertices, {} features) trained in {fit_s:.3} s (reference AO {reference_s:.2} s); {bytes} bytes of coefficients, {:.1}× smaller than the {stored} bytes of the training poses' AO; wrote {}",
+        "{}: {} model of {poses} poses ({} per clip of {}; {} vertices, {features} features), \
+         settings {} — held-back RMSE {:.4} over {} poses (their reference's own noise, measured: {:.4}); \
+         {bytes} bytes of coefficients, {} the {stored} bytes of the training poses' AO; \
+         {} models tried in {total_s:.1} s, the training set stopped growing at {}; \
+         reference AO: {} poses traced, {} from the cache; wrote {}",
         a.input.display(),
         a.model,
-        poses.len(),
+        chosen.frames,
+        clips
+            .iter()
+            .map(|&k| c.clips[k].name.as_str())
+            .collect::<Vec<_>>()
+            .join(", "),
         c.rest.vertex_count(),
-        set.features[0].len(),
-        stored as f64 / bytes.max(1) as f64,
+        settings(&chosen.params),
+        chosen.rmse,
+        chosen.validation_poses,
+        chosen.floor,
+        size_ratio(bytes, stored),
+        chosen.trials.len(),
+        chosen.stopped,
+        training.computed + held_back.iter().map(|s| s.computed).sum::<usize>(),
+        training.reused + held_back.iter().map(|s| s.reused).sum::<usize>(),
         a.output.display()
     );
     Ok(())
@@ -172,23 +358,33 @@ pub struct HeldOut<'a> {
     pub rows: Vec<(String, Params, String)>,
     pub train_clips: Option<&'a str>,
     pub test_clip: Option<&'a str>,
-    pub frames: u32,
+    /// Training poses per clip; `None`: chosen by held-back error, as `train` does.
+    pub frames: Option<u32>,
+    pub budget: usize,
+    pub validation: u32,
+    /// Held-out poses over the training clips (at least one per clip).
+    pub held_out: u32,
     pub samples: u32,
     pub reference_samples: u32,
     pub seed: u64,
     /// Features for every model row; `None`: each model's own (a row's `features=` wins).
     pub encoding: Option<Encoding>,
-    pub cache: Option<&'a Path>,
+    pub cache: Option<PathBuf>,
     pub quiet: bool,
 }
+
+/// Held-out poses' offset within their share of a clip: 2 − φ, off every training grid and
+/// off the held-back poses' 0.618.
+const HELD_OUT_OFFSET: f32 = 0.381966;
 
 /// Whether a compare row names a pose model.
 pub fn is_model(name: &str) -> bool {
     MODELS.iter().any(|m| m.name == name)
 }
 
-/// Trains each model row on the training poses and judges it, with a per-frame reference row
-/// for scale, on held-out poses: midpoints between training frames, and a clip left out.
+/// Trains each model row as `train` does (training set and settings chosen on held-back
+/// poses) and judges it, with a per-frame reference row for scale, on held-out poses: times of
+/// the training clips that neither training nor the held-back set used, and a clip left out.
 pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
     let c = load_character(h.input, h.quiet)?;
     let test_clip = h
@@ -202,53 +398,73 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
     if train_clips.is_empty() {
         anyhow::bail!("no clip left to train on");
     }
-    let train = poses(&c, &train_clips, h.frames, false);
-    let t = Instant::now();
-    let set = cached_pose_set(&c, &train, Encoding::Matrix, h.samples, h.seed, h.cache)?;
-    let training_reference_s = t.elapsed().as_secs_f64();
-    // Held-out poses and their reference.
+    if h.held_out == 0 || h.frames == Some(0) {
+        anyhow::bail!("--held-out and --frames must be at least 1");
+    }
+    let folder = h.cache.as_deref();
+    let per_clip = h.held_out.div_ceil(train_clips.len() as u32);
     let mut groups: Vec<(String, Vec<PoseRef>)> = vec![(
-        "between training frames".into(),
-        poses(&c, &train_clips, h.frames, true),
+        "held-out times of the training clips".into(),
+        offset_poses(&c, &train_clips, per_clip, HELD_OUT_OFFSET),
     )];
     if let Some(k) = test_clip {
         groups.push((
             format!("clip {} (not trained on)", c.clips[k].name),
-            poses(&c, &[k], h.frames, false),
+            offset_poses(&c, &[k], per_clip.max(8), HELD_OUT_OFFSET),
         ));
     }
+    let stages = Stages::new(h.quiet, false);
+    let mut truth_store = store(&c, folder, h.reference_samples, h.seed + 1)?;
     let truth: Vec<PoseSet> = groups
         .iter()
-        .map(|(_, p)| {
-            aokit::animated::pose_set(&c, p, Encoding::Matrix, h.reference_samples, h.seed + 1)
+        .map(|(label, p)| {
+            stages.stage(
+                &format!("{label} at {} rays", h.reference_samples),
+                truth_store.missing(p),
+            );
+            let set = truth_store.pose_set(p, Encoding::Matrix, &|| stages.traced());
+            truth_store.save()?;
+            Ok(set?)
         })
-        .collect::<aokit::Result<_>>()?;
-    let stored = train.len() * c.rest.vertex_count() * 4;
+        .collect::<anyhow::Result<_>>()?;
+    let truth_floor = {
+        let all = PoseSet {
+            poses: Vec::new(),
+            features: Vec::new(),
+            visibility: truth.iter().flat_map(|s| s.visibility.clone()).collect(),
+        };
+        reference_floor(&all, h.reference_samples)
+    };
+    let mut training = store(&c, folder, h.samples, h.seed)?;
+    let mut held_back = held_back_stores(&c, folder, h.samples, h.seed)?;
     let mut rows_json = Vec::new();
-    let mut table = format!(
-        "Held-out poses of {} ({} vertices): trained on {} poses ({} per clip of {}), reference AO of the training poses at {} rays ({training_reference_s:.2} s), judged against {} rays.\n\n",
-        h.input.display(),
-        c.rest.vertex_count(),
-        train.len(),
-        h.frames,
-        train_clips.iter().map(|&k| c.clips[k].name.as_str()).collect::<Vec<_>>().join(", "),
-        h.samples,
-        h.reference_samples
-    );
-    table.push_str("| method | preset | held-out poses | train s | bytes | ratio to the training AO | per-frame ms | RMSE mean | RMSE worst | max error mean | max error worst |\n|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+    let mut table = String::new();
+    table.push_str("| method | preset | held-out poses | training poses | chosen settings | held-back RMSE | train s | bytes | size against the training AO | per-frame ms | RMSE mean | RMSE worst | max error mean | max error worst |\n|---|---|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
     for (name, params, label) in &h.rows {
-        let (mut fit_s, mut bytes) = (0.0, 0usize);
         let model = if is_model(name) {
             let mut params = params.clone();
             let encoding = match params.0.remove("features") {
                 Some(f) => Encoding::parse(&f)?,
                 None => h.encoding.unwrap_or(model_entry(name)?.default_features),
             };
-            let set = aokit::animated::with_features(&c, &set, encoding)?;
-            let (file, fit) = train_model(&c, &set, name, &params, encoding)?;
-            fit_s = fit;
-            bytes = file.model.bytes();
-            Some(file)
+            params.check_names(name, model_entry(name)?.params)?;
+            let search = Search {
+                clips: train_clips.clone(),
+                frames: h.frames,
+                budget: h.budget,
+                validation: h.validation,
+                fixed: params,
+                encoding,
+            };
+            let chosen = select(&c, name, &search, &mut training, &mut held_back, &stages)?;
+            stages.finish();
+            if !h.quiet {
+                let (f, p) = (chosen.file.model.features(), chosen.file.poses.len());
+                if let Some(w) = underdetermined(h.input, name, f, p) {
+                    eprintln!("{w}");
+                }
+            }
+            Some(chosen)
         } else {
             None
         };
@@ -258,23 +474,32 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
             .map(|s| s.parse::<u32>())
             .transpose()?
             .unwrap_or(h.samples);
-        for ((group, poses), truth) in groups.iter().zip(&truth) {
+        let (poses, bytes) = model
+            .as_ref()
+            .map_or((0, 0), |m| (m.file.poses.len(), m.file.model.bytes()));
+        let stored = poses * c.rest.vertex_count() * 4;
+        for ((group, held), truth) in groups.iter().zip(&truth) {
             let mut stats = Vec::new();
             let mut ms = 0.0;
             let mut out = vec![0.0; c.rest.vertex_count()];
-            for (p, want) in poses.iter().zip(&truth.visibility) {
+            if model.is_none() {
+                stages.stage(&format!("reference row, {group}"), held.len());
+            }
+            for (p, want) in held.iter().zip(&truth.visibility) {
                 let k = c.clip_index(&p.clip)?;
                 let locals = c.locals_at(k, p.time);
                 match &model {
-                    Some(m) => ms += timed_evaluation(&c, m, &locals, &mut out) * 1e3,
+                    Some(m) => ms += timed_evaluation(&c, &m.file, &locals, &mut out) * 1e3,
                     None => {
                         let t = Instant::now();
                         out = aokit::animated::reference_visibility(&c, &locals, samples, h.seed)?;
                         ms += t.elapsed().as_secs_f64() * 1e3;
+                        stages.traced();
                     }
                 }
                 stats.push(error_stats(&out, want, None));
             }
+            stages.finish();
             let n = stats.len() as f64;
             let mean = |f: &dyn Fn(&aokit::eval::metrics::ErrorStats) -> f64| {
                 stats.iter().map(f).sum::<f64>() / n
@@ -283,23 +508,40 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
                 stats.iter().map(f).fold(0.0, f64::max)
             };
             let row = serde_json::json!({
-                "method": name, "preset": label, "held_out": group, "poses": poses.len(),
-                "train_s": fit_s, "bytes": bytes,
+                "method": name, "preset": label, "held_out": group, "poses": held.len(),
+                "training_poses": poses,
+                "frames_per_clip": model.as_ref().map(|m| m.frames),
+                "chosen": model.as_ref().map(|m| m.params.0.clone()),
+                "held_back_rmse": model.as_ref().map(|m| m.rmse),
+                "held_back_floor": model.as_ref().map(|m| m.floor),
+                "stopped": model.as_ref().map(|m| m.stopped),
+                "train_s": model.as_ref().map_or(0.0, |m| m.fit_s), "bytes": bytes,
                 "ratio": if bytes > 0 { stored as f64 / bytes as f64 } else { 0.0 },
                 "per_frame_ms": ms / n,
                 "rmse_mean": mean(&|s| s.rmse), "rmse_worst": worst(&|s| s.rmse),
                 "max_mean": mean(&|s| s.max_abs), "max_worst": worst(&|s| s.max_abs),
-                "params": model.as_ref().map(|m| m.model.params()),
-                "features": model.as_ref().map(|m| m.encoding.name()),
+                "params": model.as_ref().map(|m| m.file.model.params()),
+                "features": model.as_ref().map(|m| m.file.encoding.name()),
             });
-            let label = match &model {
-                Some(m) => format!("{label} ({})", m.encoding.name()),
-                None => label.clone(),
+            let (label, chosen, back, fit, ratio) = match &model {
+                Some(m) => (
+                    format!("{label} ({})", m.file.encoding.name()),
+                    format!("{} per clip, {}", m.frames, settings(&m.params)),
+                    format!("{:.4}", m.rmse),
+                    format!("{:.3}", m.fit_s),
+                    size_ratio(bytes, stored).replace(" than", ""),
+                ),
+                None => (
+                    label.clone(),
+                    "—".into(),
+                    "—".into(),
+                    "—".into(),
+                    "—".into(),
+                ),
             };
             table.push_str(&format!(
-                "| {name} | {label} | {group} ({}) | {fit_s:.3} | {bytes} | {} | {:.4} | {:.4} | {:.4} | {:.3} | {:.3} |\n",
-                poses.len(),
-                if bytes > 0 { format!("{:.1}×", stored as f64 / bytes as f64) } else { "—".into() },
+                "| {name} | {label} | {group} ({}) | {poses} | {chosen} | {back} | {fit} | {bytes} | {ratio} | {:.4} | {:.4} | {:.4} | {:.3} | {:.3} |\n",
+                held.len(),
                 ms / n,
                 mean(&|s| s.rmse),
                 worst(&|s| s.rmse),
@@ -309,14 +551,31 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
             rows_json.push(row);
         }
     }
-    print!("{table}");
+    let stores = [&training, &held_back[0], &held_back[1], &truth_store];
+    let traced: usize = stores.iter().map(|s| s.computed).sum();
+    let reused: usize = stores.iter().map(|s| s.reused).sum();
+    let head = format!(
+        "Held-out poses of {} ({} vertices), training clips {}: each model trained as `aokit train` does (training set {}, settings chosen on {} held-back poses), reference AO of training poses at {} rays; judged against {} rays (that reference's own noise: RMS {:.4}). Reference AO: {traced} poses traced, {reused} from the cache.\n\n",
+        h.input.display(),
+        c.rest.vertex_count(),
+        train_clips.iter().map(|&k| c.clips[k].name.as_str()).collect::<Vec<_>>().join(", "),
+        match h.frames {
+            Some(f) => format!("{f} poses per clip"),
+            None => format!("grown to at most {} poses", h.budget),
+        },
+        h.validation,
+        h.samples,
+        h.reference_samples,
+        truth_floor,
+    );
+    print!("{head}{table}");
     Ok(serde_json::json!({
         "input": h.input.display().to_string(),
         "vertices": c.rest.vertex_count(),
-        "training_poses": train.len(),
-        "training_reference_s": training_reference_s,
-        "stored_training_bytes": stored,
         "reference_samples": h.reference_samples,
+        "reference_floor": truth_floor,
+        "traced_poses": traced,
+        "cached_poses": reused,
         "rows": rows_json,
     }))
 }

@@ -33,7 +33,9 @@ pub struct CompareArgs {
     #[arg(long, default_value_t = 0.0, conflicts_with = "frames")]
     pub time: f32,
     /// For an animated scene file: compare over N frames spread evenly over its animation (both
-    /// ends included); the errors pool every frame, and the worst frame is shown.
+    /// ends included); the errors pool every frame, and the worst frame is shown. For a skinned
+    /// character: N training poses per clip for every model (default: chosen per model on
+    /// held-back poses, as `aokit train` does).
     #[arg(long)]
     pub frames: Option<u32>,
     /// Also write the table as JSON to this file.
@@ -72,9 +74,20 @@ pub struct CompareArgs {
     /// (default: each model's own; a row's `features=` wins).
     #[arg(long)]
     pub features: Option<String>,
-    /// Skinned character: keep the training poses' reference AO in this file.
-    #[arg(long)]
-    pub cache: Option<PathBuf>,
+    /// Skinned character: the most training poses a model's grown training set may have
+    /// (without --frames, as `aokit train --budget`).
+    #[arg(long, default_value_t = 1024)]
+    pub budget: usize,
+    /// Skinned character: poses held back from training to choose each model's training set
+    /// and settings (as `aokit train --validation`).
+    #[arg(long, default_value_t = 32)]
+    pub validation: u32,
+    /// Skinned character: held-out poses the models are judged on, spread over the training
+    /// clips (at least one per clip; the --test-clip gets as many as a clip, at least 8).
+    #[arg(long, default_value_t = 24)]
+    pub held_out: u32,
+    #[command(flatten)]
+    pub cache: crate::animated::CacheArgs,
     #[arg(long)]
     pub threads: Option<usize>,
     #[arg(long, short)]
@@ -104,7 +117,10 @@ fn run_pose_models(a: &CompareArgs, methods: &str) -> anyhow::Result<()> {
         rows,
         train_clips: a.train_clips.as_deref(),
         test_clip: a.test_clip.as_deref(),
-        frames: a.frames.unwrap_or(30),
+        frames: a.frames,
+        budget: a.budget,
+        validation: a.validation,
+        held_out: a.held_out,
         samples: a.training_samples,
         reference_samples: a.reference_samples,
         seed: a.seed,
@@ -113,7 +129,7 @@ fn run_pose_models(a: &CompareArgs, methods: &str) -> anyhow::Result<()> {
             .as_deref()
             .map(aokit::animated::Encoding::parse)
             .transpose()?,
-        cache: a.cache.as_deref(),
+        cache: a.cache.folder(a.quiet)?,
         quiet: a.quiet,
     })?;
     if let Some(path) = &a.json {

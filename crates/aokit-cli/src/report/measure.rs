@@ -13,9 +13,10 @@
 
 use super::pictures::VertexPicture;
 use super::suite::{CharacterCase, Suite};
-use crate::animated::{load_character, poses, timed_evaluation, train_model};
+use crate::animated::{load_character, timed_evaluation};
+use aokit::animated::select::clip_poses as poses;
 use aokit::animated::skin::Character;
-use aokit::animated::{model_entry, pose_set, with_features, Encoding, PoseRef, MODELS};
+use aokit::animated::{model_entry, pose_set, with_features, Encoding, ModelFile, PoseRef, MODELS};
 use aokit::eval::compare::{
     judged_mask, reference_truth, row, run_row, std_error_summary, RowRun, RowSpec,
 };
@@ -663,7 +664,16 @@ pub fn character(ctx: &Ctx, case: &CharacterCase) -> anyhow::Result<(Vec<Value>,
         ctx.stage(&format!("  training {}", entry.name));
         let encoding = model_entry(entry.name)?.default_features;
         let set = with_features(&c, &set, encoding)?;
-        let (file, fit_s) = train_model(&c, &set, entry.name, &Params::new(), encoding)?;
+        let t = Instant::now();
+        let model = (entry.train)(&set, &Params::new())?;
+        let fit_s = t.elapsed().as_secs_f64();
+        let file = ModelFile {
+            model,
+            encoding,
+            character: aokit::occluder::fingerprint(&c.rest),
+            vertices: c.rest.vertex_count(),
+            poses: set.poses.clone(),
+        };
         models.push((file, fit_s));
     }
     // The rest pose's AO, carried by the skin: what a method that does not follow the

@@ -938,28 +938,66 @@ fn characters_train_bake_and_compare() {
     let dir = tempfile::tempdir().unwrap();
     let fox = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/animated/Fox.glb");
     let fox = fox.to_str().unwrap();
-    let cache = p(&dir, "fox.cache");
+    let cache = p(&dir, "cache");
     for model in ["linear", "clustered"] {
         let out = p(&dir, &format!("{model}.aomodel"));
-        let r = aokit(&[
-            "train",
-            model,
-            fox,
-            "--clips",
-            "Survey,Walk",
-            "--frames",
-            "12",
-            "--samples",
-            "64",
-            "--cache",
-            cache.to_str().unwrap(),
-            "-o",
-            out.to_str().unwrap(),
-        ]);
+        let train = || {
+            aokit(&[
+                "train",
+                model,
+                fox,
+                "--clips",
+                "Survey,Walk",
+                "--frames",
+                "12",
+                "--samples",
+                "64",
+                "--validation",
+                "8",
+                "--cache",
+                cache.to_str().unwrap(),
+                "-o",
+                out.to_str().unwrap(),
+            ])
+        };
+        let r = train();
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        let (said, err) = (
+            String::from_utf8_lossy(&r.stdout),
+            String::from_utf8_lossy(&r.stderr),
+        );
+        assert!(
+            said.contains("of 24 poses (12 per clip of Survey, Walk; 1728 vertices"),
+            "{said}"
+        );
+        assert!(said.contains("held-back RMSE"), "{said}");
+        assert!(out.exists() && cache.is_dir());
+        // Progress without a terminal: one line per stage (the clustered model's poses are the
+        // linear one's, from the cache).
+        assert_eq!(
+            err.contains("tracing the reference AO of"),
+            model == "linear",
+            "{err}"
+        );
+        // Fox's 22 feature joints make 199 matrix features, more than 24 poses: the linear
+        // fit is underdetermined and says so (the clustered model fits at most 23 PCA
+        // directions per cluster). Its coefficients outweigh the poses' AO, the clustered
+        // model's do not.
+        assert_eq!(err.contains("underdetermined"), model == "linear", "{err}");
+        let size = if model == "linear" {
+            "larger than"
+        } else {
+            "smaller than"
+        };
+        assert!(said.contains(size), "{said}");
+        // A second run traces nothing: every pose is in the cache, and the model is the same.
+        let first = std::fs::read(&out).unwrap();
+        let r = train();
         assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
         let said = String::from_utf8_lossy(&r.stdout);
-        assert!(said.contains("of 24 poses (1728 vertices"), "{said}");
-        assert!(out.exists() && cache.exists());
+        assert!(said.contains("reference AO: 0 poses traced"), "{said}");
+        assert!(!String::from_utf8_lossy(&r.stderr).contains("tracing the reference"));
+        assert_eq!(std::fs::read(&out).unwrap(), first);
     }
     // A model's bake of a sequence, and the reference's of one pose.
     let seq = p(&dir, "run.ply");
@@ -1012,6 +1050,8 @@ fn characters_train_bake_and_compare() {
         "12",
         "--training-samples",
         "64",
+        "--validation",
+        "8",
         "--reference-samples",
         "128",
         "--cache",
@@ -1022,7 +1062,10 @@ fn characters_train_bake_and_compare() {
     ]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let table = String::from_utf8_lossy(&r.stdout);
-    assert!(table.contains("between training frames (22)"), "{table}");
+    assert!(
+        table.contains("held-out times of the training clips (24)"),
+        "{table}"
+    );
     assert!(table.contains("clip Run (not trained on) (12)"), "{table}");
     let j: serde_json::Value =
         serde_json::from_slice(&std::fs::read(p(&dir, "held.json")).unwrap()).unwrap();
@@ -1032,9 +1075,9 @@ fn characters_train_bake_and_compare() {
         let rmse = row["rmse_mean"].as_f64().unwrap();
         assert!(rmse.is_finite() && rmse > 0.0 && rmse < 0.5, "{row}");
     }
-    // With 12 poses per clip, measured between training frames: linear 0.043, clustered (4
-    // clusters of 6 poses) 0.067; on the clip left out 0.22 and 0.19: in-distribution poses
-    // must come out better than the unseen clip's.
+    // With 12 poses per clip, on held-out times of the training clips: linear 0.043,
+    // clustered (4 clusters of 6 poses) 0.067; on the clip left out 0.22 and 0.19:
+    // in-distribution poses must come out better than the unseen clip's.
     let rmse = |m: &str, held: &str| {
         rows.iter()
             .find(|r| r["method"] == m && r["held_out"].as_str().unwrap().starts_with(held))
@@ -1042,11 +1085,11 @@ fn characters_train_bake_and_compare() {
             .as_f64()
             .unwrap()
     };
-    assert!(rmse("linear", "between") < 0.07 && rmse("clustered", "between") < 0.1);
+    assert!(rmse("linear", "held-out") < 0.07 && rmse("clustered", "held-out") < 0.1);
     for m in ["linear", "clustered"] {
-        assert!(rmse(m, "between") < rmse(m, "clip Run"), "{m}");
+        assert!(rmse(m, "held-out") < rmse(m, "clip Run"), "{m}");
     }
-    assert!(rmse("reference", "between") < 0.04);
+    assert!(rmse("reference", "held-out") < 0.04);
     // A model of another character, and a clip that is not there.
     let man = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/animated/CesiumMan.glb");
     let r = aokit(&[

@@ -49,7 +49,7 @@ pub const PARAMS: &[ParamSpec] = &[
     ParamSpec {
         name: "components",
         default: "8",
-        help: "PCA directions per pose cluster (at most 32)",
+        help: "PCA directions per pose cluster (at most 512)",
     },
     ParamSpec {
         name: "vertex_clusters",
@@ -78,7 +78,7 @@ pub const PARAMS: &[ParamSpec] = &[
     },
 ];
 
-const MAX_COMPONENTS: usize = 32;
+const MAX_COMPONENTS: usize = 512;
 const MAX_BASIS: usize = 16;
 const MAX_SIGNALS: usize = 4096;
 /// Pose clusters `evaluate_into` blends (its weights are fixed-size scratch on the stack).
@@ -186,62 +186,82 @@ fn kmeans(points: &[Vec<f32>], k: usize, seed: u64) -> (Vec<usize>, Vec<Vec<f32>
 }
 
 /// The greedy hierarchical vertex clustering on the columns of `signals` (poses × vertices).
+///
+/// Each cluster's centre and spread are kept and only the two clusters a split changes are
+/// recomputed (recomputing every cluster per split made training quadratic in the cluster
+/// count); distances are taken column by column without temporaries.
 fn vertex_clusters(signals: &DMatrix<f64>, target: usize) -> Vec<usize> {
-    let v = signals.ncols();
-    let mut label = vec![0usize; v];
-    let mut count = 1;
+    let (p, v) = (signals.nrows(), signals.ncols());
     let column = |i: usize| signals.column(i);
-    let centre_of = |label: &[usize], c: usize| {
-        let members: Vec<usize> = (0..v).filter(|&i| label[i] == c).collect();
-        let mut m = nalgebra::DVector::<f64>::zeros(signals.nrows());
-        for &i in &members {
-            m += column(i);
-        }
-        (m / members.len().max(1) as f64, members)
+    let d2 = |i: usize, m: &[f64]| -> f64 {
+        column(i)
+            .iter()
+            .zip(m)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum()
     };
-    while count < target.min(v) {
-        // The cluster with the largest spread.
+    let mut label = vec![0usize; v];
+    let mut members: Vec<Vec<usize>> = vec![(0..v).collect()];
+    let centre_of = |ids: &[usize]| -> Vec<f64> {
+        let mut m = vec![0.0f64; p];
+        for &i in ids {
+            for (x, a) in m.iter_mut().zip(column(i).iter()) {
+                *x += a;
+            }
+        }
+        let n = ids.len().max(1) as f64;
+        m.iter_mut().for_each(|x| *x /= n);
+        m
+    };
+    let spread_of = |ids: &[usize], m: &[f64]| -> f64 { ids.iter().map(|&i| d2(i, m)).sum() };
+    let mut centres = vec![centre_of(&members[0])];
+    let mut spreads = vec![spread_of(&members[0], &centres[0])];
+    while members.len() < target.min(v) {
+        // The cluster with the largest spread (the first of equals, as before).
         let mut worst = (0, -1.0f64);
-        for c in 0..count {
-            let (m, members) = centre_of(&label, c);
-            let spread: f64 = members
-                .iter()
-                .map(|&i| (column(i) - &m).norm_squared())
-                .sum();
-            if spread > worst.1 && members.len() > 1 {
-                worst = (c, spread);
+        for (c, ids) in members.iter().enumerate() {
+            if spreads[c] > worst.1 && ids.len() > 1 {
+                worst = (c, spreads[c]);
             }
         }
         if worst.1 <= 0.0 {
             break;
         }
-        let (c, _) = worst;
-        let (mut m_old, members) = centre_of(&label, c);
-        let far = *members
+        let (c, count) = (worst.0, members.len());
+        let ids = std::mem::take(&mut members[c]);
+        let mut m_old = centres[c].clone();
+        let far = *ids
             .iter()
-            .max_by(|&&a, &&b| {
-                (column(a) - &m_old)
-                    .norm_squared()
-                    .total_cmp(&(column(b) - &m_old).norm_squared())
-            })
+            .max_by(|&&a, &&b| d2(a, &m_old).total_cmp(&d2(b, &m_old)))
             .expect("members");
-        let mut m_new = column(far).into_owned();
+        let mut m_new: Vec<f64> = column(far).iter().copied().collect();
+        let (mut keep, mut split) = (Vec::new(), Vec::new());
         for _ in 0..2 {
-            for &i in &members {
-                label[i] =
-                    if (column(i) - &m_new).norm_squared() < (column(i) - &m_old).norm_squared() {
-                        count
-                    } else {
-                        c
-                    };
+            keep.clear();
+            split.clear();
+            for &i in &ids {
+                if d2(i, &m_new) < d2(i, &m_old) {
+                    split.push(i);
+                } else {
+                    keep.push(i);
+                }
             }
-            if !label.contains(&count) {
-                label[far] = count;
+            if split.is_empty() {
+                keep.retain(|&i| i != far);
+                split.push(far);
             }
-            m_old = centre_of(&label, c).0;
-            m_new = centre_of(&label, count).0;
+            m_old = centre_of(&keep);
+            m_new = centre_of(&split);
         }
-        count += 1;
+        for &i in &split {
+            label[i] = count;
+        }
+        spreads[c] = spread_of(&keep, &m_old);
+        centres[c] = m_old;
+        members[c] = keep.clone();
+        spreads.push(spread_of(&split, &m_new));
+        centres.push(m_new);
+        members.push(split.clone());
     }
     label
 }
@@ -256,7 +276,7 @@ impl ClusteredModel {
         let basis = p.get_u64("basis", PARAMS)? as usize;
         let ridge = p.get_f32("ridge", PARAMS)? as f64;
         if !(1..=MAX_COMPONENTS).contains(&components) {
-            return Err(Error::parameter("components must be in 1..=32"));
+            return Err(Error::parameter("components must be in 1..=512"));
         }
         if !(1..=MAX_BASIS).contains(&basis) || m == 0 || m * basis > MAX_SIGNALS {
             return Err(Error::parameter(
@@ -275,27 +295,42 @@ impl ClusteredModel {
         let m = vc.iter().max().map_or(1, |x| x + 1);
         let mut mean = vec![0f32; vertices];
         let mut weights = vec![0f32; vertices * basis];
-        let mut signals: Vec<DMatrix<f64>> = Vec::with_capacity(m); // poses × basis per cluster
-        for c in 0..m {
-            let members: Vec<usize> = (0..vertices).filter(|&i| vc[i] == c).collect();
-            let mut centred = DMatrix::<f64>::zeros(poses, members.len());
-            for (col, &v) in members.iter().enumerate() {
-                let mu = a.column(v).mean();
-                mean[v] = mu as f32;
-                for r in 0..poses {
-                    centred[(r, col)] = a[(r, v)] - mu;
-                }
-            }
-            let svd = centred.svd(true, true);
-            let (u, vt) = (svd.u.expect("computed"), svd.v_t.expect("computed"));
-            let keep = basis.min(svd.singular_values.len());
-            let mut s = DMatrix::<f64>::zeros(poses, basis);
-            for b in 0..keep {
-                let sigma = svd.singular_values[b];
-                for r in 0..poses {
-                    s[(r, b)] = u[(r, b)] * sigma;
-                }
+        // Per vertex cluster (independent, so in parallel; the same result on any thread
+        // count): its members' means, the SVD of their mean-removed AO, and its top signals.
+        use rayon::prelude::*;
+        // (members, their means, poses × basis signals, basis × members weights)
+        type Part = (Vec<usize>, Vec<f64>, DMatrix<f64>, DMatrix<f64>);
+        let parts: Vec<Part> = (0..m)
+            .into_par_iter()
+            .map(|c| {
+                let members: Vec<usize> = (0..vertices).filter(|&i| vc[i] == c).collect();
+                let mut centred = DMatrix::<f64>::zeros(poses, members.len());
+                let mut mus = Vec::with_capacity(members.len());
                 for (col, &v) in members.iter().enumerate() {
+                    let mu = a.column(v).mean();
+                    mus.push(mu);
+                    for r in 0..poses {
+                        centred[(r, col)] = a[(r, v)] - mu;
+                    }
+                }
+                let svd = centred.svd(true, true);
+                let (u, vt) = (svd.u.expect("computed"), svd.v_t.expect("computed"));
+                let keep = basis.min(svd.singular_values.len());
+                let mut s = DMatrix::<f64>::zeros(poses, basis);
+                for b in 0..keep {
+                    let sigma = svd.singular_values[b];
+                    for r in 0..poses {
+                        s[(r, b)] = u[(r, b)] * sigma;
+                    }
+                }
+                (members, mus, s, vt.rows(0, keep).into_owned())
+            })
+            .collect();
+        let mut signals: Vec<DMatrix<f64>> = Vec::with_capacity(m); // poses × basis per cluster
+        for (members, mus, s, vt) in parts {
+            for (col, &v) in members.iter().enumerate() {
+                mean[v] = mus[col] as f32;
+                for b in 0..vt.nrows() {
                     weights[v * basis + b] = vt[(b, col)] as f32;
                 }
             }

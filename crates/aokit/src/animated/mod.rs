@@ -16,6 +16,7 @@
 
 pub mod clustered;
 pub mod linear;
+pub mod select;
 pub mod skin;
 
 use crate::binfile::{self, ByteReader};
@@ -175,9 +176,7 @@ const CACHE_MAGIC: &[u8; 8] = b"AOKITREF";
 pub const CACHE_VERSION: u32 = 1;
 
 /// [`pose_set`] through a cache file: poses already in `cache` (same character, samples and
-/// seed) are read from it, the others computed, and the file rewritten with all of them. The
-/// cache: magic `AOKITREF`, version, the character's fingerprint, samples, seed, then per pose
-/// its clip, time and visibility, and an FNV-1a checksum.
+/// seed) are read from it, the others computed, and the file rewritten with all of them.
 pub fn cached_pose_set(
     c: &Character,
     poses: &[PoseRef],
@@ -186,51 +185,129 @@ pub fn cached_pose_set(
     seed: u64,
     cache: Option<&Path>,
 ) -> Result<PoseSet> {
-    let print = crate::occluder::fingerprint(&c.rest);
-    let mut known: Vec<(PoseRef, Vec<f32>)> = Vec::new();
-    if let Some(path) = cache.filter(|p| p.exists()) {
-        let bytes = binfile::read_regular(path)?;
-        known = read_cache(&bytes, print, samples, seed, c.rest.vertex_count())
-            .map_err(|e| e.with_path(path))?;
+    let mut store = ReferenceStore::open(c, samples, seed, cache)?;
+    let set = store.pose_set(poses, encoding, &|| {})?;
+    store.save()?;
+    Ok(set)
+}
+
+/// Per-pose reference AO of one character at one sample count and seed, computed once: poses
+/// are kept in memory and, with a file, across runs. The file: magic `AOKITREF`, version, the
+/// character's fingerprint, samples, seed, then per pose its clip, time and visibility, and an
+/// FNV-1a checksum.
+pub struct ReferenceStore<'c> {
+    c: &'c Character,
+    pub samples: u32,
+    pub seed: u64,
+    print: u64,
+    known: Vec<(PoseRef, Vec<f32>)>,
+    /// Per known pose: read from the file and not yet counted in `reused`.
+    from_file: Vec<bool>,
+    path: Option<std::path::PathBuf>,
+    /// Poses computed since the file was last written.
+    unsaved: usize,
+    /// Poses traced, and distinct poses found in the file, over the store's life.
+    pub computed: usize,
+    pub reused: usize,
+}
+
+impl<'c> ReferenceStore<'c> {
+    /// A store backed by `path` when given (read if it exists; written by [`Self::save`]).
+    pub fn open(
+        c: &'c Character,
+        samples: u32,
+        seed: u64,
+        path: Option<&Path>,
+    ) -> Result<ReferenceStore<'c>> {
+        let print = crate::occluder::fingerprint(&c.rest);
+        let mut known = Vec::new();
+        if let Some(path) = path.filter(|p| p.exists()) {
+            let bytes = binfile::read_regular(path)?;
+            known = read_cache(&bytes, print, samples, seed, c.rest.vertex_count())
+                .map_err(|e| e.with_path(path))?;
+        }
+        Ok(ReferenceStore {
+            c,
+            samples,
+            seed,
+            print,
+            from_file: vec![true; known.len()],
+            known,
+            path: path.map(Path::to_path_buf),
+            unsaved: 0,
+            computed: 0,
+            reused: 0,
+        })
     }
-    let mut set = PoseSet {
-        poses: poses.to_vec(),
-        features: Vec::new(),
-        visibility: Vec::new(),
-    };
-    let mut added = false;
-    for p in poses {
-        let locals = c.locals_at(c.clip_index(&p.clip)?, p.time);
-        set.features.push(pose_features(c, &locals, encoding));
-        let hit = known
+
+    fn find(&self, p: &PoseRef) -> Option<usize> {
+        self.known
             .iter()
-            .find(|(k, _)| k.clip == p.clip && k.time.to_bits() == p.time.to_bits());
-        let v = match hit {
-            Some((_, v)) => v.clone(),
-            None => {
-                let v = reference_visibility(c, &locals, samples, seed)?;
-                known.push((p.clone(), v.clone()));
-                added = true;
-                v
-            }
-        };
-        set.visibility.push(v);
+            .position(|(k, _)| k.clip == p.clip && k.time.to_bits() == p.time.to_bits())
     }
-    if let Some(path) = cache.filter(|_| added) {
+
+    /// How many of `poses` would have to be traced.
+    pub fn missing(&self, poses: &[PoseRef]) -> usize {
+        poses.iter().filter(|p| self.find(p).is_none()).count()
+    }
+
+    /// The features and reference AO of `poses`; `traced` is called after each pose traced.
+    pub fn pose_set(
+        &mut self,
+        poses: &[PoseRef],
+        encoding: Encoding,
+        traced: &dyn Fn(),
+    ) -> Result<PoseSet> {
+        let mut set = PoseSet {
+            poses: poses.to_vec(),
+            features: Vec::with_capacity(poses.len()),
+            visibility: Vec::with_capacity(poses.len()),
+        };
+        for p in poses {
+            let locals = self.c.locals_at(self.c.clip_index(&p.clip)?, p.time);
+            set.features.push(pose_features(self.c, &locals, encoding));
+            let v = match self.find(p) {
+                Some(k) => {
+                    if std::mem::replace(&mut self.from_file[k], false) {
+                        self.reused += 1;
+                    }
+                    self.known[k].1.clone()
+                }
+                None => {
+                    let v = reference_visibility(self.c, &locals, self.samples, self.seed)?;
+                    self.known.push((p.clone(), v.clone()));
+                    self.from_file.push(false);
+                    self.unsaved += 1;
+                    self.computed += 1;
+                    traced();
+                    v
+                }
+            };
+            set.visibility.push(v);
+        }
+        Ok(set)
+    }
+
+    /// Writes the file (atomically) if poses were traced since it was last written.
+    pub fn save(&mut self) -> Result<()> {
+        let Some(path) = self.path.as_deref().filter(|_| self.unsaved > 0) else {
+            return Ok(());
+        };
         let mut b = binfile::begin(CACHE_MAGIC, CACHE_VERSION);
-        b.extend_from_slice(&print.to_le_bytes());
-        binfile::put_u32(&mut b, samples);
-        b.extend_from_slice(&seed.to_le_bytes());
-        binfile::put_count(&mut b, known.len());
-        for (p, v) in &known {
+        b.extend_from_slice(&self.print.to_le_bytes());
+        binfile::put_u32(&mut b, self.samples);
+        b.extend_from_slice(&self.seed.to_le_bytes());
+        binfile::put_count(&mut b, self.known.len());
+        for (p, v) in &self.known {
             binfile::put_str(&mut b, &p.clip);
             b.extend_from_slice(&p.time.to_le_bytes());
             binfile::put_f32s(&mut b, v);
         }
         let b = binfile::seal(b);
         crate::mesh::io::write_atomic(path, |w| w.write_all(&b))?;
+        self.unsaved = 0;
+        Ok(())
     }
-    Ok(set)
 }
 
 fn read_cache(
@@ -303,6 +380,15 @@ pub struct ModelEntry {
     pub default_features: Encoding,
     pub params: &'static [crate::method::ParamSpec],
     pub train: fn(&PoseSet, &Params) -> Result<Box<dyn PoseModel>>,
+    /// The settings training searches by held-back error ([`select`]), in order, with the
+    /// values tried.
+    pub search: &'static [(&'static str, &'static [&'static str])],
+    /// Whether a searched value suits a training set of so many poses.
+    pub admits: fn(&str, &str, usize) -> bool,
+    /// Whether the fit takes every feature as it is, so that more features than training
+    /// poses leave it underdetermined (a model that first reduces its features to fewer
+    /// directions than poses is never so).
+    pub fits_every_feature: bool,
     pub read_body: fn(&mut ByteReader) -> Result<Box<dyn PoseModel>>,
 }
 
@@ -314,6 +400,9 @@ pub const MODELS: &[ModelEntry] = &[
         default_features: Encoding::Matrix,
         params: linear::PARAMS,
         train: |s, p| Ok(Box::new(linear::LinearModel::train(s, p)?)),
+        search: &[("ridge", &["1e-4", "1e-3", "1e-2", "1e-1"])],
+        admits: |_, _, _| true,
+        fits_every_feature: true,
         read_body: |r| Ok(Box::new(linear::LinearModel::read_body(r)?)),
     },
     ModelEntry {
@@ -322,6 +411,23 @@ pub const MODELS: &[ModelEntry] = &[
         default_features: Encoding::Handles,
         params: clustered::PARAMS,
         train: |s, p| Ok(Box::new(clustered::ClusteredModel::train(s, p)?)),
+        search: &[
+            ("clusters", &["1", "2", "4", "8", "16", "24", "32"]),
+            ("components", &["8", "32", "128"]),
+            ("min_spread", &["0.1", "0.01"]),
+            ("ridge", &["1e-3", "1e-2", "1e-1"]),
+        ],
+        // At least four poses per pose cluster, so that each has a PCA to fit; no more PCA
+        // directions than poses (more would be the same model).
+        admits: |name, value, poses| {
+            let n = value.parse::<usize>().unwrap_or(usize::MAX);
+            match name {
+                "clusters" => n * 4 <= poses.max(4),
+                "components" => n <= poses.max(8),
+                _ => true,
+            }
+        },
+        fits_every_feature: false,
         read_body: |r| Ok(Box::new(clustered::ClusteredModel::read_body(r)?)),
     },
 ];

@@ -547,3 +547,136 @@ fn rigid_parts_and_several_skins_are_posed() {
     let f = pose_features(&c, &c.locals_at(0, 1.0), Encoding::Matrix);
     assert_eq!(f.len(), 9 + 1, "{f:?}");
 }
+
+/// The tube with a clip bending its joint from 0° to 120° over one second.
+fn bending_tube() -> Character {
+    use aokit::animated::skin::{Channel, Clip, Interpolation, Path3};
+    let c = tube();
+    let q = |deg: f32| glam::Vec4::from(Quat::from_rotation_z(deg.to_radians()));
+    let clip = Clip {
+        name: "bend".into(),
+        start: 0.0,
+        end: 1.0,
+        channels: vec![Channel {
+            node: 1,
+            path: Path3::Rotation,
+            interpolation: Interpolation::Linear,
+            times: vec![0.0, 0.5, 1.0],
+            values: vec![q(0.0), q(60.0), q(120.0)],
+        }],
+    };
+    Character::from_parts(
+        c.rest.clone(),
+        c.vertex_joints.clone(),
+        c.vertex_weights.clone(),
+        c.parents.clone(),
+        c.rest_locals.clone(),
+        c.joints.clone(),
+        c.inverse_bind.clone(),
+        vec![clip],
+    )
+    .unwrap()
+}
+
+/// Training grows its set and picks its settings on held-back poses: the kept model is the
+/// best of those tried, a setting the caller fixed is not searched, and the same inputs give
+/// the same model.
+#[test]
+fn training_is_chosen_on_held_back_poses() {
+    use aokit::animated::select::{grid_poses, offset_poses, select, Search, Silent};
+    use aokit::animated::ReferenceStore;
+    let c = bending_tube();
+    let search = Search {
+        clips: vec![0],
+        frames: None,
+        budget: 200,
+        validation: 8,
+        fixed: Params::new(),
+        encoding: Encoding::Matrix,
+    };
+    let run = |search: &Search| {
+        let mut training = ReferenceStore::open(&c, 64, 0, None).unwrap();
+        let mut held = [
+            ReferenceStore::open(&c, 32, 2, None).unwrap(),
+            ReferenceStore::open(&c, 32, 3, None).unwrap(),
+        ];
+        select(&c, "linear", search, &mut training, &mut held, &Silent).unwrap()
+    };
+    let s = run(&search);
+    let best = s
+        .trials
+        .iter()
+        .map(|t| t.rmse)
+        .fold(f64::INFINITY, f64::min);
+    assert_eq!(s.rmse, best, "the kept model is the best tried");
+    let sizes: Vec<u32> = s.trials.iter().map(|t| t.frames).collect();
+    assert_eq!(sizes[0], 9, "{sizes:?}");
+    assert!(
+        sizes.iter().all(|f| [9, 17, 33, 65, 129].contains(f)),
+        "{sizes:?}"
+    );
+    assert!(s.trials.iter().any(|t| t.params.0.contains_key("ridge")));
+    // The bend is smooth: a few dozen poses already predict unseen ones well.
+    // The linear fit of a bend levels off near 0.031 (64-ray training poses); growth must stop
+    // there, before the budget's 129 poses.
+    assert!(s.rmse < 0.04, "{}", s.rmse);
+    assert_eq!(s.stopped, "the held-back error stopped improving");
+    assert!(!sizes.contains(&129), "{sizes:?}");
+    assert!(s.floor > 0.0 && s.floor < s.rmse, "{} {}", s.floor, s.rmse);
+    assert_eq!(s.file.poses.len(), s.frames as usize);
+    // Deterministic.
+    let again = run(&search);
+    assert_eq!(again.rmse, s.rmse);
+    assert_eq!(again.file.to_bytes(), s.file.to_bytes());
+    // A fixed setting is not searched, and a fixed training set is not grown.
+    let fixed = Search {
+        frames: Some(17),
+        fixed: Params::new().with("ridge", "1e-2"),
+        ..search.clone()
+    };
+    let f = run(&fixed);
+    assert_eq!(f.trials.len(), 1);
+    assert_eq!(f.trials[0].params.0["ridge"], "1e-2");
+    assert_eq!((f.frames, f.file.poses.len()), (17, 17));
+    // Held-back poses are never training poses, at any size tried.
+    let held = offset_poses(&c, &[0], 8, 0.618034);
+    for frames in [9, 17, 33, 65, 129, 257] {
+        for p in grid_poses(&c, &[0], frames) {
+            assert!(
+                held.iter().all(|h| h.time != p.time),
+                "{frames}: {}",
+                p.time
+            );
+        }
+    }
+    // A budget under the smallest set is refused.
+    let mut training = ReferenceStore::open(&c, 8, 0, None).unwrap();
+    let mut held = [
+        ReferenceStore::open(&c, 4, 2, None).unwrap(),
+        ReferenceStore::open(&c, 4, 3, None).unwrap(),
+    ];
+    let small = Search {
+        budget: 5,
+        ..search.clone()
+    };
+    let e = select(&c, "linear", &small, &mut training, &mut held, &Silent)
+        .err()
+        .unwrap();
+    assert!(e.message.contains("budget of 5"), "{}", e.message);
+}
+
+/// The held-back reference's noise is measured from its two independent halves.
+#[test]
+fn the_reference_noise_is_measured_from_two_halves() {
+    use aokit::animated::select::merge_halves;
+    let set = |v: Vec<f32>| PoseSet {
+        poses: Vec::new(),
+        features: Vec::new(),
+        visibility: vec![v],
+    };
+    // Halves 0.5 ± e: the mean is 0.5, and its noise is e.
+    let (m, floor) = merge_halves(set(vec![0.52, 0.47, 0.53]), &set(vec![0.48, 0.53, 0.47]));
+    assert!(m.visibility[0].iter().all(|x| (x - 0.5).abs() < 1e-6));
+    let want = ((0.02f64.powi(2) + 0.03f64.powi(2) + 0.03f64.powi(2)) / 3.0).sqrt();
+    assert!((floor - want).abs() < 1e-6, "{floor} {want}");
+}
