@@ -2,12 +2,10 @@
 //! held-out comparison behind `aokit compare CHARACTER --methods reference,linear,clustered`.
 
 use crate::common;
-use aokit::animated::select::{
-    offset_poses, reference_floor, select, Search, SearchProgress, Trial,
-};
+use aokit::animated::select::{merge_halves, offset_poses, select, Search, SearchProgress, Trial};
 use aokit::animated::skin::{Character, Trs};
 use aokit::animated::{
-    model_entry, pose_features, Encoding, ModelFile, PoseRef, PoseSet, ReferenceStore, MODELS,
+    model_entry, pose_features, Encoding, ModelFile, PoseRef, ReferenceStore, MODELS,
 };
 use aokit::eval::metrics::error_stats;
 use aokit::method::Params;
@@ -414,27 +412,29 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
         ));
     }
     let stages = Stages::new(h.quiet, false);
-    let mut truth_store = store(&c, folder, h.reference_samples, h.seed + 1)?;
-    let truth: Vec<PoseSet> = groups
-        .iter()
-        .map(|(label, p)| {
-            stages.stage(
-                &format!("{label} at {} rays", h.reference_samples),
-                truth_store.missing(p),
-            );
-            let set = truth_store.pose_set(p, Encoding::Matrix, &|| stages.traced());
-            truth_store.save()?;
-            Ok(set?)
-        })
-        .collect::<anyhow::Result<_>>()?;
-    let truth_floor = {
-        let all = PoseSet {
-            poses: Vec::new(),
-            features: Vec::new(),
-            visibility: truth.iter().flat_map(|s| s.visibility.clone()).collect(),
-        };
-        reference_floor(&all, h.reference_samples)
-    };
+    // The judging reference as two independent halves too, so that its own noise is measured.
+    let half = (h.reference_samples / 2).max(1);
+    let mut truth_stores = [
+        store(&c, folder, half, h.seed + 1)?,
+        store(&c, folder, half, h.seed + 4)?,
+    ];
+    let (mut truth, mut noise2, mut values) = (Vec::new(), 0.0f64, 0usize);
+    for (label, p) in &groups {
+        let missing: usize = truth_stores.iter().map(|s| s.missing(p)).sum();
+        stages.stage(&format!("{label} at {} rays", h.reference_samples), missing);
+        let [a, b] = &mut truth_stores;
+        let sa = a.pose_set(p, Encoding::Matrix, &|| stages.traced())?;
+        a.save()?;
+        let sb = b.pose_set(p, Encoding::Matrix, &|| stages.traced())?;
+        b.save()?;
+        let (set, noise) = merge_halves(sa, &sb);
+        let n = p.len() * c.rest.vertex_count();
+        noise2 += noise * noise * n as f64;
+        values += n;
+        truth.push(set);
+    }
+    stages.finish();
+    let truth_floor = (noise2 / values.max(1) as f64).sqrt();
     let mut training = store(&c, folder, h.samples, h.seed)?;
     let mut held_back = held_back_stores(&c, folder, h.samples, h.seed)?;
     let mut rows_json = Vec::new();
@@ -551,11 +551,17 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
             rows_json.push(row);
         }
     }
-    let stores = [&training, &held_back[0], &held_back[1], &truth_store];
+    let stores = [
+        &training,
+        &held_back[0],
+        &held_back[1],
+        &truth_stores[0],
+        &truth_stores[1],
+    ];
     let traced: usize = stores.iter().map(|s| s.computed).sum();
     let reused: usize = stores.iter().map(|s| s.reused).sum();
     let head = format!(
-        "Held-out poses of {} ({} vertices), training clips {}: each model trained as `aokit train` does (training set {}, settings chosen on {} held-back poses), reference AO of training poses at {} rays; judged against {} rays (that reference's own noise: RMS {:.4}). Reference AO: {traced} poses traced, {reused} from the cache.\n\n",
+        "Held-out poses of {} ({} vertices), training clips {}: each model trained as `aokit train` does (training set {}, settings chosen on {} held-back poses), reference AO of training poses at {} rays; judged against {} rays (two independent halves; that reference's own noise, measured: RMS {:.4}). Reference AO: {traced} poses traced, {reused} from the cache.\n\n",
         h.input.display(),
         c.rest.vertex_count(),
         train_clips.iter().map(|&k| c.clips[k].name.as_str()).collect::<Vec<_>>().join(", "),

@@ -175,18 +175,6 @@ fn held_back_rmse(model: &dyn super::PoseModel, set: &PoseSet) -> f64 {
     total / set.features.len().max(1) as f64
 }
 
-/// The RMS binomial standard error, `√(v(1−v)/n)` per value, of a reference at `samples` rays:
-/// an upper bound on a stratified estimator's noise.
-pub fn reference_floor(set: &PoseSet, samples: u32) -> f64 {
-    let (mut sum, mut n) = (0.0f64, 0usize);
-    for v in set.visibility.iter().flatten() {
-        let v = *v as f64;
-        sum += v * (1.0 - v) / samples as f64;
-        n += 1;
-    }
-    (sum / n.max(1) as f64).sqrt()
-}
-
 /// The mean of two independent estimates of the same poses, and the RMS noise of that mean:
 /// `E[(a − b)²] = 4 Var(mean)` for independent, equally noisy halves.
 pub fn merge_halves(a: PoseSet, b: &PoseSet) -> (PoseSet, f64) {
