@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Learned pose → AO models on the shipped characters: training time, model bytes against the
-# training poses' AO, per-frame evaluation, and errors on held-out poses (between training
-# frames; Fox's Run clip left out of training), for each pose-feature encoding.
+# training poses' AO, per-frame evaluation, and errors on held-out poses (times of the training
+# clips no training or held-back pose uses; Fox's Run clip left out of training), for each
+# pose-feature encoding.
 #   bash bench/animated.sh OUT_DIR
 set -euo pipefail
 out=${1:?usage: bench/animated.sh OUT_DIR}
@@ -16,15 +17,16 @@ trap 'rm -rf "$tmp"' EXIT
   machine_info "$A"
 } > "$out/machine.txt"
 # Rows: each model with its own features (linear: matrix, clustered: handles), then the other
-# encodings and a few parameters.
+# encodings and a few parameters. With --frames the training set is fixed; the settings a row
+# does not name are still chosen on held-back poses, as `aokit train` does.
 rows="reference:samples=256,linear,linear:features=handles,linear:features=quaternion,linear:ridge=0.01,clustered,clustered:features=matrix,clustered:features=quaternion,clustered:clusters=8,clustered:clusters=16,clustered:basis=4,clustered:vertex_clusters=64;basis=8"
-# CesiumMan: one 2 s clip, 120 training poses, judged on the 119 midpoints between them.
+# CesiumMan: one 2 s clip, 120 training poses, judged on 24 held-out times of it.
 $A compare assets/animated/CesiumMan.glb --methods "$rows" --frames 120 \
-  --reference-samples 2048 --cache "$tmp/man.cache" --quiet \
+  --reference-samples 2048 --cache "$tmp/cache" --quiet \
   --json "$out/cesiumman.json" > "$out/cesiumman.md"
-# Fox: trained on Survey and Walk (120 poses each), judged between their frames and on Run.
+# Fox: trained on Survey and Walk (120 poses each), judged on held-out times of them and on Run.
 $A compare assets/animated/Fox.glb --methods "$rows" --train-clips Survey,Walk --test-clip Run \
-  --frames 120 --reference-samples 2048 --cache "$tmp/fox.cache" --quiet \
+  --frames 120 --reference-samples 2048 --cache "$tmp/cache" --quiet \
   --json "$out/fox.json" > "$out/fox.md"
 # Training from the command line (reference AO of the training poses included).
 for model in linear clustered; do
