@@ -32,7 +32,7 @@
 //! stack: no allocation per frame.
 
 use super::linear::{ridge_pinv, shape};
-use super::{PoseModel, PoseSet};
+use super::{PoseModel, PoseSet, TrainingScratch};
 use crate::binfile::{put_bytes, put_count, put_f32s, put_quantized, put_str, ByteReader};
 use crate::error::{Error, Result};
 use crate::method::{ParamSpec, Params};
@@ -266,28 +266,23 @@ fn vertex_clusters(signals: &DMatrix<f64>, target: usize) -> Vec<usize> {
     label
 }
 
-impl ClusteredModel {
-    pub fn train(set: &PoseSet, p: &Params) -> Result<ClusteredModel> {
-        p.check_names("clustered", PARAMS)?;
-        let (poses, features, vertices) = shape(set)?;
-        let k = p.get_u64("clusters", PARAMS)?.clamp(1, poses as u64) as usize;
-        let components = p.get_u64("components", PARAMS)? as usize;
-        let m = p.get_u64("vertex_clusters", PARAMS)? as usize;
-        let basis = p.get_u64("basis", PARAMS)? as usize;
-        let ridge = p.get_f32("ridge", PARAMS)? as f64;
-        if !(1..=MAX_COMPONENTS).contains(&components) {
-            return Err(Error::parameter("components must be in 1..=512"));
-        }
-        if !(1..=MAX_BASIS).contains(&basis) || m == 0 || m * basis > MAX_SIGNALS {
-            return Err(Error::parameter(
-                "basis must be in 1..=16 and vertex_clusters × basis at most 4096",
-            ));
-        }
-        let seed = p.get_u64("seed", PARAMS)?;
-        let min_spread = p.get_f32("min_spread", PARAMS)? as f64;
-        if !(0.0..1.0).contains(&min_spread) {
-            return Err(Error::parameter("min_spread must be in [0, 1)"));
-        }
+/// The vertex side of a clustered model: vertex clusters, per vertex its mean and basis
+/// weights, per vertex cluster its AO signals over the training poses. It depends only on the
+/// training set, `vertex_clusters` and `basis`, so a settings search over the pose side reuses it.
+struct VertexPart {
+    requested: (usize, usize),
+    vc: Vec<usize>,
+    m: usize,
+    mean: Vec<f32>,
+    weights: Vec<f32>,
+    /// Per vertex cluster: poses × basis.
+    signals: Vec<DMatrix<f64>>,
+}
+
+impl VertexPart {
+    fn build(set: &PoseSet, m: usize, basis: usize) -> VertexPart {
+        let (poses, vertices) = (set.visibility.len(), set.visibility[0].len());
+        let requested = (m, basis);
         let a = DMatrix::from_fn(poses, vertices, |r, c| set.visibility[r][c] as f64);
 
         // Vertex clusters and their AO signals.
@@ -337,6 +332,65 @@ impl ClusteredModel {
             signals.push(s);
         }
 
+        VertexPart {
+            requested,
+            vc,
+            m,
+            mean,
+            weights,
+            signals,
+        }
+    }
+}
+
+impl ClusteredModel {
+    pub fn train(set: &PoseSet, p: &Params) -> Result<ClusteredModel> {
+        Self::train_reusing(set, p, &mut None)
+    }
+
+    /// [`Self::train`], keeping the vertex side (clusters, signals) in `scratch` for the next
+    /// call on the same training set: `scratch` must not move to another set.
+    pub fn train_reusing(
+        set: &PoseSet,
+        p: &Params,
+        scratch: &mut TrainingScratch,
+    ) -> Result<ClusteredModel> {
+        p.check_names("clustered", PARAMS)?;
+        let (poses, features, vertices) = shape(set)?;
+        let k = p.get_u64("clusters", PARAMS)?.clamp(1, poses as u64) as usize;
+        let components = p.get_u64("components", PARAMS)? as usize;
+        let m = p.get_u64("vertex_clusters", PARAMS)? as usize;
+        let basis = p.get_u64("basis", PARAMS)? as usize;
+        let ridge = p.get_f32("ridge", PARAMS)? as f64;
+        if !(1..=MAX_COMPONENTS).contains(&components) {
+            return Err(Error::parameter("components must be in 1..=512"));
+        }
+        if !(1..=MAX_BASIS).contains(&basis) || m == 0 || m * basis > MAX_SIGNALS {
+            return Err(Error::parameter(
+                "basis must be in 1..=16 and vertex_clusters × basis at most 4096",
+            ));
+        }
+        let seed = p.get_u64("seed", PARAMS)?;
+        let min_spread = p.get_f32("min_spread", PARAMS)? as f64;
+        if !(0.0..1.0).contains(&min_spread) {
+            return Err(Error::parameter("min_spread must be in [0, 1)"));
+        }
+        let (poses, vertices) = (poses, vertices);
+        let fresh = |s: &TrainingScratch| {
+            s.as_ref()
+                .and_then(|b| b.downcast_ref::<VertexPart>())
+                .is_some_and(|v| v.requested == (m, basis))
+        };
+        if !fresh(scratch) {
+            *scratch = Some(Box::new(VertexPart::build(set, m, basis)));
+        }
+        let part = scratch
+            .as_ref()
+            .and_then(|b| b.downcast_ref::<VertexPart>())
+            .expect("built above");
+        let (vc, m, signals) = (&part.vc, part.m, &part.signals);
+        let (mean, weights) = (part.mean.clone(), part.weights.clone());
+
         // Pose clusters, their PCA and maps.
         let (labels, centres) = kmeans(&set.features, k, seed);
         let mut clusters = Vec::new();
@@ -381,7 +435,7 @@ impl ClusteredModel {
             let z = DMatrix::from_fn(rows.len(), d + 1, |r, col| coords(r)[col]);
             let zinv = ridge_pinv(&z, ridge);
             let mut maps = Vec::with_capacity(m * (d + 1) * basis);
-            for s in &signals {
+            for s in signals {
                 let target = DMatrix::from_fn(rows.len(), basis, |r, b| s[(rows[r], b)]);
                 let map = &zinv * target;
                 for row in 0..=d {

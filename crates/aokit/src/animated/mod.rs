@@ -372,6 +372,10 @@ pub trait PoseModel: Send + Sync {
     fn write_body(&self, out: &mut Vec<u8>);
 }
 
+/// What a model's training may keep between calls on one training set (see
+/// [`ModelEntry::train_reusing`]).
+pub type TrainingScratch = Option<Box<dyn std::any::Any + Send>>;
+
 /// A registered model kind.
 pub struct ModelEntry {
     pub name: &'static str,
@@ -380,6 +384,9 @@ pub struct ModelEntry {
     pub default_features: Encoding,
     pub params: &'static [crate::method::ParamSpec],
     pub train: fn(&PoseSet, &Params) -> Result<Box<dyn PoseModel>>,
+    /// [`Self::train`], keeping what does not depend on the searched settings in the scratch
+    /// for the next call on the same training set (the same model as `train` gives).
+    pub train_reusing: fn(&PoseSet, &Params, &mut TrainingScratch) -> Result<Box<dyn PoseModel>>,
     /// The settings training searches by held-back error ([`select`]), in order, with the
     /// values tried.
     pub search: &'static [(&'static str, &'static [&'static str])],
@@ -400,6 +407,7 @@ pub const MODELS: &[ModelEntry] = &[
         default_features: Encoding::Matrix,
         params: linear::PARAMS,
         train: |s, p| Ok(Box::new(linear::LinearModel::train(s, p)?)),
+        train_reusing: |s, p, _| Ok(Box::new(linear::LinearModel::train(s, p)?)),
         search: &[("ridge", &["1e-4", "1e-3", "1e-2", "1e-1"])],
         admits: |_, _, _| true,
         fits_every_feature: true,
@@ -411,6 +419,11 @@ pub const MODELS: &[ModelEntry] = &[
         default_features: Encoding::Handles,
         params: clustered::PARAMS,
         train: |s, p| Ok(Box::new(clustered::ClusteredModel::train(s, p)?)),
+        train_reusing: |s, p, scratch| {
+            Ok(Box::new(clustered::ClusteredModel::train_reusing(
+                s, p, scratch,
+            )?))
+        },
         search: &[
             ("clusters", &["1", "2", "4", "8", "16", "24", "32"]),
             ("components", &["8", "32", "128"]),

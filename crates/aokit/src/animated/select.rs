@@ -248,6 +248,7 @@ pub fn select(
             .filter(|(name, _)| !search.fixed.0.contains_key(*name))
             .collect();
         let mut tried_here: Vec<(Params, f64)> = Vec::new();
+        let mut scratch: super::TrainingScratch = None;
         let mut try_params =
             |p: &Params,
              step_best: &mut Option<(f64, f64, Params, Box<dyn super::PoseModel>)>|
@@ -256,7 +257,7 @@ pub fn select(
                     return Ok(*e);
                 }
                 let t = std::time::Instant::now();
-                let m = (entry.train)(&set, p)?;
+                let m = (entry.train_reusing)(&set, p, &mut scratch)?;
                 let fit_s = t.elapsed().as_secs_f64();
                 let rmse = held_back_rmse(m.as_ref(), &valid);
                 let trial = Trial {

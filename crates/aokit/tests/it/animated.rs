@@ -680,3 +680,31 @@ fn the_reference_noise_is_measured_from_two_halves() {
     let want = ((0.02f64.powi(2) + 0.03f64.powi(2) + 0.03f64.powi(2)) / 3.0).sqrt();
     assert!((floor - want).abs() < 1e-6, "{floor} {want}");
 }
+
+/// Training that reuses what the searched settings do not change gives the same model as
+/// training from nothing, also when a setting that the kept part depends on changes.
+#[test]
+fn reused_training_gives_the_same_model() {
+    let c = tube();
+    let angles: Vec<f32> = (0..24).map(|i| i as f32 * 5.0).collect();
+    let set = tube_set(&c, &angles);
+    let entry = model_entry("clustered").unwrap();
+    let mut scratch = None;
+    for p in [
+        "clusters=1",
+        "clusters=4,ridge=1e-1",
+        "clusters=2,basis=3",
+        "clusters=2,basis=3,components=4,min_spread=0.01",
+        "clusters=4",
+    ] {
+        let params = Params::parse_list(p).unwrap();
+        let fresh = (entry.train)(&set, &params).unwrap();
+        let reused = (entry.train_reusing)(&set, &params, &mut scratch).unwrap();
+        let bytes = |m: &dyn aokit::animated::PoseModel| {
+            let mut b = Vec::new();
+            m.write_body(&mut b);
+            b
+        };
+        assert_eq!(bytes(fresh.as_ref()), bytes(reused.as_ref()), "{p}");
+    }
+}
