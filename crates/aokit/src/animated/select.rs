@@ -17,8 +17,9 @@
 //!   `budget`; or exactly `frames` per clip when set.
 //! - **Settings**: per training set, a coordinate search over the model's
 //!   [`super::ModelEntry::search`] axes (linear: `ridge`; clustered: `clusters`, then
-//!   `ridge`), each value tried with the others at their best so far; a setting the caller
-//!   fixed is not searched.
+//!   `components`, `min_spread` and `ridge`), from the defaults, each value tried with the
+//!   others at their best so far; a setting the caller fixed is not searched. What a model's
+//!   training can keep across one set's search it keeps ([`super::ModelEntry::train_reusing`]).
 //! - **Error**: the mean over held-back poses of each pose's RMSE against its reference (as
 //!   `aokit compare` reports). Growth stops when a set's best model removes less than a tenth
 //!   of the squared error left above the reference's own noise, when the error rises, or at
