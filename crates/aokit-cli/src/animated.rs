@@ -2,7 +2,9 @@
 //! held-out comparison behind `aokit compare CHARACTER --methods reference,linear,clustered`.
 
 use crate::common;
-use aokit::animated::select::{merge_halves, offset_poses, select, Search, SearchProgress, Trial};
+use aokit::animated::select::{
+    held_back_poses, merge_halves, offset_poses, select, Search, SearchProgress, Trial,
+};
 use aokit::animated::skin::{Character, Trs};
 use aokit::animated::{
     model_entry, pose_features, Encoding, ModelFile, PoseRef, ReferenceStore, MODELS,
@@ -569,7 +571,7 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
             Some(f) => format!("{f} poses per clip"),
             None => format!("grown to at most {} poses", h.budget),
         },
-        h.validation,
+        held_back_poses(&c, &train_clips, h.validation).len(),
         h.samples,
         h.reference_samples,
         truth_floor,

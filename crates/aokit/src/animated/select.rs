@@ -116,6 +116,12 @@ pub fn offset_poses(c: &Character, clips: &[usize], n: u32, offset: f32) -> Vec<
 /// Held-back poses' offset: the golden section, off any `i / 2^k`.
 pub const VALIDATION_OFFSET: f32 = 0.618034;
 
+/// The held-back poses: `validation` spread over `clips`, at least two per clip.
+pub fn held_back_poses(c: &Character, clips: &[usize], validation: u32) -> Vec<PoseRef> {
+    let per_clip = validation.div_ceil(clips.len().max(1) as u32).max(2);
+    offset_poses(c, clips, per_clip, VALIDATION_OFFSET)
+}
+
 /// `frames` poses over each clip, both ends included.
 pub fn grid_poses(c: &Character, clips: &[usize], frames: u32) -> Vec<PoseRef> {
     clip_poses(c, clips, frames, false)
@@ -204,12 +210,8 @@ pub fn select(
     if search.validation == 0 {
         return Err(Error::parameter("held-back poses must be at least 1"));
     }
-    let per_clip = search
-        .validation
-        .div_ceil(search.clips.len().max(1) as u32)
-        .max(2);
     let sizes = schedule(search)?;
-    let valid_poses = offset_poses(c, &search.clips, per_clip, VALIDATION_OFFSET);
+    let valid_poses = held_back_poses(c, &search.clips, search.validation);
     let [half_a, half_b] = held_back;
     progress.stage(
         "held-back poses",
