@@ -3,7 +3,7 @@
 
 use crate::common;
 use aokit::animated::select::{
-    held_back_poses, merge_halves, offset_poses, select, Search, SearchProgress, Trial,
+    held_back_poses, merge_halves, offset_poses, select, Search, SearchProgress, Selected, Trial,
 };
 use aokit::animated::skin::{Character, Trs};
 use aokit::animated::{
@@ -151,18 +151,29 @@ pub fn store<'c>(
     Ok(ReferenceStore::open(c, samples, seed, file.as_deref())?)
 }
 
-/// The held-back poses' two independent half references (see `aokit::animated::select`).
+/// Two independent half references of `samples` rays in all, at `seeds`: their mean is the
+/// reference, their difference its noise (see `aokit::animated::select`).
+pub fn half_stores<'c>(
+    c: &'c Character,
+    folder: Option<&Path>,
+    samples: u32,
+    seeds: [u64; 2],
+) -> anyhow::Result<[ReferenceStore<'c>; 2]> {
+    let half = (samples / 2).max(1);
+    Ok([
+        store(c, folder, half, seeds[0])?,
+        store(c, folder, half, seeds[1])?,
+    ])
+}
+
+/// The held-back poses' half references (seeds 2 and 3 above the training seed).
 pub fn held_back_stores<'c>(
     c: &'c Character,
     folder: Option<&Path>,
     samples: u32,
     seed: u64,
 ) -> anyhow::Result<[ReferenceStore<'c>; 2]> {
-    let half = (samples / 2).max(1);
-    Ok([
-        store(c, folder, half, seed + 2)?,
-        store(c, folder, half, seed + 3)?,
-    ])
+    half_stores(c, folder, samples, [seed + 2, seed + 3])
 }
 
 /// Progress of reference tracing and of the model search: a bar with an ETA per stage on a
@@ -249,18 +260,19 @@ pub fn size_ratio(bytes: usize, stored: usize) -> String {
     }
 }
 
-/// The warning for a model that fits every feature as it is, fitted with more features than
-/// training poses.
-pub fn underdetermined(input: &Path, model: &str, features: usize, poses: usize) -> Option<String> {
+/// Warns (unless `quiet`) when the chosen model fits every feature as it is and has more
+/// features than training poses.
+pub fn warn_if_underdetermined(input: &Path, model: &str, chosen: &Selected, quiet: bool) {
     let every = model_entry(model).is_ok_and(|m| m.fits_every_feature);
-    (every && features > poses).then(|| {
-        format!(
+    let (features, poses) = (chosen.file.model.features(), chosen.file.poses.len());
+    if !quiet && every && features > poses {
+        eprintln!(
             "aokit: warning: {}: the {model} model fits {features} pose features to {poses} \
              training poses, so it is underdetermined (the ridge term keeps it bounded); its \
              held-back error says how well it generalizes (more poses: --frames or --budget)",
             input.display()
-        )
-    })
+        );
+    }
 }
 
 /// A model's run-time cost for one pose, its features and the model into `out`, in seconds:
@@ -316,11 +328,7 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
     chosen.file.write(&a.output)?;
     let poses = chosen.file.poses.len();
     let features = chosen.file.model.features();
-    if !a.quiet {
-        if let Some(w) = underdetermined(&a.input, &a.model, features, poses) {
-            eprintln!("{w}");
-        }
-    }
+    warn_if_underdetermined(&a.input, &a.model, &chosen, a.quiet);
     let stored = poses * c.rest.vertex_count() * 4;
     let bytes = chosen.file.model.bytes();
     println!(
@@ -415,11 +423,7 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
     }
     let stages = Stages::new(h.quiet, false);
     // The judging reference as two independent halves too, so that its own noise is measured.
-    let half = (h.reference_samples / 2).max(1);
-    let mut truth_stores = [
-        store(&c, folder, half, h.seed + 1)?,
-        store(&c, folder, half, h.seed + 4)?,
-    ];
+    let mut truth_stores = half_stores(&c, folder, h.reference_samples, [h.seed + 1, h.seed + 4])?;
     let (mut truth, mut noise2, mut values) = (Vec::new(), 0.0f64, 0usize);
     for (label, p) in &groups {
         let missing: usize = truth_stores.iter().map(|s| s.missing(p)).sum();
@@ -460,12 +464,7 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
             };
             let chosen = select(&c, name, &search, &mut training, &mut held_back, &stages)?;
             stages.finish();
-            if !h.quiet {
-                let (f, p) = (chosen.file.model.features(), chosen.file.poses.len());
-                if let Some(w) = underdetermined(h.input, name, f, p) {
-                    eprintln!("{w}");
-                }
-            }
+            warn_if_underdetermined(h.input, name, &chosen, h.quiet);
             Some(chosen)
         } else {
             None

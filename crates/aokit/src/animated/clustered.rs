@@ -200,7 +200,6 @@ fn vertex_clusters(signals: &DMatrix<f64>, target: usize) -> Vec<usize> {
             .map(|(a, b)| (a - b) * (a - b))
             .sum()
     };
-    let mut label = vec![0usize; v];
     let mut members: Vec<Vec<usize>> = vec![(0..v).collect()];
     let centre_of = |ids: &[usize]| -> Vec<f64> {
         let mut m = vec![0.0f64; p];
@@ -227,7 +226,7 @@ fn vertex_clusters(signals: &DMatrix<f64>, target: usize) -> Vec<usize> {
         if worst.1 <= 0.0 {
             break;
         }
-        let (c, count) = (worst.0, members.len());
+        let c = worst.0;
         let ids = std::mem::take(&mut members[c]);
         let mut m_old = centres[c].clone();
         let far = *ids
@@ -253,15 +252,19 @@ fn vertex_clusters(signals: &DMatrix<f64>, target: usize) -> Vec<usize> {
             m_old = centre_of(&keep);
             m_new = centre_of(&split);
         }
-        for &i in &split {
-            label[i] = count;
-        }
         spreads[c] = spread_of(&keep, &m_old);
         centres[c] = m_old;
-        members[c] = keep.clone();
+        members[c] = keep;
         spreads.push(spread_of(&split, &m_new));
         centres.push(m_new);
-        members.push(split.clone());
+        members.push(split);
+    }
+    // Labels follow from the members: cluster c holds members[c].
+    let mut label = vec![0usize; v];
+    for (c, ids) in members.iter().enumerate() {
+        for &i in ids {
+            label[i] = c;
+        }
     }
     label
 }
@@ -375,7 +378,6 @@ impl ClusteredModel {
         if !(0.0..1.0).contains(&min_spread) {
             return Err(Error::parameter("min_spread must be in [0, 1)"));
         }
-        let (poses, vertices) = (poses, vertices);
         let fresh = |s: &TrainingScratch| {
             s.as_ref()
                 .and_then(|b| b.downcast_ref::<VertexPart>())

@@ -244,7 +244,7 @@ pub fn select(
         training.save()?;
         // Coordinate search from the defaults (and the caller's settings).
         let mut current = search.fixed.clone();
-        let mut step_best: Option<(f64, f64, Params, Box<dyn super::PoseModel>)> = None;
+        let mut step_best: Option<(Trial, Box<dyn super::PoseModel>)> = None;
         let axes: Vec<_> = entry
             .search
             .iter()
@@ -252,31 +252,30 @@ pub fn select(
             .collect();
         let mut tried_here: Vec<(Params, f64)> = Vec::new();
         let mut scratch: super::TrainingScratch = None;
-        let mut try_params =
-            |p: &Params,
-             step_best: &mut Option<(f64, f64, Params, Box<dyn super::PoseModel>)>|
-             -> Result<f64> {
-                if let Some((_, e)) = tried_here.iter().find(|(q, _)| q == p) {
-                    return Ok(*e);
-                }
-                let t = std::time::Instant::now();
-                let m = (entry.train_reusing)(&set, p, &mut scratch)?;
-                let fit_s = t.elapsed().as_secs_f64();
-                let rmse = held_back_rmse(m.as_ref(), &valid);
-                let trial = Trial {
-                    frames,
-                    poses: poses.len(),
-                    params: p.clone(),
-                    rmse,
-                    fit_s,
-                };
-                trials.push(trial);
-                tried_here.push((p.clone(), rmse));
-                if step_best.as_ref().is_none_or(|(e, ..)| rmse < *e) {
-                    *step_best = Some((rmse, fit_s, p.clone(), m));
-                }
-                Ok(rmse)
+        let mut try_params = |p: &Params,
+                              step_best: &mut Option<(Trial, Box<dyn super::PoseModel>)>|
+         -> Result<f64> {
+            if let Some((_, e)) = tried_here.iter().find(|(q, _)| q == p) {
+                return Ok(*e);
+            }
+            let t = std::time::Instant::now();
+            let m = (entry.train_reusing)(&set, p, &mut scratch)?;
+            let fit_s = t.elapsed().as_secs_f64();
+            let rmse = held_back_rmse(m.as_ref(), &valid);
+            let trial = Trial {
+                frames,
+                poses: poses.len(),
+                params: p.clone(),
+                rmse,
+                fit_s,
             };
+            tried_here.push((p.clone(), rmse));
+            if step_best.as_ref().is_none_or(|(b, _)| rmse < b.rmse) {
+                *step_best = Some((trial.clone(), m));
+            }
+            trials.push(trial);
+            Ok(rmse)
+        };
         try_params(&current, &mut step_best)?;
         for (name, values) in &axes {
             let mut axis_best: Option<(f64, &str)> = None;
@@ -295,15 +294,14 @@ pub fn select(
                 current.0.insert(name.to_string(), v.to_string());
             }
         }
-        let (rmse, fit_s, params, m) = step_best.expect("one model was tried");
-        let tried = tried_here.len();
-        let best_trial = trials
-            .iter()
-            .rev()
-            .take(tried)
-            .find(|t| t.params == params)
-            .expect("the best was tried");
-        progress.searched(best_trial, tried);
+        let (best_trial, m) = step_best.expect("one model was tried");
+        progress.searched(&best_trial, tried_here.len());
+        let Trial {
+            rmse,
+            fit_s,
+            params,
+            ..
+        } = best_trial;
         let excess = (rmse * rmse - floor * floor).max(0.0);
         let improved = best.as_ref().is_none_or(|(b, ..)| rmse < *b);
         if improved {
