@@ -196,6 +196,11 @@ pub fn load_at(path: &Path, quiet: bool, time: f32) -> anyhow::Result<(Scene, f6
         anyhow::bail!("--time must be a finite number of seconds");
     }
     let t = Instant::now();
+    // Refused before reading where the header says enough (PLY, glTF): the reader's own
+    // arrays are part of the estimate.
+    if let Some(triangles) = aokit::mesh::io::declared_triangles(path)? {
+        check_memory_as(path, triangles, load_budget(), "declares")?;
+    }
     let options = aokit::mesh::io::LoadOptions { uv_set: 0, time };
     let scene = aokit::mesh::io::load_with(path, &options)?;
     if !quiet && scene.stats.degenerate_triangles > 0 {
@@ -442,16 +447,34 @@ pub const BYTES_PER_TRIANGLE: u64 = 400;
 
 /// Refuses a job whose estimate exceeds the memory limit, before it allocates.
 pub fn check_memory(path: &Path, triangles: usize, budget: u64) -> anyhow::Result<()> {
-    let need = triangles as u64 * BYTES_PER_TRIANGLE;
+    check_memory_as(path, triangles, budget, "has")
+}
+
+/// [`check_memory`], saying how the count is known (`has`, or `declares` from a header).
+fn check_memory_as(path: &Path, triangles: usize, budget: u64, how: &str) -> anyhow::Result<()> {
+    let need = (triangles as u64).saturating_mul(BYTES_PER_TRIANGLE);
     if need > budget {
         anyhow::bail!(
-            "{}: {triangles} triangles need about {} (at {BYTES_PER_TRIANGLE} bytes each), over the memory limit of {} (--max-memory)",
+            "{}: {how} {triangles} triangles, which need about {} (at {BYTES_PER_TRIANGLE} bytes each), over the memory limit of {} (--max-memory)",
             path.display(),
             human_bytes(need),
             human_bytes(budget)
         );
     }
     Ok(())
+}
+
+/// The memory limit of the running command, for the check before a file is read.
+static LOAD_BUDGET: std::sync::OnceLock<u64> = std::sync::OnceLock::new();
+
+/// Sets the running command's memory limit (`--max-memory`, else [`default_memory_budget`]);
+/// called once, before any file is loaded.
+pub fn set_load_budget(max_memory: Option<u64>) {
+    let _ = LOAD_BUDGET.set(max_memory.unwrap_or_else(default_memory_budget));
+}
+
+fn load_budget() -> u64 {
+    *LOAD_BUDGET.get_or_init(default_memory_budget)
 }
 
 /// Parses `x,y,z`.

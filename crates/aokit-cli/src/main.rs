@@ -62,6 +62,13 @@ enum Command {
 
 fn run() -> anyhow::Result<()> {
     let cli = Cli::parse();
+    common::set_load_budget(match &cli.command {
+        Command::Bake(a) => a.ao.max_memory,
+        Command::Render(a) => a.ao.max_memory,
+        Command::Demo(a) => a.ao.max_memory,
+        Command::Compare(a) => a.max_memory,
+        _ => None,
+    });
     match cli.command {
         Command::Bake(a) => bake::run(a),
         Command::Render(a) => render::run(a),

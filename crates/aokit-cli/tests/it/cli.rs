@@ -1311,6 +1311,46 @@ fn jobs_over_the_memory_limit_are_refused_up_front() {
     let e = String::from_utf8_lossy(&r.stderr);
     assert!(e.contains("over the memory limit of 1.0 MiB"), "{e}");
     assert!(!out.exists());
+    // PLY and glTF files are refused from their headers, before the body is read.
+    let glb = p(&dir, "bunny.glb");
+    for written in [&out, &glb] {
+        let r = aokit(&[
+            "bake",
+            &bunny(),
+            "--samples",
+            "1",
+            "-o",
+            written.to_str().unwrap(),
+        ]);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    }
+    for input in [&out, &glb] {
+        let again = p(&dir, "again.ply");
+        let r = aokit(&[
+            "bake",
+            input.to_str().unwrap(),
+            "--max-memory",
+            "1M",
+            "-o",
+            again.to_str().unwrap(),
+        ]);
+        assert_eq!(r.status.code(), Some(2));
+        let e = String::from_utf8_lossy(&r.stderr);
+        assert!(e.contains("declares 69451 triangles"), "{e}");
+        assert!(!again.exists());
+    }
+    // A header that declares more than any machine holds is refused by its count (at the
+    // default limit), before the reader looks at the body.
+    let liar = p(&dir, "liar.ply");
+    std::fs::write(
+        &liar,
+        "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 4000000000\nproperty list uchar int vertex_indices\nend_header\n",
+    )
+    .unwrap();
+    let r = aokit(&["bake", liar.to_str().unwrap(), "-o", out.to_str().unwrap()]);
+    assert_eq!(r.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&r.stderr);
+    assert!(e.contains("declares 4000000000 triangles"), "{e}");
 }
 
 /// `bake --frames` poses one frame at a time: under a memory limit that all the posed frames

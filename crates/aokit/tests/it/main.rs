@@ -12,6 +12,7 @@ mod io;
 mod lightsphere;
 mod objects;
 mod planar;
+mod ply_parity;
 mod raytrace;
 mod screen;
 mod support;

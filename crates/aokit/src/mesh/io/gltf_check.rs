@@ -414,6 +414,55 @@ impl Checker<'_> {
     }
 }
 
+/// The triangles a glTF document's JSON declares, for estimating a job before it is read: over
+/// the nodes that draw a mesh, its triangle primitives' index counts (position counts where
+/// unindexed). Read as plain JSON, before any validation; `None` where it is not JSON.
+pub(super) fn declared_triangles(json: &[u8]) -> Option<usize> {
+    let doc: serde_json::Value = serde_json::from_slice(json).ok()?;
+    let empty = Vec::new();
+    let list = |key: &str| doc.get(key).and_then(|v| v.as_array()).unwrap_or(&empty);
+    let accessors = list("accessors");
+    let count = |index: &serde_json::Value| {
+        index
+            .as_u64()
+            .and_then(|i| accessors.get(i as usize))
+            .and_then(|a| a.get("count"))
+            .and_then(|c| c.as_u64())
+            .unwrap_or(0) as usize
+    };
+    let triangles = |p: &serde_json::Value| {
+        let corners = match p.get("indices") {
+            Some(i) => count(i),
+            None => p
+                .get("attributes")
+                .and_then(|a| a.get("POSITION"))
+                .map_or(0, count),
+        };
+        match p.get("mode").and_then(|m| m.as_u64()).unwrap_or(4) {
+            4 => corners / 3,
+            5 | 6 => corners.saturating_sub(2),
+            _ => 0,
+        }
+    };
+    let per_mesh: Vec<usize> = list("meshes")
+        .iter()
+        .map(|m| {
+            m.get("primitives")
+                .and_then(|p| p.as_array())
+                .map_or(0, |ps| {
+                    ps.iter().map(triangles).fold(0, usize::saturating_add)
+                })
+        })
+        .collect();
+    Some(
+        list("nodes")
+            .iter()
+            .filter_map(|n| n.get("mesh")?.as_u64())
+            .map(|m| per_mesh.get(m as usize).copied().unwrap_or(0))
+            .fold(0, usize::saturating_add),
+    )
+}
+
 fn type_name(t: DataType) -> &'static str {
     match t {
         DataType::I8 => "byte",

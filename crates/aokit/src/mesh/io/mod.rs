@@ -8,6 +8,7 @@ pub(crate) mod gltf_check;
 mod gltf_io;
 mod obj;
 mod ply;
+mod ply_read;
 mod png;
 pub mod scene_file;
 
@@ -127,6 +128,45 @@ pub fn load_with(path: &Path, options: &LoadOptions) -> Result<Scene> {
     load_bytes_with(&bytes, format, path.parent(), options).map_err(|e| e.with_path(path))
 }
 
+/// The triangles a mesh file declares, read from its header alone (a PLY's `face` count, a glTF
+/// file's index or position counts over the nodes that draw each mesh), so that a job can be
+/// refused before its file is read. `None` for formats without a header (OBJ) and for scene
+/// files (they bound their own total); a header that cannot be read gives `None` too, leaving
+/// the error to the reader.
+pub fn declared_triangles(path: &Path) -> Result<Option<usize>> {
+    let format = Format::from_path(path)?;
+    if !matches!(format, Format::Ply | Format::Glb | Format::Gltf) {
+        return Ok(None);
+    }
+    crate::binfile::check_regular(path)?;
+    let head = |limit: u64| -> Result<Vec<u8>> {
+        use std::io::Read;
+        let file = std::fs::File::open(path).map_err(|e| Error::io(path, &e))?;
+        let mut bytes = Vec::new();
+        file.take(limit)
+            .read_to_end(&mut bytes)
+            .map_err(|e| Error::io(path, &e))?;
+        Ok(bytes)
+    };
+    Ok(match format {
+        Format::Ply => ply_read::declared_counts(&head(1 << 20)?).ok().map(|c| c.1),
+        Format::Glb => {
+            let start = head(20)?;
+            let json_len = start
+                .get(12..16)
+                .map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")) as u64);
+            match json_len {
+                Some(n) if start.starts_with(b"glTF") && &start[16..20] == b"JSON" => {
+                    let all = head(20 + n)?;
+                    all.get(20..).and_then(gltf_check::declared_triangles)
+                }
+                _ => None,
+            }
+        }
+        _ => gltf_check::declared_triangles(&head(u64::MAX)?),
+    })
+}
+
 /// Parses a mesh from memory. `base` resolves a glTF file's external buffers.
 pub fn load_bytes(bytes: &[u8], format: Format, base: Option<&Path>) -> Result<Scene> {
     load_bytes_with(bytes, format, base, &LoadOptions::default())
@@ -159,7 +199,7 @@ pub fn load_bytes_with(
             .and_then(|t| scene_file::parse(t, base.unwrap_or(Path::new("."))))
             .map(|s| s.at(options.time)),
         Format::Obj => obj::read_obj(bytes).map(|(m, s)| Scene::from_mesh(m, s)),
-        Format::Ply => ply::read_ply(bytes).map(|(m, s)| Scene::from_mesh(m, s)),
+        Format::Ply => ply_read::read_ply(bytes).map(|(m, s)| Scene::from_mesh(m, s)),
         Format::Gltf | Format::Glb => gltf_io::read_gltf(bytes, base, options.uv_set),
     });
     let scene = match result {
