@@ -62,6 +62,11 @@ enum Command {
 
 fn run() -> anyhow::Result<()> {
     let cli = Cli::parse();
+    // A deliberate panic on a worker thread, where the methods run: aokit has no known panic
+    // left, and the test of the panic hook's one line needs one.
+    if std::env::var_os("AOKIT_PANIC_TEST").is_some() {
+        rayon::scope(|s| s.spawn(|_| panic!("AOKIT_PANIC_TEST is set")));
+    }
     common::set_load_budget(match &cli.command {
         Command::Bake(a) => a.ao.max_memory,
         Command::Render(a) => a.ao.max_memory,

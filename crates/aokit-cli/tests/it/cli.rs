@@ -1294,6 +1294,26 @@ fn sigterm_exits_cleanly() {
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
 }
 
+/// A panic, on any thread, reaches the user as one line and exit code 101, never the runtime's
+/// three lines and a backtrace hint; temporaries are removed as on any error.
+#[test]
+fn a_panic_is_one_line() {
+    let r = Command::new(env!("CARGO_BIN_EXE_aokit"))
+        .arg("methods")
+        .env("AOKIT_PANIC_TEST", "1")
+        .env("RUST_BACKTRACE", "1")
+        .output()
+        .unwrap();
+    assert_eq!(r.status.code(), Some(101));
+    let e = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(e.lines().count(), 1, "{e}");
+    assert!(
+        e.starts_with("aokit: error: internal error (a bug in aokit, please report it): AOKIT_PANIC_TEST is set at "),
+        "{e}"
+    );
+    assert!(r.stdout.is_empty());
+}
+
 /// The memory guard refuses, with its estimate, a job over `--max-memory`.
 #[test]
 fn jobs_over_the_memory_limit_are_refused_up_front() {

@@ -489,7 +489,20 @@ fn counts_beyond_the_body_are_refused() {
     }
 }
 
-/// The scan formats of the field (Turk's original PLY): bytes a real header declares.
+/// The triangle limit of the BVH's leaf encoding (2^28 - 1), checked in release builds too: a
+/// header declaring more faces is refused by that limit, before its bytes are looked at.
+#[test]
+fn more_faces_than_a_tree_indexes_are_refused() {
+    let f = b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 268435456\nproperty list uchar int vertex_indices\nend_header\n";
+    let e = load_bytes(f, Format::Ply, None).unwrap_err();
+    assert!(
+        e.message
+            .contains("268435456 faces: aokit handles at most 268435455"),
+        "{e}"
+    );
+}
+
+/// Header errors name the line and what is wrong with it; a row's errors name the entry.
 #[test]
 fn header_errors_name_the_line() {
     let e = load_bytes(

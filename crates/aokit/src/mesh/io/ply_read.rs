@@ -458,6 +458,18 @@ pub(super) fn read_ply(bytes: &[u8]) -> Result<(Mesh, MeshStats)> {
         encoding: header.encoding,
         place: ("header", 0),
     };
+    let faces = header
+        .elements
+        .iter()
+        .filter(|e| e.name == "face")
+        .map(|e| e.count)
+        .sum::<usize>();
+    if faces > crate::raytrace::MAX_TRIANGLES {
+        return Err(Error::format(format!(
+            "{faces} faces: aokit handles at most {}",
+            crate::raytrace::MAX_TRIANGLES
+        )));
+    }
     let least = header.elements.iter().fold(0usize, |sum, e| {
         sum.saturating_add(e.count.saturating_mul(e.min_entry_bytes(header.encoding)))
     });
