@@ -177,6 +177,12 @@ fn main() -> ExitCode {
                 .ok()
                 .and_then(|p| p.clone())
                 .unwrap_or_else(|| "unknown panic".into());
+            // `println!` panics when the reader of a pipe has gone (`aokit methods | head`):
+            // not a bug, and nothing more to say. Quiet, with the status of a process that
+            // SIGPIPE ended (128 + 13), as C tools in a pipeline give.
+            if what.starts_with("failed printing to stdout") && what.contains("Broken pipe") {
+                return ExitCode::from(141);
+            }
             eprintln!("aokit: error: internal error (a bug in aokit, please report it): {what}");
             ExitCode::from(101)
         }

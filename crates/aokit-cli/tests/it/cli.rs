@@ -1314,6 +1314,22 @@ fn a_panic_is_one_line() {
     assert!(r.stdout.is_empty());
 }
 
+/// A pipe whose reader has gone (`aokit methods | head -1`) ends aokit quietly with 141, the
+/// status of a process that SIGPIPE ended; it used to be reported as an internal error.
+#[test]
+fn a_closed_pipe_ends_quietly() {
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader); // gone before aokit starts: its first write fails
+    let r = Command::new(env!("CARGO_BIN_EXE_aokit"))
+        .arg("methods")
+        .stdout(writer)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(141), "{err}");
+    assert!(err.is_empty(), "{err}");
+}
+
 /// The memory guard refuses, with its estimate, a job over `--max-memory`.
 #[test]
 fn jobs_over_the_memory_limit_are_refused_up_front() {
