@@ -473,11 +473,13 @@ pub fn run(c: BenchCommand) -> anyhow::Result<()> {
                 };
                 times.push(t.elapsed().as_secs_f64());
             }
+            let rates: Vec<f64> = times.iter().map(|t| count as f64 / t).collect();
             times.sort_by(f64::total_cmp);
             println!(
                 "{}",
                 serde_json::json!({
                     "rays": count,
+                    "rays_per_s": rates,
                     "bundles": if bundle { bundles.len() } else { 0 },
                     "occluded": hits,
                     "threads": rayon::current_num_threads(),
