@@ -163,7 +163,9 @@ pub fn declared_triangles(path: &Path) -> Result<Option<usize>> {
                 _ => None,
             }
         }
-        _ => gltf_check::declared_triangles(&head(u64::MAX)?),
+        // A .gltf is all JSON, but data URIs can make it large: past 64 MiB the count is left
+        // to the reader (a cut document does not parse).
+        _ => gltf_check::declared_triangles(&head(64 << 20)?),
     })
 }
 
