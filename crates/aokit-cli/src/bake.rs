@@ -138,6 +138,7 @@ pub fn run(a: BakeArgs) -> anyhow::Result<()> {
             let mut j = summary.to_json();
             j["input"] = a.input.display().to_string().into();
             j["load_seconds"] = load_s.into();
+            j["peak_memory_bytes"] = common::peak_memory_bytes().into();
             if a.frames.is_some() {
                 j["time"] = time.into();
                 j["output"] = output.display().to_string().into();

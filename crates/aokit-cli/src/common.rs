@@ -439,6 +439,15 @@ pub fn default_memory_budget() -> u64 {
     total.unwrap_or(16 << 30) / 4 * 3
 }
 
+/// The process's peak resident memory so far (Linux's `VmHWM`), for `--json`; `None` where it
+/// cannot be read.
+pub fn peak_memory_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
 /// Bytes a job on a mesh of `triangles` triangles needs at most, for the memory guard: the
 /// mesh with its world copy, the BVH (nodes and triangles), per-vertex outputs and a method's
 /// own data, measured at about 330 bytes per triangle for a reference bake (BENCHMARKS); 400

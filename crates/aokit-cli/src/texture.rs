@@ -365,6 +365,7 @@ pub fn run(a: &BakeArgs) -> anyhow::Result<()> {
             "rays_per_s": rays as f64 / ray_s.max(1e-9),
             "mean_visibility": texel_mean,
             "total_seconds": start.elapsed().as_secs_f64(),
+            "peak_memory_bytes": crate::common::peak_memory_bytes(),
         });
         if t.udim {
             j["tiles"] = baked

@@ -73,6 +73,10 @@ fn bake_writes_ply_and_reports_json() {
     let mean = j["mean_visibility"].as_f64().unwrap();
     assert!(mean > 0.8 && mean < 0.95, "bunny mean visibility {mean}");
     assert!(j["seconds"].as_f64().unwrap() > 0.0 && j["rays_per_s"].as_f64().unwrap() > 0.0);
+    // The process's peak: at least the bunny's positions, normals and triangles, and far from
+    // gigabytes.
+    let peak = j["peak_memory_bytes"].as_u64().unwrap();
+    assert!(peak > 35947 * 24 + 69451 * 12 && peak < 1 << 30, "{peak}");
     assert!(r.stderr.is_empty(), "--quiet prints nothing on stderr");
     let back = std::fs::read(&out).unwrap();
     assert!(back.starts_with(b"ply\nformat binary_little_endian 1.0\n"));

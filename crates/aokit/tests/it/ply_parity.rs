@@ -530,4 +530,13 @@ fn header_errors_name_the_line() {
         e.message.contains("vertex 1") && e.message.contains("extra value '7'"),
         "{e}"
     );
+    // A value that is not a number is shown short and escaped: the message stays one short line.
+    let long = format!("{}\x1b", "9".repeat(500));
+    let src = format!("ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n0 {long}\n0\n");
+    let e = load_bytes(src.as_bytes(), Format::Ply, None).unwrap_err();
+    assert!(
+        e.message.contains("is not a number") && e.message.len() < 200,
+        "{e}"
+    );
+    assert!(!e.message.contains('\x1b'), "{e}");
 }

@@ -287,7 +287,7 @@ impl<'a> Body<'a> {
     fn end(&mut self) -> Result<()> {
         if self.encoding == Encoding::Ascii {
             if let Some(t) = self.token() {
-                return Err(self.error(&format!("an extra value '{t}' on its line")));
+                return Err(self.error(&format!("an extra value {} on its line", shown(t))));
             }
         }
         Ok(())
@@ -306,7 +306,7 @@ impl<'a> Body<'a> {
             (Encoding::Ascii, _) => {
                 let t = self.ascii_token()?;
                 t.parse::<f64>()
-                    .map_err(|_| self.error(&format!("'{t}' is not a number")))?
+                    .map_err(|_| self.error(&format!("{} is not a number", shown(t))))?
             }
             (_, Ty::F32) => f32::from_le_bytes(self.take()?) as f64,
             (_, Ty::F64) => f64::from_le_bytes(self.take()?),
@@ -321,7 +321,7 @@ impl<'a> Body<'a> {
             let t = self.ascii_token()?;
             let v: i64 = t
                 .parse()
-                .map_err(|_| self.error(&format!("'{t}' is not an integer")))?;
+                .map_err(|_| self.error(&format!("{} is not an integer", shown(t))))?;
             let (lo, hi) = match ty {
                 Ty::I8 => (i8::MIN as i64, i8::MAX as i64),
                 Ty::U8 => (0, u8::MAX as i64),
@@ -431,6 +431,15 @@ impl<'a> Body<'a> {
         }
         Ok(())
     }
+}
+
+/// A token of the file for an error message: quoted, escaped, at most 32 characters.
+fn shown(token: &str) -> String {
+    let mut s: String = token.chars().take(32).collect();
+    if s.len() < token.len() {
+        s.push('…');
+    }
+    format!("'{}'", s.escape_debug())
 }
 
 /// Where each vertex property goes: x y z, nx ny nz, u v.
