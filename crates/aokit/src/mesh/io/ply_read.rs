@@ -2,10 +2,11 @@
 //! of the format (Turk's `char … double` and the sized `int8 … float64` names).
 //!
 //! Hand-written rather than through `ply-rs-bw` (which the tests keep as the oracle this reader
-//! must agree with): that crate parses every element into an `IndexMap` of boxed properties, so
-//! a 10-million-triangle scan peaked at 6.8 GB and took 25 s to load. Here the header is parsed
-//! first, every count is checked against the bytes that remain before anything is allocated,
-//! and the body is read straight into the mesh's final arrays.
+//! must agree with): that crate parses every element into an `IndexMap` of boxed properties,
+//! which doubled a large mesh's peak memory and made its load several times slower (BENCHMARKS
+//! "Scale"). Here the header is parsed first, every count is checked against the bytes that
+//! remain before anything is allocated, and the body is read straight into the mesh's final
+//! arrays.
 //!
 //! What is read: `vertex` (`x y z`, optional `nx ny nz`, texture coordinates as `s t`, `u v` or
 //! `texture_u texture_v`, flipped in v), `face` (`vertex_indices` or `vertex_index`, polygons
