@@ -446,3 +446,26 @@ fn gltf_node_extras_mark_receivers_only() {
         assert!(e.message.contains(needle), "{e}");
     }
 }
+
+/// The header count behind `--max-memory`'s check before a load: a PLY's faces, a GLB's
+/// triangles over its nodes; `None` for OBJ and for headers cut short (17 bytes of a GLB used
+/// to index past its end), leaving the error to the reader.
+#[test]
+fn declared_triangles_come_from_headers_alone() {
+    use aokit::mesh::io::declared_triangles;
+    let dir = tempfile::tempdir().unwrap();
+    let m = load(&bunny_path()).unwrap().world_mesh();
+    let ply = dir.path().join("b.ply");
+    write_ply(&ply, &m, &vec![1.0; m.vertex_count()]).unwrap();
+    assert_eq!(declared_triangles(&ply).unwrap(), Some(69451));
+    let glb = dir.path().join("b.glb");
+    write_gltf(&glb, &m, &vec![1.0; m.vertex_count()]).unwrap();
+    assert_eq!(declared_triangles(&glb).unwrap(), Some(69451));
+    assert_eq!(declared_triangles(&bunny_path()).unwrap(), None);
+    let bytes = std::fs::read(&glb).unwrap();
+    for cut in [0, 12, 17, 19, 24] {
+        let short = dir.path().join(format!("cut{cut}.glb"));
+        std::fs::write(&short, &bytes[..cut]).unwrap();
+        assert_eq!(declared_triangles(&short).unwrap(), None, "cut at {cut}");
+    }
+}

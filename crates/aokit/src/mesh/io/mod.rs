@@ -139,33 +139,33 @@ pub fn declared_triangles(path: &Path) -> Result<Option<usize>> {
         return Ok(None);
     }
     crate::binfile::check_regular(path)?;
-    let head = |limit: u64| -> Result<Vec<u8>> {
-        use std::io::Read;
-        let file = std::fs::File::open(path).map_err(|e| Error::io(path, &e))?;
+    use std::io::Read;
+    let file = std::fs::File::open(path).map_err(|e| Error::io(path, &e))?;
+    // The next `limit` bytes of the file, or fewer where it ends.
+    let next = |limit: u64| -> Result<Vec<u8>> {
         let mut bytes = Vec::new();
-        file.take(limit)
+        (&file)
+            .take(limit)
             .read_to_end(&mut bytes)
             .map_err(|e| Error::io(path, &e))?;
         Ok(bytes)
     };
     Ok(match format {
-        Format::Ply => ply_read::declared_counts(&head(1 << 20)?).ok().map(|c| c.1),
+        Format::Ply => ply_read::declared_faces(&next(1 << 20)?).ok(),
         Format::Glb => {
-            let start = head(20)?;
-            let json_len = start
-                .get(12..16)
-                .map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")) as u64);
-            match json_len {
-                Some(n) if start.starts_with(b"glTF") && &start[16..20] == b"JSON" => {
-                    let all = head(20 + n)?;
-                    all.get(20..).and_then(gltf_check::declared_triangles)
+            // The 12-byte header and the JSON chunk's 8-byte header, then that chunk alone.
+            let start = next(20)?;
+            match start.get(12..16) {
+                Some(len) if start.starts_with(b"glTF") && start.get(16..20) == Some(b"JSON") => {
+                    let n = u32::from_le_bytes(len.try_into().expect("4 bytes"));
+                    gltf_check::declared_triangles(&next(n as u64)?)
                 }
                 _ => None,
             }
         }
         // A .gltf is all JSON, but data URIs can make it large: past 64 MiB the count is left
         // to the reader (a cut document does not parse).
-        _ => gltf_check::declared_triangles(&head(64 << 20)?),
+        _ => gltf_check::declared_triangles(&next(64 << 20)?),
     })
 }
 

@@ -110,6 +110,18 @@ struct Header {
     body: usize,
 }
 
+impl Header {
+    /// The index of the element named `name` (one at most: the parser refuses repeated names).
+    fn position(&self, name: &str) -> Option<usize> {
+        self.elements.iter().position(|e| e.name == name)
+    }
+
+    /// The entries the element named `name` declares, 0 without one.
+    fn count(&self, name: &str) -> usize {
+        self.position(name).map_or(0, |k| self.elements[k].count)
+    }
+}
+
 /// The longest header line, and header, accepted: real headers are a few hundred bytes.
 const MAX_HEADER: usize = 1 << 20;
 
@@ -402,19 +414,13 @@ impl<'a> Body<'a> {
 
     /// Skips a whole element.
     fn skip_element(&mut self, element: &'a Element) -> Result<()> {
-        let fixed: Option<usize> = (self.encoding != Encoding::Ascii)
-            .then(|| {
-                element
-                    .properties
-                    .iter()
-                    .map(|p| match p.kind {
-                        Kind::Scalar(t) => Some(t.size()),
-                        Kind::List(..) => None,
-                    })
-                    .sum()
-            })
-            .flatten();
-        if let Some(row) = fixed {
+        let scalars_only = element
+            .properties
+            .iter()
+            .all(|p| matches!(p.kind, Kind::Scalar(_)));
+        if self.encoding != Encoding::Ascii && scalars_only {
+            // Every entry has the same size: skipped at once.
+            let row = element.min_entry_bytes(self.encoding);
             self.place = (&element.name, 0);
             let bytes = row.saturating_mul(element.count);
             if bytes > self.remaining() {
@@ -446,18 +452,11 @@ fn shown(token: &str) -> String {
 /// Where each vertex property goes: x y z, nx ny nz, u v.
 const SLOTS: usize = 8;
 
-/// The element counts a PLY file's header declares: (vertices, faces and strips), read from
-/// the header alone, for estimating a job's memory before the body is read.
-pub(super) fn declared_counts(bytes: &[u8]) -> Result<(usize, usize)> {
+/// The faces and strips a PLY file's header declares, read from the header alone, for
+/// estimating a job's memory before the body is read.
+pub(super) fn declared_faces(bytes: &[u8]) -> Result<usize> {
     let header = parse_header(bytes)?;
-    let count = |name: &str| {
-        header
-            .elements
-            .iter()
-            .find(|e| e.name == name)
-            .map_or(0, |e| e.count)
-    };
-    Ok((count("vertex"), count("face") + count("tristrips")))
+    Ok(header.count("face") + header.count("tristrips"))
 }
 
 pub(super) fn read_ply(bytes: &[u8]) -> Result<(Mesh, MeshStats)> {
@@ -468,12 +467,7 @@ pub(super) fn read_ply(bytes: &[u8]) -> Result<(Mesh, MeshStats)> {
         encoding: header.encoding,
         place: ("header", 0),
     };
-    let faces = header
-        .elements
-        .iter()
-        .filter(|e| e.name == "face")
-        .map(|e| e.count)
-        .sum::<usize>();
+    let faces = header.count("face");
     if faces > crate::raytrace::MAX_TRIANGLES {
         return Err(Error::format(format!(
             "{faces} faces: aokit handles at most {}",
@@ -490,13 +484,14 @@ pub(super) fn read_ply(bytes: &[u8]) -> Result<(Mesh, MeshStats)> {
         )));
     }
     let vertex = header
-        .elements
-        .iter()
-        .position(|e| e.name == "vertex")
+        .position("vertex")
         .ok_or_else(|| Error::format("no 'vertex' element"))?;
-    let wanted = |name: &str| header.elements.iter().position(|e| e.name == name);
-    let (face, strips) = (wanted("face"), wanted("tristrips"));
-    let last = [Some(vertex), face, strips].into_iter().flatten().max();
+    let (face, strips) = (header.position("face"), header.position("tristrips"));
+    // Elements after the last one needed are not read.
+    let last = [face, strips]
+        .into_iter()
+        .flatten()
+        .fold(vertex, usize::max);
 
     let mut positions = Vec::new();
     let mut normals = None;
@@ -504,12 +499,7 @@ pub(super) fn read_ply(bytes: &[u8]) -> Result<(Mesh, MeshStats)> {
     let mut triangles: Vec<[u32; 3]> = Vec::new();
     let mut stats = MeshStats::default();
     let mut scratch = Vec::new();
-    for (k, element) in header
-        .elements
-        .iter()
-        .enumerate()
-        .take(last.unwrap_or(0) + 1)
-    {
+    for (k, element) in header.elements.iter().enumerate().take(last + 1) {
         if k == vertex {
             (positions, normals, uvs) = read_vertices(&mut body, element)?;
         } else if Some(k) == face || Some(k) == strips {
@@ -551,8 +541,7 @@ pub(super) fn read_ply(bytes: &[u8]) -> Result<(Mesh, MeshStats)> {
             body.skip_element(element)?;
         }
     }
-    let entries = |k: Option<usize>| k.map_or(0, |k| header.elements[k].count);
-    if entries(face) == 0 && entries(strips) == 0 {
+    if header.count("face") == 0 && header.count("tristrips") == 0 {
         // Name what the file does hold, so an unsupported face element is not just "no faces".
         let others: Vec<_> = header
             .elements
