@@ -586,6 +586,8 @@ fn quiet_third_party_panics() {
 
 /// Loads bytes of a mesh format (with `dir` for external files) and checks the scene.
 fn run_mesh(bytes: &[u8], format: Format, dir: &Path) {
+    // The header count `--max-memory` judges a file by before loading it.
+    let _ = io::declared_triangles_in(bytes, format);
     let loaded = io::load_bytes_with(bytes, format, Some(dir), &LoadOptions::default());
     if let Ok(scene) = loaded {
         check_scene(&scene);

@@ -141,32 +141,53 @@ pub fn declared_triangles(path: &Path) -> Result<Option<usize>> {
     crate::binfile::check_regular(path)?;
     use std::io::Read;
     let file = std::fs::File::open(path).map_err(|e| Error::io(path, &e))?;
-    // The next `limit` bytes of the file, or fewer where it ends.
-    let next = |limit: u64| -> Result<Vec<u8>> {
-        let mut bytes = Vec::new();
+    // Appends the next `limit` bytes of the file (fewer where it ends) to `bytes`.
+    let next = |bytes: &mut Vec<u8>, limit: u64| -> Result<()> {
         (&file)
             .take(limit)
-            .read_to_end(&mut bytes)
+            .read_to_end(bytes)
             .map_err(|e| Error::io(path, &e))?;
-        Ok(bytes)
+        Ok(())
     };
-    Ok(match format {
-        Format::Ply => ply_read::declared_faces(&next(1 << 20)?).ok(),
+    let mut head = Vec::new();
+    match format {
+        Format::Ply => next(&mut head, 1 << 20)?,
         Format::Glb => {
             // The 12-byte header and the JSON chunk's 8-byte header, then that chunk alone.
-            let start = next(20)?;
-            match start.get(12..16) {
-                Some(len) if start.starts_with(b"glTF") && start.get(16..20) == Some(b"JSON") => {
-                    let n = u32::from_le_bytes(len.try_into().expect("4 bytes"));
-                    gltf_check::declared_triangles(&next(n as u64)?)
-                }
-                _ => None,
+            next(&mut head, 20)?;
+            if let Some(n) = glb_json_length(&head) {
+                next(&mut head, n)?;
             }
         }
         // A .gltf is all JSON, but data URIs can make it large: past 64 MiB the count is left
         // to the reader (a cut document does not parse).
-        _ => gltf_check::declared_triangles(&next(64 << 20)?),
-    })
+        _ => next(&mut head, 64 << 20)?,
+    }
+    Ok(declared_triangles_in(&head, format))
+}
+
+/// [`declared_triangles`] from the start of a file in memory: the PLY header, the GLB
+/// container's headers and JSON chunk, or a .gltf's JSON.
+pub fn declared_triangles_in(head: &[u8], format: Format) -> Option<usize> {
+    match format {
+        Format::Ply => ply_read::declared_faces(head).ok(),
+        Format::Glb => {
+            let n = glb_json_length(head)? as usize;
+            gltf_check::declared_triangles(head.get(20..20 + n)?)
+        }
+        Format::Gltf => gltf_check::declared_triangles(head),
+        Format::Obj | Format::Scene => None,
+    }
+}
+
+/// The length of a GLB's JSON chunk, from its first 20 bytes; `None` where they are not a GLB
+/// container starting with one.
+fn glb_json_length(head: &[u8]) -> Option<u64> {
+    if !head.starts_with(b"glTF") || head.get(16..20) != Some(b"JSON") {
+        return None;
+    }
+    let len = head.get(12..16)?;
+    Some(u32::from_le_bytes(len.try_into().expect("4 bytes")) as u64)
 }
 
 /// Parses a mesh from memory. `base` resolves a glTF file's external buffers.
