@@ -473,17 +473,24 @@ fn check_memory_as(path: &Path, triangles: usize, budget: u64, how: &str) -> any
     Ok(())
 }
 
-/// The memory limit of the running command, for the check before a file is read.
-static LOAD_BUDGET: std::sync::OnceLock<u64> = std::sync::OnceLock::new();
+/// The memory limit of the running command, for the check before a file is read (0: not set,
+/// the default budget applies). Atomic rather than set once: a batch sets it per asset.
+static LOAD_BUDGET: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
 
 /// Sets the running command's memory limit (`--max-memory`, else [`default_memory_budget`]);
-/// called once, before any file is loaded.
+/// called before any file is loaded.
 pub fn set_load_budget(max_memory: Option<u64>) {
-    let _ = LOAD_BUDGET.set(max_memory.unwrap_or_else(default_memory_budget));
+    LOAD_BUDGET.store(
+        max_memory.unwrap_or_else(default_memory_budget),
+        std::sync::atomic::Ordering::Relaxed,
+    );
 }
 
 fn load_budget() -> u64 {
-    *LOAD_BUDGET.get_or_init(default_memory_budget)
+    match LOAD_BUDGET.load(std::sync::atomic::Ordering::Relaxed) {
+        0 => default_memory_budget(),
+        b => b,
+    }
 }
 
 /// Parses `x,y,z`.

@@ -1,0 +1,486 @@
+//! `aokit batch`: outputs equal to `aokit bake` with the recorded seed, content-derived seeds,
+//! skipping what is current, failures that do not stop the run, manifests and shards.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn aokit(args: &[&str]) -> Output {
+    aokit_env(args, &[])
+}
+
+fn aokit_env(args: &[&str], env: &[(&str, &str)]) -> Output {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_aokit"));
+    c.args(args)
+        .env_remove("JOB_COMPLETION_INDEX")
+        .env_remove("SLURM_ARRAY_TASK_ID")
+        .env_remove("SLURM_ARRAY_TASK_MIN");
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    c.output().expect("aokit runs")
+}
+
+fn asset(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../assets")
+        .join(name)
+}
+
+/// A box on a ground quad, shifted by `dx` so that every file differs.
+fn box_obj(dx: f32) -> String {
+    let mut s = format!(
+        "v {a} 0 -3\nv {b} 0 -3\nv {b} 0 3\nv {a} 0 3\nf 1 3 2\nf 1 4 3\n",
+        a = -3.0 + dx,
+        b = 3.0 + dx
+    );
+    for k in 0..8 {
+        s += &format!(
+            "v {} {} {}\n",
+            if k & 1 != 0 { 0.5 + dx } else { -0.5 + dx },
+            if k & 2 != 0 { 1.0 } else { 0.0 },
+            if k & 4 != 0 { 0.5 } else { -0.5 }
+        );
+    }
+    for q in [
+        [0, 4, 6, 2],
+        [1, 3, 7, 5],
+        [0, 2, 3, 1],
+        [4, 5, 7, 6],
+        [2, 6, 7, 3],
+    ] {
+        let q = q.map(|i| i + 5);
+        s += &format!(
+            "f {} {} {}\nf {} {} {}\n",
+            q[0], q[1], q[2], q[0], q[2], q[3]
+        );
+    }
+    s
+}
+
+/// A folder of three boxes (one in a subfolder), the spot as PLY-bound OBJ and CesiumMan.
+fn library(dir: &Path) -> PathBuf {
+    let lib = dir.join("lib");
+    std::fs::create_dir_all(lib.join("props")).unwrap();
+    std::fs::write(lib.join("a.obj"), box_obj(0.0)).unwrap();
+    std::fs::write(lib.join("b.obj"), box_obj(0.25)).unwrap();
+    std::fs::write(lib.join("props/c.obj"), box_obj(0.5)).unwrap();
+    std::fs::copy(asset("animated/CesiumMan.glb"), lib.join("man.glb")).unwrap();
+    // Not meshes: skipped.
+    std::fs::write(lib.join("notes.txt"), "not a mesh").unwrap();
+    std::fs::write(lib.join(".hidden.obj"), "garbage").unwrap();
+    lib
+}
+
+fn read_json(p: &Path) -> Value {
+    serde_json::from_slice(&std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display())))
+        .unwrap()
+}
+
+fn by_input<'a>(summary: &'a Value, input: &str) -> &'a Value {
+    summary["assets"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|a| a["input"] == input)
+        .unwrap_or_else(|| panic!("{input} not in {summary}"))
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+#[test]
+fn a_folder_bakes_like_bake_with_the_recorded_seed_and_skips_what_is_current() {
+    let dir = tempfile::tempdir().unwrap();
+    let lib = library(dir.path());
+    let out = dir.path().join("out");
+    let r = aokit(&[
+        "batch",
+        s(&lib),
+        "-o",
+        s(&out),
+        "--set",
+        "samples=16",
+        "--quiet",
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let summary = read_json(&out.join("summary.json"));
+    let inputs: Vec<&str> = summary["assets"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a["input"].as_str().unwrap())
+        .collect();
+    assert_eq!(inputs, ["a.obj", "b.obj", "man.glb", "props/c.obj"]);
+    assert_eq!(summary["baked"], 4);
+    // Each output is what `aokit bake` writes with the seed the summary records, byte for byte.
+    for (input, output) in [("props/c.obj", "props/c.ao.ply"), ("man.glb", "man.ao.glb")] {
+        let a = by_input(&summary, input);
+        assert_eq!(a["output"], output);
+        let seed = a["seed"].as_u64().unwrap();
+        let alone = dir.path().join(Path::new(output).file_name().unwrap());
+        let r = aokit(&[
+            "bake",
+            s(&lib.join(input)),
+            "-o",
+            s(&alone),
+            "--samples",
+            "16",
+            "--seed",
+            &seed.to_string(),
+            "--quiet",
+        ]);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        assert_eq!(
+            std::fs::read(&alone).unwrap(),
+            std::fs::read(out.join(output)).unwrap(),
+            "{input}"
+        );
+    }
+    // Seeds come from the content: files that differ get different seeds.
+    let seeds: std::collections::BTreeSet<u64> = summary["assets"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a["seed"].as_u64().unwrap())
+        .collect();
+    assert_eq!(seeds.len(), 4);
+
+    // A second run bakes nothing and writes the same outputs; an edited input, a damaged
+    // output and --force bake again.
+    let before = std::fs::read(out.join("a.ao.ply")).unwrap();
+    let r = aokit(&[
+        "batch",
+        s(&lib),
+        "-o",
+        s(&out),
+        "--set",
+        "samples=16",
+        "--quiet",
+    ]);
+    assert!(r.status.success());
+    let again = read_json(&out.join("summary.json"));
+    assert_eq!(
+        (again["baked"].as_u64(), again["current"].as_u64()),
+        (Some(0), Some(4))
+    );
+    std::fs::write(lib.join("b.obj"), box_obj(0.3)).unwrap();
+    std::fs::write(out.join("a.ao.ply"), b"damaged").unwrap();
+    let r = aokit(&[
+        "batch",
+        s(&lib),
+        "-o",
+        s(&out),
+        "--set",
+        "samples=16",
+        "--quiet",
+    ]);
+    assert!(r.status.success());
+    let third = read_json(&out.join("summary.json"));
+    assert_eq!(by_input(&third, "a.obj")["status"], "baked");
+    assert_eq!(by_input(&third, "b.obj")["status"], "baked");
+    assert_ne!(
+        by_input(&third, "b.obj")["seed"],
+        by_input(&summary, "b.obj")["seed"]
+    );
+    assert_eq!(by_input(&third, "man.glb")["status"], "current");
+    assert_eq!(std::fs::read(out.join("a.ao.ply")).unwrap(), before);
+    // Other options make other outputs: not current.
+    let r = aokit(&[
+        "batch",
+        s(&lib),
+        "-o",
+        s(&out),
+        "--set",
+        "samples=8",
+        "--quiet",
+    ]);
+    assert!(r.status.success());
+    assert_eq!(read_json(&out.join("summary.json"))["baked"], 4);
+    let r = aokit(&[
+        "batch",
+        s(&lib),
+        "-o",
+        s(&out),
+        "--set",
+        "samples=8",
+        "--force",
+        "--quiet",
+    ]);
+    assert!(r.status.success());
+    assert_eq!(read_json(&out.join("summary.json"))["baked"], 4);
+}
+
+#[test]
+fn a_failing_asset_is_reported_and_the_rest_are_baked() {
+    let dir = tempfile::tempdir().unwrap();
+    let lib = library(dir.path());
+    let out = dir.path().join("out");
+    let r = aokit(&[
+        "batch",
+        s(&lib),
+        "-o",
+        s(&out),
+        "--set",
+        "samples=4",
+        "--quiet",
+    ]);
+    assert!(r.status.success());
+    // b.obj breaks: its stale output goes, the others are current, the run exits 2.
+    std::fs::write(lib.join("b.obj"), "v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+    let r = aokit(&[
+        "batch",
+        s(&lib),
+        "-o",
+        s(&out),
+        "--set",
+        "samples=4",
+        "--quiet",
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains("1 of 4 asset(s) failed"), "{err}");
+    let summary = read_json(&out.join("summary.json"));
+    let b = by_input(&summary, "b.obj");
+    assert_eq!(b["status"], "failed");
+    let e = b["error"].as_str().unwrap();
+    assert!(e.starts_with("b.obj: ") && e.contains("non-finite"), "{e}");
+    assert!(b["output_blake3"].is_null());
+    assert!(!out.join("b.ao.ply").exists(), "a stale output is removed");
+    assert_eq!(
+        (summary["current"].as_u64(), summary["failed"].as_u64()),
+        (Some(3), Some(1))
+    );
+}
+
+#[test]
+fn manifests_give_per_asset_options_and_their_mistakes_fail_before_any_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let lib = library(dir.path());
+    let out = dir.path().join("out");
+    let manifest = lib.join("batch.json");
+    let write = |v: Value| std::fs::write(&manifest, v.to_string()).unwrap();
+    write(serde_json::json!({
+        "aokit_batch": 1,
+        "seed": 7,
+        "defaults": {"invert": true},
+        "assets": [
+            {"input": "a.obj", "options": {"samples": 8}},
+            {"input": "man.glb", "output": "textured/man.glb", "options": {"texture": 32, "samples": 4, "invert": false}},
+            {"input": "props/c.obj", "options": {"method": "discs"}},
+            {"input": "a.obj", "output": "a-fixed-seed.ply", "options": {"seed": 3}},
+        ]
+    }));
+    let r = aokit(&["batch", s(&manifest), "-o", s(&out), "--quiet"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let summary = read_json(&out.join("summary.json"));
+    let list = summary["assets"].as_array().unwrap();
+    assert_eq!(list.len(), 4);
+    assert_eq!(list[1]["output"], "textured/man.glb");
+    assert_eq!(
+        list[1]["options"],
+        serde_json::json!({"texture": 32, "samples": 4, "invert": false})
+    );
+    assert!(out.join("textured/man.glb").exists());
+    // The defaults' --invert reached the PLY: occlusion, not visibility.
+    let ply = std::fs::read(out.join("a.ao.ply")).unwrap();
+    assert!(String::from_utf8_lossy(&ply[..400]).contains("occlusion"));
+    // discs has no seed; an explicit seed is kept.
+    assert!(list[2]["seed"].is_null());
+    assert_eq!(list[3]["seed"], 3);
+    // The run's seed moves the derived seeds.
+    let r = aokit(&[
+        "batch",
+        s(&manifest),
+        "-o",
+        s(&out),
+        "--seed",
+        "8",
+        "--quiet",
+    ]);
+    assert!(r.status.success());
+    let other = read_json(&out.join("summary.json"));
+    assert_ne!(other["assets"][0]["seed"], list[0]["seed"]);
+    assert_eq!(other["assets"][3]["seed"], 3);
+
+    // Each mistake: exit 2, one line naming the manifest, and nothing baked.
+    let cases = [
+        (
+            serde_json::json!({"aokit_batch": 2, "assets": ["a.obj"]}),
+            "version 2 is not supported",
+        ),
+        (
+            serde_json::json!({"assets": ["a.obj"]}),
+            "not a batch manifest",
+        ),
+        (
+            serde_json::json!({"aokit_batch": 1, "assets": [{"input": "a.obj", "options": {"sampels": 8}}]}),
+            "unexpected argument '--sampels'",
+        ),
+        (
+            serde_json::json!({"aokit_batch": 1, "assets": [{"input": "a.obj", "options": {"frames": 3}}]}),
+            "one file per asset",
+        ),
+        (
+            serde_json::json!({"aokit_batch": 1, "assets": ["a.obj", "a.obj"]}),
+            "would both write 'a.ao.ply'",
+        ),
+        (
+            serde_json::json!({"aokit_batch": 1, "assets": [{"input": "a.obj", "output": "../x.ply"}]}),
+            "inside the output folder",
+        ),
+        (
+            serde_json::json!({"aokit_batch": 1, "assets": [{"input": "a.obj", "colour": 1}]}),
+            "unknown field \"colour\"",
+        ),
+    ];
+    for (m, want) in cases {
+        let fresh = dir.path().join("fresh");
+        write(m);
+        let r = aokit(&["batch", s(&manifest), "-o", s(&fresh), "--quiet"]);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{want}: {err}");
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(
+            err.contains("batch.json") && err.contains(want),
+            "{want}: {err}"
+        );
+        assert!(!fresh.exists(), "{want}: nothing written");
+    }
+}
+
+#[test]
+fn order_does_not_change_results_and_shards_together_are_the_single_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let lib = library(dir.path());
+    let names = ["a.obj", "b.obj", "props/c.obj", "man.glb"];
+    let manifest = |list: &[&str], name: &str| {
+        let p = lib.join(name);
+        std::fs::write(
+            &p,
+            serde_json::json!({"aokit_batch": 1, "defaults": {"samples": 8}, "assets": list})
+                .to_string(),
+        )
+        .unwrap();
+        p
+    };
+    let forward = manifest(&names, "forward.json");
+    let mut reversed = names;
+    reversed.reverse();
+    let backward = manifest(&reversed, "backward.json");
+    let one = dir.path().join("one");
+    let back = dir.path().join("back");
+    assert!(aokit(&["batch", s(&forward), "-o", s(&one), "-q"])
+        .status
+        .success());
+    assert!(aokit(&["batch", s(&backward), "-o", s(&back), "-q"])
+        .status
+        .success());
+    let outputs = ["a.ao.ply", "b.ao.ply", "props/c.ao.ply", "man.ao.glb"];
+    for o in outputs {
+        assert_eq!(
+            std::fs::read(one.join(o)).unwrap(),
+            std::fs::read(back.join(o)).unwrap(),
+            "{o}"
+        );
+    }
+    // Two shards, the second taking its index from a Kubernetes Indexed Job's variable, and a
+    // third set of two from Slurm's (1-based array).
+    let sharded = dir.path().join("sharded");
+    assert!(aokit(&[
+        "batch",
+        s(&forward),
+        "-o",
+        s(&sharded),
+        "--shard",
+        "0/2",
+        "-q"
+    ])
+    .status
+    .success());
+    let r = aokit_env(
+        &[
+            "batch",
+            s(&forward),
+            "-o",
+            s(&sharded),
+            "--shard",
+            "2",
+            "-q",
+        ],
+        &[("JOB_COMPLETION_INDEX", "1")],
+    );
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let first = read_json(&sharded.join("summary.shard-0-of-2.json"));
+    let second = read_json(&sharded.join("summary.shard-1-of-2.json"));
+    let listed = |v: &Value| -> Vec<String> {
+        v["assets"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|a| a["input"].as_str().unwrap().to_string())
+            .collect()
+    };
+    assert_eq!(listed(&first), ["a.obj", "props/c.obj"]);
+    assert_eq!(listed(&second), ["b.obj", "man.glb"]);
+    let single = read_json(&one.join("summary.json"));
+    for o in outputs {
+        assert_eq!(
+            std::fs::read(one.join(o)).unwrap(),
+            std::fs::read(sharded.join(o)).unwrap(),
+            "{o}"
+        );
+    }
+    for a in single["assets"].as_array().unwrap() {
+        let sh = [&first, &second]
+            .into_iter()
+            .flat_map(|v| v["assets"].as_array().unwrap())
+            .find(|b| b["input"] == a["input"])
+            .unwrap();
+        assert_eq!(a, sh);
+    }
+    let slurm = dir.path().join("slurm");
+    for id in ["1", "2"] {
+        let r = aokit_env(
+            &["batch", s(&forward), "-o", s(&slurm), "--shard", "2", "-q"],
+            &[("SLURM_ARRAY_TASK_ID", id), ("SLURM_ARRAY_TASK_MIN", "1")],
+        );
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    }
+    assert!(slurm.join("summary.shard-1-of-2.json").exists());
+    for o in outputs {
+        assert_eq!(
+            std::fs::read(one.join(o)).unwrap(),
+            std::fs::read(slurm.join(o)).unwrap(),
+            "{o}"
+        );
+    }
+    for (shard, want) in [
+        ("2/2", "below the count"),
+        ("x", "expected I/N"),
+        ("2", "neither is set"),
+    ] {
+        let r = aokit(&[
+            "batch",
+            s(&forward),
+            "-o",
+            s(&dir.path().join("none")),
+            "--shard",
+            shard,
+        ]);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2));
+        assert!(err.contains(want), "{shard}: {err}");
+    }
+}
+
+#[test]
+fn a_folder_without_meshes_is_an_error() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("readme.txt"), "x").unwrap();
+    let r = aokit(&["batch", s(dir.path()), "-o", s(&dir.path().join("out"))]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("no .obj, .ply, .gltf or .glb file"));
+}
