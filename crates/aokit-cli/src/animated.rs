@@ -379,6 +379,8 @@ pub struct HeldOut<'a> {
     pub encoding: Option<Encoding>,
     pub cache: Option<PathBuf>,
     pub quiet: bool,
+    /// Print the table on stdout.
+    pub table: bool,
 }
 
 /// Held-out poses' offset within their share of a clip: 2 − φ, off every training grid and
@@ -575,7 +577,9 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
         h.reference_samples,
         truth_floor,
     );
-    print!("{head}{table}");
+    if h.table {
+        print!("{head}{table}");
+    }
     Ok(serde_json::json!({
         "input": h.input.display().to_string(),
         "vertices": c.rest.vertex_count(),

@@ -541,16 +541,7 @@ impl Asset {
                 command: crate::Command::Bake(b),
             }) => Ok(b),
             Ok(_) => unreachable!("the command line starts with `bake`"),
-            Err(e) => {
-                // clap's message is several lines (usage, tips); the first holds the problem.
-                let text = e.to_string();
-                let first = text
-                    .lines()
-                    .next()
-                    .unwrap_or("")
-                    .trim_start_matches("error: ");
-                bail!("{first}")
-            }
+            Err(e) => bail!("{}", crate::clap_message(&e)),
         }
     }
 
@@ -604,6 +595,68 @@ impl Asset {
                 .get("run_seed")
                 .and_then(Value::as_u64)
                 .ok_or_else(|| anyhow!("batch asset: \"run_seed\" missing"))?,
+        })
+    }
+}
+
+impl Plan {
+    /// The plan as JSON, for a driver that hands its assets to remote tasks.
+    pub fn to_json(&self) -> Value {
+        json!({
+            "assets": self.assets.iter().map(Asset::to_json).collect::<Vec<_>>(),
+            "shard": self.shard.map(|(i, n)| [i, n]),
+            "total": self.total,
+        })
+    }
+
+    pub fn from_json(v: &Value) -> anyhow::Result<Plan> {
+        let assets = v
+            .get("assets")
+            .and_then(Value::as_array)
+            .ok_or_else(|| anyhow!("batch plan: \"assets\" missing"))?
+            .iter()
+            .map(Asset::from_json)
+            .collect::<anyhow::Result<_>>()?;
+        let shard = match v.get("shard").and_then(Value::as_array) {
+            Some(a) if a.len() == 2 => Some((
+                a[0].as_u64().unwrap_or(0) as usize,
+                a[1].as_u64().unwrap_or(1) as usize,
+            )),
+            _ => None,
+        };
+        Ok(Plan {
+            assets,
+            shard,
+            total: v.get("total").and_then(Value::as_u64).unwrap_or(0) as usize,
+        })
+    }
+}
+
+impl AssetResult {
+    pub fn to_json(&self) -> Value {
+        json!({
+            "status": self.status.name(),
+            "error": self.error,
+            "seed": self.seed,
+            "input_blake3": self.input_blake3,
+            "output_blake3": self.output_blake3,
+        })
+    }
+
+    pub fn from_json(v: &Value) -> anyhow::Result<AssetResult> {
+        let text = |k: &str| v.get(k).and_then(Value::as_str).map(str::to_string);
+        let status = match text("status").as_deref() {
+            Some("baked") => Status::Baked,
+            Some("current") => Status::Current,
+            Some("failed") => Status::Failed,
+            other => bail!("batch result: unknown status {other:?}"),
+        };
+        Ok(AssetResult {
+            status,
+            error: text("error"),
+            seed: v.get("seed").and_then(Value::as_u64),
+            input_blake3: text("input_blake3"),
+            output_blake3: text("output_blake3"),
         })
     }
 }

@@ -297,6 +297,10 @@ impl Frames {
         }
     }
 
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
     /// Frame `k`: its time and its scene.
     pub fn get(&self, k: usize) -> (f32, std::borrow::Cow<'_, Scene>) {
         match self {

@@ -92,6 +92,9 @@ pub struct CompareArgs {
     pub threads: Option<usize>,
     #[arg(long, short)]
     pub quiet: bool,
+    /// Do not print the table on stdout (with --json, the file holds it).
+    #[arg(long, requires = "json")]
+    pub no_table: bool,
 }
 
 /// `compare CHARACTER --methods reference,linear,clustered`: pose models on held-out poses.
@@ -131,6 +134,7 @@ fn run_pose_models(a: &CompareArgs, methods: &str) -> anyhow::Result<()> {
             .transpose()?,
         cache: a.cache.folder(a.quiet)?,
         quiet: a.quiet,
+        table: !a.no_table,
     })?;
     if let Some(path) = &a.json {
         let text = serde_json::to_string_pretty(&json)?;
@@ -185,11 +189,13 @@ fn run_view(
         &|n| pb.inc(n),
     )?;
     pb.finish_and_clear();
-    println!(
+    if !a.no_table {
+        println!(
         "View {}×{} from {} towards {}, max distance {max_distance}; receivers are the pixels that see the scene.",
         a.width, a.height, camera.eye, camera.target
     );
-    print!("{}", report.to_markdown());
+        print!("{}", report.to_markdown());
+    }
     if let Some(root) = &a.images {
         for (f, images) in images.iter().enumerate() {
             // One folder per frame when there are several.
@@ -317,7 +323,9 @@ pub fn run(a: CompareArgs) -> anyhow::Result<()> {
         &|n| pb.inc(n),
     )?;
     pb.finish_and_clear();
-    print!("{}", report.to_markdown());
+    if !a.no_table {
+        print!("{}", report.to_markdown());
+    }
     if let Some(path) = &a.json {
         let text = serde_json::to_string_pretty(&report.to_json())?;
         aokit::mesh::io::write_atomic(path, |w| w.write_all(text.as_bytes()))?;

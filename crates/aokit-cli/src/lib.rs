@@ -68,7 +68,27 @@ pub(crate) enum Command {
 }
 
 fn run() -> anyhow::Result<()> {
-    let cli = Cli::parse();
+    dispatch(Cli::parse())
+}
+
+/// Runs one command line (its first item is the program's name) in this process, as the
+/// binary would, but with clap's messages as errors (their first line) instead of an exit:
+/// what bindings call. Output files, stdout and stderr are the command's.
+pub fn run_args(argv: &[String]) -> anyhow::Result<()> {
+    dispatch(Cli::try_parse_args(argv).map_err(|e| anyhow::anyhow!("{}", clap_message(&e)))?)
+}
+
+/// The first line of a clap error, which holds the problem (the rest is usage and tips).
+pub(crate) fn clap_message(e: &clap::Error) -> String {
+    let text = e.to_string();
+    text.lines()
+        .next()
+        .unwrap_or("")
+        .trim_start_matches("error: ")
+        .to_string()
+}
+
+fn dispatch(cli: Cli) -> anyhow::Result<()> {
     // A deliberate panic on a worker thread, where the methods run: aokit has no known panic
     // left, and the test of the panic hook's one line needs one.
     if std::env::var_os("AOKIT_PANIC_TEST").is_some() {

@@ -138,7 +138,6 @@ pub fn check_size(w: u32, h: u32) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Renders and writes the PNG; returns (rays, seconds of ray work).
 /// Renders the view with `method`: per pixel where the method has pixel receivers, else its
 /// per-vertex values interpolated at each pixel's first hit (background 1). Writes the PNG;
 /// returns (rays, seconds of the method's work).
@@ -153,7 +152,28 @@ pub fn render_scene(
     output: &Path,
     ao: &AoOptions,
 ) -> anyhow::Result<(u64, f64)> {
-    let quiet = ao.quiet;
+    let (out, secs) = render_values(scene, camera, width, height, method_name, params, ao.quiet)?;
+    let q = ao.quantity();
+    let values: Vec<f32> = out
+        .visibility
+        .iter()
+        .map(|&v| q.from_visibility(v))
+        .collect();
+    aokit::mesh::io::write_png_gray16(output, width, height, &values)?;
+    Ok((out.rays, secs))
+}
+
+/// The visibility of every pixel of the view (row by row from the top), as [`render_scene`]
+/// writes it, and the seconds of the method's work.
+pub fn render_values(
+    scene: &Scene,
+    camera: &Camera,
+    width: u32,
+    height: u32,
+    method_name: &str,
+    params: &Params,
+    quiet: bool,
+) -> anyhow::Result<(AoOutput, f64)> {
     let mut method = registry::create(method_name, params)?;
     method.prepare(scene)?;
     let kinds = method.info().receivers;
@@ -176,14 +196,7 @@ pub fn render_scene(
     };
     let secs = t.elapsed().as_secs_f64();
     pb.finish_and_clear();
-    let q = ao.quantity();
-    let values: Vec<f32> = out
-        .visibility
-        .iter()
-        .map(|&v| q.from_visibility(v))
-        .collect();
-    aokit::mesh::io::write_png_gray16(output, width, height, &values)?;
-    Ok((out.rays, secs))
+    Ok((out, secs))
 }
 
 /// Per-vertex values seen through the camera: the pixel-centre ray's first hit, values

@@ -210,16 +210,7 @@ pub fn run(a: &BakeArgs) -> anyhow::Result<()> {
         );
     }
 
-    // The reference's rays of a texel are shared among its sample points.
-    let samples =
-        a.ao.samples
-            .unwrap_or(aokit::methods::reference::DEFAULT_SAMPLES);
-    let per_point = samples.div_ceil(t.supersample * t.supersample).max(1);
-    let mut ao = a.ao.clone();
-    if info.declares("samples") {
-        ao.samples = Some(per_point);
-    }
-    let params = ao.params_for(&a.method, &Params::parse_list(&a.params)?)?;
+    let (params, per_point) = texel_params(&a.ao, &a.method, &a.params, t.supersample)?;
     let mut method = aokit::registry::create(&a.method, &params)?;
     let t0 = Instant::now();
     method.prepare(&scene)?;
@@ -243,28 +234,11 @@ pub fn run(a: &BakeArgs) -> anyhow::Result<()> {
         let output = name(&a.output);
         // Receivers are numbered from 0 in each tile, so a tile bakes as that tile alone would.
         let t0 = Instant::now();
-        let out = method.evaluate(
-            &Receivers::Points {
-                positions: &layout.positions,
-                normals: &layout.normals,
-            },
-            &|n| pb.inc(n),
-        )?;
+        let (out, values, covered) =
+            bake_layout(method.as_ref(), layout, size, t.margin, t.denoise, &|n| {
+                pb.inc(n)
+            })?;
         let ray_s = t0.elapsed().as_secs_f64();
-
-        let (mut values, covered) = layout.resolve(&out.visibility);
-        if t.denoise {
-            let (pos, _) = layout.resolve(&layout.positions);
-            let (nrm, _) = layout.resolve(&layout.normals);
-            values = denoise(&values, &covered, &pos, &nrm, size, 2);
-        }
-        let mut filled = covered.clone();
-        dilate(&mut values, &mut filled, size, t.margin);
-        for (v, &f) in values.iter_mut().zip(&filled) {
-            if !f {
-                *v = 1.0;
-            }
-        }
         let covered_n = covered.iter().filter(|&&c| c).count();
         let written: Vec<f32> = values.iter().map(|&v| q.from_visibility(v)).collect();
         let covered_sum: f64 = values
@@ -418,6 +392,63 @@ pub fn run(a: &BakeArgs) -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+/// The method's parameters for texel sample points, and the rays of each point: the
+/// reference's rays of a texel (`--samples`) are shared among its `supersample²` points.
+pub fn texel_params(
+    ao: &crate::common::AoOptions,
+    method: &str,
+    extra: &str,
+    supersample: u32,
+) -> anyhow::Result<(Params, u32)> {
+    let samples = ao
+        .samples
+        .unwrap_or(aokit::methods::reference::DEFAULT_SAMPLES);
+    let per_point = samples.div_ceil(supersample * supersample).max(1);
+    let mut ao = ao.clone();
+    if aokit::registry::info(method)?.declares("samples") {
+        ao.samples = Some(per_point);
+    }
+    Ok((
+        ao.params_for(method, &Params::parse_list(extra)?)?,
+        per_point,
+    ))
+}
+
+/// A prepared method's visibility over one texel layout: the method's output on the sample
+/// points, then per texel (`size`², row by row) the resolved values, denoised if asked and grown
+/// `margin` texels across seams (texels no triangle reaches hold 1), and which texels the
+/// triangles cover.
+pub fn bake_layout(
+    method: &dyn aokit::method::AoMethod,
+    layout: &TexelLayout,
+    size: u32,
+    margin: u32,
+    denoised: bool,
+    progress: aokit::method::Progress,
+) -> anyhow::Result<(aokit::method::AoOutput, Vec<f32>, Vec<bool>)> {
+    let out = method.evaluate(
+        &Receivers::Points {
+            positions: &layout.positions,
+            normals: &layout.normals,
+        },
+        progress,
+    )?;
+    let (mut values, covered) = layout.resolve(&out.visibility);
+    if denoised {
+        let (pos, _) = layout.resolve(&layout.positions);
+        let (nrm, _) = layout.resolve(&layout.normals);
+        values = denoise(&values, &covered, &pos, &nrm, size, 2);
+    }
+    let mut filled = covered.clone();
+    dilate(&mut values, &mut filled, size, margin);
+    for (v, &f) in values.iter_mut().zip(&filled) {
+        if !f {
+            *v = 1.0;
+        }
+    }
+    Ok((out, values, covered))
 }
 
 /// One written texture's figures.
