@@ -48,8 +48,9 @@ def main():
     # The ratio of each run's pair (they ran back to back), as a range.
     call = [p / c for p, c in zip(rows["py_call_s"], rows["cli_work_s"])]
     proc = [p / c for p, c in zip(rows["py_process_s"], rows["cli_process_s"])]
-    print(f"aokit.bake call / bake's prepare+rays: {min(call):.3f}–{max(call):.3f}")
-    print(f"python process / aokit process:        {min(proc):.3f}–{max(proc):.3f}")
+    med = lambda xs: sorted(xs)[len(xs) // 2]  # noqa: E731
+    print(f"aokit.bake call / bake's prepare+rays: {min(call):.3f}–{max(call):.3f} (median {med(call):.3f})")
+    print(f"python process / aokit process:        {min(proc):.3f}–{max(proc):.3f} (median {med(proc):.3f})")
 
 
 if __name__ == "__main__":
