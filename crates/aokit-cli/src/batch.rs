@@ -328,7 +328,7 @@ fn manifest_assets(
         let input_path = base.join(&input);
         let output = match output {
             Some(o) => relative_output(&o).map_err(|e| anyhow!("{what}: {e}"))?,
-            None => default_output(&input_path, &display_rel(Path::new(&input)), &options),
+            None => default_output(&input_path, &output_folder_of(&input), &options),
         };
         assets.push(Asset {
             input,
@@ -427,6 +427,22 @@ fn display_rel(p: &Path) -> String {
         })
         .collect::<Vec<_>>()
         .join("/")
+}
+
+/// Where an input's default output goes, relative to the output folder: the input's own
+/// relative path, or only its file name where the input is absolute or climbs out of the
+/// manifest's folder (`../scans/a.ply`), which have no place inside the output folder.
+fn output_folder_of(input: &str) -> String {
+    let p = Path::new(input);
+    if p.components()
+        .all(|c| matches!(c, Component::Normal(_) | Component::CurDir))
+    {
+        display_rel(p)
+    } else {
+        p.file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default()
+    }
 }
 
 /// An output named in a manifest: relative, inside the output folder.

@@ -261,6 +261,8 @@ fn manifests_give_per_asset_options_and_their_mistakes_fail_before_any_work() {
     let lib = library(dir.path());
     let out = dir.path().join("out");
     let manifest = lib.join("batch.json");
+    std::fs::create_dir_all(dir.path().join("elsewhere")).unwrap();
+    std::fs::write(dir.path().join("elsewhere/d.obj"), box_obj(0.75)).unwrap();
     let write = |v: Value| std::fs::write(&manifest, v.to_string()).unwrap();
     write(serde_json::json!({
         "aokit_batch": 1,
@@ -271,13 +273,17 @@ fn manifests_give_per_asset_options_and_their_mistakes_fail_before_any_work() {
             {"input": "man.glb", "output": "textured/man.glb", "options": {"texture": 32, "samples": 4, "invert": false}},
             {"input": "props/c.obj", "options": {"method": "discs"}},
             {"input": "a.obj", "output": "a-fixed-seed.ply", "options": {"seed": 3}},
+            "../elsewhere/d.obj",
         ]
     }));
     let r = aokit(&["batch", s(&manifest), "-o", s(&out), "--quiet"]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let summary = read_json(&out.join("summary.json"));
     let list = summary["assets"].as_array().unwrap();
-    assert_eq!(list.len(), 4);
+    assert_eq!(list.len(), 5);
+    // An input outside the manifest's folder writes under its file name alone.
+    assert_eq!(list[4]["output"], "d.ao.ply");
+    assert!(out.join("d.ao.ply").exists());
     assert_eq!(list[1]["output"], "textured/man.glb");
     assert_eq!(
         list[1]["options"],
