@@ -15,6 +15,7 @@ fn f(v: &Value) -> f64 {
 }
 
 #[test]
+#[ignore = "slow suite (3–4 minutes on 2 cores): `cargo test --workspace --release -- --ignored` runs it, and .ci/run does"]
 fn smoke_suite_writes_a_complete_report_whose_numbers_come_from_results_json() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("report");
