@@ -15,10 +15,18 @@ fn f(v: &Value) -> f64 {
 }
 
 #[test]
-#[ignore = "slow suite (3–4 minutes on 2 cores): `cargo test --workspace --release -- --ignored` runs it, and .ci/run does"]
+#[ignore = "slow suite (about 4 minutes on 2 cores): `cargo test --workspace --release -- --ignored` runs it, and .ci/run does"]
 fn smoke_suite_writes_a_complete_report_whose_numbers_come_from_results_json() {
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("report");
+    // AOKIT_KEEP_REPORT=DIR writes the report into DIR/report and keeps it: .ci/run opens that
+    // page in Chromium instead of running the report a second time.
+    let kept = std::env::var_os("AOKIT_KEEP_REPORT").map(std::path::PathBuf::from);
+    let root = kept.clone().unwrap_or_else(|| dir.path().to_path_buf());
+    let out = root.join("report");
+    if kept.is_some() {
+        let _ = std::fs::remove_dir_all(&out);
+        std::fs::create_dir_all(&root).unwrap();
+    }
     let o = aokit(&[
         "report",
         "--suite",
@@ -29,7 +37,7 @@ fn smoke_suite_writes_a_complete_report_whose_numbers_come_from_results_json() {
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(
-        !dir.path().join("report.partial").exists(),
+        !root.join("report.partial").exists(),
         "the partial folder is gone"
     );
     let results: Value =
@@ -152,7 +160,7 @@ fn smoke_suite_writes_a_complete_report_whose_numbers_come_from_results_json() {
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(out.join("results.json").is_file() && !out.join(".partial").exists());
-    assert!(!dir.path().join("report.partial").exists());
+    assert!(!root.join("report.partial").exists());
     let again: Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
     assert_eq!(again["machine"]["threads"], 1);

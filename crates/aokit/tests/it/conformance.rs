@@ -6,7 +6,7 @@ use aokit::method::ReceiverKind;
 use aokit::registry;
 
 #[test]
-#[ignore = "slow suite (3–4 minutes on 2 cores): `cargo test --workspace --release -- --ignored` runs it, and .ci/run does"]
+#[ignore = "slow suite (about 1.5 minutes on 2 cores): `cargo test --workspace --release -- --ignored` runs it, and .ci/run does"]
 fn every_cell_passes_or_is_a_known_limit() {
     let classes = conformance::corpus().unwrap();
     assert!(classes.len() >= 7);
