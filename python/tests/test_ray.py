@@ -56,3 +56,28 @@ def test_ray_batch_equals_the_command_byte_for_byte(tmp_path, cluster):
     run_cli("batch", manifest, "-o", tmp_path / "cli-shard", "--shard", "1/2", "--quiet")
     name = "summary.shard-1-of-2.json"
     assert (shard_out / name).read_bytes() == (tmp_path / "cli-shard" / name).read_bytes()
+
+
+def test_python_m_aokit_ray_writes_what_the_command_writes(tmp_path, cluster):
+    import subprocess
+    import sys
+
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    (lib / "spot.obj").write_bytes((ASSETS / "spot.obj").read_bytes())
+    (lib / "teapot.obj").write_bytes((ASSETS / "teapot.obj").read_bytes())
+    cli_out, mod_out = tmp_path / "cli", tmp_path / "module"
+    run_cli("batch", lib, "-o", cli_out, "--set", "samples=8", "--quiet")
+    r = subprocess.run(
+        [sys.executable, "-m", "aokit.ray", str(lib), str(mod_out), "--set", "samples=8", "--quiet"],
+        capture_output=True, text=True,
+    )
+    assert r.returncode == 0, r.stderr
+    for rel in ("summary.json", "spot.ao.ply", "teapot.ao.ply"):
+        assert (mod_out / rel).read_bytes() == (cli_out / rel).read_bytes(), rel
+    # A mistake in the options: exit 2 and the command's one line.
+    r = subprocess.run(
+        [sys.executable, "-m", "aokit.ray", str(lib), str(tmp_path / "none"), "--set", "sampels=8", "--quiet"],
+        capture_output=True, text=True,
+    )
+    assert r.returncode == 2 and "unexpected argument '--sampels'" in r.stderr, r.stderr

@@ -686,43 +686,46 @@ fn input_hash(path: &Path) -> anyhow::Result<blake3::Hash> {
 }
 
 fn hash_with_references(path: &Path, h: &mut blake3::Hasher, depth: usize) -> anyhow::Result<()> {
-    let bytes =
-        std::fs::read(path).map_err(|e| anyhow::Error::new(aokit::error::Error::io(path, &e)))?;
+    let io = |e: std::io::Error| anyhow::Error::new(aokit::error::Error::io(path, &e));
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    let json = matches!(ext.as_deref(), Some("gltf") | Some("json"));
+    if !json {
+        // Meshes are streamed: a scan of gigabytes is hashed without being held in memory.
+        let mut file = std::fs::File::open(path).map_err(io)?;
+        h.update(&file.metadata().map_err(io)?.len().to_le_bytes());
+        h.update_reader(&mut file).map_err(io)?;
+        return Ok(());
+    }
+    let bytes = std::fs::read(path).map_err(io)?;
     h.update(&(bytes.len() as u64).to_le_bytes());
     h.update(&bytes);
     if depth > 4 {
         return Ok(());
     }
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(str::to_ascii_lowercase);
-    let references: Vec<String> = match ext.as_deref() {
-        Some("gltf") | Some("json") => {
-            let Ok(root) = serde_json::from_slice::<Value>(&bytes) else {
-                return Ok(()); // the bake reports the malformed file
-            };
-            let uris = |list: &str, key: &str| -> Vec<String> {
-                root.get(list)
-                    .and_then(Value::as_array)
-                    .map(|a| {
-                        a.iter()
-                            .filter_map(|e| e.get(key).and_then(Value::as_str))
-                            .filter(|u| !u.starts_with("data:"))
-                            .map(str::to_string)
-                            .collect()
-                    })
-                    .unwrap_or_default()
-            };
-            [
-                uris("buffers", "uri"),
-                uris("images", "uri"),
-                uris("objects", "mesh"),
-            ]
-            .concat()
-        }
-        _ => Vec::new(),
+    let Ok(root) = serde_json::from_slice::<Value>(&bytes) else {
+        return Ok(()); // the bake reports the malformed file
     };
+    let uris = |list: &str, key: &str| -> Vec<String> {
+        root.get(list)
+            .and_then(Value::as_array)
+            .map(|a| {
+                a.iter()
+                    .filter_map(|e| e.get(key).and_then(Value::as_str))
+                    .filter(|u| !u.starts_with("data:"))
+                    .map(str::to_string)
+                    .collect()
+            })
+            .unwrap_or_default()
+    };
+    let references: Vec<String> = [
+        uris("buffers", "uri"),
+        uris("images", "uri"),
+        uris("objects", "mesh"),
+    ]
+    .concat();
     let dir = path.parent().unwrap_or(Path::new("."));
     for r in references {
         let p = dir.join(percent_decoded(&r));

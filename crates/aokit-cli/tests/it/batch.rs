@@ -490,3 +490,44 @@ fn a_folder_without_meshes_is_an_error() {
     assert_eq!(r.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&r.stderr).contains("no .obj, .ply, .gltf or .glb file"));
 }
+
+#[test]
+fn an_edited_buffer_of_a_gltf_makes_its_output_stale() {
+    use base64::Engine;
+    let dir = tempfile::tempdir().unwrap();
+    let lib = dir.path().join("lib");
+    std::fs::create_dir_all(&lib).unwrap();
+    let obj = dir.path().join("box.obj");
+    std::fs::write(&obj, box_obj(0.0)).unwrap();
+    // A .gltf whose buffer lies in a file beside it.
+    let gltf = lib.join("x.gltf");
+    assert!(
+        aokit(&["bake", s(&obj), "-o", s(&gltf), "--samples", "1", "-q"])
+            .status
+            .success()
+    );
+    let mut doc = read_json(&gltf);
+    let uri = doc["buffers"][0]["uri"].as_str().unwrap().to_string();
+    let data = uri.split_once("base64,").unwrap().1;
+    let bin = base64::engine::general_purpose::STANDARD
+        .decode(data)
+        .unwrap();
+    std::fs::write(lib.join("x.bin"), &bin).unwrap();
+    doc["buffers"][0]["uri"] = "x.bin".into();
+    std::fs::write(&gltf, doc.to_string()).unwrap();
+    let out = dir.path().join("out");
+    let run = || {
+        let r = aokit(&["batch", s(&lib), "-o", s(&out), "--set", "samples=4", "-q"]);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        read_json(&out.join("summary.json"))
+    };
+    assert_eq!(run()["baked"], 1);
+    assert_eq!(run()["current"], 1);
+    // The same document, its buffer file one byte longer (still valid): stale, baked again.
+    let mut longer = bin.clone();
+    longer.push(0);
+    std::fs::write(lib.join("x.bin"), &longer).unwrap();
+    let third = run();
+    assert_eq!(third["baked"], 1, "{third}");
+    assert_eq!(third["assets"][0]["output"], "x.ao.glb");
+}
