@@ -708,55 +708,38 @@ fn hash_with_references(path: &Path, h: &mut blake3::Hasher, depth: usize) -> an
     let Ok(root) = serde_json::from_slice::<Value>(&bytes) else {
         return Ok(()); // the bake reports the malformed file
     };
-    let uris = |list: &str, key: &str| -> Vec<String> {
+    let listed = |list: &str, key: &str| -> Vec<String> {
         root.get(list)
             .and_then(Value::as_array)
             .map(|a| {
                 a.iter()
                     .filter_map(|e| e.get(key).and_then(Value::as_str))
-                    .filter(|u| !u.starts_with("data:"))
                     .map(str::to_string)
                     .collect()
             })
             .unwrap_or_default()
     };
-    let references: Vec<String> = [
-        uris("buffers", "uri"),
-        uris("images", "uri"),
-        uris("objects", "mesh"),
-    ]
-    .concat();
     let dir = path.parent().unwrap_or(Path::new("."));
-    for r in references {
-        let p = dir.join(percent_decoded(&r));
+    // A glTF's buffers and images as its loader resolves their URIs (data URIs are in the
+    // bytes already hashed); a scene file's meshes as plain paths.
+    let gltf_files = [listed("buffers", "uri"), listed("images", "uri")]
+        .concat()
+        .into_iter()
+        .filter_map(|u| aokit::mesh::io::gltf_uri_file(&u, dir).map(|p| (u, p)));
+    let scene_files = listed("objects", "mesh").into_iter().map(|m| {
+        let p = dir.join(&m);
+        (m, p)
+    });
+    for (named, p) in gltf_files.chain(scene_files) {
         // A missing reference is the bake's error to report; the hash notes the absence.
         if p.is_file() {
             hash_with_references(&p, h, depth + 1)?;
         } else {
             h.update(b"missing:");
-            h.update(r.as_bytes());
+            h.update(named.as_bytes());
         }
     }
     Ok(())
-}
-
-/// glTF URIs are percent-encoded (`my%20mesh.bin`).
-fn percent_decoded(s: &str) -> String {
-    let b = s.as_bytes();
-    let mut out = Vec::with_capacity(b.len());
-    let mut i = 0;
-    while i < b.len() {
-        if b[i] == b'%' && i + 2 < b.len() {
-            if let Ok(v) = u8::from_str_radix(&s[i + 1..i + 3], 16) {
-                out.push(v);
-                i += 3;
-                continue;
-            }
-        }
-        out.push(b[i]);
-        i += 1;
-    }
-    String::from_utf8_lossy(&out).into_owned()
 }
 
 fn file_hash(path: &Path) -> Option<blake3::Hash> {

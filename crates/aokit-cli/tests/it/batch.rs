@@ -27,44 +27,13 @@ fn asset(name: &str) -> PathBuf {
         .join(name)
 }
 
-/// A box on a ground quad, shifted by `dx` so that every file differs.
-fn box_obj(dx: f32) -> String {
-    let mut s = format!(
-        "v {a} 0 -3\nv {b} 0 -3\nv {b} 0 3\nv {a} 0 3\nf 1 3 2\nf 1 4 3\n",
-        a = -3.0 + dx,
-        b = 3.0 + dx
-    );
-    for k in 0..8 {
-        s += &format!(
-            "v {} {} {}\n",
-            if k & 1 != 0 { 0.5 + dx } else { -0.5 + dx },
-            if k & 2 != 0 { 1.0 } else { 0.0 },
-            if k & 4 != 0 { 0.5 } else { -0.5 }
-        );
-    }
-    for q in [
-        [0, 4, 6, 2],
-        [1, 3, 7, 5],
-        [0, 2, 3, 1],
-        [4, 5, 7, 6],
-        [2, 6, 7, 3],
-    ] {
-        let q = q.map(|i| i + 5);
-        s += &format!(
-            "f {} {} {}\nf {} {} {}\n",
-            q[0], q[1], q[2], q[0], q[2], q[3]
-        );
-    }
-    s
-}
-
 /// A folder of three boxes (one in a subfolder), the spot as PLY-bound OBJ and CesiumMan.
 fn library(dir: &Path) -> PathBuf {
     let lib = dir.join("lib");
     std::fs::create_dir_all(lib.join("props")).unwrap();
-    std::fs::write(lib.join("a.obj"), box_obj(0.0)).unwrap();
-    std::fs::write(lib.join("b.obj"), box_obj(0.25)).unwrap();
-    std::fs::write(lib.join("props/c.obj"), box_obj(0.5)).unwrap();
+    std::fs::write(lib.join("a.obj"), crate::box_on_ground_obj(0.0)).unwrap();
+    std::fs::write(lib.join("b.obj"), crate::box_on_ground_obj(0.25)).unwrap();
+    std::fs::write(lib.join("props/c.obj"), crate::box_on_ground_obj(0.5)).unwrap();
     std::fs::copy(asset("animated/CesiumMan.glb"), lib.join("man.glb")).unwrap();
     // Not meshes: skipped.
     std::fs::write(lib.join("notes.txt"), "not a mesh").unwrap();
@@ -165,7 +134,7 @@ fn a_folder_bakes_like_bake_with_the_recorded_seed_and_skips_what_is_current() {
         (again["baked"].as_u64(), again["current"].as_u64()),
         (Some(0), Some(4))
     );
-    std::fs::write(lib.join("b.obj"), box_obj(0.3)).unwrap();
+    std::fs::write(lib.join("b.obj"), crate::box_on_ground_obj(0.3)).unwrap();
     std::fs::write(out.join("a.ao.ply"), b"damaged").unwrap();
     let r = aokit(&[
         "batch",
@@ -262,7 +231,11 @@ fn manifests_give_per_asset_options_and_their_mistakes_fail_before_any_work() {
     let out = dir.path().join("out");
     let manifest = lib.join("batch.json");
     std::fs::create_dir_all(dir.path().join("elsewhere")).unwrap();
-    std::fs::write(dir.path().join("elsewhere/d.obj"), box_obj(0.75)).unwrap();
+    std::fs::write(
+        dir.path().join("elsewhere/d.obj"),
+        crate::box_on_ground_obj(0.75),
+    )
+    .unwrap();
     let write = |v: Value| std::fs::write(&manifest, v.to_string()).unwrap();
     write(serde_json::json!({
         "aokit_batch": 1,
@@ -498,8 +471,8 @@ fn an_edited_buffer_of_a_gltf_makes_its_output_stale() {
     let lib = dir.path().join("lib");
     std::fs::create_dir_all(&lib).unwrap();
     let obj = dir.path().join("box.obj");
-    std::fs::write(&obj, box_obj(0.0)).unwrap();
-    // A .gltf whose buffer lies in a file beside it.
+    std::fs::write(&obj, crate::box_on_ground_obj(0.0)).unwrap();
+    // A .gltf whose buffer lies in a file beside it, under a percent-encoded URI.
     let gltf = lib.join("x.gltf");
     assert!(
         aokit(&["bake", s(&obj), "-o", s(&gltf), "--samples", "1", "-q"])
@@ -512,8 +485,8 @@ fn an_edited_buffer_of_a_gltf_makes_its_output_stale() {
     let bin = base64::engine::general_purpose::STANDARD
         .decode(data)
         .unwrap();
-    std::fs::write(lib.join("x.bin"), &bin).unwrap();
-    doc["buffers"][0]["uri"] = "x.bin".into();
+    std::fs::write(lib.join("x buffer.bin"), &bin).unwrap();
+    doc["buffers"][0]["uri"] = "x%20buffer.bin".into();
     std::fs::write(&gltf, doc.to_string()).unwrap();
     let out = dir.path().join("out");
     let run = || {
@@ -526,7 +499,7 @@ fn an_edited_buffer_of_a_gltf_makes_its_output_stale() {
     // The same document, its buffer file one byte longer (still valid): stale, baked again.
     let mut longer = bin.clone();
     longer.push(0);
-    std::fs::write(lib.join("x.bin"), &longer).unwrap();
+    std::fs::write(lib.join("x buffer.bin"), &longer).unwrap();
     let third = run();
     assert_eq!(third["baked"], 1, "{third}");
     assert_eq!(third["assets"][0]["output"], "x.ao.glb");

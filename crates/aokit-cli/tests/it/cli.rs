@@ -24,30 +24,7 @@ fn p(dir: &tempfile::TempDir, name: &str) -> PathBuf {
 /// A tiny OBJ: a unit box standing on a ground quad, for fast end-to-end runs.
 fn small_scene(dir: &tempfile::TempDir) -> String {
     let path = p(dir, "small.obj");
-    let mut s = String::from("v -3 0 -3\nv 3 0 -3\nv 3 0 3\nv -3 0 3\nf 1 3 2\nf 1 4 3\n");
-    for k in 0..8 {
-        s += &format!(
-            "v {} {} {}\n",
-            if k & 1 != 0 { 0.5 } else { -0.5 },
-            if k & 2 != 0 { 1.0 } else { 0.0 },
-            if k & 4 != 0 { 0.5 } else { -0.5 }
-        );
-    }
-    // Vertex k has x from bit 1, y from bit 2, z from bit 4: the four walls and the top.
-    for q in [
-        [0, 4, 6, 2],
-        [1, 3, 7, 5],
-        [0, 2, 3, 1],
-        [4, 5, 7, 6],
-        [2, 6, 7, 3],
-    ] {
-        let q = q.map(|i| i + 5);
-        s += &format!(
-            "f {} {} {}\nf {} {} {}\n",
-            q[0], q[1], q[2], q[0], q[2], q[3]
-        );
-    }
-    std::fs::write(&path, s).unwrap();
+    std::fs::write(&path, crate::box_on_ground_obj(0.0)).unwrap();
     path.display().to_string()
 }
 

@@ -90,6 +90,30 @@ pub(crate) fn resolve_buffers(
         .collect()
 }
 
+/// The relative path a glTF URI that is not a data URI names: `file:` stripped, percent-decoded
+/// (glTF URIs are percent-encoded: spaces and the like).
+pub(crate) fn file_uri_path(uri: &str) -> std::result::Result<std::borrow::Cow<'_, str>, String> {
+    let encoded = if let Some(rest) = uri.strip_prefix("file://") {
+        rest
+    } else if let Some(rest) = uri.strip_prefix("file:") {
+        rest
+    } else if uri.contains(':') {
+        return Err(format!("unsupported URI scheme in '{uri}'"));
+    } else {
+        uri
+    };
+    urlencoding::decode(encoded).map_err(|_| format!("URI '{uri}' is not valid UTF-8"))
+}
+
+/// The file a glTF buffer's or image's URI names, relative to the glTF file's folder `base`, as
+/// the loader reads it; `None` for a data URI or a URI the loader refuses.
+pub fn uri_file(uri: &str, base: &Path) -> Option<PathBuf> {
+    if uri.starts_with("data:") {
+        return None;
+    }
+    file_uri_path(uri).ok().map(|p| base.join(&*p))
+}
+
 /// The bytes a glTF URI names: a base64 data URI, or a file (relative to `base`,
 /// percent-decoded; `file:` URIs too). Files must be regular files (not `/dev/zero`, a FIFO or
 /// a directory); with `length`, the file must hold at least that many bytes and no more are
@@ -111,18 +135,7 @@ pub(crate) fn read_uri(
             .decode(payload)
             .map_err(|e| format!("data URI: {e}"));
     }
-    let encoded = if let Some(rest) = uri.strip_prefix("file://") {
-        rest
-    } else if let Some(rest) = uri.strip_prefix("file:") {
-        rest
-    } else if uri.contains(':') {
-        return Err(format!("unsupported URI scheme in '{uri}'"));
-    } else {
-        uri
-    };
-    // glTF URIs are percent-encoded (spaces and the like).
-    let decoded =
-        urlencoding::decode(encoded).map_err(|_| format!("URI '{uri}' is not valid UTF-8"))?;
+    let decoded = file_uri_path(uri)?;
     let Some(base) = base else {
         return Err(format!(
             "refers to the file '{decoded}', but the asset was read from memory"
