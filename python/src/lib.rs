@@ -122,7 +122,13 @@ fn uvs(obj: &Bound<'_, PyAny>, triangles: &[[u32; 3]], n: usize) -> PyResult<Vec
     }
     Ok(triangles
         .iter()
-        .map(|t| t.map(|i| per_vertex.get(i as usize).map_or(Vec2::ZERO, |&u| Vec2::from_array(u))))
+        .map(|t| {
+            t.map(|i| {
+                per_vertex
+                    .get(i as usize)
+                    .map_or(Vec2::ZERO, |&u| Vec2::from_array(u))
+            })
+        })
         .collect())
 }
 
@@ -165,7 +171,10 @@ struct Options {
 fn options(json: &str) -> anyhow::Result<Options> {
     let v: Value = serde_json::from_str(json)?;
     let text = |k: &str| v.get(k).and_then(Value::as_str).map(str::to_string);
-    let max_distance = v.get("max_distance").and_then(Value::as_f64).map(|d| d as f32);
+    let max_distance = v
+        .get("max_distance")
+        .and_then(Value::as_f64)
+        .map(|d| d as f32);
     if let Some(d) = max_distance {
         if d.is_nan() || d <= 0.0 {
             anyhow::bail!("max_distance must be positive, got {d}");
@@ -208,7 +217,10 @@ impl Options {
 
     fn written(&self, visibility: Vec<f32>) -> Vec<f32> {
         let q = self.ao.quantity();
-        visibility.into_iter().map(|v| q.from_visibility(v)).collect()
+        visibility
+            .into_iter()
+            .map(|v| q.from_visibility(v))
+            .collect()
     }
 }
 
@@ -230,7 +242,10 @@ fn with_threads<T: Send>(
 
 fn receives(o: &Options, kind: ReceiverKind, what: &str) -> anyhow::Result<()> {
     if !aokit::registry::info(&o.method)?.receivers.contains(&kind) {
-        anyhow::bail!("method '{}' has no {what} receivers (see aokit.methods())", o.method);
+        anyhow::bail!(
+            "method '{}' has no {what} receivers (see aokit.methods())",
+            o.method
+        );
     }
     Ok(())
 }
@@ -252,9 +267,13 @@ fn bake<'py>(
         .detach(|| {
             with_threads(threads, || {
                 receives(&o, ReceiverKind::Vertices, "vertex")?;
-                let mut method = o.method()?;
+                let method = o.method()?;
                 let scene = Scene::from_mesh(mesh, stats);
-                let (_, out, _) = aokit_cli::bake::compute(&scene, method.as_mut(), true)?;
+                let (_, out, _) = aokit_cli::bake::compute(
+                    &scene,
+                    &mut aokit::method::FrameSequence::new(method.as_ref()),
+                    true,
+                )?;
                 Ok((o.written(out.visibility), out.radiance))
             })
         })
@@ -307,8 +326,8 @@ fn bake_points<'py>(
         .detach(|| {
             with_threads(threads, || {
                 receives(&o, ReceiverKind::Points, "point")?;
-                let mut method = o.method()?;
-                method.prepare(&Scene::from_mesh(mesh, stats))?;
+                let method = o.method()?;
+                let mut method = method.prepare(&Scene::from_mesh(mesh, stats))?;
                 let out = method.evaluate(
                     &Receivers::Points {
                         positions: &positions,
@@ -365,10 +384,10 @@ fn bake_texture<'py>(
                 }
                 let (params, _) =
                     aokit_cli::texture::texel_params(&o.ao, &o.method, &o.params, supersample)?;
-                let mut method = aokit::registry::create(&o.method, &params)?;
-                method.prepare(&Scene::from_mesh(mesh, stats))?;
+                let method = aokit::registry::create(&o.method, &params)?;
+                let mut method = method.prepare(&Scene::from_mesh(mesh, stats))?;
                 let (_, values, _) = aokit_cli::texture::bake_layout(
-                    method.as_ref(),
+                    method.as_mut(),
                     &layout,
                     size,
                     margin,
@@ -484,9 +503,10 @@ fn load<'py>(
 /// The registered methods and pose models, as JSON.
 #[pyfunction]
 fn methods() -> String {
-    let spec = |p: &aokit::method::ParamSpec| {
-        serde_json::json!({"name": p.name, "default": p.default, "help": p.help})
-    };
+    let spec = |p: &aokit::method::ParamSpec| serde_json::json!({
+        "name": p.name, "default": p.default, "help": p.help,
+        "unit": p.unit, "valid": p.valid, "applies": p.applies,
+    });
     let kind = |k: &ReceiverKind| match k {
         ReceiverKind::Vertices => "vertices",
         ReceiverKind::Points => "points",
@@ -554,8 +574,7 @@ fn batch_asset(
         .map_err(err)?;
     py.detach(|| {
         with_threads(threads, || {
-            std::fs::create_dir_all(&output)
-                .map_err(|e| aokit::error::Error::io(&output, &e))?;
+            std::fs::create_dir_all(&output).map_err(|e| aokit::error::Error::io(&output, &e))?;
             Ok(aokit_cli::batch::run_asset(&asset, &output, force)
                 .to_json()
                 .to_string())
@@ -575,11 +594,7 @@ fn batch_summary(plan: &str, results: Vec<String>, output: std::path::PathBuf) -
             .map(|r| aokit_cli::batch::AssetResult::from_json(&serde_json::from_str(r)?))
             .collect::<anyhow::Result<Vec<_>>>()?;
         if results.len() != plan.assets.len() {
-            anyhow::bail!(
-                "{} results for {} assets",
-                results.len(),
-                plan.assets.len()
-            );
+            anyhow::bail!("{} results for {} assets", results.len(), plan.assets.len());
         }
         std::fs::create_dir_all(&output).map_err(|e| aokit::error::Error::io(&output, &e))?;
         aokit_cli::batch::write_summary(&plan, &results, &output)?;

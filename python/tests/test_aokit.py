@@ -156,6 +156,9 @@ def test_methods_lists_the_registry():
     assert {"reference", "discs", "fields", "grid", "hemiraster", "lightsphere", "gtao", "linear", "clustered"} <= set(ms)
     samples = next(p for p in ms["reference"]["params"] if p["name"] == "samples")
     assert samples["default"] == "256"
+    assert samples["unit"] == "rays" and samples["valid"] == "in 1..=16777216"
+    threshold = next(p for p in ms["discs"]["params"] if p["name"] == "threshold")
+    assert threshold["applies"] == "brute=false"
     assert ms["gtao"]["receivers"] == ["pixels"]
 
 

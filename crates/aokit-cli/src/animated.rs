@@ -242,10 +242,10 @@ impl SearchProgress for Stages {
 
 /// `name=value` pairs, or "defaults".
 pub fn settings(p: &Params) -> String {
-    if p.0.is_empty() {
+    if p.is_empty() {
         return "defaults".into();
     }
-    p.0.iter()
+    p.iter()
         .map(|(k, v)| format!("{k}={v}"))
         .collect::<Vec<_>>()
         .join(" ")
@@ -451,7 +451,7 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
     for (name, params, label) in &h.rows {
         let model = if is_model(name) {
             let mut params = params.clone();
-            let encoding = match params.0.remove("features") {
+            let encoding = match params.take("features") {
                 Some(f) => Encoding::parse(&f)?,
                 None => h.encoding.unwrap_or(model_entry(name)?.default_features),
             };
@@ -472,8 +472,7 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
             None
         };
         let samples = params
-            .0
-            .get("samples")
+            .given("samples")
             .map(|s| s.parse::<u32>())
             .transpose()?
             .unwrap_or(h.samples);
@@ -514,7 +513,7 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
                 "method": name, "preset": label, "held_out": group, "poses": held.len(),
                 "training_poses": poses,
                 "frames_per_clip": model.as_ref().map(|m| m.frames),
-                "chosen": model.as_ref().map(|m| m.params.0.clone()),
+                "chosen": model.as_ref().map(|m| m.params.to_map()),
                 "held_back_rmse": model.as_ref().map(|m| m.rmse),
                 "held_back_floor": model.as_ref().map(|m| m.floor),
                 "stopped": model.as_ref().map(|m| m.stopped),

@@ -2,7 +2,7 @@
 
 use crate::common::{self, AoOptions};
 use aokit::mesh::io::{write_gltf, write_ply_as, Quantity};
-use aokit::method::{Params, Receivers};
+use aokit::method::{FrameSequence, Params, Receivers};
 use aokit::registry;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -78,7 +78,15 @@ fn output_kind(path: &Path) -> anyhow::Result<OutputKind> {
 pub fn run(a: BakeArgs) -> anyhow::Result<()> {
     aokit::mesh::io::check_output_is_not_input(&a.output, &[&a.input])?;
     if a.texture.texture.is_some() {
-        return crate::texture::run(&a);
+        return crate::texture::run(&crate::texture::TextureJob {
+            input: &a.input,
+            output: &a.output,
+            method: &a.method,
+            params: &a.params,
+            json: a.json,
+            texture: &a.texture,
+            ao: &a.ao,
+        });
     }
     a.texture.reject_without_texture()?;
     a.ao.setup_threads()?;
@@ -89,7 +97,7 @@ pub fn run(a: BakeArgs) -> anyhow::Result<()> {
     }
     let params =
         a.ao.params_for(&a.method, &Params::parse_list(&a.params)?)?;
-    let mut method = registry::create(&a.method, &params)?;
+    let method = registry::create(&a.method, &params)?;
     if !method
         .info()
         .receivers
@@ -115,6 +123,7 @@ pub fn run(a: BakeArgs) -> anyhow::Result<()> {
         .map_err(|e| e.with_path(&a.input))?;
     // Frames are posed one at a time and written as one set: all of them, or none.
     let mut outputs = aokit::mesh::io::OutputSet::new();
+    let mut sequence = FrameSequence::new(method.as_ref());
     for f in 0..frames.len() {
         let (time, scene) = frames.get(f);
         let output = match a.frames {
@@ -124,7 +133,7 @@ pub fn run(a: BakeArgs) -> anyhow::Result<()> {
         let summary = outputs.stage(|| {
             bake_scene(
                 &scene,
-                method.as_mut(),
+                &mut sequence,
                 &Written {
                     output: &output,
                     kind,
@@ -163,7 +172,7 @@ fn bake_character(a: &BakeArgs, kind: OutputKind) -> anyhow::Result<()> {
         .as_deref()
         .map(|m| aokit::animated::ModelFile::read(m, Some(&c)))
         .transpose()?;
-    let mut method = match model {
+    let method = match model {
         Some(_) => None,
         None => {
             let params =
@@ -181,6 +190,7 @@ fn bake_character(a: &BakeArgs, kind: OutputKind) -> anyhow::Result<()> {
     };
     common::check_memory(path, c.rest.triangles.len(), a.ao.memory_budget())?;
     let mut outputs = aokit::mesh::io::OutputSet::new();
+    let mut sequence = method.as_deref().map(FrameSequence::new);
     for (f, &t) in times.iter().enumerate() {
         let output = match a.frames {
             Some(_) => frame_path(&a.output, f),
@@ -189,17 +199,17 @@ fn bake_character(a: &BakeArgs, kind: OutputKind) -> anyhow::Result<()> {
         let locals = c.locals_at(clip, t);
         let mesh = c.pose(&locals);
         let timer = Instant::now();
-        let (visibility, name) = match (&model, method.as_mut()) {
+        let (visibility, name) = match (&model, sequence.as_mut()) {
             (Some(m), _) => {
                 let x = aokit::animated::pose_features(&c, &locals, m.encoding);
                 let mut out = vec![0.0; mesh.vertex_count()];
                 m.model.evaluate_into(&x, &mut out);
                 (out, m.model.name().to_string())
             }
-            (None, Some(method)) => {
+            (None, Some(sequence)) => {
                 let scene = aokit::scene::Scene::from_mesh(mesh.clone(), Default::default());
-                let (_, out, _) = compute(&scene, method.as_mut(), a.ao.quiet)?;
-                (out.visibility, method.info().name.to_string())
+                let (_, out, _) = compute(&scene, sequence, a.ao.quiet)?;
+                (out.visibility, sequence.method().info().name.to_string())
             }
             (None, None) => unreachable!("a model or a method"),
         };
@@ -333,13 +343,18 @@ pub fn write_output(
 }
 
 /// Runs `method` on the scene's vertices: the summary, its output and the world-space mesh.
+///
+/// `frames` carries the method from one frame of an animation to the next (a new
+/// [`FrameSequence`] for a still scene).
 pub fn compute(
     scene: &aokit::scene::Scene,
-    method: &mut dyn aokit::method::AoMethod,
+    frames: &mut FrameSequence,
     quiet: bool,
 ) -> anyhow::Result<(BakeSummary, aokit::method::AoOutput, aokit::mesh::Mesh)> {
     let t = Instant::now();
-    method.prepare(scene)?;
+    let info = frames.method().info();
+    let params = frames.method().params();
+    let method = frames.frame(scene)?;
     let prepare_seconds = t.elapsed().as_secs_f64();
     let mesh = scene.world_mesh();
     let pb = common::progress_bar(mesh.vertex_count() as u64, "baking", quiet);
@@ -380,8 +395,8 @@ pub fn compute(
         prepare_seconds,
         seconds,
         mean_visibility: mean,
-        method: method.info().name.to_string(),
-        params: method.params(),
+        method: info.name.to_string(),
+        params,
         document: None,
     };
     Ok((summary, out, mesh))
@@ -426,11 +441,11 @@ struct Written<'a> {
 
 fn bake_scene(
     scene: &aokit::scene::Scene,
-    method: &mut dyn aokit::method::AoMethod,
+    frames: &mut FrameSequence,
     to: &Written,
     quiet: bool,
 ) -> anyhow::Result<BakeSummary> {
-    let (mut summary, out, mesh) = compute(scene, method, quiet)?;
+    let (mut summary, out, mesh) = compute(scene, frames, quiet)?;
     let output = to.output;
     if let Some(keep) = to.keep {
         let values: Vec<f32>;

@@ -124,7 +124,7 @@ impl AoOptions {
             (None, _) => {}
         }
         if let Some(name) = &self.preset {
-            p.0.extend(info.preset(name)?.0);
+            p.extend(&info.preset(name)?);
         }
         if let Some(env) = &self.environment {
             if !declares("environment") {
@@ -132,9 +132,7 @@ impl AoOptions {
             }
             p = p.with("environment", env.display());
         }
-        for (k, v) in &extra.0 {
-            p.0.insert(k.clone(), v.clone());
-        }
+        p.extend(extra);
         Ok(p)
     }
 
@@ -237,7 +235,7 @@ pub fn mark_parts(scene: &mut Scene, marks: &Marks) -> aokit::Result<()> {
     for (which, (names, flag)) in lists.into_iter().enumerate() {
         mark(scene, names, flag, which == 0)?;
     }
-    if scene.instances.iter().all(|i| !i.receiver) {
+    if scene.instances().iter().all(|i| !i.receiver) {
         return Err(aokit::Error::parameter(
             "--not-receiver: every part is marked; nothing would receive AO",
         ));
@@ -249,7 +247,7 @@ pub fn mark_parts(scene: &mut Scene, marks: &Marks) -> aokit::Result<()> {
 fn mark(scene: &mut Scene, names: &[String], flag: &str, occluder: bool) -> aokit::Result<()> {
     for name in names {
         let mut found = false;
-        for inst in &mut scene.instances {
+        for inst in scene.instances_mut().iter_mut() {
             let node = inst.name.split('/').next().unwrap_or("");
             if inst.name == *name || node == name {
                 if occluder {
@@ -262,7 +260,7 @@ fn mark(scene: &mut Scene, names: &[String], flag: &str, occluder: bool) -> aoki
         }
         if !found {
             let parts: Vec<&str> = scene
-                .instances
+                .instances()
                 .iter()
                 .take(12)
                 .map(|i| i.name.as_str())
@@ -270,7 +268,7 @@ fn mark(scene: &mut Scene, names: &[String], flag: &str, occluder: bool) -> aoki
             return Err(aokit::Error::parameter(format!(
                 "{flag}: no part named '{name}' (parts: {}{})",
                 parts.join(", "),
-                if scene.instances.len() > 12 {
+                if scene.instances().len() > 12 {
                     ", …"
                 } else {
                     ""
@@ -382,7 +380,7 @@ pub fn load_frames(
 /// Bytes a scene's meshes hold: positions, normals, triangles and corner UVs.
 pub fn scene_bytes(scene: &Scene) -> u64 {
     scene
-        .instances
+        .instances()
         .iter()
         .map(|i| {
             let m = &i.mesh;

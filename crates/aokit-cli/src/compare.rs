@@ -242,14 +242,11 @@ fn write_view_images(
             values,
             &images.reference,
             &images.covered,
-            HEAT_RANGE,
+            aokit::eval::images::HEAT_RANGE,
         )?;
     }
     Ok(())
 }
-
-/// Heat maps saturate at this absolute error.
-const HEAT_RANGE: f32 = 0.25;
 
 pub fn run(a: CompareArgs) -> anyhow::Result<()> {
     common::setup_threads(a.threads)?;

@@ -28,11 +28,11 @@ pub struct DemoArgs {
 /// that per-vertex output shows the contact shadow.
 pub fn demo_scene() -> anyhow::Result<Scene> {
     let mut scene = load_bytes(BUNNY_OBJ, Format::Obj, None)?;
-    scene.instances[0].name = "stanford-bunny".into();
+    scene.instances_mut()[0].name = "stanford-bunny".into();
     let (lo, hi) = scene.world_mesh().bounds();
     let centre = Vec3::new((lo.x + hi.x) * 0.5, lo.y, (lo.z + hi.z) * 0.5);
     let half = (hi.x - lo.x).max(hi.z - lo.z) * 1.5;
-    scene.instances.push(Instance {
+    scene.instances_mut().push(Instance {
         name: "ground".into(),
         mesh: plane_grid(centre, half, 96),
         transform: Affine3A::IDENTITY,
@@ -62,14 +62,18 @@ pub fn run(a: DemoArgs) -> anyhow::Result<()> {
     let ply = a.output.join("demo.ply");
     let glb = a.output.join("demo.glb");
     let png = a.output.join("demo.png");
-    let mut method =
+    let method =
         aokit::registry::create("reference", &a.ao.params_for("reference", &Params::new())?)?;
-    let (s, out, mesh) = crate::bake::compute(&scene, method.as_mut(), a.ao.quiet)?;
+    let (s, out, mesh) = crate::bake::compute(
+        &scene,
+        &mut aokit::method::FrameSequence::new(method.as_ref()),
+        a.ao.quiet,
+    )?;
     let values = out.visibility;
     crate::bake::write_output(&ply, &mesh, &values, &a.ao)?;
     crate::bake::write_output(&glb, &mesh, &values, &a.ao)?;
     let (w, h) = (800, 600);
-    let (lo, hi) = scene.instances[0].mesh.bounds();
+    let (lo, hi) = scene.instances()[0].mesh.bounds();
     let camera = aokit::raster::Camera::framing(lo, hi, w as f32 / h as f32, 40.0);
     let mut pixel = a.ao.clone();
     pixel.samples = Some(a.pixel_samples);

@@ -93,12 +93,12 @@ pub fn run(a: InfoArgs) -> anyhow::Result<()> {
         .transpose()?;
     let gltf = match format {
         Format::Gltf | Format::Glb => {
-            let bytes = aokit::binfile::read_regular(&a.input)?;
+            let bytes = aokit::mesh::io::read_regular(&a.input)?;
             Some(io::gltf_summary(&bytes, a.input.parent()).map_err(|e| e.with_path(&a.input))?)
         }
         _ => None,
     };
-    let parts: Vec<String> = scene.instances.iter().map(|i| i.name.clone()).collect();
+    let parts: Vec<String> = scene.instances().iter().map(|i| i.name.clone()).collect();
     let tile_list: Vec<serde_json::Value> = tiles
         .as_ref()
         .map(|t| {
@@ -122,7 +122,7 @@ pub fn run(a: InfoArgs) -> anyhow::Result<()> {
             "diagonal": (hi - lo).length(),
             "up": up,
             "parts": parts,
-            "occluders": scene.instances.iter().filter(|i| i.occluder).count(),
+            "occluders": scene.instances().iter().filter(|i| i.occluder).count(),
             "uvs": mesh.corner_uvs.is_some(),
             "uv_tiles": tile_list,
         });
@@ -161,7 +161,7 @@ pub fn run(a: InfoArgs) -> anyhow::Result<()> {
     println!(
         "  {} part(s){}: {}{}",
         parts.len(),
-        if scene.instances.iter().any(|i| !i.occluder) {
+        if scene.instances().iter().any(|i| !i.occluder) {
             " (some receivers only)"
         } else {
             ""

@@ -116,7 +116,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             for m in aokit::registry::methods() {
                 println!("{} — {}\n  {}", m.name, m.title, m.paper);
                 for p in m.params {
-                    println!("  {}={}  {}", p.name, p.default, p.help);
+                    println!("  {}={}  {}{}", p.name, p.default, p.help, p.qualifiers());
                 }
                 let presets: Vec<String> = m
                     .presets
@@ -156,7 +156,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             for m in aokit::animated::MODELS {
                 println!("{} (pose model, `aokit train`) — {}", m.name, m.help);
                 for p in m.params {
-                    println!("  {}={}  {}", p.name, p.default, p.help);
+                    println!("  {}={}  {}{}", p.name, p.default, p.help, p.qualifiers());
                 }
             }
             Ok(())

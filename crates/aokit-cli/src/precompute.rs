@@ -33,9 +33,9 @@ pub fn run(a: PrecomputeArgs) -> anyhow::Result<()> {
     let info = aokit::registry::info(&a.method)?;
     let mut params = Params::new();
     if let Some(name) = &a.preset {
-        params.0.extend(info.preset(name)?.0);
+        params.extend(&info.preset(name)?);
     }
-    params.0.extend(Params::parse_list(&a.params)?.0);
+    params.extend(&Params::parse_list(&a.params)?);
     let method = aokit::registry::create(&a.method, &params)?;
     let (scene, _) = common::load(&a.input, a.quiet)?;
     let mesh = scene.world_mesh();

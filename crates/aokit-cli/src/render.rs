@@ -174,9 +174,9 @@ pub fn render_values(
     params: &Params,
     quiet: bool,
 ) -> anyhow::Result<(AoOutput, f64)> {
-    let mut method = registry::create(method_name, params)?;
-    method.prepare(scene)?;
+    let method = registry::create(method_name, params)?;
     let kinds = method.info().receivers;
+    let mut method = method.prepare(scene)?;
     let pb = common::progress_bar(width as u64 * height as u64, "rendering", quiet);
     let t = Instant::now();
     let out = if kinds.contains(&ReceiverKind::Pixels) {
@@ -228,11 +228,8 @@ fn interpolate_vertices(
         .unzip();
     AoOutput {
         visibility,
-        std_error: None,
-        bent_normals: None,
         covered: Some(covered),
         rays: count as u64,
-        sh_transfer: None,
-        radiance: None,
+        ..AoOutput::default()
     }
 }

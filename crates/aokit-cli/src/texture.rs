@@ -14,7 +14,6 @@
 //! `--udim` writes one PNG per UDIM tile instead, all or none, each tile's receivers numbered
 //! from 0. UVs that cover no texel are an error, never a blank texture.
 
-use crate::bake::BakeArgs;
 use crate::common;
 use aokit::mesh::io::{self, LoadOptions};
 use aokit::method::{Params, Receivers};
@@ -98,11 +97,22 @@ fn kind(path: &Path) -> anyhow::Result<Out> {
     }
 }
 
-pub fn run(a: &BakeArgs) -> anyhow::Result<()> {
+/// A texture bake: what `aokit bake --texture` was asked for.
+pub struct TextureJob<'a> {
+    pub input: &'a Path,
+    pub output: &'a Path,
+    pub method: &'a str,
+    pub params: &'a str,
+    pub json: bool,
+    pub texture: &'a TextureArgs,
+    pub ao: &'a crate::common::AoOptions,
+}
+
+pub fn run(a: &TextureJob) -> anyhow::Result<()> {
     let t = &a.texture;
     let size = t.texture.expect("checked by the caller");
     a.ao.setup_threads()?;
-    let out_kind = kind(&a.output)?;
+    let out_kind = kind(a.output)?;
     for extra in [&t.png, &t.bent_normals].into_iter().flatten() {
         if kind(extra)? != Out::Png {
             anyhow::bail!("{}: expected a .png file", extra.display());
@@ -125,13 +135,13 @@ pub fn run(a: &BakeArgs) -> anyhow::Result<()> {
     if t.orm
         && (out_kind != Out::Glb
             || matches!(
-                io::Format::from_path(&a.input)?,
+                io::Format::from_path(a.input)?,
                 io::Format::Obj | io::Format::Ply
             ))
     {
         anyhow::bail!("--orm packs AO into a glTF input's ORM texture: it needs a .gltf/.glb input and -o OUT.glb");
     }
-    let info = aokit::registry::info(&a.method)?;
+    let info = aokit::registry::info(a.method)?;
     if !info
         .receivers
         .contains(&aokit::method::ReceiverKind::Points)
@@ -144,20 +154,20 @@ pub fn run(a: &BakeArgs) -> anyhow::Result<()> {
     if a.ao.environment.is_some() {
         anyhow::bail!("--environment writes vertex colours; it does not apply to --texture");
     }
-    let input_format = io::Format::from_path(&a.input)?;
+    let input_format = io::Format::from_path(a.input)?;
     let start = Instant::now();
     let mut scene = io::load_with(
-        &a.input,
+        a.input,
         &LoadOptions {
             uv_set: t.uv_set,
             time: a.ao.time,
         },
     )?;
-    common::mark_parts(&mut scene, &a.ao.marks()).map_err(|e| e.with_path(&a.input))?;
+    common::mark_parts(&mut scene, &a.ao.marks()).map_err(|e| e.with_path(a.input))?;
     let load_s = start.elapsed().as_secs_f64();
-    crate::common::check_memory(&a.input, scene.triangle_count(), a.ao.memory_budget())?;
+    crate::common::check_memory(a.input, scene.triangle_count(), a.ao.memory_budget())?;
     let mesh = scene.world_mesh();
-    let tiles = UvTiles::of(&mesh, size).map_err(|e| e.with_path(&a.input))?;
+    let tiles = UvTiles::of(&mesh, size).map_err(|e| e.with_path(a.input))?;
     // What to bake: one texture wrapping every tile, or one per UDIM tile.
     let jobs: Vec<Tiling> = if t.udim {
         if let Some((tile, n)) = tiles.home.iter().find(|(k, _)| k.udim().is_none()) {
@@ -184,7 +194,7 @@ pub fn run(a: &BakeArgs) -> anyhow::Result<()> {
     let receiving = scene.receiving_triangles();
     for &tiling in &jobs {
         let mut layout = TexelLayout::new_tiled(&mesh, size, t.supersample, tiling)
-            .map_err(|e| e.with_path(&a.input))?;
+            .map_err(|e| e.with_path(a.input))?;
         // Occluders only (receiver: false) get no texels.
         if receiving.iter().any(|&r| !r) {
             layout.retain_triangles(&receiving);
@@ -210,10 +220,10 @@ pub fn run(a: &BakeArgs) -> anyhow::Result<()> {
         );
     }
 
-    let (params, per_point) = texel_params(&a.ao, &a.method, &a.params, t.supersample)?;
-    let mut method = aokit::registry::create(&a.method, &params)?;
+    let (params, per_point) = texel_params(a.ao, a.method, a.params, t.supersample)?;
+    let method = aokit::registry::create(a.method, &params)?;
     let t0 = Instant::now();
-    method.prepare(&scene)?;
+    let mut prepared = method.prepare(&scene)?;
     let prepare_s = t0.elapsed().as_secs_f64();
     let total_points: usize = layouts.iter().map(|(_, l)| l.positions.len()).sum();
     let pb = common::progress_bar(total_points as u64, "texels", a.ao.quiet);
@@ -231,11 +241,11 @@ pub fn run(a: &BakeArgs) -> anyhow::Result<()> {
             Some(n) => tile_path(p, n),
             None => p.to_path_buf(),
         };
-        let output = name(&a.output);
+        let output = name(a.output);
         // Receivers are numbered from 0 in each tile, so a tile bakes as that tile alone would.
         let t0 = Instant::now();
         let (out, values, covered) =
-            bake_layout(method.as_ref(), layout, size, t.margin, t.denoise, &|n| {
+            bake_layout(prepared.as_mut(), layout, size, t.margin, t.denoise, &|n| {
                 pb.inc(n)
             })?;
         let ray_s = t0.elapsed().as_secs_f64();
@@ -284,7 +294,7 @@ pub fn run(a: &BakeArgs) -> anyhow::Result<()> {
                 Out::Glb => match input_format {
                     io::Format::Gltf | io::Format::Glb => {
                         materials = io::add_occlusion_texture(
-                            &a.input, &output, &values, size, t.uv_set, t.orm,
+                            a.input, &output, &values, size, t.uv_set, t.orm,
                         )?
                     }
                     _ => io::write_textured_glb(
@@ -421,7 +431,7 @@ pub fn texel_params(
 /// `margin` texels across seams (texels no triangle reaches hold 1), and which texels the
 /// triangles cover.
 pub fn bake_layout(
-    method: &dyn aokit::method::AoMethod,
+    method: &mut dyn aokit::method::PreparedAo,
     layout: &TexelLayout,
     size: u32,
     margin: u32,

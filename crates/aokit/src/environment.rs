@@ -11,7 +11,7 @@ use crate::error::{Error, Result};
 use crate::sh::{basis, Sh9, COEFFICIENTS};
 use glam::Vec3;
 use std::f32::consts::PI;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// Maps wider than this are box-filtered down on load: lighting needs the low frequencies only,
 /// and the cap averages cost `texels × directions`.
@@ -36,6 +36,7 @@ fn srgb_to_linear(c: f32) -> f32 {
 
 impl Environment {
     /// A map of `width × height` texels with radiance `f(direction)` at texel centres.
+    #[cfg(test)]
     pub fn from_fn(width: u32, height: u32, f: impl Fn(Vec3) -> Vec3) -> Environment {
         let mut texels = Vec::with_capacity((width * height) as usize);
         for v in 0..height {
@@ -84,16 +85,6 @@ impl Environment {
             texels,
         }
         .downsampled(MAX_WIDTH))
-    }
-
-    /// The map an `environment=FILE` method parameter names: none for the empty default.
-    pub fn from_param(value: &str) -> Result<Option<(PathBuf, Environment)>> {
-        if value.is_empty() {
-            return Ok(None);
-        }
-        let path = PathBuf::from(value);
-        let map = Environment::load(&path)?;
-        Ok(Some((path, map)))
     }
 
     /// Box-filters by an integer factor until the width is at most `max_width`.

@@ -15,30 +15,36 @@
 //!                      Vec3::new(1.0, 0.0, 1.0), Vec3::new(-1.0, 0.0, 1.0)];
 //! let (mesh, stats) = Mesh::from_parts(positions, vec![[0, 2, 1], [0, 3, 2]], None, None).unwrap();
 //! let scene = Scene::from_mesh(mesh, stats);
-//! let mut method = registry::create("reference", &Params::new().with("samples", 64)).unwrap();
-//! method.prepare(&scene).unwrap();
-//! let out = method.evaluate(&Receivers::Vertices, &no_progress).unwrap();
+//! let method = registry::create("reference", &Params::new().with("samples", 64)).unwrap();
+//! // Preparation builds what the method needs (here the scene's BVH, shared by every method).
+//! let mut prepared = method.prepare(&scene).unwrap();
+//! let out = prepared.evaluate(&Receivers::Vertices, &no_progress).unwrap();
 //! assert!(out.visibility.iter().all(|&v| v == 1.0));
 //! ```
 
 pub mod animated;
 pub mod assets;
+/// Checksummed binary containers of aokit's own files; not part of the API (public for the fuzz
+/// targets, which seal mutated bodies to reach the parsers behind the checksum).
+#[doc(hidden)]
 pub mod binfile;
 pub mod cap;
-pub mod environment;
+mod environment;
 pub mod error;
 pub mod eval;
-pub mod lanes;
+mod lanes;
 pub mod mesh;
 pub mod method;
 pub mod methods;
 pub mod occluder;
 pub mod planar;
+pub mod precomputed;
 pub mod raster;
 pub mod raytrace;
 pub mod registry;
 pub mod sampling;
 pub mod scene;
+pub mod settings;
 pub mod sh;
 pub mod texture;
 

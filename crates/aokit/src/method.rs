@@ -8,6 +8,7 @@ use crate::mesh::Mesh;
 use crate::raster::{Camera, GBuffer};
 use crate::scene::Scene;
 use glam::Vec3;
+use std::borrow::Cow;
 use std::collections::BTreeMap;
 
 /// The kinds of receivers a method can produce values for.
@@ -40,7 +41,49 @@ pub enum Receivers<'a> {
     Rendered(&'a [GBuffer]),
 }
 
-impl Receivers<'_> {
+impl<'a> Receivers<'a> {
+    /// The G-buffer of pixel receivers over a prepared method's `mesh`: the first step of
+    /// every image-space method; `method` names it in the error for other receivers. Rendered
+    /// receivers are borrowed as they are.
+    pub fn gbuffer(&self, method: &str, mesh: &Mesh) -> Result<Cow<'a, GBuffer>> {
+        Ok(match self.gbuffer_layers(method, mesh, 1)? {
+            Cow::Borrowed(layers) => Cow::Borrowed(&layers[0]),
+            Cow::Owned(mut layers) => Cow::Owned(layers.pop().expect("one layer")),
+        })
+    }
+
+    /// [`Receivers::gbuffer`] with `layers` depth-peeled layers ([`GBuffer::render_layers`]);
+    /// rendered receivers must hold at least that many.
+    pub fn gbuffer_layers(
+        &self,
+        method: &str,
+        mesh: &Mesh,
+        layers: u32,
+    ) -> Result<Cow<'a, [GBuffer]>> {
+        match *self {
+            Receivers::Pixels {
+                camera,
+                width,
+                height,
+            } => {
+                camera.validate().map_err(Error::parameter)?;
+                Ok(Cow::Owned(GBuffer::render_layers(
+                    mesh, camera, width, height, layers,
+                )))
+            }
+            Receivers::Rendered(given) => {
+                if given.len() < layers as usize {
+                    return Err(Error::parameter(format!(
+                        "{method}: {layers} rendered layers needed, {} given",
+                        given.len()
+                    )));
+                }
+                Ok(Cow::Borrowed(&given[..layers as usize]))
+            }
+            _ => Err(Error::parameter(format!("{method}: pixel receivers only"))),
+        }
+    }
+
     pub fn kind(&self) -> ReceiverKind {
         match self {
             Receivers::Vertices => ReceiverKind::Vertices,
@@ -167,12 +210,36 @@ impl MethodInfo {
     }
 }
 
-/// One parameter a method accepts.
+/// One parameter a method accepts, as its [`settings!`](crate::settings!) block declares it.
 #[derive(Debug, Clone, Copy)]
 pub struct ParamSpec {
     pub name: &'static str,
     pub default: &'static str,
     pub help: &'static str,
+    /// The unit of the value (empty where it has none).
+    pub unit: &'static str,
+    /// The valid values, as a phrase ("in 1..=16", "positive"; empty: any the type parses).
+    pub valid: &'static str,
+    /// The condition under which the setting has an effect (empty: always).
+    pub applies: &'static str,
+}
+
+impl ParamSpec {
+    /// The unit, the valid values and the condition, as `aokit methods` lists them after the
+    /// help (` [rays; in 1..=16777216]`; empty when the setting has none).
+    pub fn qualifiers(&self) -> String {
+        let applies = (!self.applies.is_empty()).then(|| format!("only with {}", self.applies));
+        let parts: Vec<&str> = [self.unit, self.valid]
+            .into_iter()
+            .filter(|s| !s.is_empty())
+            .chain(applies.as_deref())
+            .collect();
+        if parts.is_empty() {
+            String::new()
+        } else {
+            format!(" [{}]", parts.join("; "))
+        }
+    }
 }
 
 /// What a method produced for a set of receivers.
@@ -202,28 +269,91 @@ pub type Progress<'a> = &'a (dyn Fn(u64) + Sync);
 /// A progress sink that ignores everything.
 pub fn no_progress(_: u64) {}
 
-/// The interface every AO technique implements.
+/// The interface every AO technique implements: its description, its settings, and the
+/// preparation of a scene into a [`PreparedAo`] that answers for receivers.
+///
+/// Preparation is a separate object so that evaluation cannot come before it: the prepared
+/// state owns what it precomputed and its scratch buffers, and [`PreparedAo::evaluate`] takes
+/// it mutably (no locks, no copies per call).
 pub trait AoMethod: Send + Sync {
-    fn info(&self) -> &MethodInfo;
+    fn info(&self) -> &'static MethodInfo;
     /// The effective parameters, defaults filled in (for reports).
     fn params(&self) -> BTreeMap<String, String>;
-    /// Precomputes whatever the method needs for `scene`.
-    fn prepare(&mut self, scene: &Scene) -> Result<()>;
-    /// Bytes of precomputed data held after [`AoMethod::prepare`].
-    fn memory_bytes(&self) -> usize;
-    /// Computes visibility at `receivers`.
-    fn evaluate(&self, receivers: &Receivers, progress: Progress) -> Result<AoOutput>;
+    /// Precomputes whatever the method needs for `scene` (the scene's world mesh and BVH are
+    /// shared, [`Scene::world`] and [`Scene::bvh`], not copied).
+    fn prepare(&self, scene: &Scene) -> Result<Box<dyn PreparedAo>>;
     /// For methods that precompute per rigid occluder (fields, grid): that data for `mesh`
     /// (in its own frame) as a file, which scene files can name under `precomputed`.
-    fn occluder_file(&self, mesh: &Mesh) -> Result<Option<crate::occluder::OccluderFile>> {
+    fn occluder_file(&self, mesh: &Mesh) -> Result<Option<crate::precomputed::OccluderFile>> {
         let _ = mesh;
         Ok(None)
     }
 }
 
+/// A method prepared for a scene.
+pub trait PreparedAo: Send {
+    /// Computes visibility at `receivers`.
+    fn evaluate(&mut self, receivers: &Receivers, progress: Progress) -> Result<AoOutput>;
+    /// Bytes of precomputed data held.
+    fn memory_bytes(&self) -> usize;
+    /// Which of the scene's shared structures the preparation reads: every method reads the
+    /// world mesh; the reference also the BVH. Comparisons add their build time
+    /// ([`Scene::shared_seconds`]) to the method's own, so a method's cost does not depend on
+    /// which method happened to build them first.
+    fn shared_use(&self) -> crate::scene::SharedUse {
+        crate::scene::SharedUse {
+            world: true,
+            bvh: false,
+        }
+    }
+    /// Takes another frame of the same scene (objects moved rigidly, a character posed): the
+    /// object-space methods keep every occluder's precomputed data whose mesh is unchanged and
+    /// only take the new transforms; the others prepare the frame afresh.
+    fn next_frame(&mut self, scene: &Scene) -> Result<()>;
+}
+
+/// A method carried through the frames of an animation: prepared on the first frame, and
+/// moved on ([`PreparedAo::next_frame`]) to each later one, so what survives a motion is
+/// computed once.
+pub struct FrameSequence<'m> {
+    method: &'m dyn AoMethod,
+    prepared: Option<Box<dyn PreparedAo>>,
+}
+
+impl<'m> FrameSequence<'m> {
+    pub fn new(method: &'m dyn AoMethod) -> Self {
+        FrameSequence {
+            method,
+            prepared: None,
+        }
+    }
+
+    pub fn method(&self) -> &'m dyn AoMethod {
+        self.method
+    }
+
+    /// The method prepared for `scene`, the next frame.
+    pub fn frame(&mut self, scene: &Scene) -> Result<&mut dyn PreparedAo> {
+        let prepared = match self.prepared.take() {
+            None => self.method.prepare(scene)?,
+            Some(mut p) => {
+                p.next_frame(scene)?;
+                p
+            }
+        };
+        Ok(self.prepared.insert(prepared).as_mut())
+    }
+}
+
+impl From<BTreeMap<String, String>> for Params {
+    fn from(map: BTreeMap<String, String>) -> Self {
+        Params(map)
+    }
+}
+
 /// Named parameter values as given by a user (`name=value`), checked against [`ParamSpec`]s.
 #[derive(Debug, Clone, Default, PartialEq)]
-pub struct Params(pub BTreeMap<String, String>);
+pub struct Params(BTreeMap<String, String>);
 
 impl Params {
     pub fn new() -> Self {
@@ -261,58 +391,38 @@ impl Params {
         Ok(())
     }
 
-    fn raw<'a>(&'a self, name: &str, specs: &'a [ParamSpec]) -> &'a str {
-        self.0.get(name).map(String::as_str).unwrap_or_else(|| {
-            specs
-                .iter()
-                .find(|s| s.name == name)
-                .map(|s| s.default)
-                .expect("parameter is declared")
-        })
+    /// The value given for `name`, if any (no default filled in).
+    pub fn given(&self, name: &str) -> Option<&str> {
+        self.0.get(name).map(String::as_str)
     }
 
-    pub fn get_str<'a>(&'a self, name: &str, specs: &'a [ParamSpec]) -> &'a str {
-        self.raw(name, specs)
+    /// Sets `name` to `value`, replacing what was given.
+    pub fn set(&mut self, name: &str, value: impl ToString) {
+        self.0.insert(name.to_string(), value.to_string());
     }
 
-    /// One of `choices`, rejecting anything else with the list in the message.
-    pub fn get_choice<'a>(
-        &self,
-        name: &str,
-        specs: &[ParamSpec],
-        choices: &[&'a str],
-    ) -> Result<&'a str> {
-        let s = self.raw(name, specs);
-        choices.iter().copied().find(|c| *c == s).ok_or_else(|| {
-            Error::parameter(format!(
-                "parameter '{name}': '{s}' is not one of {}",
-                choices.join(", ")
-            ))
-        })
+    /// Takes every value of `other`, which wins where both give one.
+    pub fn extend(&mut self, other: &Params) {
+        self.0
+            .extend(other.0.iter().map(|(k, v)| (k.clone(), v.clone())));
     }
 
-    pub fn get_u64(&self, name: &str, specs: &[ParamSpec]) -> Result<u64> {
-        let s = self.raw(name, specs);
-        s.parse().map_err(|_| {
-            Error::parameter(format!(
-                "parameter '{name}': '{s}' is not a non-negative integer"
-            ))
-        })
+    /// Removes `name`, returning its value.
+    pub fn take(&mut self, name: &str) -> Option<String> {
+        self.0.remove(name)
     }
 
-    /// A float; `inf` (or `unbounded`) is accepted where a distance may be unbounded.
-    pub fn get_f32(&self, name: &str, specs: &[ParamSpec]) -> Result<f32> {
-        let s = self.raw(name, specs);
-        let v: f32 = if s.eq_ignore_ascii_case("unbounded") {
-            f32::INFINITY
-        } else {
-            s.parse().map_err(|_| {
-                Error::parameter(format!("parameter '{name}': '{s}' is not a number"))
-            })?
-        };
-        if v.is_nan() {
-            return Err(Error::parameter(format!("parameter '{name}' is NaN")));
-        }
-        Ok(v)
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+
+    /// The values given, by name.
+    pub fn iter(&self) -> impl Iterator<Item = (&str, &str)> {
+        self.0.iter().map(|(k, v)| (k.as_str(), v.as_str()))
+    }
+
+    /// The values given, by name, as a map (for JSON).
+    pub fn to_map(&self) -> BTreeMap<String, String> {
+        self.0.clone()
     }
 }

@@ -1,6 +1,6 @@
 //! Precomputed rigid occluders, shared by the two object-space methods (AO fields and proximity
-//! grids): the per-instance bookkeeping of a scene, the receiver loop, and the versioned file
-//! that stores one occluder's precomputed data.
+//! grids): the per-instance bookkeeping of a scene and the receiver loop. The versioned file
+//! that stores one occluder's precomputed data is [`crate::precomputed`].
 //!
 //! A planar occluding instance (a ground, a wall: [`PlanarOccluder::detect`]) is not built at all:
 //! it occludes in closed form, by Lambert's formula ([`crate::planar`]).
@@ -11,45 +11,17 @@
 //! translation, uniform scale), under which solid angles and occluded shares do not change; a
 //! uniform scale s is carried by scaling the look-up point, which is exact for both methods'
 //! data (they store shares of the sphere and directions, both scale-free).
-//!
-//! # File format (`aokit precompute`)
-//!
-//! Little-endian binary: the magic `AOKITOCC`, format version (u32), kind (u8: 1 fields,
-//! 2 grid), bits per stored value (u8: 8, 16 or 32), two reserved bytes, the fingerprint of the
-//! mesh it was built for (u64), the build parameters as a JSON object (u32 length + UTF-8), the
-//! header floats (u32 count + f32s: grid origin, voxel size and so on), then the channels (u32
-//! count; each: u32 length, f32 min, f32 max, then the values quantized linearly between min
-//! and max — u8, u16 or f32), and last an FNV-1a checksum (u64) of everything before it. A
-//! wrong magic, version or kind, a short file and a checksum mismatch are each refused with a
-//! one-line error naming the file.
 
-use crate::binfile::{self, fnv1a, fnv1a_extend};
+use crate::binfile::{fnv1a, fnv1a_extend};
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
-use crate::method::{AoOutput, Receivers};
+use crate::method::{AoOutput, PreparedAo, Progress, Receivers};
 use crate::planar::PlanarOccluder;
-use crate::raster::gbuffer;
-use crate::scene::Scene;
+pub use crate::precomputed::{OccluderFile, OccluderKind};
+use crate::scene::{Instance, Scene};
 use glam::{Affine3A, Mat3, Vec3};
 use rayon::prelude::*;
-use std::collections::BTreeMap;
-use std::path::Path;
-
-/// What kind of data an occluder file holds.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum OccluderKind {
-    Fields = 1,
-    Grid = 2,
-}
-
-impl OccluderKind {
-    pub fn name(self) -> &'static str {
-        match self {
-            OccluderKind::Fields => "fields",
-            OccluderKind::Grid => "grid",
-        }
-    }
-}
+use std::sync::Arc;
 
 /// One occluding instance: the method's precomputed data, or, for a planar object (a ground,
 /// a wall), its triangles in closed form ([`PlanarOccluder`]), which a field or grid as large as
@@ -59,10 +31,29 @@ enum Occluder<T> {
     Planar(PlanarOccluder),
 }
 
-/// The instances of a scene with their precomputed occluder data (`None` for instances that
-/// occlude nothing: receiver-only ones).
-pub struct RigidOccluders<T> {
-    occluders: Vec<Option<Occluder<T>>>,
+/// What an object-space method precomputes per rigid occluder and how it looks the data up:
+/// the two methods (fields, grid) differ only in this.
+pub trait OccluderData: Send + Sync {
+    /// One occluder's precomputed data, in the occluder's own frame.
+    type Data: Send + Sync;
+    /// The method's registry name, for errors.
+    fn name(&self) -> &'static str;
+    /// `max_distance` in world units (`f32::INFINITY` for none).
+    fn max_distance(&self) -> f32;
+    /// Builds (or loads from its precomputed files) the data of `inst`, whose mesh has
+    /// fingerprint `print`, for `reach`: `max_distance` in the instance's own frame.
+    fn build(&self, inst: &Instance, print: u64, reach: f32) -> Result<Self::Data>;
+    /// The occlusion of `data` at local point `x` with local unit normal `n`.
+    fn occlusion(&self, data: &Self::Data, x: Vec3, n: Vec3) -> f32;
+    /// Bytes `data` holds.
+    fn stored_bytes(data: &Self::Data) -> usize;
+}
+
+/// An object-space method prepared for a scene: the instances with their precomputed occluder
+/// data (`None` for instances that occlude nothing: receiver-only ones).
+pub struct RigidOccluders<M: OccluderData> {
+    method: M,
+    occluders: Vec<Option<Occluder<M::Data>>>,
     /// Fingerprint of each instance's mesh and its `max_distance` in its own frame, to keep
     /// data across frames of a rigid animation.
     prints: Vec<(u64, u32)>,
@@ -70,53 +61,47 @@ pub struct RigidOccluders<T> {
     reach: Vec<f32>,
     /// Per instance: world → instance frame, and the linear part for normals.
     to_local: Vec<(Affine3A, Mat3)>,
-    mesh: Option<Mesh>,
+    mesh: Arc<Mesh>,
     vertex_object: Vec<u32>,
     triangle_object: Vec<u32>,
 }
 
-impl<T> Default for RigidOccluders<T> {
-    fn default() -> Self {
-        RigidOccluders {
+impl<M: OccluderData> RigidOccluders<M> {
+    /// Builds (or loads) every occluding instance's data; receiver-only instances get none.
+    pub fn new(method: M, scene: &Scene) -> Result<Self> {
+        let mut prepared = RigidOccluders {
+            method,
             occluders: Vec::new(),
             prints: Vec::new(),
             reach: Vec::new(),
             to_local: Vec::new(),
-            mesh: None,
+            mesh: Arc::clone(scene.world()),
             vertex_object: Vec::new(),
             triangle_object: Vec::new(),
-        }
+        };
+        prepared.take_frame(scene)?;
+        Ok(prepared)
     }
-}
 
-impl<T: Send + Sync> RigidOccluders<T> {
-    /// Builds (or loads) every occluding instance's data with `build`, given the instance's
-    /// index, its mesh's fingerprint and `max_distance` (world units, `f32::INFINITY` for none)
-    /// in the instance's own frame; receiver-only instances get none. Called again for another
-    /// frame of the same objects, it keeps the data of every instance whose mesh and local
-    /// bound are unchanged and only takes the new transforms: precomputation happens once per
-    /// occluder.
-    pub fn prepare(
-        &mut self,
-        scene: &Scene,
-        max_distance: f32,
-        build: impl Fn(usize, u64, f32) -> Result<T>,
-    ) -> Result<()> {
+    /// Takes `scene` as the next frame of the same objects: keeps the data of every instance
+    /// whose mesh and local bound are unchanged and only takes the new transforms, so
+    /// precomputation happens once per occluder.
+    fn take_frame(&mut self, scene: &Scene) -> Result<()> {
+        let instances = scene.instances();
         // Transforms are similarities: the length of any column is the uniform scale.
-        let reach: Vec<f32> = scene
-            .instances
+        let max_distance = self.method.max_distance();
+        let reach: Vec<f32> = instances
             .iter()
             .map(|i| max_distance / i.transform.matrix3.x_axis.length())
             .collect();
-        let prints: Vec<(u64, u32)> = scene
-            .instances
+        let prints: Vec<(u64, u32)> = instances
             .iter()
             .zip(&reach)
             .map(|(i, r)| (fingerprint(&i.mesh), r.to_bits()))
             .collect();
         let mut old = std::mem::take(&mut self.occluders);
         let mut occluders = Vec::with_capacity(prints.len());
-        for (k, inst) in scene.instances.iter().enumerate() {
+        for (k, inst) in instances.iter().enumerate() {
             let kept = (self.prints.get(k) == Some(&prints[k]))
                 .then(|| old.get_mut(k).and_then(Option::take))
                 .flatten();
@@ -125,15 +110,14 @@ impl<T: Send + Sync> RigidOccluders<T> {
                 (true, Some(data)) => Some(data),
                 (true, None) => Some(match PlanarOccluder::detect(&inst.mesh) {
                     Some(plane) => Occluder::Planar(plane),
-                    None => Occluder::Built(build(k, prints[k].0, reach[k])?),
+                    None => Occluder::Built(self.method.build(inst, prints[k].0, reach[k])?),
                 }),
             });
         }
         self.occluders = occluders;
         self.prints = prints;
         self.reach = reach;
-        self.to_local = scene
-            .instances
+        self.to_local = instances
             .iter()
             .map(|inst| {
                 let inv = inst.transform.inverse();
@@ -141,40 +125,21 @@ impl<T: Send + Sync> RigidOccluders<T> {
             })
             .collect();
         (self.vertex_object, self.triangle_object) = scene.object_ids();
-        self.mesh = Some(scene.world_mesh());
+        self.mesh = Arc::clone(scene.world());
         Ok(())
     }
 
     /// The occluders' precomputed data, in instance order (planar occluders have none).
-    pub fn occluders(&self) -> impl Iterator<Item = &T> {
+    pub fn occluders(&self) -> impl Iterator<Item = &M::Data> {
         self.occluders.iter().flatten().filter_map(|o| match o {
             Occluder::Built(data) => Some(data),
             Occluder::Planar(_) => None,
         })
     }
 
-    /// Bytes of the planar occluders' triangles.
-    pub fn planar_bytes(&self) -> usize {
-        self.occluders
-            .iter()
-            .flatten()
-            .map(|o| match o {
-                Occluder::Built(_) => 0,
-                Occluder::Planar(p) => p.memory_bytes(),
-            })
-            .sum()
-    }
-
     /// Visibility at world point `p` with unit normal `n` on instance `own`: every other
-    /// occluder's occlusion (`occlusion(data, local point, local normal)`) combined
-    /// multiplicatively (the report's eq. 7).
-    pub fn visibility(
-        &self,
-        p: Vec3,
-        n: Vec3,
-        own: u32,
-        occlusion: &(impl Fn(&T, Vec3, Vec3) -> f32 + Sync),
-    ) -> f32 {
+    /// occluder's occlusion combined multiplicatively (the report's eq. 7).
+    pub fn visibility(&self, p: Vec3, n: Vec3, own: u32) -> f32 {
         let mut v = 1.0;
         for (k, ((data, (inv, lin)), &reach)) in self
             .occluders
@@ -190,25 +155,36 @@ impl<T: Send + Sync> RigidOccluders<T> {
             let x = inv.transform_point3(p);
             let nl = (*lin * n).normalize_or_zero();
             let o = match data {
-                Occluder::Built(data) => occlusion(data, x, nl),
+                Occluder::Built(data) => self.method.occlusion(data, x, nl),
                 Occluder::Planar(plane) => plane.occlusion(x, nl, reach),
             };
             v *= 1.0 - o.clamp(0.0, 1.0);
         }
         v
     }
+}
+
+impl<M: OccluderData> PreparedAo for RigidOccluders<M> {
+    /// The stored data of every built occluder plus the planar occluders' triangles.
+    fn memory_bytes(&self) -> usize {
+        self.occluders
+            .iter()
+            .flatten()
+            .map(|o| match o {
+                Occluder::Built(data) => M::stored_bytes(data),
+                Occluder::Planar(p) => p.memory_bytes(),
+            })
+            .sum()
+    }
+
+    fn next_frame(&mut self, scene: &Scene) -> Result<()> {
+        self.take_frame(scene)
+    }
 
     /// Visibility at the scene's vertices or at a view's pixels.
-    pub fn evaluate(
-        &self,
-        method: &str,
-        receivers: &Receivers,
-        occlusion: impl Fn(&T, Vec3, Vec3) -> f32 + Sync,
-    ) -> Result<AoOutput> {
-        let mesh = self
-            .mesh
-            .as_ref()
-            .ok_or_else(|| Error::parameter(format!("{method}: evaluate() before prepare()")))?;
+    fn evaluate(&mut self, receivers: &Receivers, progress: Progress) -> Result<AoOutput> {
+        let method = self.method.name();
+        let mesh = &*self.mesh;
         let (visibility, covered) = match *receivers {
             Receivers::Vertices => (
                 (0..mesh.vertex_count())
@@ -219,21 +195,21 @@ impl<T: Send + Sync> RigidOccluders<T> {
                         if n == Vec3::ZERO {
                             1.0
                         } else {
-                            self.visibility(mesh.positions[i], n, self.vertex_object[i], &occlusion)
+                            self.visibility(mesh.positions[i], n, self.vertex_object[i])
                         }
                     })
                     .collect(),
                 None,
             ),
             Receivers::Pixels { .. } | Receivers::Rendered(_) => {
-                let g = gbuffer::for_pixels(method, Some(mesh), receivers)?;
+                let g = receivers.gbuffer(method, mesh)?;
                 let v = (0..g.len())
                     .into_par_iter()
                     .with_min_len(1024)
                     .map(|i| {
                         if g.covered(i) {
                             let own = self.triangle_object[g.triangle[i] as usize];
-                            self.visibility(g.position[i], g.normal[i], own, &occlusion)
+                            self.visibility(g.position[i], g.normal[i], own)
                         } else {
                             1.0
                         }
@@ -247,14 +223,11 @@ impl<T: Send + Sync> RigidOccluders<T> {
                 )))
             }
         };
+        progress(0);
         Ok(AoOutput {
             visibility,
-            std_error: None,
-            bent_normals: None,
             covered,
-            rays: 0,
-            sh_transfer: None,
-            radiance: None,
+            ..AoOutput::default()
         })
     }
 }
@@ -269,11 +242,11 @@ pub fn check_inter_object(scene: &Scene, method: &crate::method::MethodInfo) -> 
         return Ok(());
     }
     let method = method.name;
-    let occluders = scene.instances.iter().filter(|i| i.occluder).count();
-    if scene.instances.len() < 2 || occluders == 0 {
+    let occluders = scene.instances().iter().filter(|i| i.occluder).count();
+    if scene.instances().len() < 2 || occluders == 0 {
         return Err(Error::parameter(format!(
             "method '{method}' computes occlusion between objects (inter-object AO) and this scene has {} object(s), {occluders} of them occluding: every value would be 1; use a self-occlusion method (reference, hemiraster, lightsphere, discs) or a scene of several objects (a scene file or a glTF file with several meshes)",
-            scene.instances.len()
+            scene.instances().len()
         )));
     }
     Ok(())
@@ -283,7 +256,7 @@ pub fn check_inter_object(scene: &Scene, method: &crate::method::MethodInfo) -> 
 /// returns `None` for data built with other parameters); files of another kind are skipped, and
 /// one that cannot be read, or was made for another mesh than `print`, is an error naming it.
 pub fn load_precomputed<T>(
-    inst: &crate::scene::Instance,
+    inst: &Instance,
     print: u64,
     kind: OccluderKind,
     accept: impl Fn(&OccluderFile) -> Result<Option<T>>,
@@ -314,259 +287,4 @@ pub fn fingerprint(mesh: &Mesh) -> u64 {
         }
     }
     h
-}
-
-/// Bits per stored value, as a parameter: 8, 16 or 32 (f32, unquantized).
-pub fn parse_bits(value: u64) -> Result<u8> {
-    match value {
-        8 | 16 | 32 => Ok(value as u8),
-        _ => Err(Error::parameter(format!(
-            "bits must be 8, 16 or 32, got {value}"
-        ))),
-    }
-}
-
-/// One occluder's precomputed data as stored in a file.
-#[derive(Debug, Clone, PartialEq)]
-pub struct OccluderFile {
-    pub kind: OccluderKind,
-    pub bits: u8,
-    pub fingerprint: u64,
-    /// The parameters it was built with.
-    pub params: BTreeMap<String, String>,
-    pub header: Vec<f32>,
-    /// Values per channel, already quantized to `bits` (see [`crate::binfile::quantize_in_place`]).
-    pub channels: Vec<Vec<f32>>,
-}
-
-const MAGIC: &[u8; 8] = b"AOKITOCC";
-/// The occluder-file version this aokit reads and writes.
-pub const FILE_VERSION: u32 = 1;
-
-impl OccluderFile {
-    /// Bytes of the stored values (what the method keeps per occluder at run time).
-    pub fn payload_bytes(&self) -> usize {
-        let per = self.bits as usize / 8;
-        self.channels.iter().map(|c| c.len() * per).sum()
-    }
-
-    /// The file's bytes.
-    pub fn to_bytes(&self) -> Vec<u8> {
-        let mut b = binfile::begin(MAGIC, FILE_VERSION);
-        b.reserve(self.payload_bytes() + 256);
-        b.push(self.kind as u8);
-        b.push(self.bits);
-        b.extend_from_slice(&[0, 0]);
-        b.extend_from_slice(&self.fingerprint.to_le_bytes());
-        let json = serde_json::to_string(&self.params).expect("string map serializes");
-        binfile::put_str(&mut b, &json);
-        binfile::put_f32s(&mut b, &self.header);
-        binfile::put_count(&mut b, self.channels.len());
-        for c in &self.channels {
-            binfile::put_quantized(&mut b, c, self.bits);
-        }
-        binfile::seal(b)
-    }
-
-    /// Parses a file's bytes.
-    pub fn from_bytes(bytes: &[u8]) -> Result<OccluderFile> {
-        let mut r = binfile::open(bytes, MAGIC, "aokit occluder file", FILE_VERSION)?;
-        let kind = match r.u8()? {
-            1 => OccluderKind::Fields,
-            2 => OccluderKind::Grid,
-            k => return Err(Error::format(format!("unknown occluder kind {k}"))),
-        };
-        let bits = r.u8()?;
-        if !matches!(bits, 8 | 16 | 32) {
-            return Err(Error::format(format!(
-                "{bits} bits per value is not 8, 16 or 32"
-            )));
-        }
-        r.take(2)?;
-        let fingerprint = r.u64()?;
-        let params: BTreeMap<String, String> = serde_json::from_str(&r.string()?)
-            .map_err(|e| Error::format(format!("parameters: {e}")))?;
-        let header = r.f32s()?;
-        // Each channel holds at least its count and range (12 bytes).
-        let channel_count = r.count_of(12, "channels")?;
-        let channels = (0..channel_count)
-            .map(|_| r.quantized(bits))
-            .collect::<Result<_>>()?;
-        r.finish("the last channel")?;
-        Ok(OccluderFile {
-            kind,
-            bits,
-            fingerprint,
-            params,
-            header,
-            channels,
-        })
-    }
-
-    /// Writes the file atomically.
-    pub fn write(&self, path: &Path) -> Result<()> {
-        let bytes = self.to_bytes();
-        crate::mesh::io::write_atomic(path, |w| w.write_all(&bytes))
-    }
-
-    /// Reads a file, of kind `expect` when given, built for the mesh with fingerprint `mesh`
-    /// when given.
-    pub fn read(
-        path: &Path,
-        expect: Option<OccluderKind>,
-        mesh: Option<u64>,
-    ) -> Result<OccluderFile> {
-        let bytes = binfile::read_regular(path)?;
-        let file = OccluderFile::from_bytes(&bytes).map_err(|e| e.with_path(path))?;
-        if let Some(k) = expect {
-            if k != file.kind {
-                return Err(Error::format(format!(
-                    "holds {} data, not {}",
-                    file.kind.name(),
-                    k.name()
-                ))
-                .with_path(path));
-            }
-        }
-        if let Some(m) = mesh {
-            if m != file.fingerprint {
-                return Err(Error::format(format!(
-                    "precomputed for another mesh (fingerprint {:016x}, this mesh {m:016x})",
-                    file.fingerprint
-                ))
-                .with_path(path));
-            }
-        }
-        Ok(file)
-    }
-
-    /// A build parameter, parsed.
-    pub fn param<T: std::str::FromStr>(&self, name: &str) -> Result<T> {
-        let s = self.params.get(name).ok_or_else(|| {
-            Error::format(format!(
-                "{} data without the parameter '{name}'",
-                self.kind.name()
-            ))
-        })?;
-        s.parse()
-            .map_err(|_| Error::format(format!("parameter '{name}' = '{s}' is malformed")))
-    }
-
-    /// A build parameter, parsed, or `default` when the file does not hold it (files written
-    /// before the parameter existed).
-    pub fn param_or<T: std::str::FromStr>(&self, name: &str, default: T) -> Result<T> {
-        if self.params.contains_key(name) {
-            self.param(name)
-        } else {
-            Ok(default)
-        }
-    }
-
-    /// Checks the header and channel sizes a loader expects.
-    pub fn expect_shape(&self, header: usize, channels: &[usize]) -> Result<()> {
-        let got: Vec<usize> = self.channels.iter().map(Vec::len).collect();
-        if self.header.len() != header || got != channels {
-            return Err(Error::format(format!(
-                "{} data of the wrong shape ({} header values, channels {:?}; expected {header}, {:?})",
-                self.kind.name(),
-                self.header.len(),
-                got,
-                channels
-            )));
-        }
-        Ok(())
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::binfile::quantize_in_place;
-
-    fn sample() -> OccluderFile {
-        let mut a: Vec<f32> = (0..100).map(|i| (i as f32 * 0.37).sin()).collect();
-        let range = quantize_in_place(&mut a, 16);
-        assert!(range.0 < -0.99 && range.1 > 0.99);
-        OccluderFile {
-            kind: OccluderKind::Grid,
-            bits: 16,
-            fingerprint: 0x1234_5678_9abc_def0,
-            params: BTreeMap::from([("resolution".into(), "32".into())]),
-            header: vec![1.0, -2.5, 3.0],
-            channels: vec![a, vec![0.5; 7]],
-        }
-    }
-
-    #[test]
-    fn round_trip_keeps_every_value() {
-        for bits in [8u8, 16, 32] {
-            let mut f = sample();
-            f.bits = bits;
-            for c in &mut f.channels {
-                quantize_in_place(c, bits);
-            }
-            let back = OccluderFile::from_bytes(&f.to_bytes()).unwrap();
-            assert_eq!(back.params, f.params);
-            assert_eq!(back.header, f.header);
-            for (x, y) in back.channels.iter().zip(&f.channels) {
-                for (a, b) in x.iter().zip(y) {
-                    assert!((a - b).abs() < 1e-6, "{bits} bits: {a} vs {b}");
-                }
-            }
-            assert_eq!(f.payload_bytes(), 107 * bits as usize / 8);
-        }
-    }
-
-    #[test]
-    fn bad_files_are_refused() {
-        let good = sample().to_bytes();
-        let msg = |b: &[u8]| OccluderFile::from_bytes(b).unwrap_err().message;
-        assert!(msg(&good[..good.len() - 1]).contains("checksum"));
-        assert!(msg(&good[..20]).contains("truncated"));
-        assert!(msg(b"hello world").contains("magic"));
-        let mut v2 = good.clone();
-        v2[8] = 2;
-        assert!(msg(&v2).contains("version 2"));
-        let mut flipped = good.clone();
-        let mid = flipped.len() / 2;
-        flipped[mid] ^= 0x40;
-        assert!(msg(&flipped).contains("checksum"));
-        let dir = std::env::temp_dir().join(format!("aokit-occ-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("x.aogrid");
-        sample().write(&path).unwrap();
-        let e = OccluderFile::read(&path, Some(OccluderKind::Fields), None).unwrap_err();
-        assert!(
-            e.to_string()
-                .contains("x.aogrid: holds grid data, not fields"),
-            "{e}"
-        );
-        let e = OccluderFile::read(&path, None, Some(7)).unwrap_err();
-        assert!(e.to_string().contains("another mesh"), "{e}");
-        assert!(
-            OccluderFile::read(&path, Some(OccluderKind::Grid), Some(0x1234_5678_9abc_def0))
-                .is_ok()
-        );
-        std::fs::remove_dir_all(&dir).unwrap();
-    }
-
-    #[test]
-    fn forged_counts_and_paths_are_refused() {
-        // A channel count the bytes cannot back, under a recomputed checksum.
-        let mut f = sample();
-        f.channels.clear();
-        let mut b = f.to_bytes();
-        b.truncate(b.len() - 8);
-        let n = b.len() - 4;
-        b[n..].copy_from_slice(&u32::MAX.to_le_bytes());
-        let e = OccluderFile::from_bytes(&binfile::seal(b))
-            .unwrap_err()
-            .message;
-        assert!(e.contains("4294967295 channels"), "{e}");
-        let dir = tempfile::tempdir().unwrap();
-        let e = OccluderFile::read(dir.path(), None, None)
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("not a regular file"), "{e}");
-    }
 }

@@ -119,15 +119,6 @@ pub fn cosine_hemisphere(u: [f32; 2]) -> Vec3 {
     Vec3::new(x, y, z)
 }
 
-/// Uniform direction on the +z hemisphere; pdf = 1 / 2π.
-#[inline]
-pub fn uniform_hemisphere(u: [f32; 2]) -> Vec3 {
-    let z = u[0];
-    let r = (1.0 - z * z).max(0.0).sqrt();
-    let phi = 2.0 * std::f32::consts::PI * u[1];
-    Vec3::new(r * phi.cos(), r * phi.sin(), z)
-}
-
 /// Uniform direction on the unit sphere.
 #[inline]
 pub fn uniform_sphere(u: [f32; 2]) -> Vec3 {

@@ -5,7 +5,9 @@
 //! transform. Per-vertex results for a scene are the instances' vertices concatenated in order.
 
 use crate::mesh::{Mesh, MeshStats};
+use crate::raytrace::Bvh;
 use glam::{Affine3A, Mat3, Vec3};
+use std::sync::{Arc, OnceLock};
 
 /// One mesh placed in the scene.
 #[derive(Debug, Clone)]
@@ -27,20 +29,116 @@ pub struct Instance {
 }
 
 /// Meshes with their transforms, plus what loading them found.
+///
+/// The world mesh and its BVH are built once, when first asked for, and shared by every
+/// method prepared for the scene (and by clones of it); changing the instances
+/// ([`Scene::instances_mut`]) drops them.
 #[derive(Debug, Clone, Default)]
 pub struct Scene {
-    pub instances: Vec<Instance>,
+    instances: Vec<Instance>,
     pub stats: MeshStats,
     /// The up axis the file declares (a scene file's `"up"`; glTF is +Y by definition), `None`
     /// where the format has no convention (OBJ, PLY). Cameras frame the scene with it.
     pub up: Option<Vec3>,
+    shared: Shared,
+}
+
+/// What every method prepared for a scene reads, built at most once, with the seconds each
+/// build took (so that timings can charge every method that uses it the full cost).
+#[derive(Clone, Default)]
+struct Shared {
+    world: OnceLock<(Arc<Mesh>, f64)>,
+    bvh: OnceLock<(Arc<Bvh>, f64)>,
+}
+
+/// Which of a scene's shared structures a prepared method reads
+/// ([`crate::method::PreparedAo::shared_use`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SharedUse {
+    pub world: bool,
+    pub bvh: bool,
+}
+
+fn timed<T>(build: impl FnOnce() -> T) -> (T, f64) {
+    let t = std::time::Instant::now();
+    let value = build();
+    (value, t.elapsed().as_secs_f64())
+}
+
+impl std::fmt::Debug for Shared {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Shared")
+            .field("world", &self.world.get().is_some())
+            .field("bvh", &self.bvh.get().is_some())
+            .finish()
+    }
 }
 
 impl Scene {
+    /// A scene of `instances`.
+    pub fn new(instances: Vec<Instance>, stats: MeshStats, up: Option<Vec3>) -> Self {
+        Scene {
+            instances,
+            stats,
+            up,
+            shared: Shared::default(),
+        }
+    }
+
+    /// The placed meshes, in order.
+    pub fn instances(&self) -> &[Instance] {
+        &self.instances
+    }
+
+    /// The placed meshes, to change; the shared world mesh and BVH are dropped.
+    pub fn instances_mut(&mut self) -> &mut Vec<Instance> {
+        self.shared = Shared::default();
+        &mut self.instances
+    }
+
+    /// The instances transformed to world space and concatenated ([`Scene::world_mesh`]),
+    /// built once and shared.
+    pub fn world(&self) -> &Arc<Mesh> {
+        &self
+            .shared
+            .world
+            .get_or_init(|| timed(|| Arc::new(self.build_world())))
+            .0
+    }
+
+    /// The BVH of [`Scene::world`], built once and shared.
+    pub fn bvh(&self) -> &Arc<Bvh> {
+        &self
+            .shared
+            .bvh
+            .get_or_init(|| {
+                let mesh = self.world();
+                timed(|| Arc::new(Bvh::new(&mesh.positions, &mesh.triangles)))
+            })
+            .0
+    }
+
+    /// Which shared structures are built so far.
+    pub fn shared_built(&self) -> SharedUse {
+        SharedUse {
+            world: self.shared.world.get().is_some(),
+            bvh: self.shared.bvh.get().is_some(),
+        }
+    }
+
+    /// The seconds the builds of the structures in `used` (those built) took: the part of a
+    /// method's preparation that the scene did once for every method, which a timing of the
+    /// method alone should still count.
+    pub fn shared_seconds(&self, used: SharedUse) -> f64 {
+        let world = self.shared.world.get().filter(|_| used.world);
+        let bvh = self.shared.bvh.get().filter(|_| used.bvh);
+        world.map_or(0.0, |w| w.1) + bvh.map_or(0.0, |b| b.1)
+    }
+
     /// A scene holding one mesh at the origin.
     pub fn from_mesh(mesh: Mesh, stats: MeshStats) -> Self {
-        Scene {
-            instances: vec![Instance {
+        Scene::new(
+            vec![Instance {
                 name: "mesh".into(),
                 mesh,
                 transform: Affine3A::IDENTITY,
@@ -49,14 +147,14 @@ impl Scene {
                 precomputed: Vec::new(),
             }],
             stats,
-            up: None,
-        }
+            None,
+        )
     }
 
     /// A scene of several meshes, each at the origin, named `mesh0`, `mesh1`, ….
     pub fn from_meshes(meshes: Vec<Mesh>) -> Self {
-        Scene {
-            instances: meshes
+        Scene::new(
+            meshes
                 .into_iter()
                 .enumerate()
                 .map(|(i, mesh)| Instance {
@@ -68,9 +166,9 @@ impl Scene {
                     precomputed: Vec::new(),
                 })
                 .collect(),
-            stats: MeshStats::default(),
-            up: None,
-        }
+            MeshStats::default(),
+            None,
+        )
     }
 
     /// Per world-mesh vertex (instances' vertices in order): whether its instance receives.
@@ -131,9 +229,17 @@ impl Scene {
         (vertices, triangles)
     }
 
-    /// All instances transformed to world space and concatenated into one mesh.
-    /// Normals use the inverse transpose, so non-uniform scales keep them perpendicular.
+    /// All instances transformed to world space and concatenated into one mesh, as a copy of
+    /// its own (read-only users take [`Scene::world`]).
     pub fn world_mesh(&self) -> Mesh {
+        match self.shared.world.get() {
+            Some((world, _)) => Mesh::clone(world),
+            None => self.build_world(),
+        }
+    }
+
+    /// Normals use the inverse transpose, so non-uniform scales keep them perpendicular.
+    fn build_world(&self) -> Mesh {
         let mut out = Mesh::default();
         for inst in &self.instances {
             if inst.transform == Affine3A::IDENTITY {
@@ -167,5 +273,93 @@ impl Scene {
             out.append(&m);
         }
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::shapes::uv_sphere;
+    use crate::method::{no_progress, Params, Receivers};
+
+    /// Every method prepared for a scene reads one world mesh and one BVH; a clone shares
+    /// them; changing the instances drops them.
+    #[test]
+    fn world_mesh_and_bvh_are_built_once_and_shared() {
+        let mut scene = Scene::from_mesh(uv_sphere(Vec3::ZERO, 1.0, 8, 16), MeshStats::default());
+        assert_eq!(
+            scene.shared_built(),
+            SharedUse {
+                world: false,
+                bvh: false
+            }
+        );
+        let reference =
+            crate::registry::create("reference", &Params::new().with("samples", 8)).unwrap();
+        let preview =
+            crate::registry::create("reference", &Params::new().with("samples", 4)).unwrap();
+        let discs = crate::registry::create("discs", &Params::new()).unwrap();
+        let mut a = reference.prepare(&scene).unwrap();
+        let b = preview.prepare(&scene).unwrap();
+        let c = discs.prepare(&scene).unwrap();
+        assert_eq!(
+            scene.shared_built(),
+            SharedUse {
+                world: true,
+                bvh: true
+            }
+        );
+        assert_eq!(
+            a.shared_use(),
+            SharedUse {
+                world: true,
+                bvh: true
+            }
+        );
+        assert_eq!(
+            c.shared_use(),
+            SharedUse {
+                world: true,
+                bvh: false
+            }
+        );
+        // The scene's own handle and the two references': one BVH.
+        assert_eq!(Arc::strong_count(scene.bvh()), 3);
+        let clone = scene.clone();
+        assert!(Arc::ptr_eq(clone.bvh(), scene.bvh()));
+        assert!(Arc::ptr_eq(clone.world(), scene.world()));
+        assert!(scene.shared_seconds(a.shared_use()) > 0.0);
+        assert_eq!(
+            scene.shared_seconds(SharedUse {
+                world: false,
+                bvh: false
+            }),
+            0.0
+        );
+        drop((b, c));
+        let before = a.evaluate(&Receivers::Vertices, &no_progress).unwrap();
+        // A second object: the cached world is dropped, so methods see both.
+        scene.instances_mut().push(Instance {
+            name: "second".into(),
+            mesh: uv_sphere(Vec3::new(3.0, 0.0, 0.0), 1.0, 8, 16),
+            transform: Affine3A::IDENTITY,
+            occluder: true,
+            receiver: true,
+            precomputed: Vec::new(),
+        });
+        assert_eq!(
+            scene.shared_built(),
+            SharedUse {
+                world: false,
+                bvh: false
+            }
+        );
+        assert_eq!(
+            scene.world().vertex_count(),
+            2 * clone.world().vertex_count()
+        );
+        a.next_frame(&scene).unwrap();
+        let after = a.evaluate(&Receivers::Vertices, &no_progress).unwrap();
+        assert_eq!(after.visibility.len(), 2 * before.visibility.len());
     }
 }

@@ -449,9 +449,10 @@ fn check_scene(scene: &Scene) {
     if mesh.vertex_count() > 200_000 {
         return;
     }
-    let mut m = aokit::registry::create("reference", &Params::new().with("samples", 4)).unwrap();
-    m.prepare(scene)
-        .expect("reference prepares on any scene that loads");
+    let m = aokit::registry::create("reference", &Params::new().with("samples", 4)).unwrap();
+    let mut m = m
+        .prepare(scene)
+        .unwrap_or_else(|e| panic!("reference prepares on any scene that loads: {e}"));
     let out = m.evaluate(&Receivers::Vertices, &no_progress).unwrap();
     check_visibility(&out.visibility, mesh.vertex_count());
 }
@@ -802,11 +803,12 @@ fn fuzz_occluder_files() {
             return;
         }
         let mut scene = Scene::from_meshes(vec![crate_mesh.clone(), ground()]);
-        scene.instances[0].precomputed = vec![path.clone()];
-        scene.instances[1].transform = glam::Affine3A::from_translation(Vec3::new(0.0, -0.5, 0.0));
+        scene.instances_mut()[0].precomputed = vec![path.clone()];
+        scene.instances_mut()[1].transform =
+            glam::Affine3A::from_translation(Vec3::new(0.0, -0.5, 0.0));
         for method in ["fields", "grid"] {
-            let mut m = aokit::registry::create(method, &settings(method)).unwrap();
-            if m.prepare(&scene).is_ok() {
+            let m = aokit::registry::create(method, &settings(method)).unwrap();
+            if let Ok(mut m) = m.prepare(&scene) {
                 let out = m.evaluate(&Receivers::Vertices, &no_progress).unwrap();
                 check_visibility(&out.visibility, scene.vertex_count());
             }

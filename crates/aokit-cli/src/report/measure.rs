@@ -36,8 +36,7 @@ use std::time::Instant;
 /// fraction: there, every answer is as right as the baseline.
 pub const SIGNAL_THRESHOLD: f32 = 0.05;
 
-/// Heat maps saturate at this absolute error (as `aokit compare --images`).
-pub const HEAT_RANGE: f32 = 0.25;
+pub use aokit::eval::images::HEAT_RANGE;
 
 /// What every stage needs.
 pub struct Ctx<'a> {
@@ -380,10 +379,10 @@ fn judge(ctx: &Ctx, t: TableSpec, rows: &[Ran]) -> anyhow::Result<Value> {
 /// A camera framing the scene's occluding objects (a receiver-only ground would otherwise
 /// shrink them to a corner), looking down at them as `aokit render` does.
 pub fn framing(scene: &Scene, width: u32, height: u32) -> Camera {
-    let any_occluder = scene.instances.iter().any(|i| i.occluder);
+    let any_occluder = scene.instances().iter().any(|i| i.occluder);
     framing_of(
         scene
-            .instances
+            .instances()
             .iter()
             .filter(|i| i.occluder || !any_occluder),
         width,
@@ -778,7 +777,7 @@ pub fn character(ctx: &Ctx, case: &CharacterCase) -> anyhow::Result<(Vec<Value>,
     let frames = posed_frames(&c, &view_poses);
     let (w, h) = s.view;
     // One camera holding every pose.
-    let camera = framing_of(frames.iter().flat_map(|(_, f)| &f.instances), w, h);
+    let camera = framing_of(frames.iter().flat_map(|(_, f)| f.instances()), w, h);
     let stale: Vec<Vec<f32>> = frames
         .iter()
         .map(|(_, f)| VertexPicture::new(&f.world_mesh(), &camera, w, h).image(&rest))

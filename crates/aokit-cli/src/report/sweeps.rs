@@ -43,7 +43,7 @@ pub fn fitted_exponent(points: &[(f64, f64)]) -> Option<f64> {
 
 fn create(info: &MethodInfo, extra: &Params) -> anyhow::Result<Box<dyn AoMethod>> {
     let mut params = info.preset(representative(info))?;
-    params.0.extend(extra.0.clone());
+    params.extend(extra);
     Ok(registry::create(info.name, &params)?)
 }
 
@@ -68,7 +68,7 @@ fn sweep_json(
     json!({
         "method": info.name,
         "preset": representative(info),
-        "extra_params": extra.0,
+        "extra_params": extra.to_map(),
         "variable": variable,
         "timed": timed,
         "claimed": info.complexity,
@@ -80,7 +80,7 @@ fn sweep_json(
 /// A ground grid of `n × n` quads (receivers only) under `k` small spheres (occluders).
 fn spheres_over_ground(k: usize, n: u32) -> Scene {
     let mut scene = Scene::from_mesh(plane_grid(Vec3::ZERO, 2.0, n), Default::default());
-    scene.instances[0].occluder = false;
+    scene.instances_mut()[0].occluder = false;
     let side = (k as f32).sqrt().ceil() as usize;
     for j in 0..k {
         let (a, b) = ((j % side) as f32, (j / side) as f32);
@@ -89,7 +89,7 @@ fn spheres_over_ground(k: usize, n: u32) -> Scene {
             0.3,
             -1.5 + 3.0 * (b + 0.5) / side as f32,
         );
-        scene.instances.push(Instance {
+        scene.instances_mut().push(Instance {
             name: format!("sphere{j}"),
             mesh: uv_sphere(Vec3::ZERO, 0.25, 4, 8),
             transform: Affine3A::from_translation(offset),
@@ -110,8 +110,7 @@ fn coarsest(info: &MethodInfo) -> Params {
         .filter_map(|p| {
             Params::parse_list(p.params)
                 .ok()?
-                .0
-                .get("resolution")
+                .given("resolution")
                 .and_then(|r| r.parse::<u32>().ok())
         })
         .min();
@@ -139,8 +138,8 @@ pub fn sweeps(ctx: &Ctx) -> anyhow::Result<Vec<Value>> {
                     let nv = mesh.vertex_count() as f64;
                     let scene = Scene::from_mesh(mesh, Default::default());
                     let t = fastest(s.sweep_repeats, || {
-                        let mut m = create(info, &Params::new())?;
-                        m.prepare(&scene)?;
+                        let m = create(info, &Params::new())?;
+                        let mut m = m.prepare(&scene)?;
                         m.evaluate(&Receivers::Vertices, &no_progress)?;
                         Ok(())
                     })?;
@@ -162,8 +161,8 @@ pub fn sweeps(ctx: &Ctx) -> anyhow::Result<Vec<Value>> {
                 let mut points = Vec::new();
                 for &(value, directions) in counts {
                     let t = fastest(s.sweep_repeats, || {
-                        let mut m = create(info, &Params::new().with(param, value))?;
-                        m.prepare(&scene)?;
+                        let m = create(info, &Params::new().with(param, value))?;
+                        let mut m = m.prepare(&scene)?;
                         m.evaluate(&Receivers::Vertices, &no_progress)?;
                         Ok(())
                     })?;
@@ -180,8 +179,8 @@ pub fn sweeps(ctx: &Ctx) -> anyhow::Result<Vec<Value>> {
             Scaling::ObjectsAndReceivers => {
                 let extra = coarsest(info);
                 let per_frame = |scene: &Scene| -> anyhow::Result<f64> {
-                    let mut m = create(info, &extra)?;
-                    m.prepare(scene)?;
+                    let m = create(info, &extra)?;
+                    let mut m = m.prepare(scene)?;
                     fastest(s.sweep_repeats, || {
                         m.evaluate(&Receivers::Vertices, &no_progress)?;
                         Ok(())
@@ -203,8 +202,8 @@ pub fn sweeps(ctx: &Ctx) -> anyhow::Result<Vec<Value>> {
                 out.push(sweep_json(info, "receivers", "evaluate", &extra, &points));
             }
             Scaling::Pixels => {
-                let mut m = create(info, &Params::new())?;
-                m.prepare(&view_scene)?;
+                let m = create(info, &Params::new())?;
+                let mut m = m.prepare(&view_scene)?;
                 let mut points = Vec::new();
                 for &(w, h) in s.pixel_sweep {
                     let camera = framing(&view_scene, w, h);
@@ -250,9 +249,9 @@ mod tests {
     #[test]
     fn spheres_stand_apart_over_the_ground() {
         let s = spheres_over_ground(4, 8);
-        assert_eq!(s.instances.len(), 5);
-        assert!(!s.instances[0].occluder);
-        let centres: Vec<Vec3> = s.instances[1..]
+        assert_eq!(s.instances().len(), 5);
+        assert!(!s.instances()[0].occluder);
+        let centres: Vec<Vec3> = s.instances()[1..]
             .iter()
             .map(|i| i.transform.transform_point3(Vec3::ZERO))
             .collect();

@@ -1311,6 +1311,54 @@ fn a_closed_pipe_ends_quietly() {
     assert!(err.is_empty(), "{err}");
 }
 
+/// Settings come from one declaration per method: `aokit methods` lists each with its unit,
+/// valid values and the mode it needs, and a setting given where it has no effect is refused
+/// (exit 2, naming the method and the setting, no output) instead of being ignored.
+#[test]
+fn settings_are_listed_whole_and_settings_without_effect_are_refused() {
+    let listed = String::from_utf8(aokit(&["methods"]).stdout).unwrap();
+    assert!(
+        listed.contains("  samples=256  rays per receiver (cosine-weighted, stratified) [rays; in 1..=16777216]\n"),
+        "{listed}"
+    );
+    assert!(
+        listed.contains("[non-negative; only with brute=false]"),
+        "{listed}"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let out = p(&dir, "b.ply");
+    let r = aokit(&[
+        "bake",
+        &bunny(),
+        "--method",
+        "discs",
+        "--params",
+        "brute=true,threshold=2",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(
+        e.trim_end(),
+        "aokit: error: parameter 'threshold' of method 'discs' has no effect unless brute=false: leave it out",
+    );
+    assert!(!out.exists());
+    let r = aokit(&[
+        "bake",
+        &bunny(),
+        "--method",
+        "hemiraster",
+        "--params",
+        "mask=48",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&r.stderr);
+    assert!(e.contains("mask must be 16, 32 or 64, got 48"), "{e}");
+}
+
 /// The memory guard refuses, with its estimate, a job over `--max-memory`.
 #[test]
 fn jobs_over_the_memory_limit_are_refused_up_front() {

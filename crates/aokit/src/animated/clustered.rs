@@ -40,43 +40,33 @@ use crate::sampling::Rng;
 use nalgebra::DMatrix;
 use std::collections::BTreeMap;
 
-pub const PARAMS: &[ParamSpec] = &[
-    ParamSpec {
-        name: "clusters",
-        default: "24",
-        help: "pose clusters (k-means; 24 from the sweep on the shipped characters)",
-    },
-    ParamSpec {
-        name: "components",
-        default: "8",
-        help: "PCA directions per pose cluster (at most 512)",
-    },
-    ParamSpec {
-        name: "vertex_clusters",
-        default: "32",
-        help: "vertex clusters (greedy hierarchical)",
-    },
-    ParamSpec {
-        name: "basis",
-        default: "6",
-        help: "AO signals per vertex cluster (at most 16)",
-    },
-    ParamSpec {
-        name: "min_spread",
-        default: "0.1",
-        help: "keep PCA directions whose spread is at least this share of the first's",
-    },
-    ParamSpec {
-        name: "ridge",
-        default: "1e-2",
-        help: "ridge term of the per-cluster linear maps (on whitened PCA coordinates)",
-    },
-    ParamSpec {
-        name: "seed",
-        default: "0",
-        help: "seed of the k-means seeding",
-    },
-];
+crate::settings! {
+    /// Settings of the clustered pose model.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub struct ClusteredSettings for "clustered" {
+        clusters: u64 = "24", "pose clusters (k-means; 24 from the sweep on the shipped characters)";
+        components: u64 = "8", "PCA directions per pose cluster (at most 512)",
+            valid "in 1..=512" if |v| (1..=MAX_COMPONENTS as u64).contains(v);
+        vertex_clusters: u64 = "32", "vertex clusters (greedy hierarchical)",
+            valid "positive" if |v| *v > 0;
+        basis: u64 = "6", "AO signals per vertex cluster (at most 16)",
+            valid "in 1..=16" if |v| (1..=MAX_BASIS as u64).contains(v);
+        min_spread: f32 = "0.1", "keep PCA directions whose spread is at least this share of the first's",
+            valid "in [0, 1)" if |v| (0.0..1.0).contains(v);
+        ridge: f32 = "1e-2", "ridge term of the per-cluster linear maps (on whitened PCA coordinates)";
+        seed: u64 = "0", "seed of the k-means seeding";
+    }
+}
+
+pub const PARAMS: &[ParamSpec] = ClusteredSettings::PARAMS;
+
+/// The declared default of setting `name`.
+fn default_of(name: &str) -> &'static str {
+    PARAMS
+        .iter()
+        .find(|s| s.name == name)
+        .map_or("", |s| s.default)
+}
 
 const MAX_COMPONENTS: usize = 512;
 const MAX_BASIS: usize = 16;
@@ -358,26 +348,20 @@ impl ClusteredModel {
         p: &Params,
         scratch: &mut TrainingScratch,
     ) -> Result<ClusteredModel> {
-        p.check_names("clustered", PARAMS)?;
+        let s = ClusteredSettings::from_params(p)?;
         let (poses, features, vertices) = shape(set)?;
-        let k = p.get_u64("clusters", PARAMS)?.clamp(1, poses as u64) as usize;
-        let components = p.get_u64("components", PARAMS)? as usize;
-        let m = p.get_u64("vertex_clusters", PARAMS)? as usize;
-        let basis = p.get_u64("basis", PARAMS)? as usize;
-        let ridge = p.get_f32("ridge", PARAMS)? as f64;
-        if !(1..=MAX_COMPONENTS).contains(&components) {
-            return Err(Error::parameter("components must be in 1..=512"));
-        }
-        if !(1..=MAX_BASIS).contains(&basis) || m == 0 || m * basis > MAX_SIGNALS {
+        let k = s.clusters.clamp(1, poses as u64) as usize;
+        let components = s.components as usize;
+        let m = s.vertex_clusters as usize;
+        let basis = s.basis as usize;
+        let ridge = s.ridge as f64;
+        if m * basis > MAX_SIGNALS {
             return Err(Error::parameter(
-                "basis must be in 1..=16 and vertex_clusters × basis at most 4096",
+                "vertex_clusters × basis must be at most 4096",
             ));
         }
-        let seed = p.get_u64("seed", PARAMS)?;
-        let min_spread = p.get_f32("min_spread", PARAMS)? as f64;
-        if !(0.0..1.0).contains(&min_spread) {
-            return Err(Error::parameter("min_spread must be in [0, 1)"));
-        }
+        let seed = s.seed;
+        let min_spread = s.min_spread as f64;
         let fresh = |s: &TrainingScratch| {
             s.as_ref()
                 .and_then(|b| b.downcast_ref::<VertexPart>())
@@ -470,7 +454,13 @@ impl ClusteredModel {
             "seed",
         ]
         .iter()
-        .map(|&n| (n.to_string(), p.get_str(n, PARAMS).to_string()))
+        // As written (the model file records the user's text, e.g. `1e-2`).
+        .map(|&n| {
+            (
+                n.to_string(),
+                p.given(n).unwrap_or_else(|| default_of(n)).to_string(),
+            )
+        })
         .collect();
         let mut model = ClusteredModel {
             features,

@@ -21,11 +21,16 @@ use crate::method::{ParamSpec, Params};
 use nalgebra::DMatrix;
 use std::collections::BTreeMap;
 
-pub const PARAMS: &[ParamSpec] = &[ParamSpec {
-    name: "ridge",
-    default: "1e-3",
-    help: "ridge term relative to the largest singular value of J",
-}];
+crate::settings! {
+    /// Settings of the linear pose model.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub struct LinearSettings for "linear" {
+        ridge: f32 = "1e-3", "ridge term relative to the largest singular value of J",
+            valid "in [0, 1)" if |v| (0.0..1.0).contains(v);
+    }
+}
+
+pub const PARAMS: &[ParamSpec] = LinearSettings::PARAMS;
 
 /// `T`, stored feature-major: row f holds every vertex's coefficient of feature f.
 #[derive(Debug, Clone, PartialEq)]
@@ -56,11 +61,7 @@ pub fn ridge_pinv(j: &DMatrix<f64>, ridge: f64) -> DMatrix<f64> {
 
 impl LinearModel {
     pub fn train(set: &PoseSet, p: &Params) -> Result<LinearModel> {
-        p.check_names("linear", PARAMS)?;
-        let ridge = p.get_f32("ridge", PARAMS)?;
-        if !(0.0..1.0).contains(&ridge) {
-            return Err(Error::parameter("ridge must be in [0, 1)"));
-        }
+        let ridge = LinearSettings::from_params(p)?.ridge;
         let (poses, features, vertices) = shape(set)?;
         let j = DMatrix::from_fn(poses, features, |r, c| set.features[r][c] as f64);
         let a = DMatrix::from_fn(poses, vertices, |r, c| set.visibility[r][c] as f64);

@@ -152,11 +152,11 @@ pub fn reference_visibility(
 ) -> Result<Vec<f32>> {
     let mesh = c.pose(locals);
     let scene = crate::scene::Scene::from_mesh(mesh, Default::default());
-    let mut m = registry::create(
+    let m = registry::create(
         "reference",
         &Params::new().with("samples", samples).with("seed", seed),
     )?;
-    m.prepare(&scene)?;
+    let mut m = m.prepare(&scene)?;
     Ok(m.evaluate(&Receivers::Vertices, &no_progress)?.visibility)
 }
 

@@ -248,7 +248,7 @@ pub fn select(
         let axes: Vec<_> = entry
             .search
             .iter()
-            .filter(|(name, _)| !search.fixed.0.contains_key(*name))
+            .filter(|(name, _)| search.fixed.given(name).is_none())
             .collect();
         let mut tried_here: Vec<(Params, f64)> = Vec::new();
         let mut scratch: super::TrainingScratch = None;
@@ -284,14 +284,14 @@ pub fn select(
                     continue;
                 }
                 let mut p = current.clone();
-                p.0.insert(name.to_string(), v.to_string());
+                p.set(name, v);
                 let e = try_params(&p, &mut step_best)?;
                 if axis_best.is_none_or(|(b, _)| e < b) {
                     axis_best = Some((e, v));
                 }
             }
             if let Some((_, v)) = axis_best {
-                current.0.insert(name.to_string(), v.to_string());
+                current.set(name, v);
             }
         }
         let (best_trial, m) = step_best.expect("one model was tried");

@@ -6,11 +6,11 @@
 
 use crate::error::{Error, Result};
 use crate::eval::metrics::{error_stats, pool, ErrorStats};
-use crate::method::{AoMethod, AoOutput, Params, Progress, ReceiverKind, Receivers};
+use crate::method::{AoMethod, AoOutput, FrameSequence, Params, Progress, ReceiverKind, Receivers};
 use crate::methods::reference::OccluderSet;
 use crate::raster::Camera;
 use crate::registry;
-use crate::scene::Scene;
+use crate::scene::{Scene, SharedUse};
 use serde_json::json;
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -76,14 +76,14 @@ pub fn row(
         params = params.with("seed", seed);
     }
     if let Some(name) = preset {
-        params.0.extend(info.preset(name)?.0);
+        params.extend(&info.preset(name)?);
     }
-    params.0.extend(extra.0.clone());
-    let label = match (preset, extra.0.is_empty()) {
+    params.extend(extra);
+    let label = match (preset, extra.is_empty()) {
         (Some(p), true) => p.to_string(),
         (None, true) => "default".to_string(),
         (p, false) => {
-            let kv: Vec<String> = extra.0.iter().map(|(k, v)| format!("{k}={v}")).collect();
+            let kv: Vec<String> = extra.iter().map(|(k, v)| format!("{k}={v}")).collect();
             format!(
                 "{}{}",
                 p.map_or(String::new(), |p| format!("{p} ")),
@@ -212,7 +212,7 @@ pub struct RowRun {
 /// Runs one method object over every frame in turn (so precomputation that survives a rigid
 /// motion is done once), timing its preparation and evaluation.
 pub fn run_method(
-    method: &mut dyn AoMethod,
+    method: &dyn AoMethod,
     frames: &[(f32, Scene)],
     receivers: &Receivers,
     progress: Progress,
@@ -224,12 +224,21 @@ pub fn run_method(
         memory_bytes: 0,
         outputs: Vec::with_capacity(frames.len()),
     };
+    let mut sequence = FrameSequence::new(method);
     for (f, (_, scene)) in frames.iter().enumerate() {
+        let built = scene.shared_built();
         let t = Instant::now();
-        method.prepare(scene)?;
-        let prepare_s = t.elapsed().as_secs_f64();
+        let p = sequence.frame(scene)?;
+        // The scene's shared structures built before (by the judging reference) count as this
+        // method's preparation too, as if it ran alone.
+        let used = p.shared_use();
+        let shared = SharedUse {
+            world: used.world && built.world,
+            bvh: used.bvh && built.bvh,
+        };
+        let prepare_s = t.elapsed().as_secs_f64() + scene.shared_seconds(shared);
         let t = Instant::now();
-        let values = method.evaluate(receivers, progress)?;
+        let values = p.evaluate(receivers, progress)?;
         let evaluate_s = t.elapsed().as_secs_f64();
         if f == 0 {
             run.precompute_s = prepare_s;
@@ -237,7 +246,7 @@ pub fn run_method(
         } else {
             run.evaluate_s += prepare_s + evaluate_s;
         }
-        run.memory_bytes = run.memory_bytes.max(method.memory_bytes());
+        run.memory_bytes = run.memory_bytes.max(p.memory_bytes());
         run.outputs.push(values);
     }
     run.evaluate_s /= frames.len().max(1) as f64;
@@ -268,8 +277,8 @@ pub fn run_row(
     receivers: &Receivers,
     progress: Progress,
 ) -> Result<RowRun> {
-    let mut m = registry::create(&row.method, &row.params)?;
-    run_method(m.as_mut(), frames, receivers, progress)
+    let m = registry::create(&row.method, &row.params)?;
+    run_method(m.as_ref(), frames, receivers, progress)
 }
 
 /// The reference on every frame, with `occluders` counted, at exactly `seed`; and its seconds.
@@ -292,8 +301,8 @@ pub fn reference_truth(
     let mut truth = Vec::with_capacity(frames.len());
     for (_, scene) in frames {
         // A fresh object per frame: the reference has no precomputation to keep.
-        let mut reference = registry::create("reference", &params)?;
-        reference.prepare(scene)?;
+        let reference = registry::create("reference", &params)?;
+        let mut reference = reference.prepare(scene)?;
         truth.push(reference.evaluate(receivers, progress)?);
     }
     Ok((truth, t0.elapsed().as_secs_f64()))
@@ -320,7 +329,7 @@ pub fn judged_mask<'a>(
         }
         // The world mesh's vertices are the instances' in order: no need to transform them.
         None => scene
-            .instances
+            .instances()
             .iter()
             .flat_map(|inst| inst.mesh.used_vertices())
             .zip(scene.receiving_vertices())
@@ -395,15 +404,12 @@ fn compare_on(
         OccluderSet::All
     };
     // Fail on a bad row before the expensive reference.
-    let mut methods = rows
+    let methods = rows
         .iter()
         .map(|r| {
             let mut params = r.params.clone();
-            if others && r.method == "reference" {
-                params
-                    .0
-                    .entry("occluders".into())
-                    .or_insert("others".into());
+            if others && r.method == "reference" && params.given("occluders").is_none() {
+                params.set("occluders", "others");
             }
             registry::create(&r.method, &params)
         })
@@ -418,8 +424,8 @@ fn compare_on(
         progress,
     )?;
     let runs = methods
-        .iter_mut()
-        .map(|m| run_method(m.as_mut(), frames, receivers, progress))
+        .iter()
+        .map(|m| run_method(m.as_ref(), frames, receivers, progress))
         .collect::<Result<Vec<_>>>()?;
     let masks: Vec<Vec<bool>> = frames
         .iter()

@@ -489,7 +489,7 @@ pub fn run(
         ];
         // One copy of the scene per class, for the truths' frame list, not one per kind.
         let frames = vec![(0.0f32, scene.clone())];
-        let several = scene.instances.len() > 1;
+        let several = scene.instances().len() > 1;
         for kind in kinds {
             let (positions, normals) = match kind {
                 // A UV layout: its texels, as a texture bake places them.
@@ -565,8 +565,8 @@ pub fn run(
                     params = params.with("seed", seed);
                 }
                 let t0 = Instant::now();
-                let mut method = registry::create(info.name, &params)?;
-                method.prepare(scene)?;
+                let method = registry::create(info.name, &params)?;
+                let mut method = method.prepare(scene)?;
                 let out = method.evaluate(&receivers, &no_progress as Progress)?;
                 let seconds = t0.elapsed().as_secs_f64();
                 let mask: Vec<bool> = match kind {

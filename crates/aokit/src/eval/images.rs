@@ -4,6 +4,9 @@ use crate::mesh::io::write_png_rgb8;
 use crate::Result;
 use std::path::Path;
 
+/// The absolute error at which the heat maps of `compare --images` and the report saturate.
+pub const HEAT_RANGE: f32 = 0.25;
+
 /// Height in pixels of the colour bar under a heat map.
 pub const BAR_ROWS: u32 = 12;
 

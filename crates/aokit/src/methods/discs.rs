@@ -27,18 +27,19 @@
 //! holding the parent's elements) and the parent does not contain the receiver; otherwise it
 //! descends. Public ports use `r² ≥ 4·A/π`; the ρ term keeps the test honest for curved or
 //! stretched clusters — after a deformation, refitted (not rebuilt) clusters stretch, and on a
-//! strongly twisted mesh it halves the error against a rebuilt tree (0.045 → 0.028 RMSE).
-//! Default threshold 4, the "within 4 areas" rule (bunny, two passes: RMSE 0.036 against the
-//! reference, 76 ms per frame on 2 cores); the `realtime` preset, threshold 1, takes 23 ms per
-//! frame at RMSE 0.052; larger values approach brute force.
+//! strongly twisted mesh it measured clearly closer to a rebuilt tree than the area test alone
+//! (a one-off measurement, not kept in BENCHMARKS.md). Default threshold 4, the "within 4 areas" rule; the `realtime` preset,
+//! threshold 1, is much faster per frame at a somewhat larger error (both measured on the
+//! deforming bunny: BENCHMARKS.md, section "Surface elements (Bunnell discs), 2026-12-12");
+//! larger values approach brute force.
 //!
-//! Measured choices (RMSE against the reference at 2048 rays, `bench/discs.sh`, BENCHMARKS.md):
-//! at two passes the listing (back-face) form beats the front-face form on all six meshes, the
-//! open teapot included (bunny 0.036 vs 0.060, teapot 0.087 vs 0.219), so it is the default
-//! (homer is the one mesh where the front-face form's single pass does better, 0.056 vs 0.059).
-//! Two passes keeping the second (`last`) is best or within 0.0005 of best on five of six meshes
-//! (bunny: 0.036 against 0.049 for one pass, 0.042 for the average of passes 1 and 2, 0.037 for
-//! three passes and for eight damped passes); the teapot prefers one pass (0.075 against 0.087).
+//! Measured choices (RMSE against the reference, `bench/discs.sh`; BENCHMARKS.md, section
+//! "Surface elements (Bunnell discs), 2026-12-12"): at two passes the listing (back-face) form
+//! beats the front-face form on every mesh measured, the open teapot included, so it is the
+//! default (homer is the one mesh where the front-face form's single pass does better). Two
+//! passes keeping the second (`last`) is best or nearly so on every mesh but the teapot (on the
+//! bunny it beats one pass, the average of passes 1 and 2, three passes and eight damped
+//! passes); the teapot prefers one pass.
 //!
 //! Deviations: elements of vertices that no face uses have zero area (they neither cast nor
 //! receive; their value is 1). `max_distance` drops emitters whose centre lies beyond it; a
@@ -46,13 +47,13 @@
 //!
 //! Known limit: the listing's back-face form assumes the outside of closed meshes, so surfaces
 //! seen from inside (a room, the inside of a closed box: every face turned towards the receiver)
-//! cast nothing and read 1 (tested); the front-face form in one pass reads about 0.44 there on an
-//! eight-vertex box, the elements being too coarse. Use the reference or the light sphere for
-//! interiors.
+//! cast nothing and read 1 (tested); the front-face form in one pass darkens there, but on an
+//! eight-vertex box only partly, the elements being too coarse (not kept in BENCHMARKS.md). Use the
+//! reference or the light sphere for interiors.
 
 use crate::error::{Error, Result};
 use crate::method::{
-    AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
+    AoMethod, AoOutput, MethodInfo, Params, PreparedAo, Preset, Progress, ReceiverKind, Receivers,
     Scaling, SurveyRow,
 };
 use crate::scene::Scene;
@@ -61,45 +62,12 @@ use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::f32::consts::PI;
 
-const PARAMS: &[ParamSpec] = &[
-    ParamSpec {
-        name: "passes",
-        default: "2",
-        help: "shadow passes (1..=16)",
-    },
-    ParamSpec {
-        name: "combine",
-        default: "last",
-        help: "last | average (of the last two passes) | damped",
-    },
-    ParamSpec {
-        name: "form",
-        default: "bunnell",
-        help: "bunnell (back-face solid angle, closed meshes) | frontface (GPU Gems 3 form factor)",
-    },
-    ParamSpec {
-        name: "threshold",
-        default: "4",
-        help: "use a parent disc when r² ≥ threshold·max(A/π, radius²); larger is slower and more exact",
-    },
-    ParamSpec {
-        name: "brute",
-        default: "false",
-        help: "true: every element against every element, O(n²)",
-    },
-    ParamSpec {
-        name: "max_distance",
-        default: "inf",
-        help: "emitters farther than this are ignored (a parent disc counts whole only when all of it lies within)",
-    },
-];
-
 pub static INFO: MethodInfo = MethodInfo {
     name: "discs",
     title: "Surface elements with a disc hierarchy (Bunnell)",
     paper: "Bunnell 2005, GPU Gems 2 ch. 14 (report §3.1); Hoberock & Jia 2007, GPU Gems 3 ch. 12",
     receivers: &[ReceiverKind::Vertices],
-    params: PARAMS,
+    params: DiscSettings::PARAMS,
     presets: &[
         Preset {
             name: "1pass",
@@ -171,50 +139,38 @@ pub static INFO: MethodInfo = MethodInfo {
     },
 };
 
-/// How the per-element shadow is computed.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ShadowForm {
-    /// Bunnell's listing: solid angle of the emitter disc, cast from its back face.
-    Bunnell,
-    /// Hoberock & Jia's disc form factor, cast from the emitter's front face.
-    FrontFace,
+crate::choices! {
+    /// How the per-element shadow is computed.
+    pub enum ShadowForm {
+        /// Bunnell's listing: solid angle of the emitter disc, cast from its back face.
+        Bunnell = "bunnell",
+        /// Hoberock & Jia's disc form factor, cast from the emitter's front face.
+        FrontFace = "frontface",
+    }
 }
 
-/// How the passes combine into the result.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Combine {
-    Last,
-    Average,
-    Damped,
+crate::choices! {
+    /// How the passes combine into the result.
+    pub enum Combine {
+        Last = "last",
+        Average = "average",
+        Damped = "damped",
+    }
 }
 
-/// Settings of the disc method.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct DiscSettings {
-    /// Defaults to 2.
-    pub passes: u32,
-    /// Defaults to [`Combine::Last`]: measured best with two passes (see the module header).
-    pub combine: Combine,
-    /// Defaults to [`ShadowForm::Bunnell`].
-    pub form: ShadowForm,
-    /// Defaults to 4.
-    pub threshold: f32,
-    /// Defaults to false.
-    pub brute: bool,
-    /// Defaults to unbounded.
-    pub max_distance: f32,
-}
-
-impl Default for DiscSettings {
-    fn default() -> Self {
-        DiscSettings {
-            passes: 2,
-            combine: Combine::Last,
-            form: ShadowForm::Bunnell,
-            threshold: 4.0,
-            brute: false,
-            max_distance: f32::INFINITY,
-        }
+crate::settings! {
+    /// Settings of the disc method.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub struct DiscSettings for "discs" {
+        passes: u32 = "2", "shadow passes", valid "in 1..=16" if |v| (1..=16).contains(v);
+        /// `last` was measured best with two passes (see the module header).
+        combine: Combine = "last", "last | average (of the last two passes) | damped";
+        form: ShadowForm = "bunnell", "bunnell (back-face solid angle, closed meshes) | frontface (GPU Gems 3 form factor)";
+        threshold: f32 = "4", "use a parent disc when r² ≥ threshold·max(A/π, radius²); larger is slower and more exact",
+            valid "non-negative" if |v| *v >= 0.0, applies "brute=false" if |s| !s.brute;
+        brute: bool = "false", "true: every element against every element, O(n²)";
+        max_distance: f32 = "inf", "emitters farther than this are ignored (a parent disc counts whole only when all of it lies within)",
+            unit "scene units", valid "positive" if |v| *v > 0.0;
     }
 }
 
@@ -710,137 +666,60 @@ impl DiscSolver {
 /// The disc method behind the registry.
 pub struct DiscAo {
     pub settings: DiscSettings,
-    solver: Option<DiscSolver>,
 }
 
 impl DiscAo {
-    pub fn new(settings: DiscSettings) -> Result<Self> {
-        if settings.passes == 0 || settings.passes > 16 {
-            return Err(Error::parameter(format!(
-                "passes must be in 1..=16, got {}",
-                settings.passes
-            )));
-        }
-        if settings.threshold.is_nan() || settings.threshold < 0.0 {
-            return Err(Error::parameter("threshold must be non-negative"));
-        }
-        if settings.max_distance.is_nan() || settings.max_distance <= 0.0 {
-            return Err(Error::parameter("max_distance must be positive"));
-        }
-        Ok(DiscAo {
-            settings,
-            solver: None,
-        })
-    }
-
     pub fn from_params(p: &Params) -> Result<Self> {
-        let combine = match p.0.get("combine").map(String::as_str).unwrap_or("last") {
-            "last" => Combine::Last,
-            "average" => Combine::Average,
-            "damped" => Combine::Damped,
-            other => {
-                return Err(Error::parameter(format!(
-                    "combine '{other}' is not last, average or damped"
-                )))
-            }
-        };
-        let form = match p.0.get("form").map(String::as_str).unwrap_or("bunnell") {
-            "bunnell" => ShadowForm::Bunnell,
-            "frontface" => ShadowForm::FrontFace,
-            other => {
-                return Err(Error::parameter(format!(
-                    "form '{other}' is not bunnell or frontface"
-                )))
-            }
-        };
-        let brute = match p.0.get("brute").map(String::as_str).unwrap_or("false") {
-            "true" => true,
-            "false" => false,
-            other => {
-                return Err(Error::parameter(format!(
-                    "brute '{other}' is not true or false"
-                )))
-            }
-        };
-        let passes = u32::try_from(p.get_u64("passes", PARAMS)?)
-            .map_err(|_| Error::parameter("passes is too large"))?;
-        Self::new(DiscSettings {
-            passes,
-            combine,
-            form,
-            threshold: p.get_f32("threshold", PARAMS)?,
-            brute,
-            max_distance: p.get_f32("max_distance", PARAMS)?,
+        Ok(DiscAo {
+            settings: DiscSettings::from_params(p)?,
         })
     }
 }
 
 impl AoMethod for DiscAo {
-    fn info(&self) -> &MethodInfo {
+    fn info(&self) -> &'static MethodInfo {
         &INFO
     }
 
     fn params(&self) -> BTreeMap<String, String> {
-        let s = &self.settings;
-        BTreeMap::from([
-            ("passes".into(), s.passes.to_string()),
-            ("combine".into(), format!("{:?}", s.combine).to_lowercase()),
-            (
-                "form".into(),
-                if s.form == ShadowForm::Bunnell {
-                    "bunnell"
-                } else {
-                    "frontface"
-                }
-                .into(),
-            ),
-            ("threshold".into(), s.threshold.to_string()),
-            ("brute".into(), s.brute.to_string()),
-            (
-                "max_distance".into(),
-                if s.max_distance.is_finite() {
-                    s.max_distance.to_string()
-                } else {
-                    "inf".into()
-                },
-            ),
-        ])
+        self.settings.to_params()
     }
 
-    fn prepare(&mut self, scene: &Scene) -> Result<()> {
-        let mesh = scene.world_mesh();
-        self.solver = Some(DiscSolver::new(
+    fn prepare(&self, scene: &Scene) -> Result<Box<dyn PreparedAo>> {
+        let mesh = scene.world();
+        Ok(Box::new(DiscSolver::new(
             &mesh.positions,
             &mesh.triangles,
             self.settings,
-        ));
+        )))
+    }
+}
+
+/// The solver is the prepared state: each evaluation solves in place (every pass starts from
+/// open elements, [`DiscSolver::solve`]).
+impl PreparedAo for DiscSolver {
+    fn memory_bytes(&self) -> usize {
+        DiscSolver::memory_bytes(self)
+    }
+
+    fn next_frame(&mut self, scene: &Scene) -> Result<()> {
+        let mesh = scene.world();
+        *self = DiscSolver::new(&mesh.positions, &mesh.triangles, self.settings);
         Ok(())
     }
 
-    fn memory_bytes(&self) -> usize {
-        self.solver.as_ref().map_or(0, DiscSolver::memory_bytes)
-    }
-
-    fn evaluate(&self, receivers: &Receivers, progress: Progress) -> Result<AoOutput> {
+    fn evaluate(&mut self, receivers: &Receivers, progress: Progress) -> Result<AoOutput> {
         if !matches!(receivers, Receivers::Vertices) {
             return Err(Error::parameter(
                 "discs: only vertex receivers (elements are the vertices)",
             ));
         }
-        let mut solver = self
-            .solver
-            .clone()
-            .ok_or_else(|| Error::parameter("discs: evaluate() before prepare()"))?;
-        solver.solve();
-        progress(solver.vertex_count() as u64);
+        self.solve();
+        progress(self.vertex_count() as u64);
         Ok(AoOutput {
-            visibility: solver.visibility().to_vec(),
-            std_error: None,
-            bent_normals: Some(solver.bent_normals().to_vec()),
-            covered: None,
-            rays: 0,
-            sh_transfer: None,
-            radiance: None,
+            visibility: self.visibility().to_vec(),
+            bent_normals: Some(self.bent_normals().to_vec()),
+            ..AoOutput::default()
         })
     }
 }

@@ -24,8 +24,8 @@
 //!   minimizing the paper's `Σ (1 − Γ_i·Γ̃_i)²` (weighted by Ω_i) by Gauss–Newton from the
 //!   better of the centre and the point nearest to the lines through r_i ω along Γ_i. (The
 //!   lines alone fit directions only up to sign: near the hull their nearest point can fall
-//!   beyond r_i ω and flip Γ̃ — measured, ground under the bunny's belly went from visibility
-//!   0.36 to 0.97.)
+//!   beyond r_i ω and flip Γ̃ — measured, the visibility of the ground under the bunny's belly
+//!   came out far off in a one-off measurement.)
 //! - Stored: (a, b, c, r₀) and C₀, seven values per texel, quantized to `bits` (16 by default,
 //!   as the paper's 16-bit fixed point; 8 and 32 also).
 //!
@@ -42,11 +42,12 @@
 //! `R/(2√ε)` (ERRATA §2.2, derived), the same rule as the proximity grid's extent. The paper's
 //! free parameters (r_near, r_far, A₀, p) were not published. aokit's: the fade starts at 0.8
 //! r_far; ε = 0.005 as the grid's (measured best there); A₀ = 0.5 and p = 2, which the shipped
-//! contact scene does not discriminate (RMSE 0.0093 for every A₀ in 0.25–1 and p in 1–4, few
-//! receivers lying deep inside another object's hull). Measured on that scene over five frames:
-//! RMSE 0.0083 / 0.0093 / 0.0093 at 8² / 16² / 32² (16-bit); 8-bit values lose too much of the
-//! rational coefficients (0.046). Deviations from the paper: the cap → occlusion table is the
-//! exact closed form; C₀'s fit and the hull are as described above.
+//! contact scene does not discriminate (the same error for every A₀ in 0.25–1 and p in 1–4, few
+//! receivers lying deep inside another object's hull). Measured on that scene, the cube-map
+//! resolution hardly matters at 16 bits (8² does as well as 32²), while 8-bit values lose too
+//! much of the rational coefficients (all in BENCHMARKS.md, section "Object space: AO fields
+//! and proximity grids, 2026-12-12"). Deviations from the paper: the cap → occlusion table is
+//! the exact closed form; C₀'s fit and the hull are as described above.
 //!
 //! Planar objects (a ground, a wall) get no field: a cube map about a plane as large as the
 //! scene is far too coarse where objects stand on it; they occlude in closed form instead
@@ -75,79 +76,59 @@ use crate::cap::cap_occlusion_f32;
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::method::{
-    AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
-    Scaling, SurveyRow,
+    AoMethod, MethodInfo, Params, PreparedAo, Preset, ReceiverKind, Scaling, SurveyRow,
 };
 use crate::occluder::{
-    fingerprint, load_precomputed, parse_bits, OccluderFile, OccluderKind, RigidOccluders,
+    fingerprint, load_precomputed, OccluderData, OccluderFile, OccluderKind, RigidOccluders,
 };
 use crate::raytrace::Bvh;
 use crate::sampling::{stratified_2d, uniform_sphere, Rng};
+use crate::scene::Instance;
 use crate::scene::Scene;
 use glam::{DMat3, DVec3, Vec3};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::f32::consts::PI;
 
-const PARAMS: &[ParamSpec] = &[
-    ParamSpec {
-        name: "resolution",
-        default: "32",
-        help: "cube-map texels per face side (4..=128)",
-    },
-    ParamSpec {
-        name: "radii",
-        default: "8",
-        help: "sample radii per texel for the radial fits (3..=64)",
-    },
-    ParamSpec {
-        name: "rays",
-        default: "512",
-        help: "rays per texel and radius in the precomputation (over its 16 sub-directions)",
-    },
-    ParamSpec {
-        name: "filter",
-        default: "tent",
-        help: "low-pass of the precomputed field: tent (4x supersampled) or none (texel centres)",
-    },
-    ParamSpec {
-        name: "epsilon",
-        default: "0.005",
-        help: "the far radius: where the occluder's bounding sphere would hide this share of the sphere",
-    },
-    ParamSpec {
-        name: "a0",
-        default: "0.5",
-        help: "occlusion towards the centre of the convex hull (eqs. 8-9)",
-    },
-    ParamSpec {
-        name: "p",
-        default: "2",
-        help: "exponent of the fade inside the convex hull (eq. 8)",
-    },
-    ParamSpec {
-        name: "bits",
-        default: "16",
-        help: "bits per stored value: 16 (the paper's fixed point), 8 or 32 (f32)",
-    },
-    ParamSpec {
-        name: "seed",
-        default: "0",
-        help: "seed of the precomputation's rays",
-    },
-    ParamSpec {
-        name: "max_distance",
-        default: "inf",
-        help: "occluders farther than this from the receiver do not count (the field is built for it)",
-    },
-];
+crate::choices! {
+    /// The low-pass of the precomputed field.
+    pub enum FieldFilter {
+        /// A tent over 4× supersampled directions.
+        Tent = "tent",
+        /// Texel centres only.
+        None = "none",
+    }
+}
+
+crate::settings! {
+    /// Settings of the AO-field method.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub struct FieldsSettings for "fields" {
+        resolution: u32 = "32", "cube-map texels per face side", valid "in 4..=128" if |v| (4..=128).contains(v);
+        radii: u32 = "8", "sample radii per texel for the radial fits", valid "in 3..=64" if |v| (3..=64).contains(v);
+        rays: u32 = "512", "rays per texel and radius in the precomputation (over its 16 sub-directions)",
+            valid "in 1..=65536" if |v| (1..=65536).contains(v);
+        filter: FieldFilter = "tent", "low-pass of the precomputed field: tent (4x supersampled) or none (texel centres)";
+        epsilon: f32 = "0.005", "the far radius: where the occluder's bounding sphere would hide this share of the sphere",
+            valid "in (0, 0.25)" if |v| *v > 0.0 && *v < 0.25;
+        a0: f32 = "0.5", "occlusion towards the centre of the convex hull (eqs. 8-9)",
+            valid "in [0, 1]" if |v| (0.0..=1.0).contains(v);
+        p: f32 = "2", "exponent of the fade inside the convex hull (eq. 8)",
+            valid "in (0, 16]" if |v| *v > 0.0 && *v <= 16.0;
+        bits: u32 = "16", "bits per stored value: 16 (the paper's fixed point), 8 or 32 (f32)",
+            valid "8, 16 or 32" if |v| matches!(v, 8 | 16 | 32);
+        seed: u64 = "0", "seed of the precomputation's rays";
+        max_distance: f32 = "inf", "occluders farther than this from the receiver do not count (the field is built for it)",
+            unit "scene units", valid "positive" if |v| *v > 0.0;
+    }
+}
 
 pub static INFO: MethodInfo = MethodInfo {
     name: "fields",
     title: "Ambient occlusion fields of rigid occluders (Kontkanen & Laine)",
     paper: "Kontkanen & Laine 2005, I3D (report §2.1)",
     receivers: &[ReceiverKind::Vertices, ReceiverKind::Pixels],
-    params: PARAMS,
+    params: FieldsSettings::PARAMS,
     presets: &[
         Preset {
             name: "8",
@@ -275,114 +256,93 @@ pub struct FieldLookup {
 }
 
 /// The AO-field method over a scene's instances.
+#[derive(Debug, Clone, Copy)]
 pub struct FieldsAo {
-    /// The build for an instance of scale 1 (`max_distance` in world units).
-    pub build: FieldBuild,
-    pub lookup: FieldLookup,
-    occluders: RigidOccluders<OcclusionField>,
+    pub settings: FieldsSettings,
 }
 
 impl FieldsAo {
     pub fn from_params(p: &Params) -> Result<Self> {
-        let resolution = p.get_u64("resolution", PARAMS)?;
-        if !(4..=128).contains(&resolution) {
-            return Err(Error::parameter(format!(
-                "resolution must be in 4..=128, got {resolution}"
-            )));
-        }
-        let radii = p.get_u64("radii", PARAMS)?;
-        if !(3..=64).contains(&radii) {
-            return Err(Error::parameter("radii must be in 3..=64"));
-        }
-        let rays = p.get_u64("rays", PARAMS)?;
-        if !(1..=65536).contains(&rays) {
-            return Err(Error::parameter("rays must be in 1..=65536"));
-        }
-        let epsilon = p.get_f32("epsilon", PARAMS)?;
-        if !(epsilon > 0.0 && epsilon < 0.25) {
-            return Err(Error::parameter("epsilon must be in (0, 0.25)"));
-        }
-        let a0 = p.get_f32("a0", PARAMS)?;
-        if !(0.0..=1.0).contains(&a0) {
-            return Err(Error::parameter("a0 must be in [0, 1]"));
-        }
-        let pp = p.get_f32("p", PARAMS)?;
-        if !(pp > 0.0 && pp <= 16.0) {
-            return Err(Error::parameter("p must be in (0, 16]"));
-        }
-        let max_distance = p.get_f32("max_distance", PARAMS)?;
-        if max_distance.is_nan() || max_distance <= 0.0 {
-            return Err(Error::parameter("max_distance must be positive"));
-        }
         Ok(FieldsAo {
-            build: FieldBuild {
-                resolution: resolution as u32,
-                radii: radii as u32,
-                rays: rays as u32,
-                filtered: p.get_choice("filter", PARAMS, &["tent", "none"])? == "tent",
-                epsilon,
-                bits: parse_bits(p.get_u64("bits", PARAMS)?)?,
-                seed: p.get_u64("seed", PARAMS)?,
-                max_distance,
-            },
-            lookup: FieldLookup { a0, p: pp },
-            occluders: RigidOccluders::default(),
+            settings: FieldsSettings::from_params(p)?,
         })
+    }
+
+    /// The build for an instance of scale 1 (`max_distance` in world units).
+    pub fn build(&self) -> FieldBuild {
+        let s = &self.settings;
+        FieldBuild {
+            resolution: s.resolution,
+            radii: s.radii,
+            rays: s.rays,
+            filtered: s.filter == FieldFilter::Tent,
+            epsilon: s.epsilon,
+            bits: s.bits as u8,
+            seed: s.seed,
+            max_distance: s.max_distance,
+        }
+    }
+
+    /// The run-time parameters.
+    pub fn lookup(&self) -> FieldLookup {
+        FieldLookup {
+            a0: self.settings.a0,
+            p: self.settings.p,
+        }
     }
 }
 
 impl AoMethod for FieldsAo {
-    fn info(&self) -> &MethodInfo {
+    fn info(&self) -> &'static MethodInfo {
         &INFO
     }
 
     fn params(&self) -> BTreeMap<String, String> {
-        let mut p = self.build.params();
-        p.insert("a0".into(), self.lookup.a0.to_string());
-        p.insert("p".into(), self.lookup.p.to_string());
-        p
+        self.settings.to_params()
     }
 
-    fn prepare(&mut self, scene: &Scene) -> Result<()> {
-        let world = self.build;
-        self.occluders
-            .prepare(scene, world.max_distance, |k, print, reach| {
-                let inst = &scene.instances[k];
-                let build = FieldBuild {
-                    max_distance: reach,
-                    ..world
-                };
-                let loaded = load_precomputed(inst, print, OccluderKind::Fields, |file| {
-                    let field = OcclusionField::from_file(file)?;
-                    Ok((field.build == build).then_some(field))
-                })?;
-                match loaded {
-                    Some(field) => Ok(field),
-                    None => OcclusionField::build(&inst.mesh, build),
-                }
-            })
-    }
-
-    fn memory_bytes(&self) -> usize {
-        self.occluders
-            .occluders()
-            .map(|f| f.stored_bytes())
-            .sum::<usize>()
-            + self.occluders.planar_bytes()
+    fn prepare(&self, scene: &Scene) -> Result<Box<dyn PreparedAo>> {
+        Ok(Box::new(RigidOccluders::new(*self, scene)?))
     }
 
     fn occluder_file(&self, mesh: &Mesh) -> Result<Option<OccluderFile>> {
-        let field = OcclusionField::build(mesh, self.build)?;
+        let field = OcclusionField::build(mesh, self.build())?;
         Ok(Some(field.to_file(fingerprint(mesh))))
     }
+}
 
-    fn evaluate(&self, receivers: &Receivers, progress: Progress) -> Result<AoOutput> {
-        let lookup = self.lookup;
-        let out = self
-            .occluders
-            .evaluate("fields", receivers, |f, x, n| f.occlusion_at(x, n, lookup))?;
-        progress(0);
-        Ok(out)
+impl OccluderData for FieldsAo {
+    type Data = OcclusionField;
+
+    fn name(&self) -> &'static str {
+        INFO.name
+    }
+
+    fn max_distance(&self) -> f32 {
+        self.settings.max_distance
+    }
+
+    fn build(&self, inst: &Instance, print: u64, reach: f32) -> Result<OcclusionField> {
+        let build = FieldBuild {
+            max_distance: reach,
+            ..FieldsAo::build(self)
+        };
+        let loaded = load_precomputed(inst, print, OccluderKind::Fields, |file| {
+            let field = OcclusionField::from_file(file)?;
+            Ok((field.build == build).then_some(field))
+        })?;
+        match loaded {
+            Some(field) => Ok(field),
+            None => OcclusionField::build(&inst.mesh, build),
+        }
+    }
+
+    fn occlusion(&self, field: &OcclusionField, x: Vec3, n: Vec3) -> f32 {
+        field.occlusion_at(x, n, self.lookup())
+    }
+
+    fn stored_bytes(field: &OcclusionField) -> usize {
+        field.stored_bytes()
     }
 }
 

@@ -31,12 +31,13 @@
 //! directions, 128 KB with them); the method rounds to them as a loaded file would.
 //!
 //! The extent's ε trades the cut-off (the rescaling subtracts ε everywhere, a bright bias)
-//! against voxel size. Measured on the shipped contact scene over 5 frames (BENCHMARKS.md):
-//! RMSE 0.021 / 0.017 / 0.017 / 0.024 / 0.032 at ε = 0.003 / 0.004 / 0.005 / 0.007 / 0.01 for
-//! 32³ — hence 0.005 by default, where the grid spans about 14 bounding radii. A large flat
-//! occluder is a poor fit for a grid whose voxels scale with its size: a planar object (a ground,
-//! a wall) is therefore not gridded but occludes in closed form ([`crate::planar`], Lambert's
-//! formula; the conformance matrix's ground-plane class, BENCHMARKS).
+//! against voxel size. Measured on the shipped contact scene at 32³, the error is least at
+//! ε = 0.004–0.005 and grows on either side (BENCHMARKS.md, section "Object space: AO fields
+//! and proximity grids, 2026-12-12") — hence 0.005 by default, where the grid spans about 14
+//! bounding radii. A large flat occluder is a poor fit for a grid whose voxels scale with its
+//! size: a planar object (a ground, a wall) is therefore not gridded but occludes in closed form
+//! ([`crate::planar`], Lambert's formula; the conformance matrix's ground-plane class,
+//! BENCHMARKS).
 //!
 //! `max_distance` D (eq. 1's bound, beyond the paper): the precomputation's rays end at D, so a
 //! voxel stores the share of the sphere hidden by the part of the occluder within D of it. No
@@ -52,64 +53,43 @@ use crate::cap::cap_occlusion_f32;
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::method::{
-    AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
-    Scaling, SurveyRow,
+    AoMethod, MethodInfo, Params, PreparedAo, Preset, ReceiverKind, Scaling, SurveyRow,
 };
 use crate::occluder::{
-    fingerprint, load_precomputed, parse_bits, OccluderFile, OccluderKind, RigidOccluders,
+    fingerprint, load_precomputed, OccluderData, OccluderFile, OccluderKind, RigidOccluders,
 };
 use crate::raytrace::Bvh;
 use crate::sampling::{stratified_2d, uniform_sphere, Rng};
+use crate::scene::Instance;
 use crate::scene::Scene;
 use glam::{UVec3, Vec3};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 
-const PARAMS: &[ParamSpec] = &[
-    ParamSpec {
-        name: "resolution",
-        default: "32",
-        help: "voxels per side (8..=128)",
-    },
-    ParamSpec {
-        name: "mode",
-        default: "directional",
-        help: "simple (2a) or directional (the cone clipped by the horizon)",
-    },
-    ParamSpec {
-        name: "epsilon",
-        default: "0.005",
-        help: "the grid ends where the occluder hides this share of the sphere",
-    },
-    ParamSpec {
-        name: "rays",
-        default: "1024",
-        help: "directions per voxel in the precomputation",
-    },
-    ParamSpec {
-        name: "seed",
-        default: "0",
-        help: "seed of the precomputation's directions",
-    },
-    ParamSpec {
-        name: "bits",
-        default: "8",
-        help: "bits per stored value: 8 (the paper's RGBA8), 16 or 32 (f32)",
-    },
-    ParamSpec {
-        name: "max_distance",
-        default: "inf",
-        help:
-            "occluders farther than this from the receiver do not count (the grid is built for it)",
-    },
-];
+crate::settings! {
+    /// Settings of the proximity-grid method.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub struct GridSettings for "grid" {
+        resolution: u32 = "32", "voxels per side", valid "in 8..=128" if |v| (8..=128).contains(v);
+        mode: GridMode = "directional", "simple (2a) or directional (the cone clipped by the horizon)";
+        epsilon: f32 = "0.005", "the grid ends where the occluder hides this share of the sphere",
+            valid "in (0, 0.5)" if |v| *v > 0.0 && *v < 0.5;
+        rays: u32 = "1024", "directions per voxel in the precomputation",
+            valid "in 1..=65536" if |v| (1..=65536).contains(v);
+        seed: u64 = "0", "seed of the precomputation's directions";
+        bits: u32 = "8", "bits per stored value: 8 (the paper's RGBA8), 16 or 32 (f32)",
+            valid "8, 16 or 32" if |v| matches!(v, 8 | 16 | 32);
+        max_distance: f32 = "inf", "occluders farther than this from the receiver do not count (the grid is built for it)",
+            unit "scene units", valid "positive" if |v| *v > 0.0;
+    }
+}
 
 pub static INFO: MethodInfo = MethodInfo {
     name: "grid",
     title: "Proximity grids of rigid occluders (Malmer et al.)",
     paper: "Malmer, Malmer, Assarsson & Holzschuch 2007, JGT (report §2.2)",
     receivers: &[ReceiverKind::Vertices, ReceiverKind::Pixels],
-    params: PARAMS,
+    params: GridSettings::PARAMS,
     presets: &[
         Preset {
             name: "16",
@@ -154,10 +134,9 @@ pub static INFO: MethodInfo = MethodInfo {
 };
 
 /// The proximity-grid method over a scene's instances.
+#[derive(Debug, Clone, Copy)]
 pub struct GridAo {
-    pub build: GridBuild,
-    pub mode: GridMode,
-    occluders: RigidOccluders<ProximityGrid>,
+    pub settings: GridSettings,
 }
 
 /// What a grid is built with: the parameters a precomputed file must match.
@@ -200,115 +179,89 @@ impl GridBuild {
 
 impl GridAo {
     pub fn from_params(p: &Params) -> Result<Self> {
-        let resolution = p.get_u64("resolution", PARAMS)?;
-        if !(8..=128).contains(&resolution) {
-            return Err(Error::parameter(format!(
-                "resolution must be in 8..=128, got {resolution}"
-            )));
-        }
-        let epsilon = p.get_f32("epsilon", PARAMS)?;
-        if !(epsilon > 0.0 && epsilon < 0.5) {
-            return Err(Error::parameter("epsilon must be in (0, 0.5)"));
-        }
-        let rays = p.get_u64("rays", PARAMS)?;
-        if !(1..=65536).contains(&rays) {
-            return Err(Error::parameter("rays must be in 1..=65536"));
-        }
-        let max_distance = p.get_f32("max_distance", PARAMS)?;
-        if max_distance.is_nan() || max_distance <= 0.0 {
-            return Err(Error::parameter("max_distance must be positive"));
-        }
-        let mode = match p.get_choice("mode", PARAMS, &["simple", "directional"])? {
-            "simple" => GridMode::Simple,
-            _ => GridMode::Directional,
-        };
         Ok(GridAo {
-            build: GridBuild {
-                resolution: resolution as u32,
-                epsilon,
-                rays: rays as u32,
-                seed: p.get_u64("seed", PARAMS)?,
-                bits: parse_bits(p.get_u64("bits", PARAMS)?)?,
-                directions: mode == GridMode::Directional,
-                max_distance,
-            },
-            mode,
-            occluders: RigidOccluders::default(),
+            settings: GridSettings::from_params(p)?,
         })
+    }
+
+    /// The build for an instance of scale 1 (`max_distance` in world units).
+    pub fn build(&self) -> GridBuild {
+        let s = &self.settings;
+        GridBuild {
+            resolution: s.resolution,
+            epsilon: s.epsilon,
+            rays: s.rays,
+            seed: s.seed,
+            bits: s.bits as u8,
+            directions: s.mode == GridMode::Directional,
+            max_distance: s.max_distance,
+        }
     }
 }
 
 impl AoMethod for GridAo {
-    fn info(&self) -> &MethodInfo {
+    fn info(&self) -> &'static MethodInfo {
         &INFO
     }
 
     fn params(&self) -> BTreeMap<String, String> {
-        let mut p = self.build.params();
-        p.remove("directions");
-        p.insert(
-            "mode".into(),
-            match self.mode {
-                GridMode::Simple => "simple",
-                GridMode::Directional => "directional",
-            }
-            .into(),
-        );
-        p
+        self.settings.to_params()
     }
 
-    fn prepare(&mut self, scene: &Scene) -> Result<()> {
-        let world = self.build;
-        self.occluders
-            .prepare(scene, world.max_distance, |k, print, reach| {
-                let inst = &scene.instances[k];
-                let build = GridBuild {
-                    max_distance: reach,
-                    ..world
-                };
-                let loaded = load_precomputed(inst, print, OccluderKind::Grid, |file| {
-                    let grid = ProximityGrid::from_file(file)?;
-                    Ok(build.served_by(&grid.build).then_some(grid))
-                })?;
-                Ok(loaded.unwrap_or_else(|| ProximityGrid::build(&inst.mesh, build)))
-            })
-    }
-
-    fn memory_bytes(&self) -> usize {
-        self.occluders
-            .occluders()
-            .map(|g| g.stored_bytes())
-            .sum::<usize>()
-            + self.occluders.planar_bytes()
+    fn prepare(&self, scene: &Scene) -> Result<Box<dyn PreparedAo>> {
+        Ok(Box::new(RigidOccluders::new(*self, scene)?))
     }
 
     fn occluder_file(&self, mesh: &Mesh) -> Result<Option<OccluderFile>> {
         if mesh.triangles.is_empty() {
             return Err(Error::parameter("grid: an occluder needs triangles"));
         }
-        let grid = ProximityGrid::build(mesh, self.build);
+        let grid = ProximityGrid::build(mesh, self.build());
         Ok(Some(grid.to_file(fingerprint(mesh))))
     }
+}
 
-    fn evaluate(&self, receivers: &Receivers, progress: Progress) -> Result<AoOutput> {
-        let mode = self.mode;
-        let out = self
-            .occluders
-            .evaluate("grid", receivers, |g, x, n| g.occlusion_at(x, n, mode))?;
-        progress(0);
-        Ok(out)
+impl OccluderData for GridAo {
+    type Data = ProximityGrid;
+
+    fn name(&self) -> &'static str {
+        INFO.name
+    }
+
+    fn max_distance(&self) -> f32 {
+        self.settings.max_distance
+    }
+
+    fn build(&self, inst: &Instance, print: u64, reach: f32) -> Result<ProximityGrid> {
+        let build = GridBuild {
+            max_distance: reach,
+            ..GridAo::build(self)
+        };
+        let loaded = load_precomputed(inst, print, OccluderKind::Grid, |file| {
+            let grid = ProximityGrid::from_file(file)?;
+            Ok(build.served_by(&grid.build).then_some(grid))
+        })?;
+        Ok(loaded.unwrap_or_else(|| ProximityGrid::build(&inst.mesh, build)))
+    }
+
+    fn occlusion(&self, grid: &ProximityGrid, x: Vec3, n: Vec3) -> f32 {
+        grid.occlusion_at(x, n, self.settings.mode)
+    }
+
+    fn stored_bytes(grid: &ProximityGrid) -> usize {
+        grid.stored_bytes()
     }
 }
 
-/// How a grid value becomes occlusion at a receiver.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum GridMode {
-    /// `min(1, 2a)`.
-    Simple,
-    /// `T_clip(a, n·d)`: the cone of solid angle `4πa` about d, clipped by the horizon.
-    Directional,
+crate::choices! {
+    /// How a grid value becomes occlusion at a receiver.
+    pub enum GridMode {
+        /// `min(1, 2a)`.
+        Simple = "simple",
+        /// `T_clip(a, n·d)`: the cone of solid angle `4πa` about d, clipped by the horizon.
+        Directional = "directional",
+    }
 }
-
 /// One occluder's proximity grid.
 #[derive(Debug, Clone)]
 pub struct ProximityGrid {

@@ -21,11 +21,13 @@
 //! slices the plain average is not: on an open plane seen at 60°, two perpendicular slices give
 //! 1.41 and 0.50. So by default (`normalize=1`) the sum is divided by the same slices' integral
 //! with nothing occluding — exactly 1 on open surfaces, the same limit as slices grow, and far
-//! less noise per pixel (measured in BENCHMARKS.md); `normalize=0` is the plain average.
+//! less noise per pixel (measured in BENCHMARKS.md, section "Image space: GTAO and Shanmugam &
+//! Arikan, 2026-12-12"); `normalize=0` is the plain average.
 //!
 //! Falloff: 0.1 by default, not XeGTAO's 0.615 — eq. 1 with `max_distance` counts occluders up
-//! to that distance at full weight, and the long fade made the demo view 3 % too bright (RMSE
-//! against the reference at the medium preset: 0.077 with 0.615, 0.058 with 0.1).
+//! to that distance at full weight, and the long fade made the demo view too bright, with a
+//! larger error against the reference at the medium preset (BENCHMARKS.md, section "Image
+//! space: GTAO and Shanmugam & Arikan, 2026-12-12").
 //!
 //! Options: `thickness` — the heuristic of Jimenez et al. §5: a sample below the current horizon
 //! pulls it down by that blend (0 = the plain maximum), since thin occluders do not hide what lies
@@ -43,86 +45,56 @@
 //! pixel-centre ray: a tap far along a slice is then one cache line rather than three.
 //! Far taps read coarser levels of that buffer (`mips`, 4 by default; XeGTAO's depth MIP chain
 //! and its sampling offset of 3.3, see `SurfaceLevels`), which stay in cache. Measured on the
-//! close demo view at 1280×720 against the reference at 256 rays: RMSE at the medium preset
-//! 0.0736 without levels and 0.0745 with four, at the high preset 0.0578 and 0.0591.
+//! close demo view, the levels cost only a little accuracy at the medium and high presets
+//! (BENCHMARKS.md, section "Image space: GTAO and Shanmugam & Arikan, 2026-12-12", run E).
 
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::lanes::{cross, dot, normalize_or_zero, planes, LANES};
 use crate::mesh::Mesh;
 use crate::method::{
-    AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
+    AoMethod, AoOutput, MethodInfo, Params, PreparedAo, Preset, Progress, ReceiverKind, Receivers,
     Scaling,
 };
 use crate::raster::denoise::EdgeAwareDenoiser;
-use crate::raster::gbuffer::{self, screen_radius_default, GBuffer, View};
+use crate::raster::gbuffer::{screen_radius_default, GBuffer, View};
 use crate::sampling::{mix64, Rng};
 use crate::scene::Scene;
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::f32::consts::{FRAC_PI_2, PI};
-use std::sync::Mutex;
+use std::sync::Arc;
 use wide::{f32x8, CmpGe, CmpGt, CmpLe, CmpLt};
 
-const PARAMS: &[ParamSpec] = &[
-    ParamSpec {
-        name: "max_distance",
-        default: "inf",
-        help: "occluders farther than this do not count (inf: a tenth of the scene's diagonal)",
-    },
-    ParamSpec {
-        name: "slices",
-        default: "2",
-        help: "directions searched per pixel (1..=32)",
-    },
-    ParamSpec {
-        name: "steps",
-        default: "2",
-        help: "samples per side of each direction (1..=64)",
-    },
-    ParamSpec {
-        name: "falloff",
-        default: "0.1",
-        help: "share of max_distance over which occluders fade out (XeGTAO uses 0.615)",
-    },
-    ParamSpec {
-        name: "thickness",
-        default: "0",
-        help: "thickness heuristic: blend towards lower samples (0 = off, < 1)",
-    },
-    ParamSpec {
-        name: "multibounce",
-        default: "0",
-        help: "albedo for the multi-bounce fit (0 = off)",
-    },
-    ParamSpec {
-        name: "denoise",
-        default: "1",
-        help: "passes of the edge-aware 5x5 filter (0 = off)",
-    },
-    ParamSpec {
-        name: "mips",
-        default: "4",
-        help: "coarser depth-and-normal levels that far taps read (XeGTAO's depth MIPs; 0 = full resolution only, ..=6)",
-    },
-    ParamSpec {
-        name: "normalize",
-        default: "1",
-        help: "1: divide by the same slices' open-hemisphere integral (exactly 1 when nothing occludes); 0: by the slice count",
-    },
-    ParamSpec {
-        name: "seed",
-        default: "0",
-        help: "seed of the per-pixel rotation pattern",
-    },
-];
+crate::settings! {
+    /// Settings of GTAO.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub struct GtaoSettings for "gtao" {
+        max_distance: f32 = "inf", "occluders farther than this do not count (inf: a tenth of the scene's diagonal)",
+            unit "scene units", valid "positive" if |v| *v > 0.0;
+        slices: u32 = "2", "directions searched per pixel", valid "in 1..=32" if |v| (1..=32).contains(v);
+        steps: u32 = "2", "samples per side of each direction", valid "in 1..=64" if |v| (1..=64).contains(v);
+        falloff: f32 = "0.1", "share of max_distance over which occluders fade out (XeGTAO uses 0.615)",
+            valid "in (0, 1]" if |v| *v > 0.0 && *v <= 1.0;
+        thickness: f32 = "0", "thickness heuristic: blend towards lower samples (0 = off, < 1)",
+            valid "in [0, 1)" if |v| (0.0..1.0).contains(v);
+        multibounce: f32 = "0", "albedo for the multi-bounce fit (0 = off)",
+            valid "in [0, 1]" if |v| (0.0..=1.0).contains(v);
+        denoise: u32 = "1", "passes of the edge-aware 5x5 filter (0 = off)", valid "in 0..=8" if |v| *v <= 8;
+        mips: u32 = "4", "coarser depth-and-normal levels that far taps read (XeGTAO's depth MIPs; 0 = full resolution only)",
+            valid "in 0..=6" if |v| *v <= 6;
+        normalize: u32 = "1", "1: divide by the same slices' open-hemisphere integral (exactly 1 when nothing occludes); 0: by the slice count",
+            valid "0 or 1" if |v| *v <= 1;
+        seed: u64 = "0", "seed of the per-pixel rotation pattern";
+    }
+}
 
 pub static INFO: MethodInfo = MethodInfo {
     name: "gtao",
     title: "Ground-truth ambient occlusion: horizon search in screen space (Jimenez et al.)",
     paper: "Jimenez, Wu, Pesce & Jarabo 2016, ATVI-TR-16-01 (beyond the report)",
     receivers: &[ReceiverKind::Pixels],
-    params: PARAMS,
+    params: GtaoSettings::PARAMS,
     presets: &[
         Preset {
             name: "low",
@@ -179,81 +151,40 @@ pub static INFO: MethodInfo = MethodInfo {
 
 /// The GTAO method.
 pub struct GtaoAo {
-    pub max_distance: f32,
-    pub slices: u32,
-    pub steps: u32,
-    pub falloff: f32,
-    pub thickness: f32,
-    pub multibounce: f32,
-    pub denoise: u32,
-    pub normalize: bool,
-    pub mips: u32,
-    pub seed: u64,
-    mesh: Option<Mesh>,
-    radius: f32,
-    /// Per pixel view depth (0 where nothing is seen) and view-space normal, refilled each
-    /// frame and kept between frames.
-    surfaces: Mutex<SurfaceLevels>,
-    /// The denoise filter's scratch, kept between frames.
-    denoiser: Mutex<EdgeAwareDenoiser>,
+    pub settings: GtaoSettings,
 }
 
 impl GtaoAo {
     pub fn from_params(p: &Params) -> Result<Self> {
-        let max_distance = p.get_f32("max_distance", PARAMS)?;
-        if max_distance <= 0.0 {
-            return Err(Error::parameter("max_distance must be positive"));
-        }
-        let slices = p.get_u64("slices", PARAMS)?;
-        let steps = p.get_u64("steps", PARAMS)?;
-        if !(1..=32).contains(&slices) || !(1..=64).contains(&steps) {
-            return Err(Error::parameter(
-                "slices must be in 1..=32 and steps in 1..=64",
-            ));
-        }
-        let falloff = p.get_f32("falloff", PARAMS)?;
-        if !(falloff > 0.0 && falloff <= 1.0) {
-            return Err(Error::parameter("falloff must be in (0, 1]"));
-        }
-        let thickness = p.get_f32("thickness", PARAMS)?;
-        if !(0.0..1.0).contains(&thickness) {
-            return Err(Error::parameter("thickness must be in [0, 1)"));
-        }
-        let multibounce = p.get_f32("multibounce", PARAMS)?;
-        if !(0.0..=1.0).contains(&multibounce) {
-            return Err(Error::parameter(
-                "multibounce (an albedo) must be in [0, 1]",
-            ));
-        }
-        let denoise = p.get_u64("denoise", PARAMS)?;
-        if denoise > 8 {
-            return Err(Error::parameter("denoise must be in 0..=8"));
-        }
-        let mips = p.get_u64("mips", PARAMS)?;
-        if mips > 6 {
-            return Err(Error::parameter("mips must be in 0..=6"));
-        }
-        let normalize = match p.get_u64("normalize", PARAMS)? {
-            0 => false,
-            1 => true,
-            _ => return Err(Error::parameter("normalize must be 0 or 1")),
-        };
         Ok(GtaoAo {
-            normalize,
-            mips: mips as u32,
-            max_distance,
-            slices: slices as u32,
-            steps: steps as u32,
-            falloff,
-            thickness,
-            multibounce,
-            denoise: denoise as u32,
-            seed: p.get_u64("seed", PARAMS)?,
-            mesh: None,
-            radius: max_distance,
-            surfaces: Mutex::new(SurfaceLevels::default()),
-            denoiser: Mutex::new(EdgeAwareDenoiser::default()),
+            settings: GtaoSettings::from_params(p)?,
         })
+    }
+}
+
+/// GTAO prepared for a scene.
+pub struct PreparedGtao {
+    s: GtaoSettings,
+    mesh: Arc<Mesh>,
+    /// The effective `max_distance` (a tenth of the scene's diagonal for `inf`).
+    radius: f32,
+    /// Per pixel view depth (0 where nothing is seen) and view-space normal, refilled each
+    /// frame and kept between frames.
+    surfaces: SurfaceLevels,
+    /// The denoise filter's scratch, kept between frames.
+    denoiser: EdgeAwareDenoiser,
+}
+
+impl PreparedGtao {
+    fn new(s: GtaoSettings, scene: &Scene) -> Self {
+        let mesh = Arc::clone(scene.world());
+        PreparedGtao {
+            s,
+            radius: screen_radius_default(s.max_distance, &mesh),
+            mesh,
+            surfaces: SurfaceLevels::default(),
+            denoiser: EdgeAwareDenoiser::default(),
+        }
     }
 
     /// Visibility and bent normal (view space) of the pixels of row `y` from column `x0`, eight
@@ -280,7 +211,7 @@ impl GtaoAo {
                 p[j] = tangent.centre((x0 + j) as f32 + 0.5, y as f32 + 0.5, z);
                 n[j] = [nx, ny, nz];
                 live[j] = f32::from_bits(u32::MAX);
-                let mut rng = Rng::new(mix64(self.seed), i as u64);
+                let mut rng = Rng::new(mix64(self.s.seed), i as u64);
                 jitter[0][j] = rng.next_f32();
                 jitter[1][j] = rng.next_f32();
             }
@@ -306,15 +237,15 @@ impl GtaoAo {
         let r = self.radius;
         // r / pixel_size(z), the pixel size growing in proportion to z.
         let r_px = splat(r / view.pixel_size(1.0)) / p[2];
-        let falloff_range = self.falloff * r;
+        let falloff_range = self.s.falloff * r;
         let falloff_mul = splat(-1.0 / falloff_range);
         let falloff_add = splat((r - falloff_range) / falloff_range + 1.0);
         let min_s = splat(1.3) / r_px.max(splat(1e-6));
         let mut visibility = zero;
         let mut open = zero;
         let mut bent_sum = [zero; 3];
-        for s in 0..self.slices {
-            let phi = (splat(s as f32) + jitter[0]) * splat(PI / self.slices as f32);
+        for s in 0..self.s.slices {
+            let phi = (splat(s as f32) + jitter[0]) * splat(PI / self.s.slices as f32);
             let (sin_phi, cos_phi) = phi.sin_cos();
             let omega = [cos_phi, -sin_phi]; // image y points down
             let dir_v = cos_phi * v[0] + sin_phi * v[1];
@@ -342,8 +273,8 @@ impl GtaoAo {
             let mut horizon = low;
             for side in 0..2 {
                 let toward = if side == 0 { one } else { -one };
-                for k in 0..self.steps {
-                    let t = (splat(k as f32) + jitter[1]) * splat(1.0 / self.steps as f32);
+                for k in 0..self.s.steps {
+                    let t = (splat(k as f32) + jitter[1]) * splat(1.0 / self.s.steps as f32);
                     let reach = (t * t + min_s) * r_px * toward;
                     let q = [centre[0] + omega[0] * reach, centre[1] + omega[1] * reach];
                     // The samples march outwards: once outside the image, a lane stays out.
@@ -390,8 +321,9 @@ impl GtaoAo {
                     let weight = (dist * falloff_mul + falloff_add).max(zero).min(one);
                     let shc = low[side] + (c - low[side]) * weight;
                     let higher = shc.cmp_gt(horizon[side]);
-                    let next = if self.thickness > 0.0 {
-                        let thinned = horizon[side] + (shc - horizon[side]) * splat(self.thickness);
+                    let next = if self.s.thickness > 0.0 {
+                        let thinned =
+                            horizon[side] + (shc - horizon[side]) * splat(self.s.thickness);
                         higher.blend(shc, thinned.max(low[side]))
                     } else {
                         higher.blend(shc, horizon[side])
@@ -415,14 +347,14 @@ impl GtaoAo {
                 bent_sum[k] += (v[k] * cos_mid + ortho_unit[k] * sin_mid) * local;
             }
         }
-        let norm = if self.normalize {
-            open.cmp_gt(zero).blend(open, splat(self.slices as f32))
+        let norm = if self.s.normalize == 1 {
+            open.cmp_gt(zero).blend(open, splat(self.s.slices as f32))
         } else {
-            splat(self.slices as f32)
+            splat(self.s.slices as f32)
         };
         let mut result = (visibility / norm).max(zero).min(one);
-        if self.multibounce > 0.0 {
-            let rho = self.multibounce;
+        if self.s.multibounce > 0.0 {
+            let rho = self.s.multibounce;
             let a = splat(2.0404 * rho - 0.3324);
             let b = splat(-4.7951 * rho + 0.6417);
             let c = splat(2.7552 * rho + 0.6903);
@@ -610,52 +542,38 @@ impl SurfaceLevels {
 }
 
 impl AoMethod for GtaoAo {
-    fn info(&self) -> &MethodInfo {
+    fn info(&self) -> &'static MethodInfo {
         &INFO
     }
 
     fn params(&self) -> BTreeMap<String, String> {
-        BTreeMap::from([
-            ("max_distance".into(), self.radius.to_string()),
-            ("slices".into(), self.slices.to_string()),
-            ("steps".into(), self.steps.to_string()),
-            ("falloff".into(), self.falloff.to_string()),
-            ("thickness".into(), self.thickness.to_string()),
-            ("multibounce".into(), self.multibounce.to_string()),
-            ("denoise".into(), self.denoise.to_string()),
-            ("normalize".into(), (self.normalize as u8).to_string()),
-            ("mips".into(), self.mips.to_string()),
-            ("seed".into(), self.seed.to_string()),
-        ])
+        self.settings.to_params()
     }
 
-    fn prepare(&mut self, scene: &Scene) -> Result<()> {
-        let mesh = scene.world_mesh();
-        self.radius = screen_radius_default(self.max_distance, &mesh);
-        self.mesh = Some(mesh);
-        Ok(())
+    fn prepare(&self, scene: &Scene) -> Result<Box<dyn PreparedAo>> {
+        Ok(Box::new(PreparedGtao::new(self.settings, scene)))
     }
+}
 
+impl PreparedAo for PreparedGtao {
     fn memory_bytes(&self) -> usize {
         0
     }
 
-    fn evaluate(&self, receivers: &Receivers, progress: Progress) -> Result<AoOutput> {
-        let g = gbuffer::for_pixels("gtao", self.mesh.as_ref(), receivers)?;
-        Ok(self.evaluate_gbuffer(&g, progress))
+    fn next_frame(&mut self, scene: &Scene) -> Result<()> {
+        self.mesh = Arc::clone(scene.world());
+        self.radius = screen_radius_default(self.s.max_distance, &self.mesh);
+        Ok(())
     }
-}
 
-impl GtaoAo {
-    /// GTAO on a G-buffer already rendered (what a renderer would hand over each frame).
-    pub fn evaluate_gbuffer(&self, g: &GBuffer, progress: Progress) -> AoOutput {
+    fn evaluate(&mut self, receivers: &Receivers, progress: Progress) -> Result<AoOutput> {
+        let g = receivers.gbuffer("gtao", &self.mesh)?;
         let view = g.view();
         let w = g.width as usize;
-        // A poisoned lock only means another frame panicked; the levels are refilled anyway.
-        let mut surfaces = self.surfaces.lock().unwrap_or_else(|e| e.into_inner());
-        surfaces.fill(g, self.mips as usize, self.radius);
+        self.surfaces.fill(&g, self.s.mips as usize, self.radius);
         let mut visibility = vec![1.0f32; g.len()];
         let mut bent = vec![Vec3::ZERO; g.len()];
+        let this = &*self;
         visibility
             .par_chunks_mut(w)
             .zip(bent.par_chunks_mut(w))
@@ -663,8 +581,8 @@ impl GtaoAo {
             .for_each(|(y, (vis_row, bent_row))| {
                 for x0 in (0..w).step_by(LANES) {
                     let end = (x0 + LANES).min(w);
-                    self.pixels_x8(
-                        &surfaces,
+                    this.pixels_x8(
+                        &this.surfaces,
                         &view,
                         (x0, y),
                         &mut vis_row[x0..end],
@@ -676,19 +594,15 @@ impl GtaoAo {
                 }
             });
         progress(g.len() as u64);
-        if self.denoise > 0 {
-            let mut denoiser = self.denoiser.lock().unwrap_or_else(|e| e.into_inner());
-            visibility = denoiser.run(g, &visibility, self.denoise);
+        if self.s.denoise > 0 {
+            visibility = self.denoiser.run(&g, &visibility, self.s.denoise);
         }
-        AoOutput {
+        Ok(AoOutput {
             visibility,
-            std_error: None,
             bent_normals: Some(bent),
             covered: Some((0..g.len()).map(|i| g.covered(i)).collect()),
-            rays: 0,
-            sh_transfer: None,
-            radiance: None,
-        }
+            ..AoOutput::default()
+        })
     }
 }
 

@@ -29,8 +29,10 @@
 //! own one-ring is rasterized like every other triangle: on flat and convex ground it lies below
 //! the tangent plane and is culled, at a concave crease it blocks what lies behind its planes —
 //! the inside edges and corners of a closed box are exactly 0, which skipping the one-ring (the
-//! paper's receiver sits on the surface) left open by up to 0.6. Shared edges look up the same
-//! plane masks from either side, so a closed surface's masks tile the whole sphere.
+//! paper's receiver sits on the surface) left far too open (BENCHMARKS.md, section "Robustness:
+//! origin offsets, degenerate input, the vertex-ring tests, hostile files, 2026-12-16"). Shared
+//! edges look up the same plane masks from either side, so a closed surface's masks tile the
+//! whole sphere.
 //!
 //! Far field (§3.2.3, 3): triangles of the full mesh that come within `near_radius` (a fraction
 //! of the bounding-box diagonal) of the receiver, and triangles of a simplified mesh
@@ -38,11 +40,12 @@
 //! stay beyond `0.6 · near_radius`: masks are OR-ed, so the overlap band costs nothing in
 //! accuracy and leaves no gap between the two. Distances are to the triangle's nearest point,
 //! not its centroid: a large simplified triangle passing close by would otherwise darken a
-//! receiver falsely (bunny: max error 0.60 → 0.05). `near_radius=inf` rasterizes the full mesh
-//! for every vertex — the paper's O(n_v · n_t). The radius is a share of the whole scene's
-//! diagonal, so a scene much larger than its detailed parts wants a smaller one: on the shipped
-//! contact scene (a 5 m ground under a 1 m bunny, t = 2 s) the default takes 15.4 s and
-//! `near_radius=0.01` 3.6 s, at mean visibility 0.5039 and 0.5037 against the reference's 0.5044.
+//! receiver falsely (on the bunny it caused the largest errors; a one-off measurement). `near_radius=inf`
+//! rasterizes the full mesh for every vertex — the paper's O(n_v · n_t). The radius is a share
+//! of the whole scene's diagonal, so a scene much larger than its detailed parts wants a smaller
+//! one: on the shipped contact scene (a 5 m ground under a 1 m bunny, t = 2 s) `near_radius=0.01`
+//! is much faster than the default at the same mean visibility, both close to the reference's
+//! (a one-off measurement, not kept in BENCHMARKS.md).
 //!
 //! Beyond AO (eq. 12): with `sh=full` the transfer vector in SH bands 0–2 is summed over the
 //! visible pixels (through their moments, [`crate::sh::sum_from_moments`]); `sh=grey` uses the
@@ -62,7 +65,7 @@ use crate::environment::Environment;
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::method::{
-    AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
+    AoMethod, AoOutput, MethodInfo, Params, PreparedAo, Preset, Progress, ReceiverKind, Receivers,
     Scaling, SurveyRow,
 };
 use crate::scene::Scene;
@@ -71,56 +74,35 @@ use glam::{Mat3, Vec3};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
+use std::sync::Arc;
 
-const PARAMS: &[ParamSpec] = &[
-    ParamSpec {
-        name: "mask",
-        default: "32",
-        help: "visibility-mask side in pixels: 16, 32 or 64",
-    },
-    ParamSpec {
-        name: "near_radius",
-        default: "0.03",
-        help: "far field: the full mesh within this fraction of the bounding-box diagonal, a simplified mesh beyond; inf = full mesh everywhere",
-    },
-    ParamSpec {
-        name: "far_ratio",
-        default: "0.02",
-        help: "share of the triangles kept in the simplified far-field mesh",
-    },
-    ParamSpec {
-        name: "far_error",
-        default: "0.1",
-        help: "the simplified mesh departs from the input by at most this share of the near radius",
-    },
-    ParamSpec {
-        name: "plane_table",
-        default: "65",
-        help: "plane look-up table: quantized plane normals per axis on each of 3 cube faces (odd, so the tangent plane itself is exact)",
-    },
-    ParamSpec {
-        name: "sh",
-        default: "none",
-        help: "transfer vector of eq. 12 in SH bands 0-2: none, full (every pixel) or grey (4x4 grey mask)",
-    },
-    ParamSpec {
-        name: "environment",
-        default: "",
-        help: "equirectangular map (PNG, JPEG or HDR) to light the vertices with through the SH transfer",
-    },
-    ParamSpec {
-        name: "max_distance",
-        default: "inf",
-        help: "the parts of triangles farther than this from the receiver are clipped away (scene units; inf = eq. 1)",
-    },
-];
+crate::settings! {
+    /// Settings of hemispherical rasterization.
+    #[derive(Debug, Clone, PartialEq)]
+    pub struct HemiRasterSettings for "hemiraster" {
+        mask: u32 = "32", "visibility-mask side in pixels: 16, 32 or 64", unit "pixels",
+            valid "16, 32 or 64" if |v| matches!(v, 16 | 32 | 64);
+        near_radius: f32 = "0.03", "far field: the full mesh within this fraction of the bounding-box diagonal, a simplified mesh beyond; inf = full mesh everywhere",
+            unit "share of the diagonal", valid "positive (or inf)" if |v| *v > 0.0;
+        far_ratio: f32 = "0.02", "share of the triangles kept in the simplified far-field mesh",
+            valid "in (0, 1]" if |v| *v > 0.0 && *v <= 1.0, applies "a finite near_radius" if |s| s.near_radius.is_finite();
+        far_error: f32 = "0.1", "the simplified mesh departs from the input by at most this share of the near radius",
+            valid "a positive number" if |v| *v > 0.0 && v.is_finite(), applies "a finite near_radius" if |s| s.near_radius.is_finite();
+        plane_table: u32 = "65", "plane look-up table: quantized plane normals per axis on each of 3 cube faces (odd, so the tangent plane itself is exact)",
+            valid "odd and in 9..=513" if |v| (9..=513).contains(v) && v % 2 == 1;
+        sh: ShMode = "none", "transfer vector of eq. 12 in SH bands 0-2: none, full (every pixel) or grey (4x4 grey mask)";
+        environment: Option<PathBuf> = "", "equirectangular map (PNG, JPEG or HDR) to light the vertices with through the SH transfer";
+        max_distance: f32 = "inf", "the parts of triangles farther than this from the receiver are clipped away (scene units; inf = eq. 1)",
+            unit "scene units", valid "positive" if |v| *v > 0.0;
+    }
+}
 
 pub static INFO: MethodInfo = MethodInfo {
     name: "hemiraster",
     title: "Hemispherical rasterization of per-vertex visibility masks (Kautz et al.)",
     paper: "Kautz, Lehtinen & Aila 2004, EGSR (report §3.2)",
     receivers: &[ReceiverKind::Vertices, ReceiverKind::Points],
-    params: PARAMS,
+    params: HemiRasterSettings::PARAMS,
     presets: &[
         Preset {
             name: "m16",
@@ -180,29 +162,34 @@ const SMALL_PIXELS: f32 = 9.0;
 /// Where the far-field triangles start, as a share of the near radius (the overlap band).
 const FAR_START: f32 = 0.6;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ShMode {
-    None,
-    Full,
-    Grey,
+crate::choices! {
+    /// Which transfer vector (eq. 12) is computed.
+    pub enum ShMode {
+        None = "none",
+        /// From every mask pixel.
+        Full = "full",
+        /// From a 4×4 grey mask.
+        Grey = "grey",
+    }
 }
 
 /// The hemispherical-rasterization method.
+#[derive(Clone)]
 pub struct HemiRasterAo {
-    pub mask: u32,
-    pub near_radius: f32,
-    pub far_ratio: f32,
-    pub far_error: f32,
-    pub plane_table: u32,
-    pub sh: ShMode,
-    pub environment: Option<PathBuf>,
-    pub max_distance: f32,
+    pub settings: HemiRasterSettings,
+    /// The environment map's SH projection, read when the method is created (so a missing
+    /// file is refused before any work).
     lighting: Option<[Vec3; sh::COEFFICIENTS]>,
-    prepared: Option<Prepared>,
+}
+
+/// Hemispherical rasterization prepared for a scene.
+pub struct PreparedHemiRaster {
+    method: HemiRasterAo,
+    prep: Prepared,
 }
 
 struct Prepared {
-    mesh: Mesh,
+    mesh: Arc<Mesh>,
     /// With the far field on: the full mesh's triangles no larger than the near radius,
     /// bucketed by centroid, and the larger ones.
     grid: Option<Grid>,
@@ -310,60 +297,18 @@ enum TablesAny {
 
 impl HemiRasterAo {
     pub fn from_params(p: &Params) -> Result<Self> {
-        let mask = p.get_u64("mask", PARAMS)?;
-        if ![16, 32, 64].contains(&mask) {
-            return Err(Error::parameter(format!(
-                "mask must be 16, 32 or 64, got {mask}"
-            )));
-        }
-        let near_radius = p.get_f32("near_radius", PARAMS)?;
-        if near_radius <= 0.0 {
-            return Err(Error::parameter("near_radius must be positive (or inf)"));
-        }
-        let far_ratio = p.get_f32("far_ratio", PARAMS)?;
-        if !(far_ratio > 0.0 && far_ratio <= 1.0) {
-            return Err(Error::parameter("far_ratio must be in (0, 1]"));
-        }
-        let far_error = p.get_f32("far_error", PARAMS)?;
-        if !(far_error > 0.0 && far_error.is_finite()) {
-            return Err(Error::parameter("far_error must be a positive number"));
-        }
-        let plane_table = p.get_u64("plane_table", PARAMS)?;
-        if !(9..=513).contains(&plane_table) || plane_table % 2 == 0 {
-            return Err(Error::parameter(format!(
-                "plane_table must be odd and in 9..=513, got {plane_table}"
-            )));
-        }
-        let max_distance = p.get_f32("max_distance", PARAMS)?;
-        if max_distance <= 0.0 {
-            return Err(Error::parameter("max_distance must be positive"));
-        }
-        let sh = match p.get_choice("sh", PARAMS, &["none", "full", "grey"])? {
-            "full" => ShMode::Full,
-            "grey" => ShMode::Grey,
-            _ => ShMode::None,
-        };
-        let (environment, lighting, sh) =
-            match Environment::from_param(p.get_str("environment", PARAMS))? {
-                None => (None, None, sh),
-                Some((path, map)) => {
-                    // Lighting goes through the transfer vector, so it needs one.
-                    let sh = if sh == ShMode::None { ShMode::Full } else { sh };
-                    (Some(path), Some(map.sh_projection()), sh)
+        let mut settings = HemiRasterSettings::from_params(p)?;
+        let lighting = match &settings.environment {
+            None => None,
+            Some(path) => {
+                // Lighting goes through the transfer vector, so it needs one.
+                if settings.sh == ShMode::None {
+                    settings.sh = ShMode::Full;
                 }
-            };
-        Ok(HemiRasterAo {
-            mask: mask as u32,
-            near_radius,
-            far_ratio,
-            far_error,
-            plane_table: plane_table as u32,
-            sh,
-            environment,
-            max_distance,
-            lighting,
-            prepared: None,
-        })
+                Some(Environment::load(path)?.sh_projection())
+            }
+        };
+        Ok(HemiRasterAo { settings, lighting })
     }
 }
 
@@ -786,7 +731,7 @@ impl HemiRasterAo {
         let mesh = &prep.mesh;
         // With max_distance, the parts of triangles beyond it are clipped away (to within a
         // mask pixel's footprint at that distance).
-        let bound = self.max_distance;
+        let bound = self.settings.max_distance;
         let fine = bound / tables.side as f32;
         let raster = |positions: &[Vec3], tri: &[u32; 3], acc: &mut [u64; W]| {
             let v = tri.map(|i| positions[i as usize]);
@@ -852,10 +797,10 @@ impl HemiRasterAo {
         }
         let seen: u32 = visible.iter().map(|w| w.count_ones()).sum();
         let frame = Mat3::from_cols(t, b, n);
-        let (bent, transfer) = if self.sh == ShMode::None {
+        let (bent, transfer) = if self.settings.sh == ShMode::None {
             (frame * tables.first_moment(&visible), None)
         } else {
-            let m = tables.moments(&visible, self.sh == ShMode::Grey);
+            let m = tables.moments(&visible, self.settings.sh == ShMode::Grey);
             let scale = 1.0 / tables.disc_count as f32;
             let second = frame * m.second * frame.transpose();
             let mut tr = sh::sum_from_moments(m.count, frame * m.first, second);
@@ -892,7 +837,7 @@ impl HemiRasterAo {
                 out
             })
             .collect();
-        let transfer: Option<Vec<Sh9>> = (self.sh != ShMode::None).then(|| {
+        let transfer: Option<Vec<Sh9>> = (self.settings.sh != ShMode::None).then(|| {
             values
                 .iter()
                 .zip(normals)
@@ -912,53 +857,38 @@ impl HemiRasterAo {
         };
         AoOutput {
             visibility: values.iter().map(|v| v.visibility).collect(),
-            std_error: None,
             bent_normals: Some(values.iter().map(|v| v.bent).collect()),
-            covered: None,
-            rays: 0,
             sh_transfer: transfer,
             radiance,
+            ..AoOutput::default()
         }
     }
 }
 
 impl AoMethod for HemiRasterAo {
-    fn info(&self) -> &MethodInfo {
+    fn info(&self) -> &'static MethodInfo {
         &INFO
     }
 
     fn params(&self) -> BTreeMap<String, String> {
-        BTreeMap::from([
-            ("mask".into(), self.mask.to_string()),
-            ("near_radius".into(), self.near_radius.to_string()),
-            ("far_ratio".into(), self.far_ratio.to_string()),
-            ("far_error".into(), self.far_error.to_string()),
-            ("plane_table".into(), self.plane_table.to_string()),
-            ("max_distance".into(), self.max_distance.to_string()),
-            (
-                "sh".into(),
-                match self.sh {
-                    ShMode::None => "none",
-                    ShMode::Full => "full",
-                    ShMode::Grey => "grey",
-                }
-                .into(),
-            ),
-            (
-                "environment".into(),
-                self.environment
-                    .as_ref()
-                    .map(|p| p.display().to_string())
-                    .unwrap_or_default(),
-            ),
-        ])
+        self.settings.to_params()
     }
 
-    fn prepare(&mut self, scene: &Scene) -> Result<()> {
-        let mesh = scene.world_mesh();
+    fn prepare(&self, scene: &Scene) -> Result<Box<dyn PreparedAo>> {
+        Ok(Box::new(PreparedHemiRaster {
+            method: self.clone(),
+            prep: self.build(scene),
+        }))
+    }
+}
+
+impl HemiRasterAo {
+    fn build(&self, scene: &Scene) -> Prepared {
+        let s = &self.settings;
+        let mesh = Arc::clone(scene.world());
         let (lo, hi) = mesh.bounds();
         let diagonal = (hi - lo).length();
-        let radius = self.near_radius * diagonal;
+        let radius = s.near_radius * diagonal;
         let unit = if diagonal > 0.0 && diagonal.is_finite() {
             1.0 / diagonal
         } else {
@@ -973,18 +903,18 @@ impl AoMethod for HemiRasterAo {
                 Some(grid),
                 large,
                 full,
-                simplify(&mesh, self.far_ratio, self.far_error * radius),
+                simplify(&mesh, s.far_ratio, s.far_error * radius),
             )
         } else {
             (None, Vec::new(), Bounds::default(), FarMesh::default())
         };
-        let table = self.plane_table as usize;
-        let tables = match self.mask {
+        let table = s.plane_table as usize;
+        let tables = match s.mask {
             16 => TablesAny::M16(Tables::new(table)),
             32 => TablesAny::M32(Tables::new(table)),
             _ => TablesAny::M64(Tables::new(table)),
         };
-        self.prepared = Some(Prepared {
+        Prepared {
             mesh,
             grid,
             large,
@@ -993,27 +923,29 @@ impl AoMethod for HemiRasterAo {
             unit,
             far,
             tables,
-        });
+        }
+    }
+}
+
+impl PreparedAo for PreparedHemiRaster {
+    fn memory_bytes(&self) -> usize {
+        // The plane table and the far-field mesh: what the method keeps besides the input.
+        let p = &self.prep;
+        let table = match &p.tables {
+            TablesAny::M16(t) => t.planes.len() * 32,
+            TablesAny::M32(t) => t.planes.len() * 128,
+            TablesAny::M64(t) => t.planes.len() * 512,
+        };
+        table + p.far.triangles.len() * 12
+    }
+
+    fn next_frame(&mut self, scene: &Scene) -> Result<()> {
+        self.prep = self.method.build(scene);
         Ok(())
     }
 
-    fn memory_bytes(&self) -> usize {
-        // The plane table and the far-field mesh: what the method keeps besides the input.
-        self.prepared.as_ref().map_or(0, |p| {
-            let table = match &p.tables {
-                TablesAny::M16(t) => t.planes.len() * 32,
-                TablesAny::M32(t) => t.planes.len() * 128,
-                TablesAny::M64(t) => t.planes.len() * 512,
-            };
-            table + p.far.triangles.len() * 12
-        })
-    }
-
-    fn evaluate(&self, receivers: &Receivers, progress: Progress) -> Result<AoOutput> {
-        let prep = self
-            .prepared
-            .as_ref()
-            .ok_or_else(|| Error::parameter("hemiraster: evaluate() before prepare()"))?;
+    fn evaluate(&mut self, receivers: &Receivers, progress: Progress) -> Result<AoOutput> {
+        let prep = &self.prep;
         let exact = matches!(receivers, Receivers::Vertices);
         let (positions, normals) = match receivers {
             Receivers::Vertices => (&prep.mesh.positions[..], &prep.mesh.normals[..]),
@@ -1032,9 +964,15 @@ impl AoMethod for HemiRasterAo {
             }
         };
         Ok(match &prep.tables {
-            TablesAny::M16(t) => self.run(prep, t, positions, normals, exact, progress),
-            TablesAny::M32(t) => self.run(prep, t, positions, normals, exact, progress),
-            TablesAny::M64(t) => self.run(prep, t, positions, normals, exact, progress),
+            TablesAny::M16(t) => self
+                .method
+                .run(prep, t, positions, normals, exact, progress),
+            TablesAny::M32(t) => self
+                .method
+                .run(prep, t, positions, normals, exact, progress),
+            TablesAny::M64(t) => self
+                .method
+                .run(prep, t, positions, normals, exact, progress),
         })
     }
 }

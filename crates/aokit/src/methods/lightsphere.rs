@@ -25,17 +25,19 @@
 //! pass the depth test. A lit direction is therefore also traced against the triangles at the
 //! vertex's position and their neighbours that rise above its tangent plane, from just above
 //! it (exactly); the inside of a closed box is then exactly 0, where the depth test alone left
-//! up to 0.65. A direction steeper than the highest elevation at which the vertex sees any of
-//! those triangles (bounded exactly per triangle: its corners' spherical triangle, or its wedge
-//! when the vertex is a corner) skips the test. On the bunny (a noisy scan: most vertices have a
-//! neighbour above their tangent plane) the test raises the evaluation from 0.75–0.77 to
-//! 0.92–0.99 s and lowers RMSE against the reference from 0.0091 to 0.0081 (BENCHMARKS,
-//! 2026-12-16).
+//! it far too open. A direction steeper than the highest elevation at which the vertex sees any
+//! of those triangles (bounded exactly per triangle: its corners' spherical triangle, or its
+//! wedge when the vertex is a corner) skips the test. On the bunny (a noisy scan: most vertices
+//! have a neighbour above their tangent plane) the test lengthens the evaluation and lowers the
+//! error against the reference (BENCHMARKS.md, section "Robustness: origin offsets, degenerate
+//! input, the vertex-ring tests, hostile files, 2026-12-16").
 //!
 //! Scale: maps cover the scene's bounding sphere, so texels (and the bias) grow with the scene,
 //! not with its detail. On the shipped contact scene (a 5 m ground, a 1 m bunny, t = 2 s) the
-//! mean vertex visibility comes out 0.573 at 512² and 0.527 at 2048² against the reference's
-//! 0.504: contacts finer than a few texels go unseen. Raise `resolution` for such scenes.
+//! mean vertex visibility comes out too bright at 512², and less so at 2048²: contacts finer
+//! than a few texels go unseen (as on the ground-plane class of BENCHMARKS.md, section
+//! "Conformance matrix: every method on every asset class, 2026-12-21"). Raise `resolution` for
+//! such scenes.
 //!
 //! Environment lighting (§3.3.3, 4): with `environment=FILE` (an equirectangular PNG, JPEG or
 //! HDR, +Y up) each direction carries `I_j`, the map averaged over the cap of solid angle `w_j`
@@ -53,8 +55,8 @@
 //! counts hits within it. A depth map keeps only the surface nearest the light, so where
 //! several surfaces lie along a direction the outermost decides: a nearer occluder within the
 //! distance behind a farther one beyond it is missed. The bound is therefore an upper bound on
-//! visibility — exact for one occluding layer (tested on a square over a plane), measured on the
-//! bunny in BENCHMARKS.
+//! visibility — exact for one occluding layer (tested on a square over a plane); where layers
+//! overlap its error is not measured.
 //!
 //! Deviations: occlusion queries of 2004 are replaced by depth maps (as MeshLab does). Vertices
 //! that no face uses get 1.
@@ -63,7 +65,7 @@ use crate::environment::Environment;
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::method::{
-    AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
+    AoMethod, AoOutput, MethodInfo, Params, PreparedAo, Preset, Progress, ReceiverKind, Receivers,
     Scaling, SurveyRow,
 };
 use crate::raster::DepthMap;
@@ -72,41 +74,30 @@ use glam::Vec3;
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
+use std::sync::Arc;
 
-const PARAMS: &[ParamSpec] = &[
-    ParamSpec {
-        name: "level",
-        default: "3",
-        help: "octahedron subdivisions: 0..=6 give 6, 18, 66, 258, 1026, 4098, 16386 directions",
-    },
-    ParamSpec {
-        name: "resolution",
-        default: "512",
-        help: "depth-map side in texels (MeshLab's default 512)",
-    },
-    ParamSpec {
-        name: "bias",
-        default: "1.5",
-        help: "depth bias in texels (plus the slope-scaled part)",
-    },
-    ParamSpec {
-        name: "environment",
-        default: "",
-        help: "equirectangular map (PNG, JPEG or HDR) to light the vertices with, blurred per direction",
-    },
-    ParamSpec {
-        name: "max_distance",
-        default: "inf",
-        help: "occluders higher above the vertex than this along a direction do not count (the depth map's outermost surface decides: an upper bound on visibility where surfaces overlap)",
-    },
-];
+crate::settings! {
+    /// Settings of the light sphere.
+    #[derive(Debug, Clone, PartialEq)]
+    pub struct LightSphereSettings for "lightsphere" {
+        level: u32 = "3", "octahedron subdivisions: 0..=6 give 6, 18, 66, 258, 1026, 4098, 16386 directions",
+            valid "in 0..=6" if |v| *v <= 6;
+        resolution: u32 = "512", "depth-map side in texels (MeshLab's default 512)", unit "texels",
+            valid "in 16..=8192" if |v| (16..=8192).contains(v);
+        bias: f32 = "1.5", "depth bias in texels (plus the slope-scaled part)", unit "texels",
+            valid "a finite non-negative number" if |v| *v >= 0.0 && v.is_finite();
+        environment: Option<PathBuf> = "", "equirectangular map (PNG, JPEG or HDR) to light the vertices with, blurred per direction";
+        max_distance: f32 = "inf", "occluders higher above the vertex than this along a direction do not count (the depth map's outermost surface decides: an upper bound on visibility where surfaces overlap)",
+            unit "scene units", valid "positive" if |v| *v > 0.0;
+    }
+}
 
 pub static INFO: MethodInfo = MethodInfo {
     name: "lightsphere",
     title: "Light sphere: depth maps from many directions (Sattler et al.)",
     paper: "Sattler, Sarlette, Zachmann & Klein 2004, VMV (report §3.3)",
     receivers: &[ReceiverKind::Vertices],
-    params: PARAMS,
+    params: LightSphereSettings::PARAMS,
     presets: &[
         Preset {
             name: "18x256",
@@ -248,50 +239,29 @@ pub fn octahedron_directions(level: u32) -> (Vec<Vec3>, Vec<f32>) {
 
 /// The light-sphere method.
 pub struct LightSphereAo {
-    pub level: u32,
-    pub resolution: u32,
-    pub bias: f32,
-    pub environment: Option<PathBuf>,
-    pub max_distance: f32,
-    map: Option<Environment>,
-    mesh: Option<Mesh>,
+    pub settings: LightSphereSettings,
+    /// The environment map, read when the method is created (so a missing file is refused
+    /// before any work).
+    map: Option<Arc<Environment>>,
 }
 
 impl LightSphereAo {
     pub fn from_params(p: &Params) -> Result<Self> {
-        let level = p.get_u64("level", PARAMS)?;
-        let resolution = p.get_u64("resolution", PARAMS)?;
-        let bias = p.get_f32("bias", PARAMS)?;
-        if level > 6 {
-            return Err(Error::parameter(format!(
-                "level must be in 0..=6, got {level}"
-            )));
-        }
-        if !(16..=8192).contains(&resolution) {
-            return Err(Error::parameter(format!(
-                "resolution must be in 16..=8192, got {resolution}"
-            )));
-        }
-        if bias.is_nan() || bias < 0.0 || !bias.is_finite() {
-            return Err(Error::parameter(
-                "bias must be a finite non-negative number",
-            ));
-        }
-        let max_distance = p.get_f32("max_distance", PARAMS)?;
-        if max_distance <= 0.0 {
-            return Err(Error::parameter("max_distance must be positive"));
-        }
-        let (environment, map) = Environment::from_param(p.get_str("environment", PARAMS))?.unzip();
-        Ok(LightSphereAo {
-            level: level as u32,
-            resolution: resolution as u32,
-            bias,
-            max_distance,
-            environment,
-            map,
-            mesh: None,
-        })
+        let settings = LightSphereSettings::from_params(p)?;
+        let map = match &settings.environment {
+            Some(path) => Some(Arc::new(Environment::load(path)?)),
+            None => None,
+        };
+        Ok(LightSphereAo { settings, map })
     }
+}
+
+/// The light sphere prepared for a scene: nothing is precomputed (§3.3), the depth maps are
+/// rendered at evaluation.
+pub struct PreparedLightSphere {
+    s: LightSphereSettings,
+    map: Option<Arc<Environment>>,
+    mesh: Arc<Mesh>,
 }
 
 /// Directions handed to one task: each task owns one depth map and sums its directions in
@@ -299,50 +269,44 @@ impl LightSphereAo {
 const DIRECTIONS_PER_TASK: usize = 8;
 
 impl AoMethod for LightSphereAo {
-    fn info(&self) -> &MethodInfo {
+    fn info(&self) -> &'static MethodInfo {
         &INFO
     }
 
     fn params(&self) -> BTreeMap<String, String> {
-        BTreeMap::from([
-            ("level".into(), self.level.to_string()),
-            ("resolution".into(), self.resolution.to_string()),
-            ("bias".into(), self.bias.to_string()),
-            ("max_distance".into(), self.max_distance.to_string()),
-            (
-                "environment".into(),
-                self.environment
-                    .as_ref()
-                    .map(|p| p.display().to_string())
-                    .unwrap_or_default(),
-            ),
-        ])
+        self.settings.to_params()
     }
 
-    fn prepare(&mut self, scene: &Scene) -> Result<()> {
-        // Nothing is precomputed (§3.3): the depth maps are rendered at evaluation.
-        self.mesh = Some(scene.world_mesh());
-        Ok(())
+    fn prepare(&self, scene: &Scene) -> Result<Box<dyn PreparedAo>> {
+        Ok(Box::new(PreparedLightSphere {
+            s: self.settings.clone(),
+            map: self.map.clone(),
+            mesh: Arc::clone(scene.world()),
+        }))
     }
+}
 
+impl PreparedAo for PreparedLightSphere {
     fn memory_bytes(&self) -> usize {
         0
     }
 
-    fn evaluate(&self, receivers: &Receivers, progress: Progress) -> Result<AoOutput> {
+    fn next_frame(&mut self, scene: &Scene) -> Result<()> {
+        self.mesh = Arc::clone(scene.world());
+        Ok(())
+    }
+
+    fn evaluate(&mut self, receivers: &Receivers, progress: Progress) -> Result<AoOutput> {
         if !matches!(receivers, Receivers::Vertices) {
             return Err(Error::parameter("lightsphere: only vertex receivers"));
         }
-        let mesh = self
-            .mesh
-            .as_ref()
-            .ok_or_else(|| Error::parameter("lightsphere: evaluate() before prepare()"))?;
-        let (dirs, weights) = octahedron_directions(self.level);
+        let mesh = &*self.mesh;
+        let (dirs, weights) = octahedron_directions(self.s.level);
         let radiances = self
             .map
             .as_ref()
             .map(|m| direction_radiances(m, &dirs, &weights));
-        let renderer = Renderer::new(mesh, self.resolution, self.bias, self.max_distance);
+        let renderer = Renderer::new(mesh, self.s.resolution, self.s.bias, self.s.max_distance);
         let sums: Vec<ChunkSum> = dirs
             .par_chunks(DIRECTIONS_PER_TASK)
             .enumerate()
@@ -694,12 +658,8 @@ fn finish(mesh: &Mesh, sums: &[ChunkSum]) -> AoOutput {
     }
     AoOutput {
         visibility,
-        std_error: None,
-        bent_normals: None,
-        covered: None,
-        rays: 0,
-        sh_transfer: None,
         radiance,
+        ..AoOutput::default()
     }
 }
 

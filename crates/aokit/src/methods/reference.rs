@@ -29,7 +29,7 @@
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::method::{
-    AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
+    AoMethod, AoOutput, MethodInfo, Params, PreparedAo, Preset, Progress, ReceiverKind, Receivers,
     Scaling,
 };
 use crate::raytrace::Bvh;
@@ -38,33 +38,11 @@ use crate::scene::Scene;
 use glam::Vec3;
 use rayon::prelude::*;
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 pub const DEFAULT_SAMPLES: u32 = 256;
 /// Rays per receiver at most: each thread holds one receiver's directions (12 bytes a ray).
 pub const MAX_SAMPLES: u32 = 1 << 24;
-
-const PARAMS: &[ParamSpec] = &[
-    ParamSpec {
-        name: "samples",
-        default: "256",
-        help: "rays per receiver (cosine-weighted, stratified)",
-    },
-    ParamSpec {
-        name: "max_distance",
-        default: "inf",
-        help: "occluders farther than this are ignored (scene units; inf = eq. 1)",
-    },
-    ParamSpec {
-        name: "seed",
-        default: "0",
-        help: "random seed; results depend only on it and the receiver index",
-    },
-    ParamSpec {
-        name: "occluders",
-        default: "all",
-        help: "all; others: only other objects of the scene occlude (inter-object AO); own: only the receiver's own object (self-occlusion)",
-    },
-];
 
 pub static INFO: MethodInfo = MethodInfo {
     name: "reference",
@@ -75,7 +53,7 @@ pub static INFO: MethodInfo = MethodInfo {
         ReceiverKind::Points,
         ReceiverKind::Pixels,
     ],
-    params: PARAMS,
+    params: ReferenceSettings::PARAMS,
     presets: &[
         Preset {
             name: "preview",
@@ -112,51 +90,30 @@ pub static INFO: MethodInfo = MethodInfo {
     },
 };
 
-/// Settings of the reference estimator.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ReferenceSettings {
-    /// Rays per receiver. Defaults to 256.
-    pub samples: u32,
-    /// Maximum occluder distance in scene units; `f32::INFINITY` (the default) is exactly eq. 1.
-    pub max_distance: f32,
-    /// Seed of the per-receiver random streams. Defaults to 0.
-    pub seed: u64,
-    /// Which objects occlude a receiver. Defaults to [`OccluderSet::All`].
-    pub occluders: OccluderSet,
-}
-
-/// Which of a scene's objects (instances) may occlude a receiver.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum OccluderSet {
-    /// Every triangle of the scene: eq. 1.
-    All,
-    /// Only the other objects (receiver-only objects excluded): inter-object AO, the quantity
-    /// AO fields and proximity grids compute.
-    Others,
-    /// Only the receiver's own object: self-occlusion, each object as if it were alone.
-    Own,
-}
-
-impl OccluderSet {
-    pub const NAMES: [&'static str; 3] = ["all", "others", "own"];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            OccluderSet::All => "all",
-            OccluderSet::Others => "others",
-            OccluderSet::Own => "own",
-        }
+crate::settings! {
+    /// Settings of the reference estimator.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub struct ReferenceSettings for "reference" {
+        samples: u32 = "256", "rays per receiver (cosine-weighted, stratified)", unit "rays",
+            valid "in 1..=16777216" if |v| (1..=MAX_SAMPLES).contains(v);
+        /// `inf` is exactly eq. 1.
+        max_distance: f32 = "inf", "occluders farther than this are ignored (scene units; inf = eq. 1)",
+            unit "scene units", valid "positive" if |v| *v > 0.0;
+        seed: u64 = "0", "random seed; results depend only on it and the receiver index";
+        occluders: OccluderSet = "all", "all; others: only other objects of the scene occlude (inter-object AO); own: only the receiver's own object (self-occlusion)";
     }
 }
 
-impl Default for ReferenceSettings {
-    fn default() -> Self {
-        ReferenceSettings {
-            samples: DEFAULT_SAMPLES,
-            max_distance: f32::INFINITY,
-            seed: 0,
-            occluders: OccluderSet::All,
-        }
+crate::choices! {
+    /// Which of a scene's objects (instances) may occlude a receiver.
+    pub enum OccluderSet {
+        /// Every triangle of the scene: eq. 1.
+        All = "all",
+        /// Only the other objects (receiver-only objects excluded): inter-object AO, the
+        /// quantity AO fields and proximity grids compute.
+        Others = "others",
+        /// Only the receiver's own object: self-occlusion, each object as if it were alone.
+        Own = "own",
     }
 }
 
@@ -171,79 +128,83 @@ pub struct Estimate {
 /// The reference method: a BVH over the scene and the estimator above.
 pub struct ReferenceAo {
     pub settings: ReferenceSettings,
-    bvh: Option<Bvh>,
-    mesh: Option<Mesh>,
-    /// Unless every triangle occludes: per instance, a BVH of the triangles that may occlude it
-    /// (None if there are none), and the instance of each world vertex and triangle.
+}
+
+impl ReferenceAo {
+    pub fn new(settings: ReferenceSettings) -> Self {
+        ReferenceAo { settings }
+    }
+
+    pub fn from_params(p: &Params) -> Result<Self> {
+        Ok(Self::new(ReferenceSettings::from_params(p)?))
+    }
+}
+
+/// The reference prepared for a scene: the scene's shared BVH and, unless every triangle
+/// occludes, per instance a BVH of the triangles that may occlude it (None if there are none)
+/// with the instance of each world vertex and triangle.
+pub struct PreparedReference {
+    settings: ReferenceSettings,
+    bvh: Arc<Bvh>,
+    mesh: Arc<Mesh>,
     per_object: Vec<Option<Bvh>>,
     vertex_object: Vec<u32>,
     triangle_object: Vec<u32>,
 }
 
-impl ReferenceAo {
-    pub fn new(settings: ReferenceSettings) -> Result<Self> {
-        if settings.samples == 0 || settings.samples > MAX_SAMPLES {
-            return Err(Error::parameter(format!(
-                "samples must be in 1..={MAX_SAMPLES}, got {}",
-                settings.samples
-            )));
+impl PreparedReference {
+    pub fn new(settings: ReferenceSettings, scene: &Scene) -> Self {
+        let mesh = Arc::clone(scene.world());
+        let bvh = Arc::clone(scene.bvh());
+        let set = settings.occluders;
+        let (mut per_object, mut vertex_object, mut triangle_object) =
+            (Vec::new(), Vec::new(), Vec::new());
+        if set != OccluderSet::All {
+            (vertex_object, triangle_object) = scene.object_ids();
+            let instances = scene.instances();
+            per_object = (0..instances.len())
+                .map(|k| {
+                    let occludes = |o: u32| match set {
+                        OccluderSet::Own => o == k as u32,
+                        _ => o != k as u32 && instances[o as usize].occluder,
+                    };
+                    let tris: Vec<[u32; 3]> = mesh
+                        .triangles
+                        .iter()
+                        .zip(&triangle_object)
+                        .filter(|(_, &o)| occludes(o))
+                        .map(|(t, _)| *t)
+                        .collect();
+                    (!tris.is_empty()).then(|| Bvh::new(&mesh.positions, &tris))
+                })
+                .collect();
         }
-        if settings.max_distance.is_nan() || settings.max_distance <= 0.0 {
-            return Err(Error::parameter(format!(
-                "max_distance must be positive, got {}",
-                settings.max_distance
-            )));
-        }
-        Ok(ReferenceAo {
+        PreparedReference {
             settings,
-            bvh: None,
-            mesh: None,
-            per_object: Vec::new(),
-            vertex_object: Vec::new(),
-            triangle_object: Vec::new(),
-        })
+            bvh,
+            mesh,
+            per_object,
+            vertex_object,
+            triangle_object,
+        }
     }
 
-    pub fn from_params(p: &Params) -> Result<Self> {
-        let samples = p.get_u64("samples", PARAMS)?;
-        let samples =
-            u32::try_from(samples).map_err(|_| Error::parameter("samples is too large"))?;
-        Self::new(ReferenceSettings {
-            samples,
-            max_distance: p.get_f32("max_distance", PARAMS)?,
-            seed: p.get_u64("seed", PARAMS)?,
-            occluders: match p.get_choice("occluders", PARAMS, &OccluderSet::NAMES)? {
-                "others" => OccluderSet::Others,
-                "own" => OccluderSet::Own,
-                _ => OccluderSet::All,
-            },
-        })
-    }
-
-    /// The BVH built by [`AoMethod::prepare`].
-    pub fn bvh(&self) -> Option<&Bvh> {
-        self.bvh.as_ref()
+    /// The scene's BVH.
+    pub fn bvh(&self) -> &Bvh {
+        &self.bvh
     }
 
     /// Estimates visibility at `p` with unit normal `n`; `stream` selects the random stream.
     /// `scratch` holds the sample points between calls (no allocation per receiver).
     pub fn estimate(&self, p: Vec3, n: Vec3, stream: u64, scratch: &mut Scratch) -> Estimate {
-        let bvh = self.bvh.as_ref().expect("prepare() was called");
         estimate(
-            bvh,
+            &self.bvh,
             &self.settings,
-            bvh.offset_origin(p, n),
+            self.bvh.offset_origin(p, n),
             n,
             stream,
             scratch,
         )
-    }
-
-    fn ready(&self) -> Result<(&Bvh, &Mesh)> {
-        match (&self.bvh, &self.mesh) {
-            (Some(b), Some(m)) => Ok((b, m)),
-            _ => Err(Error::parameter("reference: evaluate() before prepare()")),
-        }
     }
 }
 
@@ -309,60 +270,44 @@ fn estimate(
 const CHUNK: usize = 64;
 
 impl AoMethod for ReferenceAo {
-    fn info(&self) -> &MethodInfo {
+    fn info(&self) -> &'static MethodInfo {
         &INFO
     }
 
     fn params(&self) -> BTreeMap<String, String> {
-        let s = &self.settings;
-        BTreeMap::from([
-            ("samples".into(), s.samples.to_string()),
-            (
-                "max_distance".into(),
-                if s.max_distance.is_finite() {
-                    s.max_distance.to_string()
-                } else {
-                    "inf".into()
-                },
-            ),
-            ("seed".into(), s.seed.to_string()),
-            ("occluders".into(), s.occluders.name().into()),
-        ])
+        self.settings.to_params()
     }
 
-    fn prepare(&mut self, scene: &Scene) -> Result<()> {
-        let mesh = scene.world_mesh();
-        self.bvh = Some(Bvh::new(&mesh.positions, &mesh.triangles));
-        let set = self.settings.occluders;
-        if set != OccluderSet::All {
-            (self.vertex_object, self.triangle_object) = scene.object_ids();
-            self.per_object = (0..scene.instances.len())
-                .map(|k| {
-                    let occludes = |o: u32| match set {
-                        OccluderSet::Own => o == k as u32,
-                        _ => o != k as u32 && scene.instances[o as usize].occluder,
-                    };
-                    let tris: Vec<[u32; 3]> = mesh
-                        .triangles
-                        .iter()
-                        .zip(&self.triangle_object)
-                        .filter(|(_, &o)| occludes(o))
-                        .map(|(t, _)| *t)
-                        .collect();
-                    (!tris.is_empty()).then(|| Bvh::new(&mesh.positions, &tris))
-                })
-                .collect();
+    fn prepare(&self, scene: &Scene) -> Result<Box<dyn PreparedAo>> {
+        Ok(Box::new(PreparedReference::new(self.settings, scene)))
+    }
+}
+
+impl PreparedAo for PreparedReference {
+    fn memory_bytes(&self) -> usize {
+        self.bvh.memory_bytes()
+    }
+
+    fn shared_use(&self) -> crate::scene::SharedUse {
+        crate::scene::SharedUse {
+            world: true,
+            bvh: true,
         }
-        self.mesh = Some(mesh);
+    }
+
+    fn next_frame(&mut self, scene: &Scene) -> Result<()> {
+        *self = PreparedReference::new(self.settings, scene);
         Ok(())
     }
 
-    fn memory_bytes(&self) -> usize {
-        self.bvh.as_ref().map_or(0, Bvh::memory_bytes)
+    fn evaluate(&mut self, receivers: &Receivers, progress: Progress) -> Result<AoOutput> {
+        self.evaluate_at(receivers, progress)
     }
+}
 
-    fn evaluate(&self, receivers: &Receivers, progress: Progress) -> Result<AoOutput> {
-        let (bvh, mesh) = self.ready()?;
+impl PreparedReference {
+    fn evaluate_at(&self, receivers: &Receivers, progress: Progress) -> Result<AoOutput> {
+        let (bvh, mesh) = (&*self.bvh, &*self.mesh);
         let s = &self.settings;
         match *receivers {
             // The reference traces each pixel's own ray: a rendered G-buffer gives only the view.
@@ -370,7 +315,7 @@ impl AoMethod for ReferenceAo {
                 let g = layers
                     .first()
                     .ok_or_else(|| Error::parameter("reference: no rendered G-buffer given"))?;
-                self.evaluate(
+                self.evaluate_at(
                     &Receivers::Pixels {
                         camera: &g.camera,
                         width: g.width,
@@ -462,22 +407,21 @@ impl AoMethod for ReferenceAo {
                     bent_normals: Some(results.iter().map(|r| r.0.bent_normal).collect()),
                     covered: Some(results.iter().map(|r| r.1).collect()),
                     rays: count as u64 + covered_n * s.samples as u64,
-                    sh_transfer: None,
-                    radiance: None,
+                    ..AoOutput::default()
                 })
             }
         }
     }
 }
 
-impl ReferenceAo {
+impl PreparedReference {
     /// The BVH whose triangles may occlude a receiver on `object` (None: nothing may).
     fn occluders_of(&self, object: Option<u32>) -> Option<&Bvh> {
         match object {
             Some(k) if self.settings.occluders != OccluderSet::All => {
                 self.per_object[k as usize].as_ref()
             }
-            _ => self.bvh.as_ref(),
+            _ => Some(&self.bvh),
         }
     }
 
@@ -518,10 +462,8 @@ impl ReferenceAo {
             visibility: results.iter().map(|r| r.visibility).collect(),
             std_error: Some(results.iter().map(|r| r.std_error).collect()),
             bent_normals: Some(results.iter().map(|r| r.bent_normal).collect()),
-            covered: None,
             rays: traced * s.samples as u64,
-            sh_transfer: None,
-            radiance: None,
+            ..AoOutput::default()
         }
     }
 }

@@ -81,40 +81,18 @@ impl DepthMap {
         // Project each vertex once: a vertex is shared by about six triangles.
         scratch.clear();
         scratch.extend(positions.iter().map(|&p| self.project(p)));
-        let n = self.resolution as i64;
+        let n = self.resolution;
         for t in triangles {
             let [(a, za), (b, zb), (c, zc)] = t.map(|i| scratch[i as usize]);
-            let area = (b - a).perp_dot(c - a);
-            if area.abs() < 1e-20 {
-                continue; // seen edge-on: covers no texel centre
-            }
-            let lo = a.min(b).min(c);
-            let hi = a.max(b).max(c);
-            let (x0, y0) = (
-                ((lo.x - 0.5).ceil() as i64).max(0),
-                ((lo.y - 0.5).ceil() as i64).max(0),
-            );
-            let (x1, y1) = (
-                ((hi.x - 0.5).floor() as i64).min(n - 1),
-                ((hi.y - 0.5).floor() as i64).min(n - 1),
-            );
-            let inv = 1.0 / area;
-            for y in y0..=y1 {
-                for x in x0..=x1 {
-                    let q = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
-                    let w1 = (q - a).perp_dot(c - a) * inv;
-                    let w2 = (b - a).perp_dot(q - a) * inv;
-                    let w0 = 1.0 - w1 - w2;
-                    if w0 < 0.0 || w1 < 0.0 || w2 < 0.0 {
-                        continue;
-                    }
-                    let z = w0 * za + w1 * zb + w2 * zc;
-                    let k = (y * n + x) as usize;
-                    if z > self.depth[k] {
-                        self.depth[k] = z;
-                    }
+            let depth = &mut self.depth;
+            // A triangle seen edge-on covers no texel centre.
+            super::scan_triangle([a, b, c], 1e-20, n, 0..n, |x, y, [w0, w1, w2]| {
+                let z = w0 * za + w1 * zb + w2 * zc;
+                let k = (y * n + x) as usize;
+                if z > depth[k] {
+                    depth[k] = z;
                 }
-            }
+            });
         }
     }
 

@@ -15,7 +15,6 @@ use crate::mesh::Mesh;
 use crate::raster::Camera;
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
-use std::borrow::Cow;
 
 /// Triangle id of a pixel that sees nothing.
 pub const NO_TRIANGLE: u32 = u32::MAX;
@@ -272,42 +271,24 @@ fn raster_band(
     depth: &mut [f32],
     id: &mut [u32],
 ) {
-    let [a, b, c] = s.p;
-    let area = (b - a).perp_dot(c - a);
-    if area.abs() < 1e-12 || !area.is_finite() {
-        return;
-    }
-    let lo = a.min(b).min(c);
-    let hi = a.max(b).max(c);
-    let x0 = ((lo.x - 0.5).ceil().max(0.0)) as u32;
-    let x1 = ((hi.x - 0.5).floor().min(width as f32 - 1.0)) as i64;
-    let y0 = ((lo.y - 0.5).ceil().max(row0 as f32)) as u32;
-    let y1 = ((hi.y - 0.5).floor().min((row0 + rows) as f32 - 1.0)) as i64;
-    if x1 < x0 as i64 || y1 < y0 as i64 {
-        return;
-    }
-    let inv = 1.0 / area;
-    for y in y0..=y1 as u32 {
-        for x in x0..=x1 as u32 {
-            let q = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
-            let w1 = (q - a).perp_dot(c - a) * inv;
-            let w2 = (b - a).perp_dot(q - a) * inv;
-            let w0 = 1.0 - w1 - w2;
-            if w0 < 0.0 || w1 < 0.0 || w2 < 0.0 {
-                continue;
-            }
+    super::scan_triangle(
+        s.p,
+        1e-12,
+        width,
+        row0..row0 + rows,
+        |x, y, [w0, w1, w2]| {
             let z = w0 * s.inv_z[0] + w1 * s.inv_z[1] + w2 * s.inv_z[2];
             let k = ((y - row0) * width + x) as usize;
             // `1/z` shrinks with distance: farther than the previous layer by the gap.
             if behind.is_some_and(|b| z >= b[k] * (1.0 - PEEL_GAP)) {
-                continue;
+                return;
             }
             if z > depth[k] || (z == depth[k] && s.id < id[k]) {
                 depth[k] = z;
                 id[k] = s.id;
             }
-        }
-    }
+        },
+    );
 }
 
 /// Exact attributes at each pixel-centre ray on the triangle the rasterizer chose.
@@ -366,56 +347,6 @@ fn resolve(mesh: &Mesh, camera: &Camera, view: &View, ids: Vec<u32>) -> GBuffer 
         geometric_normal,
         view_position,
         view_normal,
-    }
-}
-
-/// The G-buffer of pixel `receivers` over a method's prepared `mesh` — the first step of every
-/// image-space method; `method` names it in the errors (other receivers, or no `prepare`).
-/// Rendered receivers are borrowed as they are.
-pub fn for_pixels<'a>(
-    method: &str,
-    mesh: Option<&Mesh>,
-    receivers: &crate::method::Receivers<'a>,
-) -> crate::Result<Cow<'a, GBuffer>> {
-    Ok(match for_pixels_layers(method, mesh, receivers, 1)? {
-        Cow::Borrowed(layers) => Cow::Borrowed(&layers[0]),
-        Cow::Owned(mut layers) => Cow::Owned(layers.pop().expect("one layer")),
-    })
-}
-
-/// [`for_pixels`] with `layers` depth-peeled layers ([`GBuffer::render_layers`]); rendered
-/// receivers must hold at least that many.
-pub fn for_pixels_layers<'a>(
-    method: &str,
-    mesh: Option<&Mesh>,
-    receivers: &crate::method::Receivers<'a>,
-    layers: u32,
-) -> crate::Result<Cow<'a, [GBuffer]>> {
-    use crate::method::Receivers;
-    use crate::Error;
-    let mesh =
-        mesh.ok_or_else(|| Error::parameter(format!("{method}: evaluate() before prepare()")))?;
-    match *receivers {
-        Receivers::Pixels {
-            camera,
-            width,
-            height,
-        } => {
-            camera.validate().map_err(Error::parameter)?;
-            Ok(Cow::Owned(GBuffer::render_layers(
-                mesh, camera, width, height, layers,
-            )))
-        }
-        Receivers::Rendered(given) => {
-            if given.len() < layers as usize {
-                return Err(Error::parameter(format!(
-                    "{method}: {layers} rendered layers needed, {} given",
-                    given.len()
-                )));
-            }
-            Ok(Cow::Borrowed(&given[..layers as usize]))
-        }
-        _ => Err(Error::parameter(format!("{method}: pixel receivers only"))),
     }
 }
 

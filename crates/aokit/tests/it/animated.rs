@@ -615,7 +615,7 @@ fn training_is_chosen_on_held_back_poses() {
         sizes.iter().all(|f| [9, 17, 33, 65, 129].contains(f)),
         "{sizes:?}"
     );
-    assert!(s.trials.iter().any(|t| t.params.0.contains_key("ridge")));
+    assert!(s.trials.iter().any(|t| t.params.given("ridge").is_some()));
     // The bend is smooth: a few dozen poses already predict unseen ones well.
     // The linear fit of a bend levels off near 0.031 (64-ray training poses); growth must stop
     // there, before the budget's 129 poses.
@@ -636,7 +636,7 @@ fn training_is_chosen_on_held_back_poses() {
     };
     let f = run(&fixed);
     assert_eq!(f.trials.len(), 1);
-    assert_eq!(f.trials[0].params.0["ridge"], "1e-2");
+    assert_eq!(f.trials[0].params.given("ridge").unwrap(), "1e-2");
     assert_eq!((f.frames, f.file.poses.len()), (17, 17));
     // Held-back poses are never training poses, at any size tried.
     let held = offset_poses(&c, &[0], 8, 0.618034);

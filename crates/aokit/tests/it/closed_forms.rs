@@ -200,7 +200,7 @@ fn reference_with_other_objects_only() {
     use aokit::mesh::shapes::{plane_grid, uv_sphere, well};
     use aokit::method::{no_progress, Params, Receivers};
     let run = |scene: &Scene, occluders: &str| {
-        let mut m = aokit::registry::create(
+        let m = aokit::registry::create(
             "reference",
             &Params::new()
                 .with("samples", 1024)
@@ -208,7 +208,7 @@ fn reference_with_other_objects_only() {
                 .with("seed", 5),
         )
         .unwrap();
-        m.prepare(scene).unwrap();
+        let mut m = m.prepare(scene).unwrap();
         m.evaluate(&Receivers::Vertices, &no_progress).unwrap()
     };
     let w = well(1.0, 2.0, 32);
@@ -310,9 +310,9 @@ fn open_plane_and_closed_box_at_every_scale() {
         for name in &methods {
             for (scene, want) in [(&plane, 1.0f32), (&inside, 0.0)] {
                 let params = Params::new();
-                let mut m = registry::create(name, &params).unwrap();
+                let m = registry::create(name, &params).unwrap();
                 let scene = Scene::from_mesh(scene.clone(), Default::default());
-                m.prepare(&scene).unwrap();
+                let mut m = m.prepare(&scene).unwrap();
                 let v = m
                     .evaluate(&Receivers::Vertices, &no_progress)
                     .unwrap()
@@ -378,8 +378,8 @@ fn image_space_methods_on_an_open_plane_at_every_scale() {
         let scene = Scene::from_mesh(plane, Default::default());
         for name in &methods {
             let params = Params::new().with("max_distance", 0.2 * size);
-            let mut m = registry::create(name, &params).unwrap();
-            m.prepare(&scene).unwrap();
+            let m = registry::create(name, &params).unwrap();
+            let mut m = m.prepare(&scene).unwrap();
             let out = m
                 .evaluate(
                     &Receivers::Pixels {
@@ -427,16 +427,16 @@ fn every_method_honours_max_distance() {
     let mean = |v: &[f32]| under.iter().map(|&i| v[i] as f64).sum::<f64>() / under.len() as f64;
     let run = |name: &str, d: &str| {
         let params = Params::parse_list(&format!("max_distance={d}")).unwrap();
-        let mut m = registry::create(name, &params).unwrap();
-        m.prepare(&scene).unwrap();
+        let m = registry::create(name, &params).unwrap();
+        let mut m = m.prepare(&scene).unwrap();
         m.evaluate(&Receivers::Vertices, &no_progress)
             .unwrap()
             .visibility
     };
     let reference = |d: &str| {
         let params = Params::parse_list(&format!("max_distance={d},samples=4096")).unwrap();
-        let mut m = registry::create("reference", &params).unwrap();
-        m.prepare(&scene).unwrap();
+        let m = registry::create("reference", &params).unwrap();
+        let mut m = m.prepare(&scene).unwrap();
         mean(
             &m.evaluate(&Receivers::Vertices, &no_progress)
                 .unwrap()
@@ -530,8 +530,8 @@ fn object_methods_honour_max_distance_on_a_sphere() {
             (f32::INFINITY, 0.02),
         ] {
             let params = Params::new().with("max_distance", d);
-            let mut m = registry::create(name, &params).unwrap();
-            m.prepare(&scene).unwrap();
+            let m = registry::create(name, &params).unwrap();
+            let mut m = m.prepare(&scene).unwrap();
             let got = m
                 .evaluate(&Receivers::Vertices, &no_progress)
                 .unwrap()

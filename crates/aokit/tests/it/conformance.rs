@@ -33,7 +33,7 @@ fn every_cell_passes_or_is_a_known_limit() {
                 .filter(|c| c.method == info.name && c.receivers == kind)
                 .count();
             let want = if info.inter_object {
-                let several = classes.iter().filter(|c| c.scene.instances.len() > 1);
+                let several = classes.iter().filter(|c| c.scene.instances().len() > 1);
                 several.count()
             } else {
                 classes.len()

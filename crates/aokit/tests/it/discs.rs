@@ -21,8 +21,8 @@ fn asset(name: &str) -> Scene {
 }
 
 fn run(scene: &Scene, params: &str) -> Vec<f32> {
-    let mut m = registry::create("discs", &Params::parse_list(params).unwrap()).unwrap();
-    m.prepare(scene).unwrap();
+    let m = registry::create("discs", &Params::parse_list(params).unwrap()).unwrap();
+    let mut m = m.prepare(scene).unwrap();
     let out = m.evaluate(&Receivers::Vertices, &no_progress).unwrap();
     assert!(out
         .visibility

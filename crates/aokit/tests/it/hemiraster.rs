@@ -13,14 +13,14 @@ use aokit::sh;
 use glam::Vec3;
 
 fn run(scene: &Scene, method: &str, params: &str) -> AoOutput {
-    let mut m = registry::create(method, &Params::parse_list(params).unwrap()).unwrap();
-    m.prepare(scene).unwrap();
+    let m = registry::create(method, &Params::parse_list(params).unwrap()).unwrap();
+    let mut m = m.prepare(scene).unwrap();
     m.evaluate(&Receivers::Vertices, &no_progress).unwrap()
 }
 
 fn at_point(scene: &Scene, params: &str, p: Vec3, n: Vec3) -> AoOutput {
-    let mut m = registry::create("hemiraster", &Params::parse_list(params).unwrap()).unwrap();
-    m.prepare(scene).unwrap();
+    let m = registry::create("hemiraster", &Params::parse_list(params).unwrap()).unwrap();
+    let mut m = m.prepare(scene).unwrap();
     m.evaluate(
         &Receivers::Points {
             positions: &[p],

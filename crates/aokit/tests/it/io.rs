@@ -126,12 +126,12 @@ fn ply_tristrips_are_read_as_their_triangles() {
     );
     let f = load_bytes(faces.as_bytes(), Format::Ply, None).unwrap();
     let run = |scene: &aokit::scene::Scene| {
-        let mut method = aokit::registry::create(
+        let method = aokit::registry::create(
             "reference",
             &aokit::method::Params::new().with("samples", 64),
         )
         .unwrap();
-        method.prepare(scene).unwrap();
+        let mut method = method.prepare(scene).unwrap();
         method
             .evaluate(
                 &aokit::method::Receivers::Vertices,
@@ -207,7 +207,7 @@ fn gltf_node_transforms_are_applied() {
         "buffers": [{"byteLength": bin.len(), "uri": format!("data:application/octet-stream;base64,{}", base64::engine::general_purpose::STANDARD.encode(&bin))}]
     });
     let scene = load_bytes(json.to_string().as_bytes(), Format::Gltf, None).unwrap();
-    assert_eq!(scene.instances.len(), 2);
+    assert_eq!(scene.instances().len(), 2);
     let m = scene.world_mesh();
     assert_eq!(m.vertex_count(), 6);
     assert!((m.positions[1] - Vec3::new(11.0, 0.0, 0.0)).length() < 1e-6);
@@ -397,7 +397,7 @@ fn gltf_node_extras_mark_receivers_only() {
     )
     .unwrap();
     let flags: Vec<(&str, bool)> = scene
-        .instances
+        .instances()
         .iter()
         .map(|i| (i.name.as_str(), i.occluder))
         .collect();
@@ -418,7 +418,7 @@ fn gltf_node_extras_mark_receivers_only() {
     )
     .unwrap();
     let flags: Vec<(bool, bool)> = scene
-        .instances
+        .instances()
         .iter()
         .map(|i| (i.occluder, i.receiver))
         .collect();

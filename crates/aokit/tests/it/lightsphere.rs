@@ -10,8 +10,8 @@ use aokit::scene::Scene;
 use glam::Vec3;
 
 fn run(scene: &Scene, method: &str, params: &str) -> Vec<f32> {
-    let mut m = registry::create(method, &Params::parse_list(params).unwrap()).unwrap();
-    m.prepare(scene).unwrap();
+    let m = registry::create(method, &Params::parse_list(params).unwrap()).unwrap();
+    let mut m = m.prepare(scene).unwrap();
     m.evaluate(&Receivers::Vertices, &no_progress)
         .unwrap()
         .visibility
@@ -144,12 +144,12 @@ fn environment_lighting() {
         .save(&flat)
         .unwrap();
     let lit = |scene: &Scene, map: &std::path::Path| {
-        let mut m = registry::create(
+        let m = registry::create(
             "lightsphere",
             &Params::new().with("environment", map.display()),
         )
         .unwrap();
-        m.prepare(scene).unwrap();
+        let mut m = m.prepare(scene).unwrap();
         m.evaluate(&Receivers::Vertices, &no_progress).unwrap()
     };
     let plane = Scene::from_meshes(vec![plane_grid(Vec3::ZERO, 1.0, 4)]);

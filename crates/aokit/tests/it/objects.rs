@@ -31,14 +31,14 @@ fn ground_and_spheres(spheres: &[Affine3A], ground: Affine3A) -> Scene {
 /// As [`ground_and_spheres`] with a ground of half-width `half` and `cells`² cells.
 fn ground_of(half: f32, cells: u32, spheres: &[Affine3A], ground: Affine3A) -> Scene {
     let mut scene = Scene::default();
-    scene.instances.push(instance(
+    scene.instances_mut().push(instance(
         "ground",
         plane_grid(Vec3::ZERO, half, cells),
         ground,
         false,
     ));
     for (k, &t) in spheres.iter().enumerate() {
-        scene.instances.push(instance(
+        scene.instances_mut().push(instance(
             &format!("ball{k}"),
             uv_sphere(Vec3::ZERO, 0.5, 32, 64),
             t,
@@ -49,15 +49,15 @@ fn ground_of(half: f32, cells: u32, spheres: &[Affine3A], ground: Affine3A) -> S
 }
 
 fn run(method: &str, params: &Params, scene: &Scene) -> Vec<f32> {
-    let mut m = registry::create(method, params).unwrap();
-    m.prepare(scene).unwrap();
+    let m = registry::create(method, params).unwrap();
+    let mut m = m.prepare(scene).unwrap();
     m.evaluate(&Receivers::Vertices, &no_progress)
         .unwrap()
         .visibility
 }
 
 fn ground_vertices(scene: &Scene) -> usize {
-    scene.instances[0].mesh.vertex_count()
+    scene.instances()[0].mesh.vertex_count()
 }
 
 /// Ground vertices under a sphere of radius r centred at height h: the sphere subtends
@@ -69,7 +69,7 @@ fn sphere_over_a_ground_matches_the_cap_closed_form() {
         &[Affine3A::from_translation(Vec3::Y * h as f32)],
         Affine3A::IDENTITY,
     );
-    let ground = &scene.instances[0].mesh;
+    let ground = &scene.instances()[0].mesh;
     // Tolerances on the worst ground vertex within 1.2 of the axis: fields 0.025 (the
     // precomputation's Monte Carlo noise through the radial fits, and the sphere's cap size not
     // being exactly eq. 4's rational); grid 0.035 (the precomputation's noise, trilinear
@@ -94,7 +94,7 @@ fn sphere_over_a_ground_matches_the_cap_closed_form() {
         assert!(
             worst < tol,
             "{method} {:?}: worst error {worst:.4} against the closed form",
-            params.0
+            params
         );
     }
 }
@@ -161,7 +161,7 @@ fn moving_an_occluder_moves_its_shadow() {
         &[Affine3A::from_translation(Vec3::new(0.5, 0.8, 0.0))],
         Affine3A::IDENTITY,
     );
-    let ground = &here.instances[0].mesh;
+    let ground = &here.instances()[0].mesh;
     // The shadow's centre: ground positions weighted by occlusion.
     let centre = |v: &[f32]| {
         let (mut sum, mut w) = (Vec3::ZERO, 0.0);
@@ -241,7 +241,7 @@ fn precomputed_files_round_trip_and_bad_ones_are_refused() {
         let built = run(method, &params, &scene);
         let m: Box<dyn AoMethod> = registry::create(method, &params).unwrap();
         let file = m
-            .occluder_file(&scene.instances[1].mesh)
+            .occluder_file(&scene.instances()[1].mesh)
             .unwrap()
             .expect("object-space methods write files");
         let path = dir.join(format!("ball-{method}-{bits}.bin"));
@@ -249,7 +249,7 @@ fn precomputed_files_round_trip_and_bad_ones_are_refused() {
         let size = std::fs::metadata(&path).unwrap().len() as usize;
         assert!(size > file.payload_bytes() && size < file.payload_bytes() + 1024);
         let mut with_file = scene.clone();
-        with_file.instances[1].precomputed = vec![path.clone()];
+        with_file.instances_mut()[1].precomputed = vec![path.clone()];
         let loaded = run(method, &params, &with_file);
         assert_eq!(
             built, loaded,
@@ -259,8 +259,8 @@ fn precomputed_files_round_trip_and_bad_ones_are_refused() {
         // Truncated: refused, naming the file.
         let bytes = std::fs::read(&path).unwrap();
         std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
-        let mut m = registry::create(method, &params).unwrap();
-        let e = m.prepare(&with_file).unwrap_err().to_string();
+        let m = registry::create(method, &params).unwrap();
+        let e = m.prepare(&with_file).err().unwrap().to_string();
         assert!(
             e.contains(path.to_str().unwrap()) && e.contains("truncated"),
             "{e}"
@@ -268,8 +268,8 @@ fn precomputed_files_round_trip_and_bad_ones_are_refused() {
         // Precomputed for another mesh: refused too.
         file.write(&path).unwrap();
         let mut other = with_file.clone();
-        other.instances[1].mesh = uv_sphere(Vec3::ZERO, 0.5, 16, 32);
-        let e = m.prepare(&other).unwrap_err().to_string();
+        other.instances_mut()[1].mesh = uv_sphere(Vec3::ZERO, 0.5, 16, 32);
+        let e = m.prepare(&other).err().unwrap().to_string();
         assert!(e.contains("another mesh"), "{e}");
     }
     std::fs::remove_dir_all(&dir).unwrap();
@@ -281,15 +281,15 @@ fn precomputed_files_round_trip_and_bad_ones_are_refused() {
 fn data_kept_across_frames_equals_fresh_data() {
     for method in METHODS {
         let params = Params::new().with("resolution", 16);
-        let mut m = registry::create(method, &params).unwrap();
+        let m = registry::create(method, &params).unwrap();
         let frame = |x: f32| {
             ground_and_spheres(
                 &[Affine3A::from_translation(Vec3::new(x, 0.8, 0.0))],
                 Affine3A::IDENTITY,
             )
         };
-        m.prepare(&frame(0.0)).unwrap();
-        m.prepare(&frame(0.6)).unwrap();
+        let mut m = m.prepare(&frame(0.0)).unwrap();
+        m.next_frame(&frame(0.6)).unwrap();
         let kept = m
             .evaluate(&Receivers::Vertices, &no_progress)
             .unwrap()

@@ -221,12 +221,12 @@ fn results_are_bit_identical_for_one_and_two_threads() {
             .build()
             .unwrap()
             .install(|| {
-                let mut m = registry::create(
+                let m = registry::create(
                     "reference",
                     &Params::new().with("samples", 16).with("seed", 5),
                 )
                 .unwrap();
-                m.prepare(&scene).unwrap();
+                let mut m = m.prepare(&scene).unwrap();
                 m.evaluate(&Receivers::Vertices, &no_progress).unwrap()
             })
     };
@@ -309,12 +309,12 @@ fn bundles_answer_as_single_rays() {
 /// Reference visibility of every vertex of `mesh` at 256 samples, seed 7.
 fn reference_at_vertices(mesh: aokit::mesh::Mesh) -> Vec<f32> {
     let scene = aokit::scene::Scene::from_mesh(mesh, Default::default());
-    let mut m = registry::create(
+    let m = registry::create(
         "reference",
         &Params::new().with("samples", 256).with("seed", 7),
     )
     .unwrap();
-    m.prepare(&scene).unwrap();
+    let mut m = m.prepare(&scene).unwrap();
     m.evaluate(&Receivers::Vertices, &no_progress)
         .unwrap()
         .visibility

@@ -12,8 +12,8 @@ use aokit::scene::Scene;
 use glam::{Vec2, Vec3};
 
 fn pixels(scene: &Scene, method: &str, params: &str, camera: &Camera, w: u32, h: u32) -> AoOutput {
-    let mut m = registry::create(method, &Params::parse_list(params).unwrap()).unwrap();
-    m.prepare(scene).unwrap();
+    let m = registry::create(method, &Params::parse_list(params).unwrap()).unwrap();
+    let mut m = m.prepare(scene).unwrap();
     m.evaluate(
         &Receivers::Pixels {
             camera,
@@ -278,8 +278,8 @@ fn rendered_g_buffers_give_the_same_pixels() {
         ("screen", "max_distance=1,layers=2"),
         ("reference", "samples=16"),
     ] {
-        let mut m = registry::create(method, &Params::parse_list(params).unwrap()).unwrap();
-        m.prepare(&scene).unwrap();
+        let m = registry::create(method, &Params::parse_list(params).unwrap()).unwrap();
+        let mut m = m.prepare(&scene).unwrap();
         let own = pixels(&scene, method, params, &camera, w, h);
         let given = m
             .evaluate(&Receivers::Rendered(&layers), &no_progress)
@@ -287,8 +287,8 @@ fn rendered_g_buffers_give_the_same_pixels() {
         assert_eq!(own.visibility, given.visibility, "{method}");
         assert_eq!(own.covered, given.covered, "{method}");
     }
-    let mut m = registry::create("screen", &Params::parse_list("layers=2").unwrap()).unwrap();
-    m.prepare(&scene).unwrap();
+    let m = registry::create("screen", &Params::parse_list("layers=2").unwrap()).unwrap();
+    let mut m = m.prepare(&scene).unwrap();
     let err = m
         .evaluate(&Receivers::Rendered(&layers[..1]), &no_progress)
         .unwrap_err()

@@ -17,8 +17,8 @@ pub fn reference_at(
         .with("samples", samples)
         .with("max_distance", max_distance)
         .with("seed", seed);
-    let mut m = registry::create("reference", &params).unwrap();
-    m.prepare(scene).unwrap();
+    let m = registry::create("reference", &params).unwrap();
+    let mut m = m.prepare(scene).unwrap();
     let positions: Vec<Vec3> = points.iter().map(|p| p.0).collect();
     let normals: Vec<Vec3> = points.iter().map(|p| p.1).collect();
     let out = m

@@ -95,10 +95,8 @@ pub(super) fn read_gltf(bytes: &[u8], base: Option<&Path>, uv_set: usize) -> Res
     let loaded = gltf_check::load(bytes, base, gltf_check::Purpose::Scene { uv_set })?;
     let (doc, buffers) = (&loaded.doc, &loaded.buffers);
     // glTF is +Y up by definition (glTF 2.0, "Coordinate System and Units").
-    let mut out = Scene {
-        up: Some(Vec3::Y),
-        ..Scene::default()
-    };
+    let mut out = Scene::default();
+    out.up = Some(Vec3::Y);
     out.stats.normals_from_file = true;
     let mut skipped_primitives = 0;
     for Placed {
@@ -148,7 +146,7 @@ pub(super) fn read_gltf(bytes: &[u8], base: Option<&Path>, uv_set: usize) -> Res
                     ))
                 })?;
                 out.stats.merge(&s);
-                out.instances.push(Instance {
+                out.instances_mut().push(Instance {
                     name,
                     mesh: m,
                     transform,
@@ -159,7 +157,7 @@ pub(super) fn read_gltf(bytes: &[u8], base: Option<&Path>, uv_set: usize) -> Res
             }
         }
     }
-    if out.instances.is_empty() {
+    if out.instances().is_empty() {
         return Err(Error::format(if skipped_primitives > 0 {
             "no triangle primitives (only points or lines)"
         } else {

@@ -5,7 +5,9 @@
 //! partial file behind.
 
 pub(crate) mod gltf_check;
+pub use crate::binfile::read_regular;
 pub use gltf_check::uri_file as gltf_uri_file;
+
 mod gltf_io;
 mod obj;
 mod ply;

@@ -138,9 +138,8 @@ pub struct SceneFile {
 impl SceneFile {
     /// The scene at time `t` (seconds).
     pub fn at(&self, t: f32) -> Scene {
-        Scene {
-            instances: self
-                .objects
+        Scene::new(
+            self.objects
                 .iter()
                 .map(|o| Instance {
                     name: o.name.clone(),
@@ -151,9 +150,9 @@ impl SceneFile {
                     precomputed: o.precomputed.clone(),
                 })
                 .collect(),
-            stats: self.stats.clone(),
-            up: Some(self.up),
-        }
+            self.stats.clone(),
+            Some(self.up),
+        )
     }
 
     /// `frames` times evenly spread over the animation, both ends included (one frame: 0).
@@ -536,14 +535,14 @@ mod tests {
         let s = SCENE.replacen(r#""size": 4 }"#, r#""size": 4, "receiver": false }"#, 1);
         let scene = parse(&s, Path::new(".")).unwrap().at(0.0);
         let flags: Vec<(bool, bool)> = scene
-            .instances
+            .instances()
             .iter()
             .map(|i| (i.occluder, i.receiver))
             .collect();
         assert_eq!(flags, [(true, false), (true, true)]);
         assert_eq!(
             scene.receiving_vertices().iter().filter(|&&r| !r).count(),
-            { scene.instances[0].mesh.vertex_count() }
+            { scene.instances()[0].mesh.vertex_count() }
         );
         let bad = SCENE.replacen(r#""size": 4 }"#, r#""size": 4, "receiver": "no" }"#, 1);
         let e = parse(&bad, Path::new(".")).unwrap_err().message;
@@ -557,14 +556,18 @@ mod tests {
         let z = SCENE.replacen("\"objects\"", "\"up\": \"z\", \"objects\"", 1);
         let scene = parse(&z, Path::new(".")).unwrap().at(0.0);
         assert_eq!(scene.up, Some(Vec3::Z));
-        let (lo, hi) = scene.instances[0].mesh.bounds();
+        let (lo, hi) = scene.instances()[0].mesh.bounds();
         assert!(
             lo.z.abs() < 1e-6 && hi.z.abs() < 1e-6,
             "the ground lies in z = 0"
         );
         assert!((hi.x - lo.x - 4.0).abs() < 1e-5 && (hi.y - lo.y - 4.0).abs() < 1e-5);
-        assert!(scene.instances[0].mesh.normals.iter().all(|n| n.z > 0.999));
-        let (lo, hi) = scene.instances[1].mesh.bounds();
+        assert!(scene.instances()[0]
+            .mesh
+            .normals
+            .iter()
+            .all(|n| n.z > 0.999));
+        let (lo, hi) = scene.instances()[1].mesh.bounds();
         assert!(
             lo.z.abs() < 1e-6 && (hi.z - 0.4).abs() < 1e-5,
             "the crate stands on it"

@@ -1,12 +1,13 @@
-//! The high-frequency gather of [`super::ScreenAo`], eight receivers of a row at a time.
+//! The high-frequency gather of [`super::ScreenAo`] (on its prepared state), eight receivers of a row at a time.
 //!
 //! Every pixel's sphere (per depth-peeled layer) is stored as four planes — centre x, y, z in
 //! view space and radius — in rows padded by empty spheres (radius 0), so that the near block
 //! of a group of eight receivers is, per neighbour offset and layer, four unaligned vector
 //! loads with no bounds tests: the lanes are eight receivers side by side, and their eight
 //! neighbours at one offset lie side by side too. The far samples share one offset pattern
-//! per group, so they are window loads too (see [`ScreenAo::sampled`]: scattered per-pixel
-//! samples missed the cache one by one, and cost twice as much). The arithmetic is the scalar
+//! per group, so they are window loads too (see [`PreparedScreen::sampled`]: scattered per-pixel
+//! samples missed the cache one by one, and cost much more; BENCHMARKS.md, section "Image
+//! space: GTAO and Shanmugam & Arikan, 2026-12-12", run D). The arithmetic is the scalar
 //! method's, lane for lane (the sphere's cap by [`cap_occlusion_x8`]); the near block
 //! multiplies visibilities instead of summing logarithms, which is the same product without a
 //! logarithm per neighbour.
@@ -15,7 +16,7 @@
 //! row and each group's sample pattern is seeded by its first pixel), so it is the same for any
 //! number of threads.
 
-use super::{ScreenAo, HORIZON_SLACK, NEAR_PIXELS};
+use super::{PreparedScreen, HORIZON_SLACK, NEAR_PIXELS};
 use crate::cap::cap_occlusion_x8;
 use crate::lanes::{dot, LANES};
 use crate::raster::gbuffer::{GBuffer, View};
@@ -131,7 +132,7 @@ pub(super) struct Group {
     r_px: [f32; LANES],
 }
 
-impl ScreenAo {
+impl PreparedScreen {
     /// The occlusion of eight spheres (`to` their centres from the receivers, radii `r`) at
     /// normals `n`, where `live` and the centre lies within `√reach2`: the exact cap of
     /// ERRATA.md (or eq. 14 with `formula=eq14`).

@@ -9,17 +9,18 @@
 //! (s(z) the pixel size at depth z, θ_i the angle between the surface normal and the view ray,
 //! |cos θ_i| ≥ 0.25): a flat patch seen from all over a hemisphere shows on average half its
 //! area (E[cos γ] = ½), a sphere its whole cross-section from everywhere. (With the full
-//! footprint the demo view came out 0.03 too dark: RMSE 0.110 against 0.047 at 32 samples.)
-//! Deviation: the sphere is centred not at
-//! the pixel's surface point but `r_i` behind it along the normal, tangent to the surface — a
-//! sphere centred on the surface pokes half out of it, and with the exact cap every neighbour on
-//! a flat plane then occludes (the demo view came out 0.26 too dark on average); tangent spheres
-//! leave a plane open and occlude only where the surface rises above the receiver's horizon. A receiver P with normal n sums the occlusion of
-//! the spheres of pixels whose points lie within `max_distance` (r_far), gathered over the disc
-//! that r_far projects to — every pixel (`samples=0`) or `samples` random pixels of the disc,
-//! scaled by the disc's pixel count over the sample count. Each sphere occludes by the exact
-//! cosine-weighted cap of ERRATA.md (`formula=exact`; when the cap lies wholly above the horizon,
-//! as a pixel's small sphere nearly always does, that is `r²/d²·cos β` with no trigonometry), or
+//! footprint the demo view came out too dark, with a much larger error at 32 samples, in a
+//! one-off measurement.) Deviation: the sphere is centred not at the pixel's surface point but `r_i`
+//! behind it along the normal, tangent to the surface — a sphere centred on the surface pokes
+//! half out of it, and with the exact cap every neighbour on a flat plane then occludes (the
+//! demo view came out far too dark on average); tangent spheres leave a plane
+//! open and occlude only where the surface rises above the receiver's horizon. A receiver P
+//! with normal n sums the occlusion of the spheres of pixels whose points lie within
+//! `max_distance` (r_far), gathered over the disc that r_far projects to — every pixel
+//! (`samples=0`) or `samples` random pixels of the disc, scaled by the disc's pixel count over
+//! the sample count. Each sphere occludes by the exact cosine-weighted cap of ERRATA.md
+//! (`formula=exact`; when the cap lies wholly above the horizon, as a pixel's small sphere
+//! nearly always does, that is `r²/d²·cos β` with no trigonometry), or
 //! by the paper's eq. 14, `S_Ω·max(n·PC, 0)/π` with `S_Ω = 2π(1 − √(1 − r²/d²))`
 //! (`formula=eq14`, which over-estimates, ERRATA §4.1). The spheres' occlusions are summed as
 //! eq. 15 writes (`hf_combine=sum`) or, by default, combined as independent occluders (eq. 7,
@@ -27,9 +28,9 @@
 //! block) are gathered exactly and the rest sampled in log-radius, so the many small, distant
 //! spheres do not drown the few large, near ones in noise. Eight neighbouring receivers of a row
 //! share one sample pattern (one cache line per sample instead of eight; each receiver's
-//! estimate stays unbiased): at equal sample counts that costs about 1 % RMSE on the demo view
-//! (hf16 0.0480 → 0.0485, hf32 0.0472 → 0.0477) and halves the far samples' time, so at equal
-//! time it is the better estimator.
+//! estimate stays unbiased): at equal sample counts that costs a little accuracy on the demo
+//! view and saves much of the far samples' time, so at equal time it is the better estimator
+//! (BENCHMARKS.md, section "Image space: GTAO and Shanmugam & Arikan, 2026-12-12", run D).
 //!
 //! Low frequency: a sphere set per scene (`spheres`, 0 = off) from an area-weighted k-means of
 //! the triangles (deterministic farthest-point seeds, 8 rounds; no sphere-tree library for
@@ -42,20 +43,23 @@
 //! screen or hidden behind other surfaces, tested at five pixels where each touches its cluster)
 //! enter the low-frequency part; visible ones are the high-frequency part's. The parts combine
 //! (`combine`) multiplicatively, `(1 − A_hf)(1 − A_lf)`, or as a clamped sum of occlusions,
-//! `min(1, A_hf + A_lf)` (both measured in BENCHMARKS.md).
+//! `min(1, A_hf + A_lf)` (both measured in BENCHMARKS.md, section "Image space: GTAO and
+//! Shanmugam & Arikan, 2026-12-12").
 //!
 //! Depth peeling (§4.1.2, `layers`, 2 by default): the pixels of up to three more
 //! depth-peeled layers ([`GBuffer::render_layers`]) are occluder spheres too, gathered at the
 //! same neighbour pixels as the first layer's; a proxy sphere whose cluster any layer shows is
-//! left to the high-frequency part. Measured (640×360, RMSE against the reference at 1024 rays,
-//! BENCHMARKS.md): on the rigid-object scene at t = 2 one layer gives 0.0717 for both parts and
-//! 0.0661 for the high-frequency part alone (the proxies of hidden surfaces double count), two
-//! layers 0.0422 and 0.0444, three 0.0402; on the demo view 0.0374 → 0.0351. Where the visible
-//! half of an object already covers its cap, as from the ground around a lone sphere resting on
-//! a plane, the hidden half occludes directions already blocked and the product counts them
-//! twice (ground 0.06–0.16 too dark there against 0.04 for one layer; `tests/it/screen.rs`). Two layers cost
-//! about a third more time at 1280×720 (150 → 205 ms with the software G-buffer), so they are
-//! the default and `hf16`/`hf32` (the paper's single ND-buffer pass) and `single-layer` keep one.
+//! left to the high-frequency part. Measured (RMSE against the reference; BENCHMARKS.md,
+//! section "Image space: GTAO and Shanmugam & Arikan, 2026-12-12", run C): on the rigid-object
+//! scene at t = 2 with one layer both parts do worse than the high-frequency part alone (the
+//! proxies of hidden surfaces double count); with two layers both parts beat the
+//! high-frequency part alone at one layer or two, and a third layer helps a little more; on
+//! the demo view a second layer helps too. Where the visible half of an object already covers
+//! its cap, as from the ground around a lone sphere resting on a plane, the hidden half
+//! occludes directions already blocked and the product counts them twice (the ground comes out
+//! darker there than with one layer; bounded in `tests/it/screen.rs`). A second layer costs a
+//! moderate share more time (same section, run C), which its accuracy repays, so two are the
+//! default and `hf16`/`hf32` (the paper's single ND-buffer pass) and `single-layer` keep one.
 //!
 //! Deviations: the GPU's billboards and blending become a tiled loop over pixels, and both
 //! parts run eight receivers of a row at a time in vector lanes (`gather.rs`);
@@ -65,83 +69,83 @@
 
 mod gather;
 
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::mesh::Mesh;
 use crate::method::{
-    AoMethod, AoOutput, MethodInfo, ParamSpec, Params, Preset, Progress, ReceiverKind, Receivers,
+    AoMethod, AoOutput, MethodInfo, Params, PreparedAo, Preset, Progress, ReceiverKind, Receivers,
     Scaling, SurveyRow,
 };
 use crate::raster::denoise::EdgeAwareDenoiser;
-use crate::raster::gbuffer::{self, screen_radius_default, GBuffer, View};
+use crate::raster::gbuffer::{screen_radius_default, GBuffer, View};
 use crate::scene::Scene;
 use gather::SphereField;
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::f32::consts::PI;
-use std::sync::Mutex;
+use std::sync::Arc;
 use wide::f32x8;
 
-const PARAMS: &[ParamSpec] = &[
-    ParamSpec {
-        name: "max_distance",
-        default: "inf",
-        help:
-            "r_far: occluders farther than this do not count (inf: a tenth of the scene's diagonal)",
-    },
-    ParamSpec {
-        name: "samples",
-        default: "32",
-        help: "random pixels gathered per receiver (0 = every pixel within r_far)",
-    },
-    ParamSpec {
-        name: "formula",
-        default: "exact",
-        help: "sphere occlusion: exact (the cap closed form) or eq14 (the paper's)",
-    },
-    ParamSpec {
-        name: "hf_combine",
-        default: "multiply",
-        help: "high-frequency pixel spheres: sum (eq. 15) or multiply (eq. 7 between them)",
-    },
-    ParamSpec {
-        name: "spheres",
-        default: "256",
-        help: "proxy spheres of the low-frequency part (0 = off)",
-    },
-    ParamSpec {
-        name: "epsilon",
-        default: "0.01",
-        help: "eq. 16: a sphere's influence ends where its cap's solid angle falls below this",
-    },
-    ParamSpec {
-        name: "combine",
-        default: "multiply",
-        help: "joining the parts: multiply (visibilities) or clamp (sum of occlusions, at most 1)",
-    },
-    ParamSpec {
-        name: "denoise",
-        default: "1",
-        help: "passes of the edge-aware 5x5 filter over the result (0 = off)",
-    },
-    ParamSpec {
-        name: "layers",
-        default: "2",
-        help: "depth-peeled layers whose pixels are occluder spheres (§4.1.2; 1 = the visible surface only)",
-    },
-    ParamSpec {
-        name: "seed",
-        default: "0",
-        help: "seed of the gather pattern",
-    },
-];
+crate::choices! {
+    /// The occlusion of one sphere.
+    pub enum SphereFormula {
+        /// The spherical cap's closed form (ERRATA).
+        Exact = "exact",
+        /// The paper's eq. 14.
+        Eq14 = "eq14",
+    }
+}
+
+crate::choices! {
+    /// How the high-frequency pixel spheres combine.
+    pub enum HfCombine {
+        /// Eq. 15.
+        Sum = "sum",
+        /// Eq. 7 between them.
+        Multiply = "multiply",
+    }
+}
+
+crate::choices! {
+    /// How the two parts join.
+    pub enum PartsCombine {
+        /// Their visibilities multiply.
+        Multiply = "multiply",
+        /// Their occlusions add, at most 1.
+        Clamp = "clamp",
+    }
+}
+
+crate::settings! {
+    /// Settings of the Shanmugam & Arikan method.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub struct ScreenSettings for "screen" {
+        max_distance: f32 = "inf", "r_far: occluders farther than this do not count (inf: a tenth of the scene's diagonal)",
+            unit "scene units", valid "positive" if |v| *v > 0.0;
+        samples: u32 = "32", "random pixels gathered per receiver (0 = every pixel within r_far)",
+            valid "in 0..=4096" if |v| *v <= 4096;
+        formula: SphereFormula = "exact", "sphere occlusion: exact (the cap closed form) or eq14 (the paper's)";
+        hf_combine: HfCombine = "multiply", "high-frequency pixel spheres: sum (eq. 15) or multiply (eq. 7 between them)";
+        spheres: u32 = "256", "proxy spheres of the low-frequency part (0 = off)",
+            valid "in 0..=65536" if |v| *v <= 65536;
+        epsilon: f32 = "0.01", "eq. 16: a sphere's influence ends where its cap's solid angle falls below this",
+            valid "in (0, 2π)" if |v| *v > 0.0 && *v < 2.0 * PI, applies "spheres > 0" if |s| s.spheres > 0;
+        combine: PartsCombine = "multiply", "joining the parts: multiply (visibilities) or clamp (sum of occlusions, at most 1)",
+            applies "spheres > 0" if |s| s.spheres > 0;
+        denoise: u32 = "1", "passes of the edge-aware 5x5 filter over the result (0 = off)",
+            valid "in 0..=8" if |v| *v <= 8;
+        layers: u32 = "2", "depth-peeled layers whose pixels are occluder spheres (§4.1.2; 1 = the visible surface only)",
+            valid "in 1..=4" if |v| (1..=4).contains(v);
+        seed: u64 = "0", "seed of the gather pattern";
+    }
+}
 
 pub static INFO: MethodInfo = MethodInfo {
     name: "screen",
     title: "Image-space AO with sphere proxies (Shanmugam & Arikan)",
     paper: "Shanmugam & Arikan 2007, I3D (report §4.1)",
     receivers: &[ReceiverKind::Pixels],
-    params: PARAMS,
+    params: ScreenSettings::PARAMS,
     presets: &[
         Preset {
             name: "hf16",
@@ -213,10 +217,10 @@ pub static INFO: MethodInfo = MethodInfo {
 };
 
 /// Pixels out to this distance (a 5 × 5 block) are gathered exactly before sampling. A 3 × 3
-/// block would cut the 1280×720 high-frequency pass from about 70 to 50 ms over the G-buffer,
-/// but the ground beside a resting sphere's contact then erred by 0.20 instead of under 0.12
-/// (`tests/it/screen.rs` at the time, one 64-sample draw): the spheres of the pixels right beside a
-/// contact loom largest.
+/// block would make the high-frequency pass faster, but the ground beside a resting sphere's
+/// contact then erred by more than `tests/it/screen.rs` allowed at the time (one 64-sample
+/// draw; BENCHMARKS.md, section "Image space: GTAO and Shanmugam & Arikan, 2026-12-12", run
+/// B): the spheres of the pixels right beside a contact loom largest.
 const NEAR_PIXELS: i64 = 2;
 
 /// A sphere whose centre lies more than this fraction of its radius below the receiver's
@@ -238,19 +242,34 @@ pub struct Sphere {
 
 /// The Shanmugam & Arikan method.
 pub struct ScreenAo {
-    pub max_distance: f32,
-    pub samples: u32,
-    pub eq14: bool,
-    pub hf_multiply: bool,
-    pub spheres: u32,
-    pub epsilon: f32,
-    pub clamp: bool,
-    pub denoise: u32,
+    pub settings: ScreenSettings,
+}
+
+impl ScreenAo {
+    pub fn from_params(p: &Params) -> Result<Self> {
+        Ok(ScreenAo {
+            settings: ScreenSettings::from_params(p)?,
+        })
+    }
+}
+
+/// The method prepared for a scene: the proxy spheres, and the buffers a renderer keeps
+/// between frames.
+pub struct PreparedScreen {
+    max_distance: f32,
+    samples: u32,
+    eq14: bool,
+    hf_multiply: bool,
+    spheres: u32,
+    epsilon: f32,
+    clamp: bool,
+    denoise: u32,
     /// Depth-peeled layers gathered by the high-frequency part.
-    pub layers: u32,
-    pub seed: u64,
+    layers: u32,
+    seed: u64,
+    /// The effective `max_distance` (a tenth of the scene's diagonal for `inf`).
     radius: f32,
-    mesh: Option<Mesh>,
+    mesh: Arc<Mesh>,
     proxies: Vec<Sphere>,
     /// The proxy each triangle belongs to.
     cluster: Vec<u32>,
@@ -258,63 +277,37 @@ pub struct ScreenAo {
     turns: Vec<[f32; 2]>,
     /// The per-pixel spheres' storage, kept between frames as a renderer keeps its buffers
     /// (a fresh 15 MB per layer at 1280×720 costs thousands of page faults every frame).
-    field: Mutex<SphereField>,
+    field: SphereField,
     /// The denoise filter's scratch, kept between frames.
-    denoiser: Mutex<EdgeAwareDenoiser>,
+    denoiser: EdgeAwareDenoiser,
 }
 
-impl ScreenAo {
-    pub fn from_params(p: &Params) -> Result<Self> {
-        let max_distance = p.get_f32("max_distance", PARAMS)?;
-        if max_distance <= 0.0 {
-            return Err(Error::parameter("max_distance must be positive"));
+impl PreparedScreen {
+    fn new(s: &ScreenSettings, scene: &Scene) -> Self {
+        let mesh = Arc::clone(scene.world());
+        let (proxies, cluster) = sphere_set(&mesh, s.spheres as usize);
+        PreparedScreen {
+            max_distance: s.max_distance,
+            samples: s.samples,
+            eq14: s.formula == SphereFormula::Eq14,
+            hf_multiply: s.hf_combine == HfCombine::Multiply,
+            spheres: s.spheres,
+            epsilon: s.epsilon,
+            clamp: s.combine == PartsCombine::Clamp,
+            denoise: s.denoise,
+            layers: s.layers,
+            seed: s.seed,
+            radius: screen_radius_default(s.max_distance, &mesh),
+            mesh,
+            proxies,
+            cluster,
+            turns: gather::golden_turns(s.samples as usize),
+            field: SphereField::default(),
+            denoiser: EdgeAwareDenoiser::default(),
         }
-        let samples = p.get_u64("samples", PARAMS)?;
-        if samples > 4096 {
-            return Err(Error::parameter("samples must be in 0..=4096"));
-        }
-        let spheres = p.get_u64("spheres", PARAMS)?;
-        if spheres > 65536 {
-            return Err(Error::parameter("spheres must be in 0..=65536"));
-        }
-        let epsilon = p.get_f32("epsilon", PARAMS)?;
-        if !(epsilon > 0.0 && epsilon < 2.0 * PI) {
-            return Err(Error::parameter("epsilon must be in (0, 2π)"));
-        }
-        Ok(ScreenAo {
-            max_distance,
-            samples: samples as u32,
-            eq14: p.get_choice("formula", PARAMS, &["exact", "eq14"])? == "eq14",
-            hf_multiply: p.get_choice("hf_combine", PARAMS, &["sum", "multiply"])? == "multiply",
-            spheres: spheres as u32,
-            epsilon,
-            clamp: p.get_choice("combine", PARAMS, &["multiply", "clamp"])? == "clamp",
-            denoise: {
-                let d = p.get_u64("denoise", PARAMS)?;
-                if d > 8 {
-                    return Err(Error::parameter("denoise must be in 0..=8"));
-                }
-                d as u32
-            },
-            layers: {
-                let l = p.get_u64("layers", PARAMS)?;
-                if !(1..=4).contains(&l) {
-                    return Err(Error::parameter("layers must be in 1..=4"));
-                }
-                l as u32
-            },
-            seed: p.get_u64("seed", PARAMS)?,
-            radius: max_distance,
-            mesh: None,
-            proxies: Vec::new(),
-            cluster: Vec::new(),
-            turns: gather::golden_turns(samples as usize),
-            field: Mutex::new(SphereField::default()),
-            denoiser: Mutex::new(EdgeAwareDenoiser::default()),
-        })
     }
 
-    /// The proxy spheres built by [`AoMethod::prepare`].
+    /// The proxy spheres.
     pub fn proxies(&self) -> &[Sphere] {
         &self.proxies
     }
@@ -414,17 +407,11 @@ impl ScreenAo {
         occlusion
     }
 
-    /// Both parts on a G-buffer already rendered.
-    pub fn evaluate_gbuffer(&self, g: &GBuffer, progress: Progress) -> AoOutput {
-        self.evaluate_layers(std::slice::from_ref(g), progress)
-    }
-
     /// Both parts on depth-peeled G-buffers (the first one's pixels are the receivers).
-    pub fn evaluate_layers(&self, layers: &[GBuffer], progress: Progress) -> AoOutput {
+    fn evaluate_layers(&mut self, layers: &[GBuffer], progress: Progress) -> AoOutput {
         let g = &layers[0];
         let view = g.view();
-        // A poisoned lock only means another frame panicked; the field is refilled anyway.
-        let mut field = self.field.lock().unwrap_or_else(|e| e.into_inner());
+        let mut field = std::mem::take(&mut self.field);
         field.fill(layers, &view);
         // The low-frequency part first (when there is one), so that the high-frequency pass
         // writes the combined visibility straight into the output: one full-frame buffer fewer
@@ -432,15 +419,16 @@ impl ScreenAo {
         let low = (!self.proxies.is_empty()).then(|| self.low_frequency(layers, &view));
         let w = g.width as usize;
         let mut visibility = vec![0.0f32; g.len()];
+        let this = &*self;
         visibility
             .par_chunks_mut(w)
             .enumerate()
             .for_each(|(y, row)| {
-                self.high_frequency_row(g, &view, &field, y, row);
+                this.high_frequency_row(g, &view, &field, y, row);
                 for (x, v) in row.iter_mut().enumerate() {
                     let a = *v;
                     let b = low.as_ref().map_or(0.0, |l| l[y * w + x]);
-                    let vis = if self.clamp {
+                    let vis = if this.clamp {
                         1.0 - (a + b).min(1.0)
                     } else {
                         (1.0 - a.min(1.0)) * (1.0 - b)
@@ -448,21 +436,15 @@ impl ScreenAo {
                     *v = vis.clamp(0.0, 1.0);
                 }
             });
-        drop(field);
+        self.field = field;
         progress(g.len() as u64);
         if self.denoise > 0 {
-            let mut denoiser = self.denoiser.lock().unwrap_or_else(|e| e.into_inner());
-            visibility = denoiser.run(g, &visibility, self.denoise);
+            visibility = self.denoiser.run(g, &visibility, self.denoise);
         }
-        let covered = Some((0..g.len()).map(|i| g.covered(i)).collect());
         AoOutput {
             visibility,
-            std_error: None,
-            bent_normals: None,
-            covered,
-            rays: 0,
-            sh_transfer: None,
-            radiance: None,
+            covered: Some((0..g.len()).map(|i| g.covered(i)).collect()),
+            ..AoOutput::default()
         }
     }
 }
@@ -600,49 +582,34 @@ pub fn sphere_set(mesh: &Mesh, count: usize) -> (Vec<Sphere>, Vec<u32>) {
 const NO_CLUSTER: u32 = u32::MAX;
 
 impl AoMethod for ScreenAo {
-    fn info(&self) -> &MethodInfo {
+    fn info(&self) -> &'static MethodInfo {
         &INFO
     }
 
     fn params(&self) -> BTreeMap<String, String> {
-        BTreeMap::from([
-            ("max_distance".into(), self.radius.to_string()),
-            ("samples".into(), self.samples.to_string()),
-            (
-                "formula".into(),
-                if self.eq14 { "eq14" } else { "exact" }.into(),
-            ),
-            (
-                "hf_combine".into(),
-                if self.hf_multiply { "multiply" } else { "sum" }.into(),
-            ),
-            ("spheres".into(), self.spheres.to_string()),
-            ("epsilon".into(), self.epsilon.to_string()),
-            (
-                "combine".into(),
-                if self.clamp { "clamp" } else { "multiply" }.into(),
-            ),
-            ("denoise".into(), self.denoise.to_string()),
-            ("layers".into(), self.layers.to_string()),
-            ("seed".into(), self.seed.to_string()),
-        ])
+        self.settings.to_params()
     }
 
-    fn prepare(&mut self, scene: &Scene) -> Result<()> {
-        let mesh = scene.world_mesh();
-        self.radius = screen_radius_default(self.max_distance, &mesh);
-        (self.proxies, self.cluster) = sphere_set(&mesh, self.spheres as usize);
-        self.mesh = Some(mesh);
-        Ok(())
+    fn prepare(&self, scene: &Scene) -> Result<Box<dyn PreparedAo>> {
+        Ok(Box::new(PreparedScreen::new(&self.settings, scene)))
     }
+}
 
+impl PreparedAo for PreparedScreen {
     fn memory_bytes(&self) -> usize {
         self.proxies.len() * std::mem::size_of::<Sphere>()
     }
 
-    fn evaluate(&self, receivers: &Receivers, progress: Progress) -> Result<AoOutput> {
-        let layers =
-            gbuffer::for_pixels_layers("screen", self.mesh.as_ref(), receivers, self.layers)?;
+    fn next_frame(&mut self, scene: &Scene) -> Result<()> {
+        let mesh = Arc::clone(scene.world());
+        self.radius = screen_radius_default(self.max_distance, &mesh);
+        (self.proxies, self.cluster) = sphere_set(&mesh, self.spheres as usize);
+        self.mesh = mesh;
+        Ok(())
+    }
+
+    fn evaluate(&mut self, receivers: &Receivers, progress: Progress) -> Result<AoOutput> {
+        let layers = receivers.gbuffer_layers("screen", &self.mesh, self.layers)?;
         Ok(self.evaluate_layers(&layers, progress))
     }
 }
