@@ -112,6 +112,112 @@ pub fn run(a: &TextureJob) -> anyhow::Result<()> {
     let t = &a.texture;
     let size = t.texture.expect("checked by the caller");
     a.ao.setup_threads()?;
+    let (out_kind, tangent) = check_options(a)?;
+    let input_format = io::Format::from_path(a.input)?;
+    let start = Instant::now();
+    let mut scene = io::load_with(
+        a.input,
+        &LoadOptions {
+            uv_set: t.uv_set,
+            time: a.ao.time,
+        },
+    )?;
+    common::mark_parts(&mut scene, &a.ao.marks()).map_err(|e| e.with_path(a.input))?;
+    let load_s = start.elapsed().as_secs_f64();
+    crate::common::check_memory(a.input, scene.triangle_count(), a.ao.memory_budget())?;
+    let mesh = scene.world_mesh();
+    let (tiles, layouts) = texel_layouts(a, &scene, &mesh, size)?;
+
+    let (params, per_point) = texel_params(a.ao, a.method, a.params, t.supersample)?;
+    let method = aokit::registry::create(a.method, &params)?;
+    let t0 = Instant::now();
+    let mut prepared = method.prepare(&scene)?;
+    let prepare_s = t0.elapsed().as_secs_f64();
+    let total_points: usize = layouts.iter().map(|(_, l)| l.positions.len()).sum();
+    let pb = common::progress_bar(total_points as u64, "texels", a.ao.quiet);
+    // Every file is staged and renamed into place only once all are written: all or none.
+    let mut outputs = io::OutputSet::new();
+    let mut baked = Vec::new();
+    let mut materials = io::OcclusionSummary::default();
+    let q = a.ao.quantity();
+    for (tiling, layout) in &layouts {
+        let udim = match tiling {
+            Tiling::Only(tile) => tile.udim(),
+            Tiling::Wrap => None,
+        };
+        let name = |p: &Path| match udim {
+            Some(n) => tile_path(p, n),
+            None => p.to_path_buf(),
+        };
+        let output = name(a.output);
+        // Receivers are numbered from 0 in each tile, so a tile bakes as that tile alone would.
+        let t0 = Instant::now();
+        let (out, values, covered) =
+            bake_layout(prepared.as_mut(), layout, size, t.margin, t.denoise, &|n| {
+                pb.inc(n)
+            })?;
+        let ray_s = t0.elapsed().as_secs_f64();
+        let covered_n = covered.iter().filter(|&&c| c).count();
+        let written: Vec<f32> = values.iter().map(|&v| q.from_visibility(v)).collect();
+        let covered_sum: f64 = values
+            .iter()
+            .zip(&covered)
+            .filter(|(_, &c)| c)
+            .map(|(&v, _)| v as f64)
+            .sum();
+        let tile = TileBake {
+            layout,
+            out: &out,
+            values: &values,
+            written: &written,
+            covered: &covered,
+            name: &name,
+            output: &output,
+        };
+        let target = Target {
+            kind: out_kind,
+            input_format,
+            tangent,
+            mesh: &mesh,
+            wrapped: tiles.wrapped(),
+        };
+        outputs.stage(|| -> anyhow::Result<()> {
+            if let Some(summary) = write_tile(a, size, &target, &tile)? {
+                materials = summary;
+            }
+            Ok(())
+        })?;
+        baked.push(Baked {
+            udim,
+            output,
+            covered: covered_n,
+            covered_sum,
+            points: layout.positions.len(),
+            rays: out.rays,
+            seconds: ray_s,
+        });
+    }
+    pb.finish_and_clear();
+    outputs.commit()?;
+
+    if a.json {
+        let seconds = Seconds {
+            load: load_s,
+            prepare: prepare_s,
+            total: start.elapsed().as_secs_f64(),
+        };
+        print_json(a, size, &tiles, &baked, total_points, per_point, seconds);
+    }
+    if !a.ao.quiet {
+        report(a, size, &materials, &baked, per_point);
+    }
+    Ok(())
+}
+
+/// Refuses option sets that cannot be honoured, before any work: the output kind, and whether
+/// bent normals go to tangent space.
+fn check_options(a: &TextureJob) -> anyhow::Result<(Out, bool)> {
+    let t = &a.texture;
     let out_kind = kind(a.output)?;
     for extra in [&t.png, &t.bent_normals].into_iter().flatten() {
         if kind(extra)? != Out::Png {
@@ -154,20 +260,21 @@ pub fn run(a: &TextureJob) -> anyhow::Result<()> {
     if a.ao.environment.is_some() {
         anyhow::bail!("--environment writes vertex colours; it does not apply to --texture");
     }
-    let input_format = io::Format::from_path(a.input)?;
-    let start = Instant::now();
-    let mut scene = io::load_with(
-        a.input,
-        &LoadOptions {
-            uv_set: t.uv_set,
-            time: a.ao.time,
-        },
-    )?;
-    common::mark_parts(&mut scene, &a.ao.marks()).map_err(|e| e.with_path(a.input))?;
-    let load_s = start.elapsed().as_secs_f64();
-    crate::common::check_memory(a.input, scene.triangle_count(), a.ao.memory_budget())?;
-    let mesh = scene.world_mesh();
-    let tiles = UvTiles::of(&mesh, size).map_err(|e| e.with_path(a.input))?;
+    Ok((out_kind, tangent))
+}
+
+/// The UV tiles of `mesh` and the texel layout of each texture to bake: one wrapping every
+/// tile, or one per UDIM tile holding an island (tiles whose triangles cover no texel left
+/// out); an error when no texel is left to bake.
+#[allow(clippy::type_complexity)]
+fn texel_layouts(
+    a: &TextureJob,
+    scene: &aokit::scene::Scene,
+    mesh: &aokit::mesh::Mesh,
+    size: u32,
+) -> anyhow::Result<(UvTiles, Vec<(Tiling, TexelLayout)>)> {
+    let t = &a.texture;
+    let tiles = UvTiles::of(mesh, size).map_err(|e| e.with_path(a.input))?;
     // What to bake: one texture wrapping every tile, or one per UDIM tile.
     let jobs: Vec<Tiling> = if t.udim {
         if let Some((tile, n)) = tiles.home.iter().find(|(k, _)| k.udim().is_none()) {
@@ -193,7 +300,7 @@ pub fn run(a: &TextureJob) -> anyhow::Result<()> {
     let mut layouts = Vec::new();
     let receiving = scene.receiving_triangles();
     for &tiling in &jobs {
-        let mut layout = TexelLayout::new_tiled(&mesh, size, t.supersample, tiling)
+        let mut layout = TexelLayout::new_tiled(mesh, size, t.supersample, tiling)
             .map_err(|e| e.with_path(a.input))?;
         // Occluders only (receiver: false) get no texels.
         if receiving.iter().any(|&r| !r) {
@@ -219,189 +326,202 @@ pub fn run(a: &TextureJob) -> anyhow::Result<()> {
             tiles.degenerate
         );
     }
+    Ok((tiles, layouts))
+}
 
-    let (params, per_point) = texel_params(a.ao, a.method, a.params, t.supersample)?;
-    let method = aokit::registry::create(a.method, &params)?;
-    let t0 = Instant::now();
-    let mut prepared = method.prepare(&scene)?;
-    let prepare_s = t0.elapsed().as_secs_f64();
-    let total_points: usize = layouts.iter().map(|(_, l)| l.positions.len()).sum();
-    let pb = common::progress_bar(total_points as u64, "texels", a.ao.quiet);
-    // Every file is staged and renamed into place only once all are written: all or none.
-    let mut outputs = io::OutputSet::new();
-    let mut baked = Vec::new();
-    let mut materials = io::OcclusionSummary::default();
-    let q = a.ao.quantity();
-    for (tiling, layout) in &layouts {
-        let udim = match tiling {
-            Tiling::Only(tile) => tile.udim(),
-            Tiling::Wrap => None,
+/// Where a texture bake goes.
+struct Target<'a> {
+    kind: Out,
+    input_format: io::Format,
+    tangent: bool,
+    mesh: &'a aokit::mesh::Mesh,
+    wrapped: bool,
+}
+
+/// One tile's bake, ready to write.
+struct TileBake<'a> {
+    layout: &'a TexelLayout,
+    out: &'a aokit::method::AoOutput,
+    values: &'a [f32],
+    written: &'a [f32],
+    covered: &'a [bool],
+    /// The tile's name for an output path (its UDIM number inserted, or the path itself).
+    name: &'a dyn Fn(&Path) -> PathBuf,
+    output: &'a Path,
+}
+
+/// Writes one tile's files: the bent normals and the extra PNG if asked, then the output; for
+/// a glTF input kept as glTF, what its materials got.
+fn write_tile(
+    a: &TextureJob,
+    size: u32,
+    target: &Target,
+    tile: &TileBake,
+) -> anyhow::Result<Option<io::OcclusionSummary>> {
+    let t = &a.texture;
+    let name = tile.name;
+    if let Some(path) = &t.bent_normals {
+        let bent = tile
+            .out
+            .bent_normals
+            .as_ref()
+            .expect("the reference reports bent normals");
+        let local: Vec<Vec3> = if target.tangent {
+            tangent_space(target.mesh, tile.layout, bent)
+        } else {
+            bent.clone()
         };
-        let name = |p: &Path| match udim {
-            Some(n) => tile_path(p, n),
-            None => p.to_path_buf(),
-        };
-        let output = name(a.output);
-        // Receivers are numbered from 0 in each tile, so a tile bakes as that tile alone would.
-        let t0 = Instant::now();
-        let (out, values, covered) =
-            bake_layout(prepared.as_mut(), layout, size, t.margin, t.denoise, &|n| {
-                pb.inc(n)
-            })?;
-        let ray_s = t0.elapsed().as_secs_f64();
-        let covered_n = covered.iter().filter(|&&c| c).count();
-        let written: Vec<f32> = values.iter().map(|&v| q.from_visibility(v)).collect();
-        let covered_sum: f64 = values
+        let (mut dirs, _) = tile.layout.resolve(&local);
+        let mut f = tile.covered.to_vec();
+        dilate(&mut dirs, &mut f, size, t.margin);
+        let rgb: Vec<[f32; 3]> = dirs
             .iter()
-            .zip(&covered)
-            .filter(|(_, &c)| c)
-            .map(|(&v, _)| v as f64)
-            .sum();
-
-        outputs.stage(|| -> anyhow::Result<()> {
-            if let Some(path) = &t.bent_normals {
-                let bent = out
-                    .bent_normals
-                    .as_ref()
-                    .expect("the reference reports bent normals");
-                let local: Vec<Vec3> = if tangent {
-                    tangent_space(&mesh, layout, bent)
+            .zip(&f)
+            .map(|(d, &ok)| {
+                let d = if ok {
+                    d.normalize_or_zero()
                 } else {
-                    bent.clone()
+                    Vec3::ZERO
                 };
-                let (mut dirs, _) = layout.resolve(&local);
-                let mut f = covered.clone();
-                dilate(&mut dirs, &mut f, size, t.margin);
-                let rgb: Vec<[f32; 3]> = dirs
-                    .iter()
-                    .zip(&f)
-                    .map(|(d, &ok)| {
-                        let d = if ok {
-                            d.normalize_or_zero()
-                        } else {
-                            Vec3::ZERO
-                        };
-                        (d * 0.5 + Vec3::splat(0.5)).to_array()
-                    })
-                    .collect();
-                io::write_png_rgb8(&name(path), size, size, &rgb)?;
-            }
-            if let Some(path) = &t.png {
-                io::write_png_gray16(&name(path), size, size, &written)?;
-            }
-            match out_kind {
-                Out::Png => io::write_png_gray16(&output, size, size, &written)?,
-                Out::Glb => match input_format {
-                    io::Format::Gltf | io::Format::Glb => {
-                        materials = io::add_occlusion_texture(
-                            a.input, &output, &values, size, t.uv_set, t.orm,
-                        )?
-                    }
-                    _ => io::write_textured_glb(
-                        &output,
-                        &mesh,
-                        &io::encode_png_gray8(size, size, &values)?,
-                        tiles.wrapped(),
-                    )?,
-                },
-            }
-            Ok(())
-        })?;
-        baked.push(Baked {
-            udim,
-            output,
-            covered: covered_n,
-            covered_sum,
-            points: layout.positions.len(),
-            rays: out.rays,
-            seconds: ray_s,
-        });
+                (d * 0.5 + Vec3::splat(0.5)).to_array()
+            })
+            .collect();
+        io::write_png_rgb8(&name(path), size, size, &rgb)?;
     }
-    pb.finish_and_clear();
-    outputs.commit()?;
+    if let Some(path) = &t.png {
+        io::write_png_gray16(&name(path), size, size, tile.written)?;
+    }
+    Ok(match target.kind {
+        Out::Png => {
+            io::write_png_gray16(tile.output, size, size, tile.written)?;
+            None
+        }
+        Out::Glb => match target.input_format {
+            io::Format::Gltf | io::Format::Glb => Some(io::add_occlusion_texture(
+                a.input,
+                tile.output,
+                tile.values,
+                size,
+                t.uv_set,
+                t.orm,
+            )?),
+            _ => {
+                io::write_textured_glb(
+                    tile.output,
+                    target.mesh,
+                    &io::encode_png_gray8(size, size, tile.values)?,
+                    target.wrapped,
+                )?;
+                None
+            }
+        },
+    })
+}
 
+/// The seconds a texture bake's JSON reports.
+struct Seconds {
+    load: f64,
+    prepare: f64,
+    total: f64,
+}
+
+/// The JSON line of `--json`.
+fn print_json(
+    a: &TextureJob,
+    size: u32,
+    tiles: &UvTiles,
+    baked: &[Baked],
+    total_points: usize,
+    per_point: u32,
+    seconds: Seconds,
+) {
+    let t = &a.texture;
     let covered_n: usize = baked.iter().map(|b| b.covered).sum();
     let texel_mean = mean(baked.iter().map(|b| b.covered_sum).sum(), covered_n);
     let rays: u64 = baked.iter().map(|b| b.rays).sum();
     let ray_s: f64 = baked.iter().map(|b| b.seconds).sum();
-    if a.json {
-        let uv_tiles: Vec<serde_json::Value> = tiles
-            .home
+    let uv_tiles: Vec<serde_json::Value> = tiles
+        .home
+        .iter()
+        .map(|(k, &n)| serde_json::json!({"u": k.u, "v": k.v, "udim": k.udim(), "triangles": n}))
+        .collect();
+    let mut j = serde_json::json!({
+        "input": a.input.display().to_string(),
+        "texture": size,
+        "covered_texels": covered_n,
+        "sample_points": total_points,
+        "samples_per_point": per_point,
+        "degenerate_uv_triangles": tiles.degenerate,
+        "uv_tiles": uv_tiles,
+        "wrapped": !t.udim && tiles.wrapped(),
+        "straddling_uv_triangles": tiles.straddling,
+        "rays": rays,
+        "load_seconds": seconds.load,
+        "prepare_seconds": seconds.prepare,
+        "seconds": ray_s,
+        "rays_per_s": rays as f64 / ray_s.max(1e-9),
+        "mean_visibility": texel_mean,
+        "total_seconds": seconds.total,
+        "peak_memory_bytes": crate::common::peak_memory_bytes(),
+    });
+    if t.udim {
+        j["tiles"] = baked
             .iter()
-            .map(
-                |(k, &n)| serde_json::json!({"u": k.u, "v": k.v, "udim": k.udim(), "triangles": n}),
-            )
-            .collect();
-        let mut j = serde_json::json!({
-            "input": a.input.display().to_string(),
-            "texture": size,
-            "covered_texels": covered_n,
-            "sample_points": total_points,
-            "samples_per_point": per_point,
-            "degenerate_uv_triangles": tiles.degenerate,
-            "uv_tiles": uv_tiles,
-            "wrapped": !t.udim && tiles.wrapped(),
-            "straddling_uv_triangles": tiles.straddling,
-            "rays": rays,
-            "load_seconds": load_s,
-            "prepare_seconds": prepare_s,
-            "seconds": ray_s,
-            "rays_per_s": rays as f64 / ray_s.max(1e-9),
-            "mean_visibility": texel_mean,
-            "total_seconds": start.elapsed().as_secs_f64(),
-            "peak_memory_bytes": crate::common::peak_memory_bytes(),
-        });
-        if t.udim {
-            j["tiles"] = baked
-                .iter()
-                .map(|b| {
-                    serde_json::json!({
-                        "udim": b.udim,
-                        "output": b.output.display().to_string(),
-                        "covered_texels": b.covered,
-                        "sample_points": b.points,
-                        "rays": b.rays,
-                        "seconds": b.seconds,
-                        "mean_visibility": mean(b.covered_sum, b.covered),
-                    })
+            .map(|b| {
+                serde_json::json!({
+                    "udim": b.udim,
+                    "output": b.output.display().to_string(),
+                    "covered_texels": b.covered,
+                    "sample_points": b.points,
+                    "rays": b.rays,
+                    "seconds": b.seconds,
+                    "mean_visibility": mean(b.covered_sum, b.covered),
                 })
-                .collect();
-        }
-        println!("{j}");
+            })
+            .collect();
     }
-    if !a.ao.quiet {
-        if materials.replaced > 0 {
-            eprintln!(
-                "aokit: warning: {}: replaced {} existing occlusion texture(s)",
-                a.input.display(),
-                materials.replaced
-            );
-        }
-        if t.orm && materials.packed_orm < materials.materials {
-            eprintln!(
-                "aokit: warning: {}: {} of {} material(s) have no ORM texture on UV set {}; they get a separate occlusion texture",
-                a.input.display(),
-                materials.materials - materials.packed_orm,
-                materials.materials,
-                t.uv_set
-            );
-        }
-        for b in &baked {
-            let tile = b.udim.map(|n| format!(" tile {n}:")).unwrap_or_default();
-            eprintln!(
-                "{}:{tile} {size}x{size} texture, {} texels covered ({} points, {per_point} rays each); {} rays in {:.2} s ({}); mean visibility {:.4}; wrote {}",
-                a.input.display(),
-                b.covered,
-                b.points,
-                b.rays,
-                b.seconds,
-                common::mrays(b.rays as f64 / b.seconds.max(1e-9)),
-                mean(b.covered_sum, b.covered),
-                b.output.display()
-            );
-        }
+    println!("{j}");
+}
+
+/// The warnings about the input's materials and a line per texture written.
+fn report(
+    a: &TextureJob,
+    size: u32,
+    materials: &io::OcclusionSummary,
+    baked: &[Baked],
+    per_point: u32,
+) {
+    let t = &a.texture;
+    if materials.replaced > 0 {
+        eprintln!(
+            "aokit: warning: {}: replaced {} existing occlusion texture(s)",
+            a.input.display(),
+            materials.replaced
+        );
     }
-    Ok(())
+    if t.orm && materials.packed_orm < materials.materials {
+        eprintln!(
+            "aokit: warning: {}: {} of {} material(s) have no ORM texture on UV set {}; they get a separate occlusion texture",
+            a.input.display(),
+            materials.materials - materials.packed_orm,
+            materials.materials,
+            t.uv_set
+        );
+    }
+    for b in baked {
+        let tile = b.udim.map(|n| format!(" tile {n}:")).unwrap_or_default();
+        eprintln!(
+            "{}:{tile} {size}x{size} texture, {} texels covered ({} points, {per_point} rays each); {} rays in {:.2} s ({}); mean visibility {:.4}; wrote {}",
+            a.input.display(),
+            b.covered,
+            b.points,
+            b.rays,
+            b.seconds,
+            common::mrays(b.rays as f64 / b.seconds.max(1e-9)),
+            mean(b.covered_sum, b.covered),
+            b.output.display()
+        );
+    }
 }
 
 /// The method's parameters for texel sample points, and the rays of each point: the

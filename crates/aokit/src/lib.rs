@@ -24,8 +24,8 @@
 
 pub mod animated;
 pub mod assets;
-/// Checksummed binary containers of aokit's own files; not part of the API (public for the fuzz
-/// targets, which seal mutated bodies to reach the parsers behind the checksum).
+// Checksummed binary containers of aokit's own files; not part of the API (public for the fuzz
+// targets, which seal mutated bodies to reach the parsers behind the checksum).
 #[doc(hidden)]
 pub mod binfile;
 pub mod cap;

@@ -1,7 +1,8 @@
 //! What every AO method implements, so the registry, the CLI and the evaluator treat all alike.
 //!
-//! Data flows one way: a [`Scene`] → [`AoMethod::prepare`] (BVH, fields, trees, trained models)
-//! → [`AoMethod::evaluate`] on [`Receivers`] → an [`AoOutput`] of visibilities (1 = open).
+//! Data flows one way: a [`Scene`] → [`AoMethod::prepare`] (BVH, fields, trees) → a
+//! [`PreparedAo`] → [`PreparedAo::evaluate`] on [`Receivers`] → an [`AoOutput`] of visibilities
+//! (1 = open). [`FrameSequence`] carries a prepared method through the frames of an animation.
 
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;

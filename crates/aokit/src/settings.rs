@@ -3,7 +3,7 @@
 //! Each method states its settings in one [`settings!`](crate::settings!) block: per field, its
 //! type, default, help line and, where they apply, its unit, its valid range (a phrase and a
 //! check) and the condition under which it has any effect. From that block come the typed
-//! struct, the [`ParamSpec`] list that `aokit methods`, presets and the CLI read, parsing from
+//! struct, the [`ParamSpec`](crate::method::ParamSpec) list that `aokit methods`, presets and the CLI read, parsing from
 //! `name=value` pairs, the effective values that `compare`'s JSON records, and [`Default`].
 //!
 //! Parsing rejects a name the method does not declare, a value that does not parse or is out of

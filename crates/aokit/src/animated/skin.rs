@@ -108,7 +108,7 @@ pub struct Character {
     pub normalized_weights: usize,
     /// Parents before children: the order in which global transforms are computed.
     order: Vec<usize>,
-    /// The joints whose motion the pose features describe (see [`feature_joints`]).
+    /// The joints whose motion the pose features describe (see `feature_joints`).
     pub feature_joints: Vec<usize>,
     /// The deepest joint that moves the whole skinned mesh rigidly (its frame is the handles'
     /// frame), if any.

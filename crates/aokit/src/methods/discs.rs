@@ -50,6 +50,29 @@
 //! cast nothing and read 1 (tested); the front-face form in one pass darkens there, but on an
 //! eight-vertex box only partly, the elements being too coarse (not kept in BENCHMARKS.md). Use the
 //! reference or the light sphere for interiors.
+//!
+//! # Example
+//!
+//! A ball resting on a floor: the floor darkens under the ball and stays open at its corner.
+//!
+//! ```
+//! use aokit::method::{no_progress, Params, Receivers};
+//! use aokit::{mesh::shapes, registry, scene::Scene};
+//! use glam::Vec3;
+//!
+//! let floor = shapes::plane_grid(Vec3::ZERO, 2.0, 16);
+//! let ball = shapes::uv_sphere(Vec3::new(0.0, 0.5, 0.0), 0.5, 12, 24);
+//! let scene = Scene::from_meshes(vec![floor, ball]);
+//! let method = registry::create("discs", &Params::parse_list("").unwrap()).unwrap();
+//! let mut prepared = method.prepare(&scene).unwrap();
+//! let v = prepared.evaluate(&Receivers::Vertices, &no_progress).unwrap().visibility;
+//! let world = scene.world();
+//! let at = |p: Vec3| (0..v.len()).min_by(|&i, &j| {
+//!     world.positions[i].distance(p).total_cmp(&world.positions[j].distance(p))
+//! }).unwrap();
+//! let (under, corner) = (v[at(Vec3::new(0.25, 0.0, 0.0))], v[at(Vec3::new(2.0, 0.0, 2.0))]);
+//! assert!(under + 0.2 < corner, "{under} under the ball, {corner} at the corner");
+//! ```
 
 use crate::error::{Error, Result};
 use crate::method::{

@@ -70,6 +70,29 @@
 //! (divided by its instance's scale) and the field is built for it: a field precomputed for
 //! another D (or none) is not used for a bounded run, and the reverse.
 //! A scene of one object is refused: inter-object AO there is 1 everywhere.
+//!
+//! # Example
+//!
+//! A ball resting on a floor: the floor darkens under the ball and stays open at its corner.
+//!
+//! ```
+//! use aokit::method::{no_progress, Params, Receivers};
+//! use aokit::{mesh::shapes, registry, scene::Scene};
+//! use glam::Vec3;
+//!
+//! let floor = shapes::plane_grid(Vec3::ZERO, 2.0, 16);
+//! let ball = shapes::uv_sphere(Vec3::new(0.0, 0.5, 0.0), 0.5, 12, 24);
+//! let scene = Scene::from_meshes(vec![floor, ball]);
+//! let method = registry::create("fields", &Params::parse_list("resolution=8,rays=64").unwrap()).unwrap();
+//! let mut prepared = method.prepare(&scene).unwrap();
+//! let v = prepared.evaluate(&Receivers::Vertices, &no_progress).unwrap().visibility;
+//! let world = scene.world();
+//! let at = |p: Vec3| (0..v.len()).min_by(|&i, &j| {
+//!     world.positions[i].distance(p).total_cmp(&world.positions[j].distance(p))
+//! }).unwrap();
+//! let (under, corner) = (v[at(Vec3::new(0.25, 0.0, 0.0))], v[at(Vec3::new(2.0, 0.0, 2.0))]);
+//! assert!(under + 0.2 < corner, "{under} under the ball, {corner} at the corner");
+//! ```
 
 use crate::binfile::quantize_in_place;
 use crate::cap::cap_occlusion_f32;
@@ -468,7 +491,7 @@ pub struct OcclusionField {
     /// Per texel: C₀ relative to the centre, in units of R.
     pub c0: Vec<Vec3>,
     /// Bounded fields only (empty otherwise): per texel, the bounded cap's share of eq. 4's
-    /// unbounded one at each of the table's offsets from the hull ([`FieldBuild::offsets`]).
+    /// unbounded one at each of the table's offsets from the hull (`FieldBuild::offsets`).
     pub omega_table: Vec<f32>,
 }
 

@@ -47,6 +47,34 @@
 //! and its sampling offset of 3.3, see `SurfaceLevels`), which stay in cache. Measured on the
 //! close demo view, the levels cost only a little accuracy at the medium and high presets
 //! (BENCHMARKS.md, section "Image space: GTAO and Shanmugam & Arikan, 2026-12-12", run E).
+//!
+//! # Example
+//!
+//! A ball resting on a floor, seen from above and aside: the pixels of the floor next to the
+//! ball are darker than those far from it.
+//!
+//! ```
+//! use aokit::method::{no_progress, Params, Receivers};
+//! use aokit::{mesh::shapes, raster::Camera, registry, scene::Scene};
+//! use glam::Vec3;
+//!
+//! let floor = shapes::plane_grid(Vec3::ZERO, 2.0, 16);
+//! let ball = shapes::uv_sphere(Vec3::new(0.0, 0.5, 0.0), 0.5, 12, 24);
+//! let scene = Scene::from_meshes(vec![floor, ball]);
+//! let (lo, hi) = scene.world().bounds();
+//! let camera = Camera::framing(lo, hi, 4.0 / 3.0, 40.0);
+//! let method = registry::create("gtao", &Params::parse_list("").unwrap()).unwrap();
+//! let mut prepared = method.prepare(&scene).unwrap();
+//! let receivers = Receivers::Pixels { camera: &camera, width: 64, height: 48 };
+//! let out = prepared.evaluate(&receivers, &no_progress).unwrap();
+//! let covered = out.covered.as_ref().unwrap();
+//! assert!(covered.iter().filter(|&&c| c).count() > 300);
+//! let darkest = (0..out.visibility.len())
+//!     .filter(|&i| covered[i])
+//!     .map(|i| out.visibility[i])
+//!     .fold(1.0f32, f32::min);
+//! assert!(darkest < 0.8 && out.visibility.iter().all(|v| (0.0..=1.0).contains(v)));
+//! ```
 
 use crate::error::Result;
 use crate::lanes::{cross, dot, normalize_or_zero, planes, LANES};
@@ -241,6 +269,18 @@ impl PreparedGtao {
         let falloff_mul = splat(-1.0 / falloff_range);
         let falloff_add = splat((r - falloff_range) / falloff_range + 1.0);
         let min_s = splat(1.3) / r_px.max(splat(1e-6));
+        let group = Group {
+            levels,
+            tangent: &tangent,
+            size: (w, h),
+            lanes,
+            p,
+            v,
+            centre,
+            reach: (r_px, min_s),
+            jitter: jitter[1],
+            falloff: (falloff_mul, falloff_add),
+        };
         let mut visibility = zero;
         let mut open = zero;
         let mut bent_sum = [zero; 3];
@@ -270,67 +310,12 @@ impl PreparedGtao {
             // sin n and cos(n ± π/2) without trigonometry: n = ±acos(cos n).
             let sin_n = (one - cos_n * cos_n).max(zero).sqrt() * sign;
             let low = [-sin_n, sin_n];
-            let mut horizon = low;
-            for side in 0..2 {
-                let toward = if side == 0 { one } else { -one };
-                for k in 0..self.s.steps {
-                    let t = (splat(k as f32) + jitter[1]) * splat(1.0 / self.s.steps as f32);
-                    let reach = (t * t + min_s) * r_px * toward;
-                    let q = [centre[0] + omega[0] * reach, centre[1] + omega[1] * reach];
-                    // The samples march outwards: once outside the image, a lane stays out.
-                    let inside = slice_live
-                        & q[0].cmp_ge(zero)
-                        & q[1].cmp_ge(zero)
-                        & q[0].cmp_lt(splat(w as f32))
-                        & q[1].cmp_lt(splat(h as f32));
-                    if inside.none() {
-                        break;
-                    }
-                    let (qx, qy) = (q[0].to_array(), q[1].to_array());
-                    let reach_px = reach.abs().to_array();
-                    let inside_mask = inside.to_array();
-                    let mut sp = [[0.0f32; 3]; LANES];
-                    let mut sn = [[0.0f32; 3]; LANES];
-                    let mut found = [0.0f32; LANES];
-                    for j in 0..lanes {
-                        if inside_mask[j] == 0.0 {
-                            continue;
-                        }
-                        // Non-negative inside the image, so truncation is the floor.
-                        let (sx, sy) = (qx[j] as usize, qy[j] as usize);
-                        let (z, n, centre_px) = levels.tap(sx, sy, reach_px[j]);
-                        if z > 0.0 {
-                            sp[j] = tangent.centre(centre_px[0], centre_px[1], z);
-                            sn[j] = n;
-                            found[j] = f32::from_bits(u32::MAX);
-                        }
-                    }
-                    let found = f32x8::from(found);
-                    if found.none() {
-                        continue;
-                    }
-                    // The sample's surface is the pixel's, taken where the exact sub-pixel ray
-                    // on the slice line meets that pixel's tangent plane: the snapped pixel
-                    // centre lies off the slice plane, and at grazing angles its direction from
-                    // P differs wildly from the slice's (an open plane would occlude itself).
-                    let s_pos = tangent.meet(q, planes(&sp), planes(&sn));
-                    let delta = [0, 1, 2].map(|k| s_pos[k] - p[k]);
-                    let dist = dot(delta, delta).sqrt();
-                    let valid = found & dist.cmp_gt(zero);
-                    let c = dot(delta, v) / dist;
-                    let weight = (dist * falloff_mul + falloff_add).max(zero).min(one);
-                    let shc = low[side] + (c - low[side]) * weight;
-                    let higher = shc.cmp_gt(horizon[side]);
-                    let next = if self.s.thickness > 0.0 {
-                        let thinned =
-                            horizon[side] + (shc - horizon[side]) * splat(self.s.thickness);
-                        higher.blend(shc, thinned.max(low[side]))
-                    } else {
-                        higher.blend(shc, horizon[side])
-                    };
-                    horizon[side] = valid.blend(next, horizon[side]);
-                }
-            }
+            let slice = Slice {
+                live: slice_live,
+                omega,
+                low,
+            };
+            let horizon = [0, 1].map(|side| self.horizon(&group, &slice, side));
             let half_pi = splat(FRAC_PI_2);
             let h1 = ang_n + (fast_acos_x8(horizon[0]) - ang_n).min(half_pi);
             let h0 = ang_n + (-fast_acos_x8(horizon[1]) - ang_n).max(-half_pi);
@@ -369,6 +354,106 @@ impl PreparedGtao {
             bent[j] = Vec3::new(bent_unit[0][j], bent_unit[1][j], bent_unit[2][j]);
         }
     }
+
+    /// The highest horizon cosine (its fall-off applied) on `side` (0: along ω, 1: against it)
+    /// of one slice of eight pixels, marching `steps` samples outwards from the pixels.
+    #[inline(always)]
+    fn horizon(&self, g: &Group, slice: &Slice, side: usize) -> f32x8 {
+        let (zero, one, splat) = (f32x8::ZERO, f32x8::ONE, f32x8::splat);
+        let (w, h) = g.size;
+        let (r_px, min_s) = g.reach;
+        let (falloff_mul, falloff_add) = g.falloff;
+        let (p, v, centre, omega, low) = (g.p, g.v, g.centre, slice.omega, slice.low);
+        let toward = if side == 0 { one } else { -one };
+        let mut horizon = low[side];
+        for k in 0..self.s.steps {
+            let t = (splat(k as f32) + g.jitter) * splat(1.0 / self.s.steps as f32);
+            let reach = (t * t + min_s) * r_px * toward;
+            let q = [centre[0] + omega[0] * reach, centre[1] + omega[1] * reach];
+            // The samples march outwards: once outside the image, a lane stays out.
+            let inside = slice.live
+                & q[0].cmp_ge(zero)
+                & q[1].cmp_ge(zero)
+                & q[0].cmp_lt(splat(w as f32))
+                & q[1].cmp_lt(splat(h as f32));
+            if inside.none() {
+                break;
+            }
+            let (qx, qy) = (q[0].to_array(), q[1].to_array());
+            let reach_px = reach.abs().to_array();
+            let inside_mask = inside.to_array();
+            let mut sp = [[0.0f32; 3]; LANES];
+            let mut sn = [[0.0f32; 3]; LANES];
+            let mut found = [0.0f32; LANES];
+            for j in 0..g.lanes {
+                if inside_mask[j] == 0.0 {
+                    continue;
+                }
+                // Non-negative inside the image, so truncation is the floor.
+                let (sx, sy) = (qx[j] as usize, qy[j] as usize);
+                let (z, n, centre_px) = g.levels.tap(sx, sy, reach_px[j]);
+                if z > 0.0 {
+                    sp[j] = g.tangent.centre(centre_px[0], centre_px[1], z);
+                    sn[j] = n;
+                    found[j] = f32::from_bits(u32::MAX);
+                }
+            }
+            let found = f32x8::from(found);
+            if found.none() {
+                continue;
+            }
+            // The sample's surface is the pixel's, taken where the exact sub-pixel ray
+            // on the slice line meets that pixel's tangent plane: the snapped pixel
+            // centre lies off the slice plane, and at grazing angles its direction from
+            // P differs wildly from the slice's (an open plane would occlude itself).
+            let s_pos = g.tangent.meet(q, planes(&sp), planes(&sn));
+            let delta = [0, 1, 2].map(|k| s_pos[k] - p[k]);
+            let dist = dot(delta, delta).sqrt();
+            let valid = found & dist.cmp_gt(zero);
+            let c = dot(delta, v) / dist;
+            let weight = (dist * falloff_mul + falloff_add).max(zero).min(one);
+            let shc = low[side] + (c - low[side]) * weight;
+            let higher = shc.cmp_gt(horizon);
+            let next = if self.s.thickness > 0.0 {
+                let thinned = horizon + (shc - horizon) * splat(self.s.thickness);
+                higher.blend(shc, thinned.max(low[side]))
+            } else {
+                higher.blend(shc, horizon)
+            };
+            horizon = valid.blend(next, horizon);
+        }
+        horizon
+    }
+}
+
+/// Eight pixels side by side in a row, as [`PreparedGtao::horizon`] marches from them.
+struct Group<'a> {
+    levels: &'a SurfaceLevels,
+    tangent: &'a TangentPlanes,
+    /// The image's width and height.
+    size: (usize, usize),
+    /// Pixels in the group (fewer than eight at a row's end).
+    lanes: usize,
+    /// View-space points and unit directions to the eye.
+    p: [f32x8; 3],
+    v: [f32x8; 3],
+    /// Pixel centres.
+    centre: [f32x8; 2],
+    /// The search radius in pixels, and the nearest step as a share of it.
+    reach: (f32x8, f32x8),
+    /// Per-pixel offset of the steps.
+    jitter: f32x8,
+    /// The fall-off's slope and offset.
+    falloff: (f32x8, f32x8),
+}
+
+/// One slice direction of a group.
+struct Slice {
+    live: f32x8,
+    /// Its direction in the image.
+    omega: [f32x8; 2],
+    /// The horizon cosines on either side when nothing occludes (the tangent plane).
+    low: [f32x8; 2],
 }
 
 /// `acos` to within 7·10⁻⁵ rad (Abramowitz & Stegun 4.4.45, a cubic in |x| times √(1 − |x|)),

@@ -60,6 +60,29 @@
 //! radius around the receiver — split into four until each part lies wholly inside or outside,
 //! down to a mask pixel's footprint at that distance — so a direction is blocked only by
 //! surface within reach, as the reference's rays of that length see it.
+//!
+//! # Example
+//!
+//! A ball resting on a floor: the floor darkens under the ball and stays open at its corner.
+//!
+//! ```
+//! use aokit::method::{no_progress, Params, Receivers};
+//! use aokit::{mesh::shapes, registry, scene::Scene};
+//! use glam::Vec3;
+//!
+//! let floor = shapes::plane_grid(Vec3::ZERO, 2.0, 16);
+//! let ball = shapes::uv_sphere(Vec3::new(0.0, 0.5, 0.0), 0.5, 12, 24);
+//! let scene = Scene::from_meshes(vec![floor, ball]);
+//! let method = registry::create("hemiraster", &Params::parse_list("").unwrap()).unwrap();
+//! let mut prepared = method.prepare(&scene).unwrap();
+//! let v = prepared.evaluate(&Receivers::Vertices, &no_progress).unwrap().visibility;
+//! let world = scene.world();
+//! let at = |p: Vec3| (0..v.len()).min_by(|&i, &j| {
+//!     world.positions[i].distance(p).total_cmp(&world.positions[j].distance(p))
+//! }).unwrap();
+//! let (under, corner) = (v[at(Vec3::new(0.25, 0.0, 0.0))], v[at(Vec3::new(2.0, 0.0, 2.0))]);
+//! assert!(under + 0.2 < corner, "{under} under the ball, {corner} at the corner");
+//! ```
 
 use crate::environment::Environment;
 use crate::error::{Error, Result};

@@ -25,6 +25,29 @@
 //! Deviations: none from eq. 1. Rays below the geometric surface (possible where an
 //! interpolated normal differs from the face normal) hit that surface and count as blocked,
 //! as they would in a renderer.
+//!
+//! # Example
+//!
+//! A ball resting on a floor: the floor darkens under the ball and stays open at its corner.
+//!
+//! ```
+//! use aokit::method::{no_progress, Params, Receivers};
+//! use aokit::{mesh::shapes, registry, scene::Scene};
+//! use glam::Vec3;
+//!
+//! let floor = shapes::plane_grid(Vec3::ZERO, 2.0, 16);
+//! let ball = shapes::uv_sphere(Vec3::new(0.0, 0.5, 0.0), 0.5, 12, 24);
+//! let scene = Scene::from_meshes(vec![floor, ball]);
+//! let method = registry::create("reference", &Params::parse_list("samples=64").unwrap()).unwrap();
+//! let mut prepared = method.prepare(&scene).unwrap();
+//! let v = prepared.evaluate(&Receivers::Vertices, &no_progress).unwrap().visibility;
+//! let world = scene.world();
+//! let at = |p: Vec3| (0..v.len()).min_by(|&i, &j| {
+//!     world.positions[i].distance(p).total_cmp(&world.positions[j].distance(p))
+//! }).unwrap();
+//! let (under, corner) = (v[at(Vec3::new(0.25, 0.0, 0.0))], v[at(Vec3::new(2.0, 0.0, 2.0))]);
+//! assert!(under + 0.2 < corner, "{under} under the ball, {corner} at the corner");
+//! ```
 
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;

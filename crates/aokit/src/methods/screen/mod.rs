@@ -66,6 +66,34 @@
 //! spheres more than `HORIZON_SLACK` of their radius below the horizon are skipped (a sliver
 //! under 3·10⁻⁶ neglected).
 //! `max_distance=inf` means a tenth of the scene's diagonal, as for GTAO.
+//!
+//! # Example
+//!
+//! A ball resting on a floor, seen from above and aside: the pixels of the floor next to the
+//! ball are darker than those far from it.
+//!
+//! ```
+//! use aokit::method::{no_progress, Params, Receivers};
+//! use aokit::{mesh::shapes, raster::Camera, registry, scene::Scene};
+//! use glam::Vec3;
+//!
+//! let floor = shapes::plane_grid(Vec3::ZERO, 2.0, 16);
+//! let ball = shapes::uv_sphere(Vec3::new(0.0, 0.5, 0.0), 0.5, 12, 24);
+//! let scene = Scene::from_meshes(vec![floor, ball]);
+//! let (lo, hi) = scene.world().bounds();
+//! let camera = Camera::framing(lo, hi, 4.0 / 3.0, 40.0);
+//! let method = registry::create("screen", &Params::parse_list("").unwrap()).unwrap();
+//! let mut prepared = method.prepare(&scene).unwrap();
+//! let receivers = Receivers::Pixels { camera: &camera, width: 64, height: 48 };
+//! let out = prepared.evaluate(&receivers, &no_progress).unwrap();
+//! let covered = out.covered.as_ref().unwrap();
+//! assert!(covered.iter().filter(|&&c| c).count() > 300);
+//! let darkest = (0..out.visibility.len())
+//!     .filter(|&i| covered[i])
+//!     .map(|i| out.visibility[i])
+//!     .fold(1.0f32, f32::min);
+//! assert!(darkest < 0.8 && out.visibility.iter().all(|v| (0.0..=1.0).contains(v)));
+//! ```
 
 mod gather;
 
