@@ -424,25 +424,7 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
         ));
     }
     let stages = Stages::new(h.quiet, false);
-    // The judging reference as two independent halves too, so that its own noise is measured.
-    let mut truth_stores = half_stores(&c, folder, h.reference_samples, [h.seed + 1, h.seed + 4])?;
-    let (mut truth, mut noise2, mut values) = (Vec::new(), 0.0f64, 0usize);
-    for (label, p) in &groups {
-        let missing: usize = truth_stores.iter().map(|s| s.missing(p)).sum();
-        stages.stage(&format!("{label} at {} rays", h.reference_samples), missing);
-        let [a, b] = &mut truth_stores;
-        let sa = a.pose_set(p, Encoding::Matrix, &|| stages.traced())?;
-        a.save()?;
-        let sb = b.pose_set(p, Encoding::Matrix, &|| stages.traced())?;
-        b.save()?;
-        let (set, noise) = merge_halves(sa, &sb);
-        let n = p.len() * c.rest.vertex_count();
-        noise2 += noise * noise * n as f64;
-        values += n;
-        truth.push(set);
-    }
-    stages.finish();
-    let truth_floor = (noise2 / values.max(1) as f64).sqrt();
+    let (truth_stores, truth, truth_floor) = judging_reference(&c, folder, &h, &groups, &stages)?;
     let mut training = store(&c, folder, h.samples, h.seed)?;
     let mut held_back = held_back_stores(&c, folder, h.samples, h.seed)?;
     let mut rows_json = Vec::new();
@@ -481,27 +463,16 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
             .map_or((0, 0), |m| (m.file.poses.len(), m.file.model.bytes()));
         let stored = poses * c.rest.vertex_count() * 4;
         for ((group, held), truth) in groups.iter().zip(&truth) {
-            let mut stats = Vec::new();
-            let mut ms = 0.0;
-            let mut out = vec![0.0; c.rest.vertex_count()];
-            if model.is_none() {
-                stages.stage(&format!("reference row, {group}"), held.len());
-            }
-            for (p, want) in held.iter().zip(&truth.visibility) {
-                let k = c.clip_index(&p.clip)?;
-                let locals = c.locals_at(k, p.time);
-                match &model {
-                    Some(m) => ms += timed_evaluation(&c, &m.file, &locals, &mut out) * 1e3,
-                    None => {
-                        let t = Instant::now();
-                        out = aokit::animated::reference_visibility(&c, &locals, samples, h.seed)?;
-                        ms += t.elapsed().as_secs_f64() * 1e3;
-                        stages.traced();
-                    }
-                }
-                stats.push(error_stats(&out, want, None));
-            }
-            stages.finish();
+            let (stats, ms) = held_out_errors(
+                &c,
+                model.as_ref().map(|m| &m.file),
+                held,
+                truth,
+                samples,
+                h.seed,
+                &stages,
+                group,
+            )?;
             let n = stats.len() as f64;
             let mean = |f: &dyn Fn(&aokit::eval::metrics::ErrorStats) -> f64| {
                 stats.iter().map(f).sum::<f64>() / n
@@ -588,4 +559,72 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
         "cached_poses": reused,
         "rows": rows_json,
     }))
+}
+
+/// The judging reference of the held-out `groups`, as two independent halves so that its own
+/// noise is measured: the stores (for their counts), the reference per group, and its RMS noise.
+#[allow(clippy::type_complexity)]
+fn judging_reference<'c>(
+    c: &'c Character,
+    folder: Option<&Path>,
+    h: &HeldOut,
+    groups: &[(String, Vec<PoseRef>)],
+    stages: &Stages,
+) -> anyhow::Result<([ReferenceStore<'c>; 2], Vec<aokit::animated::PoseSet>, f64)> {
+    let mut truth_stores = half_stores(c, folder, h.reference_samples, [h.seed + 1, h.seed + 4])?;
+    let (mut truth, mut noise2, mut values) = (Vec::new(), 0.0f64, 0usize);
+    for (label, p) in groups {
+        let missing: usize = truth_stores.iter().map(|s| s.missing(p)).sum();
+        stages.stage(&format!("{label} at {} rays", h.reference_samples), missing);
+        let [a, b] = &mut truth_stores;
+        let sa = a.pose_set(p, Encoding::Matrix, &|| stages.traced())?;
+        a.save()?;
+        let sb = b.pose_set(p, Encoding::Matrix, &|| stages.traced())?;
+        b.save()?;
+        let (set, noise) = merge_halves(sa, &sb);
+        let n = p.len() * c.rest.vertex_count();
+        noise2 += noise * noise * n as f64;
+        values += n;
+        truth.push(set);
+    }
+    stages.finish();
+    let truth_floor = (noise2 / values.max(1) as f64).sqrt();
+    Ok((truth_stores, truth, truth_floor))
+}
+
+/// One row's errors on the held-out poses `held` against `truth`, from its trained model or
+/// (none) the reference at `samples` rays, and its milliseconds over all poses.
+#[allow(clippy::too_many_arguments)]
+fn held_out_errors(
+    c: &Character,
+    model: Option<&ModelFile>,
+    held: &[PoseRef],
+    truth: &aokit::animated::PoseSet,
+    samples: u32,
+    seed: u64,
+    stages: &Stages,
+    group: &str,
+) -> anyhow::Result<(Vec<aokit::eval::metrics::ErrorStats>, f64)> {
+    let mut stats = Vec::new();
+    let mut ms = 0.0;
+    let mut out = vec![0.0; c.rest.vertex_count()];
+    if model.is_none() {
+        stages.stage(&format!("reference row, {group}"), held.len());
+    }
+    for (p, want) in held.iter().zip(&truth.visibility) {
+        let k = c.clip_index(&p.clip)?;
+        let locals = c.locals_at(k, p.time);
+        match model {
+            Some(file) => ms += timed_evaluation(c, file, &locals, &mut out) * 1e3,
+            None => {
+                let t = Instant::now();
+                out = aokit::animated::reference_visibility(c, &locals, samples, seed)?;
+                ms += t.elapsed().as_secs_f64() * 1e3;
+                stages.traced();
+            }
+        }
+        stats.push(error_stats(&out, want, None));
+    }
+    stages.finish();
+    Ok((stats, ms))
 }

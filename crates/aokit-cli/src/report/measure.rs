@@ -199,7 +199,7 @@ pub struct TableSpec<'a> {
 }
 
 /// Judges `rows` against the table's truth; writes its pictures; returns the table's JSON.
-fn judge(ctx: &Ctx, t: TableSpec, rows: &[Ran]) -> anyhow::Result<Value> {
+fn judge(ctx: &Ctx, mut t: TableSpec, rows: &[Ran]) -> anyhow::Result<Value> {
     ctx.stage(&format!("  reference ({} rays)", t.reference_samples));
     let seed = ctx.seed.wrapping_add(1);
     let (truth, seconds) = reference_truth(
@@ -211,30 +211,8 @@ fn judge(ctx: &Ctx, t: TableSpec, rows: &[Ran]) -> anyhow::Result<Value> {
         t.truth,
         &no_progress,
     )?;
-    let mut baselines = Vec::new();
-    for (name, b) in t.baselines {
-        let values: Vec<Vec<f32>> = match b {
-            Baseline::Open => truth
-                .iter()
-                .map(|o| vec![1.0; o.visibility.len()])
-                .collect(),
-            Baseline::Truth(set) => reference_truth(
-                t.frames,
-                &t.receivers,
-                t.reference_samples,
-                t.max_distance,
-                seed,
-                set,
-                &no_progress,
-            )?
-            .0
-            .into_iter()
-            .map(|o| o.visibility)
-            .collect(),
-            Baseline::Values(v) => v,
-        };
-        baselines.push((name, values));
-    }
+    let effects = std::mem::take(&mut t.baselines);
+    let baselines = baseline_values(&t, effects, &truth, seed)?;
     let masks: Vec<Vec<bool>> = t
         .frames
         .iter()
@@ -260,96 +238,21 @@ fn judge(ctx: &Ctx, t: TableSpec, rows: &[Ran]) -> anyhow::Result<Value> {
             json!({"effect": name, "receivers": n})
         })
         .collect();
-
-    let dir = ctx.out.join("images").join(&t.id);
-    let rel = |name: &str| format!("images/{}/{name}", t.id);
-    // Pictures: the reference, and each representative row's values and error.
-    let picture = match &t.pictures {
-        Pictures::Vertices { camera, frame } => {
-            let (w, h) = ctx.suite.picture;
-            let mesh = t.frames[*frame].1.world_mesh();
-            let pic = VertexPicture::new(&mesh, camera, w, h);
-            let covered = pic.covered(&masks[*frame]);
-            Some((*frame, Some(pic), covered, w, h))
-        }
-        Pictures::Pixels { frame } => match t.receivers {
-            Receivers::Pixels { width, height, .. } => {
-                Some((*frame, None, masks[*frame].clone(), width, height))
-            }
-            _ => None,
-        },
+    let pictures = TablePictures::new(ctx, &t, &masks);
+    let images = match &pictures {
+        Some(p) => p.reference(&truth)?,
+        None => json!(null),
     };
-    let to_image = |values: &[f32], pic: &Option<VertexPicture>| match pic {
-        Some(p) => p.image(values),
-        None => values.to_vec(),
+    let judged = Judged {
+        truth: &truth,
+        masks: &masks,
+        baselines: &baselines,
+        rms_se,
     };
-    let mut images = json!(null);
-    if let Some((f, pic, _, w, h)) = &picture {
-        std::fs::create_dir_all(&dir).map_err(|e| aokit::Error::io(&dir, &e))?;
-        write_grey(
-            &dir.join("reference.png"),
-            *w,
-            *h,
-            &to_image(&truth[*f].visibility, pic),
-        )?;
-        images = json!({"reference": rel("reference.png"), "frame": f, "width": w, "height": h});
-    }
-
-    let mut rows_json = Vec::new();
-    for r in rows {
-        let frame_errors = r.run.frame_errors(&truth, &masks);
-        let e = pool(&frame_errors);
-        let worst = frame_errors.iter().map(|s| s.rmse).fold(0.0, f64::max);
-        let captured: serde_json::Map<String, Value> = baselines
-            .iter()
-            .map(|(name, base)| {
-                let parts: Vec<SignalFrame> = (0..t.frames.len())
-                    .map(|f| SignalFrame {
-                        values: &r.run.outputs[f].visibility,
-                        truth: &truth[f].visibility,
-                        baseline: &base[f],
-                        mask: &masks[f],
-                    })
-                    .collect();
-                let c = captured_fraction(&parts, SIGNAL_THRESHOLD).map(|(c, _)| c);
-                (name.to_string(), json!(c))
-            })
-            .collect();
-        let mut row_images = json!(null);
-        if let (Some((f, pic, covered, w, h)), true) = (&picture, r.representative) {
-            let stem = crate::common::file_stem(&r.method);
-            let values = to_image(&r.run.outputs[*f].visibility, pic);
-            let reference = to_image(&truth[*f].visibility, pic);
-            write_grey(&dir.join(format!("{stem}.png")), *w, *h, &values)?;
-            write_heat_map(
-                &dir.join(format!("{stem}.error.png")),
-                *w,
-                *h,
-                &values,
-                &reference,
-                covered,
-                HEAT_RANGE,
-            )?;
-            row_images = json!({"ao": rel(&format!("{stem}.png")), "error": rel(&format!("{stem}.error.png"))});
-        }
-        rows_json.push(json!({
-            "method": r.method,
-            "preset": r.preset,
-            "representative": r.representative,
-            "params": r.run.params,
-            "precompute_s": r.run.precompute_s,
-            "evaluate_s": r.run.evaluate_s,
-            "memory_bytes": r.run.memory_bytes,
-            "rmse": e.rmse,
-            "rmse_corrected": (e.rmse * e.rmse - rms_se * rms_se).max(0.0).sqrt(),
-            "mae": e.mae,
-            "max_abs": e.max_abs,
-            "bias": e.bias,
-            "worst_frame_rmse": worst,
-            "captured": captured,
-            "images": row_images,
-        }));
-    }
+    let rows_json = rows
+        .iter()
+        .map(|r| row_json(r, &judged, pictures.as_ref()))
+        .collect::<anyhow::Result<Vec<_>>>()?;
     Ok(json!({
         "id": t.id,
         "title": t.title,
@@ -373,6 +276,183 @@ fn judge(ctx: &Ctx, t: TableSpec, rows: &[Ran]) -> anyhow::Result<Value> {
         },
         "images": images,
         "rows": rows_json,
+    }))
+}
+
+/// The values of each effect's baseline (what the table would read without the effect), per
+/// frame.
+#[allow(clippy::type_complexity)]
+fn baseline_values(
+    t: &TableSpec,
+    effects: Vec<(&'static str, Baseline)>,
+    truth: &[AoOutput],
+    seed: u64,
+) -> anyhow::Result<Vec<(&'static str, Vec<Vec<f32>>)>> {
+    let mut baselines = Vec::new();
+    for (name, b) in effects {
+        let values: Vec<Vec<f32>> = match b {
+            Baseline::Open => truth
+                .iter()
+                .map(|o| vec![1.0; o.visibility.len()])
+                .collect(),
+            Baseline::Truth(set) => reference_truth(
+                t.frames,
+                &t.receivers,
+                t.reference_samples,
+                t.max_distance,
+                seed,
+                set,
+                &no_progress,
+            )?
+            .0
+            .into_iter()
+            .map(|o| o.visibility)
+            .collect(),
+            Baseline::Values(v) => v,
+        };
+        baselines.push((name, values));
+    }
+    Ok(baselines)
+}
+
+/// What a table's rows are judged against.
+struct Judged<'a> {
+    truth: &'a [AoOutput],
+    masks: &'a [Vec<bool>],
+    baselines: &'a [(&'static str, Vec<Vec<f32>>)],
+    /// The reference's own noise (RMS standard error), removed from `rmse_corrected`.
+    rms_se: f64,
+}
+
+/// A table's pictures: one frame drawn from a camera (per-vertex values splatted into the
+/// picture) or its pixels as they are, into `images/TABLE/`.
+struct TablePictures {
+    frame: usize,
+    vertices: Option<VertexPicture>,
+    covered: Vec<bool>,
+    size: (u32, u32),
+    dir: std::path::PathBuf,
+    id: String,
+}
+
+impl TablePictures {
+    fn new(ctx: &Ctx, t: &TableSpec, masks: &[Vec<bool>]) -> Option<TablePictures> {
+        let (frame, vertices, covered, size) = match &t.pictures {
+            Pictures::Vertices { camera, frame } => {
+                let (w, h) = ctx.suite.picture;
+                let mesh = t.frames[*frame].1.world_mesh();
+                let pic = VertexPicture::new(&mesh, camera, w, h);
+                let covered = pic.covered(&masks[*frame]);
+                (*frame, Some(pic), covered, (w, h))
+            }
+            Pictures::Pixels { frame } => match t.receivers {
+                Receivers::Pixels { width, height, .. } => {
+                    (*frame, None, masks[*frame].clone(), (width, height))
+                }
+                _ => return None,
+            },
+        };
+        Some(TablePictures {
+            frame,
+            vertices,
+            covered,
+            size,
+            dir: ctx.out.join("images").join(&t.id),
+            id: t.id.clone(),
+        })
+    }
+
+    fn rel(&self, name: &str) -> String {
+        format!("images/{}/{name}", self.id)
+    }
+
+    fn image(&self, values: &[f32]) -> Vec<f32> {
+        match &self.vertices {
+            Some(p) => p.image(values),
+            None => values.to_vec(),
+        }
+    }
+
+    /// Writes the reference's picture; its JSON.
+    fn reference(&self, truth: &[AoOutput]) -> anyhow::Result<Value> {
+        let dir = &self.dir;
+        std::fs::create_dir_all(dir).map_err(|e| aokit::Error::io(dir, &e))?;
+        let (w, h) = self.size;
+        write_grey(
+            &dir.join("reference.png"),
+            w,
+            h,
+            &self.image(&truth[self.frame].visibility),
+        )?;
+        Ok(
+            json!({"reference": self.rel("reference.png"), "frame": self.frame, "width": w, "height": h}),
+        )
+    }
+
+    /// Writes a row's picture and its error heat map; their JSON.
+    fn row(&self, r: &Ran, truth: &[AoOutput]) -> anyhow::Result<Value> {
+        let (w, h) = self.size;
+        let f = self.frame;
+        let stem = crate::common::file_stem(&r.method);
+        let values = self.image(&r.run.outputs[f].visibility);
+        let reference = self.image(&truth[f].visibility);
+        write_grey(&self.dir.join(format!("{stem}.png")), w, h, &values)?;
+        write_heat_map(
+            &self.dir.join(format!("{stem}.error.png")),
+            w,
+            h,
+            &values,
+            &reference,
+            &self.covered,
+            HEAT_RANGE,
+        )?;
+        Ok(
+            json!({"ao": self.rel(&format!("{stem}.png")), "error": self.rel(&format!("{stem}.error.png"))}),
+        )
+    }
+}
+
+/// One row's errors, captured effects and pictures, as the table's JSON holds them.
+fn row_json(r: &Ran, j: &Judged, pictures: Option<&TablePictures>) -> anyhow::Result<Value> {
+    let (truth, masks, baselines, rms_se) = (j.truth, j.masks, j.baselines, j.rms_se);
+    let frame_errors = r.run.frame_errors(truth, masks);
+    let e = pool(&frame_errors);
+    let worst = frame_errors.iter().map(|s| s.rmse).fold(0.0, f64::max);
+    let captured: serde_json::Map<String, Value> = baselines
+        .iter()
+        .map(|(name, base)| {
+            let parts: Vec<SignalFrame> = (0..truth.len())
+                .map(|f| SignalFrame {
+                    values: &r.run.outputs[f].visibility,
+                    truth: &truth[f].visibility,
+                    baseline: &base[f],
+                    mask: &masks[f],
+                })
+                .collect();
+            let c = captured_fraction(&parts, SIGNAL_THRESHOLD).map(|(c, _)| c);
+            (name.to_string(), json!(c))
+        })
+        .collect();
+    let row_images = match pictures {
+        Some(p) if r.representative => p.row(r, truth)?,
+        _ => json!(null),
+    };
+    Ok(json!({
+        "method": r.method,
+        "preset": r.preset,
+        "representative": r.representative,
+        "params": r.run.params,
+        "precompute_s": r.run.precompute_s,
+        "evaluate_s": r.run.evaluate_s,
+        "memory_bytes": r.run.memory_bytes,
+        "rmse": e.rmse,
+        "rmse_corrected": (e.rmse * e.rmse - rms_se * rms_se).max(0.0).sqrt(),
+        "mae": e.mae,
+        "max_abs": e.max_abs,
+        "bias": e.bias,
+        "worst_frame_rmse": worst,
+        "captured": captured,
+        "images": row_images,
     }))
 }
 
@@ -658,23 +738,7 @@ pub fn character(ctx: &Ctx, case: &CharacterCase) -> anyhow::Result<(Vec<Value>,
     let t = Instant::now();
     let set = pose_set(&c, &train, Encoding::Matrix, s.training_samples, ctx.seed)?;
     let training_reference_s = t.elapsed().as_secs_f64();
-    let mut models = Vec::new();
-    for entry in MODELS {
-        ctx.stage(&format!("  training {}", entry.name));
-        let encoding = model_entry(entry.name)?.default_features;
-        let set = with_features(&c, &set, encoding)?;
-        let t = Instant::now();
-        let model = (entry.train)(&set, &Params::new())?;
-        let fit_s = t.elapsed().as_secs_f64();
-        let file = ModelFile {
-            model,
-            encoding,
-            character: aokit::occluder::fingerprint(&c.rest),
-            vertices: c.rest.vertex_count(),
-            poses: set.poses.clone(),
-        };
-        models.push((file, fit_s));
-    }
+    let models = train_models(ctx, &c, &set)?;
     // The rest pose's AO, carried by the skin: what a method that does not follow the
     // deformation would show.
     let rest_scene = vec![(0.0, Scene::from_mesh(c.rest.clone(), Default::default()))];
@@ -712,35 +776,7 @@ pub fn character(ctx: &Ctx, case: &CharacterCase) -> anyhow::Result<(Vec<Value>,
         let mut rows = rows_for(ctx, ReceiverKind::Vertices, false, f32::INFINITY);
         rows.extend(inter_rows(ctx, ReceiverKind::Vertices, f32::INFINITY));
         let mut ran = run_planned(ctx, rows, &frames, &Receivers::Vertices)?;
-        for (file, fit_s) in &models {
-            let mut outputs = Vec::new();
-            let mut seconds = 0.0;
-            let mut out = vec![0.0; c.rest.vertex_count()];
-            for p in poses {
-                let k = c.clip_index(&p.clip)?;
-                let locals = c.locals_at(k, p.time);
-                seconds += timed_evaluation(&c, file, &locals, &mut out);
-                outputs.push(AoOutput {
-                    visibility: out.clone(),
-                    ..Default::default()
-                });
-            }
-            let mut params = file.model.params();
-            params.insert("features".into(), file.encoding.name().into());
-            ran.push(Ran {
-                method: file.model.name().into(),
-                preset: "default".into(),
-                representative: true,
-                run: RowRun {
-                    params,
-                    // Training: the training poses' reference and the fit.
-                    precompute_s: training_reference_s + fit_s,
-                    evaluate_s: seconds / poses.len() as f64,
-                    memory_bytes: file.model.bytes(),
-                    outputs,
-                },
-            });
-        }
+        ran.extend(model_rows(&c, &models, poses, training_reference_s)?);
         let mid = frames.len() / 2;
         let (w, h) = s.picture;
         let camera = framing(&frames[mid].1, w, h);
@@ -814,6 +850,72 @@ pub fn character(ctx: &Ctx, case: &CharacterCase) -> anyhow::Result<(Vec<Value>,
         })).collect::<Vec<_>>(),
     });
     Ok((tables, info))
+}
+
+/// Each pose model trained at its defaults on the training poses, with its fitting time.
+fn train_models(
+    ctx: &Ctx,
+    c: &aokit::animated::skin::Character,
+    set: &aokit::animated::PoseSet,
+) -> anyhow::Result<Vec<(ModelFile, f64)>> {
+    let mut models = Vec::new();
+    for entry in MODELS {
+        ctx.stage(&format!("  training {}", entry.name));
+        let encoding = model_entry(entry.name)?.default_features;
+        let set = with_features(c, set, encoding)?;
+        let t = Instant::now();
+        let model = (entry.train)(&set, &Params::new())?;
+        let fit_s = t.elapsed().as_secs_f64();
+        let file = ModelFile {
+            model,
+            encoding,
+            character: aokit::occluder::fingerprint(&c.rest),
+            vertices: c.rest.vertex_count(),
+            poses: set.poses.clone(),
+        };
+        models.push((file, fit_s));
+    }
+    Ok(models)
+}
+
+/// The pose models' rows on held-out `poses`: each pose's visibility from its trained model.
+fn model_rows(
+    c: &aokit::animated::skin::Character,
+    models: &[(ModelFile, f64)],
+    poses: &[aokit::animated::PoseRef],
+    training_reference_s: f64,
+) -> anyhow::Result<Vec<Ran>> {
+    let mut ran = Vec::new();
+    for (file, fit_s) in models {
+        let mut outputs = Vec::new();
+        let mut seconds = 0.0;
+        let mut out = vec![0.0; c.rest.vertex_count()];
+        for p in poses {
+            let k = c.clip_index(&p.clip)?;
+            let locals = c.locals_at(k, p.time);
+            seconds += timed_evaluation(c, file, &locals, &mut out);
+            outputs.push(AoOutput {
+                visibility: out.clone(),
+                ..Default::default()
+            });
+        }
+        let mut params = file.model.params();
+        params.insert("features".into(), file.encoding.name().into());
+        ran.push(Ran {
+            method: file.model.name().into(),
+            preset: "default".into(),
+            representative: true,
+            run: RowRun {
+                params,
+                // Training: the training poses' reference and the fit.
+                precompute_s: training_reference_s + fit_s,
+                evaluate_s: seconds / poses.len() as f64,
+                memory_bytes: file.model.bytes(),
+                outputs,
+            },
+        });
+    }
+    Ok(ran)
 }
 
 #[cfg(test)]
