@@ -410,6 +410,11 @@ impl Bvh {
     }
 
     /// Up to eight rays from one origin through the tree together; returns the occluded lanes.
+    ///
+    /// One function on purpose: cut into `#[target_feature]` helpers for the node test and the
+    /// triangle test (each `#[inline]`), the same traversal traced 12% fewer rays per second on
+    /// the bunny (`aokit bench trace --bundle`, 64 rays per vertex, three alternating runs of each
+    /// binary on 2 cores, 2026-12-22), so the hot loop stays in one body.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     unsafe fn occluded_packet_avx2<const N: usize>(

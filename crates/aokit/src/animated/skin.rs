@@ -158,27 +158,7 @@ impl Character {
                 parents[c.index()] = Some(n.index());
             }
         }
-        let rest_locals: Vec<Trs> = doc
-            .nodes()
-            .map(|n| {
-                // TRS is validated finite with a non-zero rotation; a matrix must decompose
-                // (a zero scale column does not).
-                let (t, r, s) = n.transform().decomposed();
-                let trs = gltf_check::unit_rotation(r).map(|rotation| Trs {
-                    translation: Vec3::from(t),
-                    rotation,
-                    scale: Vec3::from(s),
-                });
-                trs.filter(|t| t.translation.is_finite() && t.scale.is_finite())
-                    .ok_or_else(|| {
-                        Error::format(format!(
-                            "node {}: its matrix does not decompose into a finite translation, \
-                             rotation and scale",
-                            n.index()
-                        ))
-                    })
-            })
-            .collect::<Result<_>>()?;
+        let rest_locals = rest_locals(doc)?;
 
         // Every mesh the character draws, concatenated: skinned primitives under their skin's
         // joints, and meshes on plain nodes (a robot's rigid parts hung under its joints) as
@@ -237,22 +217,7 @@ impl Character {
                 let (j, w): (Vec<[u16; 4]>, Vec<[f32; 4]>) = match (&rigid_map, node.skin()) {
                     (None, Some(s)) => {
                         let map = skin_bones[s.index()].as_ref().expect("added above");
-                        let j: Vec<[u16; 4]> = r
-                            .read_joints(0)
-                            .ok_or_else(|| Error::format("a skinned primitive has no JOINTS_0"))?
-                            .into_u16()
-                            .collect();
-                        let w = r
-                            .read_weights(0)
-                            .ok_or_else(|| Error::format("a skinned primitive has no WEIGHTS_0"))?
-                            .into_f32()
-                            .collect();
-                        // Joint indices are the skin's; bones are the character's.
-                        let j = j
-                            .into_iter()
-                            .map(|q| q.map(|k| map.get(k as usize).copied().unwrap_or(u16::MAX)))
-                            .collect();
-                        (j, w)
+                        skin_influences(&r, map)?
                     }
                     _ => {
                         let bone = bones.add_rigid(
@@ -284,19 +249,7 @@ impl Character {
                         *x = (nm * *x).normalize_or_zero();
                     }
                 }
-                let idx: Vec<u32> = match (r.read_indices(), prim.indices()) {
-                    (Some(it), _) => it.into_u32().collect(),
-                    (None, None) => (0..p.len() as u32).collect(),
-                    (None, Some(_)) => {
-                        return Err(Error::format("a primitive's indices cannot be read"))
-                    }
-                };
-                if !idx.len().is_multiple_of(3) {
-                    return Err(Error::format("indices are not a multiple of 3"));
-                }
-                if let Some(&bad) = idx.iter().find(|&&i| i as usize >= p.len()) {
-                    return Err(Error::format(format!("index {bad} is out of range")));
-                }
+                let idx = primitive_indices(&r, &prim, p.len())?;
                 triangles.extend(
                     idx.chunks_exact(3)
                         .map(|c| [c[0] + base, c[1] + base, c[2] + base]),
@@ -794,6 +747,80 @@ impl Bones {
         }
         self.bone(node, ibm, animated)
     }
+}
+
+/// Each node's rest transform (TRS is validated finite with a non-zero rotation; a matrix must
+/// decompose: a zero scale column does not).
+fn rest_locals(doc: &gltf::Document) -> Result<Vec<Trs>> {
+    doc.nodes()
+        .map(|n| {
+            let (t, r, s) = n.transform().decomposed();
+            let trs = gltf_check::unit_rotation(r).map(|rotation| Trs {
+                translation: Vec3::from(t),
+                rotation,
+                scale: Vec3::from(s),
+            });
+            trs.filter(|t| t.translation.is_finite() && t.scale.is_finite())
+                .ok_or_else(|| {
+                    Error::format(format!(
+                        "node {}: its matrix does not decompose into a finite translation, \
+                         rotation and scale",
+                        n.index()
+                    ))
+                })
+        })
+        .collect()
+}
+
+/// A primitive's triangle indices, checked against its `vertices`.
+fn primitive_indices<'a, 's, F>(
+    r: &gltf::mesh::Reader<'a, 's, F>,
+    prim: &gltf::Primitive,
+    vertices: usize,
+) -> Result<Vec<u32>>
+where
+    F: Clone + Fn(gltf::Buffer<'a>) -> Option<&'s [u8]>,
+{
+    let idx: Vec<u32> = match (r.read_indices(), prim.indices()) {
+        (Some(it), _) => it.into_u32().collect(),
+        (None, None) => (0..vertices as u32).collect(),
+        (None, Some(_)) => return Err(Error::format("a primitive's indices cannot be read")),
+    };
+    if !idx.len().is_multiple_of(3) {
+        return Err(Error::format("indices are not a multiple of 3"));
+    }
+    if let Some(&bad) = idx.iter().find(|&&i| i as usize >= vertices) {
+        return Err(Error::format(format!("index {bad} is out of range")));
+    }
+    Ok(idx)
+}
+
+/// A skinned primitive's four joints (as the character's bones, through the skin's `map`) and
+/// weights per vertex.
+#[allow(clippy::type_complexity)]
+fn skin_influences<'a, 's, F>(
+    r: &gltf::mesh::Reader<'a, 's, F>,
+    map: &[u16],
+) -> Result<(Vec<[u16; 4]>, Vec<[f32; 4]>)>
+where
+    F: Clone + Fn(gltf::Buffer<'a>) -> Option<&'s [u8]>,
+{
+    let j: Vec<[u16; 4]> = r
+        .read_joints(0)
+        .ok_or_else(|| Error::format("a skinned primitive has no JOINTS_0"))?
+        .into_u16()
+        .collect();
+    let w = r
+        .read_weights(0)
+        .ok_or_else(|| Error::format("a skinned primitive has no WEIGHTS_0"))?
+        .into_f32()
+        .collect();
+    // Joint indices are the skin's; bones are the character's.
+    let j = j
+        .into_iter()
+        .map(|q| q.map(|k| map.get(k as usize).copied().unwrap_or(u16::MAX)))
+        .collect();
+    Ok((j, w))
 }
 
 /// Parents before children; an error for a cycle.
