@@ -109,17 +109,27 @@ pub fn without_effect(method: &str, name: &str, condition: &str) -> Error {
 
 /// Declares a method's settings once; see the [module documentation](self).
 ///
-/// ```ignore
-/// settings! {
-///     /// Settings of the reference estimator.
+/// ```
+/// use aokit::method::Params;
+///
+/// aokit::settings! {
+///     /// Settings of an estimator.
 ///     #[derive(Debug, Clone, Copy, PartialEq)]
-///     pub struct ReferenceSettings for "reference" {
-///         /// Rays per receiver.
+///     pub struct EstimatorSettings for "estimator" {
 ///         samples: u32 = "256", "rays per receiver", unit "rays",
-///             valid "in 1..=16777216" if |v| (1..=MAX_SAMPLES).contains(v);
-///         threshold: f32 = "4", "...", applies "brute=false" if |s| !s.brute;
+///             valid "in 1..=65536" if |v| (1..=65536).contains(v);
+///         brute: bool = "false", "every triangle for every ray";
+///         leaf: u32 = "4", "triangles per tree leaf", applies "brute=false" if |s| !s.brute;
 ///     }
 /// }
+///
+/// let parse = |text: &str| EstimatorSettings::from_params(&Params::parse_list(text).unwrap());
+/// assert_eq!(parse("samples=64").unwrap().samples, 64);
+/// assert_eq!(EstimatorSettings::default().samples, 256);
+/// assert_eq!(parse("samples=0").unwrap_err().message, "samples must be in 1..=65536, got 0");
+/// assert!(parse("brute=true,leaf=2").unwrap_err().message.contains("no effect unless brute=false"));
+/// assert!(parse("rays=8").is_err()); // not a setting of the estimator
+/// assert_eq!(EstimatorSettings::PARAMS[0].unit, "rays");
 /// ```
 ///
 /// `valid PHRASE if |v| CHECK` rejects a value for which `CHECK` (on `&value`) is false with
@@ -240,11 +250,17 @@ macro_rules! settings {
 
 /// Declares an enum of named choices that a setting can hold, with its [`Setting`] parsing.
 ///
-/// ```ignore
-/// choices! {
+/// ```
+/// use aokit::settings::Setting;
+///
+/// aokit::choices! {
 ///     /// How the passes combine.
 ///     pub enum Combine { Last = "last", Average = "average", Damped = "damped" }
 /// }
+///
+/// assert_eq!(Combine::parse_setting("combine", "average").unwrap(), Combine::Average);
+/// assert_eq!(Combine::Damped.show(), "damped");
+/// assert!(Combine::parse_setting("combine", "sum").is_err());
 /// ```
 #[macro_export]
 macro_rules! choices {
