@@ -4,7 +4,7 @@
 #
 #   bench/embree_c.sh [MESH] [RUNS] [RAYS_PER_VERTEX]
 #
-# Installs Debian's libembree-dev when missing. Raw outputs go to
+# Installs Debian's libembree-dev when missing. Raw outputs go to $OUT, by default
 # bench/runs/DATE-embree-c-MESH/; the summary (min-max per mode, and aokit's bundles over
 # Embree's best mode) is printed and kept there as summary.txt.
 set -euo pipefail
@@ -18,7 +18,7 @@ fi
 cargo build --release -q -p aokit-cli
 A=target/release/aokit
 name=$(basename "$mesh"); name=${name%%.*}
-out=bench/runs/$(date +%F)-embree-c-$name
+out=${OUT:-bench/runs/$(date +%F)-embree-c-$name}
 mkdir -p "$out"
 # shellcheck source=bench/machine.sh
 source bench/machine.sh
