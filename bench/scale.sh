@@ -5,13 +5,13 @@
 #   bench/scale.sh [AOKIT_BINARY] [RUNS] [SAMPLES]
 #
 # Prints one JSON line per bake (aokit's --json plus "peak_rss_kb" from GNU time) into
-# bench/runs/$(date +%F)-scale/, and the machine beside it.
+# $OUT (default bench/runs/$(date +%F)-scale/), and the machine beside it.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 aokit=${1:-target/release/aokit}
 runs=${2:-3}
 samples=${3:-16}
-out=bench/runs/$(date +%F)-scale
+out=${OUT:-bench/runs/$(date +%F)-scale}
 mkdir -p "$out"
 . bench/machine.sh
 machine_info "$aokit" > "$out/machine.txt"
