@@ -34,7 +34,7 @@ pub fn demo_scene() -> anyhow::Result<Scene> {
     let half = (hi.x - lo.x).max(hi.z - lo.z) * 1.5;
     scene.instances_mut().push(Instance {
         name: "ground".into(),
-        mesh: plane_grid(centre, half, 96),
+        mesh: plane_grid(centre, half, 96).into(),
         transform: Affine3A::IDENTITY,
         occluder: true,
         receiver: true,

@@ -37,6 +37,11 @@
 //! `plane·(1/d) − origin/d` erred by an ulp of `origin/d`, which for a short ray towards a vertex
 //! is far more than the slack on box exits, so leaf boxes with the vertex on a face were skipped.
 //!
+//! Memory: meshes of more than about a million triangles are built in parts (runs of a Morton
+//! curve over the triangles' centroids, each built by obvhs alone and appended under nodes of up
+//! to eight runs), because obvhs's builder holds about 230 bytes per triangle while it builds;
+//! a part bounds that by the part (BENCHMARKS "Scale"). Smaller meshes are built whole.
+//!
 //! Robustness: triangles that coincide exactly (the same three corners) are built into the tree
 //! once, since the PLOC builder's nearest-neighbour merging degrades to quadratic time on equal
 //! boxes (16,000 copies of one triangle took 3.5 s, 100,000 would take minutes); occlusion is the
@@ -53,6 +58,20 @@ use std::time::Duration;
 /// Marks a child slot as a leaf: bits 0..28 first triangle, bits 28..31 count.
 const LEAF_BIT: u32 = 1 << 31;
 const EMPTY: u32 = u32::MAX;
+/// Meshes of more triangles are built in parts of about this many ([`Bvh::new`]).
+const PART_TRIANGLES: usize = 1 << 20;
+/// A node with every child slot empty (boxes that no ray enters).
+const EMPTY_NODE: Node = Node {
+    planes: [
+        [f32::INFINITY; 8],
+        [f32::INFINITY; 8],
+        [f32::INFINITY; 8],
+        [f32::NEG_INFINITY; 8],
+        [f32::NEG_INFINITY; 8],
+        [f32::NEG_INFINITY; 8],
+    ],
+    child: [EMPTY; 8],
+};
 /// Triangles a tree can index: a leaf's first triangle has 28 bits.
 pub const MAX_TRIANGLES: usize = (1 << 28) - 1;
 /// Fixed traversal stack entries. A node pushes at most 7 children above the one it visits
@@ -78,6 +97,15 @@ struct Node {
 }
 
 impl Node {
+    /// Sets child slot `c` to `child` (a node index or a leaf code) with the box `lo`–`hi`.
+    fn set_child(&mut self, c: usize, lo: Vec3, hi: Vec3, child: u32) {
+        for a in 0..3 {
+            self.planes[a][c] = lo[a];
+            self.planes[a + 3][c] = hi[a];
+        }
+        self.child[c] = child;
+    }
+
     /// Child `c`'s box.
     #[inline(always)]
     fn child_box(&self, c: usize) -> (Vec3, Vec3) {
@@ -163,14 +191,33 @@ impl Bvh {
     /// With more than [`MAX_TRIANGLES`] triangles, or an index out of range; readers refuse
     /// such meshes before they get here ([`crate::mesh::Mesh::from_parts`]).
     pub fn new(positions: &[Vec3], triangles: &[[u32; 3]]) -> Bvh {
+        Bvh::with_parts(positions, triangles, PART_TRIANGLES)
+    }
+
+    /// [`Bvh::new`], built in parts of at most `part` triangles once there are more than that.
+    fn with_parts(positions: &[Vec3], triangles: &[[u32; 3]], part: usize) -> Bvh {
         let start = std::time::Instant::now();
         assert!(
             triangles.len() <= MAX_TRIANGLES,
             "{} triangles: a BVH indexes at most {MAX_TRIANGLES}",
             triangles.len()
         );
-        let unique = unique_triangles(positions, triangles);
-        let soup: Vec<Triangle> = unique
+        let mut unique = unique_triangles(positions, triangles);
+        let (lo, hi) = crate::mesh::bounds_of(positions);
+        let mut bvh = if unique.len() <= part {
+            Bvh::part(positions, triangles, &unique)
+        } else {
+            Bvh::in_parts(positions, triangles, &mut unique, part)
+        };
+        bvh.lo = lo;
+        bvh.hi = hi;
+        bvh.build_time = start.elapsed();
+        bvh
+    }
+
+    /// The tree over the triangles `ids` (indices into `triangles`), built by obvhs.
+    fn part(positions: &[Vec3], triangles: &[[u32; 3]], ids: &[u32]) -> Bvh {
+        let soup: Vec<Triangle> = ids
             .iter()
             .map(|&k| {
                 let [a, b, c] = triangles[k as usize].map(|i| positions[i as usize].into());
@@ -181,13 +228,12 @@ impl Bvh {
                 }
             })
             .collect();
-        let (lo, hi) = crate::mesh::bounds_of(positions);
         let mut bvh = Bvh {
             nodes: Vec::new(),
             tris: Vec::new(),
             tri_ids: Vec::new(),
-            lo,
-            hi,
+            lo: Vec3::ZERO,
+            hi: Vec3::ZERO,
             build_time: Duration::ZERO,
         };
         if soup.is_empty() {
@@ -201,7 +247,7 @@ impl Bvh {
         bvh.tri_ids = cw
             .primitive_indices
             .iter()
-            .map(|&i| unique[i as usize])
+            .map(|&i| ids[i as usize])
             .collect();
         bvh.tris = cw
             .primitive_indices
@@ -215,23 +261,102 @@ impl Bvh {
                 }
             })
             .collect();
-        bvh.nodes = vec![
-            Node {
-                planes: [
-                    [f32::INFINITY; 8],
-                    [f32::INFINITY; 8],
-                    [f32::INFINITY; 8],
-                    [f32::NEG_INFINITY; 8],
-                    [f32::NEG_INFINITY; 8],
-                    [f32::NEG_INFINITY; 8]
-                ],
-                child: [EMPTY; 8]
-            };
-            cw.nodes.len()
-        ];
+        bvh.nodes = vec![EMPTY_NODE; cw.nodes.len()];
         bvh.decode(&cw, &soup, 0);
-        bvh.build_time = start.elapsed();
         bvh
+    }
+
+    /// A large mesh's tree, built in parts of at most `part` triangles: the triangles sorted
+    /// along a Morton curve of their centroids and cut into runs, up to eight under a node,
+    /// recursively, each run of at most `part` built by obvhs on its own and appended to the
+    /// tree. obvhs's builder holds about 230 bytes per triangle while it builds (on a
+    /// 10M-triangle mesh its peak was 2.3 GB over its input); one part at a time bounds that by
+    /// the part, and the parts are appended as they are built, so no tree is held twice.
+    fn in_parts(positions: &[Vec3], triangles: &[[u32; 3]], ids: &mut [u32], part: usize) -> Bvh {
+        use rayon::prelude::*;
+        let (lo, hi) = crate::mesh::bounds_of(positions);
+        let scale = (hi - lo).max(Vec3::splat(f32::MIN_POSITIVE)).recip() * 1023.0;
+        let morton = |k: u32| {
+            let c = triangles[k as usize]
+                .iter()
+                .map(|&i| positions[i as usize])
+                .sum::<Vec3>()
+                / 3.0;
+            let q = ((c - lo) * scale)
+                .clamp(Vec3::ZERO, Vec3::splat(1023.0))
+                .as_uvec3();
+            let spread = |mut x: u32| {
+                x = (x | (x << 16)) & 0x0300_00ff;
+                x = (x | (x << 8)) & 0x0300_f00f;
+                x = (x | (x << 4)) & 0x030c_30c3;
+                (x | (x << 2)) & 0x0924_9249
+            };
+            spread(q.x) | (spread(q.y) << 1) | (spread(q.z) << 2)
+        };
+        ids.par_sort_by_cached_key(|&k| (morton(k), k));
+        let mut bvh = Bvh {
+            nodes: Vec::new(),
+            tris: Vec::with_capacity(ids.len()),
+            tri_ids: Vec::with_capacity(ids.len()),
+            lo,
+            hi,
+            build_time: Duration::ZERO,
+        };
+        bvh.append_runs(positions, triangles, ids, part);
+        bvh
+    }
+
+    /// Appends the node over the (Morton-sorted) triangles `ids`, split into up to eight runs,
+    /// and the runs' trees below it; returns its bounds.
+    fn append_runs(
+        &mut self,
+        positions: &[Vec3],
+        triangles: &[[u32; 3]],
+        ids: &[u32],
+        part: usize,
+    ) -> (Vec3, Vec3) {
+        let slot = self.nodes.len();
+        self.nodes.push(EMPTY_NODE);
+        let runs = ids.len().div_ceil(part).clamp(2, 8);
+        let (mut lo, mut hi) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
+        for (c, run) in ids.chunks(ids.len().div_ceil(runs)).enumerate() {
+            let child = self.nodes.len() as u32;
+            let (run_lo, run_hi) = if run.len() > part {
+                self.append_runs(positions, triangles, run, part)
+            } else {
+                self.append_part(Bvh::part(positions, triangles, run))
+            };
+            self.nodes[slot].set_child(c, run_lo, run_hi, child);
+            lo = lo.min(run_lo);
+            hi = hi.max(run_hi);
+        }
+        (lo, hi)
+    }
+
+    /// Appends a part's tree (its root first) and returns its bounds.
+    fn append_part(&mut self, sub: Bvh) -> (Vec3, Vec3) {
+        let (node_base, tri_base) = (self.nodes.len() as u32, self.tris.len() as u32);
+        let (mut lo, mut hi) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
+        for c in (0..8).filter(|&c| sub.nodes[0].child[c] != EMPTY) {
+            let (a, b) = sub.nodes[0].child_box(c);
+            lo = lo.min(a);
+            hi = hi.max(b);
+        }
+        // Offsets stay within a leaf's 28 bits of first triangle: `new` bounds the total.
+        self.nodes.extend(sub.nodes.iter().map(|n| {
+            let mut n = *n;
+            for child in n.child.iter_mut().filter(|c| **c != EMPTY) {
+                *child += if *child & LEAF_BIT != 0 {
+                    tri_base
+                } else {
+                    node_base
+                };
+            }
+            n
+        }));
+        self.tris.extend_from_slice(&sub.tris);
+        self.tri_ids.extend_from_slice(&sub.tri_ids);
+        (lo, hi)
     }
 
     /// Fills node `i` from the CWBVH and returns its exact bounds.
@@ -260,12 +385,7 @@ impl Bvh {
                 let (lo, hi) = self.decode(cw, soup, j);
                 (lo, hi, j as u32)
             };
-            let node = &mut self.nodes[i];
-            for a in 0..3 {
-                node.planes[a][c] = lo[a];
-                node.planes[a + 3][c] = hi[a];
-            }
-            node.child[c] = child;
+            self.nodes[i].set_child(c, lo, hi, child);
             node_lo = node_lo.min(lo);
             node_hi = node_hi.max(hi);
         }
@@ -1178,6 +1298,44 @@ mod tests {
             "only {hits} rays hit: the test shoots past the soup"
         );
         let _ = spilled_packets;
+    }
+
+    /// A tree built in parts (here of at most 200 triangles: two levels of runs under the root)
+    /// answers every query as the tree built whole: the same occlusion and the same nearest
+    /// distance, every triangle in exactly one leaf, every box around what it holds.
+    #[test]
+    fn a_tree_built_in_parts_answers_as_the_whole_tree() {
+        let (positions, tris) = soup();
+        let whole = Bvh::new(&positions, &tris);
+        let parts = Bvh::with_parts(&positions, &tris, 200);
+        parts.validate();
+        assert_eq!(parts.triangle_count(), whole.triangle_count());
+        // Built in runs along a Morton curve, the leaves hold the triangles in another order.
+        assert_ne!(parts.tri_ids, whole.tri_ids, "no parts were built");
+        let mut rng = Rng::new(9, 2);
+        let mut hits = 0;
+        for _ in 0..4000 {
+            let o = Vec3::splat(0.5) + uniform_sphere([rng.next_f32(), rng.next_f32()]);
+            let d = (Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) - o).normalize();
+            let (a, b) = (
+                whole.closest_hit(o, d, 0.0, f32::INFINITY),
+                parts.closest_hit(o, d, 0.0, f32::INFINITY),
+            );
+            assert_eq!(a.map(|h| h.t), b.map(|h| h.t));
+            assert_eq!(
+                whole.occluded(o, d, 0.0, 0.7),
+                parts.occluded(o, d, 0.0, 0.7)
+            );
+            let dirs: Vec<Vec3> = (0..8)
+                .map(|k| (d + uniform_sphere([k as f32 / 8.0, 0.3]) * 0.2).normalize())
+                .collect();
+            let (mut x, mut y) = ([false; 8], [false; 8]);
+            whole.occluded_bundle(o, &dirs, 0.0, 0.7, &mut x);
+            parts.occluded_bundle(o, &dirs, 0.0, 0.7, &mut y);
+            assert_eq!(x, y);
+            hits += a.is_some() as u32;
+        }
+        assert!(hits > 400, "only {hits} rays hit");
     }
 
     #[test]

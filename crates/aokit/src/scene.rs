@@ -13,7 +13,9 @@ use std::sync::{Arc, OnceLock};
 #[derive(Debug, Clone)]
 pub struct Instance {
     pub name: String,
-    pub mesh: Mesh,
+    /// Shared, so that a scene of one untransformed instance uses it as its world mesh
+    /// instead of a copy (on a 10M-triangle mesh the copy was 240 MB).
+    pub mesh: Arc<Mesh>,
     pub transform: Affine3A,
     /// Whether the instance casts occlusion on *other* instances (inter-object AO). A receiver
     /// only, such as a ground plane that objects stand on, sets it false; it still counts for
@@ -102,7 +104,7 @@ impl Scene {
         &self
             .shared
             .world
-            .get_or_init(|| timed(|| Arc::new(self.build_world())))
+            .get_or_init(|| timed(|| self.build_world()))
             .0
     }
 
@@ -140,7 +142,7 @@ impl Scene {
         Scene::new(
             vec![Instance {
                 name: "mesh".into(),
-                mesh,
+                mesh: Arc::new(mesh),
                 transform: Affine3A::IDENTITY,
                 occluder: true,
                 receiver: true,
@@ -159,7 +161,7 @@ impl Scene {
                 .enumerate()
                 .map(|(i, mesh)| Instance {
                     name: format!("mesh{i}"),
-                    mesh,
+                    mesh: Arc::new(mesh),
                     transform: Affine3A::IDENTITY,
                     occluder: true,
                     receiver: true,
@@ -234,12 +236,17 @@ impl Scene {
     pub fn world_mesh(&self) -> Mesh {
         match self.shared.world.get() {
             Some((world, _)) => Mesh::clone(world),
-            None => self.build_world(),
+            None => Mesh::clone(&self.build_world()),
         }
     }
 
     /// Normals use the inverse transpose, so non-uniform scales keep them perpendicular.
-    fn build_world(&self) -> Mesh {
+    fn build_world(&self) -> Arc<Mesh> {
+        if let [only] = &self.instances[..] {
+            if only.transform == Affine3A::IDENTITY {
+                return Arc::clone(&only.mesh);
+            }
+        }
         let mut out = Mesh::default();
         for inst in &self.instances {
             if inst.transform == Affine3A::IDENTITY {
@@ -272,7 +279,7 @@ impl Scene {
             };
             out.append(&m);
         }
-        out
+        Arc::new(out)
     }
 }
 
@@ -284,6 +291,21 @@ mod tests {
 
     /// Every method prepared for a scene reads one world mesh and one BVH; a clone shares
     /// them; changing the instances drops them.
+    /// A scene of one untransformed mesh uses that mesh as its world mesh, not a copy; a moved
+    /// one gets its own, transformed.
+    #[test]
+    fn one_untransformed_mesh_is_its_own_world() {
+        let scene = Scene::from_mesh(uv_sphere(Vec3::ZERO, 1.0, 8, 16), MeshStats::default());
+        assert!(Arc::ptr_eq(scene.world(), &scene.instances()[0].mesh));
+        let mut moved = Scene::from_mesh(uv_sphere(Vec3::ZERO, 1.0, 8, 16), MeshStats::default());
+        moved.instances_mut()[0].transform = Affine3A::from_translation(Vec3::X);
+        assert!(!Arc::ptr_eq(moved.world(), &moved.instances()[0].mesh));
+        assert_eq!(
+            moved.world().positions[0],
+            moved.instances()[0].mesh.positions[0] + Vec3::X
+        );
+    }
+
     #[test]
     fn world_mesh_and_bvh_are_built_once_and_shared() {
         let mut scene = Scene::from_mesh(uv_sphere(Vec3::ZERO, 1.0, 8, 16), MeshStats::default());
@@ -341,7 +363,7 @@ mod tests {
         // A second object: the cached world is dropped, so methods see both.
         scene.instances_mut().push(Instance {
             name: "second".into(),
-            mesh: uv_sphere(Vec3::new(3.0, 0.0, 0.0), 1.0, 8, 16),
+            mesh: uv_sphere(Vec3::new(3.0, 0.0, 0.0), 1.0, 8, 16).into(),
             transform: Affine3A::IDENTITY,
             occluder: true,
             receiver: true,

@@ -91,7 +91,7 @@ fn spheres_over_ground(k: usize, n: u32) -> Scene {
         );
         scene.instances_mut().push(Instance {
             name: format!("sphere{j}"),
-            mesh: uv_sphere(Vec3::ZERO, 0.25, 4, 8),
+            mesh: uv_sphere(Vec3::ZERO, 0.25, 4, 8).into(),
             transform: Affine3A::from_translation(offset),
             occluder: true,
             receiver: true,

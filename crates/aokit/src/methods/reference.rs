@@ -451,7 +451,10 @@ impl PreparedReference {
     fn at_points(&self, positions: &[Vec3], normals: &[Vec3], progress: Progress) -> AoOutput {
         let s = &self.settings;
         let objects = (s.occluders != OccluderSet::All).then_some(&self.vertex_object);
-        let results: Vec<Estimate> = (0..positions.len())
+        // Unzipped as they are estimated: a vector of estimates beside the three outputs held
+        // 20 more bytes per vertex at a bake's peak.
+        let (visibility, (std_error, bent_normals)): (Vec<f32>, (Vec<f32>, Vec<Vec3>)) = (0
+            ..positions.len())
             .into_par_iter()
             .with_min_len(CHUNK)
             .map_init(Scratch::default, |scratch, i| {
@@ -477,14 +480,14 @@ impl PreparedReference {
                 if i % CHUNK == CHUNK - 1 {
                     progress(CHUNK as u64);
                 }
-                r
+                (r.visibility, (r.std_error, r.bent_normal))
             })
-            .collect();
+            .unzip();
         let traced = normals.iter().filter(|n| **n != Vec3::ZERO).count() as u64;
         AoOutput {
-            visibility: results.iter().map(|r| r.visibility).collect(),
-            std_error: Some(results.iter().map(|r| r.std_error).collect()),
-            bent_normals: Some(results.iter().map(|r| r.bent_normal).collect()),
+            visibility,
+            std_error: Some(std_error),
+            bent_normals: Some(bent_normals),
             rays: traced * s.samples as u64,
             ..AoOutput::default()
         }

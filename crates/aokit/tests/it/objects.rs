@@ -14,7 +14,7 @@ const METHODS: [&str; 2] = ["fields", "grid"];
 fn instance(name: &str, mesh: aokit::mesh::Mesh, transform: Affine3A, occluder: bool) -> Instance {
     Instance {
         name: name.into(),
-        mesh,
+        mesh: mesh.into(),
         transform,
         occluder,
         receiver: true,
@@ -268,7 +268,7 @@ fn precomputed_files_round_trip_and_bad_ones_are_refused() {
         // Precomputed for another mesh: refused too.
         file.write(&path).unwrap();
         let mut other = with_file.clone();
-        other.instances_mut()[1].mesh = uv_sphere(Vec3::ZERO, 0.5, 16, 32);
+        other.instances_mut()[1].mesh = uv_sphere(Vec3::ZERO, 0.5, 16, 32).into();
         let e = m.prepare(&other).err().unwrap().to_string();
         assert!(e.contains("another mesh"), "{e}");
     }

@@ -148,7 +148,7 @@ pub(super) fn read_gltf(bytes: &[u8], base: Option<&Path>, uv_set: usize) -> Res
                 out.stats.merge(&s);
                 out.instances_mut().push(Instance {
                     name,
-                    mesh: m,
+                    mesh: std::sync::Arc::new(m),
                     transform,
                     occluder,
                     receiver,

@@ -41,23 +41,32 @@ pub fn write_ply_as(
         quantity.name(),
         mesh.triangles.len()
     );
-    let mut body = Vec::with_capacity(mesh.vertex_count() * 31 + mesh.triangles.len() * 13);
-    for ((&p, &n), &v) in mesh.positions.iter().zip(&mesh.normals).zip(values) {
-        for x in [p.x, p.y, p.z, n.x, n.y, n.z, v] {
-            body.extend_from_slice(&x.to_le_bytes());
-        }
-        body.extend_from_slice(&[linear_to_srgb_u8(v); 3]);
-    }
-    for t in &mesh.triangles {
-        body.push(3);
-        for &i in t {
-            body.extend_from_slice(&(i as i32).to_le_bytes());
-        }
-    }
+    // Streamed record by record into the file's buffered writer: a body built in memory first
+    // held 285 MB for a 10M-triangle mesh, the largest allocation of its bake after the BVH.
     super::write_atomic(path, |w| {
         w.write_all(header.as_bytes())?;
-        w.write_all(&body)
+        for ((&p, &n), &v) in mesh.positions.iter().zip(&mesh.normals).zip(values) {
+            let mut record = [0u8; 31];
+            for (k, x) in [p.x, p.y, p.z, n.x, n.y, n.z, v].into_iter().enumerate() {
+                record[4 * k..4 * k + 4].copy_from_slice(&x.to_le_bytes());
+            }
+            record[28..].fill(linear_to_srgb_u8(v));
+            w.write_all(&record)?;
+        }
+        write_faces(w, &mesh.triangles)
     })
+}
+
+/// The face element: `3` and three `int` indices per triangle.
+fn write_faces(w: &mut dyn std::io::Write, triangles: &[[u32; 3]]) -> std::io::Result<()> {
+    for t in triangles {
+        let mut record = [3u8; 13];
+        for (k, &i) in t.iter().enumerate() {
+            record[1 + 4 * k..5 + 4 * k].copy_from_slice(&(i as i32).to_le_bytes());
+        }
+        w.write_all(&record)?;
+    }
+    Ok(())
 }
 
 /// Refuses to write a mesh with a non-finite position or normal (a PLY reader would read `inf`
@@ -117,25 +126,21 @@ pub fn write_ply_rgb(path: &std::path::Path, mesh: &Mesh, rgb: &[Vec3]) -> Resul
         mesh.vertex_count(),
         mesh.triangles.len()
     );
-    let mut body = Vec::with_capacity(mesh.vertex_count() * 39 + mesh.triangles.len() * 13);
-    for ((&p, &n), &c) in mesh.positions.iter().zip(&mesh.normals).zip(rgb) {
-        for x in [p.x, p.y, p.z, n.x, n.y, n.z, c.x, c.y, c.z] {
-            body.extend_from_slice(&x.to_le_bytes());
-        }
-        body.extend_from_slice(&[
-            linear_to_srgb_u8(c.x),
-            linear_to_srgb_u8(c.y),
-            linear_to_srgb_u8(c.z),
-        ]);
-    }
-    for t in &mesh.triangles {
-        body.push(3);
-        for &i in t {
-            body.extend_from_slice(&(i as i32).to_le_bytes());
-        }
-    }
     super::write_atomic(path, |w| {
         w.write_all(header.as_bytes())?;
-        w.write_all(&body)
+        for ((&p, &n), &c) in mesh.positions.iter().zip(&mesh.normals).zip(rgb) {
+            let mut record = [0u8; 39];
+            for (k, x) in [p.x, p.y, p.z, n.x, n.y, n.z, c.x, c.y, c.z]
+                .into_iter()
+                .enumerate()
+            {
+                record[4 * k..4 * k + 4].copy_from_slice(&x.to_le_bytes());
+            }
+            record[36] = linear_to_srgb_u8(c.x);
+            record[37] = linear_to_srgb_u8(c.y);
+            record[38] = linear_to_srgb_u8(c.z);
+            w.write_all(&record)?;
+        }
+        write_faces(w, &mesh.triangles)
     })
 }

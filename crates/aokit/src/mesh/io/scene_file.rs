@@ -143,7 +143,7 @@ impl SceneFile {
                 .iter()
                 .map(|o| Instance {
                     name: o.name.clone(),
-                    mesh: o.mesh.clone(),
+                    mesh: std::sync::Arc::new(o.mesh.clone()),
                     transform: o.pose_at(t).affine(),
                     occluder: o.occluder,
                     receiver: o.receiver,
