@@ -5,6 +5,27 @@
 //! A planar occluding instance (a ground, a wall: [`PlanarOccluder::detect`]) is not built at all:
 //! it occludes in closed form, by Lambert's formula ([`crate::planar`]).
 //!
+//! Combination (the report's eq. 7 multiplies the occluders' visibilities, which treats their
+//! occlusion as independent). A plane is the one occluder whose covered directions are known
+//! exactly, and objects stand on it: the directions through an object's lower part go on to
+//! meet the ground, so multiplying counts them as independent when they are wholly covered
+//! twice. On a scene of four objects on a ground that alone put 0.034 RMSE between the exact
+//! occlusions of the two and their union (t = 2 s of `assets/scenes/contact.json` with the
+//! ground occluding). So with planes in play the product runs over the directions the planes
+//! leave free: with F the planes' visibility (their product) and, per object, its cap's
+//! occlusion `c` and the cosine-weighted share φ of the cap that meets no plane,
+//!
+//! `V = F · Π (1 − min(1, c·φ / F + a))`,
+//!
+//! with `a` the object's occlusion of no known direction (a field's fade to A₀, a simple-mode
+//! grid), taken as spread like the free directions. An object wholly above the ground's
+//! horizon (φ = 1) then subtracts its whole cap from F, as ray tracing does, and one seen
+//! only against the ground (φ = 0) nothing; without planes it is eq. 7 unchanged. φ is a
+//! quadrature of [`CAP_DIRECTIONS`] directions spread evenly over the cap (a golden-angle
+//! spiral), each traced against the planes exactly ([`PlanarOccluder::blocks`]); caps that
+//! cannot reach any plane's side skip it. At most [`MAX_PLANES`] planes that occlude a
+//! receiver take part; any further ones multiply as in eq. 7.
+//!
 //! Each occluder's data lives in its own frame and is built once; a receiver of instance j looks
 //! up every *other* occluding instance after moving its point and normal into that instance's
 //! frame, so moving an occluder moves its shadow. Transforms are assumed similarities (rotation,
@@ -16,10 +37,10 @@ use crate::binfile::{fnv1a, fnv1a_extend};
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::method::{AoOutput, PreparedAo, Progress, Receivers};
-use crate::planar::PlanarOccluder;
+use crate::planar::{PlanarOccluder, PlaneRays};
 pub use crate::precomputed::{OccluderFile, OccluderKind};
 use crate::scene::{Instance, Scene};
-use glam::{Affine3A, Mat3, Vec3};
+use glam::{Affine3A, DVec3, Mat3, Vec3};
 use rayon::prelude::*;
 use std::sync::Arc;
 
@@ -28,7 +49,49 @@ use std::sync::Arc;
 /// the plane resolves far too coarsely.
 enum Occluder<T> {
     Built(T),
-    Planar(PlanarOccluder),
+    Planar(Box<PlanarOccluder>),
+}
+
+/// Directions of the quadrature over a cap that finds the share of it no plane covers.
+pub const CAP_DIRECTIONS: usize = 128;
+
+/// Planes per receiver whose covered directions are taken out of the other occluders' caps.
+pub const MAX_PLANES: usize = 8;
+
+/// One occluder's occlusion at a receiver, split by what is known of its directions.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Occlusion {
+    /// The cosine-weighted share of the receiver's hemisphere covered by a cap of directions.
+    pub cap: f32,
+    /// The cap's unit axis, in the occluder's frame, and the cosine of its half-angle.
+    pub axis: Vec3,
+    pub cos_half_angle: f32,
+    /// Occlusion whose directions are not known.
+    pub ambient: f32,
+}
+
+impl Occlusion {
+    /// Occlusion by directions not known.
+    pub fn ambient(ambient: f32) -> Occlusion {
+        Occlusion {
+            ambient,
+            ..Occlusion::default()
+        }
+    }
+
+    /// Both parts scaled by `s`.
+    pub fn scaled(self, s: f32) -> Occlusion {
+        Occlusion {
+            cap: self.cap * s,
+            ambient: self.ambient * s,
+            ..self
+        }
+    }
+
+    /// The whole occlusion, as eq. 7 multiplies it.
+    pub fn total(&self) -> f32 {
+        self.cap + self.ambient
+    }
 }
 
 /// What an object-space method precomputes per rigid occluder and how it looks the data up:
@@ -44,7 +107,7 @@ pub trait OccluderData: Send + Sync {
     /// fingerprint `print`, for `reach`: `max_distance` in the instance's own frame.
     fn build(&self, inst: &Instance, print: u64, reach: f32) -> Result<Self::Data>;
     /// The occlusion of `data` at local point `x` with local unit normal `n`.
-    fn occlusion(&self, data: &Self::Data, x: Vec3, n: Vec3) -> f32;
+    fn occlusion(&self, data: &Self::Data, x: Vec3, n: Vec3) -> Occlusion;
     /// Bytes `data` holds.
     fn stored_bytes(data: &Self::Data) -> usize;
 }
@@ -61,6 +124,8 @@ pub struct RigidOccluders<M: OccluderData> {
     reach: Vec<f32>,
     /// Per instance: world → instance frame, and the linear part for normals.
     to_local: Vec<(Affine3A, Mat3)>,
+    /// Per instance: the linear part of instance → world, for cap axes.
+    to_world: Vec<Mat3>,
     mesh: Arc<Mesh>,
     vertex_object: Vec<u32>,
     triangle_object: Vec<u32>,
@@ -75,6 +140,7 @@ impl<M: OccluderData> RigidOccluders<M> {
             prints: Vec::new(),
             reach: Vec::new(),
             to_local: Vec::new(),
+            to_world: Vec::new(),
             mesh: Arc::clone(scene.world()),
             vertex_object: Vec::new(),
             triangle_object: Vec::new(),
@@ -109,7 +175,7 @@ impl<M: OccluderData> RigidOccluders<M> {
                 (false, _) => None,
                 (true, Some(data)) => Some(data),
                 (true, None) => Some(match PlanarOccluder::detect(&inst.mesh) {
-                    Some(plane) => Occluder::Planar(plane),
+                    Some(plane) => Occluder::Planar(Box::new(plane)),
                     None => Occluder::Built(self.method.build(inst, prints[k].0, reach[k])?),
                 }),
             });
@@ -123,6 +189,10 @@ impl<M: OccluderData> RigidOccluders<M> {
                 let inv = inst.transform.inverse();
                 (inv, Mat3::from(inv.matrix3))
             })
+            .collect();
+        self.to_world = instances
+            .iter()
+            .map(|inst| Mat3::from(inst.transform.matrix3))
             .collect();
         (self.vertex_object, self.triangle_object) = scene.object_ids();
         self.mesh = Arc::clone(scene.world());
@@ -138,31 +208,125 @@ impl<M: OccluderData> RigidOccluders<M> {
     }
 
     /// Visibility at world point `p` with unit normal `n` on instance `own`: every other
-    /// occluder's occlusion combined multiplicatively (the report's eq. 7).
+    /// occluder's occlusion combined multiplicatively (the report's eq. 7), over the directions
+    /// the planes leave free when planes occlude (see the module header).
     pub fn visibility(&self, p: Vec3, n: Vec3, own: u32) -> f32 {
-        let mut v = 1.0;
-        for (k, ((data, (inv, lin)), &reach)) in self
-            .occluders
-            .iter()
-            .zip(&self.to_local)
-            .zip(&self.reach)
-            .enumerate()
-        {
-            let Some(data) = data else { continue };
+        let local = |k: usize| {
+            let (inv, lin) = &self.to_local[k];
+            (inv.transform_point3(p), (*lin * n).normalize_or_zero())
+        };
+        // The planes first: their visibility F, and the ones that occlude here.
+        let mut free = 1.0f32;
+        let mut planes = [(0usize, DVec3::ZERO); MAX_PLANES];
+        let mut active = 0;
+        for (k, data) in self.occluders.iter().enumerate() {
+            let Some(Occluder::Planar(plane)) = data else {
+                continue;
+            };
             if k as u32 == own {
                 continue;
             }
-            let x = inv.transform_point3(p);
-            let nl = (*lin * n).normalize_or_zero();
-            let o = match data {
-                Occluder::Built(data) => self.method.occlusion(data, x, nl),
-                Occluder::Planar(plane) => plane.occlusion(x, nl, reach),
-            };
-            v *= 1.0 - o.clamp(0.0, 1.0);
+            let (x, nl) = local(k);
+            let o = plane.occlusion(x, nl, self.reach[k]).clamp(0.0, 1.0);
+            if o > 0.0 && active < MAX_PLANES {
+                planes[active] = (k, x.as_dvec3());
+                active += 1;
+            }
+            free *= 1.0 - o;
         }
-        v
+        let planes = &planes[..active];
+        let mut v = 1.0f32;
+        for (k, data) in self.occluders.iter().enumerate() {
+            let Some(Occluder::Built(data)) = data else {
+                continue;
+            };
+            if k as u32 == own {
+                continue;
+            }
+            let (x, nl) = local(k);
+            let o = self.method.occlusion(data, x, nl);
+            let share = if planes.is_empty() {
+                o.total()
+            } else if free <= 0.0 {
+                1.0
+            } else {
+                let phi = if o.cap > 0.0 {
+                    let axis = (self.to_world[k] * o.axis).normalize_or_zero();
+                    self.free_share(planes, n, axis, o.cos_half_angle)
+                } else {
+                    1.0
+                };
+                o.cap * phi / free + o.ambient
+            };
+            v *= 1.0 - share.clamp(0.0, 1.0);
+        }
+        free * v
+    }
+
+    /// The cosine-weighted share (about world normal `n`) of the cap of world axis `axis` and
+    /// half-angle cosine `cos_half` that none of `planes` (instance, receiver in its frame)
+    /// covers: a quadrature of [`CAP_DIRECTIONS`] directions evenly spread over the cap.
+    fn free_share(&self, planes: &[(usize, DVec3)], n: Vec3, axis: Vec3, cos_half: f32) -> f32 {
+        if axis == Vec3::ZERO {
+            return 1.0;
+        }
+        let cos_half = cos_half.clamp(-1.0, 1.0) as f64;
+        let sin_half = (1.0 - cos_half * cos_half).max(0.0).sqrt();
+        let axis = axis.as_dvec3();
+        let (t1, t2) = axis.any_orthonormal_pair();
+        // The planes the cap can reach, each with the rays' frame in its own coordinates
+        // (transforms are similarities: a frame stays orthonormal once rescaled).
+        let mut rays: [Option<PlaneRays<'_>>; MAX_PLANES] = Default::default();
+        let mut count = 0;
+        for &(k, x) in planes {
+            let Some(Occluder::Planar(plane)) = &self.occluders[k] else {
+                continue;
+            };
+            let lin = self.to_local[k].1.as_dmat3();
+            let frame = [axis, t1, t2].map(|e| (lin * e).normalize_or_zero());
+            if let Some(r) = plane.rays(x, frame, sin_half, self.reach[k] as f64) {
+                rays[count] = Some(r);
+                count += 1;
+            }
+        }
+        if count == 0 {
+            return 1.0;
+        }
+        let n = n.as_dvec3();
+        let weight = DVec3::new(n.dot(axis), n.dot(t1), n.dot(t2));
+        let (mut seen, mut open) = (0.0, 0.0);
+        for &(u, c, s) in CAP_SPIRAL.iter() {
+            // Equal areas of the cap: cos θ uniform in [cos α, 1], the golden angle around.
+            let cos_t = 1.0 - (1.0 - cos_half) * u;
+            let sin_t = (1.0 - cos_t * cos_t).max(0.0).sqrt();
+            let w = DVec3::new(cos_t, sin_t * c, sin_t * s);
+            let cosine = weight.dot(w);
+            if cosine <= 0.0 {
+                continue;
+            }
+            seen += cosine;
+            if !rays[..count].iter().flatten().any(|r| r.blocks(w)) {
+                open += cosine;
+            }
+        }
+        if seen > 0.0 {
+            (open / seen) as f32
+        } else {
+            1.0
+        }
     }
 }
+
+/// The quadrature's directions over a cap: (u, cos φ, sin φ) with u = (i + ½)/N the share
+/// of the cap's area nearer its axis, φ = i times the golden angle (so no two line up).
+static CAP_SPIRAL: std::sync::LazyLock<[(f64, f64, f64); CAP_DIRECTIONS]> =
+    std::sync::LazyLock::new(|| {
+        let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+        std::array::from_fn(|i| {
+            let (s, c) = (i as f64 * golden).sin_cos();
+            ((i as f64 + 0.5) / CAP_DIRECTIONS as f64, c, s)
+        })
+    });
 
 impl<M: OccluderData> PreparedAo for RigidOccluders<M> {
     /// The stored data of every built occluder plus the planar occluders' triangles.
@@ -287,4 +451,128 @@ pub fn fingerprint(mesh: &Mesh) -> u64 {
         }
     }
     h
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cap::cap_occlusion_f32;
+    use crate::mesh::shapes::{plane_grid, uv_sphere};
+    use crate::sampling::{cosine_hemisphere, orthonormal_basis, stratified_2d, Rng};
+    use glam::Quat;
+
+    /// Exact spheres: an occluder's cap is the sphere itself (axis to its centre, sin α = r/d),
+    /// so that the only error left is the combination's.
+    struct Spheres;
+
+    impl OccluderData for Spheres {
+        type Data = (Vec3, f32);
+        fn name(&self) -> &'static str {
+            "spheres"
+        }
+        fn max_distance(&self) -> f32 {
+            f32::INFINITY
+        }
+        fn build(&self, inst: &Instance, _: u64, _: f32) -> Result<(Vec3, f32)> {
+            let (lo, hi) = inst.mesh.bounds();
+            Ok(((lo + hi) * 0.5, (hi.y - lo.y) * 0.5))
+        }
+        fn occlusion(&self, &(c, r): &(Vec3, f32), x: Vec3, n: Vec3) -> Occlusion {
+            let to = c - x;
+            let sin2 = (r / to.length()).powi(2).min(1.0);
+            let axis = to.normalize();
+            Occlusion {
+                cap: cap_occlusion_f32(n.dot(axis), sin2),
+                axis,
+                cos_half_angle: (1.0 - sin2).sqrt(),
+                ambient: 0.0,
+            }
+        }
+        fn stored_bytes(_: &(Vec3, f32)) -> usize {
+            0
+        }
+    }
+
+    /// Ray-traced visibility of `p` (normal `n`) against a sphere and the square |x|, |z| ≤ half
+    /// of the plane y = 0, all in one frame.
+    fn traced(p: Vec3, n: Vec3, (c, r): (Vec3, f32), half: f32, rays: usize) -> f32 {
+        let mut rng = Rng::new(7, 0);
+        let mut u = Vec::new();
+        stratified_2d(&mut rng, rays, &mut u);
+        let (t1, t2) = orthonormal_basis(n);
+        let open = u
+            .iter()
+            .filter(|&&u| {
+                let l = cosine_hemisphere(u);
+                let d = t1 * l.x + t2 * l.y + n * l.z;
+                let oc = p - c;
+                let b = oc.dot(d);
+                let disc = b * b - (oc.length_squared() - r * r);
+                let sphere = disc >= 0.0 && -b + disc.sqrt() > 0.0;
+                let t = -p.y / d.y;
+                let q = p + d * t;
+                let ground = t > 0.0 && q.x.abs() <= half && q.z.abs() <= half;
+                !sphere && !ground
+            })
+            .count();
+        open as f32 / rays as f32
+    }
+
+    /// A sphere standing on a square ground beside a receiving sphere that stands on it too:
+    /// combining the exact occlusions of the two by eq. 7's product counts the directions
+    /// through the sphere's lower part twice; taking the sphere's cap over the directions the
+    /// ground leaves free comes within the quadrature's error of ray tracing. The scene is
+    /// rotated, scaled and moved as a whole, so that the frames are tested as well.
+    #[test]
+    fn caps_combine_with_a_plane_over_the_directions_it_leaves_free() {
+        let half = 2.0;
+        let sphere = (Vec3::new(0.0, 0.5, 0.0), 0.5);
+        let own = (Vec3::new(1.0, 0.35, 0.2), 0.35);
+        let mut scene = Scene::from_meshes(vec![
+            plane_grid(Vec3::ZERO, half, 1),
+            uv_sphere(sphere.0, sphere.1, 24, 48),
+            uv_sphere(own.0, own.1, 12, 24),
+        ]);
+        let place = Affine3A::from_scale_rotation_translation(
+            Vec3::splat(2.0),
+            Quat::from_euler(glam::EulerRot::XYZ, 0.3, 0.5, -0.2),
+            Vec3::new(5.0, -3.0, 2.0),
+        );
+        for inst in scene.instances_mut() {
+            inst.transform = place;
+        }
+        let occluders = RigidOccluders::new(Spheres, &scene).unwrap();
+        let plane = PlanarOccluder::detect(&plane_grid(Vec3::ZERO, half, 1)).unwrap();
+        let lin = Mat3::from(place.matrix3);
+        let (mut combined, mut product, mut count) = (0.0, 0.0, 0);
+        for i in 0..160 {
+            // Receivers over the receiving sphere (a Fibonacci spiral), in its own frame…
+            let z = 1.0 - 2.0 * (i as f32 + 0.5) / 160.0;
+            let a = i as f32 * 2.399_963;
+            let dir = Vec3::new(
+                (1.0 - z * z).sqrt() * a.cos(),
+                z,
+                (1.0 - z * z).sqrt() * a.sin(),
+            );
+            let (p, n) = (own.0 + dir * own.1 * 1.0001, dir);
+            let truth = traced(p, n, sphere, half, 65536);
+            // …and in the world, where the method sees them.
+            let got = occluders.visibility(place.transform_point3(p), (lin * n).normalize(), 2);
+            let eq7 = (1.0 - plane.occlusion(p, n, f32::INFINITY))
+                * (1.0 - Spheres.occlusion(&sphere, p, n).total());
+            combined += (got - truth).powi(2);
+            product += (eq7 - truth).powi(2);
+            count += 1;
+        }
+        let (combined, product) = (
+            (combined / count as f32).sqrt(),
+            (product / count as f32).sqrt(),
+        );
+        // Measured: 0.0013 (the reference's own noise included) against eq. 7's 0.031.
+        assert!(
+            combined < 0.004,
+            "over the free directions: RMSE {combined}"
+        );
+        assert!(product > 0.02, "eq. 7's product: RMSE {product}");
+    }
 }

@@ -26,7 +26,7 @@
 //! (triangles wound either way). Receivers in the plane itself see it edge-on: 0.
 
 use crate::mesh::Mesh;
-use glam::{DVec3, Vec3};
+use glam::{DVec2, DVec3, Vec3};
 
 /// A planar object's triangles, ready for Lambert's formula.
 #[derive(Debug, Clone)]
@@ -35,6 +35,8 @@ pub struct PlanarOccluder {
     /// Unit normal and offset of the plane: `normal · x = offset`.
     normal: DVec3,
     offset: f64,
+    /// Which points of the plane the triangles cover, for rays that meet it.
+    coverage: Coverage,
 }
 
 /// How far from its plane a vertex may lie, as a share of the object's bounding-box diagonal.
@@ -79,16 +81,22 @@ impl PlanarOccluder {
             .positions
             .iter()
             .all(|p| (normal.dot(p.as_dvec3()) - offset).abs() <= FLATNESS * diagonal);
-        flat.then(|| PlanarOccluder {
-            triangles: mesh.triangles.iter().map(corners).collect(),
+        if !flat {
+            return None;
+        }
+        let triangles: Vec<[DVec3; 3]> = mesh.triangles.iter().map(corners).collect();
+        let coverage = Coverage::new(&triangles, normal);
+        Some(PlanarOccluder {
+            triangles,
             normal,
             offset,
+            coverage,
         })
     }
 
     /// Bytes held.
     pub fn memory_bytes(&self) -> usize {
-        self.triangles.len() * std::mem::size_of::<[DVec3; 3]>()
+        self.triangles.len() * std::mem::size_of::<[DVec3; 3]>() + self.coverage.memory_bytes()
     }
 
     /// The cosine-weighted share of the hemisphere about `n` at `p` that the plane's triangles
@@ -137,6 +145,183 @@ impl PlanarOccluder {
             }
             total.clamp(0.0, 1.0) as f32
         })
+    }
+
+    /// The rays from `p` (in the plane's frame) along the directions `w₀e₀ + w₁e₁ + w₂e₂` of
+    /// the orthonormal frame `frame` = (e₀, e₁, e₂), against this plane within `reach`
+    /// (`f64::INFINITY` for no bound); `None` when the cap of directions about e₀ whose
+    /// half-angle has sine `sin_half` holds no direction towards the plane's side.
+    pub fn rays(
+        &self,
+        p: DVec3,
+        frame: [DVec3; 3],
+        sin_half: f64,
+        reach: f64,
+    ) -> Option<PlaneRays<'_>> {
+        let height = self.normal.dot(p) - self.offset;
+        // The unit direction from p straight towards the plane.
+        let toward = if height > 0.0 {
+            -self.normal
+        } else {
+            self.normal
+        };
+        if frame[0].dot(toward) <= -sin_half {
+            return None;
+        }
+        let coords =
+            |axis: DVec3| DVec3::new(axis.dot(frame[0]), axis.dot(frame[1]), axis.dot(frame[2]));
+        Some(PlaneRays {
+            coverage: &self.coverage,
+            height,
+            along: coords(self.normal),
+            u: coords(self.coverage.u),
+            v: coords(self.coverage.v),
+            origin: DVec2::new(self.coverage.u.dot(p), self.coverage.v.dot(p)),
+            reach,
+        })
+    }
+}
+
+/// One receiver's rays against one plane, their directions given by their coordinates in a
+/// fixed orthonormal frame ([`PlanarOccluder::rays`]): a few products per ray.
+pub struct PlaneRays<'a> {
+    coverage: &'a Coverage,
+    /// The receiver's signed height over the plane.
+    height: f64,
+    /// The plane's normal and in-plane axes u, v, in the frame's coordinates.
+    along: DVec3,
+    u: DVec3,
+    v: DVec3,
+    /// The receiver's plane coordinates (u·p, v·p).
+    origin: DVec2,
+    reach: f64,
+}
+
+impl PlaneRays<'_> {
+    /// Whether the ray of frame coordinates `w` (a unit vector) meets the plane's triangles
+    /// within reach. A ray from a point in the plane meets nothing, as
+    /// [`PlanarOccluder::occlusion`] sees nothing from there.
+    pub fn blocks(&self, w: DVec3) -> bool {
+        let along = self.along.dot(w);
+        if self.height * along >= 0.0 {
+            return false; // parallel to the plane, or going away from it
+        }
+        let t = -self.height / along;
+        t <= self.reach
+            && self
+                .coverage
+                .contains(self.origin + DVec2::new(self.u.dot(w), self.v.dot(w)) * t)
+    }
+}
+
+/// The points of the plane that its triangles cover: a uniform grid of cells over their
+/// bounds in plane coordinates, each cell listing the triangles that overlap it, so that a
+/// ray's meeting point is tested against a few triangles rather than all of them.
+#[derive(Debug, Clone)]
+struct Coverage {
+    /// Plane coordinates: (u·x, v·x).
+    u: DVec3,
+    v: DVec3,
+    lo: DVec2,
+    /// Cells per unit length along u and v, and cells per side.
+    scale: DVec2,
+    side: usize,
+    /// Triangles in plane coordinates, wound counter-clockwise.
+    triangles: Vec<[DVec2; 3]>,
+    /// Cell k lists `members[start[k]..start[k + 1]]`.
+    start: Vec<u32>,
+    members: Vec<u32>,
+}
+
+impl Coverage {
+    fn new(triangles: &[[DVec3; 3]], normal: DVec3) -> Coverage {
+        let (u, v) = normal.any_orthonormal_pair();
+        let flat: Vec<[DVec2; 3]> = triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|q| DVec2::new(u.dot(q), v.dot(q)));
+                if (b - a).perp_dot(c - a) < 0.0 {
+                    [a, c, b]
+                } else {
+                    [a, b, c]
+                }
+            })
+            .collect();
+        let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
+        for q in flat.iter().flatten() {
+            (lo, hi) = (lo.min(*q), hi.max(*q));
+        }
+        // About two cells per triangle: a few triangles per cell whatever the mesh's size.
+        let side = ((2.0 * flat.len() as f64).sqrt().ceil() as usize).clamp(1, 1024);
+        let extent = (hi - lo).max(DVec2::splat(f64::MIN_POSITIVE));
+        let scale = DVec2::splat(side as f64) / extent;
+        let cell_of = |q: DVec2| {
+            let c = ((q - lo) * scale).floor();
+            (
+                (c.x.max(0.0) as usize).min(side - 1),
+                (c.y.max(0.0) as usize).min(side - 1),
+            )
+        };
+        let mut lists = vec![Vec::new(); side * side];
+        for (k, t) in flat.iter().enumerate() {
+            let (a, b) = (t[0].min(t[1]).min(t[2]), t[0].max(t[1]).max(t[2]));
+            let ((x0, y0), (x1, y1)) = (cell_of(a), cell_of(b));
+            for y in y0..=y1 {
+                for x in x0..=x1 {
+                    lists[y * side + x].push(k as u32);
+                }
+            }
+        }
+        let mut start = Vec::with_capacity(lists.len() + 1);
+        let mut members = Vec::new();
+        start.push(0);
+        for list in lists {
+            members.extend(list);
+            start.push(members.len() as u32);
+        }
+        Coverage {
+            u,
+            v,
+            lo,
+            scale,
+            side,
+            triangles: flat,
+            start,
+            members,
+        }
+    }
+
+    fn memory_bytes(&self) -> usize {
+        self.triangles.len() * std::mem::size_of::<[DVec2; 3]>()
+            + (self.start.len() + self.members.len()) * std::mem::size_of::<u32>()
+    }
+
+    /// Whether the point of plane coordinates `q` lies on one of the triangles (edges
+    /// included).
+    fn contains(&self, q: DVec2) -> bool {
+        let c = (q - self.lo) * self.scale;
+        // Within a cell's rounding of the bounds: the cell tests decide.
+        if !(c.x >= -1e-9 && c.y >= -1e-9)
+            || c.x > self.side as f64 + 1e-9
+            || c.y > self.side as f64 + 1e-9
+        {
+            return false;
+        }
+        let (x, y) = (
+            (c.x as usize).min(self.side - 1),
+            (c.y as usize).min(self.side - 1),
+        );
+        let k = y * self.side + x;
+        self.members[self.start[k] as usize..self.start[k + 1] as usize]
+            .iter()
+            .any(|&t| {
+                let [a, b, c] = self.triangles[t as usize];
+                // A tolerance of the triangle's own size, so that shared edges leave no crack.
+                let eps = -1e-12 * (b - a).perp_dot(c - a).abs();
+                (b - a).perp_dot(q - a) >= eps
+                    && (c - b).perp_dot(q - b) >= eps
+                    && (a - c).perp_dot(q - c) >= eps
+            })
     }
 }
 

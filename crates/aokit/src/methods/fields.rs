@@ -52,7 +52,11 @@
 //! Planar objects (a ground, a wall) get no field: a cube map about a plane as large as the
 //! scene is far too coarse where objects stand on it; they occlude in closed form instead
 //! ([`crate::planar`], Lambert's formula; the conformance matrix's ground-plane class,
-//! BENCHMARKS).
+//! BENCHMARKS). With a plane in play, eq. 7's product runs over the directions the planes
+//! leave free (deviation: the product treats a ground and the objects standing on it as
+//! independent, but the directions through an object's lower part meet the ground as well):
+//! each field's cap counts only for the share of it that no plane covers (see
+//! [`crate::occluder`]). Without planes it is eq. 7 as the paper has it.
 //!
 //! `max_distance` D (eq. 1's bound, beyond the paper): the precomputation's rays end at D, so
 //! each texel's samples are the cap of the part of the occluder within D of the sample point,
@@ -102,7 +106,8 @@ use crate::method::{
     AoMethod, MethodInfo, Params, PreparedAo, Preset, ReceiverKind, Scaling, SurveyRow,
 };
 use crate::occluder::{
-    fingerprint, load_precomputed, OccluderData, OccluderFile, OccluderKind, RigidOccluders,
+    fingerprint, load_precomputed, OccluderData, OccluderFile, OccluderKind, Occlusion,
+    RigidOccluders,
 };
 use crate::raytrace::Bvh;
 use crate::sampling::{stratified_2d, uniform_sphere, Rng};
@@ -360,8 +365,8 @@ impl OccluderData for FieldsAo {
         }
     }
 
-    fn occlusion(&self, field: &OcclusionField, x: Vec3, n: Vec3) -> f32 {
-        field.occlusion_at(x, n, self.lookup())
+    fn occlusion(&self, field: &OcclusionField, x: Vec3, n: Vec3) -> Occlusion {
+        field.occlusion_parts(x, n, self.lookup())
     }
 
     fn stored_bytes(field: &OcclusionField) -> usize {
@@ -813,15 +818,21 @@ impl OcclusionField {
     /// Occlusion (eq. 1's, 1 = blocked) at `x` with unit normal `normal`, both in the
     /// occluder's frame.
     pub fn occlusion_at(&self, x: Vec3, normal: Vec3, lookup: FieldLookup) -> f32 {
+        self.occlusion_parts(x, normal, lookup).total()
+    }
+
+    /// [`OcclusionField::occlusion_at`] split into the cap's part (eq. 6's cap of Ω about Γ)
+    /// and the interior fade's A₀ part, which has no direction.
+    pub fn occlusion_parts(&self, x: Vec3, normal: Vec3, lookup: FieldLookup) -> Occlusion {
         let d = (x - self.centre) / self.radius;
         let (far, fade) = self.build.far(self.radius);
         let r2 = d.length_squared();
         if r2 >= far * far {
-            return 0.0;
+            return Occlusion::default();
         }
         let r = r2.sqrt();
         if r < 1e-6 {
-            return lookup.a0;
+            return Occlusion::ambient(lookup.a0);
         }
         let w = d / r;
         let (mut t4, mut c0) = ([0.0f32; 4], Vec3::ZERO);
@@ -845,19 +856,25 @@ impl OcclusionField {
         }
         let g = (c0 - w * rc).normalize_or_zero();
         let cos_alpha = 1.0 - omega / (2.0 * PI);
-        let mut occ = if g == Vec3::ZERO {
-            0.0
-        } else {
-            cap_occlusion_f32(normal.dot(g), 1.0 - cos_alpha * cos_alpha)
+        let mut occ = Occlusion {
+            cap: if g == Vec3::ZERO {
+                0.0
+            } else {
+                cap_occlusion_f32(normal.dot(g), 1.0 - cos_alpha * cos_alpha)
+            },
+            axis: g,
+            cos_half_angle: cos_alpha,
+            ambient: 0.0,
         };
         if r < r0 {
             let t = (r / r0).powf(lookup.p);
-            occ = t * occ + (1.0 - t) * lookup.a0;
+            occ = occ.scaled(t);
+            occ.ambient = (1.0 - t) * lookup.a0;
         }
         let near = 0.8 * far;
         if fade && r > near {
             let s = ((far - r) / (far - near)).clamp(0.0, 1.0);
-            occ *= s * s * (3.0 - 2.0 * s);
+            occ = occ.scaled(s * s * (3.0 - 2.0 * s));
         }
         occ
     }

@@ -37,7 +37,10 @@
 //! bounding radii. A large flat occluder is a poor fit for a grid whose voxels scale with its
 //! size: a planar object (a ground, a wall) is therefore not gridded but occludes in closed form
 //! ([`crate::planar`], Lambert's formula; the conformance matrix's ground-plane class,
-//! BENCHMARKS).
+//! BENCHMARKS). With a plane in play, eq. 7's product runs over the directions the planes leave
+//! free (deviation: a ground and the objects on it are not independent occluders): in the
+//! directional mode each grid's cone counts only for the share of it that no plane covers; the
+//! simple mode has no direction and multiplies as eq. 7 does (see [`crate::occluder`]).
 //!
 //! `max_distance` D (eq. 1's bound, beyond the paper): the precomputation's rays end at D, so a
 //! voxel stores the share of the sphere hidden by the part of the occluder within D of it. No
@@ -79,7 +82,8 @@ use crate::method::{
     AoMethod, MethodInfo, Params, PreparedAo, Preset, ReceiverKind, Scaling, SurveyRow,
 };
 use crate::occluder::{
-    fingerprint, load_precomputed, OccluderData, OccluderFile, OccluderKind, RigidOccluders,
+    fingerprint, load_precomputed, OccluderData, OccluderFile, OccluderKind, Occlusion,
+    RigidOccluders,
 };
 use crate::raytrace::Bvh;
 use crate::sampling::{stratified_2d, uniform_sphere, Rng};
@@ -267,8 +271,8 @@ impl OccluderData for GridAo {
         Ok(loaded.unwrap_or_else(|| ProximityGrid::build(&inst.mesh, build)))
     }
 
-    fn occlusion(&self, grid: &ProximityGrid, x: Vec3, n: Vec3) -> f32 {
-        grid.occlusion_at(x, n, self.settings.mode)
+    fn occlusion(&self, grid: &ProximityGrid, x: Vec3, n: Vec3) -> Occlusion {
+        grid.occlusion_parts(x, n, self.settings.mode)
     }
 
     fn stored_bytes(grid: &ProximityGrid) -> usize {
@@ -545,17 +549,30 @@ impl ProximityGrid {
     /// Occlusion (eq. 1's, 1 = blocked) at a receiver at `x` with unit normal `normal`, both in
     /// the occluder's frame.
     pub fn occlusion_at(&self, x: Vec3, normal: Vec3, mode: GridMode) -> f32 {
+        self.occlusion_parts(x, normal, mode).total()
+    }
+
+    /// [`ProximityGrid::occlusion_at`] as a cap (directional mode) or as occlusion of no known
+    /// direction (simple mode).
+    pub fn occlusion_parts(&self, x: Vec3, normal: Vec3, mode: GridMode) -> Occlusion {
         let (a, d) = self.sample(x);
         if a <= 0.0 {
-            return 0.0;
+            return Occlusion::default();
         }
         match mode {
-            GridMode::Simple => (2.0 * a).min(1.0),
+            GridMode::Simple => Occlusion::ambient((2.0 * a).min(1.0)),
             // Without stored directions a grid can only answer in the simple mode.
-            GridMode::Directional if self.direction.is_empty() => (2.0 * a).min(1.0),
+            GridMode::Directional if self.direction.is_empty() => {
+                Occlusion::ambient((2.0 * a).min(1.0))
+            }
             GridMode::Directional => {
                 let cos_alpha = 1.0 - 2.0 * a.min(0.5);
-                cap_occlusion_f32(normal.dot(d), 1.0 - cos_alpha * cos_alpha)
+                Occlusion {
+                    cap: cap_occlusion_f32(normal.dot(d), 1.0 - cos_alpha * cos_alpha),
+                    axis: d,
+                    cos_half_angle: cos_alpha,
+                    ambient: 0.0,
+                }
             }
         }
     }

@@ -132,3 +132,52 @@ fn only_flat_objects_are_planar() {
         0.0
     );
 }
+
+/// The rays the combination with other occluders traces against a plane
+/// (`PlaneRays::blocks`) meet it where the BVH's rays meet its triangles: rays from both sides,
+/// towards the notch of the L, past the disc's rim, and with a bound; only rays that pass
+/// within a hair of an edge may differ (there f32 and f64 round differently).
+#[test]
+fn plane_rays_meet_the_triangles_the_bvh_meets() {
+    use aokit::raytrace::Bvh;
+    use aokit::sampling::{uniform_sphere, Rng};
+    use glam::DVec3;
+    let shapes = [
+        quad_grid(
+            Vec3::new(-1.0, 1.0, -0.5),
+            Vec3::new(2.0, 0.0, 0.0),
+            Vec3::new(0.0, 0.0, 1.0),
+            3,
+        ),
+        disc(Vec3::new(0.3, -0.4, 0.0), 1.2, 48),
+        l_shape(),
+    ];
+    let origins = [
+        Vec3::new(1.6, 1.3, 1.6),
+        Vec3::new(0.4, -0.3, 0.5),
+        Vec3::new(-0.2, 2.0, 0.1),
+        Vec3::new(3.0, 0.2, -1.0),
+    ];
+    let (mut hits, mut misses, mut differ) = (0, 0, 0);
+    for mesh in &shapes {
+        let plane = PlanarOccluder::detect(mesh).unwrap();
+        let bvh = Bvh::new(&mesh.positions, &mesh.triangles);
+        let mut rng = Rng::new(3, 0);
+        for &o in &origins {
+            for reach in [f32::INFINITY, 1.5] {
+                for _ in 0..2000 {
+                    let d = uniform_sphere([rng.next_f32(), rng.next_f32()]);
+                    let frame = [DVec3::X, DVec3::Y, DVec3::Z];
+                    let ours = plane
+                        .rays(o.as_dvec3(), frame, 1.0, reach as f64)
+                        .is_some_and(|r| r.blocks(d.as_dvec3()));
+                    let bvhs = bvh.occluded(o, d, 0.0, reach);
+                    (hits, misses) = (hits + ours as usize, misses + !ours as usize);
+                    differ += (ours != bvhs) as usize;
+                }
+            }
+        }
+    }
+    assert!(hits > 2000 && misses > 2000, "{hits} hits, {misses} misses");
+    assert!(differ <= 3, "{differ} of {} rays differ", hits + misses);
+}
