@@ -52,8 +52,18 @@ enum Occluder<T> {
     Planar(Box<PlanarOccluder>),
 }
 
-/// Directions of the quadrature over a cap that finds the share of it no plane covers.
-pub const CAP_DIRECTIONS: usize = 128;
+/// Directions of the quadrature over a cap that finds the share of it no plane covers. Chosen on
+/// exact sphere caps beside a ground (the test below), where nothing but the quadrature errs:
+/// RMSE 0.0052, 0.0032, 0.0019 and 0.0013 against ray tracing at 16, 32, 64 and 128 directions
+/// (the last the ray tracing's own noise); 64 is the first under 0.002, a fifth of the
+/// 0.01 that fields aim at on such scenes.
+pub const CAP_DIRECTIONS: usize = 64;
+
+/// Caps that occlude less than this take [`SMALL_CAP_DIRECTIONS`] directions: the quadrature's
+/// error scales with the cap's occlusion (at 16 directions the free share errs by about 0.03,
+/// so by 0.0015 of visibility here), and most receivers see most objects small.
+pub const SMALL_CAP: f32 = 0.05;
+pub const SMALL_CAP_DIRECTIONS: usize = 16;
 
 /// Planes per receiver whose covered directions are taken out of the other occluders' caps.
 pub const MAX_PLANES: usize = 8;
@@ -252,7 +262,12 @@ impl<M: OccluderData> RigidOccluders<M> {
             } else {
                 let phi = if o.cap > 0.0 {
                     let axis = (self.to_world[k] * o.axis).normalize_or_zero();
-                    self.free_share(planes, n, axis, o.cos_half_angle)
+                    let spiral: &[_] = if o.cap < SMALL_CAP {
+                        &SMALL_CAP_SPIRAL[..]
+                    } else {
+                        &CAP_SPIRAL[..]
+                    };
+                    self.free_share(planes, n, axis, o.cos_half_angle, spiral)
                 } else {
                     1.0
                 };
@@ -265,8 +280,15 @@ impl<M: OccluderData> RigidOccluders<M> {
 
     /// The cosine-weighted share (about world normal `n`) of the cap of world axis `axis` and
     /// half-angle cosine `cos_half` that none of `planes` (instance, receiver in its frame)
-    /// covers: a quadrature of [`CAP_DIRECTIONS`] directions evenly spread over the cap.
-    fn free_share(&self, planes: &[(usize, DVec3)], n: Vec3, axis: Vec3, cos_half: f32) -> f32 {
+    /// covers: a quadrature over the cap's directions `spiral` ([`spiral`]).
+    fn free_share(
+        &self,
+        planes: &[(usize, DVec3)],
+        n: Vec3,
+        axis: Vec3,
+        cos_half: f32,
+        spiral: &[(f64, f64, f64)],
+    ) -> f32 {
         if axis == Vec3::ZERO {
             return 1.0;
         }
@@ -295,7 +317,7 @@ impl<M: OccluderData> RigidOccluders<M> {
         let n = n.as_dvec3();
         let weight = DVec3::new(n.dot(axis), n.dot(t1), n.dot(t2));
         let (mut seen, mut open) = (0.0, 0.0);
-        for &(u, c, s) in CAP_SPIRAL.iter() {
+        for &(u, c, s) in spiral {
             // Equal areas of the cap: cos θ uniform in [cos α, 1], the golden angle around.
             let cos_t = 1.0 - (1.0 - cos_half) * u;
             let sin_t = (1.0 - cos_t * cos_t).max(0.0).sqrt();
@@ -317,16 +339,20 @@ impl<M: OccluderData> RigidOccluders<M> {
     }
 }
 
-/// The quadrature's directions over a cap: (u, cos φ, sin φ) with u = (i + ½)/N the share
-/// of the cap's area nearer its axis, φ = i times the golden angle (so no two line up).
+/// `N` directions spread evenly over a cap, as (u, cos φ, sin φ): u = (i + ½)/N the share of
+/// the cap's area nearer its axis, φ = i times the golden angle (so no two line up).
+fn spiral<const N: usize>() -> [(f64, f64, f64); N] {
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    std::array::from_fn(|i| {
+        let (s, c) = (i as f64 * golden).sin_cos();
+        ((i as f64 + 0.5) / N as f64, c, s)
+    })
+}
+
 static CAP_SPIRAL: std::sync::LazyLock<[(f64, f64, f64); CAP_DIRECTIONS]> =
-    std::sync::LazyLock::new(|| {
-        let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
-        std::array::from_fn(|i| {
-            let (s, c) = (i as f64 * golden).sin_cos();
-            ((i as f64 + 0.5) / CAP_DIRECTIONS as f64, c, s)
-        })
-    });
+    std::sync::LazyLock::new(spiral::<CAP_DIRECTIONS>);
+static SMALL_CAP_SPIRAL: std::sync::LazyLock<[(f64, f64, f64); SMALL_CAP_DIRECTIONS]> =
+    std::sync::LazyLock::new(spiral::<SMALL_CAP_DIRECTIONS>);
 
 impl<M: OccluderData> PreparedAo for RigidOccluders<M> {
     /// The stored data of every built occluder plus the planar occluders' triangles.
