@@ -58,8 +58,12 @@ use std::time::Duration;
 /// Marks a child slot as a leaf: bits 0..28 first triangle, bits 28..31 count.
 const LEAF_BIT: u32 = 1 << 31;
 const EMPTY: u32 = u32::MAX;
-/// Meshes of more triangles are built in parts of about this many ([`Bvh::new`]).
-const PART_TRIANGLES: usize = 1 << 20;
+/// Meshes of more triangles are built in parts of about this many ([`Bvh::new`]),
+/// [`PARTS_AT_ONCE`] at a time. On the 10M-triangle height field (BENCHMARKS, "Scale"), parts of
+/// 2^20 one at a time built in 8.3–9.4 s at 130 B/triangle peak; 2^19 two at a time in 6.2 s at
+/// 153; 2^18 two at a time in 5.8–7.1 s at 144, tracing within the noise of the others.
+const PART_TRIANGLES: usize = 1 << 18;
+const PARTS_AT_ONCE: usize = 2;
 /// A node with every child slot empty (boxes that no ray enters).
 const EMPTY_NODE: Node = Node {
     planes: [
@@ -270,8 +274,9 @@ impl Bvh {
     /// along a Morton curve of their centroids and cut into runs, up to eight under a node,
     /// recursively, each run of at most `part` built by obvhs on its own and appended to the
     /// tree. obvhs's builder holds about 230 bytes per triangle while it builds (on a
-    /// 10M-triangle mesh its peak was 2.3 GB over its input); one part at a time bounds that by
-    /// the part, and the parts are appended as they are built, so no tree is held twice.
+    /// 10M-triangle mesh its peak was 2.3 GB over its input); building [`PARTS_AT_ONCE`] parts
+    /// at a time bounds that by the parts, and the parts are appended as they are built, so no
+    /// tree is held twice.
     fn in_parts(positions: &[Vec3], triangles: &[[u32; 3]], ids: &mut [u32], part: usize) -> Bvh {
         use rayon::prelude::*;
         let (lo, hi) = crate::mesh::bounds_of(positions);
@@ -317,18 +322,35 @@ impl Bvh {
     ) -> (Vec3, Vec3) {
         let slot = self.nodes.len();
         self.nodes.push(EMPTY_NODE);
+        use rayon::prelude::*;
         let runs = ids.len().div_ceil(part).clamp(2, 8);
+        let chunks: Vec<&[u32]> = ids.chunks(ids.len().div_ceil(runs)).collect();
         let (mut lo, mut hi) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
-        for (c, run) in ids.chunks(ids.len().div_ceil(runs)).enumerate() {
-            let child = self.nodes.len() as u32;
-            let (run_lo, run_hi) = if run.len() > part {
-                self.append_runs(positions, triangles, run, part)
+        let mut c = 0;
+        while c < chunks.len() {
+            // Runs that fit a part are built PARTS_AT_ONCE at a time, in parallel (obvhs's own
+            // build keeps the second core mostly idle), and appended in order; the group is
+            // fixed, so the tree and the memory held are the same for any thread count.
+            let group = if chunks[c].len() > part {
+                1
             } else {
-                self.append_part(Bvh::part(positions, triangles, run))
+                PARTS_AT_ONCE.min(chunks.len() - c)
             };
-            self.nodes[slot].set_child(c, run_lo, run_hi, child);
-            lo = lo.min(run_lo);
-            hi = hi.max(run_hi);
+            let built: Vec<Option<Bvh>> = chunks[c..c + group]
+                .par_iter()
+                .map(|run| (run.len() <= part).then(|| Bvh::part(positions, triangles, run)))
+                .collect();
+            for (k, sub) in built.into_iter().enumerate() {
+                let child = self.nodes.len() as u32;
+                let (run_lo, run_hi) = match sub {
+                    Some(sub) => self.append_part(sub),
+                    None => self.append_runs(positions, triangles, chunks[c + k], part),
+                };
+                self.nodes[slot].set_child(c + k, run_lo, run_hi, child);
+                lo = lo.min(run_lo);
+                hi = hi.max(run_hi);
+            }
+            c += group;
         }
         (lo, hi)
     }
