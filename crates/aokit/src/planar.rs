@@ -251,21 +251,46 @@ impl Coverage {
         for q in flat.iter().flatten() {
             (lo, hi) = (lo.min(*q), hi.max(*q));
         }
-        // About two cells per triangle: a few triangles per cell whatever the mesh's size.
-        let side = ((2.0 * flat.len() as f64).sqrt().ceil() as usize).clamp(1, 1024);
         let extent = (hi - lo).max(DVec2::splat(f64::MIN_POSITIVE));
-        let scale = DVec2::splat(side as f64) / extent;
-        let cell_of = |q: DVec2| {
-            let c = ((q - lo) * scale).floor();
-            (
-                (c.x.max(0.0) as usize).min(side - 1),
-                (c.y.max(0.0) as usize).min(side - 1),
-            )
+        let cells_of = |side: usize| {
+            let scale = DVec2::splat(side as f64) / extent;
+            move |t: &[DVec2; 3]| {
+                let cell = |q: DVec2| {
+                    let c = ((q - lo) * scale).floor();
+                    (
+                        (c.x.max(0.0) as usize).min(side - 1),
+                        (c.y.max(0.0) as usize).min(side - 1),
+                    )
+                };
+                let (a, b) = (t[0].min(t[1]).min(t[2]), t[0].max(t[1]).max(t[2]));
+                (cell(a), cell(b))
+            }
         };
+        // About two cells per triangle: a few triangles per cell whatever the mesh's size. Long
+        // slivers (a fan of many triangles about a disc's centre) would each list every cell
+        // of their bounds, so the grid is coarsened until the lists hold at most
+        // MAX_LISTED per triangle: slower look-ups rather than unbounded memory.
+        const MAX_LISTED: usize = 16;
+        let mut side = ((2.0 * flat.len() as f64).sqrt().ceil() as usize).clamp(1, 1024);
+        while side > 1 {
+            let cells = cells_of(side);
+            let listed: usize = flat
+                .iter()
+                .map(|t| {
+                    let ((x0, y0), (x1, y1)) = cells(t);
+                    (x1 - x0 + 1) * (y1 - y0 + 1)
+                })
+                .sum();
+            if listed <= MAX_LISTED * flat.len() {
+                break;
+            }
+            side /= 2;
+        }
+        let scale = DVec2::splat(side as f64) / extent;
+        let cells = cells_of(side);
         let mut lists = vec![Vec::new(); side * side];
         for (k, t) in flat.iter().enumerate() {
-            let (a, b) = (t[0].min(t[1]).min(t[2]), t[0].max(t[1]).max(t[2]));
-            let ((x0, y0), (x1, y1)) = (cell_of(a), cell_of(b));
+            let ((x0, y0), (x1, y1)) = cells(t);
             for y in y0..=y1 {
                 for x in x0..=x1 {
                     lists[y * side + x].push(k as u32);

@@ -181,3 +181,32 @@ fn plane_rays_meet_the_triangles_the_bvh_meets() {
     assert!(hits > 2000 && misses > 2000, "{hits} hits, {misses} misses");
     assert!(differ <= 3, "{differ} of {} rays differ", hits + misses);
 }
+
+/// A disc fanned into 20,000 slivers about its centre: each sliver's bounds cross a large part
+/// of the plane, and listing every cell of its bounds took 13 KB per triangle (270 MB here). The covered-cell grid coarsens instead, and still answers as the BVH does.
+#[test]
+fn a_fan_of_slivers_keeps_the_coverage_grid_small() {
+    use aokit::raytrace::Bvh;
+    use glam::DVec3;
+    let fan = disc(Vec3::ZERO, 1.0, 20_000);
+    let plane = PlanarOccluder::detect(&fan).unwrap();
+    let per_triangle = plane.memory_bytes() / fan.triangles.len();
+    assert!(per_triangle < 300, "{per_triangle} bytes per triangle");
+    let bvh = Bvh::new(&fan.positions, &fan.triangles);
+    let origin = Vec3::new(0.2, 0.7, -0.1);
+    let mut differ = 0;
+    for i in 0..400 {
+        let a = i as f32 * 2.399_963;
+        let d = Vec3::new(a.cos() * 0.9, -0.6, a.sin() * 0.9).normalize();
+        let ours = plane
+            .rays(
+                origin.as_dvec3(),
+                [DVec3::X, DVec3::Y, DVec3::Z],
+                1.0,
+                f64::INFINITY,
+            )
+            .is_some_and(|r| r.blocks(d.as_dvec3()));
+        differ += (ours != bvh.occluded(origin, d, 0.0, f32::INFINITY)) as usize;
+    }
+    assert!(differ <= 2, "{differ} of 400 rays differ");
+}
