@@ -24,7 +24,9 @@
 //! quadrature of [`CAP_DIRECTIONS`] directions spread evenly over the cap (a golden-angle
 //! spiral), each traced against the planes exactly ([`PlanarOccluder::blocks`]); caps that
 //! cannot reach any plane's side skip it. At most [`MAX_PLANES`] planes that occlude a
-//! receiver take part; any further ones multiply as in eq. 7.
+//! receiver take part; any further ones multiply as in eq. 7. Planes combine among themselves
+//! by eq. 7's product too (a wall standing on a ground counts the directions through its
+//! foot twice), as their exact union would need clipping one polygon by another's shadow.
 //!
 //! Each occluder's data lives in its own frame and is built once; a receiver of instance j looks
 //! up every *other* occluding instance after moving its point and normal into that instance's
@@ -225,8 +227,9 @@ impl<M: OccluderData> RigidOccluders<M> {
             let (inv, lin) = &self.to_local[k];
             (inv.transform_point3(p), (*lin * n).normalize_or_zero())
         };
-        // The planes first: their visibility F, and the ones that occlude here.
-        let mut free = 1.0f32;
+        // The planes first: their visibility F (of those traced against the caps; any planes
+        // beyond MAX_PLANES multiply apart, as in eq. 7), and the ones that occlude here.
+        let (mut free, mut untraced) = (1.0f32, 1.0f32);
         let mut planes = [(0usize, DVec3::ZERO); MAX_PLANES];
         let mut active = 0;
         for (k, data) in self.occluders.iter().enumerate() {
@@ -238,11 +241,16 @@ impl<M: OccluderData> RigidOccluders<M> {
             }
             let (x, nl) = local(k);
             let o = plane.occlusion(x, nl, self.reach[k]).clamp(0.0, 1.0);
-            if o > 0.0 && active < MAX_PLANES {
+            if o <= 0.0 {
+                continue;
+            }
+            if active < MAX_PLANES {
                 planes[active] = (k, x.as_dvec3());
                 active += 1;
+                free *= 1.0 - o;
+            } else {
+                untraced *= 1.0 - o;
             }
-            free *= 1.0 - o;
         }
         let planes = &planes[..active];
         let mut v = 1.0f32;
@@ -275,7 +283,7 @@ impl<M: OccluderData> RigidOccluders<M> {
             };
             v *= 1.0 - share.clamp(0.0, 1.0);
         }
-        free * v
+        untraced * free * v
     }
 
     /// The cosine-weighted share (about world normal `n`) of the cap of world axis `axis` and
