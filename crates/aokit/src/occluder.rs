@@ -24,9 +24,12 @@
 //! quadrature of [`CAP_DIRECTIONS`] directions spread evenly over the cap (a golden-angle
 //! spiral), each traced against the planes exactly ([`PlanarOccluder::blocks`]); caps that
 //! cannot reach any plane's side skip it. At most [`MAX_PLANES`] planes that occlude a
-//! receiver take part; any further ones multiply as in eq. 7. Planes combine among themselves
-//! by eq. 7's product too (a wall standing on a ground counts the directions through its
-//! foot twice), as their exact union would need clipping one polygon by another's shadow.
+//! receiver take part; any further ones multiply as in eq. 7. F itself is the planes' union,
+//! not their product: a floor and a ceiling cover disjoint directions and their occlusions add,
+//! two coplanar grounds the same ones (a ball between a ground and a ceiling:
+//! RMSE 0.050 by the product, 0.0037 by the union). Each plane adds its exact occlusion times the
+//! share of its directions no plane before it covers, from a cosine-weighted quadrature of the
+//! hemisphere ([`HEMISPHERE_DIRECTIONS`]); one plane alone is exact.
 //!
 //! Each occluder's data lives in its own frame and is built once; a receiver of instance j looks
 //! up every *other* occluding instance after moving its point and normal into that instance's
@@ -231,6 +234,7 @@ impl<M: OccluderData> RigidOccluders<M> {
         // beyond MAX_PLANES multiply apart, as in eq. 7), and the ones that occlude here.
         let (mut free, mut untraced) = (1.0f32, 1.0f32);
         let mut planes = [(0usize, DVec3::ZERO); MAX_PLANES];
+        let mut occlusion = [0f32; MAX_PLANES];
         let mut active = 0;
         for (k, data) in self.occluders.iter().enumerate() {
             let Some(Occluder::Planar(plane)) = data else {
@@ -246,6 +250,7 @@ impl<M: OccluderData> RigidOccluders<M> {
             }
             if active < MAX_PLANES {
                 planes[active] = (k, x.as_dvec3());
+                occlusion[active] = o;
                 active += 1;
                 free *= 1.0 - o;
             } else {
@@ -253,6 +258,9 @@ impl<M: OccluderData> RigidOccluders<M> {
             }
         }
         let planes = &planes[..active];
+        if active > 1 {
+            free = 1.0 - self.planes_union(planes, &occlusion[..active], n);
+        }
         let mut v = 1.0f32;
         for (k, data) in self.occluders.iter().enumerate() {
             let Some(Occluder::Built(data)) = data else {
@@ -284,6 +292,57 @@ impl<M: OccluderData> RigidOccluders<M> {
             v *= 1.0 - share.clamp(0.0, 1.0);
         }
         untraced * free * v
+    }
+
+    /// The occlusion by the union of `planes` (instance, receiver in its frame), whose exact
+    /// occlusions one by one are `occlusion`: a floor and a ceiling cover disjoint directions
+    /// and add, two coplanar grounds cover the same ones and count once, where eq. 7's product
+    /// gets both wrong. Each plane adds its exact occlusion times the share of its directions
+    /// that no plane before it covers, that share from [`HEMISPHERE_DIRECTIONS`] cosine-weighted
+    /// directions about `n` traced against every plane (the largest plane first).
+    fn planes_union(&self, planes: &[(usize, DVec3)], occlusion: &[f32], n: Vec3) -> f32 {
+        let mut order: [usize; MAX_PLANES] = std::array::from_fn(|i| i);
+        let order = &mut order[..planes.len()];
+        order.sort_by(|&a, &b| occlusion[b].total_cmp(&occlusion[a]));
+        let n = n.as_dvec3();
+        let (t1, t2) = n.any_orthonormal_pair();
+        let mut rays: [Option<PlaneRays<'_>>; MAX_PLANES] = Default::default();
+        for (slot, &j) in order.iter().enumerate() {
+            let (k, x) = planes[j];
+            let Some(Occluder::Planar(plane)) = &self.occluders[k] else {
+                continue;
+            };
+            let lin = self.to_local[k].1.as_dmat3();
+            let frame = [n, t1, t2].map(|e| (lin * e).normalize_or_zero());
+            rays[slot] = plane.rays(x, frame, 1.0, self.reach[k] as f64);
+        }
+        let (mut hit, mut first) = ([0u32; MAX_PLANES], [0u32; MAX_PLANES]);
+        for &(u, c, s) in HEMISPHERE_SPIRAL.iter() {
+            // Cosine-weighted: the spiral's equal areas of the unit disc, lifted (Malley).
+            let sin_t = u.sqrt();
+            let w = DVec3::new((1.0 - u).max(0.0).sqrt(), sin_t * c, sin_t * s);
+            let mut covered = false;
+            for (slot, r) in rays[..planes.len()].iter().enumerate() {
+                if r.as_ref().is_some_and(|r| r.blocks(w)) {
+                    hit[slot] += 1;
+                    first[slot] += !covered as u32;
+                    covered = true;
+                }
+            }
+        }
+        let union: f32 = order
+            .iter()
+            .enumerate()
+            .map(|(slot, &j)| {
+                let share = if hit[slot] > 0 {
+                    first[slot] as f32 / hit[slot] as f32
+                } else {
+                    1.0 // too small for the directions to find: counted whole
+                };
+                occlusion[j] * share
+            })
+            .sum();
+        union.clamp(0.0, 1.0)
     }
 
     /// The cosine-weighted share (about world normal `n`) of the cap of world axis `axis` and
@@ -357,6 +416,11 @@ fn spiral<const N: usize>() -> [(f64, f64, f64); N] {
     })
 }
 
+/// Directions over the hemisphere by which the union of several planes is found.
+pub const HEMISPHERE_DIRECTIONS: usize = 256;
+
+static HEMISPHERE_SPIRAL: std::sync::LazyLock<[(f64, f64, f64); HEMISPHERE_DIRECTIONS]> =
+    std::sync::LazyLock::new(spiral::<HEMISPHERE_DIRECTIONS>);
 static CAP_SPIRAL: std::sync::LazyLock<[(f64, f64, f64); CAP_DIRECTIONS]> =
     std::sync::LazyLock::new(spiral::<CAP_DIRECTIONS>);
 static SMALL_CAP_SPIRAL: std::sync::LazyLock<[(f64, f64, f64); SMALL_CAP_DIRECTIONS]> =
@@ -608,5 +672,75 @@ mod tests {
             "over the free directions: RMSE {combined}"
         );
         assert!(product > 0.02, "eq. 7's product: RMSE {product}");
+    }
+
+    /// A floor and a ceiling (disjoint directions: their occlusions add), and a floor given
+    /// twice (the same directions: it counts once), against ray tracing; eq. 7's product gets
+    /// the first too bright and the second too dark.
+    #[test]
+    fn planes_combine_by_their_union() {
+        let half = 2.0;
+        let floor = || plane_grid(Vec3::ZERO, half, 1);
+        let ceiling = || plane_grid(Vec3::new(0.0, 1.0, 0.0), half, 2);
+        let receiver = || uv_sphere(Vec3::new(0.3, 0.5, -0.2), 0.05, 4, 8);
+        for (name, planes, heights) in [
+            (
+                "floor and ceiling",
+                vec![floor(), ceiling()],
+                vec![0.0, 1.0],
+            ),
+            ("a floor twice", vec![floor(), floor()], vec![0.0]),
+        ] {
+            let mut meshes = planes.clone();
+            meshes.push(receiver());
+            let occluders = RigidOccluders::new(Spheres, &Scene::from_meshes(meshes)).unwrap();
+            let exact: Vec<PlanarOccluder> = planes
+                .iter()
+                .map(|m| PlanarOccluder::detect(m).unwrap())
+                .collect();
+            let (mut union, mut product, mut count) = (0.0, 0.0, 0);
+            for i in 0..64 {
+                let z = 1.0 - 2.0 * (i as f32 + 0.5) / 64.0;
+                let a = i as f32 * 2.399_963;
+                let n = Vec3::new(
+                    (1.0 - z * z).sqrt() * a.cos(),
+                    z,
+                    (1.0 - z * z).sqrt() * a.sin(),
+                );
+                let p = Vec3::new(0.3, 0.2 + 0.6 * (i as f32 / 64.0), -0.2);
+                let mut rng = Rng::new(11, i);
+                let mut u = Vec::new();
+                stratified_2d(&mut rng, 16384, &mut u);
+                let (t1, t2) = orthonormal_basis(n);
+                let open = u
+                    .iter()
+                    .filter(|&&u| {
+                        let l = cosine_hemisphere(u);
+                        let d = t1 * l.x + t2 * l.y + n * l.z;
+                        !heights.iter().any(|&h| {
+                            let t = (h - p.y) / d.y;
+                            let q = p + d * t;
+                            t > 0.0 && q.x.abs() <= half && q.z.abs() <= half
+                        })
+                    })
+                    .count() as f32
+                    / u.len() as f32;
+                let got = occluders.visibility(p, n, 2);
+                let each: f32 = exact
+                    .iter()
+                    .map(|plane| 1.0 - plane.occlusion(p, n, f32::INFINITY))
+                    .product();
+                union += (got - open).powi(2);
+                product += (each - open).powi(2);
+                count += 1;
+            }
+            let (union, product) = (
+                (union / count as f32).sqrt(),
+                (product / count as f32).sqrt(),
+            );
+            // Measured: 0.0005 and 0.0003 (eq. 7's product: 0.094 and 0.190).
+            assert!(union < 0.004, "{name}: RMSE {union}");
+            assert!(product > 0.05, "{name}: eq. 7's product RMSE {product}");
+        }
     }
 }

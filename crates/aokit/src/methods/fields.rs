@@ -55,8 +55,8 @@
 //! BENCHMARKS). With a plane in play, eq. 7's product runs over the directions the planes
 //! leave free (deviation: the product treats a ground and the objects standing on it as
 //! independent, but the directions through an object's lower part meet the ground as well):
-//! each field's cap counts only for the share of it that no plane covers (see
-//! [`crate::occluder`]). Without planes it is eq. 7 as the paper has it.
+//! each field's cap counts only for the share of it that no plane covers, and the planes
+//! combine by their union (see [`crate::occluder`]). Without planes it is eq. 7 as the paper has it.
 //!
 //! `max_distance` D (eq. 1's bound, beyond the paper): the precomputation's rays end at D, so
 //! each texel's samples are the cap of the part of the occluder within D of the sample point,

@@ -40,7 +40,8 @@
 //! BENCHMARKS). With a plane in play, eq. 7's product runs over the directions the planes leave
 //! free (deviation: a ground and the objects on it are not independent occluders): in the
 //! directional mode each grid's cone counts only for the share of it that no plane covers; the
-//! simple mode has no direction and multiplies as eq. 7 does (see [`crate::occluder`]).
+//! simple mode has no direction and multiplies as eq. 7 does; the planes combine by their
+//! union (see [`crate::occluder`]).
 //!
 //! `max_distance` D (eq. 1's bound, beyond the paper): the precomputation's rays end at D, so a
 //! voxel stores the share of the sphere hidden by the part of the occluder within D of it. No
