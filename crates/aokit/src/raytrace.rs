@@ -188,6 +188,25 @@ fn safe_inv(x: f32) -> f32 {
 /// Relative slack on box exits that covers the rounding of the slab test (pbrt-v4 §6.8.2).
 const BOX_EXIT_SLACK: f32 = 1.0 + 4.0 * f32::EPSILON;
 
+/// Whether `p` (with `pm` = |p|∞) lies in the plane of triangle `t` within rounding: the
+/// distance is taken in f64, so only the rounding of the coordinates themselves counts, each
+/// axis by its share of the normal (a point interpolated on a triangle errs by a few ulp of the
+/// corners' coordinates, so off an axis-aligned plane by none of the in-plane ones). A test
+/// scaled by the corners' whole magnitude took a ball vertex 0.003 above a ground of side 2·10⁵
+/// for a point on the ground, and offset its rays by the ground's size, through it.
+fn on_plane(p: Vec3, pm: f32, t: [Vec3; 3]) -> bool {
+    let [a, b, c] = t.map(|q| q.as_dvec3());
+    let normal = (b - a).cross(c - a);
+    let len = normal.length();
+    if len == 0.0 {
+        return false;
+    }
+    let unit = normal / len;
+    let spread = a.abs().max(b.abs()).max(c.abs());
+    let tol = 16.0 * f32::EPSILON as f64 * (pm as f64 + unit.abs().dot(spread));
+    (p.as_dvec3() - a).dot(unit).abs() <= tol
+}
+
 impl Bvh {
     /// Builds a BVH over `triangles` (given by corner positions).
     ///
@@ -489,8 +508,7 @@ impl Bvh {
                     let tol = 16.0 * f32::EPSILON * (pm.max(a.abs().max_element()) + extent);
                     let in_box = p.cmpge(a.min(b).min(c) - tol).all()
                         && p.cmple(a.max(b).max(c) + tol).all();
-                    let normal = e1.cross(e2);
-                    if in_box && (p - a).dot(normal).abs() <= tol * normal.length() {
+                    if in_box && on_plane(p, pm, [a, b, c]) {
                         scale = extent;
                     }
                 }
@@ -1384,5 +1402,19 @@ mod tests {
             0.0,
             "outside the box"
         );
+        // Beside a huge axis-aligned triangle, a point a hair above it is not on it: its own
+        // coordinates' rounding counts, not the corners' size.
+        let ground = [
+            Vec3::new(-2e5, 0.0, -2e5),
+            Vec3::new(2e5, 0.0, -2e5),
+            Vec3::new(0.0, 0.0, 2e5),
+        ];
+        let bvh = Bvh::new(&ground, &[[0, 2, 1]]);
+        assert_eq!(bvh.local_scale(Vec3::new(0.3, 0.0, 0.1)), 4e5);
+        assert_eq!(bvh.local_scale(Vec3::new(0.3, 0.003, 0.1)), 0.0);
+        // Tilted, the corners' rounding reaches off the plane again: a point within it is on.
+        let tilted = ground.map(|q| Vec3::new(q.x, 0.5 * q.z, q.z));
+        let bvh = Bvh::new(&tilted, &[[0, 2, 1]]);
+        assert_eq!(bvh.local_scale(Vec3::new(0.3, 0.05 + 1e-3, 0.1)), 4e5);
     }
 }
