@@ -233,23 +233,25 @@ impl<M: OccluderData> RigidOccluders<M> {
         // The planes first: their visibility F (of those traced against the caps; any planes
         // beyond MAX_PLANES multiply apart, as in eq. 7), and the ones that occlude here.
         let (mut free, mut untraced) = (1.0f32, 1.0f32);
-        let mut planes = [(0usize, DVec3::ZERO); MAX_PLANES];
+        let mut planes: [Option<ReceiverPlane<'_>>; MAX_PLANES] = Default::default();
         let mut occlusion = [0f32; MAX_PLANES];
         let mut active = 0;
-        for (k, data) in self.occluders.iter().enumerate() {
-            let Some(Occluder::Planar(plane)) = data else {
+        for (k, data) in self.others(own) {
+            let Occluder::Planar(plane) = data else {
                 continue;
             };
-            if k as u32 == own {
-                continue;
-            }
             let (x, nl) = local(k);
             let o = plane.occlusion(x, nl, self.reach[k]).clamp(0.0, 1.0);
             if o <= 0.0 {
                 continue;
             }
             if active < MAX_PLANES {
-                planes[active] = (k, x.as_dvec3());
+                planes[active] = Some(ReceiverPlane {
+                    plane,
+                    at: x.as_dvec3(),
+                    to_local: self.to_local[k].1.as_dmat3(),
+                    reach: self.reach[k] as f64,
+                });
                 occlusion[active] = o;
                 active += 1;
                 free *= 1.0 - o;
@@ -259,16 +261,13 @@ impl<M: OccluderData> RigidOccluders<M> {
         }
         let planes = &planes[..active];
         if active > 1 {
-            free = 1.0 - self.planes_union(planes, &occlusion[..active], n);
+            free = 1.0 - planes_union(planes, &occlusion[..active], n);
         }
         let mut v = 1.0f32;
-        for (k, data) in self.occluders.iter().enumerate() {
-            let Some(Occluder::Built(data)) = data else {
+        for (k, data) in self.others(own) {
+            let Occluder::Built(data) = data else {
                 continue;
             };
-            if k as u32 == own {
-                continue;
-            }
             let (x, nl) = local(k);
             let o = self.method.occlusion(data, x, nl);
             let share = if planes.is_empty() {
@@ -283,7 +282,7 @@ impl<M: OccluderData> RigidOccluders<M> {
                     } else {
                         &CAP_SPIRAL[..]
                     };
-                    self.free_share(planes, n, axis, o.cos_half_angle, spiral)
+                    free_share(planes, n, axis, o.cos_half_angle, spiral)
                 } else {
                     1.0
                 };
@@ -294,115 +293,130 @@ impl<M: OccluderData> RigidOccluders<M> {
         untraced * free * v
     }
 
-    /// The occlusion by the union of `planes` (instance, receiver in its frame), whose exact
-    /// occlusions one by one are `occlusion`: a floor and a ceiling cover disjoint directions
-    /// and add, two coplanar grounds cover the same ones and count once, where eq. 7's product
-    /// gets both wrong. Each plane adds its exact occlusion times the share of its directions
-    /// that no plane before it covers, that share from [`HEMISPHERE_DIRECTIONS`] cosine-weighted
-    /// directions about `n` traced against every plane (the largest plane first).
-    fn planes_union(&self, planes: &[(usize, DVec3)], occlusion: &[f32], n: Vec3) -> f32 {
-        let mut order: [usize; MAX_PLANES] = std::array::from_fn(|i| i);
-        let order = &mut order[..planes.len()];
-        order.sort_by(|&a, &b| occlusion[b].total_cmp(&occlusion[a]));
-        let n = n.as_dvec3();
-        let (t1, t2) = n.any_orthonormal_pair();
-        let mut rays: [Option<PlaneRays<'_>>; MAX_PLANES] = Default::default();
-        for (slot, &j) in order.iter().enumerate() {
-            let (k, x) = planes[j];
-            let Some(Occluder::Planar(plane)) = &self.occluders[k] else {
-                continue;
-            };
-            let lin = self.to_local[k].1.as_dmat3();
-            let frame = [n, t1, t2].map(|e| (lin * e).normalize_or_zero());
-            rays[slot] = plane.rays(x, frame, 1.0, self.reach[k] as f64);
-        }
-        let (mut hit, mut first) = ([0u32; MAX_PLANES], [0u32; MAX_PLANES]);
-        for &(u, c, s) in HEMISPHERE_SPIRAL.iter() {
-            // Cosine-weighted: the spiral's equal areas of the unit disc, lifted (Malley).
-            let sin_t = u.sqrt();
-            let w = DVec3::new((1.0 - u).max(0.0).sqrt(), sin_t * c, sin_t * s);
-            let mut covered = false;
-            for (slot, r) in rays[..planes.len()].iter().enumerate() {
-                if r.as_ref().is_some_and(|r| r.blocks(w)) {
-                    hit[slot] += 1;
-                    first[slot] += !covered as u32;
-                    covered = true;
-                }
-            }
-        }
-        let union: f32 = order
+    /// The occluders of every instance but `own`, with their instance index.
+    fn others(&self, own: u32) -> impl Iterator<Item = (usize, &Occluder<M::Data>)> {
+        self.occluders
             .iter()
             .enumerate()
-            .map(|(slot, &j)| {
-                let share = if hit[slot] > 0 {
-                    first[slot] as f32 / hit[slot] as f32
-                } else {
-                    1.0 // too small for the directions to find: counted whole
-                };
-                occlusion[j] * share
-            })
-            .sum();
-        union.clamp(0.0, 1.0)
+            .filter(move |&(k, _)| k as u32 != own)
+            .filter_map(|(k, data)| Some((k, data.as_ref()?)))
     }
+}
 
-    /// The cosine-weighted share (about world normal `n`) of the cap of world axis `axis` and
-    /// half-angle cosine `cos_half` that none of `planes` (instance, receiver in its frame)
-    /// covers: a quadrature over the cap's directions `spiral` ([`spiral`]).
-    fn free_share(
-        &self,
-        planes: &[(usize, DVec3)],
-        n: Vec3,
-        axis: Vec3,
-        cos_half: f32,
-        spiral: &[(f64, f64, f64)],
-    ) -> f32 {
-        if axis == Vec3::ZERO {
-            return 1.0;
+/// A plane that occludes a receiver: the receiver's point in the plane's frame, and that frame.
+struct ReceiverPlane<'a> {
+    plane: &'a PlanarOccluder,
+    at: DVec3,
+    /// World → the plane's frame, linear part.
+    to_local: glam::DMat3,
+    /// `max_distance` in the plane's frame.
+    reach: f64,
+}
+
+impl ReceiverPlane<'_> {
+    /// [`PlanarOccluder::rays`] for directions in the world frame `frame`, moved into the plane's
+    /// (transforms are similarities: a frame stays orthonormal once rescaled).
+    fn rays(&self, frame: [DVec3; 3], sin_half: f64) -> Option<PlaneRays<'_>> {
+        let frame = frame.map(|e| (self.to_local * e).normalize_or_zero());
+        self.plane.rays(self.at, frame, sin_half, self.reach)
+    }
+}
+
+/// The occlusion by the union of `planes` (each with the receiver in its frame), whose exact
+/// occlusions one by one are `occlusion`: a floor and a ceiling cover disjoint directions
+/// and add, two coplanar grounds cover the same ones and count once, where eq. 7's product
+/// gets both wrong. Each plane adds its exact occlusion times the share of its directions
+/// that no plane before it covers, that share from [`HEMISPHERE_DIRECTIONS`] cosine-weighted
+/// directions about `n` traced against every plane (the largest plane first).
+fn planes_union(planes: &[Option<ReceiverPlane<'_>>], occlusion: &[f32], n: Vec3) -> f32 {
+    let mut order: [usize; MAX_PLANES] = std::array::from_fn(|i| i);
+    let order = &mut order[..planes.len()];
+    order.sort_by(|&a, &b| occlusion[b].total_cmp(&occlusion[a]));
+    let n = n.as_dvec3();
+    let (t1, t2) = n.any_orthonormal_pair();
+    let mut rays: [Option<PlaneRays<'_>>; MAX_PLANES] = Default::default();
+    for (slot, &j) in order.iter().enumerate() {
+        rays[slot] = planes[j].as_ref().and_then(|p| p.rays([n, t1, t2], 1.0));
+    }
+    let (mut hit, mut first) = ([0u32; MAX_PLANES], [0u32; MAX_PLANES]);
+    for &(u, c, s) in HEMISPHERE_SPIRAL.iter() {
+        // Cosine-weighted: the spiral's equal areas of the unit disc, lifted (Malley).
+        let sin_t = u.sqrt();
+        let w = DVec3::new((1.0 - u).max(0.0).sqrt(), sin_t * c, sin_t * s);
+        let mut covered = false;
+        for (slot, r) in rays[..planes.len()].iter().enumerate() {
+            if r.as_ref().is_some_and(|r| r.blocks(w)) {
+                hit[slot] += 1;
+                first[slot] += !covered as u32;
+                covered = true;
+            }
         }
-        let cos_half = cos_half.clamp(-1.0, 1.0) as f64;
-        let sin_half = (1.0 - cos_half * cos_half).max(0.0).sqrt();
-        let axis = axis.as_dvec3();
-        let (t1, t2) = axis.any_orthonormal_pair();
-        // The planes the cap can reach, each with the rays' frame in its own coordinates
-        // (transforms are similarities: a frame stays orthonormal once rescaled).
-        let mut rays: [Option<PlaneRays<'_>>; MAX_PLANES] = Default::default();
-        let mut count = 0;
-        for &(k, x) in planes {
-            let Some(Occluder::Planar(plane)) = &self.occluders[k] else {
-                continue;
+    }
+    let union: f32 = order
+        .iter()
+        .enumerate()
+        .map(|(slot, &j)| {
+            let share = if hit[slot] > 0 {
+                first[slot] as f32 / hit[slot] as f32
+            } else {
+                1.0 // too small for the directions to find: counted whole
             };
-            let lin = self.to_local[k].1.as_dmat3();
-            let frame = [axis, t1, t2].map(|e| (lin * e).normalize_or_zero());
-            if let Some(r) = plane.rays(x, frame, sin_half, self.reach[k] as f64) {
-                rays[count] = Some(r);
-                count += 1;
-            }
+            occlusion[j] * share
+        })
+        .sum();
+    union.clamp(0.0, 1.0)
+}
+
+/// The cosine-weighted share (about world normal `n`) of the cap of world axis `axis` and
+/// half-angle cosine `cos_half` that none of `planes` covers: a quadrature over the cap's
+/// directions `spiral` ([`spiral`]).
+fn free_share(
+    planes: &[Option<ReceiverPlane<'_>>],
+    n: Vec3,
+    axis: Vec3,
+    cos_half: f32,
+    spiral: &[(f64, f64, f64)],
+) -> f32 {
+    if axis == Vec3::ZERO {
+        return 1.0;
+    }
+    let cos_half = cos_half.clamp(-1.0, 1.0) as f64;
+    let sin_half = (1.0 - cos_half * cos_half).max(0.0).sqrt();
+    let axis = axis.as_dvec3();
+    let (t1, t2) = axis.any_orthonormal_pair();
+    // The planes the cap can reach.
+    let mut rays: [Option<PlaneRays<'_>>; MAX_PLANES] = Default::default();
+    let mut count = 0;
+    for plane in planes.iter().flatten() {
+        if let Some(r) = plane.rays([axis, t1, t2], sin_half) {
+            rays[count] = Some(r);
+            count += 1;
         }
-        if count == 0 {
-            return 1.0;
+    }
+    if count == 0 {
+        return 1.0;
+    }
+    let n = n.as_dvec3();
+    let weight = DVec3::new(n.dot(axis), n.dot(t1), n.dot(t2));
+    let (mut seen, mut open) = (0.0, 0.0);
+    for &(u, c, s) in spiral {
+        // Equal areas of the cap: cos θ uniform in [cos α, 1], the golden angle around.
+        let cos_t = 1.0 - (1.0 - cos_half) * u;
+        let sin_t = (1.0 - cos_t * cos_t).max(0.0).sqrt();
+        let w = DVec3::new(cos_t, sin_t * c, sin_t * s);
+        let cosine = weight.dot(w);
+        if cosine <= 0.0 {
+            continue;
         }
-        let n = n.as_dvec3();
-        let weight = DVec3::new(n.dot(axis), n.dot(t1), n.dot(t2));
-        let (mut seen, mut open) = (0.0, 0.0);
-        for &(u, c, s) in spiral {
-            // Equal areas of the cap: cos θ uniform in [cos α, 1], the golden angle around.
-            let cos_t = 1.0 - (1.0 - cos_half) * u;
-            let sin_t = (1.0 - cos_t * cos_t).max(0.0).sqrt();
-            let w = DVec3::new(cos_t, sin_t * c, sin_t * s);
-            let cosine = weight.dot(w);
-            if cosine <= 0.0 {
-                continue;
-            }
-            seen += cosine;
-            if !rays[..count].iter().flatten().any(|r| r.blocks(w)) {
-                open += cosine;
-            }
+        seen += cosine;
+        if !rays[..count].iter().flatten().any(|r| r.blocks(w)) {
+            open += cosine;
         }
-        if seen > 0.0 {
-            (open / seen) as f32
-        } else {
-            1.0
-        }
+    }
+    if seen > 0.0 {
+        (open / seen) as f32
+    } else {
+        1.0
     }
 }
 
@@ -591,29 +605,50 @@ mod tests {
         }
     }
 
-    /// Ray-traced visibility of `p` (normal `n`) against a sphere and the square |x|, |z| ≤ half
-    /// of the plane y = 0, all in one frame.
-    fn traced(p: Vec3, n: Vec3, (c, r): (Vec3, f32), half: f32, rays: usize) -> f32 {
-        let mut rng = Rng::new(7, 0);
+    /// The share of `rays` stratified cosine-weighted directions about `n` (seeded by
+    /// `seed`) that `blocked` lets through.
+    fn open_share(n: Vec3, rays: usize, seed: (u64, u64), blocked: impl Fn(Vec3) -> bool) -> f32 {
         let mut u = Vec::new();
-        stratified_2d(&mut rng, rays, &mut u);
+        stratified_2d(&mut Rng::new(seed.0, seed.1), rays, &mut u);
         let (t1, t2) = orthonormal_basis(n);
         let open = u
             .iter()
             .filter(|&&u| {
                 let l = cosine_hemisphere(u);
-                let d = t1 * l.x + t2 * l.y + n * l.z;
-                let oc = p - c;
-                let b = oc.dot(d);
-                let disc = b * b - (oc.length_squared() - r * r);
-                let sphere = disc >= 0.0 && -b + disc.sqrt() > 0.0;
-                let t = -p.y / d.y;
-                let q = p + d * t;
-                let ground = t > 0.0 && q.x.abs() <= half && q.z.abs() <= half;
-                !sphere && !ground
+                !blocked(t1 * l.x + t2 * l.y + n * l.z)
             })
             .count();
         open as f32 / rays as f32
+    }
+
+    /// Whether the ray from `p` along `d` meets the square |x|, |z| ≤ `half` of the plane y = `h`.
+    fn meets_square(p: Vec3, d: Vec3, h: f32, half: f32) -> bool {
+        let t = (h - p.y) / d.y;
+        let q = p + d * t;
+        t > 0.0 && q.x.abs() <= half && q.z.abs() <= half
+    }
+
+    /// The `i`-th of `count` directions spread over the sphere (a Fibonacci spiral).
+    fn spiral_direction(i: usize, count: usize) -> Vec3 {
+        let z = 1.0 - 2.0 * (i as f32 + 0.5) / count as f32;
+        let a = i as f32 * 2.399_963;
+        Vec3::new(
+            (1.0 - z * z).sqrt() * a.cos(),
+            z,
+            (1.0 - z * z).sqrt() * a.sin(),
+        )
+    }
+
+    /// Ray-traced visibility of `p` (normal `n`) against a sphere and the square |x|, |z| ≤ half
+    /// of the plane y = 0, all in one frame.
+    fn traced(p: Vec3, n: Vec3, (c, r): (Vec3, f32), half: f32, rays: usize) -> f32 {
+        open_share(n, rays, (7, 0), |d| {
+            let oc = p - c;
+            let b = oc.dot(d);
+            let disc = b * b - (oc.length_squared() - r * r);
+            let sphere = disc >= 0.0 && -b + disc.sqrt() > 0.0;
+            sphere || meets_square(p, d, 0.0, half)
+        })
     }
 
     /// A sphere standing on a square ground beside a receiving sphere that stands on it too:
@@ -645,13 +680,7 @@ mod tests {
         let (mut combined, mut product, mut count) = (0.0, 0.0, 0);
         for i in 0..160 {
             // Receivers over the receiving sphere (a Fibonacci spiral), in its own frame…
-            let z = 1.0 - 2.0 * (i as f32 + 0.5) / 160.0;
-            let a = i as f32 * 2.399_963;
-            let dir = Vec3::new(
-                (1.0 - z * z).sqrt() * a.cos(),
-                z,
-                (1.0 - z * z).sqrt() * a.sin(),
-            );
+            let dir = spiral_direction(i, 160);
             let (p, n) = (own.0 + dir * own.1 * 1.0001, dir);
             let truth = traced(p, n, sphere, half, 65536);
             // …and in the world, where the method sees them.
@@ -666,9 +695,11 @@ mod tests {
             (combined / count as f32).sqrt(),
             (product / count as f32).sqrt(),
         );
-        // Measured: 0.0013 (the reference's own noise included) against eq. 7's 0.031.
+        // Measured at CAP_DIRECTIONS 16, 32, 64, 128 (every cap alike): 0.0052, 0.0032, 0.0019,
+        // 0.0013 (the last the reference's own noise); 0.0020 with caps under SMALL_CAP at 16;
+        // eq. 7's product 0.031.
         assert!(
-            combined < 0.004,
+            combined < 0.003,
             "over the free directions: RMSE {combined}"
         );
         assert!(product > 0.02, "eq. 7's product: RMSE {product}");
@@ -700,31 +731,11 @@ mod tests {
                 .collect();
             let (mut union, mut product, mut count) = (0.0, 0.0, 0);
             for i in 0..64 {
-                let z = 1.0 - 2.0 * (i as f32 + 0.5) / 64.0;
-                let a = i as f32 * 2.399_963;
-                let n = Vec3::new(
-                    (1.0 - z * z).sqrt() * a.cos(),
-                    z,
-                    (1.0 - z * z).sqrt() * a.sin(),
-                );
+                let n = spiral_direction(i, 64);
                 let p = Vec3::new(0.3, 0.2 + 0.6 * (i as f32 / 64.0), -0.2);
-                let mut rng = Rng::new(11, i);
-                let mut u = Vec::new();
-                stratified_2d(&mut rng, 16384, &mut u);
-                let (t1, t2) = orthonormal_basis(n);
-                let open = u
-                    .iter()
-                    .filter(|&&u| {
-                        let l = cosine_hemisphere(u);
-                        let d = t1 * l.x + t2 * l.y + n * l.z;
-                        !heights.iter().any(|&h| {
-                            let t = (h - p.y) / d.y;
-                            let q = p + d * t;
-                            t > 0.0 && q.x.abs() <= half && q.z.abs() <= half
-                        })
-                    })
-                    .count() as f32
-                    / u.len() as f32;
+                let open = open_share(n, 16384, (11, i as u64), |d| {
+                    heights.iter().any(|&h| meets_square(p, d, h, half))
+                });
                 let got = occluders.visibility(p, n, 2);
                 let each: f32 = exact
                     .iter()
