@@ -26,9 +26,14 @@ def main():
     a = (i[:, None] * n + i[None, :]).reshape(-1)
     quads = np.stack([a, a + n, a + 1, a + 1, a + n, a + n + 1], axis=-1).reshape(-1, 3)
     faces = quads.astype(np.int32)
+    write_ply(path, vertices, faces, f"rippled height field, {n} x {n}", ascii_, big)
+
+
+def write_ply(path, vertices, faces, comment, ascii_=False, big=False):
+    """Writes float32 `vertices` (n x 3) and int `faces` (m x 3) as a PLY file."""
     fmt = "ascii" if ascii_ else ("binary_big_endian" if big else "binary_little_endian")
     header = (
-        f"ply\nformat {fmt} 1.0\ncomment rippled height field, {n} x {n}\n"
+        f"ply\nformat {fmt} 1.0\ncomment {comment}\n"
         f"element vertex {len(vertices)}\nproperty float x\nproperty float y\nproperty float z\n"
         f"element face {len(faces)}\nproperty list uchar int vertex_indices\nend_header\n"
     )
@@ -44,7 +49,6 @@ def main():
         rows["n"] = 3
         rows["i"] = faces
         f.write(rows.tobytes())
-
 
 if __name__ == "__main__":
     main()

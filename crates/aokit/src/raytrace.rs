@@ -225,12 +225,22 @@ impl Bvh {
             "{} triangles: a BVH indexes at most {MAX_TRIANGLES}",
             triangles.len()
         );
-        let mut unique = unique_triangles(positions, triangles);
         let (lo, hi) = crate::mesh::bounds_of(positions);
+        let mut unique = if triangles.len() <= part {
+            unique_triangles(positions, triangles, |_| 0)
+        } else {
+            unique_triangles(
+                positions,
+                triangles,
+                morton_of(positions, triangles, lo, hi),
+            )
+        };
         let mut bvh = if unique.len() <= part {
+            // In index order, as the whole mesh is given.
+            unique.sort_unstable();
             Bvh::part(positions, triangles, &unique)
         } else {
-            Bvh::in_parts(positions, triangles, &mut unique, part)
+            Bvh::in_parts(positions, triangles, &unique, part)
         };
         bvh.lo = lo;
         bvh.hi = hi;
@@ -289,87 +299,55 @@ impl Bvh {
         bvh
     }
 
-    /// A large mesh's tree, built in parts of at most `part` triangles: the triangles sorted
-    /// along a Morton curve of their centroids and cut into runs, up to eight under a node,
-    /// recursively, each run of at most `part` built by obvhs on its own and appended to the
-    /// tree. obvhs's builder holds about 230 bytes per triangle while it builds (on a
+    /// A large mesh's tree, built in parts of at most `part` triangles: the triangles `ids`,
+    /// sorted along a Morton curve of their centroids, are cut into runs, up to eight under a
+    /// node, recursively, each run of at most `part` built by obvhs on its own and appended to
+    /// the tree. obvhs's builder holds about 230 bytes per triangle while it builds (on a
     /// 10M-triangle mesh its peak was 2.3 GB over its input); building [`PARTS_AT_ONCE`] parts
     /// at a time bounds that by the parts, and the parts are appended as they are built, so no
     /// tree is held twice.
-    fn in_parts(positions: &[Vec3], triangles: &[[u32; 3]], ids: &mut [u32], part: usize) -> Bvh {
-        use rayon::prelude::*;
-        let (lo, hi) = crate::mesh::bounds_of(positions);
-        let scale = (hi - lo).max(Vec3::splat(f32::MIN_POSITIVE)).recip() * 1023.0;
-        let morton = |k: u32| {
-            let c = triangles[k as usize]
-                .iter()
-                .map(|&i| positions[i as usize])
-                .sum::<Vec3>()
-                / 3.0;
-            let q = ((c - lo) * scale)
-                .clamp(Vec3::ZERO, Vec3::splat(1023.0))
-                .as_uvec3();
-            let spread = |mut x: u32| {
-                x = (x | (x << 16)) & 0x0300_00ff;
-                x = (x | (x << 8)) & 0x0300_f00f;
-                x = (x | (x << 4)) & 0x030c_30c3;
-                (x | (x << 2)) & 0x0924_9249
-            };
-            spread(q.x) | (spread(q.y) << 1) | (spread(q.z) << 2)
-        };
-        ids.par_sort_by_cached_key(|&k| (morton(k), k));
+    fn in_parts(positions: &[Vec3], triangles: &[[u32; 3]], ids: &[u32], part: usize) -> Bvh {
         let mut bvh = Bvh {
             nodes: Vec::new(),
             tris: Vec::with_capacity(ids.len()),
             tri_ids: Vec::with_capacity(ids.len()),
-            lo,
-            hi,
+            lo: Vec3::ZERO,
+            hi: Vec3::ZERO,
             build_time: Duration::ZERO,
         };
-        bvh.append_runs(positions, triangles, ids, part);
+        let mut leaves = Vec::new();
+        plan_runs(ids, part, &mut |run| leaves.push(run));
+        let mut parts = Parts {
+            positions,
+            triangles,
+            leaves,
+            next: 0,
+            built: std::collections::VecDeque::new(),
+        };
+        bvh.append_runs(ids, part, &mut parts);
+        drop(parts);
+        release_freed_memory();
         bvh
     }
 
-    /// Appends the node over the (Morton-sorted) triangles `ids`, split into up to eight runs,
-    /// and the runs' trees below it; returns its bounds.
-    fn append_runs(
-        &mut self,
-        positions: &[Vec3],
-        triangles: &[[u32; 3]],
-        ids: &[u32],
-        part: usize,
-    ) -> (Vec3, Vec3) {
+    /// Appends the node over the (Morton-sorted) triangles `ids`, split into up to eight runs
+    /// as [`plan_runs`] splits them, and the runs' trees below it; returns its bounds.
+    fn append_runs(&mut self, ids: &[u32], part: usize, parts: &mut Parts) -> (Vec3, Vec3) {
         let slot = self.nodes.len();
         self.nodes.push(EMPTY_NODE);
-        use rayon::prelude::*;
-        let runs = ids.len().div_ceil(part).clamp(2, 8);
-        let chunks: Vec<&[u32]> = ids.chunks(ids.len().div_ceil(runs)).collect();
         let (mut lo, mut hi) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
-        let mut c = 0;
-        while c < chunks.len() {
-            // Runs that fit a part are built PARTS_AT_ONCE at a time, in parallel (obvhs's own
-            // build keeps the second core mostly idle), and appended in order; the group is
-            // fixed, so the tree and the memory held are the same for any thread count.
-            let group = if chunks[c].len() > part {
-                1
+        for (c, run) in runs_of(ids, part).enumerate() {
+            let child = self.nodes.len() as u32;
+            let (run_lo, run_hi) = if run.len() <= part {
+                let sub = parts.next();
+                debug_assert_eq!(sub.tris.len(), run.len());
+                self.append_part(sub)
             } else {
-                PARTS_AT_ONCE.min(chunks.len() - c)
+                self.append_runs(run, part, parts)
             };
-            let built: Vec<Option<Bvh>> = chunks[c..c + group]
-                .par_iter()
-                .map(|run| (run.len() <= part).then(|| Bvh::part(positions, triangles, run)))
-                .collect();
-            for (k, sub) in built.into_iter().enumerate() {
-                let child = self.nodes.len() as u32;
-                let (run_lo, run_hi) = match sub {
-                    Some(sub) => self.append_part(sub),
-                    None => self.append_runs(positions, triangles, chunks[c + k], part),
-                };
-                self.nodes[slot].set_child(c + k, run_lo, run_hi, child);
-                lo = lo.min(run_lo);
-                hi = hi.max(run_hi);
-            }
-            c += group;
+            self.nodes[slot].set_child(c, run_lo, run_hi, child);
+            lo = lo.min(run_lo);
+            hi = hi.max(run_hi);
         }
         (lo, hi)
     }
@@ -1228,9 +1206,112 @@ impl<T: Copy, const N: usize> Stack<T, N> {
     }
 }
 
+/// Hands memory freed during a build in parts back to the system. The parts are built on
+/// rayon's workers, and glibc keeps what they free in per-thread arenas that the bake after the
+/// build does not reuse: on the 10M-triangle height field 240 MB stayed resident after the
+/// build and the bake's peak grew by as much (157 instead of 136 B/triangle, BENCHMARKS
+/// "Scale"). One trim after the build took 16 ms there; a trim per part cost 0.4–0.9 s
+/// of faults on memory the next part asked for again.
+fn release_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: `malloc_trim` only returns free pages of the allocator's own heaps.
+    unsafe {
+        libc::malloc_trim(0);
+    }
+}
+
+/// A tree node's runs: `ids` cut into two to eight runs of equal length, as few as hold at
+/// most `part` each.
+fn runs_of(ids: &[u32], part: usize) -> std::slice::Chunks<'_, u32> {
+    let runs = ids.len().div_ceil(part).clamp(2, 8);
+    ids.chunks(ids.len().div_ceil(runs))
+}
+
+/// Calls `leaf` with the runs of at most `part` triangles under `ids`, in the order
+/// [`Bvh::append_runs`] appends them.
+fn plan_runs<'a>(ids: &'a [u32], part: usize, leaf: &mut impl FnMut(&'a [u32])) {
+    for run in runs_of(ids, part) {
+        if run.len() <= part {
+            leaf(run);
+        } else {
+            plan_runs(run, part, leaf);
+        }
+    }
+}
+
+/// The parts of a tree built in parts, in the order they are appended, built
+/// [`PARTS_AT_ONCE`] at a time over the whole tree rather than per node: a node of five runs
+/// built in pairs left one core idle for its fifth (BENCHMARKS, "Scale"). The groups depend
+/// only on the plan, so the tree and the memory held are the same for any thread count.
+struct Parts<'a> {
+    positions: &'a [Vec3],
+    triangles: &'a [[u32; 3]],
+    leaves: Vec<&'a [u32]>,
+    next: usize,
+    built: std::collections::VecDeque<Bvh>,
+}
+
+impl Parts<'_> {
+    /// The next part's tree, building the next group first when none is waiting.
+    fn next(&mut self) -> Bvh {
+        use rayon::prelude::*;
+        if self.built.is_empty() {
+            let end = (self.next + PARTS_AT_ONCE).min(self.leaves.len());
+            let (positions, triangles) = (self.positions, self.triangles);
+            let group: Vec<Bvh> = self.leaves[self.next..end]
+                .par_iter()
+                .map(|run| Bvh::part(positions, triangles, run))
+                .collect();
+            self.built.extend(group);
+            self.next = end;
+        }
+        self.built
+            .pop_front()
+            .expect("a part for every planned run")
+    }
+}
+
+/// The 30-bit Morton code of triangle `k`'s centroid in the box `lo`–`hi`.
+fn morton_of<'a>(
+    positions: &'a [Vec3],
+    triangles: &'a [[u32; 3]],
+    lo: Vec3,
+    hi: Vec3,
+) -> impl Fn(u32) -> u32 + Sync + 'a {
+    let scale = (hi - lo).max(Vec3::splat(f32::MIN_POSITIVE)).recip() * 1023.0;
+    move |k: u32| {
+        let c = triangles[k as usize]
+            .iter()
+            .map(|&i| positions[i as usize])
+            .sum::<Vec3>()
+            / 3.0;
+        let q = ((c - lo) * scale)
+            .clamp(Vec3::ZERO, Vec3::splat(1023.0))
+            .as_uvec3();
+        let spread = |mut x: u32| {
+            x = (x | (x << 16)) & 0x0300_00ff;
+            x = (x | (x << 8)) & 0x0300_f00f;
+            x = (x | (x << 4)) & 0x030c_30c3;
+            (x | (x << 2)) & 0x0924_9249
+        };
+        spread(q.x) | (spread(q.y) << 1) | (spread(q.z) << 2)
+    }
+}
+
 /// The indices of `triangles` with exact duplicates (the same three corner positions, in any
-/// order) removed, keeping the first of each: see the module header for why.
-fn unique_triangles(positions: &[Vec3], triangles: &[[u32; 3]]) -> Vec<u32> {
+/// order) removed, keeping the lowest-numbered of each (see the module header for why), in the
+/// order of `(order(k), hash of its corners, k)`.
+///
+/// One sort serves both ends: copies have the same corners, so the same `order` (a function of
+/// the corners, such as the centroid's Morton code) and the same hash, and lie side by side; a
+/// run of equal order and hash is checked corner by corner, so a hash collision keeps both
+/// triangles. On the 10M-triangle height field, the dedup and the Morton sort done apart took
+/// 0.50 and 0.57–0.68 s (BENCHMARKS, "Scale").
+fn unique_triangles(
+    positions: &[Vec3],
+    triangles: &[[u32; 3]],
+    order: impl Fn(u32) -> u32 + Sync,
+) -> Vec<u32> {
     use rayon::prelude::*;
     use std::hash::{Hash, Hasher};
     let key = |k: u32| {
@@ -1242,41 +1323,44 @@ fn unique_triangles(positions: &[Vec3], triangles: &[[u32; 3]]) -> Vec<u32> {
         corners.sort_unstable();
         corners
     };
-    // Hash in parallel and sort the hashes: equal keys end up side by side, and a run of equal
-    // hashes is checked key by key (hash collisions keep both triangles).
-    let mut hashed: Vec<(u64, u32)> = (0..triangles.len() as u32)
+    let mut sorted: Vec<u128> = (0..triangles.len() as u32)
         .into_par_iter()
         .map(|k| {
             let mut h = rustc_hash::FxHasher::default();
             key(k).hash(&mut h);
-            (h.finish(), k)
+            ((order(k) as u128) << 96) | ((h.finish() as u128) << 32) | k as u128
         })
         .collect();
-    hashed.par_sort_unstable();
-    let mut keep = vec![true; triangles.len()];
+    sorted.par_sort_unstable();
+    let mut keep = Vec::with_capacity(sorted.len());
     let mut run = 0;
-    while run < hashed.len() {
+    while run < sorted.len() {
         let end = run
-            + hashed[run..]
+            + sorted[run..]
                 .iter()
-                .take_while(|e| e.0 == hashed[run].0)
+                .take_while(|e| *e >> 32 == sorted[run] >> 32)
                 .count();
-        if end - run > 1 {
-            // Sorted by key, then index: a triangle equal to the one before it is a later copy.
-            let mut group: Vec<([[u32; 3]; 3], u32)> =
-                hashed[run..end].iter().map(|e| (key(e.1), e.1)).collect();
+        if end - run == 1 {
+            keep.push(sorted[run] as u32);
+        } else {
+            // Sorted by corners, then index: a triangle equal to the one before it is a later
+            // copy.
+            let mut group: Vec<([[u32; 3]; 3], u32)> = sorted[run..end]
+                .iter()
+                .map(|&e| (key(e as u32), e as u32))
+                .collect();
             group.sort_unstable();
-            for w in group.windows(2) {
-                if w[0].0 == w[1].0 {
-                    keep[w[1].1 as usize] = false;
-                }
-            }
+            keep.push(group[0].1);
+            keep.extend(
+                group
+                    .windows(2)
+                    .filter(|w| w[0].0 != w[1].0)
+                    .map(|w| w[1].1),
+            );
         }
         run = end;
     }
-    (0..triangles.len() as u32)
-        .filter(|&k| keep[k as usize])
-        .collect()
+    keep
 }
 
 #[cfg(test)]
@@ -1345,11 +1429,26 @@ mod tests {
     /// distance, every triangle in exactly one leaf, every box around what it holds.
     #[test]
     fn a_tree_built_in_parts_answers_as_the_whole_tree() {
-        let (positions, tris) = soup();
+        let (positions, mut tris) = soup();
+        // Copies (corners in another order) of every tenth triangle: both trees hold each once.
+        let copies: Vec<[u32; 3]> = tris
+            .iter()
+            .step_by(10)
+            .map(|&[a, b, c]| [c, a, b])
+            .collect();
+        tris.extend(copies);
         let whole = Bvh::new(&positions, &tris);
         let parts = Bvh::with_parts(&positions, &tris, 200);
         parts.validate();
-        assert_eq!(parts.triangle_count(), whole.triangle_count());
+        assert_eq!(whole.triangle_count(), 3000);
+        assert_eq!(parts.triangle_count(), 3000);
+        let mut held = parts.tri_ids.clone();
+        held.sort_unstable();
+        assert_eq!(
+            held,
+            (0..3000).collect::<Vec<u32>>(),
+            "the lowest-numbered copy is kept"
+        );
         // Built in runs along a Morton curve, the leaves hold the triangles in another order.
         assert_ne!(parts.tri_ids, whole.tri_ids, "no parts were built");
         let mut rng = Rng::new(9, 2);
