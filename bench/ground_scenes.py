@@ -7,7 +7,9 @@ like everything else (no aokit extras). Used by bench/ground_scenes.sh.
 contact-t0.glb, contact-t2.glb: the objects of assets/scenes/contact.json posed at t = 0 and at
 t = 2 s (the closest contacts).
 tabletop.glb: the teapot, spot, the bunny, a box and a ball, placed by their bounds (bottoms on
-the ground), a layout no default was chosen on.
+the ground), a layout no default was chosen on; tabletop-cut100.glb and tabletop-cut400.glb: the
+same with the ground cut into 100 x 100 or 400 x 400 quads (20,000 or 320,000 triangles), as a
+subdivided plane comes out of a modelling tool.
 """
 import json, math, struct, sys
 from pathlib import Path
@@ -72,10 +74,20 @@ def sphere(r, rings=24, segments=48):
     return np.array(pos, np.float32), np.array(tris, np.uint32)
 
 
-def ground(size):
+def ground(size, cuts=1):
+    """A square of side `size` in y = 0, cut into cuts x cuts quads (two triangles each)."""
     h = size / 2
-    pos = np.array([[-h, 0, -h], [h, 0, -h], [h, 0, h], [-h, 0, h]], np.float32)
-    return pos, np.array([[0, 2, 1], [0, 3, 2]], np.uint32)
+    if cuts == 1:
+        pos = np.array([[-h, 0, -h], [h, 0, -h], [h, 0, h], [-h, 0, h]], np.float32)
+        return pos, np.array([[0, 2, 1], [0, 3, 2]], np.uint32)
+    t = np.linspace(-h, h, cuts + 1, dtype=np.float32)
+    x, z = np.meshgrid(t, t)
+    pos = np.stack([x, np.zeros_like(x), z], axis=-1).reshape(-1, 3)
+    i = np.arange(cuts)
+    a = (i[:, None] * (cuts + 1) + i[None, :]).reshape(-1)
+    b, c, d = a + 1, a + cuts + 2, a + cuts + 1
+    tris = np.concatenate([np.stack([a, c, b], -1), np.stack([a, d, c], -1)])
+    return pos, tris.astype(np.uint32)
 
 
 def yaw(deg):
@@ -149,14 +161,15 @@ def main():
         ("crate", box([0.4, 0.4, 0.4]), {"rotation": yaw(25), "translation": [-0.45, 0.0, 0.62]}),
         ("ball", sphere(0.3), {"translation": [0.3, 0.3, -0.9]}),
     ])
-    write_glb(out / "tabletop.glb", [
-        ("ground", ground(6.0), {}),
-        ("teapot", teapot, standing(teapot, 0.8, 0.0, 0.0, 20)),
-        ("spot", spot, standing(spot, 0.7, 1.1, 0.4, 35)),
-        ("bunny", bunny, standing(bunny, 0.6, -1.0, 0.3, -30)),
-        ("box", box([0.5, 0.5, 0.5]), {"rotation": yaw(20), "translation": [0.15, 0.0, -1.0]}),
-        ("ball", sphere(0.25), {"translation": [1.0, 0.25, -0.75]}),
-    ])
+    for name, cuts in [("tabletop", 1), ("tabletop-cut100", 100), ("tabletop-cut400", 400)]:
+        write_glb(out / f"{name}.glb", [
+            ("ground", ground(6.0, cuts), {}),
+            ("teapot", teapot, standing(teapot, 0.8, 0.0, 0.0, 20)),
+            ("spot", spot, standing(spot, 0.7, 1.1, 0.4, 35)),
+            ("bunny", bunny, standing(bunny, 0.6, -1.0, 0.3, -30)),
+            ("box", box([0.5, 0.5, 0.5]), {"rotation": yaw(20), "translation": [0.15, 0.0, -1.0]}),
+            ("ball", sphere(0.25), {"translation": [1.0, 0.25, -0.75]}),
+        ])
 
 
 if __name__ == "__main__":

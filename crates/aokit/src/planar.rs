@@ -12,7 +12,10 @@
 //! and the cosine-weighted occluded share of eq. 1 is exactly `|F|` once the polygon is clipped
 //! to the receiver's hemisphere (n·x ≥ 0). Each triangle is clipped and summed on its own (the
 //! triangles of one plane do not overlap as seen from any point), in f64; both sides of the plane
-//! occlude, as they do for the reference's rays. Cost: O(triangles) per receiver and occluder.
+//! occlude, as they do for the reference's rays. Cost: O(triangles) per receiver and occluder,
+//! so a plane of more than 16 triangles that tiles its region (a ground exported as a grid of
+//! quads) is first re-triangulated from its outline by earcut ([`outline_triangulation`]): the
+//! same polygon, its corners the mesh's own, in as few triangles as its outline allows.
 //!
 //! `max_distance` D (eq. 1's bound): the part of the plane within D of a receiver at height h
 //! is the disc of radius √(D² − h²) about the receiver's foot, so each triangle is first clipped
@@ -41,6 +44,9 @@ pub struct PlanarOccluder {
 
 /// How far from its plane a vertex may lie, as a share of the object's bounding-box diagonal.
 const FLATNESS: f64 = 1e-5;
+
+/// Planes of more triangles are re-triangulated from their outline ([`outline_triangulation`]).
+const RETRIANGULATE_ABOVE: usize = 16;
 
 /// Sides of the polygon that stands for the disc of the plane within `max_distance`.
 pub const DISC_SIDES: usize = 128;
@@ -84,7 +90,14 @@ impl PlanarOccluder {
         if !flat {
             return None;
         }
-        let triangles: Vec<[DVec3; 3]> = mesh.triangles.iter().map(corners).collect();
+        let mut triangles: Vec<[DVec3; 3]> = mesh.triangles.iter().map(corners).collect();
+        if triangles.len() > RETRIANGULATE_ABOVE {
+            if let Some(fewer) = outline_triangulation(&triangles, normal) {
+                if fewer.len() * 2 <= triangles.len() {
+                    triangles = fewer;
+                }
+            }
+        }
         let coverage = Coverage::new(&triangles, normal);
         Some(PlanarOccluder {
             triangles,
@@ -446,6 +459,156 @@ fn clip_half_space(poly: &[DVec3], m: DVec3, offset: f64, out: &mut Vec<DVec3>) 
             out.push(a + (b - a) * (ha / (ha - hb)));
         }
     }
+}
+
+/// The plane's triangles replaced by a triangulation of their outline, when they tile a
+/// region without overlaps: a ground exported as a 300,000-triangle grid becomes two triangles,
+/// and Lambert's sum costs O(outline) per receiver instead of O(triangles) (such a ground took
+/// 73 s for 4,000 receivers). `None` (keep the triangles) unless every check holds: the
+/// triangles, welded by their exact corners and wound one way in the plane, share each inner
+/// edge with exactly one neighbour the other way round; the edges that no neighbour shares
+/// close into loops without a vertex where two loops touch; each hole (a loop wound the other
+/// way) lies in an outer loop; and the triangulation's area equals the triangles' to 1e-9.
+/// Vertices that lie on a straight run of the outline are dropped first, to 1e-12 of the
+/// edges' lengths. The corners are the mesh's own, so the shape is the same polygon.
+fn outline_triangulation(triangles: &[[DVec3; 3]], normal: DVec3) -> Option<Vec<[DVec3; 3]>> {
+    use std::collections::HashMap;
+    let (u, v) = normal.any_orthonormal_pair();
+    let flat = |q: DVec3| DVec2::new(u.dot(q), v.dot(q));
+    let mut corners: Vec<DVec3> = Vec::new();
+    let mut index: HashMap<[u64; 3], u32> = HashMap::new();
+    let mut weld = |q: DVec3| -> u32 {
+        *index
+            .entry(q.to_array().map(f64::to_bits))
+            .or_insert_with(|| {
+                corners.push(q);
+                corners.len() as u32 - 1
+            })
+    };
+    // Directed edges of the triangles wound counter-clockwise in (u, v).
+    let mut edges: HashMap<(u32, u32), u32> = HashMap::new();
+    let mut area = 0.0;
+    for t in triangles {
+        let [a, b, c] = t.map(&mut weld);
+        let twice = (flat(t[1]) - flat(t[0])).perp_dot(flat(t[2]) - flat(t[0]));
+        if twice == 0.0 {
+            return None;
+        }
+        area += twice.abs() / 2.0;
+        let ring = if twice > 0.0 { [a, b, c] } else { [a, c, b] };
+        for k in 0..3 {
+            let e = (ring[k], ring[(k + 1) % 3]);
+            if e.0 == e.1 {
+                return None;
+            }
+            *edges.entry(e).or_insert(0) += 1;
+        }
+    }
+    // The outline: edges no neighbour runs back along, one leaving each vertex.
+    let mut next: HashMap<u32, u32> = HashMap::new();
+    for (&(a, b), &count) in &edges {
+        if count > 1 {
+            return None;
+        }
+        if !edges.contains_key(&(b, a)) && next.insert(a, b).is_some() {
+            return None;
+        }
+    }
+    let mut starts: Vec<u32> = next.keys().copied().collect();
+    starts.sort_unstable();
+    let mut seen = std::collections::HashSet::new();
+    let mut loops: Vec<Vec<u32>> = Vec::new();
+    for s in starts {
+        if seen.contains(&s) {
+            continue;
+        }
+        let mut ring = vec![s];
+        seen.insert(s);
+        let mut at = *next.get(&s)?;
+        while at != s {
+            if !seen.insert(at) || ring.len() > next.len() {
+                return None;
+            }
+            ring.push(at);
+            at = *next.get(&at)?;
+        }
+        // Straight runs: a vertex in line with its neighbours adds nothing to the shape.
+        let p = |i: u32| flat(corners[i as usize]);
+        let mut k = 0;
+        while ring.len() > 3 && k < ring.len() {
+            let n = ring.len();
+            let (a, b, c) = (p(ring[(k + n - 1) % n]), p(ring[k]), p(ring[(k + 1) % n]));
+            let (d0, d1) = (b - a, c - b);
+            if d0.perp_dot(d1).abs() <= 1e-12 * d0.length() * d1.length() && d0.dot(d1) > 0.0 {
+                ring.remove(k);
+            } else {
+                k += 1;
+            }
+        }
+        loops.push(ring);
+    }
+    let signed = |ring: &[u32]| -> f64 {
+        let n = ring.len();
+        (0..n)
+            .map(|k| {
+                let (a, b) = (
+                    flat(corners[ring[k] as usize]),
+                    flat(corners[ring[(k + 1) % n] as usize]),
+                );
+                a.perp_dot(b)
+            })
+            .sum::<f64>()
+            / 2.0
+    };
+    let inside = |q: DVec2, ring: &[u32]| -> bool {
+        let n = ring.len();
+        let mut odd = false;
+        for k in 0..n {
+            let (a, b) = (
+                flat(corners[ring[k] as usize]),
+                flat(corners[ring[(k + 1) % n] as usize]),
+            );
+            if (a.y > q.y) != (b.y > q.y) && q.x < a.x + (q.y - a.y) / (b.y - a.y) * (b.x - a.x) {
+                odd = !odd;
+            }
+        }
+        odd
+    };
+    let (outer, holes): (Vec<Vec<u32>>, Vec<Vec<u32>>) =
+        loops.into_iter().partition(|ring| signed(ring) > 0.0);
+    let mut holes_of: Vec<Vec<&Vec<u32>>> = vec![Vec::new(); outer.len()];
+    for hole in &holes {
+        // A hole belongs to the smallest outer loop around it.
+        let q = flat(corners[hole[0] as usize]);
+        let home = (0..outer.len())
+            .filter(|&o| inside(q, &outer[o]))
+            .min_by(|&a, &b| signed(&outer[a]).total_cmp(&signed(&outer[b])))?;
+        holes_of[home].push(hole);
+    }
+    let mut out = Vec::new();
+    let mut earcut = earcut::Earcut::new();
+    let (mut ids, mut starts, mut tris) = (Vec::new(), Vec::new(), Vec::new());
+    let mut covered = 0.0;
+    for (o, ring) in outer.iter().enumerate() {
+        ids.clear();
+        starts.clear();
+        ids.extend_from_slice(ring);
+        for hole in &holes_of[o] {
+            starts.push(ids.len() as u32);
+            ids.extend_from_slice(hole);
+        }
+        earcut.earcut(
+            ids.iter().map(|&i| flat(corners[i as usize]).to_array()),
+            &starts,
+            &mut tris,
+        );
+        for t in tris.chunks_exact(3) {
+            let [a, b, c] = [t[0], t[1], t[2]].map(|k: u32| corners[ids[k as usize] as usize]);
+            covered += (flat(b) - flat(a)).perp_dot(flat(c) - flat(a)).abs() / 2.0;
+            out.push([a, b, c]);
+        }
+    }
+    ((covered - area).abs() <= 1e-9 * area).then_some(out)
 }
 
 /// Lambert's form factor of the polygon `v` (relative to the receiver) for normal `n`, signed

@@ -210,3 +210,96 @@ fn a_fan_of_slivers_keeps_the_coverage_grid_small() {
     }
     assert!(differ <= 2, "{differ} of 400 rays differ");
 }
+
+/// The square [0, 3]² in y = 0 without the hole [1, 2]², cut into `n` × `n` quads per unit
+/// (kept where they miss the hole), with the vertices right of x = 1.5 given twice (a seam, as
+/// UV islands leave in exported meshes: the triangles share corners by position only).
+fn holed_square(n: u32) -> Mesh {
+    let side = 3 * n;
+    let at = |i: u32, j: u32| Vec3::new(i as f32 / n as f32, 0.0, j as f32 / n as f32);
+    let mut positions = Vec::new();
+    for j in 0..=side {
+        for i in 0..=side {
+            positions.push(at(i, j));
+        }
+    }
+    let seam = positions.len() as u32;
+    positions.extend_from_within(..);
+    let idx = |i: u32, j: u32, right: bool| j * (side + 1) + i + if right { seam } else { 0 };
+    let mut triangles = Vec::new();
+    for j in 0..side {
+        for i in 0..side {
+            let in_hole = (n..2 * n).contains(&i) && (n..2 * n).contains(&j);
+            if in_hole {
+                continue;
+            }
+            let right = 2 * i >= side;
+            let q = |a: u32, b: u32| idx(a, b, right);
+            triangles.push([q(i, j), q(i + 1, j), q(i + 1, j + 1)]);
+            triangles.push([q(i, j), q(i + 1, j + 1), q(i, j + 1)]);
+        }
+    }
+    Mesh::from_parts(positions, triangles, None, None)
+        .unwrap()
+        .0
+}
+
+/// A finely cut plane occludes as its outline: the square with a hole cut into 6,400 triangles,
+/// split along a seam, gives the same occlusion as the same shape in 16 triangles, from above,
+/// below, beside and bounded, while holding a few triangles rather than thousands; and both
+/// match ray tracing. Planes whose triangles overlap keep their triangles.
+#[test]
+fn a_finely_cut_plane_occludes_as_its_outline() {
+    let fine = holed_square(20);
+    assert_eq!(fine.triangles.len(), 7_200 - 800);
+    let coarse = holed_square(1);
+    assert_eq!(coarse.triangles.len(), 16, "at most the size kept as it is");
+    let (fine_plane, coarse_plane) = (
+        PlanarOccluder::detect(&fine).unwrap(),
+        PlanarOccluder::detect(&coarse).unwrap(),
+    );
+    assert!(
+        fine_plane.memory_bytes() < 8_000,
+        "{} bytes: the triangles were kept",
+        fine_plane.memory_bytes()
+    );
+    let points = [
+        (Vec3::new(1.5, 0.4, 1.5), Vec3::new(0.1, -1.0, 0.2)),
+        (Vec3::new(0.5, 0.3, 2.5), Vec3::NEG_Y),
+        (Vec3::new(1.3, -0.2, 1.8), Vec3::Y),
+        (Vec3::new(3.4, 0.2, 1.0), Vec3::new(-1.0, -0.1, 0.3)),
+        (Vec3::new(-0.5, 1.0, -0.5), Vec3::new(1.0, -1.0, 1.0)),
+    ];
+    for max_distance in [f32::INFINITY, 0.9] {
+        let truth = reference(&coarse, &points, max_distance);
+        for ((p, n), (want, se)) in points.iter().zip(&truth) {
+            let n = n.normalize();
+            let (a, b) = (
+                fine_plane.occlusion(*p, n, max_distance),
+                coarse_plane.occlusion(*p, n, max_distance),
+            );
+            assert!((a - b).abs() < 1e-6, "{p} {n} {max_distance}: {a} and {b}");
+            assert!(
+                (a as f64 - want).abs() <= 4.0 * se + 1e-6,
+                "{p}: {a} against {want} ± {se}"
+            );
+        }
+    }
+    // Some receiver sees it at all, or the comparison proves little.
+    assert!(coarse_plane.occlusion(points[0].0, points[0].1.normalize(), f32::INFINITY) > 0.2);
+    // The grid given twice: every inner edge has two neighbours, so the triangles stay (and
+    // occlude as before: twice, up to the clamp).
+    let mut twice = fine.triangles.clone();
+    twice.extend_from_slice(&fine.triangles);
+    let doubled = Mesh::from_parts(fine.positions.clone(), twice, None, None)
+        .unwrap()
+        .0;
+    let doubled_plane = PlanarOccluder::detect(&doubled).unwrap();
+    assert!(doubled_plane.memory_bytes() > 2 * 6_400 * 72);
+    let (p, n) = (Vec3::new(0.5, 2.0, 0.5), Vec3::NEG_Y);
+    let (one, two) = (
+        fine_plane.occlusion(p, n, f32::INFINITY),
+        doubled_plane.occlusion(p, n, f32::INFINITY),
+    );
+    assert!((two - (2.0 * one).min(1.0)).abs() < 1e-5, "{one} {two}");
+}
