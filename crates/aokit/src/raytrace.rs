@@ -42,6 +42,10 @@
 //! to eight runs), because obvhs's builder holds about 230 bytes per triangle while it builds;
 //! a part bounds that by the part (BENCHMARKS "Scale"). Smaller meshes are built whole.
 //!
+//! Huge triangles: the few triangles over [`HugeSet::RATIO`] times the median's extent (a ground
+//! of side 10⁸ under objects of size 1) are kept out of the tree and traced in f64 beside it, so
+//! points on them need no offset of f32's rounding of their size ([`HugeSet`]).
+//!
 //! Robustness: triangles that coincide exactly (the same three corners) are built into the tree
 //! once, since the PLOC builder's nearest-neighbour merging degrades to quadratic time on equal
 //! boxes (16,000 copies of one triangle took 3.5 s, 100,000 would take minutes); occlusion is the
@@ -49,7 +53,7 @@
 //! speed and spills into a heap vector on the rare trees deeper than it, so no child is ever
 //! dropped.
 
-use glam::Vec3;
+use glam::{DVec3, Vec3};
 use obvhs::cwbvh::builder::build_cwbvh_from_tris;
 use obvhs::triangle::Triangle;
 use obvhs::BvhBuildParams;
@@ -170,6 +174,9 @@ pub struct Bvh {
     tris: Vec<Tri>,
     /// Original triangle index of each entry of `tris`.
     tri_ids: Vec<u32>,
+    /// Triangles far larger than the mesh's typical one, kept out of the tree and tested in
+    /// f64 ([`Huge`]).
+    huge: HugeSet,
     lo: Vec3,
     hi: Vec3,
     pub build_time: Duration,
@@ -235,6 +242,7 @@ impl Bvh {
                 morton_of(positions, triangles, lo, hi),
             )
         };
+        let huge = HugeSet::take_out(positions, triangles, &mut unique);
         let mut bvh = if unique.len() <= part {
             // In index order, as the whole mesh is given.
             unique.sort_unstable();
@@ -242,6 +250,7 @@ impl Bvh {
         } else {
             Bvh::in_parts(positions, triangles, &unique, part)
         };
+        bvh.huge = huge;
         bvh.lo = lo;
         bvh.hi = hi;
         bvh.build_time = start.elapsed();
@@ -265,6 +274,7 @@ impl Bvh {
             nodes: Vec::new(),
             tris: Vec::new(),
             tri_ids: Vec::new(),
+            huge: HugeSet::default(),
             lo: Vec3::ZERO,
             hi: Vec3::ZERO,
             build_time: Duration::ZERO,
@@ -311,6 +321,7 @@ impl Bvh {
             nodes: Vec::new(),
             tris: Vec::with_capacity(ids.len()),
             tri_ids: Vec::with_capacity(ids.len()),
+            huge: HugeSet::default(),
             lo: Vec3::ZERO,
             hi: Vec3::ZERO,
             build_time: Duration::ZERO,
@@ -412,7 +423,7 @@ impl Bvh {
     }
 
     pub fn triangle_count(&self) -> usize {
-        self.tris.len()
+        self.tris.len() + self.huge.tris.len()
     }
 
     /// Bounds of the positions the BVH was built from.
@@ -424,6 +435,7 @@ impl Bvh {
     pub fn memory_bytes(&self) -> usize {
         self.nodes.len() * std::mem::size_of::<Node>()
             + self.tris.len() * (std::mem::size_of::<Tri>() + 4)
+            + self.huge.memory_bytes()
     }
 
     /// A ray origin for leaving the surface at `p` with unit normal `n` (either side): `p` moved
@@ -447,8 +459,14 @@ impl Bvh {
     ///
     /// Neither depends on the scene's extent, so a stray far triangle or a translation leaves the
     /// offsets of everything else as they were.
+    ///
+    /// The huge triangles held apart ([`Huge`]) are tested in f64, so their share is 64 f64
+    /// epsilons of their size: a point on a ground of side 10⁸ moves by about 10⁻⁶, not by the
+    /// 760 units that f32's rounding of the ground's corners would ask for.
     pub fn offset_distance(&self, p: Vec3) -> f32 {
-        8.0 * f32::EPSILON * p.abs().max_element() + 64.0 * f32::EPSILON * self.local_scale(p)
+        8.0 * f32::EPSILON * p.abs().max_element()
+            + 64.0 * f32::EPSILON * self.local_scale(p)
+            + (64.0 * f64::EPSILON * self.huge.scale_at(p)) as f32
     }
 
     /// The largest extent of the triangles that `p` lies on (within rounding of its coordinates
@@ -498,6 +516,9 @@ impl Bvh {
     /// True if any triangle is hit at `t_min < t < t_max` along `origin + t·dir`.
     #[inline]
     pub fn occluded(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> bool {
+        if !self.huge.is_empty() && self.huge.hit::<true>(origin, dir, t_min, t_max).is_some() {
+            return true;
+        }
         #[cfg(target_arch = "x86_64")]
         {
             if simd() {
@@ -526,6 +547,23 @@ impl Bvh {
         occluded: &mut [bool],
     ) {
         assert_eq!(dirs.len(), occluded.len(), "one answer per ray");
+        self.occluded_bundle_tree(origin, dirs, t_min, t_max, occluded);
+        if !self.huge.is_empty() {
+            for (d, out) in dirs.iter().zip(occluded.iter_mut()) {
+                *out = *out || self.huge.hit::<true>(origin, *d, t_min, t_max).is_some();
+            }
+        }
+    }
+
+    /// [`Bvh::occluded_bundle`] against the tree alone.
+    fn occluded_bundle_tree(
+        &self,
+        origin: Vec3,
+        dirs: &[Vec3],
+        t_min: f32,
+        t_max: f32,
+        occluded: &mut [bool],
+    ) {
         #[cfg(target_arch = "x86_64")]
         {
             if simd() {
@@ -749,6 +787,17 @@ impl Bvh {
     /// The nearest hit at `t_min < t < t_max`, if any.
     #[inline]
     pub fn closest_hit(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> Option<Hit> {
+        let tree = self.closest_hit_tree(origin, dir, t_min, t_max);
+        if self.huge.is_empty() {
+            return tree;
+        }
+        // A huge triangle nearer than the tree's hit (strictly: a tie keeps the tree's).
+        let bound = tree.map_or(t_max, |h| h.t);
+        self.huge.hit::<false>(origin, dir, t_min, bound).or(tree)
+    }
+
+    /// [`Bvh::closest_hit`] against the tree alone.
+    fn closest_hit_tree(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> Option<Hit> {
         #[cfg(target_arch = "x86_64")]
         {
             if simd() {
@@ -873,6 +922,7 @@ impl Bvh {
             "a triangle is in no leaf or in several"
         );
         let mut ids = self.tri_ids.clone();
+        ids.extend(self.huge.tris.iter().map(|h| h.id));
         ids.sort_unstable();
         assert!(
             ids.windows(2).all(|w| w[0] < w[1]),
@@ -1206,6 +1256,269 @@ impl<T: Copy, const N: usize> Stack<T, N> {
     }
 }
 
+/// A triangle far larger than the mesh's typical one (a ground of side 10⁸ under objects of
+/// size 1), held apart from the tree and tested in f64 ([`HugeSet`]).
+#[derive(Clone, Copy, Debug)]
+struct Huge {
+    corners: [DVec3; 3],
+    id: u32,
+}
+
+/// A node of [`HugeSet`]'s binary tree: a leaf holds `count > 0` triangles from `first`; an
+/// inner node's children are the next node and node `first`.
+#[derive(Clone, Copy, Debug)]
+struct HugeNode {
+    lo: DVec3,
+    hi: DVec3,
+    first: u32,
+    count: u32,
+}
+
+/// The triangles far larger than the mesh's typical one, in a small binary tree of their own,
+/// tested in f64.
+///
+/// In f32, the corners of such a triangle relative to a ray's origin round by ε times its size,
+/// so a ray leaving a point on it must start about 64ε times its size away ([`Bvh::offset_distance`]):
+/// 760 units at side 10⁸, past everything that stands on it, and the reference read the objects'
+/// lowest vertices as open (BENCHMARKS, "The reference beside huge triangles"). In f64 the same
+/// error is 2⁻²⁹ as large. Held apart: triangles whose extent is over [`HugeSet::RATIO`] times the
+/// median's, when they are fewer than a quarter of the mesh. Meshes without any (every mesh of
+/// ordinary proportions) trace exactly as before: one test of an empty list per query.
+#[derive(Clone, Debug, Default)]
+struct HugeSet {
+    tris: Vec<Huge>,
+    nodes: Vec<HugeNode>,
+}
+
+impl HugeSet {
+    const RATIO: f32 = 4096.0;
+    /// Triangles per leaf.
+    const LEAF: usize = 4;
+
+    fn is_empty(&self) -> bool {
+        self.tris.is_empty()
+    }
+
+    fn memory_bytes(&self) -> usize {
+        self.tris.len() * std::mem::size_of::<Huge>()
+            + self.nodes.len() * std::mem::size_of::<HugeNode>()
+    }
+
+    /// Takes the huge triangles out of `ids` (keeping the others' order) into a set.
+    fn take_out(positions: &[Vec3], triangles: &[[u32; 3]], ids: &mut Vec<u32>) -> HugeSet {
+        let extent = |k: u32| {
+            let [a, b, c] = triangles[k as usize].map(|i| positions[i as usize]);
+            (b - a)
+                .abs()
+                .max((c - a).abs())
+                .max((c - b).abs())
+                .max_element()
+        };
+        if ids.len() < 4 {
+            return HugeSet::default();
+        }
+        // The median of a strided sample: the same answer on any thread count, and cheap.
+        let stride = ids.len().div_ceil(65_536);
+        let mut sample: Vec<f32> = ids.iter().step_by(stride).map(|&k| extent(k)).collect();
+        let mid = sample.len() / 2;
+        let median = *sample.select_nth_unstable_by(mid, f32::total_cmp).1;
+        if median.is_nan() || median <= 0.0 {
+            return HugeSet::default();
+        }
+        let limit = median * Self::RATIO;
+        let found: Vec<u32> = ids.iter().copied().filter(|&k| extent(k) > limit).collect();
+        if found.is_empty() || found.len() * 4 > ids.len() {
+            return HugeSet::default();
+        }
+        let mut held = vec![false; triangles.len()];
+        for &k in &found {
+            held[k as usize] = true;
+        }
+        ids.retain(|&k| !held[k as usize]);
+        let mut set = HugeSet {
+            tris: found
+                .into_iter()
+                .map(|k| Huge {
+                    corners: triangles[k as usize].map(|i| positions[i as usize].as_dvec3()),
+                    id: k,
+                })
+                .collect(),
+            nodes: Vec::new(),
+        };
+        set.tris.sort_unstable_by_key(|h| h.id);
+        let n = set.tris.len();
+        set.build(0, n);
+        set
+    }
+
+    /// Appends the node over `tris[first..end]` and those below it (median splits of the
+    /// centroids along the widest axis).
+    fn build(&mut self, first: usize, end: usize) {
+        let (mut lo, mut hi) = (DVec3::INFINITY, DVec3::NEG_INFINITY);
+        for h in &self.tris[first..end] {
+            for c in h.corners {
+                (lo, hi) = (lo.min(c), hi.max(c));
+            }
+        }
+        let at = self.nodes.len();
+        self.nodes.push(HugeNode {
+            lo,
+            hi,
+            first: first as u32,
+            count: (end - first) as u32,
+        });
+        if end - first <= Self::LEAF {
+            return;
+        }
+        let centre = |h: &Huge| h.corners[0] + h.corners[1] + h.corners[2];
+        let (mut clo, mut chi) = (DVec3::INFINITY, DVec3::NEG_INFINITY);
+        for h in &self.tris[first..end] {
+            (clo, chi) = (clo.min(centre(h)), chi.max(centre(h)));
+        }
+        let axis = (chi - clo).max_position();
+        let mid = (first + end) / 2;
+        self.tris[first..end].select_nth_unstable_by(mid - first, |a, b| {
+            centre(a)[axis]
+                .total_cmp(&centre(b)[axis])
+                .then(a.id.cmp(&b.id))
+        });
+        self.build(first, mid);
+        let right = self.nodes.len() as u32;
+        self.build(mid, end);
+        self.nodes[at].first = right;
+        self.nodes[at].count = 0;
+    }
+
+    /// The nearest triangle along the ray at `t_min < t < t_max` (`ANY`: the first found).
+    fn hit<const ANY: bool>(&self, o: Vec3, d: Vec3, t_min: f32, t_max: f32) -> Option<Hit> {
+        if self.is_empty() || t_max.is_nan() || t_min.is_nan() || t_max <= t_min {
+            return None;
+        }
+        let (od, dd) = (o.as_dvec3(), d.as_dvec3());
+        let inv = dd.recip();
+        let mut best: Option<Hit> = None;
+        let mut stack = vec![0u32];
+        while let Some(i) = stack.pop() {
+            let node = self.nodes[i as usize];
+            let bound = best.map_or(t_max, |b| b.t);
+            let (a, b) = ((node.lo - od) * inv, (node.hi - od) * inv);
+            let near = a.min(b).max_element().max(t_min as f64);
+            let far = a.max(b).min_element().min(bound as f64);
+            // Slabs of a flat box give 0 · ∞ = NaN: such a box is entered (NaN fails neither
+            // test), and the triangle test decides.
+            if near > far {
+                continue;
+            }
+            if node.count == 0 {
+                stack.push(node.first);
+                stack.push(i + 1);
+                continue;
+            }
+            for h in &self.tris[node.first as usize..(node.first + node.count) as usize] {
+                let bound = best.map_or(t_max, |b| b.t);
+                if let Some((t, u, v)) =
+                    intersect_f64(&h.corners, od, dd, t_min as f64, bound as f64)
+                {
+                    // Rounded to f32, `t` may land on an end of the range: moved inside it (a
+                    // range with no f32 inside keeps the rounded value, still a hit).
+                    let t = (t as f32).max(t_min.next_up()).min(bound.next_down());
+                    if best.is_none_or(|b| t < b.t || (t == b.t && h.id < b.triangle)) {
+                        best = Some(Hit {
+                            t,
+                            triangle: h.id,
+                            u: u as f32,
+                            v: v as f32,
+                        });
+                        if ANY {
+                            return best;
+                        }
+                    }
+                }
+            }
+        }
+        best
+    }
+
+    /// The largest extent of the held-apart triangles that `p` lies on, 0 for none.
+    fn scale_at(&self, p: Vec3) -> f64 {
+        if self.is_empty() || !p.is_finite() {
+            return 0.0;
+        }
+        let (pm, q) = (p.abs().max_element(), p.as_dvec3());
+        let mut scale = 0f64;
+        let mut stack = vec![0u32];
+        while let Some(i) = stack.pop() {
+            let node = self.nodes[i as usize];
+            let tol = 16.0 * f32::EPSILON as f64 * (pm as f64 + (node.hi - node.lo).max_element());
+            if !(q.cmpge(node.lo - tol).all() && q.cmple(node.hi + tol).all()) {
+                continue;
+            }
+            if node.count == 0 {
+                stack.push(node.first);
+                stack.push(i + 1);
+                continue;
+            }
+            for h in &self.tris[node.first as usize..(node.first + node.count) as usize] {
+                let [a, b, c] = h.corners;
+                let extent = (b - a)
+                    .abs()
+                    .max((c - a).abs())
+                    .max((c - b).abs())
+                    .max_element();
+                let tol = 16.0 * f32::EPSILON as f64 * (pm as f64 + extent);
+                let in_box =
+                    q.cmpge(a.min(b).min(c) - tol).all() && q.cmple(a.max(b).max(c) + tol).all();
+                if in_box && on_plane(p, pm, h.corners.map(|x| x.as_vec3())) {
+                    scale = scale.max(extent);
+                }
+            }
+        }
+        scale
+    }
+}
+
+/// [`intersect`] in f64, for the triangles held apart ([`Huge`]): the same permutation, shear,
+/// edge functions and plane distance, so it too is watertight along shared edges.
+fn intersect_f64(
+    corners: &[DVec3; 3],
+    o: DVec3,
+    d: DVec3,
+    t_min: f64,
+    t_max: f64,
+) -> Option<(f64, f64, f64)> {
+    let a = d.abs();
+    let kz = if a.x >= a.y {
+        if a.x >= a.z {
+            0
+        } else {
+            2
+        }
+    } else if a.y >= a.z {
+        1
+    } else {
+        2
+    };
+    let (kx, ky) = ((kz + 1) % 3, (kz + 2) % 3);
+    let (sx, sy) = (-d[kx] / d[kz], -d[ky] / d[kz]);
+    let ray_space = |c: DVec3| {
+        let z = c[kz] - o[kz];
+        ((c[kx] - o[kx]) + sx * z, (c[ky] - o[ky]) + sy * z)
+    };
+    let [(x0, y0), (x1, y1), (x2, y2)] = corners.map(ray_space);
+    let (e0, e1, e2) = (x1 * y2 - y1 * x2, x2 * y0 - y2 * x0, x0 * y1 - y0 * x1);
+    if (e0 < 0.0 || e1 < 0.0 || e2 < 0.0) && (e0 > 0.0 || e1 > 0.0 || e2 > 0.0) {
+        return None;
+    }
+    let det = e0 + e1 + e2;
+    if !(det != 0.0) {
+        return None;
+    }
+    let [v0, v1, v2] = *corners;
+    let n = (v1 - v0).cross(v2 - v0);
+    let t = (v0 - o).dot(n) / n.dot(d);
+    (t > t_min && t < t_max).then(|| (t, e1 / det, e2 / det))
+}
+
 /// Hands memory freed during a build in parts back to the system. The parts are built on
 /// rayon's workers, and glibc keeps what they free in per-thread arenas that the bake after the
 /// build does not reuse: on the 10M-triangle height field 240 MB stayed resident after the
@@ -1475,6 +1788,61 @@ mod tests {
             hits += a.is_some() as u32;
         }
         assert!(hits > 400, "only {hits} rays hit");
+    }
+
+    /// A ground of side 10⁸ under a soup of small triangles is held apart and traced in f64:
+    /// a point on it moves by a hair (f32's bound would be 64ε · 10⁸ ≈ 760 units), rays from
+    /// just above it meet it going down and miss it going up, single rays, bundles and closest
+    /// hits agree, and a ground of side 50 stays in the tree.
+    #[test]
+    fn huge_triangles_are_held_apart_and_traced_in_f64() {
+        let (mut positions, mut tris) = soup();
+        let n = positions.len() as u32;
+        let h = 5e7f32;
+        positions.extend([
+            Vec3::new(-h, 0.0, -h),
+            Vec3::new(h, 0.0, -h),
+            Vec3::new(h, 0.0, h),
+            Vec3::new(-h, 0.0, h),
+        ]);
+        tris.extend([[n, n + 2, n + 1], [n, n + 3, n + 2]]);
+        let bvh = Bvh::new(&positions, &tris);
+        bvh.validate();
+        assert_eq!(bvh.huge.tris.len(), 2);
+        assert_eq!(bvh.triangle_count(), 3002);
+        let foot = Vec3::new(-2.25, 0.0, 1.5);
+        let offset = bvh.offset_distance(foot);
+        assert!(offset > 0.0 && offset < 1e-5, "offset {offset}");
+        let origin = bvh.offset_origin(foot, Vec3::Y);
+        let mut rng = Rng::new(4, 1);
+        let (mut down, mut up) = (0, 0);
+        for _ in 0..2000 {
+            let d = uniform_sphere([rng.next_f32(), rng.next_f32()]);
+            let single = bvh.occluded(origin, d, 0.0, f32::INFINITY);
+            let closest = bvh.closest_hit(origin, d, 0.0, f32::INFINITY);
+            assert_eq!(single, closest.is_some(), "{d}");
+            let mut bundle = [false];
+            bvh.occluded_bundle(origin, &[d], 0.0, f32::INFINITY, &mut bundle);
+            assert_eq!(bundle[0], single);
+            if d.y < -1e-3 {
+                let hit = closest.expect("the ground below");
+                assert!(hit.triangle >= 3000, "{d}: triangle {}", hit.triangle);
+                assert!((hit.t * -d.y - origin.y).abs() < 1e-6 * hit.t.max(1.0));
+                down += 1;
+            } else if d.y > 1e-3 && closest.is_some_and(|h| h.triangle >= 3000) {
+                up += 1;
+            }
+        }
+        assert!(down > 900, "{down} rays went down");
+        assert_eq!(up, 0, "rays going up met the ground");
+        // Bounded rays stop short of it.
+        assert!(!bvh.occluded(origin, -Vec3::Y, 0.0, origin.y * 0.5));
+        // Fifty units across is not huge beside the soup's triangles (about 0.05).
+        let mut small = positions.clone();
+        for p in &mut small[n as usize..] {
+            *p = *p / h * 25.0;
+        }
+        assert!(Bvh::new(&small, &tris).huge.is_empty());
     }
 
     #[test]
