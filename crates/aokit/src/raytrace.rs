@@ -1068,21 +1068,27 @@ struct ShearRay {
     dir: Vec3,
 }
 
+/// The axis of the largest of `a`'s (non-negative) components, the first of equals: the ray's
+/// z in ray space.
+#[inline(always)]
+fn dominant_axis(a: Vec3) -> usize {
+    if a.x >= a.y {
+        if a.x >= a.z {
+            0
+        } else {
+            2
+        }
+    } else if a.y >= a.z {
+        1
+    } else {
+        2
+    }
+}
+
 impl ShearRay {
     #[inline(always)]
     fn new(o: Vec3, d: Vec3) -> ShearRay {
-        let a = d.abs();
-        let kz = if a.x >= a.y {
-            if a.x >= a.z {
-                0
-            } else {
-                2
-            }
-        } else if a.y >= a.z {
-            1
-        } else {
-            2
-        };
+        let kz = dominant_axis(d.abs());
         let k = [(kz + 1) % 3, (kz + 2) % 3, kz];
         let (origin, dir) = (o, d);
         let (o, d) = (o.to_array(), d.to_array());
@@ -1486,18 +1492,8 @@ fn intersect_f64(
     t_min: f64,
     t_max: f64,
 ) -> Option<(f64, f64, f64)> {
-    let a = d.abs();
-    let kz = if a.x >= a.y {
-        if a.x >= a.z {
-            0
-        } else {
-            2
-        }
-    } else if a.y >= a.z {
-        1
-    } else {
-        2
-    };
+    // `d` is an f32 direction widened: its largest axis is the f32 ray's.
+    let kz = dominant_axis(d.abs().as_vec3());
     let (kx, ky) = ((kz + 1) % 3, (kz + 2) % 3);
     let (sx, sy) = (-d[kx] / d[kz], -d[ky] / d[kz]);
     let ray_space = |c: DVec3| {
