@@ -90,7 +90,24 @@ impl PlanarOccluder {
         if !flat {
             return None;
         }
-        let mut triangles: Vec<[DVec3; 3]> = mesh.triangles.iter().map(corners).collect();
+        // A triangle given twice (a double-sided export writes each once per winding) covers
+        // its area once for the reference's rays, but Lambert's sum would count it twice: each
+        // is kept once, by its corners in any order, as the BVH keeps it.
+        let mut seen = std::collections::HashSet::new();
+        let mut triangles: Vec<[DVec3; 3]> = mesh
+            .triangles
+            .iter()
+            .filter(|t| {
+                let mut key = t.map(|i| {
+                    mesh.positions[i as usize]
+                        .to_array()
+                        .map(|x| (x + 0.0).to_bits())
+                });
+                key.sort_unstable();
+                seen.insert(key)
+            })
+            .map(corners)
+            .collect();
         if triangles.len() > RETRIANGULATE_ABOVE {
             if let Some(fewer) = outline_triangulation(&triangles, normal) {
                 if fewer.len() * 2 <= triangles.len() {

@@ -247,7 +247,7 @@ fn holed_square(n: u32) -> Mesh {
 /// A finely cut plane occludes as its outline: the square with a hole cut into 6,400 triangles,
 /// split along a seam, gives the same occlusion as the same shape in 16 triangles, from above,
 /// below, beside and bounded, while holding a few triangles rather than thousands; and both
-/// match ray tracing. Planes whose triangles overlap keep their triangles.
+/// match ray tracing. Given twice, as a double-sided export writes it, it occludes once.
 #[test]
 fn a_finely_cut_plane_occludes_as_its_outline() {
     let fine = holed_square(20);
@@ -287,19 +287,63 @@ fn a_finely_cut_plane_occludes_as_its_outline() {
     }
     // Some receiver sees it at all, or the comparison proves little.
     assert!(coarse_plane.occlusion(points[0].0, points[0].1.normalize(), f32::INFINITY) > 0.2);
-    // The grid given twice: every inner edge has two neighbours, so the triangles stay (and
-    // occlude as before: twice, up to the clamp).
+    // The grid given twice, the copy wound the other way (a double-sided export): each
+    // triangle counts once, as for the reference's rays.
     let mut twice = fine.triangles.clone();
-    twice.extend_from_slice(&fine.triangles);
+    twice.extend(fine.triangles.iter().map(|&[a, b, c]| [a, c, b]));
     let doubled = Mesh::from_parts(fine.positions.clone(), twice, None, None)
         .unwrap()
         .0;
     let doubled_plane = PlanarOccluder::detect(&doubled).unwrap();
-    assert!(doubled_plane.memory_bytes() > 2 * 6_400 * 72);
-    let (p, n) = (Vec3::new(0.5, 2.0, 0.5), Vec3::NEG_Y);
-    let (one, two) = (
-        fine_plane.occlusion(p, n, f32::INFINITY),
-        doubled_plane.occlusion(p, n, f32::INFINITY),
+    for (p, n) in points {
+        let n = n.normalize();
+        let (one, two) = (
+            fine_plane.occlusion(p, n, f32::INFINITY),
+            doubled_plane.occlusion(p, n, f32::INFINITY),
+        );
+        assert!((two - one).abs() < 1e-6, "{p}: {one} once, {two} twice");
+    }
+}
+
+/// A plane whose triangles meet at T-junctions (a unit square in two triangles beside one cut
+/// into 4 × 4 quads: the first's edge has no vertex where the others' edges end) does not tile
+/// by shared edges, so it keeps its triangles, and occludes as the same rectangle in two.
+#[test]
+fn a_plane_with_t_junctions_keeps_its_triangles() {
+    let mut positions = vec![
+        Vec3::new(0.0, 0.0, 0.0),
+        Vec3::new(1.0, 0.0, 0.0),
+        Vec3::new(1.0, 0.0, 1.0),
+        Vec3::new(0.0, 0.0, 1.0),
+    ];
+    let mut triangles = vec![[0, 1, 2], [0, 2, 3]];
+    let right = quad_grid(Vec3::new(1.0, 0.0, 0.0), Vec3::X, Vec3::Z, 4);
+    let base = positions.len() as u32;
+    positions.extend(&right.positions);
+    triangles.extend(right.triangles.iter().map(|t| t.map(|i| i + base)));
+    let cut = Mesh::from_parts(positions, triangles, None, None)
+        .unwrap()
+        .0;
+    let whole = quad_grid(Vec3::ZERO, Vec3::X * 2.0, Vec3::Z, 1);
+    let (cut_plane, whole_plane) = (
+        PlanarOccluder::detect(&cut).unwrap(),
+        PlanarOccluder::detect(&whole).unwrap(),
     );
-    assert!((two - (2.0 * one).min(1.0)).abs() < 1e-5, "{one} {two}");
+    assert!(
+        cut_plane.memory_bytes() > 34 * 72,
+        "the triangles were replaced"
+    );
+    for (p, n) in [
+        (Vec3::new(0.9, 0.5, 0.4), Vec3::NEG_Y),
+        (Vec3::new(1.2, -0.3, 0.7), Vec3::Y),
+        (Vec3::new(2.5, 0.2, 0.5), Vec3::new(-1.0, -0.2, 0.0)),
+    ] {
+        let n = n.normalize();
+        let (a, b) = (
+            cut_plane.occlusion(p, n, f32::INFINITY),
+            whole_plane.occlusion(p, n, f32::INFINITY),
+        );
+        assert!((a - b).abs() < 1e-6, "{p}: {a} cut, {b} whole");
+        assert!(b > 0.05, "{p} sees too little of it: {b}");
+    }
 }
