@@ -177,6 +177,9 @@ pub struct Bvh {
     /// Triangles far larger than the mesh's typical one, kept out of the tree and tested in
     /// f64 ([`Huge`]).
     huge: HugeSet,
+    /// The tree's frame: its triangles are stored less `centre` (zero but for meshes far from
+    /// the origin, [`local_centre`]), and every query is moved into it.
+    centre: Vec3,
     lo: Vec3,
     hi: Vec3,
     pub build_time: Duration,
@@ -233,13 +236,22 @@ impl Bvh {
             triangles.len()
         );
         let (lo, hi) = crate::mesh::bounds_of(positions);
+        let centre = local_centre(positions, lo, hi);
+        let moved: Vec<Vec3>;
+        let positions = if centre == Vec3::ZERO {
+            positions
+        } else {
+            moved = positions.iter().map(|&p| p - centre).collect();
+            &moved
+        };
+        let (local_lo, local_hi) = (lo - centre, hi - centre);
         let mut unique = if triangles.len() <= part {
             unique_triangles(positions, triangles, |_| 0)
         } else {
             unique_triangles(
                 positions,
                 triangles,
-                morton_of(positions, triangles, lo, hi),
+                morton_of(positions, triangles, local_lo, local_hi),
             )
         };
         let huge = HugeSet::take_out(positions, triangles, &mut unique);
@@ -251,6 +263,7 @@ impl Bvh {
             Bvh::in_parts(positions, triangles, &unique, part)
         };
         bvh.huge = huge;
+        bvh.centre = centre;
         bvh.lo = lo;
         bvh.hi = hi;
         bvh.build_time = start.elapsed();
@@ -275,6 +288,7 @@ impl Bvh {
             tris: Vec::new(),
             tri_ids: Vec::new(),
             huge: HugeSet::default(),
+            centre: Vec3::ZERO,
             lo: Vec3::ZERO,
             hi: Vec3::ZERO,
             build_time: Duration::ZERO,
@@ -322,6 +336,7 @@ impl Bvh {
             tris: Vec::with_capacity(ids.len()),
             tri_ids: Vec::with_capacity(ids.len()),
             huge: HugeSet::default(),
+            centre: Vec3::ZERO,
             lo: Vec3::ZERO,
             hi: Vec3::ZERO,
             build_time: Duration::ZERO,
@@ -464,14 +479,44 @@ impl Bvh {
     /// epsilons of their size: a point on a ground of side 10⁸ moves by about 10⁻⁶, not by the
     /// 760 units that f32's rounding of the ground's corners would ask for.
     pub fn offset_distance(&self, p: Vec3) -> f32 {
-        8.0 * f32::EPSILON * p.abs().max_element()
-            + 64.0 * f32::EPSILON * self.local_scale(p)
-            + (64.0 * f64::EPSILON * self.huge.scale_at(p)) as f32
+        8.0 * f32::EPSILON * p.abs().max_element() + self.rounding_offset(p - self.centre)
+    }
+
+    /// The intersection tests' share of the offset at `q`, in the tree's frame.
+    fn rounding_offset(&self, q: Vec3) -> f32 {
+        64.0 * f32::EPSILON * self.local_scale_at(q)
+            + (64.0 * f64::EPSILON * self.huge.scale_at(q)) as f32
+    }
+
+    /// [`Bvh::occluded_bundle`] for rays leaving a corner `p` of the mesh's triangles (or any
+    /// point given exactly, not computed) with unit normal `n`: the origin is offset as
+    /// [`Bvh::offset_origin`] does, but in the tree's frame, where a mesh far from the world's
+    /// origin has coordinates of its own size. In world coordinates the offset of a vertex of a
+    /// scene 10⁴ from the origin had to cover f32's rounding there (8ε · 10⁴, about 10 mm), and
+    /// pushed the lowest vertices of a ball 2 mm above a ground through it.
+    pub fn occluded_bundle_from_corner(
+        &self,
+        p: Vec3,
+        n: Vec3,
+        dirs: &[Vec3],
+        t_min: f32,
+        t_max: f32,
+        occluded: &mut [bool],
+    ) {
+        assert_eq!(dirs.len(), occluded.len(), "one answer per ray");
+        let q = p - self.centre;
+        let offset = 8.0 * f32::EPSILON * q.abs().max_element() + self.rounding_offset(q);
+        self.occluded_bundle_local(q + n * offset, dirs, t_min, t_max, occluded);
     }
 
     /// The largest extent of the triangles that `p` lies on (within rounding of its coordinates
     /// and theirs), 0 for a point on none: a point query down the boxes that contain `p`.
     pub fn local_scale(&self, p: Vec3) -> f32 {
+        self.local_scale_at(p - self.centre)
+    }
+
+    /// [`Bvh::local_scale`] of a point in the tree's frame.
+    fn local_scale_at(&self, p: Vec3) -> f32 {
         if self.nodes.is_empty() || !p.is_finite() {
             return 0.0;
         }
@@ -516,6 +561,7 @@ impl Bvh {
     /// True if any triangle is hit at `t_min < t < t_max` along `origin + t·dir`.
     #[inline]
     pub fn occluded(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> bool {
+        let origin = origin - self.centre;
         if !self.huge.is_empty() && self.huge.hit::<true>(origin, dir, t_min, t_max).is_some() {
             return true;
         }
@@ -547,6 +593,18 @@ impl Bvh {
         occluded: &mut [bool],
     ) {
         assert_eq!(dirs.len(), occluded.len(), "one answer per ray");
+        self.occluded_bundle_local(origin - self.centre, dirs, t_min, t_max, occluded);
+    }
+
+    /// [`Bvh::occluded_bundle`] from an origin in the tree's frame.
+    fn occluded_bundle_local(
+        &self,
+        origin: Vec3,
+        dirs: &[Vec3],
+        t_min: f32,
+        t_max: f32,
+        occluded: &mut [bool],
+    ) {
         self.occluded_bundle_tree(origin, dirs, t_min, t_max, occluded);
         if !self.huge.is_empty() {
             for (d, out) in dirs.iter().zip(occluded.iter_mut()) {
@@ -787,6 +845,7 @@ impl Bvh {
     /// The nearest hit at `t_min < t < t_max`, if any.
     #[inline]
     pub fn closest_hit(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> Option<Hit> {
+        let origin = origin - self.centre;
         let tree = self.closest_hit_tree(origin, dir, t_min, t_max);
         if self.huge.is_empty() {
             return tree;
@@ -1529,6 +1588,29 @@ fn release_freed_memory() {
     }
 }
 
+/// The frame a mesh far from the world's origin is built in: its bounds' centre rounded to a
+/// multiple of a power of two at least its extent, so that every corner less it is exact (checked,
+/// else the world's frame); zero for a mesh within 16 extents of the origin, whose tree is then
+/// the world's, bit for bit.
+fn local_centre(positions: &[Vec3], lo: Vec3, hi: Vec3) -> Vec3 {
+    use rayon::prelude::*;
+    let extent = (hi - lo).max_element();
+    let mid = (lo + hi) * 0.5;
+    if !(extent > 0.0 && mid.is_finite()) || mid.abs().max_element() <= 16.0 * extent {
+        return Vec3::ZERO;
+    }
+    let step = 2f32.powi(extent.log2().ceil() as i32);
+    let centre = (mid / step).round() * step;
+    let exact = positions
+        .par_iter()
+        .all(|&p| (p - centre).as_dvec3() == p.as_dvec3() - centre.as_dvec3());
+    if exact {
+        centre
+    } else {
+        Vec3::ZERO
+    }
+}
+
 /// A tree node's runs: `ids` cut into two to eight runs of equal length, as few as hold at
 /// most `part` each.
 fn runs_of(ids: &[u32], part: usize) -> std::slice::Chunks<'_, u32> {
@@ -1839,6 +1921,50 @@ mod tests {
             *p = *p / h * 25.0;
         }
         assert!(Bvh::new(&small, &tris).huge.is_empty());
+    }
+
+    /// A mesh 10⁴ from the origin is built in its own frame: a vertex 2 mm above a ground there
+    /// (two f32 ulps) sees the ground below it, where an offset taken in world coordinates
+    /// (8ε · 10⁴, about 10 mm) started its rays under the ground.
+    #[test]
+    fn a_mesh_far_from_the_origin_is_traced_in_its_own_frame() {
+        let at = Vec3::new(1e4, 1e4, 1e4);
+        let corner = at + Vec3::new(0.5, 0.002, 0.5);
+        let positions = vec![
+            at + Vec3::new(-3.0, 0.0, -3.0),
+            at + Vec3::new(3.0, 0.0, -3.0),
+            at + Vec3::new(3.0, 0.0, 3.0),
+            at + Vec3::new(-3.0, 0.0, 3.0),
+            corner,
+            corner + Vec3::new(0.1, 0.1, 0.0),
+            corner + Vec3::new(0.0, 0.1, 0.1),
+        ];
+        let bvh = Bvh::new(&positions, &[[0, 2, 1], [0, 3, 2], [4, 5, 6]]);
+        assert_ne!(bvh.centre, Vec3::ZERO);
+        assert!(
+            corner.y - at.y > 0.0,
+            "the corner lies above the ground in f32"
+        );
+        let mut rng = Rng::new(2, 7);
+        let dirs: Vec<Vec3> = (0..64)
+            .map(|_| {
+                let d = uniform_sphere([rng.next_f32(), rng.next_f32()]);
+                Vec3::new(d.x, -d.y.abs().max(0.05), d.z).normalize()
+            })
+            .collect();
+        let mut hit = vec![false; dirs.len()];
+        bvh.occluded_bundle_from_corner(corner, -Vec3::Y, &dirs, 0.0, f32::INFINITY, &mut hit);
+        assert!(
+            hit.iter().all(|&h| h),
+            "{} of 64 rays down missed the ground",
+            hit.iter().filter(|h| !**h).count()
+        );
+        // Near the origin the frame is the world's, so trees and answers are as before.
+        let near: Vec<Vec3> = positions.iter().map(|&p| p - at).collect();
+        assert_eq!(
+            Bvh::new(&near, &[[0, 2, 1], [0, 3, 2], [4, 5, 6]]).centre,
+            Vec3::ZERO
+        );
     }
 
     #[test]

@@ -223,12 +223,22 @@ impl PreparedReference {
         estimate(
             &self.bvh,
             &self.settings,
-            self.bvh.offset_origin(p, n),
+            RayStart::Offset(self.bvh.offset_origin(p, n)),
             n,
             stream,
             scratch,
         )
     }
+}
+
+/// Where a receiver's rays start.
+#[derive(Clone, Copy)]
+enum RayStart {
+    /// An origin already offset from the surface (for points computed from a hit).
+    Offset(Vec3),
+    /// A corner of the mesh, offset in the tree's own frame
+    /// ([`Bvh::occluded_bundle_from_corner`]).
+    Corner(Vec3),
 }
 
 /// Per-thread buffers of the estimator, reused from receiver to receiver.
@@ -239,12 +249,12 @@ pub struct Scratch {
     occluded: Vec<bool>,
 }
 
-/// The estimator proper, for a ray origin already offset from the surface. The receiver's rays
-/// share their origin, so they go to the BVH as one bundle.
+/// The estimator proper. The receiver's rays share their origin, so they go to the BVH as one
+/// bundle.
 fn estimate(
     bvh: &Bvh,
     s: &ReferenceSettings,
-    origin: Vec3,
+    start: RayStart,
     n: Vec3,
     stream: u64,
     scratch: &mut Scratch,
@@ -259,13 +269,23 @@ fn estimate(
     }));
     scratch.occluded.clear();
     scratch.occluded.resize(scratch.dirs.len(), false);
-    bvh.occluded_bundle(
-        origin,
-        &scratch.dirs,
-        0.0,
-        s.max_distance,
-        &mut scratch.occluded,
-    );
+    match start {
+        RayStart::Offset(origin) => bvh.occluded_bundle(
+            origin,
+            &scratch.dirs,
+            0.0,
+            s.max_distance,
+            &mut scratch.occluded,
+        ),
+        RayStart::Corner(p) => bvh.occluded_bundle_from_corner(
+            p,
+            n,
+            &scratch.dirs,
+            0.0,
+            s.max_distance,
+            &mut scratch.occluded,
+        ),
+    }
     let mut open = 0u32;
     let mut bent = Vec3::ZERO;
     for (&d, &blocked) in scratch.dirs.iter().zip(&scratch.occluded) {
@@ -403,7 +423,7 @@ impl PreparedReference {
                                     Some(occ) => estimate(
                                         occ,
                                         s,
-                                        bvh.offset_origin(p, ng),
+                                        RayStart::Offset(bvh.offset_origin(p, ng)),
                                         ns,
                                         i as u64,
                                         scratch,
@@ -463,14 +483,9 @@ impl PreparedReference {
                 let r = match occluders {
                     // No face uses this vertex (or the caller gave no direction), or no other
                     // object may occlude it: nothing to occlude.
-                    Some(bvh) if n != Vec3::ZERO => estimate(
-                        bvh,
-                        s,
-                        bvh.offset_origin(positions[i], n),
-                        n,
-                        i as u64,
-                        scratch,
-                    ),
+                    Some(bvh) if n != Vec3::ZERO => {
+                        estimate(bvh, s, RayStart::Corner(positions[i]), n, i as u64, scratch)
+                    }
                     _ => Estimate {
                         visibility: 1.0,
                         std_error: 0.0,
