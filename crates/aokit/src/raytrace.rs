@@ -488,8 +488,9 @@ impl Bvh {
             + (64.0 * f64::EPSILON * self.huge.scale_at(q)) as f32
     }
 
-    /// [`Bvh::occluded_bundle`] for rays leaving a corner `p` of the mesh's triangles (or any
-    /// point given exactly, not computed) with unit normal `n`: the origin is offset as
+    /// [`Bvh::occluded_bundle`] for rays leaving a corner `p` of the mesh's triangles with unit
+    /// normal `n` (a corner is exact in the tree's frame; a point computed in world coordinates,
+    /// such as a centroid, is not, and takes [`Bvh::offset_origin`]): the origin is offset as
     /// [`Bvh::offset_origin`] does, but in the tree's frame, where a mesh far from the world's
     /// origin has coordinates of its own size. In world coordinates the offset of a vertex of a
     /// scene 10⁴ from the origin had to cover f32's rounding there (8ε · 10⁴, about 10 mm), and
@@ -1462,7 +1463,7 @@ impl HugeSet {
         let (od, dd) = (o.as_dvec3(), d.as_dvec3());
         let inv = dd.recip();
         let mut best: Option<Hit> = None;
-        let mut stack = vec![0u32];
+        let mut stack = Stack::<u32, 64>::new(0);
         while let Some(i) = stack.pop() {
             let node = self.nodes[i as usize];
             let bound = best.map_or(t_max, |b| b.t);
@@ -1511,7 +1512,7 @@ impl HugeSet {
         }
         let (pm, q) = (p.abs().max_element(), p.as_dvec3());
         let mut scale = 0f64;
-        let mut stack = vec![0u32];
+        let mut stack = Stack::<u32, 64>::new(0);
         while let Some(i) = stack.pop() {
             let node = self.nodes[i as usize];
             let tol = 16.0 * f32::EPSILON as f64 * (pm as f64 + (node.hi - node.lo).max_element());

@@ -367,7 +367,9 @@ impl PreparedReference {
                     progress,
                 )
             }
-            Receivers::Vertices => Ok(self.at_points(&mesh.positions, &mesh.normals, progress)),
+            Receivers::Vertices => {
+                Ok(self.at_points(&mesh.positions, &mesh.normals, true, progress))
+            }
             Receivers::Points { positions, normals } => {
                 if s.occluders != OccluderSet::All {
                     return Err(Error::parameter(format!(
@@ -384,7 +386,7 @@ impl PreparedReference {
                     ));
                 }
                 let unit: Vec<Vec3> = normals.iter().map(|n| n.normalize_or_zero()).collect();
-                Ok(self.at_points(positions, &unit, progress))
+                Ok(self.at_points(positions, &unit, false, progress))
             }
             Receivers::Pixels {
                 camera,
@@ -468,7 +470,16 @@ impl PreparedReference {
         }
     }
 
-    fn at_points(&self, positions: &[Vec3], normals: &[Vec3], progress: Progress) -> AoOutput {
+    /// `corners`: the points are the mesh's vertices, exact in the tree's frame (offset there);
+    /// else points given in world coordinates, whose own rounding there the offset must cover
+    /// (a centroid computed 10⁴ from the origin lies off its triangle by f32's rounding at 10⁴).
+    fn at_points(
+        &self,
+        positions: &[Vec3],
+        normals: &[Vec3],
+        corners: bool,
+        progress: Progress,
+    ) -> AoOutput {
         let s = &self.settings;
         let objects = (s.occluders != OccluderSet::All).then_some(&self.vertex_object);
         // Unzipped as they are estimated: a vector of estimates beside the three outputs held
@@ -484,7 +495,12 @@ impl PreparedReference {
                     // No face uses this vertex (or the caller gave no direction), or no other
                     // object may occlude it: nothing to occlude.
                     Some(bvh) if n != Vec3::ZERO => {
-                        estimate(bvh, s, RayStart::Corner(positions[i]), n, i as u64, scratch)
+                        let start = if corners {
+                            RayStart::Corner(positions[i])
+                        } else {
+                            RayStart::Offset(bvh.offset_origin(positions[i], n))
+                        };
+                        estimate(bvh, s, start, n, i as u64, scratch)
                     }
                     _ => Estimate {
                         visibility: 1.0,
