@@ -22,7 +22,7 @@
 //! horizon (φ = 1) then subtracts its whole cap from F, as ray tracing does, and one seen
 //! only against the ground (φ = 0) nothing; without planes it is eq. 7 unchanged. φ is a
 //! quadrature of [`CAP_DIRECTIONS`] directions spread evenly over the cap (a golden-angle
-//! spiral), each traced against the planes exactly ([`PlanarOccluder::blocks`]); caps that
+//! spiral), each traced against the planes exactly ([`crate::planar::PlaneRays::blocks`]); caps that
 //! cannot reach any plane's side skip it. At most [`MAX_PLANES`] planes that occlude a
 //! receiver take part; any further ones multiply as in eq. 7. F itself is the planes' union,
 //! not their product: a floor and a ceiling cover disjoint directions and their occlusions add,

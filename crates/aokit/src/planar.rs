@@ -14,7 +14,7 @@
 //! triangles of one plane do not overlap as seen from any point), in f64; both sides of the plane
 //! occlude, as they do for the reference's rays. Cost: O(triangles) per receiver and occluder,
 //! so a plane of more than 16 triangles that tiles its region (a ground exported as a grid of
-//! quads) is first re-triangulated from its outline by earcut ([`outline_triangulation`]): the
+//! quads) is first re-triangulated from its outline by earcut (`outline_triangulation`): the
 //! same polygon, its corners the mesh's own, in as few triangles as its outline allows.
 //!
 //! `max_distance` D (eq. 1's bound): the part of the plane within D of a receiver at height h

@@ -42,9 +42,9 @@
 //! to eight runs), because obvhs's builder holds about 230 bytes per triangle while it builds;
 //! a part bounds that by the part (BENCHMARKS "Scale"). Smaller meshes are built whole.
 //!
-//! Huge triangles: the few triangles over [`HugeSet::RATIO`] times the median's extent (a ground
+//! Huge triangles: the few triangles over `HugeSet::RATIO` (4096) times the median's extent (a ground
 //! of side 10⁸ under objects of size 1) are kept out of the tree and traced in f64 beside it, so
-//! points on them need no offset of f32's rounding of their size ([`HugeSet`]).
+//! points on them need no offset of f32's rounding of their size (`HugeSet`).
 //!
 //! Robustness: triangles that coincide exactly (the same three corners) are built into the tree
 //! once, since the PLOC builder's nearest-neighbour merging degrades to quadratic time on equal
@@ -475,7 +475,7 @@ impl Bvh {
     /// Neither depends on the scene's extent, so a stray far triangle or a translation leaves the
     /// offsets of everything else as they were.
     ///
-    /// The huge triangles held apart ([`Huge`]) are tested in f64, so their share is 64 f64
+    /// The huge triangles held apart (`HugeSet`) are tested in f64, so their share is 64 f64
     /// epsilons of their size: a point on a ground of side 10⁸ moves by about 10⁻⁶, not by the
     /// 760 units that f32's rounding of the ground's corners would ask for.
     pub fn offset_distance(&self, p: Vec3) -> f32 {
