@@ -1455,6 +1455,36 @@ impl HugeSet {
         self.nodes[at].count = 0;
     }
 
+    /// Depth first over the nodes `enter` lets in, calling `leaf` on their triangles until it
+    /// returns true; `state` is what both read and `leaf` changes (the nearest hit so far).
+    fn walk<S>(
+        &self,
+        state: &mut S,
+        enter: impl Fn(&S, &HugeNode) -> bool,
+        mut leaf: impl FnMut(&mut S, &Huge) -> bool,
+    ) {
+        if self.is_empty() {
+            return;
+        }
+        let mut stack = Stack::<u32, 64>::new(0);
+        while let Some(i) = stack.pop() {
+            let node = self.nodes[i as usize];
+            if !enter(state, &node) {
+                continue;
+            }
+            if node.count == 0 {
+                stack.push(node.first);
+                stack.push(i + 1);
+                continue;
+            }
+            for h in &self.tris[node.first as usize..(node.first + node.count) as usize] {
+                if leaf(state, h) {
+                    return;
+                }
+            }
+        }
+    }
+
     /// The nearest triangle along the ray at `t_min < t < t_max` (`ANY`: the first found).
     fn hit<const ANY: bool>(&self, o: Vec3, d: Vec3, t_min: f32, t_max: f32) -> Option<Hit> {
         if self.is_empty() || t_max.is_nan() || t_min.is_nan() || t_max <= t_min {
@@ -1463,68 +1493,56 @@ impl HugeSet {
         let (od, dd) = (o.as_dvec3(), d.as_dvec3());
         let inv = dd.recip();
         let mut best: Option<Hit> = None;
-        let mut stack = Stack::<u32, 64>::new(0);
-        while let Some(i) = stack.pop() {
-            let node = self.nodes[i as usize];
-            let bound = best.map_or(t_max, |b| b.t);
-            let (a, b) = ((node.lo - od) * inv, (node.hi - od) * inv);
-            let near = a.min(b).max_element().max(t_min as f64);
-            let far = a.max(b).min_element().min(bound as f64);
-            // Slabs of a flat box give 0 · ∞ = NaN: such a box is entered (NaN fails neither
-            // test), and the triangle test decides.
-            if near > far {
-                continue;
-            }
-            if node.count == 0 {
-                stack.push(node.first);
-                stack.push(i + 1);
-                continue;
-            }
-            for h in &self.tris[node.first as usize..(node.first + node.count) as usize] {
+        self.walk(
+            &mut best,
+            |best, node| {
                 let bound = best.map_or(t_max, |b| b.t);
-                if let Some((t, u, v)) =
-                    intersect_f64(&h.corners, od, dd, t_min as f64, bound as f64)
-                {
-                    // Rounded to f32, `t` may land on an end of the range: moved inside it (a
-                    // range with no f32 inside keeps the rounded value, still a hit).
-                    let t = (t as f32).max(t_min.next_up()).min(bound.next_down());
-                    if best.is_none_or(|b| t < b.t || (t == b.t && h.id < b.triangle)) {
-                        best = Some(Hit {
-                            t,
-                            triangle: h.id,
-                            u: u as f32,
-                            v: v as f32,
-                        });
-                        if ANY {
-                            return best;
-                        }
-                    }
+                let (a, b) = ((node.lo - od) * inv, (node.hi - od) * inv);
+                let near = a.min(b).max_element().max(t_min as f64);
+                let far = a.max(b).min_element().min(bound as f64);
+                // Slabs of a flat box give 0 · ∞ = NaN: such a box is entered (NaN fails
+                // neither test), and the triangle test decides.
+                near <= far
+            },
+            |best, h| {
+                let bound = best.map_or(t_max, |b| b.t);
+                let Some((t, u, v)) = intersect_f64(&h.corners, od, dd, t_min as f64, bound as f64)
+                else {
+                    return false;
+                };
+                // Rounded to f32, `t` may land on an end of the range: moved inside it (a
+                // range with no f32 inside keeps the rounded value, still a hit).
+                let t = (t as f32).max(t_min.next_up()).min(bound.next_down());
+                if best.is_none_or(|b| t < b.t || (t == b.t && h.id < b.triangle)) {
+                    *best = Some(Hit {
+                        t,
+                        triangle: h.id,
+                        u: u as f32,
+                        v: v as f32,
+                    });
+                    return ANY;
                 }
-            }
-        }
+                false
+            },
+        );
         best
     }
 
     /// The largest extent of the held-apart triangles that `p` lies on, 0 for none.
     fn scale_at(&self, p: Vec3) -> f64 {
-        if self.is_empty() || !p.is_finite() {
+        if !p.is_finite() {
             return 0.0;
         }
         let (pm, q) = (p.abs().max_element(), p.as_dvec3());
         let mut scale = 0f64;
-        let mut stack = Stack::<u32, 64>::new(0);
-        while let Some(i) = stack.pop() {
-            let node = self.nodes[i as usize];
-            let tol = 16.0 * f32::EPSILON as f64 * (pm as f64 + (node.hi - node.lo).max_element());
-            if !(q.cmpge(node.lo - tol).all() && q.cmple(node.hi + tol).all()) {
-                continue;
-            }
-            if node.count == 0 {
-                stack.push(node.first);
-                stack.push(i + 1);
-                continue;
-            }
-            for h in &self.tris[node.first as usize..(node.first + node.count) as usize] {
+        self.walk(
+            &mut scale,
+            |_, node| {
+                let tol =
+                    16.0 * f32::EPSILON as f64 * (pm as f64 + (node.hi - node.lo).max_element());
+                q.cmpge(node.lo - tol).all() && q.cmple(node.hi + tol).all()
+            },
+            |scale, h| {
                 let [a, b, c] = h.corners;
                 let extent = (b - a)
                     .abs()
@@ -1535,10 +1553,11 @@ impl HugeSet {
                 let in_box =
                     q.cmpge(a.min(b).min(c) - tol).all() && q.cmple(a.max(b).max(c) + tol).all();
                 if in_box && on_plane(p, pm, h.corners.map(|x| x.as_vec3())) {
-                    scale = scale.max(extent);
+                    *scale = scale.max(extent);
                 }
-            }
-        }
+                false
+            },
+        );
         scale
     }
 }
