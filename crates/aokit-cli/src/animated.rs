@@ -373,7 +373,8 @@ pub struct HeldOut<'a> {
     /// Held-out poses over the training clips (at least one per clip).
     pub held_out: u32,
     pub samples: u32,
-    pub reference_samples: u32,
+    /// `None`: [`judging_rays`] of the character.
+    pub reference_samples: Option<u32>,
     pub seed: u64,
     /// Features for every model row; `None`: each model's own (a row's `features=` wins).
     pub encoding: Option<Encoding>,
@@ -381,6 +382,28 @@ pub struct HeldOut<'a> {
     pub quiet: bool,
     /// Print the table on stdout.
     pub table: bool,
+}
+
+/// The judging reference's default rays for a character of `vertices`: 4096, or for more than
+/// 8,192 vertices the power of two that keeps a pose near 32M rays, at least 1024. A 34,702-
+/// vertex character at 4096 rays had not finished this reference after 320 s (sharing the
+/// machine with a build); at 1024 its own noise (measured from two halves and printed) was 0.0024
+/// RMS there, a quarter of the pose models' errors on it.
+pub fn judging_rays(vertices: usize) -> u32 {
+    const PER_POSE: usize = 4096 * 8192;
+    let mut rays = crate::compare::DEFAULT_REFERENCE_SAMPLES;
+    while rays > 1024 && vertices.saturating_mul(rays as usize) > PER_POSE {
+        rays /= 2;
+    }
+    rays
+}
+
+impl HeldOut<'_> {
+    /// The judging reference's rays (resolved by [`compare`] from the character).
+    fn rays(&self) -> u32 {
+        self.reference_samples
+            .unwrap_or(crate::compare::DEFAULT_REFERENCE_SAMPLES)
+    }
 }
 
 /// Held-out poses' offset within their share of a clip: 2 − φ, off every training grid and
@@ -397,6 +420,13 @@ pub fn is_model(name: &str) -> bool {
 /// the training clips that neither training nor the held-back set used, and a clip left out.
 pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
     let c = load_character(h.input, h.quiet)?;
+    let rays = h
+        .reference_samples
+        .unwrap_or_else(|| judging_rays(c.rest.vertex_count()));
+    let h = HeldOut {
+        reference_samples: Some(rays),
+        ..h
+    };
     let test_clip = h
         .test_clip
         .map(|n| c.clip_index(n).map_err(|e| e.with_path(h.input)))
@@ -544,7 +574,7 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
         },
         held_back_poses(&c, &train_clips, h.validation).len(),
         h.samples,
-        h.reference_samples,
+        h.rays(),
         truth_floor,
     );
     if h.table {
@@ -553,7 +583,7 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
     Ok(serde_json::json!({
         "input": h.input.display().to_string(),
         "vertices": c.rest.vertex_count(),
-        "reference_samples": h.reference_samples,
+        "reference_samples": h.rays(),
         "reference_floor": truth_floor,
         "traced_poses": traced,
         "cached_poses": reused,
@@ -571,11 +601,11 @@ fn judging_reference<'c>(
     groups: &[(String, Vec<PoseRef>)],
     stages: &Stages,
 ) -> anyhow::Result<([ReferenceStore<'c>; 2], Vec<aokit::animated::PoseSet>, f64)> {
-    let mut truth_stores = half_stores(c, folder, h.reference_samples, [h.seed + 1, h.seed + 4])?;
+    let mut truth_stores = half_stores(c, folder, h.rays(), [h.seed + 1, h.seed + 4])?;
     let (mut truth, mut noise2, mut values) = (Vec::new(), 0.0f64, 0usize);
     for (label, p) in groups {
         let missing: usize = truth_stores.iter().map(|s| s.missing(p)).sum();
-        stages.stage(&format!("{label} at {} rays", h.reference_samples), missing);
+        stages.stage(&format!("{label} at {} rays", h.rays()), missing);
         let [a, b] = &mut truth_stores;
         let sa = a.pose_set(p, Encoding::Matrix, &|| stages.traced())?;
         a.save()?;
@@ -627,4 +657,20 @@ fn held_out_errors(
     }
     stages.finish();
     Ok((stats, ms))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::judging_rays;
+
+    /// 4096 rays up to 8,192 vertices, then halved per doubling of the vertices, never under 1024.
+    #[test]
+    fn judging_rays_keep_a_pose_near_32m_rays() {
+        assert_eq!(judging_rays(3_014), 4096);
+        assert_eq!(judging_rays(8_192), 4096);
+        assert_eq!(judging_rays(8_193), 2048);
+        assert_eq!(judging_rays(16_384), 2048);
+        assert_eq!(judging_rays(34_702), 1024);
+        assert_eq!(judging_rays(usize::MAX), 1024);
+    }
 }

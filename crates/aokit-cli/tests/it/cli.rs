@@ -962,10 +962,22 @@ fn characters_train_bake_and_compare() {
         );
         // Fox's 22 feature joints make 199 matrix features, more than 24 poses: the linear
         // fit is underdetermined and says so (the clustered model fits at most 23 PCA
-        // directions per cluster). Its coefficients outweigh the poses' AO, the clustered
-        // model's do not.
+        // directions). The size is worded by which side is larger: "N bytes of coefficients,
+        // R× smaller|larger than the M bytes of the training poses' AO".
         assert_eq!(err.contains("underdetermined"), model == "linear", "{err}");
-        let size = if model == "linear" {
+        let bytes_before = |what: &str| -> f64 {
+            let at = said.find(what).unwrap_or_else(|| panic!("{what}: {said}"));
+            let digits: String = said[..at]
+                .trim_end()
+                .chars()
+                .rev()
+                .take_while(|c| c.is_ascii_digit())
+                .collect();
+            digits.chars().rev().collect::<String>().parse().unwrap()
+        };
+        let model_bytes = bytes_before(" bytes of coefficients");
+        let ao_bytes = bytes_before(" bytes of the training poses");
+        let size = if model_bytes > ao_bytes {
             "larger than"
         } else {
             "smaller than"

@@ -6,9 +6,6 @@
 //!
 //! Training, from the poses' features x_p (eq. 17's, as the linear model's) and reference
 //! visibility a_p:
-//! - **Pose clusters** (§5.2.2): k-means (`clusters`, k-means++ seeding from `seed`, Lloyd
-//!   iterations) over the feature vectors; per cluster a PCA of its poses about their centre,
-//!   keeping `components` directions (at most the cluster's poses − 1).
 //! - **Vertex clusters** (§5.2.2's greedy hierarchical scheme): all vertices start in one
 //!   cluster; the cluster with the largest spread is split by making its vertex farthest from
 //!   the centre a new cluster's seed and assigning each of its vertices to the nearer centre
@@ -16,20 +13,41 @@
 //!   AO over the training poses, so a cluster holds vertices whose occlusion changes alike.
 //!   Per vertex cluster, the SVD of its vertices' mean-removed AO signals keeps `basis` signals;
 //!   each vertex stores its mean and `basis` weights. This is the compression: a vertex's AO in
-//!   any pose is its mean plus a few shared signals. Stored: means at 16 bits, weights at 8
-//!   bits (one scale per vertex cluster and signal), cluster centres, PCA axes and maps at 16
-//!   bits over each array's range; the model evaluates the rounded values, as a loaded file
-//!   does.
-//! - **Per-cluster linear maps** (as Kontkanen & Aila's, per cluster): from a pose's PCA
-//!   coordinates and a constant to each vertex cluster's basis signals, by the ridge
-//!   pseudo-inverse of [`super::linear::ridge_pinv`].
+//!   any pose is its mean plus a few shared signals, which also drops much of the training
+//!   AO's ray noise. Stored: means at 16 bits, weights at 8 bits (one scale per vertex cluster
+//!   and signal), cluster centres, PCA axes and maps at 16 bits over each array's range; the
+//!   model evaluates the rounded values, as a loaded file does.
+//! - **The global map**: a PCA of every training pose about their mean, keeping `components`
+//!   directions (at most the poses − 1, and those above `min_spread` of the first's spread),
+//!   and a linear map from the pose's coordinates and a constant to each vertex cluster's
+//!   signals, by the ridge pseudo-inverse of [`super::linear::ridge_pinv`] (`ridge`).
+//! - **Pose clusters** (§5.2.2, with `clusters` ≥ 2): k-means (k-means++ seeding from `seed`,
+//!   Lloyd iterations) over the feature vectors; per cluster a PCA of its poses about their
+//!   centre (`local_components`) and a linear map of what the global map leaves of the
+//!   signals on its poses (`local_ridge`).
 //!
-//! Run time (§5.2.3): each pose cluster's prediction weighted by a normalized Gaussian of the
-//! pose's distance to the cluster centre (bandwidth: twice the cluster's RMS radius) — the
-//! zeroth-order moving-least-squares (Shepard) blend, so AO changes smoothly where an animation
-//! crosses from one cluster to the next; clusters weighing under 1e-4 are skipped. Then per
-//! vertex its mean plus `basis` multiply-adds, clamped to [0, 1]. Fixed-size scratch on the
-//! stack: no allocation per frame.
+//! Run time (§5.2.3): the global map, plus each pose cluster's correction weighted by a
+//! normalized Gaussian of the pose's distance to the cluster centre (bandwidth: twice the
+//! cluster's RMS radius) — the zeroth-order moving-least-squares (Shepard) blend, so AO
+//! changes smoothly where an animation crosses from one cluster to the next; clusters weighing
+//! under 1e-4 are skipped. Then per vertex its mean plus `basis` multiply-adds, clamped to
+//! [0, 1]. Fixed-size scratch on the stack: no allocation per frame.
+//!
+//! Deviations, each measured on the three characters the defaults were chosen on
+//! (RobotExpressive, CesiumMan, Fox; BENCHMARKS, "Clustered pose model"), and reported on two
+//! others:
+//! - The paper fits each pose cluster's map on its own poses. Here the clusters only correct
+//!   one global map: fitted alone, 2 and 8 clusters of about 230 and 60 poses extrapolated
+//!   between clusters (RobotExpressive, 462 training poses: held-back RMSE 0.096 and 0.168
+//!   against 0.0236 for the global map alone); as corrections, 8 clusters gave 0.0253. The
+//!   selection ([`super::select`]) tries 1, 4 and 16 clusters and keeps what the held-back
+//!   poses favour: the global map alone on RobotExpressive and Fox, 16 clusters on CesiumMan
+//!   and BCN_Epileptic, 4 on Testwuson.
+//! - PCA coordinates are not whitened (see `fit_cluster`), features are joint rotation matrices
+//!   rather than the paper's handles (`--features handles` gives those), and the vertex side is
+//!   larger than the paper's (256 clusters of 16 signals, against 32 of 6 before): on
+//!   RobotExpressive the pose side's old settings gave 0.0587 and each change removed part of
+//!   the gap to the linear model (0.0241), the three together put it below it (0.0236).
 
 use super::linear::{ridge_pinv, shape};
 use super::{PoseModel, PoseSet, TrainingScratch};
@@ -44,16 +62,22 @@ crate::settings! {
     /// Settings of the clustered pose model.
     #[derive(Debug, Clone, Copy, PartialEq)]
     pub struct ClusteredSettings for "clustered" {
-        clusters: u64 = "24", "pose clusters (k-means; 24 from the sweep on the shipped characters)";
-        components: u64 = "8", "PCA directions per pose cluster (at most 512)",
-            valid "in 1..=512" if |v| (1..=MAX_COMPONENTS as u64).contains(v);
-        vertex_clusters: u64 = "32", "vertex clusters (greedy hierarchical)",
+        clusters: u64 = "1", "pose clusters (k-means) whose maps add to the global map's; 1: the global map alone",
             valid "positive" if |v| *v > 0;
-        basis: u64 = "6", "AO signals per vertex cluster (at most 16)",
+        components: u64 = "512", "PCA directions of the global map (at most 512; fewer when the poses or features are fewer)",
+            valid "in 1..=512" if |v| (1..=MAX_COMPONENTS as u64).contains(v);
+        vertex_clusters: u64 = "256", "vertex clusters (greedy hierarchical)",
+            valid "positive" if |v| *v > 0;
+        basis: u64 = "16", "AO signals per vertex cluster (at most 16)",
             valid "in 1..=16" if |v| (1..=MAX_BASIS as u64).contains(v);
-        min_spread: f32 = "0.1", "keep PCA directions whose spread is at least this share of the first's",
+        min_spread: f32 = "0", "keep PCA directions whose spread is above this share of the first's",
             valid "in [0, 1)" if |v| (0.0..1.0).contains(v);
-        ridge: f32 = "1e-2", "ridge term of the per-cluster linear maps (on whitened PCA coordinates)";
+        ridge: f32 = "1e-3", "ridge term of the global map, relative to the largest singular value of its coordinates",
+            valid "in [0, 1)" if |v| (0.0..1.0).contains(v);
+        local_components: u64 = "4", "PCA directions of each pose cluster's map (at most 512)",
+            valid "in 1..=512" if |v| (1..=MAX_COMPONENTS as u64).contains(v), applies "clusters above 1" if |s| s.clusters > 1;
+        local_ridge: f32 = "0.1", "ridge term of the pose clusters' maps, relative as ridge's",
+            valid "in [0, 1)" if |v| (0.0..1.0).contains(v), applies "clusters above 1" if |s| s.clusters > 1;
         seed: u64 = "0", "seed of the k-means seeding";
     }
 }
@@ -93,6 +117,9 @@ pub struct ClusteredModel {
     pub basis: usize,
     pub vertex_clusters: usize,
     pub settings: BTreeMap<String, String>,
+    /// The global map, over every training pose (its bandwidth unused).
+    pub base: PoseCluster,
+    /// With `clusters` ≥ 2, the pose clusters' maps of what `base` leaves; else none.
     pub clusters: Vec<PoseCluster>,
     /// Per vertex: its cluster, mean, and `basis` weights (as stored: 16-bit means, 8-bit
     /// weights scaled per vertex cluster and signal by `scales`).
@@ -173,6 +200,75 @@ fn kmeans(points: &[Vec<f32>], k: usize, seed: u64) -> (Vec<usize>, Vec<Vec<f32>
         labels,
         used.into_iter().map(|c| centres[c].clone()).collect(),
     )
+}
+
+/// One PCA of the poses `rows` about `centre` and its ridge map to `targets` (per vertex
+/// cluster, every pose's signals, poses × basis): the cluster (bandwidth 1; the caller sets
+/// it) and, with `want_fit`, the map's values at `rows` per vertex cluster.
+///
+/// Directions that carry at least `min_spread` of the first one's spread, at most `components`
+/// and one fewer than the poses (so the fit stays overdetermined). The coordinates are left in
+/// feature units, not whitened, so that the ridge (relative to the largest singular value, as
+/// the linear model's) shrinks the faint directions most: whitened to unit variance, a faint
+/// direction weighed as much as the first, and with every direction kept the held-back error
+/// on RobotExpressive rose from 0.026 to 0.52 (BENCHMARKS, "Clustered pose model").
+fn fit_cluster(
+    set: &PoseSet,
+    rows: &[usize],
+    centre: &[f32],
+    (components, min_spread, ridge): (usize, f64, f64),
+    targets: &[DMatrix<f64>],
+    want_fit: bool,
+) -> (PoseCluster, Vec<DMatrix<f64>>) {
+    let features = centre.len();
+    let n = rows.len();
+    let x = DMatrix::from_fn(n, features, |r, f| {
+        (set.features[rows[r]][f] - centre[f]) as f64
+    });
+    let mut d = components.min(n.saturating_sub(1)).min(features);
+    let mut axes = Vec::new();
+    let mut z = DMatrix::<f64>::from_element(n, 1, 1.0);
+    if d > 0 {
+        let svd = x.clone().svd(false, true);
+        let vt = svd.v_t.expect("computed");
+        let sv = &svd.singular_values;
+        let first = sv.iter().copied().fold(0.0, f64::max);
+        d = (0..d.min(vt.nrows()))
+            .take_while(|&a| sv[a] > min_spread * first && sv[a] > 1e-9)
+            .count();
+        let top = vt.rows(0, d);
+        axes = (0..d)
+            .flat_map(|a| (0..features).map(move |f| (a, f)))
+            .map(|(a, f)| top[(a, f)] as f32)
+            .collect();
+        z = DMatrix::from_element(n, d + 1, 1.0);
+        z.view_mut((0, 0), (n, d))
+            .copy_from(&(&x * top.transpose()));
+    }
+    let zinv = ridge_pinv(&z, ridge);
+    let basis = targets.first().map_or(0, |t| t.ncols());
+    let mut maps = Vec::with_capacity(targets.len() * (d + 1) * basis);
+    let mut fitted = Vec::new();
+    for t in targets {
+        let target = DMatrix::from_fn(n, basis, |r, b| t[(rows[r], b)]);
+        let map = &zinv * target;
+        for row in 0..=d {
+            for b in 0..basis {
+                maps.push(map[(row, b)] as f32);
+            }
+        }
+        if want_fit {
+            fitted.push(&z * map);
+        }
+    }
+    let cluster = PoseCluster {
+        centre: centre.to_vec(),
+        axes,
+        components: d,
+        bandwidth: 1.0,
+        maps,
+    };
+    (cluster, fitted)
 }
 
 /// The greedy hierarchical vertex clustering on the columns of `signals` (poses × vertices).
@@ -355,6 +451,8 @@ impl ClusteredModel {
         let m = s.vertex_clusters as usize;
         let basis = s.basis as usize;
         let ridge = s.ridge as f64;
+        let local_ridge = s.local_ridge as f64;
+        let local_components = s.local_components as usize;
         if m * basis > MAX_SIGNALS {
             return Err(Error::parameter(
                 "vertex_clusters × basis must be at most 4096",
@@ -377,72 +475,46 @@ impl ClusteredModel {
         let (vc, m, signals) = (&part.vc, part.m, &part.signals);
         let (mean, weights) = (part.mean.clone(), part.weights.clone());
 
-        // Pose clusters, their PCA and maps.
-        let (labels, centres) = kmeans(&set.features, k, seed);
+        // The global part: one PCA over every training pose and its map to the signals.
+        let everything: Vec<usize> = (0..poses).collect();
+        let global_centre: Vec<f32> = (0..features)
+            .map(|f| set.features.iter().map(|x| x[f] as f64).sum::<f64>() / poses as f64)
+            .map(|x| x as f32)
+            .collect();
+        let (base, fitted) = fit_cluster(
+            set,
+            &everything,
+            &global_centre,
+            (components, min_spread, ridge),
+            signals,
+            k > 1,
+        );
+        // Pose clusters (k ≥ 2), each mapping to what the global map leaves of the signals on
+        // its own poses.
         let mut clusters = Vec::new();
-        for (c, centre) in centres.iter().enumerate() {
-            let rows: Vec<usize> = (0..poses).filter(|&i| labels[i] == c).collect();
-            let x = DMatrix::from_fn(rows.len(), features, |r, f| {
-                (set.features[rows[r]][f] - centre[f]) as f64
-            });
-            // Directions that carry at least `min_spread` of the first one's spread, at most
-            // `components` and one fewer than the cluster's poses (so the fit stays
-            // overdetermined); each scaled to unit variance over the cluster, so that the ridge
-            // treats them alike and faint directions cannot carry huge coefficients.
-            let mut d = components.min(rows.len().saturating_sub(1)).min(features);
-            let mut axes = Vec::new();
-            if d > 0 {
-                let svd = x.clone().svd(false, true);
-                let vt = svd.v_t.expect("computed");
-                let sv = &svd.singular_values;
-                let first = sv.iter().copied().fold(0.0, f64::max);
-                d = (0..d.min(vt.nrows()))
-                    .take_while(|&a| sv[a] > min_spread * first && sv[a] > 1e-9)
-                    .count();
-                let n = rows.len() as f64;
-                for a in 0..d {
-                    let scale = n.sqrt() / sv[a];
-                    for f in 0..features {
-                        axes.push((vt[(a, f)] * scale) as f32);
-                    }
-                }
+        if k > 1 {
+            let residual: Vec<DMatrix<f64>> =
+                signals.iter().zip(&fitted).map(|(s, f)| s - f).collect();
+            let (labels, centres) = kmeans(&set.features, k, seed);
+            for (c, centre) in centres.iter().enumerate() {
+                let rows: Vec<usize> = (0..poses).filter(|&i| labels[i] == c).collect();
+                let (mut cluster, _) = fit_cluster(
+                    set,
+                    &rows,
+                    centre,
+                    (local_components, min_spread, local_ridge),
+                    &residual,
+                    false,
+                );
+                let rms = (rows
+                    .iter()
+                    .map(|&r| dist2(&set.features[r], centre) as f64)
+                    .sum::<f64>()
+                    / rows.len() as f64)
+                    .sqrt() as f32;
+                cluster.bandwidth = (2.0 * rms).max(1e-3);
+                clusters.push(cluster);
             }
-            let coords = |r: usize| -> Vec<f64> {
-                let mut z: Vec<f64> = (0..d)
-                    .map(|a| {
-                        (0..features)
-                            .map(|f| axes[a * features + f] as f64 * x[(r, f)])
-                            .sum()
-                    })
-                    .collect();
-                z.push(1.0);
-                z
-            };
-            let z = DMatrix::from_fn(rows.len(), d + 1, |r, col| coords(r)[col]);
-            let zinv = ridge_pinv(&z, ridge);
-            let mut maps = Vec::with_capacity(m * (d + 1) * basis);
-            for s in signals {
-                let target = DMatrix::from_fn(rows.len(), basis, |r, b| s[(rows[r], b)]);
-                let map = &zinv * target;
-                for row in 0..=d {
-                    for b in 0..basis {
-                        maps.push(map[(row, b)] as f32);
-                    }
-                }
-            }
-            let rms = (rows
-                .iter()
-                .map(|&r| dist2(&set.features[r], centre) as f64)
-                .sum::<f64>()
-                / rows.len() as f64)
-                .sqrt() as f32;
-            clusters.push(PoseCluster {
-                centre: centre.clone(),
-                axes,
-                components: d,
-                bandwidth: (2.0 * rms).max(1e-3),
-                maps,
-            });
         }
         let settings = [
             "clusters",
@@ -451,6 +523,8 @@ impl ClusteredModel {
             "vertex_clusters",
             "basis",
             "ridge",
+            "local_components",
+            "local_ridge",
             "seed",
         ]
         .iter()
@@ -468,6 +542,7 @@ impl ClusteredModel {
             basis,
             vertex_clusters: m,
             settings,
+            base,
             clusters,
             vertex_cluster: vc.iter().map(|&c| c as u32).collect(),
             mean,
@@ -482,7 +557,7 @@ impl ClusteredModel {
     /// weights to 8 bits signed with one scale per vertex cluster and signal.
     fn quantize(&mut self) {
         // Per pose cluster, centre, axes and maps as 16-bit fixed point over each one's range.
-        for c in &mut self.clusters {
+        for c in std::iter::once(&mut self.base).chain(&mut self.clusters) {
             for v in [&mut c.centre, &mut c.axes, &mut c.maps] {
                 crate::binfile::quantize_in_place(v, 16);
             }
@@ -539,16 +614,9 @@ impl ClusteredModel {
             let k = r.string()?;
             settings.insert(k, r.string()?);
         }
-        // Each cluster at least: its component count, three quantized lists' headers and the
-        // bandwidth list (4 + 3 · 12 + 8 bytes).
-        let n_clusters = r.count_of(48, "pose clusters")?;
-        if !(1..=MAX_CLUSTERS).contains(&n_clusters) {
-            return Err(shape(format!(
-                "{n_clusters} pose clusters (1..={MAX_CLUSTERS})"
-            )));
-        }
-        let mut clusters = Vec::with_capacity(n_clusters);
-        for k in 0..n_clusters {
+        // A pose cluster (the global map first, as "pose cluster 0"): its component count, centre,
+        // axes, bandwidth and maps, each checked against the stated sizes.
+        let read_cluster = |r: &mut ByteReader, k: usize| -> Result<PoseCluster> {
             let components = r.count()?;
             let centre = r.quantized(16)?;
             let axes = r.quantized(16)?;
@@ -575,14 +643,26 @@ impl ClusteredModel {
                     )))
                 }
             };
-            clusters.push(PoseCluster {
+            Ok(PoseCluster {
                 centre,
                 axes,
                 components,
                 bandwidth,
                 maps,
-            });
+            })
+        };
+        let base = read_cluster(r, 0)?;
+        // Each further cluster at least: its component count, three quantized lists' headers
+        // and the bandwidth list (4 + 3 · 12 + 8 bytes).
+        let n_clusters = r.count_of(48, "pose clusters")?;
+        if n_clusters > MAX_CLUSTERS || n_clusters == 1 {
+            return Err(shape(format!(
+                "{n_clusters} pose clusters besides the global map (none, or 2..={MAX_CLUSTERS})"
+            )));
         }
+        let clusters = (1..=n_clusters)
+            .map(|k| read_cluster(r, k))
+            .collect::<Result<Vec<_>>>()?;
         let scales = r.f32s()?;
         let index = r.byte_run()?;
         let means = r.byte_run()?;
@@ -631,12 +711,39 @@ impl ClusteredModel {
             basis,
             vertex_clusters: m,
             settings,
+            base,
             clusters,
             vertex_cluster,
             mean,
             weights,
             scales,
         })
+    }
+
+    /// Adds `weight` times pose cluster `c`'s map of `x` to the signals `s`.
+    fn accumulate(&self, c: &PoseCluster, x: &[f32], weight: f32, s: &mut [f32]) {
+        let b = self.basis;
+        let d = c.components;
+        let mut z = [0f32; MAX_COMPONENTS + 1];
+        for (a, za) in z.iter_mut().enumerate().take(d) {
+            let axis = &c.axes[a * self.features..(a + 1) * self.features];
+            *za = axis
+                .iter()
+                .zip(x)
+                .zip(&c.centre)
+                .map(|((ax, xi), ci)| ax * (xi - ci))
+                .sum();
+        }
+        z[d] = 1.0;
+        for vc in 0..self.vertex_clusters {
+            let map = &c.maps[vc * (d + 1) * b..(vc + 1) * (d + 1) * b];
+            for (row, &zr) in z[..=d].iter().enumerate() {
+                let r = &map[row * b..(row + 1) * b];
+                for (o, &mv) in s[vc * b..(vc + 1) * b].iter_mut().zip(r) {
+                    *o += weight * zr * mv;
+                }
+            }
+        }
     }
 
     /// The normalized blending weights of the pose clusters for `x`.
@@ -662,6 +769,15 @@ impl ClusteredModel {
     }
 }
 
+/// A pose cluster as the model file stores it (read back by `read_body`).
+fn write_cluster(out: &mut Vec<u8>, c: &PoseCluster) {
+    put_count(out, c.components);
+    put_quantized(out, &c.centre, 16);
+    put_quantized(out, &c.axes, 16);
+    put_f32s(out, &[c.bandwidth]);
+    put_quantized(out, &c.maps, 16);
+}
+
 impl PoseModel for ClusteredModel {
     fn name(&self) -> &'static str {
         "clustered"
@@ -677,35 +793,17 @@ impl PoseModel for ClusteredModel {
 
     fn evaluate_into(&self, x: &[f32], out: &mut [f32]) {
         let (m, b) = (self.vertex_clusters, self.basis);
-        let mut w = [0f32; MAX_CLUSTERS];
-        let k = self.clusters.len().min(w.len());
-        self.blend(x, &mut w[..k.max(1)]);
         let mut s = [0f32; MAX_SIGNALS];
         let s = &mut s[..m * b];
+        self.accumulate(&self.base, x, 1.0, s);
+        let mut w = [0f32; MAX_CLUSTERS];
+        let k = self.clusters.len().min(w.len());
+        if k > 0 {
+            self.blend(x, &mut w[..k]);
+        }
         for (c, &wk) in self.clusters.iter().zip(&w[..k]) {
-            if wk < 1e-4 {
-                continue;
-            }
-            let d = c.components;
-            let mut z = [0f32; MAX_COMPONENTS + 1];
-            for (a, za) in z.iter_mut().enumerate().take(d) {
-                let axis = &c.axes[a * self.features..(a + 1) * self.features];
-                *za = axis
-                    .iter()
-                    .zip(x)
-                    .zip(&c.centre)
-                    .map(|((ax, xi), ci)| ax * (xi - ci))
-                    .sum();
-            }
-            z[d] = 1.0;
-            for vc in 0..m {
-                let map = &c.maps[vc * (d + 1) * b..(vc + 1) * (d + 1) * b];
-                for (row, &zr) in z[..=d].iter().enumerate() {
-                    let r = &map[row * b..(row + 1) * b];
-                    for (o, &mv) in s[vc * b..(vc + 1) * b].iter_mut().zip(r) {
-                        *o += wk * zr * mv;
-                    }
-                }
+            if wk >= 1e-4 {
+                self.accumulate(c, x, wk, s);
             }
         }
         for (v, o) in out.iter_mut().enumerate().take(self.vertices) {
@@ -721,9 +819,8 @@ impl PoseModel for ClusteredModel {
         // As stored: per pose cluster 16-bit centre, axes and maps (each with an f32 range) and
         // an f32 bandwidth; f32 scales; per vertex a u16 cluster index, a u16 mean and one
         // signed byte per signal.
-        let per_cluster: usize = self
-            .clusters
-            .iter()
+        let per_cluster: usize = std::iter::once(&self.base)
+            .chain(&self.clusters)
             .map(|c| 2 * (c.centre.len() + c.axes.len() + c.maps.len()) + 3 * 8 + 4)
             .sum();
         per_cluster + 4 * self.scales.len() + self.vertices * (4 + self.basis)
@@ -743,13 +840,10 @@ impl PoseModel for ClusteredModel {
             put_str(out, k);
             put_str(out, v);
         }
+        write_cluster(out, &self.base);
         put_count(out, self.clusters.len());
         for c in &self.clusters {
-            put_count(out, c.components);
-            put_quantized(out, &c.centre, 16);
-            put_quantized(out, &c.axes, 16);
-            put_f32s(out, &[c.bandwidth]);
-            put_quantized(out, &c.maps, 16);
+            write_cluster(out, c);
         }
         put_f32s(out, &self.scales);
         let index: Vec<u8> = self
@@ -846,7 +940,12 @@ mod tests {
             .iter()
             .map(|(k, v)| 8 + k.len() + v.len())
             .sum::<usize>();
-        let clusters_at = 16 + settings;
+        let base_at = 16 + settings;
+        let clusters_at = base_at + {
+            let mut b = Vec::new();
+            write_cluster(&mut b, &good.base);
+            b.len()
+        };
         // Header dimensions that disagree with the data or the run-time scratch.
         let mut b = body(&good);
         set_u32(&mut b, 0, 4);
@@ -872,15 +971,26 @@ mod tests {
         set_u32(&mut b, 16, u32::MAX);
         assert!(msg(&b).contains("4294967295 settings"), "{}", msg(&b));
         let mut b = body(&good);
+        set_u32(&mut b, base_at, 600);
+        assert!(
+            msg(&b).contains("pose cluster 0 of the wrong shape (600 components"),
+            "{}",
+            msg(&b)
+        );
+        let mut b = body(&good);
         set_u32(&mut b, clusters_at, u32::MAX);
         assert!(msg(&b).contains("4294967295 pose clusters"), "{}", msg(&b));
+        // The global map alone is a model; a single correction cluster is not written.
         let mut none = good.clone();
         none.clusters.clear();
-        assert!(msg(&body(&none)).contains("0 pose clusters (1..=4096)"));
+        assert_eq!(read(&body(&none)).unwrap(), none);
+        let mut one = good.clone();
+        one.clusters.truncate(1);
+        assert!(msg(&body(&one)).contains("1 pose clusters besides the global map"));
         // A bandwidth of zero would divide by zero in the blend.
         let mut m = good.clone();
         m.clusters[1].bandwidth = 0.0;
-        assert!(msg(&body(&m)).contains("pose cluster 1: bandwidth"));
+        assert!(msg(&body(&m)).contains("pose cluster 2: bandwidth"));
         // A vertex in a cluster that does not exist.
         let mut b = body(&good);
         let index_at = b.len() - (4 + V * good.basis) - (4 + 2 * V) - 2 * V;

@@ -415,8 +415,11 @@ pub const MODELS: &[ModelEntry] = &[
     },
     ModelEntry {
         name: "clustered",
-        help: "Kirk & Arikan 2007: pose clusters with PCA and per-cluster linear maps, vertex clusters, blended across clusters",
-        default_features: Encoding::Handles,
+        help: "Kirk & Arikan 2007: vertex clusters with a few AO signals each, driven by a PCA of the pose and linear maps (one global, and per pose cluster a correction blended across clusters)",
+        // Rotation matrices, not the paper's handles: on the characters the defaults were
+        // chosen on, handles gave 0.0335 against 0.0236 (RobotExpressive) and 0.0204 against
+        // 0.0181 (Fox) held-back RMSE, and the same on CesiumMan (BENCHMARKS).
+        default_features: Encoding::Matrix,
         params: clustered::PARAMS,
         train: |s, p| Ok(Box::new(clustered::ClusteredModel::train(s, p)?)),
         train_reusing: |s, p, scratch| {
@@ -424,19 +427,18 @@ pub const MODELS: &[ModelEntry] = &[
                 s, p, scratch,
             )?))
         },
+        // The global map's ridge, then whether pose clusters' corrections help. `components`
+        // is not searched: with the ridge shrinking faint directions, keeping every direction
+        // did best on all three tuning characters.
         search: &[
-            ("clusters", &["1", "2", "4", "8", "16", "24", "32"]),
-            ("components", &["8", "32", "128"]),
-            ("min_spread", &["0.1", "0.01"]),
-            ("ridge", &["1e-3", "1e-2", "1e-1"]),
+            ("ridge", &["1e-4", "1e-3", "1e-2"]),
+            ("clusters", &["1", "4", "16"]),
         ],
-        // At least four poses per pose cluster, so that each has a PCA to fit; no more PCA
-        // directions than poses (more would be the same model).
+        // At least four poses per pose cluster, so that each has a PCA to fit.
         admits: |name, value, poses| {
             let n = value.parse::<usize>().unwrap_or(usize::MAX);
             match name {
                 "clusters" => n * 4 <= poses.max(4),
-                "components" => n <= poses.max(8),
                 _ => true,
             }
         },
@@ -468,7 +470,7 @@ pub struct ModelFile {
 
 const MODEL_MAGIC: &[u8; 8] = b"AOKITPOS";
 /// The model-file version this aokit reads and writes.
-pub const MODEL_VERSION: u32 = 1;
+pub const MODEL_VERSION: u32 = 2;
 
 impl std::fmt::Debug for ModelFile {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {

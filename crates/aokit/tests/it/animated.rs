@@ -708,3 +708,88 @@ fn reused_training_gives_the_same_model() {
         assert_eq!(bytes(fresh.as_ref()), bytes(reused.as_ref()), "{p}");
     }
 }
+
+/// A pose set of features `[x, y, 1]` and per-vertex visibility `ao(vertex, x, y)`.
+fn synthetic_set(
+    xy: &[(f32, f32)],
+    vertices: usize,
+    ao: impl Fn(usize, f32, f32) -> f32,
+) -> PoseSet {
+    PoseSet {
+        poses: (0..xy.len())
+            .map(|i| PoseRef {
+                clip: "synthetic".into(),
+                time: i as f32,
+            })
+            .collect(),
+        features: xy.iter().map(|&(x, y)| vec![x, y, 1.0]).collect(),
+        visibility: xy
+            .iter()
+            .map(|&(x, y)| (0..vertices).map(|v| ao(v, x, y)).collect())
+            .collect(),
+    }
+}
+
+fn rmse_at(model: &dyn aokit::animated::PoseModel, set: &PoseSet) -> f64 {
+    let mut out = vec![0.0; model.vertices()];
+    let mut worst = 0.0f64;
+    for (x, truth) in set.features.iter().zip(&set.visibility) {
+        model.evaluate_into(x, &mut out);
+        let se: f64 = out
+            .iter()
+            .zip(truth)
+            .map(|(a, b)| ((a - b) as f64).powi(2))
+            .sum();
+        worst = worst.max((se / out.len() as f64).sqrt());
+    }
+    worst
+}
+
+/// AO that bends with the pose (|x|) is beyond one linear map; pose clusters' corrections on
+/// either side of the bend follow it.
+#[test]
+fn pose_clusters_correct_what_the_global_map_cannot_follow() {
+    let ao = |v: usize, x: f32, _: f32| 0.5 + 0.04 * (v + 1) as f32 * x.abs();
+    let train: Vec<(f32, f32)> = (0..=40).map(|i| (i as f32 / 20.0 - 1.0, 0.0)).collect();
+    let held: Vec<(f32, f32)> = [-0.85, -0.55, 0.45, 0.75].map(|x| (x, 0.0)).to_vec();
+    let (train, held) = (synthetic_set(&train, 12, ao), synthetic_set(&held, 12, ao));
+    let entry = model_entry("clustered").unwrap();
+    let fit = |p: &str| {
+        let m = (entry.train)(&train, &Params::parse_list(p).unwrap()).unwrap();
+        rmse_at(m.as_ref(), &held)
+    };
+    let global = fit("clusters=1,vertex_clusters=1,basis=2");
+    let corrected = fit("clusters=2,vertex_clusters=1,basis=2");
+    assert!(global > 0.05, "one linear map cannot follow |x|: {global}");
+    assert!(
+        corrected < 0.3 * global,
+        "two pose clusters: {corrected} against the global map's {global}"
+    );
+}
+
+/// A pose direction that barely varies over the training poses (here y, a thousandth of x's
+/// spread) is fitted to the training AO's noise; at a pose where it varies more, the ridge
+/// keeps that fit from being amplified (0.0018 here; whitened coordinates gave 0.26).
+#[test]
+fn faint_pose_directions_are_shrunk_not_amplified() {
+    let noise = |v: usize, i: usize| {
+        let h = (v as u64 * 7919 + i as u64 * 104729).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+        ((h >> 40) as f32 / (1u64 << 24) as f32 - 0.5) * 0.04
+    };
+    let xy: Vec<(f32, f32)> = (0..=40)
+        .map(|i| (i as f32 / 20.0 - 1.0, 1e-4 * (noise(99, i) / 0.02)))
+        .collect();
+    // The training AO: linear in x, plus noise uncorrelated with y.
+    let mut train = synthetic_set(&xy, 16, |v, x, _| 0.5 + 0.02 * v as f32 * x);
+    for (i, vis) in train.visibility.iter_mut().enumerate() {
+        for (v, a) in vis.iter_mut().enumerate() {
+            *a += noise(v, i);
+        }
+    }
+    let held: Vec<(f32, f32)> = [(-0.7, 3e-3), (0.2, -3e-3), (0.6, 3e-3)].to_vec();
+    let held = synthetic_set(&held, 16, |v, x, _| 0.5 + 0.02 * v as f32 * x);
+    let entry = model_entry("clustered").unwrap();
+    let m = (entry.train)(&train, &Params::parse_list("vertex_clusters=2").unwrap()).unwrap();
+    let e = rmse_at(m.as_ref(), &held);
+    assert!(e < 0.02, "held-out RMSE {e}");
+}

@@ -1,0 +1,44 @@
+#!/usr/bin/env bash
+# Pose models on characters no default was chosen on: two skinned characters from Debian's
+# assimp-testmodels (test/models/X of the assimp repository, BSD-3-Clause, the assimp team),
+# converted to GLB by assimp's own exporter, run through `aokit compare` at every default.
+#
+#   bench/new_characters.sh [OUT_DIR]
+#
+# - BCN_Epileptic: a human body in three meshes (torso, head, legs) over one 54-joint skin,
+#   one 3.3 s clip (a jump); 3,014 vertices.
+# - Testwuson: a cartoon pig, 37 joints, clips Wuson_Run, Wuson_Walk and a still bind pose;
+#   3,205 vertices.
+#
+# Installs assimp-utils when missing and downloads assimp-testmodels' .deb without installing
+# it. Raw tables, JSON and stderr go to OUT_DIR (default bench/runs/DATE-new-characters).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+out=${1:-bench/runs/$(date +%F)-new-characters}
+mkdir -p "$out"
+if ! command -v assimp > /dev/null; then
+  ${SUDO:-$( [ "$(id -u)" = 0 ] || echo sudo )} apt-get install -y assimp-utils
+fi
+cargo build --release -q -p aokit-cli
+A=$PWD/target/release/aokit
+# shellcheck source=bench/machine.sh
+source bench/machine.sh
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+(cd "$tmp" && apt-get download -q assimp-testmodels > /dev/null && dpkg-deb -x assimp-testmodels_*.deb x)
+{ machine_info "$A"; echo "assimp-testmodels $(dpkg-deb -f "$tmp"/assimp-testmodels_*.deb Version)"; } > "$out/machine.txt"
+models=$tmp/x/usr/share/assimp/models/X
+for name in BCN_Epileptic Testwuson; do
+  assimp export "$models/$name.X" "$tmp/$name.glb" -fglb2 > /dev/null
+  sha256sum "$tmp/$name.glb" | sed "s|$tmp/||" >> "$out/characters.sha256"
+  "$A" info "$tmp/$name.glb" > "$out/$name-info.txt"
+  # Twice with one cache: the first run traces every pose, the second only what it cannot read.
+  for run in 1 2; do
+    start=$(date +%s.%N)
+    "$A" compare "$tmp/$name.glb" --methods reference,linear,clustered --cache "$tmp/cache" \
+      --json "$out/$name-$run.json" > "$out/$name-$run.md" 2> "$out/$name-$run.err"
+    echo "$name run $run: $(echo "$(date +%s.%N) - $start" | bc) s" >> "$out/times.txt"
+  done
+done
+cat "$out/times.txt"
+echo "wrote $out"
