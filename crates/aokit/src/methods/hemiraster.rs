@@ -219,6 +219,9 @@ struct Prepared {
     large: Vec<u32>,
     full: Bounds,
     radius: f32,
+    /// How far from a receiver the centroid of a triangle in `grid` can lie when the triangle
+    /// comes within `radius`: the radius plus the largest such triangle's extent.
+    near_reach: f32,
     /// One over the scene's diagonal: tangent-space coordinates are scaled by it, so that the
     /// mask tests' products (up to the sixth power of a coordinate) neither underflow on
     /// micrometre scenes nor overflow on large ones — the tests are scale-invariant.
@@ -783,7 +786,7 @@ impl HemiRasterAo {
                         raster(&mesh.positions, tri, &mut acc);
                     }
                 };
-                grid.for_each_near(p, 2.0 * r, &mut near);
+                grid.for_each_near(p, prep.near_reach, &mut near);
                 prep.large.iter().for_each(|&t| near(t));
                 // Far: simplified triangles whose nearest point lies beyond the overlap band.
                 let far = &prep.far;
@@ -917,20 +920,32 @@ impl HemiRasterAo {
         } else {
             1.0
         };
-        let (grid, large, full, far) = if radius.is_finite() && !mesh.triangles.is_empty() {
-            let full = Bounds::new(&mesh.positions, &mesh.triangles);
-            let (small, large): (Vec<u32>, Vec<u32>) =
-                (0..mesh.triangles.len() as u32).partition(|&t| full.extents[t as usize] <= radius);
-            let grid = Grid::new(&full.centroids, &small, radius);
-            (
-                Some(grid),
-                large,
-                full,
-                simplify(&mesh, s.far_ratio, s.far_error * radius),
-            )
-        } else {
-            (None, Vec::new(), Bounds::default(), FarMesh::default())
-        };
+        let (grid, large, full, far, near_reach) =
+            if radius.is_finite() && !mesh.triangles.is_empty() {
+                let full = Bounds::new(&mesh.positions, &mesh.triangles);
+                let (small, large): (Vec<u32>, Vec<u32>) = (0..mesh.triangles.len() as u32)
+                    .partition(|&t| full.extents[t as usize] <= radius);
+                let grid = Grid::new(&full.centroids, &small, radius);
+                // Querying the grid with the radius plus the largest small triangle's extent
+                // rather than twice the radius finds the same triangles and tests fewer: on a
+                // 42,788-vertex character (12.5k candidates per receiver before, 2.9k kept) the
+                // bake is byte for byte the same in 5–8% less time (BENCHMARKS, "Hemispherical
+                // rasterization on a 42,788-vertex character").
+                let largest_small = small
+                    .iter()
+                    .map(|&t| full.extents[t as usize])
+                    .fold(0.0f32, f32::max);
+                (
+                    Some(grid),
+                    large,
+                    full,
+                    simplify(&mesh, s.far_ratio, s.far_error * radius),
+                    // A margin for the rounding of centroids and distances.
+                    (radius + largest_small) * (1.0 + 1e-4),
+                )
+            } else {
+                (None, Vec::new(), Bounds::default(), FarMesh::default(), 0.0)
+            };
         let table = s.plane_table as usize;
         let tables = match s.mask {
             16 => TablesAny::M16(Tables::new(table)),
@@ -943,6 +958,7 @@ impl HemiRasterAo {
             large,
             full,
             radius,
+            near_reach,
             unit,
             far,
             tables,
