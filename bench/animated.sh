@@ -16,10 +16,10 @@ trap 'rm -rf "$tmp"' EXIT
 {
   machine_info "$A"
 } > "$out/machine.txt"
-# Rows: each model with its own features (linear: matrix, clustered: handles), then the other
+# Rows: each model with its default features (matrix for both), then the other
 # encodings and a few parameters. With --frames the training set is fixed; the settings a row
 # does not name are still chosen on held-back poses, as `aokit train` does.
-rows="reference:samples=256,linear,linear:features=handles,linear:features=quaternion,linear:ridge=0.01,clustered,clustered:features=matrix,clustered:features=quaternion,clustered:clusters=8,clustered:clusters=16,clustered:basis=4,clustered:vertex_clusters=64;basis=8"
+rows="reference:samples=256,linear,linear:features=handles,linear:features=quaternion,linear:ridge=0.01,clustered,clustered:features=handles,clustered:features=quaternion,clustered:clusters=8,clustered:clusters=16,clustered:basis=4,clustered:vertex_clusters=64;basis=8"
 # CesiumMan: one 2 s clip, 120 training poses, judged on 24 held-out times of it.
 $A compare assets/animated/CesiumMan.glb --methods "$rows" --frames 120 \
   --reference-samples 2048 --cache "$tmp/cache" --quiet \

@@ -63,7 +63,7 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = 32)]
     pub validation: u32,
     /// Pose features: matrix (rotation-matrix entries), quaternion or handles (joint positions
-    /// and axes); default: the model's own (linear: matrix, clustered: handles).
+    /// and axes); default: matrix for both models (the clustered paper used handles).
     #[arg(long)]
     pub features: Option<String>,
     /// Rays per vertex of the training and held-back poses' reference AO.
