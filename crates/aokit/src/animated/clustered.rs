@@ -106,7 +106,9 @@ pub struct PoseCluster {
     pub axes: Vec<f32>,
     pub components: usize,
     pub bandwidth: f32,
-    /// Per vertex cluster: a (components + 1) × basis map, row-major.
+    /// The map from the pose's coordinates and a constant to every signal: components + 1 rows,
+    /// each vertex_clusters × basis signals (row-major), so that evaluation adds one scaled
+    /// contiguous row per coordinate.
     pub maps: Vec<f32>,
 }
 
@@ -247,18 +249,22 @@ fn fit_cluster(
     }
     let zinv = ridge_pinv(&z, ridge);
     let basis = targets.first().map_or(0, |t| t.ncols());
-    let mut maps = Vec::with_capacity(targets.len() * (d + 1) * basis);
     let mut fitted = Vec::new();
-    for t in targets {
-        let target = DMatrix::from_fn(n, basis, |r, b| t[(rows[r], b)]);
-        let map = &zinv * target;
-        for row in 0..=d {
-            for b in 0..basis {
-                maps.push(map[(row, b)] as f32);
+    let per_cluster: Vec<DMatrix<f64>> = targets
+        .iter()
+        .map(|t| {
+            let target = DMatrix::from_fn(n, basis, |r, b| t[(rows[r], b)]);
+            let map = &zinv * target;
+            if want_fit {
+                fitted.push(&z * &map);
             }
-        }
-        if want_fit {
-            fitted.push(&z * map);
+            map
+        })
+        .collect();
+    let mut maps = Vec::with_capacity(targets.len() * (d + 1) * basis);
+    for row in 0..=d {
+        for map in &per_cluster {
+            maps.extend((0..basis).map(|b| map[(row, b)] as f32));
         }
     }
     let cluster = PoseCluster {
@@ -735,13 +741,12 @@ impl ClusteredModel {
                 .sum();
         }
         z[d] = 1.0;
-        for vc in 0..self.vertex_clusters {
-            let map = &c.maps[vc * (d + 1) * b..(vc + 1) * (d + 1) * b];
-            for (row, &zr) in z[..=d].iter().enumerate() {
-                let r = &map[row * b..(row + 1) * b];
-                for (o, &mv) in s[vc * b..(vc + 1) * b].iter_mut().zip(r) {
-                    *o += weight * zr * mv;
-                }
+        let signals = self.vertex_clusters * b;
+        for (row, &zr) in z[..=d].iter().enumerate() {
+            let scale = weight * zr;
+            let map = &c.maps[row * signals..(row + 1) * signals];
+            for (o, &mv) in s[..signals].iter_mut().zip(map) {
+                *o += scale * mv;
             }
         }
     }
