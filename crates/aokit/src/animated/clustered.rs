@@ -74,10 +74,12 @@ crate::settings! {
             valid "in [0, 1)" if |v| (0.0..1.0).contains(v);
         ridge: f32 = "1e-3", "ridge term of the global map, relative to the largest singular value of its coordinates",
             valid "in [0, 1)" if |v| (0.0..1.0).contains(v);
-        local_components: u64 = "4", "PCA directions of each pose cluster's map (at most 512)",
-            valid "in 1..=512" if |v| (1..=MAX_COMPONENTS as u64).contains(v), applies "clusters above 1" if |s| s.clusters > 1;
-        local_ridge: f32 = "0.1", "ridge term of the pose clusters' maps, relative as ridge's",
-            valid "in [0, 1)" if |v| (0.0..1.0).contains(v), applies "clusters above 1" if |s| s.clusters > 1;
+        // Not marked `applies … clusters above 1`: training searches `clusters` from 1, so a
+        // value given for the pose clusters' maps must be accepted while it tries one cluster.
+        local_components: u64 = "4", "PCA directions of each pose cluster's map (at most 512; used with clusters above 1)",
+            valid "in 1..=512" if |v| (1..=MAX_COMPONENTS as u64).contains(v);
+        local_ridge: f32 = "0.1", "ridge term of the pose clusters' maps, relative as ridge's (used with clusters above 1)",
+            valid "in [0, 1)" if |v| (0.0..1.0).contains(v);
         seed: u64 = "0", "seed of the k-means seeding";
     }
 }
