@@ -10,6 +10,10 @@
 # - Testwuson: a cartoon pig, 37 joints, clips Wuson_Run, Wuson_Walk and a still bind pose;
 #   3,205 vertices.
 #
+# Then Testwuson cut twice by bench/subdivide_character.py (34,702 vertices), compared once with
+# an empty cache: issue 18's 34k-vertex timing. That step needs numpy in $PYTHON (default
+# python3) and is skipped without it.
+#
 # Installs assimp-utils when missing and downloads assimp-testmodels' .deb without installing
 # it. Raw tables, JSON and stderr go to OUT_DIR (default bench/runs/DATE-new-characters).
 set -euo pipefail
@@ -40,5 +44,15 @@ for name in BCN_Epileptic Testwuson; do
     echo "$name run $run: $(echo "$(date +%s.%N) - $start" | bc) s" >> "$out/times.txt"
   done
 done
+python=${PYTHON:-python3}
+if "$python" -c 'import numpy' 2> /dev/null; then
+  "$python" bench/subdivide_character.py "$tmp/Testwuson.glb" 2 "$tmp/Wuson34k.glb" > /dev/null
+  start=$(date +%s.%N)
+  "$A" compare "$tmp/Wuson34k.glb" --methods reference,linear,clustered --cache "$tmp/cache34k" \
+    --json "$out/Wuson34k.json" > "$out/Wuson34k.md" 2> "$out/Wuson34k.err"
+  echo "Wuson34k run 1: $(echo "$(date +%s.%N) - $start" | bc) s" >> "$out/times.txt"
+else
+  echo "no numpy in $python: the 34k-vertex character skipped" >&2
+fi
 cat "$out/times.txt"
 echo "wrote $out"
