@@ -479,7 +479,7 @@ impl Bvh {
     /// epsilons of their size: a point on a ground of side 10⁸ moves by about 10⁻⁶, not by the
     /// 760 units that f32's rounding of the ground's corners would ask for.
     pub fn offset_distance(&self, p: Vec3) -> f32 {
-        8.0 * f32::EPSILON * p.abs().max_element() + self.rounding_offset(p - self.centre)
+        self.offset_in_frame(p, p - self.centre)
     }
 
     /// The intersection tests' share of the offset at `q`, in the tree's frame.
@@ -506,8 +506,15 @@ impl Bvh {
     ) {
         assert_eq!(dirs.len(), occluded.len(), "one answer per ray");
         let q = p - self.centre;
-        let offset = 8.0 * f32::EPSILON * q.abs().max_element() + self.rounding_offset(q);
+        let offset = self.offset_in_frame(q, q);
         self.occluded_bundle_local(q + n * offset, dirs, t_min, t_max, occluded);
+    }
+
+    /// [`Bvh::offset_distance`]'s two shares for a point `q` in the tree's frame whose own
+    /// rounding is that of the coordinates `rounded` (the world's for a computed point, the
+    /// tree's for a mesh corner, which is exact there).
+    fn offset_in_frame(&self, rounded: Vec3, q: Vec3) -> f32 {
+        8.0 * f32::EPSILON * rounded.abs().max_element() + self.rounding_offset(q)
     }
 
     /// The largest extent of the triangles that `p` lies on (within rounding of its coordinates
