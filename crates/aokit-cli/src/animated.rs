@@ -398,14 +398,6 @@ pub fn judging_rays(vertices: usize) -> u32 {
     rays
 }
 
-impl HeldOut<'_> {
-    /// The judging reference's rays (resolved by [`compare`] from the character).
-    fn rays(&self) -> u32 {
-        self.reference_samples
-            .unwrap_or(crate::compare::DEFAULT_REFERENCE_SAMPLES)
-    }
-}
-
 /// Held-out poses' offset within their share of a clip: 2 − φ, off every training grid and
 /// off the held-back poses' 0.618.
 const HELD_OUT_OFFSET: f32 = 0.381966;
@@ -423,10 +415,6 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
     let rays = h
         .reference_samples
         .unwrap_or_else(|| judging_rays(c.rest.vertex_count()));
-    let h = HeldOut {
-        reference_samples: Some(rays),
-        ..h
-    };
     let test_clip = h
         .test_clip
         .map(|n| c.clip_index(n).map_err(|e| e.with_path(h.input)))
@@ -454,7 +442,8 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
         ));
     }
     let stages = Stages::new(h.quiet, false);
-    let (truth_stores, truth, truth_floor) = judging_reference(&c, folder, &h, &groups, &stages)?;
+    let (truth_stores, truth, truth_floor) =
+        judging_reference(&c, folder, &h, rays, &groups, &stages)?;
     let mut training = store(&c, folder, h.samples, h.seed)?;
     let mut held_back = held_back_stores(&c, folder, h.samples, h.seed)?;
     let mut rows_json = Vec::new();
@@ -574,7 +563,7 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
         },
         held_back_poses(&c, &train_clips, h.validation).len(),
         h.samples,
-        h.rays(),
+        rays,
         truth_floor,
     );
     if h.table {
@@ -583,7 +572,7 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
     Ok(serde_json::json!({
         "input": h.input.display().to_string(),
         "vertices": c.rest.vertex_count(),
-        "reference_samples": h.rays(),
+        "reference_samples": rays,
         "reference_floor": truth_floor,
         "traced_poses": traced,
         "cached_poses": reused,
@@ -598,14 +587,15 @@ fn judging_reference<'c>(
     c: &'c Character,
     folder: Option<&Path>,
     h: &HeldOut,
+    rays: u32,
     groups: &[(String, Vec<PoseRef>)],
     stages: &Stages,
 ) -> anyhow::Result<([ReferenceStore<'c>; 2], Vec<aokit::animated::PoseSet>, f64)> {
-    let mut truth_stores = half_stores(c, folder, h.rays(), [h.seed + 1, h.seed + 4])?;
+    let mut truth_stores = half_stores(c, folder, rays, [h.seed + 1, h.seed + 4])?;
     let (mut truth, mut noise2, mut values) = (Vec::new(), 0.0f64, 0usize);
     for (label, p) in groups {
         let missing: usize = truth_stores.iter().map(|s| s.missing(p)).sum();
-        stages.stage(&format!("{label} at {} rays", h.rays()), missing);
+        stages.stage(&format!("{label} at {rays} rays"), missing);
         let [a, b] = &mut truth_stores;
         let sa = a.pose_set(p, Encoding::Matrix, &|| stages.traced())?;
         a.save()?;

@@ -86,14 +86,6 @@ crate::settings! {
 
 pub const PARAMS: &[ParamSpec] = ClusteredSettings::PARAMS;
 
-/// The declared default of setting `name`.
-fn default_of(name: &str) -> &'static str {
-    PARAMS
-        .iter()
-        .find(|s| s.name == name)
-        .map_or("", |s| s.default)
-}
-
 const MAX_COMPONENTS: usize = 512;
 const MAX_BASIS: usize = 16;
 const MAX_SIGNALS: usize = 4096;
@@ -524,26 +516,14 @@ impl ClusteredModel {
                 clusters.push(cluster);
             }
         }
-        let settings = [
-            "clusters",
-            "components",
-            "min_spread",
-            "vertex_clusters",
-            "basis",
-            "ridge",
-            "local_components",
-            "local_ridge",
-            "seed",
-        ]
-        .iter()
-        // As written (the model file records the user's text, e.g. `1e-2`).
-        .map(|&n| {
-            (
-                n.to_string(),
-                p.given(n).unwrap_or_else(|| default_of(n)).to_string(),
-            )
-        })
-        .collect();
+        // Every setting as written (the model file records the user's text, e.g. `1e-2`).
+        let settings = PARAMS
+            .iter()
+            .map(|spec| {
+                let value = p.given(spec.name).unwrap_or(spec.default);
+                (spec.name.to_string(), value.to_string())
+            })
+            .collect();
         let mut model = ClusteredModel {
             features,
             vertices,
