@@ -258,7 +258,7 @@ fn results_are_bit_identical_for_one_and_two_threads() {
         .all(|v| v.is_finite() && (0.0..=1.0).contains(v)));
 }
 
-/// Bundles (packets of eight rays sharing an origin) answer exactly as single rays do, for
+/// Bundles (packets of eight rays sharing an origin, sixteen on AVX-512) answer exactly as single rays do, for
 /// bundle sizes that fill, and do not fill, the last packet; unbounded and bounded.
 #[test]
 fn bundles_answer_as_single_rays() {
@@ -446,7 +446,7 @@ fn icosphere(levels: u32, centre: Vec3, radius: f32) -> (Vec<Vec3>, Vec<[u32; 3]
 
 /// Leaks through a closed mesh: rays aimed exactly at its shared edges and vertices (and at
 /// points 1e-7..1e-5 of an edge or a vertex away), per entry point (closest hit, any hit,
-/// bundles of eight); `by_target`: leaks of the three summed, for targets on an edge, near one,
+/// bundles); `by_target`: leaks of the three summed, for targets on an edge, near one,
 /// at a vertex (or near one).
 #[derive(Default, Debug)]
 struct Leaks {
