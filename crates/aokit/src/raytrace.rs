@@ -54,7 +54,6 @@
 //! dropped.
 
 use glam::{DVec3, Vec3};
-use obvhs::cwbvh::builder::build_cwbvh_from_tris;
 use obvhs::triangle::Triangle;
 use obvhs::BvhBuildParams;
 use std::time::Duration;
@@ -306,11 +305,34 @@ impl Bvh {
         if soup.is_empty() {
             return bvh;
         }
-        let mut core = Duration::ZERO;
         // `fast_build`: on the bunny's AO rays it traces as fast as `medium_build` (10.17 vs
         // 10.13 M rays/s per core, bundles) and as `slow_build` (10.0), and builds in 25 ms
-        // instead of 30 ms (73 ms): for AO the build is a visible part of a bake.
-        let cw = build_cwbvh_from_tris(&soup, BvhBuildParams::fast_build(), &mut core);
+        // instead of 30 ms (73 ms): for AO the build is a visible part of a bake. The steps of
+        // obvhs's `build_cwbvh_from_tris`, except that the 8-wide conversion does not order each
+        // node's children by octant (for the GPU traversal of Ylitie et al., which this kernel
+        // does not do): the 10M-triangle height field built in 3.02–3.17 s instead of
+        // 3.11–3.62 s (Zen 5, 2026-12-24), tracing as fast. A collapse of the binary tree by
+        // largest child area instead of obvhs's cost-based one built no faster and traced the
+        // bunny's and the height field's rays 10–12% slower.
+        let params = BvhBuildParams::fast_build();
+        let mut bvh2 = obvhs::ploc::PlocBuilder::with_capacity(soup.len()).build(
+            params.ploc_search_distance,
+            &soup,
+            (0..soup.len() as u32).collect::<Vec<_>>(),
+            params.sort_precision,
+            params.search_depth_threshold,
+        );
+        obvhs::bvh2::reinsertion::ReinsertionOptimizer::default().run(
+            &mut bvh2,
+            params.reinsertion_batch_ratio,
+            None,
+        );
+        let cw = obvhs::cwbvh::bvh2_to_cwbvh::bvh2_to_cwbvh(
+            &bvh2,
+            params.max_prims_per_leaf.clamp(1, 3),
+            false,
+            false,
+        );
         bvh.tri_ids = cw
             .primitive_indices
             .iter()
