@@ -2,9 +2,11 @@
 """Writes a large binary PLY for the scale benchmarks: a rippled height field of N x N vertices
 (2 (N-1)^2 triangles; N = 2237 gives 10,000,000), with ridges and pits so that AO is far from 1.
 
-    python3 bench/large_mesh.py 2237 /tmp/terrain10m.ply [--ascii] [--big-endian]
+    python3 bench/large_mesh.py 2237 /tmp/terrain10m.ply [--ascii] [--big-endian] [--shuffle]
 
-Needs numpy. The same N gives the same bytes.
+`--shuffle` permutes the vertices and the faces (a fixed seed), as some scanners and converters
+leave them: the same surface with no spatial order in the file. Needs numpy. The same N and
+options give the same bytes.
 """
 import sys
 
@@ -26,6 +28,13 @@ def main():
     a = (i[:, None] * n + i[None, :]).reshape(-1)
     quads = np.stack([a, a + n, a + 1, a + 1, a + n, a + n + 1], axis=-1).reshape(-1, 3)
     faces = quads.astype(np.int32)
+    if "--shuffle" in sys.argv:
+        rng = np.random.default_rng(7)
+        perm = rng.permutation(len(vertices))
+        inverse = np.empty_like(perm)
+        inverse[perm] = np.arange(len(perm))
+        vertices = vertices[perm]
+        faces = inverse[faces][rng.permutation(len(faces))].astype(np.int32)
     write_ply(path, vertices, faces, f"rippled height field, {n} x {n}", ascii_, big)
 
 

@@ -231,6 +231,27 @@ impl PreparedReference {
     }
 }
 
+/// The reference's three outputs, written by index from the tasks of a parallel loop
+/// ([`PreparedReference::at_points`]).
+struct Outputs {
+    visibility: *mut f32,
+    std_error: *mut f32,
+    bent_normals: *mut Vec3,
+}
+
+// SAFETY: the tasks write disjoint indices (see `Outputs::write`'s caller).
+unsafe impl Sync for Outputs {}
+
+impl Outputs {
+    /// # Safety
+    /// `i` is within the outputs, and no other task writes it.
+    unsafe fn write(&self, i: usize, e: Estimate) {
+        *self.visibility.add(i) = e.visibility;
+        *self.std_error.add(i) = e.std_error;
+        *self.bent_normals.add(i) = e.bent_normal;
+    }
+}
+
 /// Where a receiver's rays start.
 #[derive(Clone, Copy)]
 enum RayStart {
@@ -482,13 +503,26 @@ impl PreparedReference {
     ) -> AoOutput {
         let s = &self.settings;
         let objects = (s.occluders != OccluderSet::All).then_some(&self.vertex_object);
-        // Unzipped as they are estimated: a vector of estimates beside the three outputs held
-        // 20 more bytes per vertex at a bake's peak.
-        let (visibility, (std_error, bent_normals)): (Vec<f32>, (Vec<f32>, Vec<Vec3>)) = (0
-            ..positions.len())
-            .into_par_iter()
+        // Traced in the order of a Morton curve over the points (`spatial_order`: on a mesh
+        // whose vertex order is not spatial, twice as fast), each with its own random stream,
+        // so the estimates are those of any order. Written straight into the outputs by index:
+        // a vector of estimates beside them held 20 more bytes per vertex at a bake's peak.
+        let order = crate::raytrace::spatial_order(positions);
+        let n = positions.len();
+        let mut visibility = vec![0f32; n];
+        let mut std_error = vec![0f32; n];
+        let mut bent_normals = vec![Vec3::ZERO; n];
+        let out = Outputs {
+            visibility: visibility.as_mut_ptr(),
+            std_error: std_error.as_mut_ptr(),
+            bent_normals: bent_normals.as_mut_ptr(),
+        };
+        order
+            .par_iter()
+            .enumerate()
             .with_min_len(CHUNK)
-            .map_init(Scratch::default, |scratch, i| {
+            .for_each_init(Scratch::default, |scratch, (j, &i)| {
+                let i = i as usize;
                 let n = normals[i];
                 let occluders = self.occluders_of(objects.map(|o| o[i]));
                 let r = match occluders {
@@ -508,12 +542,13 @@ impl PreparedReference {
                         bent_normal: Vec3::ZERO,
                     },
                 };
-                if i % CHUNK == CHUNK - 1 {
+                // SAFETY: `order` is a permutation of `0..n` (`spatial_order`), so each index
+                // is written by exactly one task, and the outputs outlive the loop.
+                unsafe { out.write(i, r) };
+                if j % CHUNK == CHUNK - 1 {
                     progress(CHUNK as u64);
                 }
-                (r.visibility, (r.std_error, r.bent_normal))
-            })
-            .unzip();
+            });
         let traced = normals.iter().filter(|n| **n != Vec3::ZERO).count() as u64;
         AoOutput {
             visibility,

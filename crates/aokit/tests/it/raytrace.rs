@@ -823,3 +823,60 @@ fn huge_triangles_near_the_origin_are_hit_where_f64_hits_them() {
     }
     assert!(hits > 10_000, "{hits} hits");
 }
+
+/// The reference traces its receivers in a spatial order of its own (`spatial_order`), not in
+/// the order given, and each receiver's estimate is still the one of its index alone: at every
+/// bunny vertex, given as points, the visibility, error and bent normal equal a lone
+/// `estimate` with that index's stream, bit for bit.
+#[test]
+fn reference_estimates_do_not_depend_on_the_tracing_order() {
+    use aokit::method::PreparedAo;
+    use aokit::methods::reference::{PreparedReference, ReferenceSettings, Scratch};
+    let m = bunny();
+    let positions = m.positions.clone();
+    let normals: Vec<Vec3> = m.normals.iter().map(|n| n.normalize_or_zero()).collect();
+    let scene = aokit::scene::Scene::from_mesh(m, Default::default());
+    let settings = ReferenceSettings {
+        samples: 64,
+        seed: 3,
+        ..Default::default()
+    };
+    let mut prepared = PreparedReference::new(settings, &scene);
+    let out = prepared
+        .evaluate(
+            &Receivers::Points {
+                positions: &positions,
+                normals: &normals,
+            },
+            &no_progress,
+        )
+        .unwrap();
+    let order = aokit::raytrace::spatial_order(&positions);
+    let mut sorted = order.clone();
+    sorted.sort_unstable();
+    assert!(sorted.iter().enumerate().all(|(i, &k)| k as usize == i));
+    assert!(
+        order
+            .iter()
+            .enumerate()
+            .filter(|&(i, &k)| k as usize != i)
+            .count()
+            > positions.len() / 2,
+        "the bunny's vertex order is already spatial: the test would not reorder anything"
+    );
+    let (std_error, bent) = (out.std_error.unwrap(), out.bent_normals.unwrap());
+    let mut scratch = Scratch::default();
+    for i in 0..positions.len() {
+        if normals[i] == Vec3::ZERO {
+            continue;
+        }
+        // The points' normals are normalized once more on the way in, as given points' are.
+        let n = normals[i].normalize_or_zero();
+        let e = prepared.estimate(positions[i], n, i as u64, &mut scratch);
+        assert_eq!(
+            (out.visibility[i], std_error[i], bent[i]),
+            (e.visibility, e.std_error, e.bent_normal),
+            "vertex {i}"
+        );
+    }
+}
