@@ -830,7 +830,6 @@ fn huge_triangles_near_the_origin_are_hit_where_f64_hits_them() {
 /// `estimate` with that index's stream, bit for bit.
 #[test]
 fn reference_estimates_do_not_depend_on_the_tracing_order() {
-    use aokit::method::PreparedAo;
     use aokit::methods::reference::{PreparedReference, ReferenceSettings, Scratch};
     let m = bunny();
     let positions = m.positions.clone();
@@ -842,15 +841,7 @@ fn reference_estimates_do_not_depend_on_the_tracing_order() {
         ..Default::default()
     };
     let mut prepared = PreparedReference::new(settings, &scene);
-    let out = prepared
-        .evaluate(
-            &Receivers::Points {
-                positions: &positions,
-                normals: &normals,
-            },
-            &no_progress,
-        )
-        .unwrap();
+    let out = crate::support::at_points(&mut prepared, &positions, &normals);
     let order = aokit::raytrace::spatial_order(&positions);
     let mut sorted = order.clone();
     sorted.sort_unstable();

@@ -1,6 +1,6 @@
 //! Helpers shared by the test modules.
 
-use aokit::method::{no_progress, Params, Receivers};
+use aokit::method::{no_progress, AoOutput, Params, PreparedAo, Receivers};
 use aokit::registry;
 use aokit::scene::Scene;
 use glam::Vec3;
@@ -21,19 +21,17 @@ pub fn reference_at(
     let mut m = m.prepare(scene).unwrap();
     let positions: Vec<Vec3> = points.iter().map(|p| p.0).collect();
     let normals: Vec<Vec3> = points.iter().map(|p| p.1).collect();
-    let out = m
-        .evaluate(
-            &Receivers::Points {
-                positions: &positions,
-                normals: &normals,
-            },
-            &no_progress,
-        )
-        .unwrap();
+    let out = at_points(&mut *m, &positions, &normals);
     let se = out.std_error.unwrap();
     out.visibility
         .iter()
         .zip(se)
         .map(|(&v, s)| (v as f64, s as f64))
         .collect()
+}
+
+/// A prepared method's output at points given by position and normal.
+pub fn at_points(m: &mut dyn PreparedAo, positions: &[Vec3], normals: &[Vec3]) -> AoOutput {
+    m.evaluate(&Receivers::Points { positions, normals }, &no_progress)
+        .unwrap()
 }
