@@ -78,6 +78,8 @@ const EMPTY_NODE: Node = Node {
         [f32::NEG_INFINITY; 8],
     ],
     child: [EMPTY; 8],
+    leaf_slots: 0,
+    inner_slots: 0,
 };
 /// Triangles a tree can index: a leaf's first triangle has 28 bits.
 pub const MAX_TRIANGLES: usize = (1 << 28) - 1;
@@ -111,6 +113,10 @@ struct Node {
     /// Rows 0..3: child box minima in x, y, z; rows 3..6: maxima.
     planes: [[f32; 8]; 6],
     child: [u32; 8],
+    /// Bit `c`: slot `c` holds a leaf; a node (inner). Empty slots are in neither. (In the
+    /// node's padding: it stays 256 bytes.)
+    leaf_slots: u8,
+    inner_slots: u8,
 }
 
 impl Node {
@@ -121,6 +127,14 @@ impl Node {
             self.planes[a + 3][c] = hi[a];
         }
         self.child[c] = child;
+        let bit = 1u8 << c;
+        (self.leaf_slots, self.inner_slots) = if child == EMPTY {
+            (self.leaf_slots & !bit, self.inner_slots & !bit)
+        } else if child & LEAF_BIT != 0 {
+            (self.leaf_slots | bit, self.inner_slots & !bit)
+        } else {
+            (self.leaf_slots & !bit, self.inner_slots | bit)
+        };
     }
 
     /// Child `c`'s box.
@@ -781,7 +795,8 @@ impl Bvh {
             }
             for (&child, &lanes) in node.child.iter().zip(&hits) {
                 // Empty slots have inverted boxes, which the per-lane min/max above would
-                // still report as entered: skip them by their marker.
+                // still report as entered: skip them by their marker. (Two loops by the node's
+                // slot masks, as in the AVX-512 kernel, traced 11% fewer rays per second here.)
                 let hit = lanes & mask;
                 if child == EMPTY || hit == 0 {
                     continue;
@@ -974,21 +989,34 @@ impl Bvh {
             any |= any >> 32;
             any |= any >> 16;
             any |= any >> 8;
-            let mut children = any as u32 & 0xff;
-            while children != 0 {
-                let c = children.trailing_zeros();
-                children &= children - 1;
-                let child = node.child[c as usize];
+            // The lanes of `mask` that enter slot `c`.
+            let lanes_into = |c: u32| {
                 let col = 0x0101_0101_0101_0101 << c;
-                let hit =
-                    (_pext_u64(entered[0], col) | _pext_u64(entered[1], col) << 8) as u32 & mask;
-                if child == EMPTY || hit == 0 {
+                (_pext_u64(entered[0], col) | _pext_u64(entered[1], col) << 8) as u32 & mask
+            };
+            // Inner children first, then leaves, each by the node's own slot masks: no branch
+            // on a slot's kind (empty slots, whose inverted boxes the per-lane min/max above
+            // still reports as entered, are in neither mask). On the bunny's rays this traced
+            // 4% more rays per second than one loop over the slots asking each its kind, on
+            // the 2M height field 10% (Zen 5, 2026-12-24).
+            let mut inner = any as u32 & node.inner_slots as u32;
+            while inner != 0 {
+                let c = inner.trailing_zeros();
+                inner &= inner - 1;
+                let hit = lanes_into(c);
+                if hit != 0 {
+                    stack.push((node.child[c as usize], hit));
+                }
+            }
+            let mut leaves = any as u32 & node.leaf_slots as u32;
+            while leaves != 0 {
+                let c = leaves.trailing_zeros();
+                leaves &= leaves - 1;
+                let hit = lanes_into(c);
+                if hit == 0 {
                     continue;
                 }
-                if child & LEAF_BIT == 0 {
-                    stack.push((child, hit));
-                    continue;
-                }
+                let child = node.child[c as usize];
                 let mut found = 0u32;
                 for tri in &self.tris[leaf_range(child)] {
                     let c = tri.coords().as_ptr();
@@ -1224,6 +1252,18 @@ impl Bvh {
         let node = &self.nodes[i];
         for c in 0..8 {
             let child = node.child[c];
+            let (leaf, inner) = (
+                node.leaf_slots >> c & 1 == 1,
+                node.inner_slots >> c & 1 == 1,
+            );
+            assert_eq!(
+                (leaf, inner),
+                (
+                    child != EMPTY && child & LEAF_BIT != 0,
+                    child != EMPTY && child & LEAF_BIT == 0
+                ),
+                "slot masks of node {i} disagree with slot {c}"
+            );
             if child == EMPTY {
                 continue;
             }
