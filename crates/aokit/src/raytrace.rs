@@ -92,7 +92,9 @@ const STACK: usize = 256;
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
 fn simd() -> bool {
-    std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+    std::arch::is_x86_feature_detected!("avx2")
+        && std::arch::is_x86_feature_detected!("fma")
+        && std::arch::is_x86_feature_detected!("bmi2")
 }
 
 /// Whether the AVX-512 packet kernel may run ([`Bvh::occluded_bundle`]): besides [`simd`]'s
@@ -634,7 +636,7 @@ impl Bvh {
     /// is set to whether ray `origin + t·dirs[k]` hits a triangle at `t_min < t < t_max`.
     ///
     /// On AVX2 machines the rays are traced eight at a time as a packet, on AVX-512 machines
-    /// sixteen at a time ([`Bvh::occluded_packet_avx512`]): each node is fetched once for the
+    /// bundles of more than eight sixteen at a time ([`Bvh::occluded_packet_avx512`]): each node is fetched once for the
     /// packet, the box offsets `plane − origin` are shared, and so are the triangles' corners
     /// relative to the origin in the watertight test (each lane permutes and shears them for
     /// its own ray). The box and triangle arithmetic is the single-ray test's, operation for
@@ -679,7 +681,11 @@ impl Bvh {
     ) {
         #[cfg(target_arch = "x86_64")]
         {
-            if simd() && avx512() {
+            // Sixteen-ray packets only for bundles of more than eight: with eight rays (a
+            // vertex of the height field's benchmark) the eight-ray kernel traced 6.0–6.2 M
+            // rays/s per core against 4.9–5.1, with 64 and 256 (the bunny's) 16.5–17.3 and
+            // 18.2–19.4 against 17.4–18.1 and 21.0–21.3 (Zen 5, 2026-12-24).
+            if simd() && avx512() && dirs.len() > 8 {
                 for (d, out) in dirs.chunks(16).zip(occluded.chunks_mut(16)) {
                     // SAFETY: the CPU supports AVX-512F and DQ, BMI2, AVX2 and FMA, checked
                     // just above.
@@ -712,12 +718,22 @@ impl Bvh {
 
     /// Up to eight rays from one origin through the tree together; returns the occluded lanes.
     ///
+    /// The node test holds one ray against all eight child boxes in a register (the node's
+    /// plane rows translated by the origin once per node), and only the rays still active in
+    /// the node test theirs; then the node's inner children are pushed and its leaves tested,
+    /// each by the node's slot masks. One child against all eight rays per register, as this
+    /// kernel did before, traced 11.6–12.9 M rays/s on the bunny against 12.2–16.0 this way
+    /// (one core of a Zen 5 running this kernel, alternating binaries on a noisy machine,
+    /// 2026-12-24), and on the 2M height field 3.4–4.0 against 4.5–4.9; the slot masks then
+    /// took the bunny from 16.6 to 17.4 and the height field from 5.5 to 6.1 (quiet machine).
+    /// The answers are the same.
+    ///
     /// One function on purpose: cut into `#[target_feature]` helpers for the node test and the
     /// triangle test (each `#[inline]`), the same traversal traced 12% fewer rays per second on
     /// the bunny (`aokit bench trace --bundle`, 64 rays per vertex, three alternating runs of each
     /// binary on 2 cores, 2026-12-22), so the hot loop stays in one body.
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
+    #[target_feature(enable = "avx2,fma,bmi2")]
     unsafe fn occluded_packet_avx2<const N: usize>(
         &self,
         o: Vec3,
@@ -745,7 +761,14 @@ impl Bvh {
         let o_lo = _mm256_setr_ps(o.x, o.y, o.z, o.x, o.y, o.z, o.x, o.y);
         let o_hi = _mm256_setr_ps(o.y, o.z, o.x, o.y, o.z, o.x, o.y, o.z);
         let sign_bit = _mm256_set1_ps(-0.0);
-        let [ix, iy, iz] = lanes.inv.each_ref().map(ld);
+        // Ray r's reciprocals in all eight lanes, to meet a node's eight children.
+        let inv: [[__m256; 3]; 8] =
+            std::array::from_fn(|r| lanes.inv.map(|v| _mm256_set1_ps(v[r])));
+        let origin = [
+            _mm256_set1_ps(o.x),
+            _mm256_set1_ps(o.y),
+            _mm256_set1_ps(o.z),
+        ];
         let t_min_v = _mm256_set1_ps(t_min);
         let t_max_v = _mm256_set1_ps(t_max);
         let slack = _mm256_set1_ps(BOX_EXIT_SLACK);
@@ -759,24 +782,20 @@ impl Bvh {
                 continue;
             }
             let node = &self.nodes[node_index as usize];
-            // All eight box tests first: they are independent, so they overlap in the pipeline
-            // instead of each waiting on the previous child's branch.
-            let mut hits = [0u32; 8];
             let p = &node.planes;
-            for (c, h) in hits.iter_mut().enumerate() {
-                let (lx, ly, lz) = (
-                    _mm256_set1_ps(p[0][c] - o.x),
-                    _mm256_set1_ps(p[1][c] - o.y),
-                    _mm256_set1_ps(p[2][c] - o.z),
-                );
-                let (hx, hy, hz) = (
-                    _mm256_set1_ps(p[3][c] - o.x),
-                    _mm256_set1_ps(p[4][c] - o.y),
-                    _mm256_set1_ps(p[5][c] - o.z),
-                );
-                let (ax, bx) = (_mm256_mul_ps(lx, ix), _mm256_mul_ps(hx, ix));
-                let (ay, by) = (_mm256_mul_ps(ly, iy), _mm256_mul_ps(hy, iy));
-                let (az, bz) = (_mm256_mul_ps(lz, iz), _mm256_mul_ps(hz, iz));
+            let rel: [__m256; 6] = std::array::from_fn(|a| {
+                _mm256_sub_ps(_mm256_load_ps(p[a].as_ptr()), origin[a % 3])
+            });
+            // Bit 8·r + c: ray r enters child c.
+            let mut entered = 0u64;
+            let mut rays = mask;
+            while rays != 0 {
+                let r = rays.trailing_zeros() as usize;
+                rays &= rays - 1;
+                let [ix, iy, iz] = inv[r];
+                let (ax, bx) = (_mm256_mul_ps(rel[0], ix), _mm256_mul_ps(rel[3], ix));
+                let (ay, by) = (_mm256_mul_ps(rel[1], iy), _mm256_mul_ps(rel[4], iy));
+                let (az, bz) = (_mm256_mul_ps(rel[2], iz), _mm256_mul_ps(rel[5], iz));
                 let near = _mm256_max_ps(
                     _mm256_max_ps(_mm256_min_ps(ax, bx), _mm256_min_ps(ay, by)),
                     _mm256_max_ps(_mm256_min_ps(az, bz), t_min_v),
@@ -791,20 +810,25 @@ impl Bvh {
                     ),
                     t_max_v,
                 );
-                *h = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(near, far)) as u32;
+                entered |=
+                    (_mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(near, far)) as u64) << (8 * r);
             }
-            for (&child, &lanes) in node.child.iter().zip(&hits) {
-                // Empty slots have inverted boxes, which the per-lane min/max above would
-                // still report as entered: skip them by their marker. (Two loops by the node's
-                // slot masks, as in the AVX-512 kernel, traced 11% fewer rays per second here.)
-                let hit = lanes & mask;
-                if child == EMPTY || hit == 0 {
-                    continue;
-                }
-                if child & LEAF_BIT == 0 {
-                    stack.push((child, hit));
-                    continue;
-                }
+            let mut any = entered | entered >> 32;
+            any |= any >> 16;
+            any |= any >> 8;
+            let lanes_into = |c: u32| _pext_u64(entered, 0x0101_0101_0101_0101 << c) as u32;
+            // As in the AVX-512 kernel: inner children, then leaves, by the node's slot masks.
+            let mut inner = any as u32 & node.inner_slots as u32;
+            while inner != 0 {
+                let c = inner.trailing_zeros();
+                inner &= inner - 1;
+                stack.push((node.child[c as usize], lanes_into(c)));
+            }
+            let mut leaves = any as u32 & node.leaf_slots as u32;
+            while leaves != 0 {
+                let c = leaves.trailing_zeros();
+                leaves &= leaves - 1;
+                let (child, hit) = (node.child[c as usize], lanes_into(c));
                 for tri in &self.tris[leaf_range(child)] {
                     // `intersect`, lane by lane: the corners translated by the shared origin
                     // (the nine coordinates as two overlapping runs of eight), then each lane's
@@ -896,7 +920,7 @@ impl Bvh {
     /// origin once per node rather than once per child), so a node costs eight box tests for
     /// sixteen rays, and pairs of rays that are both inactive skip theirs; the triangle test has
     /// all sixteen in one register. On the bunny's AO rays this traced 18.1 M rays/s per core
-    /// against the eight-ray kernel's 14.1 (Zen 5, `aokit bench trace --bundle`, 64 rays per
+    /// against 14.1 for the eight-ray kernel of the time, one child per test (Zen 5, `aokit bench trace --bundle`, 64 rays per
     /// vertex, 2026-12-24); sixteen rays with one child per test traced 16.0, eight rays in
     /// pairs 15.9. The arithmetic per ray, box and triangle is the single-ray test's, so the
     /// answers are [`Bvh::occluded`]'s.
