@@ -92,9 +92,7 @@ const STACK: usize = 256;
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
 fn simd() -> bool {
-    std::arch::is_x86_feature_detected!("avx2")
-        && std::arch::is_x86_feature_detected!("fma")
-        && std::arch::is_x86_feature_detected!("bmi2")
+    std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
 }
 
 /// Whether the AVX-512 packet kernel may run ([`Bvh::occluded_bundle`]): besides [`simd`]'s
@@ -733,7 +731,7 @@ impl Bvh {
     /// the bunny (`aokit bench trace --bundle`, 64 rays per vertex, three alternating runs of each
     /// binary on 2 cores, 2026-12-22), so the hot loop stays in one body.
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma,bmi2")]
+    #[target_feature(enable = "avx2,fma")]
     unsafe fn occluded_packet_avx2<const N: usize>(
         &self,
         o: Vec3,
@@ -816,7 +814,10 @@ impl Bvh {
             let mut any = entered | entered >> 32;
             any |= any >> 16;
             any |= any >> 8;
-            let lanes_into = |c: u32| _pext_u64(entered, 0x0101_0101_0101_0101 << c) as u32;
+            // Byte c, bit r: ray r enters child c. A transpose, not `pext` per child: this
+            // kernel also runs on Zen 1 and 2, where `pext` is microcoded and slow.
+            let by_child = transpose_bits_8x8(entered);
+            let lanes_into = |c: u32| (by_child >> (8 * c)) as u32 & 0xff;
             // As in the AVX-512 kernel: inner children, then leaves, by the node's slot masks.
             let mut inner = any as u32 & node.inner_slots as u32;
             while inner != 0 {
@@ -2002,6 +2003,18 @@ impl Parts<'_> {
     }
 }
 
+/// The 8 × 8 bit matrix `x` (row `i` in byte `i`, column `j` in bit `j` of it) transposed
+/// (Warren, "Hacker's Delight", 2nd ed., §7-3).
+#[inline(always)]
+fn transpose_bits_8x8(mut x: u64) -> u64 {
+    let t = (x ^ (x >> 7)) & 0x00aa_00aa_00aa_00aa;
+    x ^= t ^ (t << 7);
+    let t = (x ^ (x >> 14)) & 0x0000_cccc_0000_cccc;
+    x ^= t ^ (t << 14);
+    let t = (x ^ (x >> 28)) & 0x0000_0000_f0f0_f0f0;
+    x ^ t ^ (t << 28)
+}
+
 /// The 30-bit Morton code of triangle `k`'s centroid in the box `lo`–`hi`.
 fn morton_of<'a>(
     positions: &'a [Vec3],
@@ -2325,6 +2338,22 @@ mod tests {
                 let sixteen = unsafe { bvh.occluded_packet_avx512::<STACK>(o, &dirs, 0.0, 2.0) };
                 assert_eq!(sixteen, expect, "AVX-512, triangles {tris:?}");
             }
+        }
+    }
+
+    /// The bit transpose the eight-ray kernel reads its node test with: bit `8i + j` goes to
+    /// `8j + i`, for every bit, and twice is the identity.
+    #[test]
+    fn bit_transpose_moves_every_bit_to_its_mirror() {
+        for i in 0..8 {
+            for j in 0..8 {
+                assert_eq!(transpose_bits_8x8(1 << (8 * i + j)), 1 << (8 * j + i));
+            }
+        }
+        let mut rng = Rng::new(4, 4);
+        for _ in 0..100 {
+            let x = rng.next_u64();
+            assert_eq!(transpose_bits_8x8(transpose_bits_8x8(x)), x);
         }
     }
 
