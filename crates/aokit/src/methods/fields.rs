@@ -595,6 +595,7 @@ impl OcclusionField {
                 let r0 = hull.exit(centre, w) / radius;
                 let mut rng = Rng::new(build.seed, t as u64);
                 let mut uv = Vec::new();
+                let (mut dirs, mut blocked) = (Vec::new(), Vec::new());
                 let mut fit = Shells::new(m);
                 let mut near = Shells::new(bounded_offsets.len());
                 let texel = 2.0 / res as f32;
@@ -606,13 +607,16 @@ impl OcclusionField {
                     for (k, &d) in fit_offsets.iter().enumerate() {
                         let x = centre + ws * ((r0s + d) * radius);
                         stratified_2d(&mut rng, per_sub, &mut uv);
+                        // One origin: a bundle (packets), answered as the single rays are.
+                        dirs.clear();
+                        dirs.extend(uv.iter().map(|&s| uniform_sphere(s)));
+                        blocked.clear();
+                        blocked.resize(dirs.len(), false);
+                        bvh.occluded_bundle(x, &dirs, 0.0, f32::INFINITY, &mut blocked);
                         let (mut hits, mut sum) = (0u32, Vec3::ZERO);
-                        for &s in &uv {
-                            let dir = uniform_sphere(s);
-                            if bvh.occluded(x, dir, 0.0, f32::INFINITY) {
-                                hits += 1;
-                                sum += dir;
-                            }
+                        for (&dir, _) in dirs.iter().zip(&blocked).filter(|(_, &b)| b) {
+                            hits += 1;
+                            sum += dir;
                         }
                         fit.add(k, share, hits, sum, per_sub);
                     }
