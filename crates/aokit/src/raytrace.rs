@@ -1174,7 +1174,16 @@ impl Bvh {
         t_min: f32,
         t_max: f32,
     ) -> Option<Hit> {
-        if self.nodes.is_empty() || t_max.is_nan() || t_min.is_nan() || t_max <= t_min {
+        // A ray from a point that is not finite, or along a NaN direction, hits nothing (the
+        // AVX2 node test enters no box for it; the portable one, whose `f32::max` drops NaN,
+        // entered every slot and read an empty one as a leaf).
+        if self.nodes.is_empty()
+            || t_max.is_nan()
+            || t_min.is_nan()
+            || t_max <= t_min
+            || !o.is_finite()
+            || d.is_nan()
+        {
             return None;
         }
         let ray = SlabRay::new(o, d);
@@ -2056,8 +2065,17 @@ fn morton_in(lo: Vec3, hi: Vec3) -> impl Fn(Vec3) -> u32 + Sync {
 /// a converter's often is not): on the 2M-triangle height field its eight-ray bundles traced
 /// 2.4 M rays/s per core with the vertices shuffled, 4.5 in the file's row-major order and 4.9
 /// in this order; the bunny's 17.0, 17.9 and 18.6 (Zen 5, 2026-12-24).
+///
+/// # Panics
+/// With more than `u32::MAX` points (the index is kept in 32 bits of the sort key, and the
+/// order must stay a permutation: the reference writes its outputs by it).
 pub fn spatial_order(points: &[Vec3]) -> Vec<u32> {
     use rayon::prelude::*;
+    assert!(
+        points.len() <= u32::MAX as usize,
+        "{} points: a spatial order indexes at most u32::MAX",
+        points.len()
+    );
     let (lo, hi) = crate::mesh::bounds_of(points);
     let code = morton_in(lo, hi);
     let mut keys: Vec<u64> = points
@@ -2337,6 +2355,37 @@ mod tests {
                 // SAFETY: the CPU supports AVX-512F and DQ and BMI2 besides, checked just above.
                 let sixteen = unsafe { bvh.occluded_packet_avx512::<STACK>(o, &dirs, 0.0, 2.0) };
                 assert_eq!(sixteen, expect, "AVX-512, triangles {tris:?}");
+            }
+        }
+    }
+
+    /// A ray from a NaN or infinite origin, or along a NaN direction, hits nothing on every
+    /// path: the portable traversal used to enter every slot of a node for it and panic on an
+    /// empty one.
+    #[test]
+    fn rays_that_are_not_finite_hit_nothing_on_every_path() {
+        let (positions, tris) = soup();
+        let bvh = Bvh::new(&positions, &tris);
+        let bad = [
+            (Vec3::splat(f32::NAN), Vec3::Y),
+            (Vec3::new(0.5, f32::INFINITY, 0.5), -Vec3::Y),
+            (Vec3::splat(0.5), Vec3::new(f32::NAN, 1.0, 0.0)),
+        ];
+        for (o, d) in bad {
+            assert_eq!(
+                bvh.traverse::<true, false, STACK>(o, d, 0.0, f32::INFINITY),
+                None
+            );
+            assert_eq!(
+                bvh.traverse::<false, false, STACK>(o, d, 0.0, f32::INFINITY),
+                None
+            );
+            assert!(!bvh.occluded(o, d, 0.0, f32::INFINITY));
+            assert_eq!(bvh.closest_hit(o, d, 0.0, f32::INFINITY), None);
+            for n in [1, 8, 16] {
+                let mut out = vec![true; n];
+                bvh.occluded_bundle(o, &vec![d; n], 0.0, f32::INFINITY, &mut out);
+                assert!(out.iter().all(|&b| !b), "{o} {d}, bundle of {n}");
             }
         }
     }

@@ -81,8 +81,9 @@ pub struct TraceArgs {
     pub repeat: u32,
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Trace each run of consecutive rays with one origin as a bundle (packets of eight, of
-    /// sixteen on AVX-512), as the reference does, instead of one ray at a time.
+    /// Trace each run of consecutive rays with one origin as a bundle (packets of eight; of
+    /// sixteen on AVX-512 for runs of more than eight), as the reference does, instead of one
+    /// ray at a time.
     #[arg(long)]
     pub bundle: bool,
 }

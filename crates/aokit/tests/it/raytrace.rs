@@ -258,7 +258,8 @@ fn results_are_bit_identical_for_one_and_two_threads() {
         .all(|v| v.is_finite() && (0.0..=1.0).contains(v)));
 }
 
-/// Bundles (packets of eight rays sharing an origin, sixteen on AVX-512) answer exactly as single rays do, for
+/// Bundles (packets of eight rays sharing an origin; of sixteen on AVX-512 for bundles of more
+/// than eight) answer exactly as single rays do, for
 /// bundle sizes that fill, and do not fill, the last packet; unbounded and bounded.
 #[test]
 fn bundles_answer_as_single_rays() {
