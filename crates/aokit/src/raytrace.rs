@@ -634,10 +634,10 @@ impl Bvh {
     /// is set to whether ray `origin + t·dirs[k]` hits a triangle at `t_min < t < t_max`.
     ///
     /// On AVX2 machines the rays are traced eight at a time as a packet, on AVX-512 machines
-    /// bundles of more than eight sixteen at a time ([`Bvh::occluded_packet_avx512`]): each node is fetched once for the
-    /// packet, the box offsets `plane − origin` are shared, and so are the triangles' corners
-    /// relative to the origin in the watertight test (each lane permutes and shears them for
-    /// its own ray). The box and triangle arithmetic is the single-ray test's, operation for
+    /// bundles of more than eight sixteen at a time ([`Bvh::occluded_packet_avx512`]): each
+    /// node is fetched once for the packet, the box offsets `plane − origin` are shared, and so
+    /// are the triangles' corners relative to the origin in the watertight test (each lane
+    /// permutes and shears them for its own ray). The box and triangle arithmetic is the single-ray test's, operation for
     /// operation, so the answers are those of [`Bvh::occluded`] on every machine.
     pub fn occluded_bundle(
         &self,
@@ -683,23 +683,17 @@ impl Bvh {
             // vertex of the height field's benchmark) the eight-ray kernel traced 6.0–6.2 M
             // rays/s per core against 4.9–5.1, with 64 and 256 (the bunny's) 16.5–17.3 and
             // 18.2–19.4 against 17.4–18.1 and 21.0–21.3 (Zen 5, 2026-12-24).
-            if simd() && avx512() && dirs.len() > 8 {
-                for (d, out) in dirs.chunks(16).zip(occluded.chunks_mut(16)) {
-                    // SAFETY: the CPU supports AVX-512F and DQ, BMI2, AVX2 and FMA, checked
-                    // just above.
-                    let mask =
-                        unsafe { self.occluded_packet_avx512::<STACK>(origin, d, t_min, t_max) };
-                    for (k, o) in out.iter_mut().enumerate() {
-                        *o = mask & (1 << k) != 0;
-                    }
-                }
-                return;
-            }
             if simd() {
-                for (d, out) in dirs.chunks(8).zip(occluded.chunks_mut(8)) {
-                    // SAFETY: the CPU supports AVX2 and FMA, checked just above.
-                    let mask =
-                        unsafe { self.occluded_packet_avx2::<STACK>(origin, d, t_min, t_max) };
+                type Kernel = unsafe fn(&Bvh, Vec3, &[Vec3], f32, f32) -> u32;
+                let (width, kernel): (usize, Kernel) = if avx512() && dirs.len() > 8 {
+                    (16, Bvh::occluded_packet_avx512::<STACK>)
+                } else {
+                    (8, Bvh::occluded_packet_avx2::<STACK>)
+                };
+                for (d, out) in dirs.chunks(width).zip(occluded.chunks_mut(width)) {
+                    // SAFETY: the CPU supports AVX2 and FMA, checked just above, and the
+                    // sixteen-ray kernel's AVX-512F and DQ and BMI2 where it was picked.
+                    let mask = unsafe { kernel(self, origin, d, t_min, t_max) };
                     for (k, o) in out.iter_mut().enumerate() {
                         *o = mask & (1 << k) != 0;
                     }
@@ -811,21 +805,19 @@ impl Bvh {
                 entered |=
                     (_mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(near, far)) as u64) << (8 * r);
             }
-            let mut any = entered | entered >> 32;
-            any |= any >> 16;
-            any |= any >> 8;
+            let any = children_entered(entered);
             // Byte c, bit r: ray r enters child c. A transpose, not `pext` per child: this
             // kernel also runs on Zen 1 and 2, where `pext` is microcoded and slow.
             let by_child = transpose_bits_8x8(entered);
             let lanes_into = |c: u32| (by_child >> (8 * c)) as u32 & 0xff;
             // As in the AVX-512 kernel: inner children, then leaves, by the node's slot masks.
-            let mut inner = any as u32 & node.inner_slots as u32;
+            let mut inner = any & node.inner_slots as u32;
             while inner != 0 {
                 let c = inner.trailing_zeros();
                 inner &= inner - 1;
                 stack.push((node.child[c as usize], lanes_into(c)));
             }
-            let mut leaves = any as u32 & node.leaf_slots as u32;
+            let mut leaves = any & node.leaf_slots as u32;
             while leaves != 0 {
                 let c = leaves.trailing_zeros();
                 leaves &= leaves - 1;
@@ -921,9 +913,9 @@ impl Bvh {
     /// origin once per node rather than once per child), so a node costs eight box tests for
     /// sixteen rays, and pairs of rays that are both inactive skip theirs; the triangle test has
     /// all sixteen in one register. On the bunny's AO rays this traced 18.1 M rays/s per core
-    /// against 14.1 for the eight-ray kernel of the time, one child per test (Zen 5, `aokit bench trace --bundle`, 64 rays per
-    /// vertex, 2026-12-24); sixteen rays with one child per test traced 16.0, eight rays in
-    /// pairs 15.9. The arithmetic per ray, box and triangle is the single-ray test's, so the
+    /// against 14.1 for the eight-ray kernel of the time, one child per test (Zen 5, `aokit
+    /// bench trace --bundle`, 64 rays per vertex, 2026-12-24); sixteen rays with one child per
+    /// test traced 16.0, eight rays in pairs 15.9. The arithmetic per ray, box and triangle is the single-ray test's, so the
     /// answers are [`Bvh::occluded`]'s.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,avx512dq,avx2,fma,bmi2")]
@@ -1010,10 +1002,7 @@ impl Bvh {
                 entered[g / 4] |=
                     (_mm512_cmp_ps_mask::<_CMP_LE_OQ>(near, far) as u64) << (16 * (g % 4));
             }
-            let mut any = entered[0] | entered[1];
-            any |= any >> 32;
-            any |= any >> 16;
-            any |= any >> 8;
+            let any = children_entered(entered[0] | entered[1]);
             // The lanes of `mask` that enter slot `c`.
             let lanes_into = |c: u32| {
                 let col = 0x0101_0101_0101_0101 << c;
@@ -1024,7 +1013,7 @@ impl Bvh {
             // still reports as entered, are in neither mask). On the bunny's rays this traced
             // 4% more rays per second than one loop over the slots asking each its kind, on
             // the 2M height field 10% (Zen 5, 2026-12-24).
-            let mut inner = any as u32 & node.inner_slots as u32;
+            let mut inner = any & node.inner_slots as u32;
             while inner != 0 {
                 let c = inner.trailing_zeros();
                 inner &= inner - 1;
@@ -1033,7 +1022,7 @@ impl Bvh {
                     stack.push((node.child[c as usize], hit));
                 }
             }
-            let mut leaves = any as u32 & node.leaf_slots as u32;
+            let mut leaves = any & node.leaf_slots as u32;
             while leaves != 0 {
                 let c = leaves.trailing_zeros();
                 leaves &= leaves - 1;
@@ -2010,6 +1999,16 @@ impl Parts<'_> {
             .pop_front()
             .expect("a part for every planned run")
     }
+}
+
+/// The children any ray enters, as a mask of slots, from a node test's bits `8·r + c` (ray
+/// `r` enters child `c`): the OR of the eight bytes.
+#[inline(always)]
+fn children_entered(entered: u64) -> u32 {
+    let mut any = entered | entered >> 32;
+    any |= any >> 16;
+    any |= any >> 8;
+    any as u32 & 0xff
 }
 
 /// The 8 × 8 bit matrix `x` (row `i` in byte `i`, column `j` in bit `j` of it) transposed
