@@ -47,6 +47,16 @@
 //! is much faster than the default at the same mean visibility, both close to the reference's
 //! (a one-off measurement, not kept in BENCHMARKS.md).
 //!
+//! Culling: both meshes sit in trees of boxes ([`TriangleTree`]). A receiver skips each
+//! subtree wholly below its tangent plane, outside the distances it wants, or hidden (every
+//! pixel its bounding cone could reach is set already; nearer subtrees go first), and each
+//! triangle that holds no pixel centre or only set ones before its planes are computed. What
+//! is skipped could not have set a pixel, except those a quantized plane mask claims beyond a
+//! triangle's cone (at most two pixels of a receiver, and rarely: 23 of 42,788 vertices of a
+//! character read a pixel more open). That is what makes a detailed mesh affordable: on that
+//! character a receiver meets 4.6k triangles near enough to rasterize, and 93 of them set a
+//! pixel.
+//!
 //! Beyond AO (eq. 12): with `sh=full` the transfer vector in SH bands 0–2 is summed over the
 //! visible pixels (through their moments, [`crate::sh::sum_from_moments`]); `sh=grey` uses the
 //! 4 × 4 down-sampled grey mask of §3.2.3 (2) instead — per block, its visible fraction times
@@ -93,7 +103,7 @@ use crate::method::{
 };
 use crate::scene::Scene;
 use crate::sh::{self, Sh9};
-use glam::{Mat3, Vec3};
+use glam::{Mat3, Vec2, Vec3};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -179,6 +189,30 @@ pub static INFO: MethodInfo = MethodInfo {
     },
 };
 
+/// `Vec2::floor` for the mask's pixel range (|x| < 2²²), without the calls to libm that the
+/// baseline x86-64 target (no SSE4.1 rounding) makes for it, nor the range checks of a
+/// float-to-integer cast: adding and taking away 1.5 · 2²³ rounds to the nearest integer,
+/// one less where that rounded up. These were a fifth of the method's time on a
+/// 42,788-vertex character.
+#[inline(always)]
+fn floor(v: Vec2) -> Vec2 {
+    const MAGIC: f32 = 12_582_912.0;
+    let f = |x: f32| {
+        let r = (x + MAGIC) - MAGIC;
+        if r > x {
+            r - 1.0
+        } else {
+            r
+        }
+    };
+    Vec2::new(f(v.x), f(v.y))
+}
+
+#[inline(always)]
+fn ceil(v: Vec2) -> Vec2 {
+    -floor(-v)
+}
+
 /// Triangles spanning at most this many mask pixels are rasterized exactly, per pixel.
 const SMALL_PIXELS: f32 = 9.0;
 
@@ -213,15 +247,12 @@ pub struct PreparedHemiRaster {
 
 struct Prepared {
     mesh: Arc<Mesh>,
-    /// With the far field on: the full mesh's triangles no larger than the near radius,
-    /// bucketed by centroid, and the larger ones.
-    grid: Option<Grid>,
-    large: Vec<u32>,
+    /// The full mesh's triangles in a tree of boxes; with the far field on, a receiver
+    /// rasterizes those that come within `radius` of it.
+    near: TriangleTree,
     full: Bounds,
+    /// Infinite when the far field is off (every triangle is near).
     radius: f32,
-    /// How far from a receiver the centroid of a triangle in `grid` can lie when the triangle
-    /// comes within `radius`: the radius plus the largest such triangle's extent.
-    near_reach: f32,
     /// One over the scene's diagonal: tangent-space coordinates are scaled by it, so that the
     /// mask tests' products (up to the sixth power of a coordinate) neither underflow on
     /// micrometre scenes nor overflow on large ones — the tests are scale-invariant.
@@ -262,6 +293,7 @@ struct FarMesh {
     positions: Vec<Vec3>,
     triangles: Vec<[u32; 3]>,
     bounds: Bounds,
+    tree: TriangleTree,
 }
 
 impl Bounds {
@@ -352,6 +384,10 @@ struct Tables<const W: usize> {
     dirs: Vec<Vec3>,
     /// Disc pixels of each 4 × 4 block, with their moments.
     blocks: Vec<([u64; W], Moments)>,
+    /// The sine and cosine of the largest angle by which a plane's table entry departs from
+    /// the plane: its normal's two minor coordinates, over the major one, are rounded to a
+    /// step of `2 / (table − 1)`, which turns it by at most `√2 / (table − 1)` radians.
+    widen: (f32, f32),
 }
 
 /// Σ1, Σd and Σddᵀ over a set of directions.
@@ -431,7 +467,9 @@ impl<const W: usize> Tables<W> {
             b.1.add(*d, 1.0);
         }
         let disc_count = disc.iter().map(|w| w.count_ones()).sum();
+        let turn = std::f32::consts::SQRT_2 / (table - 1) as f32;
         Box::new(Tables {
+            widen: (turn.sin(), turn.cos()),
             side,
             table,
             planes,
@@ -466,8 +504,49 @@ impl<const W: usize> Tables<W> {
     /// into `acc`.
     #[inline(always)]
     fn rasterize(&self, a: Vec3, b: Vec3, c: Vec3, acc: &mut [u64; W]) {
+        self.rasterize_with(a, b, c, || [a, b, c].map(|v| self.corner(v)), acc);
+    }
+
+    /// [`Tables::rasterize`] with the corners' [`Tables::corner`]s given (computed once per
+    /// vertex of a tree leaf rather than once per triangle).
+    ///
+    /// A triangle whose projection spans at most [`SMALL_PIXELS`] pixels is tested exactly at
+    /// those pixel centres instead of through the table: the union of many tiny triangles'
+    /// quantized masks grows outwards at silhouettes (the union of jittered shapes), a dark
+    /// bias the exact test does not have. Its pixels are bounded first ([`Tables::centres`]):
+    /// on a detailed mesh most triangles hold no pixel centre, or only ones already set, and
+    /// are done with before their planes are computed (nine in ten of those a receiver of a
+    /// 42,788-vertex character rasterizes).
+    #[inline(always)]
+    fn rasterize_with(
+        &self,
+        a: Vec3,
+        b: Vec3,
+        c: Vec3,
+        corners: impl FnOnce() -> [(Vec3, Vec2); 3],
+        acc: &mut [u64; W],
+    ) {
         if a.z <= 0.0 && b.z <= 0.0 && c.z <= 0.0 {
             return; // wholly below the tangent plane
+        }
+        let corners = corners();
+        let [qa, qb, qc] = corners.map(|c| c.1);
+        let side = self.side as f32;
+        let lo = ceil(qa.min(qb).min(qc) - 0.5).max(Vec2::ZERO);
+        let hi = floor(qa.max(qb).max(qc) + 0.5).min(Vec2::splat(side - 1.0));
+        if lo.x > hi.x || lo.y > hi.y {
+            return; // beyond the disc's square: covers no pixel
+        }
+        let span = (hi - lo + 1.0).max(Vec2::ZERO);
+        let small = span.x * span.y <= SMALL_PIXELS;
+        let (mut lo, mut hi) = (lo, hi);
+        if small {
+            if let Some((first, last)) = self.centres(corners.map(|c| c.0)) {
+                (lo, hi) = (lo.max(first), hi.min(last));
+            }
+            if lo.x > hi.x || lo.y > hi.y || self.all_set(acc, lo, hi) {
+                return;
+            }
         }
         let (ab, bc, ca) = (a.cross(b), b.cross(c), c.cross(a));
         let det = a.dot(bc);
@@ -477,7 +556,19 @@ impl<const W: usize> Tables<W> {
         }
         let s = if det < 0.0 { -1.0 } else { 1.0 };
         let (m1, m2, m3) = (bc * s, ca * s, ab * s);
-        if self.rasterize_small(a, b, c, [m1, m2, m3], acc) {
+        if small {
+            for r in lo.y as usize..=hi.y as usize {
+                for col in lo.x as usize..=hi.x as usize {
+                    let bit = r * self.side + col;
+                    if acc[bit / 64] & (1 << (bit % 64)) != 0 {
+                        continue;
+                    }
+                    let d = self.dirs[bit];
+                    if d != Vec3::ZERO && m1.dot(d) >= 0.0 && m2.dot(d) >= 0.0 && m3.dot(d) >= 0.0 {
+                        acc[bit / 64] |= 1 << (bit % 64);
+                    }
+                }
+            }
             return;
         }
         let (p1, f1) = self.plane(m1);
@@ -488,40 +579,144 @@ impl<const W: usize> Tables<W> {
         }
     }
 
-    /// A triangle whose projection spans at most [`SMALL_PIXELS`] pixels is tested exactly at
-    /// those pixel centres instead of through the table: the union of many tiny triangles'
-    /// quantized masks grows outwards at silhouettes (the union of jittered shapes), a dark
-    /// bias the exact test does not have. Returns false, doing nothing, for larger triangles.
+    /// A bit per triangle of a leaf (given by its `corners` in `moved`, the leaf's vertices
+    /// in tangent space with their [`Tables::corner`]s) that [`Tables::rasterize_with`] might
+    /// set a pixel for: not wholly below the tangent plane, and either larger than
+    /// [`SMALL_PIXELS`] or holding a pixel centre by [`Tables::centres`]. The same tests as
+    /// there, without branches (whether a triangle passes is a coin toss to the branch
+    /// predictor), so that the two triangles in three that fail cost a few cycles each.
     #[inline(always)]
-    fn rasterize_small(&self, a: Vec3, b: Vec3, c: Vec3, m: [Vec3; 3], acc: &mut [u64; W]) -> bool {
+    fn may_set(&self, corners: &[[u8; 3]], moved: &[(Vec3, (Vec3, Vec2))]) -> u64 {
         let side = self.side as f32;
-        let pixel = |v: Vec3| {
-            let q = v * (1.0 / v.length());
-            (glam::Vec2::new(q.x, q.y) + 1.0) * (0.5 * side) - 0.5
-        };
-        let (qa, qb, qc) = (pixel(a), pixel(b), pixel(c));
-        let lo = (qa.min(qb).min(qc) - 0.5).ceil().max(glam::Vec2::ZERO);
-        let hi = (qa.max(qb).max(qc) + 0.5)
-            .floor()
-            .min(glam::Vec2::splat(side - 1.0));
-        if lo.x > hi.x || lo.y > hi.y {
-            return true; // beyond the disc's square: covers no pixel
+        let pixel = |x: Vec2| (x + 1.0) * (0.5 * side) - 0.5;
+        let mut bits = 0u64;
+        for (i, k) in corners.iter().enumerate() {
+            let [(a, (ua, qa)), (b, (ub, qb)), (c, (uc, qc))] = k.map(|k| moved[k as usize]);
+            let above = a.z > 0.0 || b.z > 0.0 || c.z > 0.0;
+            let lo = ceil(qa.min(qb).min(qc) - 0.5).max(Vec2::ZERO);
+            let hi = floor(qa.max(qb).max(qc) + 0.5).min(Vec2::splat(side - 1.0));
+            let span = (hi - lo + 1.0).max(Vec2::ZERO);
+            let small = span.x * span.y <= SMALL_PIXELS;
+            let least = ua.dot(ub).min(ub.dot(uc)).min(uc.dot(ua));
+            let grow = 1.0 / least.max(f32::MIN_POSITIVE).sqrt();
+            let (a2, b2, c2) = (
+                Vec2::new(ua.x, ua.y),
+                Vec2::new(ub.x, ub.y),
+                Vec2::new(uc.x, uc.y),
+            );
+            let (dlo, dhi) = (a2.min(b2).min(c2), a2.max(b2).max(c2));
+            let first = ceil(pixel(dlo.min(dlo * grow)) - 1e-3).max(lo);
+            let last = floor(pixel(dhi.max(dhi * grow)) + 1e-3).min(hi);
+            let bounded = least > 0.0;
+            let holds = (first.x <= last.x) & (first.y <= last.y);
+            let square = (lo.x <= hi.x) & (lo.y <= hi.y);
+            let wanted = above & square & (!small | !bounded | holds);
+            bits |= (wanted as u64) << i;
         }
-        let span = (hi - lo + 1.0).max(glam::Vec2::ZERO);
-        if span.x * span.y > SMALL_PIXELS {
+        bits
+    }
+
+    /// Direction `v` (any length) as a unit vector, and where it falls on the mask in pixels:
+    /// pixel (col, row) is centred at (col, row).
+    #[inline(always)]
+    fn corner(&self, v: Vec3) -> (Vec3, Vec2) {
+        let side = self.side as f32;
+        let u = v * (1.0 / v.length());
+        (u, (Vec2::new(u.x, u.y) + 1.0) * (0.5 * side) - 0.5)
+    }
+
+    /// The pixels (first and last column and row) whose centres can lie in the cone over the
+    /// unit vectors `u`, or None where the bound does not hold (corners 90° or more apart).
+    /// Each direction of the cone is `q / |q|` for a point `q` of the flat triangle on the
+    /// corners, whose `x` and `y` lie in the corners' ranges; `|q|² = Σ αᵢαⱼ uᵢ·uⱼ` is at
+    /// least the least of the corners' dot products, so normalizing moves a coordinate away
+    /// from 0 by at most the factor `1 / √min uᵢ·uⱼ` (a hundredth of a pixel for a
+    /// triangle a pixel wide). Unlike the vertices' pixel box widened by half a pixel, this
+    /// holds every centre the cone holds however the edges bow.
+    #[inline(always)]
+    fn centres(&self, [a, b, c]: [Vec3; 3]) -> Option<(Vec2, Vec2)> {
+        let least = a.dot(b).min(b.dot(c)).min(c.dot(a));
+        if least <= 0.0 {
+            return None;
+        }
+        let grow = 1.0 / least.sqrt();
+        let (a, b, c) = (
+            Vec2::new(a.x, a.y),
+            Vec2::new(b.x, b.y),
+            Vec2::new(c.x, c.y),
+        );
+        let (lo, hi) = (a.min(b).min(c), a.max(b).max(c));
+        let (lo, hi) = (lo.min(lo * grow), hi.max(hi * grow));
+        let side = self.side as f32;
+        // A thousandth of a pixel more for the rounding of the corners and the pixel tests.
+        let pixel = |x: Vec2| (x + 1.0) * (0.5 * side) - 0.5;
+        Some((ceil(pixel(lo) - 1e-3), floor(pixel(hi) + 1e-3)))
+    }
+
+    /// Whether every disc pixel in the columns and rows from `lo` to `hi` (within the mask)
+    /// is set in `acc`.
+    #[inline(always)]
+    fn all_set(&self, acc: &[u64; W], lo: Vec2, hi: Vec2) -> bool {
+        let (c0, count) = (lo.x as usize, (hi.x - lo.x) as usize + 1);
+        (lo.y as usize..=hi.y as usize).all(|r| {
+            let bit = r * self.side + c0;
+            let mask = if count == 64 {
+                !0
+            } else {
+                ((1u64 << count) - 1) << (bit % 64)
+            };
+            (acc[bit / 64] | !self.disc[bit / 64]) & mask == mask
+        })
+    }
+
+    /// Whether `acc` already holds every disc pixel that a triangle within the box from `lo`
+    /// to `hi` (tangent space, the receiver at the origin) could set, so that the triangles
+    /// there may be skipped. The box is bounded by a sphere, the sphere's directions by a cone,
+    /// widened by the plane table's quantization ([`Tables::plane`] rounds a plane's normal by
+    /// at most that angle, and so moves the plane's mask by as much), and the cone by the
+    /// square of its `x` and `y` ranges.
+    #[inline(always)]
+    fn covered(&self, acc: &[u64; W], lo: Vec3, hi: Vec3) -> bool {
+        let centre = (lo + hi) * 0.5;
+        let reach = (hi - lo).length() * (0.5 * (1.0 + 1e-5)) + 1e-6;
+        let distance = centre.length();
+        if distance <= reach {
             return false;
         }
-        for r in lo.y as usize..=hi.y as usize {
-            for col in lo.x as usize..=hi.x as usize {
-                let bit = r * self.side + col;
-                let d = self.dirs[bit];
-                if d != Vec3::ZERO && m[0].dot(d) >= 0.0 && m[1].dot(d) >= 0.0 && m[2].dot(d) >= 0.0
-                {
-                    acc[bit / 64] |= 1 << (bit % 64);
-                }
-            }
+        let sin = reach / distance;
+        let cos = (1.0 - sin * sin).sqrt();
+        let (sin, cos) = (
+            sin * self.widen.1 + cos * self.widen.0,
+            cos * self.widen.1 - sin * self.widen.0,
+        );
+        if cos <= 0.0 {
+            return false;
         }
-        true
+        let axis = centre / distance;
+        // The cosines with a tangent axis of the directions in the cone, from the axis's.
+        let range = |u: f32| {
+            let across = (1.0 - u * u).max(0.0).sqrt();
+            let hi = if u >= cos {
+                1.0
+            } else {
+                u * cos + across * sin
+            };
+            let lo = if -u >= cos {
+                -1.0
+            } else {
+                u * cos - across * sin
+            };
+            (Vec2::splat(lo), Vec2::splat(hi))
+        };
+        let side = self.side as f32;
+        let pixel = |x: Vec2| (x + 1.0) * (0.5 * side) - 0.5;
+        let ((x0, x1), (y0, y1)) = (range(axis.x), range(axis.y));
+        let first = ceil(pixel(Vec2::new(x0.x, y0.x))).max(Vec2::ZERO);
+        let last = floor(pixel(Vec2::new(x1.x, y1.x))).min(Vec2::splat(side - 1.0));
+        if first.x > last.x || first.y > last.y {
+            return true;
+        }
+        self.all_set(acc, first, last)
     }
 
     /// The visible-pixel moments of `visible`, exactly or through the 4 × 4 grey mask.
@@ -561,71 +756,241 @@ impl<const W: usize> Tables<W> {
     }
 }
 
-/// Triangle ids bucketed by centroid in a uniform grid.
-struct Grid {
-    lo: Vec3,
-    cell: f32,
-    dims: [usize; 3],
-    start: Vec<u32>,
-    items: Vec<u32>,
+/// Triangles in a tree of bounding boxes, split at the median centroid along the widest axis
+/// down to leaves of at most [`LEAF_TRIANGLES`]. A receiver skips a subtree wholly below its
+/// tangent plane or outside the distances it wants, and tests single triangles only in the
+/// leaves its bounds cross; each leaf lists its vertices once, so a receiver moves a vertex to
+/// tangent space once per leaf rather than once per triangle. Without it every receiver tested
+/// every triangle of a uniform grid's cells around it: 10.9k on a 42,788-vertex character, of
+/// which 4.6k came within reach and 1.6k above the tangent plane (BENCHMARKS, "Hemispherical
+/// rasterization on a 42,788-vertex character").
+#[derive(Default)]
+struct TriangleTree {
+    nodes: Vec<TreeNode>,
+    /// Triangle ids, leaf by leaf.
+    triangles: Vec<u32>,
+    /// Per entry of `triangles`, its corners as indices into its leaf's vertex list.
+    corners: Vec<[u8; 3]>,
+    /// Vertex ids, leaf by leaf.
+    vertices: Vec<u32>,
 }
 
-impl Grid {
-    /// A grid of the `items` by their `centroids`.
-    fn new(centroids: &[Vec3], items: &[u32], cell: f32) -> Grid {
-        let points: Vec<Vec3> = items.iter().map(|&t| centroids[t as usize]).collect();
-        let (lo, hi) = crate::mesh::bounds_of(&points);
-        // At most 128 cells per axis: a larger cell only costs more distance tests.
-        let cell = cell
-            .max((hi - lo).max_element() / 128.0)
-            .max(f32::MIN_POSITIVE);
-        let dims = [0, 1, 2].map(|k| (((hi[k] - lo[k]) / cell) as usize + 1).min(129));
-        let cell_of = |p: Vec3| {
-            let i = [0, 1, 2].map(|k| (((p[k] - lo[k]) / cell) as usize).min(dims[k] - 1));
-            (i[2] * dims[1] + i[1]) * dims[0] + i[0]
-        };
-        let mut count = vec![0u32; dims[0] * dims[1] * dims[2] + 1];
-        for &c in &points {
-            count[cell_of(c) + 1] += 1;
+/// Leaf size of [`TriangleTree`]; its vertex list stays under 256 entries (`u8` corners).
+const LEAF_TRIANGLES: usize = 32;
+
+#[derive(Clone, Copy, Default)]
+struct TreeNode {
+    lo: Vec3,
+    hi: Vec3,
+    /// The largest extent ([`Bounds::extents`]) of a triangle beneath.
+    max_extent: f32,
+    /// An inner node: its second child (the first follows it). A leaf: its first entry of
+    /// `triangles`.
+    index: u32,
+    /// A leaf: its first entry of `vertices`.
+    first_vertex: u32,
+    /// A leaf: its triangle count (0: an inner node) and its vertex count.
+    triangle_count: u16,
+    vertex_count: u16,
+}
+
+/// What a receiver wants of a subtree.
+#[derive(Clone, Copy, PartialEq)]
+enum Reach {
+    /// Nothing beneath.
+    Skip,
+    /// Each triangle beneath, tested on its own.
+    Test,
+    /// Every triangle beneath, untested.
+    All,
+}
+
+impl TreeNode {
+    /// Whether every point of the box lies on or below the plane through `p` with normal `n`
+    /// (`max over the box of (q − p)·n ≤ 0`). Differences to `p` first, so that far from the
+    /// origin the test keeps the precision of the tangent-space coordinates; its rounding is
+    /// far below the receiver's lift, so every triangle beneath is culled by
+    /// [`Tables::rasterize`]'s own test as well.
+    #[inline(always)]
+    fn below(&self, p: Vec3, n: Vec3) -> bool {
+        let (a, b) = ((self.lo - p) * n, (self.hi - p) * n);
+        a.max(b).element_sum() <= 0.0
+    }
+
+    /// The nearest and the farthest distance from `p` to the box.
+    #[inline(always)]
+    fn distances(&self, p: Vec3) -> (f32, f32) {
+        let (a, b) = (self.lo - p, self.hi - p);
+        let near = a.max(-b).max(Vec3::ZERO).length();
+        let far = a.abs().max(b.abs()).length();
+        (near, far)
+    }
+}
+
+/// What a receiver wants of the triangles within and beyond a distance from it.
+#[derive(Clone, Copy)]
+struct Shell {
+    radius: f32,
+    /// For a subtree wholly within `radius` whose triangles' extents are at most
+    /// `within_extent` (otherwise each is tested).
+    within: Reach,
+    within_extent: f32,
+    /// For a subtree wholly beyond.
+    beyond: Reach,
+}
+
+impl Shell {
+    #[inline(always)]
+    fn settle(&self, node: &TreeNode, p: Vec3) -> Reach {
+        let (nearest, farthest) = node.distances(p);
+        if nearest >= self.radius * (1.0 + REACH_MARGIN) {
+            self.beyond
+        } else if farthest <= self.radius * (1.0 - REACH_MARGIN)
+            && node.max_extent <= self.within_extent
+        {
+            self.within
+        } else {
+            Reach::Test
         }
-        for i in 1..count.len() {
-            count[i] += count[i - 1];
+    }
+}
+
+/// Box distances are compared with a relative margin so that a subtree is settled only where
+/// each triangle's own test, with its own rounding, would settle it the same way.
+const REACH_MARGIN: f32 = 1e-5;
+
+impl TriangleTree {
+    fn new(positions: &[Vec3], triangles: &[[u32; 3]], bounds: &Bounds) -> TriangleTree {
+        let mut tree = TriangleTree::default();
+        let mut ids: Vec<u32> = (0..triangles.len() as u32).collect();
+        if !ids.is_empty() {
+            tree.split(positions, triangles, bounds, &mut ids);
         }
-        let mut fill = count.clone();
-        let mut sorted = vec![0u32; items.len()];
-        for (&t, &c) in items.iter().zip(&points) {
-            let cell = cell_of(c);
-            sorted[fill[cell] as usize] = t;
-            fill[cell] += 1;
+        tree
+    }
+
+    fn split(
+        &mut self,
+        positions: &[Vec3],
+        triangles: &[[u32; 3]],
+        bounds: &Bounds,
+        ids: &mut [u32],
+    ) {
+        let at = self.nodes.len();
+        let (mut lo, mut hi) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
+        let mut max_extent = 0.0f32;
+        for &t in ids.iter() {
+            for &v in &triangles[t as usize] {
+                lo = lo.min(positions[v as usize]);
+                hi = hi.max(positions[v as usize]);
+            }
+            max_extent = max_extent.max(bounds.extents[t as usize]);
         }
-        Grid {
+        self.nodes.push(TreeNode {
             lo,
-            cell,
-            dims,
-            start: count,
-            items: sorted,
+            hi,
+            max_extent,
+            ..TreeNode::default()
+        });
+        if ids.len() <= LEAF_TRIANGLES {
+            let first_vertex = self.vertices.len();
+            self.nodes[at].index = self.triangles.len() as u32;
+            self.nodes[at].first_vertex = first_vertex as u32;
+            self.nodes[at].triangle_count = ids.len() as u16;
+            for &t in ids.iter() {
+                let corners = triangles[t as usize].map(|v| {
+                    let listed = &self.vertices[first_vertex..];
+                    let k = listed.iter().position(|&w| w == v).unwrap_or(listed.len());
+                    if k == listed.len() {
+                        self.vertices.push(v);
+                    }
+                    k as u8
+                });
+                self.triangles.push(t);
+                self.corners.push(corners);
+            }
+            self.nodes[at].vertex_count = (self.vertices.len() - first_vertex) as u16;
+            return;
+        }
+        let (mut clo, mut chi) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
+        for &t in ids.iter() {
+            clo = clo.min(bounds.centroids[t as usize]);
+            chi = chi.max(bounds.centroids[t as usize]);
+        }
+        let axis = (chi - clo).max_position();
+        let mid = ids.len() / 2;
+        let key = |t: &u32| bounds.centroids[*t as usize][axis];
+        ids.select_nth_unstable_by(mid, |a, b| key(a).total_cmp(&key(b)));
+        let (first, second) = ids.split_at_mut(mid);
+        self.split(positions, triangles, bounds, first);
+        self.nodes[at].index = self.nodes.len() as u32;
+        self.split(positions, triangles, bounds, second);
+    }
+
+    /// Calls `leaf` with each leaf that `reach` (given a node, what its parent settled and
+    /// `state`) does not skip, with what it settled there, nearer child first as seen from `p`.
+    #[inline(always)]
+    fn for_each_leaf<S>(
+        &self,
+        p: Vec3,
+        state: &mut S,
+        mut reach: impl FnMut(&TreeNode, Reach, &S) -> Reach,
+        mut leaf: impl FnMut(&TreeNode, Reach, &mut S),
+    ) {
+        if self.nodes.is_empty() {
+            return;
+        }
+        let mut stack = [(0u32, Reach::Test); 64];
+        let mut depth = 1;
+        while depth > 0 {
+            depth -= 1;
+            let (at, parent) = stack[depth];
+            let node = &self.nodes[at as usize];
+            let settled = reach(node, parent, state);
+            if settled == Reach::Skip {
+                continue;
+            }
+            if node.triangle_count > 0 {
+                leaf(node, settled, state);
+            } else {
+                let (first, second) = (at + 1, node.index);
+                let centre = |i: u32| {
+                    let n = &self.nodes[i as usize];
+                    (n.lo + n.hi - 2.0 * p).length_squared()
+                };
+                let (nearer, farther) = if centre(second) < centre(first) {
+                    (second, first)
+                } else {
+                    (first, second)
+                };
+                stack[depth] = (farther, settled);
+                stack[depth + 1] = (nearer, settled);
+                depth += 2;
+            }
         }
     }
 
-    /// Calls `f` with every item whose cell meets the box `p ± r`.
-    fn for_each_near(&self, p: Vec3, r: f32, mut f: impl FnMut(u32)) {
-        let range = |k: usize| {
-            let a = ((p[k] - r - self.lo[k]) / self.cell).floor().max(0.0) as usize;
-            let b = ((p[k] + r - self.lo[k]) / self.cell).floor().max(0.0) as usize;
-            (a.min(self.dims[k] - 1), b.min(self.dims[k] - 1))
-        };
-        let (x0, x1) = range(0);
-        let (y0, y1) = range(1);
-        let (z0, z1) = range(2);
-        for z in z0..=z1 {
-            for y in y0..=y1 {
-                let row = (z * self.dims[1] + y) * self.dims[0];
-                let (s, e) = (self.start[row + x0], self.start[row + x1 + 1]);
-                for &t in &self.items[s as usize..e as usize] {
-                    f(t);
-                }
-            }
+    /// `f` of each vertex of `leaf`, by its place in the leaf's vertex list.
+    #[inline(always)]
+    fn moved<T: Copy + Default>(
+        &self,
+        leaf: &TreeNode,
+        positions: &[Vec3],
+        f: impl Fn(Vec3) -> T,
+    ) -> [T; 3 * LEAF_TRIANGLES] {
+        let first = leaf.first_vertex as usize;
+        let ids = &self.vertices[first..first + leaf.vertex_count as usize];
+        let mut moved = [T::default(); 3 * LEAF_TRIANGLES];
+        for (m, &i) in moved.iter_mut().zip(ids) {
+            *m = f(positions[i as usize]);
         }
+        moved
+    }
+
+    fn memory_bytes(&self) -> usize {
+        self.nodes.len() * std::mem::size_of::<TreeNode>()
+            + self.triangles.len() * 7
+            + self.vertices.len() * 4
     }
 }
 
@@ -650,8 +1015,10 @@ fn simplify(mesh: &Mesh, ratio: f32, max_error: f32) -> FarMesh {
     );
     let triangles: Vec<[u32; 3]> = out.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect();
     let positions: Vec<Vec3> = welded.iter().map(|&p| Vec3::from_array(p)).collect();
+    let bounds = Bounds::new(&positions, &triangles);
     FarMesh {
-        bounds: Bounds::new(&positions, &triangles),
+        tree: TriangleTree::new(&positions, &triangles, &bounds),
+        bounds,
         positions,
         triangles,
     }
@@ -759,63 +1126,140 @@ impl HemiRasterAo {
         // mask pixel's footprint at that distance).
         let bound = self.settings.max_distance;
         let fine = bound / tables.side as f32;
-        let raster = |positions: &[Vec3], tri: &[u32; 3], acc: &mut [u64; W]| {
-            let v = tri.map(|i| positions[i as usize]);
-            if bound.is_finite() {
-                rasterize_band(tables, v, p, 0.0, bound, fine, &local, acc);
+        // Near: full-mesh triangles whose nearest point lies within the radius (all of them
+        // with the far field off).
+        let r = prep.radius;
+        let full = &prep.full;
+        let near = &prep.near;
+        // A subtree below the tangent plane, beyond max_distance, outside the shell or hidden
+        // (every pixel it could reach is set already; near children go first) is skipped.
+        let reach = |node: &TreeNode, parent: Reach, acc: &[u64; W], shell: Shell| {
+            if node.below(p, n) || node.distances(p).0 >= bound * (1.0 + REACH_MARGIN) {
+                return Reach::Skip;
+            }
+            let settled = if parent == Reach::All {
+                Reach::All
             } else {
-                let [a, b, c] = v.map(local);
-                tables.rasterize(a, b, c, acc);
+                shell.settle(node, p)
+            };
+            if settled == Reach::Skip || tables.covered(acc, local(node.lo), local(node.hi)) {
+                return Reach::Skip;
             }
+            settled
         };
-        match &prep.grid {
-            None => {
-                for tri in &mesh.triangles {
-                    raster(&mesh.positions, tri, &mut acc);
-                }
-            }
-            Some(grid) => {
-                // Near: full-mesh triangles whose nearest point lies within the radius. Those no
-                // larger than the radius are found through the grid, the rest are all tried.
-                let r = prep.radius;
-                let full = &prep.full;
-                let mut near = |ti: u32| {
-                    let t = ti as usize;
-                    let tri = &mesh.triangles[t];
-                    if full.nearer_than(t, tri.map(|i| mesh.positions[i as usize]), p, r) {
-                        raster(&mesh.positions, tri, &mut acc);
+        near.for_each_leaf(
+            p,
+            &mut acc,
+            |node, parent, acc| {
+                let shell = Shell {
+                    radius: r,
+                    within: Reach::All,
+                    within_extent: f32::INFINITY,
+                    beyond: Reach::Skip,
+                };
+                reach(node, parent, acc, shell)
+            },
+            |leaf, settled, acc| {
+                let entries =
+                    leaf.index as usize..leaf.index as usize + leaf.triangle_count as usize;
+                let wanted = |t: usize| {
+                    settled == Reach::All
+                        || full.nearer_than(
+                            t,
+                            mesh.triangles[t].map(|i| mesh.positions[i as usize]),
+                            p,
+                            r,
+                        )
+                };
+                if bound.is_finite() {
+                    for e in entries {
+                        let t = near.triangles[e] as usize;
+                        if wanted(t) {
+                            let v = mesh.triangles[t].map(|i| mesh.positions[i as usize]);
+                            rasterize_band(tables, v, p, 0.0, bound, fine, &local, acc);
+                        }
                     }
-                };
-                grid.for_each_near(p, prep.near_reach, &mut near);
-                prep.large.iter().for_each(|&t| near(t));
-                // Far: simplified triangles whose nearest point lies beyond the overlap band.
-                let far = &prep.far;
-                let far_start = FAR_START * r;
-                // A part no larger than this that comes within `far_start` lies wholly within
-                // the near radius, which the full mesh covers: it may be dropped.
-                let smallest = 0.5 * (r - far_start);
-                let far_triangles = if bound > far_start {
-                    &far.triangles[..]
-                } else {
-                    &[] // max_distance within the overlap band: the near field holds it all
-                };
-                for (t, tri) in far_triangles.iter().enumerate() {
-                    let v = tri.map(|i| far.positions[i as usize]);
+                    return;
+                }
+                let moved = near.moved(leaf, &mesh.positions, |q| {
+                    let v = local(q);
+                    (v, tables.corner(v))
+                });
+                let mut todo = tables.may_set(&near.corners[entries.clone()], &moved);
+                while todo != 0 {
+                    let e = entries.start + todo.trailing_zeros() as usize;
+                    todo &= todo - 1;
+                    if wanted(near.triangles[e] as usize) {
+                        let [a, b, c] = near.corners[e].map(|k| moved[k as usize]);
+                        tables.rasterize_with(a.0, b.0, c.0, || [a.1, b.1, c.1], acc);
+                    }
+                }
+            },
+        );
+        // Far: simplified triangles whose nearest point lies beyond the overlap band.
+        let far = &prep.far;
+        let far_start = FAR_START * r;
+        // A part no larger than this that comes within `far_start` lies wholly within the
+        // near radius, which the full mesh covers: it may be dropped.
+        let smallest = 0.5 * (r - far_start);
+        if r.is_finite() && bound > far_start {
+            far.tree.for_each_leaf(
+                p,
+                &mut acc,
+                |node, parent, acc| {
+                    let shell = Shell {
+                        radius: far_start,
+                        within: Reach::Skip,
+                        within_extent: smallest,
+                        beyond: Reach::All,
+                    };
+                    reach(node, parent, acc, shell)
+                },
+                |leaf, settled, acc| {
+                    let entries =
+                        leaf.index as usize..leaf.index as usize + leaf.triangle_count as usize;
                     if bound.is_finite() {
-                        let smallest = smallest.min(fine);
-                        rasterize_band(tables, v, p, far_start, bound, smallest, &local, &mut acc);
-                    } else if !far.bounds.nearer_than(t, v, p, far_start) {
-                        let [a, b, c] = v.map(local);
-                        tables.rasterize(a, b, c, &mut acc);
-                    } else if far.bounds.extents[t] > smallest {
-                        // A large simplified triangle reaching into the near region: keep its
-                        // parts beyond the overlap band, or the region it spans beyond the
-                        // near radius would be left empty.
-                        let inf = f32::INFINITY;
-                        rasterize_band(tables, v, p, far_start, inf, smallest, &local, &mut acc);
+                        for e in entries {
+                            let t = far.tree.triangles[e] as usize;
+                            let v = far.triangles[t].map(|i| far.positions[i as usize]);
+                            let smallest = smallest.min(fine);
+                            rasterize_band(tables, v, p, far_start, bound, smallest, &local, acc);
+                        }
+                        return;
                     }
-                }
-            }
+                    let moved = far.tree.moved(leaf, &far.positions, |q| {
+                        let v = local(q);
+                        (v, tables.corner(v))
+                    });
+                    let todo = tables.may_set(&far.tree.corners[entries.clone()], &moved);
+                    for (i, e) in entries.enumerate() {
+                        let rasterize = |acc: &mut [u64; W]| {
+                            if todo & (1 << i) != 0 {
+                                let [a, b, c] = far.tree.corners[e].map(|k| moved[k as usize]);
+                                tables.rasterize_with(a.0, b.0, c.0, || [a.1, b.1, c.1], acc);
+                            }
+                        };
+                        if settled == Reach::All {
+                            rasterize(acc);
+                            continue;
+                        }
+                        let t = far.tree.triangles[e] as usize;
+                        let v = far.triangles[t].map(|i| far.positions[i as usize]);
+                        if !far.bounds.nearer_than(t, v, p, far_start) {
+                            rasterize(acc);
+                        } else if todo & (1 << i) != 0 && far.bounds.extents[t] > smallest {
+                            // A large simplified triangle reaching into the near region: keep
+                            // its parts beyond the overlap band, or the region it spans beyond
+                            // the near radius would be left empty. Its parts hold no pixel
+                            // centre that it does not, so one that cannot set a pixel (most
+                            // often the receiver's own surface, below its tangent plane) is
+                            // not split at all.
+                            let inf = f32::INFINITY;
+                            rasterize_band(tables, v, p, far_start, inf, smallest, &local, acc);
+                        }
+                    }
+                },
+            );
         }
         let mut visible = [0u64; W];
         for w in 0..W {
@@ -920,32 +1364,13 @@ impl HemiRasterAo {
         } else {
             1.0
         };
-        let (grid, large, full, far, near_reach) =
-            if radius.is_finite() && !mesh.triangles.is_empty() {
-                let full = Bounds::new(&mesh.positions, &mesh.triangles);
-                let (small, large): (Vec<u32>, Vec<u32>) = (0..mesh.triangles.len() as u32)
-                    .partition(|&t| full.extents[t as usize] <= radius);
-                let grid = Grid::new(&full.centroids, &small, radius);
-                // Querying the grid with the radius plus the largest small triangle's extent
-                // rather than twice the radius finds the same triangles and tests fewer: on a
-                // 42,788-vertex character (12.5k candidates per receiver before, 2.9k kept) the
-                // bake is byte for byte the same in 5–8% less time (BENCHMARKS, "Hemispherical
-                // rasterization on a 42,788-vertex character").
-                let largest_small = small
-                    .iter()
-                    .map(|&t| full.extents[t as usize])
-                    .fold(0.0f32, f32::max);
-                (
-                    Some(grid),
-                    large,
-                    full,
-                    simplify(&mesh, s.far_ratio, s.far_error * radius),
-                    // A margin for the rounding of centroids and distances.
-                    (radius + largest_small) * (1.0 + 1e-4),
-                )
-            } else {
-                (None, Vec::new(), Bounds::default(), FarMesh::default(), 0.0)
-            };
+        let full = Bounds::new(&mesh.positions, &mesh.triangles);
+        let near = TriangleTree::new(&mesh.positions, &mesh.triangles, &full);
+        let far = if radius.is_finite() && !mesh.triangles.is_empty() {
+            simplify(&mesh, s.far_ratio, s.far_error * radius)
+        } else {
+            FarMesh::default()
+        };
         let table = s.plane_table as usize;
         let tables = match s.mask {
             16 => TablesAny::M16(Tables::new(table)),
@@ -954,11 +1379,9 @@ impl HemiRasterAo {
         };
         Prepared {
             mesh,
-            grid,
-            large,
+            near,
             full,
             radius,
-            near_reach,
             unit,
             far,
             tables,
@@ -975,7 +1398,7 @@ impl PreparedAo for PreparedHemiRaster {
             TablesAny::M32(t) => t.planes.len() * 128,
             TablesAny::M64(t) => t.planes.len() * 512,
         };
-        table + p.far.triangles.len() * 12
+        table + p.far.triangles.len() * 12 + p.near.memory_bytes() + p.far.tree.memory_bytes()
     }
 
     fn next_frame(&mut self, scene: &Scene) -> Result<()> {
@@ -1019,6 +1442,7 @@ impl PreparedAo for PreparedHemiRaster {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::mesh::shapes;
 
     /// Masks against brute force: each disc pixel's direction cast against the triangle
     /// (Möller–Trumbore), for triangles above, across and below the tangent plane.
@@ -1125,5 +1549,156 @@ mod tests {
         check::<16>(17);
         check::<16>(65);
         check::<64>(33);
+    }
+
+    #[test]
+    fn floor_is_std_floor_over_the_pixel_range() {
+        let mut x = -70.0f32;
+        while x < 70.0 {
+            for v in [x, x.next_up(), x.next_down(), x.round()] {
+                let got = floor(Vec2::splat(v)).x;
+                assert_eq!(got, v.floor(), "floor({v})");
+                assert_eq!(ceil(Vec2::splat(v)).x, v.ceil(), "ceil({v})");
+            }
+            x += 0.0371;
+        }
+    }
+
+    /// Every pixel centre a triangle's cone holds lies in [`Tables::centres`]'s bounds,
+    /// for triangles from a tenth of a pixel to half the hemisphere wide, at the zenith
+    /// and grazing the horizon.
+    #[test]
+    fn pixel_centre_bounds_hold_every_centre_of_the_cone() {
+        let tables = Tables::<16>::new(65);
+        let mut state = 12345u32;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 17;
+            state ^= state << 5;
+            state as f32 / u32::MAX as f32
+        };
+        let (mut tested, mut held) = (0, 0);
+        for k in 0..4000 {
+            let size = [0.003, 0.03, 0.3, 1.0][k % 4];
+            let centre = Vec3::new(next() * 2.0 - 1.0, next() * 2.0 - 1.0, next() * 1.2 - 0.1);
+            let v =
+                [0; 3].map(|_| centre + Vec3::new(next() - 0.5, next() - 0.5, next() - 0.5) * size);
+            let u = v.map(|v| tables.corner(v).0);
+            let Some((first, last)) = tables.centres(u) else {
+                continue;
+            };
+            tested += 1;
+            for (bit, &d) in tables.dirs.iter().enumerate() {
+                if d != Vec3::ZERO && ray_hits(d, v[0], v[1], v[2]) {
+                    let (col, row) = ((bit % tables.side) as f32, (bit / tables.side) as f32);
+                    held += 1;
+                    assert!(
+                        (first.x..=last.x).contains(&col) && (first.y..=last.y).contains(&row),
+                        "pixel ({col}, {row}) outside {first}..{last} for {v:?}"
+                    );
+                }
+            }
+        }
+        assert!(
+            tested > 3000 && held > 1000,
+            "{tested} triangles, {held} pixels"
+        );
+    }
+
+    /// A box [`Tables::covered`] calls hidden holds no triangle that would set a pixel: behind
+    /// a large occluder, boxes of many sizes and places (many straddling its silhouette), and
+    /// triangles inside them.
+    #[test]
+    fn a_hidden_box_holds_nothing_that_shows() {
+        let tables = Tables::<16>::new(65);
+        let mut acc = [0u64; 16];
+        let occluder = [
+            Vec3::new(-1.0, -0.8, 1.0),
+            Vec3::new(1.2, -0.5, 1.1),
+            Vec3::new(0.1, 1.0, 0.9),
+        ];
+        tables.rasterize(occluder[0], occluder[1], occluder[2], &mut acc);
+        let mut state = 987654u32;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 17;
+            state ^= state << 5;
+            state as f32 / u32::MAX as f32
+        };
+        let (mut hidden, mut shown) = (0, 0);
+        for k in 0..3000 {
+            let size = [0.05, 0.2, 0.6][k % 3];
+            let centre = Vec3::new(next() * 4.0 - 2.0, next() * 4.0 - 2.0, 1.5 + next() * 2.0);
+            let half = Vec3::new(next(), next(), next()) * size;
+            let (lo, hi) = (centre - half, centre + half);
+            if !tables.covered(&acc, lo, hi) {
+                continue;
+            }
+            hidden += 1;
+            for _ in 0..20 {
+                let v = [0; 3].map(|_| lo + (hi - lo) * Vec3::new(next(), next(), next()));
+                let mut after = acc;
+                tables.rasterize(v[0], v[1], v[2], &mut after);
+                shown += (after != acc) as usize;
+            }
+        }
+        assert!(hidden > 300, "{hidden} boxes hidden");
+        assert_eq!(shown, 0, "triangles in hidden boxes set pixels");
+    }
+
+    /// The tree's culling (below the tangent plane, hidden behind what is set, holding no
+    /// pixel centre) leaves each receiver's mask as rasterizing every triangle gives it,
+    /// except for pixels that the plane table's quantization adds beyond a triangle's cone
+    /// (never more than two, and only ever more open): on a scene of a bumpy ground, a
+    /// sphere half sunk into it and a box over them, at every vertex.
+    #[test]
+    fn the_tree_culls_only_what_could_not_show() {
+        let mut ground = shapes::plane_grid(Vec3::ZERO, 2.0, 24);
+        for p in &mut ground.positions {
+            p.y = 0.05 * (7.0 * p.x).sin() * (5.0 * p.z).cos();
+        }
+        let meshes = vec![
+            ground,
+            shapes::uv_sphere(Vec3::new(0.3, 0.1, -0.2), 0.5, 14, 28),
+            shapes::box_mesh(Vec3::new(-1.2, 0.3, -0.6), Vec3::new(-0.4, 0.9, 0.4), false),
+        ];
+        let scene = Scene::from_meshes(meshes);
+        let method =
+            HemiRasterAo::from_params(&Params::parse_list("near_radius=inf").unwrap()).unwrap();
+        let prep = method.build(&scene);
+        let TablesAny::M32(tables) = &prep.tables else {
+            panic!("32 x 32 masks by default");
+        };
+        let mesh = &prep.mesh;
+        let (mut differ, mut total) = (0, 0);
+        for (&p, &n) in mesh.positions.iter().zip(&mesh.normals) {
+            if n == Vec3::ZERO {
+                continue;
+            }
+            let culled = method.receiver(&prep, tables, p, n, true).visibility;
+            let (t, b) = crate::sampling::orthonormal_basis(n);
+            let local = |q: Vec3| {
+                let d = (q - p) * prep.unit;
+                Vec3::new(d.dot(t), d.dot(b), d.dot(n) - RECEIVER_LIFT)
+            };
+            let mut acc = [0u64; 16];
+            for tri in &mesh.triangles {
+                let [a, b, c] = tri.map(|i| local(mesh.positions[i as usize]));
+                tables.rasterize(a, b, c, &mut acc);
+            }
+            let set: u32 = (0..16)
+                .map(|w| (acc[w] & tables.disc[w]).count_ones())
+                .sum();
+            let every = 1.0 - set as f32 / tables.disc_count as f32;
+            let pixels = ((culled - every) * tables.disc_count as f32).round();
+            assert!(
+                (0.0..=2.0).contains(&pixels),
+                "{pixels} pixels more open at {p}"
+            );
+            differ += (pixels != 0.0) as usize;
+            total += 1;
+        }
+        assert!(differ * 50 <= total, "{differ} of {total} receivers differ");
+        assert!(total > 1000);
     }
 }
