@@ -48,14 +48,16 @@
 //! (a one-off measurement, not kept in BENCHMARKS.md).
 //!
 //! Culling: both meshes sit in trees of boxes ([`TriangleTree`]). A receiver skips each
-//! subtree wholly below its tangent plane, outside the distances it wants, or hidden (every
-//! pixel its bounding cone could reach is set already; nearer subtrees go first), and each
-//! triangle that holds no pixel centre or only set ones before its planes are computed. What
-//! is skipped could not have set a pixel, except those a quantized plane mask claims beyond a
-//! triangle's cone (at most two pixels of a receiver, and rarely: 23 of 42,788 vertices of a
-//! character read a pixel more open). That is what makes a detailed mesh affordable: on that
-//! character a receiver meets 4.6k triangles near enough to rasterize, and 93 of them set a
-//! pixel.
+//! subtree wholly below the elevation of the lowest pixel centres (between them and the
+//! horizon no pixel samples: most of a smooth receiver's own neighbourhood lies there),
+//! outside the distances it wants, or hidden (every pixel its bounding cone could reach is set
+//! already; nearer subtrees go first), and each triangle that lies that low or holds no pixel
+//! centre or only set ones, before its planes are computed. What is skipped could not have set
+//! a pixel but for those a quantized plane mask claims beyond a triangle's cone, where no ray
+//! through the pixel's centre meets the triangle (tested): on a 42,788-vertex character, 694
+//! vertices read one to five pixels more open, and the RMSE against the reference went from
+//! 0.01400 to 0.01399. That is what makes a detailed mesh affordable: on that character a
+//! receiver meets 4.6k triangles near enough to rasterize, and 93 of them set a pixel.
 //!
 //! Beyond AO (eq. 12): with `sh=full` the transfer vector in SH bands 0–2 is summed over the
 //! visible pixels (through their moments, [`crate::sh::sum_from_moments`]); `sh=grey` uses the
@@ -388,6 +390,11 @@ struct Tables<const W: usize> {
     /// the plane: its normal's two minor coordinates, over the major one, are rounded to a
     /// step of `2 / (table − 1)`, which turns it by at most `√2 / (table − 1)` radians.
     widen: (f32, f32),
+    /// The sine of the lowest elevation at which a triangle can set a pixel: that of the
+    /// lowest disc pixel's centre, less [`Tables::widen`]'s angle. Below it lie only
+    /// directions between the rim pixels' centres and the horizon, which no pixel samples
+    /// (on a smooth surface, most of the receiver's own neighbourhood).
+    lowest: f32,
 }
 
 /// Σ1, Σd and Σddᵀ over a set of directions.
@@ -468,7 +475,13 @@ impl<const W: usize> Tables<W> {
         }
         let disc_count = disc.iter().map(|w| w.count_ones()).sum();
         let turn = std::f32::consts::SQRT_2 / (table - 1) as f32;
+        let rim = dirs
+            .iter()
+            .filter(|d| **d != Vec3::ZERO)
+            .map(|d| d.z)
+            .fold(1.0f32, f32::min);
         Box::new(Tables {
+            lowest: (rim.asin() - turn).max(0.0).sin(),
             widen: (turn.sin(), turn.cos()),
             side,
             table,
@@ -593,6 +606,8 @@ impl<const W: usize> Tables<W> {
         for (i, k) in corners.iter().enumerate() {
             let [(a, (ua, qa)), (b, (ub, qb)), (c, (uc, qc))] = k.map(|k| moved[k as usize]);
             let above = a.z > 0.0 || b.z > 0.0 || c.z > 0.0;
+            // Normalizing raises a coordinate by at most `grow`, as in `centres`.
+            let high = ua.z.max(ub.z).max(uc.z);
             let lo = ceil(qa.min(qb).min(qc) - 0.5).max(Vec2::ZERO);
             let hi = floor(qa.max(qb).max(qc) + 0.5).min(Vec2::splat(side - 1.0));
             let span = (hi - lo + 1.0).max(Vec2::ZERO);
@@ -610,7 +625,8 @@ impl<const W: usize> Tables<W> {
             let bounded = least > 0.0;
             let holds = (first.x <= last.x) & (first.y <= last.y);
             let square = (lo.x <= hi.x) & (lo.y <= hi.y);
-            let wanted = above & square & (!small | !bounded | holds);
+            let seen = !bounded | (high * grow > self.lowest);
+            let wanted = above & square & seen & (!small | !bounded | holds);
             bits |= (wanted as u64) << i;
         }
         bits
@@ -776,7 +792,7 @@ struct TriangleTree {
 }
 
 /// Leaf size of [`TriangleTree`]; its vertex list stays under 256 entries (`u8` corners).
-const LEAF_TRIANGLES: usize = 32;
+const LEAF_TRIANGLES: usize = 16;
 
 #[derive(Clone, Copy, Default)]
 struct TreeNode {
@@ -806,15 +822,16 @@ enum Reach {
 }
 
 impl TreeNode {
-    /// Whether every point of the box lies on or below the plane through `p` with normal `n`
-    /// (`max over the box of (q − p)·n ≤ 0`). Differences to `p` first, so that far from the
-    /// origin the test keeps the precision of the tangent-space coordinates; its rounding is
-    /// far below the receiver's lift, so every triangle beneath is culled by
-    /// [`Tables::rasterize`]'s own test as well.
+    /// Whether every point of the box lies below the elevation whose sine is `lowest` as seen
+    /// from `p` with normal `n` (`max over the box of (q − p)·n ≤ lowest · its distance from
+    /// p`); with `lowest = 0`, on or below the tangent plane. Differences to `p` first, so
+    /// that far from the origin the test keeps the precision of the tangent-space
+    /// coordinates; its rounding is far below the receiver's lift, so every triangle beneath
+    /// is culled by [`Tables::rasterize`]'s own tests as well.
     #[inline(always)]
-    fn below(&self, p: Vec3, n: Vec3) -> bool {
+    fn below(&self, p: Vec3, n: Vec3, lowest: f32, nearest: f32) -> bool {
         let (a, b) = ((self.lo - p) * n, (self.hi - p) * n);
-        a.max(b).element_sum() <= 0.0
+        a.max(b).element_sum() <= lowest * nearest
     }
 
     /// The nearest and the farthest distance from `p` to the box.
@@ -1103,6 +1120,41 @@ impl HemiRasterAo {
             };
         }
         let (t, b) = crate::sampling::orthonormal_basis(n);
+        let acc = self.mask(prep, tables, p, n, exact);
+        let mut visible = [0u64; W];
+        for w in 0..W {
+            visible[w] = tables.disc[w] & !acc[w];
+        }
+        let seen: u32 = visible.iter().map(|w| w.count_ones()).sum();
+        let frame = Mat3::from_cols(t, b, n);
+        let (bent, transfer) = if self.settings.sh == ShMode::None {
+            (frame * tables.first_moment(&visible), None)
+        } else {
+            let m = tables.moments(&visible, self.settings.sh == ShMode::Grey);
+            let scale = 1.0 / tables.disc_count as f32;
+            let second = frame * m.second * frame.transpose();
+            let mut tr = sh::sum_from_moments(m.count, frame * m.first, second);
+            tr.iter_mut().for_each(|x| *x *= scale);
+            (frame * m.first, Some(tr))
+        };
+        Value {
+            visibility: seen as f32 / tables.disc_count as f32,
+            bent: bent.normalize_or_zero(),
+            transfer,
+        }
+    }
+
+    /// The occluded disc pixels of receiver `p` with normal `n` (not zero), in the tangent
+    /// frame of [`crate::sampling::orthonormal_basis`].
+    fn mask<const W: usize>(
+        &self,
+        prep: &Prepared,
+        tables: &Tables<W>,
+        p: Vec3,
+        n: Vec3,
+        exact: bool,
+    ) -> [u64; W] {
+        let (t, b) = crate::sampling::orthonormal_basis(n);
         // Seen from just above the receiver (RECEIVER_LIFT of the scene's diagonal along its
         // normal, applied in tangent space where the subtraction is exact at any offset), so
         // that its own one-ring is rasterized like any other triangle: at a concave crease (the
@@ -1134,7 +1186,8 @@ impl HemiRasterAo {
         // A subtree below the tangent plane, beyond max_distance, outside the shell or hidden
         // (every pixel it could reach is set already; near children go first) is skipped.
         let reach = |node: &TreeNode, parent: Reach, acc: &[u64; W], shell: Shell| {
-            if node.below(p, n) || node.distances(p).0 >= bound * (1.0 + REACH_MARGIN) {
+            let nearest = node.distances(p).0;
+            if node.below(p, n, tables.lowest, nearest) || nearest >= bound * (1.0 + REACH_MARGIN) {
                 return Reach::Skip;
             }
             let settled = if parent == Reach::All {
@@ -1261,27 +1314,7 @@ impl HemiRasterAo {
                 },
             );
         }
-        let mut visible = [0u64; W];
-        for w in 0..W {
-            visible[w] = tables.disc[w] & !acc[w];
-        }
-        let seen: u32 = visible.iter().map(|w| w.count_ones()).sum();
-        let frame = Mat3::from_cols(t, b, n);
-        let (bent, transfer) = if self.settings.sh == ShMode::None {
-            (frame * tables.first_moment(&visible), None)
-        } else {
-            let m = tables.moments(&visible, self.settings.sh == ShMode::Grey);
-            let scale = 1.0 / tables.disc_count as f32;
-            let second = frame * m.second * frame.transpose();
-            let mut tr = sh::sum_from_moments(m.count, frame * m.first, second);
-            tr.iter_mut().for_each(|x| *x *= scale);
-            (frame * m.first, Some(tr))
-        };
-        Value {
-            visibility: seen as f32 / tables.disc_count as f32,
-            bent: bent.normalize_or_zero(),
-            transfer,
-        }
+        acc
     }
 
     fn run<const W: usize>(
@@ -1646,11 +1679,11 @@ mod tests {
         assert_eq!(shown, 0, "triangles in hidden boxes set pixels");
     }
 
-    /// The tree's culling (below the tangent plane, hidden behind what is set, holding no
-    /// pixel centre) leaves each receiver's mask as rasterizing every triangle gives it,
-    /// except for pixels that the plane table's quantization adds beyond a triangle's cone
-    /// (never more than two, and only ever more open): on a scene of a bumpy ground, a
-    /// sphere half sunk into it and a box over them, at every vertex.
+    /// The tree's culling (below the lowest pixels' elevation, hidden behind what is set,
+    /// holding no pixel centre) leaves each receiver's mask as rasterizing every triangle
+    /// gives it, except for pixels that the plane table's quantization claims beyond every
+    /// triangle's cone (the ray through the pixel's centre meets none): on a scene of a bumpy
+    /// ground, a sphere half sunk into it and a box over them, at every vertex.
     #[test]
     fn the_tree_culls_only_what_could_not_show() {
         let mut ground = shapes::plane_grid(Vec3::ZERO, 2.0, 24);
@@ -1670,35 +1703,48 @@ mod tests {
             panic!("32 x 32 masks by default");
         };
         let mesh = &prep.mesh;
-        let (mut differ, mut total) = (0, 0);
+        let (mut dropped, mut set, mut receivers) = (0, 0, 0);
         for (&p, &n) in mesh.positions.iter().zip(&mesh.normals) {
             if n == Vec3::ZERO {
                 continue;
             }
-            let culled = method.receiver(&prep, tables, p, n, true).visibility;
+            let culled = method.mask(&prep, tables, p, n, true);
             let (t, b) = crate::sampling::orthonormal_basis(n);
             let local = |q: Vec3| {
                 let d = (q - p) * prep.unit;
                 Vec3::new(d.dot(t), d.dot(b), d.dot(n) - RECEIVER_LIFT)
             };
-            let mut acc = [0u64; 16];
-            for tri in &mesh.triangles {
-                let [a, b, c] = tri.map(|i| local(mesh.positions[i as usize]));
-                tables.rasterize(a, b, c, &mut acc);
+            let triangles: Vec<[Vec3; 3]> = mesh
+                .triangles
+                .iter()
+                .map(|tri| tri.map(|i| local(mesh.positions[i as usize])))
+                .collect();
+            let mut every = [0u64; 16];
+            for &[a, b, c] in &triangles {
+                tables.rasterize(a, b, c, &mut every);
             }
-            let set: u32 = (0..16)
-                .map(|w| (acc[w] & tables.disc[w]).count_ones())
-                .sum();
-            let every = 1.0 - set as f32 / tables.disc_count as f32;
-            let pixels = ((culled - every) * tables.disc_count as f32).round();
-            assert!(
-                (0.0..=2.0).contains(&pixels),
-                "{pixels} pixels more open at {p}"
-            );
-            differ += (pixels != 0.0) as usize;
-            total += 1;
+            for w in 0..16 {
+                assert_eq!(
+                    culled[w] & !every[w],
+                    0,
+                    "a pixel set that no triangle sets"
+                );
+                let mut lost = every[w] & !culled[w] & tables.disc[w];
+                while lost != 0 {
+                    let d = tables.dirs[w * 64 + lost.trailing_zeros() as usize];
+                    lost &= lost - 1;
+                    let hit = triangles.iter().any(|&[a, b, c]| ray_hits(d, a, b, c));
+                    assert!(!hit, "a pixel whose ray meets a triangle dropped at {p}");
+                    dropped += 1;
+                }
+                set += (every[w] & tables.disc[w]).count_ones();
+            }
+            receivers += 1;
         }
-        assert!(differ * 50 <= total, "{differ} of {total} receivers differ");
-        assert!(total > 1000);
+        assert!(
+            receivers > 1000 && set > 50_000,
+            "{receivers} receivers, {set} pixels"
+        );
+        assert!(dropped * 1000 <= set, "{dropped} of {set} pixels dropped");
     }
 }
