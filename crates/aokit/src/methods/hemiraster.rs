@@ -215,6 +215,15 @@ fn ceil(v: Vec2) -> Vec2 {
     -floor(-v)
 }
 
+/// The pixels (columns and rows from `lo` to `hi`) a triangle can set, and whether it is
+/// rasterized per pixel ([`SMALL_PIXELS`]) or through the plane table.
+#[derive(Clone, Copy, Default)]
+struct Footprint {
+    lo: Vec2,
+    hi: Vec2,
+    small: bool,
+}
+
 /// Triangles spanning at most this many mask pixels are rasterized exactly, per pixel.
 const SMALL_PIXELS: f32 = 9.0;
 
@@ -515,13 +524,6 @@ impl<const W: usize> Tables<W> {
 
     /// ORs the mask of triangle (`a`, `b`, `c`), in tangent space relative to the receiver,
     /// into `acc`.
-    #[inline(always)]
-    fn rasterize(&self, a: Vec3, b: Vec3, c: Vec3, acc: &mut [u64; W]) {
-        self.rasterize_with(a, b, c, || [a, b, c].map(|v| self.corner(v)), acc);
-    }
-
-    /// [`Tables::rasterize`] with the corners' [`Tables::corner`]s given (computed once per
-    /// vertex of a tree leaf rather than once per triangle).
     ///
     /// A triangle whose projection spans at most [`SMALL_PIXELS`] pixels is tested exactly at
     /// those pixel centres instead of through the table: the union of many tiny triangles'
@@ -529,37 +531,24 @@ impl<const W: usize> Tables<W> {
     /// bias the exact test does not have. Its pixels are bounded first ([`Tables::centres`]):
     /// on a detailed mesh most triangles hold no pixel centre, or only ones already set, and
     /// are done with before their planes are computed (nine in ten of those a receiver of a
-    /// 42,788-vertex character rasterizes).
+    /// 42,788-vertex character rasterizes). A tree leaf's triangles take the same steps
+    /// through [`Tables::may_set`] and [`Tables::rasterize_within`], with their corners moved
+    /// to tangent space once per vertex.
     #[inline(always)]
-    fn rasterize_with(
-        &self,
-        a: Vec3,
-        b: Vec3,
-        c: Vec3,
-        corners: impl FnOnce() -> [(Vec3, Vec2); 3],
-        acc: &mut [u64; W],
-    ) {
-        if a.z <= 0.0 && b.z <= 0.0 && c.z <= 0.0 {
-            return; // wholly below the tangent plane
+    fn rasterize(&self, a: Vec3, b: Vec3, c: Vec3, acc: &mut [u64; W]) {
+        let (wanted, footprint) = self.classify([a, b, c].map(|v| (v, self.corner(v))));
+        if wanted {
+            self.rasterize_within(a, b, c, footprint, acc);
         }
-        let corners = corners();
-        let [qa, qb, qc] = corners.map(|c| c.1);
-        let side = self.side as f32;
-        let lo = ceil(qa.min(qb).min(qc) - 0.5).max(Vec2::ZERO);
-        let hi = floor(qa.max(qb).max(qc) + 0.5).min(Vec2::splat(side - 1.0));
-        if lo.x > hi.x || lo.y > hi.y {
-            return; // beyond the disc's square: covers no pixel
-        }
-        let span = (hi - lo + 1.0).max(Vec2::ZERO);
-        let small = span.x * span.y <= SMALL_PIXELS;
-        let (mut lo, mut hi) = (lo, hi);
-        if small {
-            if let Some((first, last)) = self.centres(corners.map(|c| c.0)) {
-                (lo, hi) = (lo.max(first), hi.min(last));
-            }
-            if lo.x > hi.x || lo.y > hi.y || self.all_set(acc, lo, hi) {
-                return;
-            }
+    }
+
+    /// [`Tables::rasterize`] of a triangle that [`Tables::classify`] wants, with its
+    /// [`Footprint`].
+    #[inline(always)]
+    fn rasterize_within(&self, a: Vec3, b: Vec3, c: Vec3, f: Footprint, acc: &mut [u64; W]) {
+        let Footprint { lo, hi, small } = f;
+        if small && self.all_set(acc, lo, hi) {
+            return;
         }
         let (ab, bc, ca) = (a.cross(b), b.cross(c), c.cross(a));
         let det = a.dot(bc);
@@ -593,43 +582,54 @@ impl<const W: usize> Tables<W> {
     }
 
     /// A bit per triangle of a leaf (given by its `corners` in `moved`, the leaf's vertices
-    /// in tangent space with their [`Tables::corner`]s) that [`Tables::rasterize_with`] might
+    /// in tangent space with their [`Tables::corner`]s) that [`Tables::rasterize`] might
     /// set a pixel for: not wholly below the tangent plane, and either larger than
     /// [`SMALL_PIXELS`] or holding a pixel centre by [`Tables::centres`]. The same tests as
     /// there, without branches (whether a triangle passes is a coin toss to the branch
     /// predictor), so that the two triangles in three that fail cost a few cycles each.
     #[inline(always)]
-    fn may_set(&self, corners: &[[u8; 3]], moved: &[(Vec3, (Vec3, Vec2))]) -> u64 {
-        let side = self.side as f32;
-        let pixel = |x: Vec2| (x + 1.0) * (0.5 * side) - 0.5;
+    fn may_set(
+        &self,
+        corners: &[[u8; 3]],
+        moved: &[(Vec3, (Vec3, Vec2))],
+    ) -> (u64, [Footprint; LEAF_TRIANGLES]) {
         let mut bits = 0u64;
+        let mut footprints = [Footprint::default(); LEAF_TRIANGLES];
         for (i, k) in corners.iter().enumerate() {
-            let [(a, (ua, qa)), (b, (ub, qb)), (c, (uc, qc))] = k.map(|k| moved[k as usize]);
-            let above = a.z > 0.0 || b.z > 0.0 || c.z > 0.0;
-            // Normalizing raises a coordinate by at most `grow`, as in `centres`.
-            let high = ua.z.max(ub.z).max(uc.z);
-            let lo = ceil(qa.min(qb).min(qc) - 0.5).max(Vec2::ZERO);
-            let hi = floor(qa.max(qb).max(qc) + 0.5).min(Vec2::splat(side - 1.0));
-            let span = (hi - lo + 1.0).max(Vec2::ZERO);
-            let small = span.x * span.y <= SMALL_PIXELS;
-            let least = ua.dot(ub).min(ub.dot(uc)).min(uc.dot(ua));
-            let grow = 1.0 / least.max(f32::MIN_POSITIVE).sqrt();
-            let (a2, b2, c2) = (
-                Vec2::new(ua.x, ua.y),
-                Vec2::new(ub.x, ub.y),
-                Vec2::new(uc.x, uc.y),
-            );
-            let (dlo, dhi) = (a2.min(b2).min(c2), a2.max(b2).max(c2));
-            let first = ceil(pixel(dlo.min(dlo * grow)) - 1e-3).max(lo);
-            let last = floor(pixel(dhi.max(dhi * grow)) + 1e-3).min(hi);
-            let bounded = least > 0.0;
-            let holds = (first.x <= last.x) & (first.y <= last.y);
-            let square = (lo.x <= hi.x) & (lo.y <= hi.y);
-            let seen = !bounded | (high * grow > self.lowest);
-            let wanted = above & square & seen & (!small | !bounded | holds);
+            let (wanted, footprint) = self.classify(k.map(|k| moved[k as usize]));
             bits |= (wanted as u64) << i;
+            footprints[i] = footprint;
         }
-        bits
+        (bits, footprints)
+    }
+
+    /// Whether a triangle with these corners (tangent space, with their [`Tables::corner`]s)
+    /// might set a pixel, and its [`Footprint`] where it might; the tests of
+    /// [`Tables::may_set`].
+    #[inline(always)]
+    fn classify(&self, corners: [(Vec3, (Vec3, Vec2)); 3]) -> (bool, Footprint) {
+        let side = self.side as f32;
+        let [(a, (ua, qa)), (b, (ub, qb)), (c, (uc, qc))] = corners;
+        let above = a.z > 0.0 || b.z > 0.0 || c.z > 0.0;
+        // Normalizing raises a coordinate by at most `grow`, as in `centres`.
+        let high = ua.z.max(ub.z).max(uc.z);
+        let lo = ceil(qa.min(qb).min(qc) - 0.5).max(Vec2::ZERO);
+        let hi = floor(qa.max(qb).max(qc) + 0.5).min(Vec2::splat(side - 1.0));
+        let span = (hi - lo + 1.0).max(Vec2::ZERO);
+        let small = span.x * span.y <= SMALL_PIXELS;
+        let (bounded, grow, first, last) = self.centres([ua, ub, uc]);
+        let (first, last) = (first.max(lo), last.min(hi));
+        let holds = (first.x <= last.x) & (first.y <= last.y);
+        let square = (lo.x <= hi.x) & (lo.y <= hi.y);
+        let seen = !bounded | (high * grow > self.lowest);
+        let wanted = above & square & seen & (!small | !bounded | holds);
+        let tight = small & bounded;
+        let footprint = Footprint {
+            lo: if tight { first } else { lo },
+            hi: if tight { last } else { hi },
+            small,
+        };
+        (wanted, footprint)
     }
 
     /// Direction `v` (any length) as a unit vector, and where it falls on the mask in pixels:
@@ -642,20 +642,18 @@ impl<const W: usize> Tables<W> {
     }
 
     /// The pixels (first and last column and row) whose centres can lie in the cone over the
-    /// unit vectors `u`, or None where the bound does not hold (corners 90° or more apart).
-    /// Each direction of the cone is `q / |q|` for a point `q` of the flat triangle on the
-    /// corners, whose `x` and `y` lie in the corners' ranges; `|q|² = Σ αᵢαⱼ uᵢ·uⱼ` is at
-    /// least the least of the corners' dot products, so normalizing moves a coordinate away
-    /// from 0 by at most the factor `1 / √min uᵢ·uⱼ` (a hundredth of a pixel for a
-    /// triangle a pixel wide). Unlike the vertices' pixel box widened by half a pixel, this
-    /// holds every centre the cone holds however the edges bow.
+    /// unit vectors `u`, and the factor `grow` by which normalizing can raise a coordinate;
+    /// valid where the first value is true (the corners less than 90° apart). Each direction
+    /// of the cone is `q / |q|` for a point `q` of the flat triangle on the corners, whose
+    /// coordinates lie in the corners' ranges; `|q|² = Σ αᵢαⱼ uᵢ·uⱼ` is at least the least of
+    /// the corners' dot products, so normalizing moves a coordinate away from 0 by at most
+    /// the factor `1 / √min uᵢ·uⱼ` (a hundredth of a pixel for a triangle a pixel wide).
+    /// Unlike the vertices' pixel box widened by half a pixel, this holds every centre the
+    /// cone holds however the edges bow. Without branches, for [`Tables::classify`].
     #[inline(always)]
-    fn centres(&self, [a, b, c]: [Vec3; 3]) -> Option<(Vec2, Vec2)> {
+    fn centres(&self, [a, b, c]: [Vec3; 3]) -> (bool, f32, Vec2, Vec2) {
         let least = a.dot(b).min(b.dot(c)).min(c.dot(a));
-        if least <= 0.0 {
-            return None;
-        }
-        let grow = 1.0 / least.sqrt();
+        let grow = 1.0 / least.max(f32::MIN_POSITIVE).sqrt();
         let (a, b, c) = (
             Vec2::new(a.x, a.y),
             Vec2::new(b.x, b.y),
@@ -666,7 +664,12 @@ impl<const W: usize> Tables<W> {
         let side = self.side as f32;
         // A thousandth of a pixel more for the rounding of the corners and the pixel tests.
         let pixel = |x: Vec2| (x + 1.0) * (0.5 * side) - 0.5;
-        Some((ceil(pixel(lo) - 1e-3), floor(pixel(hi) + 1e-3)))
+        (
+            least > 0.0,
+            grow,
+            ceil(pixel(lo) - 1e-3),
+            floor(pixel(hi) + 1e-3),
+        )
     }
 
     /// Whether every disc pixel in the columns and rows from `lo` to `hi` (within the mask)
@@ -1238,13 +1241,14 @@ impl HemiRasterAo {
                     let v = local(q);
                     (v, tables.corner(v))
                 });
-                let mut todo = tables.may_set(&near.corners[entries.clone()], &moved);
+                let (mut todo, footprints) = tables.may_set(&near.corners[entries.clone()], &moved);
                 while todo != 0 {
-                    let e = entries.start + todo.trailing_zeros() as usize;
+                    let i = todo.trailing_zeros() as usize;
                     todo &= todo - 1;
+                    let e = entries.start + i;
                     if wanted(near.triangles[e] as usize) {
-                        let [a, b, c] = near.corners[e].map(|k| moved[k as usize]);
-                        tables.rasterize_with(a.0, b.0, c.0, || [a.1, b.1, c.1], acc);
+                        let [a, b, c] = near.corners[e].map(|k| moved[k as usize].0);
+                        tables.rasterize_within(a, b, c, footprints[i], acc);
                     }
                 }
             },
@@ -1284,12 +1288,13 @@ impl HemiRasterAo {
                         let v = local(q);
                         (v, tables.corner(v))
                     });
-                    let todo = tables.may_set(&far.tree.corners[entries.clone()], &moved);
+                    let (todo, footprints) =
+                        tables.may_set(&far.tree.corners[entries.clone()], &moved);
                     for (i, e) in entries.enumerate() {
                         let rasterize = |acc: &mut [u64; W]| {
                             if todo & (1 << i) != 0 {
-                                let [a, b, c] = far.tree.corners[e].map(|k| moved[k as usize]);
-                                tables.rasterize_with(a.0, b.0, c.0, || [a.1, b.1, c.1], acc);
+                                let [a, b, c] = far.tree.corners[e].map(|k| moved[k as usize].0);
+                                tables.rasterize_within(a, b, c, footprints[i], acc);
                             }
                         };
                         if settled == Reach::All {
@@ -1617,9 +1622,10 @@ mod tests {
             let v =
                 [0; 3].map(|_| centre + Vec3::new(next() - 0.5, next() - 0.5, next() - 0.5) * size);
             let u = v.map(|v| tables.corner(v).0);
-            let Some((first, last)) = tables.centres(u) else {
+            let (bounded, _, first, last) = tables.centres(u);
+            if !bounded {
                 continue;
-            };
+            }
             tested += 1;
             for (bit, &d) in tables.dirs.iter().enumerate() {
                 if d != Vec3::ZERO && ray_hits(d, v[0], v[1], v[2]) {
@@ -1719,9 +1725,25 @@ mod tests {
                 .iter()
                 .map(|tri| tri.map(|i| local(mesh.positions[i as usize])))
                 .collect();
+            // Every triangle above the tangent plane as the method rasterized it before any
+            // culling: per pixel over its corners' pixel box widened by half a pixel, or
+            // through the plane table.
             let mut every = [0u64; 16];
             for &[a, b, c] in &triangles {
-                tables.rasterize(a, b, c, &mut every);
+                if a.z <= 0.0 && b.z <= 0.0 && c.z <= 0.0 {
+                    continue;
+                }
+                let q = [a, b, c].map(|v| tables.corner(v).1);
+                let lo = (q[0].min(q[1]).min(q[2]) - 0.5).ceil().max(Vec2::ZERO);
+                let hi = (q[0].max(q[1]).max(q[2]) + 0.5)
+                    .floor()
+                    .min(Vec2::splat(31.0));
+                if lo.x > hi.x || lo.y > hi.y {
+                    continue;
+                }
+                let span = hi - lo + 1.0;
+                let small = span.x * span.y <= SMALL_PIXELS;
+                tables.rasterize_within(a, b, c, Footprint { lo, hi, small }, &mut every);
             }
             for w in 0..16 {
                 assert_eq!(
