@@ -54,7 +54,7 @@
 //! already; nearer subtrees go first), and each triangle that lies that low or holds no pixel
 //! centre or only set ones, before its planes are computed. What is skipped could not have set
 //! a pixel but for those a quantized plane mask claims beyond a triangle's cone, where no ray
-//! through the pixel's centre meets the triangle (tested): on a 42,788-vertex character, 694
+//! through the pixel's centre meets the triangle (tested): on a 42,788-vertex character, 736
 //! vertices read one to five pixels more open, and the RMSE against the reference went from
 //! 0.01400 to 0.01399. That is what makes a detailed mesh affordable: on that character a
 //! receiver meets 4.6k triangles near enough to rasterize, and 93 of them set a pixel.
