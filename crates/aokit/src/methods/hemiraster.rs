@@ -52,12 +52,16 @@
 //! horizon no pixel samples: most of a smooth receiver's own neighbourhood lies there),
 //! outside the distances it wants, or hidden (every pixel its bounding cone could reach is set
 //! already; nearer subtrees go first), and each triangle that lies that low or holds no pixel
-//! centre or only set ones, before its planes are computed. What is skipped could not have set
-//! a pixel but for those a quantized plane mask claims beyond a triangle's cone, where no ray
-//! through the pixel's centre meets the triangle (tested): on a 42,788-vertex character, 736
-//! vertices read one to five pixels more open, and the RMSE against the reference went from
-//! 0.01400 to 0.01399. That is what makes a detailed mesh affordable: on that character a
-//! receiver meets 4.6k triangles near enough to rasterize, and 93 of them set a pixel.
+//! centre or only set ones, before its planes are computed. A skipped triangle's cone holds no
+//! pixel centre that is not set already: the pixels lost are those its quantized plane mask
+//! claimed beyond its cone, where the ray through the pixel's centre misses it (tested). Such
+//! a pixel can lie in a neighbour's cone whose own quantized mask misses it (the table errs
+//! both ways at edges, and nearly edge-on triangles claim pixels far off), and then reads open
+//! where the exact cones would close it: 3 of 590k set pixels on the test scene's 64² masks.
+//! On a 42,788-vertex character, 736 vertices read one to five pixels more open, and the RMSE
+//! against the reference went from 0.01400 to 0.01399. That is what makes a detailed mesh
+//! affordable: on that character a receiver meets 4.6k triangles near enough to rasterize,
+//! and 93 of them set a pixel.
 //!
 //! Beyond AO (eq. 12): with `sh=full` the transfer vector in SH bands 0–2 is summed over the
 //! visible pixels (through their moments, [`crate::sh::sum_from_moments`]); `sh=grey` uses the
@@ -399,10 +403,11 @@ struct Tables<const W: usize> {
     /// the plane: its normal's two minor coordinates, over the major one, are rounded to a
     /// step of `2 / (table − 1)`, which turns it by at most `√2 / (table − 1)` radians.
     widen: (f32, f32),
-    /// The sine of the lowest elevation at which a triangle can set a pixel: that of the
-    /// lowest disc pixel's centre, less [`Tables::widen`]'s angle. Below it lie only
-    /// directions between the rim pixels' centres and the horizon, which no pixel samples
-    /// (on a smooth surface, most of the receiver's own neighbourhood).
+    /// The sine of an elevation below every disc pixel's centre: that of the lowest, less
+    /// [`Tables::widen`]'s angle. Below it lie only directions between the rim pixels'
+    /// centres and the horizon, which no pixel samples (on a smooth surface, most of the
+    /// receiver's own neighbourhood); a triangle there holds no pixel centre, whatever pixels
+    /// its quantized planes would claim.
     lowest: f32,
 }
 
@@ -688,12 +693,13 @@ impl<const W: usize> Tables<W> {
         })
     }
 
-    /// Whether `acc` already holds every disc pixel that a triangle within the box from `lo`
-    /// to `hi` (tangent space, the receiver at the origin) could set, so that the triangles
-    /// there may be skipped. The box is bounded by a sphere, the sphere's directions by a cone,
-    /// widened by the plane table's quantization ([`Tables::plane`] rounds a plane's normal by
-    /// at most that angle, and so moves the plane's mask by as much), and the cone by the
-    /// square of its `x` and `y` ranges.
+    /// Whether `acc` already holds every disc pixel whose centre a triangle within the box
+    /// from `lo` to `hi` (tangent space, the receiver at the origin) could hold, so that the
+    /// triangles there may be skipped. The box is bounded by a sphere, the sphere's directions
+    /// by a cone, widened by the plane table's quantization ([`Tables::plane`] turns a plane
+    /// by at most that angle: most pixels a triangle's planes claim beyond its cone lie within
+    /// it, but not all — the intersection of nearly coplanar planes moves further), and the
+    /// cone by the square of its `x` and `y` ranges.
     #[inline(always)]
     fn covered(&self, acc: &[u64; W], lo: Vec3, hi: Vec3) -> bool {
         let centre = (lo + hi) * 0.5;
@@ -776,8 +782,8 @@ impl<const W: usize> Tables<W> {
 }
 
 /// Triangles in a tree of bounding boxes, split at the median centroid along the widest axis
-/// down to leaves of at most [`LEAF_TRIANGLES`]. A receiver skips a subtree wholly below its
-/// tangent plane or outside the distances it wants, and tests single triangles only in the
+/// down to leaves of at most [`LEAF_TRIANGLES`]. A receiver skips a subtree wholly below the
+/// lowest pixel centres ([`Tables::lowest`]) or outside the distances it wants, and tests single triangles only in the
 /// leaves its bounds cross; each leaf lists its vertices once, so a receiver moves a vertex to
 /// tangent space once per leaf rather than once per triangle. Without it every receiver tested
 /// every triangle of a uniform grid's cells around it: 10.9k on a 42,788-vertex character, of
@@ -829,8 +835,8 @@ impl TreeNode {
     /// from `p` with normal `n` (`max over the box of (q − p)·n ≤ lowest · its distance from
     /// p`); with `lowest = 0`, on or below the tangent plane. Differences to `p` first, so
     /// that far from the origin the test keeps the precision of the tangent-space
-    /// coordinates; its rounding is far below the receiver's lift, so every triangle beneath
-    /// is culled by [`Tables::rasterize`]'s own tests as well.
+    /// coordinates; its rounding is far below the receiver's lift, so no triangle beneath
+    /// holds a pixel centre (as seen from the lifted receiver, whose elevations are lower).
     #[inline(always)]
     fn below(&self, p: Vec3, n: Vec3, lowest: f32, nearest: f32) -> bool {
         let (a, b) = ((self.lo - p) * n, (self.hi - p) * n);
@@ -1186,7 +1192,7 @@ impl HemiRasterAo {
         let r = prep.radius;
         let full = &prep.full;
         let near = &prep.near;
-        // A subtree below the tangent plane, beyond max_distance, outside the shell or hidden
+        // A subtree below the lowest pixels, beyond max_distance, outside the shell or hidden
         // (every pixel it could reach is set already; near children go first) is skipped.
         let reach = |node: &TreeNode, parent: Reach, acc: &[u64; W], shell: Shell| {
             let nearest = node.distances(p).0;
@@ -1686,12 +1692,88 @@ mod tests {
     }
 
     /// The tree's culling (below the lowest pixels' elevation, hidden behind what is set,
-    /// holding no pixel centre) leaves each receiver's mask as rasterizing every triangle
-    /// gives it, except for pixels that the plane table's quantization claims beyond every
-    /// triangle's cone (the ray through the pixel's centre meets none): on a scene of a bumpy
-    /// ground, a sphere half sunk into it and a box over them, at every vertex.
+    /// holding no pixel centre) sets no pixel that rasterizing every triangle does not, and
+    /// drops only pixels that the plane table's quantization claimed beyond the cones of the
+    /// triangles that claimed them: the ray through such a pixel's centre meets none of
+    /// them. It may meet another triangle whose own quantized mask misses the pixel (the
+    /// table errs both ways at edges), so the culled mask can read that pixel open where the
+    /// exact cones would not: counted, and bounded here at one in 20,000 set pixels. On a
+    /// scene of a bumpy ground, a sphere half sunk into it and a box over them, at every
+    /// vertex, with 32² and 64² masks.
     #[test]
     fn the_tree_culls_only_what_could_not_show() {
+        fn check<const W: usize>(method: &HemiRasterAo, prep: &Prepared, tables: &Tables<W>) {
+            let side = tables.side as f32;
+            let mesh = &prep.mesh;
+            let (mut dropped, mut covered, mut set, mut receivers) = (0, 0, 0, 0);
+            for (&p, &n) in mesh.positions.iter().zip(&mesh.normals) {
+                if n == Vec3::ZERO {
+                    continue;
+                }
+                let culled = method.mask(prep, tables, p, n, true);
+                let (t, b) = crate::sampling::orthonormal_basis(n);
+                let local = |q: Vec3| {
+                    let d = (q - p) * prep.unit;
+                    Vec3::new(d.dot(t), d.dot(b), d.dot(n) - RECEIVER_LIFT)
+                };
+                let triangles: Vec<[Vec3; 3]> = mesh
+                    .triangles
+                    .iter()
+                    .map(|tri| tri.map(|i| local(mesh.positions[i as usize])))
+                    .collect();
+                // Every triangle above the tangent plane as the method rasterized it before
+                // any culling: per pixel over its corners' pixel box widened by half a pixel,
+                // or through the plane table.
+                let masks: Vec<[u64; W]> = triangles
+                    .iter()
+                    .map(|&[a, b, c]| {
+                        let mut m = [0u64; W];
+                        if a.z <= 0.0 && b.z <= 0.0 && c.z <= 0.0 {
+                            return m;
+                        }
+                        let q = [a, b, c].map(|v| tables.corner(v).1);
+                        let lo = (q[0].min(q[1]).min(q[2]) - 0.5).ceil().max(Vec2::ZERO);
+                        let hi = (q[0].max(q[1]).max(q[2]) + 0.5)
+                            .floor()
+                            .min(Vec2::splat(side - 1.0));
+                        if lo.x <= hi.x && lo.y <= hi.y {
+                            let span = hi - lo + 1.0;
+                            let small = span.x * span.y <= SMALL_PIXELS;
+                            tables.rasterize_within(a, b, c, Footprint { lo, hi, small }, &mut m);
+                        }
+                        m
+                    })
+                    .collect();
+                for w in 0..W {
+                    let every = masks.iter().fold(0, |acc, m| acc | m[w]) & tables.disc[w];
+                    assert_eq!(culled[w] & !every, 0, "a pixel set that no triangle sets");
+                    let mut lost = every & !culled[w];
+                    while lost != 0 {
+                        let bit = lost.trailing_zeros();
+                        lost &= lost - 1;
+                        let d = tables.dirs[w * 64 + bit as usize];
+                        for (k, &[a, b, c]) in triangles.iter().enumerate() {
+                            let claimed = masks[k][w] >> bit & 1 == 1;
+                            let hit = ray_hits(d, a, b, c);
+                            assert!(!(claimed && hit), "pixel {bit} of word {w} dropped at {p}");
+                        }
+                        covered += triangles.iter().any(|&[a, b, c]| ray_hits(d, a, b, c)) as usize;
+                        dropped += 1;
+                    }
+                    set += every.count_ones() as usize;
+                }
+                receivers += 1;
+            }
+            assert!(
+                receivers > 1000 && set > 50_000,
+                "{receivers} receivers, {set} pixels"
+            );
+            assert!(dropped * 500 <= set, "{dropped} of {set} pixels dropped");
+            assert!(
+                covered * 20_000 <= set,
+                "{covered} of {set} pixels covered, dropped"
+            );
+        }
         let mut ground = shapes::plane_grid(Vec3::ZERO, 2.0, 24);
         for p in &mut ground.positions {
             p.y = 0.05 * (7.0 * p.x).sin() * (5.0 * p.z).cos();
@@ -1702,71 +1784,14 @@ mod tests {
             shapes::box_mesh(Vec3::new(-1.2, 0.3, -0.6), Vec3::new(-0.4, 0.9, 0.4), false),
         ];
         let scene = Scene::from_meshes(meshes);
-        let method =
-            HemiRasterAo::from_params(&Params::parse_list("near_radius=inf").unwrap()).unwrap();
-        let prep = method.build(&scene);
-        let TablesAny::M32(tables) = &prep.tables else {
-            panic!("32 x 32 masks by default");
-        };
-        let mesh = &prep.mesh;
-        let (mut dropped, mut set, mut receivers) = (0, 0, 0);
-        for (&p, &n) in mesh.positions.iter().zip(&mesh.normals) {
-            if n == Vec3::ZERO {
-                continue;
+        for params in ["near_radius=inf", "near_radius=inf,mask=64"] {
+            let method = HemiRasterAo::from_params(&Params::parse_list(params).unwrap()).unwrap();
+            let prep = method.build(&scene);
+            match &prep.tables {
+                TablesAny::M32(tables) => check(&method, &prep, tables),
+                TablesAny::M64(tables) => check(&method, &prep, tables),
+                TablesAny::M16(_) => unreachable!(),
             }
-            let culled = method.mask(&prep, tables, p, n, true);
-            let (t, b) = crate::sampling::orthonormal_basis(n);
-            let local = |q: Vec3| {
-                let d = (q - p) * prep.unit;
-                Vec3::new(d.dot(t), d.dot(b), d.dot(n) - RECEIVER_LIFT)
-            };
-            let triangles: Vec<[Vec3; 3]> = mesh
-                .triangles
-                .iter()
-                .map(|tri| tri.map(|i| local(mesh.positions[i as usize])))
-                .collect();
-            // Every triangle above the tangent plane as the method rasterized it before any
-            // culling: per pixel over its corners' pixel box widened by half a pixel, or
-            // through the plane table.
-            let mut every = [0u64; 16];
-            for &[a, b, c] in &triangles {
-                if a.z <= 0.0 && b.z <= 0.0 && c.z <= 0.0 {
-                    continue;
-                }
-                let q = [a, b, c].map(|v| tables.corner(v).1);
-                let lo = (q[0].min(q[1]).min(q[2]) - 0.5).ceil().max(Vec2::ZERO);
-                let hi = (q[0].max(q[1]).max(q[2]) + 0.5)
-                    .floor()
-                    .min(Vec2::splat(31.0));
-                if lo.x > hi.x || lo.y > hi.y {
-                    continue;
-                }
-                let span = hi - lo + 1.0;
-                let small = span.x * span.y <= SMALL_PIXELS;
-                tables.rasterize_within(a, b, c, Footprint { lo, hi, small }, &mut every);
-            }
-            for w in 0..16 {
-                assert_eq!(
-                    culled[w] & !every[w],
-                    0,
-                    "a pixel set that no triangle sets"
-                );
-                let mut lost = every[w] & !culled[w] & tables.disc[w];
-                while lost != 0 {
-                    let d = tables.dirs[w * 64 + lost.trailing_zeros() as usize];
-                    lost &= lost - 1;
-                    let hit = triangles.iter().any(|&[a, b, c]| ray_hits(d, a, b, c));
-                    assert!(!hit, "a pixel whose ray meets a triangle dropped at {p}");
-                    dropped += 1;
-                }
-                set += (every[w] & tables.disc[w]).count_ones();
-            }
-            receivers += 1;
         }
-        assert!(
-            receivers > 1000 && set > 50_000,
-            "{receivers} receivers, {set} pixels"
-        );
-        assert!(dropped * 1000 <= set, "{dropped} of {set} pixels dropped");
     }
 }
