@@ -1453,6 +1453,7 @@ impl PreparedAo for PreparedHemiRaster {
     fn evaluate(&mut self, receivers: &Receivers, progress: Progress) -> Result<AoOutput> {
         let prep = &self.prep;
         let exact = matches!(receivers, Receivers::Vertices);
+        let unit: Vec<Vec3>;
         let (positions, normals) = match receivers {
             Receivers::Vertices => (&prep.mesh.positions[..], &prep.mesh.normals[..]),
             Receivers::Points { positions, normals } => {
@@ -1461,7 +1462,15 @@ impl PreparedAo for PreparedHemiRaster {
                         "hemiraster: as many normals as points are needed",
                     ));
                 }
-                (*positions, *normals)
+                if positions.iter().chain(*normals).any(|v| !v.is_finite()) {
+                    return Err(Error::parameter(
+                        "hemiraster: receiver points and normals must be finite",
+                    ));
+                }
+                // The tangent frame and the culling's distances and elevations take the normal
+                // to be a unit vector; a caller's need not be (interpolated ones are shorter).
+                unit = normals.iter().map(|n| n.normalize_or_zero()).collect();
+                (*positions, &unit[..])
             }
             Receivers::Pixels { .. } | Receivers::Rendered(_) => {
                 return Err(Error::parameter(

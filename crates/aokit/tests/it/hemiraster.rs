@@ -168,6 +168,41 @@ fn sphere_over_a_plane_matches_the_closed_form() {
     }
 }
 
+/// A point receiver's normal may come in at any length (interpolated normals are shorter than
+/// one): under a sphere over a plane, normals of length 0.3 and 7 give the unit normal's answer
+/// (the closed form's, as above); a point or normal that is not finite is refused.
+#[test]
+fn point_normals_of_any_length_read_as_unit_ones() {
+    let (r, h) = (0.5f32, 1.5f32);
+    let scene = Scene::from_meshes(vec![
+        plane_grid(Vec3::ZERO, 6.0, 24),
+        uv_sphere(Vec3::new(0.0, h, 0.0), r, 48, 96),
+    ]);
+    let want = 1.0 - (r * r) / (h * h);
+    let p = Vec3::new(0.0, 0.0, 0.0);
+    let unit = at_point(&scene, "", p, Vec3::Y).visibility[0];
+    assert!((unit - want).abs() < 0.02, "{unit} vs closed form {want}");
+    for length in [0.3, 7.0] {
+        let got = at_point(&scene, "", p, Vec3::Y * length).visibility[0];
+        assert_eq!(got, unit, "normal of length {length}");
+    }
+    let m = registry::create("hemiraster", &Params::parse_list("").unwrap()).unwrap();
+    let mut m = m.prepare(&scene).unwrap();
+    for (q, n) in [
+        (Vec3::NAN, Vec3::Y),
+        (p, Vec3::new(0.0, f32::INFINITY, 0.0)),
+    ] {
+        let points = Receivers::Points {
+            positions: &[q],
+            normals: &[n],
+        };
+        assert!(
+            m.evaluate(&points, &no_progress).is_err(),
+            "{q} {n} accepted"
+        );
+    }
+}
+
 /// The transfer vector of eq. 12 against closed forms: an open receiver has the clamped
 /// cosine's coefficients; behind a wall blocking the half-space x < 0, T₀ halves and the band-1
 /// x coefficient is `y₁·(2/3)/π` (∫ of z·x over the quarter sphere x, z > 0 is 2/3).
