@@ -1604,6 +1604,17 @@ mod tests {
         check::<64>(33);
     }
 
+    /// Numbers in [0, 1] from a xorshift generator: the same for every run.
+    fn uniform(seed: u32) -> impl FnMut() -> f32 {
+        let mut state = seed;
+        move || {
+            state ^= state << 13;
+            state ^= state >> 17;
+            state ^= state << 5;
+            state as f32 / u32::MAX as f32
+        }
+    }
+
     #[test]
     fn floor_is_std_floor_over_the_pixel_range() {
         let mut x = -70.0f32;
@@ -1623,13 +1634,7 @@ mod tests {
     #[test]
     fn pixel_centre_bounds_hold_every_centre_of_the_cone() {
         let tables = Tables::<16>::new(65);
-        let mut state = 12345u32;
-        let mut next = || {
-            state ^= state << 13;
-            state ^= state >> 17;
-            state ^= state << 5;
-            state as f32 / u32::MAX as f32
-        };
+        let mut next = uniform(12345);
         let (mut tested, mut held) = (0, 0);
         for k in 0..4000 {
             let size = [0.003, 0.03, 0.3, 1.0][k % 4];
@@ -1672,13 +1677,7 @@ mod tests {
             Vec3::new(0.1, 1.0, 0.9),
         ];
         tables.rasterize(occluder[0], occluder[1], occluder[2], &mut acc);
-        let mut state = 987654u32;
-        let mut next = || {
-            state ^= state << 13;
-            state ^= state >> 17;
-            state ^= state << 5;
-            state as f32 / u32::MAX as f32
-        };
+        let mut next = uniform(987654);
         let (mut hidden, mut shown) = (0, 0);
         for k in 0..3000 {
             let size = [0.05, 0.2, 0.6][k % 3];
