@@ -588,10 +588,11 @@ impl<const W: usize> Tables<W> {
 
     /// A bit per triangle of a leaf (given by its `corners` in `moved`, the leaf's vertices
     /// in tangent space with their [`Tables::corner`]s) that [`Tables::rasterize`] might
-    /// set a pixel for: not wholly below the tangent plane, and either larger than
-    /// [`SMALL_PIXELS`] or holding a pixel centre by [`Tables::centres`]. The same tests as
-    /// there, without branches (whether a triangle passes is a coin toss to the branch
-    /// predictor), so that the two triangles in three that fail cost a few cycles each.
+    /// set a pixel for: neither wholly below the tangent plane nor below the lowest pixel
+    /// centres ([`Tables::lowest`]), and either larger than [`SMALL_PIXELS`] or holding a
+    /// pixel centre by [`Tables::centres`] ([`Tables::classify`]). The tests run over the
+    /// whole leaf without branches and the survivors are rasterized after: about 11 ns a
+    /// triangle on a 42,788-vertex character (Zen 5), where three in four fail them.
     #[inline(always)]
     fn may_set(
         &self,
