@@ -634,7 +634,7 @@ impl Bvh {
     /// is set to whether ray `origin + t·dirs[k]` hits a triangle at `t_min < t < t_max`.
     ///
     /// On AVX2 machines the rays are traced eight at a time as a packet, on AVX-512 machines
-    /// bundles of more than eight sixteen at a time ([`Bvh::occluded_packet_avx512`]): each
+    /// bundles of more than eight sixteen at a time (`Bvh::occluded_packet_avx512`): each
     /// node is fetched once for the packet, the box offsets `plane − origin` are shared, and so
     /// are the triangles' corners relative to the origin in the watertight test (each lane
     /// permutes and shears them for its own ray). The box and triangle arithmetic is the single-ray test's, operation for

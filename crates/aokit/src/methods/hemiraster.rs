@@ -47,7 +47,7 @@
 //! is much faster than the default at the same mean visibility, both close to the reference's
 //! (a one-off measurement, not kept in BENCHMARKS.md).
 //!
-//! Culling: both meshes sit in trees of boxes ([`TriangleTree`]). A receiver skips each
+//! Culling: both meshes sit in trees of boxes (`TriangleTree`). A receiver skips each
 //! subtree wholly below the elevation of the lowest pixel centres (between them and the
 //! horizon no pixel samples: most of a smooth receiver's own neighbourhood lies there),
 //! outside the distances it wants, or hidden (every pixel its bounding cone could reach is set
