@@ -642,9 +642,14 @@ impl<const W: usize> Tables<W> {
     /// pixel (col, row) is centred at (col, row).
     #[inline(always)]
     fn corner(&self, v: Vec3) -> (Vec3, Vec2) {
-        let side = self.side as f32;
         let u = v * (1.0 / v.length());
-        (u, (Vec2::new(u.x, u.y) + 1.0) * (0.5 * side) - 0.5)
+        (u, self.pixel(Vec2::new(u.x, u.y)))
+    }
+
+    /// Disc coordinates (−1 to 1) in pixels: pixel (col, row) is centred at (col, row).
+    #[inline(always)]
+    fn pixel(&self, x: Vec2) -> Vec2 {
+        (x + 1.0) * (0.5 * self.side as f32) - 0.5
     }
 
     /// The pixels (first and last column and row) whose centres can lie in the cone over the
@@ -667,14 +672,12 @@ impl<const W: usize> Tables<W> {
         );
         let (lo, hi) = (a.min(b).min(c), a.max(b).max(c));
         let (lo, hi) = (lo.min(lo * grow), hi.max(hi * grow));
-        let side = self.side as f32;
         // A thousandth of a pixel more for the rounding of the corners and the pixel tests.
-        let pixel = |x: Vec2| (x + 1.0) * (0.5 * side) - 0.5;
         (
             least > 0.0,
             grow,
-            ceil(pixel(lo) - 1e-3),
-            floor(pixel(hi) + 1e-3),
+            ceil(self.pixel(lo) - 1e-3),
+            floor(self.pixel(hi) + 1e-3),
         )
     }
 
@@ -732,13 +735,11 @@ impl<const W: usize> Tables<W> {
             } else {
                 u * cos - across * sin
             };
-            (Vec2::splat(lo), Vec2::splat(hi))
+            (lo, hi)
         };
-        let side = self.side as f32;
-        let pixel = |x: Vec2| (x + 1.0) * (0.5 * side) - 0.5;
         let ((x0, x1), (y0, y1)) = (range(axis.x), range(axis.y));
-        let first = ceil(pixel(Vec2::new(x0.x, y0.x))).max(Vec2::ZERO);
-        let last = floor(pixel(Vec2::new(x1.x, y1.x))).min(Vec2::splat(side - 1.0));
+        let first = ceil(self.pixel(Vec2::new(x0, y0))).max(Vec2::ZERO);
+        let last = floor(self.pixel(Vec2::new(x1, y1))).min(Vec2::splat(self.side as f32 - 1.0));
         if first.x > last.x || first.y > last.y {
             return true;
         }
@@ -867,9 +868,9 @@ struct Shell {
 }
 
 impl Shell {
+    /// What a subtree `nearest` to `farthest` from the receiver is wanted for.
     #[inline(always)]
-    fn settle(&self, node: &TreeNode, p: Vec3) -> Reach {
-        let (nearest, farthest) = node.distances(p);
+    fn settle(&self, node: &TreeNode, (nearest, farthest): (f32, f32)) -> Reach {
         if nearest >= self.radius * (1.0 + REACH_MARGIN) {
             self.beyond
         } else if farthest <= self.radius * (1.0 - REACH_MARGIN)
@@ -1193,17 +1194,23 @@ impl HemiRasterAo {
         let r = prep.radius;
         let full = &prep.full;
         let near = &prep.near;
+        // A leaf vertex in tangent space, with its direction and pixel.
+        let moved_corner = |q: Vec3| {
+            let v = local(q);
+            (v, tables.corner(v))
+        };
         // A subtree below the lowest pixels, beyond max_distance, outside the shell or hidden
         // (every pixel it could reach is set already; near children go first) is skipped.
         let reach = |node: &TreeNode, parent: Reach, acc: &[u64; W], shell: Shell| {
-            let nearest = node.distances(p).0;
+            let distances = node.distances(p);
+            let nearest = distances.0;
             if node.below(p, n, tables.lowest, nearest) || nearest >= bound * (1.0 + REACH_MARGIN) {
                 return Reach::Skip;
             }
             let settled = if parent == Reach::All {
                 Reach::All
             } else {
-                shell.settle(node, p)
+                shell.settle(node, distances)
             };
             if settled == Reach::Skip || tables.covered(acc, local(node.lo), local(node.hi)) {
                 return Reach::Skip;
@@ -1244,10 +1251,7 @@ impl HemiRasterAo {
                     }
                     return;
                 }
-                let moved = near.moved(leaf, &mesh.positions, |q| {
-                    let v = local(q);
-                    (v, tables.corner(v))
-                });
+                let moved = near.moved(leaf, &mesh.positions, moved_corner);
                 let (mut todo, footprints) = tables.may_set(&near.corners[entries.clone()], &moved);
                 while todo != 0 {
                     let i = todo.trailing_zeros() as usize;
@@ -1291,10 +1295,7 @@ impl HemiRasterAo {
                         }
                         return;
                     }
-                    let moved = far.tree.moved(leaf, &far.positions, |q| {
-                        let v = local(q);
-                        (v, tables.corner(v))
-                    });
+                    let moved = far.tree.moved(leaf, &far.positions, moved_corner);
                     let (todo, footprints) =
                         tables.may_set(&far.tree.corners[entries.clone()], &moved);
                     for (i, e) in entries.enumerate() {
