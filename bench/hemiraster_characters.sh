@@ -15,20 +15,22 @@ out=${1:-bench/runs/$(date +%F)-hemiraster-characters}
 runs=${2:-3}
 base=${3:-}
 mkdir -p "$out"
-if ! command -v assimp > /dev/null; then
-  ${SUDO:-$( [ "$(id -u)" = 0 ] || echo sudo )} apt-get install -y assimp-utils
-fi
 cargo build --release -q -p aokit-cli
 A=$PWD/target/release/aokit
 # shellcheck source=bench/machine.sh
 source bench/machine.sh
+# shellcheck source=bench/assimp_characters.sh
+source bench/assimp_characters.sh
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
-(cd "$tmp" && apt-get download -q assimp-testmodels > /dev/null && dpkg-deb -x assimp-testmodels_*.deb x)
-{ machine_info "$A"; [ -n "$base" ] && echo "base: $("$base" --version)"; } > "$out/machine.txt"
+version=$(assimp_characters "$tmp")
+{
+  machine_info "$A"
+  echo "assimp-testmodels $version"
+  if [ -n "$base" ]; then echo "base: $("$base" --version)"; fi
+} > "$out/machine.txt"
 python=${PYTHON:-python3}
 for name in BCN_Epileptic Testwuson; do
-  assimp export "$tmp/x/usr/share/assimp/models/X/$name.X" "$tmp/$name.glb" -fglb2 > /dev/null
   "$python" bench/subdivide_character.py "$tmp/$name.glb" 2 "$tmp/$name-2.glb" > /dev/null
 done
 cp assets/stanford-bunny.obj "$tmp/"

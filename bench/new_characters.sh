@@ -20,20 +20,17 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 out=${1:-bench/runs/$(date +%F)-new-characters}
 mkdir -p "$out"
-if ! command -v assimp > /dev/null; then
-  ${SUDO:-$( [ "$(id -u)" = 0 ] || echo sudo )} apt-get install -y assimp-utils
-fi
 cargo build --release -q -p aokit-cli
 A=$PWD/target/release/aokit
 # shellcheck source=bench/machine.sh
 source bench/machine.sh
+# shellcheck source=bench/assimp_characters.sh
+source bench/assimp_characters.sh
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
-(cd "$tmp" && apt-get download -q assimp-testmodels > /dev/null && dpkg-deb -x assimp-testmodels_*.deb x)
-{ machine_info "$A"; echo "assimp-testmodels $(dpkg-deb -f "$tmp"/assimp-testmodels_*.deb Version)"; } > "$out/machine.txt"
-models=$tmp/x/usr/share/assimp/models/X
+version=$(assimp_characters "$tmp")
+{ machine_info "$A"; echo "assimp-testmodels $version"; } > "$out/machine.txt"
 for name in BCN_Epileptic Testwuson; do
-  assimp export "$models/$name.X" "$tmp/$name.glb" -fglb2 > /dev/null
   sha256sum "$tmp/$name.glb" | sed "s|$tmp/||" >> "$out/characters.sha256"
   "$A" info "$tmp/$name.glb" > "$out/$name-info.txt"
   # Twice with one cache: the first run traces every pose, the second only what it cannot read.
