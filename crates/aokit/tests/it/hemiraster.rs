@@ -145,16 +145,22 @@ fn open_plane_is_open_and_a_closed_room_is_dark() {
     }
 }
 
-/// The centre of a plane under a sphere of radius r at height h: V = 1 − r²/h², with the full
-/// mesh everywhere and with the far field (the sphere then lies in the simplified part).
-#[test]
-fn sphere_over_a_plane_matches_the_closed_form() {
+/// A plane under a sphere of radius r at height h, and the closed-form visibility at the
+/// plane's centre, V = 1 − r²/h².
+fn sphere_over_a_plane() -> (Scene, f32) {
     let (r, h) = (0.5f32, 1.5f32);
     let scene = Scene::from_meshes(vec![
         plane_grid(Vec3::ZERO, 6.0, 24),
         uv_sphere(Vec3::new(0.0, h, 0.0), r, 48, 96),
     ]);
-    let want = 1.0 - (r * r) / (h * h);
+    (scene, 1.0 - (r * r) / (h * h))
+}
+
+/// The centre of a plane under a sphere: the closed form, with the full mesh everywhere and
+/// with the far field (the sphere then lies in the simplified part).
+#[test]
+fn sphere_over_a_plane_matches_the_closed_form() {
+    let (scene, want) = sphere_over_a_plane();
     for (params, tolerance) in [
         ("mask=64,near_radius=inf", 0.005),
         ("near_radius=inf", 0.01),
@@ -173,12 +179,7 @@ fn sphere_over_a_plane_matches_the_closed_form() {
 /// (the closed form's, as above); a point or normal that is not finite is refused.
 #[test]
 fn point_normals_of_any_length_read_as_unit_ones() {
-    let (r, h) = (0.5f32, 1.5f32);
-    let scene = Scene::from_meshes(vec![
-        plane_grid(Vec3::ZERO, 6.0, 24),
-        uv_sphere(Vec3::new(0.0, h, 0.0), r, 48, 96),
-    ]);
-    let want = 1.0 - (r * r) / (h * h);
+    let (scene, want) = sphere_over_a_plane();
     let p = Vec3::new(0.0, 0.0, 0.0);
     let unit = at_point(&scene, "", p, Vec3::Y).visibility[0];
     assert!((unit - want).abs() < 0.02, "{unit} vs closed form {want}");
