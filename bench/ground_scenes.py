@@ -10,6 +10,9 @@ tabletop.glb: the teapot, spot, the bunny, a box and a ball, placed by their bou
 the ground), a layout no default was chosen on; tabletop-cut100.glb and tabletop-cut400.glb: the
 same with the ground cut into 100 x 100 or 400 x 400 quads (20,000 or 320,000 triangles), as a
 subdivided plane comes out of a modelling tool.
+workshop.glb: a wall, a table (a slab on four legs), two stacked crates and a third turned one,
+with the teapot on the table and the bunny and spot on the ground among them: ten boxes that
+occlude in closed form, a layout nothing was chosen on.
 """
 import json, math, struct, sys
 from pathlib import Path
@@ -160,6 +163,24 @@ def main():
         ("spot", spot, {"scale": [0.6] * 3, "rotation": yaw(-60), "translation": [0.55, 0.442, 0.05]}),
         ("crate", box([0.4, 0.4, 0.4]), {"rotation": yaw(25), "translation": [-0.45, 0.0, 0.62]}),
         ("ball", sphere(0.3), {"translation": [0.3, 0.3, -0.9]}),
+    ])
+    def lifted(node, dy):
+        node["translation"][1] += dy
+        return node
+
+    legs = [("leg%d" % k, box([0.08, 0.5, 0.08]), {"translation": [0.9 + sx * 0.6, 0.0, 0.2 + sz * 0.3]})
+            for k, (sx, sz) in enumerate([(-1, -1), (1, -1), (-1, 1), (1, 1)])]
+    write_glb(out / "workshop.glb", [
+        ("ground", ground(6.0), {}),
+        ("wall", box([3.5, 1.2, 0.15]), {"translation": [0.0, 0.0, -1.4]}),
+        ("table", box([1.4, 0.08, 0.8]), {"translation": [0.9, 0.5, 0.2]}),
+        *legs,
+        ("crate", box([0.5, 0.5, 0.5]), {"rotation": yaw(15), "translation": [-1.2, 0.0, 0.3]}),
+        ("small-crate", box([0.35, 0.35, 0.35]), {"rotation": yaw(-20), "translation": [-1.2, 0.5, 0.3]}),
+        ("turned-crate", box([0.4, 0.3, 0.6]), {"rotation": yaw(40), "translation": [0.2, 0.0, 1.2]}),
+        ("teapot", teapot, lifted(standing(teapot, 0.4, 0.9, 0.2, 30), 0.58)),
+        ("bunny", bunny, standing(bunny, 0.6, -0.4, 0.7, 40)),
+        ("spot", spot, standing(spot, 0.7, -0.6, -0.8, -25)),
     ])
     for name, cuts in [("tabletop", 1), ("tabletop-cut100", 100), ("tabletop-cut400", 400)]:
         write_glb(out / f"{name}.glb", [

@@ -63,6 +63,8 @@ pub mod binfile;
 #[doc(hidden)]
 pub mod cap;
 #[doc(hidden)]
+pub mod convex;
+#[doc(hidden)]
 pub mod occluder;
 #[doc(hidden)]
 pub mod planar;

@@ -39,6 +39,7 @@
 //! data (they store shares of the sphere and directions, both scale-free).
 
 use crate::binfile::{fnv1a, fnv1a_extend};
+use crate::convex::{ConvexOccluder, ConvexRays};
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::method::{AoOutput, PreparedAo, Progress, Receivers};
@@ -49,12 +50,86 @@ use glam::{Affine3A, DVec3, Mat3, Vec3};
 use rayon::prelude::*;
 use std::sync::Arc;
 
-/// One occluding instance: the method's precomputed data, or, for a planar object (a ground,
-/// a wall), its triangles in closed form ([`PlanarOccluder`]), which a field or grid as large as
-/// the plane resolves far too coarsely.
+crate::choices! {
+    /// Which occluders skip the method's field or grid and occlude in closed form.
+    pub enum ClosedForm {
+        /// Planes ([`PlanarOccluder`]) and closed convex polyhedra of at most
+        /// [`crate::convex::MAX_TRIANGLES`] triangles ([`ConvexOccluder`]).
+        Convex = "convex",
+        /// Planes only.
+        Planes = "planes",
+        /// None: every occluder through the method's own data, as its paper has it.
+        None = "none",
+    }
+}
+
+/// One occluding instance: the method's precomputed data, or its triangles in closed form.
 enum Occluder<T> {
     Built(T),
-    Planar(Box<PlanarOccluder>),
+    Exact(Box<Exact>),
+}
+
+/// An occluder whose covered directions are known exactly: a planar object (a ground, a wall),
+/// which a field or grid as large as the plane resolves far too coarsely, or a convex
+/// polyhedron (a crate, a slab), whose straight edges a cap rounds off.
+enum Exact {
+    Plane(PlanarOccluder),
+    Convex(ConvexOccluder),
+}
+
+impl Exact {
+    /// `mesh` in closed form, when it is of a kind that `closed_form` takes so.
+    fn detect(mesh: &Mesh, closed_form: ClosedForm) -> Option<Exact> {
+        match closed_form {
+            ClosedForm::None => None,
+            ClosedForm::Planes => PlanarOccluder::detect(mesh).map(Exact::Plane),
+            ClosedForm::Convex => PlanarOccluder::detect(mesh)
+                .map(Exact::Plane)
+                .or_else(|| ConvexOccluder::detect(mesh).map(Exact::Convex)),
+        }
+    }
+
+    fn occlusion(&self, p: Vec3, n: Vec3, max_distance: f32) -> f32 {
+        match self {
+            Exact::Plane(o) => o.occlusion(p, n, max_distance),
+            Exact::Convex(o) => o.occlusion(p, n, max_distance),
+        }
+    }
+
+    fn rays(
+        &self,
+        p: DVec3,
+        frame: [DVec3; 3],
+        sin_half: f64,
+        reach: f64,
+    ) -> Option<ExactRays<'_>> {
+        match self {
+            Exact::Plane(o) => o.rays(p, frame, sin_half, reach).map(ExactRays::Plane),
+            Exact::Convex(o) => o.rays(p, frame, sin_half, reach).map(ExactRays::Convex),
+        }
+    }
+
+    fn memory_bytes(&self) -> usize {
+        match self {
+            Exact::Plane(o) => o.memory_bytes(),
+            Exact::Convex(o) => o.memory_bytes(),
+        }
+    }
+}
+
+/// One receiver's rays against one exact occluder.
+enum ExactRays<'a> {
+    Plane(PlaneRays<'a>),
+    Convex(ConvexRays<'a>),
+}
+
+impl ExactRays<'_> {
+    fn blocks(&self, w: DVec3) -> bool {
+        match self {
+            ExactRays::Plane(r) => r.blocks(w),
+            ExactRays::Convex(r) => r.blocks(w),
+        }
+    }
 }
 
 /// Directions of the quadrature over a cap that finds the share of it no plane covers. Chosen on
@@ -121,6 +196,8 @@ pub trait OccluderData: Send + Sync {
     /// Builds (or loads from its precomputed files) the data of `inst`, whose mesh has
     /// fingerprint `print`, for `reach`: `max_distance` in the instance's own frame.
     fn build(&self, inst: &Instance, print: u64, reach: f32) -> Result<Self::Data>;
+    /// Which occluders skip `build` and occlude in closed form.
+    fn closed_form(&self) -> ClosedForm;
     /// The occlusion of `data` at local point `x` with local unit normal `n`.
     fn occlusion(&self, data: &Self::Data, x: Vec3, n: Vec3) -> Occlusion;
     /// Bytes `data` holds.
@@ -189,8 +266,8 @@ impl<M: OccluderData> RigidOccluders<M> {
             occluders.push(match (inst.occluder, kept) {
                 (false, _) => None,
                 (true, Some(data)) => Some(data),
-                (true, None) => Some(match PlanarOccluder::detect(&inst.mesh) {
-                    Some(plane) => Occluder::Planar(Box::new(plane)),
+                (true, None) => Some(match Exact::detect(&inst.mesh, self.method.closed_form()) {
+                    Some(exact) => Occluder::Exact(Box::new(exact)),
                     None => Occluder::Built(self.method.build(inst, prints[k].0, reach[k])?),
                 }),
             });
@@ -218,7 +295,7 @@ impl<M: OccluderData> RigidOccluders<M> {
     pub fn occluders(&self) -> impl Iterator<Item = &M::Data> {
         self.occluders.iter().flatten().filter_map(|o| match o {
             Occluder::Built(data) => Some(data),
-            Occluder::Planar(_) => None,
+            Occluder::Exact(_) => None,
         })
     }
 
@@ -237,7 +314,7 @@ impl<M: OccluderData> RigidOccluders<M> {
         let mut occlusion = [0f32; MAX_PLANES];
         let mut active = 0;
         for (k, data) in self.others(own) {
-            let Occluder::Planar(plane) = data else {
+            let Occluder::Exact(plane) = data else {
                 continue;
             };
             let (x, nl) = local(k);
@@ -305,7 +382,7 @@ impl<M: OccluderData> RigidOccluders<M> {
 
 /// A plane that occludes a receiver: the receiver's point in the plane's frame, and that frame.
 struct ReceiverPlane<'a> {
-    plane: &'a PlanarOccluder,
+    plane: &'a Exact,
     at: DVec3,
     /// World → the plane's frame, linear part.
     to_local: glam::DMat3,
@@ -314,41 +391,78 @@ struct ReceiverPlane<'a> {
 }
 
 impl ReceiverPlane<'_> {
+    /// For a convex occluder, the cap of directions from the receiver that holds it, in the
+    /// world frame: its unit axis and the sine of its half-angle (the hemisphere about the
+    /// receiver's normal would do from inside its bounding sphere: `None` there as for a plane,
+    /// which no cap holds).
+    fn cap(&self) -> Option<(DVec3, f64)> {
+        let Exact::Convex(convex) = self.plane else {
+            return None;
+        };
+        let (centre, radius) = convex.bounding_sphere();
+        let to_centre = centre - self.at;
+        let distance = to_centre.length();
+        if distance <= radius * (1.0 + 1e-9) {
+            return None;
+        }
+        // World → local is a similarity: its transpose takes local directions back.
+        let axis = (self.to_local.transpose() * to_centre).normalize();
+        Some((axis, radius / distance))
+    }
+
     /// [`PlanarOccluder::rays`] for directions in the world frame `frame`, moved into the plane's
     /// (transforms are similarities: a frame stays orthonormal once rescaled).
-    fn rays(&self, frame: [DVec3; 3], sin_half: f64) -> Option<PlaneRays<'_>> {
+    fn rays(&self, frame: [DVec3; 3], sin_half: f64) -> Option<ExactRays<'_>> {
         let frame = frame.map(|e| (self.to_local * e).normalize_or_zero());
         self.plane.rays(self.at, frame, sin_half, self.reach)
     }
 }
 
-/// The occlusion by the union of `planes` (each with the receiver in its frame), whose exact
-/// occlusions one by one are `occlusion`: a floor and a ceiling cover disjoint directions
-/// and add, two coplanar grounds cover the same ones and count once, where eq. 7's product
-/// gets both wrong. Each plane adds its exact occlusion times the share of its directions
-/// that no plane before it covers, that share from [`HEMISPHERE_DIRECTIONS`] cosine-weighted
-/// directions about `n` traced against every plane (the largest plane first).
+/// The occlusion by the union of `planes` (the exact occluders, each with the receiver in its
+/// frame), whose exact occlusions one by one are `occlusion`: a floor and a ceiling cover
+/// disjoint directions and add, two coplanar grounds cover the same ones and count once, a
+/// crate hides part of the ground behind it, where eq. 7's product gets all three wrong. Each
+/// occluder (the largest first) adds its exact occlusion times the share of its directions that
+/// none before it covers. For a plane that share comes from [`HEMISPHERE_DIRECTIONS`]
+/// cosine-weighted directions about `n`; for a convex polyhedron, from [`CAP_DIRECTIONS`]
+/// directions over its bounding sphere's cap, cosine-weighted: its directions all lie there,
+/// where a hemisphere's quadrature spends most of its directions elsewhere (on the contact
+/// scene at t = 2 s, a crate beside its ground, 256 hemisphere directions took three times
+/// the time of all the rest of fields' look-ups). The count was chosen on a crate on a ground
+/// against ray tracing (the test below): RMSE 0.0036, 0.0019 and 0.0012 at 16, 64 and 256
+/// directions in the cap; 64, as for objects' caps, is the first under 0.002.
 fn planes_union(planes: &[Option<ReceiverPlane<'_>>], occlusion: &[f32], n: Vec3) -> f32 {
     let mut order: [usize; MAX_PLANES] = std::array::from_fn(|i| i);
     let order = &mut order[..planes.len()];
     order.sort_by(|&a, &b| occlusion[b].total_cmp(&occlusion[a]));
+    let slots: [Option<&ReceiverPlane<'_>>; MAX_PLANES] =
+        std::array::from_fn(|slot| order.get(slot).and_then(|&j| planes[j].as_ref()));
+    let slots = &slots[..order.len()];
     let n = n.as_dvec3();
-    let (t1, t2) = n.any_orthonormal_pair();
-    let mut rays: [Option<PlaneRays<'_>>; MAX_PLANES] = Default::default();
-    for (slot, &j) in order.iter().enumerate() {
-        rays[slot] = planes[j].as_ref().and_then(|p| p.rays([n, t1, t2], 1.0));
-    }
+    // Shares of the planes after the first, from the hemisphere's directions; the occluders
+    // after the last such plane need not be traced there.
+    let last_plane = (1..slots.len())
+        .rev()
+        .find(|&slot| slots[slot].is_some_and(|r| r.cap().is_none()));
     let (mut hit, mut first) = ([0u32; MAX_PLANES], [0u32; MAX_PLANES]);
-    for &(u, c, s) in HEMISPHERE_SPIRAL.iter() {
-        // Cosine-weighted: the spiral's equal areas of the unit disc, lifted (Malley).
-        let sin_t = u.sqrt();
-        let w = DVec3::new((1.0 - u).max(0.0).sqrt(), sin_t * c, sin_t * s);
-        let mut covered = false;
-        for (slot, r) in rays[..planes.len()].iter().enumerate() {
-            if r.as_ref().is_some_and(|r| r.blocks(w)) {
-                hit[slot] += 1;
-                first[slot] += !covered as u32;
-                covered = true;
+    if let Some(last) = last_plane {
+        let (t1, t2) = n.any_orthonormal_pair();
+        let rays: [Option<ExactRays<'_>>; MAX_PLANES] = std::array::from_fn(|slot| {
+            (slot <= last)
+                .then(|| slots[slot]?.rays([n, t1, t2], 1.0))
+                .flatten()
+        });
+        for &(u, c, s) in HEMISPHERE_SPIRAL.iter() {
+            // Cosine-weighted: the spiral's equal areas of the unit disc, lifted (Malley).
+            let sin_t = u.sqrt();
+            let w = DVec3::new((1.0 - u).max(0.0).sqrt(), sin_t * c, sin_t * s);
+            let mut covered = false;
+            for (slot, r) in rays[..=last].iter().enumerate() {
+                if r.as_ref().is_some_and(|r| r.blocks(w)) {
+                    hit[slot] += 1;
+                    first[slot] += !covered as u32;
+                    covered = true;
+                }
             }
         }
     }
@@ -356,15 +470,65 @@ fn planes_union(planes: &[Option<ReceiverPlane<'_>>], occlusion: &[f32], n: Vec3
         .iter()
         .enumerate()
         .map(|(slot, &j)| {
-            let share = if hit[slot] > 0 {
-                first[slot] as f32 / hit[slot] as f32
-            } else {
-                1.0 // too small for the directions to find: counted whole
+            let share = match slots[slot].and_then(|r| r.cap()) {
+                _ if slot == 0 => 1.0,
+                Some((axis, sin_half)) => {
+                    convex_share(&slots[..=slot], n, axis, sin_half, &CAP_SPIRAL[..])
+                }
+                None if hit[slot] > 0 => first[slot] as f32 / hit[slot] as f32,
+                None => 1.0, // too small for the directions to find: counted whole
             };
             occlusion[j] * share
         })
         .sum();
     union.clamp(0.0, 1.0)
+}
+
+/// The cosine-weighted share (about world normal `n`) of the directions of the convex
+/// occluder last in `slots` that none of the others covers: [`CAP_DIRECTIONS`] directions over
+/// its bounding cap (world `axis`, half-angle of sine `sin_half`), those that meet it counted.
+fn convex_share(
+    slots: &[Option<&ReceiverPlane<'_>>],
+    n: DVec3,
+    axis: DVec3,
+    sin_half: f64,
+    spiral: &[(f64, f64, f64)],
+) -> f32 {
+    let (own, before) = slots.split_last().expect("one slot at least");
+    let (t1, t2) = axis.any_orthonormal_pair();
+    let frame = [axis, t1, t2];
+    let Some(own) = own.and_then(|r| r.rays(frame, sin_half)) else {
+        return 1.0;
+    };
+    let mut rays: [Option<ExactRays<'_>>; MAX_PLANES] = Default::default();
+    let mut count = 0;
+    for r in before.iter().flatten() {
+        if let Some(r) = r.rays(frame, sin_half) {
+            rays[count] = Some(r);
+            count += 1;
+        }
+    }
+    let weight = DVec3::new(n.dot(axis), n.dot(t1), n.dot(t2));
+    let cos_half = (1.0 - sin_half * sin_half).max(0.0).sqrt();
+    let (mut seen, mut open) = (0.0, 0.0);
+    for &(u, c, s) in spiral {
+        let cos_t = 1.0 - (1.0 - cos_half) * u;
+        let sin_t = (1.0 - cos_t * cos_t).max(0.0).sqrt();
+        let w = DVec3::new(cos_t, sin_t * c, sin_t * s);
+        let cosine = weight.dot(w);
+        if cosine <= 0.0 || !own.blocks(w) {
+            continue;
+        }
+        seen += cosine;
+        if !rays[..count].iter().flatten().any(|r| r.blocks(w)) {
+            open += cosine;
+        }
+    }
+    if seen > 0.0 {
+        (open / seen) as f32
+    } else {
+        1.0 // too small for the directions to find: counted whole
+    }
 }
 
 /// The cosine-weighted share (about world normal `n`) of the cap of world axis `axis` and
@@ -385,7 +549,7 @@ fn free_share(
     let axis = axis.as_dvec3();
     let (t1, t2) = axis.any_orthonormal_pair();
     // The planes the cap can reach.
-    let mut rays: [Option<PlaneRays<'_>>; MAX_PLANES] = Default::default();
+    let mut rays: [Option<ExactRays<'_>>; MAX_PLANES] = Default::default();
     let mut count = 0;
     for plane in planes.iter().flatten() {
         if let Some(r) = plane.rays([axis, t1, t2], sin_half) {
@@ -448,7 +612,7 @@ impl<M: OccluderData> PreparedAo for RigidOccluders<M> {
             .flatten()
             .map(|o| match o {
                 Occluder::Built(data) => M::stored_bytes(data),
-                Occluder::Planar(p) => p.memory_bytes(),
+                Occluder::Exact(p) => p.memory_bytes(),
             })
             .sum()
     }
@@ -603,6 +767,9 @@ mod tests {
         fn stored_bytes(_: &(Vec3, f32)) -> usize {
             0
         }
+        fn closed_form(&self) -> ClosedForm {
+            ClosedForm::Convex
+        }
     }
 
     /// The share of `rays` stratified cosine-weighted directions about `n` (seeded by
@@ -753,5 +920,78 @@ mod tests {
             assert!(union < 0.004, "{name}: RMSE {union}");
             assert!(product > 0.05, "{name}: eq. 7's product RMSE {product}");
         }
+    }
+
+    /// Whether the ray from `p` along `d` meets the box `[lo, hi]` (slabs).
+    fn meets_box(p: Vec3, d: Vec3, lo: Vec3, hi: Vec3) -> bool {
+        let (a, b) = ((lo - p) / d, (hi - p) / d);
+        let (enter, exit) = (a.min(b).max_element(), a.max(b).min_element());
+        enter <= exit && exit > 0.0
+    }
+
+    /// A crate standing on a ground, both in closed form, their union against ray tracing from
+    /// receivers all round the crate (beside its faces, over its top, at its foot, far off):
+    /// the only error left is the quadrature of the directions the ground and the crate share.
+    /// Moved, turned and scaled as a whole, so that the frames are tested too.
+    #[test]
+    fn a_convex_occluder_and_a_plane_combine_by_their_union() {
+        let half = 2.0;
+        let (lo, hi) = (Vec3::new(-0.3, 0.0, -0.2), Vec3::new(0.3, 0.5, 0.2));
+        let crate_mesh = crate::mesh::shapes::box_mesh(lo, hi, false);
+        let receiver = uv_sphere(Vec3::new(1.5, 0.1, 1.5), 0.05, 4, 8);
+        let mut scene =
+            Scene::from_meshes(vec![plane_grid(Vec3::ZERO, half, 1), crate_mesh, receiver]);
+        let place = Affine3A::from_scale_rotation_translation(
+            Vec3::splat(0.5),
+            Quat::from_euler(glam::EulerRot::XYZ, -0.4, 0.2, 0.7),
+            Vec3::new(-2.0, 1.0, 3.0),
+        );
+        for inst in scene.instances_mut() {
+            inst.transform = place;
+        }
+        let occluders = RigidOccluders::new(Spheres, &scene).unwrap();
+        assert!(
+            occluders
+                .occluders
+                .iter()
+                .flatten()
+                .all(|o| matches!(o, Occluder::Exact(_))),
+            "the ground and the crate in closed form"
+        );
+        let lin = Mat3::from(place.matrix3);
+        let (mut sum, mut product, mut count) = (0.0, 0.0, 0);
+        for i in 0..192 {
+            let n = spiral_direction(i, 192);
+            // Points on a spiral about the crate, 0.02 to 1.2 from its surface, above the ground.
+            let around = spiral_direction((i * 7) % 192, 192);
+            let mut p = Vec3::new(0.0, 0.25, 0.0) + around * (0.45 + 1.2 * (i as f32 / 192.0));
+            p.y = p.y.abs().max(0.02);
+            if (p.cmpge(lo - 0.02) & p.cmple(hi + 0.02)).all() {
+                continue;
+            }
+            let truth = open_share(n, 16384, (13, i as u64), |d| {
+                meets_box(p, d, lo, hi) || meets_square(p, d, 0.0, half)
+            });
+            let got = occluders.visibility(place.transform_point3(p), (lin * n).normalize(), 2);
+            let exact: Vec<f32> = occluders
+                .occluders
+                .iter()
+                .take(2)
+                .map(|o| match o {
+                    Some(Occluder::Exact(e)) => e.occlusion(p, n, f32::INFINITY),
+                    _ => unreachable!(),
+                })
+                .collect();
+            let eq7 = (1.0 - exact[0]) * (1.0 - exact[1]);
+            sum += (got - truth).powi(2);
+            product += (eq7 - truth).powi(2);
+            count += 1;
+        }
+        let (rmse, product) = ((sum / count as f32).sqrt(), (product / count as f32).sqrt());
+        println!("{count} receivers: union RMSE {rmse}, product {product}");
+        // Measured: 0.0019 (0.0036 and 0.0012 with 16 and 256 directions in the crate's cap);
+        // eq. 7's product 0.021.
+        assert!(rmse < 0.003, "the union: RMSE {rmse}");
+        assert!(product > 0.01, "eq. 7's product: RMSE {product}");
     }
 }

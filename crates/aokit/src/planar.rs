@@ -43,7 +43,7 @@ pub struct PlanarOccluder {
 }
 
 /// How far from its plane a vertex may lie, as a share of the object's bounding-box diagonal.
-const FLATNESS: f64 = 1e-5;
+pub(crate) const FLATNESS: f64 = 1e-5;
 
 /// Planes of more triangles are re-triangulated from their outline ([`outline_triangulation`]).
 const RETRIANGULATE_ABOVE: usize = 16;
@@ -94,7 +94,7 @@ impl PlanarOccluder {
         // its area once for the reference's rays, but Lambert's sum would count it twice: each
         // is kept once, by its corners in any order, as the BVH keeps it.
         let mut seen = std::collections::HashSet::new();
-        let mut triangles: Vec<[DVec3; 3]> = mesh
+        let triangles: Vec<[DVec3; 3]> = mesh
             .triangles
             .iter()
             .filter(|t| {
@@ -108,6 +108,16 @@ impl PlanarOccluder {
             })
             .map(corners)
             .collect();
+        Some(PlanarOccluder::in_plane(triangles, normal, offset))
+    }
+
+    /// The triangles (each given once) of the plane `normal · x = offset` as a planar occluder:
+    /// re-triangulated from their outline when there are many, and indexed for rays.
+    pub(crate) fn in_plane(
+        mut triangles: Vec<[DVec3; 3]>,
+        normal: DVec3,
+        offset: f64,
+    ) -> PlanarOccluder {
         if triangles.len() > RETRIANGULATE_ABOVE {
             if let Some(fewer) = outline_triangulation(&triangles, normal) {
                 if fewer.len() * 2 <= triangles.len() {
@@ -116,12 +126,12 @@ impl PlanarOccluder {
             }
         }
         let coverage = Coverage::new(&triangles, normal);
-        Some(PlanarOccluder {
+        PlanarOccluder {
             triangles,
             normal,
             offset,
             coverage,
-        })
+        }
     }
 
     /// Bytes held.

@@ -57,6 +57,19 @@ impl Ctx<'_> {
     }
 }
 
+/// Parameters that make a method the technique its paper describes, where its defaults go
+/// beyond it: the report measures the survey's techniques. AO fields and proximity grids take
+/// planes and convex polyhedra in closed form by default; in the report every occluder goes
+/// through its field or grid (`closed_form=none`; the contact scene's ground occludes nothing
+/// there, and its crate is a box).
+pub fn as_published(info: &MethodInfo) -> Params {
+    if info.params.iter().any(|p| p.name == "closed_form") {
+        Params::new().with("closed_form", "none")
+    } else {
+        Params::new()
+    }
+}
+
 /// The preset a method is shown with in Table 1 and the pictures: the one named `default`,
 /// else the middle one of those `aokit compare` runs by default.
 pub fn representative(info: &MethodInfo) -> &'static str {
@@ -103,7 +116,7 @@ fn rows_for(ctx: &Ctx, kind: ReceiverKind, inter: bool, max_distance: f32) -> Ve
             let extra = if is_reference && inter {
                 Params::new().with("occluders", "others")
             } else {
-                Params::new()
+                as_published(info)
             };
             let spec = row(info.name, Some(p.name), &extra, max_distance, ctx.seed)
                 .expect("registered presets are valid");
@@ -126,7 +139,7 @@ fn inter_rows(ctx: &Ctx, kind: ReceiverKind, max_distance: f32) -> Vec<Planned> 
             spec: row(
                 info.name,
                 Some(representative(info)),
-                &Params::new(),
+                &as_published(info),
                 max_distance,
                 ctx.seed,
             )

@@ -12,7 +12,7 @@
 //!   its coarsest compared resolution, since resolution changes precomputation, not evaluation;
 //! - pixels: `evaluate` (G-buffer included) of the rigid-object scene's view after `prepare`.
 
-use super::measure::{framing, representative, Ctx};
+use super::measure::{as_published, framing, representative, Ctx};
 use aokit::mesh::shapes::{plane_grid, uv_sphere};
 use aokit::method::{no_progress, AoMethod, MethodInfo, Params, Receivers, Scaling};
 use aokit::registry;
@@ -43,6 +43,7 @@ pub fn fitted_exponent(points: &[(f64, f64)]) -> Option<f64> {
 
 fn create(info: &MethodInfo, extra: &Params) -> anyhow::Result<Box<dyn AoMethod>> {
     let mut params = info.preset(representative(info))?;
+    params.extend(&as_published(info));
     params.extend(extra);
     Ok(registry::create(info.name, &params)?)
 }

@@ -56,7 +56,16 @@
 //! leave free (deviation: the product treats a ground and the objects standing on it as
 //! independent, but the directions through an object's lower part meet the ground as well):
 //! each field's cap counts only for the share of it that no plane covers, and the planes
-//! combine by their union (see [`crate::occluder`]). Without planes it is eq. 7 as the paper has it.
+//! combine by their union (see [`crate::occluder`]).
+//!
+//! Convex polyhedra (deviation, `closed_form=convex`, the default): a closed convex object of
+//! at most 64 triangles (a crate, a slab, a prism) occludes in closed form too, by Lambert's
+//! formula over the faces that face the receiver ([`crate::convex`]), and joins the planes'
+//! union. A cap rounds a box's straight edges off: on the contact scene at t = 2 s with its
+//! ground occluding, the bunny's flank beside the crate read up to 0.12 too dark, the scene's
+//! largest errors; with the crate in closed form fields' RMSE falls from 0.0109 to 0.0059 (BENCHMARKS,
+//! "Crates and slabs in closed form"). `closed_form=planes` keeps the planes only, `none`
+//! builds a field for every occluder, as the paper does (the report's Table 1 measures that). Without planes it is eq. 7 as the paper has it.
 //!
 //! `max_distance` D (eq. 1's bound, beyond the paper): the precomputation's rays end at D, so
 //! each texel's samples are the cap of the part of the occluder within D of the sample point,
@@ -106,7 +115,7 @@ use crate::method::{
     AoMethod, MethodInfo, Params, PreparedAo, Preset, ReceiverKind, Scaling, SurveyRow,
 };
 use crate::occluder::{
-    fingerprint, load_precomputed, OccluderData, OccluderFile, OccluderKind, Occlusion,
+    fingerprint, load_precomputed, ClosedForm, OccluderData, OccluderFile, OccluderKind, Occlusion,
     RigidOccluders,
 };
 use crate::raytrace::Bvh;
@@ -148,6 +157,7 @@ crate::settings! {
         seed: u64 = "0", "seed of the precomputation's rays";
         max_distance: f32 = "inf", "occluders farther than this from the receiver do not count (the field is built for it)",
             unit "scene units", valid "positive" if |v| *v > 0.0;
+        closed_form: ClosedForm = "convex", "occluders taken in closed form instead of a field: convex (planes and closed convex polyhedra of at most 64 triangles), planes, or none";
     }
 }
 
@@ -348,6 +358,10 @@ impl OccluderData for FieldsAo {
 
     fn max_distance(&self) -> f32 {
         self.settings.max_distance
+    }
+
+    fn closed_form(&self) -> ClosedForm {
+        self.settings.closed_form
     }
 
     fn build(&self, inst: &Instance, print: u64, reach: f32) -> Result<OcclusionField> {

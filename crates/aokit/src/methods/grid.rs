@@ -43,6 +43,15 @@
 //! simple mode has no direction and multiplies as eq. 7 does; the planes combine by their
 //! union (see [`crate::occluder`]).
 //!
+//! Convex polyhedra (deviation, `closed_form=convex`, the default): a closed convex object of
+//! at most 64 triangles (a crate, a slab, a prism) occludes in closed form too, by Lambert's
+//! formula over the faces that face the receiver ([`crate::convex`]), and joins the planes'
+//! union. A cone rounds a box's straight edges off: on the contact scene at t = 2 s with its
+//! ground occluding, the bunny's flank beside the crate held the scene's largest errors (up to
+//! 0.09 too dark); with the crate in closed form the grid's RMSE falls from 0.0104 to 0.0078
+//! (BENCHMARKS, "Crates and slabs in closed form"). `closed_form=planes` keeps the planes only, `none`
+//! builds a grid for every occluder, as the paper does (the report's Table 1 measures that).
+//!
 //! `max_distance` D (eq. 1's bound, beyond the paper): the precomputation's rays end at D, so a
 //! voxel stores the share of the sphere hidden by the part of the occluder within D of it. No
 //! point farther than D from the occluder's bounding box is within D of any of its parts, so
@@ -83,7 +92,7 @@ use crate::method::{
     AoMethod, MethodInfo, Params, PreparedAo, Preset, ReceiverKind, Scaling, SurveyRow,
 };
 use crate::occluder::{
-    fingerprint, load_precomputed, OccluderData, OccluderFile, OccluderKind, Occlusion,
+    fingerprint, load_precomputed, ClosedForm, OccluderData, OccluderFile, OccluderKind, Occlusion,
     RigidOccluders,
 };
 use crate::raytrace::Bvh;
@@ -109,6 +118,7 @@ crate::settings! {
             valid "8, 16 or 32" if |v| matches!(v, 8 | 16 | 32);
         max_distance: f32 = "inf", "occluders farther than this from the receiver do not count (the grid is built for it)",
             unit "scene units", valid "positive" if |v| *v > 0.0;
+        closed_form: ClosedForm = "convex", "occluders taken in closed form instead of a grid: convex (planes and closed convex polyhedra of at most 64 triangles), planes, or none";
     }
 }
 
@@ -258,6 +268,10 @@ impl OccluderData for GridAo {
 
     fn max_distance(&self) -> f32 {
         self.settings.max_distance
+    }
+
+    fn closed_form(&self) -> ClosedForm {
+        self.settings.closed_form
     }
 
     fn build(&self, inst: &Instance, print: u64, reach: f32) -> Result<ProximityGrid> {

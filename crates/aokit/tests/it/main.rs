@@ -6,6 +6,7 @@
 mod animated;
 mod closed_forms;
 mod conformance;
+mod convex;
 mod discs;
 mod hemiraster;
 mod io;

@@ -1,0 +1,274 @@
+//! Convex polyhedra in closed form: a box, a crate, a slab, a prism occludes by the exact
+//! cosine-weighted solid angle of its faces, as a plane does ([`crate::planar`]).
+//!
+//! The object-space methods store an occluder's occlusion as a spherical cap (fields) or a cap
+//! per voxel (grids). A cap is round; a box seen from beside one of its faces covers a quarter
+//! of the sphere bounded by straight edges, and the cap of the same solid angle reaches well
+//! above the box's top edge, where the cosine weight is largest: on the contact scene at t = 2 s
+//! the bunny's flank next to the crate read 0.12 darker than ray tracing (fields), the scene's
+//! largest errors (BENCHMARKS, "Objects on a ground that occludes"). A convex polyhedron needs
+//! no cap: seen from a point outside it, the faces that face the point (the point lies on
+//! their outer side) cover exactly the polyhedron's silhouette, without overlap, so its
+//! occlusion is the sum of Lambert's formula over them; seen from inside (an object that
+//! pierces it, or a room's closed shell), every direction meets exactly one face and the sum
+//! runs over all of them. Each face is a [`PlanarOccluder`] (hemisphere clipping, the disc of
+//! `max_distance`, both sides), so both cases and both bounds are the plane's own closed form.
+//!
+//! Detection: corners welded within the tolerance below (a box exported with flat normals has
+//! four vertices per corner), each triangle kept once (double-sided exports), those left
+//! without area dropped; then the surface must be closed (every edge shared by exactly two triangles),
+//! of at most [`MAX_TRIANGLES`] triangles, with every vertex behind the plane of every face
+//! (outward being away from the vertices' centroid) to [`crate::planar::FLATNESS`] of the
+//! bounding-box diagonal. Anything else — open boxes, T-junctions, a dent, an L-shaped block,
+//! a finely tessellated ball — keeps its field or grid. The bound on triangles keeps the cost
+//! per receiver near a plane's (Lambert's formula per facing triangle): a ball of 2,304
+//! triangles would cost a thousand per receiver, and a ball is what a cap describes exactly.
+
+use crate::mesh::Mesh;
+use crate::planar::{PlanarOccluder, FLATNESS};
+use glam::{DVec3, Vec3};
+use std::collections::{HashMap, HashSet};
+
+/// Convex polyhedra of more triangles keep their field or grid.
+pub const MAX_TRIANGLES: usize = 64;
+
+/// A closed convex polyhedron, face by face.
+#[derive(Debug, Clone)]
+pub struct ConvexOccluder {
+    faces: Vec<Face>,
+    /// A bounding sphere, for the quick tests against `max_distance` and caps.
+    centre: DVec3,
+    radius: f64,
+}
+
+#[derive(Debug, Clone)]
+struct Face {
+    plane: PlanarOccluder,
+    /// Outward unit normal and offset: the polyhedron lies where `normal · x ≤ offset`.
+    normal: DVec3,
+    offset: f64,
+}
+
+impl ConvexOccluder {
+    /// The mesh as a convex occluder, when it is the closed surface of a convex polyhedron of
+    /// at most [`MAX_TRIANGLES`] triangles.
+    pub fn detect(mesh: &Mesh) -> Option<ConvexOccluder> {
+        if mesh.triangles.len() < 4 || mesh.triangles.len() > 2 * MAX_TRIANGLES {
+            return None;
+        }
+        let (lo, hi) = mesh.bounds();
+        let diagonal = (hi - lo).as_dvec3().length();
+        if !diagonal.is_finite() || diagonal <= 0.0 {
+            return None;
+        }
+        let tolerance = FLATNESS * diagonal;
+        // Weld corners that lie within the tolerance of each other (a box exported with flat
+        // normals has four vertices per corner; a generated ball's seam may differ in the last
+        // bits). Few corners: a linear search each.
+        let mut corners: Vec<DVec3> = Vec::new();
+        let mut id_of = |p: Vec3| {
+            let p = p.as_dvec3();
+            match corners.iter().position(|c| c.distance(p) <= tolerance) {
+                Some(i) => i as u32,
+                None => {
+                    corners.push(p);
+                    corners.len() as u32 - 1
+                }
+            }
+        };
+        let welded: Vec<[u32; 3]> = mesh
+            .triangles
+            .iter()
+            .map(|t| t.map(|i| id_of(mesh.positions[i as usize])))
+            .collect();
+        let mut seen = HashSet::new();
+        let triangles: Vec<[u32; 3]> = welded
+            .into_iter()
+            .filter(|t| {
+                let [a, b, c] = t.map(|i| corners[i as usize]);
+                let mut key = *t;
+                key.sort_unstable();
+                (b - a).cross(c - a).length_squared() > 0.0 && seen.insert(key)
+            })
+            .collect();
+        if triangles.len() < 4 || triangles.len() > MAX_TRIANGLES {
+            return None;
+        }
+        // Closed: every edge shared by exactly two triangles.
+        let mut edges: HashMap<(u32, u32), u32> = HashMap::new();
+        for t in &triangles {
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                *edges.entry((a.min(b), a.max(b))).or_default() += 1;
+            }
+        }
+        if edges.values().any(|&n| n != 2) {
+            return None;
+        }
+        let used: Vec<u32> = {
+            let mut v: Vec<u32> = triangles.iter().flatten().copied().collect();
+            v.sort_unstable();
+            v.dedup();
+            v
+        };
+        let centroid = used.iter().map(|&i| corners[i as usize]).sum::<DVec3>() / used.len() as f64;
+        // Faces: triangles grouped by their outward plane.
+        let mut groups: Vec<(DVec3, f64, Vec<[DVec3; 3]>)> = Vec::new();
+        for t in &triangles {
+            let [a, b, c] = t.map(|i| corners[i as usize]);
+            let mut normal = (b - a).cross(c - a).normalize();
+            if normal.dot(a - centroid) < 0.0 {
+                normal = -normal;
+            }
+            let offset = normal.dot(a);
+            // The centroid in a triangle's plane: a flat object (planes are found before this).
+            if offset - normal.dot(centroid) <= tolerance {
+                return None;
+            }
+            match groups
+                .iter_mut()
+                .find(|(n, o, _)| n.dot(normal) >= 1.0 - 1e-9 && (o - offset).abs() <= tolerance)
+            {
+                Some((_, _, members)) => members.push([a, b, c]),
+                None => groups.push((normal, offset, vec![[a, b, c]])),
+            }
+        }
+        // Convex: every vertex behind every face.
+        let convex = groups.iter().all(|(normal, offset, _)| {
+            used.iter()
+                .all(|&i| normal.dot(corners[i as usize]) - offset <= tolerance)
+        });
+        if !convex {
+            return None;
+        }
+        let radius = used
+            .iter()
+            .map(|&i| corners[i as usize].distance(centroid))
+            .fold(0.0, f64::max);
+        let faces = groups
+            .into_iter()
+            .map(|(normal, offset, members)| Face {
+                plane: PlanarOccluder::in_plane(members, normal, offset),
+                normal,
+                offset,
+            })
+            .collect();
+        Some(ConvexOccluder {
+            faces,
+            centre: centroid,
+            radius,
+        })
+    }
+
+    /// The centre and radius of a sphere that holds the polyhedron.
+    pub fn bounding_sphere(&self) -> (DVec3, f64) {
+        (self.centre, self.radius)
+    }
+
+    /// Faces (planes of coplanar triangles).
+    pub fn face_count(&self) -> usize {
+        self.faces.len()
+    }
+
+    /// Bytes held.
+    pub fn memory_bytes(&self) -> usize {
+        self.faces
+            .iter()
+            .map(|f| std::mem::size_of::<Face>() + f.plane.memory_bytes())
+            .sum()
+    }
+
+    /// Whether `p` lies inside the polyhedron or on its surface.
+    fn inside(&self, p: DVec3) -> bool {
+        self.faces.iter().all(|f| f.normal.dot(p) <= f.offset)
+    }
+
+    /// The cosine-weighted share of the hemisphere about `n` at `p` that the polyhedron's
+    /// faces within `max_distance` of `p` cover (`f32::INFINITY` for no bound).
+    pub fn occlusion(&self, p: Vec3, n: Vec3, max_distance: f32) -> f32 {
+        let q = p.as_dvec3();
+        if q.distance(self.centre) - self.radius >= max_distance as f64 {
+            return 0.0;
+        }
+        let inside = self.inside(q);
+        let total: f32 = self
+            .faces
+            .iter()
+            .filter(|f| inside || f.normal.dot(q) > f.offset)
+            .map(|f| f.plane.occlusion(p, n, max_distance))
+            .sum();
+        total.clamp(0.0, 1.0)
+    }
+
+    /// The rays from `p` along the directions `w₀e₀ + w₁e₁ + w₂e₂` of the orthonormal frame
+    /// `frame` against the polyhedron within `reach`; `None` when the cap of directions about
+    /// e₀ whose half-angle (at most a right angle) has sine `sin_half` cannot meet it.
+    pub fn rays(
+        &self,
+        p: DVec3,
+        frame: [DVec3; 3],
+        sin_half: f64,
+        reach: f64,
+    ) -> Option<ConvexRays<'_>> {
+        let to_centre = self.centre - p;
+        let distance = to_centre.length();
+        if distance - self.radius > reach {
+            return None;
+        }
+        if distance > self.radius {
+            // The cap meets the bounding sphere only within its half-angle plus the sphere's
+            // angular radius of the cap's axis.
+            let spread = sin_half.clamp(0.0, 1.0).asin() + (self.radius / distance).asin();
+            let angle = (frame[0].dot(to_centre) / distance).clamp(-1.0, 1.0).acos();
+            if spread < std::f64::consts::PI && angle > spread {
+                return None;
+            }
+        }
+        Some(ConvexRays {
+            occluder: self,
+            at: p,
+            frame,
+            inside: self.inside(p),
+            reach,
+        })
+    }
+}
+
+/// One receiver's rays against one convex polyhedron ([`ConvexOccluder::rays`]).
+pub struct ConvexRays<'a> {
+    occluder: &'a ConvexOccluder,
+    at: DVec3,
+    frame: [DVec3; 3],
+    inside: bool,
+    reach: f64,
+}
+
+impl ConvexRays<'_> {
+    /// Whether the ray of frame coordinates `w` (a unit vector) meets the polyhedron within
+    /// reach: the ray clipped by every face's half-space (Cyrus–Beck); from outside it meets
+    /// the surface where it enters, from inside where it leaves.
+    pub fn blocks(&self, w: DVec3) -> bool {
+        let d = self.frame[0] * w.x + self.frame[1] * w.y + self.frame[2] * w.z;
+        let (mut enter, mut exit) = (0.0f64, f64::INFINITY);
+        for f in &self.occluder.faces {
+            let height = f.normal.dot(self.at) - f.offset;
+            let along = f.normal.dot(d);
+            if along < 0.0 {
+                enter = enter.max(-height / along);
+            } else if along > 0.0 {
+                exit = exit.min(-height / along);
+            } else if height > 0.0 {
+                return false; // parallel to a face it lies outside of
+            }
+            if enter > exit {
+                return false;
+            }
+        }
+        // From a point on the surface, a ray out through the face it lies on leaves at once.
+        if self.inside {
+            exit > 0.0 && exit <= self.reach
+        } else {
+            enter <= self.reach
+        }
+    }
+}
