@@ -36,6 +36,8 @@ pub const MAX_TRIANGLES: usize = 64;
 #[derive(Debug, Clone)]
 pub struct ConvexOccluder {
     faces: Vec<Face>,
+    /// The polyhedron's corners.
+    corners: Vec<DVec3>,
     /// A bounding sphere, for the quick tests against `max_distance` and caps.
     centre: DVec3,
     radius: f64,
@@ -155,14 +157,39 @@ impl ConvexOccluder {
             .collect();
         Some(ConvexOccluder {
             faces,
+            corners: used.iter().map(|&i| corners[i as usize]).collect(),
             centre: centroid,
             radius,
         })
     }
 
-    /// The centre and radius of a sphere that holds the polyhedron.
-    pub fn bounding_sphere(&self) -> (DVec3, f64) {
-        (self.centre, self.radius)
+    /// A cap of directions from `p` that holds the whole polyhedron: its unit axis and the
+    /// sine of its half-angle. The polyhedron lies in the cone of its corners' directions, and
+    /// so in any circular cone that holds them; that about their mean direction is taken, and
+    /// refused (`None`) where it would be near a hemisphere or wider (from inside, or close
+    /// to a large face).
+    pub fn cone(&self, p: DVec3) -> Option<(DVec3, f64)> {
+        let axis = self
+            .corners
+            .iter()
+            .map(|&c| (c - p).normalize_or_zero())
+            .sum::<DVec3>()
+            .normalize_or_zero();
+        if axis == DVec3::ZERO {
+            return None;
+        }
+        let cos_min = self
+            .corners
+            .iter()
+            .map(|&c| axis.dot((c - p).normalize_or_zero()))
+            .fold(1.0, f64::min);
+        // Past 80° a hemisphere's own quadrature does as well.
+        if cos_min < 0.17 {
+            return None;
+        }
+        // Widened by a hair, so that rounding keeps the corners inside.
+        let sin_half = ((1.0 - cos_min * cos_min).max(0.0).sqrt() * (1.0 + 1e-9) + 1e-12).min(1.0);
+        Some((axis, sin_half))
     }
 
     /// Faces (planes of coplanar triangles).
@@ -175,7 +202,8 @@ impl ConvexOccluder {
         self.faces
             .iter()
             .map(|f| std::mem::size_of::<Face>() + f.plane.memory_bytes())
-            .sum()
+            .sum::<usize>()
+            + self.corners.len() * std::mem::size_of::<DVec3>()
     }
 
     /// Whether `p` lies inside the polyhedron or on its surface.
@@ -224,12 +252,21 @@ impl ConvexOccluder {
                 return None;
             }
         }
+        let mut listed = [(DVec3::ZERO, 0.0); LISTED];
+        for (slot, f) in listed.iter_mut().zip(&self.faces) {
+            let m = f.normal;
+            *slot = (
+                DVec3::new(m.dot(frame[0]), m.dot(frame[1]), m.dot(frame[2])),
+                m.dot(p) - f.offset,
+            );
+        }
         Some(ConvexRays {
             occluder: self,
             at: p,
             frame,
             inside: self.inside(p),
             reach,
+            listed,
         })
     }
 }
@@ -241,18 +278,23 @@ pub struct ConvexRays<'a> {
     frame: [DVec3; 3],
     inside: bool,
     reach: f64,
+    /// For the first [`LISTED`] faces: the outward normal in the frame's coordinates and the
+    /// receiver's height over the face (each ray then costs a dot product per face).
+    listed: [(DVec3, f64); LISTED],
 }
+
+/// Faces whose ray coefficients are computed once per receiver (a box has 6, a 16-sided
+/// prism 18).
+const LISTED: usize = 16;
 
 impl ConvexRays<'_> {
     /// Whether the ray of frame coordinates `w` (a unit vector) meets the polyhedron within
     /// reach: the ray clipped by every face's half-space (Cyrus–Beck); from outside it meets
     /// the surface where it enters, from inside where it leaves.
     pub fn blocks(&self, w: DVec3) -> bool {
-        let d = self.frame[0] * w.x + self.frame[1] * w.y + self.frame[2] * w.z;
+        let faces = &self.occluder.faces;
         let (mut enter, mut exit) = (0.0f64, f64::INFINITY);
-        for f in &self.occluder.faces {
-            let height = f.normal.dot(self.at) - f.offset;
-            let along = f.normal.dot(d);
+        let mut clip = |along: f64, height: f64| {
             if along < 0.0 {
                 enter = enter.max(-height / along);
             } else if along > 0.0 {
@@ -260,8 +302,19 @@ impl ConvexRays<'_> {
             } else if height > 0.0 {
                 return false; // parallel to a face it lies outside of
             }
-            if enter > exit {
+            enter <= exit
+        };
+        for &(m, height) in &self.listed[..faces.len().min(LISTED)] {
+            if !clip(m.dot(w), height) {
                 return false;
+            }
+        }
+        if faces.len() > LISTED {
+            let d = self.frame[0] * w.x + self.frame[1] * w.y + self.frame[2] * w.z;
+            for f in &faces[LISTED..] {
+                if !clip(f.normal.dot(d), f.normal.dot(self.at) - f.offset) {
+                    return false;
+                }
             }
         }
         // From a point on the surface, a ray out through the face it lies on leaves at once.

@@ -391,23 +391,17 @@ struct ReceiverPlane<'a> {
 }
 
 impl ReceiverPlane<'_> {
-    /// For a convex occluder, the cap of directions from the receiver that holds it, in the
-    /// world frame: its unit axis and the sine of its half-angle (the hemisphere about the
-    /// receiver's normal would do from inside its bounding sphere: `None` there as for a plane,
-    /// which no cap holds).
+    /// For a convex occluder, a cap of directions from the receiver that holds it
+    /// ([`ConvexOccluder::cone`]), in the world frame: its unit axis and the sine of its
+    /// half-angle. `None` for a plane, which no cap holds, and where the cap would be about a
+    /// hemisphere: the hemisphere's quadrature serves there.
     fn cap(&self) -> Option<(DVec3, f64)> {
         let Exact::Convex(convex) = self.plane else {
             return None;
         };
-        let (centre, radius) = convex.bounding_sphere();
-        let to_centre = centre - self.at;
-        let distance = to_centre.length();
-        if distance <= radius * (1.0 + 1e-9) {
-            return None;
-        }
+        let (axis, sin_half) = convex.cone(self.at)?;
         // World → local is a similarity: its transpose takes local directions back.
-        let axis = (self.to_local.transpose() * to_centre).normalize();
-        Some((axis, radius / distance))
+        Some(((self.to_local.transpose() * axis).normalize(), sin_half))
     }
 
     /// [`PlanarOccluder::rays`] for directions in the world frame `frame`, moved into the plane's
@@ -425,12 +419,13 @@ impl ReceiverPlane<'_> {
 /// occluder (the largest first) adds its exact occlusion times the share of its directions that
 /// none before it covers. For a plane that share comes from [`HEMISPHERE_DIRECTIONS`]
 /// cosine-weighted directions about `n`; for a convex polyhedron, from [`CAP_DIRECTIONS`]
-/// directions over its bounding sphere's cap, cosine-weighted: its directions all lie there,
-/// where a hemisphere's quadrature spends most of its directions elsewhere (on the contact
-/// scene at t = 2 s, a crate beside its ground, 256 hemisphere directions took three times
-/// the time of all the rest of fields' look-ups). The count was chosen on a crate on a ground
-/// against ray tracing (the test below): RMSE 0.0036, 0.0019 and 0.0012 at 16, 64 and 256
-/// directions in the cap; 64, as for objects' caps, is the first under 0.002.
+/// directions over a cap that holds it ([`ConvexOccluder::cone`]), cosine-weighted and only
+/// those that meet it counted: its directions all lie there, where a hemisphere's quadrature
+/// spends most of its directions elsewhere. The count was chosen on a crate on a ground
+/// against ray tracing (the test below): RMSE 0.0023, 0.0017 and 0.0013 at 32, 64 and 128
+/// directions; 64, as for objects' caps, is the first under 0.002. (The bounding sphere's cap
+/// instead of the corners' cone: 0.0019 at 64.) From inside its cone of 80°, a polyhedron's
+/// share comes from the hemisphere's directions, as a plane's does.
 fn planes_union(planes: &[Option<ReceiverPlane<'_>>], occlusion: &[f32], n: Vec3) -> f32 {
     let mut order: [usize; MAX_PLANES] = std::array::from_fn(|i| i);
     let order = &mut order[..planes.len()];
@@ -507,6 +502,9 @@ fn convex_share(
             rays[count] = Some(r);
             count += 1;
         }
+    }
+    if count == 0 {
+        return 1.0; // no occluder before it can reach its cap
     }
     let weight = DVec3::new(n.dot(axis), n.dot(t1), n.dot(t2));
     let cos_half = (1.0 - sin_half * sin_half).max(0.0).sqrt();
@@ -989,7 +987,7 @@ mod tests {
         }
         let (rmse, product) = ((sum / count as f32).sqrt(), (product / count as f32).sqrt());
         println!("{count} receivers: union RMSE {rmse}, product {product}");
-        // Measured: 0.0019 (0.0036 and 0.0012 with 16 and 256 directions in the crate's cap);
+        // Measured: 0.0017 (0.0023 and 0.0013 with 32 and 128 directions in the crate's cone);
         // eq. 7's product 0.021.
         assert!(rmse < 0.003, "the union: RMSE {rmse}");
         assert!(product > 0.01, "eq. 7's product: RMSE {product}");

@@ -237,8 +237,9 @@ fn only_closed_convex_polyhedra_of_few_triangles_are_taken() {
 
 /// The rays the combination with other occluders traces against a convex occluder
 /// (`ConvexRays::blocks`) meet it where the BVH's rays meet its triangles, from outside and
-/// from inside, in a turned frame, with and without a bound; and a cap of directions it is
-/// told cannot meet the polyhedron holds no direction that does.
+/// from inside, in a turned frame, with and without a bound; a cap of directions it is told
+/// cannot meet the polyhedron holds no direction that does; and the cone said to hold it
+/// holds every direction that meets it.
 #[test]
 fn convex_rays_meet_the_triangles_the_bvh_meets() {
     use aokit::raytrace::Bvh;
@@ -258,7 +259,7 @@ fn convex_rays_meet_the_triangles_the_bvh_meets() {
     ];
     let turn = DMat3::from_quat(glam::DQuat::from_euler(glam::EulerRot::XYZ, 0.3, -1.1, 0.6));
     let frame = [turn.x_axis, turn.y_axis, turn.z_axis];
-    let (mut hits, mut misses, mut differ, mut culled) = (0, 0, 0, 0);
+    let (mut hits, mut misses, mut differ, mut culled, mut cones) = (0, 0, 0, 0, 0);
     for mesh in &shapes {
         let convex = ConvexOccluder::detect(mesh).unwrap();
         let bvh = Bvh::new(&mesh.positions, &mesh.triangles);
@@ -275,6 +276,21 @@ fn convex_rays_meet_the_triangles_the_bvh_meets() {
                     let bvhs = bvh.occluded(o, d, 0.0, reach);
                     (hits, misses) = (hits + ours as usize, misses + !ours as usize);
                     differ += (ours != bvhs) as usize;
+                }
+                // The cone said to hold it holds every direction that meets it.
+                if let Some((axis, sin_half)) = convex.cone(o.as_dvec3()) {
+                    cones += 1;
+                    let cos_half = (1.0 - sin_half * sin_half).sqrt();
+                    for _ in 0..1000 {
+                        let d = uniform_sphere([rng.next_f32(), rng.next_f32()]);
+                        if bvh.occluded(o, d, 0.0, f32::INFINITY) {
+                            let c = axis.dot(d.as_dvec3());
+                            assert!(
+                                c >= cos_half - 1e-6,
+                                "a direction outside the cone meets it"
+                            );
+                        }
+                    }
                 }
                 // Narrow caps about random axes.
                 for _ in 0..40 {
@@ -307,5 +323,6 @@ fn convex_rays_meet_the_triangles_the_bvh_meets() {
     }
     assert!(hits > 5000 && misses > 5000, "{hits} hits, {misses} misses");
     assert!(culled > 50, "{culled} caps culled");
+    assert!(cones >= 8, "{cones} cones");
     assert!(differ <= 5, "{differ} of {} rays differ", hits + misses);
 }

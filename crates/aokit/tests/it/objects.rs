@@ -297,3 +297,59 @@ fn data_kept_across_frames_equals_fresh_data() {
         assert_eq!(kept, run(method, &params, &frame(0.6)), "{method}");
     }
 }
+
+/// A ball beside a crate, both on an occluding ground: with the ground and the crate in closed
+/// form (the default `closed_form=convex`) the ball's inter-object AO is exact but for the
+/// union's quadrature, for fields and grids alike; through a field or grid for the crate
+/// (`closed_form=planes`) a cap or cone rounds the crate's edges off.
+#[test]
+fn a_crate_in_closed_form_matches_the_reference() {
+    let mut scene = Scene::default();
+    let crate_mesh =
+        aokit::mesh::shapes::box_mesh(Vec3::new(-0.4, 0.0, -0.4), Vec3::new(0.4, 0.8, 0.4), false);
+    for (name, mesh, at) in [
+        ("ground", plane_grid(Vec3::ZERO, 2.0, 1), Vec3::ZERO),
+        ("crate", crate_mesh, Vec3::ZERO),
+        (
+            "ball",
+            uv_sphere(Vec3::ZERO, 0.3, 16, 32),
+            Vec3::new(0.72, 0.3, 0.1),
+        ),
+    ] {
+        let t = Affine3A::from_rotation_translation(Quat::from_rotation_y(0.3), at);
+        scene.instances_mut().push(instance(name, mesh, t, true));
+    }
+    let reference = run(
+        "reference",
+        &Params::new()
+            .with("samples", 4096)
+            .with("occluders", "others"),
+        &scene,
+    );
+    let ball = scene.instances()[2].mesh.vertex_count();
+    let start = reference.len() - ball;
+    let rmse = |v: &[f32]| {
+        let sum: f64 = (start..v.len())
+            .map(|i| (v[i] as f64 - reference[i] as f64).powi(2))
+            .sum();
+        (sum / ball as f64).sqrt()
+    };
+    for method in METHODS {
+        let exact = rmse(&run(method, &Params::new(), &scene));
+        let planes = rmse(&run(
+            method,
+            &Params::new().with("closed_form", "planes"),
+            &scene,
+        ));
+        // Measured: 0.0028 for both; through their data, fields 0.030 and grid 0.050.
+        eprintln!("{method}: crate in closed form {exact:.5}, through its data {planes:.5}");
+        assert!(
+            exact < 0.006,
+            "{method}: RMSE {exact} with the crate in closed form"
+        );
+        assert!(
+            planes > 2.0 * exact,
+            "{method}: RMSE {planes} through its own data"
+        );
+    }
+}
