@@ -252,21 +252,12 @@ impl ConvexOccluder {
                 return None;
             }
         }
-        let mut listed = [(DVec3::ZERO, 0.0); LISTED];
-        for (slot, f) in listed.iter_mut().zip(&self.faces) {
-            let m = f.normal;
-            *slot = (
-                DVec3::new(m.dot(frame[0]), m.dot(frame[1]), m.dot(frame[2])),
-                m.dot(p) - f.offset,
-            );
-        }
         Some(ConvexRays {
             occluder: self,
             at: p,
             frame,
             inside: self.inside(p),
             reach,
-            listed,
         })
     }
 }
@@ -278,14 +269,7 @@ pub struct ConvexRays<'a> {
     frame: [DVec3; 3],
     inside: bool,
     reach: f64,
-    /// For the first [`LISTED`] faces: the outward normal in the frame's coordinates and the
-    /// receiver's height over the face (each ray then costs a dot product per face).
-    listed: [(DVec3, f64); LISTED],
 }
-
-/// Faces whose ray coefficients are computed once per receiver (a box has 6, a 16-sided
-/// prism 18).
-const LISTED: usize = 16;
 
 impl ConvexRays<'_> {
     /// Whether the ray of frame coordinates `w` (a unit vector) meets the polyhedron within
@@ -304,17 +288,10 @@ impl ConvexRays<'_> {
             }
             enter <= exit
         };
-        for &(m, height) in &self.listed[..faces.len().min(LISTED)] {
-            if !clip(m.dot(w), height) {
+        let d = self.frame[0] * w.x + self.frame[1] * w.y + self.frame[2] * w.z;
+        for f in faces {
+            if !clip(f.normal.dot(d), f.normal.dot(self.at) - f.offset) {
                 return false;
-            }
-        }
-        if faces.len() > LISTED {
-            let d = self.frame[0] * w.x + self.frame[1] * w.y + self.frame[2] * w.z;
-            for f in &faces[LISTED..] {
-                if !clip(f.normal.dot(d), f.normal.dot(self.at) - f.offset) {
-                    return false;
-                }
             }
         }
         // From a point on the surface, a ray out through the face it lies on leaves at once.
