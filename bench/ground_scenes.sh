@@ -14,7 +14,7 @@ source "$(dirname "$0")/machine.sh"
   machine_info "$aokit"
   git rev-parse --short HEAD
 } > "$out/machine.txt"
-for scene in contact-t0 contact-t2 tabletop; do
+for scene in contact-t0 contact-t2 tabletop workshop; do
   for run in 1 2 3; do
     "$aokit" compare "$out/$scene.glb" --methods fields,grid --json "$out/$scene-run$run.json" -q \
       > "$out/$scene-run$run.md"
