@@ -58,12 +58,20 @@ impl ConvexOccluder {
         if mesh.triangles.len() < 4 || mesh.triangles.len() > 2 * MAX_TRIANGLES {
             return None;
         }
-        let (lo, hi) = mesh.bounds();
+        // The bounds of the corners in use (a stray unused vertex must not widen the tolerance).
+        let (mut lo, mut hi) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
+        for &i in mesh.triangles.iter().flatten() {
+            let p = mesh.positions[i as usize];
+            (lo, hi) = (lo.min(p), hi.max(p));
+        }
         let diagonal = (hi - lo).as_dvec3().length();
         if !diagonal.is_finite() || diagonal <= 0.0 {
             return None;
         }
-        let tolerance = FLATNESS * diagonal;
+        // The shape's own share, plus a few roundings of its coordinates: a box turned and
+        // moved far from the origin in f32 bends each face by about one.
+        let magnitude = lo.abs().max(hi.abs()).max_element() as f64;
+        let tolerance = FLATNESS * diagonal + 4.0 * f32::EPSILON as f64 * magnitude;
         // Weld corners that lie within the tolerance of each other (a box exported with flat
         // normals has four vertices per corner; a generated ball's seam may differ in the last
         // bits). Few corners: a linear search each.
@@ -113,6 +121,11 @@ impl ConvexOccluder {
             v.dedup();
             v
         };
+        // One sphere-like surface (V − E + F = 2): a closed flat piece inside a face, whose
+        // triangles cover that face twice, makes it 4.
+        if used.len() + triangles.len() != edges.len() + 2 {
+            return None;
+        }
         let centroid = used.iter().map(|&i| corners[i as usize]).sum::<DVec3>() / used.len() as f64;
         // Faces: triangles grouped by their outward plane.
         let mut groups: Vec<(DVec3, f64, Vec<[DVec3; 3]>)> = Vec::new();
@@ -127,10 +140,11 @@ impl ConvexOccluder {
             if offset - normal.dot(centroid) <= tolerance {
                 return None;
             }
-            match groups
-                .iter_mut()
-                .find(|(n, o, _)| n.dot(normal) >= 1.0 - 1e-9 && (o - offset).abs() <= tolerance)
-            {
+            match groups.iter_mut().find(|(n, o, _)| {
+                // Facing the same way, every corner in the face's plane. (Offsets alone
+                // would not do far from the origin: there they magnify a rounding's tilt.)
+                n.dot(normal) > 0.9 && [a, b, c].iter().all(|q| (n.dot(*q) - o).abs() <= tolerance)
+            }) {
                 Some((_, _, members)) => members.push([a, b, c]),
                 None => groups.push((normal, offset, vec![[a, b, c]])),
             }
@@ -141,6 +155,19 @@ impl ConvexOccluder {
                 .all(|&i| normal.dot(corners[i as usize]) - offset <= tolerance)
         });
         if !convex {
+            return None;
+        }
+        // Each face's triangles tile the convex polygon of its corners once: their areas add up
+        // to the polygon's.
+        let tiles_once = groups.iter().all(|(normal, _, members)| {
+            let area: f64 = members
+                .iter()
+                .map(|[a, b, c]| (b - a).cross(c - a).length() / 2.0)
+                .sum();
+            let points: Vec<DVec3> = members.iter().flatten().copied().collect();
+            (area - hull_area(&points, *normal)).abs() <= 1e-6 * area + tolerance * diagonal
+        });
+        if !tiles_once {
             return None;
         }
         let radius = used
@@ -301,4 +328,46 @@ impl ConvexRays<'_> {
             enter <= self.reach
         }
     }
+}
+
+/// The area of the convex hull of `points`, which lie in a plane of unit normal `normal`
+/// (Andrew's monotone chain in the plane's coordinates).
+fn hull_area(points: &[DVec3], normal: DVec3) -> f64 {
+    let (u, v) = normal.any_orthonormal_pair();
+    let mut flat: Vec<(f64, f64)> = points.iter().map(|p| (u.dot(*p), v.dot(*p))).collect();
+    flat.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    flat.dedup();
+    if flat.len() < 3 {
+        return 0.0;
+    }
+    let cross = |o: (f64, f64), a: (f64, f64), b: (f64, f64)| {
+        (a.0 - o.0) * (b.1 - o.1) - (a.1 - o.1) * (b.0 - o.0)
+    };
+    let mut hull: Vec<(f64, f64)> = Vec::with_capacity(2 * flat.len());
+    for pass in 0..2 {
+        let start = hull.len();
+        let ordered: Box<dyn Iterator<Item = &(f64, f64)>> = if pass == 0 {
+            Box::new(flat.iter())
+        } else {
+            Box::new(flat.iter().rev())
+        };
+        for &p in ordered {
+            while hull.len() >= start + 2
+                && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0
+            {
+                hull.pop();
+            }
+            hull.push(p);
+        }
+        hull.pop();
+    }
+    let k = hull.len();
+    (0..k)
+        .map(|i| {
+            let (a, b) = (hull[i], hull[(i + 1) % k]);
+            a.0 * b.1 - a.1 * b.0
+        })
+        .sum::<f64>()
+        .abs()
+        / 2.0
 }

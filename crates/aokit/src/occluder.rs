@@ -23,8 +23,9 @@
 //! only against the ground (φ = 0) nothing; without planes it is eq. 7 unchanged. φ is a
 //! quadrature of [`CAP_DIRECTIONS`] directions spread evenly over the cap (a golden-angle
 //! spiral), each traced against the planes exactly ([`crate::planar::PlaneRays::blocks`]); caps that
-//! cannot reach any plane's side skip it. At most [`MAX_PLANES`] planes that occlude a
-//! receiver take part; any further ones multiply as in eq. 7. F itself is the planes' union,
+//! cannot reach any plane's side skip it. At most [`MAX_PLANES`] planes (and convex polyhedra,
+//! [`crate::convex`]) take part at a receiver, those that occlude it most; any further ones
+//! multiply as in eq. 7. F itself is the planes' union,
 //! not their product: a floor and a ceiling cover disjoint directions and their occlusions add,
 //! two coplanar grounds the same ones (a ball between a ground and a ceiling:
 //! RMSE 0.050 by the product, 0.0037 by the union). Each plane adds its exact occlusion times the
@@ -145,7 +146,8 @@ pub const CAP_DIRECTIONS: usize = 64;
 pub const SMALL_CAP: f32 = 0.05;
 pub const SMALL_CAP_DIRECTIONS: usize = 16;
 
-/// Planes per receiver whose covered directions are taken out of the other occluders' caps.
+/// Exact occluders per receiver (those that occlude it most) whose covered directions are taken
+/// out of the other occluders' caps.
 pub const MAX_PLANES: usize = 8;
 
 /// One occluder's occlusion at a receiver, split by what is known of its directions.
@@ -307,9 +309,10 @@ impl<M: OccluderData> RigidOccluders<M> {
             let (inv, lin) = &self.to_local[k];
             (inv.transform_point3(p), (*lin * n).normalize_or_zero())
         };
-        // The planes first: their visibility F (of those traced against the caps; any planes
-        // beyond MAX_PLANES multiply apart, as in eq. 7), and the ones that occlude here.
-        let (mut free, mut untraced) = (1.0f32, 1.0f32);
+        // The exact occluders first (planes, convex polyhedra): their visibility F, of the
+        // MAX_PLANES that occlude most here (those are traced against the caps; any others
+        // multiply apart, as in eq. 7).
+        let mut untraced = 1.0f32;
         let mut planes: [Option<ReceiverPlane<'_>>; MAX_PLANES] = Default::default();
         let mut occlusion = [0f32; MAX_PLANES];
         let mut active = 0;
@@ -322,20 +325,34 @@ impl<M: OccluderData> RigidOccluders<M> {
             if o <= 0.0 {
                 continue;
             }
-            if active < MAX_PLANES {
-                planes[active] = Some(ReceiverPlane {
-                    plane,
-                    at: x.as_dvec3(),
-                    to_local: self.to_local[k].1.as_dmat3(),
-                    reach: self.reach[k] as f64,
-                });
-                occlusion[active] = o;
+            let slot = if active < MAX_PLANES {
                 active += 1;
-                free *= 1.0 - o;
+                active - 1
             } else {
-                untraced *= 1.0 - o;
-            }
+                // Full: the least of those kept, or this one, multiplies apart.
+                let least = (0..MAX_PLANES)
+                    .min_by(|&a, &b| occlusion[a].total_cmp(&occlusion[b]))
+                    .expect("MAX_PLANES > 0");
+                if occlusion[least] >= o {
+                    untraced *= 1.0 - o;
+                    continue;
+                }
+                untraced *= 1.0 - occlusion[least];
+                least
+            };
+            planes[slot] = Some(ReceiverPlane {
+                plane,
+                at: x.as_dvec3(),
+                to_local: self.to_local[k].1.as_dmat3(),
+                reach: self.reach[k] as f64,
+            });
+            occlusion[slot] = o;
         }
+        let mut free = match active {
+            0 => 1.0,
+            1 => 1.0 - occlusion[0],
+            _ => 1.0, // the union's, below
+        };
         let planes = &planes[..active];
         if active > 1 {
             free = 1.0 - planes_union(planes, &occlusion[..active], n);

@@ -175,7 +175,42 @@ fn only_closed_convex_polyhedra_of_few_triangles_are_taken() {
         Some(5)
     );
     positions[5].y = 0.1;
+    assert!(ConvexOccluder::detect(&mesh(positions.clone(), pyramid.clone())).is_none());
+    // …and stays dented with a stray unused vertex far off (the tolerance is the used corners'
+    // size).
+    positions.push(Vec3::new(1e5, 0.0, 0.0));
     assert!(ConvexOccluder::detect(&mesh(positions, pyramid)).is_none());
+    // A box with a closed flat piece inside its top face (four coplanar points, all four
+    // triangles on them): every edge twice and every corner behind every face, but the top
+    // covered three times. V − E + F = 4, and the top's triangles outweigh its polygon.
+    let covered_twice = {
+        let mut positions = b.positions.clone();
+        let n = positions.len() as u32;
+        positions.extend([
+            Vec3::new(0.2, 1.0, 0.2),
+            Vec3::new(0.8, 1.0, 0.2),
+            Vec3::new(0.5, 1.0, 0.8),
+            Vec3::new(0.5, 1.0, 0.5),
+        ]);
+        let mut triangles = b.triangles.clone();
+        triangles.extend([[0, 1, 2], [0, 1, 3], [1, 2, 3], [2, 0, 3]].map(|t| t.map(|i| i + n)));
+        mesh(positions, triangles)
+    };
+    assert!(ConvexOccluder::detect(&covered_twice).is_none());
+    // A box turned and moved far off, its corners rounded to f32 there, is still a box.
+    let q = Quat::from_euler(glam::EulerRot::XYZ, 0.7, -0.4, 1.1);
+    for offset in [100.0, 1e3, 1e4] {
+        let far = turned(
+            &box_mesh(Vec3::ZERO, Vec3::new(1.0, 0.6, 0.4), false),
+            q,
+            Vec3::new(offset, -0.5 * offset, 0.3 * offset),
+        );
+        assert_eq!(
+            ConvexOccluder::detect(&far).map(|c| c.face_count()),
+            Some(6),
+            "offset {offset}"
+        );
+    }
     // L-shaped: the L of the plane tests, extruded, is closed but not convex.
     let l = {
         let outline = [

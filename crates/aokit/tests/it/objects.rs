@@ -353,3 +353,70 @@ fn a_crate_in_closed_form_matches_the_reference() {
         );
     }
 }
+
+/// More exact occluders than the union traces (`occluder::MAX_PLANES`): a ball beside a crate
+/// on a ground, with a dozen small boxes about them. The union keeps those that occlude each
+/// receiver most, whatever the file's order: the crate listed after the boxes reads as listed
+/// first, and both against the reference as with no boxes to spare.
+#[test]
+fn the_union_keeps_the_occluders_that_occlude_most() {
+    let small = |k: usize| {
+        let a = k as f32 * 0.52;
+        let c = Vec3::new(0.3 + 1.1 * a.cos(), 0.0, 0.1 + 1.1 * a.sin());
+        aokit::mesh::shapes::box_mesh(c - Vec3::new(0.05, 0.0, 0.05), c + Vec3::splat(0.1), false)
+    };
+    let crate_mesh = || {
+        aokit::mesh::shapes::box_mesh(Vec3::new(-0.4, 0.0, -0.4), Vec3::new(0.4, 0.8, 0.4), false)
+    };
+    let scene_of = |crate_first: bool| {
+        let mut scene = Scene::default();
+        let mut push = |name: &str, mesh| {
+            scene
+                .instances_mut()
+                .push(instance(name, mesh, Affine3A::IDENTITY, true))
+        };
+        push("ground", plane_grid(Vec3::ZERO, 2.0, 1));
+        if crate_first {
+            push("crate", crate_mesh());
+        }
+        for k in 0..12 {
+            push(&format!("box{k}"), small(k));
+        }
+        if !crate_first {
+            push("crate", crate_mesh());
+        }
+        let ball = uv_sphere(Vec3::new(0.72, 0.3, 0.1), 0.3, 16, 32);
+        push("ball", ball);
+        scene
+    };
+    let (first, last) = (scene_of(true), scene_of(false));
+    let reference = run(
+        "reference",
+        &Params::new()
+            .with("samples", 4096)
+            .with("occluders", "others"),
+        &first,
+    );
+    let ball = first.instances().last().unwrap().mesh.vertex_count();
+    let start = reference.len() - ball;
+    for method in METHODS {
+        let (a, b) = (
+            run(method, &Params::new(), &first),
+            run(method, &Params::new(), &last),
+        );
+        let differ = (start..a.len())
+            .map(|i| (a[i] - b[i]).abs())
+            .fold(0.0f32, f32::max);
+        let rmse = ((start..a.len())
+            .map(|i| (a[i] as f64 - reference[i] as f64).powi(2))
+            .sum::<f64>()
+            / ball as f64)
+            .sqrt();
+        eprintln!("{method}: orders differ by {differ}, RMSE {rmse:.5}");
+        assert!(
+            differ < 1e-4,
+            "{method}: the file's order changes the ball by {differ}"
+        );
+        assert!(rmse < 0.006, "{method}: RMSE {rmse}");
+    }
+}
