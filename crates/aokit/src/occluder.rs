@@ -269,7 +269,14 @@ impl<M: OccluderData> RigidOccluders<M> {
                 (false, _) => None,
                 (true, Some(data)) => Some(data),
                 (true, None) => Some(match Exact::detect(&inst.mesh, self.method.closed_form()) {
-                    Some(exact) => Occluder::Exact(Box::new(exact)),
+                    Some(exact) => {
+                        // Its precomputed files are not needed, but a bad or mismatched one is
+                        // still the user's error to hear of.
+                        for path in &inst.precomputed {
+                            OccluderFile::read(path, None, Some(prints[k].0))?;
+                        }
+                        Occluder::Exact(Box::new(exact))
+                    }
                     None => Occluder::Built(self.method.build(inst, prints[k].0, reach[k])?),
                 }),
             });

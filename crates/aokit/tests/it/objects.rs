@@ -420,3 +420,42 @@ fn the_union_keeps_the_occluders_that_occlude_most() {
         assert!(rmse < 0.006, "{method}: RMSE {rmse}");
     }
 }
+
+/// A crate taken in closed form needs no precomputed file, but one named for it is still read:
+/// a truncated file is refused, naming it, and a sound one changes nothing.
+#[test]
+fn precomputed_files_of_closed_form_occluders_are_still_checked() {
+    let dir = std::env::temp_dir().join(format!("aokit-objects-exact-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let crate_mesh =
+        aokit::mesh::shapes::box_mesh(Vec3::new(-0.4, 0.0, -0.4), Vec3::new(0.4, 0.8, 0.4), false);
+    let mut scene = Scene::default();
+    scene.instances_mut().push(instance(
+        "crate",
+        crate_mesh.clone(),
+        Affine3A::IDENTITY,
+        true,
+    ));
+    scene.instances_mut().push(instance(
+        "ball",
+        uv_sphere(Vec3::new(0.72, 0.3, 0.1), 0.3, 16, 32),
+        Affine3A::IDENTITY,
+        true,
+    ));
+    let params = Params::new().with("resolution", 8);
+    let without = run("fields", &params, &scene);
+    let m = registry::create("fields", &params).unwrap();
+    let file = m.occluder_file(&crate_mesh).unwrap().unwrap();
+    let path = dir.join("crate-fields.bin");
+    file.write(&path).unwrap();
+    scene.instances_mut()[0].precomputed = vec![path.clone()];
+    assert_eq!(run("fields", &params, &scene), without);
+    let bytes = std::fs::read(&path).unwrap();
+    std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
+    let e = m.prepare(&scene).err().unwrap().to_string();
+    assert!(
+        e.contains(path.to_str().unwrap()) && e.contains("truncated"),
+        "{e}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
