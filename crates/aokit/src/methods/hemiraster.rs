@@ -300,6 +300,10 @@ impl Bounds {
             .collect();
         Bounds { centroids, extents }
     }
+
+    fn memory_bytes(&self) -> usize {
+        self.centroids.len() * std::mem::size_of::<Vec3>() + self.extents.len() * 4
+    }
 }
 
 /// The simplified mesh, with its triangle bounds.
@@ -1437,14 +1441,19 @@ impl HemiRasterAo {
 
 impl PreparedAo for PreparedHemiRaster {
     fn memory_bytes(&self) -> usize {
-        // The plane table and the far-field mesh: what the method keeps besides the input.
+        // What the method keeps besides the input: the plane table, the triangles' bounds and
+        // trees, and the far-field mesh.
         let p = &self.prep;
         let table = match &p.tables {
             TablesAny::M16(t) => t.planes.len() * 32,
             TablesAny::M32(t) => t.planes.len() * 128,
             TablesAny::M64(t) => t.planes.len() * 512,
         };
-        table + p.far.triangles.len() * 12 + p.near.memory_bytes() + p.far.tree.memory_bytes()
+        let far = p.far.positions.len() * std::mem::size_of::<Vec3>()
+            + p.far.triangles.len() * 12
+            + p.far.bounds.memory_bytes()
+            + p.far.tree.memory_bytes();
+        table + p.full.memory_bytes() + p.near.memory_bytes() + far
     }
 
     fn next_frame(&mut self, scene: &Scene) -> Result<()> {
