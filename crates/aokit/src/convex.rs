@@ -16,13 +16,17 @@
 //!
 //! Detection: corners welded within the tolerance below (a box exported with flat normals has
 //! four vertices per corner), each triangle kept once (double-sided exports), those left
-//! without area dropped; then the surface must be closed (every edge shared by exactly two triangles),
-//! of at most [`MAX_TRIANGLES`] triangles, with every vertex behind the plane of every face
-//! (outward being away from the vertices' centroid) to [`crate::planar::FLATNESS`] of the
-//! bounding-box diagonal. Anything else — open boxes, T-junctions, a dent, an L-shaped block,
-//! a finely tessellated ball — keeps its field or grid. The bound on triangles keeps the cost
-//! per receiver near a plane's (Lambert's formula per facing triangle): a ball of 2,304
-//! triangles would cost a thousand per receiver, and a ball is what a cap describes exactly.
+//! without area dropped; then the surface must be closed (every edge shared by exactly two
+//! triangles) and one sphere-like sheet (V − E + F = 2), of at most [`MAX_TRIANGLES`]
+//! triangles, with every corner behind the plane of every face (outward being away from the
+//! corners' centroid) and each face's triangles adding up to the convex polygon of its corners
+//! (a face covered twice is refused). The tolerance is [`crate::planar::FLATNESS`] of the
+//! diagonal of the corners in use plus four f32 roundings of their coordinates (a box turned
+//! and moved far from the origin stays a box). Anything else — open boxes, T-junctions, a
+//! dent, an L-shaped block, a finely tessellated ball — keeps its field or grid. The bound on
+//! triangles keeps the cost per receiver near a plane's (Lambert's formula per facing
+//! triangle): a ball of 2,304 triangles would cost a thousand per receiver, and a ball is what
+//! a cap describes exactly.
 
 use crate::mesh::Mesh;
 use crate::planar::{PlanarOccluder, FLATNESS};
