@@ -47,6 +47,12 @@
 //! is much faster than the default at the same mean visibility, both close to the reference's
 //! (a one-off measurement, not kept in BENCHMARKS.md).
 //!
+//! Cost: the near radius and the far mesh are shares of the scene, so as a mesh is cut finer the
+//! triangles within each receiver's reach grow with it: O(n_v · n_t) with a small factor, not
+//! O(n_v log n_t) (on a character cut twice and three times, 42,788 and 167,584 vertices, 1.9 s
+//! and 14.7 s: BENCHMARKS, "Hemispherical rasterization on detailed characters, culled through
+//! trees"). The culling below cuts the factor, not the order.
+//!
 //! Culling: both meshes sit in trees of boxes (`TriangleTree`). A receiver skips each
 //! subtree wholly below the elevation of the lowest pixel centres (between them and the
 //! horizon no pixel samples: most of a smooth receiver's own neighbourhood lies there),
@@ -183,7 +189,7 @@ pub static INFO: MethodInfo = MethodInfo {
         s: "+",
         d: "+",
     }),
-    complexity: "≈O(n_v log n_t)",
+    complexity: "O(n_v n_t)",
     scaling: Scaling::Vertices,
     // Declared on the quick conformance corpus (eval::conformance; BENCHMARKS has the full
     // one): the largest error measured there, with a margin.
