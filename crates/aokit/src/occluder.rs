@@ -457,12 +457,18 @@ fn planes_union(planes: &[Option<ReceiverPlane<'_>>], occlusion: &[f32], n: Vec3
     let slots: [Option<&ReceiverPlane<'_>>; MAX_PLANES] =
         std::array::from_fn(|slot| order.get(slot).and_then(|&j| planes[j].as_ref()));
     let slots = &slots[..order.len()];
+    // The cap that holds each convex occluder after the first (`None` for planes).
+    let caps: [Option<(DVec3, f64)>; MAX_PLANES] = std::array::from_fn(|slot| {
+        (slot > 0)
+            .then(|| slots.get(slot).copied().flatten()?.cap())
+            .flatten()
+    });
     let n = n.as_dvec3();
     // Shares of the planes after the first, from the hemisphere's directions; the occluders
     // after the last such plane need not be traced there.
     let last_plane = (1..slots.len())
         .rev()
-        .find(|&slot| slots[slot].is_some_and(|r| r.cap().is_none()));
+        .find(|&slot| slots[slot].is_some() && caps[slot].is_none());
     let (mut hit, mut first) = ([0u32; MAX_PLANES], [0u32; MAX_PLANES]);
     if let Some(last) = last_plane {
         let (t1, t2) = n.any_orthonormal_pair();
@@ -489,7 +495,7 @@ fn planes_union(planes: &[Option<ReceiverPlane<'_>>], occlusion: &[f32], n: Vec3
         .iter()
         .enumerate()
         .map(|(slot, &j)| {
-            let share = match slots[slot].and_then(|r| r.cap()) {
+            let share = match caps[slot] {
                 _ if slot == 0 => 1.0,
                 Some((axis, sin_half)) => {
                     convex_share(&slots[..=slot], n, axis, sin_half, &CAP_SPIRAL[..])
