@@ -20,7 +20,7 @@
 //! triangles) and one sphere-like sheet (V − E + F = 2), of at most [`MAX_TRIANGLES`]
 //! triangles, with every corner behind the plane of every face (outward being away from the
 //! corners' centroid) and each face's triangles adding up to the convex polygon of its corners
-//! (a face covered twice is refused). The tolerance is [`crate::planar::FLATNESS`] of the
+//! (a face covered twice is refused). The tolerance is `planar::FLATNESS` (1e-5) of the
 //! diagonal of the corners in use plus four f32 roundings of their coordinates (a box turned
 //! and moved far from the origin stays a box). Anything else — open boxes, T-junctions, a
 //! dent, an L-shaped block, a finely tessellated ball — keeps its field or grid. The bound on
