@@ -511,7 +511,8 @@ fn planes_union(planes: &[Option<ReceiverPlane<'_>>], occlusion: &[f32], n: Vec3
 
 /// The cosine-weighted share (about world normal `n`) of the directions of the convex
 /// occluder last in `slots` that none of the others covers: [`CAP_DIRECTIONS`] directions over
-/// its bounding cap (world `axis`, half-angle of sine `sin_half`), those that meet it counted.
+/// the cap that holds it (world `axis`, half-angle of sine `sin_half`), those that meet it
+/// counted.
 fn convex_share(
     slots: &[Option<&ReceiverPlane<'_>>],
     n: DVec3,
@@ -525,38 +526,13 @@ fn convex_share(
     let Some(own) = own.and_then(|r| r.rays(frame, sin_half)) else {
         return 1.0;
     };
-    let mut rays: [Option<ExactRays<'_>>; MAX_PLANES] = Default::default();
-    let mut count = 0;
-    for r in before.iter().flatten() {
-        if let Some(r) = r.rays(frame, sin_half) {
-            rays[count] = Some(r);
-            count += 1;
-        }
-    }
-    if count == 0 {
-        return 1.0; // no occluder before it can reach its cap
-    }
-    let weight = DVec3::new(n.dot(axis), n.dot(t1), n.dot(t2));
     let cos_half = (1.0 - sin_half * sin_half).max(0.0).sqrt();
-    let (mut seen, mut open) = (0.0, 0.0);
-    for &(u, c, s) in spiral {
-        let cos_t = 1.0 - (1.0 - cos_half) * u;
-        let sin_t = (1.0 - cos_t * cos_t).max(0.0).sqrt();
-        let w = DVec3::new(cos_t, sin_t * c, sin_t * s);
-        let cosine = weight.dot(w);
-        if cosine <= 0.0 || !own.blocks(w) {
-            continue;
-        }
-        seen += cosine;
-        if !rays[..count].iter().flatten().any(|r| r.blocks(w)) {
-            open += cosine;
-        }
-    }
-    if seen > 0.0 {
-        (open / seen) as f32
-    } else {
-        1.0 // too small for the directions to find: counted whole
-    }
+    let cap = Cap {
+        frame,
+        cos_half,
+        sin_half,
+    };
+    uncovered_share(before.iter().flatten().copied(), Some(&own), n, cap, spiral)
 }
 
 /// The cosine-weighted share (about world normal `n`) of the cap of world axis `axis` and
@@ -576,11 +552,38 @@ fn free_share(
     let sin_half = (1.0 - cos_half * cos_half).max(0.0).sqrt();
     let axis = axis.as_dvec3();
     let (t1, t2) = axis.any_orthonormal_pair();
-    // The planes the cap can reach.
+    let cap = Cap {
+        frame: [axis, t1, t2],
+        cos_half,
+        sin_half,
+    };
+    uncovered_share(planes.iter().flatten(), None, n.as_dvec3(), cap, spiral)
+}
+
+/// A cap of directions: its world frame (axis first) and its half-angle's cosine and sine.
+#[derive(Clone, Copy)]
+struct Cap {
+    frame: [DVec3; 3],
+    cos_half: f64,
+    sin_half: f64,
+}
+
+/// The quadrature both shares above take: over the directions `spiral` of `cap` (equal areas:
+/// cos θ uniform in [cos α, 1], the golden angle around), cosine-weighted about `n`, the share
+/// that none of `blockers` covers; with `only`, of the directions that meet it alone. 1 where
+/// no blocker can reach the cap, or where no direction counts (too small to find: counted
+/// whole).
+fn uncovered_share<'a, 'b: 'a>(
+    blockers: impl Iterator<Item = &'a ReceiverPlane<'b>>,
+    only: Option<&ExactRays<'_>>,
+    n: DVec3,
+    cap: Cap,
+    spiral: &[(f64, f64, f64)],
+) -> f32 {
     let mut rays: [Option<ExactRays<'_>>; MAX_PLANES] = Default::default();
     let mut count = 0;
-    for plane in planes.iter().flatten() {
-        if let Some(r) = plane.rays([axis, t1, t2], sin_half) {
+    for r in blockers {
+        if let Some(r) = r.rays(cap.frame, cap.sin_half) {
             rays[count] = Some(r);
             count += 1;
         }
@@ -588,16 +591,15 @@ fn free_share(
     if count == 0 {
         return 1.0;
     }
-    let n = n.as_dvec3();
+    let [axis, t1, t2] = cap.frame;
     let weight = DVec3::new(n.dot(axis), n.dot(t1), n.dot(t2));
     let (mut seen, mut open) = (0.0, 0.0);
     for &(u, c, s) in spiral {
-        // Equal areas of the cap: cos θ uniform in [cos α, 1], the golden angle around.
-        let cos_t = 1.0 - (1.0 - cos_half) * u;
+        let cos_t = 1.0 - (1.0 - cap.cos_half) * u;
         let sin_t = (1.0 - cos_t * cos_t).max(0.0).sqrt();
         let w = DVec3::new(cos_t, sin_t * c, sin_t * s);
         let cosine = weight.dot(w);
-        if cosine <= 0.0 {
+        if cosine <= 0.0 || only.is_some_and(|r| !r.blocks(w)) {
             continue;
         }
         seen += cosine;
