@@ -60,6 +60,26 @@ fn ground_vertices(scene: &Scene) -> usize {
     scene.instances()[0].mesh.vertex_count()
 }
 
+/// The reference's visibility at every vertex, by the other objects only (what inter-object
+/// methods are judged against).
+fn others_reference(scene: &Scene, samples: u32) -> Vec<f32> {
+    let params = Params::new()
+        .with("samples", samples)
+        .with("occluders", "others");
+    run("reference", &params, scene)
+}
+
+/// RMSE of `v` against `reference` over the vertices of the scene's last object (the world
+/// mesh lists them last).
+fn last_object_rmse(scene: &Scene, v: &[f32], reference: &[f32]) -> f64 {
+    let count = scene.instances().last().unwrap().mesh.vertex_count();
+    let start = reference.len() - count;
+    let sum: f64 = (start..reference.len())
+        .map(|i| (v[i] as f64 - reference[i] as f64).powi(2))
+        .sum();
+    (sum / count as f64).sqrt()
+}
+
 /// Ground vertices under a sphere of radius r centred at height h: the sphere subtends
 /// sin²α = r²/d² at angle β from the up normal, and the exact occlusion is the cap's.
 #[test]
@@ -109,13 +129,7 @@ fn two_occluders_stay_within_eq6_bounds() {
     let only_a = ground_and_spheres(&[a], Affine3A::IDENTITY);
     let only_b = ground_and_spheres(&[b], Affine3A::IDENTITY);
     let n = ground_vertices(&both);
-    let reference = run(
-        "reference",
-        &Params::new()
-            .with("samples", 1024)
-            .with("occluders", "others"),
-        &both,
-    );
+    let reference = others_reference(&both, 1024);
     for method in METHODS {
         let ab = run(method, &Params::new(), &both);
         let (va, vb) = (
@@ -319,21 +333,8 @@ fn a_crate_in_closed_form_matches_the_reference() {
         let t = Affine3A::from_rotation_translation(Quat::from_rotation_y(0.3), at);
         scene.instances_mut().push(instance(name, mesh, t, true));
     }
-    let reference = run(
-        "reference",
-        &Params::new()
-            .with("samples", 4096)
-            .with("occluders", "others"),
-        &scene,
-    );
-    let ball = scene.instances()[2].mesh.vertex_count();
-    let start = reference.len() - ball;
-    let rmse = |v: &[f32]| {
-        let sum: f64 = (start..v.len())
-            .map(|i| (v[i] as f64 - reference[i] as f64).powi(2))
-            .sum();
-        (sum / ball as f64).sqrt()
-    };
+    let reference = others_reference(&scene, 4096);
+    let rmse = |v: &[f32]| last_object_rmse(&scene, v, &reference);
     for method in METHODS {
         let exact = rmse(&run(method, &Params::new(), &scene));
         let planes = rmse(&run(
@@ -390,13 +391,7 @@ fn the_union_keeps_the_occluders_that_occlude_most() {
         scene
     };
     let (first, last) = (scene_of(true), scene_of(false));
-    let reference = run(
-        "reference",
-        &Params::new()
-            .with("samples", 4096)
-            .with("occluders", "others"),
-        &first,
-    );
+    let reference = others_reference(&first, 4096);
     let ball = first.instances().last().unwrap().mesh.vertex_count();
     let start = reference.len() - ball;
     for method in METHODS {
@@ -407,11 +402,7 @@ fn the_union_keeps_the_occluders_that_occlude_most() {
         let differ = (start..a.len())
             .map(|i| (a[i] - b[i]).abs())
             .fold(0.0f32, f32::max);
-        let rmse = ((start..a.len())
-            .map(|i| (a[i] as f64 - reference[i] as f64).powi(2))
-            .sum::<f64>()
-            / ball as f64)
-            .sqrt();
+        let rmse = last_object_rmse(&first, &a, &reference);
         eprintln!("{method}: orders differ by {differ}, RMSE {rmse:.5}");
         assert!(
             differ < 1e-4,
