@@ -14,7 +14,7 @@ pub struct AoOptions {
     #[arg(long)]
     pub samples: Option<u32>,
     /// Ignore occluders farther than this (scene units); unbounded by default (eq. 1).
-    #[arg(long, value_parser = parse_distance)]
+    #[arg(long, value_parser = parse_distance, allow_hyphen_values = true)]
     pub max_distance: Option<f32>,
     /// Random seed (methods with a `seed` parameter; default 0); results depend only on it,
     /// never on the thread count.
@@ -31,7 +31,7 @@ pub struct AoOptions {
     pub invert: bool,
     /// For a scene file (.json) or with --clip: the time, in seconds, at which to pose its
     /// objects (refused for a static mesh).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub time: f32,
     /// A named parameter set of the method (see `aokit methods`); `--params` override it.
     #[arg(long)]
@@ -106,7 +106,27 @@ impl AoOptions {
                 "{flag}: method '{method}' has no '{param}' parameter, so it cannot honour it (see `aokit methods`)"
             )
         };
-        let mut p = Params::new();
+        // The preset first, the options over it: `--preset final --samples 32` asks for the
+        // preset with 32 rays. An option and `--params` both naming one parameter is refused:
+        // neither is the default, so which one was meant cannot be told.
+        let mut p = match &self.preset {
+            Some(name) => info.preset(name)?,
+            None => Params::new(),
+        };
+        for (flag, param, given) in [
+            ("--samples", "samples", self.samples.is_some()),
+            (
+                "--max-distance",
+                "max_distance",
+                self.max_distance.is_some(),
+            ),
+            ("--seed", "seed", self.seed.is_some()),
+            ("--environment", "environment", self.environment.is_some()),
+        ] {
+            if given && extra.given(param).is_some() {
+                anyhow::bail!("{flag} and the parameter '{param}' both set '{param}' for method '{method}': give one");
+            }
+        }
         match (self.samples, declares("samples")) {
             (Some(n), true) => p = p.with("samples", n),
             (Some(_), false) => return Err(refuse("--samples", "samples")),
@@ -114,17 +134,14 @@ impl AoOptions {
         }
         match (self.max_distance, declares("max_distance")) {
             (Some(d), true) => p = p.with("max_distance", d),
-            (None, true) => p = p.with("max_distance", "inf"),
+            (None, true) if p.given("max_distance").is_none() => p = p.with("max_distance", "inf"),
+            (None, _) => {}
             (Some(_), false) => return Err(refuse("--max-distance", "max_distance")),
-            (None, false) => {}
         }
         match (self.seed, declares("seed")) {
             (Some(s), true) => p = p.with("seed", s),
             (Some(_), false) => return Err(refuse("--seed", "seed")),
             (None, _) => {}
-        }
-        if let Some(name) = &self.preset {
-            p.extend(&info.preset(name)?);
         }
         if let Some(env) = &self.environment {
             if !declares("environment") {

@@ -24,7 +24,7 @@ pub struct CompareArgs {
     #[arg(long)]
     pub reference_samples: Option<u32>,
     /// Ignore occluders farther than this, in every row and in the reference.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub max_distance: Option<f32>,
     /// Parts that receive but do not occlude other objects (as `bake --not-occluder`).
     #[arg(long, value_delimiter = ',')]
@@ -35,7 +35,12 @@ pub struct CompareArgs {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// For a scene file (.json): the time, in seconds, at which to pose its objects.
-    #[arg(long, default_value_t = 0.0, conflicts_with = "frames")]
+    #[arg(
+        long,
+        default_value_t = 0.0,
+        conflicts_with = "frames",
+        allow_negative_numbers = true
+    )]
     pub time: f32,
     /// For an animated scene file: compare over N frames spread evenly over its animation (both
     /// ends included); the errors pool every frame, and the worst frame is shown. For a skinned

@@ -16,16 +16,16 @@ pub struct IndirectArgs {
     #[arg(short, long)]
     pub output: PathBuf,
     /// Diffuse albedo, linear RGB in [0, 1].
-    #[arg(long, value_parser = common::parse_vec3, default_value = "0.8,0.8,0.8")]
+    #[arg(long, value_parser = common::parse_vec3, default_value = "0.8,0.8,0.8", allow_hyphen_values = true)]
     pub albedo: Vec3,
     /// Direction towards the light (normalized here).
-    #[arg(long, value_parser = common::parse_vec3, default_value = "0.3,1,0.2")]
+    #[arg(long, value_parser = common::parse_vec3, default_value = "0.3,1,0.2", allow_hyphen_values = true)]
     pub light: Vec3,
     /// Bounces of indirect light (0 = direct light only).
     #[arg(long, default_value_t = 2)]
     pub bounces: u32,
     /// The disc hierarchy's opening threshold (see `aokit methods`).
-    #[arg(long, default_value_t = 4.0)]
+    #[arg(long, default_value_t = 4.0, allow_negative_numbers = true)]
     pub threshold: f32,
     #[arg(long)]
     pub json: bool,
@@ -54,6 +54,11 @@ pub fn run(a: IndirectArgs) -> anyhow::Result<()> {
     if a.bounces > 16 {
         anyhow::bail!("--bounces must be at most 16");
     }
+    // Through the disc method's own parameter checks, so that --threshold is refused where
+    // `discs:threshold=` would be (NaN, negative).
+    let settings =
+        DiscSettings::from_params(&aokit::method::Params::new().with("threshold", a.threshold))
+            .map_err(|e| anyhow::anyhow!("--threshold: {}", e.message))?;
     let (scene, _) = common::load(&a.input, a.quiet)?;
     let mesh = scene.world_mesh();
     let t = Instant::now();
@@ -77,14 +82,7 @@ pub fn run(a: IndirectArgs) -> anyhow::Result<()> {
         .collect();
     let direct_s = t.elapsed().as_secs_f64();
     let t = Instant::now();
-    let solver = DiscSolver::new(
-        &mesh.positions,
-        &mesh.triangles,
-        DiscSettings {
-            threshold: a.threshold,
-            ..DiscSettings::default()
-        },
-    );
+    let solver = DiscSolver::new(&mesh.positions, &mesh.triangles, settings);
     let albedo = vec![a.albedo; mesh.vertex_count()];
     let radiance = solver.indirect(&albedo, &direct, a.bounces);
     let indirect_s = t.elapsed().as_secs_f64();

@@ -68,7 +68,20 @@ pub(crate) enum Command {
 }
 
 fn run() -> anyhow::Result<()> {
-    dispatch(Cli::parse())
+    // Help and version as clap prints them; a usage error as one line, the first of clap's
+    // (its problem; the usage and tips follow in `--help`), with exit code 2 like every
+    // other bad input.
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e)
+            if !e.use_stderr()
+                || e.kind() == clap::error::ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand =>
+        {
+            e.exit()
+        }
+        Err(e) => anyhow::bail!("{} (see --help)", clap_message(&e)),
+    };
+    dispatch(cli)
 }
 
 /// Runs one command line (its first item is the program's name) in this process, as the

@@ -34,16 +34,16 @@ pub struct RenderArgs {
 /// A camera from the command line; without `--eye`/`--target`, the scene is framed.
 #[derive(clap::Args, Debug, Clone)]
 pub struct ViewArgs {
-    #[arg(long, value_parser = common::parse_vec3)]
+    #[arg(long, value_parser = common::parse_vec3, allow_hyphen_values = true)]
     pub eye: Option<glam::Vec3>,
-    #[arg(long, value_parser = common::parse_vec3)]
+    #[arg(long, value_parser = common::parse_vec3, allow_hyphen_values = true)]
     pub target: Option<glam::Vec3>,
     /// The scene's up: an axis (x, y, z, optionally signed: -z) or a vector x,y,z. Default: the
     /// file's (glTF +y; a scene file's "up"), else +y.
-    #[arg(long, value_parser = common::parse_up)]
+    #[arg(long, value_parser = common::parse_up, allow_hyphen_values = true)]
     pub up: Option<glam::Vec3>,
     /// Vertical field of view in degrees.
-    #[arg(long, default_value_t = 40.0)]
+    #[arg(long, default_value_t = 40.0, allow_negative_numbers = true)]
     pub fov: f32,
 }
 

@@ -117,9 +117,7 @@ impl Environment {
 
     /// Solid angle of a texel in row `v`.
     fn texel_solid_angle(&self, v: u32) -> f32 {
-        let h = self.height as f32;
-        let (t0, t1) = (PI * v as f32 / h, PI * (v + 1) as f32 / h);
-        2.0 * PI / self.width as f32 * (t0.cos() - t1.cos())
+        row_solid_angle(v, self.width, self.height)
     }
 
     /// Mean radiance over the cap around `dir` of solid angle `solid_angle` — the map blurred
@@ -151,14 +149,22 @@ impl Environment {
         }
     }
 
-    /// Projection onto SH bands 0–2, per colour channel.
+    /// Projection onto SH bands 0–2, per colour channel, of the map as constant over each
+    /// texel. Each texel is integrated over a grid of at least [`SH_COLUMNS`] × `SH_COLUMNS / 2`
+    /// points over the sphere: with one sample per texel a small map's bands 1–2 of a constant
+    /// sky were far from zero (a white 2 × 1 map lit an open vertex 0.39, a 4 × 2 one 1.30).
     pub fn sh_projection(&self) -> [Vec3; COEFFICIENTS] {
+        let (su, sv) = (
+            SH_COLUMNS.div_ceil(self.width).max(1),
+            (SH_COLUMNS / 2).div_ceil(self.height).max(1),
+        );
+        let (w, h) = (self.width * su, self.height * sv);
         let mut out = [Vec3::ZERO; COEFFICIENTS];
-        for v in 0..self.height {
-            let dw = self.texel_solid_angle(v);
-            for u in 0..self.width {
-                let y: Sh9 = basis(texel_direction(u, v, self.width, self.height));
-                let t = self.texels[(v * self.width + u) as usize];
+        for v in 0..h {
+            let dw = row_solid_angle(v, w, h);
+            for u in 0..w {
+                let y: Sh9 = basis(texel_direction(u, v, w, h));
+                let t = self.texels[((v / sv) * self.width + u / su) as usize];
                 for (o, yk) in out.iter_mut().zip(y) {
                     *o += t * (yk * dw);
                 }
@@ -166,6 +172,16 @@ impl Environment {
         }
         out
     }
+}
+
+/// Columns of the grid over which [`Environment::sh_projection`] integrates at least.
+const SH_COLUMNS: u32 = 256;
+
+/// Solid angle of a texel in row `v` of a `width` × `height` latitude–longitude map.
+fn row_solid_angle(v: u32, width: u32, height: u32) -> f32 {
+    let h = height as f32;
+    let (t0, t1) = (PI * v as f32 / h, PI * (v + 1) as f32 / h);
+    2.0 * PI / width as f32 * (t0.cos() - t1.cos())
 }
 
 /// The direction at the centre of texel (`u`, `v`).
@@ -194,6 +210,24 @@ mod tests {
         // A tiny cap falls back to the nearest texel.
         let tiny = env.cap_average(Vec3::Y, 1e-9);
         assert!(tiny.x > 0.99);
+    }
+
+    /// A uniform white sky lights an open surface 1 facing any way, whatever the map's size:
+    /// with one sample per texel a 2 × 1 map gave 0.39 and a 4 × 2 one 1.30.
+    #[test]
+    fn a_white_sky_lights_one_on_maps_of_any_size() {
+        for (w, h) in [(1, 1), (2, 1), (4, 2), (8, 4), (64, 32), (300, 150)] {
+            let l = Environment::from_fn(w, h, |_| Vec3::ONE).sh_projection();
+            for n in [
+                Vec3::Y,
+                Vec3::X,
+                -Vec3::Z,
+                Vec3::new(0.3, -0.5, 0.8).normalize(),
+            ] {
+                let got = dot_rgb(&l, &unoccluded_transfer(n));
+                assert!((got.x - 1.0).abs() < 1e-4, "{w}x{h}, normal {n}: {got}");
+            }
+        }
     }
 
     /// A white sky over a black ground: SH-lit radiance is 1 facing up, 1/2 facing sideways,

@@ -373,7 +373,17 @@ impl Params {
             let (k, v) = item
                 .split_once('=')
                 .ok_or_else(|| Error::parameter(format!("'{item}' is not name=value")))?;
-            p.0.insert(k.trim().to_string(), v.trim().to_string());
+            // A name given twice is refused rather than resolved to one of its values: which
+            // one the user meant is not for the parser to guess.
+            if p.0
+                .insert(k.trim().to_string(), v.trim().to_string())
+                .is_some()
+            {
+                return Err(Error::parameter(format!(
+                    "parameter '{}' is given twice",
+                    k.trim()
+                )));
+            }
         }
         Ok(p)
     }

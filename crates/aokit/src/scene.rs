@@ -202,6 +202,19 @@ impl Scene {
             )));
         }
         for inst in &self.instances {
+            // A singular transform (a scale of 0 on an axis, a zero matrix) flattens the
+            // object: its normals have no direction and its faces no area, so every method
+            // would read it as open or skip it without a word. Measured by the volume its
+            // axes span against their lengths, so that a small but regular scale passes.
+            let m = inst.transform.matrix3;
+            let lengths = m.x_axis.length() * m.y_axis.length() * m.z_axis.length();
+            let volume = m.determinant().abs();
+            if volume.is_nan() || volume <= 1e-6 * lengths {
+                return Err(crate::Error::format(format!(
+                    "object '{}' has a singular transform (a scale of 0 flattens it): its faces have no area or normal once placed",
+                    inst.name
+                )));
+            }
             crate::mesh::check_placed(&inst.mesh, &inst.transform).map_err(|_| {
                 crate::Error::format(format!(
                     "object '{}' reaches coordinates beyond ±1e9 or not finite once placed in the scene",

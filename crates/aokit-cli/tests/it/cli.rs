@@ -1475,6 +1475,180 @@ fn multi_frame_bakes_stream_their_frames() {
 /// the option (exit 2), never dropped: `--samples` and `--seed` for a deterministic method,
 /// `--max-distance` for one that cannot bound its occluders, `--time` on a static mesh, method
 /// options next to `--model`, and inter-object methods on a scene of one object (all 1).
+/// An option beats a preset (`--preset final --samples 8` runs 8 rays, not the preset's
+/// 1024, which it did silently); an option and `--params` naming one parameter, or a
+/// parameter given twice, are refused rather than resolved to one of the two.
+#[test]
+fn options_override_presets_and_conflicts_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = small_scene(&dir);
+    let out = p(&dir, "o.ply");
+    let o = out.to_str().unwrap();
+    let bake = |extra: &[&str]| {
+        let mut v = vec!["bake", &scene, "-q", "-o", o, "--json"];
+        v.extend_from_slice(extra);
+        aokit(&v)
+    };
+    // The small scene's 12 vertices all have faces.
+    let rays = |extra: &[&str]| {
+        let r = bake(extra);
+        assert!(
+            r.status.success(),
+            "{extra:?}: {}",
+            String::from_utf8_lossy(&r.stderr)
+        );
+        let j: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+        j["rays"].as_u64().unwrap()
+    };
+    assert_eq!(rays(&["--preset", "final"]), 12 * 1024);
+    assert_eq!(rays(&["--preset", "final", "--samples", "8"]), 12 * 8);
+    assert_eq!(rays(&["--params", "samples=16"]), 12 * 16);
+    std::fs::remove_file(&out).unwrap();
+    for (extra, needle) in [
+        (
+            &["--params", "samples=16", "--samples", "32"][..],
+            "--samples and the parameter 'samples' both set 'samples'",
+        ),
+        (
+            &["--params", "seed=5", "--seed", "7"][..],
+            "--seed and the parameter 'seed'",
+        ),
+        (
+            &["--params", "max_distance=5", "--max-distance", "0.1"][..],
+            "--max-distance and the parameter 'max_distance'",
+        ),
+        (
+            &["--params", "samples=16,samples=32"][..],
+            "parameter 'samples' is given twice",
+        ),
+    ] {
+        let r = bake(extra);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{extra:?}: {err}");
+        assert!(
+            err.contains(needle) && err.lines().count() == 1,
+            "{extra:?}: {err}"
+        );
+        assert!(!out.exists(), "{extra:?} left an output");
+    }
+    let r = aokit(&["compare", &scene, "--methods", "discs:passes=1;passes=2"]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("'passes' is given twice"));
+}
+
+/// Usage errors are one line with exit code 2 like every other bad input, and values that
+/// start with a minus reach aokit's own checks (`--up -y`, the tool's own hint, was refused
+/// by the argument parser as an unknown flag).
+#[test]
+fn usage_errors_are_one_line_and_signed_values_are_read() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = small_scene(&dir);
+    let out = p(&dir, "o.ply");
+    let o = out.to_str().unwrap();
+    for (args, needle) in [
+        (
+            vec!["bake", &scene, "-o", o, "--max-distance", "-1"],
+            "max distance must be positive, got -1",
+        ),
+        (
+            vec!["bake", &scene, "-o", o, "--max-distance", "-inf"],
+            "got -inf",
+        ),
+        (
+            vec!["bake", &scene, "-o", o, "--samples", "nan"],
+            "invalid value 'nan' for '--samples",
+        ),
+        (
+            vec!["bake", &scene, "-o", o, "--no-such-flag"],
+            "unexpected argument '--no-such-flag'",
+        ),
+    ] {
+        let r = aokit(&args);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.contains(needle) && err.lines().count() == 1,
+            "{args:?}: {err}"
+        );
+        assert!(!out.exists());
+    }
+    let png = p(&dir, "v.png");
+    for up in ["-y", "-z", "x"] {
+        let r = aokit(&[
+            "render",
+            &scene,
+            "-o",
+            png.to_str().unwrap(),
+            "--width",
+            "8",
+            "--height",
+            "8",
+            "--up",
+            up,
+            "--eye",
+            "-3,2,-3",
+            "-q",
+        ]);
+        assert!(
+            r.status.success(),
+            "--up {up}: {}",
+            String::from_utf8_lossy(&r.stderr)
+        );
+    }
+    // Help and version still print in full, with success.
+    let r = aokit(&["bake", "--help"]);
+    assert!(r.status.success() && String::from_utf8_lossy(&r.stdout).lines().count() > 10);
+}
+
+/// A view that shows no surface is refused: every row scored a perfect 0 on 0 pixels.
+#[test]
+fn a_view_of_nothing_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = small_scene(&dir);
+    let json = p(&dir, "c.json");
+    let r = aokit(&[
+        "compare",
+        &scene,
+        "--view",
+        "--methods",
+        "gtao",
+        "--width",
+        "8",
+        "--height",
+        "8",
+        "--eye",
+        "0,5,0",
+        "--target",
+        "10,5,0",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(2), "{err}");
+    assert!(err.contains("the view shows no surface"), "{err}");
+    assert!(!json.exists());
+}
+
+/// `indirect --threshold` goes through the disc method's checks (NaN and negative values
+/// changed the result before).
+#[test]
+fn indirect_checks_its_threshold_as_the_disc_method_does() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = small_scene(&dir);
+    let out = p(&dir, "i.ply");
+    for (t, needle) in [("nan", "is NaN"), ("-1", "must be non-negative")] {
+        let arg = format!("--threshold={t}");
+        let r = aokit(&["indirect", &scene, "-o", out.to_str().unwrap(), &arg, "-q"]);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{t}: {err}");
+        assert!(
+            err.contains("--threshold") && err.contains(needle),
+            "{t}: {err}"
+        );
+        assert!(!out.exists());
+    }
+}
+
 #[test]
 fn options_a_method_cannot_honour_are_refused() {
     let dir = tempfile::tempdir().unwrap();
@@ -1602,6 +1776,31 @@ fn info_describes_every_format() {
     assert_eq!(clips, ["Survey", "Walk", "Run"]);
     assert!(fox["gltf"]["clips"][1]["duration"].as_f64().unwrap() > 0.5);
     assert!(fox["up"].as_str().unwrap().starts_with("+y"));
+    // An unnamed clip is listed by the name `--clip` takes (it said "animation 0", which
+    // `--clip` refused: "clips: animation0").
+    let man = root.join("animated/CesiumMan.glb");
+    let name = json(&man)["gltf"]["clips"][0]["name"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let out = tempfile::tempdir().unwrap();
+    let posed = out.path().join("posed.ply");
+    let r = aokit(&[
+        "bake",
+        man.to_str().unwrap(),
+        "--clip",
+        &name,
+        "--samples",
+        "4",
+        "-q",
+        "-o",
+        posed.to_str().unwrap(),
+    ]);
+    assert!(
+        r.status.success(),
+        "--clip {name}: {}",
+        String::from_utf8_lossy(&r.stderr)
+    );
     let scene = json(&root.join("scenes/contact.json"));
     assert_eq!(scene["parts"].as_array().unwrap().len(), 5);
     assert_eq!(scene["occluders"], 4);

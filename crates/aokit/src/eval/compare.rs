@@ -423,6 +423,15 @@ fn compare_on(
         occluders,
         progress,
     )?;
+    // A view that shows no surface has nothing to judge: every row would score a perfect 0.
+    if truth
+        .iter()
+        .all(|t| t.covered.as_ref().is_some_and(|c| !c.contains(&true)))
+    {
+        return Err(Error::parameter(
+            "the view shows no surface (no pixel to compare on): aim --eye and --target at the scene",
+        ));
+    }
     let runs = methods
         .iter()
         .map(|m| run_method(m.as_ref(), frames, receivers, progress))

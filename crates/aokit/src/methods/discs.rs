@@ -138,7 +138,7 @@ pub static INFO: MethodInfo = MethodInfo {
                 receivers: ReceiverKind::Vertices,
                 rmse: 0.107,
                 why:
-                    "the form factor assumes the outside of closed meshes: enclosed parts read open",
+                    "the form factor assumes the outside of closed meshes: enclosed parts, and any surface seen from inside (a room, the inside of a cup or box), read open",
             },
             crate::method::KnownLimit {
                 class: "open-shell",

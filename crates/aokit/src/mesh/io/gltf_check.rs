@@ -225,6 +225,69 @@ pub(crate) fn validate(doc: &gltf::Document, buffers: &[Vec<u8>], purpose: Purpo
     Ok(())
 }
 
+/// Checks the skin data that a rewrite of `doc` carries into its output unread by the scene
+/// reader: each skinned primitive's `JOINTS_0` name joints of the skins that draw it and its
+/// `WEIGHTS_0` are finite and not negative, and inverse bind matrices are finite. Without
+/// it a file with NaN weights was baked with exit 0 and its NaN written out again (the
+/// character reader refuses the same file).
+pub(crate) fn check_kept_skins(doc: &gltf::Document, buffers: &[Vec<u8>]) -> Result<()> {
+    let check = Checker {
+        buffers,
+        sparse_only_limit: buffers.iter().map(Vec::len).sum(),
+    };
+    let data = |b: gltf::Buffer| buffers.get(b.index()).map(|d| &d[..]);
+    for skin in doc.skins() {
+        if let Some(accessor) = skin.inverse_bind_matrices() {
+            let role = format!("inverse bind matrices of skin {}", skin.index());
+            check.accessor(&accessor, &role, FLOAT_MAT4)?;
+            let finite = skin
+                .reader(data)
+                .read_inverse_bind_matrices()
+                .is_some_and(|mut m| m.all(|m| m.iter().flatten().all(|x| x.is_finite())));
+            if !finite {
+                return Err(Error::format(format!("{role}: not finite or unreadable")));
+            }
+        }
+    }
+    for node in doc.nodes() {
+        let (Some(mesh), Some(skin)) = (node.mesh(), node.skin()) else {
+            continue;
+        };
+        let joints = skin.joints().count();
+        for prim in mesh.primitives() {
+            let role =
+                |what: &str| format!("{what} of mesh {} primitive {}", mesh.index(), prim.index());
+            let reader = prim.reader(data);
+            if let Some(accessor) = prim.get(&Semantic::Joints(0)) {
+                check.accessor(&accessor, &role("JOINTS_0"), JOINTS)?;
+                let beyond = reader
+                    .read_joints(0)
+                    .and_then(|j| j.into_u16().flatten().find(|&k| k as usize >= joints));
+                if let Some(k) = beyond {
+                    return Err(Error::format(format!(
+                        "{} names joint {k} of skin {}, which has {joints}",
+                        role("JOINTS_0"),
+                        skin.index()
+                    )));
+                }
+            }
+            if let Some(accessor) = prim.get(&Semantic::Weights(0)) {
+                check.accessor(&accessor, &role("WEIGHTS_0"), WEIGHTS)?;
+                let bad = reader
+                    .read_weights(0)
+                    .is_some_and(|w| w.into_f32().flatten().any(|x| x < 0.0 || !x.is_finite()));
+                if bad {
+                    return Err(Error::format(format!(
+                        "{}: a skin weight is negative or not finite",
+                        role("WEIGHTS_0")
+                    )));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
 /// What an accessor of a role may be: the (component type, type) pairs and how to say so.
 struct Expected {
     types: &'static [(DataType, Dimensions)],
@@ -808,6 +871,83 @@ mod tests {
             let scene = crate::mesh::io::load(&path).unwrap();
             assert!(scene.world_mesh().vertex_count() > 1000, "{name}");
         }
+    }
+
+    /// A rewrite keeps the skins, so the plain reader's bake must not copy bad skin data into
+    /// its output: NaN or negative weights, joints beyond the skin, inverse bind matrices that
+    /// are not finite are refused naming the file, and nothing is written.
+    #[test]
+    fn rewrites_refuse_skin_data_they_would_copy_unread() {
+        let dir = tempfile::tempdir().unwrap();
+        let output = dir.path().join("out.glb");
+        let bake = |json: &Value, bin: &[u8]| {
+            let input = dir.path().join("in.glb");
+            std::fs::write(&input, glb(json, bin)).unwrap();
+            let r = crate::mesh::io::add_vertex_occlusion(
+                &input,
+                &output,
+                crate::mesh::io::VertexValues::Grey(&[1.0; 3]),
+                None,
+            );
+            (r.map(|_| ()).map_err(|e| e.to_string()), output.exists())
+        };
+        assert_eq!(bake(&asset(), &bin()), (Ok(()), true));
+        std::fs::remove_file(&output).unwrap();
+        let weight = |b: &mut Vec<u8>, x: f32| b[92..96].copy_from_slice(&x.to_le_bytes());
+        for (x, needle) in [(f32::NAN, "not finite"), (-0.5, "negative")] {
+            let mut b = bin();
+            weight(&mut b, x);
+            let (r, written) = bake(&asset(), &b);
+            let e = r.unwrap_err();
+            assert!(
+                e.contains("in.glb") && e.contains("WEIGHTS_0") && e.contains(needle),
+                "{e}"
+            );
+            assert!(!written);
+        }
+        let mut b = bin();
+        b[80] = 7; // joint 7 of a one-joint skin
+        let e = bake(&asset(), &b).0.unwrap_err();
+        assert!(e.contains("names joint 7 of skin 0, which has 1"), "{e}");
+        // Inverse bind matrices with a NaN (appended after the fixture's buffer).
+        let mut json = asset();
+        let mut b = bin();
+        let mut m = [0.0f32; 16];
+        m[0] = f32::NAN;
+        b.extend(m.iter().flat_map(|x| x.to_le_bytes()));
+        json["bufferViews"]
+            .as_array_mut()
+            .unwrap()
+            .push(json!({"buffer": 0, "byteOffset": 204, "byteLength": 64}));
+        json["accessors"]
+            .as_array_mut()
+            .unwrap()
+            .push(json!({"bufferView": 8, "componentType": 5126, "count": 1, "type": "MAT4"}));
+        json["buffers"][0]["byteLength"] = 268.into();
+        json["skins"][0]["inverseBindMatrices"] = 8.into();
+        let e = bake(&json, &b).0.unwrap_err();
+        assert!(e.contains("inverse bind matrices of skin 0"), "{e}");
+        assert!(!output.exists());
+    }
+
+    /// A node scaled to 0 on an axis (or a zero matrix) flattens its mesh: refused naming the
+    /// object, not baked as zero normals that read open everywhere.
+    #[test]
+    fn singular_node_transforms_are_refused() {
+        for node in [
+            json!({"mesh": 0, "scale": [1.0, 1.0, 0.0]}),
+            json!({"mesh": 0, "matrix": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]}),
+            json!({"mesh": 0, "scale": [0.0, 0.0, 0.0]}),
+        ] {
+            let mut json = asset();
+            json["nodes"][0] = node.clone();
+            let e = scene_error(&json, &bin());
+            assert!(e.contains("singular transform"), "{node}: {e}");
+        }
+        // A small but regular scale is not singular.
+        let mut json = asset();
+        json["nodes"][0] = json!({"mesh": 0, "scale": [1e-3, 1.0, 1e-3]});
+        load_bytes(&glb(&json, &bin()), Format::Glb, None).unwrap();
     }
 
     #[test]

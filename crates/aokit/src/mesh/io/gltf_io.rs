@@ -680,6 +680,7 @@ impl Rewrite {
         // Resolved with the readers' checks (regular files, at most byteLength bytes read).
         let buffers = gltf_check::resolve_buffers(&gltf.document, input.parent(), gltf.blob)
             .map_err(|e| e.with_path(input))?;
+        gltf_check::check_kept_skins(&gltf.document, &buffers).map_err(|e| e.with_path(input))?;
         Self::new(&gltf.document, &buffers, input)
     }
 
@@ -867,6 +868,7 @@ pub fn add_vertex_occlusion(
     )
     .map_err(|e| e.with_path(input))?;
     let doc = &loaded.doc;
+    gltf_check::check_kept_skins(doc, &loaded.buffers).map_err(|e| e.with_path(input))?;
     // The instances in the reader's order: (node, mesh, primitive, vertex count).
     let mut instances = Vec::new();
     for placed in walk(doc).map_err(|e| e.with_path(input))? {
@@ -1088,7 +1090,7 @@ pub fn gltf_summary(bytes: &[u8], base: Option<&Path>) -> Result<GltfSummary> {
         let name = anim
             .name()
             .map(str::to_string)
-            .unwrap_or_else(|| format!("animation {}", anim.index()));
+            .unwrap_or_else(|| format!("animation{}", anim.index()));
         s.animations
             .push((name, if hi >= lo { hi - lo } else { 0.0 }));
     }

@@ -171,6 +171,24 @@ fn err(what: impl Into<String>) -> Error {
     Error::format(what.into())
 }
 
+/// Refuses a key of the JSON object `v` that `known` does not list: a misspelt key
+/// (`"translaton"`) would otherwise be ignored and the object left where it was, with exit 0.
+fn known_keys(v: &Value, known: &[&str], what: &str) -> Result<()> {
+    let Some(map) = v.as_object() else {
+        return Err(err(format!("{what} must be a JSON object")));
+    };
+    match map.keys().find(|k| !known.contains(&k.as_str())) {
+        Some(k) => Err(err(format!(
+            "{what}: unknown key \"{k}\" (known: {})",
+            known.join(", ")
+        ))),
+        None => Ok(()),
+    }
+}
+
+/// The keys of a pose: an object's own or one of its animation keys.
+const POSE_KEYS: [&str; 4] = ["translation", "rotation", "rotation_deg", "scale"];
+
 fn number(v: &Value, what: &str) -> Result<f32> {
     let x = v
         .as_f64()
@@ -353,6 +371,9 @@ pub fn parse_up(s: &str) -> Result<Vec3> {
 /// Parses a scene file's text; mesh paths resolve against `base`.
 pub fn parse(text: &str, base: &Path) -> Result<SceneFile> {
     let v: Value = serde_json::from_str(text).map_err(|e| err(format!("not valid JSON: {e}")))?;
+    if !v.is_object() {
+        return Err(err("not an aokit scene (no \"aokit_scene\": 1)"));
+    }
     let version = v
         .get("aokit_scene")
         .and_then(Value::as_u64)
@@ -373,6 +394,11 @@ pub fn parse(text: &str, base: &Path) -> Result<SceneFile> {
             list.len()
         )));
     }
+    known_keys(
+        &v,
+        &["aokit_scene", "objects", "up", "duration"],
+        "the scene",
+    )?;
     let up = match v.get("up") {
         None => Vec3::Y,
         Some(u) => parse_up(u.as_str().unwrap_or("")).map_err(|e| err(format!("\"up\": {e}")))?,
@@ -393,6 +419,27 @@ pub fn parse(text: &str, base: &Path) -> Result<SceneFile> {
             .and_then(Value::as_str)
             .map_or_else(|| format!("object{k}"), str::to_string);
         let what = format!("object '{name}'");
+        let shape_keys: &[&str] = match o.get("shape").and_then(Value::as_str) {
+            Some("plane") | Some("box") => &["size"],
+            Some("sphere") => &["radius"],
+            _ => &[],
+        };
+        let object_keys = [
+            "name",
+            "mesh",
+            "shape",
+            "keys",
+            "occluder",
+            "receiver",
+            "precomputed",
+        ];
+        let known: Vec<&str> = object_keys
+            .iter()
+            .chain(&POSE_KEYS)
+            .chain(shape_keys)
+            .copied()
+            .collect();
+        known_keys(o, &known, &what)?;
         let mesh = match (
             o.get("mesh").and_then(Value::as_str),
             o.get("shape").and_then(Value::as_str),
@@ -424,6 +471,8 @@ pub fn parse(text: &str, base: &Path) -> Result<SceneFile> {
                 .as_array()
                 .ok_or_else(|| err(format!("{what}: keys must be a list")))?;
             for key in list {
+                let known: Vec<&str> = std::iter::once("time").chain(POSE_KEYS).collect();
+                known_keys(key, &known, &format!("{what}: a key"))?;
                 let t = number(
                     key.get("time")
                         .ok_or_else(|| err(format!("{what}: every key needs a time")))?,
@@ -629,6 +678,25 @@ mod tests {
                 r#"{"aokit_scene": 1, "objects": [{"shape": "box", "keys": [{"time": 1}, {"time": 1}]}]}"#,
                 "must increase",
             ),
+            // A misspelt key is refused by name, at every level, rather than ignored (the box
+            // stayed at the origin, with exit 0).
+            (
+                r#"{"aokit_scene": 1, "objects": [{"shape": "box", "translaton": [0, 5, 0]}]}"#,
+                r#"unknown key "translaton""#,
+            ),
+            (
+                r#"{"aokit_scene": 1, "duraton": 2, "objects": [{"shape": "box"}]}"#,
+                r#"the scene: unknown key "duraton""#,
+            ),
+            (
+                r#"{"aokit_scene": 1, "objects": [{"shape": "box", "keys": [{"time": 0, "rotaton": [0, 0, 0, 1]}]}]}"#,
+                r#"a key: unknown key "rotaton""#,
+            ),
+            (
+                r#"{"aokit_scene": 1, "objects": [{"shape": "box", "radius": 2}]}"#,
+                r#"unknown key "radius""#,
+            ),
+            (r#"[1, 2]"#, "not an aokit scene"),
         ] {
             let e = parse(text, base)
                 .err()
