@@ -253,9 +253,14 @@ pub fn mark_parts(scene: &mut Scene, marks: &Marks) -> aokit::Result<()> {
         mark(scene, names, flag, which == 0)?;
     }
     if scene.instances().iter().all(|i| !i.receiver) {
-        return Err(aokit::Error::parameter(
-            "--not-receiver: every part is marked; nothing would receive AO",
-        ));
+        let why = if marks.not_receiver.is_empty() {
+            "every part is marked \"receiver\": false in the file"
+        } else {
+            "--not-receiver (with the file's \"receiver\": false marks) leaves no part"
+        };
+        return Err(aokit::Error::parameter(format!(
+            "{why}: nothing would receive AO"
+        )));
     }
     Ok(())
 }

@@ -51,6 +51,12 @@ pub fn run(a: DemoArgs) -> anyhow::Result<()> {
         );
     }
     let start = Instant::now();
+    if a.output.exists() && !a.output.is_dir() {
+        anyhow::bail!(
+            "{}: exists and is not a folder (the demo writes a folder of files)",
+            a.output.display()
+        );
+    }
     std::fs::create_dir_all(&a.output)
         .map_err(|e| anyhow::anyhow!("{}: {e}", a.output.display()))?;
     let scene = demo_scene()?;

@@ -223,6 +223,19 @@ fn check_options(a: &TextureJob) -> anyhow::Result<(Out, bool)> {
         if kind(extra)? != Out::Png {
             anyhow::bail!("{}: expected a .png file", extra.display());
         }
+        aokit::mesh::io::check_output_is_not_input(extra, &[a.input])?;
+    }
+    // Two outputs on one path: the second would replace the first (or, renamed in turn,
+    // fail as a missing file).
+    let named = [Some(a.output), t.png.as_deref(), t.bent_normals.as_deref()];
+    for (i, first) in named.iter().enumerate() {
+        for second in &named[i + 1..] {
+            if let (Some(x), Some(y)) = (first, second) {
+                if aokit::mesh::io::check_output_is_not_input(x, &[y]).is_err() {
+                    anyhow::bail!("{}: given as two outputs", x.display());
+                }
+            }
+        }
     }
     let tangent = match t.bent_normal_space.as_str() {
         "object" => false,

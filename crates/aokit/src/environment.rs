@@ -63,7 +63,7 @@ impl Environment {
             .is_some_and(|e| e.eq_ignore_ascii_case("hdr"));
         let rgb = img.to_rgb32f();
         let (w, h) = rgb.dimensions();
-        if w < 2 || h < 1 {
+        if w < 1 || h < 1 {
             return Err(Error::format("environment map is empty").with_path(path));
         }
         let decode = |c: f32| if hdr { c } else { srgb_to_linear(c) };
@@ -79,12 +79,21 @@ impl Environment {
                 Error::format("environment map has negative or non-finite texels").with_path(path),
             );
         }
-        Ok(Environment {
+        let env = Environment {
             width: w,
             height: h,
             texels,
         }
-        .downsampled(MAX_WIDTH))
+        .downsampled(MAX_WIDTH);
+        // Radiance so large that its integral over the sphere overflows f32 would light every
+        // vertex infinitely: refused here, naming the map, not at the writer.
+        if env.sh_projection().iter().any(|c| !c.is_finite()) {
+            return Err(
+                Error::format("environment map too bright to integrate in 32-bit floats")
+                    .with_path(path),
+            );
+        }
+        Ok(env)
     }
 
     /// Box-filters by an integer factor until the width is at most `max_width`.
@@ -228,6 +237,28 @@ mod tests {
                 assert!((got.x - 1.0).abs() < 1e-4, "{w}x{h}, normal {n}: {got}");
             }
         }
+    }
+
+    /// A one-texel map is a uniform sky, not an empty one; a map whose integral overflows is
+    /// refused naming it (it lit every vertex infinitely and failed at the writer).
+    #[test]
+    fn one_texel_maps_load_and_overflowing_ones_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let one = dir.path().join("one.png");
+        image::RgbImage::from_pixel(1, 1, image::Rgb([255, 255, 255]))
+            .save(&one)
+            .unwrap();
+        let l = Environment::load(&one).unwrap().sh_projection();
+        let got = dot_rgb(&l, &unoccluded_transfer(Vec3::Y));
+        assert!((got.x - 1.0).abs() < 1e-4, "{got}");
+        let bright = dir.path().join("bright.hdr");
+        let texel = image::Rgb([1e38f32, 1e38, 1e38]);
+        let file = std::fs::File::create(&bright).unwrap();
+        image::codecs::hdr::HdrEncoder::new(file)
+            .encode(&vec![texel; 8 * 4], 8, 4)
+            .unwrap();
+        let e = Environment::load(&bright).unwrap_err().to_string();
+        assert!(e.contains("bright.hdr") && e.contains("too bright"), "{e}");
     }
 
     /// A white sky over a black ground: SH-lit radiance is 1 facing up, 1/2 facing sideways,

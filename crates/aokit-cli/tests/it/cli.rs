@@ -1600,6 +1600,109 @@ fn usage_errors_are_one_line_and_signed_values_are_read() {
     assert!(r.status.success() && String::from_utf8_lossy(&r.stdout).lines().count() > 10);
 }
 
+/// Outputs that cannot be written are refused before the work, naming the path: a directory
+/// (the bake ran, printed "wrote", then failed renaming onto it), one path given for two
+/// outputs, a demo folder that is a file; marking every part not to receive names what did.
+#[test]
+fn unwritable_outputs_and_empty_receiver_sets_are_refused_up_front() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = small_scene(&dir);
+    let folder = p(&dir, "d.ply");
+    std::fs::create_dir(&folder).unwrap();
+    let spot = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/spot.obj");
+    let spot = spot.to_str().unwrap();
+    let (png, glb) = (p(&dir, "s.png"), p(&dir, "s.glb"));
+    let (png, glb) = (png.to_str().unwrap(), glb.to_str().unwrap());
+    let file = p(&dir, "file");
+    std::fs::write(&file, "x").unwrap();
+    for (args, needle) in [
+        (
+            vec![
+                "bake",
+                &scene,
+                "-o",
+                folder.to_str().unwrap(),
+                "--samples",
+                "4",
+            ],
+            "is a directory",
+        ),
+        (
+            vec![
+                "bake",
+                spot,
+                "--texture",
+                "16",
+                "-o",
+                png,
+                "--png",
+                png,
+                "--samples",
+                "4",
+            ],
+            "given as two outputs",
+        ),
+        (
+            vec![
+                "bake",
+                spot,
+                "--texture",
+                "16",
+                "-o",
+                glb,
+                "--png",
+                png,
+                "--bent-normals",
+                png,
+            ],
+            "given as two outputs",
+        ),
+        (
+            vec!["demo", "-o", file.to_str().unwrap()],
+            "exists and is not a folder",
+        ),
+        (
+            vec!["render", &scene, "-o", png, "--fov", "0"],
+            "field of view 0 is not in (0, 180)",
+        ),
+        (
+            vec!["render", &scene, "-o", png, "--eye", "1e30,0,0"],
+            "must lie within",
+        ),
+    ] {
+        let r = aokit(&args);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{args:?}: {err}");
+        // One error line (a render may print its framing note before it).
+        let errors = err
+            .lines()
+            .filter(|l| l.starts_with("aokit: error"))
+            .count();
+        assert!(err.contains(needle) && errors == 1, "{args:?}: {err}");
+        assert!(
+            !Path::new(png).exists() && !Path::new(glb).exists(),
+            "{args:?}"
+        );
+    }
+    assert!(std::fs::read_dir(&folder).unwrap().next().is_none());
+    let out = p(&dir, "o.ply");
+    let r = aokit(&[
+        "bake",
+        &scene,
+        "-o",
+        out.to_str().unwrap(),
+        "--samples",
+        "4",
+        "--not-receiver",
+        "mesh",
+    ]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        err.contains("--not-receiver") && err.contains("nothing would receive"),
+        "{err}"
+    );
+}
+
 /// A view that shows no surface is refused: every row scored a perfect 0 on 0 pixels.
 #[test]
 fn a_view_of_nothing_is_refused() {

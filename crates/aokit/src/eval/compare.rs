@@ -380,12 +380,13 @@ fn compare_on(
         let info = registry::info(&r.method)?;
         if !info.receivers.contains(&receivers.kind()) {
             return Err(crate::Error::parameter(format!(
-                "method '{}' does not take {} receivers",
+                "method '{}' does not take {}",
                 r.method,
                 match receivers.kind() {
-                    ReceiverKind::Vertices => "vertex (use a view for image-space methods)",
-                    ReceiverKind::Points => "point",
-                    ReceiverKind::Pixels => "pixel",
+                    ReceiverKind::Vertices =>
+                        "vertex receivers: it works on a view's pixels (compare with --view)",
+                    ReceiverKind::Points => "point receivers",
+                    ReceiverKind::Pixels => "pixel receivers (compare without --view)",
                 }
             )));
         }

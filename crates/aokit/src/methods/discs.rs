@@ -48,8 +48,11 @@
 //! Known limit: the listing's back-face form assumes the outside of closed meshes, so surfaces
 //! seen from inside (a room, the inside of a closed box: every face turned towards the receiver)
 //! cast nothing and read 1 (tested); the front-face form in one pass darkens there, but on an
-//! eight-vertex box only partly, the elements being too coarse (not kept in BENCHMARKS.md). Use the
-//! reference or the light sphere for interiors.
+//! eight-vertex box only partly, the elements being too coarse (not kept in BENCHMARKS.md). On an
+//! open unit box seen from inside (a cup: 337 vertices, normals inwards) the RMSE against the
+//! 1,024-ray reference is 0.78, the front-face form's 0.61, where the light sphere reads 0.035
+//! and hemispherical rasterization 0.003 (one run, 2026-12-24). Use the reference, the light
+//! sphere or hemispherical rasterization for interiors.
 //!
 //! # Example
 //!

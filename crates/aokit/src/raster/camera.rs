@@ -41,8 +41,24 @@ impl Camera {
 
     /// Checks the camera can form an image: finite, eye ≠ target, up not along the view.
     pub fn validate(&self) -> Result<(), String> {
+        // The field of view first: a framed camera's eye is placed from it, so a bad one
+        // shows up as an eye at infinity.
+        if !(self.fov_y_deg > 0.0 && self.fov_y_deg < 180.0) {
+            return Err(format!(
+                "field of view {} is not in (0, 180) degrees",
+                self.fov_y_deg
+            ));
+        }
         if !(self.eye.is_finite() && self.target.is_finite() && self.up.is_finite()) {
             return Err("camera vectors must be finite".into());
+        }
+        // Far beyond any mesh aokit reads (±1e9), and far below where the view direction's
+        // squared length overflows f32 (which made "up parallel to the view" of an eye at 1e30).
+        let limit = 1e12f32;
+        if self.eye.abs().max_element() > limit || self.target.abs().max_element() > limit {
+            return Err(format!(
+                "camera eye and target must lie within ±{limit:e} scene units"
+            ));
         }
         let f = self.target - self.eye;
         if f.length_squared() == 0.0 {
@@ -54,12 +70,6 @@ impl Camera {
             < 1e-12
         {
             return Err("camera up is parallel to the view direction".into());
-        }
-        if !(self.fov_y_deg > 0.0 && self.fov_y_deg < 180.0) {
-            return Err(format!(
-                "field of view {} is not in (0, 180) degrees",
-                self.fov_y_deg
-            ));
         }
         Ok(())
     }

@@ -53,12 +53,28 @@ pub(crate) struct Loaded {
 pub(crate) fn load(bytes: &[u8], base: Option<&Path>, purpose: Purpose) -> Result<Loaded> {
     let gltf::Gltf { document, blob } =
         gltf::Gltf::from_slice(bytes).map_err(|e| Error::format(format!("malformed glTF: {e}")))?;
+    check_version(&document)?;
     let buffers = resolve_buffers(&document, base, blob)?;
     validate(&document, &buffers, purpose)?;
     Ok(Loaded {
         doc: document,
         buffers,
     })
+}
+
+/// Refuses a document that is not glTF 2 (`asset.version` "1.0" or "3.0"): its meaning may
+/// differ from what this reader assumes, and the `gltf` crate reads it without a word.
+fn check_version(doc: &gltf::Document) -> Result<()> {
+    let asset = &doc.as_json().asset;
+    let major = |v: &str| v.split('.').next().map(str::to_string);
+    for v in std::iter::once(&asset.version).chain(asset.min_version.as_ref()) {
+        if major(v).as_deref() != Some("2") {
+            return Err(Error::format(format!(
+                "glTF version {v}: aokit reads glTF 2.x"
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// The bytes of every buffer: the GLB chunk, a data URI, or a file beside the asset.
@@ -853,6 +869,45 @@ mod tests {
                 assert!(e.contains(n), "{reader}: '{e}' lacks '{n}'");
             }
         }
+    }
+
+    /// Only glTF 2 is read: a document saying 1.0 or 3.0 (or needing 3.0) is refused by both
+    /// readers rather than read as if it were 2.0; a primitive without indices says so when
+    /// its vertex count is not a multiple of three.
+    #[test]
+    fn other_gltf_versions_are_refused() {
+        for (key, version) in [
+            ("version", "1.0"),
+            ("version", "3.0"),
+            ("minVersion", "3.0"),
+        ] {
+            let mut json = asset();
+            json["asset"][key] = version.into();
+            both_refuse(
+                &json,
+                &bin(),
+                &[&format!("glTF version {version}"), "glTF 2.x"],
+            );
+        }
+        let mut json = asset();
+        json["asset"]["version"] = "2.1".into();
+        load_bytes(&glb(&json, &bin()), Format::Glb, None).unwrap();
+        let mut json = asset();
+        json["meshes"][0]["primitives"][0]
+            .as_object_mut()
+            .unwrap()
+            .remove("indices");
+        json["accessors"][0]["count"] = 2.into();
+        json["accessors"][1]["count"] = 2.into();
+        json["meshes"][0]["primitives"][0]["attributes"]
+            .as_object_mut()
+            .unwrap()
+            .retain(|k, _| k == "POSITION" || k == "NORMAL");
+        let e = scene_error(&json, &bin());
+        assert!(
+            e.contains("2 vertices (no indices) is not a multiple of 3"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -251,15 +251,21 @@ fn read_primitive(
         || reader.read_tex_coords(uv_set as u32),
     )?
     .map(|it| it.into_f32().map(Vec2::from).collect());
+    let indexed = prim.indices().is_some();
     let indices: Vec<u32> = match present(prim.indices(), "indices", || reader.read_indices())? {
         Some(it) => it.into_u32().collect(),
         None => (0..positions.len() as u32).collect(),
+    };
+    let counted = if indexed {
+        "indices"
+    } else {
+        "vertices (no indices)"
     };
     let triangles: Vec<[u32; 3]> = match mode {
         Mode::Triangles => {
             if !indices.len().is_multiple_of(3) {
                 return Err(Error::format(format!(
-                    "{} indices is not a multiple of 3",
+                    "{} {counted} is not a multiple of 3",
                     indices.len()
                 )));
             }

@@ -398,8 +398,15 @@ impl Drop for OutputSet {
 }
 
 /// Refuses an output path that names one of the inputs (the same file through any path), so
-/// that `-o` can never overwrite what is being read.
+/// that `-o` can never overwrite what is being read, and one that is a directory (found only
+/// when the finished file was renamed onto it, after the work and a "wrote" line).
 pub fn check_output_is_not_input(output: &Path, inputs: &[&Path]) -> Result<()> {
+    if output.is_dir() {
+        return Err(Error::parameter(format!(
+            "the output {} is a directory: name a file",
+            output.display()
+        )));
+    }
     // The output may not exist yet: compare through its (existing) parent directory.
     let resolve = |p: &Path| -> Option<PathBuf> {
         if let Ok(c) = p.canonicalize() {

@@ -35,7 +35,16 @@ pub(super) fn read_obj(bytes: &[u8]) -> Result<(Mesh, MeshStats)> {
         let Some(tag) = it.next() else { continue };
         let err = |msg: String| Error::format(format!("line {line_no}: {msg}"));
         match tag {
-            "v" => positions.push(parse_vec3(&mut it).map_err(err)?),
+            "v" => {
+                let p = parse_vec3(&mut it).map_err(err)?;
+                // Here, with the line and OBJ's own numbering from 1, rather than by the
+                // mesh check's count from 0 (which read "vertex 0" for the file's first).
+                if let Err(e) = crate::mesh::check_coordinates(&[p]) {
+                    let what = e.message.trim_start_matches("vertex 0 ");
+                    return Err(err(format!("vertex {} {what}", positions.len() + 1)));
+                }
+                positions.push(p)
+            }
             "vn" => normals_in.push(parse_vec3(&mut it).map_err(err)?),
             "vt" => {
                 let u = parse_f32(it.next()).map_err(err)?;

@@ -401,7 +401,12 @@ pub fn parse(text: &str, base: &Path) -> Result<SceneFile> {
     )?;
     let up = match v.get("up") {
         None => Vec3::Y,
-        Some(u) => parse_up(u.as_str().unwrap_or("")).map_err(|e| err(format!("\"up\": {e}")))?,
+        Some(Value::String(u)) => parse_up(u).map_err(|e| err(format!("\"up\": {e}")))?,
+        Some(other) => {
+            return Err(err(format!(
+                "\"up\" must be an axis name such as \"z\" or \"-y\", not {other}"
+            )))
+        }
     };
     // Built-in shapes stand on the plane through the origin across `up`.
     let upright = Quat::from_rotation_arc(Vec3::Y, up);
