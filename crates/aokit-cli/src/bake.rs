@@ -417,6 +417,13 @@ fn keeps_document(a: &BakeArgs, kind: OutputKind) -> anyhow::Result<Option<KeptD
         Ok(aokit::mesh::io::Format::Gltf | aokit::mesh::io::Format::Glb)
     );
     let keep = gltf_in && matches!(kind, OutputKind::Gltf) && !a.flatten && a.clip.is_none();
+    // Refused where it changes nothing, as --attribute is: a flag that is silently moot reads
+    // as honoured.
+    if a.flatten && !(gltf_in && matches!(kind, OutputKind::Gltf)) {
+        anyhow::bail!(
+            "--flatten applies to a glTF output of a glTF input (other outputs are always one mesh in world space)"
+        );
+    }
     if a.attribute.is_some() && !keep {
         anyhow::bail!(
             "--attribute names the attribute of a glTF output that keeps a glTF input's document (glTF in, glTF out, without --flatten or --clip)"

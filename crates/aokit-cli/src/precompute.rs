@@ -30,6 +30,13 @@ pub struct PrecomputeArgs {
 pub fn run(a: PrecomputeArgs) -> anyhow::Result<()> {
     common::setup_threads(a.threads)?;
     aokit::mesh::io::check_output_is_not_input(&a.output, &[&a.input])?;
+    // Only fields and grid precompute: an unknown name is told so, not given every method.
+    if !matches!(a.method.as_str(), "fields" | "grid") {
+        anyhow::bail!(
+            "cannot precompute for '{}': only fields and grid have precomputed occluder data",
+            a.method
+        );
+    }
     let info = aokit::registry::info(&a.method)?;
     let mut params = Params::new();
     if let Some(name) = &a.preset {

@@ -126,6 +126,16 @@ pub fn run(a: &TextureJob) -> anyhow::Result<()> {
     let load_s = start.elapsed().as_secs_f64();
     crate::common::check_memory(a.input, scene.triangle_count(), a.ao.memory_budget())?;
     let mesh = scene.world_mesh();
+    // A UV set other than the first that the file lacks is named, not reported as no
+    // texture coordinates at all (the first set may well be there).
+    if t.uv_set > 0 && mesh.corner_uvs.is_none() {
+        anyhow::bail!(
+            "{}: TEXCOORD_{} (--uv-set {}) is missing from its primitives (each needs it); `aokit info` lists the UV sets",
+            a.input.display(),
+            t.uv_set,
+            t.uv_set
+        );
+    }
     let (tiles, layouts) = texel_layouts(a, &scene, &mesh, size)?;
 
     let (params, per_point) = texel_params(a.ao, a.method, a.params, t.supersample)?;

@@ -28,6 +28,19 @@ fn small_scene(dir: &tempfile::TempDir) -> String {
     path.display().to_string()
 }
 
+/// Runs `args` and checks the refusal: exit code 2 and one error line holding `needle` (a
+/// render may print its framing note before it).
+fn refused_in_one_line(args: &[&str], needle: &str) {
+    let r = aokit(args);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(2), "{args:?}: {err}");
+    let errors = err
+        .lines()
+        .filter(|l| l.starts_with("aokit: error"))
+        .count();
+    assert!(err.contains(needle) && errors == 1, "{args:?}: {err}");
+}
+
 #[test]
 fn bake_writes_ply_and_reports_json() {
     let dir = tempfile::tempdir().unwrap();
@@ -1563,13 +1576,7 @@ fn usage_errors_are_one_line_and_signed_values_are_read() {
             "unexpected argument '--no-such-flag'",
         ),
     ] {
-        let r = aokit(&args);
-        let err = String::from_utf8_lossy(&r.stderr);
-        assert_eq!(r.status.code(), Some(2), "{args:?}: {err}");
-        assert!(
-            err.contains(needle) && err.lines().count() == 1,
-            "{args:?}: {err}"
-        );
+        refused_in_one_line(&args, needle);
         assert!(!out.exists());
     }
     let png = p(&dir, "v.png");
@@ -1701,6 +1708,43 @@ fn unwritable_outputs_and_empty_receiver_sets_are_refused_up_front() {
         err.contains("--not-receiver") && err.contains("nothing would receive"),
         "{err}"
     );
+}
+
+/// Refusals name what is wrong: precompute for a method without occluder data (it listed every
+/// method), a UV set the file lacks (it said the file had no texture coordinates at all).
+#[test]
+fn refusals_name_the_method_or_the_uv_set() {
+    let dir = tempfile::tempdir().unwrap();
+    let fox = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/animated/Fox.glb");
+    let (aof, png) = (p(&dir, "x.aof"), p(&dir, "u.png"));
+    for (args, needle) in [
+        (
+            vec![
+                "precompute",
+                "nosuch",
+                fox.to_str().unwrap(),
+                "-o",
+                aof.to_str().unwrap(),
+            ],
+            "only fields and grid have precomputed occluder data",
+        ),
+        (
+            vec![
+                "bake",
+                fox.to_str().unwrap(),
+                "--texture",
+                "16",
+                "--uv-set",
+                "1",
+                "-o",
+                png.to_str().unwrap(),
+            ],
+            "TEXCOORD_1 (--uv-set 1) is missing",
+        ),
+    ] {
+        refused_in_one_line(&args, needle);
+        assert!(!aof.exists() && !png.exists());
+    }
 }
 
 /// A view that shows no surface is refused: every row scored a perfect 0 on 0 pixels.

@@ -710,6 +710,11 @@ fn attribute_names_and_places_are_checked() {
             vec!["--attribute", "_AO", "--flatten"],
             "--attribute names the attribute",
         ),
+        (
+            "e.ply",
+            vec!["--flatten"],
+            "--flatten applies to a glTF output",
+        ),
     ] {
         let path = dir.path().join(out);
         let mut args = vec![

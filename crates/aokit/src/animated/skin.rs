@@ -815,11 +815,15 @@ where
         .ok_or_else(|| Error::format("a skinned primitive has no WEIGHTS_0"))?
         .into_f32()
         .collect();
-    // Joint indices are the skin's; bones are the character's.
-    let j = j
-        .into_iter()
-        .map(|q| q.map(|k| map.get(k as usize).copied().unwrap_or(u16::MAX)))
-        .collect();
+    // Joint indices are the skin's; bones are the character's. One beyond the skin is named
+    // here, in the file's numbering (mapped, it read as joint 65535).
+    if let Some(k) = j.iter().flatten().find(|&&k| k as usize >= map.len()) {
+        return Err(Error::format(format!(
+            "a vertex names joint {k} of a skin with {}",
+            map.len()
+        )));
+    }
+    let j = j.into_iter().map(|q| q.map(|k| map[k as usize])).collect();
     Ok((j, w))
 }
 

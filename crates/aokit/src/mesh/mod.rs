@@ -218,6 +218,15 @@ impl Mesh {
                 .collect()
         });
         if kept.is_empty() {
+            // A mesh of micrometre-scale units (1e-12) has faces whose area underflows 32-bit
+            // floats: say so, rather than only that the faces have none.
+            let (lo, hi) = bounds_of(&positions);
+            let size = (hi - lo).max_element();
+            if size > 0.0 && size < 1e-9 {
+                return Err(Error::format(format!(
+                    "every face is degenerate at 32-bit precision: the mesh spans only {size:e} units (scale it up)"
+                )));
+            }
             return Err(Error::format("every face is degenerate (zero area)"));
         }
 

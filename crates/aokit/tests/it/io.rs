@@ -233,6 +233,11 @@ fn bad_input_gives_one_line_errors_naming_the_file() {
         ("empty.obj", b"", "no vertices"),
         ("trunc.ply", b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n\0\0\0\0\0\0", "PLY"),
         ("range.ply", b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 3\n", "vertex 3"),
+        // A binary line in a header is shown as printable characters, not echoed raw.
+        ("binary.ply", b"ply\nformat ascii 1.0\n\x01\x1b[2J\xff\n", "cannot read '??[2J?'"),
+        // Faces read from the wrong place when the counts are wrong: the message says so.
+        ("counts.ply", b"ply\nformat binary_little_endian 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n\0\0\0\0\0\0\0\0\0\0\0\0\0\0\x80\x3f\0\0\0\0\0\0\0\0\0\0\0\0\x80\x3f\0\0\0\0\0\0\0\0\0\0\0\0\0\0\0\0\0\0\0\0\0\0", "element counts do not match"),
+        ("tiny.obj", b"v 0 0 0\nv 1e-12 0 0\nv 0 1e-12 0\nf 1 2 3\n", "spans only 1e-12 units"),
         ("garbage.glb", b"glTF\x02\0\0\0\xff\xff", "glTF"),
         ("garbage.gltf", b"{\"asset\": 5}", "glTF"),
         ("mesh.xyz", b"1 2 3", "unknown extension"),

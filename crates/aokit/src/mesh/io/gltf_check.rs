@@ -964,6 +964,9 @@ mod tests {
         b[80] = 7; // joint 7 of a one-joint skin
         let e = bake(&asset(), &b).0.unwrap_err();
         assert!(e.contains("names joint 7 of skin 0, which has 1"), "{e}");
+        // The character reader names it in the file's numbering too (it said joint 65535).
+        let e = character_error(&asset(), &b);
+        assert!(e.contains("names joint 7 of a skin with 1"), "{e}");
         // Inverse bind matrices with a NaN (appended after the fixture's buffer).
         let mut json = asset();
         let mut b = bin();

@@ -201,7 +201,18 @@ fn parse_header(bytes: &[u8]) -> Result<Header> {
             }
             ["end_header"] => break,
             _ => {
-                let shown: String = line.chars().take(60).collect();
+                // Printable characters only: a binary file's bytes would garble the terminal.
+                let shown: String = line
+                    .chars()
+                    .take(60)
+                    .map(|c| {
+                        if c.is_control() || c == '\u{fffd}' {
+                            '?'
+                        } else {
+                            c
+                        }
+                    })
+                    .collect();
                 return Err(at_line(&format!("cannot read '{shown}'")));
             }
         }
@@ -628,7 +639,7 @@ fn face_triangles(
 ) -> Result<()> {
     if idx.len() < 3 {
         return Err(Error::format(format!(
-            "face {f} has {} corners, needs at least 3",
+            "face {f} has {} corners, needs at least 3 (or the header's element counts do not match the body)",
             idx.len()
         )));
     }
