@@ -81,7 +81,8 @@ pub(super) fn read_obj(bytes: &[u8]) -> Result<(Mesh, MeshStats)> {
     }
     if let Some(&(p, _, _)) = corners.iter().find(|c| c.0 >= positions.len()) {
         return Err(Error::format(format!(
-            "a face references vertex {} but the file defines {}",
+            "{}a face references vertex {} but the file defines {}",
+            line_of_reference(text, 0, p),
             p + 1,
             positions.len()
         )));
@@ -91,7 +92,8 @@ pub(super) fn read_obj(bytes: &[u8]) -> Result<(Mesh, MeshStats)> {
         .find(|c| c.1.is_some_and(|t| t >= uvs_in.len()))
     {
         return Err(Error::format(format!(
-            "a face references texture coordinate {} but the file defines {}",
+            "{}a face references texture coordinate {} but the file defines {}",
+            line_of_reference(text, 1, t.unwrap()),
             t.unwrap() + 1,
             uvs_in.len()
         )));
@@ -101,7 +103,8 @@ pub(super) fn read_obj(bytes: &[u8]) -> Result<(Mesh, MeshStats)> {
         .find(|c| c.2.is_some_and(|n| n >= normals_in.len()))
     {
         return Err(Error::format(format!(
-            "a face references normal {} but the file defines {}",
+            "{}a face references normal {} but the file defines {}",
+            line_of_reference(text, 2, n.unwrap()),
             n.unwrap() + 1,
             normals_in.len()
         )));
@@ -158,6 +161,25 @@ fn parse_vec3<'a>(it: &mut impl Iterator<Item = &'a str>) -> std::result::Result
 
 /// Resolves one `v`, `v/t`, `v//n` or `v/t/n` corner; negative indices count back from the
 /// elements defined so far. Positive indices are range-checked once the whole file is read.
+/// `"line N: "` for the first face line whose corners name item `index` (from 0) in `slot`
+/// (0 vertex, 1 texture coordinate, 2 normal) by a positive index, else `""`. Forward
+/// references are only known to be out of range at the end of the file, so the line is found
+/// again here, on the error path only, rather than kept for every face.
+fn line_of_reference(text: &str, slot: usize, index: usize) -> String {
+    let names = |tok: &str| {
+        tok.split('/')
+            .nth(slot)
+            .and_then(|s| s.parse::<i64>().ok())
+            .is_some_and(|i| i > 0 && i as usize - 1 == index)
+    };
+    text.lines()
+        .position(|raw| {
+            let mut it = raw.split('#').next().unwrap_or("").split_ascii_whitespace();
+            it.next() == Some("f") && it.any(names)
+        })
+        .map_or_else(String::new, |ln| format!("line {}: ", ln + 1))
+}
+
 fn parse_corner(
     tok: &str,
     nv: usize,
