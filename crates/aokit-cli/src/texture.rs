@@ -241,7 +241,7 @@ fn check_options(a: &TextureJob) -> anyhow::Result<(Out, bool)> {
     for (i, first) in named.iter().enumerate() {
         for second in &named[i + 1..] {
             if let (Some(x), Some(y)) = (first, second) {
-                if aokit::mesh::io::check_output_is_not_input(x, &[y]).is_err() {
+                if aokit::mesh::io::same_file(x, y) {
                     anyhow::bail!("{}: given as two outputs", x.display());
                 }
             }

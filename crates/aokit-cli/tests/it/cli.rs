@@ -1693,21 +1693,20 @@ fn unwritable_outputs_and_empty_receiver_sets_are_refused_up_front() {
     }
     assert!(std::fs::read_dir(&folder).unwrap().next().is_none());
     let out = p(&dir, "o.ply");
-    let r = aokit(&[
+    let o = out.to_str().unwrap();
+    let args = [
         "bake",
         &scene,
         "-o",
-        out.to_str().unwrap(),
+        o,
         "--samples",
         "4",
         "--not-receiver",
         "mesh",
-    ]);
-    let err = String::from_utf8_lossy(&r.stderr);
-    assert!(
-        err.contains("--not-receiver") && err.contains("nothing would receive"),
-        "{err}"
-    );
+    ];
+    refused_in_one_line(&args, "--not-receiver (with the file's");
+    refused_in_one_line(&args, "nothing would receive AO");
+    assert!(!out.exists());
 }
 
 /// Refusals name what is wrong: precompute for a method without occluder data (it listed every

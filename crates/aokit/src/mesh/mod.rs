@@ -20,23 +20,29 @@ pub const MAX_COORDINATE: f32 = 1e9;
 pub fn check_coordinates(positions: &[Vec3]) -> Result<()> {
     match positions
         .iter()
-        .position(|p| !p.is_finite() || p.abs().max_element() > MAX_COORDINATE)
+        .enumerate()
+        .find_map(|(i, &p)| coordinate_problem(p).map(|m| (i, m)))
     {
         None => Ok(()),
-        Some(i) => {
-            let p = positions[i];
-            Err(Error::format(if p.is_finite() {
-                format!(
-                    "vertex {i} at ({}, {}, {}) lies beyond ±1e9 scene units",
-                    p.x, p.y, p.z
-                )
-            } else {
-                format!(
-                    "vertex {i} has a non-finite coordinate ({}, {}, {})",
-                    p.x, p.y, p.z
-                )
-            }))
-        }
+        Some((i, problem)) => Err(Error::format(format!("vertex {i} {problem}"))),
+    }
+}
+
+/// What is wrong with a position for [`check_coordinates`], if anything: not finite, or beyond
+/// [`MAX_COORDINATE`] (as the rest of a message that names the vertex).
+pub fn coordinate_problem(p: Vec3) -> Option<String> {
+    if !p.is_finite() {
+        Some(format!(
+            "has a non-finite coordinate ({}, {}, {})",
+            p.x, p.y, p.z
+        ))
+    } else if p.abs().max_element() > MAX_COORDINATE {
+        Some(format!(
+            "at ({}, {}, {}) lies beyond ±1e9 scene units",
+            p.x, p.y, p.z
+        ))
+    } else {
+        None
     }
 }
 

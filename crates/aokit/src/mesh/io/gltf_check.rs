@@ -189,16 +189,7 @@ pub(crate) fn read_uri(
 
 /// Checks what `purpose` will read from `doc` (see the module header).
 pub(crate) fn validate(doc: &gltf::Document, buffers: &[Vec<u8>], purpose: Purpose) -> Result<()> {
-    let check = Checker {
-        buffers,
-        // Sparse accessors without a buffer view are all zeros but for their sparse values, so
-        // their count is backed by no bytes at all. A real file gives such an accessor the
-        // count of its siblings (a morph target's vertex count), which dense accessors back
-        // with at least one byte per element; so no more elements than the file's buffers
-        // hold bytes is what a file can reasonably describe, and it bounds the allocation to
-        // a small multiple of the file's size.
-        sparse_only_limit: buffers.iter().map(Vec::len).sum(),
-    };
+    let check = Checker::new(buffers);
     check_nodes(doc)?;
     for mesh in doc.meshes() {
         for prim in mesh.primitives() {
@@ -247,10 +238,7 @@ pub(crate) fn validate(doc: &gltf::Document, buffers: &[Vec<u8>], purpose: Purpo
 /// it a file with NaN weights was baked with exit 0 and its NaN written out again (the
 /// character reader refuses the same file).
 pub(crate) fn check_kept_skins(doc: &gltf::Document, buffers: &[Vec<u8>]) -> Result<()> {
-    let check = Checker {
-        buffers,
-        sparse_only_limit: buffers.iter().map(Vec::len).sum(),
-    };
+    let check = Checker::new(buffers);
     let data = |b: gltf::Buffer| buffers.get(b.index()).map(|d| &d[..]);
     for skin in doc.skins() {
         if let Some(accessor) = skin.inverse_bind_matrices() {
@@ -369,7 +357,20 @@ struct Checker<'b> {
     sparse_only_limit: usize,
 }
 
-impl Checker<'_> {
+impl<'b> Checker<'b> {
+    fn new(buffers: &'b [Vec<u8>]) -> Checker<'b> {
+        Checker {
+            buffers,
+            // Sparse accessors without a buffer view are all zeros but for their sparse values,
+            // so their count is backed by no bytes at all. A real file gives such an accessor
+            // the count of its siblings (a morph target's vertex count), which dense accessors
+            // back with at least one byte per element; so no more elements than the file's
+            // buffers hold bytes is what a file can reasonably describe, and it bounds the
+            // allocation to a small multiple of the file's size.
+            sparse_only_limit: buffers.iter().map(Vec::len).sum(),
+        }
+    }
+
     fn accessor(&self, a: &gltf::Accessor, role: &str, expected: Expected) -> Result<()> {
         let what = format!("accessor {} ({role})", a.index());
         let fail = |m: String| Err(Error::format(format!("{what}: {m}")));

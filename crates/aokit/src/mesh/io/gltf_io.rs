@@ -686,13 +686,15 @@ impl Rewrite {
         // Resolved with the readers' checks (regular files, at most byteLength bytes read).
         let buffers = gltf_check::resolve_buffers(&gltf.document, input.parent(), gltf.blob)
             .map_err(|e| e.with_path(input))?;
-        gltf_check::check_kept_skins(&gltf.document, &buffers).map_err(|e| e.with_path(input))?;
         Self::new(&gltf.document, &buffers, input)
     }
 
     /// The document `doc` of `input` with its resolved `buffers` (images by URI are read
     /// relative to `input`'s folder).
     fn new(doc: &gltf::Document, buffers: &[Vec<u8>], input: &Path) -> Result<Rewrite> {
+        // The skins are carried over unread by the scene reader: checked here, for every
+        // rewrite.
+        gltf_check::check_kept_skins(doc, buffers).map_err(|e| e.with_path(input))?;
         let base = input.parent();
         let mut root = serde_json::to_value(doc.clone().into_json()).expect("glTF JSON serializes");
         let mut bin: Vec<u8> = Vec::new();
@@ -874,7 +876,6 @@ pub fn add_vertex_occlusion(
     )
     .map_err(|e| e.with_path(input))?;
     let doc = &loaded.doc;
-    gltf_check::check_kept_skins(doc, &loaded.buffers).map_err(|e| e.with_path(input))?;
     // The instances in the reader's order: (node, mesh, primitive, vertex count).
     let mut instances = Vec::new();
     for placed in walk(doc).map_err(|e| e.with_path(input))? {

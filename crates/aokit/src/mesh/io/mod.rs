@@ -407,7 +407,22 @@ pub fn check_output_is_not_input(output: &Path, inputs: &[&Path]) -> Result<()> 
             output.display()
         )));
     }
-    // The output may not exist yet: compare through its (existing) parent directory.
+    for input in inputs {
+        if same_file(output, input) {
+            return Err(Error::parameter(format!(
+                "the output {} is the input {}: refusing to overwrite it",
+                output.display(),
+                input.display()
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Whether `a` and `b` name the same file through any path. Either may not exist yet: it is
+/// compared through its (existing) parent directory; a path that cannot be resolved names
+/// no file the other does.
+pub fn same_file(a: &Path, b: &Path) -> bool {
     let resolve = |p: &Path| -> Option<PathBuf> {
         if let Ok(c) = p.canonicalize() {
             return Some(c);
@@ -418,19 +433,7 @@ pub fn check_output_is_not_input(output: &Path, inputs: &[&Path]) -> Result<()> 
         };
         Some(parent.canonicalize().ok()?.join(p.file_name()?))
     };
-    let Some(out) = resolve(output) else {
-        return Ok(());
-    };
-    for input in inputs {
-        if resolve(input).as_deref() == Some(out.as_path()) {
-            return Err(Error::parameter(format!(
-                "the output {} is the input {}: refusing to overwrite it",
-                output.display(),
-                input.display()
-            )));
-        }
-    }
-    Ok(())
+    matches!((resolve(a), resolve(b)), (Some(x), Some(y)) if x == y)
 }
 
 /// Checks values before they go into a file: never write NaN.

@@ -39,9 +39,8 @@ pub(super) fn read_obj(bytes: &[u8]) -> Result<(Mesh, MeshStats)> {
                 let p = parse_vec3(&mut it).map_err(err)?;
                 // Here, with the line and OBJ's own numbering from 1, rather than by the
                 // mesh check's count from 0 (which read "vertex 0" for the file's first).
-                if let Err(e) = crate::mesh::check_coordinates(&[p]) {
-                    let what = e.message.trim_start_matches("vertex 0 ");
-                    return Err(err(format!("vertex {} {what}", positions.len() + 1)));
+                if let Some(problem) = crate::mesh::coordinate_problem(p) {
+                    return Err(err(format!("vertex {} {problem}", positions.len() + 1)));
                 }
                 positions.push(p)
             }
