@@ -18,7 +18,7 @@ use std::time::Instant;
 
 /// Loads a skinned character, saying once if its weights had to be normalized.
 pub fn load_character(path: &Path, quiet: bool) -> anyhow::Result<Character> {
-    let c = Character::load(path)?;
+    let c = Character::load_within(path, &crate::common::reference_root())?;
     if !quiet && c.normalized_weights > 0 {
         eprintln!(
             "aokit: warning: {}: normalized the skin weights of {} vertices (they did not sum to 1)",

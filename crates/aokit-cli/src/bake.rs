@@ -472,6 +472,7 @@ fn bake_scene(
             output,
             values,
             keep.attribute.as_deref(),
+            &crate::common::reference_root(),
         )?);
         return Ok(summary);
     }

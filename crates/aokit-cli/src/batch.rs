@@ -30,6 +30,7 @@
 
 use crate::bake::BakeArgs;
 use anyhow::{anyhow, bail, Context};
+use aokit::mesh::io::ReferenceRoot;
 use serde_json::{json, Map, Value};
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Component, Path, PathBuf};
@@ -554,7 +555,14 @@ impl Asset {
         let argv = self.argv(outdir, seed)?;
         match crate::Cli::try_parse_args(&argv) {
             Ok(crate::Cli {
+                allow_outside_root: true,
+                ..
+            }) => bail!(
+                "allow_outside_root is an option of the whole batch (aokit batch --allow-outside-root), not of one asset"
+            ),
+            Ok(crate::Cli {
                 command: crate::Command::Bake(b),
+                ..
             }) => Ok(b),
             Ok(_) => unreachable!("the command line starts with `bake`"),
             Err(e) => bail!("{}", crate::clap_message(&e)),
@@ -679,13 +687,18 @@ impl AssetResult {
 
 /// The BLAKE3 of a file and of the files it references (a .gltf's buffers and images, a scene
 /// file's meshes), so that an edit to any of them makes the output stale.
-fn input_hash(path: &Path) -> anyhow::Result<blake3::Hash> {
+fn input_hash(path: &Path, root: &ReferenceRoot) -> anyhow::Result<blake3::Hash> {
     let mut h = blake3::Hasher::new();
-    hash_with_references(path, &mut h, 0)?;
+    hash_with_references(path, root, &mut h, 0)?;
     Ok(h.finalize())
 }
 
-fn hash_with_references(path: &Path, h: &mut blake3::Hasher, depth: usize) -> anyhow::Result<()> {
+fn hash_with_references(
+    path: &Path,
+    reference_root: &ReferenceRoot,
+    h: &mut blake3::Hasher,
+    depth: usize,
+) -> anyhow::Result<()> {
     let io = |e: std::io::Error| anyhow::Error::new(aokit::error::Error::io(path, &e));
     let ext = path
         .extension()
@@ -705,11 +718,11 @@ fn hash_with_references(path: &Path, h: &mut blake3::Hasher, depth: usize) -> an
     if depth > 4 {
         return Ok(());
     }
-    let Ok(root) = serde_json::from_slice::<Value>(&bytes) else {
+    let Ok(doc) = serde_json::from_slice::<Value>(&bytes) else {
         return Ok(()); // the bake reports the malformed file
     };
     let listed = |list: &str, key: &str| -> Vec<String> {
-        root.get(list)
+        doc.get(list)
             .and_then(Value::as_array)
             .map(|a| {
                 a.iter()
@@ -720,20 +733,26 @@ fn hash_with_references(path: &Path, h: &mut blake3::Hasher, depth: usize) -> an
             .unwrap_or_default()
     };
     let dir = path.parent().unwrap_or(Path::new("."));
+    let root = reference_root;
     // A glTF's buffers and images as its loader resolves their URIs (data URIs are in the
-    // bytes already hashed); a scene file's meshes as plain paths.
+    // bytes already hashed), only those inside `root` (the others are the bake's error to
+    // report, and are never read); a scene file's meshes as plain paths.
     let gltf_files = [listed("buffers", "uri"), listed("images", "uri")]
         .concat()
         .into_iter()
-        .filter_map(|u| aokit::mesh::io::gltf_uri_file(&u, dir).map(|p| (u, p)));
+        .filter(|u| !u.starts_with("data:"))
+        .map(|u| {
+            let p = aokit::mesh::io::gltf_uri_file(&u, dir, root);
+            (u, p)
+        });
     let scene_files = listed("objects", "mesh").into_iter().map(|m| {
-        let p = dir.join(&m);
+        let p = Some(dir.join(&m));
         (m, p)
     });
     for (named, p) in gltf_files.chain(scene_files) {
         // A missing reference is the bake's error to report; the hash notes the absence.
-        if p.is_file() {
-            hash_with_references(&p, h, depth + 1)?;
+        if let Some(p) = p.filter(|p| p.is_file()) {
+            hash_with_references(&p, root, h, depth + 1)?;
         } else {
             h.update(b"missing:");
             h.update(named.as_bytes());
@@ -794,7 +813,15 @@ fn bake_asset(
     force: bool,
     result: &mut AssetResult,
 ) -> anyhow::Result<Status> {
-    let hash = input_hash(&asset.input_path)?;
+    // A batch's assets refer only to files inside its input folder (the manifest's or the
+    // folder given), unless --allow-outside-root.
+    let root = if crate::common::outside_root_allowed() {
+        aokit::mesh::io::ReferenceRoot::Anywhere
+    } else {
+        aokit::mesh::io::ReferenceRoot::Folder(asset.base.clone())
+    };
+    crate::common::set_reference_root(root.clone());
+    let hash = input_hash(&asset.input_path, &root)?;
     result.input_blake3 = Some(hash.to_hex().to_string());
     let seed = asset.seed(&hash);
     result.seed = seed;

@@ -216,7 +216,11 @@ pub fn load_at(path: &Path, quiet: bool, time: f32) -> anyhow::Result<(Scene, f6
     if let Some(triangles) = aokit::mesh::io::declared_triangles(path)? {
         check_memory_as(path, triangles, load_budget(), "declares")?;
     }
-    let options = aokit::mesh::io::LoadOptions { uv_set: 0, time };
+    let options = aokit::mesh::io::LoadOptions {
+        uv_set: 0,
+        time,
+        root: reference_root(),
+    };
     let scene = aokit::mesh::io::load_with(path, &options)?;
     if !quiet && scene.stats.degenerate_triangles > 0 {
         eprintln!(
@@ -357,7 +361,7 @@ pub fn frames(
             path.display()
         );
     }
-    let file = aokit::mesh::io::scene_file::load_scene_file(path)?;
+    let file = aokit::mesh::io::scene_file::load_scene_file_within(path, &reference_root())?;
     let times = file.frame_times(n);
     // The objects are the same in every frame: names are checked once, here.
     mark_parts(&mut file.at(times[0]), marks).map_err(|e| e.with_path(path))?;
@@ -495,6 +499,31 @@ fn check_memory_as(path: &Path, triangles: usize, budget: u64, how: &str) -> any
         );
     }
     Ok(())
+}
+
+/// Where the files an input refers to may be, for the running command: the default root
+/// (the folder above the input's own), a batch's input folder, or anywhere with
+/// `--allow-outside-root` (see `aokit::mesh::io::ReferenceRoot`). `None`: the default.
+static REFERENCE_ROOT: std::sync::Mutex<Option<aokit::mesh::io::ReferenceRoot>> =
+    std::sync::Mutex::new(None);
+
+/// Sets where the running command's inputs may refer to; called before any file is loaded.
+pub fn set_reference_root(root: aokit::mesh::io::ReferenceRoot) {
+    *REFERENCE_ROOT.lock().unwrap_or_else(|e| e.into_inner()) = Some(root);
+}
+
+/// Where the running command's inputs may refer to.
+pub fn reference_root() -> aokit::mesh::io::ReferenceRoot {
+    REFERENCE_ROOT
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .clone()
+        .unwrap_or_default()
+}
+
+/// Whether `--allow-outside-root` was given.
+pub fn outside_root_allowed() -> bool {
+    reference_root() == aokit::mesh::io::ReferenceRoot::Anywhere
 }
 
 /// The memory limit of the running command, for the check before a file is read (0: not set,

@@ -69,7 +69,14 @@ pub(crate) fn guess_up(mesh: &Mesh) -> Option<String> {
 
 pub fn run(a: InfoArgs) -> anyhow::Result<()> {
     let format = Format::from_path(&a.input)?;
-    let scene = io::load(&a.input)?;
+    let root = crate::common::reference_root();
+    let scene = io::load_with(
+        &a.input,
+        &io::LoadOptions {
+            root: root.clone(),
+            ..Default::default()
+        },
+    )?;
     let mesh = scene.world_mesh();
     let (lo, hi) = mesh.bounds();
     let stats = &scene.stats;
@@ -94,7 +101,10 @@ pub fn run(a: InfoArgs) -> anyhow::Result<()> {
     let gltf = match format {
         Format::Gltf | Format::Glb => {
             let bytes = aokit::mesh::io::read_regular(&a.input)?;
-            Some(io::gltf_summary(&bytes, a.input.parent()).map_err(|e| e.with_path(&a.input))?)
+            Some(
+                io::gltf_summary(&bytes, a.input.parent(), &root)
+                    .map_err(|e| e.with_path(&a.input))?,
+            )
         }
         _ => None,
     };

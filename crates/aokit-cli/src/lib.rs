@@ -31,6 +31,11 @@ use std::process::ExitCode;
 pub(crate) struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Read files an input refers to (glTF buffers and images, a scene file's meshes) wherever
+    /// they are. Without it they must lie inside the folder above the input's own (a batch: its
+    /// input folder); an untrusted asset cannot read /etc/hostname.
+    #[arg(long, global = true)]
+    allow_outside_root: bool,
 }
 
 #[derive(Subcommand)]
@@ -106,6 +111,9 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
     // left, and the test of the panic hook's one line needs one.
     if std::env::var_os("AOKIT_PANIC_TEST").is_some() {
         rayon::scope(|s| s.spawn(|_| panic!("AOKIT_PANIC_TEST is set")));
+    }
+    if cli.allow_outside_root {
+        common::set_reference_root(aokit::mesh::io::ReferenceRoot::Anywhere);
     }
     common::set_load_budget(match &cli.command {
         Command::Bake(a) => a.ao.max_memory,

@@ -120,6 +120,7 @@ pub fn run(a: &TextureJob) -> anyhow::Result<()> {
         &LoadOptions {
             uv_set: t.uv_set,
             time: a.ao.time,
+            root: common::reference_root(),
         },
     )?;
     common::mark_parts(&mut scene, &a.ao.marks()).map_err(|e| e.with_path(a.input))?;
@@ -427,6 +428,7 @@ fn write_tile(
                 size,
                 t.uv_set,
                 t.orm,
+                &common::reference_root(),
             )?),
             _ => {
                 io::write_textured_glb(

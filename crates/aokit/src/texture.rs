@@ -7,6 +7,12 @@
 //! covered texel carries `s × s` sample points (supersampling); each point belongs to the triangle
 //! closest to it in UV space (distance 0 when inside, first triangle wins ties) and lies at the
 //! closest point of that triangle, so points outside a triangle's interior stay on its surface.
+//! A point that falls on a triangle's edge (the border texels' points) is then moved a
+//! thousandth of the way towards the triangle's centroid: where an island's edge is where two
+//! parts meet (a wall standing on a floor), a point on the contact line itself starts its rays
+//! on the other part's surface, which the rays' offset then lets them pass (the reference's
+//! rays leave from just above the surface, not from inside the floor), so border texels came
+//! out open (visibility 1) beside texels of 0.5, and dilation spread that across the margin.
 //! Texel centres map back to the surface point whose UV is the centre (tested round trip).
 //!
 //! UV tiles: tile `(u, v)` is `[u, u+1] × [v, v+1]` in UV space with v counted *upwards*, as
@@ -328,7 +334,7 @@ impl TexelLayout {
             .iter()
             .map(|smp| {
                 let [a, b, c] = mesh.triangles[smp.triangle as usize].map(|i| i as usize);
-                let [wa, wb, wc] = smp.bary;
+                let [wa, wb, wc] = inside(smp.bary);
                 let pos = mesh.positions[a] * wa + mesh.positions[b] * wb + mesh.positions[c] * wc;
                 let face = (mesh.positions[b] - mesh.positions[a])
                     .cross(mesh.positions[c] - mesh.positions[a])
@@ -436,6 +442,19 @@ fn square_overlaps_triangle(x: f32, y: f32, p: &[Vec2; 3]) -> bool {
     true
 }
 
+/// The share of the way towards a triangle's centroid that a sample point on its edge is
+/// moved (see the module header).
+const EDGE_INSET: f32 = 1e-3;
+
+/// Barycentrics `bary` moved [`EDGE_INSET`] of the way towards the centroid where the point
+/// lies on an edge of the triangle (a zero or tiny weight), else as given.
+fn inside(bary: [f32; 3]) -> [f32; 3] {
+    if bary.iter().all(|&w| w >= EDGE_INSET) {
+        return bary;
+    }
+    bary.map(|w| (w + EDGE_INSET) / (1.0 + 3.0 * EDGE_INSET))
+}
+
 /// Distance from `q` to the triangle `p` and the barycentrics of the closest point.
 fn closest_point(p: &[Vec2; 3], q: Vec2) -> (f32, [f32; 3]) {
     let bary = barycentric(p, q);
@@ -517,11 +536,27 @@ fn neighbours(x: usize, y: usize, n: usize) -> impl Iterator<Item = usize> {
         })
 }
 
-/// Edge-aware denoise of covered texels: a joint bilateral filter over a `(2r+1)²` window whose
-/// weights fall off with the distance between the texels' surface points (σ = twice the median
-/// distance between neighbouring texel points) and with normal difference (`max(0, n·n')⁸`),
-/// so values do not bleed across creases, seams or between separate parts that are neighbours
-/// only in UV space.
+/// Edge-aware denoise of covered texels, gathered on the surface rather than in UV space, so
+/// that UV seams and island borders are not edges of the filter.
+///
+/// Each covered texel's neighbours are the covered texels whose surface points lie within
+/// `(radius + ½) · h` of its own (`h`: the median distance between the surface points of
+/// texels adjacent in a row; a spatial hash finds them), wherever they are in the atlas: a
+/// texel at a seam sees the surface on both sides of it, from whichever island holds it, and
+/// the two sides of the seam get the same neighbourhood and so nearly the same value. Weights
+/// fall off with the distance (Gaussian, σ = 2h) and with normal difference (`max(0, n·n')⁸`),
+/// so values do not bleed across creases or between parts that only touch. The texel's value
+/// is then a weighted *local linear* fit over its tangent plane (value ≈ a + b·x + c·y,
+/// the result `a`), not a weighted mean: where the neighbourhood is one-sided (a border that
+/// is a real edge of the surface, or where parts meet, where AO changes fastest) a mean is
+/// pulled towards the values inside and dilation would spread that bias across the margin;
+/// the linear fit is unbiased for a linear change, and on a symmetric neighbourhood it is the
+/// mean. Where the fit is ill-posed (too few or collinear neighbours) the weighted mean is
+/// used; the result stays within the range of the values it was fitted to.
+///
+/// Uncovered texels (the margin) are never read and are returned as given: the caller grows
+/// the margin from the filtered texels afterwards ([`dilate`]). Each texel's sums run over its
+/// neighbours in texel order, so the result does not depend on the thread count.
 pub fn denoise(
     values: &[f32],
     covered: &[bool],
@@ -530,8 +565,8 @@ pub fn denoise(
     size: u32,
     radius: u32,
 ) -> Vec<f32> {
+    use rayon::prelude::*;
     let n = size as usize;
-    let r = radius as i64;
     let mut gaps: Vec<f32> = Vec::new();
     for y in 0..n {
         for x in 0..n.saturating_sub(1) {
@@ -541,42 +576,79 @@ pub fn denoise(
             }
         }
     }
-    if gaps.is_empty() {
+    if gaps.is_empty() || radius == 0 {
         return values.to_vec();
     }
     let mid = gaps.len() / 2;
-    let sigma = 2.0 * *gaps.select_nth_unstable_by(mid, f32::total_cmp).1;
-    let inv_2s2 = 1.0 / (2.0 * sigma * sigma).max(f32::MIN_POSITIVE);
-    let mut out = values.to_vec();
-    for y in 0..n {
-        for x in 0..n {
-            let k = y * n + x;
-            if !covered[k] {
-                continue;
-            }
-            let (mut sum, mut wsum) = (0.0f32, 0.0f32);
-            for dy in -r..=r {
-                for dx in -r..=r {
-                    let (nx, ny) = (x as i64 + dx, y as i64 + dy);
-                    if nx < 0 || ny < 0 || nx >= n as i64 || ny >= n as i64 {
-                        continue;
+    let h = *gaps.select_nth_unstable_by(mid, f32::total_cmp).1;
+    if !(h > 0.0 && h.is_finite()) {
+        return values.to_vec();
+    }
+    let reach = (radius as f32 + 0.5) * h;
+    let sigma = 2.0 * h;
+    let inv_2s2 = 1.0 / (2.0 * sigma * sigma);
+    // Covered texels by hash cell of side `reach`, each cell's list in texel order.
+    let cell = |p: Vec3| (p / reach).floor().as_ivec3();
+    let mut grid: std::collections::HashMap<glam::IVec3, Vec<u32>> =
+        std::collections::HashMap::new();
+    for (k, _) in covered.iter().enumerate().filter(|(_, &c)| c) {
+        grid.entry(cell(positions[k])).or_default().push(k as u32);
+    }
+    let filtered = |k: usize| -> f32 {
+        let (p, nk) = (positions[k], normals[k]);
+        let (t, b) = nk.normalize_or(Vec3::Z).any_orthonormal_pair();
+        let home = cell(p);
+        let mut near: Vec<u32> = Vec::new();
+        for dz in -1..=1 {
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    if let Some(list) = grid.get(&(home + glam::IVec3::new(dx, dy, dz))) {
+                        near.extend(list.iter().filter(|&&j| {
+                            positions[j as usize].distance_squared(p) <= reach * reach
+                        }));
                     }
-                    let j = ny as usize * n + nx as usize;
-                    if !covered[j] {
-                        continue;
-                    }
-                    let w = (-(positions[k].distance_squared(positions[j])) * inv_2s2).exp()
-                        * normals[k].dot(normals[j]).max(0.0).powi(8);
-                    sum += w * values[j];
-                    wsum += w;
                 }
             }
-            if wsum > 0.0 {
-                out[k] = sum / wsum;
-            }
         }
-    }
-    out
+        near.sort_unstable();
+        // Normal equations of the fit in [1, x, y] (x, y: tangent offsets in units of reach).
+        let mut m = glam::DMat3::ZERO;
+        let mut rhs = glam::DVec3::ZERO;
+        let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+        for &j in &near {
+            let j = j as usize;
+            let d = positions[j] - p;
+            let w = (-d.length_squared() * inv_2s2).exp() * nk.dot(normals[j]).max(0.0).powi(8);
+            if w <= 0.0 {
+                continue;
+            }
+            let basis = glam::DVec3::new(1.0, (d.dot(t) / reach) as f64, (d.dot(b) / reach) as f64);
+            let w = w as f64;
+            m += glam::DMat3::from_cols(basis * basis.x, basis * basis.y, basis * basis.z) * w;
+            rhs += basis * (w * values[j] as f64);
+            lo = lo.min(values[j]);
+            hi = hi.max(values[j]);
+        }
+        let weight = m.x_axis.x;
+        if weight <= 0.0 {
+            return values[k];
+        }
+        let mean = (rhs.x / weight) as f32;
+        // Well posed when the offsets' weighted covariance is not degenerate relative to the
+        // total weight (scale-free: offsets are in units of the reach).
+        let det = m.determinant();
+        let fit = if det > 1e-4 * weight.powi(3) {
+            (m.inverse() * rhs).x as f32
+        } else {
+            mean
+        };
+        let fit = if fit.is_finite() { fit } else { mean };
+        fit.clamp(lo, hi)
+    };
+    (0..n * n)
+        .into_par_iter()
+        .map(|k| if covered[k] { filtered(k) } else { values[k] })
+        .collect()
 }
 
 #[cfg(test)]

@@ -770,7 +770,10 @@ fn fuzz_scene_file() {
     let run = |b: &[u8]| {
         // Posed at its start, middle and end, as --frames would.
         for t in [0.0, 1.0, 2.0] {
-            let options = LoadOptions { uv_set: 0, time: t };
+            let options = LoadOptions {
+                time: t,
+                ..Default::default()
+            };
             match io::load_bytes_with(b, Format::Scene, Some(dir.path()), &options) {
                 Ok(scene) => check_scene(&scene),
                 Err(e) => assert!(!e.message.contains('\n')),

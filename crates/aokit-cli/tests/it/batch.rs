@@ -504,3 +504,156 @@ fn an_edited_buffer_of_a_gltf_makes_its_output_stale() {
     assert_eq!(third["baked"], 1, "{third}");
     assert_eq!(third["assets"][0]["output"], "x.ao.glb");
 }
+
+/// A one-triangle `.gltf` whose buffer is the file `uri` names (written with the triangle's
+/// bytes at `bin`).
+fn gltf_with_buffer(gltf: &Path, uri: &str, bin: &Path) {
+    let bytes: Vec<u8> = [0f32, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0]
+        .iter()
+        .flat_map(|x| x.to_le_bytes())
+        .collect();
+    std::fs::create_dir_all(bin.parent().unwrap()).unwrap();
+    std::fs::write(bin, bytes).unwrap();
+    let json = serde_json::json!({
+        "asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}],
+        "nodes": [{"mesh": 0}], "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
+        "buffers": [{"byteLength": 36, "uri": uri}],
+        "bufferViews": [{"buffer": 0, "byteLength": 36}],
+        "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3",
+                       "min": [0, 0, 0], "max": [1, 1, 0]}]
+    });
+    std::fs::create_dir_all(gltf.parent().unwrap()).unwrap();
+    std::fs::write(gltf, serde_json::to_vec(&json).unwrap()).unwrap();
+}
+
+/// A batch's assets read only inside its input folder; a single bake inside the folder above
+/// the input's own; `--allow-outside-root` lifts both, and an asset's options cannot.
+#[test]
+fn references_outside_the_root_are_refused_unless_allowed() {
+    let dir = tempfile::tempdir().unwrap();
+    let lib = dir.path().join("lib");
+    // Inside the batch: lib/inside.gltf → lib/bin/a.bin. Outside it: lib/outside.gltf →
+    // ../shared.bin (dir/shared.bin).
+    gltf_with_buffer(
+        &lib.join("inside.gltf"),
+        "bin/a.bin",
+        &lib.join("bin/a.bin"),
+    );
+    gltf_with_buffer(
+        &lib.join("outside.gltf"),
+        "../shared.bin",
+        &dir.path().join("shared.bin"),
+    );
+    let out = dir.path().join("out");
+    let r = aokit(&[
+        "batch",
+        s(&lib),
+        "-o",
+        s(&out),
+        "--quiet",
+        "--set",
+        "samples=4",
+    ]);
+    assert_eq!(
+        r.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    let summary = read_json(&out.join("summary.json"));
+    assert_eq!(by_input(&summary, "inside.gltf")["status"], "baked");
+    let failed = by_input(&summary, "outside.gltf");
+    assert_eq!(failed["status"], "failed");
+    let e = failed["error"].as_str().unwrap();
+    assert!(
+        e.contains("'../shared.bin' is not a file inside") && !e.contains("36"),
+        "{e}"
+    );
+    assert!(!out.join("outside.gltf").exists() && !out.join("outside.ply").exists());
+    // An asset's own options cannot lift the batch's root.
+    let manifest = dir.path().join("lib/batch.json");
+    std::fs::write(
+        &manifest,
+        r#"{"aokit_batch": 1, "assets": [{"input": "outside.gltf", "options": {"samples": 4, "allow_outside_root": true}}]}"#,
+    )
+    .unwrap();
+    let out2 = dir.path().join("out2");
+    let r = aokit(&["batch", s(&manifest), "-o", s(&out2), "--quiet"]);
+    assert_eq!(r.status.code(), Some(2));
+    let e = by_input(&read_json(&out2.join("summary.json")), "outside.gltf")["error"].clone();
+    assert!(
+        e.as_str().unwrap().contains("an option of the whole batch"),
+        "{e}"
+    );
+    // The whole batch may.
+    let r = aokit(&[
+        "batch",
+        s(&lib),
+        "-o",
+        s(&out),
+        "--quiet",
+        "--set",
+        "samples=4",
+        "--allow-outside-root",
+    ]);
+    assert_eq!(
+        r.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    assert_eq!(
+        by_input(&read_json(&out.join("summary.json")), "outside.gltf")["status"],
+        "baked"
+    );
+
+    // A single bake: the folder above the input's own is inside, two levels up is not.
+    let one = dir.path().join("one.ply");
+    let r = aokit(&[
+        "bake",
+        s(&lib.join("outside.gltf")),
+        "-o",
+        s(&one),
+        "--samples",
+        "4",
+        "--quiet",
+    ]);
+    assert_eq!(
+        r.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    let deep = lib.join("deep/x.gltf");
+    gltf_with_buffer(&deep, "../../shared.bin", &dir.path().join("shared.bin"));
+    let two = dir.path().join("two.ply");
+    for extra in [&[][..], &["--max-distance", "1"][..]] {
+        let mut args = vec!["bake", s(&deep), "-o", s(&two), "--samples", "4"];
+        args.extend(extra);
+        let r = aokit(&args);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{err}");
+        assert!(
+            err.contains("'../../shared.bin' is not a file inside") && err.lines().count() == 1,
+            "{err}"
+        );
+        assert!(!two.exists());
+    }
+    let r = aokit(&[
+        "bake",
+        s(&deep),
+        "-o",
+        s(&two),
+        "--samples",
+        "4",
+        "--quiet",
+        "--allow-outside-root",
+    ]);
+    assert_eq!(
+        r.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    assert!(two.exists());
+}

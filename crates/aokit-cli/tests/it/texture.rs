@@ -703,3 +703,160 @@ fn udim_refuses_glb_output_and_tiles_without_a_number() {
     ]);
     assert_eq!(r.status.code(), Some(2));
 }
+
+/// A unit box standing on a 4 × 4 ground, as exported props are: the ground and each of the
+/// box's five faces its own UV island (with its own vertices, so positions repeat along the
+/// box's edges), the islands apart in the atlas. The box's walls meet the ground at island
+/// borders, where the AO is darkest and changes fastest.
+fn box_on_ground_islands(dir: &Path) -> PathBuf {
+    let mut s = String::new();
+    let (mut v, mut vt) = (0, 0);
+    let mut face = |s: &mut String, corners: [[f32; 3]; 4], uv0: (f32, f32), size: f32| {
+        for c in corners {
+            *s += &format!("v {} {} {}\n", c[0], c[1], c[2]);
+        }
+        for (du, dv) in [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)] {
+            // OBJ's v is flipped on reading.
+            *s += &format!("vt {} {}\n", uv0.0 + du * size, 1.0 - (uv0.1 + dv * size));
+        }
+        let (a, t) = (v + 1, vt + 1);
+        *s += &format!(
+            "f {}/{} {}/{} {}/{}\nf {}/{} {}/{} {}/{}\n",
+            a,
+            t,
+            a + 1,
+            t + 1,
+            a + 2,
+            t + 2,
+            a,
+            t,
+            a + 2,
+            t + 2,
+            a + 3,
+            t + 3
+        );
+        v += 4;
+        vt += 4;
+    };
+    // Counter-clockwise seen from outside (normals out of the box, up from the ground).
+    face(
+        &mut s,
+        [
+            [-2.0, 0.0, 2.0],
+            [2.0, 0.0, 2.0],
+            [2.0, 0.0, -2.0],
+            [-2.0, 0.0, -2.0],
+        ],
+        (0.02, 0.02),
+        0.46,
+    );
+    let (lo, hi) = (-0.5f32, 0.5f32);
+    let faces = [
+        [[lo, 0.0, hi], [hi, 0.0, hi], [hi, 1.0, hi], [lo, 1.0, hi]],
+        [[hi, 0.0, lo], [lo, 0.0, lo], [lo, 1.0, lo], [hi, 1.0, lo]],
+        [[hi, 0.0, hi], [hi, 0.0, lo], [hi, 1.0, lo], [hi, 1.0, hi]],
+        [[lo, 0.0, lo], [lo, 0.0, hi], [lo, 1.0, hi], [lo, 1.0, lo]],
+        [[lo, 1.0, hi], [hi, 1.0, hi], [hi, 1.0, lo], [lo, 1.0, lo]],
+    ];
+    let cells = [
+        (0.52, 0.02),
+        (0.76, 0.02),
+        (0.52, 0.26),
+        (0.76, 0.26),
+        (0.02, 0.52),
+    ];
+    for (corners, cell) in faces.into_iter().zip(cells) {
+        face(&mut s, corners, cell, 0.21);
+    }
+    let path = dir.join("box_islands.obj");
+    std::fs::write(&path, s).unwrap();
+    path
+}
+
+/// Denoising must not harm what lies at UV island borders: the border texels (covered, with an
+/// uncovered neighbour) and the margin grown from them. Each is compared with a 2048-ray bake,
+/// with and without `--denoise` at 16 rays; the denoised bake must be closer on the interior,
+/// the border and the margin alike (the filter used to average border texels from one side
+/// only, so dilation spread a biased border across the margin).
+#[test]
+fn denoising_does_not_harm_seams_or_the_margin() {
+    let dir = tempfile::tempdir().unwrap();
+    let obj = box_on_ground_islands(dir.path());
+    let size = 96u32;
+    let bake = |samples: &str, denoise: bool, name: &str| {
+        let out = dir.path().join(name);
+        let s = size.to_string();
+        let mut args = vec![
+            "bake",
+            obj.to_str().unwrap(),
+            "--texture",
+            &s,
+            "--samples",
+            samples,
+            "--margin",
+            "3",
+            "--max-distance",
+            "1.5",
+            "-o",
+            out.to_str().unwrap(),
+            "--quiet",
+        ];
+        if denoise {
+            args.push("--denoise");
+        }
+        let r = aokit(&args);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        read_png16(&out).1
+    };
+    let truth = bake("2048", false, "truth.png");
+    let noisy = bake("16", false, "noisy.png");
+    let clean = bake("16", true, "clean.png");
+    // Which texels the triangles cover, as the bake lays them out.
+    let mesh = aokit::mesh::io::load(&obj).unwrap().world_mesh();
+    let layout = aokit::texture::TexelLayout::new(&mesh, size, 1).unwrap();
+    let (_, covered) = layout.resolve(&vec![1.0f32; layout.samples.len()]);
+    let n = size as usize;
+    let near = |k: usize, want: bool| {
+        let (x, y) = ((k % n) as i64, (k / n) as i64);
+        (-1..=1)
+            .flat_map(|dy| (-1..=1).map(move |dx| (dx, dy)))
+            .any(|(dx, dy)| {
+                let (a, b) = (x + dx, y + dy);
+                a >= 0
+                    && b >= 0
+                    && a < n as i64
+                    && b < n as i64
+                    && covered[(b * n as i64 + a) as usize] == want
+            })
+    };
+    let mut filled = covered.clone();
+    let mut ring = vec![0.0f32; n * n];
+    aokit::texture::dilate(&mut ring, &mut filled, size, 3);
+    let class = |k: usize| match (covered[k], filled[k]) {
+        (true, _) if near(k, false) => Some(1), // border
+        (true, _) => Some(0),                   // interior
+        (false, true) => Some(2),               // margin
+        _ => None,
+    };
+    let rmse = |v: &[f32], c: usize| {
+        let (mut sum, mut count) = (0.0f64, 0usize);
+        for k in (0..n * n).filter(|&k| class(k) == Some(c)) {
+            sum += ((v[k] - truth[k]) as f64).powi(2);
+            count += 1;
+        }
+        assert!(count > 50, "class {c}: {count} texels");
+        (sum / count as f64).sqrt()
+    };
+    for (c, what, most) in [
+        (0, "interior", 0.7),
+        (1, "border", 0.85),
+        (2, "margin", 0.85),
+    ] {
+        let (before, after) = (rmse(&noisy, c), rmse(&clean, c));
+        eprintln!("{what}: RMSE {before:.4} -> {after:.4}");
+        assert!(
+            after < most * before,
+            "{what}: RMSE {before:.4} → {after:.4} with --denoise"
+        );
+    }
+}

@@ -27,7 +27,7 @@
 //! [`Character::normalized_weights`] so that callers can say so once.
 
 use crate::error::{Error, Result};
-use crate::mesh::io::gltf_check;
+use crate::mesh::io::{gltf_check, ReferenceRoot};
 use crate::mesh::Mesh;
 use glam::{Mat3, Mat4, Quat, Vec3, Vec4};
 use std::path::Path;
@@ -118,8 +118,14 @@ pub struct Character {
 }
 
 impl Character {
-    /// Loads a skinned character from a glTF file (`.glb` or `.gltf`).
+    /// Loads a skinned character from a glTF file (`.glb` or `.gltf`), its external files
+    /// inside the default [`ReferenceRoot`].
     pub fn load(path: &Path) -> Result<Character> {
+        Self::load_within(path, &ReferenceRoot::default())
+    }
+
+    /// [`Character::load`] with the external files inside `root`.
+    pub fn load_within(path: &Path, root: &ReferenceRoot) -> Result<Character> {
         let gltf_ext = path
             .extension()
             .and_then(|e| e.to_str())
@@ -131,21 +137,36 @@ impl Character {
             .with_path(path));
         }
         let bytes = std::fs::read(path).map_err(|e| Error::io(path, &e))?;
-        Self::from_bytes(&bytes, path.parent()).map_err(|e| e.with_path(path))
+        Self::from_bytes_within(&bytes, path.parent(), root).map_err(|e| e.with_path(path))
     }
 
+    /// A character from a glTF file's bytes; external files resolve against `base`, inside the
+    /// default [`ReferenceRoot`].
     pub fn from_bytes(bytes: &[u8], base: Option<&Path>) -> Result<Character> {
+        Self::from_bytes_within(bytes, base, &ReferenceRoot::default())
+    }
+
+    /// [`Character::from_bytes`] with the external files inside `root`.
+    pub fn from_bytes_within(
+        bytes: &[u8],
+        base: Option<&Path>,
+        root: &ReferenceRoot,
+    ) -> Result<Character> {
         // The `gltf` crate's own validation indexes unchecked (an out-of-range POSITION
         // accessor panics inside `Gltf::from_slice`): a malformed file must give an error, as
         // the mesh reader's does.
-        std::panic::catch_unwind(|| Self::from_bytes_unguarded(bytes, base))
+        std::panic::catch_unwind(|| Self::from_bytes_unguarded(bytes, base, root))
             .unwrap_or_else(|_| Err(Error::format("malformed glTF (the parser gave up)")))
     }
 
-    fn from_bytes_unguarded(bytes: &[u8], base: Option<&Path>) -> Result<Character> {
+    fn from_bytes_unguarded(
+        bytes: &[u8],
+        base: Option<&Path>,
+        root: &ReferenceRoot,
+    ) -> Result<Character> {
         // One validation pass (accessor types and bounds, buffers, node trees, transforms,
         // animation targets) before anything is read: see `mesh::io::gltf_check`.
-        let loaded = gltf_check::load(bytes, base, gltf_check::Purpose::Character)?;
+        let loaded = gltf_check::load(bytes, base, root, gltf_check::Purpose::Character)?;
         let (doc, buffers) = (&loaded.doc, &loaded.buffers);
         let data = |b: gltf::Buffer| buffers.get(b.index()).map(|d| &d[..]);
         if doc.skins().next().is_none() {

@@ -1,6 +1,6 @@
 //! Mesh I/O: each format read, written and read back; glTF node transforms; bad input.
 
-use aokit::mesh::io::{load, load_bytes, write_gltf, write_ply, Format};
+use aokit::mesh::io::{load, load_bytes, write_gltf, write_ply, Format, ReferenceRoot};
 use aokit::mesh::shapes::uv_sphere;
 use aokit::ErrorKind;
 use glam::Vec3;
@@ -472,5 +472,395 @@ fn declared_triangles_come_from_headers_alone() {
         let short = dir.path().join(format!("cut{cut}.glb"));
         std::fs::write(&short, &bytes[..cut]).unwrap();
         assert_eq!(declared_triangles(&short).unwrap(), None, "cut at {cut}");
+    }
+}
+
+/// A textured two-triangle asset whose JSON uses what real exports carry and the `gltf` crate
+/// has no type for: several `KHR_materials_*` extensions, `KHR_texture_transform`, a vendor
+/// extension on the root, a node and a material, extras everywhere, integers where floats could
+/// be, and no member that has a default (no `alphaMode`, `doubleSided`, sampler wraps).
+fn extension_rich_gltf() -> serde_json::Value {
+    let floats: Vec<f32> = [
+        [0.0f32, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [1.0, 0.0, 1.0],
+        [0.0, 0.0, 1.0],
+    ]
+    .iter()
+    .flatten()
+    .copied()
+    .chain([0.0f32, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 1.0])
+    .collect();
+    let mut bin: Vec<u8> = floats.iter().flat_map(|x| x.to_le_bytes()).collect();
+    bin.extend([0u16, 1, 2, 0, 2, 3].iter().flat_map(|i| i.to_le_bytes()));
+    let b64 =
+        |bytes: &[u8]| base64::Engine::encode(&base64::engine::general_purpose::STANDARD, bytes);
+    let png = aokit::mesh::io::encode_png_gray8(2, 2, &[0.2, 0.4, 0.6, 0.8]).unwrap();
+    serde_json::json!({
+        "asset": {"version": "2.0", "generator": "a vendor exporter", "copyright": "CC0",
+                  "extras": {"pipeline": {"revision": 7}}},
+        "extensionsUsed": ["KHR_materials_specular", "KHR_materials_ior", "KHR_materials_clearcoat",
+                           "KHR_texture_transform", "VENDOR_sparkle"],
+        "extensionsRequired": ["KHR_texture_transform"],
+        "extensions": {"VENDOR_sparkle": {"intensity": 3, "tags": ["a", "b"]}},
+        "extras": {"scene_id": 42},
+        "scene": 0,
+        "scenes": [{"name": "main", "nodes": [0], "extras": {"lit": true}}],
+        "nodes": [{"name": "floor", "mesh": 0, "translation": [0, 1, 0],
+                   "extensions": {"VENDOR_sparkle": {"on": 1}}, "extras": {"lod": 0}}],
+        "meshes": [{"name": "quad", "extras": {"source": "scan 12"},
+                    "primitives": [{"attributes": {"POSITION": 0, "TEXCOORD_0": 1}, "indices": 2,
+                                    "material": 0, "extras": {"part": "top"}}]}],
+        "materials": [{
+            "name": "painted",
+            "pbrMetallicRoughness": {
+                "baseColorFactor": [1, 0.5, 0.25, 1],
+                "baseColorTexture": {"index": 0, "extensions": {"KHR_texture_transform":
+                    {"offset": [0, 0.5], "scale": [2, 2], "rotation": 0}}},
+                "metallicFactor": 0
+            },
+            "extensions": {
+                "KHR_materials_specular": {"specularFactor": 0.3, "specularColorFactor": [1, 0.9, 0.8]},
+                "KHR_materials_ior": {"ior": 1.45},
+                "KHR_materials_clearcoat": {"clearcoatFactor": 1, "clearcoatRoughnessFactor": 0.125},
+                "VENDOR_sparkle": {"density": 12}
+            },
+            "extras": {"shader": "car paint"}
+        }],
+        "textures": [{"source": 0, "sampler": 0, "extras": {"kind": "albedo"}}],
+        "samplers": [{"magFilter": 9728}],
+        "images": [{"name": "albedo", "uri": format!("data:image/png;base64,{}", b64(&png))}],
+        "accessors": [
+            {"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3",
+             "min": [0, 0, 0], "max": [1, 0, 1], "name": "positions"},
+            {"bufferView": 0, "byteOffset": 48, "componentType": 5126, "count": 4, "type": "VEC2"},
+            {"bufferView": 1, "componentType": 5123, "count": 6, "type": "SCALAR"}
+        ],
+        "bufferViews": [{"buffer": 0, "byteLength": 80}, {"buffer": 0, "byteOffset": 80, "byteLength": 12}],
+        "buffers": [{"byteLength": bin.len(), "uri": format!("data:application/octet-stream;base64,{}", b64(&bin))}]
+    })
+}
+
+/// The JSON of a written `.gltf` or `.glb`.
+fn written_json(path: &Path) -> serde_json::Value {
+    let bytes = std::fs::read(path).unwrap();
+    if bytes.starts_with(b"glTF") {
+        let n = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
+        serde_json::from_slice(&bytes[20..20 + n]).unwrap()
+    } else {
+        serde_json::from_slice(&bytes).unwrap()
+    }
+}
+
+/// Asserts that `out` holds every member of `input` verbatim (parsed JSON, so integers stay
+/// integers), allowing only what a bake changes: the buffers and views (merged), images by URI
+/// (embedded), arrays aokit appends to, the added vertex attribute and the occlusion texture.
+fn assert_kept(input: &serde_json::Value, out: &serde_json::Value, what: &str) {
+    for (key, value) in input.as_object().unwrap() {
+        let got = &out[key];
+        match key.as_str() {
+            "buffers" | "bufferViews" => {}
+            "accessors" | "samplers" | "textures" => {
+                let (a, b) = (value.as_array().unwrap(), got.as_array().unwrap());
+                assert_eq!(&b[..a.len()], &a[..], "{what}: {key} changed");
+            }
+            "images" => {
+                for (i, image) in value.as_array().unwrap().iter().enumerate() {
+                    let mut expected = image.clone();
+                    expected.as_object_mut().unwrap().remove("uri");
+                    let mut kept = got[i].clone();
+                    for embedded in ["bufferView", "mimeType"] {
+                        kept.as_object_mut().unwrap().remove(embedded);
+                    }
+                    assert_eq!(kept, expected, "{what}: image {i} changed");
+                }
+            }
+            "meshes" => {
+                let mut kept = got.clone();
+                for prim in kept[0]["primitives"].as_array_mut().unwrap() {
+                    let attrs = prim["attributes"].as_object_mut().unwrap();
+                    attrs.retain(|k, _| !(k == "COLOR_0" || k == "_AO"));
+                }
+                assert_eq!(&kept, value, "{what}: meshes changed");
+            }
+            "materials" => {
+                let mut kept = got.clone();
+                for m in kept.as_array_mut().unwrap() {
+                    m.as_object_mut().unwrap().remove("occlusionTexture");
+                }
+                assert_eq!(&kept, value, "{what}: materials changed");
+            }
+            _ => assert_eq!(got, value, "{what}: '{key}' changed"),
+        }
+    }
+    // Nothing the input left to its default was written out.
+    let material = out["materials"][0].as_object().unwrap();
+    for default in ["alphaMode", "doubleSided", "emissiveFactor", "alphaCutoff"] {
+        assert!(!material.contains_key(default), "{what}: added {default}");
+    }
+    let sampler = out["samplers"][0].as_object().unwrap();
+    assert!(
+        !sampler.contains_key("wrapS") && !sampler.contains_key("wrapT"),
+        "{what}: added wraps"
+    );
+    assert!(
+        out.get("animations").is_none() && out.get("skins").is_none(),
+        "{what}: added arrays"
+    );
+}
+
+/// Vertex and texture bakes of a glTF keep every extension, extra and value they do not change
+/// (the typed `gltf` model used to write `"extensions": {}` for `KHR_materials_specular` and
+/// `KHR_materials_ior` while `extensionsUsed` still listed them).
+#[test]
+fn gltf_rewrites_keep_extensions_extras_and_values_verbatim() {
+    use aokit::mesh::io::{add_occlusion_texture, add_vertex_occlusion, VertexValues};
+    let dir = tempfile::tempdir().unwrap();
+    let input_json = extension_rich_gltf();
+    let input = dir.path().join("asset.gltf");
+    std::fs::write(&input, serde_json::to_vec_pretty(&input_json).unwrap()).unwrap();
+    let glb = dir.path().join("asset-in.glb");
+    std::fs::write(&glb, aokit::mesh::io::glb_bytes(&input_json, &[])).unwrap();
+    for (source, out_name) in [(&input, "vertex.gltf"), (&glb, "vertex.glb")] {
+        let out = dir.path().join(out_name);
+        let summary = add_vertex_occlusion(
+            source,
+            &out,
+            VertexValues::Grey(&[0.5, 0.6, 0.7, 0.8]),
+            None,
+            &ReferenceRoot::default(),
+        )
+        .unwrap();
+        assert_eq!(summary.primitives, 1);
+        let written = written_json(&out);
+        assert_kept(&input_json, &written, out_name);
+        assert!(written["meshes"][0]["primitives"][0]["attributes"]["COLOR_0"].is_u64());
+        // And the result still loads, with the values in place.
+        let scene = load(&out).unwrap();
+        assert_eq!(scene.world_mesh().positions.len(), 4);
+    }
+    let out = dir.path().join("texture.glb");
+    let ao = vec![0.75f32; 16];
+    let summary =
+        add_occlusion_texture(&input, &out, &ao, 4, 0, true, &ReferenceRoot::default()).unwrap();
+    assert_eq!(summary.materials, 1);
+    let written = written_json(&out);
+    assert_kept(&input_json, &written, "texture.glb");
+    let occlusion = &written["materials"][0]["occlusionTexture"];
+    assert!(occlusion["index"].as_u64().unwrap() >= 1, "{occlusion}");
+    load(&out).unwrap();
+}
+
+/// A triangle's 36 bytes of positions, and a `.gltf` whose buffer and image URIs are given.
+fn gltf_referring_to(buffer_uri: &str, image_uri: Option<&str>) -> Vec<u8> {
+    let mut j = serde_json::json!({
+        "asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}],
+        "nodes": [{"mesh": 0}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
+        "buffers": [{"byteLength": 36, "uri": buffer_uri}],
+        "bufferViews": [{"buffer": 0, "byteLength": 36}],
+        "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3",
+                       "min": [0, 0, 0], "max": [1, 1, 0]}]
+    });
+    if let Some(uri) = image_uri {
+        j["images"] = serde_json::json!([{"uri": uri}]);
+    }
+    serde_json::to_vec(&j).unwrap()
+}
+
+fn triangle_bytes() -> Vec<u8> {
+    [0f32, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0]
+        .iter()
+        .flat_map(|x| x.to_le_bytes())
+        .collect()
+}
+
+/// Buffer and image URIs resolve inside the folder above the asset's own (so `../textures/`
+/// is read), and nothing outside it is read: traversal, absolute paths, `file:` URIs,
+/// percent-encoded `..`, and symbolic links out of the root are refused with a message that
+/// names the reference, not the target's size or whether it exists. `Anywhere` reads them.
+#[test]
+fn references_stay_inside_their_root() {
+    use aokit::mesh::io::{load_with, LoadOptions};
+    let top = tempfile::tempdir().unwrap();
+    // top/outside/secret.bin (outside), top/project/{bin,textures}/ and top/project/gltf/x.gltf.
+    let outside = top.path().join("outside");
+    let project = top.path().join("project");
+    for d in [
+        &outside,
+        &project.join("bin"),
+        &project.join("gltf"),
+        &project.join("textures"),
+    ] {
+        std::fs::create_dir_all(d).unwrap();
+    }
+    std::fs::write(outside.join("secret.bin"), triangle_bytes()).unwrap();
+    std::fs::write(project.join("bin/mesh.bin"), triangle_bytes()).unwrap();
+    std::fs::write(project.join("gltf/mesh.bin"), triangle_bytes()).unwrap();
+    std::os::unix::fs::symlink(outside.join("secret.bin"), project.join("bin/link.bin")).unwrap();
+    std::os::unix::fs::symlink(&outside, project.join("bin/out")).unwrap();
+    std::os::unix::fs::symlink(outside.join("none.bin"), project.join("bin/dangling.bin")).unwrap();
+    let asset = project.join("gltf/x.gltf");
+    let load_as = |uri: &str, root: ReferenceRoot| {
+        std::fs::write(&asset, gltf_referring_to(uri, None)).unwrap();
+        load_with(
+            &asset,
+            &LoadOptions {
+                root,
+                ..Default::default()
+            },
+        )
+    };
+    let secret = outside.join("secret.bin");
+    let absolute = secret.display().to_string();
+    let readable = [
+        "mesh.bin".to_string(),
+        "./mesh.bin".to_string(),
+        "../bin/mesh.bin".to_string(),
+        "%2e%2e/bin/mesh.bin".to_string(),
+        format!("file://{}", project.join("bin/mesh.bin").display()),
+    ];
+    for uri in &readable {
+        let scene = load_as(uri, ReferenceRoot::default()).unwrap_or_else(|e| panic!("{uri}: {e}"));
+        assert_eq!(scene.world_mesh().positions.len(), 3, "{uri}");
+    }
+    let refused = [
+        "../../outside/secret.bin".to_string(),
+        "%2e%2e/%2E%2E/outside/secret.bin".to_string(),
+        "..%2f..%2foutside%2fsecret.bin".to_string(),
+        absolute.clone(),
+        format!("file://{absolute}"),
+        format!("file:{absolute}"),
+        "../bin/link.bin".to_string(),
+        "../bin/out/secret.bin".to_string(),
+        "../bin/dangling.bin".to_string(),
+        "../../outside/none.bin".to_string(),
+        "/etc/hostname".to_string(),
+        "../../../../../../../../etc/hostname".to_string(),
+    ];
+    for uri in &refused {
+        let e = load_as(uri, ReferenceRoot::default())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("x.gltf") && e.contains("buffer 0"), "{uri}: {e}");
+        assert!(
+            e.contains(&format!("'{uri}' is not a file inside")),
+            "{uri}: {e}"
+        );
+        assert!(e.contains("--allow-outside-root"), "{uri}: {e}");
+        // Nothing of the target: neither its size nor whether it exists.
+        assert!(
+            !e.contains("bytes") && !e.contains("no such") && !e.contains("36"),
+            "{uri}: {e}"
+        );
+        assert!(
+            !e.contains("secret.bin'") || e.contains(&format!("'{uri}'")),
+            "{uri}: {e}"
+        );
+    }
+    // Missing and present targets outside read the same message.
+    let message = |uri: &str| {
+        load_as(uri, ReferenceRoot::default())
+            .unwrap_err()
+            .to_string()
+    };
+    assert_eq!(
+        message("../../outside/secret.bin").replace("secret", "X"),
+        message("../../outside/none.bin").replace("none", "X")
+    );
+    // A missing file inside the root is said to be missing.
+    let e = load_as("../bin/none.bin", ReferenceRoot::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("no such file"), "{e}");
+    // The opt-out reads what the default refuses; a folder root refuses what lies above it.
+    for uri in [
+        "../../outside/secret.bin",
+        absolute.as_str(),
+        "../bin/link.bin",
+    ] {
+        let scene = load_as(uri, ReferenceRoot::Anywhere).unwrap_or_else(|e| panic!("{uri}: {e}"));
+        assert_eq!(scene.world_mesh().positions.len(), 3);
+    }
+    let batch_root = ReferenceRoot::Folder(project.join("gltf"));
+    assert!(load_as("mesh.bin", batch_root.clone()).is_ok());
+    let e = load_as("../bin/mesh.bin", batch_root)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("is not a file inside"), "{e}");
+    // Devices are refused as outside by default, and as not regular with the opt-out.
+    let e = load_as("/dev/zero", ReferenceRoot::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("is not a file inside"), "{e}");
+    let e = load_as("/dev/zero", ReferenceRoot::Anywhere)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("is not a regular file"), "{e}");
+
+    // Images of a rewrite and characters follow the same rule.
+    let data = format!(
+        "data:application/octet-stream;base64,{}",
+        base64::Engine::encode(&base64::engine::general_purpose::STANDARD, triangle_bytes())
+    );
+    std::fs::write(
+        &asset,
+        gltf_referring_to(&data, Some("../../outside/secret.bin")),
+    )
+    .unwrap();
+    let e = aokit::mesh::io::add_vertex_occlusion(
+        &asset,
+        &project.join("out.glb"),
+        aokit::mesh::io::VertexValues::Grey(&[1.0; 3]),
+        None,
+        &ReferenceRoot::default(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("image") && e.contains("is not a file inside"),
+        "{e}"
+    );
+    assert!(!project.join("out.glb").exists());
+    std::fs::write(&asset, gltf_referring_to("../../outside/secret.bin", None)).unwrap();
+    let e = aokit::animated::skin::Character::load(&asset)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("is not a file inside"), "{e}");
+}
+
+/// A document that requires an extension is read where the extension changes nothing aokit
+/// reads (materials, texture transforms) and refused, naming it, where it may change the
+/// geometry (compression, quantization, instancing) or is unknown.
+#[test]
+fn required_extensions_are_read_or_refused_by_what_they_change() {
+    let data = format!(
+        "data:application/octet-stream;base64,{}",
+        base64::Engine::encode(&base64::engine::general_purpose::STANDARD, triangle_bytes())
+    );
+    let requiring = |ext: &str| {
+        let mut j: serde_json::Value =
+            serde_json::from_slice(&gltf_referring_to(&data, None)).unwrap();
+        j["extensionsUsed"] = serde_json::json!([ext]);
+        j["extensionsRequired"] = serde_json::json!([ext]);
+        load_bytes(&serde_json::to_vec(&j).unwrap(), Format::Gltf, None)
+    };
+    for ext in [
+        "KHR_materials_specular",
+        "KHR_texture_transform",
+        "KHR_materials_volume",
+    ] {
+        requiring(ext).unwrap_or_else(|e| panic!("{ext}: {e}"));
+    }
+    for ext in [
+        "KHR_draco_mesh_compression",
+        "EXT_meshopt_compression",
+        "VENDOR_warp",
+    ] {
+        let e = requiring(ext).unwrap_err().to_string();
+        assert!(
+            e.contains(&format!("requires the glTF extension {ext}")),
+            "{e}"
+        );
     }
 }

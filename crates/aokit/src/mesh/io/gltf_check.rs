@@ -21,6 +21,7 @@
 //! - for characters, every animation channel targets an existing node through a path aokit
 //!   reads (translation, rotation, scale; morph-target weights are skipped, see `skin`).
 
+use super::ReferenceRoot;
 use crate::error::{Error, Result};
 use glam::{Mat4, Quat, Vec3, Vec4};
 use gltf::accessor::{DataType, Dimensions};
@@ -49,17 +50,80 @@ pub(crate) struct Loaded {
 }
 
 /// Parses `bytes` (`.gltf` JSON or `.glb`), resolves the buffers (external ones against
-/// `base`) and validates what `purpose` reads.
-pub(crate) fn load(bytes: &[u8], base: Option<&Path>, purpose: Purpose) -> Result<Loaded> {
-    let gltf::Gltf { document, blob } =
-        gltf::Gltf::from_slice(bytes).map_err(|e| Error::format(format!("malformed glTF: {e}")))?;
+/// `base`, inside `root`) and validates what `purpose` reads.
+pub(crate) fn load(
+    bytes: &[u8],
+    base: Option<&Path>,
+    root: &ReferenceRoot,
+    purpose: Purpose,
+) -> Result<Loaded> {
+    let gltf::Gltf { document, blob } = parse(bytes)?;
     check_version(&document)?;
-    let buffers = resolve_buffers(&document, base, blob)?;
+    let buffers = resolve_buffers(&document, base, root, blob)?;
     validate(&document, &buffers, purpose)?;
     Ok(Loaded {
         doc: document,
         buffers,
     })
+}
+
+/// Required extensions that change nothing aokit reads (positions, normals, indices, texture
+/// coordinates, skins, node animations): materials, texture transforms and image formats,
+/// lights, metadata. The `gltf` crate refuses every required extension it has no type for, so
+/// an asset with `"extensionsRequired": ["KHR_materials_specular"]` could not be baked at all.
+const REQUIRED_EXTENSIONS_READ: &[&str] = &[
+    "KHR_texture_transform",
+    "KHR_texture_basisu",
+    "EXT_texture_webp",
+    "EXT_texture_avif",
+    "MSFT_texture_dds",
+    "KHR_lights_punctual",
+    "KHR_materials_variants",
+    "KHR_xmp_json_ld",
+    "KHR_animation_pointer",
+];
+
+/// Whether aokit reads a document that requires `extension` correctly without implementing
+/// it: every `KHR_materials_*` and those of [`REQUIRED_EXTENSIONS_READ`]. Geometry extensions
+/// (`KHR_draco_mesh_compression`, `EXT_meshopt_compression`, `KHR_mesh_quantization`,
+/// `EXT_mesh_gpu_instancing`) and unknown ones are not: they may change what the positions
+/// are.
+fn required_extension_is_read(extension: &str) -> bool {
+    extension.starts_with("KHR_materials_") || REQUIRED_EXTENSIONS_READ.contains(&extension)
+}
+
+/// The `gltf` crate's parse and validation, with aokit's rule for required extensions instead
+/// of the crate's (which refuses all it has no type for).
+pub(crate) fn parse(bytes: &[u8]) -> Result<gltf::Gltf> {
+    use gltf::json::validation::{Error as Invalid, Validate};
+    let gltf = gltf::Gltf::from_slice_without_validation(bytes)
+        .map_err(|e| Error::format(format!("malformed glTF: {e}")))?;
+    let json = gltf.document.as_json();
+    if let Some(e) = json
+        .extensions_required
+        .iter()
+        .find(|e| !required_extension_is_read(e))
+    {
+        return Err(Error::format(format!(
+            "the asset requires the glTF extension {e}, which aokit does not read (it may change the geometry)"
+        )));
+    }
+    let mut errors = Vec::new();
+    json.validate(json, gltf::json::Path::new, &mut |path, error| {
+        let path = path();
+        let required = path.as_str().starts_with("extensionsRequired");
+        if !(required && error == Invalid::Unsupported) {
+            errors.push(format!(" {}: {error};", path.as_str()));
+        }
+    });
+    if !errors.is_empty() {
+        // Worded as the crate's own validation error.
+        return Err(Error::format(format!(
+            "malformed glTF: invalid glTF:{}",
+            errors.concat()
+        )));
+    }
+    Ok(gltf)
 }
 
 /// Refuses a document that is not glTF 2 (`asset.version` "1.0" or "3.0"): its meaning may
@@ -81,6 +145,7 @@ fn check_version(doc: &gltf::Document) -> Result<()> {
 pub(crate) fn resolve_buffers(
     doc: &gltf::Document,
     base: Option<&Path>,
+    root: &ReferenceRoot,
     mut blob: Option<Vec<u8>>,
 ) -> Result<Vec<Vec<u8>>> {
     doc.buffers()
@@ -92,7 +157,7 @@ pub(crate) fn resolve_buffers(
                         "buffer {i} refers to the GLB binary chunk, which is missing"
                     ))
                 })?,
-                gltf::buffer::Source::Uri(uri) => read_uri(uri, base, Some(want))
+                gltf::buffer::Source::Uri(uri) => read_uri(uri, base, root, Some(want))
                     .map_err(|m| Error::format(format!("buffer {i}: {m}")))?,
             };
             if data.len() < want {
@@ -122,21 +187,24 @@ pub(crate) fn file_uri_path(uri: &str) -> std::result::Result<std::borrow::Cow<'
 }
 
 /// The file a glTF buffer's or image's URI names, relative to the glTF file's folder `base`, as
-/// the loader reads it; `None` for a data URI or a URI the loader refuses.
-pub fn uri_file(uri: &str, base: &Path) -> Option<PathBuf> {
+/// the loader reads it; `None` for a data URI or a URI the loader refuses (outside `root`
+/// among them).
+pub fn uri_file(uri: &str, base: &Path, root: &ReferenceRoot) -> Option<PathBuf> {
     if uri.starts_with("data:") {
         return None;
     }
-    file_uri_path(uri).ok().map(|p| base.join(&*p))
+    let decoded = file_uri_path(uri).ok()?;
+    root.resolve(&decoded, uri, base).ok()
 }
 
 /// The bytes a glTF URI names: a base64 data URI, or a file (relative to `base`,
-/// percent-decoded; `file:` URIs too). Files must be regular files (not `/dev/zero`, a FIFO or
+/// percent-decoded; `file:` URIs too) inside `root`. Files must be regular files (not `/dev/zero`, a FIFO or
 /// a directory); with `length`, the file must hold at least that many bytes and no more are
 /// read. The error is a message without the file name of the asset (the caller adds it).
 pub(crate) fn read_uri(
     uri: &str,
     base: Option<&Path>,
+    root: &ReferenceRoot,
     length: Option<usize>,
 ) -> std::result::Result<Vec<u8>, String> {
     if let Some(rest) = uri.strip_prefix("data:") {
@@ -157,7 +225,7 @@ pub(crate) fn read_uri(
             "refers to the file '{decoded}', but the asset was read from memory"
         ));
     };
-    let path: PathBuf = base.join(&*decoded);
+    let path: PathBuf = root.resolve(&decoded, uri, base)?;
     let shown = path.display();
     let meta = std::fs::metadata(&path)
         .map_err(|e| format!("{shown}: {}", Error::io(&path, &e).message))?;
@@ -944,6 +1012,7 @@ mod tests {
                 &output,
                 crate::mesh::io::VertexValues::Grey(&[1.0; 3]),
                 None,
+                &super::ReferenceRoot::default(),
             );
             (r.map(|_| ()).map_err(|e| e.to_string()), output.exists())
         };
@@ -1311,7 +1380,8 @@ mod tests {
             .arg(&fifo)
             .status()
             .is_ok_and(|s| s.success());
-        let mut cases = vec!["/dev/zero", "sub"];
+        // (`/dev/zero` lies outside the default root: see `references_stay_inside_their_root`.)
+        let mut cases = vec!["sub"];
         if made {
             cases.push("fifo");
         }
@@ -1337,7 +1407,13 @@ mod tests {
         let scene = load_bytes(&with_uri("my%20file.bin"), Format::Gltf, Some(dir.path())).unwrap();
         assert_eq!(scene.world_mesh().vertex_count(), 3);
         let doc = gltf::Gltf::from_slice(&with_uri("my%20file.bin")).unwrap();
-        let buffers = super::resolve_buffers(&doc.document, Some(dir.path()), None).unwrap();
+        let buffers = super::resolve_buffers(
+            &doc.document,
+            Some(dir.path()),
+            &super::ReferenceRoot::default(),
+            None,
+        )
+        .unwrap();
         assert_eq!(buffers[0].len(), 204);
         let data = format!(
             "data:application/octet-stream;base64,{}",
@@ -1357,6 +1433,8 @@ mod tests {
             2,
             0,
             false,
+            // Anywhere: the device check, not the root's, is under test.
+            &super::ReferenceRoot::Anywhere,
         )
         .unwrap_err()
         .to_string();

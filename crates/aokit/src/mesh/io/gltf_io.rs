@@ -16,8 +16,17 @@
 //! `COLOR_0` (visibility as linear grey floats, exact, which viewers multiply into the base
 //! colour). No application-specific `_VISIBILITY` attribute: the `gltf` crate, a common reader,
 //! rejects such semantics, and `COLOR_0` already holds the exact float.
+//!
+//! Rewriting ([`add_vertex_occlusion`], [`add_occlusion_texture`]): the input's JSON is edited
+//! as the file holds it, never through the `gltf` crate's typed model, so every extension,
+//! extra and value aokit does not change comes back verbatim (no defaults added, integers kept
+//! integers), `extensionsUsed` and `extensionsRequired` included. What changes: the buffers are
+//! merged into one (their `name`s and `extras` go with them), images by URI are embedded, new
+//! accessors, views, images, samplers and textures are appended, and a replaced
+//! `occlusionTexture` keeps its `strength`, extras and extensions but not a
+//! `KHR_texture_transform` (the bake is in the untransformed UV set).
 
-use super::gltf_check;
+use super::{gltf_check, ReferenceRoot};
 use crate::error::{Error, Result};
 use crate::mesh::{Mesh, MeshStats};
 use crate::scene::{Instance, Scene};
@@ -91,8 +100,13 @@ fn is_triangles(mode: Mode) -> bool {
     )
 }
 
-pub(super) fn read_gltf(bytes: &[u8], base: Option<&Path>, uv_set: usize) -> Result<Scene> {
-    let loaded = gltf_check::load(bytes, base, gltf_check::Purpose::Scene { uv_set })?;
+pub(super) fn read_gltf(
+    bytes: &[u8],
+    base: Option<&Path>,
+    root: &ReferenceRoot,
+    uv_set: usize,
+) -> Result<Scene> {
+    let loaded = gltf_check::load(bytes, base, root, gltf_check::Purpose::Scene { uv_set })?;
     let (doc, buffers) = (&loaded.doc, &loaded.buffers);
     // glTF is +Y up by definition (glTF 2.0, "Coordinate System and Units").
     let mut out = Scene::default();
@@ -578,13 +592,14 @@ pub fn add_occlusion_texture(
     size: u32,
     uv_set: usize,
     pack_orm: bool,
+    root: &ReferenceRoot,
 ) -> Result<OcclusionSummary> {
     let occlusion_png = super::encode_png_gray8(size, size, ao)?;
     let Rewrite {
         mut root,
         mut bin,
         mut views,
-    } = Rewrite::open(input)?;
+    } = Rewrite::open(input, root)?;
     let (off, len) = push_aligned(&mut bin, &occlusion_png);
     views.push(serde_json::json!({"buffer": 0, "byteOffset": off, "byteLength": len}));
     let view = views.len() - 1;
@@ -644,7 +659,11 @@ pub fn add_occlusion_texture(
         }
         let mr = root["materials"][m]["pbrMetallicRoughness"]["metallicRoughnessTexture"].clone();
         let orm_texture = match (pack_orm, mr["index"].as_u64()) {
-            (true, Some(t)) if mr["texCoord"].as_u64().unwrap_or(0) as usize == uv_set => {
+            // A transformed ORM texture is not in the bake's UV layout: it keeps its image.
+            (true, Some(t))
+                if mr["texCoord"].as_u64().unwrap_or(0) as usize == uv_set
+                    && mr["extensions"].get("KHR_texture_transform").is_none() =>
+            {
                 let new = match packed.get(&t) {
                     Some(&n) => n,
                     None => {
@@ -662,11 +681,51 @@ pub fn add_occlusion_texture(
             }
             _ => None,
         };
-        root["materials"][m]["occlusionTexture"] =
+        // A replaced occlusion texture keeps the material's `strength` and extras (the
+        // artist's), not its texture transform (the bake is in the untransformed UV set).
+        let mut occlusion =
             serde_json::json!({"index": orm_texture.unwrap_or(texture), "texCoord": uv_set});
+        let old = &root["materials"][m]["occlusionTexture"];
+        for key in ["strength", "extras"] {
+            if let Some(v) = old.get(key) {
+                occlusion[key] = v.clone();
+            }
+        }
+        if let Some(ext) = old.get("extensions").and_then(|e| e.as_object()) {
+            let kept: serde_json::Map<String, serde_json::Value> = ext
+                .iter()
+                .filter(|(k, _)| *k != "KHR_texture_transform")
+                .map(|(k, v)| (k.clone(), v.clone()))
+                .collect();
+            if !kept.is_empty() {
+                occlusion["extensions"] = kept.into();
+            }
+        }
+        root["materials"][m]["occlusionTexture"] = occlusion;
     }
     Rewrite { root, bin, views }.finish(output)?;
     Ok(summary)
+}
+
+/// The document's JSON as the file holds it (a `.gltf`, or a GLB's JSON chunk), not as the
+/// `gltf` crate models it: its typed document drops extensions and extras it has no type for
+/// (`KHR_materials_specular`, vendor extensions) and writes defaults back (`alphaMode`,
+/// `doubleSided`, sampler wraps, integers as floats), so a rewrite edits this value instead and
+/// every member it does not touch comes back verbatim.
+fn raw_json(bytes: &[u8]) -> Result<serde_json::Value> {
+    let json: std::borrow::Cow<[u8]> = if bytes.starts_with(b"glTF") {
+        gltf::Glb::from_slice(bytes)
+            .map_err(|e| Error::format(format!("malformed GLB: {e}")))?
+            .json
+    } else {
+        bytes.into()
+    };
+    let root: serde_json::Value = serde_json::from_slice(&json)
+        .map_err(|e| Error::format(format!("malformed glTF JSON: {e}")))?;
+    if !root.is_object() {
+        return Err(Error::format("glTF JSON is not an object"));
+    }
+    Ok(root)
 }
 
 /// A glTF document being extended: its JSON, with every buffer merged into one binary buffer
@@ -678,25 +737,31 @@ struct Rewrite {
 }
 
 impl Rewrite {
-    /// Reads `input` (`.gltf` with its files, or `.glb`) with the readers' checks.
-    fn open(input: &Path) -> Result<Rewrite> {
+    /// Reads `input` (`.gltf` with its files inside `root`, or `.glb`) with the readers'
+    /// checks.
+    fn open(input: &Path, root: &ReferenceRoot) -> Result<Rewrite> {
         let bytes = std::fs::read(input).map_err(|e| Error::io(input, &e))?;
-        let gltf = gltf::Gltf::from_slice(&bytes)
-            .map_err(|e| Error::format(format!("malformed glTF: {e}")).with_path(input))?;
+        let gltf = gltf_check::parse(&bytes).map_err(|e| e.with_path(input))?;
         // Resolved with the readers' checks (regular files, at most byteLength bytes read).
-        let buffers = gltf_check::resolve_buffers(&gltf.document, input.parent(), gltf.blob)
+        let buffers = gltf_check::resolve_buffers(&gltf.document, input.parent(), root, gltf.blob)
             .map_err(|e| e.with_path(input))?;
-        Self::new(&gltf.document, &buffers, input)
+        Self::new(&bytes, &gltf.document, &buffers, input, root)
     }
 
-    /// The document `doc` of `input` with its resolved `buffers` (images by URI are read
-    /// relative to `input`'s folder).
-    fn new(doc: &gltf::Document, buffers: &[Vec<u8>], input: &Path) -> Result<Rewrite> {
+    /// The document `doc` parsed from `bytes` (the file `input`), with its resolved `buffers`
+    /// (images by URI are read relative to `input`'s folder, inside `root`).
+    fn new(
+        bytes: &[u8],
+        doc: &gltf::Document,
+        buffers: &[Vec<u8>],
+        input: &Path,
+        refs: &ReferenceRoot,
+    ) -> Result<Rewrite> {
         // The skins are carried over unread by the scene reader: checked here, for every
         // rewrite.
         gltf_check::check_kept_skins(doc, buffers).map_err(|e| e.with_path(input))?;
         let base = input.parent();
-        let mut root = serde_json::to_value(doc.clone().into_json()).expect("glTF JSON serializes");
+        let mut root = raw_json(bytes).map_err(|e| e.with_path(input))?;
         let mut bin: Vec<u8> = Vec::new();
         let mut buffer_offset = Vec::new();
         for b in buffers {
@@ -731,7 +796,7 @@ impl Rewrite {
                     continue;
                 };
                 // Files must be regular files (not a device or a FIFO), as for buffers.
-                let data = gltf_check::read_uri(&uri, base.or(Some(Path::new("."))), None)
+                let data = gltf_check::read_uri(&uri, base.or(Some(Path::new("."))), refs, None)
                     .map_err(|m| Error::format(format!("image: {m}")).with_path(input))?;
                 let mime = match uri.strip_prefix("data:") {
                     Some(rest) => rest
@@ -864,6 +929,7 @@ pub fn add_vertex_occlusion(
     output: &Path,
     values: VertexValues,
     attribute: Option<&str>,
+    root: &ReferenceRoot,
 ) -> Result<VertexAoSummary> {
     if let Some(name) = attribute {
         check_attribute_name(name)?;
@@ -872,6 +938,7 @@ pub fn add_vertex_occlusion(
     let loaded = gltf_check::load(
         &bytes,
         input.parent(),
+        root,
         gltf_check::Purpose::Scene { uv_set: 0 },
     )
     .map_err(|e| e.with_path(input))?;
@@ -904,7 +971,7 @@ pub fn add_vertex_occlusion(
         )));
     }
     // The validated document, read once, is also the one rewritten.
-    let mut rewrite = Rewrite::new(doc, &loaded.buffers, input)?;
+    let mut rewrite = Rewrite::new(&bytes, doc, &loaded.buffers, input, root)?;
     let mut summary = VertexAoSummary::default();
     // Which output mesh each node draws: the first node of a mesh keeps it, later ones get a
     // copy made before any attribute was added.
@@ -1052,9 +1119,13 @@ pub struct GltfSummary {
 }
 
 /// Summarizes the glTF document in `bytes` (validated as the mesh reader validates it).
-pub fn gltf_summary(bytes: &[u8], base: Option<&Path>) -> Result<GltfSummary> {
+pub fn gltf_summary(
+    bytes: &[u8],
+    base: Option<&Path>,
+    root: &ReferenceRoot,
+) -> Result<GltfSummary> {
     let loaded = std::panic::catch_unwind(|| {
-        gltf_check::load(bytes, base, gltf_check::Purpose::Scene { uv_set: 0 })
+        gltf_check::load(bytes, base, root, gltf_check::Purpose::Scene { uv_set: 0 })
     })
     .unwrap_or_else(|_| Err(Error::format("malformed glTF (the parser gave up)")))?;
     let doc = &loaded.doc;

@@ -13,6 +13,7 @@ mod obj;
 mod ply;
 mod ply_read;
 mod png;
+mod references;
 pub mod scene_file;
 
 pub use gltf_io::{
@@ -24,6 +25,7 @@ pub use ply::{write_ply, write_ply_as, write_ply_rgb};
 pub use png::{
     encode_png_gray8, encode_png_rgb8, write_png_gray16, write_png_gray8, write_png_rgb8,
 };
+pub use references::ReferenceRoot;
 
 use crate::error::{Error, ErrorKind, Result};
 use crate::mesh::Mesh;
@@ -102,12 +104,14 @@ impl Format {
 }
 
 /// Options of [`load_with`].
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct LoadOptions {
     /// Which texture-coordinate set to read (glTF `TEXCOORD_n`; OBJ and PLY have only set 0).
     pub uv_set: usize,
     /// For scene files, the time (seconds) at which to pose the objects.
     pub time: f32,
+    /// Where the files the asset refers to may be (glTF buffers, a scene file's meshes).
+    pub root: ReferenceRoot,
 }
 
 /// Loads a mesh file into a scene.
@@ -122,7 +126,7 @@ pub fn load_with(path: &Path, options: &LoadOptions) -> Result<Scene> {
         if options.uv_set > 0 {
             return Err(Error::format("scene files carry no UV sets").with_path(path));
         }
-        let scene = scene_file::load_scene_file(path)?.at(options.time);
+        let scene = scene_file::load_scene_file_within(path, &options.root)?.at(options.time);
         scene.check_world().map_err(|e| e.with_path(path))?;
         return Ok(scene);
     }
@@ -222,11 +226,15 @@ pub fn load_bytes_with(
     let result = std::panic::catch_unwind(|| match format {
         Format::Scene => std::str::from_utf8(bytes)
             .map_err(|_| Error::format("scene file is not UTF-8 text"))
-            .and_then(|t| scene_file::parse(t, base.unwrap_or(Path::new("."))))
+            .and_then(|t| {
+                scene_file::parse_within(t, base.unwrap_or(Path::new(".")), &options.root)
+            })
             .map(|s| s.at(options.time)),
         Format::Obj => obj::read_obj(bytes).map(|(m, s)| Scene::from_mesh(m, s)),
         Format::Ply => ply_read::read_ply(bytes).map(|(m, s)| Scene::from_mesh(m, s)),
-        Format::Gltf | Format::Glb => gltf_io::read_gltf(bytes, base, options.uv_set),
+        Format::Gltf | Format::Glb => {
+            gltf_io::read_gltf(bytes, base, &options.root, options.uv_set)
+        }
     });
     let scene = match result {
         Ok(r) => r?,

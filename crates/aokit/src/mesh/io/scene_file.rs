@@ -47,6 +47,7 @@
 //! `|translation| + scale · (its radius about its own origin)` for the largest of each over
 //! its keys.
 
+use super::ReferenceRoot;
 use crate::error::{Error, Result};
 use crate::mesh::{check_placed, shapes, Mesh, MeshStats, MAX_COORDINATE};
 use crate::scene::{Instance, Scene};
@@ -368,8 +369,15 @@ pub fn parse_up(s: &str) -> Result<Vec3> {
     Ok(v * sign)
 }
 
-/// Parses a scene file's text; mesh paths resolve against `base`.
+/// Parses a scene file's text; mesh paths resolve against `base`, inside the default
+/// [`ReferenceRoot`].
 pub fn parse(text: &str, base: &Path) -> Result<SceneFile> {
+    parse_within(text, base, &ReferenceRoot::default())
+}
+
+/// [`parse`] with the meshes' own references (a glTF's buffers) inside `root`. The scene
+/// file's paths themselves are the user's, as a batch manifest's are, and taken as written.
+pub fn parse_within(text: &str, base: &Path, root: &ReferenceRoot) -> Result<SceneFile> {
     let v: Value = serde_json::from_str(text).map_err(|e| err(format!("not valid JSON: {e}")))?;
     if !v.is_object() {
         return Err(err("not an aokit scene (no \"aokit_scene\": 1)"));
@@ -450,6 +458,8 @@ pub fn parse(text: &str, base: &Path) -> Result<SceneFile> {
             o.get("shape").and_then(Value::as_str),
         ) {
             (Some(file), None) => {
+                // The scene file is the user's own, as a batch manifest is: its paths are
+                // taken as written; the meshes' own references are confined by `root`.
                 let path = base.join(file);
                 if matches!(
                     path.extension().and_then(|e| e.to_str()),
@@ -458,7 +468,11 @@ pub fn parse(text: &str, base: &Path) -> Result<SceneFile> {
                     return Err(err(format!("{what}: a scene cannot contain a scene")));
                 }
                 regular_file(&path, &what, "mesh")?;
-                let scene = super::load(&path)?;
+                let options = super::LoadOptions {
+                    root: root.clone(),
+                    ..Default::default()
+                };
+                let scene = super::load_with(&path, &options)?;
                 stats.merge(&scene.stats);
                 scene.world_mesh()
             }
@@ -564,9 +578,15 @@ pub fn parse(text: &str, base: &Path) -> Result<SceneFile> {
 
 /// Loads a scene file.
 pub fn load_scene_file(path: &Path) -> Result<SceneFile> {
+    load_scene_file_within(path, &ReferenceRoot::default())
+}
+
+/// [`load_scene_file`] with the files it names inside `root`.
+pub fn load_scene_file_within(path: &Path, root: &ReferenceRoot) -> Result<SceneFile> {
     crate::binfile::check_regular(path)?;
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, &e))?;
-    parse(&text, path.parent().unwrap_or(Path::new("."))).map_err(|e| e.with_path(path))
+    parse_within(&text, path.parent().unwrap_or(Path::new(".")), root)
+        .map_err(|e| e.with_path(path))
 }
 
 #[cfg(test)]
