@@ -219,6 +219,13 @@ fn safe_inv(x: f32) -> f32 {
 }
 
 /// Relative slack on box exits that covers the rounding of the slab test (pbrt-v4 §6.8.2).
+/// A receiver's origin, `off` along its normal from its surface, is moved in front of another
+/// surface whose plane passes within `CONTACT_WITHIN · off` of it (its own faces lie about `off`
+/// from it, those of a vertex whose normal departs from theirs by up to 60° too), to
+/// `CONTACT_TO · off` ([`Bvh::contact_clearance`]).
+const CONTACT_WITHIN: f32 = 0.5;
+const CONTACT_TO: f32 = 2.0;
+
 const BOX_EXIT_SLACK: f32 = 1.0 + 4.0 * f32::EPSILON;
 
 /// Whether `p` (with `pm` = |p|∞) lies in the plane of triangle `t` within rounding: the
@@ -500,10 +507,13 @@ impl Bvh {
     }
 
     /// A ray origin for leaving the surface at `p` with unit normal `n` (either side): `p` moved
-    /// along `n` by [`Bvh::offset_distance`], never by a fixed distance.
+    /// along `n` by [`Bvh::offset_distance`], never by a fixed distance, then in front of any
+    /// other surface that passes through it ([`Bvh::contact_clearance`]).
     #[inline]
     pub fn offset_origin(&self, p: Vec3, n: Vec3) -> Vec3 {
-        p + n * self.offset_distance(p)
+        let off = self.offset_distance(p);
+        let origin = p + n * off;
+        origin + self.contact_clearance(origin, CONTACT_WITHIN * off, CONTACT_TO * off)
     }
 
     /// The distance [`Bvh::offset_origin`] moves a point: a bound on two errors, each scaled by
@@ -552,8 +562,10 @@ impl Bvh {
     ) {
         assert_eq!(dirs.len(), occluded.len(), "one answer per ray");
         let q = p - self.centre;
-        let offset = self.offset_in_frame(q, q);
-        self.occluded_bundle_local(q + n * offset, dirs, t_min, t_max, occluded);
+        let off = self.offset_in_frame(q, q);
+        let origin = q + n * off;
+        let origin = origin + self.clearance_in_frame(origin, CONTACT_WITHIN * off, CONTACT_TO * off);
+        self.occluded_bundle_local(origin, dirs, t_min, t_max, occluded);
     }
 
     /// [`Bvh::offset_distance`]'s two shares for a point `q` in the tree's frame whose own
@@ -610,6 +622,97 @@ impl Bvh {
             }
         }
         scale
+    }
+
+    /// How far to move a receiver's ray origin clear of the surfaces that pass through it: in front of
+    /// each triangle whose plane lies within `within` of `origin` and that reaches within
+    /// `within` of its foot there, to `to` in front of that plane (triangles in tree order, each
+    /// seeing the origin as the ones before left it, so a fan of coplanar triangles moves it
+    /// once).
+    ///
+    /// Why: a receiver is moved off its own surface along its normal ([`Bvh::offset_origin`]),
+    /// which does not move it off another part's surface where parts touch — the ground's
+    /// vertex under a wall, a wall's vertex on the ground, duplicated seam vertices. There the
+    /// origin lies on the other surface's plane to within rounding, and whether that surface
+    /// blocks half the hemisphere or nothing depended on the sign of a rounding error (on a prop
+    /// of touching parts turned by a transform, 0.5 either way). AO's value there is its limit
+    /// from the open side: the surface is seen from its front, as from points beside the
+    /// contact line. The reference and hemiraster both keep this convention.
+    ///
+    /// Returns the displacement, computed in f64, so that a caller working relative to the
+    /// receiver (hemiraster's tangent space) adds it without the rounding of the world's
+    /// coordinates.
+    pub fn contact_clearance(&self, origin: Vec3, within: f32, to: f32) -> Vec3 {
+        self.clearance_in_frame(origin - self.centre, within, to)
+    }
+
+    /// [`Bvh::contact_clearance`] of an origin in the tree's frame.
+    fn clearance_in_frame(&self, local: Vec3, within: f32, to: f32) -> Vec3 {
+        if !(within > 0.0) || !local.is_finite() {
+            return Vec3::ZERO;
+        }
+        let mut o = local.as_dvec3();
+        let (w, to) = (within as f64, to as f64);
+        let mut clear = |[a, b, c]: [DVec3; 3]| {
+            let normal = (b - a).cross(c - a);
+            let len = normal.length();
+            if len == 0.0 {
+                return;
+            }
+            let u = normal / len;
+            let s = (o - a).dot(u);
+            if s.abs() >= w {
+                return;
+            }
+            let foot = o - u * s;
+            let inside = [(a, b), (b, c), (c, a)].iter().all(|&(p, q)| {
+                let e = q - p;
+                (foot - p).dot(u.cross(e)) >= -w * e.length()
+            });
+            if inside {
+                o += u * (to - s);
+            }
+        };
+        let pm = local.abs().max_element();
+        let mut stack = Stack::<u32, STACK>::new(0);
+        if self.nodes.is_empty() {
+            stack.pop();
+        }
+        while let Some(node_index) = stack.pop() {
+            let node = &self.nodes[node_index as usize];
+            for c in 0..8 {
+                let child = node.child[c];
+                if child == EMPTY {
+                    continue;
+                }
+                let (lo, hi) = node.child_box(c);
+                let slack =
+                    within + 16.0 * f32::EPSILON * pm.max(lo.abs().max(hi.abs()).max_element());
+                if !(local.cmpge(lo - slack).all() && local.cmple(hi + slack).all()) {
+                    continue;
+                }
+                if child & LEAF_BIT == 0 {
+                    stack.push(child);
+                    continue;
+                }
+                for tri in &self.tris[leaf_range(child)] {
+                    clear([tri.v0, tri.v1, tri.v2].map(|v| v.as_dvec3()));
+                }
+            }
+        }
+        let q = local.as_dvec3();
+        self.huge.walk(
+            &mut (),
+            |_, node| {
+                let slack = w + 16.0 * f32::EPSILON as f64 * (pm as f64);
+                q.cmpge(node.lo - slack).all() && q.cmple(node.hi + slack).all()
+            },
+            |_, h| {
+                clear(h.corners);
+                false
+            },
+        );
+        (o - local.as_dvec3()).as_vec3()
     }
 
     /// True if any triangle is hit at `t_min < t < t_max` along `origin + t·dir`.

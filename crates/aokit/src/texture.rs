@@ -7,12 +7,9 @@
 //! covered texel carries `s × s` sample points (supersampling); each point belongs to the triangle
 //! closest to it in UV space (distance 0 when inside, first triangle wins ties) and lies at the
 //! closest point of that triangle, so points outside a triangle's interior stay on its surface.
-//! A point that falls on a triangle's edge (the border texels' points) is then moved a
-//! thousandth of the way towards the triangle's centroid: where an island's edge is where two
-//! parts meet (a wall standing on a floor), a point on the contact line itself starts its rays
-//! on the other part's surface, which the rays' offset then lets them pass (the reference's
-//! rays leave from just above the surface, not from inside the floor), so border texels came
-//! out open (visibility 1) beside texels of 0.5, and dilation spread that across the margin.
+//! A point on the contact line where parts meet (a wall's border texel on the floor) lies on
+//! the other part's surface too; its rays see that surface from the open side, as the vertices'
+//! do ([`crate::raytrace::Bvh::contact_clearance`]).
 //! Texel centres map back to the surface point whose UV is the centre (tested round trip).
 //!
 //! UV tiles: tile `(u, v)` is `[u, u+1] × [v, v+1]` in UV space with v counted *upwards*, as
@@ -334,7 +331,7 @@ impl TexelLayout {
             .iter()
             .map(|smp| {
                 let [a, b, c] = mesh.triangles[smp.triangle as usize].map(|i| i as usize);
-                let [wa, wb, wc] = inside(smp.bary);
+                let [wa, wb, wc] = smp.bary;
                 let pos = mesh.positions[a] * wa + mesh.positions[b] * wb + mesh.positions[c] * wc;
                 let face = (mesh.positions[b] - mesh.positions[a])
                     .cross(mesh.positions[c] - mesh.positions[a])
@@ -440,19 +437,6 @@ fn square_overlaps_triangle(x: f32, y: f32, p: &[Vec2; 3]) -> bool {
         }
     }
     true
-}
-
-/// The share of the way towards a triangle's centroid that a sample point on its edge is
-/// moved (see the module header).
-const EDGE_INSET: f32 = 1e-3;
-
-/// Barycentrics `bary` moved [`EDGE_INSET`] of the way towards the centroid where the point
-/// lies on an edge of the triangle (a zero or tiny weight), else as given.
-fn inside(bary: [f32; 3]) -> [f32; 3] {
-    if bary.iter().all(|&w| w >= EDGE_INSET) {
-        return bary;
-    }
-    bary.map(|w| (w + EDGE_INSET) / (1.0 + 3.0 * EDGE_INSET))
 }
 
 /// Distance from `q` to the triangle `p` and the barycentrics of the closest point.

@@ -579,12 +579,14 @@ fn references_outside_the_root_are_refused_unless_allowed() {
     .unwrap();
     let out2 = dir.path().join("out2");
     let r = aokit(&["batch", s(&manifest), "-o", s(&out2), "--quiet"]);
+    // Refused when the plan is checked, before any work, like every other bad option.
     assert_eq!(r.status.code(), Some(2));
-    let e = by_input(&read_json(&out2.join("summary.json")), "outside.gltf")["error"].clone();
+    let e = String::from_utf8_lossy(&r.stderr);
     assert!(
-        e.as_str().unwrap().contains("an option of the whole batch"),
+        e.contains("asset 0 (outside.gltf)") && e.contains("an option of the whole batch"),
         "{e}"
     );
+    assert!(!out2.join("summary.json").exists() && !out2.join("outside.ply").exists());
     // The whole batch may.
     let r = aokit(&[
         "batch",

@@ -268,6 +268,8 @@ pub struct PreparedHemiRaster {
 
 struct Prepared {
     mesh: Arc<Mesh>,
+    /// The scene's BVH (shared with the reference): the receivers' offsets and contacts.
+    bvh: Arc<crate::raytrace::Bvh>,
     /// The full mesh's triangles in a tree of boxes; with the far field on, a receiver
     /// rasterizes those that come within `radius` of it.
     near: TriangleTree,
@@ -1038,6 +1040,11 @@ impl TriangleTree {
 /// below any triangle's size, far above float32's rounding of tangent-space coordinates.
 const RECEIVER_LIFT: f32 = 1.0 / 1_048_576.0;
 
+/// How far in front of another part's surface through a receiver its origin is moved (a share
+/// of the scene's diagonal): enough for the triangle test's determinant, which reads a
+/// triangle within a millionth of its size of the origin as passing through it.
+const CONTACT_CLEARANCE: f32 = 32.0 * RECEIVER_LIFT;
+
 fn simplify(mesh: &Mesh, ratio: f32, max_error: f32) -> FarMesh {
     let (welded, indices) = mesh.welded();
     let target = ((mesh.triangles.len() as f32 * ratio) as usize).max(1) * 3;
@@ -1124,6 +1131,42 @@ struct Value {
     transfer: Option<Sh9>,
 }
 
+impl Prepared {
+    /// The receiver's tangent frame and where it looks from, in that frame scaled by
+    /// [`Prepared::unit`]: a point `q` of the scene lies at `(q − p)·unit`, in the frame, less
+    /// `shift`.
+    fn eye(&self, p: Vec3, n: Vec3, exact: bool) -> (Vec3, Vec3, Vec3) {
+        let (t, b) = crate::sampling::orthonormal_basis(n);
+        // Seen from just above the receiver (RECEIVER_LIFT of the scene's diagonal along its
+        // normal, applied in tangent space where the subtraction is exact at any offset), so
+        // that its own one-ring is rasterized like any other triangle: at a concave crease (the
+        // inside edge of a box) the adjacent faces block what lies behind their planes.
+        // A point receiver (a texel) was interpolated, so it lies off its surface by the
+        // rounding of its coordinates: it looks from above that too, or its own triangle
+        // hides the sky (far from the origin, texels read 0; a vertex lies exactly on its
+        // triangles).
+        let lift = if exact {
+            RECEIVER_LIFT
+        } else {
+            RECEIVER_LIFT + 8.0 * f32::EPSILON * p.abs().max_element() * self.unit
+        };
+        // Not less than the reference's offset, and clear of other parts' surfaces that pass
+        // through the receiver where parts touch, seen from their front as the reference sees
+        // them ([`crate::raytrace::Bvh::contact_clearance`]): the triangle test cannot tell
+        // which side of a plane through the origin it is on. They are moved far enough in front
+        // (CONTACT_CLEARANCE) that even a triangle as large as the scene passes the test.
+        let off = self.bvh.offset_distance(p);
+        let lift = lift.max(off * self.unit);
+        let clearance = self.bvh.contact_clearance(
+            p + n * (lift / self.unit),
+            0.5 * lift / self.unit,
+            CONTACT_CLEARANCE / self.unit,
+        ) * self.unit;
+        let shift = Vec3::new(clearance.dot(t), clearance.dot(b), clearance.dot(n) + lift);
+        (t, b, shift)
+    }
+}
+
 impl HemiRasterAo {
     fn receiver<const W: usize>(
         &self,
@@ -1175,23 +1218,10 @@ impl HemiRasterAo {
         n: Vec3,
         exact: bool,
     ) -> [u64; W] {
-        let (t, b) = crate::sampling::orthonormal_basis(n);
-        // Seen from just above the receiver (RECEIVER_LIFT of the scene's diagonal along its
-        // normal, applied in tangent space where the subtraction is exact at any offset), so
-        // that its own one-ring is rasterized like any other triangle: at a concave crease (the
-        // inside edge of a box) the adjacent faces block what lies behind their planes.
-        // A point receiver (a texel) was interpolated, so it lies off its surface by the
-        // rounding of its coordinates: it looks from above that too, or its own triangle
-        // hides the sky (far from the origin, texels read 0; a vertex lies exactly on its
-        // triangles).
-        let lift = if exact {
-            RECEIVER_LIFT
-        } else {
-            RECEIVER_LIFT + 8.0 * f32::EPSILON * p.abs().max_element() * prep.unit
-        };
+        let (t, b, shift) = prep.eye(p, n, exact);
         let local = |q: Vec3| {
             let d = (q - p) * prep.unit;
-            Vec3::new(d.dot(t), d.dot(b), d.dot(n) - lift)
+            Vec3::new(d.dot(t), d.dot(b), d.dot(n)) - shift
         };
         let mut acc = [0u64; W];
         let mesh = &prep.mesh;
@@ -1435,6 +1465,7 @@ impl HemiRasterAo {
         };
         Prepared {
             mesh,
+            bvh: Arc::clone(scene.bvh()),
             near,
             full,
             radius,
@@ -1736,10 +1767,10 @@ mod tests {
                     continue;
                 }
                 let culled = method.mask(prep, tables, p, n, true);
-                let (t, b) = crate::sampling::orthonormal_basis(n);
+                let (t, b, shift) = prep.eye(p, n, true);
                 let local = |q: Vec3| {
                     let d = (q - p) * prep.unit;
-                    Vec3::new(d.dot(t), d.dot(b), d.dot(n) - RECEIVER_LIFT)
+                    Vec3::new(d.dot(t), d.dot(b), d.dot(n)) - shift
                 };
                 let triangles: Vec<[Vec3; 3]> = mesh
                     .triangles

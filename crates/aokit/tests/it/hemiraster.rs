@@ -372,3 +372,74 @@ fn a_small_square_far_from_the_origin_finishes() {
     let v = run(&Scene::from_mesh(m, Default::default()), "hemiraster", "").visibility;
     assert!(v.iter().all(|&x| x == 1.0), "{v:?}");
 }
+
+/// Where parts touch, a receiver lies on another part's surface, and AO there is its limit from
+/// the open side (`Bvh::contact_clearance`). Within a reach shorter than the parts, a ground
+/// vertex at the foot of a card or of a closed box's wall, and the wall's and the card's
+/// vertices on the ground, see half their hemisphere blocked: 0.5, in the reference and in
+/// hemiraster, whether the contact is exact or holds only to within rounding (the scene turned
+/// and moved, as a glTF node's transform does). Before the convention, the reference read 1 at
+/// the card's foot where the contact was exact and 0.5 where it was not, and hemiraster 1 in
+/// both.
+#[test]
+fn touching_parts_read_their_limit_from_the_open_side() {
+    use aokit::mesh::shapes::{box_mesh, quad_grid};
+    let parts = || {
+        vec![
+            plane_grid(Vec3::ZERO, 2.0, 8),
+            // A one-sided card in the plane x = 0.5 (a grid line of the ground), facing −x.
+            quad_grid(
+                Vec3::new(0.5, 0.0, -1.5),
+                Vec3::new(0.0, 0.0, 3.0),
+                Vec3::new(0.0, 1.5, 0.0),
+                6,
+            ),
+            box_mesh(Vec3::new(-1.5, 0.0, -1.0), Vec3::new(-0.5, 1.0, 1.0), false),
+        ]
+    };
+    // (position, normal) of the contact vertices, before any transform.
+    let contacts = [
+        (Vec3::new(0.5, 0.0, 0.0), Vec3::Y),
+        (Vec3::new(0.5, 0.0, 0.0), -Vec3::X),
+        (Vec3::new(-0.5, 0.0, 0.0), Vec3::Y),
+        (Vec3::new(-0.5, 0.0, 1.0), Vec3::X),
+    ];
+    let turn = glam::Quat::from_euler(glam::EulerRot::XYZ, 0.7, 0.4, -0.3);
+    let shift = Vec3::new(10.0, 5.0, -3.0);
+    for turned in [false, true] {
+        let place = |p: Vec3| if turned { turn * (3.7 * p) + shift } else { p };
+        let meshes: Vec<Mesh> = parts()
+            .into_iter()
+            .map(|m| {
+                let positions = m.positions.iter().map(|&p| place(p)).collect();
+                Mesh::from_parts(positions, m.triangles.clone(), None, None)
+                    .unwrap()
+                    .0
+            })
+            .collect();
+        let scene = Scene::from_meshes(meshes);
+        let reach = if turned { 0.25 * 3.7 } else { 0.25 };
+        let params = format!("max_distance={reach}");
+        let reference = run(&scene, "reference", &format!("{params},samples=4096"));
+        let hemiraster = run(&scene, "hemiraster", &params);
+        let world = scene.world();
+        for (p, n) in contacts {
+            let (p, n) = (place(p), if turned { turn * n } else { n });
+            let i = (0..world.positions.len())
+                .find(|&i| {
+                    world.positions[i].distance(p) < 1e-4 * (1.0 + p.length())
+                        && world.normals[i].dot(n) > 0.999
+                })
+                .unwrap_or_else(|| panic!("no vertex at {p} facing {n}"));
+            for (name, v) in [
+                ("reference", reference.visibility[i]),
+                ("hemiraster", hemiraster.visibility[i]),
+            ] {
+                assert!(
+                    (v - 0.5).abs() < 0.03,
+                    "turned {turned}: {name} reads {v} at the contact vertex {p} facing {n}"
+                );
+            }
+        }
+    }
+}
