@@ -31,6 +31,12 @@ pub fn load_character(path: &Path, quiet: bool) -> anyhow::Result<Character> {
 
 /// The clips named in `list` (comma-separated), or all of them.
 fn clips(c: &Character, path: &Path, list: Option<&str>) -> anyhow::Result<Vec<usize>> {
+    if c.clips.is_empty() {
+        anyhow::bail!(
+            "{}: the character has no animation clips (pose models learn from its clips' poses)",
+            path.display()
+        );
+    }
     match list {
         None => Ok((0..c.clips.len()).collect()),
         Some(s) => s
@@ -448,7 +454,7 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
     let mut held_back = held_back_stores(&c, folder, h.samples, h.seed)?;
     let mut rows_json = Vec::new();
     let mut table = String::new();
-    table.push_str("| method | preset | held-out poses | training poses | chosen settings | held-back RMSE | train s | bytes | size against the training AO | per-frame ms | RMSE mean | RMSE worst | max error mean | max error worst |\n|---|---|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+    table.push_str("| method | preset | held-out poses | training poses | chosen settings | held-back RMSE | train s (tracing + fit) | fit s | bytes | size against the training AO | per-frame ms | RMSE mean | RMSE worst | max error mean | max error worst |\n|---|---|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
     for (name, params, label) in &h.rows {
         let model = if is_model(name) {
             let mut params = params.clone();
@@ -465,12 +471,20 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
                 fixed: params,
                 encoding,
             };
+            // Training is tracing the training and held-back poses' reference (unless a cache
+            // holds it) and fitting: the column counts both, as a user waits for both.
+            let t = std::time::Instant::now();
             let chosen = select(&c, name, &search, &mut training, &mut held_back, &stages)?;
+            let train_s = t.elapsed().as_secs_f64();
             stages.finish();
             warn_if_underdetermined(h.input, name, &chosen, h.quiet);
-            Some(chosen)
+            Some((chosen, train_s))
         } else {
             None
+        };
+        let (model, train_s) = match model {
+            Some((m, s)) => (Some(m), s),
+            None => (None, 0.0),
         };
         let samples = params
             .given("samples")
@@ -507,7 +521,8 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
                 "held_back_rmse": model.as_ref().map(|m| m.rmse),
                 "held_back_floor": model.as_ref().map(|m| m.floor),
                 "stopped": model.as_ref().map(|m| m.stopped),
-                "train_s": model.as_ref().map_or(0.0, |m| m.fit_s), "bytes": bytes,
+                "train_s": train_s, "fit_s": model.as_ref().map_or(0.0, |m| m.fit_s),
+                "bytes": bytes,
                 "ratio": if bytes > 0 { stored as f64 / bytes as f64 } else { 0.0 },
                 "per_frame_ms": ms / n,
                 "rmse_mean": mean(&|s| s.rmse), "rmse_worst": worst(&|s| s.rmse),
@@ -520,14 +535,14 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
                     format!("{label} ({})", m.file.encoding.name()),
                     format!("{} per clip, {}", m.frames, settings(&m.params)),
                     format!("{:.4}", m.rmse),
-                    format!("{:.3}", m.fit_s),
+                    format!("{train_s:.3} | {:.3}", m.fit_s),
                     size_ratio(bytes, stored).replace(" than", ""),
                 ),
                 None => (
                     label.clone(),
                     "—".into(),
                     "—".into(),
-                    "—".into(),
+                    "— | —".into(),
                     "—".into(),
                 ),
             };

@@ -68,6 +68,10 @@ fn output_kind(path: &Path) -> anyhow::Result<OutputKind> {
     {
         Some("ply") => Ok(OutputKind::Ply),
         Some("glb") | Some("gltf") => Ok(OutputKind::Gltf),
+        Some("png") => anyhow::bail!(
+            "{}: a per-vertex bake writes .ply, .glb or .gltf; for an AO texture in the mesh's UVs add --texture SIZE, for a picture of the mesh use `aokit render`",
+            path.display()
+        ),
         _ => anyhow::bail!(
             "{}: unknown output extension (expected .ply, .glb or .gltf)",
             path.display()
@@ -248,7 +252,7 @@ fn frame_path(output: &Path, frame: usize) -> PathBuf {
 fn report(a: &BakeArgs, summary: &BakeSummary, output: &Path) {
     if !a.ao.quiet {
         eprintln!(
-            "{}: {} vertices ({} unused{}, given visibility 1), {} triangles; {} rays in {:.3} s ({}); mean visibility {:.4}; wrote {}",
+            "{}: {} vertices ({} unused{}, given visibility 1), {} triangles; {}; mean visibility {:.4}; wrote {}",
             a.input.display(),
             summary.vertices,
             summary.unused,
@@ -258,9 +262,7 @@ fn report(a: &BakeArgs, summary: &BakeSummary, output: &Path) {
                 String::new()
             },
             summary.triangles,
-            summary.rays,
-            summary.seconds,
-            common::mrays(summary.rays as f64 / summary.seconds.max(1e-9)),
+            common::work(summary.rays, summary.seconds, 3),
             summary.mean_visibility,
             output.display()
         );

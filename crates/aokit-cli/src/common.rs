@@ -574,6 +574,18 @@ pub fn mrays(r: f64) -> String {
     format!("{:.1} M rays/s", r / 1e6)
 }
 
+/// A summary's work: "N rays in S s (R M rays/s)", or for a method that traces no rays (it
+/// rasterizes, or reads precomputed data) "in S s, no rays traced".
+pub fn work(rays: u64, seconds: f64, decimals: usize) -> String {
+    if rays == 0 {
+        return format!("in {seconds:.decimals$} s, no rays traced");
+    }
+    format!(
+        "{rays} rays in {seconds:.decimals$} s ({})",
+        mrays(rays as f64 / seconds.max(1e-9))
+    )
+}
+
 /// A file name from a row label: letters, digits, `-`, `_` and `.` kept, the rest `_`.
 pub fn file_stem(label: &str) -> String {
     label

@@ -165,6 +165,20 @@ fn parse_rows(s: &str, max_distance: f32, seed: u64) -> anyhow::Result<Vec<RowSp
     Ok(rows)
 }
 
+/// The default rows leave out the inter-object methods: their truth is another reference.
+fn left_out_note() -> String {
+    let names: Vec<&str> = aokit::registry::methods()
+        .iter()
+        .filter(|m| m.inter_object && m.receivers.contains(&ReceiverKind::Vertices))
+        .map(|m| m.name)
+        .collect();
+    format!(
+        "\nNot in the default rows: {} (inter-object methods, judged against occlusion by the other parts only): compare them with --methods {}.",
+        names.join(", "),
+        names.join(",")
+    )
+}
+
 fn rows_for(
     a: &CompareArgs,
     kind: ReceiverKind,
@@ -332,6 +346,9 @@ pub fn run(a: CompareArgs) -> anyhow::Result<()> {
     pb.finish_and_clear();
     if !a.no_table {
         print!("{}", report.to_markdown());
+        if a.methods.is_none() {
+            println!("{}", left_out_note());
+        }
     }
     if let Some(path) = &a.json {
         let text = serde_json::to_string_pretty(&report.to_json())?;

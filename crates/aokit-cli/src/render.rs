@@ -49,7 +49,7 @@ pub struct ViewArgs {
 
 impl ViewArgs {
     /// The camera: framed about the scene with its up axis unless `--eye`/`--target` say
-    /// otherwise; `quiet` silences the note on meshes that look upright along another axis.
+    /// otherwise; `quiet` silences the note on meshes framed upright along another axis.
     pub fn camera(
         &self,
         scene: &Scene,
@@ -62,14 +62,19 @@ impl ViewArgs {
         let up = match (self.up, scene.up) {
             (Some(u), _) | (None, Some(u)) => u,
             (None, None) => {
-                // OBJ and PLY carry no up axis: +Y, with a word where the mesh looks otherwise.
-                let guess = (!quiet).then(|| crate::info::guess_up(&mesh)).flatten();
-                if let Some(axis) = guess.filter(|a| a != "+y") {
-                    eprintln!(
-                        "note: this mesh looks {axis}-up (a flat base; `aokit info`) and is framed with +y up: pass --up {axis} to frame it upright"
-                    );
+                // OBJ and PLY carry no up axis: the one a flat base shows where `info` is
+                // confident of it (a scan standing on +z), said so; else +y.
+                match crate::info::guess_up(&mesh) {
+                    Some(axis) if axis != "+y" => {
+                        if !quiet {
+                            eprintln!(
+                                "note: the mesh carries no up axis; framed with {axis} up, the side its flat base faces away from (`aokit info`); --up overrides"
+                            );
+                        }
+                        common::parse_up(&axis).map_err(|e| anyhow::anyhow!("{e}"))?
+                    }
+                    _ => glam::Vec3::Y,
                 }
-                glam::Vec3::Y
             }
         };
         if up.length_squared() == 0.0 {
@@ -108,13 +113,11 @@ pub fn run(a: RenderArgs) -> anyhow::Result<()> {
     )?;
     if !a.ao.quiet {
         eprintln!(
-            "{}: {}x{} pixels, {} rays in {:.2} s ({}); wrote {}",
+            "{}: {}x{} pixels, {}; wrote {}",
             a.input.display(),
             a.width,
             a.height,
-            rays,
-            secs,
-            common::mrays(rays as f64 / secs.max(1e-9)),
+            common::work(rays, secs, 2),
             a.output.display()
         );
     }

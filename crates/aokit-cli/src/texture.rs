@@ -457,7 +457,7 @@ fn print_json(
     tiles: &UvTiles,
     baked: &[Baked],
     total_points: usize,
-    per_point: u32,
+    per_point: Option<u32>,
     seconds: Seconds,
 ) {
     let t = &a.texture;
@@ -514,7 +514,7 @@ fn report(
     size: u32,
     materials: &io::OcclusionSummary,
     baked: &[Baked],
-    per_point: u32,
+    per_point: Option<u32>,
 ) {
     let t = &a.texture;
     if materials.replaced > 0 {
@@ -536,38 +536,39 @@ fn report(
     for b in baked {
         let tile = b.udim.map(|n| format!(" tile {n}:")).unwrap_or_default();
         eprintln!(
-            "{}:{tile} {size}x{size} texture, {} texels covered ({} points, {per_point} rays each); {} rays in {:.2} s ({}); mean visibility {:.4}; wrote {}",
+            "{}:{tile} {size}x{size} texture, {} texels covered ({} points{}); {}; mean visibility {:.4}; wrote {}",
             a.input.display(),
             b.covered,
             b.points,
-            b.rays,
-            b.seconds,
-            common::mrays(b.rays as f64 / b.seconds.max(1e-9)),
+            per_point.map(|n| format!(", {n} rays each")).unwrap_or_default(),
+            common::work(b.rays, b.seconds, 2),
             mean(b.covered_sum, b.covered),
             b.output.display()
         );
     }
 }
 
-/// The method's parameters for texel sample points, and the rays of each point: the
-/// reference's rays of a texel (`--samples`) are shared among its `supersample²` points.
+/// The method's parameters for texel sample points, and the rays of each point where the
+/// method traces rays (declares `samples`): the reference's rays of a texel (`--samples`) are
+/// shared among its `supersample²` points.
 pub fn texel_params(
     ao: &crate::common::AoOptions,
     method: &str,
     extra: &str,
     supersample: u32,
-) -> anyhow::Result<(Params, u32)> {
+) -> anyhow::Result<(Params, Option<u32>)> {
     let samples = ao
         .samples
         .unwrap_or(aokit::methods::reference::DEFAULT_SAMPLES);
     let per_point = samples.div_ceil(supersample * supersample).max(1);
     let mut ao = ao.clone();
-    if aokit::registry::info(method)?.declares("samples") {
+    let sampled = aokit::registry::info(method)?.declares("samples");
+    if sampled {
         ao.samples = Some(per_point);
     }
     Ok((
         ao.params_for(method, &Params::parse_list(extra)?)?,
-        per_point,
+        sampled.then_some(per_point),
     ))
 }
 

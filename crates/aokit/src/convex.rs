@@ -238,6 +238,19 @@ impl ConvexOccluder {
     }
 
     /// Whether `p` lies inside the polyhedron or on its surface.
+    /// Where a receiver at `p` with unit normal `n` sees the polyhedron from: off its own
+    /// surface along `n`, then in front of each face whose plane passes through that point
+    /// over the face (a ground's vertex at a crate's foot), as [`PlanarOccluder::eye`] does.
+    pub fn eye(&self, p: DVec3, n: DVec3) -> DVec3 {
+        let Some(first) = self.faces.first() else {
+            return p;
+        };
+        let d = first.plane.contact_offset(p, 2.0 * self.radius);
+        self.faces
+            .iter()
+            .fold(p + n * d, |q, f| f.plane.clear_of(q, f.normal, d))
+    }
+
     fn inside(&self, p: DVec3) -> bool {
         self.faces.iter().all(|f| f.normal.dot(p) <= f.offset)
     }

@@ -43,7 +43,14 @@ impl Error {
 
     pub fn io(path: &Path, err: &std::io::Error) -> Self {
         let what = match err.kind() {
-            std::io::ErrorKind::NotFound => "no such file".to_string(),
+            // Say which is missing: a file's folder that does not exist reads as "no such
+            // file" from the OS, for an output too.
+            std::io::ErrorKind::NotFound => match path.parent() {
+                Some(dir) if !dir.as_os_str().is_empty() && !dir.is_dir() => {
+                    format!("no such folder '{}'", dir.display())
+                }
+                _ => "no such file".to_string(),
+            },
             std::io::ErrorKind::PermissionDenied => "permission denied".to_string(),
             std::io::ErrorKind::UnexpectedEof => "file ends early (truncated)".to_string(),
             _ => err.to_string(),

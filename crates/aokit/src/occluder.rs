@@ -90,6 +90,16 @@ impl Exact {
         }
     }
 
+    /// Where a receiver at `p` with unit normal `n` sees the occluder from (the contact
+    /// convention: [`PlanarOccluder::eye`]).
+    fn eye(&self, p: Vec3, n: Vec3) -> DVec3 {
+        let (p, n) = (p.as_dvec3(), n.as_dvec3());
+        match self {
+            Exact::Plane(o) => o.eye(p, n),
+            Exact::Convex(o) => o.eye(p, n),
+        }
+    }
+
     fn occlusion(&self, p: Vec3, n: Vec3, max_distance: f32) -> f32 {
         match self {
             Exact::Plane(o) => o.occlusion(p, n, max_distance),
@@ -328,7 +338,10 @@ impl<M: OccluderData> RigidOccluders<M> {
                 continue;
             };
             let (x, nl) = local(k);
-            let o = plane.occlusion(x, nl, self.reach[k]).clamp(0.0, 1.0);
+            let eye = plane.eye(x, nl);
+            let o = plane
+                .occlusion(eye.as_vec3(), nl, self.reach[k])
+                .clamp(0.0, 1.0);
             if o <= 0.0 {
                 continue;
             }
@@ -349,7 +362,7 @@ impl<M: OccluderData> RigidOccluders<M> {
             };
             planes[slot] = Some(ReceiverPlane {
                 plane,
-                at: x.as_dvec3(),
+                at: eye,
                 to_local: self.to_local[k].1.as_dmat3(),
                 reach: self.reach[k] as f64,
             });

@@ -26,7 +26,14 @@
 //!
 //! Detection: an object is planar when every vertex lies within 1e-5 of its bounding-box
 //! diagonal of the plane through its area-weighted centroid with the area-weighted normal
-//! (triangles wound either way). Receivers in the plane itself see it edge-on: 0.
+//! (triangles wound either way, oriented by the largest).
+//!
+//! Contacts: a receiver is seen from a point just off its surface along its normal, and where
+//! that point lies in the plane (a wall's vertex on the ground) over a covered part of it, from
+//! just in front of the plane instead ([`PlanarOccluder::eye`]), the convention of the
+//! reference's rays (`Bvh::contact_clearance`): the ground then blocks the lower half of the
+//! wall vertex's hemisphere, as it does for points just above the ground. A receiver in the
+//! plane beside it, or one whose normal points off the plane, sees it as from that point.
 
 use crate::mesh::Mesh;
 use glam::{DVec2, DVec3, Vec3};
@@ -40,6 +47,9 @@ pub struct PlanarOccluder {
     offset: f64,
     /// Which points of the plane the triangles cover, for rays that meet it.
     coverage: Coverage,
+    /// The triangles' extent (their corners' bounding-box diagonal): the scale of the
+    /// contact offset.
+    extent: f64,
 }
 
 /// How far from its plane a vertex may lie, as a share of the object's bounding-box diagonal.
@@ -126,17 +136,52 @@ impl PlanarOccluder {
             }
         }
         let coverage = Coverage::new(&triangles, normal);
+        let (lo, hi) = triangles.iter().flatten().fold(
+            (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+            |(lo, hi), &c| (lo.min(c), hi.max(c)),
+        );
         PlanarOccluder {
             triangles,
             normal,
             offset,
             coverage,
+            extent: (hi - lo).length(),
         }
     }
 
     /// Bytes held.
     pub fn memory_bytes(&self) -> usize {
         self.triangles.len() * std::mem::size_of::<[DVec3; 3]>() + self.coverage.memory_bytes()
+    }
+
+    /// How far a receiver at `p` is seen from off its surface: f32's rounding of its
+    /// coordinates and of the plane's size, as the reference's offset bounds them.
+    pub(crate) fn contact_offset(&self, p: DVec3, extent: f64) -> f64 {
+        let eps = f32::EPSILON as f64;
+        8.0 * eps * p.abs().max_element() + 64.0 * eps * extent
+    }
+
+    /// Where a receiver at `p` with unit normal `n` sees the plane from: `p` moved off its own
+    /// surface along `n`, then in front of the plane if that point lies in it over a covered
+    /// part (see the module header).
+    pub fn eye(&self, p: DVec3, n: DVec3) -> DVec3 {
+        let d = self.contact_offset(p, self.extent);
+        self.clear_of(p + n * d, self.normal, d)
+    }
+
+    /// `q` moved to `2·d` in front of the plane (the side `front`, ±its normal) where it lies
+    /// within `d / 2` of the plane and its foot is covered; else `q`.
+    pub(crate) fn clear_of(&self, q: DVec3, front: DVec3, d: f64) -> DVec3 {
+        let height = front.dot(q) - front.dot(self.normal) * self.offset;
+        if height.abs() >= 0.5 * d {
+            return q;
+        }
+        let foot = q - front * height;
+        let at = DVec2::new(self.coverage.u.dot(foot), self.coverage.v.dot(foot));
+        if !self.coverage.contains(at) {
+            return q;
+        }
+        q + front * (2.0 * d - height)
     }
 
     /// The cosine-weighted share of the hemisphere about `n` at `p` that the plane's triangles

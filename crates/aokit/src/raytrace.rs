@@ -564,7 +564,8 @@ impl Bvh {
         let q = p - self.centre;
         let off = self.offset_in_frame(q, q);
         let origin = q + n * off;
-        let origin = origin + self.clearance_in_frame(origin, CONTACT_WITHIN * off, CONTACT_TO * off);
+        let origin =
+            origin + self.clearance_in_frame(origin, CONTACT_WITHIN * off, CONTACT_TO * off);
         self.occluded_bundle_local(origin, dirs, t_min, t_max, occluded);
     }
 

@@ -136,6 +136,14 @@ fn bake_to_glb_render_and_compare_a_small_scene() {
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     assert_eq!(j["receivers"], 12, "4 ground and 8 box vertices, all used");
     assert_eq!(j["reference"]["samples"], 1024);
+    assert_eq!(j["reference"]["occluders"], "all");
+    // The default rows say what they leave out, and how to run it.
+    assert!(
+        table.contains("Not in the default rows: fields, grid (inter-object methods")
+            && table.contains("--methods fields,grid"),
+        "{table}"
+    );
+    assert!(!table.contains("other parts only, what"), "{table}");
     let rows = j["rows"].as_array().unwrap();
     // Every method's comparison presets: the reference at 16, 64, 256 samples, four for
     // discs (one pass, the front-face form, default, real time), three each for hemiraster
@@ -159,8 +167,19 @@ fn bake_to_glb_render_and_compare_a_small_scene() {
             "lightsphere"
         ]
     );
+    // The box's four bottom corners stand on the ground, which blocks the lower half of their
+    // hemisphere (the reference's contact convention, `Bvh::contact_clearance`): 0.5. Discs
+    // and the light sphere, with the ground a single quad, read them nearly open, so their
+    // RMSE over the 12 vertices is about 0.29; every method stays below 0.35 and the 32² and
+    // 64² hemiraster masks near the reference.
     assert!(
-        rows[3..].iter().all(|r| r["rmse"].as_f64().unwrap() < 0.2),
+        rows[3..].iter().all(|r| r["rmse"].as_f64().unwrap() < 0.35),
+        "{rows:?}"
+    );
+    assert!(
+        rows.iter()
+            .filter(|r| r["method"] == "hemiraster" && r["preset"] != "m16")
+            .all(|r| r["rmse"].as_f64().unwrap() < 0.01),
         "{rows:?}"
     );
     let rmse: Vec<f64> = rows.iter().map(|r| r["rmse"].as_f64().unwrap()).collect();
@@ -743,6 +762,12 @@ fn object_methods_compare_over_frames_against_other_objects_only() {
         "{table}"
     );
     assert!(table.contains("worst frame RMSE"), "{table}");
+    // The header says whose occlusion the reference counts; no note of left-out rows.
+    assert!(
+        table.contains("The reference counts occlusion by the other parts only"),
+        "{table}"
+    );
+    assert!(!table.contains("Not in the default rows"), "{table}");
     let rmse = |method: &str, preset: &str| -> f64 {
         let line = table
             .lines()
@@ -2028,9 +2053,10 @@ fn not_occluder_marks_parts_receivers_only() {
     );
 }
 
-/// Up axes: a Z-up OBJ (no convention in the format) is framed with +y and a note naming
-/// `--up z`; `--up z` frames it upright (eye above the target along z, image up +z); a scene
-/// file's `"up"` is its default; a bad axis is a usage error (exit 2) naming it.
+/// Up axes: a Z-up OBJ (no convention in the format) is framed with the +z its flat base shows,
+/// upright (eye above the target along z, image up +z), with a note saying so; `--up y`
+/// overrides it without a note; a scene file's `"up"` is its default; a bad axis is a usage
+/// error (exit 2) naming it.
 #[test]
 fn up_axis_frames_z_up_meshes_upright() {
     let dir = tempfile::tempdir().unwrap();
@@ -2077,18 +2103,23 @@ fn up_axis_frames_z_up_meshes_upright() {
             String::from_utf8_lossy(&r.stderr).to_string(),
         )
     };
-    let (_, up, err) = view(&zup, &[]);
-    assert_eq!(up, glam::Vec3::Y);
-    assert!(err.contains("pass --up +z"), "{err}");
-    let (_, _, err) = view(&zup, &["--quiet"]);
-    assert!(!err.contains("note:"), "{err}");
-    let (eye, up, err) = view(&zup, &["--up", "z"]);
+    let (eye, up, err) = view(&zup, &[]);
     assert_eq!(up, glam::Vec3::Z);
-    assert!(!err.contains("note:"), "{err}");
+    assert!(
+        err.contains("framed with +z up") && err.contains("--up overrides"),
+        "{err}"
+    );
     assert!(
         eye.z > 0.3 * eye.length(),
         "looking down at it along z: {eye}"
     );
+    let (_, up, err) = view(&zup, &["--quiet"]);
+    assert_eq!(up, glam::Vec3::Z);
+    assert!(!err.contains("note:"), "{err}");
+    let (eye, up, err) = view(&zup, &["--up", "y"]);
+    assert_eq!(up, glam::Vec3::Y);
+    assert!(!err.contains("note:"), "{err}");
+    assert!(eye.y > 0.3 * eye.length(), "{eye}");
     // A scene file that says "up": "z" frames that way by itself.
     let scene = p(&dir, "zup.json");
     std::fs::write(
@@ -2186,5 +2217,114 @@ fn not_receiver_parts_occlude_but_are_written_open() {
         Some(2),
         "{}",
         String::from_utf8_lossy(&r.stderr)
+    );
+}
+
+/// A GLB with its JSON's top-level `key` removed (the binary chunk kept as it is).
+fn glb_without(glb: &[u8], key: &str) -> Vec<u8> {
+    let len = u32::from_le_bytes(glb[12..16].try_into().unwrap()) as usize;
+    let mut json: serde_json::Value = serde_json::from_slice(&glb[20..20 + len]).unwrap();
+    json.as_object_mut().unwrap().remove(key);
+    let mut text = serde_json::to_vec(&json).unwrap();
+    while text.len() % 4 != 0 {
+        text.push(b' ');
+    }
+    let rest = &glb[20 + len..];
+    let mut out = Vec::new();
+    out.extend_from_slice(b"glTF");
+    out.extend_from_slice(&2u32.to_le_bytes());
+    out.extend_from_slice(&((12 + 8 + text.len() + rest.len()) as u32).to_le_bytes());
+    out.extend_from_slice(&(text.len() as u32).to_le_bytes());
+    out.extend_from_slice(b"JSON");
+    out.extend_from_slice(&text);
+    out.extend_from_slice(rest);
+    out
+}
+
+/// Messages a new user meets on real assets say what is wrong and what to do: a skinned
+/// character without clips, a per-vertex bake into a .png, an output in a folder that does not
+/// exist; a method that traces no rays says so rather than "0 rays".
+#[test]
+fn messages_say_what_is_wrong_and_what_to_do() {
+    let dir = tempfile::tempdir().unwrap();
+    let fox = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/animated/Fox.glb");
+    let still = p(&dir, "still.glb");
+    std::fs::write(
+        &still,
+        glb_without(&std::fs::read(fox).unwrap(), "animations"),
+    )
+    .unwrap();
+    let still = still.to_str().unwrap();
+    let model = p(&dir, "m.aomodel");
+    let ply = p(&dir, "x.ply");
+    for args in [
+        vec!["train", "linear", still, "-o", model.to_str().unwrap()],
+        vec!["compare", still, "--methods", "reference,linear"],
+        vec!["bake", still, "--clip", "idle", "-o", ply.to_str().unwrap()],
+    ] {
+        let r = aokit(&args);
+        let e = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{args:?}: {e}");
+        assert!(
+            e.contains("still.glb: the character has no animation clips"),
+            "{args:?}: {e}"
+        );
+        assert_eq!(e.lines().count(), 1, "{args:?}: {e}");
+    }
+    assert!(!model.exists() && !ply.exists());
+
+    let png = p(&dir, "x.png");
+    let bunny = bunny();
+    let r = aokit(&["bake", &bunny, "-o", png.to_str().unwrap()]);
+    let e = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(2), "{e}");
+    assert!(
+        e.contains("--texture SIZE") && e.contains("aokit render"),
+        "{e}"
+    );
+    for args in [
+        vec!["bake", &bunny, "-o", "no_such_folder/x.ply"],
+        vec!["bake", "no_such_folder/x.obj", "-o", "x.ply"],
+    ] {
+        let r = aokit(&args);
+        let e = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{e}");
+        assert!(
+            e.contains("no such folder 'no_such_folder'"),
+            "{args:?}: {e}"
+        );
+    }
+
+    let spot = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/spot.obj");
+    let r = aokit(&[
+        "bake",
+        spot.to_str().unwrap(),
+        "--texture",
+        "16",
+        "--method",
+        "hemiraster",
+        "-o",
+        png.to_str().unwrap(),
+    ]);
+    let e = String::from_utf8_lossy(&r.stderr);
+    assert!(r.status.success(), "{e}");
+    assert!(
+        e.contains("no rays traced") && !e.contains("rays each") && !e.contains(" 0 rays"),
+        "{e}"
+    );
+    let r = aokit(&[
+        "bake",
+        spot.to_str().unwrap(),
+        "--texture",
+        "16",
+        "--samples",
+        "16",
+        "-o",
+        png.to_str().unwrap(),
+    ]);
+    let e = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        e.contains("16 rays each") && !e.contains("no rays traced"),
+        "{e}"
     );
 }

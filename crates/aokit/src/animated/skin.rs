@@ -526,6 +526,11 @@ impl Character {
             .iter()
             .position(|c| c.name == name)
             .ok_or_else(|| {
+                if self.clips.is_empty() {
+                    return Error::parameter(format!(
+                        "the character has no animation clips (asked for clip '{name}')"
+                    ));
+                }
                 let names: Vec<&str> = self.clips.iter().map(|c| c.name.as_str()).collect();
                 Error::parameter(format!("no clip '{name}' (clips: {})", names.join(", ")))
             })

@@ -46,6 +46,9 @@ pub struct CompareReport {
     pub reference_samples: u32,
     pub reference_mean_std_error: f64,
     pub reference_seconds: f64,
+    /// What the reference counts as occluders: every triangle, or (for inter-object methods,
+    /// fields and grids) the other parts only.
+    pub reference_occluders: OccluderSet,
     /// The animation times compared (one entry, 0, for a still scene).
     pub frame_times: Vec<f32>,
     pub rows: Vec<CompareRow>,
@@ -485,6 +488,7 @@ fn compare_on(
             reference_samples,
             reference_mean_std_error: mean_se,
             reference_seconds,
+            reference_occluders: occluders,
             frame_times: frames.iter().map(|(t, _)| *t).collect(),
             rows: out,
         },
@@ -502,6 +506,7 @@ impl CompareReport {
                 "samples": self.reference_samples,
                 "mean_std_error": self.reference_mean_std_error,
                 "seconds": self.reference_seconds,
+                "occluders": self.reference_occluders.name(),
             },
             "frame_times": self.frame_times,
             "rows": self.rows.iter().map(|r| json!({
@@ -529,6 +534,9 @@ impl CompareReport {
             "Compared on {} receivers of {} against the reference at {} samples (mean standard error {:.5}).\n",
             self.receivers, self.input, self.reference_samples, self.reference_mean_std_error
         );
+        if self.reference_occluders == OccluderSet::Others {
+            s.push_str("The reference counts occlusion by the other parts only, what inter-object methods (fields, grid) compute: a part's own shadow is not in it.\n");
+        }
         if several {
             let times: Vec<String> = self.frame_times.iter().map(|t| format!("{t:.3}")).collect();
             s.push_str(&format!(

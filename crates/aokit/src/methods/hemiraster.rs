@@ -634,17 +634,19 @@ impl<const W: usize> Tables<W> {
         let lo = ceil(qa.min(qb).min(qc) - 0.5).max(Vec2::ZERO);
         let hi = floor(qa.max(qb).max(qc) + 0.5).min(Vec2::splat(side - 1.0));
         let span = (hi - lo + 1.0).max(Vec2::ZERO);
-        let small = span.x * span.y <= SMALL_PIXELS;
         let (bounded, grow, first, last) = self.centres([ua, ub, uc]);
+        // Only a cone its corners bound is small: the corners of a large triangle nearly edge-on
+        // through the receiver (another part's surface at a contact) can fall on a few pixels
+        // while its cone covers half the disc, so per-pixel tests in their box missed it.
+        let small = bounded & (span.x * span.y <= SMALL_PIXELS);
         let (first, last) = (first.max(lo), last.min(hi));
         let holds = (first.x <= last.x) & (first.y <= last.y);
         let square = (lo.x <= hi.x) & (lo.y <= hi.y);
         let seen = !bounded | (high * grow > self.lowest);
-        let wanted = above & square & seen & (!small | !bounded | holds);
-        let tight = small & bounded;
+        let wanted = above & square & seen & (!small | holds);
         let footprint = Footprint {
-            lo: if tight { first } else { lo },
-            hi: if tight { last } else { hi },
+            lo: if small { first } else { lo },
+            hi: if small { last } else { hi },
             small,
         };
         (wanted, footprint)
