@@ -21,6 +21,11 @@ pub struct ConformanceArgs {
     /// Leave out the built-in classes (with --corpus: judge only the folder's files).
     #[arg(long)]
     pub no_builtin: bool,
+    /// The tuning members of the classes that have two (touching-parts, deep-cavity,
+    /// enclosed-parts, open-shells) instead of the corpus the matrix judges: what parameters,
+    /// tolerances and known limits are chosen on.
+    #[arg(long, conflicts_with = "no_builtin")]
+    pub tuning: bool,
     /// Write the cells as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
@@ -44,6 +49,8 @@ pub fn run(a: ConformanceArgs) -> anyhow::Result<()> {
     }
     let mut classes = if a.no_builtin {
         Vec::new()
+    } else if a.tuning {
+        conformance::tuning_corpus()?
     } else {
         conformance::corpus()?
     };

@@ -219,6 +219,30 @@ fn safe_inv(x: f32) -> f32 {
 }
 
 /// Relative slack on box exits that covers the rounding of the slab test (pbrt-v4 §6.8.2).
+/// Whether triangle `corners` passes within `w` of `q`: its plane within `w` (signed distance
+/// `s` along its unit normal `u`, both returned) and the foot of `q` within `w` of each edge's
+/// inner side.
+fn passes_within(q: DVec3, [a, b, c]: [DVec3; 3], w: f64) -> Option<(DVec3, f64)> {
+    let normal = (b - a).cross(c - a);
+    let len = normal.length();
+    if len == 0.0 {
+        return None;
+    }
+    let u = normal / len;
+    let s = (q - a).dot(u);
+    if s.abs() >= w.max(f64::MIN_POSITIVE) {
+        return None;
+    }
+    let foot = q - u * s;
+    [(a, b), (b, c), (c, a)]
+        .iter()
+        .all(|&(p, r)| {
+            let e = r - p;
+            (foot - p).dot(u.cross(e)) >= -w * e.length()
+        })
+        .then_some((u, s))
+}
+
 /// A receiver's origin, `off` along its normal from its surface, is moved in front of another
 /// surface whose plane passes within `CONTACT_WITHIN · off` of it (its own faces lie about `off`
 /// from it, those of a vertex whose normal departs from theirs by up to 60° too), to
@@ -652,28 +676,35 @@ impl Bvh {
         if !(within > 0.0) || !local.is_finite() {
             return Vec3::ZERO;
         }
-        let mut o = local.as_dvec3();
+        let start = local.as_dvec3();
+        let mut o = start;
         let (w, to) = (within as f64, to as f64);
-        let mut clear = |[a, b, c]: [DVec3; 3]| {
-            let normal = (b - a).cross(c - a);
-            let len = normal.length();
-            if len == 0.0 {
-                return;
-            }
-            let u = normal / len;
-            let s = (o - a).dot(u);
-            if s.abs() >= w {
-                return;
-            }
-            let foot = o - u * s;
-            let inside = [(a, b), (b, c), (c, a)].iter().all(|&(p, q)| {
-                let e = q - p;
-                (foot - p).dot(u.cross(e)) >= -w * e.length()
-            });
-            if inside {
+        self.for_each_near(local, within, |_, corners| {
+            if let Some((u, s)) = passes_within(o, corners, w) {
                 o += u * (to - s);
             }
-        };
+        });
+        (o - start).as_vec3()
+    }
+
+    /// The original indices of the triangles that pass within `reach` of `p` (its plane within
+    /// `reach`, and the foot of `p` on it within `reach` of the triangle), appended to `out`.
+    pub fn triangles_near(&self, p: Vec3, reach: f32, out: &mut Vec<u32>) {
+        if !(reach >= 0.0) || !p.is_finite() {
+            return;
+        }
+        let local = p - self.centre;
+        let q = local.as_dvec3();
+        self.for_each_near(local, reach, |id, corners| {
+            if passes_within(q, corners, reach as f64).is_some() {
+                out.push(id);
+            }
+        });
+    }
+
+    /// Calls `f` with the original index and the corners (the tree's frame, in f64) of every
+    /// triangle whose box, grown by `reach` and rounding, holds `local` (the tree's frame).
+    fn for_each_near(&self, local: Vec3, reach: f32, mut f: impl FnMut(u32, [DVec3; 3])) {
         let pm = local.abs().max_element();
         let mut stack = Stack::<u32, STACK>::new(0);
         if self.nodes.is_empty() {
@@ -688,7 +719,7 @@ impl Bvh {
                 }
                 let (lo, hi) = node.child_box(c);
                 let slack =
-                    within + 16.0 * f32::EPSILON * pm.max(lo.abs().max(hi.abs()).max_element());
+                    reach + 16.0 * f32::EPSILON * pm.max(lo.abs().max(hi.abs()).max_element());
                 if !(local.cmpge(lo - slack).all() && local.cmple(hi + slack).all()) {
                     continue;
                 }
@@ -696,24 +727,27 @@ impl Bvh {
                     stack.push(child);
                     continue;
                 }
-                for tri in &self.tris[leaf_range(child)] {
-                    clear([tri.v0, tri.v1, tri.v2].map(|v| v.as_dvec3()));
+                for k in leaf_range(child) {
+                    let tri = &self.tris[k];
+                    f(
+                        self.tri_ids[k],
+                        [tri.v0, tri.v1, tri.v2].map(|v| v.as_dvec3()),
+                    );
                 }
             }
         }
         let q = local.as_dvec3();
         self.huge.walk(
-            &mut (),
+            &mut f,
             |_, node| {
-                let slack = w + 16.0 * f32::EPSILON as f64 * (pm as f64);
+                let slack = reach as f64 + 16.0 * f32::EPSILON as f64 * (pm as f64);
                 q.cmpge(node.lo - slack).all() && q.cmple(node.hi + slack).all()
             },
-            |_, h| {
-                clear(h.corners);
+            |f, h| {
+                f(h.id, h.corners);
                 false
             },
         );
-        (o - local.as_dvec3()).as_vec3()
     }
 
     /// True if any triangle is hit at `t_min < t < t_max` along `origin + t·dir`.

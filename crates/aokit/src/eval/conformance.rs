@@ -21,6 +21,7 @@
 //! tenth of the scene's diagonal).
 
 use crate::error::Result;
+use crate::eval::classes::Half;
 use crate::eval::compare::reference_truth;
 use crate::eval::metrics::error_stats;
 use crate::mesh::shapes::{box_mesh, plane_grid, uv_sphere};
@@ -79,7 +80,7 @@ fn obj(bytes: &[u8]) -> Result<Mesh> {
     Ok(scene.world_mesh())
 }
 
-fn transformed(mesh: &Mesh, t: Affine3A) -> Result<Mesh> {
+pub(crate) fn transformed(mesh: &Mesh, t: Affine3A) -> Result<Mesh> {
     let positions = mesh
         .positions
         .iter()
@@ -239,9 +240,34 @@ fn two_material_glb() -> Vec<u8> {
     crate::mesh::io::glb_bytes(&json, &bin)
 }
 
-/// The corpus, built by code from generators and the three shipped meshes (the bunny, spot and
-/// the teapot). Classes whose meshes carry a UV layout are judged on texels (see [`run`]).
+/// The corpus the matrix judges: the classes below, built by code from generators and the
+/// three shipped meshes (the bunny, spot and the teapot), each of one member, then the
+/// reporting members of the classes of [`crate::eval::classes`] (whose tuning members are
+/// [`tuning_corpus`]). Classes whose meshes carry a UV layout are judged on texels (see [`run`]).
 pub fn corpus() -> Result<Vec<AssetClass>> {
+    let mut classes = single_member_classes()?;
+    classes.extend(members(Half::Report)?);
+    Ok(classes)
+}
+
+/// The tuning members of [`crate::eval::classes`], as classes of the matrix: what parameters,
+/// tolerances and known limits are chosen on (`aokit bench conformance --tuning`).
+pub fn tuning_corpus() -> Result<Vec<AssetClass>> {
+    members(Half::Tune)
+}
+
+fn members(half: Half) -> Result<Vec<AssetClass>> {
+    Ok(crate::eval::classes::members(half)?
+        .into_iter()
+        .map(|m| AssetClass {
+            name: m.class.into(),
+            breaks: m.breaks.into(),
+            scene: m.scene,
+        })
+        .collect())
+}
+
+fn single_member_classes() -> Result<Vec<AssetClass>> {
     let spot = obj(SPOT_OBJ)?;
     let teapot = obj(TEAPOT_OBJ)?;
     // A range scan, simplified for the matrix's run time: irregular triangles, holes in its

@@ -1,5 +1,6 @@
 //! Evaluation: error metrics and method-against-reference comparisons.
 
+pub mod classes;
 pub mod compare;
 pub mod conformance;
 pub mod images;

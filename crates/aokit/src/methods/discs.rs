@@ -161,6 +161,31 @@ pub static INFO: MethodInfo = MethodInfo {
                 rmse: 0.445,
                 why: "large coplanar ground elements against small objects over-darken",
             },
+            // The classes of eval::classes, measured on their reporting members.
+            crate::method::KnownLimit {
+                class: "touching-parts",
+                receivers: ReceiverKind::Vertices,
+                rmse: 0.316,
+                why: "parts that touch and stack: the faces pressed together and a ground's large elements count without the visibility between them",
+            },
+            crate::method::KnownLimit {
+                class: "deep-cavity",
+                receivers: ReceiverKind::Vertices,
+                rmse: 0.128,
+                why: "deep narrow slots: the walls' discs shadow each other without the visibility between them, too dark at the bottom",
+            },
+            crate::method::KnownLimit {
+                class: "enclosed-parts",
+                receivers: ReceiverKind::Vertices,
+                rmse: 0.127,
+                why: "the form factor assumes the outside of closed meshes: teeth and eyeballs inside a head read open",
+            },
+            crate::method::KnownLimit {
+                class: "open-shells",
+                receivers: ReceiverKind::Vertices,
+                rmse: 0.115,
+                why: "back-face form factor on single-sided open shells",
+            },
         ],
     },
 };

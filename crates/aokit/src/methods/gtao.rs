@@ -173,6 +173,19 @@ pub static INFO: MethodInfo = MethodInfo {
                 rmse: 0.111,
                 why: "occluders the view does not show (under and behind objects on the ground) do not count",
             },
+            // The classes of eval::classes, measured on their reporting members.
+            crate::method::KnownLimit {
+                class: "touching-parts",
+                receivers: ReceiverKind::Pixels,
+                rmse: 0.106,
+                why: "occluders the view does not show (under a table top, behind legs) do not count",
+            },
+            crate::method::KnownLimit {
+                class: "deep-cavity",
+                receivers: ReceiverKind::Pixels,
+                rmse: 0.194,
+                why: "the depth buffer is a height field: a slot's walls hidden from the view, and the depth behind them, do not count",
+            },
         ],
     },
 };

@@ -32,12 +32,21 @@
 //! error against the reference (BENCHMARKS.md, section "Robustness: origin offsets, degenerate
 //! input, the vertex-ring tests, hostile files, 2026-12-16").
 //!
+//! Surfaces near the vertex: the depth test cannot tell a surface within its bias of the vertex
+//! from the vertex, so another part's face where parts touch (the ground under a crate's
+//! corner, a wall standing on the ground), a tooth against a lip or a lid on a box passed it
+//! and read open — the leak, one-sided (too open) on a few per cent of the vertices of props
+//! and characters. Every triangle that passes within `NEAR_TEXELS` (2) biased texels of a vertex
+//! therefore joins its ring and is tested exactly like the ring, from the ring test's start
+//! moved in front of surfaces through it as the reference's rays start
+//! ([`crate::raytrace::Bvh::contact_clearance`]); found through a BVH of the mesh built per
+//! pose. BENCHMARKS ("Real assets: contacts, the light sphere's leak and four new classes")
+//! has the errors before and after.
+//!
 //! Scale: maps cover the scene's bounding sphere, so texels (and the bias) grow with the scene,
-//! not with its detail. On the shipped contact scene (a 5 m ground, a 1 m bunny, t = 2 s) the
-//! mean vertex visibility comes out too bright at 512², and less so at 2048²: contacts finer
-//! than a few texels go unseen (as on the ground-plane class of BENCHMARKS.md, section
-//! "Conformance matrix: every method on every asset class, 2026-12-21"). Raise `resolution` for
-//! such scenes.
+//! not with its detail. Occluders a few texels away from a vertex over a scene-sized ground,
+//! beyond the near triangles' reach, are still judged by the depth test alone: raise
+//! `resolution` for such scenes.
 //!
 //! Environment lighting (§3.3.3, 4): with `environment=FILE` (an equirectangular PNG, JPEG or
 //! HDR, +Y up) each direction carries `I_j`, the map averaged over the cap of solid angle `w_j`
@@ -203,12 +212,7 @@ pub static INFO: MethodInfo = MethodInfo {
         vertices: Some(0.06),
         points: None,
         pixels: None,
-        limits: &[crate::method::KnownLimit {
-            class: "ground-plane",
-            receivers: ReceiverKind::Vertices,
-            rmse: 0.233,
-            why: "contacts finer than a depth-map texel over a scene-sized ground go unseen",
-        }],
+        limits: &[],
     },
 };
 
@@ -373,12 +377,16 @@ struct Renderer<'a> {
 /// Per vertex, the triangles with a corner at its position (UV and normal seams included) and
 /// their neighbours — what a depth map cannot tell apart from the vertex itself: the other half
 /// of a quad whose diagonal misses the vertex lies in the same plane as the half that has it —
-/// as far as they rise above the vertex's tangent plane.
+/// and every other triangle that passes within [`NEAR_TEXELS`] depth-map texels of it (another
+/// part's surface where parts touch, a tooth against a lip: the depth test's bias let those
+/// through), as far as they rise above the vertex's tangent plane.
 struct Rings {
     start: Vec<u32>,
     triangles: Vec<u32>,
-    /// Per vertex, how far above it its ring test starts: [`RING_LIFT`] of the ring's extent.
-    lift: Vec<f32>,
+    /// Per vertex, where its ring test starts, relative to it: [`RING_LIFT`] of the ring's
+    /// extent along its normal, then clear of other surfaces through that point, as the
+    /// reference's rays start ([`crate::raytrace::Bvh::contact_clearance`]).
+    origin: Vec<Vec3>,
     /// Per vertex, the sine of the highest elevation above its tangent plane at which it sees
     /// a ring triangle (from the vertex itself; from the lifted start every point sits lower):
     /// a direction steeper than that cannot meet the ring, and skips the test.
@@ -430,7 +438,8 @@ fn highest_elevation(corners: [Vec3; 3], n: Vec3) -> f32 {
 const HORIZON_MARGIN: f32 = 1e-3;
 
 impl Rings {
-    fn new(mesh: &Mesh) -> Rings {
+    /// `near`: how close another triangle must pass to a vertex to join its ring.
+    fn new(mesh: &Mesh, near: f32) -> Rings {
         let points: Vec<[f32; 3]> = mesh.positions.iter().map(|p| p.to_array()).collect();
         let (unique, remap) = meshopt::generate_vertex_remap(&points, None);
         // One-rings by welded position (compressed rows).
@@ -469,18 +478,28 @@ impl Rings {
             triangles.extend_from_slice(&scratch);
             start[w + 1] = triangles.len() as u32;
         }
-        // Per vertex, the triangles of its position's two-ring that rise above its tangent
-        // plane: only those can meet a ray that leaves just above the vertex upwards (on flat
-        // and convex ground the list is empty and the test costs nothing).
+        // Per vertex, the triangles of its position's two-ring and those passing near it that
+        // rise above its tangent plane: only those can meet a ray that leaves just above the
+        // vertex upwards (on flat and convex ground the list is empty and the test costs
+        // nothing).
+        let bvh = crate::raytrace::Bvh::new(&mesh.positions, &mesh.triangles);
         let mut per_vertex = Vec::new();
         let mut bounds = Vec::with_capacity(mesh.vertex_count() + 1);
-        let mut lift = Vec::with_capacity(mesh.vertex_count());
+        let mut origin = Vec::with_capacity(mesh.vertex_count());
         let mut horizon = Vec::with_capacity(mesh.vertex_count());
+        let mut candidates = Vec::new();
         bounds.push(0u32);
         for (i, (&p, &n)) in mesh.positions.iter().zip(&mesh.normals).enumerate() {
             let w = remap[i] as usize;
+            candidates.clear();
+            candidates.extend_from_slice(&triangles[start[w] as usize..start[w + 1] as usize]);
+            if n != Vec3::ZERO {
+                bvh.triangles_near(p, near, &mut candidates);
+                candidates.sort_unstable();
+                candidates.dedup();
+            }
             let (mut extent, mut high) = (0f32, -1f32);
-            for &t in &triangles[start[w] as usize..start[w + 1] as usize] {
+            for &t in &candidates {
                 let corners = mesh.triangles[t as usize].map(|k| mesh.positions[k as usize] - p);
                 extent = corners
                     .iter()
@@ -491,13 +510,15 @@ impl Rings {
                 }
             }
             bounds.push(per_vertex.len() as u32);
-            lift.push(extent * RING_LIFT);
+            let lift = extent * RING_LIFT;
+            let clear = bvh.contact_clearance(p + n * lift, 0.5 * lift, 2.0 * lift);
+            origin.push(n * lift + clear);
             horizon.push(high + HORIZON_MARGIN);
         }
         Rings {
             start: bounds,
             triangles: per_vertex,
-            lift,
+            origin,
             horizon,
         }
     }
@@ -513,7 +534,7 @@ impl Rings {
             return false;
         }
         let corners = |t: u32| mesh.triangles[t as usize].map(|k| mesh.positions[k as usize] - p);
-        let origin = n * self.lift[i];
+        let origin = self.origin[i];
         ring.iter().any(|&t| {
             let [a, b, c] = corners(t);
             // Wholly behind the ray's start: it cannot be hit (most of the ring, for most
@@ -541,6 +562,12 @@ impl Rings {
     }
 }
 
+/// How near, in depth-map texels times the bias, another triangle must pass to a vertex to be
+/// tested exactly with its ring: the depth test cannot tell surfaces within its bias of the
+/// vertex from the vertex (the slope-scaled part grows the reach of grazing directions further;
+/// those carry little cosine weight).
+const NEAR_TEXELS: f32 = 2.0;
+
 /// The lift of a vertex's ring test, as a share of its ring's extent.
 const RING_LIFT: f32 = 1.0 / 65_536.0;
 
@@ -550,14 +577,16 @@ type VertexBits = Vec<u64>;
 impl<'a> Renderer<'a> {
     fn new(mesh: &'a Mesh, resolution: u32, bias: f32, max_distance: f32) -> Self {
         let (lo, hi) = mesh.bounds();
+        let radius = (hi - lo).length() * 0.5 * 1.01;
+        let texel = 2.0 * radius / resolution as f32;
         Renderer {
             mesh,
             resolution,
             bias,
             max_distance,
             centre: (lo + hi) * 0.5,
-            radius: (hi - lo).length() * 0.5 * 1.01,
-            rings: Rings::new(mesh),
+            radius,
+            rings: Rings::new(mesh, NEAR_TEXELS * bias * texel),
         }
     }
 

@@ -99,3 +99,59 @@ fn undeclared_tolerances_and_unlisted_errors_fail() {
         Verdict::Fail
     );
 }
+
+/// Each class of `eval::classes` has a tuning and a reporting member, different scenes under
+/// one class name; the matrix's corpus holds the reporting members and none of the tuning ones,
+/// which `tuning_corpus` holds.
+#[test]
+fn classes_keep_their_tuning_and_reporting_members_apart() {
+    use aokit::eval::classes::{fingerprint, reporting, tuning};
+    let (tune, report) = (tuning().unwrap(), reporting().unwrap());
+    let names = |m: &[aokit::eval::classes::Member]| m.iter().map(|m| m.class).collect::<Vec<_>>();
+    assert_eq!(names(&tune), names(&report));
+    assert_eq!(
+        names(&report),
+        [
+            "touching-parts",
+            "deep-cavity",
+            "enclosed-parts",
+            "open-shells"
+        ]
+    );
+    let tuned: Vec<u64> = tune.iter().map(|m| fingerprint(&m.scene)).collect();
+    for (t, r) in tune.iter().zip(&report) {
+        assert_ne!(fingerprint(&t.scene), fingerprint(&r.scene), "{}", t.class);
+    }
+    let corpus = conformance::corpus().unwrap();
+    for r in &report {
+        let judged = corpus
+            .iter()
+            .find(|c| c.name == r.class)
+            .unwrap_or_else(|| panic!("{} is not judged", r.class));
+        assert_eq!(fingerprint(&judged.scene), fingerprint(&r.scene));
+    }
+    assert!(corpus
+        .iter()
+        .all(|c| !tuned.contains(&fingerprint(&c.scene))));
+    let tuning_corpus = conformance::tuning_corpus().unwrap();
+    assert_eq!(
+        tuning_corpus
+            .iter()
+            .map(|c| fingerprint(&c.scene))
+            .collect::<Vec<_>>(),
+        tuned
+    );
+    // The touching-parts members are several objects (inter-object methods judge them too),
+    // and their contacts hold only to within rounding: a transform moved them off the grid.
+    for m in [&tune[0], &report[0]] {
+        assert!(m.scene.instances().len() >= 6, "{}", m.class);
+        let world = m.scene.world_mesh();
+        assert!(
+            world
+                .positions
+                .iter()
+                .any(|p| p.x.fract() != 0.0 && (p.x * 8.0).fract() != 0.0),
+            "moved off the grid"
+        );
+    }
+}
