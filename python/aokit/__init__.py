@@ -9,6 +9,11 @@ on ``threads``. Errors raise :class:`AokitError` with the command's one-line mes
 >>> mesh = aokit.load("bunny.obj")
 >>> v = aokit.bake(mesh.vertices, mesh.faces, samples=64)
 >>> v = aokit.bake(trimesh.load("bunny.obj", process=False))  # a trimesh.Trimesh
+
+trimesh splits vertices at UV seams even with ``process=False``, so a ``Trimesh`` of a file
+with texture coordinates has more vertices than the file, in another order. Values that must
+line up with the file come from :func:`load`; :func:`by_position` carries them onto trimesh's
+vertices (or any others at the same positions).
 """
 
 from __future__ import annotations
@@ -35,6 +40,7 @@ __all__ = [
     "compare",
     "methods",
     "load",
+    "by_position",
     "batch",
 ]
 
@@ -56,6 +62,26 @@ def load(path: Union[str, os.PathLike]) -> Mesh:
     world space, in the file's vertex order)."""
     v, f, n, uv = _aokit.load(os.fspath(path))
     return Mesh(v, f, n, uv)
+
+
+def by_position(values, vertices, to_vertices) -> np.ndarray:
+    """``values`` given per row of ``vertices``, carried to the rows of ``to_vertices`` at the
+    same positions (compared as float32, as aokit reads them): for instance from the file's
+    vertices (:func:`load`) to a ``trimesh.Trimesh``'s, which trimesh splits at UV seams.
+    Where several of ``vertices`` share a position, the first one's value is taken; a row of
+    ``to_vertices`` at no position of ``vertices`` raises ``ValueError``."""
+    values = np.asarray(values)
+    src = np.ascontiguousarray(np.asarray(vertices, dtype=np.float32))
+    dst = np.ascontiguousarray(np.asarray(to_vertices, dtype=np.float32))
+    if len(values) != len(src):
+        raise ValueError(f"{len(values)} values for {len(src)} vertices")
+    both = np.concatenate([src, dst])
+    _, first, inverse = np.unique(both, axis=0, return_index=True, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    if (first[inverse[len(src):]] >= len(src)).any():
+        k = int(np.argmax(first[inverse[len(src):]] >= len(src)))
+        raise ValueError(f"vertex {k} of to_vertices ({dst[k].tolist()}) is at no position of vertices")
+    return values[first[inverse[len(src):]]]
 
 
 def _options(method, samples, max_distance, seed, preset, invert, environment, params) -> str:

@@ -19,6 +19,9 @@ class Mesh:
     uvs: Optional[np.ndarray] = ...
 
 def load(path: _Path) -> Mesh: ...
+def by_position(
+    values: npt.ArrayLike, vertices: npt.ArrayLike, to_vertices: npt.ArrayLike
+) -> npt.NDArray[Any]: ...
 def bake(
     vertices: Any,
     faces: Optional[npt.ArrayLike] = ...,

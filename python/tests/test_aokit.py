@@ -69,6 +69,24 @@ def test_a_trimesh_is_baked_as_its_arrays(tmp_path, bunny):
     assert np.array_equal(v, read_ply(out)["visibility"])
 
 
+def test_values_line_up_with_the_file_through_load_and_by_position(spot):
+    trimesh = pytest.importorskip("trimesh")
+    m = aokit.load(spot)
+    v = aokit.bake(m.vertices, m.faces, samples=16, seed=1)
+    tm = trimesh.load(spot, process=False)
+    # trimesh splits spot's vertices at its UV seams even with process=False: its order is
+    # not the file's, and a bake of it does not line up with the file.
+    assert len(tm.vertices) > len(m.vertices)
+    on_trimesh = aokit.by_position(v, m.vertices, tm.vertices)
+    assert on_trimesh.shape == (len(tm.vertices),)
+    # Every trimesh vertex took the value of the file's vertex at its position.
+    file_index = {tuple(p): i for i, p in enumerate(m.vertices.tolist())}
+    k = [file_index[tuple(p)] for p in np.asarray(tm.vertices, np.float32).tolist()]
+    assert np.array_equal(on_trimesh, v[k])
+    with pytest.raises(ValueError, match="at no position"):
+        aokit.by_position(v, m.vertices, np.array([[9.0, 9.0, 9.0]]))
+
+
 def test_points_meet_closed_forms():
     # A 200 × 200 ground and a unit cube standing on it, its base from (0,0,0) to (1,0,1).
     ground = np.array([[-100, 0, -100], [100, 0, -100], [100, 0, 100], [-100, 0, 100]], float)

@@ -673,7 +673,7 @@ impl Bvh {
 
     /// [`Bvh::contact_clearance`] of an origin in the tree's frame.
     fn clearance_in_frame(&self, local: Vec3, within: f32, to: f32) -> Vec3 {
-        if !(within > 0.0) || !local.is_finite() {
+        if within.is_nan() || within <= 0.0 || !local.is_finite() {
             return Vec3::ZERO;
         }
         let start = local.as_dvec3();
@@ -690,7 +690,7 @@ impl Bvh {
     /// The original indices of the triangles that pass within `reach` of `p` (its plane within
     /// `reach`, and the foot of `p` on it within `reach` of the triangle), appended to `out`.
     pub fn triangles_near(&self, p: Vec3, reach: f32, out: &mut Vec<u32>) {
-        if !(reach >= 0.0) || !p.is_finite() {
+        if reach.is_nan() || reach < 0.0 || !p.is_finite() {
             return;
         }
         let local = p - self.centre;
