@@ -1098,6 +1098,12 @@ fn characters_train_bake_and_compare() {
         "{table}"
     );
     assert!(table.contains("clip Run (not trained on) (12)"), "{table}");
+    // Training time counts the training and held-back poses' tracing with the fit, and shows
+    // the fit beside it.
+    assert!(
+        table.contains("| train s (tracing + fit) | fit s |"),
+        "{table}"
+    );
     let j: serde_json::Value =
         serde_json::from_slice(&std::fs::read(p(&dir, "held.json")).unwrap()).unwrap();
     let rows = j["rows"].as_array().unwrap();
@@ -1105,6 +1111,15 @@ fn characters_train_bake_and_compare() {
     for row in rows {
         let rmse = row["rmse_mean"].as_f64().unwrap();
         assert!(rmse.is_finite() && rmse > 0.0 && rmse < 0.5, "{row}");
+        let (train, fit) = (
+            row["train_s"].as_f64().unwrap(),
+            row["fit_s"].as_f64().unwrap(),
+        );
+        if row["method"] == "reference" {
+            assert_eq!((train, fit), (0.0, 0.0), "{row}");
+        } else {
+            assert!(fit > 0.0 && train >= fit, "{row}");
+        }
     }
     // With 12 poses per clip, on held-out times of the training clips: linear 0.043,
     // clustered (4 clusters of 6 poses) 0.067; on the clip left out 0.22 and 0.19:

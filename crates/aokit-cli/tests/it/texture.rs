@@ -847,16 +847,20 @@ fn denoising_does_not_harm_seams_or_the_margin() {
         assert!(count > 50, "class {c}: {count} texels");
         (sum / count as f64).sqrt()
     };
-    for (c, what, most) in [
+    let classes = [
         (0, "interior", 0.7),
         (1, "border", 0.85),
         (2, "margin", 0.85),
-    ] {
-        let (before, after) = (rmse(&noisy, c), rmse(&clean, c));
+    ];
+    let errors: Vec<(f64, f64)> = classes
+        .iter()
+        .map(|&(c, _, _)| (rmse(&noisy, c), rmse(&clean, c)))
+        .collect();
+    for (&(_, what, most), &(before, after)) in classes.iter().zip(&errors) {
         eprintln!("{what}: RMSE {before:.4} -> {after:.4}");
         assert!(
             after < most * before,
-            "{what}: RMSE {before:.4} → {after:.4} with --denoise"
+            "{what}: RMSE {before:.4} → {after:.4} with --denoise ({errors:?})"
         );
     }
 }
