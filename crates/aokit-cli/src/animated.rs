@@ -454,7 +454,7 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
     let mut held_back = held_back_stores(&c, folder, h.samples, h.seed)?;
     let mut rows_json = Vec::new();
     let mut table = String::new();
-    table.push_str("| method | preset | held-out poses | training poses | chosen settings | held-back RMSE | train s (tracing + fit) | fit s | bytes | size against the training AO | per-frame ms | RMSE mean | RMSE worst | max error mean | max error worst |\n|---|---|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+    table.push_str("| method | preset | held-out poses | training poses | chosen settings | held-back RMSE | train s (tracing + fit) | fit s | bytes | size against the training AO | per-frame ms | RMSE mean | RMSE worst | max error mean | max error worst | distance from training, median / max |\n|---|---|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
     for (name, params, label) in &h.rows {
         let model = if is_model(name) {
             let mut params = params.clone();
@@ -495,7 +495,32 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
             .as_ref()
             .map_or((0, 0), |m| (m.file.poses.len(), m.file.model.bytes()));
         let stored = poses * c.rest.vertex_count() * 4;
+        // The poses' features, in the model's encoding: how far each held-out pose lies from the
+        // training poses (beyond about 1, the model extrapolates).
+        let features_of = |m: &ModelFile, poses: &[PoseRef]| -> anyhow::Result<Vec<Vec<f32>>> {
+            poses
+                .iter()
+                .map(|p| {
+                    let k = c.clip_index(&p.clip)?;
+                    Ok(pose_features(&c, &c.locals_at(k, p.time), m.encoding))
+                })
+                .collect()
+        };
+        let trained = model
+            .as_ref()
+            .map(|m| features_of(&m.file, &m.file.poses))
+            .transpose()?;
         for ((group, held), truth) in groups.iter().zip(&truth) {
+            let distances = match (&model, &trained) {
+                (Some(m), Some(t)) => Some(aokit::animated::PoseDistances::new(
+                    t,
+                    &features_of(&m.file, held)?,
+                )),
+                _ => None,
+            };
+            let (near, far) = distances
+                .as_ref()
+                .map_or((0.0, 0.0), |d| d.median_and_max());
             let (stats, ms) = held_out_errors(
                 &c,
                 model.as_ref().map(|m| &m.file),
@@ -529,6 +554,9 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
                 "max_mean": mean(&|s| s.max_abs), "max_worst": worst(&|s| s.max_abs),
                 "params": model.as_ref().map(|m| m.file.model.params()),
                 "features": model.as_ref().map(|m| m.file.encoding.name()),
+                "distance_from_training": distances.as_ref().map(|d| serde_json::json!({
+                    "median": near, "max": far, "spacing": d.spacing,
+                })),
             });
             let (label, chosen, back, fit, ratio) = match &model {
                 Some(m) => (
@@ -547,13 +575,18 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
                 ),
             };
             table.push_str(&format!(
-                "| {name} | {label} | {group} ({}) | {poses} | {chosen} | {back} | {fit} | {bytes} | {ratio} | {:.4} | {:.4} | {:.4} | {:.3} | {:.3} |\n",
+                "| {name} | {label} | {group} ({}) | {poses} | {chosen} | {back} | {fit} | {bytes} | {ratio} | {:.4} | {:.4} | {:.4} | {:.3} | {:.3} | {} |\n",
                 held.len(),
                 ms / n,
                 mean(&|s| s.rmse),
                 worst(&|s| s.rmse),
                 mean(&|s| s.max_abs),
                 worst(&|s| s.max_abs),
+                if distances.is_some() {
+                    format!("{near:.2} / {far:.2}")
+                } else {
+                    "—".into()
+                },
             ));
             rows_json.push(row);
         }

@@ -1135,6 +1135,23 @@ fn characters_train_bake_and_compare() {
     for m in ["linear", "clustered"] {
         assert!(rmse(m, "held-out") < rmse(m, "clip Run"), "{m}");
     }
+    // How far the poses lie from the training set, over the training poses' spacing: held-out
+    // times of the trained clips lie between training poses, the clip left out far beyond.
+    let distance = |m: &str, held: &str| {
+        rows.iter()
+            .find(|r| r["method"] == m && r["held_out"].as_str().unwrap().starts_with(held))
+            .unwrap()["distance_from_training"]["median"]
+            .as_f64()
+            .unwrap()
+    };
+    for m in ["linear", "clustered"] {
+        let (near, far) = (distance(m, "held-out"), distance(m, "clip Run"));
+        assert!(near < 1.5 && far > 3.0 * near, "{m}: {near} {far}");
+    }
+    assert!(
+        table.contains("| distance from training, median / max |"),
+        "{table}"
+    );
     assert!(rmse("reference", "held-out") < 0.04);
     // A model of another character, and a clip that is not there.
     let man = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/animated/CesiumMan.glb");

@@ -127,6 +127,61 @@ pub struct PoseSet {
     pub visibility: Vec<Vec<f32>>,
 }
 
+/// How far poses lie from a model's training poses in its feature space: for each pose, the
+/// distance from its features to the nearest training pose's, over the training poses' own
+/// spacing (the median distance from a training pose to its nearest other one). Near 0.5 a
+/// pose lies between training poses as the grid's midpoints do; well above 1 it lies beyond
+/// them, where a model extrapolates.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PoseDistances {
+    /// The training poses' median spacing, in feature units.
+    pub spacing: f64,
+    /// Per pose, its nearest training pose's distance over `spacing`.
+    pub ratios: Vec<f64>,
+}
+
+impl PoseDistances {
+    /// Of `poses` (features) from `training` (features).
+    pub fn new(training: &[Vec<f32>], poses: &[Vec<f32>]) -> PoseDistances {
+        let distance = |a: &[f32], b: &[f32]| {
+            a.iter()
+                .zip(b)
+                .map(|(x, y)| ((x - y) as f64).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        };
+        let nearest = |x: &[f32], skip: Option<usize>| {
+            training
+                .iter()
+                .enumerate()
+                .filter(|(k, _)| Some(*k) != skip)
+                .map(|(_, t)| distance(x, t))
+                .fold(f64::INFINITY, f64::min)
+        };
+        let mut own: Vec<f64> = (0..training.len())
+            .map(|k| nearest(&training[k], Some(k)))
+            .filter(|d| d.is_finite())
+            .collect();
+        own.sort_by(f64::total_cmp);
+        let spacing = own.get(own.len() / 2).copied().unwrap_or(0.0);
+        let ratios = poses
+            .iter()
+            .map(|x| nearest(x, None) / spacing.max(f64::MIN_POSITIVE))
+            .collect();
+        PoseDistances { spacing, ratios }
+    }
+
+    /// The median and the largest ratio (0 for no poses).
+    pub fn median_and_max(&self) -> (f64, f64) {
+        let mut r = self.ratios.clone();
+        r.sort_by(f64::total_cmp);
+        (
+            r.get(r.len() / 2).copied().unwrap_or(0.0),
+            r.last().copied().unwrap_or(0.0),
+        )
+    }
+}
+
 /// `frames` times spread over a clip, both ends included, or the frames strictly between
 /// (midpoints) when `between` — poses a model trained on the first set never saw.
 pub fn clip_times(c: &Character, clip: usize, frames: u32, between: bool) -> Vec<f32> {
