@@ -7,7 +7,7 @@ use aokit::animated::select::{
 };
 use aokit::animated::skin::{Character, Trs};
 use aokit::animated::{
-    model_entry, pose_features, Encoding, ModelFile, PoseRef, ReferenceStore, MODELS,
+    model_entry, pose_features, Encoding, Guard, ModelFile, PoseRef, ReferenceStore, MODELS,
 };
 use aokit::eval::metrics::error_stats;
 use aokit::method::Params;
@@ -281,14 +281,22 @@ pub fn warn_if_underdetermined(input: &Path, model: &str, chosen: &Selected, qui
     }
 }
 
-/// A model's run-time cost for one pose, its features and the model into `out`, in seconds:
-/// the mean of 20 repetitions, for a stable figure.
-pub fn timed_evaluation(c: &Character, m: &ModelFile, locals: &[Trs], out: &mut [f32]) -> f64 {
+/// A model's run-time cost for one pose, its features and the model (guarded against
+/// extrapolation, [`Guard`]) into `out`, in seconds: the mean of 20 repetitions, for a stable
+/// figure.
+pub fn timed_evaluation(
+    c: &Character,
+    m: &ModelFile,
+    guard: &Guard,
+    locals: &[Trs],
+    out: &mut [f32],
+) -> f64 {
     let reps = 20;
+    let mut scratch = Vec::new();
     let t = Instant::now();
     for _ in 0..reps {
         let x = pose_features(c, locals, m.encoding);
-        m.model.evaluate_into(&x, out);
+        guard.evaluate_into(m.model.as_ref(), &x, out, &mut scratch);
     }
     t.elapsed().as_secs_f64() / reps as f64
 }
@@ -496,7 +504,7 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
             .map_or((0, 0), |m| (m.file.poses.len(), m.file.model.bytes()));
         let stored = poses * c.rest.vertex_count() * 4;
         // The poses' features, in the model's encoding: how far each held-out pose lies from the
-        // training poses (beyond about 1, the model extrapolates).
+        // training poses (beyond about 1, the model extrapolates, and its guard blends).
         let features_of = |m: &ModelFile, poses: &[PoseRef]| -> anyhow::Result<Vec<Vec<f32>>> {
             poses
                 .iter()
@@ -506,14 +514,14 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
                 })
                 .collect()
         };
-        let trained = model
+        let guard = model
             .as_ref()
-            .map(|m| features_of(&m.file, &m.file.poses))
+            .map(|m| Guard::of_file(&c, &m.file))
             .transpose()?;
         for ((group, held), truth) in groups.iter().zip(&truth) {
-            let distances = match (&model, &trained) {
-                (Some(m), Some(t)) => Some(aokit::animated::PoseDistances::new(
-                    t,
+            let distances = match (&model, &guard) {
+                (Some(m), Some(g)) => Some(aokit::animated::PoseDistances::new(
+                    g.training(),
                     &features_of(&m.file, held)?,
                 )),
                 _ => None,
@@ -523,7 +531,7 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
                 .map_or((0.0, 0.0), |d| d.median_and_max());
             let (stats, ms) = held_out_errors(
                 &c,
-                model.as_ref().map(|m| &m.file),
+                model.as_ref().map(|m| &m.file).zip(guard.as_ref()),
                 held,
                 truth,
                 samples,
@@ -665,7 +673,7 @@ fn judging_reference<'c>(
 #[allow(clippy::too_many_arguments)]
 fn held_out_errors(
     c: &Character,
-    model: Option<&ModelFile>,
+    model: Option<(&ModelFile, &Guard)>,
     held: &[PoseRef],
     truth: &aokit::animated::PoseSet,
     samples: u32,
@@ -683,7 +691,7 @@ fn held_out_errors(
         let k = c.clip_index(&p.clip)?;
         let locals = c.locals_at(k, p.time);
         match model {
-            Some(file) => ms += timed_evaluation(c, file, &locals, &mut out) * 1e3,
+            Some((file, guard)) => ms += timed_evaluation(c, file, guard, &locals, &mut out) * 1e3,
             None => {
                 let t = Instant::now();
                 out = aokit::animated::reference_visibility(c, &locals, samples, seed)?;

@@ -176,6 +176,11 @@ fn bake_character(a: &BakeArgs, kind: OutputKind) -> anyhow::Result<()> {
         .as_deref()
         .map(|m| aokit::animated::ModelFile::read(m, Some(&c)))
         .transpose()?;
+    let guard = model
+        .as_ref()
+        .map(|m| aokit::animated::Guard::of_file(&c, m))
+        .transpose()?;
+    let mut scratch = Vec::new();
     let method = match model {
         Some(_) => None,
         None => {
@@ -207,7 +212,8 @@ fn bake_character(a: &BakeArgs, kind: OutputKind) -> anyhow::Result<()> {
             (Some(m), _) => {
                 let x = aokit::animated::pose_features(&c, &locals, m.encoding);
                 let mut out = vec![0.0; mesh.vertex_count()];
-                m.model.evaluate_into(&x, &mut out);
+                let guard = guard.as_ref().expect("made with the model");
+                guard.evaluate_into(m.model.as_ref(), &x, &mut out, &mut scratch);
                 (out, m.model.name().to_string())
             }
             (None, Some(sequence)) => {

@@ -903,10 +903,11 @@ fn model_rows(
         let mut outputs = Vec::new();
         let mut seconds = 0.0;
         let mut out = vec![0.0; c.rest.vertex_count()];
+        let guard = aokit::animated::Guard::of_file(c, file)?;
         for p in poses {
             let k = c.clip_index(&p.clip)?;
             let locals = c.locals_at(k, p.time);
-            seconds += timed_evaluation(c, file, &locals, &mut out);
+            seconds += timed_evaluation(c, file, &guard, &locals, &mut out);
             outputs.push(AoOutput {
                 visibility: out.clone(),
                 ..Default::default()

@@ -127,11 +127,37 @@ pub struct PoseSet {
     pub visibility: Vec<Vec<f32>>,
 }
 
+fn feature_distance(a: &[f32], b: &[f32]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| ((x - y) as f64).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// The training poses' spacing: the median distance from a training pose's features to its
+/// nearest other one's.
+fn spacing_of(training: &[Vec<f32>]) -> f64 {
+    let mut own: Vec<f64> = (0..training.len())
+        .map(|k| {
+            training
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| *j != k)
+                .map(|(_, t)| feature_distance(&training[k], t))
+                .fold(f64::INFINITY, f64::min)
+        })
+        .filter(|d| d.is_finite())
+        .collect();
+    own.sort_by(f64::total_cmp);
+    own.get(own.len() / 2).copied().unwrap_or(0.0)
+}
+
 /// How far poses lie from a model's training poses in its feature space: for each pose, the
 /// distance from its features to the nearest training pose's, over the training poses' own
 /// spacing (the median distance from a training pose to its nearest other one). Near 0.5 a
 /// pose lies between training poses as the grid's midpoints do; well above 1 it lies beyond
-/// them, where a model extrapolates.
+/// them, where a model extrapolates ([`Guard`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct PoseDistances {
     /// The training poses' median spacing, in feature units.
@@ -143,30 +169,16 @@ pub struct PoseDistances {
 impl PoseDistances {
     /// Of `poses` (features) from `training` (features).
     pub fn new(training: &[Vec<f32>], poses: &[Vec<f32>]) -> PoseDistances {
-        let distance = |a: &[f32], b: &[f32]| {
-            a.iter()
-                .zip(b)
-                .map(|(x, y)| ((x - y) as f64).powi(2))
-                .sum::<f64>()
-                .sqrt()
-        };
-        let nearest = |x: &[f32], skip: Option<usize>| {
-            training
-                .iter()
-                .enumerate()
-                .filter(|(k, _)| Some(*k) != skip)
-                .map(|(_, t)| distance(x, t))
-                .fold(f64::INFINITY, f64::min)
-        };
-        let mut own: Vec<f64> = (0..training.len())
-            .map(|k| nearest(&training[k], Some(k)))
-            .filter(|d| d.is_finite())
-            .collect();
-        own.sort_by(f64::total_cmp);
-        let spacing = own.get(own.len() / 2).copied().unwrap_or(0.0);
+        let spacing = spacing_of(training);
         let ratios = poses
             .iter()
-            .map(|x| nearest(x, None) / spacing.max(f64::MIN_POSITIVE))
+            .map(|x| {
+                let d = training
+                    .iter()
+                    .map(|t| feature_distance(x, t))
+                    .fold(f64::INFINITY, f64::min);
+                d / spacing.max(f64::MIN_POSITIVE)
+            })
             .collect();
         PoseDistances { spacing, ratios }
     }
@@ -179,6 +191,94 @@ impl PoseDistances {
             r.get(r.len() / 2).copied().unwrap_or(0.0),
             r.last().copied().unwrap_or(0.0),
         )
+    }
+}
+
+/// A pose model's evaluation that does not extrapolate. A model fits its training poses; a
+/// pose far from all of them (a clip it never saw: Fox trained on Survey and Walk puts Run's
+/// poses 44 training spacings away) gets from a linear or clustered fit values that are
+/// anything, clamped to 0 or 1 (max errors of 1). So beyond [`BLEND_FROM`] spacings from the
+/// nearest training pose, the model's value blends towards its values at the
+/// [`BLEND_POSES`] nearest training poses (inverse-distance weighted) — where it reproduces the
+/// training AO to within its held-back error — and is wholly theirs from [`BLEND_TO`]
+/// spacings. Between training poses (held-out times of trained clips lie at 0.25, at most
+/// about 1) nothing changes.
+pub struct Guard {
+    training: Vec<Vec<f32>>,
+    spacing: f64,
+}
+
+/// Distance (in training spacings) from the nearest training pose at which blending starts.
+pub const BLEND_FROM: f64 = 1.5;
+/// Distance at which the value is wholly the nearest training poses'.
+pub const BLEND_TO: f64 = 3.0;
+/// Training poses blended towards.
+pub const BLEND_POSES: usize = 4;
+
+impl Guard {
+    /// A guard of the training poses of these features.
+    pub fn new(training: Vec<Vec<f32>>) -> Guard {
+        let spacing = spacing_of(&training);
+        Guard { training, spacing }
+    }
+
+    /// The guard of a model file's training poses, their features computed on `c`.
+    pub fn of_file(c: &Character, file: &ModelFile) -> Result<Guard> {
+        let training = file
+            .poses
+            .iter()
+            .map(|p| {
+                let k = c.clip_index(&p.clip)?;
+                Ok(pose_features(c, &c.locals_at(k, p.time), file.encoding))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Guard::new(training))
+    }
+
+    /// The training poses' features.
+    pub fn training(&self) -> &[Vec<f32>] {
+        &self.training
+    }
+
+    /// `model` at features `x` into `out`, blended towards the nearest training poses' values
+    /// away from them; `scratch` holds one evaluation (no allocation once grown).
+    pub fn evaluate_into(
+        &self,
+        model: &dyn PoseModel,
+        x: &[f32],
+        out: &mut [f32],
+        scratch: &mut Vec<f32>,
+    ) {
+        model.evaluate_into(x, out);
+        if self.training.len() < 2 || self.spacing.is_nan() || self.spacing <= 0.0 {
+            return;
+        }
+        let mut nearest: Vec<(f64, usize)> = self
+            .training
+            .iter()
+            .enumerate()
+            .map(|(k, t)| (feature_distance(x, t), k))
+            .collect();
+        nearest.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let ratio = nearest[0].0 / self.spacing;
+        if ratio <= BLEND_FROM {
+            return;
+        }
+        let keep = ((BLEND_TO - ratio) / (BLEND_TO - BLEND_FROM)).clamp(0.0, 1.0) as f32;
+        let near = &nearest[..BLEND_POSES.min(nearest.len())];
+        let weights: Vec<f64> = near.iter().map(|(d, _)| 1.0 / d.max(1e-12)).collect();
+        let total: f64 = weights.iter().sum();
+        for o in out.iter_mut() {
+            *o *= keep;
+        }
+        scratch.resize(out.len(), 0.0);
+        for ((_, k), w) in near.iter().zip(&weights) {
+            model.evaluate_into(&self.training[*k], scratch);
+            let w = (1.0 - keep) * (*w / total) as f32;
+            for (o, s) in out.iter_mut().zip(scratch.iter()) {
+                *o += w * s;
+            }
+        }
     }
 }
 
@@ -656,6 +756,57 @@ mod tests {
                 time: 0.5,
             }],
         }
+    }
+
+    /// The guard leaves poses among the training poses (and up to 1.5 spacings beyond them) to
+    /// the model; far from all of them it gives the model's values at the four nearest
+    /// training poses, inverse-distance weighted, instead of its extrapolation, and halfway
+    /// through the blend half of each.
+    #[test]
+    fn the_guard_blends_towards_the_nearest_training_poses_far_from_them() {
+        // Features (x, 1); training poses at x = 0, 0.1, …, 1 (spacing 0.1); AO = 0.3x + 0.2.
+        let training: Vec<Vec<f32>> = (0..=10).map(|k| vec![k as f32 * 0.1, 1.0]).collect();
+        let model = LinearModel {
+            features: 2,
+            vertices: 1,
+            ridge: 0.0,
+            t: vec![0.3, 0.2],
+        };
+        let guard = Guard::new(training.clone());
+        let raw = |x: &[f32]| {
+            let mut out = [0.0];
+            model.evaluate_into(x, &mut out);
+            out[0]
+        };
+        let guarded = |x: &[f32]| {
+            let (mut out, mut scratch) = ([0.0], Vec::new());
+            guard.evaluate_into(&model, x, &mut out, &mut scratch);
+            out[0]
+        };
+        for x in [0.05f32, 0.55, 1.1, 1.14] {
+            assert_eq!(guarded(&[x, 1.0]), raw(&[x, 1.0]), "{x}");
+        }
+        let mix = |x: f32| {
+            let near = [10usize, 9, 8, 7];
+            let w: Vec<f32> = near.iter().map(|&k| 1.0 / (x - 0.1 * k as f32)).collect();
+            let total: f32 = w.iter().sum();
+            near.iter()
+                .zip(&w)
+                .map(|(&k, w)| w / total * raw(&training[k]))
+                .sum::<f32>()
+        };
+        // 5 spacings beyond the last training pose: wholly the nearest poses' values, within
+        // the range the model reproduces there (0.41–0.5), not its extrapolation (0.65).
+        let far = guarded(&[1.5, 1.0]);
+        assert!((far - mix(1.5)).abs() < 1e-5, "{far} {}", mix(1.5));
+        assert!(
+            far <= raw(&[1.0, 1.0]) && far < raw(&[1.5, 1.0]) - 0.1,
+            "{far}"
+        );
+        // 2.25 spacings: halfway through the blend.
+        let half = guarded(&[1.225, 1.0]);
+        let want = 0.5 * raw(&[1.225, 1.0]) + 0.5 * mix(1.225);
+        assert!((half - want).abs() < 1e-4, "{half} {want}");
     }
 
     fn cesium_man() -> Character {

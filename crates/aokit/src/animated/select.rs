@@ -162,15 +162,16 @@ fn schedule(search: &Search) -> Result<Vec<u32>> {
     Ok(sizes)
 }
 
-/// Mean per-pose RMSE of `model` on `set`.
-fn held_back_rmse(model: &dyn super::PoseModel, set: &PoseSet) -> f64 {
+/// Mean per-pose RMSE of `model`, guarded as it will run ([`super::Guard`]), on `set`.
+fn held_back_rmse(model: &dyn super::PoseModel, guard: &super::Guard, set: &PoseSet) -> f64 {
     let mut out = vec![0.0f32; model.vertices()];
+    let mut scratch = Vec::new();
     let total: f64 = set
         .features
         .iter()
         .zip(&set.visibility)
         .map(|(x, want)| {
-            model.evaluate_into(x, &mut out);
+            guard.evaluate_into(model, x, &mut out, &mut scratch);
             let se: f64 = out
                 .iter()
                 .zip(want)
@@ -242,6 +243,7 @@ pub fn select(
         );
         let set = training.pose_set(&poses, search.encoding, &|| progress.traced())?;
         training.save()?;
+        let guard = super::Guard::new(set.features.clone());
         // Coordinate search from the defaults (and the caller's settings).
         let mut current = search.fixed.clone();
         let mut step_best: Option<(Trial, Box<dyn super::PoseModel>)> = None;
@@ -261,7 +263,7 @@ pub fn select(
             let t = std::time::Instant::now();
             let m = (entry.train_reusing)(&set, p, &mut scratch)?;
             let fit_s = t.elapsed().as_secs_f64();
-            let rmse = held_back_rmse(m.as_ref(), &valid);
+            let rmse = held_back_rmse(m.as_ref(), &guard, &valid);
             let trial = Trial {
                 frames,
                 poses: poses.len(),
