@@ -233,11 +233,14 @@ impl SearchProgress for Stages {
             return;
         }
         let line = format!(
-            "aokit:   {} poses ({} per clip): best of {tried} settings {}, held-back RMSE {:.4}",
+            "aokit:   {} poses ({} per clip): best of {tried} settings {}, held-back RMSE {:.4}{}",
             t.poses,
             t.frames,
             settings(&t.params),
-            t.rmse
+            t.rmse,
+            t.left_out
+                .map(|l| format!(", leaving each clip out {l:.4}"))
+                .unwrap_or_default()
         );
         match self.bar.borrow().as_ref() {
             Some(b) => b.println(line),
@@ -347,7 +350,7 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
     let bytes = chosen.file.model.bytes();
     println!(
         "{}: {} model of {poses} poses ({} per clip of {}; {} vertices, {features} features), \
-         settings {} — held-back RMSE {:.4} over {} poses (their reference's own noise, measured: {:.4}); \
+         settings {} — held-back RMSE {:.4} over {} poses (their reference's own noise, measured: {:.4}){}; \
          {bytes} bytes of coefficients, {} the {stored} bytes of the training poses' AO; \
          {} models tried in {total_s:.1} s, the training set stopped growing at {}; \
          reference AO: {} poses traced, {} from the cache; wrote {}",
@@ -364,6 +367,10 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
         chosen.rmse,
         chosen.validation_poses,
         chosen.floor,
+        chosen
+            .left_out
+            .map(|l| format!(", leaving each clip out {l:.4}"))
+            .unwrap_or_default(),
         size_ratio(bytes, stored),
         chosen.trials.len(),
         chosen.stopped,
@@ -552,6 +559,7 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
                 "frames_per_clip": model.as_ref().map(|m| m.frames),
                 "chosen": model.as_ref().map(|m| m.params.to_map()),
                 "held_back_rmse": model.as_ref().map(|m| m.rmse),
+                "left_out_clip_rmse": model.as_ref().and_then(|m| m.left_out),
                 "held_back_floor": model.as_ref().map(|m| m.floor),
                 "stopped": model.as_ref().map(|m| m.stopped),
                 "train_s": train_s, "fit_s": model.as_ref().map_or(0.0, |m| m.fit_s),
@@ -570,7 +578,10 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
                 Some(m) => (
                     format!("{label} ({})", m.file.encoding.name()),
                     format!("{} per clip, {}", m.frames, settings(&m.params)),
-                    format!("{:.4}", m.rmse),
+                    match m.left_out {
+                        Some(l) => format!("{:.4} (clip left out {l:.4})", m.rmse),
+                        None => format!("{:.4}", m.rmse),
+                    },
                     format!("{train_s:.3} | {:.3}", m.fit_s),
                     size_ratio(bytes, stored).replace(" than", ""),
                 ),

@@ -21,9 +21,20 @@
 //!   others at their best so far; a setting the caller fixed is not searched. What a model's
 //!   training can keep across one set's search it keeps ([`super::ModelEntry::train_reusing`]).
 //! - **Error**: the mean over held-back poses of each pose's RMSE against its reference (as
-//!   `aokit compare` reports). Growth stops when a set's best model removes less than a tenth
-//!   of the squared error left above the reference's own noise, when the error rises, or at
-//!   the budget; the model kept is the best of every set tried.
+//!   `aokit compare` reports), the model guarded as it runs ([`super::Guard`]).
+//! - **Growth** stops when a set's best model removes less than a tenth of the squared error
+//!   left above the reference's own noise, when the error rises, or at the budget.
+//! - **Leave one clip out**: with two clips or more, each setting is also trained once per
+//!   clip on the other clips' training poses and judged on that clip's held-back poses; the
+//!   mean over clips is the leave-one-clip-out error, what the model says of a motion it never
+//!   saw (held-back poses lie between training poses: alone they chose large sets that fit the
+//!   trained motions and nothing else). The model kept is, of every set and setting tried whose
+//!   held-back error is within [`HELD_BACK_SLACK`] of the least, the one of least
+//!   leave-one-clip-out error (with one clip, that of least held-back error). Choosing by the
+//!   mean of the two errors instead doubled the error on the trained clips' own poses (Fox:
+//!   0.015 → 0.03) for a fifth less on a clip left out (BENCHMARKS, "Pose models on a clip left
+//!   out"); a model is mostly asked about the motions it was trained on, and the guard
+//!   ([`super::Guard`]) bounds what it says of others.
 //!
 //! Everything is seeded: the same inputs give the same model on any thread count.
 
@@ -57,6 +68,9 @@ pub struct Trial {
     pub params: Params,
     /// Mean per-pose RMSE on the held-back poses.
     pub rmse: f64,
+    /// With two clips or more, the mean over clips of the held-back RMSE of a model trained
+    /// without that clip (see the module doc).
+    pub left_out: Option<f64>,
     /// Seconds the fit took (tracing excluded).
     pub fit_s: f64,
 }
@@ -69,6 +83,8 @@ pub struct Selected {
     pub params: Params,
     /// Its mean per-pose RMSE on the held-back poses.
     pub rmse: f64,
+    /// Its leave-one-clip-out error, with two clips or more (see the module doc).
+    pub left_out: Option<f64>,
     /// Seconds its fit took.
     pub fit_s: f64,
     /// The RMS noise of the held-back poses' reference, measured (see the module doc).
@@ -183,6 +199,47 @@ fn held_back_rmse(model: &dyn super::PoseModel, guard: &super::Guard, set: &Pose
     total / set.features.len().max(1) as f64
 }
 
+/// How far above the least held-back error a trial may be and still be kept for a lower
+/// leave-one-clip-out error (see the module doc).
+pub const HELD_BACK_SLACK: f64 = 0.1;
+
+/// The poses of `set` of clip `clip` (`keep`), or of every other clip.
+fn of_clip(set: &PoseSet, clip: &str, keep: bool) -> PoseSet {
+    let mut out = PoseSet {
+        poses: Vec::new(),
+        features: Vec::new(),
+        visibility: Vec::new(),
+    };
+    for ((p, f), v) in set.poses.iter().zip(&set.features).zip(&set.visibility) {
+        if (p.clip == clip) == keep {
+            out.poses.push(p.clone());
+            out.features.push(f.clone());
+            out.visibility.push(v.clone());
+        }
+    }
+    out
+}
+
+/// The leave-one-clip-out error of `params` (see the module doc): `None` with fewer than two
+/// clips; infinite where a fold cannot be trained with them (too few poses for its clusters).
+fn left_out_rmse(
+    entry: &ModelEntry,
+    folds: &[(PoseSet, super::Guard, PoseSet)],
+    params: &Params,
+) -> Option<f64> {
+    if folds.is_empty() {
+        return None;
+    }
+    let mut total = 0.0;
+    for (train, guard, valid) in folds {
+        match (entry.train)(train, params) {
+            Ok(m) => total += held_back_rmse(m.as_ref(), guard, valid),
+            Err(_) => return Some(f64::INFINITY),
+        }
+    }
+    Some(total / folds.len() as f64)
+}
+
 /// The mean of two independent estimates of the same poses, and the RMS noise of that mean:
 /// `E[(a − b)²] = 4 Var(mean)` for independent, equally noisy halves.
 pub fn merge_halves(a: PoseSet, b: &PoseSet) -> (PoseSet, f64) {
@@ -226,6 +283,7 @@ pub fn select(
     let mut trials = Vec::new();
     type Best = (
         f64,
+        Option<f64>,
         f64,
         u32,
         Params,
@@ -244,6 +302,22 @@ pub fn select(
         let set = training.pose_set(&poses, search.encoding, &|| progress.traced())?;
         training.save()?;
         let guard = super::Guard::new(set.features.clone());
+        // Leave one clip out: per clip, the other clips' training poses and its held-back ones.
+        let folds: Vec<(PoseSet, super::Guard, PoseSet)> = if search.clips.len() >= 2 {
+            search
+                .clips
+                .iter()
+                .map(|&k| {
+                    let name = &c.clips[k].name;
+                    let train = of_clip(&set, name, false);
+                    let guard = super::Guard::new(train.features.clone());
+                    (train, guard, of_clip(&valid, name, true))
+                })
+                .filter(|(t, _, v)| !t.poses.is_empty() && !v.poses.is_empty())
+                .collect()
+        } else {
+            Vec::new()
+        };
         // Coordinate search from the defaults (and the caller's settings).
         let mut current = search.fixed.clone();
         let mut step_best: Option<(Trial, Box<dyn super::PoseModel>)> = None;
@@ -264,11 +338,13 @@ pub fn select(
             let m = (entry.train_reusing)(&set, p, &mut scratch)?;
             let fit_s = t.elapsed().as_secs_f64();
             let rmse = held_back_rmse(m.as_ref(), &guard, &valid);
+            let left_out = left_out_rmse(entry, &folds, p);
             let trial = Trial {
                 frames,
                 poses: poses.len(),
                 params: p.clone(),
                 rmse,
+                left_out,
                 fit_s,
             };
             tried_here.push((p.clone(), rmse));
@@ -300,22 +376,31 @@ pub fn select(
         progress.searched(&best_trial, tried_here.len());
         let Trial {
             rmse,
+            left_out,
             fit_s,
             params,
             ..
         } = best_trial;
         let excess = (rmse * rmse - floor * floor).max(0.0);
-        let improved = best.as_ref().is_none_or(|(b, ..)| rmse < *b);
+        let improved = best.as_ref().is_none_or(|b| rmse < b.0);
         if improved {
-            best = Some((rmse, fit_s, frames, params, m, poses));
+            best = Some((rmse, left_out, fit_s, frames, params, m, poses));
         }
         if search.frames.is_none() && step + 1 < sizes.len() {
             if !improved {
-                stopped = "the held-back error rose";
+                stopped = if folds.is_empty() {
+                    "the held-back error rose"
+                } else {
+                    "the held-back and left-out-clip error rose"
+                };
                 break;
             }
             if excess > 0.9 * last_excess {
-                stopped = "the held-back error stopped improving";
+                stopped = if folds.is_empty() {
+                    "the held-back error stopped improving"
+                } else {
+                    "the held-back and left-out-clip error stopped improving"
+                };
                 break;
             }
         }
@@ -324,7 +409,30 @@ pub fn select(
             stopped = "a fixed training set";
         }
     }
-    let (rmse, fit_s, frames, params, model, poses) = best.expect("one training set was tried");
+    let (mut rmse, mut left_out, mut fit_s, mut frames, mut params, mut model, mut poses) =
+        best.expect("one training set was tried");
+    // Of the trials within the slack of the least held-back error, the one of least
+    // leave-one-clip-out error (see the module doc), trained again on its set (whose reference
+    // the store holds: nothing is traced).
+    let least = trials.iter().map(|t| t.rmse).fold(f64::INFINITY, f64::min);
+    let general = trials
+        .iter()
+        .filter(|t| t.left_out.is_some() && t.rmse <= least * (1.0 + HELD_BACK_SLACK))
+        .min_by(|a, b| {
+            a.left_out
+                .partial_cmp(&b.left_out)
+                .unwrap_or(std::cmp::Ordering::Equal)
+                .then(a.rmse.total_cmp(&b.rmse))
+        });
+    if let Some(t) = general.filter(|t| !(t.frames == frames && t.params == params)) {
+        let chosen = grid_poses(c, &search.clips, t.frames);
+        let set = training.pose_set(&chosen, search.encoding, &|| progress.traced())?;
+        let start = std::time::Instant::now();
+        model = (entry.train)(&set, &t.params)?;
+        fit_s = start.elapsed().as_secs_f64();
+        (rmse, left_out, frames, params, poses) =
+            (t.rmse, t.left_out, t.frames, t.params.clone(), chosen);
+    }
     Ok(Selected {
         file: ModelFile {
             model,
@@ -336,6 +444,7 @@ pub fn select(
         frames,
         params,
         rmse,
+        left_out,
         fit_s,
         floor,
         validation_poses: valid_poses.len(),

@@ -793,3 +793,59 @@ fn faint_pose_directions_are_shrunk_not_amplified() {
     let e = rmse_at(m.as_ref(), &held);
     assert!(e < 0.02, "held-out RMSE {e}");
 }
+
+/// With two clips or more, every setting is also judged leaving each clip out (trained on the
+/// others, judged on its held-back poses): of the models within a tenth of the least held-back
+/// error the search keeps the one of least left-out error, and the left-out clip reads worse
+/// than poses between the training poses.
+#[test]
+fn several_clips_are_also_judged_leaving_each_out() {
+    use aokit::animated::select::{select, Search, Silent};
+    use aokit::animated::ReferenceStore;
+    let c = Character::load(&asset("Fox.glb")).unwrap();
+    let search = Search {
+        clips: vec![0, 1],
+        frames: Some(9),
+        budget: 1024,
+        validation: 8,
+        fixed: Params::new(),
+        encoding: Encoding::Matrix,
+    };
+    let mut training = ReferenceStore::open(&c, 16, 0, None).unwrap();
+    let mut held = [
+        ReferenceStore::open(&c, 16, 2, None).unwrap(),
+        ReferenceStore::open(&c, 16, 3, None).unwrap(),
+    ];
+    let s = select(&c, "linear", &search, &mut training, &mut held, &Silent).unwrap();
+    assert!(
+        s.trials.len() >= 4,
+        "the ridge searched: {}",
+        s.trials.len()
+    );
+    for t in &s.trials {
+        let l = t.left_out.expect("two clips: a left-out error");
+        assert!(l.is_finite() && l > t.rmse, "{t:?}");
+    }
+    let least = s
+        .trials
+        .iter()
+        .map(|t| t.rmse)
+        .fold(f64::INFINITY, f64::min);
+    let band: Vec<_> = s.trials.iter().filter(|t| t.rmse <= least * 1.1).collect();
+    let general = band
+        .iter()
+        .map(|t| t.left_out.unwrap())
+        .fold(f64::INFINITY, f64::min);
+    let kept = s.trials.iter().find(|t| t.params == s.params).unwrap();
+    assert!(kept.rmse <= least * 1.1, "{} {least}", kept.rmse);
+    assert_eq!(kept.left_out, Some(general), "the most general of the band");
+    assert_eq!((s.rmse, s.left_out), (kept.rmse, kept.left_out));
+    // One clip: no left-out error, the score is the held-back error.
+    let one = Search {
+        clips: vec![0],
+        ..search
+    };
+    let s = select(&c, "linear", &one, &mut training, &mut held, &Silent).unwrap();
+    assert!(s.left_out.is_none());
+    assert!(s.trials.iter().all(|t| t.left_out.is_none()));
+}
