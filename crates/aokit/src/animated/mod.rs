@@ -195,14 +195,13 @@ impl PoseDistances {
 }
 
 /// A pose model's evaluation that does not extrapolate. A model fits its training poses; a
-/// pose far from all of them (a clip it never saw: Fox trained on Survey and Walk puts Run's
-/// poses 44 training spacings away) gets from a linear or clustered fit values that are
-/// anything, clamped to 0 or 1 (max errors of 1). So beyond [`BLEND_FROM`] spacings from the
+/// pose far from all of them (a clip it never saw lies tens of training spacings away) gets
+/// from a linear or clustered fit values that are anything, clamped to 0 or 1. So beyond [`BLEND_FROM`] spacings from the
 /// nearest training pose, the model's value blends towards its values at the
 /// [`BLEND_POSES`] nearest training poses (inverse-distance weighted) — where it reproduces the
 /// training AO to within its held-back error — and is wholly theirs from [`BLEND_TO`]
-/// spacings. Between training poses (held-out times of trained clips lie at 0.25, at most
-/// about 1) nothing changes.
+/// spacings. Between training poses (where held-out times of trained clips lie) nothing
+/// changes; BENCHMARKS ("Pose models on a clip left out") has the errors with and without.
 pub struct Guard {
     training: Vec<Vec<f32>>,
     spacing: f64,

@@ -31,9 +31,8 @@
 //!   trained motions and nothing else). The model kept is, of every set and setting tried whose
 //!   held-back error is within [`HELD_BACK_SLACK`] of the least, the one of least
 //!   leave-one-clip-out error (with one clip, that of least held-back error). Choosing by the
-//!   mean of the two errors instead doubled the error on the trained clips' own poses (Fox:
-//!   0.015 → 0.03) for a fifth less on a clip left out (BENCHMARKS, "Pose models on a clip left
-//!   out"); a model is mostly asked about the motions it was trained on, and the guard
+//!   mean of the two errors instead doubled the error on the trained clips' own poses for a
+//!   fifth less on a clip left out (BENCHMARKS, "Pose models on a clip left out"); a model is mostly asked about the motions it was trained on, and the guard
 //!   ([`super::Guard`]) bounds what it says of others.
 //!
 //! Everything is seeded: the same inputs give the same model on any thread count.
