@@ -510,27 +510,17 @@ pub fn compare(h: HeldOut) -> anyhow::Result<serde_json::Value> {
             .as_ref()
             .map_or((0, 0), |m| (m.file.poses.len(), m.file.model.bytes()));
         let stored = poses * c.rest.vertex_count() * 4;
-        // The poses' features, in the model's encoding: how far each held-out pose lies from the
-        // training poses (beyond about 1, the model extrapolates, and its guard blends).
-        let features_of = |m: &ModelFile, poses: &[PoseRef]| -> anyhow::Result<Vec<Vec<f32>>> {
-            poses
-                .iter()
-                .map(|p| {
-                    let k = c.clip_index(&p.clip)?;
-                    Ok(pose_features(&c, &c.locals_at(k, p.time), m.encoding))
-                })
-                .collect()
-        };
+        // How far each held-out pose lies from the training poses, in the model's features
+        // (beyond about 1, the model extrapolates, and its guard blends).
         let guard = model
             .as_ref()
             .map(|m| Guard::of_file(&c, &m.file))
             .transpose()?;
         for ((group, held), truth) in groups.iter().zip(&truth) {
             let distances = match (&model, &guard) {
-                (Some(m), Some(g)) => Some(aokit::animated::PoseDistances::new(
-                    g.training(),
-                    &features_of(&m.file, held)?,
-                )),
+                (Some(m), Some(g)) => {
+                    Some(g.distances(&aokit::animated::poses_features(&c, held, m.file.encoding)?))
+                }
                 _ => None,
             };
             let (near, far) = distances

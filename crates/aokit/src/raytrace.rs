@@ -608,11 +608,37 @@ impl Bvh {
 
     /// [`Bvh::local_scale`] of a point in the tree's frame.
     fn local_scale_at(&self, p: Vec3) -> f32 {
-        if self.nodes.is_empty() || !p.is_finite() {
+        if !p.is_finite() {
             return 0.0;
         }
         let pm = p.abs().max_element();
         let mut scale = 0f32;
+        self.for_each_in_tree_near(p, 0.0, |k| {
+            let tri = &self.tris[k];
+            let (a, b, c) = (tri.v0, tri.v1, tri.v2);
+            let (e1, e2) = (b - a, c - a);
+            let extent = e1.abs().max(e2.abs()).max((c - b).abs()).max_element();
+            if extent <= scale {
+                return;
+            }
+            let tol = 16.0 * f32::EPSILON * (pm.max(a.abs().max_element()) + extent);
+            let in_box =
+                p.cmpge(a.min(b).min(c) - tol).all() && p.cmple(a.max(b).max(c) + tol).all();
+            if in_box && on_plane(p, pm, [a, b, c]) {
+                scale = extent;
+            }
+        });
+        scale
+    }
+
+    /// Calls `f` with the index into `tris` of every triangle in a leaf whose box, grown by
+    /// `reach` and by rounding of the coordinates, holds `local` (the tree's frame): the point
+    /// walk of [`Bvh::local_scale`] and [`Bvh::contact_clearance`].
+    fn for_each_in_tree_near(&self, local: Vec3, reach: f32, mut f: impl FnMut(usize)) {
+        if self.nodes.is_empty() {
+            return;
+        }
+        let pm = local.abs().max_element();
         let mut stack = Stack::<u32, STACK>::new(0);
         while let Some(node_index) = stack.pop() {
             let node = &self.nodes[node_index as usize];
@@ -622,31 +648,18 @@ impl Bvh {
                     continue;
                 }
                 let (lo, hi) = node.child_box(c);
-                let slack = 16.0 * f32::EPSILON * pm.max(lo.abs().max(hi.abs()).max_element());
-                if !(p.cmpge(lo - slack).all() && p.cmple(hi + slack).all()) {
+                let slack =
+                    reach + 16.0 * f32::EPSILON * pm.max(lo.abs().max(hi.abs()).max_element());
+                if !(local.cmpge(lo - slack).all() && local.cmple(hi + slack).all()) {
                     continue;
                 }
                 if child & LEAF_BIT == 0 {
                     stack.push(child);
                     continue;
                 }
-                for tri in &self.tris[leaf_range(child)] {
-                    let (a, b, c) = (tri.v0, tri.v1, tri.v2);
-                    let (e1, e2) = (b - a, c - a);
-                    let extent = e1.abs().max(e2.abs()).max((c - b).abs()).max_element();
-                    if extent <= scale {
-                        continue;
-                    }
-                    let tol = 16.0 * f32::EPSILON * (pm.max(a.abs().max_element()) + extent);
-                    let in_box = p.cmpge(a.min(b).min(c) - tol).all()
-                        && p.cmple(a.max(b).max(c) + tol).all();
-                    if in_box && on_plane(p, pm, [a, b, c]) {
-                        scale = extent;
-                    }
-                }
+                leaf_range(child).for_each(&mut f);
             }
         }
-        scale
     }
 
     /// How far to move a receiver's ray origin clear of the surfaces that pass through it: in front of
@@ -705,37 +718,14 @@ impl Bvh {
     /// Calls `f` with the original index and the corners (the tree's frame, in f64) of every
     /// triangle whose box, grown by `reach` and rounding, holds `local` (the tree's frame).
     fn for_each_near(&self, local: Vec3, reach: f32, mut f: impl FnMut(u32, [DVec3; 3])) {
+        self.for_each_in_tree_near(local, reach, |k| {
+            let tri = &self.tris[k];
+            f(
+                self.tri_ids[k],
+                [tri.v0, tri.v1, tri.v2].map(|v| v.as_dvec3()),
+            );
+        });
         let pm = local.abs().max_element();
-        let mut stack = Stack::<u32, STACK>::new(0);
-        if self.nodes.is_empty() {
-            stack.pop();
-        }
-        while let Some(node_index) = stack.pop() {
-            let node = &self.nodes[node_index as usize];
-            for c in 0..8 {
-                let child = node.child[c];
-                if child == EMPTY {
-                    continue;
-                }
-                let (lo, hi) = node.child_box(c);
-                let slack =
-                    reach + 16.0 * f32::EPSILON * pm.max(lo.abs().max(hi.abs()).max_element());
-                if !(local.cmpge(lo - slack).all() && local.cmple(hi + slack).all()) {
-                    continue;
-                }
-                if child & LEAF_BIT == 0 {
-                    stack.push(child);
-                    continue;
-                }
-                for k in leaf_range(child) {
-                    let tri = &self.tris[k];
-                    f(
-                        self.tri_ids[k],
-                        [tri.v0, tri.v1, tri.v2].map(|v| v.as_dvec3()),
-                    );
-                }
-            }
-        }
         let q = local.as_dvec3();
         self.huge.walk(
             &mut f,

@@ -545,15 +545,20 @@ fn references_outside_the_root_are_refused_unless_allowed() {
         &dir.path().join("shared.bin"),
     );
     let out = dir.path().join("out");
-    let r = aokit(&[
-        "batch",
-        s(&lib),
-        "-o",
-        s(&out),
-        "--quiet",
-        "--set",
-        "samples=4",
-    ]);
+    let batch = |extra: &[&str]| {
+        let mut args = vec![
+            "batch",
+            s(&lib),
+            "-o",
+            s(&out),
+            "--quiet",
+            "--set",
+            "samples=4",
+        ];
+        args.extend_from_slice(extra);
+        aokit(&args)
+    };
+    let r = batch(&[]);
     assert_eq!(
         r.status.code(),
         Some(2),
@@ -588,16 +593,7 @@ fn references_outside_the_root_are_refused_unless_allowed() {
     );
     assert!(!out2.join("summary.json").exists() && !out2.join("outside.ply").exists());
     // The whole batch may.
-    let r = aokit(&[
-        "batch",
-        s(&lib),
-        "-o",
-        s(&out),
-        "--quiet",
-        "--set",
-        "samples=4",
-        "--allow-outside-root",
-    ]);
+    let r = batch(&["--allow-outside-root"]);
     assert_eq!(
         r.status.code(),
         Some(0),

@@ -396,32 +396,32 @@ fn orm_packing_keeps_roughness_and_metalness() {
     assert_eq!(r.status.code(), Some(2));
 }
 
+/// `aokit bake INPUT ARGS -o OUT --quiet` (with `--denoise` if asked), which must succeed; the
+/// PNG's values.
+fn texture_bake(input: &str, out: &Path, args: &[&str], denoise: bool) -> Vec<f32> {
+    let mut all = vec!["bake", input];
+    all.extend_from_slice(args);
+    all.extend_from_slice(&["-o", out.to_str().unwrap(), "--quiet"]);
+    if denoise {
+        all.push("--denoise");
+    }
+    let r = aokit(&all);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    read_png16(out).1
+}
+
 /// `--denoise` brings a 16-ray bake closer to a 1024-ray one.
 #[test]
 fn denoise_lowers_the_error_of_a_noisy_bake() {
     let dir = tempfile::tempdir().unwrap();
     let spot = asset("spot.obj");
     let bake = |samples: &str, denoise: bool, name: &str| {
-        let out = dir.path().join(name);
-        let mut args = vec![
-            "bake",
+        texture_bake(
             &spot,
-            "--texture",
-            "128",
-            "--samples",
-            samples,
-            "--margin",
-            "0",
-            "-o",
-            out.to_str().unwrap(),
-            "--quiet",
-        ];
-        if denoise {
-            args.push("--denoise");
-        }
-        let r = aokit(&args);
-        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
-        read_png16(&out).1
+            &dir.path().join(name),
+            &["--texture", "128", "--samples", samples, "--margin", "0"],
+            denoise,
+        )
     };
     let truth = bake("1024", false, "truth.png");
     let noisy = bake("16", false, "noisy.png");
@@ -784,11 +784,8 @@ fn denoising_does_not_harm_seams_or_the_margin() {
     let obj = box_on_ground_islands(dir.path());
     let size = 96u32;
     let bake = |samples: &str, denoise: bool, name: &str| {
-        let out = dir.path().join(name);
         let s = size.to_string();
-        let mut args = vec![
-            "bake",
-            obj.to_str().unwrap(),
+        let args = [
             "--texture",
             &s,
             "--samples",
@@ -797,16 +794,13 @@ fn denoising_does_not_harm_seams_or_the_margin() {
             "3",
             "--max-distance",
             "1.5",
-            "-o",
-            out.to_str().unwrap(),
-            "--quiet",
         ];
-        if denoise {
-            args.push("--denoise");
-        }
-        let r = aokit(&args);
-        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
-        read_png16(&out).1
+        texture_bake(
+            obj.to_str().unwrap(),
+            &dir.path().join(name),
+            &args,
+            denoise,
+        )
     };
     let truth = bake("2048", false, "truth.png");
     let noisy = bake("16", false, "noisy.png");

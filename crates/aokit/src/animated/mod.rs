@@ -57,6 +57,21 @@ impl Encoding {
     }
 }
 
+/// [`pose_features`] of each of `poses`.
+pub fn poses_features(
+    c: &Character,
+    poses: &[PoseRef],
+    encoding: Encoding,
+) -> Result<Vec<Vec<f32>>> {
+    poses
+        .iter()
+        .map(|p| {
+            let k = c.clip_index(&p.clip)?;
+            Ok(pose_features(c, &c.locals_at(k, p.time), encoding))
+        })
+        .collect()
+}
+
 /// Eq. 17's animation parameters of a pose, with the constant 1 last.
 pub fn pose_features(c: &Character, locals: &[Trs], encoding: Encoding) -> Vec<f32> {
     let mut f = Vec::new();
@@ -98,17 +113,7 @@ pub fn pose_features(c: &Character, locals: &[Trs], encoding: Encoding) -> Vec<f
 /// The same poses with the features of another encoding (the reference AO is unchanged).
 pub fn with_features(c: &Character, set: &PoseSet, encoding: Encoding) -> Result<PoseSet> {
     let mut out = set.clone();
-    out.features = set
-        .poses
-        .iter()
-        .map(|p| {
-            Ok(pose_features(
-                c,
-                &c.locals_at(c.clip_index(&p.clip)?, p.time),
-                encoding,
-            ))
-        })
-        .collect::<Result<_>>()?;
+    out.features = poses_features(c, &set.poses, encoding)?;
     Ok(out)
 }
 
@@ -167,22 +172,6 @@ pub struct PoseDistances {
 }
 
 impl PoseDistances {
-    /// Of `poses` (features) from `training` (features).
-    pub fn new(training: &[Vec<f32>], poses: &[Vec<f32>]) -> PoseDistances {
-        let spacing = spacing_of(training);
-        let ratios = poses
-            .iter()
-            .map(|x| {
-                let d = training
-                    .iter()
-                    .map(|t| feature_distance(x, t))
-                    .fold(f64::INFINITY, f64::min);
-                d / spacing.max(f64::MIN_POSITIVE)
-            })
-            .collect();
-        PoseDistances { spacing, ratios }
-    }
-
     /// The median and the largest ratio (0 for no poses).
     pub fn median_and_max(&self) -> (f64, f64) {
         let mut r = self.ratios.clone();
@@ -223,20 +212,27 @@ impl Guard {
 
     /// The guard of a model file's training poses, their features computed on `c`.
     pub fn of_file(c: &Character, file: &ModelFile) -> Result<Guard> {
-        let training = file
-            .poses
-            .iter()
-            .map(|p| {
-                let k = c.clip_index(&p.clip)?;
-                Ok(pose_features(c, &c.locals_at(k, p.time), file.encoding))
-            })
-            .collect::<Result<Vec<_>>>()?;
-        Ok(Guard::new(training))
+        Ok(Guard::new(poses_features(c, &file.poses, file.encoding)?))
     }
 
-    /// The training poses' features.
-    pub fn training(&self) -> &[Vec<f32>] {
-        &self.training
+    /// How far the poses of these features lie from the training poses.
+    pub fn distances(&self, poses: &[Vec<f32>]) -> PoseDistances {
+        let ratios = poses
+            .iter()
+            .map(|x| self.nearest(x) / self.spacing.max(f64::MIN_POSITIVE))
+            .collect();
+        PoseDistances {
+            spacing: self.spacing,
+            ratios,
+        }
+    }
+
+    /// The distance from `x` to the nearest training pose's features.
+    fn nearest(&self, x: &[f32]) -> f64 {
+        self.training
+            .iter()
+            .map(|t| feature_distance(x, t))
+            .fold(f64::INFINITY, f64::min)
     }
 
     /// `model` at features `x` into `out`, blended towards the nearest training poses' values

@@ -48,64 +48,57 @@ const ENCLOSED_BREAKS: &str =
 const SHELLS: &str = "open-shells";
 const SHELLS_BREAKS: &str = "single-sided open surfaces (a bowl, a tube, a leaf): both sides seen";
 
+/// Each class: its name, what breaks methods on it, and how to build its tuning and its
+/// reporting member.
+type Build = fn() -> Result<Scene>;
+const CLASSES: &[(&str, &str, Build, Build)] = &[
+    (TOUCHING, TOUCHING_BREAKS, crate_stack, table_set),
+    (
+        CAVITY,
+        CAVITY_BREAKS,
+        || Ok(single(cup()?)),
+        || Ok(single(fins()?)),
+    ),
+    (
+        ENCLOSED,
+        ENCLOSED_BREAKS,
+        || Ok(single(creature()?)),
+        || Ok(single(head_with_mouth()?)),
+    ),
+    (
+        SHELLS,
+        SHELLS_BREAKS,
+        || Ok(single(bowl_and_tube()?)),
+        || Ok(single(leaf_and_cone()?)),
+    ),
+];
+
 /// The tuning members, one per class.
 pub fn tuning() -> Result<Vec<Member>> {
-    Ok(vec![
-        Member {
-            class: TOUCHING,
-            breaks: TOUCHING_BREAKS,
-            scene: crate_stack()?,
-        },
-        Member {
-            class: CAVITY,
-            breaks: CAVITY_BREAKS,
-            scene: single(cup()?),
-        },
-        Member {
-            class: ENCLOSED,
-            breaks: ENCLOSED_BREAKS,
-            scene: single(creature()?),
-        },
-        Member {
-            class: SHELLS,
-            breaks: SHELLS_BREAKS,
-            scene: single(bowl_and_tube()?),
-        },
-    ])
+    members(Half::Tune)
 }
 
 /// The reporting members, one per class.
 pub fn reporting() -> Result<Vec<Member>> {
-    Ok(vec![
-        Member {
-            class: TOUCHING,
-            breaks: TOUCHING_BREAKS,
-            scene: table_set()?,
-        },
-        Member {
-            class: CAVITY,
-            breaks: CAVITY_BREAKS,
-            scene: single(fins()?),
-        },
-        Member {
-            class: ENCLOSED,
-            breaks: ENCLOSED_BREAKS,
-            scene: single(head_with_mouth()?),
-        },
-        Member {
-            class: SHELLS,
-            breaks: SHELLS_BREAKS,
-            scene: single(leaf_and_cone()?),
-        },
-    ])
+    members(Half::Report)
 }
 
-/// The members of `half`.
+/// The members of `half`, one per class.
 pub fn members(half: Half) -> Result<Vec<Member>> {
-    match half {
-        Half::Tune => tuning(),
-        Half::Report => reporting(),
-    }
+    CLASSES
+        .iter()
+        .map(|&(class, breaks, tune, report)| {
+            let build = match half {
+                Half::Tune => tune,
+                Half::Report => report,
+            };
+            Ok(Member {
+                class,
+                breaks,
+                scene: build()?,
+            })
+        })
+        .collect()
 }
 
 fn single(mesh: Mesh) -> Scene {

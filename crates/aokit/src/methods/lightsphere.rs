@@ -39,8 +39,8 @@
 //! and characters. Every triangle that passes within `NEAR_TEXELS` (2) biased texels of a vertex
 //! therefore joins its ring and is tested exactly like the ring, from the ring test's start
 //! moved in front of surfaces through it as the reference's rays start
-//! ([`crate::raytrace::Bvh::contact_clearance`]); found through a BVH of the mesh built per
-//! pose. BENCHMARKS ("Real assets: contacts, the light sphere's leak and four new classes")
+//! ([`crate::raytrace::Bvh::contact_clearance`]); found through the scene's BVH (the one
+//! the reference traces, built once per pose and shared). BENCHMARKS ("Real assets: contacts, the light sphere's leak and four new classes")
 //! has the errors before and after.
 //!
 //! Scale: maps cover the scene's bounding sphere, so texels (and the bias) grow with the scene,
@@ -101,6 +101,7 @@ use crate::method::{
     Scaling, SurveyRow,
 };
 use crate::raster::DepthMap;
+use crate::raytrace::Bvh;
 use crate::scene::Scene;
 use glam::Vec3;
 use rayon::prelude::*;
@@ -289,6 +290,8 @@ pub struct PreparedLightSphere {
     s: LightSphereSettings,
     map: Option<Arc<Environment>>,
     mesh: Arc<Mesh>,
+    /// The scene's BVH of `mesh` (shared with other methods): the near triangles of [`Rings`].
+    bvh: Arc<Bvh>,
 }
 
 /// Directions handed to one task: each task owns one depth map and sums its directions in
@@ -309,6 +312,7 @@ impl AoMethod for LightSphereAo {
             s: self.settings.clone(),
             map: self.map.clone(),
             mesh: Arc::clone(scene.world()),
+            bvh: Arc::clone(scene.bvh()),
         }))
     }
 }
@@ -320,6 +324,7 @@ impl PreparedAo for PreparedLightSphere {
 
     fn next_frame(&mut self, scene: &Scene) -> Result<()> {
         self.mesh = Arc::clone(scene.world());
+        self.bvh = Arc::clone(scene.bvh());
         Ok(())
     }
 
@@ -333,7 +338,13 @@ impl PreparedAo for PreparedLightSphere {
             .map
             .as_ref()
             .map(|m| direction_radiances(m, &dirs, &weights));
-        let renderer = Renderer::new(mesh, self.s.resolution, self.s.bias, self.s.max_distance);
+        let renderer = Renderer::new(
+            mesh,
+            &self.bvh,
+            self.s.resolution,
+            self.s.bias,
+            self.s.max_distance,
+        );
         let sums: Vec<ChunkSum> = dirs
             .par_chunks(DIRECTIONS_PER_TASK)
             .enumerate()
@@ -438,8 +449,9 @@ fn highest_elevation(corners: [Vec3; 3], n: Vec3) -> f32 {
 const HORIZON_MARGIN: f32 = 1e-3;
 
 impl Rings {
-    /// `near`: how close another triangle must pass to a vertex to join its ring.
-    fn new(mesh: &Mesh, near: f32) -> Rings {
+    /// `near`: how close another triangle of `bvh` (`mesh`'s) must pass to a vertex to join
+    /// its ring.
+    fn new(mesh: &Mesh, bvh: &Bvh, near: f32) -> Rings {
         let points: Vec<[f32; 3]> = mesh.positions.iter().map(|p| p.to_array()).collect();
         let (unique, remap) = meshopt::generate_vertex_remap(&points, None);
         // One-rings by welded position (compressed rows).
@@ -482,7 +494,6 @@ impl Rings {
         // rise above its tangent plane: only those can meet a ray that leaves just above the
         // vertex upwards (on flat and convex ground the list is empty and the test costs
         // nothing).
-        let bvh = crate::raytrace::Bvh::new(&mesh.positions, &mesh.triangles);
         let mut per_vertex = Vec::new();
         let mut bounds = Vec::with_capacity(mesh.vertex_count() + 1);
         let mut origin = Vec::with_capacity(mesh.vertex_count());
@@ -575,7 +586,8 @@ const RING_LIFT: f32 = 1.0 / 65_536.0;
 type VertexBits = Vec<u64>;
 
 impl<'a> Renderer<'a> {
-    fn new(mesh: &'a Mesh, resolution: u32, bias: f32, max_distance: f32) -> Self {
+    /// `bvh`: of `mesh`'s triangles.
+    fn new(mesh: &'a Mesh, bvh: &Bvh, resolution: u32, bias: f32, max_distance: f32) -> Self {
         let (lo, hi) = mesh.bounds();
         let radius = (hi - lo).length() * 0.5 * 1.01;
         let texel = 2.0 * radius / resolution as f32;
@@ -586,7 +598,7 @@ impl<'a> Renderer<'a> {
             max_distance,
             centre: (lo + hi) * 0.5,
             radius,
-            rings: Rings::new(mesh, NEAR_TEXELS * bias * texel),
+            rings: Rings::new(mesh, bvh, NEAR_TEXELS * bias * texel),
         }
     }
 
@@ -751,7 +763,9 @@ impl Progressive {
     pub fn evaluate(&mut self, mesh: &Mesh, level: u32) -> Vec<f32> {
         let (dirs, weights) = octahedron_directions(level);
         if self.bits.len() < dirs.len() {
-            let renderer = Renderer::new(mesh, self.resolution, self.bias, f32::INFINITY);
+            // A mesh without a scene: its own BVH, for the near triangles of the rings.
+            let bvh = Bvh::new(&mesh.positions, &mesh.triangles);
+            let renderer = Renderer::new(mesh, &bvh, self.resolution, self.bias, f32::INFINITY);
             // Each depth map is cleared per direction, so bits do not depend on grouping.
             let fresh: Vec<Vec<VertexBits>> = dirs[self.bits.len()..]
                 .par_chunks(DIRECTIONS_PER_TASK)
